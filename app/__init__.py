@@ -1,0 +1,1 @@
+"""The PyQt6 + pyvistaqt application; depends on storage and core."""

@@ -1,0 +1,3 @@
+from sketchanim.cli import main
+
+raise SystemExit(main())

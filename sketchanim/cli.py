@@ -1,0 +1,67 @@
+"""The ``sketchanim`` command line (argparse), thin over storage and core.
+
+Each subcommand lives in ``sketchanim.commands.<name>`` with ``add_arguments(parser)`` and
+``run(args) -> int``; modules are imported only for the command being run, so that
+``sketchanim --help`` stays fast and a broken optional dependency affects one command only.
+Exit codes: 0 success, 1 some inputs failed (each reported), 2 usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from sketchanim import __version__
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "inspect": ("sketchanim.commands.inspect", "show how a motion file is read and mapped"),
+}
+
+
+class UserError(Exception):
+    """An error with a message meant for the user (no traceback); exit code 1."""
+
+
+def build_parser(load_all: bool = True) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sketchanim",
+        description="Sketch a stick figure and retrieve motion-capture sequences containing the pose.",
+    )
+    parser.add_argument("--version", action="version", version=f"sketchanim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if load_all:
+            importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # Only the chosen command's module is imported.
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    if chosen in COMMANDS:
+        parser = build_parser(load_all=False)
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        importlib.import_module(COMMANDS[chosen][0]).add_arguments(sub.choices[chosen])
+    else:
+        parser = build_parser(load_all=False)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    module = importlib.import_module(COMMANDS[args.command][0])
+    try:
+        return int(module.run(args) or 0)
+    except UserError as exc:
+        print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

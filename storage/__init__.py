@@ -1,0 +1,1 @@
+"""File formats and the snapshot database; depends on core only."""

@@ -1,0 +1,32 @@
+"""Shared fixtures. Real motion capture comes from SKETCHANIM_TEST_DATA (default ../shared/mocap)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SYNTHETIC = REPO / "tests" / "data" / "synthetic"
+SCREENSHOTS = REPO / "tests" / "screenshots"
+
+
+def mocap_root() -> Path:
+    return Path(os.environ.get("SKETCHANIM_TEST_DATA", REPO.parent / "shared" / "mocap")).resolve()
+
+
+@pytest.fixture(scope="session")
+def mocap() -> Path:
+    """The shared motion-capture folder; tests needing it skip with the reason when absent."""
+    root = mocap_root()
+    if not (root / "MANIFEST.tsv").is_file():
+        pytest.skip(f"motion-capture test data not found at {root} (set SKETCHANIM_TEST_DATA)")
+    return root
+
+
+@pytest.fixture(scope="session")
+def screenshots() -> Path:
+    """Folder where UI and render tests save images for review."""
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    return SCREENSHOTS
