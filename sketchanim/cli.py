@@ -17,6 +17,8 @@ from sketchanim import __version__
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("sketchanim.commands.inspect", "show how a motion file is read and mapped"),
+    "import": ("sketchanim.commands.importcmd", "import BVH and ASF/AMC files or folders into the snapshot database"),
+    "info": ("sketchanim.commands.info", "clips, frames, snapshots, sources and size of the snapshot database"),
 }
 
 
