@@ -42,7 +42,7 @@ import os
 import numpy as np
 
 from . import quat
-from .skeleton import CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL
+from .skeleton import CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL, canonical_skeleton
 
 try:  # numba is a declared dependency; the numpy reference is the fallback and the test oracle.
     import numba
@@ -95,23 +95,27 @@ def angle_quaternions(rotations: np.ndarray) -> np.ndarray:
 def angle_quaternions_from_positions(positions: np.ndarray) -> np.ndarray:
     """Positions-only stand-in for :func:`angle_quaternions`, ``[F, len(ANGLE_JOINTS), 4]``.
 
-    For clips without rotations. Each measured joint's "orientation" is the rotation taking +Y
-    to the direction of its first child's bone, expressed in the body's yaw-free frame; the
-    pelvis's is the one taking +Y to the pelvis->spine_lower direction. The angle between two
-    such shortest-arc rotations is at least the angle the bone turned (a twist term appears for
-    bones far from +Y), so this rule is an approximation of the rotation-based one.
+    For clips without rotations. Each measured joint's "orientation" is the shortest-arc
+    rotation taking its first child's bone from the canonical rest direction to its direction
+    in this frame, in the body's heading-free frame (the pelvis's bone: pelvis->spine_lower).
+    Near the rest pose the angle between two such rotations is the angle the bone turned; far
+    from it a twist term is added, so this is an approximation of the rotation rule, and it
+    measures directions in the body frame rather than relative to the parent bone (bending the
+    whole body over counts for every bone).
     """
     pos = np.asarray(positions, dtype=np.float64)
     yaw = body_yaw(pos)
     local = _rotate_y(pos - pos[:, :1], -yaw)
+    rest = canonical_skeleton().offsets
     out = np.empty((pos.shape[0], len(ANGLE_JOINTS), 4))
     for a, name in enumerate(ANGLE_JOINTS):
         j = CANONICAL_INDEX[name]
         child = int(np.nonzero(CANONICAL_PARENTS == j)[0][0])
         bone = local[:, child] - local[:, j]
         n = np.linalg.norm(bone, axis=-1, keepdims=True)
-        bone = np.where(n > 1e-9, bone / np.maximum(n, 1e-12), _Y)
-        out[:, a] = quat.between(np.broadcast_to(_Y, bone.shape), bone)
+        ref = np.broadcast_to(rest[child], bone.shape)
+        bone = np.where(n > 1e-9, bone, ref)
+        out[:, a] = quat.between(ref, bone)
     return quat.normalize(out)
 
 
