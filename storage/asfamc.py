@@ -400,6 +400,8 @@ def read_asf(path) -> AsfSkeleton:
                 root["orientation"] = _floats(path, lineno, tokens[1:], 3, "root orientation")
         elif section == "bonedata":
             if low == "begin":
+                if bone is not None:
+                    raise AsfAmcError(path, f"'begin' inside an open bone block (bone {bone['name']} lacks 'end')", lineno)
                 bone = {"line": lineno, "name": None, "direction": np.zeros(3), "length": 0.0,
                         "axis": np.zeros(3), "axis_order": "XYZ", "dof": ()}
                 in_limits = False
@@ -446,11 +448,13 @@ def read_asf(path) -> AsfSkeleton:
                 continue
             hierarchy.append((lineno, tokens))
     if bone is not None:
-        raise AsfAmcError(path, f"bone block opened here is never closed with 'end'", bone["line"])
+        raise AsfAmcError(path, "bone block opened here is never closed with 'end'", bone["line"])
     if "bonedata" not in seen:
         raise AsfAmcError(path, "no :bonedata section")
     if "hierarchy" not in seen:
         raise AsfAmcError(path, "no :hierarchy section")
+    if not bones:
+        raise AsfAmcError(path, "no bones in :bonedata")
     angle = str(units.get("angle", "deg")).lower()
     if angle.startswith("rad"):
         to_deg = np.degrees
@@ -673,15 +677,15 @@ def _hold_last(arr: np.ndarray) -> np.ndarray:
     return arr[idx]
 
 
-def read_amc(path, asf: AsfSkeleton, fps: float = DEFAULT_FPS) -> AmcDocument:
+def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
     """Read an AMC motion with its skeleton.
 
     Parameters
     ----------
     path : str or Path
         The ``.amc`` file.
-    asf : AsfSkeleton
-        Its skeleton (see :func:`find_asf_for` to pair them).
+    asf : AsfSkeleton or str or Path
+        Its skeleton, or the path of its ASF (see :func:`find_asf_for` to pair them).
     fps : float
         Frame rate; AMC files store none (CMU: 120).
 
@@ -697,6 +701,8 @@ def read_amc(path, asf: AsfSkeleton, fps: float = DEFAULT_FPS) -> AmcDocument:
         the file and line.
     """
     path = Path(path)
+    if not isinstance(asf, AsfSkeleton):
+        asf = read_asf(asf)
     if not (np.isfinite(fps) and fps > 0):
         raise AsfAmcError(path, f"fps must be a positive number, got {fps}")
     lines = _read_lines(path)
@@ -761,7 +767,6 @@ def read_amc(path, asf: AsfSkeleton, fps: float = DEFAULT_FPS) -> AmcDocument:
                 for c in np.nonzero(sk.parents == bone_joint[b])[0]:
                     translations[:, c] += dl
     motion = Motion(sk, rot, root_pos, fps, translations)
-    values = {k: v for k, v in values.items()}
     return AmcDocument(
         skeleton=sk,
         motion=motion,

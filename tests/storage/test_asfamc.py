@@ -404,3 +404,19 @@ def test_retargeted_common_skeleton_bone_directions(mocap, take):
         assert np.median(ang) < 6.0, (a0, np.median(ang))
         all_angles.append(ang)
     assert np.percentile(np.concatenate(all_angles), 90) < 12.0
+
+
+def test_read_amc_takes_an_asf_path():
+    d = read_amc(SYNTHETIC / "tiny_chain.amc", SYNTHETIC / "tiny_chain.asf", fps=60)
+    assert d.fps == 60 and d.asf.name == "tiny_chain"
+    np.testing.assert_allclose(d.world_positions(), load_amc(SYNTHETIC / "tiny_chain.amc").world_positions())
+
+
+def test_error_malformed_bonedata(tmp_path):
+    text = (SYNTHETIC / "tiny_chain.asf").read_text()
+    head, rest = text.split(":bonedata")
+    with pytest.raises(AsfAmcError, match="no bones in :bonedata"):
+        read_asf(write(tmp_path, "nobones.asf", head + ":bonedata\n:hierarchy\n  begin\n  end\n"))
+    unclosed = text.replace("    limits (-180.0 180.0)\n  end\n  begin\n     id 2", "    limits (-180.0 180.0)\n  begin\n     id 2", 1)
+    with pytest.raises(AsfAmcError, match=r"unclosed\.asf, line \d+: 'begin' inside an open bone block"):
+        read_asf(write(tmp_path, "unclosed.asf", unclosed))
