@@ -1,0 +1,235 @@
+"""One entry point for every motion file: read, map, convert, retarget -> :class:`CanonicalClip`.
+
+``load_clip(path)`` reads a ``.bvh`` (with :mod:`sketchanim.storage.bvh`) or an ``.amc``
+(paired with its ASF by :func:`sketchanim.storage.asfamc.find_asf_for`), maps its skeleton onto
+the canonical 18 joints (:mod:`sketchanim.storage.mapping`), turns the source's axes and units
+into the project's world (metres, Y up) by a rotation and a scale, refuses what does not move
+like a human, and retargets the positions onto canonical local rotations
+(:func:`sketchanim.core.retarget.retarget`).
+
+``describe(path)`` is what ``sketchanim inspect --json`` prints: the ``sketchanim.inspect/1``
+document of FORMATS.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sketchanim.core.clip import CanonicalClip
+from sketchanim.core.retarget import retarget
+from sketchanim.core.skeleton import CANONICAL_NAMES, Motion, Skeleton, world_positions
+
+from . import mapping as _mapping
+from .mapping import MappingError
+
+__all__ = ["load_clip", "describe", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
+           "INSPECT_FORMAT"]
+
+SUFFIXES = (".bvh", ".amc")
+INSPECT_FORMAT = "sketchanim.inspect/1"
+
+
+class LoadError(ValueError):
+    """A file that is not a motion file this loader knows (the message names it)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SourceMotion:
+    """A motion file as read, before mapping: source skeleton and motion in file units and axes.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+    motion : Motion
+    kind : str
+        ``"bvh"`` or ``"amc"``.
+    warnings : tuple of str
+    length_unit : float or None
+        An ASF's declared ``:units length`` (a hint for the unit detection), None for BVH.
+    source : str
+    """
+
+    skeleton: Skeleton
+    motion: Motion
+    kind: str
+    warnings: tuple
+    length_unit: float | None
+    source: str
+
+
+def read_source(path, *, fps: float | None = None) -> SourceMotion:
+    """Read a ``.bvh`` or ``.amc`` file (the AMC with its ASF) without mapping it.
+
+    ``fps`` overrides the file's frame rate (BVH) or the CMU default of 120 (AMC).
+
+    Raises
+    ------
+    LoadError
+        Unknown suffix. The readers' own errors (:class:`~sketchanim.storage.bvh.BvhError`,
+        :class:`~sketchanim.storage.asfamc.AsfAmcError`, both ``ValueError``) and ``OSError``
+        pass through; each names the file.
+    """
+    source = str(path)
+    suffix = Path(path).suffix.lower()
+    if suffix == ".bvh":
+        from .bvh import read_bvh
+
+        doc = read_bvh(path)
+        motion = doc.motion
+        if fps is not None:
+            motion = Motion(motion.skeleton, motion.rotations, motion.root_positions, fps, motion.translations)
+        return SourceMotion(doc.skeleton, motion, "bvh", tuple(doc.warnings), None, source)
+    if suffix == ".amc":
+        from .asfamc import DEFAULT_FPS, load_amc
+
+        doc = load_amc(path, fps=DEFAULT_FPS if fps is None else fps)
+        return SourceMotion(doc.skeleton, doc.motion, "amc", tuple(doc.warnings), float(doc.length_unit), source)
+    raise LoadError(f"{source}: not a motion file this program reads (expected one of {', '.join(SUFFIXES)})")
+
+
+def _resolve_override(mapping_override, source: str) -> dict | None:
+    if mapping_override is None:
+        return None
+    if isinstance(mapping_override, dict):
+        return dict(mapping_override)
+    return _mapping.read_mapping_file(mapping_override)
+
+
+def load_clip(path, *, mapping_override=None, fps: float | None = None) -> CanonicalClip:
+    """Load any supported motion file as a clip on the canonical skeleton.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.bvh`` or ``.amc`` file.
+    mapping_override : dict or path, optional
+        Canonical name -> source joint name (or a JSON file holding that, see
+        :func:`sketchanim.storage.mapping.read_mapping_file`); replaces the heuristics for the
+        joints it names.
+    fps : float, optional
+        Frame rate to use instead of the file's (AMC files store none: 120 by default).
+
+    Returns
+    -------
+    CanonicalClip
+        ``positions [F, 18, 3]`` metres, Y up, one row per source frame; ``motion`` the
+        retargeted canonical motion; ``mapping``, ``units``, ``scale_to_m``, ``up_axis`` as
+        detected; ``warnings`` from the reader plus the retargeting error when it is large.
+
+    Raises
+    ------
+    MappingError
+        The skeleton lacks canonical joints (they are listed) or does not move like a human.
+    LoadError, ValueError, OSError
+        The file cannot be read (see :func:`read_source`).
+    """
+    source = str(path)
+    src = read_source(path, fps=fps)
+    override = _resolve_override(mapping_override, source)
+    world = world_positions(src.motion)
+    jm = _mapping.map_skeleton(src.skeleton, world, override=override, source=source)
+    canon = jm.apply(world)
+    up = _mapping.detect_up_axis(canon)
+    height = _mapping.stature(canon)
+    units, scale = _mapping.detect_units(height, src.length_unit)
+    positions = (canon @ _mapping.up_rotation(up).T) * scale
+    problems = _mapping.check_human(positions)
+    if problems:
+        raise MappingError(source, problems=["it does not look like a standing human figure (" + "; ".join(problems) + ")"])
+    warnings = list(src.warnings)
+    rt = retarget(positions, src.motion.fps)
+    if rt.mean_error > 0.02:
+        warnings.append(f"{source}: canonical rotations reproduce the positions only to {100 * rt.mean_error:.1f} cm on average")
+    return CanonicalClip(
+        positions=positions,
+        fps=src.motion.fps,
+        source=source,
+        kind=src.kind,
+        motion=rt.motion,
+        mapping=dict(jm.names),
+        units=units,
+        scale_to_m=float(scale),
+        up_axis=up,
+        warnings=tuple(warnings),
+    )
+
+
+def parse_frames(spec: str | None, n_frames: int) -> range:
+    """Frames selected by ``"A:B"`` (B exclusive, Python slice rules, negatives allowed), ``"A"``
+    (one frame) or None (frame 0).
+
+    Raises
+    ------
+    ValueError
+        A malformed spec, or one that selects no frame of ``n_frames``.
+    """
+    if spec is None or str(spec).strip() == "":
+        return range(0, min(1, n_frames))
+    s = str(spec).strip()
+    try:
+        if ":" in s:
+            parts = s.split(":")
+            if len(parts) > 3:
+                raise ValueError
+            vals = [int(x) if x.strip() else None for x in parts]
+            sel = range(n_frames)[slice(*vals)]
+        else:
+            i = int(s)
+            sel = range(n_frames)[i : i + 1] if i >= 0 else range(n_frames)[i:][:1]
+    except ValueError:
+        raise ValueError(f"--frames must look like A:B or A (integers), got {spec!r}") from None
+    if len(sel) == 0:
+        raise ValueError(f"--frames {spec} selects no frame of the {n_frames} in the file")
+    return sel
+
+
+def describe(path, frames=None, *, mapping_override=None, fps: float | None = None, clip: CanonicalClip | None = None) -> dict:
+    """The ``sketchanim.inspect/1`` document of a motion file.
+
+    Parameters
+    ----------
+    path : str or Path
+    frames : slice, range, str or None
+        Frames whose canonical positions are listed: a slice/range of frame indices, an
+        ``"A:B"`` string (see :func:`parse_frames`) or None for frame 0 only.
+    mapping_override, fps
+        As for :func:`load_clip`.
+    clip : CanonicalClip, optional
+        An already loaded clip of ``path`` (saves loading it again).
+
+    Returns
+    -------
+    dict
+        ``format``, ``source``, ``kind``, ``fps``, ``frames`` (count), ``units``,
+        ``scale_to_m``, ``up_axis``, ``mapping``, ``warnings``, and ``positions``:
+        ``{"<frame>": {"<joint>": [x, y, z]}}`` in metres, Y up.
+    """
+    if clip is None:
+        clip = load_clip(path, mapping_override=mapping_override, fps=fps)
+    n = clip.n_frames
+    if isinstance(frames, slice):
+        sel = range(n)[frames]
+    elif isinstance(frames, range):
+        sel = [i for i in frames if 0 <= i < n]
+    else:
+        sel = parse_frames(frames, n)
+    positions = {
+        str(i): {name: [round(float(v), 6) for v in clip.positions[i, k]] for k, name in enumerate(CANONICAL_NAMES)}
+        for i in sel
+    }
+    return {
+        "format": INSPECT_FORMAT,
+        "source": str(path),
+        "kind": clip.kind,
+        "fps": float(clip.fps),
+        "frames": int(n),
+        "units": clip.units,
+        "scale_to_m": float(clip.scale_to_m),
+        "up_axis": clip.up_axis,
+        "mapping": dict(clip.mapping),
+        "warnings": list(clip.warnings),
+        "positions": positions,
+    }
