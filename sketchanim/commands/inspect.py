@@ -1,0 +1,67 @@
+"""``sketchanim inspect FILE [--frames A:B] [--json] [--mapping MAP.json]``.
+
+Shows how a motion file is read and mapped: format, frame rate and count, detected units and
+up axis, the joint mapping, warnings, and canonical world joint positions (metres, Y up) for
+the requested frames (frame 0 by default). ``--json`` prints exactly the
+``sketchanim.inspect/1`` document of FORMATS.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("file", metavar="FILE", help="a .bvh or .amc file (an AMC is paired with the ASF beside it)")
+    parser.add_argument("--frames", metavar="A:B", default=None,
+                        help="frames whose positions to show: A:B (B exclusive), or one frame A; default 0")
+    parser.add_argument("--json", action="store_true", help="print the sketchanim.inspect/1 JSON document")
+    parser.add_argument("--mapping", metavar="MAP.json", default=None,
+                        help="JSON object canonical joint -> source joint name, overriding the heuristics")
+    parser.add_argument("--fps", type=float, default=None, help="frame rate to use instead of the file's (AMC: 120)")
+
+
+def run(args) -> int:
+    from sketchanim.cli import UserError
+    from sketchanim.storage import loader
+    from sketchanim.storage.mapping import MappingError
+
+    try:
+        clip = loader.load_clip(args.file, mapping_override=args.mapping, fps=args.fps)
+        frames = loader.parse_frames(args.frames, clip.n_frames)
+        doc = loader.describe(args.file, frames, clip=clip)
+    except MappingError as e:
+        raise UserError(str(e)) from None
+    except OSError as e:
+        raise UserError(f"{args.file}: cannot read it ({e.strerror or e})") from None
+    except ValueError as e:  # reader errors (BvhError, AsfAmcError), --frames, unknown suffix
+        raise UserError(str(e)) from None
+    if args.json:
+        json.dump(doc, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    sys.stdout.write(format_text(doc))
+    return 0
+
+
+def format_text(doc: dict) -> str:
+    """The human-readable rendering of a ``sketchanim.inspect/1`` document."""
+    out = [
+        f"file:      {doc['source']}",
+        f"format:    {doc['kind']}",
+        f"fps:       {doc['fps']:g}",
+        f"frames:    {doc['frames']}",
+        f"units:     {doc['units']} (x {doc['scale_to_m']:g} -> metres)",
+        f"up axis:   {doc['up_axis']}",
+        "mapping (canonical <- source):",
+    ]
+    width = max(len(k) for k in doc["mapping"])
+    out += [f"  {k:<{width}}  {v}" for k, v in doc["mapping"].items()]
+    out.append("warnings:" + ("" if doc["warnings"] else " none"))
+    out += [f"  {w}" for w in doc["warnings"]]
+    out.append("positions (metres, Y up):")
+    for frame, joints in doc["positions"].items():
+        out.append(f"  frame {frame}")
+        out += [f"    {k:<{width}}  {x:9.4f} {y:9.4f} {z:9.4f}" for k, (x, y, z) in joints.items()]
+    return "\n".join(out) + "\n"
