@@ -1,0 +1,144 @@
+"""Orthographic cameras around a body-frame pose: projection, the six principal views, refinement.
+
+Conventions. Poses are in the snapshot body frame (Y up, the pelvis facing +Z, the character's
+left +X). A camera has no roll (the sketch is upright) and is given by two angles:
+
+* azimuth ``az``: 0 looks at the character's front (the camera on +Z), 90 deg puts the camera on
+  the character's left (+X) side, 180 deg behind, -90 deg on its right;
+* elevation ``el``: 0 level, +90 deg looking straight down from above, -90 deg from below.
+
+The camera sits in direction ``d = (sin az cos el, sin el, cos az cos el)``; its image axes are
+``right = (cos az, 0, -sin az)`` and ``up = (-sin az sin el, cos el, -cos az sin el)``. Image
+coordinates follow FORMATS.md: x to the right, y DOWN, so ``y = -p . up``. From the front the
+character's left hand appears on the image's right.
+
+Refinement (the paper, Sect. 5.2): start from the best of the six principal views (top and
+bottom at low priority), then for a schedule of halving steps try the four neighbours
+``az +- h``, ``el +- h`` and keep the best, until the step is insignificant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# (name, azimuth deg, elevation deg) of the six principal views, in evaluation order.
+PRINCIPAL_VIEWS: tuple[tuple[str, float, float], ...] = (
+    ("front", 0.0, 0.0),
+    ("back", 180.0, 0.0),
+    ("left", 90.0, 0.0),
+    ("right", -90.0, 0.0),
+    ("top", 0.0, 90.0),
+    ("bottom", 0.0, -90.0),
+)
+VIEW_AZ = np.radians([v[1] for v in PRINCIPAL_VIEWS])
+VIEW_EL = np.radians([v[2] for v in PRINCIPAL_VIEWS])
+
+# Added to the normalised error (0..1) of the top and bottom views when choosing the view to
+# refine from: animators rarely draw from there and overlapping strokes make them ambiguous.
+LOW_PRIORITY_PENALTY = 0.02
+VIEW_PENALTY = np.array([0.0, 0.0, 0.0, 0.0, LOW_PRIORITY_PENALTY, LOW_PRIORITY_PENALTY])
+
+# Halving steps of the refinement (radians): 45 deg down to about 1.4 deg (final error of the
+# camera angles about half a step).
+REFINE_STEPS = np.radians(45.0 / 2.0 ** np.arange(6))
+
+
+def camera_axes(az, el):
+    """Image axes of cameras.
+
+    Parameters
+    ----------
+    az, el : float or array [...]
+        Azimuth and elevation, radians.
+
+    Returns
+    -------
+    right, up, view : arrays [..., 3]
+        Unit image-right and image-up vectors, and the direction from the subject to the camera.
+    """
+    az, el = np.asarray(az, float), np.asarray(el, float)
+    ca, sa, ce, se = np.cos(az), np.sin(az), np.cos(el), np.sin(el)
+    zero = np.zeros_like(ca)
+    right = np.stack([ca, zero, -sa], axis=-1)
+    up = np.stack([-sa * se, ce, -ca * se], axis=-1)
+    view = np.stack([sa * ce, se, ca * ce], axis=-1)
+    return right, up, view
+
+
+def project(points, az, el):
+    """Orthographic projection to image coordinates (x right, y down), unit scale, no offset.
+
+    Parameters
+    ----------
+    points : array [..., 3]
+        Body-frame positions (or bone vectors).
+    az, el : float
+        Camera azimuth and elevation, radians.
+
+    Returns
+    -------
+    array [..., 2]
+    """
+    right, up, _ = camera_axes(az, el)
+    p = np.asarray(points, float)
+    return np.stack([p @ right, -(p @ up)], axis=-1)
+
+
+def wrap_angle(a):
+    """Angles (radians) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def canonical_camera(az, el):
+    """Azimuth wrapped to [-pi, pi) and elevation clamped to [-pi/2, pi/2], radians."""
+    return wrap_angle(az), np.clip(el, -np.pi / 2, np.pi / 2)
+
+
+def refine_reference(err_fn, n: int, steps=REFINE_STEPS, az0=None, el0=None):
+    """The camera search of the paper, numpy reference, vectorised over ``n`` candidates.
+
+    Parameters
+    ----------
+    err_fn : callable (az [n], el [n]) -> (err [n], aux [n])
+        Normalised error (0..1) of every candidate seen from the given cameras; ``aux`` is carried
+        along with the best camera (e.g. the left/right swap code).
+    n : int
+        Number of candidates.
+    steps : array of float
+        Halving schedule (radians) of the refinement rounds.
+    az0, el0 : arrays [n] or None
+        Start cameras; None starts from the best principal view (top/bottom penalised).
+
+    Returns
+    -------
+    err, az, el, aux : arrays [n]
+    """
+    if az0 is None:
+        best_sel = np.full(n, np.inf)
+        err = np.full(n, np.inf)
+        az = np.zeros(n)
+        el = np.zeros(n)
+        aux = np.zeros(n, np.int64)
+        for v in range(len(VIEW_AZ)):
+            e, x = err_fn(np.full(n, VIEW_AZ[v]), np.full(n, VIEW_EL[v]))
+            better = e + VIEW_PENALTY[v] < best_sel
+            best_sel = np.where(better, e + VIEW_PENALTY[v], best_sel)
+            err = np.where(better, e, err)
+            az = np.where(better, VIEW_AZ[v], az)
+            el = np.where(better, VIEW_EL[v], el)
+            aux = np.where(better, x, aux)
+    else:
+        az = np.array(az0, float)
+        el = np.array(el0, float)
+        err, aux = err_fn(az, el)
+    for h in steps:
+        cands = ((az + h, el), (az - h, el),
+                 (az, np.minimum(el + h, np.pi / 2)), (az, np.maximum(el - h, -np.pi / 2)))
+        for caz, cel in cands:
+            e, x = err_fn(caz, cel)
+            better = e < err
+            err = np.where(better, e, err)
+            az = np.where(better, caz, az)
+            el = np.where(better, cel, el)
+            aux = np.where(better, x, aux)
+    return err, az, el, aux

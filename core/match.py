@@ -1,0 +1,773 @@
+"""Matching a 2D pose against the snapshot database: scores and the staged camera search.
+
+For every snapshot the camera the sketch was drawn from is estimated (``camera.py``: six
+principal views, then halving refinement steps), and the pose error of the paper (Eq. 1) is the
+weighted mean angle between each projected 3D bone and the sketched bone, normalised to [0, 1]
+by pi and the total weight; the score is ``S_p = 1 - error`` (Eq. 2).
+
+Left and right are unknown in a sketch: arms and legs are independent terms of the sum, so the
+best of the four assignments is the better assignment per limb pair, found in one pass.
+
+Two implementations of the same scores:
+
+* numba kernels (``_refine_kernel``): bone vectors in structure-of-arrays blocks of ``LANES``
+  snapshots that run the same camera schedule in lock step with branch-free selects; neighbour
+  cameras by angle addition (no trig in the loop); a polynomial atan2 per projected bone;
+* a pure-numpy reference (``score_reference`` / ``search_reference``) the tests compare with.
+
+The staged search: every snapshot gets the six views and the first ``coarse_rounds`` refinement
+rounds; the best fraction finishes the schedule. Top hits are then refined over the full-rate
+frames around the matched snapshot when the caller supplies them, and one result is kept per
+clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numba import njit, prange
+
+from . import camera as cam
+from .pose2d import Pose2D
+from .skeleton import CANONICAL_INDEX, N_CANONICAL
+
+# ---------------------------------------------------------------------------------------------
+# The bone table: every bone compared, its joints and its importance weight (paper, Fig. 9).
+# Limb bones ("{s}" = l / r) are expanded into a left and a right slot.
+# Weights tuned with bench/robustness.py.
+BONE_KINDS: tuple[tuple[str, str, str, str, float], ...] = (
+    # kind,        group,    from,           to,            weight
+    ("spine",      "centre", "pelvis",       "collar",      1.0),
+    ("neck_head",  "centre", "collar",       "head",        0.5),
+    ("upper_arm",  "arm",    "{s}_shoulder", "{s}_elbow",   1.0),
+    ("lower_arm",  "arm",    "{s}_elbow",    "{s}_hand",    1.0),
+    ("arm_line",   "arm",    "{s}_shoulder", "{s}_hand",    1.0),
+    ("shoulder",   "arm",    "collar",       "{s}_shoulder", 0.5),
+    ("thigh",      "leg",    "{s}_hip",      "{s}_knee",    1.0),
+    ("shin",       "leg",    "{s}_knee",     "{s}_foot",    1.0),
+    ("leg_line",   "leg",    "{s}_hip",      "{s}_foot",    1.0),
+    ("hip",        "leg",    "pelvis",       "{s}_hip",     0.5),
+)
+
+# A sketched bone shorter than this fraction of the figure's size gets a proportionally smaller
+# weight: its direction is mostly drawing noise (a shoulder seen from the side).
+RELIABLE_LENGTH = 0.0
+
+
+def _expand_bones():
+    centre = [k for k in BONE_KINDS if k[1] == "centre"]
+    arms = [k for k in BONE_KINDS if k[1] == "arm"]
+    legs = [k for k in BONE_KINDS if k[1] == "leg"]
+    if len(arms) != len(legs):
+        raise AssertionError("the kernel pairs arm and leg slots: keep as many arm as leg bones")
+    slots = []
+    for kind, _, a, b, w in centre:
+        slots.append((kind, a, b, w))
+    for group in (arms, legs):
+        for s in ("l", "r"):
+            for kind, _, a, b, w in group:
+                slots.append((f"{s}_{kind}", a.format(s=s), b.format(s=s), w))
+    return tuple(slots), len(centre), len(arms)
+
+
+BONE_SLOTS, N_CENTRE, N_LIMB = _expand_bones()
+N_BONES = len(BONE_SLOTS)
+BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
+BONE_FROM = np.array([CANONICAL_INDEX[s[1]] for s in BONE_SLOTS], np.int64)
+BONE_TO = np.array([CANONICAL_INDEX[s[2]] for s in BONE_SLOTS], np.int64)
+BONE_WEIGHT = np.array([s[3] for s in BONE_SLOTS], np.float64)
+
+SWAP_NAMES: tuple[str, ...] = ("none", "arms", "legs", "both")
+
+LANES = 32  # snapshots per lock-step block
+_CHUNK = 16  # blocks per parallel task (scratch arrays are allocated once per task)
+
+_f32 = np.float32
+_PI = _f32(math.pi)
+_HALF_PI = _f32(math.pi / 2)
+_TINY = _f32(1e-30)
+_INF = _f32(np.inf)
+_ZERO = _f32(0.0)
+_ONE = _f32(1.0)
+# atan(t) on [0, 1], Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad
+_A1, _A3, _A5, _A7, _A9 = (_f32(0.9998660), _f32(-0.3302995), _f32(0.1801410),
+                           _f32(-0.0851330), _f32(0.0208351))
+
+
+class MatchError(ValueError):
+    """A query that cannot be matched (no usable bones, an empty database...)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Database side
+
+
+def bone_vectors(positions: np.ndarray) -> np.ndarray:
+    """3D bone vectors of body-frame poses.
+
+    Parameters
+    ----------
+    positions : array [N, 18, 3]
+
+    Returns
+    -------
+    float32 array [N, N_BONES, 3], in ``BONE_SLOTS`` order.
+    """
+    p = np.asarray(positions, dtype=np.float32)
+    return p[:, BONE_TO] - p[:, BONE_FROM]
+
+
+@dataclass(frozen=True, eq=False)
+class SnapshotIndex:
+    """Snapshots prepared for the kernels.
+
+    Attributes
+    ----------
+    vectors : float32 array [n_blocks, N_BONES, 3, LANES]
+        Bone vectors, structure of arrays, padded with zero bones to whole blocks.
+    n : int
+        Number of real snapshots.
+    clip_ids, frames : int arrays [n]
+        Clip id and 0-based source frame of every snapshot.
+    times : float array [n]
+        Seconds into the clip (``frames / fps``).
+    """
+
+    vectors: np.ndarray
+    n: int
+    clip_ids: np.ndarray
+    frames: np.ndarray
+    times: np.ndarray
+
+    @classmethod
+    def build(cls, positions, clip_ids=None, frames=None, fps=120.0) -> "SnapshotIndex":
+        """Index body-frame snapshot poses.
+
+        Parameters
+        ----------
+        positions : array [N, 18, 3]
+            Body-frame joint positions (pelvis at the origin, stature 1, facing +Z, Y up).
+        clip_ids, frames : int arrays [N] or None
+            Default: one clip 0 with frames 0..N-1.
+        fps : float or array [N]
+            Source frame rate of each snapshot's clip (for the +-1 s neighbourhoods).
+        """
+        pos = np.asarray(positions)
+        if pos.ndim != 3 or pos.shape[1:] != (N_CANONICAL, 3):
+            raise MatchError(f"snapshot positions must have shape (N, {N_CANONICAL}, 3), got {pos.shape}")
+        n = pos.shape[0]
+        clip_ids = np.zeros(n, np.int64) if clip_ids is None else np.asarray(clip_ids, np.int64)
+        frames = np.arange(n, dtype=np.int64) if frames is None else np.asarray(frames, np.int64)
+        if clip_ids.shape != (n,) or frames.shape != (n,):
+            raise MatchError("clip_ids and frames must have one entry per snapshot")
+        fps = np.broadcast_to(np.asarray(fps, np.float64), (n,))
+        vec = blocked(bone_vectors(pos))
+        return cls(vec, n, clip_ids, frames, frames / fps)
+
+    @property
+    def n_blocks(self) -> int:
+        return self.vectors.shape[0]
+
+    def flat_vectors(self, idx=None) -> np.ndarray:
+        """Bone vectors [m, N_BONES, 3] of snapshots ``idx`` (all when None)."""
+        if idx is None:
+            idx = np.arange(self.n)
+        idx = np.asarray(idx, np.int64)
+        return self.vectors[idx // LANES, :, :, idx % LANES]
+
+
+def blocked(vectors: np.ndarray) -> np.ndarray:
+    """[N, B, 3] bone vectors -> [ceil(N / LANES), B, 3, LANES] float32, zero padded."""
+    n, b, _ = vectors.shape
+    nblk = max(1, -(-n // LANES))
+    out = np.zeros((nblk * LANES, b, 3), np.float32)
+    out[:n] = vectors
+    return np.ascontiguousarray(out.reshape(nblk, LANES, b, 3).transpose(0, 2, 3, 1))
+
+
+# ---------------------------------------------------------------------------------------------
+# Query side
+
+
+@dataclass(frozen=True, eq=False)
+class Query:
+    """A 2D pose prepared for the kernels.
+
+    Attributes
+    ----------
+    dirs : float32 array [N_BONES, 2]
+        Unit sketched bone directions (image x right, y down); zero where absent.
+    weights : float32 array [N_BONES]
+        Importance weight of every sketched bone (0 where absent).
+    lr_known : bool
+        False: search all four left/right assignments.
+    """
+
+    dirs: np.ndarray
+    weights: np.ndarray
+    lr_known: bool = False
+
+    @property
+    def weight_sum(self) -> float:
+        return float(self.weights.sum(dtype=np.float64))
+
+    @property
+    def bones(self) -> tuple[str, ...]:
+        """Names of the bones the query has."""
+        return tuple(n for n, w in zip(BONE_NAMES, self.weights) if w > 0)
+
+
+def prepare_query(pose: Pose2D, weights=None, reliable_length: float = RELIABLE_LENGTH) -> Query:
+    """Sketched bone directions and weights of a 2D pose.
+
+    Parameters
+    ----------
+    pose : Pose2D
+    weights : array [N_BONES] or None
+        Per-slot weights (default ``BONE_WEIGHT``).
+    reliable_length : float
+        Bones shorter than this fraction of the figure's size (the larger side of the bounding box
+        of its joints) are down-weighted in proportion.
+
+    Raises
+    ------
+    MatchError
+        When the pose has no bone of the table.
+    """
+    w = BONE_WEIGHT if weights is None else np.asarray(weights, np.float64)
+    if w.shape != (N_BONES,):
+        raise MatchError(f"weights must have shape ({N_BONES},), got {w.shape}")
+    p = pose.points
+    have = pose.present[BONE_FROM] & pose.present[BONE_TO]
+    d = np.where(have[:, None], p[BONE_TO] - p[BONE_FROM], 0.0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    have &= length > 0
+    if not have.any():
+        raise MatchError("the pose has no bone to match (need at least two connected joints)")
+    dirs = np.where(have[:, None], d / np.where(length > 0, length, 1.0)[:, None], 0.0)
+    ww = np.where(have, w, 0.0)
+    if reliable_length > 0:
+        pts = p[pose.present]
+        size = float(np.max(pts.max(0) - pts.min(0)))
+        if size > 0:
+            ww = ww * np.clip(length / (reliable_length * size), 0.0, 1.0)
+    if not np.any(ww > 0):
+        raise MatchError("the pose's bones all have zero weight")
+    return Query(dirs.astype(np.float32), ww.astype(np.float32), bool(pose.lr_known))
+
+
+def _as_query(q) -> Query:
+    if isinstance(q, Query):
+        return q
+    if isinstance(q, Pose2D):
+        return prepare_query(q)
+    raise TypeError(f"expected a Pose2D or Query, got {type(q).__name__}")
+
+
+# ---------------------------------------------------------------------------------------------
+# numba kernels
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _angle(dot, cross):
+    """atan2(|cross|, dot) in [0, pi] with a polynomial, branch-free (float32)."""
+    ax = abs(dot)
+    ay = abs(cross)
+    mx = max(ax, ay)
+    mn = min(ax, ay)
+    t = mn / (mx + _TINY)
+    t2 = t * t
+    p = t * (_A1 + t2 * (_A3 + t2 * (_A5 + t2 * (_A7 + t2 * _A9))))
+    p = _HALF_PI - p if ay > ax else p
+    p = _PI - p if dot < _ZERO else p
+    return p
+
+
+@njit(cache=True, fastmath=True)
+def _eval_cam(Vb, S, W, ct, st, cp, sp, lr_known, acc, tot, sw):
+    """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
+
+    ``Vb`` [N_BONES, 3, LANES]; ``ct, st, cp, sp`` [LANES] cos/sin of azimuth and elevation.
+    Writes the best-assignment error ``tot`` and the swap code ``sw`` per lane.
+    """
+    nl = ct.shape[0]
+    for k in range(5):
+        for l in range(nl):
+            acc[k, l] = _ZERO
+    for b in range(N_CENTRE):
+        sx = S[b, 0]
+        sy = S[b, 1]
+        w = W[b]
+        for l in range(nl):
+            vx = Vb[b, 0, l]
+            vy = Vb[b, 1, l]
+            vz = Vb[b, 2, l]
+            px = vx * ct[l] - vz * st[l]
+            py = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
+            acc[0, l] += w * _angle(px * sx + py * sy, px * sy - py * sx)
+    for g in range(2):
+        base = N_CENTRE + g * 2 * N_LIMB
+        kn = 1 + 2 * g
+        ks = 2 + 2 * g
+        for a in range(N_LIMB):
+            bl = base + a
+            br = base + N_LIMB + a
+            slx = S[bl, 0]
+            sly = S[bl, 1]
+            wl = W[bl]
+            srx = S[br, 0]
+            sry = S[br, 1]
+            wr = W[br]
+            for l in range(nl):
+                vx = Vb[bl, 0, l]
+                vy = Vb[bl, 1, l]
+                vz = Vb[bl, 2, l]
+                lx = vx * ct[l] - vz * st[l]
+                ly = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
+                vx = Vb[br, 0, l]
+                vy = Vb[br, 1, l]
+                vz = Vb[br, 2, l]
+                rx = vx * ct[l] - vz * st[l]
+                ry = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
+                acc[kn, l] += (wl * _angle(lx * slx + ly * sly, lx * sly - ly * slx)
+                               + wr * _angle(rx * srx + ry * sry, rx * sry - ry * srx))
+                acc[ks, l] += (wr * _angle(lx * srx + ly * sry, lx * sry - ly * srx)
+                               + wl * _angle(rx * slx + ry * sly, rx * sly - ry * slx))
+    for l in range(nl):
+        if lr_known:
+            tot[l] = acc[0, l] + acc[1, l] + acc[3, l]
+            sw[l] = 0
+        else:
+            sa = acc[2, l] < acc[1, l]
+            sl = acc[4, l] < acc[3, l]
+            tot[l] = acc[0, l] + min(acc[1, l], acc[2, l]) + min(acc[3, l], acc[4, l])
+            sw[l] = (1 if sa else 0) + (2 if sl else 0)
+
+
+@njit(cache=True, fastmath=True)
+def _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw):
+    for l in range(tot.shape[0]):
+        b = tot[l] < err[l]
+        err[l] = tot[l] if b else err[l]
+        sw[l] = tsw[l] if b else sw[l]
+        ct[l] = cct[l] if b else ct[l]
+        st[l] = cst[l] if b else st[l]
+        cp[l] = ccp[l] if b else cp[l]
+        sp[l] = csp[l] if b else sp[l]
+        az[l] = caz[l] if b else az[l]
+        el[l] = cel[l] if b else el[l]
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def _refine_kernel(V, S, W, lr_known, init, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
+    """Camera search for every block of snapshots.
+
+    Parameters
+    ----------
+    V : float32 [n_blocks, N_BONES, 3, LANES]
+    S : float32 [N_BONES, 2]; W : float32 [N_BONES]
+    lr_known : bool
+    init : bool
+        True: start from the best principal view (``view_*``, ``view_pen`` added to the error
+        when choosing); False: start from the cameras in ``AZ``, ``EL``.
+    steps : float32 [R]
+        Refinement step of each round (radians).
+    AZ, EL, ERR : float32 [n_blocks, LANES], SW : int32 [n_blocks, LANES]
+        Camera (in/out), raw weighted angle error and swap code (out).
+    """
+    nblk = V.shape[0]
+    L = V.shape[3]
+    nchunk = (nblk + _CHUNK - 1) // _CHUNK
+    nsteps = steps.shape[0]
+    nview = view_az.shape[0]
+    for c in prange(nchunk):
+        acc = np.empty((5, L), np.float32)
+        tot = np.empty(L, np.float32)
+        tsw = np.empty(L, np.int32)
+        ct = np.empty(L, np.float32)
+        st = np.empty(L, np.float32)
+        cp = np.empty(L, np.float32)
+        sp = np.empty(L, np.float32)
+        az = np.empty(L, np.float32)
+        el = np.empty(L, np.float32)
+        err = np.empty(L, np.float32)
+        sw = np.empty(L, np.int32)
+        sel = np.empty(L, np.float32)
+        cct = np.empty(L, np.float32)
+        cst = np.empty(L, np.float32)
+        ccp = np.empty(L, np.float32)
+        csp = np.empty(L, np.float32)
+        caz = np.empty(L, np.float32)
+        cel = np.empty(L, np.float32)
+        b1 = min(nblk, (c + 1) * _CHUNK)
+        for blk in range(c * _CHUNK, b1):
+            Vb = V[blk]
+            if init:
+                for l in range(L):
+                    sel[l] = _INF
+                    err[l] = _INF
+                for v in range(nview):
+                    a0 = view_az[v]
+                    e0 = view_el[v]
+                    ca = _f32(math.cos(a0))
+                    sa = _f32(math.sin(a0))
+                    ce = _f32(math.cos(e0))
+                    se = _f32(math.sin(e0))
+                    for l in range(L):
+                        cct[l] = ca
+                        cst[l] = sa
+                        ccp[l] = ce
+                        csp[l] = se
+                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+                    pen = view_pen[v]
+                    for l in range(L):
+                        b = tot[l] + pen < sel[l]
+                        sel[l] = tot[l] + pen if b else sel[l]
+                        err[l] = tot[l] if b else err[l]
+                        sw[l] = tsw[l] if b else sw[l]
+                        ct[l] = ca if b else ct[l]
+                        st[l] = sa if b else st[l]
+                        cp[l] = ce if b else cp[l]
+                        sp[l] = se if b else sp[l]
+                        az[l] = a0 if b else az[l]
+                        el[l] = e0 if b else el[l]
+            else:
+                for l in range(L):
+                    az[l] = AZ[blk, l]
+                    el[l] = EL[blk, l]
+                    ct[l] = math.cos(az[l])
+                    st[l] = math.sin(az[l])
+                    cp[l] = math.cos(el[l])
+                    sp[l] = math.sin(el[l])
+                _eval_cam(Vb, S, W, ct, st, cp, sp, lr_known, acc, err, sw)
+            for r in range(nsteps):
+                h = steps[r]
+                ch = _f32(math.cos(h))
+                sh = _f32(math.sin(h))
+                # azimuth + h, then - h (angle addition on the current camera)
+                for sgn in range(2):
+                    s = sh if sgn == 0 else -sh
+                    hh = h if sgn == 0 else -h
+                    for l in range(L):
+                        cct[l] = ct[l] * ch - st[l] * s
+                        cst[l] = st[l] * ch + ct[l] * s
+                        ccp[l] = cp[l]
+                        csp[l] = sp[l]
+                        caz[l] = az[l] + hh
+                        cel[l] = el[l]
+                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+                    _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
+                # elevation + h, then - h, clamped to the poles
+                for sgn in range(2):
+                    s = sh if sgn == 0 else -sh
+                    hh = h if sgn == 0 else -h
+                    for l in range(L):
+                        e2 = el[l] + hh
+                        up = e2 > _HALF_PI
+                        dn = e2 < -_HALF_PI
+                        c2 = cp[l] * ch - sp[l] * s
+                        s2 = sp[l] * ch + cp[l] * s
+                        cct[l] = ct[l]
+                        cst[l] = st[l]
+                        ccp[l] = _ZERO if (up or dn) else c2
+                        csp[l] = _ONE if up else (-_ONE if dn else s2)
+                        cel[l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
+                        caz[l] = az[l]
+                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+                    _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
+            for l in range(L):
+                AZ[blk, l] = az[l]
+                EL[blk, l] = el[l]
+                ERR[blk, l] = err[l]
+                SW[blk, l] = sw[l]
+
+
+def _run_kernel(vectors, q: Query, steps, az=None, el=None):
+    """Run the camera search on blocked vectors; returns flat (err_raw, az, el, swap) [n_blocks*LANES]."""
+    nblk = vectors.shape[0]
+    shape = (nblk, LANES)
+    init = az is None
+    AZ = np.zeros(shape, np.float32)
+    EL = np.zeros(shape, np.float32)
+    if not init:
+        AZ.reshape(-1)[: len(az)] = az
+        EL.reshape(-1)[: len(el)] = el
+    ERR = np.empty(shape, np.float32)
+    SW = np.empty(shape, np.int32)
+    pen = (cam.VIEW_PENALTY * math.pi * q.weight_sum).astype(np.float32)
+    _refine_kernel(vectors, q.dirs, q.weights, q.lr_known, init, np.asarray(steps, np.float32),
+                   cam.VIEW_AZ.astype(np.float32), cam.VIEW_EL.astype(np.float32), pen,
+                   AZ, EL, ERR, SW)
+    return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# numpy reference
+
+
+def errors_reference(vectors: np.ndarray, q: Query, az, el):
+    """Raw weighted angle error of snapshots seen from cameras (float64 numpy reference).
+
+    Parameters
+    ----------
+    vectors : array [n, N_BONES, 3]
+    q : Query
+    az, el : arrays [n] (radians)
+
+    Returns
+    -------
+    err : float array [n]
+        ``sum_i w_i alpha_i`` for the best left/right assignment (divide by ``pi * sum w`` to get
+        the normalised error of Eq. 1).
+    swap : int array [n]
+        0 none, 1 arms, 2 legs, 3 both.
+    """
+    v = np.asarray(vectors, np.float64)
+    ca, sa = np.cos(az)[:, None], np.sin(az)[:, None]
+    ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
+    px = v[..., 0] * ca - v[..., 2] * sa
+    py = (v[..., 0] * sa + v[..., 2] * ca) * se - v[..., 1] * ce
+    S = q.dirs.astype(np.float64)
+    W = q.weights.astype(np.float64)
+
+    def ang(ix, sidx):
+        x, y = px[:, ix], py[:, ix]
+        sx, sy = S[sidx, 0], S[sidx, 1]
+        return np.arctan2(np.abs(x * sy - y * sx), x * sx + y * sy)
+
+    c = np.arange(N_CENTRE)
+    err = (ang(c, c) * W[c]).sum(1)
+    swap = np.zeros(len(v), np.int64)
+    for g in range(2):
+        left = N_CENTRE + g * 2 * N_LIMB + np.arange(N_LIMB)
+        right = left + N_LIMB
+        straight = (ang(left, left) * W[left]).sum(1) + (ang(right, right) * W[right]).sum(1)
+        crossed = (ang(left, right) * W[right]).sum(1) + (ang(right, left) * W[left]).sum(1)
+        if q.lr_known:
+            err = err + straight
+        else:
+            err = err + np.minimum(straight, crossed)
+            swap += np.where(crossed < straight, 1 << g, 0)
+    return err, swap
+
+
+def score_reference(vectors: np.ndarray, q: Query, steps=cam.REFINE_STEPS, az0=None, el0=None):
+    """Numpy reference of the camera search; returns ``(score, az, el, swap)`` arrays [n]."""
+    q = _as_query(q)
+    v = np.asarray(vectors, np.float64)
+    norm = math.pi * q.weight_sum
+
+    def err_fn(a, e):
+        raw, swap = errors_reference(v, q, a, e)
+        return raw / norm, swap
+
+    err, az, el, sw = cam.refine_reference(err_fn, len(v), steps, az0, el0)
+    return 1.0 - err, az, el, sw
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+
+
+@dataclass(frozen=True, eq=False)
+class Matches:
+    """Ranked results (best first), one per clip neighbourhood.
+
+    Attributes (arrays [K])
+    -----------------------
+    snapshot : int  index into the SnapshotIndex (-1 when the frame came from frame refinement only)
+    clip_id, frame : int
+    time : float  seconds into the clip
+    score : float  S_p in [0, 1]
+    azimuth_deg, elevation_deg : float  the estimated camera
+    swap : int  index into ``SWAP_NAMES``
+    """
+
+    snapshot: np.ndarray
+    clip_id: np.ndarray
+    frame: np.ndarray
+    time: np.ndarray
+    score: np.ndarray
+    azimuth_deg: np.ndarray
+    elevation_deg: np.ndarray
+    swap: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    def swap_name(self, i: int) -> str:
+        return SWAP_NAMES[int(self.swap[i])]
+
+    def records(self) -> list[dict]:
+        """Plain dicts with the fields of a ``sketchanim.matches/1`` result (no ``source``)."""
+        return [{"clip_id": int(self.clip_id[i]), "frame": int(self.frame[i]),
+                 "time": float(self.time[i]), "score": float(self.score[i]),
+                 "camera": {"azimuth_deg": float(self.azimuth_deg[i]),
+                            "elevation_deg": float(self.elevation_deg[i])},
+                 "swap": self.swap_name(i)} for i in range(len(self))]
+
+
+def _camera_deg(az, el):
+    a, e = cam.canonical_camera(np.asarray(az, np.float64), np.asarray(el, np.float64))
+    return np.degrees(a), np.degrees(e)
+
+
+def suppress(clip_ids, times, order, k: int, suppress_s: float) -> np.ndarray:
+    """Greedy non-maximum suppression: walk ``order`` (best first) and keep a hit unless a kept
+    hit of the same clip lies within ``suppress_s`` seconds; stop after ``k``. Returns positions
+    into the arrays."""
+    kept: list[int] = []
+    seen: dict[int, list[float]] = {}
+    for i in order:
+        c = int(clip_ids[i])
+        t = float(times[i])
+        prev = seen.setdefault(c, [])
+        if any(abs(t - u) < suppress_s for u in prev):
+            continue
+        prev.append(t)
+        kept.append(int(i))
+        if len(kept) >= k:
+            break
+    return np.array(kept, np.int64)
+
+
+# ---------------------------------------------------------------------------------------------
+# Search
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Scored snapshots of a search pass (arrays [m], best first)."""
+
+    snapshot: np.ndarray
+    score: np.ndarray
+    az: np.ndarray
+    el: np.ndarray
+    swap: np.ndarray
+
+
+def score_all(index: SnapshotIndex, query, *, exhaustive: bool = False, coarse_rounds: int = 2,
+              keep_fraction: float = 0.01, min_keep: int = 256, steps=cam.REFINE_STEPS) -> Candidates:
+    """The staged camera search over the whole index (numba).
+
+    With ``exhaustive`` every snapshot runs the full schedule; otherwise every snapshot gets the
+    six views and ``coarse_rounds`` rounds and the best ``max(keep_fraction * n, min_keep)``
+    finish the schedule. Returns the finished candidates sorted by score.
+    """
+    q = _as_query(query)
+    if index.n == 0:
+        raise MatchError("the snapshot database is empty")
+    norm = math.pi * q.weight_sum
+    steps = np.asarray(steps, np.float32)
+    if exhaustive or coarse_rounds >= len(steps):
+        err, az, el, sw = _run_kernel(index.vectors, q, steps)
+        ids = np.arange(index.n)
+        err, az, el, sw = err[: index.n], az[: index.n], el[: index.n], sw[: index.n]
+    else:
+        err, az, el, sw = _run_kernel(index.vectors, q, steps[:coarse_rounds])
+        err = err[: index.n]
+        m = min(index.n, max(int(math.ceil(keep_fraction * index.n)), min_keep))
+        ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)
+        sub = blocked(index.flat_vectors(ids))
+        err, az, el, sw = _run_kernel(sub, q, steps[coarse_rounds:], az[ids], el[ids])
+        err, az, el, sw = err[:m], az[:m], el[:m], sw[:m]
+    order = np.lexsort((ids, err))
+    return Candidates(ids[order], 1.0 - err[order].astype(np.float64) / norm,
+                      az[order].astype(np.float64), el[order].astype(np.float64), sw[order].astype(np.int64))
+
+
+def score_all_reference(index: SnapshotIndex, query, *, steps=cam.REFINE_STEPS, coarse_rounds: int = 2,
+                        keep_fraction: float = 0.01, min_keep: int = 256,
+                        exhaustive: bool = False) -> Candidates:
+    """:func:`score_all` in pure numpy (the reference the kernels are tested against)."""
+    q = _as_query(query)
+    v = index.flat_vectors()
+    if exhaustive or coarse_rounds >= len(steps):
+        s, az, el, sw = score_reference(v, q, steps)
+        ids = np.arange(index.n)
+    else:
+        s, az, el, sw = score_reference(v, q, steps[:coarse_rounds])
+        m = min(index.n, max(int(math.ceil(keep_fraction * index.n)), min_keep))
+        ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
+        s, az, el, sw = score_reference(v[ids], q, steps[coarse_rounds:], az[ids], el[ids])
+    order = np.lexsort((ids, -s))
+    return Candidates(ids[order], s[order], az[order], el[order], sw[order])
+
+
+FrameSource = Callable[[int], np.ndarray]
+
+
+def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource | None = None,
+           fps=None, window_s: float = 0.25, refine_top: int | None = None, suppress_s: float = 1.0,
+           reference: bool = False, **stage_kw) -> Matches:
+    """Find the clips that contain a 2D pose.
+
+    Parameters
+    ----------
+    index : SnapshotIndex
+    query : Pose2D or Query
+    top_k : int
+        Number of results (clip neighbourhoods).
+    frames : callable clip_id -> array [F, 18, 3], optional
+        Full-rate body-frame positions of a clip (normalised like the snapshots). When given,
+        the best ``refine_top`` hits are rescored on every frame within ``window_s`` of the
+        matched snapshot and report their best frame.
+    fps : callable clip_id -> float, or float, optional
+        Frame rate for the frame refinement (default: inferred from the index's frames/times).
+    suppress_s : float
+        One result per clip neighbourhood: hits within this many seconds of a better hit of the
+        same clip are dropped.
+    reference : bool
+        Use the numpy reference instead of the kernels (slow; for tests).
+    **stage_kw
+        Passed to :func:`score_all` (``exhaustive``, ``coarse_rounds``, ``keep_fraction``, ``min_keep``).
+    """
+    q = _as_query(query)
+    cands = (score_all_reference if reference else score_all)(index, q, **stage_kw)
+    ids = cands.snapshot
+    n_pick = top_k if frames is None else (refine_top or 2 * top_k)
+    pick = suppress(index.clip_ids[ids], index.times[ids], np.arange(len(ids)), n_pick, suppress_s)
+    snap = ids[pick]
+    clip = index.clip_ids[snap].copy()
+    frame = index.frames[snap].copy()
+    time = index.times[snap].copy()
+    score, az, el, sw = cands.score[pick].copy(), cands.az[pick].copy(), cands.el[pick].copy(), cands.swap[pick].copy()
+    if frames is not None and len(snap):
+        for j in range(len(snap)):
+            rate = _clip_fps(index, clip[j], fps)
+            pos = np.asarray(frames(int(clip[j])))
+            half = max(1, int(round(window_s * rate)))
+            lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
+            if hi <= lo:
+                continue
+            sub = blocked(bone_vectors(pos[lo:hi]))
+            if reference:
+                s2, a2, e2, w2 = score_reference(bone_vectors(pos[lo:hi]), q)
+            else:
+                e_raw, a2, e2, w2 = _run_kernel(sub, q, cam.REFINE_STEPS)
+                s2 = 1.0 - e_raw[: hi - lo].astype(np.float64) / (math.pi * q.weight_sum)
+            b = int(np.argmax(s2))
+            if s2[b] > score[j]:
+                frame[j], score[j], az[j], el[j], sw[j] = lo + b, s2[b], a2[b], e2[b], w2[b]
+                time[j] = (lo + b) / rate
+        order = np.lexsort((frame, clip, -score))
+        keep = suppress(clip, time, order, top_k, suppress_s)
+        snap, clip, frame, time = snap[keep], clip[keep], frame[keep], time[keep]
+        score, az, el, sw = score[keep], az[keep], el[keep], sw[keep]
+    azd, eld = _camera_deg(az, el)
+    return Matches(snap, clip, frame, time, score, azd, eld, sw)
+
+
+def _clip_fps(index: SnapshotIndex, clip: int, fps) -> float:
+    if callable(fps):
+        return float(fps(int(clip)))
+    if fps is not None:
+        return float(fps)
+    m = (index.clip_ids == clip) & (index.times > 0)
+    if not m.any():
+        return 120.0
+    i = np.nonzero(m)[0][0]
+    return float(index.frames[i] / index.times[i])
