@@ -177,15 +177,27 @@ def reconstruct_pose(strokes: Sequence[Mapping[str, Any]]) -> tuple[dict | None,
 
 
 def _reconstruct_with_core(strokes):
-    from sketchanim.core.sketch import SketchError, reconstruct
-
-    if not any(s.get("role") == "spine" for s in strokes):
-        return None, None  # nothing to reconstruct from yet: not an error while drawing
     try:
-        result = reconstruct(list(strokes), allow_partial=True)
-    except SketchError as exc:
-        return None, str(exc)
-    return (result.joints or None), None
+        from sketchanim.core.sketch import SketchError, reconstruct
+    except ModuleNotFoundError as exc:  # a checkout without the reconstruction: ink only
+        if exc.name != "sketchanim.core.sketch":
+            raise
+        return None, None
+
+    strokes = list(strokes)
+    first_error = None
+    while any(s.get("role") == "spine" for s in strokes):
+        try:
+            result = reconstruct(strokes, allow_partial=True)
+        except SketchError as exc:
+            first_error = first_error or str(exc)
+            if exc.index is None or not 0 <= exc.index < len(strokes) or exc.role == "spine":
+                return None, first_error
+            # show what the other strokes give while the faulty one waits to be redrawn
+            strokes = strokes[: exc.index] + strokes[exc.index + 1:]
+            continue
+        return (result.joints or None), first_error
+    return None, first_error  # no spine yet: nothing to reconstruct from, not an error
 
 
 def bones_of(pose: Mapping[str, Sequence[float]]) -> list[tuple[str, str]]:

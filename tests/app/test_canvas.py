@@ -302,3 +302,26 @@ def test_document_canvas_fitted_into_widget(qtbot):
     qtbot.mouseMove(c, QPoint(450, 30))
     qtbot.mouseRelease(c, LEFT, pos=QPoint(460, 45))
     np.testing.assert_allclose(m.body[1].xy, [[880, 80], [900, 60], [920, 90]])
+
+
+def test_ink_width_follows_pressure_and_pressureless_pens_give_one(canvas, stylus, qtbot):
+    m = canvas.model
+    pts = densify([(300, 250), (300, 450)])
+
+    def ink_pixels_across(y=330):
+        row = image_of(canvas)[y, 280:320]
+        return int((row.min(axis=1) < 200).sum())  # non-white pixels across the stroke
+
+    tablet_stroke(canvas, stylus, pts, pressures=np.full(len(pts), 0.1))
+    thin = ink_pixels_across()
+    qtbot.keyClick(canvas, Qt.Key.Key_1)
+    tablet_stroke(canvas, stylus, pts, pressures=np.full(len(pts), 1.0))
+    thick = ink_pixels_across()
+    assert len(m.strokes) == 1 and m.strokes[0].points[0, 3] == 1.0
+    assert thick >= thin + 3, (thin, thick)
+    # a pen that reports no pressure records 1.0, whatever the event says
+    flat = QPointingDevice("puck", 4243, QInputDevice.DeviceType.Puck, QPointingDevice.PointerType.Cursor,
+                           QInputDevice.Capability.Position, 1, 3)
+    head = densify(FIGURE[1])
+    tablet_stroke(canvas, flat, head, pressures=np.full(len(head), 0.3))
+    assert m.strokes[1].role == "head" and np.all(m.strokes[1].points[:, 3] == 1.0)

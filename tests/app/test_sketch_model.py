@@ -330,3 +330,40 @@ def test_model_imports_no_qt():
     code = ("import sys; import sketchanim.app.models.sketch_model as m; m.SketchModel();"
             " assert not [k for k in sys.modules if k.startswith('PyQt')], 'Qt imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# -- with the real reconstruction (sketchanim.core.sketch) ---------------------------------------
+
+
+def test_real_reconstruction_partial_then_full():
+    m = SketchModel((800, 600))
+    poses = []
+    m.pose_changed.connect(poses.append)
+    m.add_stroke(FIGURE[0])
+    # a spine alone: pelvis, collar and the two spine joints, collar at the top (no other clue)
+    assert set(m.pose) == {"pelvis", "spine_lower", "spine_upper", "collar"}
+    assert m.pose["collar"] == pytest.approx((400, 200)) and m.pose["pelvis"] == pytest.approx((400, 350))
+    for pts in FIGURE[1:]:
+        m.add_stroke(pts)
+    assert len(m.pose) == 18 and m.pose_error is None and len(poses) == 6
+    hands = sorted([m.pose["l_hand"], m.pose["r_hand"]])
+    assert hands == [pytest.approx((280, 300)), pytest.approx((520, 300))]
+    # a curve near the right hand goes to it; to_dict(resolve_joints=True) carries the name
+    m.set_curve_mode("motion")
+    m.add_stroke(line(250, 280, 320, 330))
+    joint = m.curve_joint(0)
+    assert m.pose[joint] == pytest.approx((280, 300))
+    assert m.to_dict(resolve_joints=True)["strokes"][6]["joint"] == joint
+
+
+def test_real_reconstruction_error_names_stroke_and_keeps_the_rest():
+    m = SketchModel((800, 600))
+    m.add_stroke(FIGURE[0])
+    m.add_stroke(FIGURE[1])
+    m.add_stroke([[400, 200, 0, 1], [401, 200, 0.1, 1]])  # an arm of two points
+    assert m.pose_error is not None and m.pose_error.startswith("stroke 2 (arm)")
+    # the skeleton of the good strokes is still shown, without that arm
+    assert "head" in m.pose and "l_hand" not in m.pose
+    m.select_stroke(2)
+    m.add_stroke(FIGURE[2])
+    assert m.pose_error is None and "l_hand" in m.pose
