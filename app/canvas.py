@@ -11,6 +11,7 @@ Input
   Tablet events are accepted, so Qt synthesises no mouse events from them; mouse events that a
   platform still delivers for the pen (their device is a stylus, not a mouse) and any mouse event
   while a pen stroke is in progress are ignored, so a pen stroke is never recorded twice.
+  The eraser end of a pen draws nothing.
 - Mouse: press/move/release with the left button draws with pressure 1.0 and no tilt.
 - A stroke no bigger than the model's tap tolerance is a *tap*: in curve mode it attaches the
   current curve to the joint under it.
@@ -42,6 +43,7 @@ from PyQt6.QtGui import (
     QPainterPath,
     QPaintEvent,
     QPen,
+    QPointingDevice,
     QPolygonF,
     QTabletEvent,
 )
@@ -220,6 +222,8 @@ class SketchCanvas(QWidget):
         et = event.type()
         event.accept()  # accepted tablet events make Qt synthesise no mouse events
         dev = event.pointingDevice()
+        if dev is not None and dev.pointerType() == QPointingDevice.PointerType.Eraser:
+            return  # the pen's eraser end draws nothing (undo and redraw are the keys)
         has_pressure = dev is None or bool(dev.capabilities() & QInputDevice.Capability.Pressure)
         p = float(event.pressure()) if has_pressure else 1.0
         tilt = (float(event.xTilt()), float(event.yTilt()))
@@ -229,6 +233,7 @@ class SketchCanvas(QWidget):
                 self._mouse_active = False
                 self.stroke_finished.emit(self._model.end_stroke() or "ignored")
             self._follow_widget_size()
+            self.setFocus(Qt.FocusReason.OtherFocusReason)  # so the shortcuts reach the canvas
             self._tablet_active = True
             self._model.begin_stroke(x, y, self._time(event, True), p, tilt)
         elif et == QEvent.Type.TabletMove:

@@ -325,3 +325,10 @@ def test_ink_width_follows_pressure_and_pressureless_pens_give_one(canvas, stylu
     head = densify(FIGURE[1])
     tablet_stroke(canvas, flat, head, pressures=np.full(len(head), 0.3))
     assert m.strokes[1].role == "head" and np.all(m.strokes[1].points[:, 3] == 1.0)
+
+
+def test_eraser_end_draws_nothing(canvas, qtbot):
+    eraser = QPointingDevice("eraser", 4244, QInputDevice.DeviceType.Stylus, QPointingDevice.PointerType.Eraser,
+                             QInputDevice.Capability.Position | QInputDevice.Capability.Pressure, 1, 3)
+    tablet_stroke(canvas, eraser, densify(FIGURE[0]))
+    assert canvas.model.is_empty() and not canvas.model.drawing
