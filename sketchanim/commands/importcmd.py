@@ -1,0 +1,77 @@
+"""``sketchanim import PATH... [--db DB] [--jobs N]``: motion files into the snapshot database."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("paths", nargs="+", metavar="PATH", help="BVH or AMC files, or folders searched recursively")
+    parser.add_argument("--db", default=None, help="database file (default: library.sqlite in the user data folder)")
+    parser.add_argument(
+        "--jobs", "-j", type=int, default=None, help="worker processes for loading (default: the number of CPU cores)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _fmt_ratio(r: float | None) -> str:
+    return f"{r:6.1f}x" if r is not None else "      -"
+
+
+def print_summary(report, out=sys.stdout) -> None:
+    """The end-of-import summary: counts, per-source frames/snapshots ratio, failures."""
+    imported, present, failed = report.imported, report.present, report.failed
+    total = len(report.outcomes)
+    w = out.write
+    if imported:
+        w("imported sources (frames, snapshots, frames per snapshot):\n")
+        for o in sorted(imported, key=lambda o: o.path):
+            w(f"  {o.n_frames:8d} {o.n_snapshots:7d} {_fmt_ratio(o.ratio)}  {o.path}\n")
+            for warning in o.warnings:
+                w(f"           warning: {warning}\n")
+    for note in report.notes:
+        w(f"note: {note}\n")
+    if failed:
+        w(f"failed ({len(failed)}):\n")
+        for o in sorted(failed, key=lambda o: o.path):
+            # Loader errors name the file already.
+            w(f"  {o.reason}\n" if o.path in o.reason else f"  {o.path}: {o.reason}\n")
+    secs = max(report.seconds, 1e-9)
+    ratio = report.frames / report.snapshots if report.snapshots else None
+    w(
+        f"{total} files: {len(imported)} imported, {len(present)} skipped as already present, {len(failed)} failed\n"
+        f"{report.frames:,} frames -> {report.snapshots:,} snapshots"
+        + (f" ({ratio:.1f} frames per snapshot)" if ratio else "")
+        + f" in {report.seconds:.1f} s ({report.frames / secs:,.0f} frames/s, {report.bytes_read / secs / 1e6:.1f} MB/s)\n"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from sketchanim.cli import UserError
+    from sketchanim.storage.db import Database, DatabaseError
+    from sketchanim.storage.importer import ImportUsageError, discover, import_paths
+
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if jobs < 1:
+        print("sketchanim import: --jobs must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        discover(args.paths)  # usage errors (a missing path) before the database is touched
+    except ImportUsageError as exc:
+        print(f"sketchanim import: {exc}", file=sys.stderr)
+        return 2
+    try:
+        db = Database.open(args.db)
+    except DatabaseError as exc:
+        raise UserError(str(exc)) from None
+    with db:
+        try:
+            report = import_paths(db, args.paths, jobs=jobs, progress=False if args.no_progress else None)
+        except ImportUsageError as exc:  # a path vanished since the check above
+            print(f"sketchanim import: {exc}", file=sys.stderr)
+            return 2
+        print_summary(report)
+        print(f"database: {db.path}")
+    return 0 if report.ok else 1

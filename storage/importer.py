@@ -1,0 +1,386 @@
+"""Files and folders -> the snapshot database: parallel, resumable, one transaction per file.
+
+Loading, mapping, snapshot selection and packing run in worker processes
+(:func:`prepare_file`); the parent process is the only writer and commits each file in its own
+transaction as it arrives. Re-running skips files whose content (sha256) is already stored, so
+an import killed at any point is finished by running it again.
+
+BVH files and AMC files are clips; an AMC is read with its subject's ASF (paired by the
+loader), and a lone ``.asf`` is a skeleton, not a clip.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import re
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
+
+CLIP_SUFFIXES = (".bvh", ".amc")
+SKELETON_SUFFIXES = (".asf",)
+
+CMU_LICENCE = (
+    "CMU mocap: free for research and commercial products, do not redistribute the data; "
+    "acknowledge mocap.cs.cmu.edu / NSF EIA-0196217"
+)
+
+# Bone names only CMU's Vicon skeleton (and its BVH conversions) use.
+_CMU_BONES = {"lhipjoint", "rhipjoint", "lowerback", "upperback", "thorax", "lclavicle", "rclavicle"}
+_CMU_TAKE = re.compile(r"^\d{1,3}_\d{1,2}$")
+
+
+class ImportUsageError(ValueError):
+    """The command line named something that cannot be imported at all (a missing path)."""
+
+
+@dataclass(frozen=True)
+class ImportItem:
+    """One file to import."""
+
+    path: str
+    kind: str  # "bvh" or "amc"
+    size: int
+
+
+@dataclass(frozen=True)
+class FileOutcome:
+    """What happened to one file."""
+
+    path: str
+    status: str  # "imported", "present" or "failed"
+    reason: str = ""
+    clip_id: int | None = None
+    n_frames: int = 0
+    n_snapshots: int = 0
+    size: int = 0
+    warnings: tuple = ()
+
+    @property
+    def ratio(self) -> float | None:
+        """Frames per snapshot."""
+        return self.n_frames / self.n_snapshots if self.n_snapshots else None
+
+
+@dataclass
+class ImportReport:
+    """Outcome of :func:`import_paths`, one :class:`FileOutcome` per file, in completion order."""
+
+    outcomes: list[FileOutcome] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def _with(self, status: str) -> list[FileOutcome]:
+        return [o for o in self.outcomes if o.status == status]
+
+    @property
+    def imported(self) -> list[FileOutcome]:
+        return self._with("imported")
+
+    @property
+    def present(self) -> list[FileOutcome]:
+        return self._with("present")
+
+    @property
+    def failed(self) -> list[FileOutcome]:
+        return self._with("failed")
+
+    @property
+    def frames(self) -> int:
+        return sum(o.n_frames for o in self.imported)
+
+    @property
+    def snapshots(self) -> int:
+        return sum(o.n_snapshots for o in self.imported)
+
+    @property
+    def bytes_read(self) -> int:
+        return sum(o.size for o in self.imported)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+# --------------------------------------------------------------------------- finding files
+
+
+def discover(paths: Iterable[str | os.PathLike]) -> tuple[list[ImportItem], list[str]]:
+    """The clip files named by ``paths`` (files, or folders searched recursively).
+
+    Returns ``(items, notes)``: items in a stable order (each path's files sorted), without
+    duplicates; notes for things given explicitly but skipped (a lone ASF, an unknown suffix is
+    an item that will fail with its reason instead).
+
+    Raises
+    ------
+    ImportUsageError
+        A path does not exist.
+    """
+    items: list[ImportItem] = []
+    notes: list[str] = []
+    seen: set[str] = set()
+
+    def add(p: Path, shown: str) -> None:
+        key = os.path.realpath(p)
+        if key in seen:
+            return
+        seen.add(key)
+        suffix = p.suffix.lower()
+        kind = suffix[1:] if suffix in CLIP_SUFFIXES else suffix[1:] or "unknown"
+        items.append(ImportItem(shown, kind, p.stat().st_size))
+
+    for raw in paths:
+        p = Path(raw)
+        if not p.exists():
+            raise ImportUsageError(f"{raw}: no such file or folder")
+        if p.is_dir():
+            found = sorted(
+                (q for q in p.rglob("*") if q.suffix.lower() in CLIP_SUFFIXES and q.is_file()),
+                key=lambda q: str(q),
+            )
+            for q in found:
+                add(q, str(q))
+        elif p.suffix.lower() in SKELETON_SUFFIXES:
+            notes.append(f"{raw}: an ASF is a skeleton, not a clip; import its AMC files (they find it themselves)")
+        else:
+            add(p, str(raw))
+    return items, notes
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def licence_for(path: str, mapping: dict | None = None, asf_path: str | None = None) -> str | None:
+    """The licence note of a source that looks like CMU motion capture, else None.
+
+    CMU-like: a folder or file name containing ``cmu``, a CMU take name (``NN_TT``), or a
+    skeleton with bones only CMU's Vicon skeleton has (``lhipjoint``, ``lowerback``, ...).
+    """
+    names = [path] + ([asf_path] if asf_path else [])
+    if any("cmu" in part.lower() for n in names for part in Path(n).parts):
+        return CMU_LICENCE
+    if _CMU_TAKE.match(Path(path).stem):
+        return CMU_LICENCE
+    bones = {str(v).lower().split(":")[-1] for v in (mapping or {}).values()}
+    if len(bones & _CMU_BONES) >= 2:
+        return CMU_LICENCE
+    return None
+
+
+# --------------------------------------------------------------------------- the worker
+
+
+def default_load(path: str):
+    """``storage.loader.load_clip`` (imported on first use, in the worker)."""
+    from .loader import load_clip
+
+    return load_clip(path)
+
+
+def _asf_of(item: ImportItem) -> tuple[str | None, str | None]:
+    if item.kind != "amc":
+        return None, None
+    try:
+        from .asfamc import find_asf_for
+
+        asf = find_asf_for(item.path)
+    except Exception:  # the loader will report why the AMC cannot be read
+        return None, None
+    return str(asf), file_sha256(asf)
+
+
+def prepare_file(
+    item: ImportItem, sha256: str, mean_deg: float, max_deg: float, load: Callable | None = None
+) -> tuple[str, PreparedClip | str]:
+    """Load and prepare one file (runs in a worker): ``("ok", PreparedClip)`` or ``("failed", reason)``.
+
+    Never raises for a bad file: the reason (which names the file) comes back as text, since
+    typed loader errors need not survive pickling between processes.
+    """
+    if item.kind not in ("bvh", "amc"):
+        return "failed", f"{item.path}: not a BVH or AMC file"
+    load = default_load if load is None else load
+    try:
+        clip = load(item.path)
+        asf_path, asf_sha = _asf_of(item)
+        prepared = prepare_clip(
+            clip,
+            sha256=sha256,
+            path=item.path,
+            size_bytes=item.size,
+            asf_path=asf_path,
+            asf_sha256=asf_sha,
+            licence=licence_for(item.path, clip.mapping, asf_path),
+            mean_deg=mean_deg,
+            max_deg=max_deg,
+        )
+    except (ValueError, OSError, KeyError, IndexError) as exc:
+        msg = str(exc) or type(exc).__name__
+        return "failed", msg if item.path in msg or Path(item.path).name in msg else f"{item.path}: {msg}"
+    except Exception as exc:  # an importer bug must not stop the other files
+        return "failed", f"{item.path}: unexpected {type(exc).__name__}: {exc}"
+    return "ok", prepared
+
+
+# --------------------------------------------------------------------------- the parent
+
+
+def _progress_bar(total: int, enabled: bool | None):
+    from tqdm import tqdm
+
+    # enabled=None: tqdm's own rule (shown when stderr is a terminal).
+    return tqdm(total=total, unit="file", desc="importing", disable=None if enabled is None else not enabled, dynamic_ncols=True)
+
+
+def import_paths(
+    db: Database,
+    paths: Iterable[str | os.PathLike],
+    *,
+    jobs: int = 1,
+    load: Callable | None = None,
+    progress: bool | None = False,
+    on_outcome: Callable[[FileOutcome], None] | None = None,
+) -> ImportReport:
+    """Import every clip file under ``paths`` into ``db``.
+
+    Parameters
+    ----------
+    db : Database
+        Written by this process only; each file is one transaction.
+    paths : files or folders
+    jobs : int
+        Worker processes for loading; 1 loads in this process.
+    load : callable, optional
+        ``load(path) -> CanonicalClip`` raising ValueError/OSError for bad files (default:
+        :func:`default_load`); must be picklable (a module-level function) when ``jobs > 1``.
+    progress : bool or None
+        Show a tqdm bar (None: when stderr is a terminal).
+    on_outcome : callable, optional
+        Called with each :class:`FileOutcome` as it is decided.
+
+    Raises
+    ------
+    ImportUsageError
+        A path does not exist (nothing is imported then).
+    """
+    t0 = time.perf_counter()
+    items, notes = discover(paths)
+    report = ImportReport(notes=list(notes))
+
+    def decide(o: FileOutcome) -> None:
+        report.outcomes.append(o)
+        if on_outcome is not None:
+            on_outcome(o)
+
+    # Hash in the parent: it decides what is already present before any work is sent out.
+    present = db.source_hashes()
+    todo: list[tuple[ImportItem, str]] = []
+    batch: dict[str, str] = {}
+    for item in items:
+        try:
+            sha = file_sha256(item.path)
+        except OSError as exc:
+            decide(FileOutcome(item.path, "failed", f"{item.path}: cannot read ({exc.strerror or exc})", size=item.size))
+            continue
+        if sha in present:
+            decide(FileOutcome(item.path, "present", "already imported (same content)", size=item.size))
+        elif sha in batch:
+            decide(FileOutcome(item.path, "present", f"same content as {batch[sha]}", size=item.size))
+        else:
+            batch[sha] = item.path
+            todo.append((item, sha))
+
+    mean_deg, max_deg = db.snapshot_thresholds()
+    bar = _progress_bar(len(todo), progress)
+    frames_done = 0
+    t_work = time.perf_counter()
+
+    def commit(item: ImportItem, status: str, result) -> None:
+        nonlocal frames_done
+        if status != "ok":
+            decide(FileOutcome(item.path, "failed", str(result), size=item.size))
+        else:
+            try:
+                clip_id = db.add_prepared(result)
+            except AlreadyPresentError as exc:
+                decide(FileOutcome(item.path, "present", str(exc), size=item.size))
+            else:
+                frames_done += result.n_frames
+                warnings = tuple(json.loads(result.source.get("warnings") or "[]"))
+                decide(
+                    FileOutcome(
+                        item.path, "imported", "", clip_id, result.n_frames, result.n_snapshots, item.size, warnings
+                    )
+                )
+        bar.update(1)
+        rate = frames_done / max(time.perf_counter() - t_work, 1e-9)
+        bar.set_postfix_str(f"{frames_done:,} frames, {rate:,.0f} frames/s", refresh=False)
+
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for item, sha in todo:
+                status, result = prepare_file(item, sha, mean_deg, max_deg, load)
+                commit(item, status, result)
+        else:
+            _run_pool(todo, jobs, mean_deg, max_deg, load, commit)
+    finally:
+        bar.close()
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _run_pool(todo, jobs, mean_deg, max_deg, load, commit) -> None:
+    # spawn: the same on every platform, and safe with the threads tqdm and numba may start.
+    ctx = multiprocessing.get_context("spawn")
+    pending = list(reversed(todo))
+    tries: dict[str, int] = {}
+    # A small window keeps memory bounded (a prepared clip holds all its frames) while every
+    # worker stays busy.
+    window = 2 * jobs
+    while pending:
+        broken = False
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            running: dict = {}
+            while True:
+                while not broken and pending and len(running) < window:
+                    item, sha = pending.pop()
+                    try:
+                        running[pool.submit(prepare_file, item, sha, mean_deg, max_deg, load)] = (item, sha)
+                    except BrokenProcessPool:
+                        pending.append((item, sha))
+                        broken = True
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: running[f][0].path):
+                    item, sha = running.pop(fut)
+                    try:
+                        status, result = fut.result()
+                    except BrokenProcessPool:
+                        # A worker died (out of memory, a crash in native code): which file
+                        # did it is unknown, so every file in flight gets one more try in a
+                        # fresh pool, and fails on a second death.
+                        broken = True
+                        tries[item.path] = tries.get(item.path, 0) + 1
+                        if tries[item.path] < 2:
+                            pending.append((item, sha))
+                            continue
+                        status, result = "failed", f"{item.path}: the worker process loading it died (out of memory?)"
+                    except Exception as exc:  # e.g. a result that could not be pickled
+                        status, result = "failed", f"{item.path}: worker error {type(exc).__name__}: {exc}"
+                    commit(item, status, result)
