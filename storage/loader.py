@@ -20,7 +20,7 @@ import numpy as np
 
 from sketchanim.core.clip import CanonicalClip
 from sketchanim.core.retarget import retarget
-from sketchanim.core.skeleton import CANONICAL_NAMES, Motion, Skeleton, world_positions
+from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, Motion, Skeleton, world_positions
 
 from . import mapping as _mapping
 from .mapping import MappingError
@@ -50,6 +50,9 @@ class SourceMotion:
     length_unit : float or None
         An ASF's declared ``:units length`` (a hint for the unit detection), None for BVH.
     source : str
+    root_offset : float array [3] or None
+        A BVH root's non-zero OFFSET when the root also has position channels (file units):
+        exporters disagree whether those channels replace the OFFSET or add to it.
     """
 
     skeleton: Skeleton
@@ -58,6 +61,7 @@ class SourceMotion:
     warnings: tuple
     length_unit: float | None
     source: str
+    root_offset: np.ndarray | None = None
 
 
 def read_source(path, *, fps: float | None = None) -> SourceMotion:
@@ -81,7 +85,11 @@ def read_source(path, *, fps: float | None = None) -> SourceMotion:
         motion = doc.motion
         if fps is not None:
             motion = Motion(motion.skeleton, motion.rotations, motion.root_positions, fps, motion.translations)
-        return SourceMotion(doc.skeleton, motion, "bvh", tuple(doc.warnings), None, source)
+        root_offset = np.asarray(doc.skeleton.offsets[0], dtype=np.float64)
+        has_pos = any(c.endswith("position") for c in doc.channels[0]) if doc.channels else False
+        if not (has_pos and np.any(root_offset != 0)):
+            root_offset = None
+        return SourceMotion(doc.skeleton, motion, "bvh", tuple(doc.warnings), None, source, root_offset)
     if suffix == ".amc":
         from .asfamc import DEFAULT_FPS, load_amc
 
@@ -135,11 +143,14 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
     up = _mapping.detect_up_axis(canon)
     height = _mapping.stature(canon)
     units, scale = _mapping.detect_units(height, src.length_unit)
-    positions = (canon @ _mapping.up_rotation(up).T) * scale
+    rot = _mapping.up_rotation(up)
+    positions = (canon @ rot.T) * scale
+    warnings = list(src.warnings)
+    if src.root_offset is not None:
+        positions = _root_offset_convention(positions, (rot @ src.root_offset) * scale, source, warnings)
     problems = _mapping.check_human(positions)
     if problems:
         raise MappingError(source, problems=["it does not look like a standing human figure (" + "; ".join(problems) + ")"])
-    warnings = list(src.warnings)
     rt = retarget(positions, src.motion.fps)
     if rt.mean_error > 0.02:
         warnings.append(f"{source}: canonical rotations reproduce the positions only to {100 * rt.mean_error:.1f} cm on average")
@@ -155,6 +166,27 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
         up_axis=up,
         warnings=tuple(warnings),
     )
+
+
+def _root_offset_convention(positions: np.ndarray, shift: np.ndarray, source: str, warnings: list) -> np.ndarray:
+    """Read root position channels as relative to a non-zero root OFFSET when that is what
+    puts the figure on the floor.
+
+    The BVH reader substitutes the channels for the OFFSET (most exporters); iClone's
+    Character Creator exports add them to it (``OFFSET 0 105 0`` with ``Yposition`` about 7):
+    read as absolute, those figures stand about a metre below the floor. ``shift [3]`` is the
+    OFFSET in metres, Y up.
+    """
+    feet = positions[:, [CANONICAL_INDEX["l_foot"], CANONICAL_INDEX["r_foot"]], 1].min(axis=1)
+    floor_abs = float(np.percentile(feet, 5))
+    floor_rel = floor_abs + float(shift[1])
+    if floor_abs < -0.15 and abs(floor_rel) < abs(floor_abs) - 0.1:
+        warnings.append(
+            f"{source}: root position channels read as relative to the root OFFSET "
+            f"(as absolute values the feet would be {-floor_abs:.2f} m below the floor)"
+        )
+        return positions + shift
+    return positions
 
 
 def parse_frames(spec: str | None, n_frames: int) -> range:
