@@ -790,7 +790,8 @@ def format_bvh(
     if order_seen != list(range(skeleton.n_joints)):
         raise ValueError("skeleton joints must be in depth-first order to be written as BVH")
     ft = (1.0 / motion.fps) if frame_time is None else float(frame_time)
-    out += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {ft:.10g}"]
+    # repr: the shortest text that reads back as the same float (0.0083333 stays 0.0083333).
+    out += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {ft!r}"]
     head = "\n".join(out) + "\n"
     if values.shape[1] == 0:
         return head + "\n" * motion.n_frames
