@@ -344,6 +344,19 @@ def import_paths(
     return report
 
 
+def _watch_parent(parent_pid: int) -> None:
+    """Worker initializer: exit when the parent is gone (killed), instead of lingering."""
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+
+
 def _run_pool(todo, jobs, mean_deg, max_deg, load, commit) -> None:
     # spawn: the same on every platform, and safe with the threads tqdm and numba may start.
     ctx = multiprocessing.get_context("spawn")
@@ -354,7 +367,9 @@ def _run_pool(todo, jobs, mean_deg, max_deg, load, commit) -> None:
     window = 2 * jobs
     while pending:
         broken = False
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(),)
+        ) as pool:
             running: dict = {}
             while True:
                 while not broken and pending and len(running) < window:

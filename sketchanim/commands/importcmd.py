@@ -20,8 +20,9 @@ def _fmt_ratio(r: float | None) -> str:
     return f"{r:6.1f}x" if r is not None else "      -"
 
 
-def print_summary(report, out=sys.stdout) -> None:
+def print_summary(report, out=None) -> None:
     """The end-of-import summary: counts, per-source frames/snapshots ratio, failures."""
+    out = sys.stdout if out is None else out
     imported, present, failed = report.imported, report.present, report.failed
     total = len(report.outcomes)
     w = out.write
