@@ -200,7 +200,7 @@ class SketchCanvas(QWidget):
 
     def _follow_widget_size(self) -> None:
         # an empty document takes the widget's size, so strokes are recorded in widget pixels
-        if self._model.is_empty() and not self._model.drawing and self.width() > 0:
+        if self._model.is_empty() and not self._model.drawing and self.width() > 0 and self.height() > 0:
             self._model.set_canvas_size(self.width(), self.height())
 
     def resizeEvent(self, event) -> None:

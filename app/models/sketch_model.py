@@ -37,6 +37,7 @@ Events (psygnal)
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -314,7 +315,7 @@ class SketchModel:
 
     @property
     def next_slot(self) -> int | None:
-        """Stroke index the next finished stroke goes to (``len(body)+len(curves)`` = new curve).
+        """Stroke index the next finished stroke goes to (``6 + len(curves)``: a new curve).
 
         ``None`` when there is nothing to draw: all six body strokes are there, no curve mode is
         on and nothing is selected for redraw.
@@ -638,6 +639,21 @@ class SketchModel:
         self._canvas = canvas
         self._commit(state)
 
+    def save(self, path) -> None:
+        """Write the document to a ``sketchanim.sketch/1`` JSON file, atomically (tilt kept)."""
+        from sketchanim.storage.sketchfile import atomic_write_text
+
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
+    def load(self, path, index: int = 0) -> None:
+        """Replace the document with the one in a sketch file (undoable).
+
+        A file holding a JSON list (a multi-pose query) gives its ``index``-th document.
+        The file is validated by :mod:`sketchanim.storage.sketchfile`, so a bad file raises its
+        ``SketchFileError`` naming the file, document and stroke; nothing changes then.
+        """
+        self.load_dict(read_sketch_dict(path, index))
+
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], **kwargs) -> SketchModel:
         """A new model holding ``doc`` (nothing to undo)."""
@@ -678,6 +694,22 @@ class SketchModel:
         self._pose, self._pose_error = pose, err
         if emit and pose != old:
             self.pose_changed.emit(self.pose)
+
+
+def read_sketch_dict(path, index: int = 0) -> dict[str, Any]:
+    """The raw ``index``-th ``sketchanim.sketch/1`` dict of a file, validated by the storage layer.
+
+    The raw dict (not the storage's ``Sketch``) is returned so that extra per-stroke fields
+    such as ``tilt`` survive.
+    """
+    from sketchanim.storage.sketchfile import SketchFileError, load_sketches
+
+    sketches = load_sketches(path)  # validates the whole file, errors name file/document/stroke
+    if not 0 <= index < len(sketches):
+        raise SketchFileError(f"{path}: holds {len(sketches)} sketches, no document {index}")
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    return data[index] if isinstance(data, list) else data
 
 
 def _as_points(points) -> np.ndarray:

@@ -367,3 +367,38 @@ def test_real_reconstruction_error_names_stroke_and_keeps_the_rest():
     m.select_stroke(2)
     m.add_stroke(FIGURE[2])
     assert m.pose_error is None and "l_hand" in m.pose
+
+
+def test_save_load_file_keeps_tilt_and_is_valid_for_storage(tmp_path):
+    from sketchanim.storage.sketchfile import SketchFileError, load_sketch
+
+    m = SketchModel((800, 600))
+    for pts in FIGURE:
+        draw(m, pts, tilt=np.column_stack([np.linspace(-10, 10, len(pts)), np.full(len(pts), 5.0)]))
+    m.set_curve_mode("rotation")
+    m.add_stroke(line(380, 120, 420, 120))
+    m.set_curve_joint(0, "head")
+    path = tmp_path / "pose.sketch.json"
+    m.save(path)
+    sk = load_sketch(path)  # what `sketchanim query --sketch` reads
+    assert [s.role for s in sk.strokes] == list(BODY_ROLES) + ["rotation"]
+    assert sk.canvas == (800, 600) and sk.strokes[6].joint == "head"
+    np.testing.assert_allclose(sk.strokes[2].points, m.body[2].points)
+    m2 = SketchModel()
+    m2.load(path)
+    assert json.dumps(m2.to_dict()) == json.dumps(m.to_dict())
+    np.testing.assert_allclose(m2.body[0].tilt[:, 0], np.linspace(-10, 10, len(FIGURE[0])))
+    # a multi-pose file: pick a document; a bad file names itself and changes nothing
+    multi = tmp_path / "multi.json"
+    doc2 = m.to_dict()
+    doc2["time"] = 2.0
+    multi.write_text(json.dumps([m.to_dict(), doc2]))
+    m2.load(multi, index=1)
+    assert m2.time == 2.0
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "sketchanim.sketch/1", "strokes": [{"role": "arm", "points": [[1, 2, 0, 7]]}]}')
+    with pytest.raises(SketchFileError, match=r"bad.json: stroke 0 \(arm\): point 0 pressure 7"):
+        m2.load(bad)
+    assert m2.time == 2.0 and len(m2.strokes) == 7
+    with pytest.raises(SketchFileError, match="no document 5"):
+        m2.load(multi, index=5)
