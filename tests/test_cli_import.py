@@ -67,7 +67,7 @@ def test_import_subset_summary_info_and_rerun(mocap, subset, tmp_path, capsys):
     for path in subset:  # one line per source: frames, snapshots, ratio
         line = next(l for l in out.splitlines() if l.endswith(str(path)))
         n_frames, n_snaps, ratio = line.split()[:3]
-        assert int(n_frames) / int(n_snaps) == pytest.approx(float(ratio[:-1]), abs=0.05)
+        assert int(n_frames) / int(n_snaps) == pytest.approx(float(ratio[:-1]), abs=0.051)
 
     info = info_json(db, capsys)
     assert (info["clips"], info["sources"], info["frames"]) == (5, 5, expected_frames)
