@@ -11,7 +11,8 @@ Input
   Tablet events are accepted, so Qt synthesises no mouse events from them; mouse events that a
   platform still delivers for the pen (their device is a stylus, not a mouse) and any mouse event
   while a pen stroke is in progress are ignored, so a pen stroke is never recorded twice.
-  The eraser end of a pen draws nothing.
+  A mouse press within ``PEN_ECHO_S`` seconds and ``PEN_ECHO_PX`` pixels of where the pen was
+  lifted is taken for such a late pen echo too. The eraser end of a pen draws nothing.
 - Mouse: press/move/release with the left button draws with pressure 1.0 and no tilt.
 - A stroke no bigger than the model's tap tolerance is a *tap*: in curve mode it attaches the
   current curve to the joint under it.
@@ -73,6 +74,8 @@ JOINT_OUTLINE = QColor(0, 0, 0)
 MAX_INK_WIDTH = 7.0  # pixels at pressure 1
 MIN_INK_FRACTION = 0.15  # width at pressure 0, as a fraction of MAX_INK_WIDTH
 JOINT_RADIUS = 5.0
+PEN_ECHO_S = 0.3  # a mouse press this soon after the pen lifted ...
+PEN_ECHO_PX = 8.0  # ... and this close to where it lifted is the pen's echo, not the mouse
 
 
 class CanvasError(ValueError):
@@ -118,6 +121,7 @@ class SketchCanvas(QWidget):
         self._tablet_active = False
         self._mouse_active = False
         self._event_clock = False
+        self._pen_lifted: tuple[float, float, float] | None = None  # (monotonic s, x, y)
         self._background: QImage | None = None
         self._background_opacity = 0.5
         #: seconds clock used when input events carry no timestamp (synthetic events)
@@ -242,6 +246,7 @@ class SketchCanvas(QWidget):
         elif et == QEvent.Type.TabletRelease:
             if self._tablet_active:
                 self._tablet_active = False
+                self._pen_lifted = (time.monotonic(), event.position().x(), event.position().y())
                 # the release reports pressure 0: keep the last pressure for the end point
                 outcome = self._model.end_stroke(x, y, self._time(event, False), None, tilt)
                 self.stroke_finished.emit(outcome or "ignored")
@@ -251,7 +256,16 @@ class SketchCanvas(QWidget):
         if self._tablet_active:
             return False
         dev = event.pointingDevice()
-        return dev is None or dev.type() in (QInputDevice.DeviceType.Mouse, QInputDevice.DeviceType.TouchPad)
+        if dev is not None and dev.type() not in (QInputDevice.DeviceType.Mouse, QInputDevice.DeviceType.TouchPad):
+            return False
+        if event.type() == QEvent.Type.MouseButtonPress and self._pen_lifted is not None:
+            # some platforms deliver their pen-made mouse events as if from the mouse, and late:
+            # a press where the pen was just lifted is one of those
+            t, x, y = self._pen_lifted
+            p = event.position()
+            if time.monotonic() - t < PEN_ECHO_S and abs(p.x() - x) + abs(p.y() - y) < PEN_ECHO_PX:
+                return False
+        return True
 
     def mousePressEvent(self, event: QMouseEvent) -> None:
         event.accept()

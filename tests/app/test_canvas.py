@@ -197,9 +197,17 @@ def test_pen_mouse_events_are_not_a_second_stroke(canvas, stylus, qtbot):
                          NO_MOD, stylus)
         QApplication.sendEvent(canvas, ev)
     assert len(m.strokes) == 1 and not m.drawing
+    # nor do "mouse" events some platforms send late for the pen, where it was lifted
+    tablet_stroke(canvas, stylus, densify(FIGURE[1]))
+    end = densify(FIGURE[1])[-1]
+    qtbot.mousePress(canvas, LEFT, pos=QPoint(int(end[0]), int(end[1])))
+    qtbot.mouseMove(canvas, QPoint(int(end[0]) + 30, int(end[1])))
+    qtbot.mouseRelease(canvas, LEFT, pos=QPoint(int(end[0]) + 60, int(end[1])))
+    assert len(m.strokes) == 2 and not m.drawing
     # ... while a real mouse, afterwards, does draw
-    mouse_stroke(qtbot, canvas, densify(FIGURE[1], 10))
-    assert [s.role for s in m.strokes] == ["spine", "head"]
+    mouse_stroke(qtbot, canvas, densify(FIGURE[2], 10))
+    assert [s.role for s in m.strokes] == ["spine", "head", "arm"]
+    assert np.all(m.strokes[2].points[:, 3] == 1.0) and m.strokes[2].tilt is None
 
 
 def test_shortcuts_undo_redo_clear_modes_redraw(canvas, stylus, qtbot):
