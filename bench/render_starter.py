@@ -6,6 +6,8 @@ on the pelvis, and a strobe of the whole take in world coordinates (side view) s
 jumps and falls show. Left limbs blue, right limbs red. Also prints per-motion figures: frames,
 duration, horizontal travel, pelvis height range, lowest foot.
 
+The columns are the motion's keyframes when it has at most 8 (else evenly spaced frames).
+
 Usage: python bench/render_starter.py [--out tests/screenshots] [--frames 6] [NAME ...]
 """
 
@@ -21,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, CANONICAL_PARENTS  # noqa: E402
-from sketchanim.storage.starter import starter_clip, starter_names  # noqa: E402
+from sketchanim.storage.starter import load_spec, starter_clip, starter_names  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -43,7 +45,12 @@ def _draw(ax, pos: np.ndarray, h: int, v: int, alpha: float = 1.0, lw: float = 2
 def render(name: str, out: Path, n_frames: int) -> Path:
     clip = starter_clip(name)
     pos = clip.positions
-    idx = np.unique(np.linspace(0, clip.n_frames - 1, n_frames).round().astype(int))
+    # The keyframes themselves when there are few, else evenly spaced frames.
+    keys = np.unique([min(int(round(k.t * clip.fps)), clip.n_frames - 1) for k in load_spec(name).keys])
+    if len(keys) <= max(n_frames, 8):
+        idx = keys
+    else:
+        idx = np.unique(np.linspace(0, clip.n_frames - 1, n_frames).round().astype(int))
     fig = plt.figure(figsize=(2.2 * len(idx), 7.6))
     gs = fig.add_gridspec(3, len(idx), height_ratios=[1, 1, 0.9])
     for c, f in enumerate(idx):
@@ -66,6 +73,9 @@ def render(name: str, out: Path, n_frames: int) -> Path:
     for k, f in enumerate(strobe):
         _draw(ax, pos[f], 2, 1, alpha=0.25 + 0.75 * k / max(len(strobe) - 1, 1), lw=1.2)
     ax.axhline(0.0, color="0.6", lw=1)
+    lo, hi = pos[:, :, 2].min(), pos[:, :, 2].max()
+    mid, half = 0.5 * (lo + hi), max(0.5 * (hi - lo) + 0.2, 1.2)
+    ax.set_xlim(mid - half, mid + half)
     ax.set_aspect("equal")
     ax.set_ylim(-0.05, 2.1)
     ax.set_xlabel("world z (m), side view strobe", fontsize=8)

@@ -2,7 +2,7 @@
 
 A fresh install has no motion capture, so the application ships a small library of motions
 authored in this project as keyframes (``assets/starter/*.json``, format
-``sketchanim.starter/1``, described in ``assets/starter/README.md``). This module reads those
+``sketchanim.starter/1``, described with the sign conventions in ``assets/starter/README.md``). This module reads those
 files through :mod:`importlib.resources` (source checkout, wheel and frozen build alike) and
 samples them at 30 fps on the canonical skeleton:
 
@@ -50,6 +50,8 @@ PLANTS = ("feet", "l_foot", "r_foot")
 # Largest rotation of one joint between consecutive keys: slerp takes the shorter arc, so a
 # turn near 180 degrees would go whichever way rounding picks. Authors split such turns.
 MAX_KEY_STEP_DEG = 170.0
+# Bump whenever the sampling below changes what the same files produce: part of the hash.
+SAMPLER_VERSION = 1
 
 _PACKAGE = "sketchanim.assets"
 _FOLDER = "starter"
@@ -152,10 +154,10 @@ def starter_names() -> list[str]:
 def starter_sha256() -> str:
     """SHA-256 (hex) over the keyframe files' names and bytes: changes whenever the library does.
 
-    Also covers this module's sampling version (:data:`FORMAT` and :data:`FPS`), so a database
+    Also covers how they are sampled (:data:`SAMPLER_VERSION`, :data:`FPS`), so that a database
     can tell whether the starter clips it holds are current.
     """
-    h = hashlib.sha256(f"{FORMAT}|{FPS}|{EULER_ORDER}\n".encode())
+    h = hashlib.sha256(f"{FORMAT}|{SAMPLER_VERSION}|{FPS}|{EULER_ORDER}\n".encode())
     for p in _asset_files():
         h.update(p.name.encode() + b"\0")
         h.update(p.read_bytes())

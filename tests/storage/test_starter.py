@@ -148,34 +148,57 @@ def _local_dir(c: CanonicalClip, joint: str, child: str) -> np.ndarray:
     return quat.rotate(c.motion.rotations[:, I[joint]], off / np.linalg.norm(off))
 
 
-def test_knees_bend_forward(clips):
-    s3 = np.sin(np.radians(3.0))
-    for name, c in clips.items():
-        p = c.positions
-        grot, _ = forward_kinematics(c.motion)
-        lateral = quat.rotate(grot[:, 0], np.array([1.0, 0.0, 0.0]))  # the pelvis's left
-        for side in "lr":
-            hip, knee, foot = (I[f"{side}_{j}"] for j in ("hip", "knee", "foot"))
-            # The shin, in the thigh's frame: a hinge about the thigh's X, flexing backwards.
-            d = _local_dir(c, f"{side}_knee", f"{side}_foot")
-            assert np.all(np.abs(d[:, 0]) < s3), (name, side, "knee leaves its hinge")
-            assert np.all(d[:, 2] < s3), (name, side, "knee hyperextends", d[:, 2].max())
-            # In world positions, in the pelvis's sagittal plane: the foot behind the hip-knee line.
-            t, s = p[:, knee] - p[:, hip], p[:, foot] - p[:, knee]
-            side_of = np.einsum("fi,fi->f", np.cross(t, s), lateral) / (
-                np.linalg.norm(t, axis=-1) * np.linalg.norm(s, axis=-1))
-            assert side_of.min() > -np.sin(np.radians(4.0)), (name, side, side_of.min())
+def knee_faults(c: CanonicalClip) -> list[str]:
+    """What is wrong with the knees of ``c`` (empty when they bend as knees do)."""
+    faults = []
+    p = c.positions
+    grot, _ = forward_kinematics(c.motion)
+    lateral = quat.rotate(grot[:, 0], np.array([1.0, 0.0, 0.0]))  # the pelvis's left
+    for side in "lr":
+        hip, knee, foot = (I[f"{side}_{j}"] for j in ("hip", "knee", "foot"))
+        # The shin, in the thigh's frame: a hinge about the thigh's X, flexing backwards.
+        d = _local_dir(c, f"{side}_knee", f"{side}_foot")
+        if np.abs(d[:, 0]).max() > np.sin(np.radians(3.0)):
+            faults.append(f"{side} knee leaves its hinge")
+        if d[:, 2].max() > np.sin(np.radians(3.0)):
+            faults.append(f"{side} knee hyperextends")
+        # In world positions, in the pelvis's sagittal plane: the foot behind the hip-knee line.
+        t, s = p[:, knee] - p[:, hip], p[:, foot] - p[:, knee]
+        side_of = np.einsum("fi,fi->f", np.cross(t, s), lateral) / (
+            np.linalg.norm(t, axis=-1) * np.linalg.norm(s, axis=-1))
+        if side_of.min() < -np.sin(np.radians(4.0)):
+            faults.append(f"{side} foot in front of the hip-knee line")
+    return faults
 
 
-def test_elbows_never_hyperextend(clips):
-    s5 = np.sin(np.radians(5.0))
+def elbow_faults(c: CanonicalClip) -> list[str]:
+    """What is wrong with the elbows of ``c`` (empty when they bend as elbows do)."""
+    faults = []
+    for side in "lr":
+        # The forearm, in the upper arm's frame: a hinge about the upper arm's Y whose flexion
+        # brings the hand to the front (+Z) of the T-pose; behind would be hyperextension.
+        d = _local_dir(c, f"{side}_elbow", f"{side}_hand")
+        if np.abs(d[:, 1]).max() > np.sin(np.radians(5.0)):
+            faults.append(f"{side} elbow leaves its hinge")
+        if d[:, 2].min() < -np.sin(np.radians(5.0)):
+            faults.append(f"{side} elbow hyperextends")
+    return faults
+
+
+def test_knees_and_elbows_bend_the_right_way(clips):
     for name, c in clips.items():
-        for side in "lr":
-            # The forearm, in the upper arm's frame: a hinge about the upper arm's Y whose flexion
-            # brings the hand to the front (+Z) of the T-pose; behind would be hyperextension.
-            d = _local_dir(c, f"{side}_elbow", f"{side}_hand")
-            assert np.all(np.abs(d[:, 1]) < s5), (name, side, "elbow leaves its hinge")
-            assert np.all(d[:, 2] > -s5), (name, side, "elbow hyperextends", d[:, 2].min())
+        assert knee_faults(c) == [], name
+        assert elbow_faults(c) == [], name
+
+
+def test_the_joint_checks_catch_wrong_bends():
+    """The checks above are not vacuous: a backwards knee and elbow are reported."""
+    spec = parse_spec({"format": starter.FORMAT, "name": "bad", "keys": [
+        {"t": 0.0}, {"t": 1.0, "rot": {"l_knee": {"x": -20}, "r_elbow": {"y": -30}, "l_elbow": {"z": 20}}}]}, "bad")
+    m = starter.build_motion(spec)
+    bad = CanonicalClip(world_positions(m), m.fps, "bad", "starter", m)
+    assert knee_faults(bad) == ["l knee hyperextends", "l foot in front of the hip-knee line"]
+    assert elbow_faults(bad) == ["l elbow leaves its hinge", "r elbow hyperextends"]
 
 
 def test_distinct_motions(clips):
@@ -214,6 +237,16 @@ def test_locomotion_travels_forward(clips, name, lo, hi):
     # Feet alternate: each foot is the forward one about half the time.
     ahead = (p[:, I["l_foot"], 2] > p[:, I["r_foot"], 2]).mean()
     assert 0.35 < ahead < 0.65
+
+
+@pytest.mark.parametrize("name", ["walk", "run"])
+def test_cycles_close(clips, name):
+    """The last frame is the first pose again, moved on by the cycles' advance."""
+    spec = json.loads(starter._asset_dir().joinpath(f"{name}.json").read_text())["cycle"]
+    p = clips[name].positions
+    assert clips[name].duration == pytest.approx(spec["period"] * spec["count"])
+    np.testing.assert_allclose(p[-1] - p[0], np.broadcast_to(np.array(spec["advance"]) * spec["count"], p[0].shape),
+                               atol=1e-9)
 
 
 def test_run_has_flight_walk_does_not(clips):
