@@ -1,0 +1,233 @@
+"""Read and write ``sketchanim.sketch/1`` and ``sketchanim.pose2d/1`` JSON documents.
+
+See shared/spec/FORMATS.md. A sketch file holds one document or a JSON list of them (a
+multi-pose query); a pose2d file holds one document. Validation is strict about what the
+reconstruction needs and names the file, the document and the stroke (index and role) at
+fault; writing is atomic (temporary file in the same folder, fsync, ``os.replace``), so a
+crash never leaves half a file behind.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sketchanim.core.sketch import POSE2D_JOINTS, ROLES, Sketch, SketchError, SketchPose, Stroke
+from sketchanim.core.skeleton import CANONICAL_INDEX
+
+SKETCH_FORMAT = "sketchanim.sketch/1"
+POSE2D_FORMAT = "sketchanim.pose2d/1"
+
+
+class SketchFileError(SketchError):
+    """A sketch or pose2d file that cannot be read; the message names file, document, stroke."""
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+def _where(source: str, doc: int | None) -> str:
+    return source if doc is None else f"{source} [document {doc}]"
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def sketch_from_dict(d, source: str = "<sketch>", doc: int | None = None) -> Sketch:
+    """Validate a ``sketchanim.sketch/1`` document (parsed JSON) and build a :class:`Sketch`.
+
+    Raises
+    ------
+    SketchFileError
+        Naming ``source``, the document index (in a list) and the stroke index and role.
+    """
+    w = _where(source, doc)
+    if not isinstance(d, dict):
+        raise SketchFileError(f"{w}: a sketch document must be a JSON object, got {type(d).__name__}")
+    fmt = d.get("format")
+    if fmt != SKETCH_FORMAT:
+        raise SketchFileError(f"{w}: format is {fmt!r}, expected {SKETCH_FORMAT!r}")
+    canvas = d.get("canvas")
+    if canvas is not None:
+        if (not isinstance(canvas, list) or len(canvas) != 2 or not all(_number(c) for c in canvas)
+                or min(canvas) <= 0):
+            raise SketchFileError(f"{w}: canvas must be [width, height] in pixels, got {canvas!r}")
+        canvas = (int(canvas[0]), int(canvas[1]))
+    time = d.get("time")
+    if time is not None and (not _number(time) or not math.isfinite(time)):
+        raise SketchFileError(f"{w}: time must be a number of seconds, got {time!r}")
+    strokes = d.get("strokes")
+    if not isinstance(strokes, list):
+        raise SketchFileError(f"{w}: 'strokes' must be a list")
+    out = []
+    for i, s in enumerate(strokes):
+        if not isinstance(s, dict):
+            raise SketchFileError(f"{w}: stroke {i} must be an object with 'role' and 'points'",
+                                  i, None)
+        role = s.get("role")
+        lab = f"{w}: stroke {i} ({role})"
+        if role not in ROLES:
+            raise SketchFileError(f"{w}: stroke {i} has role {role!r}, expected one of "
+                                  f"{', '.join(ROLES)}", i, role if isinstance(role, str) else None)
+        pts = s.get("points")
+        if not isinstance(pts, list) or not pts:
+            raise SketchFileError(f"{lab}: 'points' must be a non-empty list of [x, y, t, pressure]",
+                                  i, role)
+        for k, p in enumerate(pts):
+            if (not isinstance(p, list) or len(p) not in (2, 3, 4)
+                    or not all(_number(v) for v in p)):
+                raise SketchFileError(f"{lab}: point {k} must be [x, y, t, pressure] numbers, "
+                                      f"got {p!r}", i, role)
+            if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+                raise SketchFileError(f"{lab}: point {k} has a non-finite coordinate", i, role)
+            if len(p) == 4 and not (0.0 <= p[3] <= 1.0):
+                raise SketchFileError(f"{lab}: point {k} pressure {p[3]} is outside 0..1", i, role)
+        # [x, y] -> t 0, pressure 1; [x, y, t] -> pressure 1.
+        arr = np.array([list(p) + [0.0, 1.0][len(p) - 2:] for p in pts], dtype=np.float64)
+        joint = s.get("joint")
+        if joint is not None:
+            if role not in ("motion", "rotation"):
+                raise SketchFileError(f"{lab}: only motion and rotation strokes name a joint", i, role)
+            if joint not in CANONICAL_INDEX:
+                raise SketchFileError(f"{lab}: unknown joint {joint!r}", i, role)
+        out.append(Stroke(role, arr, joint))
+    return Sketch(tuple(out), canvas=canvas, time=None if time is None else float(time))
+
+
+def sketch_to_dict(sketch: Sketch) -> dict:
+    """The ``sketchanim.sketch/1`` document of a :class:`Sketch` (plain Python types)."""
+    d: dict = {"format": SKETCH_FORMAT}
+    if sketch.canvas is not None:
+        d["canvas"] = [int(sketch.canvas[0]), int(sketch.canvas[1])]
+    strokes = []
+    for s in sketch.strokes:
+        e = {"role": s.role, "points": np.asarray(s.points, dtype=np.float64).tolist()}
+        if s.joint is not None:
+            e["joint"] = s.joint
+        strokes.append(e)
+    d["strokes"] = strokes
+    if sketch.time is not None:
+        d["time"] = float(sketch.time)
+    return d
+
+
+def pose2d_from_dict(d, source: str = "<pose2d>") -> SketchPose:
+    """Validate a ``sketchanim.pose2d/1`` document and build a :class:`SketchPose`.
+
+    Joints other than the canonical ones are refused; missing ones are absent
+    (``present`` False). ``lr_known`` defaults to False.
+    """
+    if not isinstance(d, dict):
+        raise SketchFileError(f"{source}: a pose2d document must be a JSON object")
+    if d.get("format") != POSE2D_FORMAT:
+        raise SketchFileError(f"{source}: format is {d.get('format')!r}, expected {POSE2D_FORMAT!r}")
+    joints = d.get("joints")
+    if not isinstance(joints, dict) or not joints:
+        raise SketchFileError(f"{source}: 'joints' must be a non-empty object name -> [x, y]")
+    pos = np.full((len(CANONICAL_INDEX), 2), np.nan)
+    for name, xy in joints.items():
+        if name not in CANONICAL_INDEX:
+            raise SketchFileError(f"{source}: unknown joint {name!r} (expected canonical names "
+                                  f"such as {', '.join(POSE2D_JOINTS[:4])}, ...)")
+        if (not isinstance(xy, list) or len(xy) != 2 or not all(_number(v) for v in xy)
+                or not all(math.isfinite(v) for v in xy)):
+            raise SketchFileError(f"{source}: joint {name!r} must be [x, y] finite numbers, got {xy!r}")
+        pos[CANONICAL_INDEX[name]] = xy
+    lr = d.get("lr_known", False)
+    if not isinstance(lr, bool):
+        raise SketchFileError(f"{source}: lr_known must be true or false, got {lr!r}")
+    time = d.get("time")
+    if time is not None and (not _number(time) or not math.isfinite(time)):
+        raise SketchFileError(f"{source}: time must be a number of seconds, got {time!r}")
+    return SketchPose(positions=pos, present=np.isfinite(pos).all(axis=1), lr_known=lr,
+                      time=None if time is None else float(time))
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _read_json(path) -> object:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise SketchFileError(f"{p}: cannot read ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise SketchFileError(f"{p}: not UTF-8 text") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SketchFileError(f"{p}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+
+
+def load_sketches(path) -> list[Sketch]:
+    """Read a sketch file: one ``sketchanim.sketch/1`` document or a list of them."""
+    data = _read_json(path)
+    src = str(path)
+    if isinstance(data, list):
+        if not data:
+            raise SketchFileError(f"{src}: an empty list of sketches")
+        return [sketch_from_dict(d, src, k) for k, d in enumerate(data)]
+    return [sketch_from_dict(data, src)]
+
+
+def load_sketch(path) -> Sketch:
+    """Read a file holding exactly one sketch document."""
+    sk = load_sketches(path)
+    if len(sk) != 1:
+        raise SketchFileError(f"{path}: holds {len(sk)} sketches, expected one")
+    return sk[0]
+
+
+def load_pose2d(path) -> SketchPose:
+    """Read a ``sketchanim.pose2d/1`` file."""
+    return pose2d_from_dict(_read_json(path), str(path))
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: temp file in the same folder, fsync, os.replace."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    # Make the rename itself durable where the platform allows it.
+    try:
+        dfd = os.open(p.parent or ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)
+
+
+def save_sketches(path, sketches) -> None:
+    """Write one Sketch (a document) or a sequence of them (a JSON list), atomically."""
+    if isinstance(sketches, Sketch):
+        payload = sketch_to_dict(sketches)
+    else:
+        payload = [sketch_to_dict(s) for s in sketches]
+    atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
+
+
+def save_pose2d(path, pose: SketchPose) -> None:
+    """Write a pose's ``sketchanim.pose2d/1`` document atomically."""
+    atomic_write_text(path, json.dumps(pose.to_pose2d_dict(), indent=1) + "\n")
