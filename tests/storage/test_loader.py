@@ -234,3 +234,23 @@ def test_parse_frames():
     for bad in ("a:b", "5:2", "20"):
         with pytest.raises(ValueError):
             parse_frames(bad, 10)
+
+
+def test_z_up_source_is_turned_upright_by_a_rotation(mocap, tmp_path):
+    """The Daz take turned Z-up (a proper rotation of its root) loads onto the same positions."""
+    from sketchanim.core import quat
+    from sketchanim.core.skeleton import Motion
+    from sketchanim.storage.bvh import read_bvh, write_bvh
+
+    doc = read_bvh(ROOT / "cmu-bvh-variants/cgspeed-daz/salsa_10.bvh")
+    m = doc.motion.slice(0, 200)
+    q = quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), np.array(np.pi / 2))  # Y up -> Z up
+    rot = m.rotations.copy()
+    rot[:, 0] = quat.mul(q, rot[:, 0])
+    zup = Motion(m.skeleton, rot, quat.rotate(q, m.root_positions), m.fps)
+    path = tmp_path / "salsa_zup.bvh"
+    write_bvh(path, doc.skeleton, zup, doc.end_sites, doc.channels)
+    c = load_clip(path)
+    ref = _clip(mocap, "cmu-bvh-variants/cgspeed-daz/salsa_10.bvh")
+    assert c.up_axis == "z" and c.units == "cm"
+    assert np.allclose(c.positions, ref.positions[:200], atol=1e-4)
