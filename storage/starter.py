@@ -30,6 +30,9 @@ from importlib import resources
 
 import numpy as np
 
+# A real import (not only a name for importlib.resources) so that freezers such as PyInstaller
+# see the data package; its JSON files still have to be collected as data files.
+import sketchanim.assets as _assets
 from sketchanim.core import quat
 from sketchanim.core.clip import CanonicalClip
 from sketchanim.core.skeleton import (
@@ -53,7 +56,6 @@ MAX_KEY_STEP_DEG = 170.0
 # Bump whenever the sampling below changes what the same files produce: part of the hash.
 SAMPLER_VERSION = 1
 
-_PACKAGE = "sketchanim.assets"
 _FOLDER = "starter"
 _KEY_FIELDS = {"t", "base", "mirror", "rot", "root", "lift", "yaw", "ease", "root_ease", "plant"}
 _DOC_FIELDS = {"format", "name", "description", "ease", "plant", "cycle", "keys", "checks"}
@@ -135,7 +137,7 @@ def ease(u: np.ndarray, kind: str) -> np.ndarray:
 
 
 def _asset_dir():
-    return resources.files(_PACKAGE).joinpath(_FOLDER)
+    return resources.files(_assets).joinpath(_FOLDER)
 
 
 def _asset_files() -> list:
