@@ -17,9 +17,22 @@ as warnings instead of printing them:
 What cannot be read raises :class:`BvhError`, a ``ValueError`` naming the file and the line.
 
 The motion stays in the file's own units and axes: mapping onto the canonical skeleton is
-:mod:`sketchanim.storage.mapping`'s job. The MOTION block is parsed in one vectorised pass
-(``numpy.fromstring`` over the whole block, row lengths checked with array arithmetic on the raw
-bytes), and Euler angles become quaternions in one call per rotation order.
+:mod:`sketchanim.storage.mapping`'s job. The MOTION block is parsed in one pass over its bytes
+by a compiled scanner (numba; exact: values are bit-identical to Python's ``float``), or, with
+numba's JIT disabled, by one ``numpy.fromstring`` over the block with row lengths checked by
+array arithmetic on the bytes; Euler angles become quaternions with
+:func:`sketchanim.core.quat.from_euler`, one call per rotation order for all joints and frames.
+
+Public API::
+
+    read_bvh(path) -> BvhDocument
+    parse_bvh(text, source="<string>") -> BvhDocument
+    write_bvh(path, skeleton, motion, end_sites=None, channels=None, precision=6, frame_time=None)
+    write_document(path, doc, precision=6)         # a document back with its own channels
+    format_bvh(skeleton, motion, end_sites=None, channels=None, precision=6, frame_time=None) -> str
+    default_channels(skeleton, with_translations=False) -> tuple[tuple[str, ...], ...]
+    channel_values(motion, channels=None) -> ndarray [F, C]   # the MOTION block as numbers
+    BvhError(ValueError): .source, .line, .reason
 """
 
 from __future__ import annotations
@@ -475,24 +488,20 @@ def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
 def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str]) -> np.ndarray:
     """The MOTION rows as a float array ``[F, C]``, C the total channel count.
 
-    One ``numpy.fromstring`` over the whole block parses the numbers; token counts per line come
-    from array arithmetic on the bytes (a token starts where a byte > 32 follows one <= 32), so
-    no Python code runs per value or per row unless there is an error to report.
+    The block is scanned once, as bytes: a compiled kernel (:func:`_scan_kernel`) parses every
+    value and counts the values on each line; without numba's JIT the same happens with one
+    ``numpy.fromstring`` over the block and array arithmetic on the bytes for the counts. No
+    Python code runs per value or per row unless there is an error to report.
     """
     n_ch = sum(len(j.channels) for j in header.joints)
     data = text[header.data_start :]
     raw = np.frombuffer(data.encode("utf-8", "surrogatepass"), dtype=np.uint8)
-    # Line ends: LF, or a CR not followed by LF (old Mac files; mixed endings).
-    if raw.size:
-        cr_alone = (raw[:-1] == 13) & (raw[1:] != 10)
-        eol = np.flatnonzero(np.concatenate([(raw[:-1] == 10) | cr_alone, [raw[-1] in (10, 13)]]))
-        space = raw <= 32
-        starts = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))
+    flat = None
+    slow = np.zeros((0, 4), np.int64)
+    if _kernel_enabled() and raw.size:
+        per_line, flat, slow = _scan_with_kernel(raw)
     else:
-        eol = np.zeros(0, np.int64)
-        starts = np.zeros(0, np.int64)
-    bounds = np.concatenate([eol, [raw.size]])
-    per_line = np.diff(np.concatenate([[0], np.searchsorted(starts, bounds)]))
+        per_line = _line_token_counts(raw)
     rows = np.flatnonzero(per_line)  # data lines that are not blank (0-based within the block)
     n_rows = rows.size
     if n_ch == 0:
@@ -515,20 +524,22 @@ def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str
         if n_rows == 0:
             values = np.zeros((0, n_ch))
         else:
-            try:
-                flat = np.fromstring(data, dtype=np.float64, sep=" ")
-            except ValueError:
-                flat = None
-            if flat is None or flat.size != n_rows * n_ch:
-                _raise_bad_value(data, eol, rows, header, source)
-                try:  # every token looks like a number, yet numpy refused one: let float() decide
-                    flat = np.array(data.split(), dtype=np.float64)
-                except ValueError as e:
-                    raise BvhError(f"MOTION block: {e}", source, header.data_line) from None
-                if flat.size != n_rows * n_ch:
-                    raise BvhError(
-                        f"MOTION block holds {flat.size} values, expected {n_rows} x {n_ch}", source, header.data_line
-                    )
+            if flat is not None and slow is not None:
+                # The few values the kernel leaves to Python: long mantissas, huge exponents,
+                # nan/inf, and anything that is not a number (reported here, with its line).
+                for idx, s0, s1, ln in slow.tolist():
+                    tok = raw[s0:s1].tobytes().decode("utf-8", "replace")
+                    if not _NUMBER.match(tok) and tok.lower().lstrip("+-") not in ("nan", "inf", "infinity"):
+                        frame = int(np.searchsorted(rows, ln))
+                        j, name = _channel_at(header.joints, idx - frame * n_ch)
+                        raise BvhError(
+                            f"frame {frame}: {tok!r} ({header.joints[j].name}.{name}) is not a number",
+                            source,
+                            header.data_line + ln,
+                        )
+                    flat[idx] = float(tok)
+            else:
+                flat = _fromstring_values(data, raw, rows, n_rows * n_ch, header, source)
             values = flat.reshape(n_rows, n_ch)
             finite = np.isfinite(values)
             if not finite.all():
@@ -545,6 +556,192 @@ def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str
             f"{'all ' if n_rows > header.declared_frames else 'only '}{n_rows} read"
         )
     return values
+
+
+def _line_ends(raw: np.ndarray) -> np.ndarray:
+    """Byte offsets of the line ends: LF, or a CR not followed by LF (old Mac files, mixed)."""
+    if not raw.size:
+        return np.zeros(0, np.int64)
+    cr_alone = (raw[:-1] == 13) & (raw[1:] != 10)
+    return np.flatnonzero(np.concatenate([(raw[:-1] == 10) | cr_alone, [raw[-1] in (10, 13)]]))
+
+
+def _line_token_counts(raw: np.ndarray) -> np.ndarray:
+    """Number of whitespace-separated tokens on each line ``[n_line_ends + 1]`` (numpy only).
+
+    A token starts where a byte > 32 follows a byte <= 32 (or the start).
+    """
+    eol = _line_ends(raw)
+    if raw.size:
+        space = raw <= 32
+        starts = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))
+    else:
+        starts = np.zeros(0, np.int64)
+    bounds = np.concatenate([eol, [raw.size]])
+    return np.diff(np.concatenate([[0], np.searchsorted(starts, bounds)]))
+
+
+def _fromstring_values(data: str, raw: np.ndarray, rows: np.ndarray, n_values: int, header: _Header, source: str):
+    """All values of the block with one ``numpy.fromstring`` (the path without the kernel)."""
+    try:
+        flat = np.fromstring(data, dtype=np.float64, sep=" ")
+    except ValueError:
+        flat = None
+    if flat is None or flat.size != n_values:
+        _raise_bad_value(data, _line_ends(raw), rows, header, source)
+        try:  # every token looks like a number, yet numpy refused one: let float() decide
+            flat = np.array(data.split(), dtype=np.float64)
+        except ValueError as e:
+            raise BvhError(f"MOTION block: {e}", source, header.data_line) from None
+        if flat.size != n_values:
+            raise BvhError(f"MOTION block holds {flat.size} values, expected {n_values}", source, header.data_line)
+    return flat
+
+
+# --- compiled scanner -----------------------------------------------------------------------
+
+_POW10 = np.array([10.0**k for k in range(23)])  # exactly representable powers of ten
+_SLOW_CAPACITY = 4096  # tokens left to Python per block; beyond that numpy parses the block
+
+
+def _kernel_enabled() -> bool:
+    """Whether the compiled scanner is used (numba present and its JIT not disabled)."""
+    return _scan_kernel is not None and not _numba_config.DISABLE_JIT
+
+
+def _scan_with_kernel(raw: np.ndarray):
+    """Per-line token counts, all values ``[n]`` and the slow tokens ``[k, 4]`` of a block.
+
+    ``slow`` rows are (value index, byte start, byte end, line), for the values the kernel left
+    to Python; None when there were too many of them (the values must then come from numpy).
+    """
+    n_lines = int(np.count_nonzero(raw == 10) + np.count_nonzero(raw == 13)) + 1
+    out = np.empty((raw.size + 1) // 2)
+    counts = np.zeros(n_lines, np.int64)
+    slow = np.zeros((_SLOW_CAPACITY, 4), np.int64)
+    n_tok, n_used, n_slow = _scan_kernel(raw, out, counts, slow, _POW10)
+    flat = out[:n_tok].copy()
+    if n_slow > _SLOW_CAPACITY:
+        return counts[:n_used], None, None
+    return counts[:n_used], flat, slow[:n_slow]
+
+
+def _scan_kernel_py(buf, out, counts, slow, pow10):
+    """Parse whitespace-separated decimal numbers in ``buf`` (uint8) and count them per line.
+
+    Writes values to ``out``, per-line counts to ``counts`` (lines end at LF or a lone CR) and
+    returns (tokens, lines, slow tokens). A value is computed here only on the exact fast path
+    (at most 15 significant digits and a power of ten up to 1e22: one correctly rounded IEEE
+    multiply or divide, so the result is bit-identical to strtod). Everything else (longer
+    mantissas, big exponents, nan/inf, malformed tokens) is listed in ``slow`` as
+    (value index, start, end, line) for Python to parse or report.
+    """
+    n = buf.size
+    i = 0
+    ntok = 0
+    line = 0
+    nslow = 0
+    cap = slow.shape[0]
+    while i < n:
+        c = buf[i]
+        if c <= 32:
+            if c == 10 or (c == 13 and not (i + 1 < n and buf[i + 1] == 10)):
+                line += 1
+            i += 1
+            continue
+        start = i
+        j = i
+        neg = False
+        if c == 45:
+            neg = True
+            j += 1
+        elif c == 43:
+            j += 1
+        m = 0
+        nd = 0
+        e10 = 0
+        digits = 0
+        ok = True
+        while j < n and buf[j] >= 48 and buf[j] <= 57:
+            d = buf[j] - 48
+            if m == 0 and d == 0:
+                pass
+            elif nd < 18:
+                m = m * 10 + d
+                nd += 1
+            else:
+                ok = False
+            digits += 1
+            j += 1
+        if j < n and buf[j] == 46:
+            j += 1
+            while j < n and buf[j] >= 48 and buf[j] <= 57:
+                d = buf[j] - 48
+                if m == 0 and d == 0:
+                    e10 -= 1
+                elif nd < 18:
+                    m = m * 10 + d
+                    nd += 1
+                    e10 -= 1
+                else:
+                    ok = False
+                digits += 1
+                j += 1
+        if digits == 0:
+            ok = False
+        if ok and j < n and (buf[j] == 101 or buf[j] == 69):
+            j += 1
+            es = 1
+            if j < n and (buf[j] == 43 or buf[j] == 45):
+                if buf[j] == 45:
+                    es = -1
+                j += 1
+            ed = 0
+            ev = 0
+            while j < n and buf[j] >= 48 and buf[j] <= 57:
+                if ev < 100000:
+                    ev = ev * 10 + (buf[j] - 48)
+                ed += 1
+                j += 1
+            if ed == 0:
+                ok = False
+            e10 += es * ev
+        k = j
+        while k < n and buf[k] > 32:
+            k += 1
+        if k != j:
+            ok = False
+        if ok and m == 0:
+            out[ntok] = -0.0 if neg else 0.0
+        elif ok and nd <= 15 and e10 >= -22 and e10 <= 22:
+            v = float(m)
+            if e10 >= 0:
+                v = v * pow10[e10]
+            else:
+                v = v / pow10[-e10]
+            out[ntok] = -v if neg else v
+        else:
+            if nslow < cap:
+                slow[nslow, 0] = ntok
+                slow[nslow, 1] = start
+                slow[nslow, 2] = k
+                slow[nslow, 3] = line
+            nslow += 1
+            out[ntok] = np.nan
+        counts[line] += 1
+        ntok += 1
+        i = k
+    return ntok, line + 1, nslow
+
+
+try:  # numba is a dependency of the project, but the reader works without it
+    import numba as _numba
+    from numba.core import config as _numba_config
+
+    _scan_kernel = _numba.njit(cache=True, nogil=True)(_scan_kernel_py)
+except ImportError:  # pragma: no cover
+    _scan_kernel = None
+    _numba_config = None
 
 
 def _channel_at(joints: list, col: int) -> tuple[int, str]:

@@ -23,6 +23,7 @@ import pytest
 
 from sketchanim.core import quat
 from sketchanim.core.skeleton import Motion, Skeleton, canonical_skeleton, world_positions
+from sketchanim.storage import bvh
 from sketchanim.storage.bvh import (
     BvhDocument,
     BvhError,
@@ -36,6 +37,16 @@ from sketchanim.storage.bvh import (
 )
 
 SYNTHETIC = Path(__file__).resolve().parents[1] / "data" / "synthetic"
+
+@pytest.fixture(autouse=True, params=["kernel", "numpy"])
+def scanner(request, monkeypatch):
+    """Run every test with the compiled MOTION scanner and with the numpy-only path."""
+    if request.param == "numpy":
+        monkeypatch.setattr(bvh, "_kernel_enabled", lambda: False)
+    elif not bvh._kernel_enabled():
+        pytest.skip("numba JIT disabled: the compiled scanner is not used")
+    return request.param
+
 
 CHAIN_POSITIONS = np.array(
     [
@@ -438,3 +449,41 @@ def test_write_is_atomic(tmp_path, monkeypatch):
         write_document(out, doc)
     assert out.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The compiled scanner
+
+
+def _number_tokens() -> list[str]:
+    rng = np.random.default_rng(1)
+    vals = np.concatenate([rng.normal(size=700) * 10.0 ** rng.integers(-30, 30, 700), rng.uniform(-180, 180, 700)])
+    forms = ["%r", "%.6f", "%.3e", "%.17g", "%g", "%.10f", "%.20f"]
+    toks = [(forms[k % 7] % v) if forms[k % 7] != "%r" else repr(v) for k, v in enumerate(vals.tolist())]
+    return toks + [
+        ".5", "-.25", "5.", "+3", "-0", "0.000", "1e5", "1E-5", "00012.5000", "1e400", "1e-400", "nan", "-inf",
+        "123456789012345678901234567890", "0.1234567890123456789012", "9007199254740993", "1e22", "1e23",
+        "123456789012345e-22", "-0.0e10",
+    ]
+
+
+def test_scanner_values_are_bit_identical_to_float(scanner, monkeypatch):
+    toks = _number_tokens()
+    n_ch = 10
+    toks = toks[: len(toks) // n_ch * n_ch]
+    rows = [" ".join(toks[i : i + n_ch]) for i in range(0, len(toks), n_ch)]
+    ref = np.array([float(t) for t in toks]).reshape(-1, n_ch)
+    ok = np.isfinite(ref).all(axis=1)  # non-finite rows are refused, tested elsewhere
+    rows = [r for r, k in zip(rows, ok) if k]
+    ref = ref[ok]
+    chans = " ".join(["Xrotation", "Yrotation", "Zrotation"] + ["Xposition"] * 0)
+    text = (
+        "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition " + chans + "\n"
+        "JOINT b\n{\nOFFSET 0 1 0\nCHANNELS 4 Xposition Xrotation Yrotation Zrotation\n}\n}\n"
+        f"MOTION\nFrames: {len(rows)}\nFrame Time: 0.01\n" + "\n".join(rows) + "\n"
+    )
+    for capacity in (4096, 3):  # 3: too many slow tokens, the block goes to numpy instead
+        monkeypatch.setattr(bvh, "_SLOW_CAPACITY", capacity)
+        got = parse_bvh(text).values
+        assert np.array_equal(got, ref)
+        assert np.array_equal(np.signbit(got), np.signbit(ref))
