@@ -8,17 +8,23 @@ positions:
 * joints with one child (spine, neck, shoulders, elbows, hips, knees) get the shortest swing,
   in their parent's frame, that turns the rest bone onto the observed bone (no twist: the
   positions hold none);
-* the pelvis and the collar, with three children each, get a full frame from two vectors:
-  up = towards spine_lower / neck, side = right hip to left hip / right to left shoulder;
+* the pelvis and the collar, with three children each (spine_lower or neck, and the two hips
+  or shoulders), get a full frame: first from two vectors (up = towards spine_lower / neck,
+  side = right to left hip / shoulder), then refined by alternating the children's median
+  vectors in that frame with the per-frame rotation that best fits them (Kabsch, each child
+  weighed by the joints it carries), so the error of a non-rigid source is shared instead of
+  all landing on one child;
 * the leaves (head, hands, feet) keep their parent's rotation.
 
-Bone offsets are the clip's median bone lengths along the rest directions of the default
-canonical skeleton (a T-pose, Y up, facing +Z); only the hips and shoulders, which hang off
-the pelvis and collar frames at angles that differ between sources, take their median
-direction in that frame from the clip. What cannot be reproduced exactly is a bone whose length
-changes over the take (source joints skipped between two canonical ones, e.g. a moving
-clavicle between collar and shoulder) and the hip and shoulder directions, which are
-fixed in their parent's frame: :attr:`Retargeted.mean_error` measures it.
+Bone offsets are the clip's median bone lengths; single-child chains point along the rest
+directions of the default canonical skeleton (a T-pose, Y up, facing +Z), and the children of
+the pelvis and collar along their median direction in that joint's frame (the angle of the
+hips below the pelvis differs between sources). Exact reproduction is impossible where the
+source is not rigid at the pelvis or collar (CMU's lowerback, the clavicles and the neck move
+between the root, the hips and the spine; the skipped joints make the three children of those
+frames drift relative to each other): :attr:`Retargeted.mean_error` measures it. On the shared
+test data the mean FK error is 0.0-1.9 cm per file (median about 0.5 cm; modern dance, where
+the shoulders shrug most, is the worst).
 """
 
 from __future__ import annotations
