@@ -16,7 +16,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import matplotlib
+try:
+    import matplotlib
+except ImportError:  # not a dependency of sketchanim: this script is a developer's tool
+    raise SystemExit("render_starter.py needs matplotlib: pip install matplotlib") from None
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
