@@ -139,8 +139,6 @@ def parse_name(name: str) -> NameInfo:
     elif len(tokens) > 1 and tokens[-1].lower() in _LEFT | _RIGHT:
         side = "l" if tokens[-1].lower() in _LEFT else "r"
         tokens = tokens[:-1]
-    elif len(tokens) > 1 and tokens[0].lower() in _LEFT | _RIGHT:
-        pass
     if not side and tokens:
         m = _GLUED.match(tokens[0].lower())
         if m:
