@@ -174,3 +174,24 @@ def test_round_trip(loaded, tmp_path):
     # Default channels (root 6, others 3 in each joint's order; positions where translations).
     d = parse_bvh(format_bvh(doc.skeleton, doc.motion, doc.end_sites), "default.bvh")
     assert np.abs(world_positions(d.motion) - pos_a).max() <= tolerance(doc)
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "bvh-other/assimp/Boxing_Toes.bvh",  # one row more than declared
+        "cmu-bvh-variants/cgspeed-3dsmax/131_01.bvh",  # mixed CRLF/LF
+        "bvh-other/bvh-python/test_mocapbank.bvh",  # CRLF, tabs
+        "bvh-other/minimal/arm.bvh",  # no trailing newline
+    ],
+)
+def test_compiled_and_numpy_scanners_agree(mocap, monkeypatch, rel):
+    from sketchanim.storage import bvh
+
+    if not bvh._kernel_enabled():
+        pytest.skip("numba JIT disabled")
+    fast = read_bvh(mocap / rel)
+    monkeypatch.setattr(bvh, "_kernel_enabled", lambda: False)
+    ref = read_bvh(mocap / rel)
+    assert np.array_equal(fast.values, ref.values)
+    assert fast.warnings == ref.warnings
