@@ -162,7 +162,10 @@ def prepare_clip(
     motion = clip.motion
     if motion is not None and motion.skeleton.n_joints != N_CANONICAL:
         raise ValueError(f"{path}: clip motion is not on the canonical skeleton")
-    height = snap.stature(offsets=motion.skeleton.offsets if motion is not None else None, positions=clip.positions)
+    try:
+        height = snap.stature(offsets=motion.skeleton.offsets if motion is not None else None, positions=clip.positions)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     rotations = motion.rotations if motion is not None else None
     frames, body, yaw, pelvis = compute_snapshots(clip.positions, rotations, height, mean_deg, max_deg)
     arrays = {"positions": pack(clip.positions)}
