@@ -344,8 +344,20 @@ def map_skeleton(
     tree = _Tree(skeleton, infos)
     m = _Mapper(tree, pos, fixed)
     m.run()
-    if m.missing:
-        raise MappingError(source, missing=[n for n in CANONICAL_NAMES if n in m.missing])
+    # Limbs and pelvis must be distinct joints (an arm of two bones hanging off the spine
+    # would otherwise give both shoulders the same joint).
+    seen: dict[int, str] = {}
+    clashes = []
+    for n in ("pelvis",) + tuple(f"{s}_{j}" for s in "lr" for j in ("shoulder", "elbow", "hand", "hip", "knee", "foot")):
+        j = m.joint(n)
+        if j is None:
+            continue
+        if j in seen:
+            clashes.append(f"{seen[j]} and {n} are both {names[j]!r}")
+        else:
+            seen[j] = n
+    if m.missing or clashes:
+        raise MappingError(source, missing=[n for n in CANONICAL_NAMES if n in m.missing], problems=clashes)
     weights = np.zeros((N_CANONICAL, len(names)))
     shown = {}
     for k, n in enumerate(CANONICAL_NAMES):

@@ -167,3 +167,14 @@ def test_weights_rows_sum_to_one():
     assert m.weights.shape == (18, sk.n_joints)
     assert np.allclose(m.weights.sum(axis=1), 1.0)
     assert list(m.names) == list(CANONICAL_NAMES)
+
+
+def test_two_bone_arms_on_the_spine_are_refused():
+    s = [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 40, 0)), ("Head", "Spine", (0, 20, 0))]
+    for side, sx in (("Left", 1), ("Right", -1)):
+        s += [(f"{side}ForeArm", "Spine", (20 * sx, 0, 0)), (f"{side}Hand", f"{side}ForeArm", (25 * sx, 0, 0)),
+              (f"{side}UpLeg", "Hips", (9 * sx, 0, 0)), (f"{side}Leg", f"{side}UpLeg", (0, -45, 0)),
+              (f"{side}Foot", f"{side}Leg", (0, -45, 0))]
+    sk, pos = _skeleton(s)
+    with pytest.raises(M.MappingError, match="l_shoulder and r_shoulder are both 'Spine'"):
+        M.map_skeleton(sk, pos, source="short.bvh")
