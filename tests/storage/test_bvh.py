@@ -476,9 +476,8 @@ def test_scanner_values_are_bit_identical_to_float(scanner, monkeypatch):
     ok = np.isfinite(ref).all(axis=1)  # non-finite rows are refused, tested elsewhere
     rows = [r for r, k in zip(rows, ok) if k]
     ref = ref[ok]
-    chans = " ".join(["Xrotation", "Yrotation", "Zrotation"] + ["Xposition"] * 0)
     text = (
-        "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition " + chans + "\n"
+        "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Xrotation Yrotation Zrotation\n"
         "JOINT b\n{\nOFFSET 0 1 0\nCHANNELS 4 Xposition Xrotation Yrotation Zrotation\n}\n}\n"
         f"MOTION\nFrames: {len(rows)}\nFrame Time: 0.01\n" + "\n".join(rows) + "\n"
     )
