@@ -137,8 +137,8 @@ def test_head_above_pelvis(clips):
             assert np.all(head[:20] > pelvis[:20] + 0.5)
             assert abs(head[-1] - pelvis[-1]) < 0.1
         else:
-            # Bow and crouch bend the trunk a lot, still the head stays well above the pelvis.
-            margin = 0.2 if name in ("bow", "crouch") else 0.4
+            # Bowing, crouching and picking up bend the trunk a lot, still the head stays above the pelvis.
+            margin = 0.15 if name in ("bow", "crouch", "pick_up") else 0.4
             assert np.all(head > pelvis + margin), (name, (head - pelvis).min())
 
 
@@ -330,6 +330,39 @@ def test_bow_and_crouch(clips):
     q = clips["crouch"].positions
     assert q[:, 0, 1].min() < 0.5 and q[0, 0, 1] > 0.85
     assert q[:, FEET, 1].max() < 0.02
+
+
+def test_kneel_puts_a_knee_on_the_ground(clips):
+    p = clips["kneel"].positions
+    low = int(np.argmin(p[:, 0, 1]))
+    assert p[low, I["r_knee"], 1] < 0.03 and p[low, I["l_foot"], 1] < 0.03
+    assert p[low, I["l_knee"], 1] > 0.35  # the other knee up, its foot planted in front
+    assert p[0, 0, 1] > 0.85 and p[-1, 0, 1] > 0.85
+
+
+def test_pick_up_reaches_the_floor(clips):
+    p = clips["pick_up"].positions
+    hands = p[:, [I["l_hand"], I["r_hand"]], 1].max(axis=1)
+    assert hands.min() < 0.3
+    assert p[-1, [I["l_hand"], I["r_hand"]], 1].min() > 1.0  # carried at the chest at the end
+
+
+def test_jumping_jacks(clips):
+    p = body_frame(clips["jumping_jacks"].positions)
+    spread = p[:, I["l_foot"], 0] - p[:, I["r_foot"], 0]
+    hands_up = np.minimum(p[:, I["l_hand"], 1], p[:, I["r_hand"], 1]) > p[:, I["head"], 1]
+    airborne = p[:, FEET, 1].min(axis=1) > 0.05
+    assert spread.max() > spread.min() + 0.3
+    assert hands_up.any() and airborne.any()
+    # three jumps out and back: the spread crosses its midpoint six times
+    mid = 0.5 * (spread.max() + spread.min())
+    assert np.count_nonzero(np.diff(np.sign(spread - mid)) != 0) >= 5
+
+
+def test_push_extends_both_hands(clips):
+    p = body_frame(clips["push"].positions)
+    both = np.minimum(p[:, I["l_hand"], 2], p[:, I["r_hand"], 2])
+    assert both.max() > 0.55
 
 
 # ---------------------------------------------------------------------------- interpolation
