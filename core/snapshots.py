@@ -157,7 +157,16 @@ def _select_loop(q, mean_rad, max_rad):
     return keep[:n]
 
 
-_select_kernel = numba.njit(cache=True, nogil=True)(_select_loop) if numba is not None else _select_loop
+def _compile(fn):
+    if numba is None:  # pragma: no cover
+        return fn
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # no writable cache location (a frozen build): compile per process
+        return numba.njit(nogil=True)(fn)
+
+
+_select_kernel = _compile(_select_loop)
 
 
 def select_frames_from_quaternions(q: np.ndarray, mean_deg: float = DEFAULT_MEAN_DEG, max_deg: float = DEFAULT_MAX_DEG) -> np.ndarray:
