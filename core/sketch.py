@@ -331,8 +331,18 @@ class SketchPose:
         return {n: (float(self.positions[i, 0]), float(self.positions[i, 1]))
                 for i, n in enumerate(CANONICAL_NAMES) if self.present[i]}
 
+    def to_pose2d(self):
+        """The same pose as the matcher's :class:`sketchanim.core.pose2d.Pose2D`."""
+        from .pose2d import Pose2D  # the matcher's query type; imported late, only when asked
+
+        return Pose2D(self.positions, self.present, self.lr_known, self.time)
+
     def to_pose2d_dict(self) -> dict:
-        """The ``sketchanim.pose2d/1`` JSON document (plain Python types)."""
+        """The ``sketchanim.pose2d/1`` JSON document (plain Python types).
+
+        Holds every present joint, the spine joints included (they follow a curved spine
+        stroke, which a reader deriving them from pelvis and collar could not know).
+        """
         doc = {"format": "sketchanim.pose2d/1",
                "joints": {n: list(xy) for n, xy in self.joints.items()},
                "lr_known": bool(self.lr_known)}
