@@ -7,6 +7,7 @@ jumps and falls show. Left limbs blue, right limbs red. Also prints per-motion f
 duration, horizontal travel, pelvis height range, lowest foot.
 
 The columns are the motion's keyframes when it has at most 8 (else evenly spaced frames).
+``starter_overview.png`` shows every motion's most distinctive frame on one sheet.
 
 Usage: python bench/render_starter.py [--out tests/screenshots] [--frames 6] [NAME ...]
 """
@@ -91,6 +92,38 @@ def render(name: str, out: Path, n_frames: int) -> Path:
     return path
 
 
+def overview(names: list[str], out: Path) -> Path:
+    """One sheet: for each motion, its frame farthest from standing at rest, side and front views."""
+    cols = 4
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, 2 * cols, figsize=(2.0 * 2 * cols, 2.6 * rows))
+    for ax in axes.flat:
+        ax.set_axis_off()
+    for i, name in enumerate(names):
+        clip = starter_clip(name)
+        pos = clip.positions
+        rel = pos - pos[:, :1] * np.array([1.0, 0.0, 1.0])
+        f = int(np.argmax(np.linalg.norm(rel - rel[:1], axis=-1).mean(axis=-1)))
+        for k, (h, label) in enumerate(((2, "side"), (0, "front"))):
+            ax = axes.flat[2 * i + k]
+            ax.set_axis_on()
+            _draw(ax, pos[f], h, 1)
+            ax.axhline(0.0, color="0.6", lw=1)
+            c = pos[f, 0, h]
+            ax.set_xlim(c - 0.9, c + 0.9)
+            ax.set_ylim(-0.05, 2.1)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title(f"{name} f{f} ({label})", fontsize=7)
+    fig.suptitle("starter library: the most distinctive frame of each motion", fontsize=10)
+    fig.tight_layout()
+    path = out / "starter_overview.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
 def summary(name: str) -> str:
     clip = starter_clip(name)
     p = clip.positions
@@ -111,9 +144,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=6)
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    for name in args.names or starter_names():
+    names = args.names or starter_names()
+    for name in names:
         path = render(name, args.out, args.frames)
         print(summary(name), "->", path.relative_to(REPO) if path.is_relative_to(REPO) else path)
+    print("overview ->", overview(names, args.out))
 
 
 if __name__ == "__main__":
