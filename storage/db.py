@@ -696,11 +696,15 @@ class Database:
         by_lib = dict(q("SELECT library, COUNT(*) FROM clips GROUP BY library").fetchall())
         snaps = int(q("SELECT COALESCE(SUM(n_snapshots), 0) FROM clips").fetchone()[0])
         mean_deg, max_deg = self.snapshot_thresholds()
+        formats = dict(q("SELECT format, COUNT(*) FROM sources GROUP BY format").fetchall())
+        licensed = int(q("SELECT COUNT(*) FROM sources WHERE licence IS NOT NULL").fetchone()[0])
         return {
             "format": "sketchanim.info/1",
             "path": str(self.path),
             "schema_version": self.schema_version,
             "sources": self.count("sources"),
+            "source_formats": {str(k): int(v) for k, v in formats.items()},
+            "sources_with_licence_note": licensed,
             "clips": self.count("clips"),
             "clips_starter": int(by_lib.get("starter", 0)),
             "clips_user": int(by_lib.get("user", 0)),

@@ -28,6 +28,10 @@ from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
 CLIP_SUFFIXES = (".bvh", ".amc")
 SKELETON_SUFFIXES = (".asf",)
 
+CMU_ACKNOWLEDGEMENT = (
+    "The data used in this project was obtained from mocap.cs.cmu.edu. "
+    "The database was created with funding from NSF EIA-0196217."
+)
 CMU_LICENCE = (
     "CMU mocap: free for research and commercial products, do not redistribute the data; "
     "acknowledge mocap.cs.cmu.edu / NSF EIA-0196217"
@@ -63,6 +67,7 @@ class FileOutcome:
     n_snapshots: int = 0
     size: int = 0
     warnings: tuple = ()
+    licence: str | None = None
 
     @property
     def ratio(self) -> float | None:
@@ -324,7 +329,15 @@ def import_paths(
                 warnings = tuple(json.loads(result.source.get("warnings") or "[]"))
                 decide(
                     FileOutcome(
-                        item.path, "imported", "", clip_id, result.n_frames, result.n_snapshots, item.size, warnings
+                        item.path,
+                        "imported",
+                        "",
+                        clip_id,
+                        result.n_frames,
+                        result.n_snapshots,
+                        item.size,
+                        warnings,
+                        result.source.get("licence"),
                     )
                 )
         bar.update(1)

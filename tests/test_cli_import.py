@@ -69,8 +69,13 @@ def test_import_subset_summary_info_and_rerun(mocap, subset, tmp_path, capsys):
         n_frames, n_snaps, ratio = line.split()[:3]
         assert int(n_frames) / int(n_snaps) == pytest.approx(float(ratio[:-1]), abs=0.051)
 
+    # CMU data imported: the acknowledgement its terms ask for.
+    assert "CMU motion capture (3 files; do not redistribute the data): The data used in this project was obtained from mocap.cs.cmu.edu" in out
+    assert "NSF EIA-0196217" in out
+
     info = info_json(db, capsys)
     assert (info["clips"], info["sources"], info["frames"]) == (5, 5, expected_frames)
+    assert info["source_formats"] == {"amc": 2, "bvh": 3} and info["sources_with_licence_note"] == 3
     assert isinstance(info["snapshots"], int) and 5 <= info["snapshots"] < expected_frames
     assert info["clips_user"] == 5 and info["clips_starter"] == 0
 
@@ -78,6 +83,7 @@ def test_import_subset_summary_info_and_rerun(mocap, subset, tmp_path, capsys):
     assert main(["info", "--db", str(db)]) == 0
     text = capsys.readouterr().out
     assert f"clips      5 " in text and f"frames     {expected_frames:,}" in text
+    assert "3 sources are CMU motion capture" in text
 
     from sketchanim.storage.db import Database
 

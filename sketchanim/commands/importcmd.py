@@ -32,6 +32,15 @@ def print_summary(report, out=None) -> None:
             w(f"  {o.n_frames:8d} {o.n_snapshots:7d} {_fmt_ratio(o.ratio)}  {o.path}\n")
             for warning in o.warnings:
                 w(f"           warning: {warning}\n")
+    folders: dict[str, list[int]] = {}
+    for o in imported:
+        acc = folders.setdefault(os.path.dirname(o.path) or ".", [0, 0])
+        acc[0] += o.n_frames
+        acc[1] += o.n_snapshots
+    if len(folders) > 1:
+        w("by folder (frames, snapshots, frames per snapshot):\n")
+        for folder, (f, s) in sorted(folders.items()):
+            w(f"  {f:8d} {s:7d} {_fmt_ratio(f / s if s else None)}  {folder}\n")
     for note in report.notes:
         w(f"note: {note}\n")
     if failed:
@@ -39,6 +48,11 @@ def print_summary(report, out=None) -> None:
         for o in sorted(failed, key=lambda o: o.path):
             # Loader errors name the file already.
             w(f"  {o.reason}\n" if o.path in o.reason else f"  {o.path}: {o.reason}\n")
+    if any(o.licence for o in imported):
+        from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
+
+        n = sum(1 for o in imported if o.licence)
+        w(f"CMU motion capture ({n} files; do not redistribute the data): {CMU_ACKNOWLEDGEMENT}\n")
     secs = max(report.seconds, 1e-9)
     ratio = report.frames / report.snapshots if report.snapshots else None
     w(

@@ -34,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     ratio = info["frames_per_snapshot"]
     print(f"database   {info['path']} ({_size(info['size_bytes'])}, schema version {info['schema_version']})")
-    print(f"sources    {info['sources']:,}")
+    formats = ", ".join(f"{k} {v:,}" for k, v in sorted(info["source_formats"].items()))
+    print(f"sources    {info['sources']:,}" + (f" ({formats})" if formats else ""))
     print(f"clips      {info['clips']:,} (starter library {info['clips_starter']:,}, imported {info['clips_user']:,})")
     print(f"frames     {info['frames']:,} ({info['hours']:.2f} hours of motion)")
     print(
@@ -42,4 +43,8 @@ def run(args: argparse.Namespace) -> int:
         + (f" ({ratio:.1f} frames per snapshot)" if ratio else "")
         + f"; thresholds: mean {info['snapshot_mean_deg']:g} deg, any joint {info['snapshot_max_deg']:g} deg"
     )
+    if info["sources_with_licence_note"]:
+        from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
+
+        print(f"{info['sources_with_licence_note']:,} sources are CMU motion capture: {CMU_ACKNOWLEDGEMENT}")
     return 0
