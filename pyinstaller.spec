@@ -7,8 +7,8 @@ from PyInstaller.utils.hooks import collect_data_files
 a = Analysis(
     ["sketchanim/__main__.py"],
     pathex=[],
-    datas=collect_data_files("sketchanim"),
-    hiddenimports=["sketchanim.commands.inspect"],
+    datas=collect_data_files("sketchanim") + collect_data_files("sketchanim.assets"),
+    hiddenimports=["sketchanim.commands.inspect", "sketchanim.storage.starter"],
     excludes=["tkinter"],
 )
 pyz = PYZ(a.pure)

@@ -178,19 +178,29 @@ def _from_scipy(r: Rotation, shape: tuple[int, ...]) -> np.ndarray:
     return xyzw[..., [3, 0, 1, 2]]
 
 
+_AXIS = {"X": 1, "Y": 2, "Z": 3}
+
+
 def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
     """Quaternions ``[..., 4]`` from Euler angles ``[..., 3]`` listed in ``order``.
 
     ``angles[..., k]`` is the angle about axis ``order[k]``; the rotation is the intrinsic
     product ``R_order[0] @ R_order[1] @ R_order[2]`` (the BVH channel convention).
+    Built directly from one half-angle quaternion per axis: several times faster than
+    scipy's ``Rotation.from_euler`` on the millions of rotations an import converts, and
+    checked against it in the tests.
     """
     order = _check_order(order)
     angles = np.asarray(angles, dtype=np.float64)
-    shape = angles.shape[:-1]
-    if angles.size == 0:
-        return identity(shape)
-    r = Rotation.from_euler(order, angles.reshape(-1, 3), degrees=degrees)
-    return _from_scipy(r, shape)
+    half = np.radians(angles) * 0.5 if degrees else angles * 0.5
+    c, s = np.cos(half), np.sin(half)
+    out = None
+    for k, ax in enumerate(order):
+        q = np.zeros(angles.shape[:-1] + (4,))
+        q[..., 0] = c[..., k]
+        q[..., _AXIS[ax]] = s[..., k]
+        out = q if out is None else mul(out, q)
+    return out
 
 
 def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
