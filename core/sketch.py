@@ -114,7 +114,11 @@ class Stroke:
     joint: str | None = None
 
     def __post_init__(self):
-        a = np.asarray(self.points, dtype=np.float64)
+        try:
+            a = np.asarray(self.points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise SketchError(f"{self.role} stroke: points are not an array of numbers",
+                              None, self.role) from None
         if a.ndim == 2 and a.shape[1] in (2, 3):
             a = np.hstack([a, np.zeros((len(a), 1)) if a.shape[1] == 2 else np.zeros((len(a), 0)),
                            np.ones((len(a), 1))])
@@ -571,6 +575,8 @@ def _loop_centre(xy: np.ndarray) -> tuple[np.ndarray, float]:
 def _limb(i: int, role: str, group: str, cs: CleanStroke, anchor: np.ndarray, L: float):
     """Shoulder/elbow/hand (hip/knee/foot) of one limb stroke; see the module docstring."""
     xy = cs.points
+    # The end nearer the collar (pelvis) is the shoulder (hip). (Favouring the drawing
+    # direction on near ties was tried and made the benchmark worse.)
     rev = np.hypot(*(xy[-1] - anchor)) < np.hypot(*(xy[0] - anchor))
     p = xy[::-1] if rev else xy  # proximal -> distal
     corners = find_corners(p, min_angle_deg=CORNER_MIN_DEG)
@@ -580,17 +586,12 @@ def _limb(i: int, role: str, group: str, cs: CleanStroke, anchor: np.ndarray, L:
     start_i = 0
     rest = list(range(len(corners.index)))
     if anchored:
-        first = None
-        for c in rest:
-            ci = corners.index[c]
-            if (np.hypot(*(p[ci] - anchor)) < SHOULDER_MAX_DIST[role] * L
-                    and corners.fraction[c] < SHOULDER_MAX_FRACTION
-                    and s[ci] < SHOULDER_MAX_DIST[role] * L):
-                first = c
-                break
-            break  # only the first corner along the stroke can be the shoulder
-        if first is not None:
-            start_i = int(corners.index[first])
+        # Only the first corner along the stroke can be the shoulder, and only close to the collar.
+        ci = int(corners.index[0]) if rest else -1
+        if (ci >= 0 and np.hypot(*(p[ci] - anchor)) < SHOULDER_MAX_DIST[role] * L
+                and corners.fraction[0] < SHOULDER_MAX_FRACTION
+                and s[ci] < SHOULDER_MAX_DIST[role] * L):
+            start_i = ci
             rest = rest[1:]
             shoulder = p[start_i].copy()
         else:
