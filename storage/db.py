@@ -573,6 +573,21 @@ class Database:
         with self.db.atomic():
             self.db.execute("DELETE FROM sources WHERE id = ?", [int(source_id)])
 
+    def remove_library(self, library: str) -> int:
+        """Delete every source whose clips are all in ``library`` (e.g. to reinstall the starter
+        library after its sampler changed); returns how many sources went. One transaction."""
+        if library not in LIBRARIES:
+            raise ValueError(f"library must be one of {LIBRARIES}, got {library!r}")
+        with self.db.atomic():
+            ids = [
+                r[0]
+                for r in self.db.execute(
+                    "SELECT source_id FROM clips GROUP BY source_id HAVING SUM(library != ?) = 0", [library]
+                ).fetchall()
+            ]
+            self.db.conn.executemany("DELETE FROM sources WHERE id = ?", [(i,) for i in ids])
+        return len(ids)
+
     # ------------------------------------------------------------------ reading
 
     def count(self, table: str) -> int:

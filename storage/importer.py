@@ -148,8 +148,15 @@ def discover(paths: Iterable[str | os.PathLike]) -> tuple[list[ImportItem], list
         if not p.exists():
             raise ImportUsageError(f"{raw}: no such file or folder")
         if p.is_dir():
+            # Hidden files and folders (".", e.g. macOS "._x.bvh" forks) are not motion.
             found = sorted(
-                (q for q in p.rglob("*") if q.suffix.lower() in CLIP_SUFFIXES and q.is_file()),
+                (
+                    q
+                    for q in p.rglob("*")
+                    if q.suffix.lower() in CLIP_SUFFIXES
+                    and not any(part.startswith(".") for part in q.relative_to(p).parts)
+                    and q.is_file()
+                ),
                 key=lambda q: str(q),
             )
             for q in found:

@@ -146,6 +146,15 @@ def test_remove_source_cascades(db):
     assert db.count("snapshots") == db.clip(keep).n_snapshots
 
 
+def test_remove_library(db):
+    db.add_clip(synthetic_clip(seed=1), sha256="3" * 64)
+    db.add_clip(synthetic_clip(seed=2, source="starter/wave"), sha256="4" * 64, library="starter")
+    db.add_clip(synthetic_clip(seed=3, source="starter/walk"), sha256="6" * 64, library="starter")
+    assert db.remove_library("starter") == 2
+    assert [c.library for c in db.clips()] == ["user"] and db.count("sources") == 1
+    assert db.count("snapshots") == db.clips()[0].n_snapshots
+
+
 def test_old_version_migrates(tmp_path):
     path = tmp_path / "old.sqlite"
     clip = synthetic_clip(seed=5)

@@ -40,6 +40,9 @@ def make_tree(root: Path, n=6, frames=150):
         paths.append(p)
     (root / "a" / "01.asf").write_text("skeleton")  # found in a folder: silently not a clip
     (root / "a" / "notes.txt").write_text("ignored")
+    (root / "a" / "._take_01.bvh").write_text("macOS fork")  # hidden: not motion
+    (root / ".trash").mkdir()
+    (root / ".trash" / "old.bvh").write_text("seed 1 frames 10")
     return paths
 
 
