@@ -34,9 +34,12 @@ from sketchanim.core.sketchgen import (  # noqa: E402
 def evaluate(poses: np.ndarray, rng: np.random.Generator, **gen_kw) -> dict:
     errs, sides, failures, per_joint = [], [], [], []
     t0 = time.perf_counter()
+    t_rec = 0.0
     for k, p in enumerate(poses):
         g = generate_sketch(p, rng, **gen_kw)
+        t1 = time.perf_counter()
         r = reconstruct(g.sketch)
+        t_rec += time.perf_counter() - t1
         e, sw = best_assignment_errors(r.positions, g.truth)
         rel = e / g.height_px
         errs.append(np.median(rel))
@@ -48,7 +51,7 @@ def evaluate(poses: np.ndarray, rng: np.random.Generator, **gen_kw) -> dict:
     dt = time.perf_counter() - t0
     per_joint = np.array(per_joint)
     return {"per_sketch_median": np.array(errs), "per_joint": per_joint, "sides": np.array(sides),
-            "failures": failures, "seconds": dt}
+            "failures": failures, "seconds": dt, "reconstruct_seconds": t_rec}
 
 
 def main(argv=None) -> int:
@@ -86,7 +89,8 @@ def main(argv=None) -> int:
     res = evaluate(poses, rng, wobble=a.wobble)
     pj = res["per_joint"]
     allj = pj.ravel()
-    print(f"sketches: {len(poses)}  reconstruct+generate: {1000 * res['seconds'] / len(poses):.2f} ms each")
+    print(f"sketches: {len(poses)}  reconstruct: {1000 * res['reconstruct_seconds'] / len(poses):.2f} ms "
+          f"each (generate + reconstruct {1000 * res['seconds'] / len(poses):.2f} ms)")
     print(f"median 2D joint error: {100 * np.median(allj):.2f}% of figure height "
           f"(p90 {100 * np.percentile(allj, 90):.2f}%, p99 {100 * np.percentile(allj, 99):.2f}%)  "
           f"[target <= 3%]")

@@ -91,6 +91,15 @@ class SketchError(ValueError):
         self.role = role
 
 
+def _freeze_arrays(obj) -> None:
+    """Make every ndarray field of a frozen dataclass read-only (results are shared, not copied)."""
+    for name, v in vars(obj).items():
+        if isinstance(v, np.ndarray):
+            a = np.array(v)
+            a.setflags(write=False)
+            object.__setattr__(obj, name, a)
+
+
 def _label(index: int, role: str) -> str:
     return f"stroke {index} ({role})"
 
@@ -191,6 +200,9 @@ class StrokeReport:
     corner_angles_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
+    def __post_init__(self):
+        _freeze_arrays(self)
+
 
 @dataclass(frozen=True, eq=False)
 class MotionCurve:
@@ -239,6 +251,9 @@ class MotionCurve:
     derivative: np.ndarray
     curvature: np.ndarray
 
+    def __post_init__(self):
+        _freeze_arrays(self)
+
     def to_frame(self, xy: np.ndarray) -> np.ndarray:
         """Express other image points ``[k, 2]`` (pixels, y down) in this curve's feature frame."""
         return to_frame(xy, self.origin, self.axes)
@@ -282,6 +297,9 @@ class RotationCurve:
     tilt: float
     normals: np.ndarray
     angle: float
+
+    def __post_init__(self):
+        _freeze_arrays(self)
 
 
 UP_LEFT, UP_RIGHT, DOWN_LEFT, DOWN_RIGHT = 0, 1, 2, 3
@@ -885,7 +903,9 @@ def rotation_curve(points, positions: np.ndarray, present: np.ndarray, joint: st
     # Unproject to a circle: coordinates along the axes, the minor one stretched.
     rel = up - centre_up
     u = rel @ major / radii[0]
-    v = rel @ minor_dir / max(radii[1], 1e-9 * radii[0])
+    # A circle seen nearly edge-on is a line: stretching its noise by 1/ratio would invent
+    # turns, so the stretch is capped at 20x.
+    v = rel @ minor_dir / max(radii[1], 0.05 * radii[0])
     phi = np.unwrap(np.arctan2(v, u))
     angle = float(phi[-1] - phi[0])
     # Normal of the circle's plane in camera coordinates: tilted from the view axis (z) about

@@ -164,3 +164,14 @@ def test_curve_frame_axes_are_orthonormal():
     _, axes = curve_frame(arch())
     assert np.allclose(axes @ axes.T, np.eye(2), atol=1e-9)
     assert np.linalg.det(axes) == pytest.approx(1.0)
+
+
+def test_edge_on_rotation_curve_is_finite():
+    pos, present = pose_arrays()
+    rng = np.random.default_rng(2)
+    x = np.linspace(250, 350, 60)
+    xy = np.column_stack([x, 400 + rng.normal(0, 0.2, x.size)])
+    r = rotation_curve(xy, pos, present)
+    assert np.isfinite(r.angle) and abs(r.angle) < 2 * np.pi
+    assert r.tilt > np.deg2rad(70)
+    assert np.isfinite(r.normals).all()
