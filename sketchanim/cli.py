@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("sketchanim.commands.inspect", "show how a motion file is read and mapped"),
     "import": ("sketchanim.commands.importcmd", "import BVH and ASF/AMC files or folders into the snapshot database"),
     "info": ("sketchanim.commands.info", "clips, frames, snapshots, sources and size of the snapshot database"),
+    "library": ("sketchanim.commands.library", "motion libraries: download-cmu downloads and imports CMU's collection"),
 }
 
 
