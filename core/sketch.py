@@ -28,8 +28,6 @@ How the joints are found (all distances relative to the spine's length ``L``):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
-
 import cv2
 import numpy as np
 
@@ -45,7 +43,6 @@ from .strokes import (
     point_at_fraction,
     point_at_length,
     resample,
-    smooth,
 )
 
 BODY_ORDER: tuple[str, ...] = ("spine", "head", "arm", "arm", "leg", "leg")

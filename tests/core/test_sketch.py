@@ -14,7 +14,7 @@ from sketchanim.core.sketch import (
 )
 from sketchanim.core.skeleton import CANONICAL_NAMES
 
-from sketch_shapes import TOL, T, figure, loop, polyline  # noqa: E402  (tests/core on sys.path)
+from sketch_shapes import TOL, T, figure, polyline  # noqa: E402  (tests/core on sys.path)
 
 
 def check(pose: SketchPose, names=None, tol=TOL, swap_arms=False):
@@ -243,3 +243,14 @@ def test_to_pose2d_for_the_matcher():
     assert np.array_equal(q.present, pose.present)
     assert np.allclose(q.points[q.present], pose.positions[pose.present])
     assert q.lr_known is False
+
+
+def test_stroke_dicts_as_the_canvas_sends_them():
+    strokes = [{"role": s.role, "points": s.points.tolist(), "tilt": []} for s in figure()[:4]]
+    strokes.append({"role": "motion", "points": [[420, 380, 0, 1], [450, 350, 0.1, 1], [480, 330, 0.2, 1]],
+                    "joint": "l_hand"})
+    pose = reconstruct(strokes, allow_partial=True)
+    check(pose, ["pelvis", "collar", "l_hand", "r_elbow"])
+    assert pose.motion_curves[0].joint == "l_hand"
+    bad = strokes[:3] + [{"role": "arm", "points": [[1, 1, 0, 1]] * 3}]
+    _err(bad, r"stroke 3 \(arm\)", 3, "arm", allow_partial=True)
