@@ -133,6 +133,16 @@ def _local_error(exc: OSError, path: Path, doing: str, kept: str) -> DownloadErr
     return DownloadError(f"cannot write {path} while {doing} ({exc.strerror or exc}); {kept}")
 
 
+def _check_free_space(folder: Path, need: int, what: str, kept: str) -> None:
+    """Refuse up front what cannot fit, rather than fill the disk and fail half way."""
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return
+    if need > free:
+        raise DownloadError(f"not enough free space in {folder} {what}: {_mib(need)} needed, {_mib(free)} free; {kept}")
+
+
 # --------------------------------------------------------------------------- HTTP
 
 
@@ -315,6 +325,8 @@ def download(
                         _write_validator(meta, url, resp.headers)
                     else:
                         raise DownloadError(f"{url}: unexpected HTTP {status} {resp.reason}")
+                    if total is not None:
+                        _check_free_space(part.parent, total - n, f"to download {dest.name}", kept)
                     if bar is None:
                         bar = _progress_bar(total, n, desc, progress)
                     else:
@@ -752,14 +764,7 @@ def extract_archive(
                 pass
             todo.append((info, target))
         need = sum(info.file_size for info, _ in todo)
-        try:
-            free = shutil.disk_usage(root).free
-        except OSError:
-            free = None
-        if free is not None and need > free:
-            raise DownloadError(
-                f"not enough free space in {root} to unpack {archive.name}: {_mib(need)} needed, {_mib(free)} free"
-            )
+        _check_free_space(root, need, f"to unpack {archive.name}", "files unpacked so far are kept")
         bar = _progress_bar(need, 0, "extracting", progress)
         written = 0
         try:

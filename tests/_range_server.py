@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import re
 import threading
+import time
 import zipfile
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -72,6 +73,12 @@ class _Handler(BaseHTTPRequestHandler):
             self.wfile.flush()
             self.close_connection = True
             return
+        if srv.throttle:  # slowly, so that a test can interrupt the client mid-body
+            for i in range(0, len(body), 4096):
+                self.wfile.write(body[i : i + 4096])
+                self.wfile.flush()
+                time.sleep(srv.throttle)
+            return
         self.wfile.write(body)
 
 
@@ -86,6 +93,8 @@ class RangeServer:
         Close the connection after this many body bytes of a response ...
     drops_left : int
         ... for this many responses (-1: every one).
+    throttle : float
+        Seconds to wait after each 4 KiB of body (0: send at once).
     requests : list of dict
         ``{"path", "range", "if_range"}`` of each request, in order.
     """
@@ -95,6 +104,7 @@ class RangeServer:
         self.honour_range = True
         self.drop_after: int | None = None
         self.drops_left = 0
+        self.throttle = 0.0
         self.requests: list[dict] = []
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
         self.httpd.owner = self  # type: ignore[attr-defined]

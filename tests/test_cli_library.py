@@ -6,6 +6,10 @@ import contextlib
 import csv
 import io
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -109,6 +113,35 @@ def test_interrupted_download_resumes_on_the_next_run(server, cmu_zip, mocap, tm
     assert rc == 0, out + err
     assert [r["range"] for r in server.requests] == ["bytes=20000-"]
     assert "resuming: " in out and "resumed after" in out
+    assert (dest / NAME).read_bytes() == cmu_zip
+    assert clip_frames(db) == expected_frames(mocap)
+
+
+def test_ctrl_c_keeps_the_part_and_the_next_run_resumes(server, cmu_zip, mocap, tmp_path):
+    dest, db = tmp_path / "dl", tmp_path / "lib.sqlite"
+    part = part_path(dest / NAME)
+    server.throttle = 0.1  # about 3 s for the whole zip; interrupted well before
+    cmd = [sys.executable, "-m", "sketchanim", "library", "download-cmu", "--url", server.url(NAME),
+           "--dest", str(dest), "--db", str(db), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not (part.exists() and part.stat().st_size > 0) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, out + err
+    assert "interrupted" in err and "run again to resume" in err
+    kept = part.stat().st_size
+    assert 0 < kept < len(cmu_zip) and not (dest / NAME).exists() and not db.exists()
+
+    server.throttle = 0.0
+    server.requests.clear()
+    rc, out, err = cli("--url", server.url(NAME), "--dest", str(dest), "--db", str(db))
+    assert rc == 0, out + err
+    assert [r["range"] for r in server.requests] == [f"bytes={kept}-"]
     assert (dest / NAME).read_bytes() == cmu_zip
     assert clip_frames(db) == expected_frames(mocap)
 

@@ -160,6 +160,22 @@ def test_disk_full_keeps_the_part(server, cmu_zip, tmp_path, monkeypatch):
     assert dest.read_bytes() == cmu_zip
 
 
+def test_too_little_free_space_is_refused_up_front(server, cmu_zip, tmp_path, monkeypatch):
+    usage = dl.shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(dl.shutil, "disk_usage", lambda p: usage._replace(free=50_000))
+    dest = tmp_path / NAME
+    dl.part_path(dest).write_bytes(cmu_zip[:1000])
+    with pytest.raises(dl.DownloadError, match=r"not enough free space in .* to download allasfamc.zip: 0.1 MiB needed, 0.0 MiB free; run again"):
+        dl.download(server.url(NAME), dest)
+    assert dl.part_path(dest).stat().st_size == 1000  # kept for when there is room
+    monkeypatch.undo()
+    dl.download(server.url(NAME), dest)
+    monkeypatch.setattr(dl.shutil, "disk_usage", lambda p: usage._replace(free=50_000))
+    with pytest.raises(dl.DownloadError, match=r"not enough free space in .* to unpack allasfamc.zip: 0.4 MiB needed"):
+        dl.extract_archive(dest, tmp_path / "out")
+    assert not list((tmp_path / "out").rglob("*.am*"))
+
+
 def test_keyboard_interrupt_leaves_the_part(server, cmu_zip, tmp_path, monkeypatch, capsys):
     class Interrupt(io.FileIO):
         def write(self, b):
