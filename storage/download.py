@@ -620,6 +620,7 @@ def ensure_archive(
     *,
     sha256: str | None = None,
     limits: ExtractLimits = ExtractLimits(),
+    log: Callable[[str], None] | None = None,
     **download_kwargs,
 ) -> tuple[ArchiveCheck, DownloadResult | None]:
     """A verified ``archive``: downloaded from ``url`` (resuming) unless already there and verified.
@@ -637,6 +638,8 @@ def ensure_archive(
         Its folder is created if missing.
     sha256 : str, optional
         Known hex digest to check.
+    log : callable, optional
+        ``log(line)`` before the slow steps (verifying reads the whole archive).
     **download_kwargs
         Passed to :func:`download` (``retries``, ``backoff``, ``timeout``, ``progress``, ...).
 
@@ -664,6 +667,8 @@ def ensure_archive(
             return check, None
     else:
         result = download(url, archive, **download_kwargs)
+    if log is not None:
+        log(f"verifying {archive.name} (every member's CRC, sha256)")
     try:
         check = verify_archive(archive, sha256=want, limits=limits)
     except UnsafeArchiveError:

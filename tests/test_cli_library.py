@@ -72,7 +72,7 @@ def test_first_run_downloads_verifies_unpacks_and_imports(imported, cmu_zip, moc
     assert [r["range"] for r in requests] == [None]
     assert (dest / NAME).read_bytes() == cmu_zip
     assert manifest_path(dest / NAME).is_file() and not part_path(dest / NAME).exists()
-    assert "verified: " in out and "2 ASF and 2 AMC files" in out
+    assert "verifying allasfamc.zip" in out and "verified: " in out and "2 ASF and 2 AMC files" in out
     assert "4 files written, 0 already there" in out
     for _, name in CMU_SUBSET:
         assert (dest / "cmu-asfamc" / name).is_file()
@@ -94,6 +94,7 @@ def test_rerun_downloads_nothing_and_imports_nothing(imported, server, mocap):
     assert rc == 0, out + err
     assert server.requests == []
     assert "nothing to download" in out and "0 files written, 4 already there" in out
+    assert "verifying" not in out  # the manifest vouches for the unchanged archive
     assert "2 files: 0 imported, 2 skipped as already present, 0 failed" in out
     assert clip_frames(db) == expected_frames(mocap)
 

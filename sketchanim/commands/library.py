@@ -86,7 +86,8 @@ def _download_cmu(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     try:
         check, fetched = dl.ensure_archive(
-            args.url, archive, sha256=args.sha256, retries=args.retries, timeout=args.timeout, progress=progress
+            args.url, archive, sha256=args.sha256, retries=args.retries, timeout=args.timeout, progress=progress,
+            log=lambda line: print(line, flush=True),
         )
     except dl.DownloadError as exc:
         raise UserError(str(exc)) from None

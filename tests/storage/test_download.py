@@ -263,6 +263,20 @@ def test_ensure_archive_moves_a_corrupt_download_aside(server, cmu_zip, tmp_path
     assert res.transferred == len(cmu_zip) and check.amc == 2
 
 
+def test_ensure_archive_uses_a_zip_placed_by_hand(server, cmu_zip, tmp_path):
+    archive = tmp_path / NAME
+    archive.write_bytes(b"not a zip")
+    with pytest.raises(dl.ArchiveError, match=r"not a valid zip archive .*; delete .*allasfamc.zip to download it again"):
+        dl.ensure_archive(server.url(NAME), archive)
+    assert archive.exists()  # not ours to move
+    archive.write_bytes(cmu_zip)
+    lines = []
+    check, res = dl.ensure_archive(server.url(NAME), archive, log=lines.append)
+    assert res is None and check.amc == 2 and lines == ["verifying allasfamc.zip (every member's CRC, sha256)"]
+    assert dl.read_manifest(archive)["sha256"] == check.sha256
+    assert server.requests == []
+
+
 # --------------------------------------------------------------------------- extraction
 
 
