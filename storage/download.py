@@ -236,7 +236,9 @@ def download(
     dest : path
         The final file; its folder must exist. An existing ``dest`` is overwritten.
     retries : int
-        Transient failures in a row (no byte received in between) tolerated before giving up.
+        Transient failures in a row tolerated before giving up; a response that gets further
+        into the file than any before resets the count (a server that ignores Range and drops
+        at the same place each time is given up on).
     backoff : float
         Seconds before the first retry; doubled for each further one.
     timeout : float
@@ -264,6 +266,7 @@ def download(
     transferred = 0
     requests = 0
     failures = 0
+    best = resumed_from  # furthest byte reached: only going further resets the retry budget
     bar = None
     kept = "run again to resume"
 
@@ -294,7 +297,7 @@ def download(
                     exc.close()
                     if exc.code == 416:  # nothing left to send from offset n
                         _, _, total = _parse_content_range(exc.headers.get("Content-Range"))
-                        if total is None or total == n:
+                        if n and (total is None or total == n):
                             # Complete (or the server does not say: the zip checks decide).
                             break
                         if n > total:  # a .part longer than the file: not this file's start
@@ -336,6 +339,7 @@ def download(
                         f = _open_part(part, mode)
                     except OSError as exc:
                         raise _local_error(exc, part, "downloading to", kept) from None
+                    pos = n
                     with f:
                         while True:
                             block = resp.read(chunk_size)
@@ -346,7 +350,9 @@ def download(
                             except OSError as exc:
                                 raise _local_error(exc, part, "downloading to", kept) from None
                             transferred += len(block)
-                            failures = 0  # progress: the retry budget starts afresh
+                            pos += len(block)
+                            if pos > best:  # new ground: the retry budget starts afresh
+                                best, failures = pos, 0
                             bar.update(len(block))
                 size = have()
                 if total is not None and size < total:

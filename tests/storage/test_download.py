@@ -142,6 +142,15 @@ def test_drops_exhausting_retries_keep_the_part(server, cmu_zip, tmp_path):
     assert dest.read_bytes() == cmu_zip
 
 
+def test_a_server_that_ignores_range_and_keeps_dropping_is_given_up_on(server, cmu_zip, tmp_path):
+    server.honour_range = False
+    server.drop(after=10_000, times=-1)
+    sleeps = []
+    with pytest.raises(dl.DownloadError, match="gave up after 3 tries"):
+        dl.download(server.url(NAME), tmp_path / NAME, retries=2, sleep=no_sleep(sleeps))
+    assert ranges(server) == [None, "bytes=10000-", "bytes=10000-"] and len(sleeps) == 2
+
+
 def test_disk_full_keeps_the_part(server, cmu_zip, tmp_path, monkeypatch):
     class Full(io.FileIO):
         def write(self, b):
