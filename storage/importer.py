@@ -283,7 +283,9 @@ def import_paths(
     progress : bool or None
         Show a tqdm bar (None: when stderr is a terminal).
     on_outcome : callable, optional
-        Called with each :class:`FileOutcome` as it is decided.
+        Called with each :class:`FileOutcome` as it is decided. An exception it raises stops
+        the import (to cancel): it propagates after the file just committed, queued work is
+        dropped, and everything committed so far stays.
 
     Raises
     ------
@@ -377,45 +379,74 @@ def _watch_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="watch-parent", daemon=True).start()
 
 
+def _pool(ctx, workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(),))
+
+
 def _run_pool(todo, jobs, mean_deg, max_deg, load, commit) -> None:
     # spawn: the same on every platform, and safe with the threads tqdm and numba may start.
     ctx = multiprocessing.get_context("spawn")
-    pending = list(reversed(todo))
-    tries: dict[str, int] = {}
-    # A small window keeps memory bounded (a prepared clip holds all its frames) while every
-    # worker stays busy.
-    window = 2 * jobs
-    while pending:
-        broken = False
-        with ProcessPoolExecutor(
-            max_workers=jobs, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(),)
-        ) as pool:
-            running: dict = {}
-            while True:
-                while not broken and pending and len(running) < window:
-                    item, sha = pending.pop()
+    pending = list(reversed(todo))  # pop() takes them in order
+    suspects: list = []
+    while pending or suspects:
+        if suspects:
+            # A worker died with these in flight and which one did it is unknown: they run
+            # one at a time in a single worker, so a death now names its file exactly; that
+            # file fails and the others import.
+            pool = None
+            try:
+                while suspects:
+                    item, sha = suspects.pop(0)
+                    pool = pool or _pool(ctx, 1)
                     try:
-                        running[pool.submit(prepare_file, item, sha, mean_deg, max_deg, load)] = (item, sha)
+                        status, result = pool.submit(prepare_file, item, sha, mean_deg, max_deg, load).result()
                     except BrokenProcessPool:
-                        pending.append((item, sha))
-                        broken = True
-                if not running:
-                    break
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for fut in sorted(done, key=lambda f: running[f][0].path):
-                    item, sha = running.pop(fut)
-                    try:
-                        status, result = fut.result()
-                    except BrokenProcessPool:
-                        # A worker died (out of memory, a crash in native code): which file
-                        # did it is unknown, so every file in flight gets one more try in a
-                        # fresh pool, and fails on a second death.
-                        broken = True
-                        tries[item.path] = tries.get(item.path, 0) + 1
-                        if tries[item.path] < 2:
-                            pending.append((item, sha))
-                            continue
                         status, result = "failed", f"{item.path}: the worker process loading it died (out of memory?)"
+                        pool.shutdown(wait=True)
+                        pool = None
                     except Exception as exc:  # e.g. a result that could not be pickled
                         status, result = "failed", f"{item.path}: worker error {type(exc).__name__}: {exc}"
                     commit(item, status, result)
+            finally:
+                if pool is not None:
+                    pool.shutdown(wait=True, cancel_futures=True)
+            continue
+        with _pool(ctx, jobs) as pool:
+            try:
+                _drain(pool, 2 * jobs, pending, suspects, mean_deg, max_deg, load, commit)
+            except BaseException:  # cancelled (or the writer failed): drop the queued work
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+
+
+def _drain(pool, window, pending, suspects, mean_deg, max_deg, load, commit) -> None:
+    """Feed ``pool`` from ``pending`` and commit each result as it comes, until nothing runs.
+
+    At most ``window`` files are in flight, which bounds memory (a prepared clip holds all its
+    frames) while keeping every worker busy. When a worker dies the pool is broken: submitting
+    stops and the files that were in flight go to ``suspects``.
+    """
+    running: dict = {}
+    broken = False
+    while True:
+        while not broken and pending and len(running) < window:
+            item, sha = pending.pop()
+            try:
+                running[pool.submit(prepare_file, item, sha, mean_deg, max_deg, load)] = (item, sha)
+            except BrokenProcessPool:
+                pending.append((item, sha))
+                broken = True
+        if not running:
+            return
+        done, _ = wait(running, return_when=FIRST_COMPLETED)
+        for fut in sorted(done, key=lambda f: running[f][0].path):
+            item, sha = running.pop(fut)
+            try:
+                status, result = fut.result()
+            except BrokenProcessPool:
+                broken = True
+                suspects.append((item, sha))
+                continue
+            except Exception as exc:  # e.g. a result that could not be pickled
+                status, result = "failed", f"{item.path}: worker error {type(exc).__name__}: {exc}"
+            commit(item, status, result)

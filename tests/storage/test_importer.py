@@ -1,6 +1,7 @@
 """The importer (storage/importer.py) with an injected loader: synthetic "files" whose text
 names a seed and a frame count, so that these tests need neither real data nor the parsers."""
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,13 @@ def fake_load(path):
 
 def exploding_load(path):
     raise RuntimeError("boom")
+
+
+def crashing_load(path):
+    """Like fake_load, but a file saying "crash" kills its worker process outright."""
+    if Path(path).read_text().strip() == "crash":
+        os._exit(3)
+    return fake_load(path)
 
 
 def make_tree(root: Path, n=6, frames=150):
@@ -116,18 +124,48 @@ def test_same_content_twice_in_one_run(db, tmp_path):
     assert db.count("sources") == 1
 
 
-def test_two_workers_give_the_same_database(tmp_path):
+def test_two_workers_same_database_and_a_dying_worker_fails_its_file_only(tmp_path):
+    make_tree(tmp_path / "data", n=4)
+
+    def content(d, skip=()):
+        clips = [c for c in d.clips() if Path(c.source).name not in skip]
+        s = d.load_snapshots()
+        keep = np.isin(s.clip_ids, [c.id for c in clips])
+        return sorted((c.source, c.n_frames, c.n_snapshots) for c in clips), float(s.positions[keep].sum())
+
+    with Database.open(tmp_path / "j1.sqlite") as d:
+        assert len(importer.import_paths(d, [tmp_path / "data"], jobs=1, load=fake_load).imported) == 4
+        one = content(d)
+    # A worker dying (os._exit) fails that file only; the rest import in the same run.
+    (tmp_path / "data" / "a" / "00_crash.bvh").write_text("crash")
+    (tmp_path / "data" / "a" / "01_fine.bvh").write_text("seed 77 frames 50")
+    with Database.open(tmp_path / "j2.sqlite") as d:
+        report = importer.import_paths(d, [tmp_path / "data"], jobs=2, load=crashing_load)
+        [failed] = report.failed
+        assert failed.path.endswith("00_crash.bvh") and "worker process loading it died" in failed.reason
+        assert len(report.imported) == 5 and d.count("clips") == 5
+        two = content(d, skip=("01_fine.bvh",))
+    assert one[0] == two[0]
+    assert one[1] == pytest.approx(two[1], rel=1e-6)
+
+
+def test_on_outcome_raising_cancels_after_the_committed_file(db, tmp_path):
     make_tree(tmp_path / "data", n=5)
-    results = []
-    for jobs in (1, 2):
-        with Database.open(tmp_path / f"j{jobs}.sqlite") as d:
-            report = importer.import_paths(d, [tmp_path / "data"], jobs=jobs, load=fake_load)
-            assert len(report.imported) == 5
-            s = d.load_snapshots()
-            results.append((sorted((c.source, c.n_frames, c.n_snapshots) for c in d.clips()), s.positions.sum(), len(s)))
-    assert results[0][0] == results[1][0]
-    assert results[0][2] == results[1][2]
-    assert results[0][1] == pytest.approx(results[1][1], rel=1e-6)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_two(o):
+        if len(seen) == 1:
+            raise Stop
+        seen.append(o)
+
+    seen = []
+    with pytest.raises(Stop):
+        importer.import_paths(db, [tmp_path / "data"], load=fake_load, on_outcome=stop_after_two)
+    assert db.count("clips") == 2  # the second file was committed before it was reported
+    report = importer.import_paths(db, [tmp_path / "data"], load=fake_load)
+    assert (len(report.present), len(report.imported)) == (2, 3)
 
 
 def test_licence_note_for_cmu_looking_sources():
