@@ -16,7 +16,8 @@ How the joints are found (all distances relative to the spine's length ``L``):
   fitted ellipse's centre and the neck where the line to the collar crosses the loop; a short
   open stroke is the neck-to-head bone: its end nearer the collar is the neck.
 - arm (leg likewise, with pelvis and hip): the end nearer the collar (pelvis) is the
-  shoulder (hip) end, so either drawing direction works. If that end starts at the collar
+  shoulder (hip) end, so either drawing direction works; "nearer" also weighs how far the
+  end lies along the spine (shoulders sit beside the collar, a hand on the chest below it). If that end starts at the collar
   (within ``ANCHOR_RADIUS * L``), the stroke includes the collar-to-shoulder segment and the
   shoulder is its first sharp corner close to the collar; otherwise the shoulder is the end
   point. The elbow (knee) is the sharp corner between shoulder and hand farthest from the
@@ -67,6 +68,7 @@ SHOULDER_MAX_FRACTION = 0.42  # ... and within this fraction of the limb stroke'
 DEFAULT_SHOULDER_DIST = {"arm": 0.3, "leg": 0.0}
 CORNER_MIN_DEG = 25.0         # a "sharp angle" (turning angle) for elbows and knees
 MIN_SPINE_PX = 2.0            # a shorter spine is degenerate
+ALONG_SPINE_WEIGHT = 2.0      # limb direction: weight of an end's offset along the spine
 SOFT_BEND_MIN = 0.04          # no sharp corner: a bend this far off the limb line (x its length) ...
 SOFT_BEND_DEG = 8.0           # ... and turning at least this much is the elbow/knee
 
@@ -535,7 +537,7 @@ def reconstruct(strokes, *, allow_partial: bool = False) -> SketchPose:
         anchor = collar if role == "arm" else pelvis
         for k, (i, cs) in enumerate(limbs[role]):
             group = "lr"[k]
-            j0, j1, j2, rep = _limb(i, role, group, cs, anchor, L)
+            j0, j1, j2, rep = _limb(i, role, group, cs, anchor, L, (collar - pelvis) / L)
             n0, n1, n2 = (f"{group}_{n}" for n in names[role])
             put(n0, j0)
             put(n1, j1)
@@ -587,12 +589,23 @@ def _loop_centre(xy: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, radius
 
 
-def _limb(i: int, role: str, group: str, cs: CleanStroke, anchor: np.ndarray, L: float):
-    """Shoulder/elbow/hand (hip/knee/foot) of one limb stroke; see the module docstring."""
+def _proximity(e: np.ndarray, anchor: np.ndarray, axis: np.ndarray) -> float:
+    """Distance of a stroke end from the collar/pelvis, plus its offset along the spine axis."""
+    d = e - anchor
+    return float(np.hypot(*d) + ALONG_SPINE_WEIGHT * abs(d @ axis))
+
+
+def _limb(i: int, role: str, group: str, cs: CleanStroke, anchor: np.ndarray, L: float,
+          axis: np.ndarray):
+    """Shoulder/elbow/hand (hip/knee/foot) of one limb stroke; see the module docstring.
+
+    ``axis`` is the unit spine direction (pelvis to collar) in pixels.
+    """
     xy = cs.points
-    # The end nearer the collar (pelvis) is the shoulder (hip). (Favouring the drawing
-    # direction on near ties was tried and made the benchmark worse.)
-    rev = np.hypot(*(xy[-1] - anchor)) < np.hypot(*(xy[0] - anchor))
+    # The end nearer the collar (pelvis) is the shoulder (hip), where "nearer" also counts how
+    # far the end lies along the spine: shoulders sit beside the collar, at its height, while a
+    # hand resting on the chest lies down the spine (hips and a folded-back foot likewise).
+    rev = _proximity(xy[-1], anchor, axis) < _proximity(xy[0], anchor, axis)
     p = xy[::-1] if rev else xy  # proximal -> distal
     corners = find_corners(p, min_angle_deg=CORNER_MIN_DEG)
     s = arc_length(p)

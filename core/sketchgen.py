@@ -4,7 +4,8 @@ A 3D canonical pose (``[18, 3]`` metres, Y up) is projected orthographically by 
 camera; the six body strokes are drawn through the projected joints the way a person would:
 either direction, with or without the collar-to-shoulder and pelvis-to-hip segments, arms and
 legs in random order, a loop or a short stroke for the head, with low-frequency wobble,
-small placement errors, overshoot at the end, pen hooks, uneven speed and varying pressure.
+rounded corners, small placement errors, overshoot at the end, pen hooks, uneven speed and
+varying pressure.
 Used by ``bench/sketch_reconstruction.py`` and by the matcher's benchmarks.
 """
 
@@ -116,11 +117,13 @@ def random_camera(rng: np.random.Generator, positions: np.ndarray, canvas=CANVAS
 
 def _draw(rng: np.random.Generator, verts: np.ndarray, H: float, *, overshoot: bool,
           hook_start: bool, hook_end: bool, wobble: float = 0.01, jitter: float = 0.4,
-          closed_path: bool = False) -> np.ndarray:
+          closed_path: bool = False, rounding: float = 0.0) -> np.ndarray:
     """Render a polyline ``[k, 2]`` (pixels) as raw tablet samples ``[n, 4]``.
 
     ``wobble`` is the standard deviation of each of three smooth sideways waves, as a
-    fraction of the stroke's length; ``jitter`` is per-sample hand noise in pixels.
+    fraction of the stroke's length; ``jitter`` is per-sample hand noise in pixels;
+    ``rounding`` the largest share of the shorter neighbouring segment that a corner is cut
+    by (a quadratic curve instead of a sharp vertex).
     """
     verts = np.asarray(verts, dtype=np.float64)
     seg = np.linalg.norm(np.diff(verts, axis=0), axis=1)
@@ -129,6 +132,8 @@ def _draw(rng: np.random.Generator, verts: np.ndarray, H: float, *, overshoot: b
         verts = verts[keep]
     if len(verts) < 2:
         verts = np.vstack([verts[0], verts[0] + 1e-3])
+    if rounding > 0 and len(verts) > 2 and not closed_path:
+        verts = _round_corners(rng, verts, rounding)
     if overshoot:
         d = verts[-1] - verts[-2]
         nd = np.linalg.norm(d)
@@ -184,10 +189,29 @@ def _draw(rng: np.random.Generator, verts: np.ndarray, H: float, *, overshoot: b
     return pts
 
 
+def _round_corners(rng: np.random.Generator, verts: np.ndarray, rounding: float) -> np.ndarray:
+    """Replace inner vertices by quadratic Bezier arcs cutting a random share of each corner."""
+    out = [verts[0]]
+    for k in range(1, len(verts) - 1):
+        a, v, b = verts[k - 1], verts[k], verts[k + 1]
+        la, lb = np.linalg.norm(v - a), np.linalg.norm(b - v)
+        r = rng.uniform(0, rounding) * min(la, lb)
+        if r <= 0 or la == 0 or lb == 0:
+            out.append(v)
+            continue
+        p0 = v + (a - v) / la * r
+        p2 = v + (b - v) / lb * r
+        u = np.linspace(0, 1, 9)[:, None]
+        out += list((1 - u) ** 2 * p0 + 2 * u * (1 - u) * v + u ** 2 * p2)
+    out.append(verts[-1])
+    return np.array(out)
+
+
 def generate_sketch(positions: np.ndarray, rng: np.random.Generator, camera: Camera | None = None,
                     canvas=CANVAS, place_sigma: float = 0.004, p_loop: float = 0.6,
                     p_anchor: float = 0.5, p_reverse: float = 0.35, p_hook: float = 0.25,
-                    p_overshoot: float = 0.5, wobble: float = 0.01) -> GeneratedSketch:
+                    p_overshoot: float = 0.5, wobble: float = 0.01,
+                    rounding: float = 0.25) -> GeneratedSketch:
     """Draw one synthetic sketch of the 3D pose ``positions`` ``[18, 3]`` (metres, Y up).
 
     Parameters
@@ -204,6 +228,9 @@ def generate_sketch(positions: np.ndarray, rng: np.random.Generator, camera: Cam
     wobble : float
         Standard deviation of each of the three smooth sideways waves of a stroke, as a
         fraction of that stroke's length (0.01: a 200 px arm drifts by about 3-4 px).
+    rounding : float
+        Corners (elbows, knees, shoulders) are cut by up to this share of the shorter
+        neighbouring segment: people draw bends, not exact vertices.
     """
     pos = np.asarray(positions, dtype=np.float64)
     cam = camera or random_camera(rng, pos, canvas)
@@ -219,7 +246,7 @@ def generate_sketch(positions: np.ndarray, rng: np.random.Generator, camera: Cam
         v = np.asarray(verts)[::-1] if rev else np.asarray(verts)
         return rev, _draw(rng, v, H, overshoot=rng.random() < p_overshoot,
                           hook_start=rng.random() < p_hook, hook_end=rng.random() < p_hook,
-                          wobble=wobble, **kw)
+                          wobble=wobble, rounding=rounding, **kw)
 
     strokes = []
     rev, pts = stroke([J("pelvis"), J("spine_lower"), J("spine_upper"), J("collar")])
