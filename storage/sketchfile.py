@@ -11,14 +11,22 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from sketchanim.core.sketch import POSE2D_JOINTS, ROLES, Sketch, SketchError, SketchPose, Stroke
 from sketchanim.core.skeleton import CANONICAL_INDEX
+
+# The project's crash-safe write (temp file beside the target, fsync, os.replace, fsync dir);
+# re-exported here because the canvas saves sketches through this module.
+from .atomic import atomic_write_text
+
+__all__ = [
+    "SKETCH_FORMAT", "POSE2D_FORMAT", "SketchFileError", "sketch_from_dict", "sketch_to_dict",
+    "pose2d_from_dict", "load_sketches", "load_sketch", "load_pose2d", "save_sketches",
+    "save_pose2d", "atomic_write_text",
+]
 
 SKETCH_FORMAT = "sketchanim.sketch/1"
 POSE2D_FORMAT = "sketchanim.pose2d/1"
@@ -188,35 +196,6 @@ def load_sketch(path) -> Sketch:
 def load_pose2d(path) -> SketchPose:
     """Read a ``sketchanim.pose2d/1`` file."""
     return pose2d_from_dict(_read_json(path), str(path))
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: temp file in the same folder, fsync, os.replace."""
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    # Make the rename itself durable where the platform allows it.
-    try:
-        dfd = os.open(p.parent or ".", os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
 
 
 def save_sketches(path, sketches) -> None:

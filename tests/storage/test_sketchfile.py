@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sketchanim.core.sketch import Sketch, Stroke, reconstruct
-from sketchanim.storage import sketchfile
+from sketchanim.storage import atomic
 from sketchanim.storage.sketchfile import (
     SketchFileError,
     load_pose2d,
@@ -167,7 +167,7 @@ def test_atomic_save_leaves_old_file_when_replace_fails(tmp_path, monkeypatch):
     def boom(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(sketchfile.os, "replace", boom)
+    monkeypatch.setattr(atomic.os, "replace", boom)
     with pytest.raises(OSError, match="disk full"):
         save_sketches(p, Sketch(body()[:2]))
     assert p.read_bytes() == before
@@ -177,7 +177,7 @@ def test_atomic_save_leaves_old_file_when_replace_fails(tmp_path, monkeypatch):
 def test_atomic_save_fsyncs_before_replace(tmp_path, monkeypatch):
     calls = []
     real_fsync, real_replace = os.fsync, os.replace
-    monkeypatch.setattr(sketchfile.os, "fsync", lambda fd: (calls.append("fsync"), real_fsync(fd)))
-    monkeypatch.setattr(sketchfile.os, "replace", lambda a, b: (calls.append("replace"), real_replace(a, b)))
+    monkeypatch.setattr(atomic.os, "fsync", lambda fd: (calls.append("fsync"), real_fsync(fd)))
+    monkeypatch.setattr(atomic.os, "replace", lambda a, b: (calls.append("replace"), real_replace(a, b)))
     save_sketches(tmp_path / "a.json", Sketch(body()))
     assert calls[:2] == ["fsync", "replace"]
