@@ -1,0 +1,733 @@
+"""``.sketchanim`` project files: format, validation, atomic save, autosave and crash recovery.
+
+The document (JSON, UTF-8)
+--------------------------
+::
+
+    {"format": "sketchanim.project/1",
+     "software": {"name": "sketchanim", "version": "0.1.0"},
+     "database": {"path": "library.sqlite", "sha256": "...", "clips": 20},
+     "sketches": [{"format": "sketchanim.sketch/1", ...}, ...],
+     "queries": [{"sketches": [0], "matches": {"format": "sketchanim.matches/1", ...}}],
+     "sequence": {"format": "sketchanim.sequence/1", "blocks": [...], "retrieved_only": false},
+     "edits": [{"op": "add_block", "params": {...}}, ...],
+     "settings": {"...": "..."}}
+
+- ``sketches``: the drawings, ``sketchanim.sketch/1`` documents (FORMATS.md).
+- ``queries``: each names the sketches it was asked with (indices into ``sketches``; several
+  make one multi-pose query) and holds its ``sketchanim.matches/1`` result, or null when it
+  has not been answered.
+- ``sequence``: the resulting timeline, a ``sketchanim.sequence/1`` document, so that
+  ``sketchanim export PROJECT.sketchanim`` reads it like a sequence file.
+- ``edits``: the edit log, every operation applied to the timeline in order (``op``, its
+  ``params``), from which the timeline can be rebuilt by replaying them on an empty one.
+- ``database``: which snapshot database the clip ids refer to: its path and a content hash
+  (:func:`database_sha256`). The path is stored relative to the project's folder when the
+  database lies inside it (a portable project folder), absolute otherwise (the user's data
+  folder). A relative path is always resolved against the project file's folder and may not
+  climb out of it.
+- ``settings``: free JSON values of the window (view, camera, query options).
+
+Every field but ``format`` is optional on reading. Fields this version does not know are kept
+(``Project.extra``) and written back, so a file from a newer 1.x writer survives a round trip;
+a newer major version (``sketchanim.project/2``) is refused with :class:`ProjectVersionError`.
+Validation errors are :class:`ProjectError` naming the file and the JSON path of the field at
+fault, e.g. ``proj.sketchanim: $.queries[1].matches.results[0].score: must be in [0, 1]``.
+
+Saving and recovery
+-------------------
+:func:`save_project` writes atomically (temporary file in the same folder, fsync, ``os.replace``,
+fsync of the folder) and then removes the autosave. :class:`Autosaver` (no Qt: the window calls
+:meth:`Autosaver.maybe_save` from a timer) writes ``<name>.sketchanim.autosave`` beside the
+project, or ``untitled-<id>.sketchanim.autosave`` in :func:`recovery_dir` for a project never
+saved, at most every ``interval_s`` seconds while there are unsaved changes. After a crash,
+:func:`recovery_available` says whether an autosave newer than the project exists and
+:func:`recover` loads it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+import uuid
+from dataclasses import dataclass, field, replace
+from pathlib import Path, PurePosixPath
+from typing import Any, Callable
+
+from sketchanim.core.sketch import SketchError
+
+from .atomic import atomic_write_text
+from .sketchfile import SketchFileError, sketch_from_dict
+
+PROJECT_FORMAT = "sketchanim.project/1"
+PROJECT_FAMILY = "sketchanim.project/"
+PROJECT_VERSION = 1
+PROJECT_SUFFIX = ".sketchanim"
+AUTOSAVE_SUFFIX = ".autosave"
+SEQUENCE_FORMAT = "sketchanim.sequence/1"
+MATCHES_FORMAT = "sketchanim.matches/1"
+SWAPS = ("none", "arms", "legs", "both")
+DEFAULT_AUTOSAVE_S = 60.0
+
+_KNOWN_KEYS = ("format", "software", "database", "sketches", "queries", "sequence", "edits", "settings")
+
+
+class ProjectError(ValueError):
+    """A project file that cannot be used. The message names the file and the JSON path.
+
+    Attributes
+    ----------
+    file : str
+        The project file (or ``"<project>"`` for a document not read from a file).
+    pointer : str or None
+        JSON path of the bad field (``$.sequence.blocks[2].to_frame``), None for the whole file.
+    """
+
+    def __init__(self, file: str, pointer: str | None, message: str):
+        self.file, self.pointer, self.reason = str(file), pointer, message
+        super().__init__(f"{file}: {pointer}: {message}" if pointer else f"{file}: {message}")
+
+
+class ProjectVersionError(ProjectError):
+    """The file is a sketchanim project of a version this sketchanim cannot read."""
+
+
+# ----------------------------------------------------------------------------- validation helpers
+
+
+class _Check:
+    """Type checks that raise :class:`ProjectError` with the file and a JSON path."""
+
+    def __init__(self, file: str):
+        self.file = file
+
+    def fail(self, at: str, msg: str):
+        raise ProjectError(self.file, at, msg)
+
+    def obj(self, v, at: str) -> dict:
+        if not isinstance(v, dict):
+            self.fail(at, f"must be a JSON object, got {_kind(v)}")
+        return v
+
+    def arr(self, v, at: str) -> list:
+        if not isinstance(v, list):
+            self.fail(at, f"must be a JSON list, got {_kind(v)}")
+        return v
+
+    def integer(self, v, at: str, lo: int | None = 0) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, float) and v.is_integer():
+                v = int(v)
+            else:
+                self.fail(at, f"must be an integer, got {v!r}")
+        if lo is not None and v < lo:
+            self.fail(at, f"must be >= {lo}, got {v}")
+        return int(v)
+
+    def number(self, v, at: str, lo: float | None = None, hi: float | None = None, *,
+               strict_lo: bool = False) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(at, f"must be a finite number, got {v!r}")
+        v = float(v)
+        if lo is not None and (v <= lo if strict_lo else v < lo):
+            self.fail(at, f"must be {'>' if strict_lo else '>='} {lo:g}, got {v:g}")
+        if hi is not None and v > hi:
+            self.fail(at, f"must be <= {hi:g}, got {v:g}")
+        return v
+
+    def string(self, v, at: str, *, empty: bool = False) -> str:
+        if not isinstance(v, str) or (not empty and not v):
+            self.fail(at, f"must be a {'' if empty else 'non-empty '}string, got {v!r}")
+        return v
+
+    def boolean(self, v, at: str) -> bool:
+        if not isinstance(v, bool):
+            self.fail(at, f"must be true or false, got {v!r}")
+        return v
+
+
+def _kind(v) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            type(None): "null"}.get(type(v), "a number" if isinstance(v, (int, float)) else type(v).__name__)
+
+
+def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
+    """Check one ``sketchanim.sequence/1`` block; returns it (a dict) with ints and floats normalised.
+
+    A block names its clip by ``clip_id`` (int) or ``source`` (the path as imported), or both;
+    ``from_frame <= to_frame`` (inclusive source frames, >= 0); ``start`` (seconds, >= 0);
+    optional ``duration`` (seconds, > 0) and ``yaw_deg``. Other fields are kept as they are.
+    """
+    c = _Check(file)
+    b = dict(c.obj(block, at))
+    if "clip_id" not in b and "source" not in b:
+        c.fail(at, "a block needs a clip_id or a source")
+    if "clip_id" in b:
+        b["clip_id"] = c.integer(b["clip_id"], f"{at}.clip_id")
+    if "source" in b:
+        b["source"] = c.string(b["source"], f"{at}.source")
+    for k in ("from_frame", "to_frame", "start"):
+        if k not in b:
+            c.fail(f"{at}.{k}", "missing")
+    b["from_frame"] = c.integer(b["from_frame"], f"{at}.from_frame")
+    b["to_frame"] = c.integer(b["to_frame"], f"{at}.to_frame")
+    if b["to_frame"] < b["from_frame"]:
+        c.fail(f"{at}.to_frame", f"must be >= from_frame ({b['from_frame']}), got {b['to_frame']}")
+    b["start"] = c.number(b["start"], f"{at}.start", lo=0.0)
+    if b.get("duration") is not None:
+        b["duration"] = c.number(b["duration"], f"{at}.duration", lo=0.0, strict_lo=True)
+    if b.get("yaw_deg") is not None:
+        b["yaw_deg"] = c.number(b["yaw_deg"], f"{at}.yaw_deg")
+    return b
+
+
+def validate_sequence(doc, at: str = "$", file: str = "<sequence>") -> dict:
+    """Check a ``sketchanim.sequence/1`` document; returns a normalised copy.
+
+    Raises :class:`ProjectError` naming ``file`` and the JSON path of the bad field.
+    """
+    c = _Check(file)
+    d = dict(c.obj(doc, at))
+    fmt = d.get("format", SEQUENCE_FORMAT)
+    if fmt != SEQUENCE_FORMAT:
+        c.fail(f"{at}.format", f"is {fmt!r}, expected {SEQUENCE_FORMAT!r}")
+    d["format"] = SEQUENCE_FORMAT
+    blocks = c.arr(d.get("blocks", []), f"{at}.blocks")
+    d["blocks"] = [validate_block(b, f"{at}.blocks[{i}]", file) for i, b in enumerate(blocks)]
+    d["retrieved_only"] = c.boolean(d.get("retrieved_only", False), f"{at}.retrieved_only")
+    return d
+
+
+def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
+    """Check a ``sketchanim.matches/1`` document (results sorted by score, fields typed)."""
+    c = _Check(file)
+    d = c.obj(doc, at)
+    if d.get("format") != MATCHES_FORMAT:
+        c.fail(f"{at}.format", f"is {d.get('format')!r}, expected {MATCHES_FORMAT!r}")
+    if "query_index" in d:
+        c.integer(d["query_index"], f"{at}.query_index")
+    if "elapsed_ms" in d:
+        c.number(d["elapsed_ms"], f"{at}.elapsed_ms", lo=0.0)
+    results = c.arr(d.get("results", []), f"{at}.results")
+    prev = math.inf
+    for i, r in enumerate(results):
+        ra = f"{at}.results[{i}]"
+        c.obj(r, ra)
+        for k in ("clip_id", "frame", "score"):
+            if k not in r:
+                c.fail(f"{ra}.{k}", "missing")
+        c.integer(r["clip_id"], f"{ra}.clip_id")
+        c.integer(r["frame"], f"{ra}.frame")
+        score = c.number(r["score"], f"{ra}.score")
+        if not 0.0 <= score <= 1.0:
+            c.fail(f"{ra}.score", f"must be in [0, 1], got {score:g}")
+        if score > prev + 1e-12:
+            c.fail(f"{ra}.score", f"results must be sorted by score, best first ({score:g} after {prev:g})")
+        prev = score
+        if "source" in r:
+            c.string(r["source"], f"{ra}.source")
+        if "time" in r:
+            c.number(r["time"], f"{ra}.time", lo=0.0)
+        if "camera" in r:
+            cam = c.obj(r["camera"], f"{ra}.camera")
+            for k in ("azimuth_deg", "elevation_deg"):
+                if k in cam:
+                    c.number(cam[k], f"{ra}.camera.{k}")
+        if "swap" in r and r["swap"] not in SWAPS:
+            c.fail(f"{ra}.swap", f"must be one of {', '.join(SWAPS)}, got {r['swap']!r}")
+    return d
+
+
+# ----------------------------------------------------------------------------- database identity
+
+
+def database_sha256(db) -> str:
+    """Content identity of a snapshot database: sha256 (hex) over its sources' sha256s.
+
+    The sources' content hashes (``Database.source_hashes``), sorted and joined with newlines,
+    are hashed: the same imported files give the same identity whatever the import order,
+    file location or snapshot thresholds; an empty database gives ``sha256(b"")``.
+
+    Parameters
+    ----------
+    db : sketchanim.storage.db.Database or path
+        An open database, or the path of one (opened without creating it).
+    """
+    from .db import Database
+
+    if not isinstance(db, Database):
+        with Database.open(db, create=False) as opened:
+            return database_sha256(opened)
+    joined = "\n".join(sorted(db.source_hashes()))
+    return hashlib.sha256(joined.encode("ascii")).hexdigest()
+
+
+@dataclass(frozen=True)
+class DatabaseRef:
+    """Which database a project's clip ids refer to.
+
+    Attributes
+    ----------
+    path : Path or None
+        Absolute path of the database file (relative paths in the file are resolved against
+        the project's folder on reading). None: not recorded.
+    sha256 : str or None
+        :func:`database_sha256` when the project was saved.
+    clips : int or None
+        Number of clips then (shown to the user when the database has changed).
+    """
+
+    path: Path | None = None
+    sha256: str | None = None
+    clips: int | None = None
+
+    @classmethod
+    def of(cls, db) -> "DatabaseRef":
+        """The reference of an open :class:`~sketchanim.storage.db.Database` (or a path to one)."""
+        from .db import Database
+
+        if not isinstance(db, Database):
+            with Database.open(db, create=False) as opened:
+                return cls.of(opened)
+        return cls(Path(db.path).resolve(), database_sha256(db), db.count("clips"))
+
+    def mismatch(self, db) -> str | None:
+        """None when ``db`` (open Database or path) has this content, else a message for the user."""
+        if self.sha256 is None:
+            return None
+        now = DatabaseRef.of(db)
+        if now.sha256 == self.sha256:
+            return None
+        was = f" ({self.clips} clips then, {now.clips} now)" if self.clips is not None else ""
+        return (f"{now.path}: the database's content differs from when the project was saved{was}; "
+                "clip ids in the project may name other clips")
+
+
+# ----------------------------------------------------------------------------- paths
+
+
+def _portable(path: Path, base: Path | None) -> str:
+    """``path`` relative to ``base`` (posix separators) when inside it, else absolute."""
+    p = Path(path).resolve()
+    if base is not None:
+        try:
+            return p.relative_to(Path(base).resolve()).as_posix()
+        except ValueError:
+            pass
+    return str(p)
+
+
+def resolve_path(stored: str, base: Path | None, file: str = "<project>", at: str = "$") -> Path:
+    """The absolute path a project's stored path means.
+
+    A relative path is taken from ``base`` (the project file's folder) and must stay inside it
+    (``../x`` and links out are refused): a project from elsewhere cannot point the app at
+    arbitrary files by a relative path. Absolute paths are used as written.
+
+    Raises
+    ------
+    ProjectError
+        Naming ``file`` and ``at`` for an empty path, a NUL byte, a relative path with no
+        base, or one that escapes ``base``.
+    """
+    if not isinstance(stored, str) or not stored or "\0" in stored:
+        raise ProjectError(file, at, f"must be a non-empty path, got {stored!r}")
+    p = Path(stored)
+    if p.is_absolute():
+        return p
+    if base is None:
+        raise ProjectError(file, at, f"relative path {stored!r} but no project folder to resolve it from")
+    root = Path(base).resolve()
+    full = (root / PurePosixPath(stored)).resolve()
+    if full != root and root not in full.parents:
+        raise ProjectError(file, at, f"relative path {stored!r} escapes the project's folder {root}")
+    return full
+
+
+# ----------------------------------------------------------------------------- the project
+
+
+def _software() -> dict:
+    from sketchanim import __version__
+
+    return {"name": "sketchanim", "version": __version__}
+
+
+@dataclass(frozen=True)
+class Project:
+    """The content of a project file (plain JSON-like values, validated on reading).
+
+    Attributes
+    ----------
+    sketches : tuple of dict
+        ``sketchanim.sketch/1`` documents.
+    queries : tuple of dict
+        ``{"sketches": [int, ...], "matches": <sketchanim.matches/1> or None, ...}``.
+    blocks : tuple of dict
+        The timeline's blocks (``sketchanim.sequence/1`` blocks; extra fields kept).
+    retrieved_only : bool
+        The sequence's ``retrieved_only`` flag.
+    edits : tuple of dict
+        The edit log: ``{"op": str, "params": dict, ...}`` in the order applied.
+    database : DatabaseRef or None
+    settings : dict
+        JSON values.
+    extra : dict
+        Top-level fields this version does not know, written back unchanged.
+    """
+
+    sketches: tuple = ()
+    queries: tuple = ()
+    blocks: tuple = ()
+    retrieved_only: bool = False
+    edits: tuple = ()
+    database: DatabaseRef | None = None
+    settings: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def sequence(self) -> dict:
+        """The timeline as a ``sketchanim.sequence/1`` document (what export composes)."""
+        return {"format": SEQUENCE_FORMAT, "blocks": [dict(b) for b in self.blocks],
+                "retrieved_only": bool(self.retrieved_only)}
+
+    def with_edit(self, op: str, params: dict | None = None, blocks=None) -> "Project":
+        """A copy with ``{"op": op, "params": params}`` appended to the log (and the resulting
+        ``blocks``, when given)."""
+        edits = self.edits + ({"op": str(op), "params": dict(params or {})},)
+        return replace(self, edits=edits, blocks=self.blocks if blocks is None else tuple(blocks))
+
+    # ------------------------------------------------------------------ to and from JSON
+
+    def to_dict(self, base_dir=None) -> dict:
+        """The ``sketchanim.project/1`` document; paths relative to ``base_dir`` where inside it."""
+        d: dict[str, Any] = {"format": PROJECT_FORMAT, "software": _software()}
+        if self.database is not None:
+            db: dict[str, Any] = {}
+            if self.database.path is not None:
+                db["path"] = _portable(self.database.path, None if base_dir is None else Path(base_dir))
+            if self.database.sha256 is not None:
+                db["sha256"] = self.database.sha256
+            if self.database.clips is not None:
+                db["clips"] = int(self.database.clips)
+            d["database"] = db
+        d["sketches"] = [dict(s) for s in self.sketches]
+        d["queries"] = [dict(q) for q in self.queries]
+        d["sequence"] = self.sequence()
+        d["edits"] = [dict(e) for e in self.edits]
+        d["settings"] = dict(self.settings)
+        for k, v in self.extra.items():
+            d.setdefault(k, v)
+        return d
+
+    @classmethod
+    def from_dict(cls, doc, file: str = "<project>", base_dir=None) -> "Project":
+        """Validate a parsed project document.
+
+        Parameters
+        ----------
+        doc : object
+            Parsed JSON.
+        file : str
+            Named in error messages.
+        base_dir : path, optional
+            The project file's folder: relative paths are resolved against it.
+
+        Raises
+        ------
+        ProjectVersionError
+            A ``sketchanim.project/N`` of another version.
+        ProjectError
+            Anything else wrong, naming ``file`` and the JSON path.
+        """
+        c = _Check(file)
+        if not isinstance(doc, dict):
+            raise ProjectError(file, None, f"not a sketchanim project (the file holds {_kind(doc)}, not an object)")
+        fmt = doc.get("format")
+        if fmt != PROJECT_FORMAT:
+            if isinstance(fmt, str) and fmt.startswith(PROJECT_FAMILY):
+                raise ProjectVersionError(
+                    file, "$.format", f"{fmt!r} is not a version this sketchanim reads ({PROJECT_FORMAT!r}); "
+                    "it was probably written by a newer sketchanim: update sketchanim to open it")
+            raise ProjectError(file, "$.format", f"is {fmt!r}: not a sketchanim project (expected {PROJECT_FORMAT!r})")
+
+        database = None
+        if doc.get("database") is not None:
+            dbd = c.obj(doc["database"], "$.database")
+            path = (resolve_path(dbd["path"], None if base_dir is None else Path(base_dir), file, "$.database.path")
+                    if dbd.get("path") is not None else None)
+            sha = dbd.get("sha256")
+            if sha is not None and (not isinstance(sha, str) or len(sha) != 64
+                                    or any(ch not in "0123456789abcdef" for ch in sha)):
+                c.fail("$.database.sha256", f"must be 64 lower-case hex digits, got {sha!r}")
+            clips = c.integer(dbd["clips"], "$.database.clips") if dbd.get("clips") is not None else None
+            database = DatabaseRef(path, sha, clips)
+
+        sketches = c.arr(doc.get("sketches", []), "$.sketches")
+        for i, s in enumerate(sketches):
+            try:
+                sketch_from_dict(s, "sketch")
+            except (SketchFileError, SketchError) as exc:
+                c.fail(f"$.sketches[{i}]", str(exc).removeprefix("sketch: "))
+
+        queries = []
+        for i, q in enumerate(c.arr(doc.get("queries", []), "$.queries")):
+            at = f"$.queries[{i}]"
+            q = dict(c.obj(q, at))
+            idx = c.arr(q.get("sketches", []), f"{at}.sketches")
+            for k, v in enumerate(idx):
+                c.integer(v, f"{at}.sketches[{k}]")
+                if v >= len(sketches):
+                    c.fail(f"{at}.sketches[{k}]", f"sketch index {v} is out of range (the project has "
+                           f"{len(sketches)} sketches)")
+            q["sketches"] = [int(v) for v in idx]
+            if q.get("matches") is not None:
+                validate_matches(q["matches"], f"{at}.matches", file)
+            q.setdefault("matches", None)
+            queries.append(q)
+
+        seq = validate_sequence(doc.get("sequence", {}), "$.sequence", file)
+
+        edits = []
+        for i, e in enumerate(c.arr(doc.get("edits", []), "$.edits")):
+            at = f"$.edits[{i}]"
+            e = dict(c.obj(e, at))
+            c.string(e.get("op"), f"{at}.op")
+            e["params"] = dict(c.obj(e.get("params", {}), f"{at}.params"))
+            edits.append(e)
+
+        settings = dict(c.obj(doc.get("settings", {}), "$.settings"))
+        extra = {k: v for k, v in doc.items() if k not in _KNOWN_KEYS}
+        return cls(tuple(sketches), tuple(queries), tuple(seq["blocks"]), seq["retrieved_only"],
+                   tuple(edits), database, settings, extra)
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _dumps(project: Project, base_dir, file: str) -> str:
+    try:
+        return json.dumps(project.to_dict(base_dir), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
+    except (TypeError, ValueError) as exc:
+        raise ProjectError(file, None, f"cannot be written as JSON: {exc}") from None
+
+
+def _read(path: Path, base_dir: Path) -> Project:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProjectError(str(path), None, "no such file") from None
+    except OSError as exc:
+        raise ProjectError(str(path), None, f"cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ProjectError(str(path), None, "not UTF-8 text: not a sketchanim project") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ProjectError(str(path), None, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    return Project.from_dict(doc, str(path), base_dir)
+
+
+def load_project(path) -> Project:
+    """Read and validate a ``.sketchanim`` file (relative paths resolved against its folder).
+
+    Raises :class:`ProjectError` (or :class:`ProjectVersionError`) naming the file and the JSON
+    path of the bad field.
+    """
+    p = Path(path)
+    return _read(p, p.resolve().parent)
+
+
+def save_project(path, project: Project) -> Path:
+    """Write ``project`` to ``path`` atomically, then remove its now stale autosave.
+
+    Raises :class:`ProjectError` when a value cannot be written as JSON (nothing is written),
+    ``OSError`` when the file cannot be written (the previous file is left intact).
+    """
+    p = Path(path)
+    text = _dumps(project, p.resolve().parent, str(p))
+    atomic_write_text(p, text)
+    discard_autosave(p)
+    return p
+
+
+def autosave_path(path) -> Path:
+    """``<name>.sketchanim.autosave`` beside the project file ``path``."""
+    p = Path(path)
+    return p.with_name(p.name + AUTOSAVE_SUFFIX)
+
+
+def recovery_dir() -> Path:
+    """Where autosaves of never-saved projects go: ``<data dir>/recovery``.
+
+    The data dir is ``$SKETCHANIM_DATA_DIR`` or ``platformdirs.user_data_dir("sketchanim")``
+    (:func:`sketchanim.storage.library.data_dir`).
+    """
+    env = os.environ.get("SKETCHANIM_DATA_DIR")
+    if env:
+        return Path(env) / "recovery"
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("sketchanim")) / "recovery"
+
+
+def recovery_available(path) -> bool:
+    """True when an autosave of the project ``path`` exists and is newer than the project
+    (or the project file is gone): the last session ended with unsaved changes."""
+    a = autosave_path(path)
+    try:
+        at = a.stat().st_mtime_ns
+    except OSError:
+        return False
+    try:
+        return at > Path(path).stat().st_mtime_ns
+    except OSError:
+        return True
+
+
+def recover(path) -> Project:
+    """The project ``path`` as its autosave holds it (relative paths resolved against the
+    project's folder). Raises :class:`ProjectError` naming the autosave when there is none or it
+    is unreadable. The autosave stays until the project is saved or :func:`discard_autosave`."""
+    p = Path(path)
+    a = autosave_path(p)
+    if not a.exists():
+        raise ProjectError(str(a), None, f"no autosave to recover {p.name} from")
+    return _read(a, p.resolve().parent)
+
+
+def discard_autosave(path) -> bool:
+    """Remove the autosave of project ``path``; True when there was one."""
+    try:
+        autosave_path(path).unlink()
+        return True
+    except FileNotFoundError:
+        return False
+
+
+def untitled_recoveries(folder=None) -> list[Path]:
+    """Autosaves of never-saved projects in ``folder`` (default :func:`recovery_dir`), newest
+    first; open one with :func:`load_project` (its paths are absolute)."""
+    d = Path(folder) if folder is not None else recovery_dir()
+    if not d.is_dir():
+        return []
+    found = [p for p in d.glob(f"*{PROJECT_SUFFIX}{AUTOSAVE_SUFFIX}") if p.is_file()]
+    return sorted(found, key=lambda p: (p.stat().st_mtime_ns, p.name), reverse=True)
+
+
+class Autosaver:
+    """Periodic autosave of a project while it has unsaved changes (no Qt, no threads).
+
+    The window calls :meth:`mark_dirty` on every change, :meth:`maybe_save` from a timer (every
+    few seconds) and :meth:`mark_saved` after an explicit save. An autosave is written once the
+    oldest unsaved change is ``interval_s`` old, so at most that much work is lost in a crash.
+
+    Parameters
+    ----------
+    snapshot : callable () -> Project
+        Builds the project's current content (called only when an autosave is written).
+    project_path : path, optional
+        The project file; None for a project never saved (autosaves then go to
+        ``recovery_dir / "untitled-<id>.sketchanim.autosave"``).
+    interval_s : float
+        Seconds between an unsaved change and its autosave.
+    recovery_dir : path, optional
+        Folder for untitled autosaves (default :func:`recovery_dir`).
+    clock : callable () -> float
+        Seconds (``time.monotonic``); ``now`` arguments use the same clock.
+
+    Attributes
+    ----------
+    last_error : OSError or None
+        Why the last autosave failed (disk full, folder gone); the changes stay dirty and the
+        next :meth:`maybe_save` tries again. A failed autosave never raises into the window's
+        timer.
+    """
+
+    def __init__(self, snapshot: Callable[[], Project], project_path=None, *,
+                 interval_s: float = DEFAULT_AUTOSAVE_S, recovery_dir=None,
+                 clock: Callable[[], float] = time.monotonic):
+        if not interval_s > 0:
+            raise ValueError(f"interval_s must be positive, got {interval_s}")
+        self._snapshot = snapshot
+        self._path = None if project_path is None else Path(project_path)
+        self.interval_s = float(interval_s)
+        self._recovery_dir = None if recovery_dir is None else Path(recovery_dir)
+        self._clock = clock
+        self._token = uuid.uuid4().hex[:12]
+        self._dirty_since: float | None = None
+        self.last_error: OSError | None = None
+        self.last_saved: Path | None = None
+
+    @property
+    def project_path(self) -> Path | None:
+        return self._path
+
+    @property
+    def dirty(self) -> bool:
+        return self._dirty_since is not None
+
+    @property
+    def autosave_path(self) -> Path:
+        """Where the next autosave goes."""
+        if self._path is not None:
+            return autosave_path(self._path)
+        folder = self._recovery_dir if self._recovery_dir is not None else recovery_dir()
+        return folder / f"untitled-{self._token}{PROJECT_SUFFIX}{AUTOSAVE_SUFFIX}"
+
+    def mark_dirty(self, now: float | None = None) -> None:
+        """Record an unsaved change (the first one since the last save starts the countdown)."""
+        if self._dirty_since is None:
+            self._dirty_since = self._clock() if now is None else float(now)
+
+    def mark_saved(self, project_path=None) -> None:
+        """The project was saved explicitly (to ``project_path`` when given: Save As).
+
+        Clears the dirty state and removes the autosave this helper wrote for the old name
+        (an untitled one in the recovery folder, or the previous name's).
+        """
+        old = self.autosave_path
+        if project_path is not None:
+            self._path = Path(project_path)
+        if old != self.autosave_path:
+            try:
+                old.unlink()
+            except OSError:
+                pass
+        self._dirty_since = None
+        self.last_error = None
+
+    def maybe_save(self, now: float | None = None) -> Path | None:
+        """Write the autosave when due; returns its path, or None when nothing was written."""
+        now = self._clock() if now is None else float(now)
+        if self._dirty_since is None or now - self._dirty_since < self.interval_s:
+            return None
+        return self.save_now(now)
+
+    def save_now(self, now: float | None = None) -> Path | None:
+        """Write the autosave now (if there are changes); None when nothing was written or it failed."""
+        if self._dirty_since is None:
+            return None
+        target = self.autosave_path
+        base = None if self._path is None else self._path.resolve().parent
+        text = _dumps(self._snapshot(), base, str(target))
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(target, text)
+        except OSError as exc:
+            self.last_error = exc
+            return None
+        self.last_error = None
+        self.last_saved = target
+        self._dirty_since = None
+        return target
+
+    def discard(self) -> None:
+        """Remove the current autosave (the user chose not to keep the changes)."""
+        try:
+            self.autosave_path.unlink()
+        except OSError:
+            pass
+        self._dirty_since = None
