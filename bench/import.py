@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from collections import defaultdict
@@ -36,9 +37,13 @@ CMU_FRAMES = 4_000_000
 def end_to_end(data: Path, jobs: int) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         load0 = os.getloadavg()[0]
+        r0s, r0c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
         with Database.open(Path(tmp) / "bench.sqlite") as db:
             report = import_paths(db, [data], jobs=jobs)
             size = db.file_size()
+        r1s, r1c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu_parent = (r1s.ru_utime + r1s.ru_stime) - (r0s.ru_utime + r0s.ru_stime)
+        cpu_workers = (r1c.ru_utime + r1c.ru_stime) - (r0c.ru_utime + r0c.ru_stime)
         secs = report.seconds
         fps = report.frames / secs
         mbps = report.bytes_read / secs / 1e6
@@ -47,6 +52,11 @@ def end_to_end(data: Path, jobs: int) -> tuple[float, float]:
             f"{report.frames:,} frames -> {report.snapshots:,} snapshots ({report.frames / max(report.snapshots, 1):.1f}x) "
             f"in {secs:.1f} s: {fps:,.0f} frames/s, {mbps:.1f} MB/s of file text; database {size / 1e6:.0f} MB "
             f"(load average {load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+        )
+        print(
+            f"  CPU used: workers {cpu_workers:.1f} s (incl. ~1 s start-up each), parent {cpu_parent:.1f} s "
+            f"(hashing, unpickling, writing): {(cpu_workers + cpu_parent) / secs:.2f} of the {os.cpu_count()} cores "
+            f"over the wall time; the rest went to other processes on this shared machine"
         )
         return fps, report.frames
 
@@ -109,8 +119,8 @@ def main() -> None:
         per_core = s["frames"] / s["cpu_total"]
         print(
             f"CPU-bound with {args.jobs} free cores: {per_core * args.jobs:,.0f} frames/s, CMU in "
-            f"{CMU_FRAMES / (per_core * args.jobs) / 60:.1f} min (these files are mostly 101-joint iClone BVH; "
-            f"see the per-format rates above)"
+            f"{CMU_FRAMES / (per_core * args.jobs) / 60:.1f} min (the real collection's mix of formats "
+            f"differs: see the per-format rates above)"
         )
 
 

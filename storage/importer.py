@@ -386,7 +386,9 @@ def _pool(ctx, workers: int) -> ProcessPoolExecutor:
 def _run_pool(todo, jobs, mean_deg, max_deg, load, commit) -> None:
     # spawn: the same on every platform, and safe with the threads tqdm and numba may start.
     ctx = multiprocessing.get_context("spawn")
-    pending = list(reversed(todo))  # pop() takes them in order
+    # Largest files first (pop() takes from the end), so no big file is left alone at the end
+    # while the other workers idle.
+    pending = sorted(todo, key=lambda t: t[0].size)
     suspects: list = []
     while pending or suspects:
         if suspects:
