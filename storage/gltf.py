@@ -52,6 +52,8 @@ MESH_NODE_NAME = "stick_figure"
 
 # Box cross-section (metres) as a share of the bone's length, clamped: thin limbs, a thick torso.
 _WIDTH_SHARE, _WIDTH_MIN, _WIDTH_MAX = 0.3, 0.03, 0.08
+_TORSO_WIDTH = 0.1  # spine_lower, spine_upper, collar: the trunk reads as one block
+_TORSO = ("spine_lower", "spine_upper", "collar")
 _HEAD_SIZE = 0.18
 _MIN_BONE = 1e-4  # bones shorter than this (coincident joints) get no box
 _COLOURS = {"l": (0.85, 0.25, 0.2), "r": (0.2, 0.4, 0.85), "c": (0.75, 0.75, 0.75)}
@@ -126,7 +128,8 @@ def stick_figure_mesh(motion: Motion) -> dict[str, np.ndarray]:
         length = float(np.linalg.norm(bone))
         if length < _MIN_BONE:
             continue
-        width = float(np.clip(_WIDTH_SHARE * length, _WIDTH_MIN, _WIDTH_MAX))
+        width = (_TORSO_WIDTH if sk.names[j] in _TORSO
+                 else float(np.clip(_WIDTH_SHARE * length, _WIDTH_MIN, _WIDTH_MAX)))
         # Bones leaving the torso sideways (collar -> shoulder, pelvis -> hip) take the colour of
         # the side they lead to.
         colour = _COLOURS[_side(sk.names[j])]
