@@ -1,0 +1,595 @@
+"""The application window: sketch, results, pose, sequence and animation in dockable panels.
+
+Layout: the sketch canvas is the central widget; *Results*, *Pose*, *Sequence* and
+*Animation* are :class:`QDockWidget` panels (moved, tabbed, floated or hidden by the user; the
+layout and window geometry are saved with :class:`QSettings` on close and restored on start).
+
+Live matching: after every finished stroke (body strokes give partial poses, curves too) the
+window asks its :class:`~sketchanim.app.workers.QueryRunner` for a query of the current 2D pose,
+numbered by the :class:`~sketchanim.app.models.results_model.ResultsModel`'s generation
+counter; an older query's answer arriving late is dropped. :attr:`MainWindow.last_latency_ms`
+is the time from the pen-up to the results' previews being on screen.
+
+Errors: every failure reaches the user as a status-bar message and a non-modal message box (no
+traceback) and is logged with its traceback to ``<data dir>/logs/sketchanim.log``
+(:func:`setup_logging`).
+
+Shortcuts (all in the menus): Ctrl+Z / Ctrl+Shift+Z undo / redo, Ctrl+Del clear the sketch,
+Ctrl+O / Ctrl+S open / save a sketch, Ctrl+I import a folder, Space play / stop, Ctrl+M slow
+motion, Enter (or A) add the selected result to the sequence, ] / [ (or Alt+Right / Alt+Left) next /
+previous result, Ctrl+Q quit.
+"""
+
+from __future__ import annotations
+
+import logging
+import logging.handlers
+import time
+import traceback
+from pathlib import Path
+
+from PyQt6.QtCore import QByteArray, QSettings, Qt, QTimer, pyqtSignal
+from PyQt6.QtGui import QAction, QKeySequence
+from PyQt6.QtWidgets import (
+    QDockWidget,
+    QFileDialog,
+    QFrame,
+    QHBoxLayout,
+    QLabel,
+    QListWidget,
+    QListWidgetItem,
+    QMainWindow,
+    QMessageBox,
+    QProgressDialog,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from sketchanim.app.animation import AnimationPanel
+from sketchanim.app.canvas import SketchCanvas
+from sketchanim.app.models.results_model import ResultsModel
+from sketchanim.app.models.sequence_model import SequenceModel
+from sketchanim.app.models.sketch_model import SketchModel
+from sketchanim.app.results import PosePanel, ResultsPanel
+from sketchanim.app.workers import CommandWorker, ImportWorker, QueryRunner
+from sketchanim.storage.library import DEFAULT_TOP_K, DatabaseChoice, Library, log_dir
+
+ORGANISATION = "sketchanim"
+APPLICATION = "sketchanim"
+LOG_FILENAME = "sketchanim.log"
+CMU_ACK = ("The data used in this project was obtained from mocap.cs.cmu.edu. "
+           "The database was created with funding from NSF EIA-0196217.")
+
+log = logging.getLogger("sketchanim.app")
+
+
+def setup_logging(folder: str | Path | None = None) -> Path:
+    """Log to ``<folder>/sketchanim.log`` (default :func:`sketchanim.storage.library.log_dir`),
+    rotating at 1 MB with 3 old files; returns the log file's path. Idempotent per path."""
+    folder = Path(log_dir() if folder is None else folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOG_FILENAME
+    logger = logging.getLogger("sketchanim")
+    for h in logger.handlers:
+        if isinstance(h, logging.handlers.RotatingFileHandler) and Path(h.baseFilename) == path.resolve():
+            return path
+    handler = logging.handlers.RotatingFileHandler(path, maxBytes=1_000_000, backupCount=3, encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    return path
+
+
+class SequencePanel(QWidget):
+    """The chosen blocks as a list (remove, move up / down); the timeline editor comes later."""
+
+    def __init__(self, model: SequenceModel, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.model = model
+        self.list = QListWidget(self)
+        self.list.setFlow(QListWidget.Flow.LeftToRight)
+        self.list.setWrapping(True)
+        self.list.setSpacing(4)
+        self.remove_button = QPushButton("Remove", self)
+        self.up_button = QPushButton("Earlier", self)
+        self.down_button = QPushButton("Later", self)
+        self.clear_button = QPushButton("Clear", self)
+        self.remove_button.clicked.connect(self._remove)
+        self.up_button.clicked.connect(lambda: self._move(-1))
+        self.down_button.clicked.connect(lambda: self._move(1))
+        self.clear_button.clicked.connect(model.clear)
+        self.summary = QLabel(self)
+        buttons = QVBoxLayout()
+        for b in (self.remove_button, self.up_button, self.down_button, self.clear_button):
+            buttons.addWidget(b)
+        buttons.addStretch(1)
+        row = QHBoxLayout()
+        row.addWidget(self.list, 1)
+        row.addLayout(buttons)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addLayout(row, 1)
+        lay.addWidget(self.summary)
+        model.changed.connect(self.refresh)
+        self.refresh()
+
+    def refresh(self) -> None:
+        row = self.list.currentRow()
+        self.list.clear()
+        for i, b in enumerate(self.model.blocks):
+            name = Path(b.source).name
+            it = QListWidgetItem(f"{i + 1}. {name}\nframes {b.from_frame}..{b.to_frame}\n"
+                                 f"{b.start:.2f}-{b.end:.2f} s")
+            it.setToolTip(f"{b.source}\nclip {b.clip_id}, {b.n_frames} frames at {b.fps:g} fps")
+            self.list.addItem(it)
+        if self.model.blocks:
+            self.list.setCurrentRow(min(max(row, 0), len(self.model) - 1))
+        self.summary.setText(f"{len(self.model)} blocks, {self.model.duration:.2f} s")
+
+    def _remove(self) -> None:
+        r = self.list.currentRow()
+        if r >= 0:
+            self.model.remove(r)
+
+    def _move(self, step: int) -> None:
+        r = self.list.currentRow()
+        if 0 <= r < len(self.model) and 0 <= r + step < len(self.model):
+            self.model.move(r, r + step)
+            self.list.setCurrentRow(r + step)
+
+
+class MainWindow(QMainWindow):
+    """The sketchanim window.
+
+    Parameters
+    ----------
+    library : Library
+        The open motion library.
+    choice : DatabaseChoice, optional
+        How the library was chosen (for the first-run banner and where imports go).
+    settings : QSettings, optional
+        Where window state is kept (default: ``QSettings("sketchanim", "sketchanim")``).
+    top_k : int
+        Results per query.
+
+    Signals
+    -------
+    results_shown(int, float)
+        ``(generation, latency ms from the pen-up)`` once new results' previews are on screen.
+    """
+
+    results_shown = pyqtSignal(int, float)
+
+    def __init__(self, library: Library, *, choice: DatabaseChoice | None = None,
+                 settings: QSettings | None = None, top_k: int = DEFAULT_TOP_K) -> None:
+        super().__init__()
+        self.library = library
+        self.choice = choice
+        self.settings = settings if settings is not None else QSettings(ORGANISATION, APPLICATION)
+        self.top_k = int(top_k)
+        self.last_error: str | None = None
+        self.last_latency_ms: float | None = None
+        self.show_error_dialogs = True
+        self._awaiting_render: int | None = None
+        self._pen_up: dict[int, float] = {}
+        self._import: ImportWorker | None = None
+        self._progress: QProgressDialog | None = None
+        self._download: CommandWorker | None = None
+        self.setObjectName("MainWindow")
+
+        self.sketch = SketchModel()
+        self.canvas = SketchCanvas(self.sketch, self)
+        self.results_model = ResultsModel()
+        self.sequence = SequenceModel()
+        self.runner = QueryRunner(library, self)
+        self.results = ResultsPanel(self.results_model, library, self)
+        self.pose_panel = PosePanel(library, self)
+        self.sequence_panel = SequencePanel(self.sequence, self)
+        self.animation = AnimationPanel(self.sequence, library, self)
+
+        central = QWidget(self)
+        self.banner = self._make_banner(central)
+        cl = QVBoxLayout(central)
+        cl.setContentsMargins(0, 0, 0, 0)
+        cl.setSpacing(0)
+        cl.addWidget(self.banner)
+        cl.addWidget(self.canvas, 1)
+        self.setCentralWidget(central)
+        self.docks: dict[str, QDockWidget] = {}
+        for key, title, widget, area in (
+            ("results", "Results", self.results, Qt.DockWidgetArea.RightDockWidgetArea),
+            ("pose", "Pose", self.pose_panel, Qt.DockWidgetArea.RightDockWidgetArea),
+            ("sequence", "Sequence", self.sequence_panel, Qt.DockWidgetArea.BottomDockWidgetArea),
+            ("animation", "Animation", self.animation, Qt.DockWidgetArea.BottomDockWidgetArea),
+        ):
+            d = QDockWidget(title, self)
+            d.setObjectName(f"dock_{key}")
+            d.setWidget(widget)
+            self.addDockWidget(area, d)
+            self.docks[key] = d
+        self.splitDockWidget(self.docks["sequence"], self.docks["animation"], Qt.Orientation.Horizontal)
+        self.tabifyDockWidget(self.docks["results"], self.docks["pose"])
+        self.docks["results"].raise_()
+        self.resize(1500, 980)
+
+        self.library_label = QLabel(self)
+        self.statusBar().addPermanentWidget(self.library_label)
+        self.fps_label = QLabel(self)
+        self.statusBar().addPermanentWidget(self.fps_label)
+        self._make_actions()
+
+        self.sketch.changed.connect(self._sketch_changed)
+        self.sketch.mode_changed.connect(self._update_prompt)
+        self.runner.finished.connect(self._query_done)
+        self.runner.failed.connect(self._query_failed)
+        self.results_model.selection_changed.connect(self._selection_changed)
+        self.results.chosen.connect(self.add_result)
+        self.results.rendered.connect(self._previews_rendered)
+        self.pose_panel.add_requested.connect(self._add_window)
+        self._fps_timer = QTimer(self)
+        self._fps_timer.setInterval(1000)
+        self._fps_timer.timeout.connect(self._show_fps)
+        self._fps_timer.start()
+        self._update_library_label()
+        self._restore_state()
+        self._update_prompt()
+
+    # -- construction -----------------------------------------------------------------------------
+
+    def _make_banner(self, parent: QWidget) -> QFrame:
+        f = QFrame(parent)
+        f.setObjectName("first_run_banner")
+        f.setStyleSheet("#first_run_banner { background: #fff4d6; border-bottom: 1px solid #d9b860; }")
+        text = QLabel("Welcome to sketchanim. You are sketching against the bundled starter library "
+                      "(16 short keyframed motions). Import your own motion capture (BVH, ASF/AMC) or "
+                      "download the CMU collection for real results.", f)
+        text.setWordWrap(True)
+        self.banner_import = QPushButton("Import folder...", f)
+        self.banner_download = QPushButton("Download CMU collection", f)
+        close = QPushButton("Dismiss", f)
+        self.banner_import.clicked.connect(self.import_folder_dialog)
+        self.banner_download.clicked.connect(self.download_cmu)
+        close.clicked.connect(f.hide)
+        lay = QHBoxLayout(f)
+        lay.addWidget(text, 1)
+        for b in (self.banner_import, self.banner_download, close):
+            lay.addWidget(b)
+        f.setVisible(bool(self.choice and self.choice.first_run))
+        return f
+
+    def _action(self, menu, text: str, slot, shortcuts=(), tip: str = "") -> QAction:
+        a = QAction(text, self)
+        if shortcuts:
+            a.setShortcuts([QKeySequence(s) for s in shortcuts])
+            a.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+        if tip:
+            a.setStatusTip(tip)
+        a.triggered.connect(lambda *_: self._guarded(slot))
+        menu.addAction(a)
+        self.addAction(a)
+        return a
+
+    def _make_actions(self) -> None:
+        mb = self.menuBar()
+        m = mb.addMenu("&File")
+        self.act_open = self._action(m, "&Open sketch...", self.open_sketch_dialog, ["Ctrl+O"])
+        self.act_save = self._action(m, "&Save sketch...", self.save_sketch_dialog, ["Ctrl+S"])
+        m.addSeparator()
+        self.act_import = self._action(m, "&Import folder...", self.import_folder_dialog, ["Ctrl+I"])
+        self.act_download = self._action(m, "&Download CMU collection", self.download_cmu)
+        m.addSeparator()
+        self.act_quit = self._action(m, "&Quit", self.close, ["Ctrl+Q"])
+        m = mb.addMenu("&Edit")
+        self.act_undo = self._action(m, "&Undo", self.sketch.undo, ["Ctrl+Z"])
+        self.act_redo = self._action(m, "&Redo", self.sketch.redo, ["Ctrl+Shift+Z", "Ctrl+Y"])
+        self.act_clear = self._action(m, "&Clear sketch", self.sketch.clear, ["Ctrl+Del", "Ctrl+Backspace"])
+        m = mb.addMenu("&Results")
+        self.act_next = self._action(m, "&Next result", lambda: self.results_model.select_next(1), ["]", "Alt+Right"])
+        self.act_prev = self._action(m, "&Previous result", lambda: self.results_model.select_next(-1),
+                                     ["[", "Alt+Left"])
+        self.act_add = self._action(m, "&Add selected result to sequence", self.add_selected,
+                                    ["Return", "Enter", "A"])
+        m = mb.addMenu("&Playback")
+        self.act_play = self._action(m, "&Play / stop", self.toggle_play, ["Space"])
+        self.act_slow = self._action(m, "&Slow motion", self.toggle_slow_motion, ["Ctrl+M"])
+        self.act_slow.setCheckable(True)
+        m = mb.addMenu("&View")
+        for d in self.docks.values():
+            m.addAction(d.toggleViewAction())
+        m = mb.addMenu("&Help")
+        self._action(m, "&About sketchanim", self.about)
+
+    # -- state ------------------------------------------------------------------------------------
+
+    def _restore_state(self) -> None:
+        g = self.settings.value("window/geometry")
+        s = self.settings.value("window/state")
+        if isinstance(g, QByteArray):
+            self.restoreGeometry(g)
+        if isinstance(s, QByteArray):
+            self.restoreState(s)
+
+    def save_state(self) -> None:
+        self.settings.setValue("window/geometry", self.saveGeometry())
+        self.settings.setValue("window/state", self.saveState())
+        self.settings.sync()
+
+    def closeEvent(self, event) -> None:
+        self.save_state()
+        if self._import is not None and self._import.isRunning():
+            self._import.cancel()
+            self._import.wait(30000)
+        if self._download is not None:
+            self._download.stop()
+        self.runner.wait(30000)
+        self.results.close_scene()
+        self.pose_panel.close_scene()
+        self.animation.close_scene()
+        super().closeEvent(event)
+
+    def _update_library_label(self) -> None:
+        lib = self.library
+        self.setWindowTitle(f"sketchanim - {lib.title}")
+        self.library_label.setText(f"{lib.title}: {lib.n_clips} clips, {lib.n_snapshots:,} snapshots")
+
+    def _update_prompt(self) -> None:
+        msg = self.sketch.prompt
+        if self.sketch.pose_error:
+            msg += f"  ({self.sketch.pose_error})"
+        self.statusBar().showMessage(msg)
+
+    def _show_fps(self) -> None:
+        fps = self.results.measured_fps
+        self.fps_label.setText(f"previews {fps:.0f} fps" if fps > 0 else "")
+
+    # -- errors -----------------------------------------------------------------------------------
+
+    def report_error(self, message: str, detail: str | None = None) -> None:
+        """Tell the user (status bar and a non-modal message box) and log it (with ``detail``)."""
+        self.last_error = message
+        log.error("%s%s", message, f"\n{detail}" if detail else "")
+        self.statusBar().showMessage(message, 15000)
+        if self.show_error_dialogs:
+            box = QMessageBox(QMessageBox.Icon.Warning, "sketchanim", message, QMessageBox.StandardButton.Ok, self)
+            box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+            box.setWindowModality(Qt.WindowModality.NonModal)
+            box.show()
+
+    def _guarded(self, slot) -> None:
+        try:
+            slot()
+        except Exception as exc:
+            self.report_error(_readable(exc), traceback.format_exc())
+
+    # -- live matching ----------------------------------------------------------------------------
+
+    def _sketch_changed(self) -> None:
+        self._update_prompt()
+        if self.sketch.drawing:
+            return
+        pose = self.sketch.pose
+        if not pose:
+            self.results_model.clear("Draw the spine first: results appear after every stroke.")
+            return
+        gen = self.results_model.next_generation()
+        self._pen_up[gen] = time.perf_counter()
+        self.runner.submit(gen, pose, self.top_k)
+
+    def request_query(self) -> None:
+        """Query the current pose now (as after a stroke)."""
+        self._sketch_changed()
+
+    def _query_done(self, generation: int, outcome) -> None:
+        self._awaiting_render = generation  # the previews render inside set_results
+        if not self.results_model.set_results(generation, outcome.results, outcome.elapsed_ms):
+            self._awaiting_render = None
+        for g in [g for g in self._pen_up if g < generation]:
+            self._pen_up.pop(g, None)
+
+    def _previews_rendered(self) -> None:
+        gen = self._awaiting_render
+        if gen is None:
+            return
+        self._awaiting_render = None
+        t0 = self._pen_up.pop(gen, None)
+        if t0 is not None:
+            self.last_latency_ms = (time.perf_counter() - t0) * 1e3
+            self.results_shown.emit(gen, self.last_latency_ms)
+
+    def _query_failed(self, generation: int, message: str, expected: bool) -> None:
+        self._pen_up.pop(generation, None)
+        if generation < self.results_model.generation:
+            return  # a newer query is on its way
+        if expected:
+            self.results_model.clear(f"No results yet: {message}")
+            self.statusBar().showMessage(message, 8000)
+        else:
+            self.report_error(message)
+
+    # -- results and sequence -----------------------------------------------------------------------
+
+    def _selection_changed(self, row: int) -> None:
+        self.pose_panel.show_result(self.results_model.selected_result)
+
+    def add_selected(self) -> None:
+        """Add the selected result's window (the pose panel's before / after) to the sequence."""
+        r = self.results_model.selected_result
+        if r is None:
+            self.statusBar().showMessage("No result selected", 5000)
+            return
+        self.add_result(r)
+
+    def add_result(self, result) -> None:
+        if self.pose_panel.result is not None and self.pose_panel.result.clip_id == result.clip_id \
+                and self.pose_panel.result.frame == result.frame:
+            lo, hi = self.pose_panel.window()
+        else:
+            lo, hi = result.window()
+        self._add_window(result, lo, hi)
+
+    def _add_window(self, result, lo: int, hi: int) -> None:
+        b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame)
+        self.statusBar().showMessage(f"Added {Path(b.source).name} frames {lo}..{hi} to the sequence", 5000)
+        if not self.animation.playing:
+            self.animation.set_playing(True)
+
+    def toggle_play(self) -> None:
+        on = not (self.results.playing or self.animation.playing)
+        self.results.set_playing(on)
+        self.animation.set_playing(on)
+
+    def toggle_slow_motion(self) -> None:
+        on = self.results.speed == 1.0
+        self.results.set_slow_motion(on)
+        self.animation.set_slow_motion(on)
+        self.act_slow.setChecked(on)
+
+    # -- sketch files -----------------------------------------------------------------------------
+
+    def open_sketch(self, path) -> None:
+        self.sketch.load(path)
+        self.statusBar().showMessage(f"Opened {path}", 5000)
+
+    def save_sketch(self, path) -> None:
+        self.sketch.save(path)
+        self.statusBar().showMessage(f"Saved {path}", 5000)
+
+    def open_sketch_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open sketch", "", "Sketches (*.json);;All files (*)")
+        if path:
+            self.open_sketch(path)
+
+    def save_sketch_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save sketch", "sketch.json", "Sketches (*.json)")
+        if path:
+            self.save_sketch(path)
+
+    # -- library ----------------------------------------------------------------------------------
+
+    @property
+    def import_target(self) -> Path:
+        """The database imports go to: the user's own (never the starter library's)."""
+        if self.choice is not None:
+            return self.choice.user_path
+        return self.library.path
+
+    def set_library(self, library: Library) -> None:
+        """Switch to another library (results and the sequence are cleared: clip ids differ)."""
+        old = self.library
+        self.runner.wait(30000)
+        self.library = library
+        self.runner.library = library
+        self.results_model.clear("Library changed: draw or redraw a stroke to search it.")
+        self.sequence.clear()
+        self.results.set_library(library)
+        self.pose_panel.set_library(library)
+        self.animation.set_library(library)
+        self._update_library_label()
+        if old is not library:
+            old.close()
+        self.request_query()
+
+    def import_folder_dialog(self) -> None:
+        path = QFileDialog.getExistingDirectory(self, "Import motion capture folder")
+        if path:
+            self.start_import([path])
+
+    def start_import(self, paths, jobs: int = 1) -> ImportWorker:
+        """Import files / folders into :attr:`import_target` in the background, with progress."""
+        if self._import is not None and self._import.isRunning():
+            raise RuntimeError("an import is already running")
+        w = ImportWorker(self.import_target, paths, jobs, self)
+        dlg = QProgressDialog("Importing motion files...", "Cancel", 0, 0, self)
+        dlg.setWindowTitle("Import")
+        dlg.setWindowModality(Qt.WindowModality.WindowModal)
+        dlg.setMinimumDuration(0)
+        dlg.setAutoClose(False)
+        dlg.setAutoReset(False)
+        dlg.canceled.connect(w.cancel)
+        w.started_files.connect(lambda n: dlg.setMaximum(max(n, 1)))
+        w.file_done.connect(lambda k, p, s: (dlg.setValue(k), dlg.setLabelText(f"{s}: {Path(p).name}")))
+        w.finished_report.connect(self._import_finished)
+        self._import, self._progress = w, dlg
+        dlg.show()
+        w.start()
+        return w
+
+    def _import_finished(self, report, cancelled: bool, error: str) -> None:
+        if self._progress is not None:
+            self._progress.close()
+            self._progress = None
+        if error:
+            self.report_error(f"Import failed: {error}")
+            return
+        n_ok = len(report.imported)
+        failed = report.failed
+        msg = f"Imported {n_ok} files" + (f", {len(report.present)} already there" if report.present else "")
+        if cancelled:
+            msg += " (cancelled: the files imported so far are kept)"
+        if failed:
+            msg += f"; {len(failed)} failed: " + "; ".join(o.reason for o in failed[:3])
+            log.warning("import failures:\n%s", "\n".join(o.reason for o in failed))
+        self.statusBar().showMessage(msg, 15000)
+        self._switch_to_user_library()
+        if failed and self.show_error_dialogs:
+            self.report_error(msg)
+
+    def _switch_to_user_library(self) -> None:
+        target = self.import_target
+        try:
+            if self.library.path == target:
+                self.library.reload()
+                self.runner.library = self.library
+                self._update_library_label()
+                self.animation.rebuild()
+                self.request_query()
+            else:
+                lib = Library(target)
+                if lib.n_clips == 0:
+                    lib.close()
+                    return
+                if self.choice is not None:
+                    self.choice = DatabaseChoice(target, False, False, target)
+                self.banner.hide()
+                self.set_library(lib)
+        except Exception as exc:
+            self.report_error(f"Cannot open the library {target}: {_readable(exc)}", traceback.format_exc())
+
+    def download_cmu(self) -> None:
+        """Run ``sketchanim library download-cmu --db <user db>`` in the background."""
+        if self._download is not None:
+            self.statusBar().showMessage("The CMU download is already running", 5000)
+            return
+        w = CommandWorker(["library", "download-cmu", "--db", str(self.import_target)], self)
+        w.line.connect(lambda s: (self.statusBar().showMessage(f"CMU: {s}", 10000), log.info("download-cmu: %s", s)))
+        w.finished.connect(self._download_finished)
+        self._download = w
+        w.start()
+        self.statusBar().showMessage("Downloading the CMU collection...", 10000)
+
+    def _download_finished(self, code: int) -> None:
+        self._download = None
+        if code == 0:
+            self.statusBar().showMessage("CMU collection downloaded and imported", 10000)
+            self._switch_to_user_library()
+        else:
+            self.report_error(f"The CMU download did not finish (exit code {code}); see the log file for details."
+                              " Running it again resumes it.")
+
+    def about(self) -> None:
+        from sketchanim import __version__
+
+        box = QMessageBox(QMessageBox.Icon.Information, "About sketchanim",
+                          f"sketchanim {__version__}\nSketch a stick figure, find the motion.\n\n{CMU_ACK}",
+                          QMessageBox.StandardButton.Ok, self)
+        box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        box.show()
+
+
+def _readable(exc: BaseException) -> str:
+    """A one-line message for the user (typed project errors already name the file or item)."""
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, (ValueError, OSError, KeyError, LookupError)) or type(exc).__module__.startswith("sketchanim"):
+        return text.strip("'\"") if isinstance(exc, KeyError) else text
+    return f"{type(exc).__name__}: {text}"

@@ -1,0 +1,489 @@
+"""The results grid (animated 3D previews of the top matches) and the pose selection panel.
+
+Previews
+--------
+Every result plays its clip around the matched frame (``window_s`` seconds either side) at the
+source frame rate (or a quarter of it in slow motion), seen from the camera the matcher
+estimated, with the matched pose drawn as a translucent ghost and the figure turning orange
+while it passes the matched frame. A small timeline under each preview shows the whole clip,
+the window, the matched frame and the playhead.
+
+All previews are viewports of ONE off-screen render window (:class:`~sketchanim.app.views3d.TileScene`):
+a tick of the preview timer updates the figures' points in place, renders once, reads the
+image back once and cuts it into the tiles' pixmaps. :attr:`ResultsPanel.measured_fps` is the
+frame rate actually achieved (renders per second over the last second).
+
+Mouse on a preview: click selects, double-click chooses (adds to the sequence), drag orbits,
+wheel zooms (the orbit and zoom belong to that result until new results arrive).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+from PyQt6.QtCore import QRectF, QSize, Qt, QTimer, pyqtSignal
+from PyQt6.QtGui import QColor, QPainter, QPen
+from PyQt6.QtWidgets import (
+    QDoubleSpinBox,
+    QFormLayout,
+    QFrame,
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QScrollArea,
+    QSizePolicy,
+    QSlider,
+    QVBoxLayout,
+    QWidget,
+)
+
+from sketchanim.app.models.results_model import ResultsModel
+from sketchanim.app.views3d import (
+    FIGURE_COLOUR,
+    MATCH_COLOUR,
+    SceneLabel,
+    TileScene,
+    ViewCamera,
+    camera_target,
+    floor_height,
+    heading,
+)
+from sketchanim.storage.library import MatchResult
+
+N_PREVIEWS = 12
+GRID_COLS = 3
+TILE_SIZE = (190, 190)
+PREVIEW_INTERVAL_MS = 30
+SLOW_MOTION = 0.25
+DEFAULT_WINDOW_S = 1.0
+HIGHLIGHT_S = 0.06  # the figure is orange within this many seconds of the matched frame
+
+
+class ClipTimeline(QWidget):
+    """A thin bar: the whole clip, the window taken, the matched frame and the playhead."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.n_frames = 1
+        self.window = (0, 0)
+        self.match = 0
+        self.playhead = 0
+        self.setFixedHeight(12)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
+
+    def set_clip(self, n_frames: int, window: tuple[int, int], match: int) -> None:
+        self.n_frames, self.window, self.match = max(1, int(n_frames)), tuple(window), int(match)
+        self.update()
+
+    def set_playhead(self, frame: int) -> None:
+        if frame != self.playhead:
+            self.playhead = int(frame)
+            self.update()
+
+    def paintEvent(self, event) -> None:
+        qp = QPainter(self)
+        w, h = self.width(), self.height()
+        x = lambda f: 2 + (w - 4) * f / max(self.n_frames - 1, 1)  # noqa: E731
+        qp.fillRect(QRectF(2, 3, w - 4, h - 6), QColor(200, 200, 195))
+        a, b = self.window
+        qp.fillRect(QRectF(x(a), 2, max(x(b) - x(a), 2), h - 4), QColor(120, 150, 215))
+        qp.setPen(QPen(QColor(240, 115, 0), 3))
+        qp.drawLine(int(x(self.match)), 0, int(x(self.match)), h)
+        qp.setPen(QPen(QColor(20, 20, 20), 1))
+        qp.drawLine(int(x(self.playhead)), 0, int(x(self.playhead)), h)
+        qp.end()
+
+
+class ResultTile(QFrame):
+    """One preview: the image, a caption (rank, score, source) and the clip timeline."""
+
+    def __init__(self, index: int, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.index = index
+        self.image = SceneLabel(self)
+        self.image.setSizePolicy(QSizePolicy.Policy.Fixed, QSizePolicy.Policy.Fixed)
+        self.image.setFixedSize(*TILE_SIZE)
+        self.caption = QLabel(self)
+        self.caption.setWordWrap(False)
+        self.caption.setMaximumHeight(2 * self.caption.fontMetrics().height() + 4)
+        self.caption.setTextFormat(Qt.TextFormat.PlainText)
+        self.caption.setFixedWidth(TILE_SIZE[0])
+        self.timeline = ClipTimeline(self)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(3, 3, 3, 3)
+        lay.setSpacing(2)
+        lay.addWidget(self.image)
+        lay.addWidget(self.timeline)
+        lay.addWidget(self.caption)
+        self.setFrameShape(QFrame.Shape.Box)
+        self.set_selected(False)
+
+    def set_selected(self, on: bool) -> None:
+        self.setStyleSheet("ResultTile { border: 3px solid #f07300; }" if on
+                           else "ResultTile { border: 3px solid transparent; }")
+
+
+class _Preview:
+    """Per-result playback state."""
+
+    def __init__(self, result: MatchResult, world: np.ndarray, window_s: float) -> None:
+        self.result = result
+        self.world = world
+        self.lo, self.hi = result.window(window_s, window_s)
+        ref = world[result.frame]
+        self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(ref), 1.0, result.stature)
+        self.highlight = max(1, int(round(HIGHLIGHT_S * result.fps)))
+        self.frame = result.frame
+        self.floor = floor_height(world)
+
+    def frame_at(self, t: float) -> int:
+        n = self.hi - self.lo + 1
+        # start at the matched frame so the first image shown is the match
+        k = int(t * self.result.fps) + (self.result.frame - self.lo)
+        return self.lo + k % n
+
+
+class ResultsPanel(QWidget):
+    """The scrolling grid of animated previews over a :class:`ResultsModel`.
+
+    Signals
+    -------
+    chosen(object)
+        A :class:`MatchResult` the user chose (double-click on a preview).
+    rendered()
+        After every preview frame (tests wait on it).
+    """
+
+    chosen = pyqtSignal(object)
+    rendered = pyqtSignal()
+
+    def __init__(self, model: ResultsModel, library, parent: QWidget | None = None, *,
+                 n_previews: int = N_PREVIEWS, cols: int = GRID_COLS) -> None:
+        super().__init__(parent)
+        self.model = model
+        self.library = library
+        self.window_s = DEFAULT_WINDOW_S
+        self.speed = 1.0
+        self.playing = True
+        self.n_previews = int(n_previews)
+        rows = -(-self.n_previews // 4)
+        self.scene = TileScene(rows, 4, TILE_SIZE, ghost=True)
+        self._previews: list[_Preview | None] = [None] * self.n_previews
+        self._t0 = time.monotonic()
+        self._paused_t = 0.0
+        self._dirty = True
+        self._render_times: deque[float] = deque(maxlen=240)
+        self.render_ms: deque[float] = deque(maxlen=240)
+        self.last_image: np.ndarray | None = None
+        self.n_renders = 0
+
+        self.status = QLabel("Draw a stick figure: results appear after every stroke.", self)
+        self.status.setWordWrap(True)
+        grid_host = QWidget(self)
+        self.grid = QGridLayout(grid_host)
+        self.grid.setContentsMargins(2, 2, 2, 2)
+        self.grid.setSpacing(4)
+        self.tiles: list[ResultTile] = []
+        for i in range(self.n_previews):
+            t = ResultTile(i, grid_host)
+            t.image.clicked.connect(lambda i=i: self.model.select(i))
+            t.image.double_clicked.connect(lambda i=i: self._choose(i))
+            t.image.orbit.connect(lambda a, e, i=i: self._orbit(i, a, e))
+            t.image.zoom.connect(lambda f, i=i: self._zoom(i, f))
+            t.setVisible(False)
+            self.tiles.append(t)
+            self.grid.addWidget(t, i // cols, i % cols)
+        self.grid.setRowStretch(self.n_previews // cols + 1, 1)
+        self.scroll = QScrollArea(self)
+        self.scroll.setWidget(grid_host)
+        self.scroll.setWidgetResizable(True)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addWidget(self.status)
+        lay.addWidget(self.scroll, 1)
+
+        self.timer = QTimer(self)
+        self.timer.setTimerType(Qt.TimerType.PreciseTimer)
+        self.timer.setInterval(PREVIEW_INTERVAL_MS)
+        self.timer.timeout.connect(self.tick)
+        self.timer.start()
+        model.results_changed.connect(self._on_results)
+        model.selection_changed.connect(self._on_selection)
+        for i in range(self.scene.n_tiles):
+            self.scene.set_tile_visible(i, False)
+
+    def sizeHint(self) -> QSize:
+        return QSize(GRID_COLS * (TILE_SIZE[0] + 12) + 30, 700)
+
+    # -- model events ---------------------------------------------------------------------------
+
+    def set_library(self, library) -> None:
+        self.library = library
+
+    def _on_results(self) -> None:
+        results = self.model.results[: self.n_previews]
+        for i in range(self.n_previews):
+            r = results[i] if i < len(results) else None
+            tile = self.tiles[i]
+            if r is None:
+                self._previews[i] = None
+                tile.setVisible(False)
+                self.scene.set_tile_visible(i, False)
+                continue
+            world = self.library.clip_positions(r.clip_id)
+            p = _Preview(r, world, self.window_s)
+            self._previews[i] = p
+            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}\n{r.name}  frame {r.frame} ({r.time:.2f} s)")
+            tile.setToolTip(f"{r.source}\nframe {r.frame} of {r.n_frames} at {r.fps:g} fps, "
+                            f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}")
+            tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), r.frame)
+            tile.setVisible(True)
+            self.scene.set_tile_visible(i, True)
+            self.scene.set_ghost(i, world[r.frame])
+        n = len(self.model)
+        if n:
+            ms = f" in {self.model.elapsed_ms:.0f} ms" if self.model.elapsed_ms is not None else ""
+            self.status.setText(f"{n} results{ms}: double-click (or Enter) adds the selected one to the sequence.")
+        else:
+            self.status.setText(self.model.message or "No results.")
+        self._t0 = time.monotonic()
+        self._paused_t = 0.0
+        self._dirty = True
+        self.tick(force=True)
+
+    def _on_selection(self, row: int) -> None:
+        for i, t in enumerate(self.tiles):
+            t.set_selected(i == row)
+        if 0 <= row < len(self.tiles) and self.tiles[row].isVisible():
+            self.scroll.ensureWidgetVisible(self.tiles[row])
+
+    def _choose(self, i: int) -> None:
+        if self._previews[i] is not None:
+            self.model.select(i)
+            self.chosen.emit(self._previews[i].result)
+
+    def _orbit(self, i: int, d_az: float, d_el: float) -> None:
+        p = self._previews[i]
+        if p is not None:
+            self.model.select(i)
+            p.camera = p.camera.orbited(d_az, d_el)
+            self._dirty = True
+            if not self.playing:
+                self.tick(force=True)
+
+    def _zoom(self, i: int, factor: float) -> None:
+        p = self._previews[i]
+        if p is not None:
+            p.camera = p.camera.zoomed(factor)
+            self._dirty = True
+            if not self.playing:
+                self.tick(force=True)
+
+    # -- playback -------------------------------------------------------------------------------
+
+    def clock(self) -> float:
+        """Playback time in seconds (scaled by the speed, frozen while stopped)."""
+        if not self.playing:
+            return self._paused_t
+        return self._paused_t + (time.monotonic() - self._t0) * self.speed
+
+    def set_playing(self, on: bool) -> None:
+        if on == self.playing:
+            return
+        if on:
+            self._t0 = time.monotonic()
+        else:
+            self._paused_t = self.clock()
+        self.playing = on
+        self._dirty = True
+
+    def set_slow_motion(self, on: bool) -> None:
+        t = self.clock()
+        self._paused_t, self._t0 = t, time.monotonic()
+        self.speed = SLOW_MOTION if on else 1.0
+
+    @property
+    def measured_fps(self) -> float:
+        """Preview frames rendered per second over the last second (0 when idle)."""
+        now = time.monotonic()
+        recent = [t for t in self._render_times if now - t <= 1.0]
+        if len(recent) < 2:
+            return 0.0
+        return (len(recent) - 1) / max(recent[-1] - recent[0], 1e-6)
+
+    def tick(self, force: bool = False) -> None:
+        """Advance every preview to the playback clock and render them (one render)."""
+        active = [i for i, p in enumerate(self._previews) if p is not None]
+        if not active or not (force or self.playing or self._dirty) or not self.isVisible() and not force:
+            return
+        t = self.clock()
+        for i in active:
+            p = self._previews[i]
+            f = p.frame_at(t)
+            p.frame = f
+            pos = p.world[f]
+            near = abs(f - p.result.frame) <= p.highlight
+            self.scene.set_pose(i, pos, colour=MATCH_COLOUR if near else FIGURE_COLOUR, floor=p.floor)
+            self.scene.set_camera(i, p.camera, camera_target(pos, p.result.stature, p.floor))
+            self.tiles[i].timeline.set_playhead(f)
+        t0 = time.perf_counter()
+        img = self.scene.render()
+        self.render_ms.append((time.perf_counter() - t0) * 1e3)
+        self._render_times.append(time.monotonic())
+        self.last_image = img
+        self.n_renders += 1
+        for i in active:
+            self.tiles[i].image.set_image(self.scene.tile_image(img, i))
+        self._dirty = False
+        self.rendered.emit()
+
+    def tile_image(self, i: int) -> np.ndarray | None:
+        """The last rendered image ``[h, w, 3]`` of preview ``i`` (None before any render)."""
+        if self.last_image is None:
+            return None
+        return self.scene.tile_image(self.last_image, i)
+
+    def close_scene(self) -> None:
+        self.timer.stop()
+        self.scene.close()
+
+
+class PosePanel(QWidget):
+    """The selected result's matched pose, large, with the window to take around it.
+
+    A frame slider scrubs the clip (the figure is orange at the matched frame); the two
+    spin boxes set the seconds taken before and after the matched frame (default 1 s each).
+
+    Signals
+    -------
+    add_requested(object, int, int)
+        ``(MatchResult, from_frame, to_frame)``: the user asked to add this window.
+    """
+
+    add_requested = pyqtSignal(object, int, int)
+
+    def __init__(self, library, parent: QWidget | None = None, size: tuple[int, int] = (360, 360)) -> None:
+        super().__init__(parent)
+        self.library = library
+        self.result: MatchResult | None = None
+        self.world: np.ndarray | None = None
+        self.camera = ViewCamera()
+        self.floor = 0.0
+        self.scene = TileScene(1, 1, size)
+        self.scene.set_tile_visible(0, False)
+        self.view = SceneLabel(self)
+        self.view.setMinimumSize(200, 200)
+        self.view.orbit.connect(self._orbit)
+        self.view.zoom.connect(self._zoom)
+        self.title = QLabel("No result selected", self)
+        self.title.setWordWrap(True)
+        self.slider = QSlider(Qt.Orientation.Horizontal, self)
+        self.slider.setEnabled(False)
+        self.slider.valueChanged.connect(lambda _: self.render())
+        self.before = QDoubleSpinBox(self)
+        self.after = QDoubleSpinBox(self)
+        for sb in (self.before, self.after):
+            sb.setRange(0.0, 30.0)
+            sb.setSingleStep(0.25)
+            sb.setDecimals(2)
+            sb.setSuffix(" s")
+            sb.setValue(DEFAULT_WINDOW_S)
+            sb.valueChanged.connect(self._window_changed)
+        self.timeline = ClipTimeline(self)
+        self.add_button = QPushButton("Add to sequence", self)
+        self.add_button.setEnabled(False)
+        self.add_button.clicked.connect(self.request_add)
+        self.window_label = QLabel(self)
+        form = QFormLayout()
+        form.addRow("Frame", self.slider)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("before"))
+        row.addWidget(self.before)
+        row.addWidget(QLabel("after"))
+        row.addWidget(self.after)
+        form.addRow("Window", row)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addWidget(self.title)
+        lay.addWidget(self.view, 1)
+        lay.addWidget(self.timeline)
+        lay.addLayout(form)
+        lay.addWidget(self.window_label)
+        lay.addWidget(self.add_button)
+        self.last_image: np.ndarray | None = None
+
+    def set_library(self, library) -> None:
+        self.library = library
+        self.show_result(None)
+
+    def window(self) -> tuple[int, int]:
+        """Inclusive frames ``(from, to)`` of the window around the matched frame."""
+        if self.result is None:
+            return (0, 0)
+        return self.result.window(self.before.value(), self.after.value())
+
+    def show_result(self, result: MatchResult | None) -> None:
+        self.result = result
+        if result is None:
+            self.world = None
+            self.title.setText("No result selected")
+            self.slider.setEnabled(False)
+            self.add_button.setEnabled(False)
+            self.scene.set_tile_visible(0, False)
+            self.view.clear()
+            return
+        self.world = self.library.clip_positions(result.clip_id)
+        self.floor = floor_height(self.world)
+        self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(self.world[result.frame]),
+                                 1.0, result.stature)
+        self.title.setText(f"#{result.rank + 1}  score {result.score:.3f}\n{result.source}\n"
+                           f"frame {result.frame} ({result.time:.2f} s of {result.n_frames / result.fps:.1f} s,"
+                           f" {result.fps:g} fps)")
+        self.slider.blockSignals(True)
+        self.slider.setRange(0, result.n_frames - 1)
+        self.slider.setValue(result.frame)
+        self.slider.blockSignals(False)
+        self.slider.setEnabled(True)
+        self.add_button.setEnabled(True)
+        self.scene.set_tile_visible(0, True)
+        self._window_changed()
+
+    def _window_changed(self, *_) -> None:
+        if self.result is None:
+            return
+        lo, hi = self.window()
+        self.timeline.set_clip(self.result.n_frames, (lo, hi), self.result.frame)
+        self.window_label.setText(f"frames {lo}..{hi} ({(hi - lo + 1) / self.result.fps:.2f} s)")
+        self.render()
+
+    def _orbit(self, d_az: float, d_el: float) -> None:
+        self.camera = self.camera.orbited(d_az, d_el)
+        self.render()
+
+    def _zoom(self, factor: float) -> None:
+        self.camera = self.camera.zoomed(factor)
+        self.render()
+
+    def render(self) -> None:
+        if self.result is None or self.world is None:
+            return
+        f = int(self.slider.value())
+        pos = self.world[f]
+        self.scene.set_pose(0, pos, colour=MATCH_COLOUR if f == self.result.frame else FIGURE_COLOUR,
+                            floor=self.floor)
+        self.scene.set_camera(0, self.camera, camera_target(pos, self.result.stature, self.floor))
+        self.timeline.set_playhead(f)
+        img = self.scene.render()
+        self.last_image = img
+        self.view.set_image(img)
+
+    def request_add(self) -> None:
+        if self.result is not None:
+            lo, hi = self.window()
+            self.add_requested.emit(self.result, lo, hi)
+
+    def close_scene(self) -> None:
+        self.scene.close()

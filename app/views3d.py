@@ -1,0 +1,353 @@
+"""Shared 3D helpers: stick-figure actors, ground, cameras from azimuth/elevation, off-screen tiles.
+
+Every 3D view of the window (the results grid, the pose panel, the animation panel) renders
+with an **off-screen** pyvista :class:`~pyvista.Plotter` into an image shown in a Qt label,
+instead of one VTK render window (``QtInteractor``) per view:
+
+- one render window for the whole results grid: the plotter has one viewport per result
+  (``shape=(rows, cols)``), a frame of all previews is ONE render and ONE read-back, and the
+  image is cut into tiles; actors are created once and their points updated in place;
+- it needs no X server (EGL), works on Qt's ``offscreen`` platform, and avoids a GL context
+  per widget (which is what makes a grid of ``QtInteractor`` previews slow and fragile);
+- mouse orbit / zoom is done by :class:`SceneLabel`, which turns drags and wheel steps into
+  azimuth / elevation / zoom changes of a :class:`ViewCamera`.
+
+Multisampling is off: with Mesa's llvmpipe it costs about 6x the render time of the grid; the
+figure is drawn with thick lines and sphere-impostor joints instead.
+
+World: metres, Y up (FORMATS.md). A camera is given like the matcher's (``core/camera.py``): in
+the body frame of a reference frame (pelvis at the origin, facing +Z), azimuth 0 looks at the
+character's front, 90 deg from its left (+X); elevation up from level. :func:`camera_vectors`
+turns it into world vectors by the reference frame's heading (yaw).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+# VTK with no usable backend segfaults; without an X display, EGL is what works (ENVIRONMENT.md).
+if not os.environ.get("DISPLAY") and not os.environ.get("VTK_DEFAULT_OPENGL_WINDOW"):
+    os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
+
+import pyvista as pv  # noqa: E402
+from PyQt6.QtCore import QPointF, Qt, pyqtSignal  # noqa: E402
+from PyQt6.QtGui import QImage, QMouseEvent, QPixmap, QWheelEvent  # noqa: E402
+from PyQt6.QtWidgets import QLabel, QSizePolicy, QWidget  # noqa: E402
+
+from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL  # noqa: E402
+
+#: Bones as (parent, child) canonical joint indices.
+BONES = np.array([(int(p), j) for j, p in enumerate(CANONICAL_PARENTS) if p >= 0], np.int64)
+_LINES = np.hstack([[2, a, b] for a, b in BONES]).astype(np.int64)
+
+BACKGROUND = (0.96, 0.96, 0.94)
+GROUND_COLOUR = (0.80, 0.80, 0.77)
+GRID_COLOUR = (0.62, 0.62, 0.60)
+FIGURE_COLOUR = (0.16, 0.35, 0.78)
+MATCH_COLOUR = (0.94, 0.45, 0.0)
+GHOST_COLOUR = (0.99, 0.80, 0.58)  # the matched pose: pale orange, opaque (translucency doubles the render time)
+GROUND_SIZE = 12.0  # metres, square, with a 1 m grid
+
+
+@dataclass(frozen=True)
+class ViewCamera:
+    """An orthographic view around a moving figure.
+
+    Attributes
+    ----------
+    azimuth_deg, elevation_deg : float
+        The view in the body frame of the reference heading (see the module docstring).
+    yaw : float
+        Heading (radians about +Y) of the reference frame's body frame.
+    zoom : float
+        1 shows about the figure's height (``stature``) with a margin; 2 is twice as close.
+    stature : float
+        The figure's height in metres.
+    """
+
+    azimuth_deg: float = 0.0
+    elevation_deg: float = 10.0
+    yaw: float = 0.0
+    zoom: float = 1.0
+    stature: float = 1.7
+
+    def orbited(self, d_az: float, d_el: float) -> "ViewCamera":
+        """This camera turned by ``d_az`` / ``d_el`` degrees (elevation kept within +-89)."""
+        return replace(self, azimuth_deg=(self.azimuth_deg + d_az + 180.0) % 360.0 - 180.0,
+                       elevation_deg=float(np.clip(self.elevation_deg + d_el, -89.0, 89.0)))
+
+    def zoomed(self, factor: float) -> "ViewCamera":
+        return replace(self, zoom=float(np.clip(self.zoom * factor, 0.2, 8.0)))
+
+
+def camera_vectors(az_deg: float, el_deg: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """World ``(direction to the camera, view up)`` unit vectors of a body-frame view.
+
+    ``direction = R_y(yaw) (sin az cos el, sin el, cos az cos el)`` (core/camera.py's ``view``),
+    ``up = R_y(yaw) (-sin az sin el, cos el, -cos az sin el)``.
+    """
+    az, el = math.radians(az_deg), math.radians(el_deg)
+    d = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+    up = np.array([-math.sin(az) * math.sin(el), math.cos(el), -math.cos(az) * math.sin(el)])
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return rot @ d, rot @ up
+
+
+def heading(positions: np.ndarray) -> float:
+    """Heading (radians about +Y) of one pose ``[18, 3]`` from its hip line (as the snapshots')."""
+    from sketchanim.core.snapshots import body_yaw
+
+    return float(body_yaw(np.asarray(positions, np.float64)[None])[0])
+
+
+def to_qimage(rgb: np.ndarray) -> QImage:
+    """An owned QImage of an ``[H, W, 3]`` uint8 array."""
+    a = np.ascontiguousarray(rgb[..., :3], dtype=np.uint8)
+    h, w = a.shape[:2]
+    return QImage(a.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
+
+
+class StickFigure:
+    """A stick figure's actors in one renderer: bones (lines) and joints (sphere points).
+
+    The meshes are created once; :meth:`set_positions` updates their points in place.
+    """
+
+    def __init__(self, plotter: pv.Plotter, colour=FIGURE_COLOUR, *, line_width: float = 5.0,
+                 point_size: float = 9.0, opacity: float = 1.0) -> None:
+        pts = np.zeros((N_CANONICAL, 3), np.float32)
+        self.bones = pv.PolyData(pts.copy(), lines=_LINES)
+        self.joints = pv.PolyData(pts.copy())
+        self.bone_actor = plotter.add_mesh(self.bones, color=colour, line_width=line_width, lighting=False,
+                                           opacity=opacity, reset_camera=False, render_lines_as_tubes=False)
+        self.joint_actor = plotter.add_mesh(self.joints, color=colour, point_size=point_size, lighting=False,
+                                            render_points_as_spheres=True, opacity=opacity, reset_camera=False)
+
+    def set_positions(self, positions: np.ndarray) -> None:
+        """Joint positions ``[18, 3]`` (metres, world)."""
+        p = np.asarray(positions, np.float32)
+        self.bones.points[:] = p
+        self.joints.points[:] = p
+        self.bones.Modified()
+        self.joints.Modified()
+
+    def set_colour(self, colour) -> None:
+        self.bone_actor.prop.color = colour
+        self.joint_actor.prop.color = colour
+
+    def set_visible(self, on: bool) -> None:
+        self.bone_actor.SetVisibility(bool(on))
+        self.joint_actor.SetVisibility(bool(on))
+
+
+class Ground:
+    """A ground plane at ``y = 0`` with a 1 m grid, moved in whole metres to follow the figure."""
+
+    def __init__(self, plotter: pv.Plotter, size: float = GROUND_SIZE) -> None:
+        n = int(size)
+        plane = pv.Plane(center=(0, -0.002, 0), direction=(0, 1, 0), i_size=size, j_size=size,
+                         i_resolution=1, j_resolution=1)
+        grid = pv.Plane(center=(0, 0, 0), direction=(0, 1, 0), i_size=size, j_size=size,
+                        i_resolution=n, j_resolution=n).extract_all_edges()
+        self.plane_actor = plotter.add_mesh(plane, color=GROUND_COLOUR, lighting=False, reset_camera=False)
+        # seen from below (an estimated camera may be) the plane must not hide the figure
+        self.plane_actor.prop.backface_culling = True
+        self.grid_actor = plotter.add_mesh(grid, color=GRID_COLOUR, line_width=1, lighting=False, reset_camera=False)
+
+    def follow(self, x: float, z: float, y: float = 0.0) -> None:
+        pos = (float(round(x)), float(y), float(round(z)))
+        self.plane_actor.SetPosition(pos)
+        self.grid_actor.SetPosition(pos)
+
+    def set_visible(self, on: bool) -> None:
+        self.plane_actor.SetVisibility(bool(on))
+        self.grid_actor.SetVisibility(bool(on))
+
+
+class TileScene:
+    """One off-screen render window cut into ``rows x cols`` viewports ("tiles").
+
+    Each tile has a moving :class:`StickFigure`, an optional ghost figure (the matched pose,
+    translucent) and a :class:`Ground`. :meth:`render` draws every tile in one render and
+    returns the image ``[rows * tile_h, cols * tile_w, 3]``; :meth:`tile_image` cuts one out.
+
+    Parameters
+    ----------
+    rows, cols : int
+    tile_size : (int, int)
+        Width and height of one tile in pixels.
+    ghost : bool
+        Give every tile a ghost figure.
+    """
+
+    def __init__(self, rows: int, cols: int, tile_size: tuple[int, int] = (180, 180), *, ghost: bool = False,
+                 line_width: float = 5.0, point_size: float = 9.0) -> None:
+        self.rows, self.cols = int(rows), int(cols)
+        self.tile_w, self.tile_h = int(tile_size[0]), int(tile_size[1])
+        self.plotter = pv.Plotter(off_screen=True, shape=(self.rows, self.cols), border=False,
+                                  window_size=(self.cols * self.tile_w, self.rows * self.tile_h),
+                                  line_smoothing=False, point_smoothing=False, polygon_smoothing=False)
+        self.plotter.ren_win.SetMultiSamples(0)
+        self.figures: list[StickFigure] = []
+        self.ghosts: list[StickFigure | None] = []
+        self.grounds: list[Ground] = []
+        for r in range(self.rows):
+            for c in range(self.cols):
+                self.plotter.subplot(r, c)
+                self.plotter.set_background(BACKGROUND)
+                self.grounds.append(Ground(self.plotter))
+                self.ghosts.append(StickFigure(self.plotter, GHOST_COLOUR, line_width=line_width * 0.8,
+                                               point_size=point_size * 0.6) if ghost else None)
+                self.figures.append(StickFigure(self.plotter, line_width=line_width, point_size=point_size))
+                self.plotter.renderer.camera.parallel_projection = True
+        self._visible = [True] * len(self.figures)
+        self.plotter.show(auto_close=False)
+        self._closed = False
+
+    @property
+    def n_tiles(self) -> int:
+        return len(self.figures)
+
+    def renderer(self, i: int):
+        return self.plotter.renderers[i]
+
+    def set_tile_visible(self, i: int, on: bool) -> None:
+        """Hide a tile's actors (an empty tile renders as background only)."""
+        self._visible[i] = bool(on)
+        self.figures[i].set_visible(on)
+        self.grounds[i].set_visible(on)
+        if self.ghosts[i] is not None:
+            self.ghosts[i].set_visible(on)
+
+    def set_pose(self, i: int, positions: np.ndarray, *, colour=FIGURE_COLOUR, floor: float = 0.0) -> None:
+        """Place tile ``i``'s figure (world ``[18, 3]``) and move its ground (at height ``floor``)
+        under it."""
+        self.figures[i].set_positions(positions)
+        self.figures[i].set_colour(colour)
+        pel = positions[CANONICAL_INDEX["pelvis"]]
+        self.grounds[i].follow(pel[0], pel[2], floor)
+
+    def set_ghost(self, i: int, positions: np.ndarray | None) -> None:
+        g = self.ghosts[i]
+        if g is None:
+            return
+        if positions is None:
+            g.set_visible(False)
+        else:
+            g.set_visible(self._visible[i])
+            g.set_positions(positions)
+
+    def set_camera(self, i: int, cam: ViewCamera, target: np.ndarray) -> None:
+        """Point tile ``i``'s orthographic camera at ``target`` (world ``[3]``) from ``cam``."""
+        d, up = camera_vectors(cam.azimuth_deg, cam.elevation_deg, cam.yaw)
+        t = np.asarray(target, np.float64)
+        vc = self.renderer(i).camera
+        dist = 6.0 * max(cam.stature, 0.5)
+        vc.focal_point = tuple(t)
+        vc.position = tuple(t + dist * d)
+        vc.up = tuple(up)
+        vc.parallel_scale = 0.62 * cam.stature / cam.zoom
+        vc.clipping_range = (0.1, 2.0 * dist)
+        self.renderer(i).camera_set = True  # pyvista must not reset it on a first render
+
+    def render(self) -> np.ndarray:
+        """Render every tile (one render, one read-back); ``uint8 [H, W, 3]``."""
+        self.plotter.render()
+        return self.plotter.screenshot(return_img=True)
+
+    def tile_image(self, image: np.ndarray, i: int) -> np.ndarray:
+        r, c = divmod(i, self.cols)
+        return image[r * self.tile_h:(r + 1) * self.tile_h, c * self.tile_w:(c + 1) * self.tile_w]
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.plotter.close()
+
+
+def camera_target(positions: np.ndarray, stature: float, floor: float = 0.0) -> np.ndarray:
+    """Where a camera looks for a pose: above the pelvis, half the stature over the floor."""
+    pel = np.asarray(positions, np.float64)[CANONICAL_INDEX["pelvis"]]
+    return np.array([pel[0], floor + 0.5 * stature, pel[2]])
+
+
+def floor_height(world: np.ndarray) -> float:
+    """The floor of a clip ``[F, 18, 3]``: the 2nd percentile of its lowest joint per frame
+    (sources do not all stand on ``y = 0``; jumps and lying down stay above it)."""
+    w = np.asarray(world)
+    low = w[..., 1].min(axis=-1)
+    return float(np.percentile(low, 2)) - 0.03 if len(low) else 0.0
+
+
+class SceneLabel(QLabel):
+    """A label showing a rendered image that turns mouse drags into orbit and wheel into zoom.
+
+    Signals
+    -------
+    orbit(float, float)
+        Degrees of azimuth and elevation to turn by (a drag; 0.5 deg per pixel).
+    zoom(float)
+        Factor to zoom by (a wheel step: 1.15 in, 1 / 1.15 out).
+    clicked()
+        A press without a drag.
+    double_clicked()
+    """
+
+    orbit = pyqtSignal(float, float)
+    zoom = pyqtSignal(float)
+    clicked = pyqtSignal()
+    double_clicked = pyqtSignal()
+
+    DEG_PER_PX = 0.5
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._last: QPointF | None = None
+        self._moved = False
+        self.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
+        self.setMouseTracking(False)
+
+    def set_image(self, rgb: np.ndarray) -> None:
+        """Show an ``[H, W, 3]`` image, scaled down (aspect kept) when the label is smaller."""
+        pm = QPixmap.fromImage(to_qimage(rgb))
+        size = self.contentsRect().size()
+        if size.width() > 0 and size.height() > 0 and (pm.width() > size.width() or pm.height() > size.height()):
+            pm = pm.scaled(size, Qt.AspectRatioMode.KeepAspectRatio, Qt.TransformationMode.SmoothTransformation)
+        self.setPixmap(pm)
+
+    def mousePressEvent(self, event: QMouseEvent) -> None:
+        if event.button() == Qt.MouseButton.LeftButton:
+            self._last = event.position()
+            self._moved = False
+        super().mousePressEvent(event)
+
+    def mouseMoveEvent(self, event: QMouseEvent) -> None:
+        if self._last is not None:
+            d = event.position() - self._last
+            if abs(d.x()) + abs(d.y()) > 0:
+                self._moved = True
+                self._last = event.position()
+                self.orbit.emit(-d.x() * self.DEG_PER_PX, d.y() * self.DEG_PER_PX)
+        super().mouseMoveEvent(event)
+
+    def mouseReleaseEvent(self, event: QMouseEvent) -> None:
+        if self._last is not None and not self._moved:
+            self.clicked.emit()
+        self._last = None
+        super().mouseReleaseEvent(event)
+
+    def mouseDoubleClickEvent(self, event: QMouseEvent) -> None:
+        self.double_clicked.emit()
+        super().mouseDoubleClickEvent(event)
+
+    def wheelEvent(self, event: QWheelEvent) -> None:
+        steps = event.angleDelta().y() / 120.0
+        if steps:
+            self.zoom.emit(1.15 ** steps)
+        event.accept()

@@ -1,0 +1,270 @@
+"""Background work for the window: queries, imports and the CMU download.
+
+Queries (:class:`QueryRunner`)
+    One query at a time runs on a :class:`QThreadPool` thread; a query asked for while one is
+    running replaces any query still waiting (only the newest pose matters), and the window's
+    :class:`~sketchanim.app.models.results_model.ResultsModel` drops answers of older
+    generations. The matcher's numba kernels hold the GIL while they run, so the UI pauses for
+    the kernel's duration (a few ms on small libraries) but never for SQLite, the frame
+    refinement's clip loads or Python work around them.
+
+Imports (:class:`ImportWorker`)
+    A :class:`QThread` that runs :func:`sketchanim.storage.importer.import_paths` on its own
+    database connection (SQLite connections belong to one thread), reporting every file's
+    outcome. Cancelling stops after the file being committed: each file is its own
+    transaction, so what was imported stays.
+
+Download (:class:`CommandWorker`)
+    Runs a ``sketchanim`` subcommand (``library download-cmu``) as a child process
+    (:class:`QProcess`), streaming its output lines.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import traceback
+from dataclasses import dataclass
+
+from PyQt6.QtCore import QObject, QProcess, QRunnable, QThread, QThreadPool, pyqtSignal
+
+log = logging.getLogger("sketchanim.app")
+
+
+@dataclass(frozen=True)
+class QueryRequest:
+    generation: int
+    pose: dict
+    top_k: int
+
+
+class _QuerySignals(QObject):
+    done = pyqtSignal(int, object)  # generation, QueryOutcome
+    failed = pyqtSignal(int, str, bool)  # generation, message, expected (a MatchError)
+
+
+class _QueryTask(QRunnable):
+    def __init__(self, library, request: QueryRequest, signals: _QuerySignals) -> None:
+        super().__init__()
+        self.library, self.request, self.signals = library, request, signals
+        self.setAutoDelete(True)
+
+    def run(self) -> None:
+        from sketchanim.core.match import MatchError
+        from sketchanim.core.pose2d import Pose2DError
+
+        r = self.request
+        try:
+            outcome = self.library.query(r.pose, r.top_k)
+        except (MatchError, Pose2DError) as exc:
+            self.signals.failed.emit(r.generation, str(exc), True)
+        except Exception as exc:  # reported to the user by the window, with the traceback logged
+            log.error("query failed:\n%s", traceback.format_exc())
+            self.signals.failed.emit(r.generation, f"the query failed: {type(exc).__name__}: {exc}", False)
+        else:
+            self.signals.done.emit(r.generation, outcome)
+
+
+class QueryRunner(QObject):
+    """Runs library queries off the UI thread, newest request first.
+
+    Signals
+    -------
+    finished(int, object)
+        ``(generation, QueryOutcome)``.
+    failed(int, str, bool)
+        ``(generation, message, expected)``; ``expected`` for poses that cannot be matched yet
+        (too few bones) rather than errors.
+    busy_changed(bool)
+    """
+
+    finished = pyqtSignal(int, object)
+    failed = pyqtSignal(int, str, bool)
+    busy_changed = pyqtSignal(bool)
+
+    def __init__(self, library, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.library = library
+        self.pool = QThreadPool(self)
+        self.pool.setMaxThreadCount(1)
+        self._running: QueryRequest | None = None
+        self._pending: QueryRequest | None = None
+        self._signals = _QuerySignals()
+        self._signals.done.connect(self._on_done)
+        self._signals.failed.connect(self._on_failed)
+        self.n_started = 0
+        self.n_superseded = 0
+
+    @property
+    def busy(self) -> bool:
+        return self._running is not None
+
+    def submit(self, generation: int, pose: dict, top_k: int) -> None:
+        """Ask for a query; supersedes a request still waiting."""
+        req = QueryRequest(int(generation), dict(pose), int(top_k))
+        if self._running is None:
+            self._start(req)
+        else:
+            if self._pending is not None:
+                self.n_superseded += 1
+            self._pending = req
+
+    def _start(self, req: QueryRequest) -> None:
+        self._running = req
+        self.n_started += 1
+        self.busy_changed.emit(True)
+        self.pool.start(_QueryTask(self.library, req, self._signals))
+
+    def _next(self) -> None:
+        self._running = None
+        if self._pending is not None:
+            req, self._pending = self._pending, None
+            self._start(req)
+        else:
+            self.busy_changed.emit(False)
+
+    def _on_done(self, generation: int, outcome) -> None:
+        self._next()
+        self.finished.emit(generation, outcome)
+
+    def _on_failed(self, generation: int, message: str, expected: bool) -> None:
+        self._next()
+        self.failed.emit(generation, message, expected)
+
+    def wait(self, msecs: int = 30000) -> bool:
+        """Block until the pool is idle (for shutdown and tests)."""
+        return self.pool.waitForDone(msecs)
+
+
+class ImportCancelled(Exception):
+    """Raised inside the import's outcome callback to stop it after the current file."""
+
+
+class ImportWorker(QThread):
+    """Imports files and folders into a database in a background thread.
+
+    Parameters
+    ----------
+    db_path : path
+        The database to write (opened in the worker thread).
+    paths : list of paths
+        Files and folders.
+    jobs : int
+        Loader processes.
+
+    Signals
+    -------
+    started_files(int)
+        The number of files found (after discovery).
+    file_done(int, str, str)
+        ``(files done so far, path, status)`` per file (``imported``, ``present``, ``failed``).
+    finished_report(object, bool, str)
+        ``(ImportReport or None, cancelled, error message or "")``.
+    """
+
+    started_files = pyqtSignal(int)
+    file_done = pyqtSignal(int, str, str)
+    finished_report = pyqtSignal(object, bool, str)
+
+    def __init__(self, db_path, paths, jobs: int = 1, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.db_path = db_path
+        self.paths = [str(p) for p in paths]
+        self.jobs = int(jobs)
+        self._cancel = False
+        self.report = None
+
+    def cancel(self) -> None:
+        """Stop after the file being committed (what is imported stays)."""
+        self._cancel = True
+
+    def run(self) -> None:
+        from sketchanim.storage.db import Database, DatabaseError
+        from sketchanim.storage.importer import ImportReport, ImportUsageError, discover, import_paths
+
+        done = 0
+        report = ImportReport()
+
+        def on_outcome(o) -> None:
+            nonlocal done
+            done += 1
+            report.outcomes.append(o)
+            self.file_done.emit(done, o.path, o.status)
+            if self._cancel:
+                raise ImportCancelled()
+
+        try:
+            items, _ = discover(self.paths)
+            self.started_files.emit(len(items))
+            with Database.open(self.db_path) as db:
+                try:
+                    r = import_paths(db, self.paths, jobs=self.jobs, on_outcome=on_outcome)
+                    report = r
+                except ImportCancelled:
+                    self.report = report
+                    self.finished_report.emit(report, True, "")
+                    return
+        except (ImportUsageError, DatabaseError, OSError) as exc:
+            self.finished_report.emit(None, False, str(exc))
+            return
+        except Exception as exc:
+            log.error("import failed:\n%s", traceback.format_exc())
+            self.finished_report.emit(None, False, f"the import failed: {type(exc).__name__}: {exc}")
+            return
+        self.report = report
+        self.finished_report.emit(report, False, "")
+
+
+class CommandWorker(QObject):
+    """Runs ``sketchanim ARGS...`` as a child process (the same Python), streaming its output.
+
+    Signals
+    -------
+    line(str)
+        Each line of output (stdout and stderr merged).
+    finished(int)
+        The exit code (-1 when it could not start or crashed).
+    """
+
+    line = pyqtSignal(str)
+    finished = pyqtSignal(int)
+
+    def __init__(self, args: list[str], parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.args = list(args)
+        self.proc = QProcess(self)
+        self.proc.setProcessChannelMode(QProcess.ProcessChannelMode.MergedChannels)
+        self.proc.readyReadStandardOutput.connect(self._read)
+        self.proc.finished.connect(self._finished)
+        self.proc.errorOccurred.connect(self._error)
+        self._buf = b""
+        self._done = False
+
+    def start(self) -> None:
+        self.proc.start(sys.executable, ["-m", "sketchanim", *self.args])
+
+    def stop(self) -> None:
+        if self.proc.state() != QProcess.ProcessState.NotRunning:
+            self.proc.terminate()
+
+    def _read(self) -> None:
+        self._buf += bytes(self.proc.readAllStandardOutput())
+        *lines, self._buf = self._buf.replace(b"\r", b"\n").split(b"\n")
+        for ln in lines:
+            if ln.strip():
+                self.line.emit(ln.decode("utf-8", "replace"))
+
+    def _finished(self, code: int, status) -> None:
+        if self._done:
+            return
+        self._done = True
+        if self._buf.strip():
+            self.line.emit(self._buf.decode("utf-8", "replace"))
+        crashed = status == QProcess.ExitStatus.CrashExit
+        self.finished.emit(-1 if crashed else int(code))
+
+    def _error(self, err) -> None:
+        if err == QProcess.ProcessError.FailedToStart and not self._done:
+            self._done = True
+            self.line.emit(f"could not start {sys.executable} -m sketchanim {' '.join(self.args)}")
+            self.finished.emit(-1)

@@ -1,0 +1,404 @@
+"""The motion library behind the window: which database, its matcher index, queries, clip data.
+
+A Qt-free service the application (and benchmarks, and the command line) use:
+
+- :func:`choose_database` picks the user's database (:func:`sketchanim.storage.db.default_path`,
+  which honours ``$SKETCHANIM_DB``) when it holds clips, else the bundled starter library, built
+  into ``<data dir>/starter.sqlite`` on first use (and rebuilt when the bundled keyframes change,
+  tracked by :func:`sketchanim.storage.starter.starter_sha256`);
+- :class:`Library` loads the snapshots (:meth:`Database.load_snapshots`), builds the matcher's
+  :class:`~sketchanim.core.match.SnapshotIndex`, answers queries
+  (:func:`sketchanim.core.match.search`, with full-rate frame refinement) and serves full-rate
+  world positions of clips for previews.
+
+Threads: the SQLite connection of :class:`~sketchanim.storage.db.Database` is used from one
+thread only, so the library opens one connection per thread that asks for clip data
+(``threading.local``); the index is an immutable object swapped under a lock by
+:meth:`Library.reload`, so a query running in a worker keeps the index it started with.
+
+The data directory (logs, the starter database) is ``$SKETCHANIM_DATA_DIR`` when set, else
+``platformdirs.user_data_dir("sketchanim")``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sketchanim.core import match as _match
+from sketchanim.core import snapshots as _snap
+from sketchanim.core.pose2d import Pose2D
+
+from .db import APP_NAME, ClipInfo, Database, DatabaseError, default_path
+
+STARTER_DB_FILENAME = "starter.sqlite"
+STARTER_TITLE = "Starter library"
+DEFAULT_TOP_K = 12
+MATCHES_FORMAT = "sketchanim.matches/1"
+
+
+class LibraryError(Exception):
+    """The library cannot be opened or queried; the message is meant for the user."""
+
+
+def data_dir() -> Path:
+    """The user's data folder: ``$SKETCHANIM_DATA_DIR`` or ``user_data_dir("sketchanim")``."""
+    env = os.environ.get("SKETCHANIM_DATA_DIR")
+    if env:
+        return Path(env)
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir(APP_NAME))
+
+
+def log_dir() -> Path:
+    """Where the application's log file goes: ``<data dir>/logs``."""
+    return data_dir() / "logs"
+
+
+# --------------------------------------------------------------------------- choosing a database
+
+
+def _clip_count(path: Path) -> int:
+    try:
+        with Database.open(path, create=False) as db:
+            return db.count("clips")
+    except DatabaseError:
+        return -1
+
+
+def build_starter_database(path: str | os.PathLike | None = None, *, force: bool = False) -> Path:
+    """Write the bundled starter clips into a database (``<data dir>/starter.sqlite`` by default).
+
+    Nothing is done when the file already holds the current starter library (its
+    ``starter_sha256`` setting matches); otherwise the file is rebuilt from scratch. Returns the
+    path. Raises :class:`LibraryError` naming the file when it cannot be written.
+    """
+    from . import starter
+
+    path = Path(data_dir() / STARTER_DB_FILENAME if path is None else path)
+    want = starter.starter_sha256()
+    if path.exists() and not force:
+        try:
+            with Database.open(path, create=False) as db:
+                if db.settings().get("starter_sha256") == want and db.count("clips") > 0:
+                    return path
+        except DatabaseError:
+            pass
+    tmp = path.with_name(path.name + ".building")
+    for p in (tmp, Path(str(tmp) + "-wal"), Path(str(tmp) + "-shm")):
+        p.unlink(missing_ok=True)
+    try:
+        with Database.open(tmp) as db:
+            for clip in starter.starter_clips():
+                name = clip.source.split(":", 1)[-1]
+                sha = hashlib.sha256(f"{want}:{clip.source}".encode()).hexdigest()
+                db.add_clip(clip, sha256=sha, path=clip.source, name=name, library="starter",
+                            licence="sketchanim starter library (authored keyframes)")
+            db.set_setting("starter_sha256", want)
+            db.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        for suffix in ("-wal", "-shm"):
+            Path(str(path) + suffix).unlink(missing_ok=True)
+        os.replace(tmp, path)
+    except (OSError, DatabaseError) as exc:
+        raise LibraryError(f"{path}: cannot build the starter library ({exc})") from exc
+    return path
+
+
+@dataclass(frozen=True)
+class DatabaseChoice:
+    """Which database the window opens, and why.
+
+    Attributes
+    ----------
+    path : Path
+    is_starter : bool
+        The bundled starter library (the user has no database with clips yet).
+    first_run : bool
+        True when the user's database is missing or empty (offer to import).
+    user_path : Path
+        Where the user's own database lives (imports go there).
+    """
+
+    path: Path
+    is_starter: bool
+    first_run: bool
+    user_path: Path
+
+
+def choose_database(path: str | os.PathLike | None = None) -> DatabaseChoice:
+    """The database to open: ``path`` if given, else the user's if it has clips, else the starter.
+
+    Raises :class:`LibraryError` when an explicitly given ``path`` is missing or unusable.
+    """
+    if path is not None:
+        p = Path(path)
+        n = _clip_count(p)
+        if n < 0:
+            raise LibraryError(f"{p}: not a usable sketchanim database")
+        return DatabaseChoice(p, False, n == 0, p)
+    user = default_path()
+    if user.exists() and _clip_count(user) > 0:
+        return DatabaseChoice(user, False, False, user)
+    return DatabaseChoice(build_starter_database(), True, True, user)
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """One ranked match, with what a preview needs to know about its clip.
+
+    ``frame`` is 0-based at the clip's own rate ``fps``; ``time = frame / fps`` seconds; ``score``
+    in [0, 1]; the camera angles are the estimated view (degrees) in the body frame of the
+    matched frame; ``swap`` is one of ``none``, ``arms``, ``legs``, ``both``.
+    """
+
+    rank: int
+    clip_id: int
+    source: str
+    name: str
+    frame: int
+    time: float
+    score: float
+    azimuth_deg: float
+    elevation_deg: float
+    swap: str
+    fps: float
+    n_frames: int
+    stature: float
+
+    def record(self) -> dict:
+        """The ``sketchanim.matches/1`` result fields."""
+        return {"clip_id": self.clip_id, "source": self.source, "frame": self.frame,
+                "time": self.time, "score": self.score,
+                "camera": {"azimuth_deg": self.azimuth_deg, "elevation_deg": self.elevation_deg},
+                "swap": self.swap}
+
+    def window(self, before_s: float = 1.0, after_s: float = 1.0) -> tuple[int, int]:
+        """Inclusive frame range ``(from, to)`` of ``before_s``/``after_s`` seconds around the match,
+        clamped to the clip."""
+        lo = max(0, self.frame - int(round(before_s * self.fps)))
+        hi = min(self.n_frames - 1, self.frame + int(round(after_s * self.fps)))
+        return lo, hi
+
+
+@dataclass(frozen=True)
+class QueryOutcome:
+    """The answer to one query: ranked results (best first) and the time it took."""
+
+    results: tuple[MatchResult, ...]
+    elapsed_ms: float
+    n_snapshots: int
+
+    def document(self, query_index: int = 0) -> dict:
+        """The ``sketchanim.matches/1`` document."""
+        return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": self.elapsed_ms,
+                "results": [r.record() for r in self.results]}
+
+
+# --------------------------------------------------------------------------- the library
+
+PARALLEL_MIN_SNAPSHOTS = 50_000
+
+
+def _set_threads(n: int, explicit: bool) -> None:
+    try:
+        import numba
+    except ImportError:  # pragma: no cover
+        return
+    if explicit:
+        want = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    else:
+        want = 1 if n < PARALLEL_MIN_SNAPSHOTS else numba.config.NUMBA_NUM_THREADS
+    numba.set_num_threads(want)
+
+
+
+class Library:
+    """An opened snapshot database with its matcher index.
+
+    Parameters
+    ----------
+    path : path
+        The SQLite database.
+    is_starter : bool
+        Whether this is the bundled starter library (shown as such in the window).
+    cache_clips : int
+        Clips whose full-rate positions are kept in memory (LRU), for previews and refinement.
+
+    Raises
+    ------
+    LibraryError
+        The file cannot be opened as a sketchanim database.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, is_starter: bool = False, cache_clips: int = 64) -> None:
+        self.path = Path(path)
+        self.is_starter = bool(is_starter)
+        self._local = threading.local()
+        self._lock = threading.Lock()
+        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache_size = int(cache_clips)
+        self._clips: dict[int, ClipInfo] = {}
+        self._index: _match.SnapshotIndex | None = None
+        self._connections: list[Database] = []
+        self.reload()
+
+    @classmethod
+    def open_default(cls, path: str | os.PathLike | None = None) -> tuple["Library", DatabaseChoice]:
+        """Open what :func:`choose_database` picks; returns the library and the choice."""
+        choice = choose_database(path)
+        return cls(choice.path, is_starter=choice.is_starter), choice
+
+    # -- state ------------------------------------------------------------------------------------
+
+    @property
+    def title(self) -> str:
+        """A short name for the window title: ``"Starter library"`` or the database file name."""
+        return STARTER_TITLE if self.is_starter else self.path.name
+
+    @property
+    def index(self) -> _match.SnapshotIndex | None:
+        """The matcher index (None when the database has no snapshots)."""
+        return self._index
+
+    @property
+    def n_clips(self) -> int:
+        return len(self._clips)
+
+    @property
+    def n_snapshots(self) -> int:
+        return 0 if self._index is None else int(self._index.n)
+
+    def clips(self) -> list[ClipInfo]:
+        """Every clip, by id."""
+        return [self._clips[k] for k in sorted(self._clips)]
+
+    def clip(self, clip_id: int) -> ClipInfo:
+        """One clip's row; KeyError naming it when absent."""
+        try:
+            return self._clips[int(clip_id)]
+        except KeyError:
+            raise KeyError(f"{self.path}: no clip with id {clip_id}") from None
+
+    def db(self) -> Database:
+        """This thread's connection to the database (opened on first use)."""
+        db = getattr(self._local, "db", None)
+        if db is None:
+            try:
+                db = Database.open(self.path, create=False)
+            except DatabaseError as exc:
+                raise LibraryError(str(exc)) from exc
+            self._local.db = db
+            with self._lock:
+                self._connections.append(db)
+        return db
+
+    def reload(self) -> None:
+        """Re-read clips and snapshots (after an import) and rebuild the index."""
+        db = self.db()
+        clips = {c.id: c for c in db.clips()}
+        arrays = db.load_snapshots()
+        index = None
+        if len(arrays):
+            fps = np.array([clips[int(c)].fps for c in arrays.clip_ids], np.float64) if clips else 120.0
+            index = _match.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames, fps)
+        with self._lock:
+            self._clips = clips
+            self._index = index
+            self._cache.clear()
+
+    def close(self) -> None:
+        """Close every connection this library opened (from any thread)."""
+        with self._lock:
+            conns, self._connections = self._connections, []
+        for db in conns:
+            try:
+                db.close()
+            except Exception:  # a connection of another thread: sqlite refuses, the GC closes it
+                pass
+        self._local = threading.local()
+
+    # -- clip data --------------------------------------------------------------------------------
+
+    def _clip_arrays(self, clip_id: int) -> tuple[np.ndarray, np.ndarray]:
+        clip_id = int(clip_id)
+        with self._lock:
+            hit = self._cache.get(clip_id)
+            if hit is not None:
+                self._cache.move_to_end(clip_id)
+                return hit
+        world = np.asarray(self.db().clip_positions(clip_id), dtype=np.float32)
+        info = self.clip(clip_id)
+        body, _, _ = _snap.normalise(world, np.arange(len(world)), info.stature)
+        world.setflags(write=False)
+        body.setflags(write=False)
+        with self._lock:
+            self._cache[clip_id] = (world, body)
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        return world, body
+
+    def clip_positions(self, clip_id: int) -> np.ndarray:
+        """World positions ``float32 [F, 18, 3]`` (metres, Y up) of every frame of a clip (read-only)."""
+        return self._clip_arrays(clip_id)[0]
+
+    def body_positions(self, clip_id: int) -> np.ndarray:
+        """Body-frame positions ``float32 [F, 18, 3]`` (normalised like the snapshots) of a clip."""
+        return self._clip_arrays(clip_id)[1]
+
+    # -- queries ----------------------------------------------------------------------------------
+
+    def query(self, pose: Pose2D | dict, top_k: int = DEFAULT_TOP_K, *, threads: int | None = None,
+              **search_kw) -> QueryOutcome:
+        """Rank the clips for a 2D pose.
+
+        Parameters
+        ----------
+        pose : Pose2D or dict
+            A :class:`Pose2D`, or joints ``{name: (x, y)}`` in image pixels (y down), partial
+            poses allowed, l/r unknown.
+        top_k : int
+            Number of results.
+        threads : int, optional
+            numba threads for this query in the calling thread. Default: one thread below
+            :data:`PARALLEL_MIN_SNAPSHOTS` snapshots (launching a parallel kernel costs more than
+            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), all
+            threads above.
+        **search_kw
+            Passed to :func:`sketchanim.core.match.search`.
+
+        Raises
+        ------
+        sketchanim.core.match.MatchError
+            The pose has no bone to match, or the library is empty.
+        """
+        t0 = time.perf_counter()
+        if not isinstance(pose, Pose2D):
+            pose = Pose2D.from_joints(dict(pose))
+        index = self._index
+        if index is None:
+            raise _match.MatchError(f"{self.title}: the library has no motion yet (import some first)")
+        clips = self._clips
+        search_kw.setdefault("frames", self.body_positions)
+        _set_threads(index.n if threads is None else threads, threads is not None)
+        search_kw.setdefault("fps", lambda c: clips[int(c)].fps)
+        m = _match.search(index, pose, top_k, **search_kw)
+        out = []
+        for i, rec in enumerate(m.records()):
+            info = clips[rec["clip_id"]]
+            out.append(MatchResult(
+                rank=i, clip_id=rec["clip_id"], source=info.source, name=info.name, frame=rec["frame"],
+                time=rec["frame"] / info.fps, score=rec["score"],
+                azimuth_deg=rec["camera"]["azimuth_deg"], elevation_deg=rec["camera"]["elevation_deg"],
+                swap=rec["swap"], fps=info.fps, n_frames=info.n_frames, stature=info.stature))
+        return QueryOutcome(tuple(out), (time.perf_counter() - t0) * 1e3, index.n)

@@ -1,0 +1,306 @@
+"""The application window on a real motion-capture library, driven by QTabletEvents.
+
+A small library (8 short CMU takes from the shared mocap folder) is imported once per session
+with the project's importer. A stick figure is drawn on the canvas with tablet events from the
+projection of a real frame of one of those clips; the window must answer with ranked results
+that include that clip near the top, add the chosen window (+-1 s) to the sequence and play it,
+with every 3D view showing a figure on a non-blank image. Screenshots of each step go to
+tests/screenshots/window_*.png.
+
+Runs on Qt's offscreen platform: every 3D view renders off screen (EGL), no Xvfb needed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PyQt6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
+from PyQt6.QtGui import QInputDevice, QPointingDevice, QTabletEvent  # noqa: E402
+from PyQt6.QtWidgets import QApplication  # noqa: E402
+
+from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
+
+# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import.
+SUBSET = [
+    "cmu-asfamc/09/09_06.amc",
+    "cmu-asfamc/02/02_01.amc",
+    "cmu-asfamc/renamed-unknown-subject/gsimchoni/backflip.amc",
+    "cmu-asfamc/05/05_03.amc",
+    "cmu-asfamc/16/16_15.amc",
+    "cmu-asfamc/07/07_05.amc",
+    "cmu-asfamc/renamed-unknown-subject/gsimchoni/charleston1.amc",
+    "cmu-asfamc/05/05_16.amc",
+]
+TARGET = "backflip.amc"  # the clip the sketch is drawn from
+TARGET_FRAME = 120
+NO_MOD = Qt.KeyboardModifier.NoModifier
+LEFT = Qt.MouseButton.LeftButton
+
+
+@pytest.fixture(scope="session")
+def mocap_db(tmp_path_factory, mocap):
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.importer import import_paths
+
+    path = tmp_path_factory.mktemp("library") / "library.sqlite"
+    with Database.open(path) as db:
+        report = import_paths(db, [str(mocap / f) for f in SUBSET], jobs=1)
+        assert [o.status for o in report.outcomes] == ["imported"] * len(SUBSET), [o.reason for o in report.failed]
+    return path
+
+
+@pytest.fixture
+def data_dir(tmp_path, monkeypatch):
+    d = tmp_path / "data"
+    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
+    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
+    return d
+
+
+@pytest.fixture
+def settings(tmp_path):
+    return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+
+
+@pytest.fixture
+def stylus():
+    caps = (QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
+            | QInputDevice.Capability.XTilt | QInputDevice.Capability.YTilt)
+    return QPointingDevice("test pen", 4343, QInputDevice.DeviceType.Stylus,
+                           QPointingDevice.PointerType.Pen, caps, 1, 3)
+
+
+def make_window(qtbot, library, settings, choice=None):
+    from sketchanim.app.main_window import MainWindow
+
+    w = MainWindow(library, choice=choice, settings=settings)
+    w.show_error_dialogs = False
+    qtbot.addWidget(w)
+    w.resize(1500, 1000)
+    w.show()
+    qtbot.waitExposed(w)
+    ticks = itertools.count()
+    w.canvas.clock = lambda: 1000.0 + 0.008 * next(ticks)  # synthetic events carry no timestamps
+    return w
+
+
+@pytest.fixture
+def window(qtbot, mocap_db, data_dir, settings):
+    from sketchanim.app.main_window import setup_logging
+    from sketchanim.storage.library import Library
+
+    setup_logging()
+    lib = Library(mocap_db)
+    w = make_window(qtbot, lib, settings)
+    yield w
+    w.close()
+
+
+def tablet(widget, kind, dev, xy, pressure):
+    buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else LEFT
+    p = QPointF(float(xy[0]), float(xy[1]))
+    ev = QTabletEvent(kind, dev, p, QPointF(widget.mapToGlobal(p)), float(pressure), 0.0, 0.0, 0.0, 0.0, 0.0,
+                      NO_MOD, LEFT, buttons)
+    QApplication.sendEvent(widget, ev)
+
+
+def draw_stroke(widget, dev, pts) -> None:
+    tablet(widget, QEvent.Type.TabletPress, dev, pts[0, :2], pts[0, 3])
+    for p in pts[1:-1]:
+        tablet(widget, QEvent.Type.TabletMove, dev, p[:2], p[3])
+    tablet(widget, QEvent.Type.TabletRelease, dev, pts[-1, :2], pts[-1, 3])
+
+
+def sketch_of(world_pose: np.ndarray, width: int, height: int, seed: int = 3):
+    """A hand-drawn-looking sketch of a world pose [18, 3], seen from 30 deg right of its front,
+    filling about 70% of a width x height canvas."""
+    from sketchanim.app.views3d import heading
+
+    yaw = np.degrees(heading(world_pose))
+    scale = 0.7 * height / figure_height(world_pose)
+    cam = Camera(float(yaw - 30.0), 8.0, float(scale), (0.0, 0.0))
+    centre = cam.project(world_pose).mean(axis=0)
+    cam = Camera(cam.azimuth_deg, cam.elevation_deg, cam.scale, tuple(np.array([width * 0.55, height / 2]) - centre))
+    return generate_sketch(world_pose, np.random.default_rng(seed), camera=cam, canvas=(width, height))
+
+
+def image_checks(img: np.ndarray, label: str) -> None:
+    """Not blank, and the figure's blue differs from the background."""
+    from sketchanim.app.views3d import BACKGROUND, FIGURE_COLOUR, MATCH_COLOUR
+
+    assert img is not None and img.size, label
+    f = img.reshape(-1, 3).astype(float)
+    assert f.std(axis=0).max() > 10.0, f"{label}: the image is (nearly) uniform"
+    bg = np.array(BACKGROUND) * 255
+    figure = np.array(FIGURE_COLOUR) * 255
+    match = np.array(MATCH_COLOUR) * 255
+    near_fig = (np.abs(f - figure).max(axis=1) < 40) | (np.abs(f - match).max(axis=1) < 40)
+    assert near_fig.sum() > 30, f"{label}: no figure pixels ({near_fig.sum()})"
+    assert np.abs(f[near_fig].mean(axis=0) - bg).max() > 80, f"{label}: figure pixels look like the background"
+
+
+def test_sketch_query_choose_and_play(qtbot, window, stylus, screenshots, mocap_db):
+    w = window
+    lib = w.library
+    target = next(c for c in lib.clips() if c.source.endswith(TARGET))
+    world = lib.clip_positions(target.id)
+    canvas = w.canvas
+    g = sketch_of(world[TARGET_FRAME], canvas.width(), canvas.height())
+    w.grab().save(str(screenshots / "window_empty.png"))
+
+    # Draw stroke by stroke: partial poses query too, and every stroke supersedes the last query.
+    for k, stroke in enumerate(g.sketch.strokes):
+        draw_stroke(canvas, stylus, stroke.points)
+        assert w.sketch.stroke(k) is not None, f"stroke {k} ({stroke.role}) was not recorded"
+        if k == 2:  # spine, head and one arm: a partial pose already gives results
+            qtbot.waitUntil(lambda: w.results_model.shown_generation == w.results_model.generation
+                            and len(w.results_model) > 0, timeout=30000)
+            w.grab().save(str(screenshots / "window_partial.png"))
+    assert w.sketch.is_body_complete
+    gen = w.results_model.generation
+    qtbot.waitUntil(lambda: w.results_model.shown_generation == gen and len(w.results_model) == 12, timeout=30000)
+    qtbot.waitUntil(lambda: w.last_latency_ms is not None and w.results.n_renders > 3, timeout=10000)
+
+    results = w.results_model.results
+    scores = [r.score for r in results]
+    assert len(results) == 12
+    assert scores == sorted(scores, reverse=True)
+    assert all(0.0 <= s <= 1.0 for s in scores)
+    top = [r.clip_id for r in results[:3]]
+    assert target.id in top, f"the drawn clip {target.name} is not in the top 3: {[(r.name, r.score) for r in results]}"
+    hit = next(r for r in results if r.clip_id == target.id)
+    assert abs(hit.frame - TARGET_FRAME) <= 0.25 * target.fps, f"matched frame {hit.frame}, drawn {TARGET_FRAME}"
+    # every shown result is a visible preview with an image of a figure
+    for i in range(len(results)):
+        assert w.results.tiles[i].isVisible()
+        image_checks(w.results.tile_image(i), f"preview {i}")
+    qtbot.wait(400)  # let the previews animate a little
+    w.grab().save(str(screenshots / "window_results.png"))
+
+    # choose the expected clip: select it (as the arrow key would) and press Enter
+    row = results.index(hit)
+    w.results_model.select(row)
+    assert w.pose_panel.result == hit
+    image_checks(w.pose_panel.last_image, "pose panel")
+    w.docks["pose"].raise_()
+    w.grab().save(str(screenshots / "window_pose.png"))
+    w.docks["results"].raise_()
+    w.act_add.trigger()
+    blocks = w.sequence.blocks
+    assert len(blocks) == 1
+    b = blocks[0]
+    fps = target.fps
+    assert (b.clip_id, b.source) == (target.id, target.source)
+    assert b.from_frame == max(0, hit.frame - round(fps)) and b.to_frame == min(target.n_frames - 1, hit.frame + round(fps))
+    assert b.start == 0.0 and b.match_frame == hit.frame
+    doc = w.sequence.to_dict()
+    assert doc["format"] == "sketchanim.sequence/1" and doc["blocks"][0]["from_frame"] == b.from_frame
+    json.dumps(doc)
+    assert w.sequence_panel.list.count() == 1
+
+    # a second block (the best result) follows the first on the timeline
+    w.results_model.select(0 if row != 0 else 1)
+    w.add_selected()
+    b2 = w.sequence.blocks[1]
+    assert b2.start == pytest.approx(b.duration)
+
+    # the animation plays the composition at the source rate
+    anim = w.animation
+    assert anim.playing
+    assert anim.n_frames == b.n_frames + b2.n_frames if b2.fps == b.fps else anim.n_frames > b.n_frames
+    n0 = anim.n_renders
+    f0 = anim.frame
+    qtbot.waitUntil(lambda: anim.n_renders > n0 + 5, timeout=10000)
+    assert anim.frame != f0
+    image_checks(anim.last_image, "animation")
+    w.grab().save(str(screenshots / "window_animation.png"))
+    # play / stop from the keyboard action
+    w.act_play.trigger()
+    assert not anim.playing and not w.results.playing
+    w.act_play.trigger()
+    assert anim.playing and w.results.playing
+
+
+def test_stale_results_are_dropped(window, qtbot):
+    from sketchanim.storage.library import MatchResult
+
+    m = window.results_model
+    g1, g2 = m.next_generation(), m.next_generation()
+    r = MatchResult(0, 1, "x.bvh", "x", 0, 0.0, 0.5, 0.0, 0.0, "none", 30.0, 10, 1.7)
+    assert m.set_results(g2, [r]) is True
+    assert m.set_results(g1, [r, r]) is False  # an older query finishing late
+    assert len(m) == 1 and m.shown_generation == g2
+
+
+def test_shortcuts_undo_redo_clear(window, qtbot, stylus):
+    w = window
+    lib = w.library
+    world = lib.clip_positions(lib.clips()[0].id)
+    g = sketch_of(world[10], w.canvas.width(), w.canvas.height())
+    for stroke in g.sketch.strokes[:2]:
+        draw_stroke(w.canvas, stylus, stroke.points)
+    keys = {a.text(): [s.toString() for s in a.shortcuts()] for a in w.findChildren(type(w.act_undo))}
+    assert "Ctrl+Z" in keys["&Undo"] and "Ctrl+Shift+Z" in keys["&Redo"]
+    assert "Space" in keys["&Play / stop"] and "Return" in keys["&Add selected result to sequence"]
+    assert "Ctrl+I" in keys["&Import folder..."] and "Ctrl+O" in keys["&Open sketch..."]
+    w.act_undo.trigger()
+    assert w.sketch.stroke(1) is None and w.sketch.stroke(0) is not None
+    w.act_redo.trigger()
+    assert w.sketch.stroke(1) is not None
+    w.act_clear.trigger()
+    assert w.sketch.is_empty
+    qtbot.waitUntil(lambda: len(w.results_model) == 0)
+
+
+def test_window_state_is_remembered(qtbot, mocap_db, data_dir, settings):
+    from sketchanim.storage.library import Library
+
+    w = make_window(qtbot, Library(mocap_db), settings)
+    w.docks["sequence"].hide()
+    w.close()
+    assert settings.value("window/state") is not None
+    w2 = make_window(qtbot, Library(mocap_db), settings)
+    assert w2.docks["sequence"].isHidden()
+    assert w2.docks["results"].isVisible()
+    w2.close()
+
+
+def test_errors_reach_the_user_and_the_log(window, tmp_path, data_dir):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    window._guarded(lambda: window.open_sketch(bad))
+    assert window.last_error and "bad.json" in window.last_error
+    assert "Traceback" not in window.last_error
+    assert window.statusBar().currentMessage() == window.last_error
+    for h in logging.getLogger("sketchanim").handlers:
+        h.flush()
+    log = (data_dir / "logs" / "sketchanim.log").read_text()
+    assert "bad.json" in log and "Traceback" in log
+
+
+def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, monkeypatch):
+    """No user database: the starter library opens with the first-run banner; importing a file
+    (in the background, with progress) switches the window to the user's new database."""
+    from sketchanim.storage.library import STARTER_TITLE, Library
+
+    lib, choice = Library.open_default()
+    assert choice.is_starter and choice.first_run and lib.n_clips >= 10
+    assert (data_dir / "starter.sqlite").is_file()
+    w = make_window(qtbot, lib, settings, choice)
+    assert STARTER_TITLE in w.windowTitle() and STARTER_TITLE in w.library_label.text()
+    assert w.banner.isVisible()
+    w.grab().save(str(__import__("pathlib").Path(__file__).parents[1] / "screenshots" / "window_first_run.png"))
+    worker = w.start_import([str(mocap / SUBSET[0]), str(mocap / SUBSET[1])])
+    qtbot.waitUntil(lambda: worker.isFinished() and w.library is not lib, timeout=60000)
+    assert w.library.path == choice.user_path
+    assert w.library.n_clips == 2 and not w.library.is_starter
+    assert not w.banner.isVisible()
+    assert STARTER_TITLE not in w.windowTitle()
+    w.close()
