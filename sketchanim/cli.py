@@ -53,6 +53,10 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser(load_all=False)
     args = parser.parse_args(argv)
     if args.command is None:
+        if not argv:  # plain `sketchanim`: the application window
+            from sketchanim.commands.app import run_app
+
+            return run_app()
         parser.print_help()
         return 0
     module = importlib.import_module(COMMANDS[args.command][0])
