@@ -158,8 +158,10 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
     """Check one ``sketchanim.sequence/1`` block; returns it (a dict) with ints and floats normalised.
 
     A block names its clip by ``clip_id`` (int) or ``source`` (the path as imported), or both;
-    ``from_frame <= to_frame`` (inclusive source frames, >= 0); ``start`` (seconds, >= 0);
-    optional ``duration`` (seconds, > 0) and ``yaw_deg``. Other fields are kept as they are.
+    ``from_frame <= to_frame`` (inclusive source frames, >= 0); ``start`` (seconds);
+    optional ``duration`` (seconds, > 0) and ``yaw_deg``; what the editor keeps beside them
+    when present: ``fps`` (> 0, the source's rate), ``n_source_frames`` (> ``to_frame``) and
+    ``info`` (an object). Other fields are kept as they are.
     """
     c = _Check(file)
     b = dict(c.obj(block, at))
@@ -176,11 +178,19 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
     b["to_frame"] = c.integer(b["to_frame"], f"{at}.to_frame")
     if b["to_frame"] < b["from_frame"]:
         c.fail(f"{at}.to_frame", f"must be >= from_frame ({b['from_frame']}), got {b['to_frame']}")
-    b["start"] = c.number(b["start"], f"{at}.start", lo=0.0)
+    b["start"] = c.number(b["start"], f"{at}.start")
     if b.get("duration") is not None:
         b["duration"] = c.number(b["duration"], f"{at}.duration", lo=0.0, strict_lo=True)
     if b.get("yaw_deg") is not None:
         b["yaw_deg"] = c.number(b["yaw_deg"], f"{at}.yaw_deg")
+    if b.get("fps") is not None:
+        b["fps"] = c.number(b["fps"], f"{at}.fps", lo=0.0, strict_lo=True)
+    if b.get("n_source_frames") is not None:
+        n = b["n_source_frames"] = c.integer(b["n_source_frames"], f"{at}.n_source_frames", lo=1)
+        if b["to_frame"] >= n:
+            c.fail(f"{at}.to_frame", f"{b['to_frame']} is past the clip's last frame {n - 1}")
+    if b.get("info") is not None:
+        c.obj(b["info"], f"{at}.info")
     return b
 
 

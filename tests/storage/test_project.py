@@ -178,6 +178,11 @@ def _write(tmp_path, doc, name="bad.sketchanim") -> Path:
      r"\$\.sequence\.blocks\[0\]", "needs a clip_id or a source"),
     (lambda d: d["sequence"]["blocks"][1].__setitem__("duration", 0), r"\$\.sequence\.blocks\[1\]\.duration",
      "must be > 0"),
+    (lambda d: d["sequence"]["blocks"][0].__setitem__("fps", 0), r"\$\.sequence\.blocks\[0\]\.fps", "must be > 0"),
+    (lambda d: d["sequence"]["blocks"][0].__setitem__("n_source_frames", 40),
+     r"\$\.sequence\.blocks\[0\]\.to_frame", "40 is past the clip's last frame 39"),
+    (lambda d: d["sequence"]["blocks"][0].__setitem__("start", "soon"), r"\$\.sequence\.blocks\[0\]\.start",
+     "must be a finite number"),
     (lambda d: d["sequence"]["blocks"][0].__setitem__("from_frame", True), r"\$\.sequence\.blocks\[0\]\.from_frame",
      "must be an integer"),
     (lambda d: d["sequence"].__setitem__("retrieved_only", "yes"), r"\$\.sequence\.retrieved_only",
@@ -399,3 +404,11 @@ def test_recovery_after_the_process_is_killed(tmp_path):
     got = recover(path)
     assert [e["op"] for e in got.edits] == ["set_yaw"] and len(got.blocks) == 1
     assert not [q for q in tmp_path.iterdir() if q.suffix == ".tmp"]
+
+
+def test_editor_fields_and_negative_start_are_accepted(tmp_path):
+    block = {"clip_id": 3, "from_frame": 2, "to_frame": 9, "start": -0.5, "fps": 120.0,
+             "n_source_frames": 10, "info": {"match_frame": 4}}
+    path = tmp_path / "p.sketchanim"
+    save_project(path, Project(blocks=(block,)))
+    assert load_project(path).blocks == (block,)
