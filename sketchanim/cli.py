@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "import": ("sketchanim.commands.importcmd", "import BVH and ASF/AMC files or folders into the snapshot database"),
     "info": ("sketchanim.commands.info", "clips, frames, snapshots, sources and size of the snapshot database"),
     "library": ("sketchanim.commands.library", "motion libraries: download-cmu downloads and imports CMU's collection"),
+    "export": ("sketchanim.commands.export", "compose a project or sequence file and write it as BVH or glTF binary"),
 }
 
 
