@@ -1,0 +1,521 @@
+"""A timeline evaluated into one canonical motion, with where every frame came from.
+
+:func:`compose` walks the blocks of a :class:`~sketchanim.core.timeline.Timeline` in time order
+on the grid of :meth:`~sketchanim.core.timeline.Timeline.layout` (the first block's frame rate):
+
+1. **Realise** each block at the composition rate: its window played over its frame count.
+   A block at its natural speed and the composition's rate copies its source frames
+   (``retrieved``); any other is ``resampled``: composed frame ``k`` of ``m`` shows source
+   position ``from + k (n - 1) / (m - 1)``, joint rotations slerped and the root lerped
+   between the two source frames around it. Every block is posed on the composition's
+   skeleton (the first block's clip offsets); a clip with other bone lengths has its root
+   translation scaled by the ratio of leg lengths, so its feet stay on the floor.
+2. **Align** ("match pivot"): the first block keeps its root (turned by its ``yaw_deg`` about
+   its first frame's root). Every later block is turned about the vertical axis and moved in
+   the horizontal plane (its height stays the source's) so that at the join its root heading
+   (:func:`sketchanim.core.quat.yaw` of the root rotation) plus its ``yaw_deg`` and its
+   horizontal root position equal the previous motion's: at the first frame of an overlap,
+   the stream's frame at that time; across a gap (or between adjacent blocks), the stream's
+   last frame carried on by the mean of the two ends' velocities (root velocity and heading
+   rate, each averaged over :data:`VELOCITY_WINDOW_S`) for the gap's duration.
+3. **Join**: an overlap is blended frame by frame, ``w = smoothstep((j + 1) / (L + 1))`` over its
+   ``L`` frames, slerp per joint and lerp of the root; a block lying inside the stream is
+   blended in and out (``w`` rises to the middle and falls); a gap of ``G`` frames is
+   interpolated between the stream's last frame and the block's first: slerp per joint at
+   ``s = g / (G + 1)``, root by a cubic Hermite curve with the two ends' velocities.
+4. **Foot locking** (:mod:`sketchanim.core.footlock`, on by default): in each blend, where a foot
+   is in contact in both inputs it is held still by two-bone IK; foot sliding is measured
+   with and without it (:class:`BlendReport`).
+
+Provenance is kept per composed frame (:class:`FrameProvenance`); :func:`provenance_document`
+turns it into the ``sketchanim.provenance/1`` document of FORMATS.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from . import footlock, quat
+from .skeleton import N_CANONICAL, Motion, Skeleton, forward_kinematics
+from .snapshots import stature as _stature
+from .timeline import Block, Join, Layout, Timeline, TimelineError
+
+__all__ = [
+    "compose",
+    "Composed",
+    "FrameProvenance",
+    "SourceRef",
+    "BlendReport",
+    "KINDS",
+    "PROVENANCE_FORMAT",
+    "VELOCITY_WINDOW_S",
+    "provenance_document",
+    "smoothstep",
+]
+
+PROVENANCE_FORMAT = "sketchanim.provenance/1"
+KINDS = ("retrieved", "blend", "interpolated", "resampled")
+RETRIEVED, BLEND, INTERPOLATED, RESAMPLED = range(4)
+# Root velocity and heading rate at a join are averaged over this long: a walk's pelvis sways
+# about +-8 degrees per step, so an instantaneous rate would turn a long gap into a curve.
+VELOCITY_WINDOW_S = 0.25
+
+
+def smoothstep(u):
+    """``3u^2 - 2u^3`` of ``u`` clipped to [0, 1] (the blend's ease curve)."""
+    u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+@dataclass(frozen=True)
+class SourceRef:
+    """One source of a composition: ``key`` is its name in the provenance (``"s1"``, ...)."""
+
+    key: str
+    clip_id: int | None
+    path: str | None
+
+
+@dataclass(frozen=True, eq=False)
+class FrameProvenance:
+    """Where each composed frame came from, as padded arrays.
+
+    Attributes
+    ----------
+    kind : int8 array [F]
+        Index into :data:`KINDS`.
+    source : int32 array [F, K]
+        Index into the composition's ``sources`` of each input, -1 for padding.
+    frame : int32 array [F, K]
+        0-based source frame of each input (its own rate).
+    weight : float array [F, K]
+        Weight of each input; the weights of a frame sum to 1.
+    """
+
+    kind: np.ndarray
+    source: np.ndarray
+    frame: np.ndarray
+    weight: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.kind.shape[0])
+
+    def kind_name(self, i: int) -> str:
+        return KINDS[int(self.kind[i])]
+
+    def inputs(self, i: int) -> list[tuple[int, int, float]]:
+        """``[(source index, frame, weight), ...]`` of frame ``i``, duplicates merged, by weight."""
+        acc: dict[tuple[int, int], float] = {}
+        for s, f, w in zip(self.source[i], self.frame[i], self.weight[i]):
+            if s >= 0 and w > 0:
+                acc[(int(s), int(f))] = acc.get((int(s), int(f)), 0.0) + float(w)
+        return sorted(((s, f, w) for (s, f), w in acc.items()), key=lambda t: (-t[2], t[0], t[1]))
+
+
+@dataclass(frozen=True, eq=False)
+class BlendReport:
+    """One blend (an overlap or a nested block) and its foot sliding.
+
+    Attributes
+    ----------
+    join : Join
+    frames : tuple of int
+        ``(first, last)`` composed frames blended.
+    contact_frames : int array [2]
+        Frames where the left / right foot is in contact in both inputs.
+    sliding_plain, sliding_locked : float arrays [2]
+        Mean horizontal foot speed (m/s) over those frames, plain blending vs with foot
+        locking (NaN for a foot with none; equal when locking is off).
+    """
+
+    join: Join
+    frames: tuple[int, int]
+    contact_frames: np.ndarray
+    sliding_plain: np.ndarray
+    sliding_locked: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Composed:
+    """A composed animation.
+
+    Attributes
+    ----------
+    motion : Motion
+        Canonical motion (18 joints, the first block's clip offsets, metres, Y up) at the
+        composition's frame rate.
+    provenance : FrameProvenance
+        One entry per frame of ``motion``.
+    sources : tuple of SourceRef
+        In order of first use in time.
+    timeline : Timeline
+    layout : Layout
+        Frames of every block and the joins.
+    contacts : bool array [F, 2]
+        Foot contacts (left, right) of the composed frames.
+    blends : tuple of BlendReport
+    """
+
+    motion: Motion
+    provenance: FrameProvenance
+    sources: tuple[SourceRef, ...]
+    timeline: Timeline
+    layout: Layout
+    contacts: np.ndarray
+    blends: tuple[BlendReport, ...]
+
+    @property
+    def fps(self) -> float:
+        return self.motion.fps
+
+    @property
+    def n_frames(self) -> int:
+        return self.motion.n_frames
+
+    @cached_property
+    def positions(self) -> np.ndarray:
+        """World joint positions ``[F, 18, 3]`` (metres, Y up)."""
+        return forward_kinematics(self.motion)[1]
+
+    def per_frame(self) -> list[dict]:
+        """The ``per_frame`` list of ``sketchanim.provenance/1``."""
+        keys = [s.key for s in self.sources]
+        out = []
+        p = self.provenance
+        for i in range(len(p)):
+            kind = p.kind_name(i)
+            ins = p.inputs(i)
+            if kind == "retrieved":
+                s, f, _ = ins[0]
+                out.append({"i": i, "kind": kind, "source": keys[s], "frame": f})
+            else:
+                out.append({"i": i, "kind": kind, "inputs": [[keys[s], f, w] for s, f, w in ins]})
+        return out
+
+
+def provenance_document(
+    composed: Composed,
+    *,
+    software: Mapping[str, str] | None = None,
+    database: Mapping[str, Any] | None = None,
+    source_info: Mapping[str, Mapping[str, Any]] | None = None,
+) -> dict:
+    """The ``sketchanim.provenance/1`` document of a composition.
+
+    Parameters
+    ----------
+    composed : Composed
+    software : {"name": ..., "version": ...}
+        What wrote it (core does not know the package version: the caller passes it).
+    database : {"path": ..., "sha256": ...}, optional
+    source_info : mapping source key (``"s1"``) -> extra fields (``"sha256"``, ...), optional
+    """
+    sources = {}
+    for s in composed.sources:
+        entry: dict[str, Any] = {"path": s.path, "sha256": None, "clip_id": s.clip_id}
+        entry.update(dict((source_info or {}).get(s.key, {})))
+        sources[s.key] = entry
+    doc: dict[str, Any] = {
+        "format": PROVENANCE_FORMAT,
+        "fps": composed.fps,
+        "frames": composed.n_frames,
+        "software": dict(software) if software else {"name": "sketchanim", "version": "unknown"},
+    }
+    if database is not None:
+        doc["database"] = dict(database)
+    doc["sources"] = sources
+    doc["per_frame"] = composed.per_frame()
+    return doc
+
+
+# --------------------------------------------------------------------------------------------
+# Composition
+
+
+@dataclass
+class _Piece:
+    """A block realised at the composition rate (before alignment)."""
+
+    rot: np.ndarray  # [m, 18, 4]
+    root: np.ndarray  # [m, 3]
+    kind: int
+    src: int
+    frames: np.ndarray  # [m, 2] source frames around each composed frame
+    weights: np.ndarray  # [m, 2]
+    contacts: np.ndarray  # [m, 2]
+    floor: float
+
+
+def _leg_height(sk: Skeleton) -> float:
+    """Rest height of the pelvis above the lower foot joint."""
+    rest = sk.rest_positions()
+    return float(rest[0, 1] - min(rest[14, 1], rest[17, 1]))
+
+
+def _qy(theta) -> np.ndarray:
+    """Rotation(s) about +Y by ``theta`` radians ``[..., 4]``."""
+    theta = np.asarray(theta, dtype=np.float64)
+    out = np.zeros(theta.shape + (4,))
+    out[..., 0] = np.cos(theta / 2)
+    out[..., 2] = np.sin(theta / 2)
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class _Resolver:
+    def __init__(self, motions):
+        self.motions = motions
+        self.cache: dict[Any, Motion] = {}
+
+    def __call__(self, block: Block) -> Motion:
+        key = block.key
+        if key not in self.cache:
+            if callable(self.motions) and not isinstance(self.motions, Mapping):
+                m = self.motions(block)
+            else:
+                try:
+                    m = self.motions[key]
+                except KeyError:
+                    raise TimelineError(f"no motion given for {block.describe()}") from None
+            if not isinstance(m, Motion) or m.skeleton.n_joints != N_CANONICAL:
+                raise TimelineError(f"{block.describe()}: needs a canonical Motion (18 joints)")
+            self.cache[key] = m
+        m = self.cache[key]
+        if abs(m.fps - block.fps) > 1e-6 * block.fps:
+            raise TimelineError(f"{block.describe()}: the block says {block.fps:g} fps but its clip runs at {m.fps:g} fps")
+        if block.to_frame >= m.n_frames:
+            raise TimelineError(
+                f"{block.describe()}: to_frame {block.to_frame} is past the clip's last frame {m.n_frames - 1}"
+            )
+        return m
+
+
+def compose(
+    timeline: Timeline,
+    motions: Mapping[int | str, Motion] | Callable[[Block], Motion],
+    *,
+    foot_lock: bool = True,
+) -> Composed:
+    """Evaluate ``timeline`` into one motion (see the module docstring for the method).
+
+    Parameters
+    ----------
+    timeline : Timeline
+    motions : mapping or callable
+        The canonical :class:`Motion` of each block's clip, keyed by :attr:`Block.key`
+        (``clip_id``, else ``source``), or a function ``block -> Motion``.
+    foot_lock : bool
+        Hold planted feet still through blends (two-bone IK).
+
+    Raises
+    ------
+    RetrievedOnlyError
+        ``timeline.retrieved_only`` and a join or block needs synthesised frames.
+    TimelineError
+        An empty timeline, a missing motion, a window past its clip's end.
+    """
+    timeline.check()
+    lay = timeline.layout()
+    fps = lay.fps
+    resolve = _Resolver(motions)
+    blocks = timeline.blocks
+    first = blocks[lay.order[0]]
+    skel = resolve(first).skeleton
+    height = _stature(offsets=skel.offsets)
+    leg = _leg_height(skel)
+
+    # Sources in order of first use in time.
+    src_index: dict[tuple, int] = {}
+    sources: list[SourceRef] = []
+    for k in lay.order:
+        b = blocks[k]
+        ident = (b.clip_id, b.source)
+        if ident not in src_index:
+            src_index[ident] = len(sources)
+            sources.append(SourceRef(f"s{len(sources) + 1}", b.clip_id, b.source))
+
+    floors: dict[Any, tuple[float, float]] = {}
+
+    def realise(b: Block, count: int) -> _Piece:
+        m = resolve(b)
+        ratio = 1.0
+        if not np.array_equal(m.skeleton.offsets[1:], skel.offsets[1:]):
+            ratio = leg / max(_leg_height(m.skeleton), 1e-9)
+        if b.key not in floors:
+            full = Motion(skel, m.rotations, m.root_positions * ratio, m.fps)
+            floors[b.key] = (footlock.floor_height(forward_kinematics(full)[1]), ratio)
+        n = b.n_frames
+        retrieved = count == n and abs(m.fps - fps) <= 1e-9 * fps
+        if retrieved:
+            idx = np.arange(b.from_frame, b.to_frame + 1)
+            rot = quat.normalize(np.array(m.rotations[idx]))
+            root = np.array(m.root_positions[idx]) * ratio
+            frames = np.stack([idx, idx], axis=1)
+            weights = np.stack([np.ones(n), np.zeros(n)], axis=1)
+            kind = RETRIEVED
+        else:
+            u = b.from_frame + (np.arange(count) * ((n - 1) / (count - 1)) if count > 1 else np.zeros(1))
+            lo = np.minimum(np.floor(u + 1e-9).astype(np.int64), b.to_frame)
+            hi = np.minimum(lo + 1, b.to_frame)
+            f = np.clip(u - lo, 0.0, 1.0)
+            f = np.where(f < 1e-9, 0.0, f)
+            ra = quat.normalize(np.asarray(m.rotations[lo]))
+            rb = quat.normalize(np.asarray(m.rotations[hi]))
+            rot = quat.slerp(ra, rb, f[:, None])
+            root = (m.root_positions[lo] * (1 - f)[:, None] + m.root_positions[hi] * f[:, None]) * ratio
+            frames = np.stack([lo, hi], axis=1)
+            weights = np.stack([1 - f, f], axis=1)
+            kind = RESAMPLED
+        # Motion freezes the arrays it is given: hand it copies, the piece is turned in place.
+        pos = forward_kinematics(Motion(skel, rot.copy(), root.copy(), fps))[1]
+        floor = floors[b.key][0]
+        contacts = footlock.detect_contacts(pos, fps, height, floor)
+        return _Piece(rot, root, kind, src_index[(b.clip_id, b.source)], frames, weights, contacts, floor)
+
+    F = lay.n_frames
+    rot = np.zeros((F, N_CANONICAL, 4))
+    root = np.zeros((F, 3))
+    contacts = np.zeros((F, 2), dtype=bool)
+    floor = np.zeros(F)
+    kind = np.zeros(F, dtype=np.int8)
+    inputs: list[list[tuple[int, int, float]]] = [[] for _ in range(F)]
+    blends: list[BlendReport] = []
+
+    def place(piece: _Piece, f0: int, j0: int = 0) -> None:
+        m = len(piece.rot)
+        sl = slice(f0, f0 + m - j0)
+        rot[sl] = piece.rot[j0:]
+        root[sl] = piece.root[j0:]
+        contacts[sl] = piece.contacts[j0:]
+        floor[sl] = piece.floor
+        kind[sl] = piece.kind
+        for j in range(j0, m):
+            inputs[f0 + j - j0] = [
+                (piece.src, int(piece.frames[j, c]), float(piece.weights[j, c])) for c in range(2) if piece.weights[j, c] > 0
+            ]
+
+    def rate(rt: np.ndarray, rr: np.ndarray, at_end: bool) -> tuple[np.ndarray, float]:
+        """Root velocity [3] (m/s) and heading rate (rad/s) at one end of a run of frames."""
+        w = min(len(rr) - 1, max(1, int(round(VELOCITY_WINDOW_S * fps))))
+        if w < 1:
+            return np.zeros(3), 0.0
+        a, b = (len(rr) - 1 - w, len(rr) - 1) if at_end else (0, w)
+        yaws = np.unwrap(quat.yaw(rt[a : b + 1, 0]))
+        return (rr[b] - rr[a]) * fps / w, float(yaws[-1] - yaws[0]) * fps / w
+
+    def turn(piece: _Piece, theta: float, d: np.ndarray) -> None:
+        q = _qy(theta)
+        piece.rot[:, 0] = quat.mul(np.broadcast_to(q, piece.rot[:, 0].shape), piece.rot[:, 0])
+        piece.root = quat.rotate(np.broadcast_to(q, piece.root.shape[:-1] + (4,)), piece.root) + d
+
+    # The first block keeps its root, turned by its yaw_deg about its first frame's root.
+    k0 = lay.order[0]
+    piece = realise(first, lay.count[k0])
+    theta = math.radians(first.yaw_deg)
+    c = np.array([piece.root[0, 0], 0.0, piece.root[0, 2]])
+    turn(piece, theta, c - quat.rotate(_qy(theta), c))
+    place(piece, lay.first[k0])
+    stream_end = lay.first[k0] + lay.count[k0] - 1
+
+    for join in lay.joins:
+        b = blocks[join.b]
+        f0, m = lay.first[join.b], lay.count[join.b]
+        piece = realise(b, m)
+        yaw_n = float(quat.yaw(piece.rot[0, 0]))
+        if join.kind in ("overlap", "nested"):
+            ref_rot, ref_root = rot[f0, 0], root[f0]
+            theta = float(quat.yaw(ref_rot)) - yaw_n + math.radians(b.yaw_deg)
+            q = _qy(theta)
+            d = ref_root - quat.rotate(q, piece.root[0])
+        else:
+            s0 = max(0, stream_end - int(round(VELOCITY_WINDOW_S * fps)))
+            v_s, w_s = rate(rot[s0 : stream_end + 1], root[s0 : stream_end + 1], True)
+            v_n, w_n = rate(piece.rot, piece.root, False)
+            T = (f0 - stream_end) / fps
+            theta = float(quat.yaw(rot[stream_end, 0])) + T * (w_s + w_n) / 2 - yaw_n + math.radians(b.yaw_deg)
+            q = _qy(theta)
+            target = root[stream_end] + T * (v_s + quat.rotate(q, v_n)) / 2
+            d = target - quat.rotate(q, piece.root[0])
+        d[1] = 0.0  # the height stays the source's
+        turn(piece, _wrap(theta), d)
+
+        if join.kind == "adjacent":
+            place(piece, f0)
+        elif join.kind == "gap":
+            g0, g1 = join.frames
+            G = g1 - g0 + 1
+            T = (G + 1) / fps
+            v_s, _ = rate(rot[max(0, stream_end - 1) : stream_end + 1], root[max(0, stream_end - 1) : stream_end + 1], True)
+            v_n, _ = rate(piece.rot[:2], piece.root[:2], False)
+            s = np.arange(1, G + 1) / (G + 1)
+            rot[g0 : g1 + 1] = quat.slerp(rot[stream_end][None], piece.rot[0][None], s[:, None])
+            p0, p1 = root[stream_end], piece.root[0]
+            h00 = 2 * s**3 - 3 * s**2 + 1
+            h10 = s**3 - 2 * s**2 + s
+            h01 = -2 * s**3 + 3 * s**2
+            h11 = s**3 - s**2
+            root[g0 : g1 + 1] = h00[:, None] * p0 + h10[:, None] * T * v_s + h01[:, None] * p1 + h11[:, None] * T * v_n
+            floor[g0 : g1 + 1] = (1 - s) * floor[stream_end] + s * piece.floor
+            contacts[g0 : g1 + 1] = False
+            kind[g0 : g1 + 1] = INTERPOLATED
+            last_in = inputs[stream_end]
+            first_in = [(piece.src, int(piece.frames[0, c]), float(piece.weights[0, c])) for c in range(2) if piece.weights[0, c] > 0]
+            for g in range(G):
+                inputs[g0 + g] = [(a, f, w * (1 - s[g])) for a, f, w in last_in] + [(a, f, w * s[g]) for a, f, w in first_in]
+            place(piece, f0)
+        else:
+            a0, a1 = join.frames
+            L = a1 - a0 + 1
+            x = np.arange(1, L + 1) / (L + 1)
+            w = smoothstep(x) if join.kind == "overlap" else smoothstep(1.0 - np.abs(2.0 * x - 1.0))
+            sl = slice(a0, a1 + 1)
+            b_rot = quat.slerp(rot[sl], piece.rot[:L], w[:, None])
+            b_root = root[sl] * (1 - w)[:, None] + piece.root[:L] * w[:, None]
+            both = contacts[sl] & piece.contacts[:L]
+            blended = Motion(skel, b_rot, b_root, fps)
+            plain_pos = forward_kinematics(blended)[1]
+            sliding_plain = footlock.foot_sliding(plain_pos, both, fps)
+            sliding_locked = sliding_plain
+            if foot_lock and np.any(both):
+                feet = plain_pos[:, list(footlock.FEET)]
+                corr = footlock.lock_targets(feet, both, fps)
+                active = np.any(np.abs(corr) > 1e-9, axis=-1)
+                if np.any(active):
+                    targets = feet.copy()
+                    targets[..., 0] += corr[..., 0]
+                    targets[..., 2] += corr[..., 1]
+                    blended = footlock.apply_foot_targets(blended, targets, active)
+                    sliding_locked = footlock.foot_sliding(forward_kinematics(blended)[1], both, fps)
+            blends.append(BlendReport(join, (a0, a1), both.sum(axis=0), sliding_plain, sliding_locked))
+            new_in = []
+            for j in range(L):
+                pin = [(piece.src, int(piece.frames[j, c]), float(piece.weights[j, c])) for c in range(2) if piece.weights[j, c] > 0]
+                new_in.append([(a, f, v * (1 - w[j])) for a, f, v in inputs[a0 + j]] + [(a, f, v * w[j]) for a, f, v in pin])
+            rot[sl] = blended.rotations
+            root[sl] = b_root
+            floor[sl] = (1 - w) * floor[sl] + w * piece.floor
+            contacts[sl] = both
+            kind[sl] = BLEND
+            inputs[a0 : a1 + 1] = new_in
+            if join.kind == "overlap" and m > L:
+                place(piece, a1 + 1, L)
+        stream_end = max(stream_end, f0 + m - 1)
+
+    motion = Motion(skel, quat.normalize(rot), root, fps)
+    K = max(1, max(len(x) for x in inputs))
+    src = np.full((F, K), -1, dtype=np.int32)
+    frm = np.zeros((F, K), dtype=np.int32)
+    wts = np.zeros((F, K))
+    for i, ins in enumerate(inputs):
+        for c, (a, f, w) in enumerate(ins):
+            src[i, c], frm[i, c], wts[i, c] = a, f, w
+    prov = FrameProvenance(kind, src, frm, wts)
+    return Composed(motion, prov, tuple(sources), timeline, lay, contacts, tuple(blends))

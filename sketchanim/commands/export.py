@@ -1,0 +1,82 @@
+"""``sketchanim export (PROJECT.sketchanim | SEQUENCE.json) [--db DB] --out FILE.bvh|FILE.glb``.
+
+Composes the sequence (blends, interpolation, root alignment, foot locking) and writes it with
+canonical joint names, Y up: BVH in metres or centimetres, or glTF binary (metres).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", metavar="PROJECT.sketchanim|SEQUENCE.json", help="a project file or a sketchanim.sequence/1 file")
+    parser.add_argument("--db", default=None,
+                        help="database the clips are in (default: the project's database, else library.sqlite in the user data folder)")
+    parser.add_argument("--out", required=True, metavar="FILE.bvh|FILE.glb", help="file to write; the suffix picks the format")
+    parser.add_argument("--units", choices=("m", "cm"), default="m", help="BVH length unit (default: m)")
+    parser.add_argument("--rotation-order", default="ZYX", metavar="ORDER",
+                        help="BVH Euler order of every joint's rotation channels, e.g. ZYX (default) or XYZ")
+    parser.add_argument("--no-foot-lock", action="store_true", help="plain blending: do not hold planted feet through blends")
+
+
+def _database_path(args) -> str | None:
+    """``--db``, else the database a project file records, else None (the default database)."""
+    if args.db is not None:
+        return args.db
+    if Path(args.input).suffix.lower() == ".sketchanim":
+        from sketchanim.storage.project import ProjectError, load_project
+
+        try:
+            ref = load_project(args.input).database
+        except (ProjectError, OSError):
+            return None  # reported properly when the project is read below
+        if ref is not None and ref.path is not None:
+            return str(ref.path)
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    from sketchanim.cli import UserError
+    from sketchanim.core.timeline import TimelineError
+    from sketchanim.storage.db import Database, DatabaseError
+    from sketchanim.storage.export import EXPORT_SUFFIXES, ExportError, export
+    from sketchanim.storage.sequence import SequenceError, compose_sequence, load_timeline
+
+    src = Path(args.input)
+    if not src.is_file():
+        raise UserError(f"{src}: no such file")
+    out = Path(args.out)
+    if out.suffix.lower() not in EXPORT_SUFFIXES:
+        raise UserError(f"{out}: unknown output format {out.suffix or '(no suffix)'} (use {' or '.join(EXPORT_SUFFIXES)})")
+    try:
+        db = Database.open(_database_path(args), create=False)
+    except DatabaseError as exc:
+        raise UserError(str(exc)) from None
+    with db:
+        try:
+            timeline = load_timeline(src, db)
+            composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock)
+        except (SequenceError, TimelineError) as exc:
+            raise UserError(str(exc) if str(src) in str(exc) else f"{src}: {exc}") from None
+        except OSError as exc:
+            raise UserError(f"{src}: {exc.strerror or exc}") from None
+    try:
+        export(out, composed, units=args.units, rotation_order=args.rotation_order)
+    except ExportError as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
+    from sketchanim.core.compose import KINDS
+
+    kinds = composed.provenance.kind
+    counts = {k: int((kinds == i).sum()) for i, k in enumerate(KINDS)}
+    print(
+        f"{out}: {composed.n_frames} frames at {composed.fps:g} fps from {len(timeline)} blocks ("
+        + ", ".join(f"{v} {k}" for k, v in counts.items() if v)
+        + ")",
+        file=sys.stdout,
+    )
+    return 0

@@ -1,0 +1,281 @@
+"""``sketchanim.sequence/1`` files: read, validate, resolve against the database, compose.
+
+A sequence document (FORMATS.md) lists blocks naming their clip by ``clip_id`` (in the
+database given with ``--db``) or by ``source`` (the path as imported). :func:`resolve_timeline`
+turns the document into a :class:`~sketchanim.core.timeline.Timeline`, every block checked
+against its clip (frames in range, ``clip_id`` and ``source`` naming the same clip when both are
+given), and :func:`compose_sequence` composes it with the clips' canonical motions from the
+database. Validation of the JSON shape is :func:`sketchanim.storage.project.validate_sequence`
+(the same checks a project's embedded sequence gets); every error names the file and the
+JSON path of the field at fault, e.g. ``seq.json: $.blocks[1].to_frame: ...``.
+
+Public API::
+
+    read_sequence(path) -> dict                          # validated, normalised document
+    timeline_from_document(doc, db, file=...) -> Timeline
+    load_timeline(path, db) -> Timeline                  # a SEQUENCE.json or a PROJECT.sketchanim
+    timeline_to_document(timeline) -> dict               # back to sketchanim.sequence/1
+    write_sequence(path, timeline) -> Path               # atomic
+    clip_motions(timeline, db) -> dict                   # Block.key -> canonical Motion
+    compose_sequence(timeline, db, foot_lock=True) -> Composed
+    provenance(composed, db=None) -> dict                # sketchanim.provenance/1
+    SequenceError(ValueError): .file, .pointer, .reason
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from sketchanim.core.compose import Composed, compose, provenance_document
+from sketchanim.core.skeleton import Motion
+from sketchanim.core.timeline import Block, Timeline, TimelineError
+
+from .atomic import atomic_write_text
+from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, validate_sequence
+
+__all__ = [
+    "SEQUENCE_FORMAT",
+    "SequenceError",
+    "read_sequence",
+    "timeline_from_document",
+    "load_timeline",
+    "timeline_to_document",
+    "write_sequence",
+    "clip_motions",
+    "compose_sequence",
+    "provenance",
+]
+
+
+class SequenceError(ValueError):
+    """A sequence that cannot be used; the message names the file and the JSON path.
+
+    Attributes
+    ----------
+    file : str
+    pointer : str or None
+        JSON path of the field at fault (``$.blocks[2].clip_id``), None for the whole file.
+    reason : str
+    """
+
+    def __init__(self, file: str, pointer: str | None, reason: str):
+        self.file, self.pointer, self.reason = str(file), pointer, reason
+        super().__init__(f"{file}: {pointer}: {reason}" if pointer else f"{file}: {reason}")
+
+
+def read_sequence(path) -> dict:
+    """Read and validate a ``sketchanim.sequence/1`` JSON file (not yet resolved).
+
+    Raises
+    ------
+    SequenceError
+        Not JSON, not a sequence, or a malformed field (named by its JSON path).
+    OSError
+        The file cannot be read.
+    """
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SequenceError(str(p), None, f"not UTF-8 text ({exc.reason})") from None
+    except json.JSONDecodeError as exc:
+        raise SequenceError(str(p), None, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    if isinstance(doc, dict) and "format" not in doc:
+        raise SequenceError(str(p), "$.format", f"missing (expected {SEQUENCE_FORMAT!r})")
+    try:
+        return validate_sequence(doc, "$", str(p))
+    except ProjectError as exc:
+        raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+
+
+def _clip_info(db, b: dict, at: str, file: str):
+    by_id = by_src = None
+    if "clip_id" in b:
+        try:
+            by_id = db.clip(b["clip_id"])
+        except KeyError:
+            raise SequenceError(file, f"{at}.clip_id", f"no clip {b['clip_id']} in the database {db.path}") from None
+    if "source" in b:
+        by_src = _clip_by_source(db, b["source"])
+        if by_src is None and by_id is None:
+            raise SequenceError(file, f"{at}.source", f"no clip imported from {b['source']!r} in the database {db.path}")
+    if by_id is not None and by_src is not None and by_id.id != by_src.id:
+        raise SequenceError(
+            file, at, f"clip_id {by_id.id} is {by_id.source!r}, but source names {b['source']!r} (clip {by_src.id})"
+        )
+    return by_id if by_id is not None else by_src
+
+
+def _clip_by_source(db, source: str):
+    """The clip imported as ``source``: the path as imported, else the same absolute path."""
+    try:
+        return db.clip_by_source(source)
+    except KeyError:
+        pass
+    absolute = os.path.abspath(source)
+    for row in db.sources():
+        if row.get("abs_path") == absolute:
+            return db.clip_by_source(row["path"])
+    return None
+
+
+def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
+    """A validated sequence document resolved against ``db`` into a Timeline.
+
+    Each block gets its clip's id, source path, frame rate and length from the database; fields
+    the format does not define are kept in the block's ``info``.
+
+    Raises
+    ------
+    SequenceError
+        A clip that is not in the database, frames past its end, ``clip_id`` and ``source``
+        naming different clips, or an empty sequence.
+    """
+    try:
+        doc = validate_sequence(doc, "$", file)
+    except ProjectError as exc:
+        raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+    if not doc["blocks"]:
+        raise SequenceError(file, "$.blocks", "the sequence has no blocks")
+    blocks = []
+    known = {"clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps"}
+    for i, b in enumerate(doc["blocks"]):
+        at = f"$.blocks[{i}]"
+        info = _clip_info(db, b, at, file)
+        if b["to_frame"] >= info.n_frames:
+            raise SequenceError(
+                file, f"{at}.to_frame", f"is {b['to_frame']}, past the last frame {info.n_frames - 1} of {info.source!r}"
+            )
+        try:
+            blocks.append(
+                Block(
+                    from_frame=b["from_frame"],
+                    to_frame=b["to_frame"],
+                    start=b["start"],
+                    fps=info.fps,
+                    clip_id=info.id,
+                    source=info.source,
+                    duration=b.get("duration"),
+                    yaw_deg=b.get("yaw_deg") or 0.0,
+                    n_source_frames=info.n_frames,
+                    info={k: v for k, v in b.items() if k not in known},
+                )
+            )
+        except TimelineError as exc:
+            raise SequenceError(file, at, str(exc)) from None
+    return Timeline(tuple(blocks), retrieved_only=doc["retrieved_only"])
+
+
+def load_timeline(path, db) -> Timeline:
+    """The timeline of a ``SEQUENCE.json`` or of a ``PROJECT.sketchanim`` (its sequence).
+
+    Raises
+    ------
+    SequenceError
+        See :func:`read_sequence` and :func:`timeline_from_document`; a project file's own
+        errors are reported the same way.
+    """
+    p = Path(path)
+    if p.suffix.lower() == PROJECT_SUFFIX:
+        from .project import load_project
+
+        try:
+            doc = load_project(p).sequence()
+        except ProjectError as exc:
+            raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+        try:
+            return timeline_from_document(doc, db, str(p))
+        except SequenceError as exc:
+            # The sequence lives under "$.sequence" in a project file.
+            pointer = None if exc.pointer is None else "$.sequence" + exc.pointer[1:]
+            raise SequenceError(exc.file, pointer, exc.reason) from None
+    return timeline_from_document(read_sequence(p), db, str(p))
+
+
+def timeline_to_document(timeline: Timeline) -> dict:
+    """The ``sketchanim.sequence/1`` document of a timeline (blocks in their listed order).
+
+    Each block is written with its ``clip_id`` and ``source`` when known; ``duration`` and
+    ``yaw_deg`` only when set. ``info`` is not written (it is the application's, kept in
+    project files).
+    """
+    out = []
+    for b in timeline.blocks:
+        d: dict[str, Any] = {}
+        if b.clip_id is not None:
+            d["clip_id"] = b.clip_id
+        if b.source is not None:
+            d["source"] = b.source
+        d.update(from_frame=b.from_frame, to_frame=b.to_frame, start=b.start)
+        if b.duration is not None:
+            d["duration"] = b.duration
+        if b.yaw_deg:
+            d["yaw_deg"] = b.yaw_deg
+        out.append(d)
+    return {"format": SEQUENCE_FORMAT, "blocks": out, "retrieved_only": timeline.retrieved_only}
+
+
+def write_sequence(path, timeline: Timeline) -> Path:
+    """Write the timeline as a ``sketchanim.sequence/1`` file, atomically; returns the path."""
+    text = json.dumps(timeline_to_document(timeline), indent=1) + "\n"
+    return atomic_write_text(Path(path), text)
+
+
+def clip_motions(timeline: Timeline, db) -> dict[int | str, Motion]:
+    """Canonical motions of every clip the timeline uses, by :attr:`Block.key`.
+
+    Raises
+    ------
+    SequenceError
+        A clip stored without rotations (imported by an old version: re-import it).
+    """
+    out: dict[int | str, Motion] = {}
+    for i, b in enumerate(timeline.blocks):
+        if b.key in out:
+            continue
+        clip_id = b.clip_id if b.clip_id is not None else _clip_by_source(db, b.source).id
+        clip = db.clip_motion(clip_id)
+        if clip.motion is None:
+            raise SequenceError(
+                str(db.path), None, f"clip {clip_id} ({clip.source}) has no rotations stored; import it again"
+            )
+        out[b.key] = clip.motion
+    return out
+
+
+def compose_sequence(timeline: Timeline, db, *, foot_lock: bool = True) -> Composed:
+    """Compose ``timeline`` with its clips from ``db`` (see :func:`sketchanim.core.compose.compose`).
+
+    Raises :class:`~sketchanim.core.timeline.TimelineError` (``RetrievedOnlyError`` for a
+    ``retrieved_only`` sequence with a gap or an overlap; the message names the join).
+    """
+    return compose(timeline, clip_motions(timeline, db), foot_lock=foot_lock)
+
+
+def provenance(composed: Composed, db=None) -> dict:
+    """The ``sketchanim.provenance/1`` document of a composition.
+
+    With ``db``, ``database`` holds its path and content identity
+    (:func:`sketchanim.storage.project.database_sha256`) and every source its file's sha256.
+    """
+    from sketchanim import __version__
+
+    from .project import database_sha256
+
+    database = None
+    info: dict[str, dict] = {}
+    if db is not None:
+        database = {"path": str(db.path), "sha256": database_sha256(db)}
+        for s in composed.sources:
+            try:
+                row = db.clip(s.clip_id) if s.clip_id is not None else _clip_by_source(db, s.path)
+            except KeyError:
+                row = None
+            if row is not None:
+                info[s.key] = {"sha256": row.sha256, "clip_id": row.id, "path": row.source}
+    return provenance_document(
+        composed, software={"name": "sketchanim", "version": __version__}, database=database, source_info=info
+    )
