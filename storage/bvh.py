@@ -73,6 +73,10 @@ _EOL = re.compile(r"\r\n|\r|\n")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 _FRAMES = re.compile(r"\s*frames\s*:?\s*(.*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"\s*frame\s*time\s*:?\s*(.*)", re.IGNORECASE)
+# Real skeletons have at most a few hundred joints (fingers, toes, face); a hostile file with
+# 10^6 would take gigabytes and minutes, so it is refused (counted cheaply before tokenising).
+MAX_JOINTS = 10_000
+_JOINT_LINE = re.compile(r"^[ \t]*(?:ROOT|JOINT)\b", re.IGNORECASE | re.MULTILINE)
 
 
 class BvhError(ValueError):
@@ -315,7 +319,7 @@ def _header_lines(text: str, source: str):
             frame_time = float(value)
         except ValueError:
             raise BvhError(f"frame time {value!r} is not a number", source, ln) from None
-        if not (np.isfinite(frame_time) and frame_time > 0):
+        if not (np.isfinite(frame_time) and frame_time > 0 and np.isfinite(1.0 / frame_time)):
             raise BvhError(f"frame time must be a positive number, got {value!r}", source, ln)
         return lines, frames, frame_time, pos, ln + 1, motion_line
     # No line end after the Frame Time line (a file that ends there) or something missing.
@@ -335,7 +339,7 @@ def _header_lines(text: str, source: str):
                     frame_time = float(fm.group(1).strip())
                 except ValueError:
                     raise BvhError(f"frame time {fm.group(1).strip()!r} is not a number", source, ln) from None
-                if not (np.isfinite(frame_time) and frame_time > 0):
+                if not (np.isfinite(frame_time) and frame_time > 0 and np.isfinite(1.0 / frame_time)):
                     raise BvhError("frame time must be a positive number", source, ln)
                 return lines, frames, frame_time, len(text), ln + 1, motion_line
     if motion_line is None:
@@ -346,6 +350,10 @@ def _header_lines(text: str, source: str):
 
 
 def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
+    for k, m in enumerate(_JOINT_LINE.finditer(text)):
+        if k == MAX_JOINTS:
+            line = text.count("\n", 0, m.start()) + 1
+            raise BvhError(f"more than {MAX_JOINTS} joints: not a skeleton this program reads", source, line)
     lines, frames, frame_time, data_start, data_line, motion_line = _header_lines(text, source)
     tk = _Tokens(lines, source)
     first = tk.peek()
@@ -393,6 +401,8 @@ def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
                 name = f"{base}.{n:03d}"
                 warns.append(f"{source}, line {ln}: duplicate joint name {base!r} renamed {name!r}")
             names.add(name)
+            if len(joints) == MAX_JOINTS:  # lines ending in a lone CR escape the count above
+                raise BvhError(f"more than {MAX_JOINTS} joints: not a skeleton this program reads", source, ln)
             joints.append(_Joint(name, stack[-1] if stack else -1, ln))
             if not brace_on_line:
                 b, bln, _ = tk.next(f"'{{' opening joint {name!r}")
@@ -509,7 +519,9 @@ def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str
             raise BvhError(
                 "the hierarchy has no channels but the MOTION block holds values", source, header.data_line + int(rows[0])
             )
-        n_rows = header.declared_frames
+        # Rows without values are blank lines (what format_bvh writes): a declared count beyond
+        # the lines present (``Frames: 999999999999`` over an empty block) must not allocate.
+        n_rows = min(header.declared_frames, int(per_line.size))
         values = np.zeros((n_rows, 0))
     else:
         bad = rows[per_line[rows] != n_ch]
