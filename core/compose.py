@@ -43,7 +43,7 @@ import numpy as np
 from . import footlock, quat
 from .skeleton import N_CANONICAL, Motion, Skeleton, forward_kinematics
 from .snapshots import stature as _stature
-from .timeline import Block, Join, Layout, Timeline, TimelineError
+from .timeline import Block, Join, Layout, Timeline, TimelineError, plays_retrieved, same_rate
 
 __all__ = [
     "compose",
@@ -289,7 +289,7 @@ class _Resolver:
                 raise TimelineError(f"{block.describe()}: needs a canonical Motion (18 joints)")
             self.cache[key] = m
         m = self.cache[key]
-        if abs(m.fps - block.fps) > 1e-6 * block.fps:
+        if not same_rate(m.fps, block.fps):
             raise TimelineError(f"{block.describe()}: the block says {block.fps:g} fps but its clip runs at {m.fps:g} fps")
         if block.to_frame >= m.n_frames:
             raise TimelineError(
@@ -353,7 +353,7 @@ def compose(
             full = Motion(skel, m.rotations, m.root_positions * ratio, m.fps)
             floors[b.key] = (footlock.floor_height(forward_kinematics(full)[1]), ratio)
         n = b.n_frames
-        retrieved = count == n and abs(m.fps - fps) <= 1e-9 * fps
+        retrieved = plays_retrieved(b, count, fps)
         if retrieved:
             idx = np.arange(b.from_frame, b.to_frame + 1)
             rot = quat.normalize(np.array(m.rotations[idx]))

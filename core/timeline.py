@@ -39,9 +39,25 @@ __all__ = [
     "TimelineError",
     "RetrievedOnlyError",
     "JOIN_KINDS",
+    "FPS_RTOL",
+    "same_rate",
+    "plays_retrieved",
 ]
 
 JOIN_KINDS = ("adjacent", "overlap", "nested", "gap")
+# Frame rates this close count as one: files write Frame Time with 7-8 digits
+# (0.0083333 s is 120.0005 fps), and a drift of 1e-4 is one frame in 10,000.
+FPS_RTOL = 1e-4
+
+
+def same_rate(a: float, b: float) -> bool:
+    """Whether two frame rates are the same up to :data:`FPS_RTOL`."""
+    return abs(a - b) <= FPS_RTOL * max(a, b)
+
+
+def plays_retrieved(block: "Block", count: int, fps: float) -> bool:
+    """Whether ``block`` held as ``count`` frames at ``fps`` shows its source frames unchanged."""
+    return count == block.n_frames and same_rate(block.fps, fps)
 
 
 class TimelineError(ValueError):
@@ -324,19 +340,19 @@ class Timeline:
         if not self.retrieved_only or not self.blocks:
             return
         lay = self.layout()
-        for k in lay.order:
-            b = self.blocks[k]
-            if lay.count[k] != b.n_frames or abs(b.fps - lay.fps) > 1e-9 * lay.fps:
-                raise RetrievedOnlyError(
-                    f"retrieved_only: block {k} ({b.describe()}) would be resampled "
-                    f"({b.n_frames} source frames at {b.fps:g} fps played as {lay.count[k]} frames at {lay.fps:g} fps)"
-                )
         for j in lay.joins:
             if j.kind != "adjacent":
                 what = {"gap": "a gap", "overlap": "an overlap", "nested": "an overlap"}[j.kind]
                 raise RetrievedOnlyError(
                     f"retrieved_only: {j.describe()} is {what} of {j.n_frames} frames; "
                     f"move block {j.b} to start at {self.blocks[j.a].end:.6g} s"
+                )
+        for k in lay.order:
+            b = self.blocks[k]
+            if not plays_retrieved(b, lay.count[k], lay.fps):
+                raise RetrievedOnlyError(
+                    f"retrieved_only: block {k} ({b.describe()}) would be resampled "
+                    f"({b.n_frames} source frames at {b.fps:g} fps played as {lay.count[k]} frames at {lay.fps:g} fps)"
                 )
 
     # ------------------------------------------------------------------ edits

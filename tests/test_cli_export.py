@@ -1,0 +1,130 @@
+"""``sketchanim export`` on a database imported (by the project's importer) from three real
+files: BVH and glTF out, byte-identical reruns, projects, and clean errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sketchanim.cli import main
+from sketchanim.core.skeleton import CANONICAL_NAMES, world_positions
+from sketchanim.storage.bvh import read_bvh
+from sketchanim.storage.db import Database
+
+FILES = ("cmu-asfamc/02/02_01.amc", "cmu-asfamc/07/07_05.amc", "cmu-bvh-variants/imusim/16_15.bvh")
+
+
+@pytest.fixture(scope="module")
+def library(mocap, tmp_path_factory):
+    """``(db path, {file name: ClipInfo})`` of a database imported from FILES."""
+    from sketchanim.storage.importer import import_paths
+
+    path = tmp_path_factory.mktemp("exportdb") / "lib.sqlite"
+    with Database.open(path) as db:
+        report = import_paths(db, [mocap / f for f in FILES], jobs=1, progress=False)
+        assert report.ok, [o.reason for o in report.failed]
+        clips = {c.source.rsplit("/", 1)[-1]: c for c in db.clips()}
+    assert set(clips) == {"02_01.amc", "07_05.amc", "16_15.bvh"}
+    return path, clips
+
+
+def _sequence(clips, **extra) -> dict:
+    a, b, c = clips["02_01.amc"], clips["07_05.amc"], clips["16_15.bvh"]
+    doc = {
+        "format": "sketchanim.sequence/1",
+        "blocks": [
+            {"clip_id": a.id, "from_frame": 50, "to_frame": 250, "start": 0.0},
+            {"source": b.source, "from_frame": 30, "to_frame": 230, "start": 1.2, "yaw_deg": 20.0},
+            {"clip_id": c.id, "from_frame": 10, "to_frame": 130, "start": 3.2, "duration": 1.5},
+        ],
+        "retrieved_only": False,
+    }
+    doc.update(extra)
+    return doc
+
+
+def test_export_bvh_twice_gives_identical_bytes(library, tmp_path, capsys):
+    db, clips = library
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(_sequence(clips)))
+    a, b = tmp_path / "a.bvh", tmp_path / "b.bvh"
+    assert main(["export", str(seq), "--db", str(db), "--out", str(a)]) == 0
+    out = capsys.readouterr().out
+    assert main(["export", str(seq), "--db", str(db), "--out", str(b)]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    doc = read_bvh(a)
+    assert doc.skeleton.names == CANONICAL_NAMES and doc.frame_time == pytest.approx(1 / 120)
+    # 201 frames, 201 overlapping the first by 0.475 s (57 frames), a gap from 2.875 s to 3.2 s
+    # (39 frames), 121 frames resampled to 1.5 s (180): 201 + 144 + 39 + 180.
+    assert doc.n_frames == 564
+    assert "564 frames at 120 fps from 3 blocks (" in out
+    assert "blend" in out and "interpolated" in out and "resampled" in out
+    p = world_positions(doc.motion)
+    assert np.isfinite(p).all()
+    # Feet near the floor, head above: Y up, metres.
+    assert 1.2 < np.median(p[:, CANONICAL_NAMES.index("head"), 1]) < 1.8
+    assert np.median(p[:, CANONICAL_NAMES.index("l_foot"), 1]) < 0.2
+    # Centimetres: the same figure 100 times larger.
+    cm = tmp_path / "cm.bvh"
+    assert main(["export", str(seq), "--db", str(db), "--out", str(cm), "--units", "cm"]) == 0
+    np.testing.assert_allclose(world_positions(read_bvh(cm).motion) / 100, p, atol=1e-5)
+
+
+def test_export_glb_and_rotation_order(library, tmp_path):
+    db, clips = library
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(_sequence(clips)))
+    glb = tmp_path / "x.glb"
+    assert main(["export", str(seq), "--db", str(db), "--out", str(glb)]) == 0
+    assert glb.read_bytes()[:4] == b"glTF"
+    xyz = tmp_path / "xyz.bvh"
+    assert main(["export", str(seq), "--db", str(db), "--out", str(xyz), "--rotation-order", "XYZ"]) == 0
+    assert "CHANNELS 3 Xrotation Yrotation Zrotation" in xyz.read_text()
+
+
+def test_export_a_project_uses_its_database(library, tmp_path):
+    from sketchanim.storage.project import DatabaseRef, Project, save_project
+
+    db, clips = library
+    proj = Project(blocks=tuple(_sequence(clips)["blocks"]), database=DatabaseRef.of(db))
+    pp = save_project(tmp_path / "walks.sketchanim", proj)
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(_sequence(clips)))
+    a, b = tmp_path / "p.bvh", tmp_path / "s.bvh"
+    assert main(["export", str(pp), "--out", str(a)]) == 0  # no --db: the project's
+    assert main(["export", str(seq), "--db", str(db), "--out", str(b)]) == 0
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_errors_are_clean(library, tmp_path, capsys):
+    db, clips = library
+    seq = tmp_path / "seq.json"
+
+    def run(doc, *more) -> str:
+        seq.write_text(json.dumps(doc))
+        capsys.readouterr()
+        rc = main(["export", str(seq), "--db", str(db), "--out", str(tmp_path / "o.bvh"), *more])
+        err = capsys.readouterr().err
+        assert rc == 1, err
+        assert "Traceback" not in err
+        return err
+
+    err = run(_sequence(clips, retrieved_only=True))
+    assert "retrieved_only" in err and "join block 0 -> block 1" in err and "starts at 1.200 s" in err
+    bad = _sequence(clips)
+    bad["blocks"][0]["clip_id"] = 12345
+    assert "$.blocks[0].clip_id: no clip 12345" in run(bad)
+    bad = _sequence(clips)
+    bad["blocks"][2]["to_frame"] = 99999
+    assert f"{seq}: $.blocks[2].to_frame: is 99999, past the last frame" in run(bad)
+    capsys.readouterr()
+    assert main(["export", str(seq), "--db", str(db), "--out", str(tmp_path / "x.fbx")]) == 1
+    assert "unknown output format .fbx" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "missing.json"), "--db", str(db), "--out", str(tmp_path / "o.bvh")]) == 1
+    assert "missing.json: no such file" in capsys.readouterr().err
+    seq.write_text(json.dumps(_sequence(clips)))
+    assert main(["export", str(seq), "--db", str(tmp_path / "none.sqlite"), "--out", str(tmp_path / "o.bvh")]) == 1
+    assert "no database here" in capsys.readouterr().err
+    assert not (tmp_path / "o.bvh").exists()
