@@ -27,6 +27,7 @@ from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCam
 from sketchanim.core.skeleton import CANONICAL_INDEX
 
 SLOW_MOTION = 0.25
+MAX_VIEW_PX = 720  # rendered at the label's size, up to this many pixels on the long side
 _PELVIS = CANONICAL_INDEX["pelvis"]
 
 
@@ -109,6 +110,7 @@ class AnimationPanel(QWidget):
         self.view.setMinimumSize(240, 180)
         self.view.orbit.connect(self._orbit)
         self.view.zoom.connect(self._zoom)
+        self.view.resized.connect(self._resized)
         self.info = QLabel("Add results to the sequence to see them played here.", self)
         self.info.setWordWrap(True)
         self.play_button = QPushButton("Play", self)
@@ -220,6 +222,11 @@ class AnimationPanel(QWidget):
         from dataclasses import replace
 
         self.camera = replace(self.camera, azimuth_deg=az, elevation_deg=el)
+        self.draw()
+
+    def _resized(self, w: int, h: int) -> None:
+        scale = min(1.0, MAX_VIEW_PX / max(w, h, 1))
+        self.scene.resize_tiles(int(w * scale), int(h * scale))
         self.draw()
 
     def _orbit(self, d_az: float, d_el: float) -> None:

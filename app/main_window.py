@@ -410,7 +410,8 @@ class MainWindow(QMainWindow):
     # -- results and sequence -----------------------------------------------------------------------
 
     def _selection_changed(self, row: int) -> None:
-        self.pose_panel.show_result(self.results_model.selected_result)
+        # after the previews: the grid's first frame is what the user waits for
+        QTimer.singleShot(0, lambda: self.pose_panel.show_result(self.results_model.selected_result))
 
     def add_selected(self) -> None:
         """Add the selected result's window (the pose panel's before / after) to the sequence."""

@@ -59,6 +59,7 @@ TILE_SIZE = (190, 190)
 PREVIEW_INTERVAL_MS = 30
 SLOW_MOTION = 0.25
 DEFAULT_WINDOW_S = 1.0
+MAX_VIEW_PX = 720  # the large views render at their label's size, up to this
 HIGHLIGHT_S = 0.06  # the figure is orange within this many seconds of the matched frame
 
 
@@ -378,6 +379,7 @@ class PosePanel(QWidget):
         self.view.setMinimumSize(200, 200)
         self.view.orbit.connect(self._orbit)
         self.view.zoom.connect(self._zoom)
+        self.view.resized.connect(self._resized)
         self.title = QLabel("No result selected", self)
         self.title.setWordWrap(True)
         self.slider = QSlider(Qt.Orientation.Horizontal, self)
@@ -457,6 +459,11 @@ class PosePanel(QWidget):
         lo, hi = self.window()
         self.timeline.set_clip(self.result.n_frames, (lo, hi), self.result.frame)
         self.window_label.setText(f"frames {lo}..{hi} ({(hi - lo + 1) / self.result.fps:.2f} s)")
+        self.render()
+
+    def _resized(self, w: int, h: int) -> None:
+        side = min(w, h, MAX_VIEW_PX)  # square: the figure is about as tall as wide
+        self.scene.resize_tiles(side, side)
         self.render()
 
     def _orbit(self, d_az: float, d_el: float) -> None:

@@ -34,6 +34,7 @@ if not os.environ.get("DISPLAY") and not os.environ.get("VTK_DEFAULT_OPENGL_WIND
     os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
 
 import pyvista as pv  # noqa: E402
+from vtkmodules.util.numpy_support import vtk_to_numpy  # noqa: E402
 from PyQt6.QtCore import QPointF, Qt, pyqtSignal  # noqa: E402
 from PyQt6.QtGui import QImage, QMouseEvent, QPixmap, QWheelEvent  # noqa: E402
 from PyQt6.QtWidgets import QLabel, QSizePolicy, QWidget  # noqa: E402
@@ -50,7 +51,7 @@ GRID_COLOUR = (0.62, 0.62, 0.60)
 FIGURE_COLOUR = (0.16, 0.35, 0.78)
 MATCH_COLOUR = (0.94, 0.45, 0.0)
 GHOST_COLOUR = (0.99, 0.80, 0.58)  # the matched pose: pale orange, opaque (translucency doubles the render time)
-GROUND_SIZE = 12.0  # metres, square, with a 1 m grid
+GROUND_SIZE = 30.0  # metres, square, with a 1 m grid
 
 
 @dataclass(frozen=True)
@@ -123,22 +124,29 @@ class StickFigure:
         pts = np.zeros((N_CANONICAL, 3), np.float32)
         self.bones = pv.PolyData(pts.copy(), lines=_LINES)
         self.joints = pv.PolyData(pts.copy())
+        # both meshes share one vtkPoints; ``_xyz`` is a numpy view of its buffer, written in
+        # place per frame (no pyvista wrapper work in the render loop)
+        self.joints.SetPoints(self.bones.GetPoints())
+        self._points = self.bones.GetPoints()
+        self._xyz = vtk_to_numpy(self._points.GetData())
         self.bone_actor = plotter.add_mesh(self.bones, color=colour, line_width=line_width, lighting=False,
                                            opacity=opacity, reset_camera=False, render_lines_as_tubes=False)
         self.joint_actor = plotter.add_mesh(self.joints, color=colour, point_size=point_size, lighting=False,
                                             render_points_as_spheres=True, opacity=opacity, reset_camera=False)
+        self._props = (self.bone_actor.GetProperty(), self.joint_actor.GetProperty())
+        self._colour = tuple(float(c) for c in colour)
 
     def set_positions(self, positions: np.ndarray) -> None:
         """Joint positions ``[18, 3]`` (metres, world)."""
-        p = np.asarray(positions, np.float32)
-        self.bones.points[:] = p
-        self.joints.points[:] = p
-        self.bones.Modified()
-        self.joints.Modified()
+        self._xyz[:] = positions
+        self._points.Modified()
 
     def set_colour(self, colour) -> None:
-        self.bone_actor.prop.color = colour
-        self.joint_actor.prop.color = colour
+        c = tuple(float(v) for v in colour)
+        if c != self._colour:
+            self._colour = c
+            for p in self._props:
+                p.SetColor(c)
 
     def set_visible(self, on: bool) -> None:
         self.bone_actor.SetVisibility(bool(on))
@@ -246,19 +254,27 @@ class TileScene:
         """Point tile ``i``'s orthographic camera at ``target`` (world ``[3]``) from ``cam``."""
         d, up = camera_vectors(cam.azimuth_deg, cam.elevation_deg, cam.yaw)
         t = np.asarray(target, np.float64)
-        vc = self.renderer(i).camera
+        ren = self.renderer(i)
+        vc = ren.GetActiveCamera()  # raw VTK calls: pyvista's camera properties re-check and reset
         dist = 6.0 * max(cam.stature, 0.5)
-        vc.focal_point = tuple(t)
-        vc.position = tuple(t + dist * d)
-        vc.up = tuple(up)
-        vc.parallel_scale = 0.62 * cam.stature / cam.zoom
-        vc.clipping_range = (0.1, 2.0 * dist)
-        self.renderer(i).camera_set = True  # pyvista must not reset it on a first render
+        vc.SetFocalPoint(*t)
+        vc.SetPosition(*(t + dist * d))
+        vc.SetViewUp(*up)
+        vc.SetParallelScale(0.62 * cam.stature / cam.zoom)
+        vc.SetClippingRange(0.1, dist + 2.0 * GROUND_SIZE)
+        ren.camera_set = True  # pyvista must not reset it on a first render
 
     def render(self) -> np.ndarray:
         """Render every tile (one render, one read-back); ``uint8 [H, W, 3]``."""
         self.plotter.render()
         return self.plotter.screenshot(return_img=True)
+
+    def resize_tiles(self, width: int, height: int) -> None:
+        """Change the tile size (the render window is resized; nothing else changes)."""
+        w, h = max(16, int(width)), max(16, int(height))
+        if (w, h) != (self.tile_w, self.tile_h):
+            self.tile_w, self.tile_h = w, h
+            self.plotter.window_size = (self.cols * w, self.rows * h)
 
     def tile_image(self, image: np.ndarray, i: int) -> np.ndarray:
         r, c = divmod(i, self.cols)
@@ -271,9 +287,10 @@ class TileScene:
 
 
 def camera_target(positions: np.ndarray, stature: float, floor: float = 0.0) -> np.ndarray:
-    """Where a camera looks for a pose: above the pelvis, half the stature over the floor."""
+    """Where a camera looks for a pose: the pelvis, but no lower than a third of the stature
+    over the floor (so jumps, flips and lying down all stay in view, the floor too)."""
     pel = np.asarray(positions, np.float64)[CANONICAL_INDEX["pelvis"]]
-    return np.array([pel[0], floor + 0.5 * stature, pel[2]])
+    return np.array([pel[0], max(pel[1], floor + stature / 3.0), pel[2]])
 
 
 def floor_height(world: np.ndarray) -> float:
@@ -296,10 +313,13 @@ class SceneLabel(QLabel):
     clicked()
         A press without a drag.
     double_clicked()
+    resized(int, int)
+        The label's new content size (views that render at the label's size follow it).
     """
 
     orbit = pyqtSignal(float, float)
     zoom = pyqtSignal(float)
+    resized = pyqtSignal(int, int)
     clicked = pyqtSignal()
     double_clicked = pyqtSignal()
 
@@ -320,6 +340,11 @@ class SceneLabel(QLabel):
         if size.width() > 0 and size.height() > 0 and (pm.width() > size.width() or pm.height() > size.height()):
             pm = pm.scaled(size, Qt.AspectRatioMode.KeepAspectRatio, Qt.TransformationMode.SmoothTransformation)
         self.setPixmap(pm)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        r = self.contentsRect()
+        self.resized.emit(r.width(), r.height())
 
     def mousePressEvent(self, event: QMouseEvent) -> None:
         if event.button() == Qt.MouseButton.LeftButton:

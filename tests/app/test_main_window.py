@@ -187,7 +187,7 @@ def test_sketch_query_choose_and_play(qtbot, window, stylus, screenshots, mocap_
     # choose the expected clip: select it (as the arrow key would) and press Enter
     row = results.index(hit)
     w.results_model.select(row)
-    assert w.pose_panel.result == hit
+    qtbot.waitUntil(lambda: w.pose_panel.result == hit, timeout=5000)
     image_checks(w.pose_panel.last_image, "pose panel")
     w.docks["pose"].raise_()
     w.grab().save(str(screenshots / "window_pose.png"))
