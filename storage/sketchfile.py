@@ -44,7 +44,8 @@ def _where(source: str, doc: int | None) -> str:
 
 
 def _number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    # JSON integers are unbounded: one beyond float range (1 and 400 zeros) would overflow later.
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and (isinstance(v, float) or -1e308 <= v <= 1e308)
 
 
 def sketch_from_dict(d, source: str = "<sketch>", doc: int | None = None) -> Sketch:
@@ -64,7 +65,7 @@ def sketch_from_dict(d, source: str = "<sketch>", doc: int | None = None) -> Ske
     canvas = d.get("canvas")
     if canvas is not None:
         if (not isinstance(canvas, list) or len(canvas) != 2 or not all(_number(c) for c in canvas)
-                or min(canvas) <= 0):
+                or not all(math.isfinite(c) for c in canvas) or min(canvas) <= 0):
             raise SketchFileError(f"{w}: canvas must be [width, height] in pixels, got {canvas!r}")
         canvas = (int(canvas[0]), int(canvas[1]))
     time = d.get("time")
@@ -172,6 +173,8 @@ def _read_json(path) -> object:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise SketchFileError(f"{p}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except RecursionError:  # [[[[... nested deeper than the decoder's stack
+        raise SketchFileError(f"{p}: JSON nested too deeply") from None
 
 
 def load_sketches(path) -> list[Sketch]:
