@@ -79,7 +79,7 @@ class Pose2D:
                 raise Pose2DError(f"{where}: unknown joint {name!r} (expected one of the canonical names)")
             try:
                 v = np.asarray(xy, dtype=np.float64)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond float range
                 raise Pose2DError(f"{where}: joint {name!r} is not a pair of numbers: {xy!r}") from None
             if v.shape != (2,) or not np.all(np.isfinite(v)):
                 raise Pose2DError(f"{where}: joint {name!r} must be [x, y] with finite numbers, got {xy!r}")
@@ -105,8 +105,8 @@ class Pose2D:
         if not isinstance(lr, bool):
             raise Pose2DError(f"{where}: 'lr_known' must be true or false, got {lr!r}")
         t = doc.get("time")
-        if t is not None and not isinstance(t, (int, float)):
-            raise Pose2DError(f"{where}: 'time' must be a number, got {t!r}")
+        if t is not None and (not isinstance(t, (int, float)) or isinstance(t, bool) or not -1e308 <= t <= 1e308):
+            raise Pose2DError(f"{where}: 'time' must be a finite number, got {t!r}")  # NaN fails the range too
         return cls.from_joints(joints, lr, None if t is None else float(t), where)
 
     def to_dict(self) -> dict:
