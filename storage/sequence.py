@@ -14,7 +14,7 @@ Public API::
     read_sequence(path) -> dict                          # validated, normalised document
     timeline_from_document(doc, db, file=...) -> Timeline
     load_timeline(path, db) -> Timeline                  # a SEQUENCE.json or a PROJECT.sketchanim
-    timeline_to_document(timeline) -> dict               # back to sketchanim.sequence/1
+    timeline_to_document(timeline, include_info=True) -> dict   # back to sketchanim.sequence/1
     write_sequence(path, timeline) -> Path               # atomic
     clip_motions(timeline, db) -> dict                   # Block.key -> canonical Motion
     compose_sequence(timeline, db, foot_lock=True) -> Composed
@@ -48,6 +48,10 @@ __all__ = [
     "compose_sequence",
     "provenance",
 ]
+
+
+# Block fields of the format (and "fps", which project files may add); others go to Block.info.
+_KNOWN = ("clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps")
 
 
 class SequenceError(ValueError):
@@ -141,7 +145,6 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
     if not doc["blocks"]:
         raise SequenceError(file, "$.blocks", "the sequence has no blocks")
     blocks = []
-    known = {"clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps"}
     for i, b in enumerate(doc["blocks"]):
         at = f"$.blocks[{i}]"
         info = _clip_info(db, b, at, file)
@@ -161,7 +164,7 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
                     duration=b.get("duration"),
                     yaw_deg=b.get("yaw_deg") or 0.0,
                     n_source_frames=info.n_frames,
-                    info={k: v for k, v in b.items() if k not in known},
+                    info={k: v for k, v in b.items() if k not in _KNOWN},
                 )
             )
         except TimelineError as exc:
@@ -195,12 +198,14 @@ def load_timeline(path, db) -> Timeline:
     return timeline_from_document(read_sequence(p), db, str(p))
 
 
-def timeline_to_document(timeline: Timeline) -> dict:
+def timeline_to_document(timeline: Timeline, *, include_info: bool = True) -> dict:
     """The ``sketchanim.sequence/1`` document of a timeline (blocks in their listed order).
 
     Each block is written with its ``clip_id`` and ``source`` when known; ``duration`` and
-    ``yaw_deg`` only when set. ``info`` is not written (it is the application's, kept in
-    project files).
+    ``yaw_deg`` only when set. With ``include_info`` the entries of a block's ``info`` (JSON
+    values; the format allows added fields) are written beside them, so that reading the
+    document back (:func:`timeline_from_document`, which keeps unknown fields in ``info``)
+    loses nothing; entries named like a format field are left out.
     """
     out = []
     for b in timeline.blocks:
@@ -214,6 +219,8 @@ def timeline_to_document(timeline: Timeline) -> dict:
             d["duration"] = b.duration
         if b.yaw_deg:
             d["yaw_deg"] = b.yaw_deg
+        if include_info:
+            d.update({k: v for k, v in b.info.items() if k not in _KNOWN})
         out.append(d)
     return {"format": SEQUENCE_FORMAT, "blocks": out, "retrieved_only": timeline.retrieved_only}
 

@@ -310,3 +310,18 @@ def test_missing_motion_and_bad_window(clips):
         compose(Timeline((bad,)), motions(a))
     with pytest.raises(TimelineError, match="empty"):
         compose(Timeline(), {})
+
+
+def test_other_bone_lengths_keep_their_feet_on_the_floor(clips, starter):
+    """A clip of another figure is posed on the first block's skeleton with its root scaled
+    by the ratio of leg lengths, so its feet stay at its own floor height."""
+    from sketchanim.core import footlock
+
+    w, a = starter["walk"], clips[0]  # 1.75 m keyframed adult, then CMU subject 02 (1.36 m)
+    for first, second in ((w, a), (a, w)):
+        tl = Timeline((block(first, 0, 99, 0.0), block(second, 0, 99, 5.0)))
+        c = compose(tl, motions(w, a))
+        f1 = c.layout.first[1]
+        feet = c.positions[f1:, list(footlock.FEET), 1].min(axis=1)
+        own = footlock.floor_height(second.positions)
+        assert abs(np.percentile(feet, 5) - own) < 0.01

@@ -59,6 +59,13 @@ def test_resolves_by_clip_id_and_by_source(db):
     assert back["blocks"][1] == {"clip_id": other.id, "source": other.source, "from_frame": 0, "to_frame": 99,
                                  "start": 0.9, "duration": 1.5, "yaw_deg": 90.0}
     assert timeline_from_document(back, db) == tl
+    # Fields the format does not define ride along in the block's info, and are written back.
+    doc["blocks"][0]["match"] = {"frame": 60, "score": 0.9}
+    tl = timeline_from_document(doc, db, "s.json")
+    assert tl[0].info == {"match": {"frame": 60, "score": 0.9}}
+    assert timeline_to_document(tl)["blocks"][0]["match"] == {"frame": 60, "score": 0.9}
+    assert "match" not in timeline_to_document(tl, include_info=False)["blocks"][0]
+    assert timeline_from_document(timeline_to_document(tl), db) == tl
 
 
 @pytest.mark.parametrize(
