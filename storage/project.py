@@ -20,7 +20,8 @@ The document (JSON, UTF-8)
 - ``sequence``: the resulting timeline, a ``sketchanim.sequence/1`` document, so that
   ``sketchanim export PROJECT.sketchanim`` reads it like a sequence file.
 - ``edits``: the edit log, every operation applied to the timeline in order (``op``, its
-  ``params``), from which the timeline can be rebuilt by replaying them on an empty one.
+  ``params``, optional ``label``), from which the timeline and its undo/redo states are
+  rebuilt by replaying them on an empty one (:meth:`Project.history`).
 - ``database``: which snapshot database the clip ids refer to: its path and a content hash
   (:func:`database_sha256`). The path is stored relative to the project's folder when the
   database lies inside it (a portable project folder), absolute otherwise (the user's data
@@ -33,6 +34,16 @@ Every field but ``format`` is optional on reading. Fields this version does not 
 a newer major version (``sketchanim.project/2``) is refused with :class:`ProjectVersionError`.
 Validation errors are :class:`ProjectError` naming the file and the JSON path of the field at
 fault, e.g. ``proj.sketchanim: $.queries[1].matches.results[0].score: must be in [0, 1]``.
+
+Timeline and edit log
+---------------------
+Blocks are written by :func:`block_to_dict` (the sequence/1 fields plus the editor's ``fps``,
+``n_source_frames`` and ``info``), so :meth:`Project.timeline` rebuilds the
+:class:`~sketchanim.core.timeline.Timeline` without a database. :class:`RecordingHistory` is the
+timeline's :class:`~sketchanim.core.timeline.History` that logs every operation
+(:func:`edit_record`: a ``Timeline`` method name with its arguments, or ``undo``, ``redo``,
+``push``, ``clear``); :meth:`Project.history` replays a saved log into the same current
+timeline with the same undo and redo states.
 
 Saving and recovery
 -------------------
@@ -58,6 +69,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, Callable
 
 from sketchanim.core.sketch import SketchError
+from sketchanim.core.timeline import Block, History, Timeline, TimelineError
 
 from .atomic import atomic_write_text
 from .sketchfile import SketchFileError, sketch_from_dict
@@ -403,6 +415,25 @@ class Project:
         return {"format": SEQUENCE_FORMAT, "blocks": [dict(b) for b in self.blocks],
                 "retrieved_only": bool(self.retrieved_only)}
 
+    def timeline(self, file: str = "<project>") -> Timeline:
+        """The blocks as a :class:`~sketchanim.core.timeline.Timeline` (no database needed).
+
+        Every block must carry its source's ``fps`` (written by :meth:`with_timeline`); a
+        hand-written sequence without it is resolved with
+        :func:`sketchanim.storage.sequence.timeline_from_document` and a database instead.
+        """
+        return timeline_from_blocks(self.blocks, self.retrieved_only, file)
+
+    def with_timeline(self, timeline: Timeline, edits=None) -> "Project":
+        """A copy holding ``timeline``'s blocks (and ``edits``, e.g. ``RecordingHistory.edits``)."""
+        return replace(self, blocks=blocks_from_timeline(timeline), retrieved_only=timeline.retrieved_only,
+                       edits=self.edits if edits is None else tuple(dict(e) for e in edits))
+
+    def history(self, file: str = "<project>") -> "RecordingHistory":
+        """The edit log replayed (:meth:`RecordingHistory.replay`): the timeline with its undo
+        and redo states as they were when the project was saved."""
+        return RecordingHistory.replay(self.edits, file=file)
+
     def with_edit(self, op: str, params: dict | None = None, blocks=None) -> "Project":
         """A copy with ``{"op": op, "params": params}`` appended to the log (and the resulting
         ``blocks``, when given)."""
@@ -514,12 +545,216 @@ class Project:
                    tuple(edits), database, settings, extra)
 
 
+# ----------------------------------------------------------------------------- timeline and edit log
+
+_BLOCK_TAG = "sketchanim.block"
+_TIMELINE_TAG = "sketchanim.timeline"
+_EDIT_OPS = ("add", "append", "remove", "replace_block", "trim_start", "trim_end", "trim", "resample",
+             "rotate", "move", "set_info", "with_retrieved_only")
+HISTORY_OPS = _EDIT_OPS + ("undo", "redo", "push", "clear")
+
+
+def block_to_dict(block: Block) -> dict:
+    """A timeline block as a project block: the ``sketchanim.sequence/1`` fields, plus ``fps``,
+    ``n_source_frames`` and ``info`` (JSON values) so that it is rebuilt without a database."""
+    d: dict[str, Any] = {}
+    if block.clip_id is not None:
+        d["clip_id"] = block.clip_id
+    if block.source is not None:
+        d["source"] = block.source
+    d.update(from_frame=block.from_frame, to_frame=block.to_frame, start=block.start)
+    if block.duration is not None:
+        d["duration"] = block.duration
+    if block.yaw_deg:
+        d["yaw_deg"] = block.yaw_deg
+    d["fps"] = block.fps
+    if block.n_source_frames is not None:
+        d["n_source_frames"] = block.n_source_frames
+    if block.info:
+        d["info"] = dict(block.info)
+    return d
+
+
+def block_from_dict(d, at: str = "$", file: str = "<project>") -> Block:
+    """Inverse of :func:`block_to_dict` (validated; ``fps`` required)."""
+    b = validate_block(d, at, file)
+    if b.get("fps") is None:
+        raise ProjectError(file, f"{at}.fps", "missing: a block needs its source's frame rate to be rebuilt "
+                           "without the database")
+    try:
+        return Block(from_frame=b["from_frame"], to_frame=b["to_frame"], start=b["start"], fps=b["fps"],
+                     clip_id=b.get("clip_id"), source=b.get("source"), duration=b.get("duration"),
+                     yaw_deg=b.get("yaw_deg") or 0.0, n_source_frames=b.get("n_source_frames"),
+                     info=b.get("info") or {})
+    except TimelineError as exc:
+        raise ProjectError(file, at, str(exc)) from None
+
+
+def blocks_from_timeline(timeline: Timeline) -> tuple[dict, ...]:
+    """Every block of ``timeline`` (in index order) as :func:`block_to_dict`."""
+    return tuple(block_to_dict(b) for b in timeline.blocks)
+
+
+def timeline_from_blocks(blocks, retrieved_only: bool = False, file: str = "<project>",
+                         at: str = "$.sequence.blocks") -> Timeline:
+    """A Timeline from project blocks (each with ``fps``); errors name ``file`` and ``at[i]``."""
+    return Timeline(tuple(block_from_dict(b, f"{at}[{i}]", file) for i, b in enumerate(blocks)),
+                    retrieved_only=bool(retrieved_only))
+
+
+def _encode(v):
+    if isinstance(v, Block):
+        return {_BLOCK_TAG: block_to_dict(v)}
+    if isinstance(v, Timeline):
+        return {_TIMELINE_TAG: {"blocks": list(blocks_from_timeline(v)), "retrieved_only": v.retrieved_only}}
+    if isinstance(v, (list, tuple)):
+        return [_encode(x) for x in v]
+    if hasattr(v, "items"):
+        return {str(k): _encode(x) for k, x in v.items()}
+    return v
+
+
+def _decode(v, at: str, file: str):
+    if isinstance(v, dict):
+        if set(v) == {_BLOCK_TAG}:
+            return block_from_dict(v[_BLOCK_TAG], f"{at}.{_BLOCK_TAG}", file)
+        if set(v) == {_TIMELINE_TAG}:
+            t = _Check(file).obj(v[_TIMELINE_TAG], f"{at}.{_TIMELINE_TAG}")
+            return timeline_from_blocks(_Check(file).arr(t.get("blocks", []), f"{at}.{_TIMELINE_TAG}.blocks"),
+                                        t.get("retrieved_only", False), file, f"{at}.{_TIMELINE_TAG}.blocks")
+        return {k: _decode(x, f"{at}.{k}", file) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_decode(x, f"{at}[{i}]", file) for i, x in enumerate(v)]
+    return v
+
+
+def edit_record(op: str, *args, label: str | None = None, **kwargs) -> dict:
+    """The edit-log entry of one operation: ``{"op": op, "params": {"args": [...], "kwargs": {...}}}``.
+
+    ``op`` is a :class:`~sketchanim.core.timeline.Timeline` edit method (``add``, ``trim_start``,
+    ``rotate``, ...) called with ``args``/``kwargs``, or ``undo``, ``redo``, ``push`` (a timeline
+    made elsewhere, the argument), ``clear``. Blocks and timelines among the arguments are
+    written as ``{"sketchanim.block": {...}}`` / ``{"sketchanim.timeline": {...}}``.
+    """
+    if op not in HISTORY_OPS:
+        raise ValueError(f"unknown timeline operation {op!r} (one of {', '.join(HISTORY_OPS)})")
+    e: dict[str, Any] = {"op": op, "params": {"args": _encode(list(args)), "kwargs": _encode(dict(kwargs))}}
+    if label is not None:
+        e["label"] = str(label)
+    return e
+
+
+class RecordingHistory(History):
+    """:class:`~sketchanim.core.timeline.History` that also keeps the edit log of a project.
+
+    Every :meth:`do`, :meth:`undo`, :meth:`redo`, :meth:`push` and :meth:`clear` appends its
+    :func:`edit_record` to :attr:`edits`; :meth:`replay` rebuilds the same history (current
+    timeline, undo and redo states) from a saved log.
+    """
+
+    def __init__(self, timeline: Timeline | None = None, *, limit: int = 500, on_change=None):
+        self._log: list[dict] = []
+        self._quiet = False
+        super().__init__(timeline, limit=limit, on_change=on_change)
+        if timeline is not None:
+            # The starting state is not an undoable step: replayed as clear(timeline).
+            self._log.append(edit_record("clear", timeline))
+
+    @property
+    def edits(self) -> tuple[dict, ...]:
+        return tuple(self._log)
+
+    def do(self, operation: str, *args, label: str | None = None, **kwargs) -> Timeline:
+        if operation not in _EDIT_OPS:
+            raise TimelineError(f"timeline operation {operation!r} cannot be recorded (one of {', '.join(_EDIT_OPS)})")
+        entry = edit_record(operation, *args, label=label, **kwargs)
+        self._quiet = True
+        try:
+            out = super().do(operation, *args, label=label, **kwargs)
+        finally:
+            self._quiet = False
+        self._log.append(entry)
+        return out
+
+    def push(self, timeline: Timeline, label: str = "edit") -> Timeline:
+        out = super().push(timeline, label)
+        if not self._quiet:
+            self._log.append(edit_record("push", timeline, label=label))
+        return out
+
+    def undo(self) -> Timeline:
+        out = super().undo()
+        self._log.append({"op": "undo", "params": {}})
+        return out
+
+    def redo(self) -> Timeline:
+        out = super().redo()
+        self._log.append({"op": "redo", "params": {}})
+        return out
+
+    def clear(self, timeline: Timeline | None = None) -> None:
+        super().clear(timeline)
+        self._log.append(edit_record("clear", *(() if timeline is None else (timeline,))))
+
+    @classmethod
+    def replay(cls, edits, *, limit: int = 500, file: str = "<project>", at: str = "$.edits") -> "RecordingHistory":
+        """The history an edit log describes, replayed on an empty timeline.
+
+        Raises
+        ------
+        ProjectError
+            Naming ``file`` and ``$.edits[i]`` for an unknown operation, bad parameters or an
+            edit that fails on the replayed timeline (a log that does not fit its project).
+        """
+        h = cls(limit=limit)
+        for i, e in enumerate(edits):
+            ea = f"{at}[{i}]"
+            e = _Check(file).obj(e, ea)
+            op = e.get("op")
+            if op not in HISTORY_OPS:
+                raise ProjectError(file, f"{ea}.op", f"unknown timeline operation {op!r} "
+                                   f"(one of {', '.join(HISTORY_OPS)})")
+            params = _Check(file).obj(e.get("params", {}), f"{ea}.params")
+            args = _decode(_Check(file).arr(params.get("args", []), f"{ea}.params.args"), f"{ea}.params.args", file)
+            kwargs = _decode(_Check(file).obj(params.get("kwargs", {}), f"{ea}.params.kwargs"),
+                             f"{ea}.params.kwargs", file)
+            label = e.get("label")
+            try:
+                if op == "undo":
+                    h.undo()
+                elif op == "redo":
+                    h.redo()
+                elif op == "clear":
+                    h.clear(*args)
+                elif op == "push":
+                    h.push(*args, **({} if label is None else {"label": label}))
+                else:
+                    h.do(op, *args, label=label, **kwargs)
+            except (TimelineError, TypeError) as exc:
+                raise ProjectError(file, ea, f"{op} cannot be replayed: {exc}") from None
+        return h
+
+
 # ----------------------------------------------------------------------------- files
+
+
+def _json_default(v):
+    # numpy values in settings or a block's info (a matched frame, a curve) become plain JSON.
+    import numpy as np
+
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if hasattr(v, "items"):
+        return dict(v.items())
+    raise TypeError(f"{type(v).__name__} is not a JSON value")
 
 
 def _dumps(project: Project, base_dir, file: str) -> str:
     try:
-        return json.dumps(project.to_dict(base_dir), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
+        return json.dumps(project.to_dict(base_dir), indent=1, ensure_ascii=False, allow_nan=False,
+                          default=_json_default) + "\n"
     except (TypeError, ValueError) as exc:
         raise ProjectError(file, None, f"cannot be written as JSON: {exc}") from None
 

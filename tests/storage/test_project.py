@@ -412,3 +412,88 @@ def test_editor_fields_and_negative_start_are_accepted(tmp_path):
     path = tmp_path / "p.sketchanim"
     save_project(path, Project(blocks=(block,)))
     assert load_project(path).blocks == (block,)
+
+
+# ----------------------------------------------------------------------------- timeline and edit log
+
+
+def _blocks():
+    from sketchanim.core.timeline import Block
+
+    a = Block(0, 59, 0.0, 30.0, clip_id=2, source="starter:walk", n_source_frames=79, info={"match_frame": 12})
+    b = Block(10, 40, 2.0, 120.0, clip_id=5, source="cmu/02_01.amc", n_source_frames=343)
+    return a, b
+
+
+def test_recorded_history_replays_to_the_same_timeline_and_undo_states(tmp_path):
+    import numpy as np
+
+    from sketchanim.storage.project import RecordingHistory
+
+    a, b = _blocks()
+    h = RecordingHistory()
+    h.do("add", a)
+    h.do("append", b)
+    h.do("trim_start", 1, 15)
+    h.do("rotate", 1, 30.0, relative=True)
+    h.do("resample", 0, 2.5, label="stretch")
+    h.do("set_info", 0, {"match_frame": np.int64(14), "curve": np.array([0.5, 1.0])})
+    h.undo()
+    h.undo()
+    h.redo()
+    h.do("move", 1, 3.25)
+    h.do("trim_end", 1, 35)
+    h.undo()  # leaves one redo state
+    path = tmp_path / "edits.sketchanim"
+    save_project(path, Project().with_timeline(h.current, h.edits))
+    back = load_project(path)
+    assert back.timeline() == h.current  # blocks rebuilt without a database
+    g = back.history()
+    assert g.current == h.current and g.edits == back.edits
+    assert (g.can_undo, g.can_redo, g.undo_label, g.redo_label) == (h.can_undo, h.can_redo, h.undo_label, h.redo_label)
+    g.redo()
+    h.redo()
+    assert g.current == h.current and g.current[1].to_frame == 35
+    while h.can_undo:
+        h.undo()
+        g.undo()
+        assert g.current == h.current
+    assert g.current.blocks == ()
+    # The sequence the project exports is the saved timeline's.
+    seq = back.sequence()
+    assert [bl["from_frame"] for bl in seq["blocks"]] == [0, 15] and seq["blocks"][1]["yaw_deg"] == 30.0
+
+
+def test_history_started_from_a_timeline_and_pushes_replay(tmp_path):
+    from sketchanim.core.timeline import Timeline
+    from sketchanim.storage.project import RecordingHistory
+
+    a, b = _blocks()
+    h = RecordingHistory(Timeline((a,)))
+    h.push(h.current.add(b).with_retrieved_only(True), "paste")
+    g = RecordingHistory.replay(h.edits)
+    assert g.current == h.current and g.current.retrieved_only and g.undo_label == "paste"
+    g.undo()
+    assert g.current == Timeline((a,)) and not g.can_undo
+
+
+def test_bad_edit_logs_are_named_by_json_path(tmp_path):
+    a, _ = _blocks()
+    from sketchanim.storage.project import block_to_dict, edit_record
+
+    doc = Project().to_dict()
+    doc["edits"] = [edit_record("add", a), {"op": "remove", "params": {"args": [3]}}]
+    with pytest.raises(ProjectError, match=r"log\.sketchanim: \$\.edits\[1\]: remove cannot be replayed: no block 3"):
+        load_project(_write(tmp_path, doc, "log.sketchanim")).history(file="log.sketchanim")
+    doc["edits"] = [{"op": "explode", "params": {}}]
+    with pytest.raises(ProjectError, match=r"\$\.edits\[0\]\.op: unknown timeline operation 'explode'"):
+        Project.from_dict(doc).history()
+    bad = block_to_dict(a)
+    bad.pop("fps")
+    doc["edits"] = [{"op": "add", "params": {"args": [{"sketchanim.block": bad}]}}]
+    with pytest.raises(ProjectError, match=r"\$\.edits\[0\]\.params\.args\[0\]\.sketchanim\.block\.fps: missing"):
+        Project.from_dict(doc).history()
+    doc = Project().to_dict()
+    doc["sequence"]["blocks"] = [{"clip_id": 1, "from_frame": 0, "to_frame": 3, "start": 0.0}]
+    with pytest.raises(ProjectError, match=r"\$\.sequence\.blocks\[0\]\.fps: missing"):
+        Project.from_dict(doc).timeline()
