@@ -37,8 +37,8 @@ fault, e.g. ``proj.sketchanim: $.queries[1].matches.results[0].score: must be in
 
 Timeline and edit log
 ---------------------
-Blocks are written by :func:`block_to_dict` (the sequence/1 fields plus the editor's ``fps``,
-``n_source_frames`` and ``info``), so :meth:`Project.timeline` rebuilds the
+Blocks are written by :func:`block_to_dict` (the sequence/1 fields plus the editor's ``fps`` and
+``n_source_frames``, with the block's ``info`` entries as further fields), so :meth:`Project.timeline` rebuilds the
 :class:`~sketchanim.core.timeline.Timeline` without a database. :class:`RecordingHistory` is the
 timeline's :class:`~sketchanim.core.timeline.History` that logs every operation
 (:func:`edit_record`: a ``Timeline`` method name with its arguments, or ``undo``, ``redo``,
@@ -172,8 +172,8 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
     A block names its clip by ``clip_id`` (int) or ``source`` (the path as imported), or both;
     ``from_frame <= to_frame`` (inclusive source frames, >= 0); ``start`` (seconds);
     optional ``duration`` (seconds, > 0) and ``yaw_deg``; what the editor keeps beside them
-    when present: ``fps`` (> 0, the source's rate), ``n_source_frames`` (> ``to_frame``) and
-    ``info`` (an object). Other fields are kept as they are.
+    when present: ``fps`` (> 0, the source's rate) and ``n_source_frames`` (> ``to_frame``).
+    Other fields (a block's ``info`` entries) are kept as they are.
     """
     c = _Check(file)
     b = dict(c.obj(block, at))
@@ -201,8 +201,6 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
         n = b["n_source_frames"] = c.integer(b["n_source_frames"], f"{at}.n_source_frames", lo=1)
         if b["to_frame"] >= n:
             c.fail(f"{at}.to_frame", f"{b['to_frame']} is past the clip's last frame {n - 1}")
-    if b.get("info") is not None:
-        c.obj(b["info"], f"{at}.info")
     return b
 
 
@@ -547,6 +545,10 @@ class Project:
 
 # ----------------------------------------------------------------------------- timeline and edit log
 
+# Fields of a project block; any other field is an entry of the block's info (the convention of
+# sketchanim.storage.sequence, so both read each other's blocks the same way).
+BLOCK_FIELDS = ("clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps",
+                "n_source_frames")
 _BLOCK_TAG = "sketchanim.block"
 _TIMELINE_TAG = "sketchanim.timeline"
 _EDIT_OPS = ("add", "append", "remove", "replace_block", "trim_start", "trim_end", "trim", "resample",
@@ -555,8 +557,9 @@ HISTORY_OPS = _EDIT_OPS + ("undo", "redo", "push", "clear")
 
 
 def block_to_dict(block: Block) -> dict:
-    """A timeline block as a project block: the ``sketchanim.sequence/1`` fields, plus ``fps``,
-    ``n_source_frames`` and ``info`` (JSON values) so that it is rebuilt without a database."""
+    """A timeline block as a project block: the ``sketchanim.sequence/1`` fields, plus ``fps`` and
+    ``n_source_frames`` so that it is rebuilt without a database, and the entries of ``info``
+    (JSON values) beside them (entries named like a block field are left out)."""
     d: dict[str, Any] = {}
     if block.clip_id is not None:
         d["clip_id"] = block.clip_id
@@ -570,8 +573,7 @@ def block_to_dict(block: Block) -> dict:
     d["fps"] = block.fps
     if block.n_source_frames is not None:
         d["n_source_frames"] = block.n_source_frames
-    if block.info:
-        d["info"] = dict(block.info)
+    d.update({str(k): v for k, v in block.info.items() if k not in BLOCK_FIELDS})
     return d
 
 
@@ -585,7 +587,7 @@ def block_from_dict(d, at: str = "$", file: str = "<project>") -> Block:
         return Block(from_frame=b["from_frame"], to_frame=b["to_frame"], start=b["start"], fps=b["fps"],
                      clip_id=b.get("clip_id"), source=b.get("source"), duration=b.get("duration"),
                      yaw_deg=b.get("yaw_deg") or 0.0, n_source_frames=b.get("n_source_frames"),
-                     info=b.get("info") or {})
+                     info={k: v for k, v in b.items() if k not in BLOCK_FIELDS})
     except TimelineError as exc:
         raise ProjectError(file, at, str(exc)) from None
 

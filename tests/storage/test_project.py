@@ -408,7 +408,7 @@ def test_recovery_after_the_process_is_killed(tmp_path):
 
 def test_editor_fields_and_negative_start_are_accepted(tmp_path):
     block = {"clip_id": 3, "from_frame": 2, "to_frame": 9, "start": -0.5, "fps": 120.0,
-             "n_source_frames": 10, "info": {"match_frame": 4}}
+             "n_source_frames": 10, "match_frame": 4}
     path = tmp_path / "p.sketchanim"
     save_project(path, Project(blocks=(block,)))
     assert load_project(path).blocks == (block,)
@@ -497,3 +497,29 @@ def test_bad_edit_logs_are_named_by_json_path(tmp_path):
     doc["sequence"]["blocks"] = [{"clip_id": 1, "from_frame": 0, "to_frame": 3, "start": 0.0}]
     with pytest.raises(ProjectError, match=r"\$\.sequence\.blocks\[0\]\.fps: missing"):
         Project.from_dict(doc).timeline()
+
+
+def test_block_info_is_written_beside_the_fields_as_storage_sequence_does(tmp_path, small_db):
+    from sketchanim.core.timeline import Timeline
+    from sketchanim.storage.project import block_to_dict
+    from sketchanim.storage.sequence import timeline_from_document
+
+    a, _ = _blocks()
+    d = block_to_dict(a)
+    assert d["match_frame"] == 12 and "info" not in d and d["fps"] == 30.0 and d["n_source_frames"] == 79
+    with Database.open(small_db, create=False) as db:
+        clip = db.clips()[0]
+    a2 = type(a)(0, 20, 0.0, clip.fps, clip_id=clip.id, source=clip.source, n_source_frames=clip.n_frames,
+                 info={"match_frame": 7, "query": {"sketches": [0]}})
+    proj = Project().with_timeline(Timeline((a2,)))
+    with Database.open(small_db, create=False) as db:
+        via_db = timeline_from_document(proj.sequence(), db)
+    mine = proj.timeline()[0]
+    theirs = via_db[0]
+    for attr in ("from_frame", "to_frame", "start", "fps", "clip_id", "source", "duration", "yaw_deg",
+                 "n_source_frames"):
+        assert getattr(theirs, attr) == getattr(mine, attr), attr
+    # storage.sequence takes n_source_frames from the database and (as of writing) also keeps the
+    # project's copy as an info entry; every other info entry comes through unchanged.
+    info = {k: v for k, v in theirs.info.items() if k != "n_source_frames"}
+    assert info == dict(mine.info) == {"match_frame": 7, "query": {"sketches": [0]}}
