@@ -303,6 +303,7 @@ def compose(
     motions: Mapping[int | str, Motion] | Callable[[Block], Motion],
     *,
     foot_lock: bool = True,
+    cache: dict | None = None,
 ) -> Composed:
     """Evaluate ``timeline`` into one motion (see the module docstring for the method).
 
@@ -314,6 +315,9 @@ def compose(
         (``clip_id``, else ``source``), or a function ``block -> Motion``.
     foot_lock : bool
         Hold planted feet still through blends (two-bone IK).
+    cache : dict, optional
+        Keeps per-clip results (each clip's floor height, from the forward kinematics of the
+        whole clip) between calls: pass the same dict when composing again after an edit.
 
     Raises
     ------
@@ -342,16 +346,18 @@ def compose(
             src_index[ident] = len(sources)
             sources.append(SourceRef(f"s{len(sources) + 1}", b.clip_id, b.source))
 
-    floors: dict[Any, tuple[float, float]] = {}
+    floors: dict[Any, tuple[float, float]] = {} if cache is None else cache.setdefault("floors", {})
+    skel_id = skel.offsets.tobytes()
 
     def realise(b: Block, count: int) -> _Piece:
         m = resolve(b)
         ratio = 1.0
         if not np.array_equal(m.skeleton.offsets[1:], skel.offsets[1:]):
             ratio = leg / max(_leg_height(m.skeleton), 1e-9)
-        if b.key not in floors:
+        fkey = (b.key, m.n_frames, skel_id)
+        if fkey not in floors:
             full = Motion(skel, m.rotations, m.root_positions * ratio, m.fps)
-            floors[b.key] = (footlock.floor_height(forward_kinematics(full)[1]), ratio)
+            floors[fkey] = (footlock.floor_height(forward_kinematics(full)[1]), ratio)
         n = b.n_frames
         retrieved = plays_retrieved(b, count, fps)
         if retrieved:
@@ -376,7 +382,7 @@ def compose(
             kind = RESAMPLED
         # Motion freezes the arrays it is given: hand it copies, the piece is turned in place.
         pos = forward_kinematics(Motion(skel, rot.copy(), root.copy(), fps))[1]
-        floor = floors[b.key][0]
+        floor = floors[fkey][0]
         contacts = footlock.detect_contacts(pos, fps, height, floor)
         return _Piece(rot, root, kind, src_index[(b.clip_id, b.source)], frames, weights, contacts, floor)
 
