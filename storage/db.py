@@ -434,8 +434,35 @@ class Database:
             self = cls(path, db)
             self._migrate(SCHEMA_VERSION if max_version is None else max_version)
         except sqlite3.DatabaseError as exc:
+            if path.exists() and not (os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)):
+                # A read-only file or folder (e.g. a library on a read-only share): open for
+                # reading; every write then fails with a DatabaseError naming the file.
+                return cls._open_read_only(path, exc)
             raise DatabaseError(f"{path}: not a usable sketchanim database ({exc})") from exc
         return self
+
+    @classmethod
+    def _open_read_only(cls, path: Path, first: Exception) -> "Database":
+        # mode=ro still needs to create the WAL index next to the file; immutable=1 does not
+        # (nothing else can be writing where nobody may write).
+        for query in ("mode=ro", "immutable=1"):
+            try:
+                conn = sqlite3.connect(f"{path.resolve().as_uri()}?{query}", uri=True)
+                self = cls(path, sqlite_utils.Database(conn))
+                version = self.schema_version
+            except sqlite3.DatabaseError:
+                continue
+            if version > SCHEMA_VERSION:
+                self.close()
+                raise SchemaTooNewError(
+                    f"{path}: database schema version {version} is newer than this sketchanim "
+                    f"understands (version {SCHEMA_VERSION}); upgrade sketchanim to open it"
+                )
+            if version < SCHEMA_VERSION:
+                self.close()
+                raise DatabaseError(f"{path}: read-only, and its schema (version {version}) needs an upgrade")
+            return self
+        raise DatabaseError(f"{path}: not a usable sketchanim database ({first})") from first
 
     def close(self) -> None:
         self.db.close()
@@ -536,6 +563,12 @@ class Database:
         same sha256 is already stored (nothing is written then).
         """
         sha = prepared.source["sha256"]
+        try:
+            return self._add_prepared(prepared, sha)
+        except sqlite3.OperationalError as exc:  # disk full, read-only, locked past the timeout
+            raise DatabaseError(f"{self.path}: cannot write ({exc}); the database is as it was before this file") from exc
+
+    def _add_prepared(self, prepared: PreparedClip, sha: str) -> int:
         with self.db.atomic():
             if self.has_source(sha):
                 raise AlreadyPresentError(f"{prepared.source['path']}: already imported (sha256 {sha[:12]}...)")
