@@ -87,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         except ImportUsageError as exc:  # a path vanished since the check above
             print(f"sketchanim import: {exc}", file=sys.stderr)
             return 2
+        except DatabaseError as exc:  # disk full, read-only: the files committed so far stay
+            raise UserError(f"{exc} (files imported before it stay; run the import again to finish)") from None
         print_summary(report)
         print(f"database: {db.path}")
     return 0 if report.ok else 1
