@@ -4,6 +4,7 @@ files: BVH and glTF out, byte-identical reruns, projects, and clean errors."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -54,6 +55,13 @@ def test_export_bvh_twice_gives_identical_bytes(library, tmp_path, capsys):
     out = capsys.readouterr().out
     assert main(["export", str(seq), "--db", str(db), "--out", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()
+    # A project saved against other database content still exports, with a warning.
+    other = Project(blocks=proj.blocks, database=DatabaseRef(Path(db), "0" * 64, 7))
+    op = save_project(tmp_path / "other.sketchanim", other)
+    capsys.readouterr()
+    assert main(["export", str(op), "--out", str(tmp_path / "o.bvh")]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "differs from when the project was saved (7 clips then, 3 now)" in err
     doc = read_bvh(a)
     assert doc.skeleton.names == CANONICAL_NAMES and doc.frame_time == pytest.approx(1 / 120)
     # 201 frames, 201 overlapping the first by 0.475 s (57 frames), a gap from 2.875 s to 3.2 s
@@ -84,7 +92,7 @@ def test_export_glb_and_rotation_order(library, tmp_path):
     assert "CHANNELS 3 Xrotation Yrotation Zrotation" in xyz.read_text()
 
 
-def test_export_a_project_uses_its_database(library, tmp_path):
+def test_export_a_project_uses_its_database(library, tmp_path, capsys):
     from sketchanim.storage.project import DatabaseRef, Project, save_project
 
     db, clips = library
@@ -96,6 +104,13 @@ def test_export_a_project_uses_its_database(library, tmp_path):
     assert main(["export", str(pp), "--out", str(a)]) == 0  # no --db: the project's
     assert main(["export", str(seq), "--db", str(db), "--out", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()
+    # A project saved against other database content still exports, with a warning.
+    other = Project(blocks=proj.blocks, database=DatabaseRef(Path(db), "0" * 64, 7))
+    op = save_project(tmp_path / "other.sketchanim", other)
+    capsys.readouterr()
+    assert main(["export", str(op), "--out", str(tmp_path / "o.bvh")]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "differs from when the project was saved (7 clips then, 3 now)" in err
 
 
 def test_errors_are_clean(library, tmp_path, capsys):

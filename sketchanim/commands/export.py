@@ -22,19 +22,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-foot-lock", action="store_true", help="plain blending: do not hold planted feet through blends")
 
 
-def _database_path(args) -> str | None:
+def _project_database(args):
+    """The database reference a project file records (None for a sequence file or none)."""
+    if Path(args.input).suffix.lower() != ".sketchanim":
+        return None
+    from sketchanim.storage.project import ProjectError, load_project
+
+    try:
+        return load_project(args.input).database
+    except (ProjectError, OSError):
+        return None  # reported properly when the project is read below
+
+
+def _database_path(args, ref) -> str | None:
     """``--db``, else the database a project file records, else None (the default database)."""
     if args.db is not None:
         return args.db
-    if Path(args.input).suffix.lower() == ".sketchanim":
-        from sketchanim.storage.project import ProjectError, load_project
-
-        try:
-            ref = load_project(args.input).database
-        except (ProjectError, OSError):
-            return None  # reported properly when the project is read below
-        if ref is not None and ref.path is not None:
-            return str(ref.path)
+    if ref is not None and ref.path is not None:
+        return str(ref.path)
     return None
 
 
@@ -51,11 +56,15 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in EXPORT_SUFFIXES:
         raise UserError(f"{out}: unknown output format {out.suffix or '(no suffix)'} (use {' or '.join(EXPORT_SUFFIXES)})")
+    ref = _project_database(args)
     try:
-        db = Database.open(_database_path(args), create=False)
+        db = Database.open(_database_path(args, ref), create=False)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
     with db:
+        warning = ref.mismatch(db) if ref is not None else None
+        if warning:
+            print(f"sketchanim export: warning: {warning}", file=sys.stderr)
         try:
             timeline = load_timeline(src, db)
             composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock)
