@@ -214,11 +214,47 @@ class Motion:
         return Motion(self.skeleton, self.rotations[start:stop], self.root_positions[start:stop], self.fps, tr)
 
 
-def forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics(motion: Motion, joints=None) -> tuple[np.ndarray, np.ndarray]:
     """World rotations ``[F, J, 4]`` and positions ``[F, J, 3]`` of every joint.
 
-    One pass over joints in hierarchy order; each step is vectorised over frames.
+    ``joints`` (indices, optional) restricts the work to those joints and their ancestors;
+    the arrays then hold ``[F, len(joints), ...]`` in the order given. Each joint's values are
+    the same, bit for bit, whichever joints are asked for.
+
+    One pass over joints in hierarchy order (parents before children); compiled with numba
+    (the same arithmetic as :func:`sketchanim.core.quat.mul` and
+    :func:`~sketchanim.core.quat.rotate`, so the results are identical to the numpy
+    reference :func:`_forward_kinematics_np`, which runs without numba).
     """
+    sk = motion.skeleton
+    sel = None if joints is None else np.asarray(joints, dtype=np.int64).reshape(-1)
+    if _fk_kernel is None or _numba_config.DISABLE_JIT:
+        grot, gpos = _forward_kinematics_np(motion)
+        return (grot, gpos) if sel is None else (grot[:, sel], gpos[:, sel])
+    j = sk.n_joints
+    parents = np.asarray(sk.parents, dtype=np.int64)  # parents before children (Skeleton checks)
+    if sel is not None and sel.size and (sel.min() < 0 or sel.max() >= j):
+        raise IndexError(f"joint indices must lie in 0..{j - 1}, got {sel.tolist()}")
+    need = np.ones(j, dtype=np.bool_)
+    if sel is not None:
+        need[:] = False
+        for k in sel:
+            while k >= 0 and not need[k]:
+                need[k] = True
+                k = parents[k]
+    tr = motion.translations
+    has_tr = tr is not None
+    offs = np.ascontiguousarray(tr if has_tr else np.asarray(sk.offsets, dtype=np.float64)[None], dtype=np.float64)
+    f = motion.n_frames
+    grot = np.empty((f, j, 4))
+    gpos = np.empty((f, j, 3))
+    _fk_kernel(np.ascontiguousarray(motion.rotations), np.ascontiguousarray(motion.root_positions), offs, has_tr,
+               parents, need, grot, gpos)
+    return (grot, gpos) if sel is None else (grot[:, sel], gpos[:, sel])
+
+
+def _forward_kinematics_np(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`forward_kinematics` in numpy, vectorised over frames (the reference)."""
     sk = motion.skeleton
     f, j = motion.n_frames, sk.n_joints
     grot = np.empty((f, j, 4))
@@ -236,9 +272,53 @@ def forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     return grot, gpos
 
 
-def world_positions(motion: Motion) -> np.ndarray:
-    """World positions ``[F, J, 3]`` of every joint (see :func:`forward_kinematics`)."""
-    return forward_kinematics(motion)[1]
+def _fk_loop(lrot, root, offs, has_tr, parents, need, grot, gpos):
+    """Forward kinematics per frame over the joints marked in ``need`` (parents first)."""
+    f_n = lrot.shape[0]
+    j_n = lrot.shape[1]
+    for f in range(f_n):
+        fo = f if has_tr else 0
+        for k in range(j_n):
+            if not need[k]:
+                continue
+            p = parents[k]
+            if p < 0:
+                for c in range(4):
+                    grot[f, k, c] = lrot[f, k, c]
+                for c in range(3):
+                    gpos[f, k, c] = root[f, c]
+                continue
+            aw, ax, ay, az = grot[f, p, 0], grot[f, p, 1], grot[f, p, 2], grot[f, p, 3]
+            # quat.rotate: v + w * t + u x t with t = 2 u x v
+            vx, vy, vz = offs[fo, k, 0], offs[fo, k, 1], offs[fo, k, 2]
+            tx = 2.0 * (ay * vz - az * vy)
+            ty = 2.0 * (az * vx - ax * vz)
+            tz = 2.0 * (ax * vy - ay * vx)
+            gpos[f, k, 0] = gpos[f, p, 0] + ((vx + aw * tx) + (ay * tz - az * ty))
+            gpos[f, k, 1] = gpos[f, p, 1] + ((vy + aw * ty) + (az * tx - ax * tz))
+            gpos[f, k, 2] = gpos[f, p, 2] + ((vz + aw * tz) + (ax * ty - ay * tx))
+            # quat.mul(parent, local)
+            bw, bx, by, bz = lrot[f, k, 0], lrot[f, k, 1], lrot[f, k, 2], lrot[f, k, 3]
+            grot[f, k, 0] = aw * bw - ax * bx - ay * by - az * bz
+            grot[f, k, 1] = aw * bx + ax * bw + ay * bz - az * by
+            grot[f, k, 2] = aw * by - ax * bz + ay * bw + az * bx
+            grot[f, k, 3] = aw * bz + ax * by - ay * bx + az * bw
+
+
+try:  # numba is a dependency of the project; without it the numpy reference runs
+    import numba as _numba
+    from numba.core import config as _numba_config
+
+    _fk_kernel = _numba.njit(cache=True, nogil=True)(_fk_loop)
+except ImportError:  # pragma: no cover
+    _fk_kernel = None
+    _numba_config = None
+
+
+def world_positions(motion: Motion, joints=None) -> np.ndarray:
+    """World positions ``[F, J, 3]`` of every joint (see :func:`forward_kinematics`;
+    ``joints`` restricts them to those indices, ``[F, len(joints), 3]``)."""
+    return forward_kinematics(motion, joints)[1]
 
 
 def canonical_skeleton(offsets: np.ndarray | None = None) -> Skeleton:
