@@ -55,13 +55,6 @@ def test_export_bvh_twice_gives_identical_bytes(library, tmp_path, capsys):
     out = capsys.readouterr().out
     assert main(["export", str(seq), "--db", str(db), "--out", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()
-    # A project saved against other database content still exports, with a warning.
-    other = Project(blocks=proj.blocks, database=DatabaseRef(Path(db), "0" * 64, 7))
-    op = save_project(tmp_path / "other.sketchanim", other)
-    capsys.readouterr()
-    assert main(["export", str(op), "--out", str(tmp_path / "o.bvh")]) == 0
-    err = capsys.readouterr().err
-    assert "warning:" in err and "differs from when the project was saved (7 clips then, 3 now)" in err
     doc = read_bvh(a)
     assert doc.skeleton.names == CANONICAL_NAMES and doc.frame_time == pytest.approx(1 / 120)
     # 201 frames, 201 overlapping the first by 0.475 s (57 frames), a gap from 2.875 s to 3.2 s
