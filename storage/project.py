@@ -432,12 +432,6 @@ class Project:
         and redo states as they were when the project was saved."""
         return RecordingHistory.replay(self.edits, file=file)
 
-    def with_edit(self, op: str, params: dict | None = None, blocks=None) -> "Project":
-        """A copy with ``{"op": op, "params": params}`` appended to the log (and the resulting
-        ``blocks``, when given)."""
-        edits = self.edits + ({"op": str(op), "params": dict(params or {})},)
-        return replace(self, edits=edits, blocks=self.blocks if blocks is None else tuple(blocks))
-
     # ------------------------------------------------------------------ to and from JSON
 
     def to_dict(self, base_dir=None) -> dict:

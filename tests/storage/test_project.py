@@ -95,13 +95,6 @@ def test_round_trip_keeps_everything(tmp_path, small_db):
     assert (tmp_path / "again.sketchanim").read_text() == path.read_text()
 
 
-def test_with_edit_appends_to_the_log():
-    p = Project().with_edit("add_block", {"clip_id": 1, "from_frame": 0, "to_frame": 9, "start": 0.0},
-                            blocks=[{"clip_id": 1, "from_frame": 0, "to_frame": 9, "start": 0.0}])
-    p = p.with_edit("remove_block", {"index": 0}, blocks=[])
-    assert [e["op"] for e in p.edits] == ["add_block", "remove_block"] and p.blocks == ()
-
-
 def test_database_identity_is_content_not_location(tmp_path, small_db):
     with Database.open(small_db, create=False) as db:
         want = hashlib.sha256("\n".join(sorted(db.source_hashes())).encode()).hexdigest()
@@ -381,17 +374,20 @@ def test_recovery_after_the_process_is_killed(tmp_path):
     path = tmp_path / "crash.sketchanim"
     script = textwrap.dedent(f"""
         import os, signal, sys
-        from sketchanim.storage.project import Autosaver, Project, save_project
+        from sketchanim.core.timeline import Block
+        from sketchanim.storage.project import Autosaver, Project, RecordingHistory, save_project
         path = {str(path)!r}
-        proj = Project(blocks=({{"clip_id": 1, "from_frame": 0, "to_frame": 9, "start": 0.0}},))
-        save_project(path, proj)
+        h = RecordingHistory()
+        snapshot = lambda: Project().with_timeline(h.current, h.edits)
+        save_project(path, snapshot())
         t = [0.0]
-        saver = Autosaver(lambda: proj, path, interval_s=10.0, clock=lambda: t[0])
-        proj = proj.with_edit("set_yaw", {{"index": 0, "yaw_deg": 45.0}})
+        saver = Autosaver(snapshot, path, interval_s=10.0, clock=lambda: t[0])
+        h.do("add", Block(0, 9, 0.0, 30.0, clip_id=1))
+        h.do("rotate", 0, 45.0)
         saver.mark_dirty()
         t[0] = 11.0
         assert saver.maybe_save() is not None
-        proj = proj.with_edit("remove_block", {{"index": 0}}, blocks=[])  # not yet autosaved
+        h.do("remove", 0)  # not yet autosaved
         saver.mark_dirty()
         sys.stdout.write("ready\\n"); sys.stdout.flush()
         os.kill(os.getpid(), signal.SIGKILL)
@@ -402,7 +398,8 @@ def test_recovery_after_the_process_is_killed(tmp_path):
     assert load_project(path).edits == ()
     assert recovery_available(path)
     got = recover(path)
-    assert [e["op"] for e in got.edits] == ["set_yaw"] and len(got.blocks) == 1
+    assert [e["op"] for e in got.edits] == ["add", "rotate"]
+    assert got.history().current == got.timeline() and got.timeline()[0].yaw_deg == 45.0
     assert not [q for q in tmp_path.iterdir() if q.suffix == ".tmp"]
 
 
