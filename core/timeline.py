@@ -143,6 +143,11 @@ class Block:
             object.__setattr__(self, "clip_id", int(self.clip_id))
         object.__setattr__(self, "info", MappingProxyType(dict(self.info)))
 
+    def __reduce__(self):
+        # ``info`` is a read-only proxy, which pickle cannot copy: rebuild from a plain dict.
+        return (_make_block, (self.from_frame, self.to_frame, self.start, self.fps, self.clip_id, self.source,
+                              self.duration, self.yaw_deg, self.n_source_frames, dict(self.info)))
+
     def describe(self) -> str:
         """A short name for messages: ``clip 17`` or the source path."""
         return f"clip {self.clip_id}" if self.clip_id is not None else f"{self.source}"
@@ -180,6 +185,10 @@ class Block:
     def frames_at(self, fps: float) -> int:
         """Frames the block holds on a grid of ``fps`` (at least 1)."""
         return max(1, int(round(self.play_duration * fps)))
+
+
+def _make_block(*args) -> Block:
+    return Block(*args)
 
 
 @dataclass(frozen=True)

@@ -164,3 +164,14 @@ def test_history_limit():
         h.undo()
         undone += 1
     assert undone == 3 and h.current[0].start == 6.0
+
+
+def test_blocks_and_timelines_pickle_and_hash():
+    import pickle
+
+    tl = Timeline((blk(info={"match_frame": 5, "curves": [1, 2]}), blk(3, 9, 1.0, source="a.bvh", clip_id=None)), True)
+    back = pickle.loads(pickle.dumps(tl))
+    assert back == tl and back[0].info["curves"] == [1, 2] and back.retrieved_only
+    assert hash(back[1]) == hash(tl[1])
+    with pytest.raises(TypeError):
+        tl[0].info["match_frame"] = 6  # read-only
