@@ -170,6 +170,7 @@ class MainWindow(QMainWindow):
         self.top_k = int(top_k)
         self.last_error: str | None = None
         self.last_latency_ms: float | None = None
+        self.last_import_message: str | None = None
         self.show_error_dialogs = True
         self._awaiting_render: int | None = None
         self._pen_up: dict[int, float] = {}
@@ -531,8 +532,9 @@ class MainWindow(QMainWindow):
         if failed:
             msg += f"; {len(failed)} failed: " + "; ".join(o.reason for o in failed[:3])
             log.warning("import failures:\n%s", "\n".join(o.reason for o in failed))
-        self.statusBar().showMessage(msg, 15000)
+        self.last_import_message = msg
         self._switch_to_user_library()
+        self.statusBar().showMessage(msg, 15000)
         if failed and self.show_error_dialogs:
             self.report_error(msg)
 
@@ -563,7 +565,14 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("The CMU download is already running", 5000)
             return
         w = CommandWorker(["library", "download-cmu", "--db", str(self.import_target)], self)
-        w.line.connect(lambda s: (self.statusBar().showMessage(f"CMU: {s}", 10000), log.info("download-cmu: %s", s)))
+        self._download_last = ""
+
+        def line(s: str) -> None:
+            self._download_last = s
+            self.statusBar().showMessage(f"CMU: {s}", 10000)
+            log.info("download-cmu: %s", s)
+
+        w.line.connect(line)
         w.finished.connect(self._download_finished)
         self._download = w
         w.start()
@@ -575,8 +584,9 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("CMU collection downloaded and imported", 10000)
             self._switch_to_user_library()
         else:
-            self.report_error(f"The CMU download did not finish (exit code {code}); see the log file for details."
-                              " Running it again resumes it.")
+            last = getattr(self, "_download_last", "")
+            self.report_error(f"The CMU download did not finish (exit code {code})"
+                              + (f": {last}" if last else "") + ". Running it again resumes it; details in the log file.")
 
     def about(self) -> None:
         from sketchanim import __version__

@@ -237,7 +237,8 @@ class ResultsPanel(QWidget):
             world = self.library.clip_positions(r.clip_id)
             p = _Preview(r, world, self.window_s)
             self._previews[i] = p
-            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}\n{r.name}  frame {r.frame} ({r.time:.2f} s)")
+            src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
+            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}\n{src}  frame {r.frame} ({r.time:.2f} s)")
             tile.setToolTip(f"{r.source}\nframe {r.frame} of {r.n_frames} at {r.fps:g} fps, "
                             f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}")
             tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), r.frame)

@@ -304,3 +304,51 @@ def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, 
     assert not w.banner.isVisible()
     assert STARTER_TITLE not in w.windowTitle()
     w.close()
+
+
+def test_import_cancel_keeps_what_was_imported(qtbot, mocap_db, data_dir, settings, mocap, tmp_path):
+    """Cancelling an import stops after the file in progress; the files done stay imported and
+    the window switches to (or reloads) the user's database."""
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.library import Library
+
+    w = make_window(qtbot, Library(mocap_db), settings)
+    n0 = w.library.n_clips
+    assert w.import_target == w.library.path  # no choice given: imports go to the open library
+    target = tmp_path / "own.sqlite"
+    from sketchanim.storage.library import DatabaseChoice
+
+    w.choice = DatabaseChoice(w.library.path, False, False, target)
+    worker = w.start_import([str(mocap / f) for f in SUBSET[:4]])
+    # cancel from the worker thread right after the first file's outcome (deterministic)
+    worker.file_done.connect(lambda *a: worker.cancel(), Qt.ConnectionType.DirectConnection)
+    qtbot.waitUntil(lambda: worker.isFinished() and w.library.path == target, timeout=60000)
+    assert worker.report is not None and len(worker.report.outcomes) == 1
+    with Database.open(target) as db:
+        assert db.count("clips") == 1
+    assert w.library.n_clips == 1 and n0 == len(SUBSET)
+    assert "Imported 1 files" in w.last_import_message and "cancelled" in w.last_import_message
+    w.close()
+
+
+def test_download_failure_is_reported(qtbot, window, monkeypatch):
+    """The CMU download runs as a child process; a failure reaches the user with its last line."""
+    from sketchanim.app import workers
+
+    w = window
+    monkeypatch.setattr(workers.CommandWorker, "start",
+                        lambda self: self.proc.start(workers.sys.executable,
+                                                     ["-c", "import sys; print('no network here'); sys.exit(3)"]))
+    w.download_cmu()
+    qtbot.waitUntil(lambda: w.last_error is not None, timeout=30000)
+    assert "exit code 3" in w.last_error and "no network here" in w.last_error
+    assert w._download is None
+
+
+def test_plain_sketchanim_opens_the_window(monkeypatch):
+    import sketchanim.commands.app as appcmd
+    from sketchanim import cli
+
+    calls = []
+    monkeypatch.setattr(appcmd, "run_app", lambda *a, **k: calls.append((a, k)) or 0)
+    assert cli.main([]) == 0 and len(calls) == 1
