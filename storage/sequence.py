@@ -50,8 +50,9 @@ __all__ = [
 ]
 
 
-# Block fields of the format (and "fps", which project files may add); others go to Block.info.
-_KNOWN = ("clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps")
+# Block fields of the format (and "fps", "n_source_frames", which project files add: the
+# database gives both here); others go to Block.info.
+_KNOWN = ("clip_id", "source", "from_frame", "to_frame", "start", "duration", "yaw_deg", "fps", "n_source_frames")
 
 
 class SequenceError(ValueError):
