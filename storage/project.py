@@ -768,6 +768,8 @@ def _read(path: Path, base_dir: Path) -> Project:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ProjectError(str(path), None, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:  # [[[[... nested deeper than the decoder's stack
+        raise ProjectError(str(path), None, "JSON nested too deeply") from None
     return Project.from_dict(doc, str(path), base_dir)
 
 
