@@ -26,6 +26,20 @@ def _fsync_dir(folder: Path) -> None:
         os.close(dfd)
 
 
+def _target_mode(p: Path) -> int:
+    """The mode the file should get: an existing file's own, else 0o666 less the umask.
+
+    ``mkstemp`` creates 0600 files; an exported animation or a project must be readable the
+    way any other file the user saves is.
+    """
+    try:
+        return p.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 def atomic_write_bytes(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically and durably; returns the path.
 
@@ -40,6 +54,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, _target_mode(p))
         os.replace(tmp, p)
     except BaseException:
         try:
