@@ -243,8 +243,8 @@ class MainWindow(QMainWindow):
         f.setObjectName("first_run_banner")
         f.setStyleSheet("#first_run_banner { background: #fff4d6; border-bottom: 1px solid #d9b860; }")
         text = QLabel("Welcome to sketchanim. You are sketching against the bundled starter library "
-                      "(16 short keyframed motions). Import your own motion capture (BVH, ASF/AMC) or "
-                      "download the CMU collection for real results.", f)
+                      f"({self.library.n_clips} short keyframed motions). Import your own motion capture "
+                      "(BVH, ASF/AMC) or download the CMU collection for real results.", f)
         text.setWordWrap(True)
         self.banner_import = QPushButton("Import folder...", f)
         self.banner_download = QPushButton("Download CMU collection", f)

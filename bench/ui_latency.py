@@ -112,6 +112,7 @@ def main(argv=None) -> int:
     ap.add_argument("--db", type=Path, default=OUT / "ui_latency.sqlite")
     ap.add_argument("--rebuild", action="store_true")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=None, help="numba threads per query (default: the library's rule)")
     ap.add_argument("--seconds", type=float, default=5.0, help="preview playing time measured")
     ap.add_argument("--data", type=Path, default=Path(os.environ.get(
         "SKETCHANIM_TEST_DATA", str(REPO.parent / "shared" / "mocap"))))
@@ -159,6 +160,8 @@ def main(argv=None) -> int:
 
     def timed_query(*a, **kw):
         t = time.perf_counter()
+        if args.threads is not None:
+            kw.setdefault("threads", args.threads)
         try:
             return real_query(*a, **kw)
         finally:

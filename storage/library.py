@@ -218,7 +218,8 @@ def _set_threads(n: int, explicit: bool) -> None:
     if explicit:
         want = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
     else:
-        want = 1 if n < PARALLEL_MIN_SNAPSHOTS else numba.config.NUMBA_NUM_THREADS
+        # one core stays with the window (its renders and event loop run beside the query)
+        want = 1 if n < PARALLEL_MIN_SNAPSHOTS else max(1, numba.config.NUMBA_NUM_THREADS - 1)
     numba.set_num_threads(want)
 
 
@@ -372,8 +373,10 @@ class Library:
         threads : int, optional
             numba threads for this query in the calling thread. Default: one thread below
             :data:`PARALLEL_MIN_SNAPSHOTS` snapshots (launching a parallel kernel costs more than
-            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), all
-            threads above.
+            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), else all
+            cores but one, which stays with the window's event loop and renders (on a 2-core
+            machine that is one thread: median 250 ms instead of 900 ms per query on 200k
+            snapshots in ``bench/ui_latency.py``).
         **search_kw
             Passed to :func:`sketchanim.core.match.search`.
 
