@@ -349,11 +349,22 @@ def _header_lines(text: str, source: str):
     raise BvhError("MOTION section has no 'Frame Time:' line", source, frames_line)
 
 
-def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
+def _check_joint_count(text: str, source: str) -> None:
     for k, m in enumerate(_JOINT_LINE.finditer(text)):
         if k == MAX_JOINTS:
             line = text.count("\n", 0, m.start()) + 1
             raise BvhError(f"more than {MAX_JOINTS} joints: not a skeleton this program reads", source, line)
+
+
+def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
+    # The regular expression tries every line start of the file (~14 ms on a 1.3 MB iClone
+    # take); counting the words in ASCII text, a bound on its matches, skips it in real files.
+    if not text.isascii():
+        _check_joint_count(text, source)
+    else:
+        upper = text.upper()
+        if upper.count("JOINT") + upper.count("ROOT") > MAX_JOINTS:
+            _check_joint_count(text, source)
     lines, frames, frame_time, data_start, data_line, motion_line = _header_lines(text, source)
     tk = _Tokens(lines, source)
     first = tk.peek()
