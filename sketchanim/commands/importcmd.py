@@ -64,6 +64,8 @@ def print_summary(report, out=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sqlite3
+
     from sketchanim.cli import UserError
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.importer import ImportUsageError, discover, import_paths
@@ -89,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
             return 2
         except DatabaseError as exc:  # disk full, read-only: the files committed so far stay
             raise UserError(f"{exc} (files imported before it stay; run the import again to finish)") from None
+        except sqlite3.DatabaseError as exc:  # pages damaged after the header: found on reading
+            raise UserError(f"{db.path}: damaged database ({exc})") from None
         print_summary(report)
         print(f"database: {db.path}")
     return 0 if report.ok else 1

@@ -27,8 +27,13 @@ def run(args: argparse.Namespace) -> int:
         db = Database.open(args.db, create=False)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
+    import sqlite3
+
     with db:
-        info = db.info()
+        try:
+            info = db.info()
+        except sqlite3.DatabaseError as exc:  # pages damaged after the header: found on reading
+            raise UserError(f"{db.path}: damaged database ({exc})") from None
     if args.json:
         print(json.dumps(info))
         return 0
