@@ -51,7 +51,8 @@ GRID_COLOUR = (0.62, 0.62, 0.60)
 FIGURE_COLOUR = (0.16, 0.35, 0.78)
 MATCH_COLOUR = (0.94, 0.45, 0.0)
 GHOST_COLOUR = (0.99, 0.80, 0.58)  # the matched pose: pale orange, opaque (translucency doubles the render time)
-GROUND_SIZE = 30.0  # metres, square, with a 1 m grid
+GROUND_SIZE = 30.0  # metres, square
+GRID_SIZE = 10.0  # metres of 1 m grid around the figure (further out the lines only make moire)
 
 
 @dataclass(frozen=True)
@@ -156,11 +157,11 @@ class StickFigure:
 class Ground:
     """A ground plane at ``y = 0`` with a 1 m grid, moved in whole metres to follow the figure."""
 
-    def __init__(self, plotter: pv.Plotter, size: float = GROUND_SIZE) -> None:
-        n = int(size)
+    def __init__(self, plotter: pv.Plotter, size: float = GROUND_SIZE, grid: float = GRID_SIZE) -> None:
+        n = int(grid)
         plane = pv.Plane(center=(0, -0.002, 0), direction=(0, 1, 0), i_size=size, j_size=size,
                          i_resolution=1, j_resolution=1)
-        grid = pv.Plane(center=(0, 0, 0), direction=(0, 1, 0), i_size=size, j_size=size,
+        grid = pv.Plane(center=(0, 0, 0), direction=(0, 1, 0), i_size=grid, j_size=grid,
                         i_resolution=n, j_resolution=n).extract_all_edges()
         self.plane_actor = plotter.add_mesh(plane, color=GROUND_COLOUR, lighting=False, reset_camera=False)
         # seen from below (an estimated camera may be) the plane must not hide the figure
