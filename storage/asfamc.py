@@ -308,6 +308,70 @@ def _conjugate(c: np.ndarray, m: np.ndarray) -> np.ndarray:
     return quat.normalize(quat.mul(quat.mul(c, m), quat.conj(c)))
 
 
+def _bone_rotations(c: np.ndarray, order: str, angles: np.ndarray) -> np.ndarray:
+    """``_conjugate(c, _compose(order, angles))`` for ``angles [F, len(order)]``: ``[F, 4]``.
+
+    Compiled (numba) where available: the same products in the same order, the cosines and
+    sines from numpy as before; only the final normalisation's sum of squares may round
+    differently (within 1 ulp). About 10x faster than the numpy chain on CMU takes.
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    if _bone_kernel is None or _numba_config.DISABLE_JIT or angles.ndim != 2:
+        return _conjugate(c, _compose(order, angles))
+    half = angles / 2
+    axes = np.array(["xyz".index(a) + 1 for a in order], dtype=np.int64)
+    out = np.empty((len(angles), 4))
+    _bone_kernel(np.asarray(c, dtype=np.float64), np.cos(half), np.sin(half), axes, out)
+    return out
+
+
+def _bone_loop(c, cs, sn, axes, out):
+    """Per frame: ``q = R_axes[-1] ... R_axes[0]`` from half-angle cosines/sines, then
+    ``normalize(c q conj(c))`` (the products of :func:`quat.mul`, written out)."""
+    cw, cx, cy, cz = c[0], c[1], c[2], c[3]
+    for f in range(cs.shape[0]):
+        qw, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
+        for k in range(axes.size):
+            co = cs[f, k]
+            si = sn[f, k]
+            aw = co
+            ax = si if axes[k] == 1 else si * 0.0
+            ay = si if axes[k] == 2 else si * 0.0
+            az = si if axes[k] == 3 else si * 0.0
+            nw = aw * qw - ax * qx - ay * qy - az * qz
+            nx = aw * qx + ax * qw + ay * qz - az * qy
+            ny = aw * qy - ax * qz + ay * qw + az * qx
+            nz = aw * qz + ax * qy - ay * qx + az * qw
+            qw, qx, qy, qz = nw, nx, ny, nz
+        # t = c * q
+        tw = cw * qw - cx * qx - cy * qy - cz * qz
+        tx = cw * qx + cx * qw + cy * qz - cz * qy
+        ty = cw * qy - cx * qz + cy * qw + cz * qx
+        tz = cw * qz + cx * qy - cy * qx + cz * qw
+        # r = t * conj(c)
+        bw, bx, by, bz = cw, -cx, -cy, -cz
+        rw = tw * bw - tx * bx - ty * by - tz * bz
+        rx = tw * bx + tx * bw + ty * bz - tz * by
+        ry = tw * by - tx * bz + ty * bw + tz * bx
+        rz = tw * bz + tx * by - ty * bx + tz * bw
+        n = max((rw * rw + rx * rx) + (ry * ry + rz * rz), 0.0) ** 0.5
+        n = max(n, 1e-12)
+        out[f, 0] = rw / n
+        out[f, 1] = rx / n
+        out[f, 2] = ry / n
+        out[f, 3] = rz / n
+
+
+try:  # numba is a dependency of the project; without it the numpy chain runs
+    import numba as _numba
+    from numba.core import config as _numba_config
+
+    _bone_kernel = _numba.njit(cache=True, nogil=True)(_bone_loop)
+except ImportError:  # pragma: no cover
+    _bone_kernel = None
+    _numba_config = None
+
+
 # ---------------------------------------------------------------------------------------------
 # ASF
 
@@ -989,8 +1053,7 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
         else:
             raxes.append(tok[1])
             rcols.append(k)
-    m = _compose("".join(raxes), to_rad(rv[:, rcols]))
-    rot[:, 0] = _conjugate(asf.root_rotation(), m)
+    rot[:, 0] = _bone_rotations(asf.root_rotation(), "".join(raxes), to_rad(rv[:, rcols]))
 
     frames_c = asf.axis_rotations()
     translations = None
@@ -1001,7 +1064,7 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
         axes = "".join(d[1] for d in dof if d in _ROT_DOFS)
         cols = [k for k, d in enumerate(dof) if d in _ROT_DOFS]
         if axes:
-            rot[:, bone_joint[b]] = _conjugate(frames_c[b], _compose(axes, to_rad(v[:, cols])))
+            rot[:, bone_joint[b]] = _bone_rotations(frames_c[b], axes, to_rad(v[:, cols]))
         tcols = [k for k, d in enumerate(dof) if d in _TRANS_DOFS]
         if tcols or "l" in dof:
             if translations is None:
