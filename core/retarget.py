@@ -280,6 +280,29 @@ def retarget(positions: np.ndarray, fps: float) -> Retargeted:
         offsets[kids] = dirs * lengths[kids, None]
     # Hierarchy order: every parent's world rotation is known before its children need it.
     lrot = np.empty((f, N_CANONICAL, 4))
+    if _local_kernel is not None and not _numba_config.DISABLE_JIT:
+        _local_kernel(np.ascontiguousarray(p), grot, offsets, _KIND, _AIM_CHILD, par.astype(np.int64), lrot)
+    else:
+        _local_rotations_np(p, grot, offsets, lrot)
+    lrot = quat.unroll(quat.normalize(lrot), axis=0)
+    motion = Motion(canonical_skeleton(offsets), lrot, p[:, 0], fps)
+    err = fk_error(motion, p)
+    return Retargeted(motion, float(err.mean()), float(err.max()), err.mean(axis=0))
+
+
+# Per canonical joint: 0 the root, 1 the collar (a Kabsch frame below the pelvis' chain),
+# 2 a joint aiming at its one child, 3 a leaf; and the aimed-at child (-1: none).
+_KIND = np.array([0 if CANONICAL_PARENTS[j] < 0 else 1 if n == "collar" else 2 if n in _AIM else 3
+                  for j, n in enumerate(CANONICAL.names)], dtype=np.int64)
+_AIM_CHILD = np.array([_I[_AIM[n]] if n in _AIM else -1 for n in CANONICAL.names], dtype=np.int64)
+
+
+def _local_rotations_np(p: np.ndarray, grot: np.ndarray, offsets: np.ndarray, lrot: np.ndarray) -> None:
+    """Local rotations ``lrot [F, 18, 4]`` (and the world ones of the aimed and leaf joints in
+    ``grot``) from the Kabsch frames already in ``grot``: the numpy reference of
+    :func:`_local_loop`."""
+    f = len(p)
+    par = CANONICAL_PARENTS
     names = CANONICAL.names
     for j in range(N_CANONICAL):
         n = names[j]
@@ -297,7 +320,77 @@ def retarget(positions: np.ndarray, fps: float) -> Retargeted:
         else:  # leaves
             lrot[:, j] = quat.identity((f,))
         grot[:, j] = quat.mul(grot[:, pj], lrot[:, j])
-    lrot = quat.unroll(quat.normalize(lrot), axis=0)
-    motion = Motion(canonical_skeleton(offsets), lrot, p[:, 0], fps)
-    err = fk_error(motion, p)
-    return Retargeted(motion, float(err.mean()), float(err.max()), err.mean(axis=0))
+
+
+def _local_loop(p, grot, offsets, kind, aim_child, parents, lrot):
+    """:func:`_local_rotations_np` per frame, compiled: the arithmetic of ``quat.inv``,
+    ``quat.rotate``, ``quat.between`` and ``quat.mul`` written out (sums of squares may round
+    differently, within an ulp)."""
+    f_n = p.shape[0]
+    j_n = kind.size
+    for f in range(f_n):
+        for j in range(j_n):
+            pj = parents[j]
+            kd = kind[j]
+            if kd == 0:
+                for c in range(4):
+                    lrot[f, j, c] = grot[f, j, c]
+                continue
+            gw, gx, gy, gz = grot[f, pj, 0], grot[f, pj, 1], grot[f, pj, 2], grot[f, pj, 3]
+            if kd == 1 or kd == 2:
+                # inv(parent) = conj / |q|^2
+                n2 = ((gw * gw + gx * gx) + gy * gy) + gz * gz
+                iw, ix, iy, iz = gw / n2, -gx / n2, -gy / n2, -gz / n2
+            if kd == 1:
+                bw, bx, by, bz = grot[f, j, 0], grot[f, j, 1], grot[f, j, 2], grot[f, j, 3]
+                lrot[f, j, 0] = iw * bw - ix * bx - iy * by - iz * bz
+                lrot[f, j, 1] = iw * bx + ix * bw + iy * bz - iz * by
+                lrot[f, j, 2] = iw * by - ix * bz + iy * bw + iz * bx
+                lrot[f, j, 3] = iw * bz + ix * by - iy * bx + iz * bw
+                continue
+            if kd == 2:
+                ch = aim_child[j]
+                vx = p[f, ch, 0] - p[f, j, 0]
+                vy = p[f, ch, 1] - p[f, j, 1]
+                vz = p[f, ch, 2] - p[f, j, 2]
+                # target = rotate(inv(parent), v)
+                tx = 2.0 * (iy * vz - iz * vy)
+                ty = 2.0 * (iz * vx - ix * vz)
+                tz = 2.0 * (ix * vy - iy * vx)
+                wx = (vx + iw * tx) + (iy * tz - iz * ty)
+                wy = (vy + iw * ty) + (iz * tx - ix * tz)
+                wz = (vz + iw * tz) + (ix * ty - iy * tx)
+                # between(offsets[child], target)
+                ux, uy, uz = offsets[ch, 0], offsets[ch, 1], offsets[ch, 2]
+                nu = max(((ux * ux + uy * uy) + uz * uz) ** 0.5, 1e-12)
+                ux, uy, uz = ux / nu, uy / nu, uz / nu
+                nw = max(((wx * wx + wy * wy) + wz * wz) ** 0.5, 1e-12)
+                wx, wy, wz = wx / nw, wy / nw, wz / nw
+                d = (ux * wx + uy * wy) + uz * wz
+                qw = 1.0 + d
+                qx = uy * wz - uz * wy
+                qy = uz * wx - ux * wz
+                qz = ux * wy - uy * wx
+                if qw < 1e-9:  # opposite: any axis perpendicular to u
+                    ax, ay, az = 0.0, uz, -uy  # u x (1, 0, 0)
+                    if ((ax * ax + ay * ay) + az * az) ** 0.5 < 1e-6:
+                        ax, ay, az = -uz, 0.0, ux  # u x (0, 1, 0)
+                    qw, qx, qy, qz = 0.0, ax, ay, az
+                nq = max((((qw * qw + qx * qx) + qy * qy) + qz * qz) ** 0.5, 1e-12)
+                lw, lx, ly, lz = qw / nq, qx / nq, qy / nq, qz / nq
+            else:
+                lw, lx, ly, lz = 1.0, 0.0, 0.0, 0.0
+            lrot[f, j, 0] = lw
+            lrot[f, j, 1] = lx
+            lrot[f, j, 2] = ly
+            lrot[f, j, 3] = lz
+            grot[f, j, 0] = gw * lw - gx * lx - gy * ly - gz * lz
+            grot[f, j, 1] = gw * lx + gx * lw + gy * lz - gz * ly
+            grot[f, j, 2] = gw * ly - gx * lz + gy * lw + gz * lx
+            grot[f, j, 3] = gw * lz + gx * ly - gy * lx + gz * lw
+
+
+try:
+    _local_kernel = _numba.njit(cache=True, nogil=True)(_local_loop) if _horn is not None else None
+except NameError:  # pragma: no cover
+    _local_kernel = None
