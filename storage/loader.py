@@ -142,7 +142,10 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
     canon = jm.apply(world)
     up = _mapping.detect_up_axis(canon)
     height = _mapping.stature(canon)
-    units, scale = _mapping.detect_units(height, src.length_unit)
+    try:
+        units, scale = _mapping.detect_units(height, src.length_unit)
+    except ValueError as exc:  # a height of inf or nan: offsets near 1e308 overflow in FK
+        raise MappingError(source, problems=[str(exc)]) from None
     rot = _mapping.up_rotation(up)
     positions = (canon @ rot.T) * scale
     warnings = list(src.warnings)
