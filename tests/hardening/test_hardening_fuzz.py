@@ -1,0 +1,172 @@
+"""Fuzzing the file readers with mutated real files (hypothesis, derandomized, bounded).
+
+Seeds: the real files of ../shared/mocap cut to a few frames (see _mutate.py) and the
+project's own fixtures and documents. Mutations: truncation, bit flips, deleted, duplicated
+and moved lines, swapped tokens, hostile numbers (huge, NaN, inf, 400 digits), changed
+channel and frame counts, junk bytes, other encodings and line endings. Every reader must give
+a sensible document or its typed ValueError naming the file (and a line inside the file), within
+the hypothesis deadline and a memory bound (see _oracles.py). The longer run is
+bench/fuzz_long.py. Run with ``-s`` to see how many inputs each fuzzer tried.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from datetime import timedelta
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from _mutate import (  # noqa: E402  (tests/hardening on sys.path)
+    N_OPS,
+    POSE2D_DOC,
+    PROJECT_DOC,
+    SKETCH_DOC,
+    asf_amc_seeds,
+    bvh_seeds,
+    json_mutate,
+    mutate,
+)
+from _oracles import check_amc, check_asf, check_bvh, check_json, check_load  # noqa: E402
+from conftest import mocap_root
+
+_root = mocap_root()
+MOCAP = _root if (_root / "MANIFEST.tsv").is_file() else None
+BVH = bvh_seeds(MOCAP)
+ASF_AMC = asf_amc_seeds(MOCAP)
+JSON_DOCS = {"sketch": SKETCH_DOC, "pose2d": POSE2D_DOC, "pose2d_dict": POSE2D_DOC, "project": PROJECT_DOC}
+
+TALLY: dict[str, Counter] = {}
+
+ops = st.lists(
+    st.tuples(st.integers(0, N_OPS - 1), st.integers(0, 1 << 20), st.integers(0, 1 << 20)), min_size=1, max_size=4
+)
+
+
+def fuzz(n: int):
+    """Derandomized (the same inputs every run), bounded, with a deadline that shows hangs."""
+    return settings(
+        max_examples=n,
+        derandomize=True,
+        database=None,
+        deadline=timedelta(seconds=10),
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+    )
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    from sketchanim.storage.bvh import read_bvh
+
+    # Warm the compiled MOTION scanner (its cache load would count against the first deadline).
+    read_bvh(Path(__file__).resolve().parents[1] / "data" / "synthetic" / "bvh_chain.bvh")
+    yield tmp_path_factory.mktemp("fuzz")
+    if TALLY:
+        print("\nfuzz inputs tried: " + "; ".join(f"{k}: {sum(v.values())} ({dict(v)})" for k, v in TALLY.items()))
+
+
+def _tally(name: str, outcome: str) -> None:
+    TALLY.setdefault(name, Counter())[outcome] += 1
+
+
+def test_seeds_are_read(work):
+    """The unmutated seeds are valid files (else the fuzzers would only test refusals)."""
+    assert len(BVH) >= 20
+    for name, d in BVH:  # the bvh_err_* fixtures are refused by design
+        assert check_bvh(_write(work, "seed.bvh", d), d) == ("refused" if name.startswith("bvh_err_") else "ok"), name
+    for name, asf, amc in ASF_AMC:
+        status, skel = check_asf(_write(work, "seed.asf", asf), asf)
+        assert status == "ok", name
+        if amc is not None:
+            assert check_amc(_write(work, "seed.amc", amc), amc, skel) == "ok", name
+
+
+def _write(folder: Path, name: str, data: bytes) -> Path:
+    p = folder / name
+    p.write_bytes(data)
+    return p
+
+
+@fuzz(400)
+@given(seed=st.integers(0, len(BVH) - 1), ops=ops)
+def test_bvh_reader_mutations(work, seed, ops):
+    data = mutate(BVH[seed][1], ops)
+    _tally("bvh read_bvh", check_bvh(_write(work, "m.bvh", data), data))
+
+
+# Real human figures (the synthetic chains are refused by the mapping before anything else).
+HUMAN = [d for name, d in BVH if "/" in name] or [d for _, d in BVH]
+
+
+@fuzz(40)
+@given(seed=st.integers(0, len(HUMAN) - 1), ops=ops)
+def test_bvh_loader_mutations(work, seed, ops):
+    """Through mapping, unit detection and retargeting, as an import worker runs it."""
+    data = mutate(HUMAN[seed], ops)
+    _tally("bvh load_clip", check_load(_write(work, "l.bvh", data), data))
+
+
+@fuzz(250)
+@given(seed=st.integers(0, len(ASF_AMC) - 1), ops=ops)
+def test_asf_reader_mutations(work, seed, ops):
+    data = mutate(ASF_AMC[seed][1], ops)
+    status, _ = check_asf(_write(work, "m.asf", data), data)
+    _tally("asf read_asf", status)
+
+
+AMC = [(n, a, m) for n, a, m in ASF_AMC if m is not None]
+
+
+@pytest.fixture(scope="module")
+def amc_skeletons(work):
+    from sketchanim.storage.asfamc import read_asf
+
+    return [read_asf(_write(work, f"s{k}.asf", a)) for k, (_, a, _) in enumerate(AMC)]
+
+
+@fuzz(250)
+@given(seed=st.integers(0, len(AMC) - 1), ops=ops, asf_ops=st.one_of(st.none(), ops))
+def test_amc_reader_mutations(work, amc_skeletons, seed, ops, asf_ops):
+    """A mutated AMC on its intact skeleton, or on a mutated ASF given by path."""
+    data = mutate(AMC[seed][2], ops)
+    path = _write(work, "m.amc", data)
+    if asf_ops is None:
+        _tally("amc read_amc", check_amc(path, data, amc_skeletons[seed]))
+        return
+    asf_data = mutate(AMC[seed][1], asf_ops)
+    asf_path = _write(work, "m_skel.asf", asf_data)
+    from sketchanim.storage.asfamc import AsfAmcError
+
+    try:
+        check_amc(path, data, asf_path)
+        _tally("amc read_amc (mutated asf)", "ran")
+    except AsfAmcError as exc:  # the ASF refused: it must be named
+        assert str(asf_path) in str(exc)
+        _tally("amc read_amc (mutated asf)", "refused")
+
+
+@pytest.mark.parametrize("kind", sorted(JSON_DOCS))
+def test_json_documents_seed_ok(work, kind):
+    data = json.dumps(JSON_DOCS[kind]).encode()
+    expected = {"project": "ok", "sketch": "ok", "pose2d": "ok", "pose2d_dict": "ok"}[kind]
+    assert check_json(kind, _write(work, f"seed.{kind}", data), data) == expected
+
+
+json_ops = st.lists(
+    st.tuples(st.integers(0, 15), st.integers(0, 1 << 20), st.integers(0, 1 << 20)), min_size=1, max_size=4
+)
+
+
+@pytest.mark.parametrize("kind", sorted(JSON_DOCS))
+def test_json_document_mutations(work, kind):
+    @fuzz(120)
+    @given(ops=json_ops)
+    def run(ops):
+        # ops 0-3 replace values in the document tree, the others mutate its text.
+        data = json_mutate(JSON_DOCS[kind], ops)
+        _tally(f"json {kind}", check_json(kind, _write(work, f"m.{kind}", data), data))
+
+    run()
