@@ -36,7 +36,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
@@ -70,13 +70,13 @@ class AlreadyPresentError(DatabaseError):
 
 
 def default_path() -> Path:
-    """``$SKETCHANIM_DB`` if set, else ``user_data_dir("sketchanim") / "library.sqlite"``."""
+    """``$SKETCHANIM_DB`` if set, else ``<data dir>/library.sqlite`` (:func:`paths.data_dir`)."""
     env = os.environ.get("SKETCHANIM_DB")
     if env:
         return Path(env)
-    import platformdirs
+    from .paths import data_dir
 
-    return Path(platformdirs.user_data_dir(APP_NAME)) / DB_FILENAME
+    return data_dir() / DB_FILENAME
 
 
 # --------------------------------------------------------------------------- blobs

@@ -88,10 +88,10 @@ class UnsafeArchiveError(ArchiveError):
 
 
 def default_dest() -> Path:
-    """``user_data_dir("sketchanim") / "downloads"``."""
-    import platformdirs
+    """``<data dir>/downloads`` (:func:`sketchanim.storage.paths.data_dir`)."""
+    from .paths import data_dir
 
-    return Path(platformdirs.user_data_dir("sketchanim")) / "downloads"
+    return data_dir() / "downloads"
 
 
 def part_path(dest: str | os.PathLike) -> Path:

@@ -36,7 +36,8 @@ from sketchanim.core import match as _match
 from sketchanim.core import snapshots as _snap
 from sketchanim.core.pose2d import Pose2D
 
-from .db import APP_NAME, ClipInfo, Database, DatabaseError, default_path
+from .db import ClipInfo, Database, DatabaseError, default_path
+from .paths import data_dir  # re-exported: the window and its tests use library.data_dir
 
 STARTER_DB_FILENAME = "starter.sqlite"
 STARTER_TITLE = "Starter library"
@@ -47,15 +48,6 @@ MATCHES_FORMAT = "sketchanim.matches/1"
 class LibraryError(Exception):
     """The library cannot be opened or queried; the message is meant for the user."""
 
-
-def data_dir() -> Path:
-    """The user's data folder: ``$SKETCHANIM_DATA_DIR`` or ``user_data_dir("sketchanim")``."""
-    env = os.environ.get("SKETCHANIM_DATA_DIR")
-    if env:
-        return Path(env)
-    import platformdirs
-
-    return Path(platformdirs.user_data_dir(APP_NAME))
 
 
 def log_dir() -> Path:

@@ -61,7 +61,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 import uuid
 from dataclasses import dataclass, field, replace
@@ -805,15 +804,11 @@ def autosave_path(path) -> Path:
 def recovery_dir() -> Path:
     """Where autosaves of never-saved projects go: ``<data dir>/recovery``.
 
-    The data dir is ``$SKETCHANIM_DATA_DIR`` or ``platformdirs.user_data_dir("sketchanim")``
-    (:func:`sketchanim.storage.library.data_dir`).
+    The data dir is :func:`sketchanim.storage.paths.data_dir`.
     """
-    env = os.environ.get("SKETCHANIM_DATA_DIR")
-    if env:
-        return Path(env) / "recovery"
-    import platformdirs
+    from .paths import data_dir
 
-    return Path(platformdirs.user_data_dir("sketchanim")) / "recovery"
+    return data_dir() / "recovery"
 
 
 def recovery_available(path) -> bool:
