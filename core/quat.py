@@ -194,6 +194,13 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
     angles = np.asarray(angles, dtype=np.float64)
     half = np.radians(angles) * 0.5 if degrees else angles * 0.5
     c, s = np.cos(half), np.sin(half)
+    if _euler_kernel is not None and not _numba_config.DISABLE_JIT and angles.ndim >= 1 and angles.shape[-1] == 3:
+        # The same three-factor product, compiled (bit-identical: the same operations).
+        out = np.empty(angles.shape[:-1] + (4,))
+        axes = np.array([_AXIS[ax] for ax in order], dtype=np.int64)
+        _euler_kernel(np.ascontiguousarray(c).reshape(-1, 3), np.ascontiguousarray(s).reshape(-1, 3), axes,
+                      out.reshape(-1, 4))
+        return out
     out = None
     for k, ax in enumerate(order):
         q = np.zeros(angles.shape[:-1] + (4,))
@@ -201,6 +208,41 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
         q[..., _AXIS[ax]] = s[..., k]
         out = q if out is None else mul(out, q)
     return out
+
+
+def _euler_loop(c, s, axes, out):
+    """``mul(mul(q0, q1), q2)`` per row, ``q_k`` the half-angle quaternion ``(c_k, s_k e_axes[k])``
+    with zeros elsewhere: :func:`mul`'s arithmetic written out, zeros included (signed zeros
+    and all, so the result is the numpy chain's bit for bit)."""
+    for r in range(c.shape[0]):
+        qw, qx, qy, qz = 0.0, 0.0, 0.0, 0.0
+        for k in range(3):
+            bw = c[r, k]
+            bx = s[r, k] if axes[k] == 1 else 0.0
+            by = s[r, k] if axes[k] == 2 else 0.0
+            bz = s[r, k] if axes[k] == 3 else 0.0
+            if k == 0:
+                qw, qx, qy, qz = bw, bx, by, bz
+                continue
+            nw = qw * bw - qx * bx - qy * by - qz * bz
+            nx = qw * bx + qx * bw + qy * bz - qz * by
+            ny = qw * by - qx * bz + qy * bw + qz * bx
+            nz = qw * bz + qx * by - qy * bx + qz * bw
+            qw, qx, qy, qz = nw, nx, ny, nz
+        out[r, 0] = qw
+        out[r, 1] = qx
+        out[r, 2] = qy
+        out[r, 3] = qz
+
+
+try:  # numba is a dependency of the project; without it the numpy products run
+    import numba as _numba
+    from numba.core import config as _numba_config
+
+    _euler_kernel = _numba.njit(cache=True, nogil=True)(_euler_loop)
+except ImportError:  # pragma: no cover
+    _euler_kernel = None
+    _numba_config = None
 
 
 def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
