@@ -175,7 +175,11 @@ def read_bvh(path: str | os.PathLike) -> BvhDocument:
     raw = Path(path).read_bytes()
     extra: list[str] = []
     try:
-        text = raw.decode("utf-8-sig")
+        if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with its BOM (a Windows editor's "Unicode")
+            text = raw.decode("utf-16")
+            extra.append(f"{source}: UTF-16 text")
+        else:
+            text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         # Old exporters write joint names in a local code page; Latin-1 never fails.
         text = raw.decode("latin-1")
