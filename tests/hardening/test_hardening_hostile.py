@@ -145,8 +145,10 @@ def test_wrong_encodings(tmp_path):
     latin = read_bvh(write(tmp_path, "latin1.bvh", text.encode("latin-1")))
     assert latin.skeleton.names[1] == "Kn\u00e9e" and any("Latin-1" in w for w in latin.warnings)
     assert read_bvh(write(tmp_path, "bom8.bvh", b"\xef\xbb\xbf" + text.encode())).skeleton.names[1] == "Kn\u00e9e"
-    with pytest.raises(BvhError, match=r"utf16\.bvh, line 1: not a BVH file"):
-        read_bvh(write(tmp_path, "utf16.bvh", text.encode("utf-16")))
+    utf16 = read_bvh(write(tmp_path, "utf16.bvh", text.encode("utf-16")))
+    assert utf16.skeleton.names[1] == "Kn\u00e9e" and any("UTF-16" in w for w in utf16.warnings)
+    with pytest.raises(BvhError, match=r"odd\.bvh, line 1: not a BVH file"):  # BOM, then not UTF-16
+        read_bvh(write(tmp_path, "odd.bvh", b"\xff\xfe" + text.encode()))
 
 
 def test_empty_and_blank_files(tmp_path):
