@@ -1,0 +1,174 @@
+"""The audit log: hash chain, tamper detection (edit, delete, reorder, truncate), fsync'd appends,
+and the timeline history that logs every edit."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from sketchanim.core.timeline import Block
+from sketchanim.storage import audit
+from sketchanim.storage.audit import (GENESIS, AuditedHistory, AuditLog, AuditTamperedError, anchor, audit_path,
+                                      canonical_json, entry_hash, verify)
+
+
+def _log(tmp_path, n=5):
+    p = audit_path(tmp_path / "case.sketchanim")
+    log = AuditLog.open(p)
+    for k in range(n):
+        log.append("timeline.move", {"args": [k, 1.5 * k], "kwargs": {}, "note": "ü"})
+    return p, log
+
+
+def _lines(p):
+    return p.read_text(encoding="utf-8").splitlines()
+
+
+def _write(p, lines):
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def test_path_and_chain(tmp_path):
+    p, log = _log(tmp_path)
+    assert p.name == "case.sketchanim.audit.jsonl"
+    entries = [json.loads(x) for x in _lines(p)]
+    assert [e["n"] for e in entries] == list(range(5))
+    assert entries[0]["prev"] == GENESIS
+    for a, b in zip(entries, entries[1:]):
+        assert b["prev"] == a["hash"]
+    for e in entries:
+        # The hash is sha256 over the canonical JSON of the entry (with prev, without hash).
+        import hashlib
+
+        body = {k: v for k, v in e.items() if k != "hash"}
+        assert e["hash"] == hashlib.sha256(canonical_json(body).encode()).hexdigest() == entry_hash(e)
+        assert e["time"].endswith("Z") and e["action"] == "timeline.move"
+    v = verify(p)
+    assert v.ok and v.n_entries == 5 and v.first_bad_index is None and v.head == entries[-1]["hash"]
+    assert anchor(p) == {"entries": 5, "head": entries[-1]["hash"]} == anchor(log)
+    # Reopening continues the chain.
+    again = AuditLog.open(p)
+    e = again.append("report", {"out": "r.html"})
+    assert e["n"] == 5 and e["prev"] == entries[-1]["hash"] and verify(p).ok
+
+
+def test_edited_parameters_are_detected(tmp_path):
+    p, _ = _log(tmp_path)
+    lines = _lines(p)
+    e = json.loads(lines[2])
+    e["params"]["args"][1] = 99.0
+    lines[2] = canonical_json(e)
+    _write(p, lines)
+    v = verify(p)
+    assert not v.ok and v.first_bad_index == 2 and "edited" in v.reason
+    with pytest.raises(AuditTamperedError, match="entry 2"):
+        AuditLog.open(p)
+    # Opened for reading only, it refuses appends.
+    ro = AuditLog.open(p, strict=False)
+    assert not ro.verification.ok and len(ro.entries) == 5
+    with pytest.raises(AuditTamperedError):
+        ro.append("timeline.move", {})
+
+
+def test_edit_with_recomputed_hash_breaks_the_next_link(tmp_path):
+    p, _ = _log(tmp_path)
+    lines = _lines(p)
+    e = json.loads(lines[1])
+    e["action"] = "timeline.remove"
+    e["hash"] = entry_hash(e)
+    lines[1] = canonical_json(e)
+    _write(p, lines)
+    v = verify(p)
+    assert not v.ok and v.first_bad_index == 2 and "prev" in v.reason
+
+
+def test_deleted_and_reordered_entries_are_detected(tmp_path):
+    p, _ = _log(tmp_path)
+    lines = _lines(p)
+    _write(p, lines[:2] + lines[3:])
+    v = verify(p)
+    assert not v.ok and v.first_bad_index == 2
+    _write(p, [lines[0], lines[2], lines[1]] + lines[3:])
+    v = verify(p)
+    assert not v.ok and v.first_bad_index == 1
+    _write(p, lines[1:])
+    assert verify(p).first_bad_index == 0
+    _write(p, lines[:3] + ["not json"] + lines[4:])
+    v = verify(p)
+    assert not v.ok and v.first_bad_index == 3 and "not a JSON entry" in v.reason
+
+
+def test_truncation_is_detected_against_an_anchor(tmp_path):
+    p, log = _log(tmp_path)
+    a = anchor(log)
+    lines = _lines(p)
+    _write(p, lines[:-1])
+    assert verify(p).ok  # a chain alone cannot know it lost its tail
+    v = verify(p, anchor=a)
+    assert not v.ok and v.first_bad_index == 4 and "removed from the end" in v.reason
+    # A log rewritten from scratch with fresh hashes is caught by the anchor's head.
+    p.unlink()
+    fresh = AuditLog.open(p)
+    for k in range(5):
+        fresh.append("timeline.move", {"forged": k})
+    v = verify(p, anchor=a)
+    assert not v.ok and "rewritten" in v.reason
+
+
+def test_appends_are_fsynced(tmp_path, monkeypatch):
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(audit.os, "fsync", lambda fd: (calls.append(fd), real(fd)))
+    p = audit_path(tmp_path / "x.sketchanim")
+    log = AuditLog.open(p)
+    log.append("a", {})
+    n_first = len(calls)
+    log.append("b", {})
+    assert n_first >= 2  # the line, then the new file's folder
+    assert len(calls) == n_first + 1
+
+
+def test_two_writers_chain_on_the_file(tmp_path):
+    p = audit_path(tmp_path / "x.sketchanim")
+    a, b = AuditLog.open(p), AuditLog.open(p)
+    a.append("one", {})
+    b.append("two", {})  # b read an empty log, but chains on what is in the file
+    a.append("three", {})
+    v = verify(p)
+    assert v.ok and v.n_entries == 3
+    assert [e["action"] for e in audit.read_entries(p)] == ["one", "two", "three"]
+
+
+def test_bad_params_are_refused(tmp_path):
+    log = AuditLog.open(tmp_path / "x.audit.jsonl")
+    with pytest.raises(audit.AuditError, match="not JSON"):
+        log.append("x", {"v": float("nan")})
+    with pytest.raises(audit.AuditError, match="non-empty"):
+        log.append("", {})
+    assert not (tmp_path / "x.audit.jsonl").exists()
+    with pytest.raises(audit.AuditError, match="no audit log"):
+        AuditLog.open(tmp_path / "none.jsonl", create=False)
+
+
+def test_audited_history_logs_every_edit(tmp_path):
+    p = audit_path(tmp_path / "x.sketchanim")
+    h = AuditedHistory(AuditLog.open(p))
+    blk = Block(0, 99, 0.0, 120.0, clip_id=3, source="a.bvh")
+    h.do("add", blk)
+    h.do("move", 0, 1.25)
+    h.undo()
+    h.redo()
+    with pytest.raises(Exception):
+        h.do("move", 7, 1.0)  # fails: not logged
+    entries = audit.read_entries(p)
+    assert [e["action"] for e in entries] == ["timeline.add", "timeline.move", "timeline.undo", "timeline.redo"]
+    assert entries[1]["params"]["args"] == [0, 1.25]
+    assert entries[0]["params"]["args"][0]["sketchanim.block"]["clip_id"] == 3
+    assert verify(p).ok
+    # The audit log's params are the project's edit log: replaying them gives the same timeline.
+    from sketchanim.storage.project import RecordingHistory
+
+    replay = RecordingHistory.replay([{"op": e["action"].split(".", 1)[1], "params": e["params"]} for e in entries])
+    assert replay.current.blocks[0].start == h.current.blocks[0].start == 1.25
