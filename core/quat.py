@@ -192,14 +192,16 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
     """
     order = _check_order(order)
     angles = np.asarray(angles, dtype=np.float64)
+    fast = _euler_kernel is not None and not _numba_config.DISABLE_JIT and angles.ndim >= 1 and angles.shape[-1] == 3
+    if fast:  # one copy here rather than two of the cosines and sines (elementwise: same values)
+        angles = np.ascontiguousarray(angles)
     half = np.radians(angles) * 0.5 if degrees else angles * 0.5
     c, s = np.cos(half), np.sin(half)
-    if _euler_kernel is not None and not _numba_config.DISABLE_JIT and angles.ndim >= 1 and angles.shape[-1] == 3:
+    if fast:
         # The same three-factor product, compiled (bit-identical: the same operations).
         out = np.empty(angles.shape[:-1] + (4,))
         axes = np.array([_AXIS[ax] for ax in order], dtype=np.int64)
-        _euler_kernel(np.ascontiguousarray(c).reshape(-1, 3), np.ascontiguousarray(s).reshape(-1, 3), axes,
-                      out.reshape(-1, 4))
+        _euler_kernel(c.reshape(-1, 3), s.reshape(-1, 3), axes, out.reshape(-1, 4))
         return out
     out = None
     for k, ax in enumerate(order):
