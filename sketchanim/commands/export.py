@@ -48,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from sketchanim.core.timeline import TimelineError
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.export import EXPORT_SUFFIXES, ExportError, export
+    from sketchanim.storage.scene import SceneError, apply_project_context
     from sketchanim.storage.sequence import SequenceError, compose_sequence, load_timeline
 
     src = Path(args.input)
@@ -68,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             timeline = load_timeline(src, db)
             composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock)
-        except (SequenceError, TimelineError) as exc:
+            # A project's calibration and scene placement (storage/scene.py) belong to its export.
+            composed = apply_project_context(composed, src)
+        except (SequenceError, TimelineError, SceneError) as exc:
             raise UserError(str(exc) if str(src) in str(exc) else f"{src}: {exc}") from None
         except OSError as exc:
             raise UserError(f"{src}: {exc.strerror or exc}") from None

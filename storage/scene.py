@@ -1,0 +1,428 @@
+"""Scene context of a reconstruction: meshes, floor plans / photos on the ground, block placement.
+
+Stored in a project's ``settings["scene"]`` (free JSON values that the project file keeps)::
+
+    {"meshes": [{"path": "room.obj", "sha256": "...", "scale": 1.0, "up_axis": "y",
+                 "position": [x, y, z], "yaw_deg": 0.0, "label": "room"}],
+     "images": [{"path": "plan.png", "sha256": "...", "metres_per_pixel": 0.01,
+                 "origin_px": [u, v], "position": [x, z], "yaw_deg": 0.0, "label": "floor plan"}],
+     "placements": [{"block": 0, "position": [x, z], "facing_deg": 90.0}]}
+
+- A **mesh** is any file ``pyvista.read`` opens (OBJ, PLY, STL, VTK, glTF/GLB, ...). Its
+  coordinates times ``scale`` are metres; ``up_axis`` ``"z"`` turns a Z-up file to Y up
+  (``(x, y, z) -> (x, z, -y)``); then it is turned by ``yaw_deg`` about +Y and moved by
+  ``position``.
+- An **image** lies flat on the ground (``y = 0``): pixel ``(u, v)`` (x right, y down) is at
+  ``((u - u0) * m, (v - v0) * m)`` in its own plane (image right -> world +X, image down ->
+  world +Z), turned by ``yaw_deg`` and moved so that ``origin_px = (u0, v0)`` (default: the
+  image centre) lies at world ``position = (x, z)``; ``m`` is ``metres_per_pixel``.
+- A **placement** states where the subject is on the ground at the first frame of block
+  ``block`` (its root's horizontal position, metres) and where it faces (``facing_deg``:
+  heading about +Y, 0 = +Z, 90 = +X, the convention of :func:`sketchanim.core.quat.yaw`).
+  The composition aligns every block to the one before it (root continuity), so one placement
+  fixes the whole reconstruction: the earliest placed block (in time) moves and turns the
+  composed animation rigidly (:func:`place`); any later placement is a stated position the
+  report compares with where the composition has the subject (:func:`placement_residuals`).
+
+Paths are stored relative to the project's folder when the file lies inside it, else absolute;
+every file's sha256 is kept so the report can show that the scene is the one imported.
+
+:func:`apply_context` is what an export of a project applies after composing: the calibration
+(``settings["calibration"]``, :mod:`sketchanim.core.calibrate`) and then the placement.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from sketchanim.core import quat
+from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate
+from sketchanim.core.compose import Composed
+from sketchanim.core.skeleton import Motion
+
+__all__ = [
+    "SceneError",
+    "MeshItem",
+    "ImageItem",
+    "Placement",
+    "Scene",
+    "file_sha256",
+    "import_mesh",
+    "import_image",
+    "scene_of",
+    "with_scene",
+    "calibration_of",
+    "with_calibration",
+    "mesh_polydata",
+    "image_plane",
+    "place",
+    "placement_residuals",
+    "apply_context",
+    "apply_project_context",
+]
+
+
+class SceneError(ValueError):
+    """A scene file or value that cannot be used (names the file or the field)."""
+
+
+def file_sha256(path) -> str:
+    """sha256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _vec(v, n: int, what: str) -> tuple[float, ...]:
+    try:
+        a = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: must be a list of {n} numbers, got {v!r}") from None
+    if len(a) != n or not all(math.isfinite(x) for x in a):
+        raise SceneError(f"{what}: must be a list of {n} finite numbers, got {v!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class MeshItem:
+    path: Path
+    sha256: str
+    scale: float = 1.0
+    up_axis: str = "y"
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_deg: float = 0.0
+    label: str = ""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise SceneError(f"{self.path}: scale must be a positive number, got {self.scale!r}")
+        if self.up_axis not in ("y", "z"):
+            raise SceneError(f"{self.path}: up_axis must be 'y' or 'z', got {self.up_axis!r}")
+        object.__setattr__(self, "path", Path(self.path))
+        object.__setattr__(self, "position", _vec(self.position, 3, f"{self.path}: position"))
+
+
+@dataclass(frozen=True)
+class ImageItem:
+    path: Path
+    sha256: str
+    metres_per_pixel: float
+    size_px: tuple[int, int]
+    origin_px: tuple[float, float] | None = None
+    position: tuple[float, float] = (0.0, 0.0)
+    yaw_deg: float = 0.0
+    label: str = ""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.metres_per_pixel) and self.metres_per_pixel > 0):
+            raise SceneError(f"{self.path}: metres_per_pixel must be a positive number, got {self.metres_per_pixel!r}")
+        object.__setattr__(self, "path", Path(self.path))
+        object.__setattr__(self, "position", _vec(self.position, 2, f"{self.path}: position"))
+        if self.origin_px is not None:
+            object.__setattr__(self, "origin_px", _vec(self.origin_px, 2, f"{self.path}: origin_px"))
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        return self.origin_px if self.origin_px is not None else (self.size_px[0] / 2, self.size_px[1] / 2)
+
+    def corners(self) -> np.ndarray:
+        """World corners ``[4, 3]`` (top-left, top-right, bottom-right, bottom-left pixels), y = 0."""
+        w, h = self.size_px
+        u0, v0 = self.origin
+        m = self.metres_per_pixel
+        local = np.array([[0 - u0, 0 - v0], [w - u0, 0 - v0], [w - u0, h - v0], [0 - u0, h - v0]]) * m
+        out = np.zeros((4, 3))
+        out[:, 0], out[:, 2] = local[:, 0], local[:, 1]
+        out = _yaw_rotate(out, self.yaw_deg)
+        out[:, 0] += self.position[0]
+        out[:, 2] += self.position[1]
+        return out
+
+
+@dataclass(frozen=True)
+class Placement:
+    block: int
+    position: tuple[float, float]
+    facing_deg: float
+
+    def __post_init__(self):
+        if isinstance(self.block, bool) or int(self.block) != self.block or self.block < 0:
+            raise SceneError(f"placement: block must be a block index >= 0, got {self.block!r}")
+        object.__setattr__(self, "block", int(self.block))
+        object.__setattr__(self, "position", _vec(self.position, 2, f"placement of block {self.block}: position"))
+        if not math.isfinite(float(self.facing_deg)):
+            raise SceneError(f"placement of block {self.block}: facing_deg must be finite")
+        object.__setattr__(self, "facing_deg", float(self.facing_deg))
+
+
+@dataclass(frozen=True)
+class Scene:
+    meshes: tuple[MeshItem, ...] = ()
+    images: tuple[ImageItem, ...] = ()
+    placements: tuple[Placement, ...] = ()
+
+    @property
+    def empty(self) -> bool:
+        return not (self.meshes or self.images or self.placements)
+
+    def to_dict(self, base_dir=None) -> dict:
+        def rel(p: Path) -> str:
+            p = Path(p).resolve()
+            if base_dir is not None:
+                try:
+                    return p.relative_to(Path(base_dir).resolve()).as_posix()
+                except ValueError:
+                    pass
+            return str(p)
+
+        return {
+            "meshes": [{"path": rel(m.path), "sha256": m.sha256, "scale": m.scale, "up_axis": m.up_axis,
+                        "position": list(m.position), "yaw_deg": m.yaw_deg, "label": m.label} for m in self.meshes],
+            "images": [{"path": rel(i.path), "sha256": i.sha256, "metres_per_pixel": i.metres_per_pixel,
+                        "size_px": list(i.size_px), "origin_px": None if i.origin_px is None else list(i.origin_px),
+                        "position": list(i.position), "yaw_deg": i.yaw_deg, "label": i.label} for i in self.images],
+            "placements": [{"block": p.block, "position": list(p.position), "facing_deg": p.facing_deg}
+                           for p in self.placements],
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping | None, base_dir=None) -> "Scene":
+        from .project import ProjectError, resolve_path
+
+        if not d:
+            return cls()
+        if not isinstance(d, Mapping):
+            raise SceneError(f"settings.scene must be an object, got {type(d).__name__}")
+
+        def path(v, at):
+            try:
+                return resolve_path(v, None if base_dir is None else Path(base_dir), "<scene>", at)
+            except ProjectError as exc:
+                raise SceneError(str(exc)) from None
+
+        try:
+            meshes = tuple(MeshItem(path(m["path"], f"scene.meshes[{k}].path"), str(m["sha256"]),
+                                    float(m.get("scale", 1.0)), str(m.get("up_axis", "y")),
+                                    m.get("position", (0, 0, 0)), float(m.get("yaw_deg", 0.0)), str(m.get("label", "")))
+                           for k, m in enumerate(d.get("meshes", [])))
+            images = tuple(ImageItem(path(i["path"], f"scene.images[{k}].path"), str(i["sha256"]),
+                                     float(i["metres_per_pixel"]), tuple(int(x) for x in i["size_px"]),
+                                     i.get("origin_px"), i.get("position", (0, 0)), float(i.get("yaw_deg", 0.0)),
+                                     str(i.get("label", "")))
+                           for k, i in enumerate(d.get("images", [])))
+            placements = tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
+                               for p in d.get("placements", []))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, SceneError):
+                raise
+            raise SceneError(f"settings.scene: malformed entry ({exc!r})") from None
+        return cls(meshes, images, placements)
+
+
+def import_mesh(path, *, scale: float = 1.0, up_axis: str = "y", position=(0.0, 0.0, 0.0), yaw_deg: float = 0.0,
+                label: str = "") -> MeshItem:
+    """A mesh file as a scene item (read once with pyvista to check it opens and has points)."""
+    p = Path(path)
+    if not p.is_file():
+        raise SceneError(f"{p}: no such file")
+    item = MeshItem(p.resolve(), file_sha256(p), float(scale), str(up_axis), position, float(yaw_deg), label or p.name)
+    mesh = mesh_polydata(item)
+    if mesh.n_points == 0:
+        raise SceneError(f"{p}: the mesh has no points")
+    return item
+
+
+def import_image(path, metres_per_pixel: float, *, origin_px=None, position=(0.0, 0.0), yaw_deg: float = 0.0,
+                 label: str = "") -> ImageItem:
+    """A floor plan or photo (PNG, JPEG, ...) to lay on the ground at ``metres_per_pixel``."""
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    try:
+        with Image.open(p) as im:
+            size = (int(im.size[0]), int(im.size[1]))
+    except FileNotFoundError:
+        raise SceneError(f"{p}: no such file") from None
+    except (UnidentifiedImageError, OSError) as exc:
+        raise SceneError(f"{p}: not an image this sketchanim reads ({exc})") from None
+    return ImageItem(p.resolve(), file_sha256(p), float(metres_per_pixel), size, origin_px, position, float(yaw_deg),
+                     label or p.name)
+
+
+def scene_of(project, base_dir=None) -> Scene:
+    """The scene stored in a project's settings (empty when none)."""
+    return Scene.from_dict(dict(project.settings).get("scene"), base_dir)
+
+
+def with_scene(project, scene: Scene, base_dir=None):
+    """A copy of ``project`` with ``scene`` in its settings (paths relative to ``base_dir``,
+    the project's folder, where inside it)."""
+    settings = dict(project.settings)
+    settings["scene"] = scene.to_dict(base_dir)
+    return replace(project, settings=settings)
+
+
+def calibration_of(project_or_settings) -> Calibration | None:
+    """The calibration in a project's settings (``settings["calibration"]``), or None."""
+    s = getattr(project_or_settings, "settings", project_or_settings) or {}
+    d = dict(s).get("calibration")
+    if not d:
+        return None
+    try:
+        return Calibration.from_dict(d)
+    except CalibrationError as exc:
+        raise SceneError(f"settings.calibration: {exc}") from None
+
+
+def with_calibration(project, calibration: Calibration | None):
+    """A copy of ``project`` with ``calibration`` (None removes it)."""
+    settings = dict(project.settings)
+    if calibration is None:
+        settings.pop("calibration", None)
+    else:
+        settings["calibration"] = calibration.to_dict()
+    return replace(project, settings=settings)
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def _yaw_rotate(points: np.ndarray, yaw_deg: float) -> np.ndarray:
+    t = math.radians(yaw_deg)
+    c, s = math.cos(t), math.sin(t)
+    out = np.array(points, dtype=np.float64)
+    x, z = out[..., 0].copy(), out[..., 2].copy()
+    # Rotation about +Y: +Z goes to (sin t, 0, cos t).
+    out[..., 0] = c * x + s * z
+    out[..., 2] = -s * x + c * z
+    return out
+
+
+def mesh_polydata(item: MeshItem):
+    """The mesh in world coordinates (metres, Y up) as ``pyvista.PolyData``."""
+    import pyvista as pv
+
+    try:
+        data = pv.read(str(item.path))
+    except Exception as exc:  # pyvista raises ValueError/IOError/VTK errors for unknown or bad files
+        raise SceneError(f"{item.path}: cannot be read as a mesh ({exc})") from None
+    if isinstance(data, pv.MultiBlock):
+        data = data.combine()
+    if not isinstance(data, pv.PolyData):
+        data = data.extract_surface()
+    pts = np.asarray(data.points, dtype=np.float64) * item.scale
+    if item.up_axis == "z":
+        pts = np.stack([pts[:, 0], pts[:, 2], -pts[:, 1]], axis=1)
+    pts = _yaw_rotate(pts, item.yaw_deg) + np.asarray(item.position)
+    out = data.copy()
+    out.points = pts
+    return out
+
+
+def image_plane(item: ImageItem):
+    """``(pyvista.PolyData quad with texture coordinates, pyvista.Texture)`` of an image on the ground."""
+    import pyvista as pv
+
+    c = item.corners()
+    quad = pv.PolyData(c, faces=np.array([4, 0, 1, 2, 3]))
+    # VTK textures start at the bottom-left of the image; pixel row 0 is the top.
+    quad.active_texture_coordinates = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
+    try:
+        tex = pv.read_texture(str(item.path))
+    except Exception as exc:
+        raise SceneError(f"{item.path}: cannot be read as an image ({exc})") from None
+    return quad, tex
+
+
+def _rigid(motion: Motion, theta: float, d: np.ndarray) -> Motion:
+    q = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0])
+    rot = np.array(motion.rotations)
+    rot[:, 0] = quat.mul(np.broadcast_to(q, rot[:, 0].shape), rot[:, 0])
+    root = quat.rotate(np.broadcast_to(q, motion.root_positions.shape[:-1] + (4,)), motion.root_positions) + d
+    return Motion(motion.skeleton, rot, root, motion.fps, motion.translations)
+
+
+def _anchor(composed: Composed, scene: Scene) -> Placement | None:
+    lay = composed.layout
+    placed = {p.block: p for p in scene.placements}
+    for k in lay.order:
+        if k in placed:
+            return placed[k]
+    bad = [p.block for p in scene.placements if p.block >= len(lay.first)]
+    if bad:
+        raise SceneError(f"placement of block {bad[0]}: the timeline has {len(lay.first)} blocks")
+    return None
+
+
+def place(composed: Composed, scene: Scene) -> Composed:
+    """``composed`` moved and turned rigidly so the earliest placed block starts where its
+    placement says (root's horizontal position and heading); unchanged without placements."""
+    p = _anchor(composed, scene)
+    if p is None:
+        return composed
+    m = composed.motion
+    f0 = composed.layout.first[p.block]
+    heading = float(quat.yaw(m.rotations[f0, 0]))
+    theta = math.radians(p.facing_deg) - heading
+    q = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0])
+    r = quat.rotate(q, m.root_positions[f0])
+    d = np.array([p.position[0] - r[0], 0.0, p.position[1] - r[2]])
+    return replace(composed, motion=_rigid(m, theta, d))
+
+
+def placement_residuals(composed: Composed, scene: Scene) -> list[dict]:
+    """Per placement: where the (placed) composition has the subject at that block's first
+    frame and how far that is from the stated placement (metres, degrees)."""
+    out = []
+    m = composed.motion
+    lay = composed.layout
+    for p in scene.placements:
+        if p.block >= len(lay.first):
+            raise SceneError(f"placement of block {p.block}: the timeline has {len(lay.first)} blocks")
+        f0 = lay.first[p.block]
+        root = m.root_positions[f0]
+        heading = math.degrees(float(quat.yaw(m.rotations[f0, 0])))
+        dpos = math.hypot(root[0] - p.position[0], root[2] - p.position[1])
+        dface = (heading - p.facing_deg + 180.0) % 360.0 - 180.0
+        out.append({"block": p.block, "frame": int(f0), "stated_position": list(p.position),
+                    "stated_facing_deg": p.facing_deg, "composed_position": [float(root[0]), float(root[2])],
+                    "composed_facing_deg": heading, "distance_m": dpos, "facing_error_deg": dface})
+    return out
+
+
+def apply_context(composed: Composed, settings: Mapping[str, Any] | None, base_dir=None) -> Composed:
+    """What a project's settings change in its composed animation, in order: the calibration
+    (``settings["calibration"]``), then the scene placement (``settings["scene"]``)."""
+    settings = dict(settings or {})
+    cal = calibration_of(settings)
+    if cal is not None:
+        try:
+            composed = replace(composed, motion=calibrate(composed.motion, cal))
+        except CalibrationError as exc:
+            raise SceneError(f"settings.calibration: {exc}") from None
+    sd = settings.get("scene") or {}
+    try:
+        placements = tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
+                           for p in (sd.get("placements") or []))
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise SceneError(f"settings.scene.placements: malformed entry ({exc!r})") from None
+    return place(composed, Scene(placements=placements))
+
+
+def apply_project_context(composed: Composed, project_path) -> Composed:
+    """:func:`apply_context` with the settings of the project file ``project_path`` (what
+    ``sketchanim export PROJECT.sketchanim`` applies); a sequence file is returned unchanged."""
+    from .project import PROJECT_SUFFIX, load_project
+
+    p = Path(project_path)
+    if p.suffix.lower() != PROJECT_SUFFIX:
+        return composed
+    return apply_context(composed, load_project(p).settings, p.resolve().parent)
