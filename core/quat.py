@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ._jit import Kernel
+
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 
@@ -192,7 +194,8 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
     """
     order = _check_order(order)
     angles = np.asarray(angles, dtype=np.float64)
-    fast = _euler_kernel is not None and not _numba_config.DISABLE_JIT and angles.ndim >= 1 and angles.shape[-1] == 3
+    kernel = _euler_kernel.get() if angles.ndim >= 1 and angles.shape[-1] == 3 else None
+    fast = kernel is not None
     if fast:  # one copy here rather than two of the cosines and sines (elementwise: same values)
         angles = np.ascontiguousarray(angles)
     half = np.radians(angles) * 0.5 if degrees else angles * 0.5
@@ -201,7 +204,7 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
         # The same three-factor product, compiled (bit-identical: the same operations).
         out = np.empty(angles.shape[:-1] + (4,))
         axes = np.array([_AXIS[ax] for ax in order], dtype=np.int64)
-        _euler_kernel(c.reshape(-1, 3), s.reshape(-1, 3), axes, out.reshape(-1, 4))
+        kernel(c.reshape(-1, 3), s.reshape(-1, 3), axes, out.reshape(-1, 4))
         return out
     out = None
     for k, ax in enumerate(order):
@@ -237,14 +240,7 @@ def _euler_loop(c, s, axes, out):
         out[r, 3] = qz
 
 
-try:  # numba is a dependency of the project; without it the numpy products run
-    import numba as _numba
-    from numba.core import config as _numba_config
-
-    _euler_kernel = _numba.njit(cache=True, nogil=True)(_euler_loop)
-except ImportError:  # pragma: no cover
-    _euler_kernel = None
-    _numba_config = None
+_euler_kernel = Kernel(_euler_loop)  # compiled on first use; None without numba
 
 
 def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:

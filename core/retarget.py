@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from . import quat
+from ._jit import Kernel
 from .skeleton import CANONICAL, CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL, Motion, canonical_skeleton, world_positions
 
 __all__ = ["Retargeted", "retarget", "fk_error"]
@@ -106,10 +107,11 @@ def _subtree_size(j: int) -> int:
 def _kabsch(rest: np.ndarray, vecs: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Rotations ``[F, 3, 3]`` best turning the rows of ``rest [K, 3]`` onto ``vecs [F, K, 3]``
     (least squares with per-row ``weights [K]``)."""
-    if _horn is None or _numba_config.DISABLE_JIT:
+    horn = _horn.get()
+    if horn is None:
         return _kabsch_svd(rest, vecs, weights)
     out = np.empty((len(vecs), 3, 3))
-    _horn(np.ascontiguousarray(rest, dtype=np.float64), np.ascontiguousarray(vecs, dtype=np.float64),
+    horn(np.ascontiguousarray(rest, dtype=np.float64), np.ascontiguousarray(vecs, dtype=np.float64),
           np.ascontiguousarray(weights, dtype=np.float64), out)
     return out
 
@@ -213,14 +215,7 @@ def _horn_py(rest, vecs, weights, out):
         out[f, 2, 2] = 1 - 2 * (x * x + y * y)
 
 
-try:  # numba is a dependency of the project; without it the SVD runs
-    import numba as _numba
-    from numba.core import config as _numba_config
-
-    _horn = _numba.njit(cache=True, nogil=True)(_horn_py)
-except ImportError:  # pragma: no cover
-    _horn = None
-    _numba_config = None
+_horn = Kernel(_horn_py)  # compiled on first use; None without numba (the SVD runs)
 
 
 def _kabsch_svd(rest: np.ndarray, vecs: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -280,8 +275,9 @@ def retarget(positions: np.ndarray, fps: float) -> Retargeted:
         offsets[kids] = dirs * lengths[kids, None]
     # Hierarchy order: every parent's world rotation is known before its children need it.
     lrot = np.empty((f, N_CANONICAL, 4))
-    if _local_kernel is not None and not _numba_config.DISABLE_JIT:
-        _local_kernel(np.ascontiguousarray(p), grot, offsets, _KIND, _AIM_CHILD, par.astype(np.int64), lrot)
+    local = _local_kernel.get()
+    if local is not None:
+        local(np.ascontiguousarray(p), grot, offsets, _KIND, _AIM_CHILD, par.astype(np.int64), lrot)
     else:
         _local_rotations_np(p, grot, offsets, lrot)
     lrot = quat.unroll(quat.normalize(lrot), axis=0)
@@ -390,7 +386,4 @@ def _local_loop(p, grot, offsets, kind, aim_child, parents, lrot):
             grot[f, j, 3] = gw * lz + gx * ly - gy * lx + gz * lw
 
 
-try:
-    _local_kernel = _numba.njit(cache=True, nogil=True)(_local_loop) if _horn is not None else None
-except NameError:  # pragma: no cover
-    _local_kernel = None
+_local_kernel = Kernel(_local_loop)  # compiled on first use; None without numba

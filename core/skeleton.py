@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import quat
+from ._jit import Kernel
 
 # The canonical skeleton of shared/spec/FORMATS.md: (name, parent). Order is fixed: array
 # indices in every stored blob refer to it, so only ever append.
@@ -228,7 +229,8 @@ def forward_kinematics(motion: Motion, joints=None) -> tuple[np.ndarray, np.ndar
     """
     sk = motion.skeleton
     sel = None if joints is None else np.asarray(joints, dtype=np.int64).reshape(-1)
-    if _fk_kernel is None or _numba_config.DISABLE_JIT:
+    kernel = _fk_kernel.get()
+    if kernel is None:
         grot, gpos = _forward_kinematics_np(motion)
         return (grot, gpos) if sel is None else (grot[:, sel], gpos[:, sel])
     j = sk.n_joints
@@ -248,7 +250,7 @@ def forward_kinematics(motion: Motion, joints=None) -> tuple[np.ndarray, np.ndar
     f = motion.n_frames
     grot = np.empty((f, j, 4))
     gpos = np.empty((f, j, 3))
-    _fk_kernel(np.ascontiguousarray(motion.rotations), np.ascontiguousarray(motion.root_positions), offs, has_tr,
+    kernel(np.ascontiguousarray(motion.rotations), np.ascontiguousarray(motion.root_positions), offs, has_tr,
                parents, need, grot, gpos)
     return (grot, gpos) if sel is None else (grot[:, sel], gpos[:, sel])
 
@@ -305,14 +307,7 @@ def _fk_loop(lrot, root, offs, has_tr, parents, need, grot, gpos):
             grot[f, k, 3] = aw * bz + ax * by - ay * bx + az * bw
 
 
-try:  # numba is a dependency of the project; without it the numpy reference runs
-    import numba as _numba
-    from numba.core import config as _numba_config
-
-    _fk_kernel = _numba.njit(cache=True, nogil=True)(_fk_loop)
-except ImportError:  # pragma: no cover
-    _fk_kernel = None
-    _numba_config = None
+_fk_kernel = Kernel(_fk_loop)  # compiled on first use; None without numba
 
 
 def world_positions(motion: Motion, joints=None) -> np.ndarray:

@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from sketchanim.core import quat
+from sketchanim.core._jit import Kernel
 from sketchanim.core.skeleton import Motion, Skeleton, world_positions
 
 __all__ = [
@@ -316,12 +317,13 @@ def _bone_rotations(c: np.ndarray, order: str, angles: np.ndarray) -> np.ndarray
     differently (within 1 ulp). About 10x faster than the numpy chain on CMU takes.
     """
     angles = np.asarray(angles, dtype=np.float64)
-    if _bone_kernel is None or _numba_config.DISABLE_JIT or angles.ndim != 2:
+    kernel = _bone_kernel.get() if angles.ndim == 2 else None
+    if kernel is None:
         return _conjugate(c, _compose(order, angles))
     half = angles / 2
     axes = np.array(["xyz".index(a) + 1 for a in order], dtype=np.int64)
     out = np.empty((len(angles), 4))
-    _bone_kernel(np.asarray(c, dtype=np.float64), np.cos(half), np.sin(half), axes, out)
+    kernel(np.asarray(c, dtype=np.float64), np.cos(half), np.sin(half), axes, out)
     return out
 
 
@@ -362,14 +364,7 @@ def _bone_loop(c, cs, sn, axes, out):
         out[f, 3] = rz / n
 
 
-try:  # numba is a dependency of the project; without it the numpy chain runs
-    import numba as _numba
-    from numba.core import config as _numba_config
-
-    _bone_kernel = _numba.njit(cache=True, nogil=True)(_bone_loop)
-except ImportError:  # pragma: no cover
-    _bone_kernel = None
-    _numba_config = None
+_bone_kernel = Kernel(_bone_loop)  # compiled on first use; None without numba
 
 
 # ---------------------------------------------------------------------------------------------
@@ -661,7 +656,7 @@ def _parse_regular(lines: list[str], start: int, counts: dict[str, int]):
     (:func:`_amc_scan_py`) handles plain ASCII bodies without comments and hands anything it
     is not sure of back to the reference parser. About 10x faster than it on CMU files.
     """
-    if _amc_scan is None or _numba_config.DISABLE_JIT:
+    if _amc_scan.get() is None:
         return _parse_regular_py(lines, start, counts)
     fast = _parse_regular_fast(lines, start, counts)
     return _parse_regular_py(lines, start, counts) if fast is None else fast
@@ -705,7 +700,7 @@ def _parse_regular_fast(lines: list[str], start: int, counts: dict[str, int]):
     ids = np.empty(cap_tok // width + 1, np.int64)
     vals = np.empty(cap_tok // width * n_num + n_num)
     slow = np.zeros((_AMC_SLOW_CAPACITY, 3), np.int64)
-    n_tok, n_slow, ok = _amc_scan(buf, slot, names, name_off, ids, vals, slow, _POW10)
+    n_tok, n_slow, ok = _amc_scan.get()(buf, slot, names, name_off, ids, vals, slow, _POW10)
     if not ok or n_tok == 0 or n_tok % width or n_slow > _AMC_SLOW_CAPACITY:
         return None
     f = n_tok // width
@@ -910,14 +905,7 @@ def _amc_scan_py(buf, slot, names, name_off, ids, vals, slow, pow10):
     return ntok, nslow, True
 
 
-try:  # numba is a dependency of the project; without it the reference parser runs
-    import numba as _numba
-    from numba.core import config as _numba_config
-
-    _amc_scan = _numba.njit(cache=True, nogil=True)(_amc_scan_py)
-except ImportError:  # pragma: no cover
-    _amc_scan = None
-    _numba_config = None
+_amc_scan = Kernel(_amc_scan_py)  # compiled on first use; None without numba (reference parser)
 
 
 def _parse_lines(path: Path, lines: list[str], start: int, counts: dict[str, int], asf_source: str, warnings: list[str]):

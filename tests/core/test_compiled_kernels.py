@@ -57,17 +57,27 @@ def test_horn_matches_svd_kabsch_including_planar_children():
         np.testing.assert_allclose(np.linalg.det(got), 1.0, atol=1e-12)
 
 
-def test_local_rotation_kernel_matches_numpy_reference():
+def test_local_rotation_kernel_matches_numpy_reference(monkeypatch):
     rng = np.random.default_rng(5)
     rot = quat.normalize(rng.normal(size=(40, 18, 4)) * [3.0, 1, 1, 1])
     p = sk.world_positions(Motion(canonical_skeleton(), rot, rng.normal(size=(40, 3)), 30.0))
     p[3, 4] = p[3, 3] - (p[3, 4] - p[3, 3])  # a bone turned onto the opposite of its rest direction
     a = rt.retarget(p, 30.0)
-    kernel, rt._local_kernel = rt._local_kernel, None
-    try:
-        b = rt.retarget(p, 30.0)
-    finally:
-        rt._local_kernel = kernel
+    monkeypatch.setattr(rt._local_kernel, "get", lambda: None)
+    b = rt.retarget(p, 30.0)
     np.testing.assert_allclose(a.motion.rotations, b.motion.rotations, rtol=0, atol=1e-13)
     assert a.mean_error == pytest.approx(b.mean_error, abs=1e-13)
     assert CANONICAL.n_joints == 18
+
+
+def test_kernels_fall_back_to_numpy_when_disabled(monkeypatch):
+    """With the JIT off every caller takes its numpy path and gets the same numbers."""
+    m = _motion(seed=9)
+    angles = np.random.default_rng(2).uniform(-200, 200, (30, 3))
+    fast_fk, fast_e = forward_kinematics(m), quat.from_euler(angles, "ZXY")
+    from numba.core import config
+
+    monkeypatch.setattr(config, "DISABLE_JIT", True)
+    assert sk._fk_kernel.get() is None and quat._euler_kernel.get() is None
+    slow_fk, slow_e = forward_kinematics(m), quat.from_euler(angles, "ZXY")
+    assert fast_fk[1].tobytes() == slow_fk[1].tobytes() and fast_e.tobytes() == slow_e.tobytes()
