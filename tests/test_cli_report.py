@@ -1,0 +1,132 @@
+"""``sketchanim report``: JSON and HTML out, the byte-identical rebuild its report states, a
+calibrated export's exact scale, the audit log's verification, PDF without a browser."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shlex
+from pathlib import Path
+
+import pytest
+
+import _forensic as F
+from sketchanim.cli import main
+from sketchanim.core.snapshots import stature
+from sketchanim.storage.audit import AuditLog, audit_path, canonical_json, read_entries
+from sketchanim.storage.bvh import read_bvh
+
+
+@pytest.fixture(scope="module")
+def lib(mocap, tmp_path_factory):
+    return F.library(mocap, tmp_path_factory)
+
+
+def _sha(p: Path) -> str:
+    return hashlib.sha256(Path(p).read_bytes()).hexdigest()
+
+
+def test_json_report_and_byte_identical_rebuild(lib, tmp_path, monkeypatch, capsys):
+    db, clips = lib
+    proj = F.make_project(tmp_path, db, clips)
+    out = tmp_path / "prov.json"
+    assert main(["report", str(proj), "--out", str(out)]) == 0
+    assert "564 frames" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "sketchanim.provenance/1" and len(doc["per_frame"]) == doc["frames"] == 564
+    ex = doc["export"]
+    # Exporting twice from the project file gives identical bytes, equal to the report's sha256.
+    a, b = tmp_path / "a.bvh", tmp_path / "b.bvh"
+    assert main(["export", str(proj), "--out", str(a)]) == 0
+    assert main(["export", str(proj), "--out", str(b)]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    assert _sha(a) == ex["bvh_sha256"] and a.stat().st_size == ex["bvh_bytes"]
+    # The exact command the report prints does it too.
+    args = shlex.split(ex["command"])
+    assert args[:2] == ["sketchanim", "export"] and args[-1] == "rebuilt.bvh"
+    monkeypatch.chdir(tmp_path)
+    assert main(args[1:]) == 0
+    assert _sha(tmp_path / "rebuilt.bvh") == ex["bvh_sha256"]
+    # --db given explicitly is the same database; centimetres give another, stated file.
+    cm = tmp_path / "cm.json"
+    assert main(["report", str(proj), "--db", str(db), "--units", "cm", "--out", str(cm)]) == 0
+    ex_cm = json.loads(cm.read_text())["export"]
+    assert "--units cm" in ex_cm["command"] and ex_cm["bvh_sha256"] != ex["bvh_sha256"]
+    assert main(shlex.split(ex_cm["command"])[1:]) == 0 and _sha(tmp_path / "rebuilt.bvh") == ex_cm["bvh_sha256"]
+
+
+def test_calibration_sets_the_exported_stature_exactly(lib, tmp_path):
+    db, clips = lib
+    proj = F.make_project(tmp_path, db, clips, settings={"calibration": {"height_m": 1.80}})
+    out = tmp_path / "prov.json"
+    assert main(["report", str(proj), "--units", "cm", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["settings"]["stature_m"] == pytest.approx(1.80, rel=1e-12)
+    assert doc["settings"]["calibration"] == {"height_m": 1.8, "limbs_m": {}}
+    cm, m = tmp_path / "cm.bvh", tmp_path / "m.bvh"
+    assert main(["export", str(proj), "--units", "cm", "--out", str(cm)]) == 0
+    assert _sha(cm) == doc["export"]["bvh_sha256"]
+    assert main(["export", str(proj), "--out", str(m)]) == 0
+    # The stature read back from the BVH's OFFSETs (the definition of core.calibrate).
+    h_cm = stature(offsets=read_bvh(cm).skeleton.offsets) / 100.0
+    h_m = stature(offsets=read_bvh(m).skeleton.offsets)
+    assert abs(h_cm - 1.80) / 1.80 < 1e-6
+    # Metres are written with 6 decimals: 11 bone lengths rounded to 1e-6 m at most.
+    assert abs(h_m - 1.80) < 11 * 1e-6
+    # Uncalibrated, the same clips are a 1.36 m figure: the calibration changed the scale.
+    plain = F.make_project(tmp_path, db, clips, name="plain.sketchanim")
+    p = tmp_path / "plain.bvh"
+    assert main(["export", str(plain), "--out", str(p)]) == 0
+    h0 = stature(offsets=read_bvh(p).skeleton.offsets)
+    assert h0 == pytest.approx(1.364, abs=0.01)
+    pos_p, pos_m = read_bvh(p).motion.root_positions, read_bvh(m).motion.root_positions
+    assert abs(pos_m[:, 1].mean() / pos_p[:, 1].mean() - 1.80 / h0) < 1e-3
+
+
+def test_audit_log_is_verified_and_tampering_shown(lib, tmp_path, capsys):
+    db, clips = lib
+    proj = F.make_project(tmp_path, db, clips)
+    log = AuditLog.open(audit_path(proj))
+    log.append("project.create", {"path": str(proj)})
+    log.append("timeline.add", {"args": [{"clip_id": 1}], "kwargs": {}})
+    log.append("timeline.move", {"args": [1, 1.2], "kwargs": {}})
+    html = tmp_path / "r.html"
+    assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 0
+    page = html.read_text(encoding="utf-8")
+    assert "<span class='ok'>verified</span>: 3 entries" in page and "timeline.move" in page
+    entries = read_entries(audit_path(proj))
+    assert [e["action"] for e in entries][-1] == "report"  # the report is logged...
+    assert entries[-1]["params"]["sha256"] == _sha(html)  # ...with the file it wrote
+    # Change one entry's parameters: the report shows where the chain breaks, the CLI warns.
+    lines = audit_path(proj).read_text().splitlines()
+    e = json.loads(lines[2])
+    e["params"]["args"][1] = 9.9
+    lines[2] = canonical_json(e)
+    audit_path(proj).write_text("\n".join(lines) + "\n")
+    out = tmp_path / "r.json"
+    capsys.readouterr()
+    assert main(["report", str(proj), "--out", str(out)]) == 0
+    au = json.loads(out.read_text())["audit"]
+    assert au["ok"] is False and au["first_bad_index"] == 2 and "edited" in au["reason"]
+    assert "audit log" in capsys.readouterr().err
+    assert len(read_entries(audit_path(proj))) == 4  # nothing appended to a broken log
+    assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 0
+    assert "<span class='bad'>FAILED</span> at entry 2" in html.read_text(encoding="utf-8")
+
+
+def test_errors(lib, tmp_path, monkeypatch, capsys):
+    db, clips = lib
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(F.sequence_doc(clips)))
+    assert main(["report", str(seq), "--db", str(db), "--out", str(tmp_path / "r.txt")]) == 1
+    assert "unknown report format .txt" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "none.json"), "--db", str(db), "--out", str(tmp_path / "r.json")]) == 1
+    assert "no such file" in capsys.readouterr().err
+    monkeypatch.setenv("SKETCHANIM_BROWSER", str(tmp_path / "no-browser"))
+    assert main(["report", str(seq), "--db", str(db), "--out", str(tmp_path / "r.pdf")]) == 1
+    assert "no headless browser found" in capsys.readouterr().err
+    assert main(["report", str(seq), "--db", str(db), "--out", str(tmp_path / "r.html"), "--pdf"]) == 1
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "sketchanim.sequence/1", "blocks": [{"clip_id": 999, "from_frame": 0, "to_frame": 5, "start": 0}]}')
+    assert main(["report", str(bad), "--db", str(db), "--out", str(tmp_path / "r.json")]) == 1
+    assert "no clip 999" in capsys.readouterr().err
