@@ -105,14 +105,33 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", action="store_true", help="also run the plain exhaustive baseline")
     ap.add_argument("--exhaustive", action="store_true", help="refine every snapshot (no staging)")
     ap.add_argument("--no-frames", action="store_true", help="no full-rate frame refinement")
+    ap.add_argument("--coarse-views", default=M.DEFAULT_PLAN.coarse_views)
+    ap.add_argument("--coarse-rounds", type=int, default=M.DEFAULT_PLAN.coarse_rounds)
+    ap.add_argument("--fine-views", default=M.DEFAULT_PLAN.fine_views)
+    ap.add_argument("--fine-starts", type=int, default=M.DEFAULT_PLAN.fine_starts)
+    ap.add_argument("--keep", type=float, default=M.DEFAULT_PLAN.keep_fraction, help="fraction kept by the coarse pass")
+    ap.add_argument("--reliable", type=float, default=None, help="override match.RELIABLE_LENGTH")
+    ap.add_argument("--weights", default="", help="override kind weights, e.g. shoulder=0.3,hip=0.3")
     args = ap.parse_args(argv)
+    if args.reliable is not None:
+        M.RELIABLE_LENGTH = args.reliable
+    for item in filter(None, args.weights.split(",")):
+        kind, val = item.split("=")
+        for i, name in enumerate(M.BONE_NAMES):
+            if name == kind or name[2:] == kind:
+                M.BONE_WEIGHT[i] = float(val)
 
+    plan = M.SearchPlan(coarse_views=args.coarse_views, coarse_rounds=args.coarse_rounds,
+                        fine_views=args.fine_views, fine_starts=args.fine_starts, keep_fraction=args.keep,
+                        exhaustive=args.exhaustive)
+    print(f"plan: {plan}")
     clips = _devdata.load_iclone()
     pos, cid, frm, fps, full = _devdata.pseudo_db(clips, args.step)
     index = M.SnapshotIndex.build(pos, cid, frm, fps[cid])
     print(f"database: {len(clips)} takes, {sum(len(f) for f in full)} frames, {index.n} snapshots "
           f"(every {args.step}th frame); bones: {', '.join(M.BONE_NAMES)}")
-    print(f"weights: {dict(zip(M.BONE_NAMES, M.BONE_WEIGHT))}; reliable_length={M.RELIABLE_LENGTH}")
+    kinds = {n[2:] if n[:2] in ("l_", "r_") else n: float(w) for n, w in zip(M.BONE_NAMES, M.BONE_WEIGHT)}
+    print(f"weights: {kinds}; reliable_length={M.RELIABLE_LENGTH}")
     grid = [(math.radians(a), math.radians(e)) for a in range(-180, 180, 20) for e in range(-85, 90, 10)]
     flat = index.flat_vectors()
     rows = []
@@ -129,7 +148,7 @@ def main(argv=None) -> int:
             pose, sw_true = sketch_of(full[c][f], az, el, jit, rng)
             t0 = time.perf_counter()
             res = M.search(index, pose, 10, frames=None if args.no_frames else (lambda k: full[k]),
-                           fps=lambda k: fps[k], exhaustive=args.exhaustive)
+                           fps=lambda k: fps[k], plan=plan)
             times.append(time.perf_counter() - t0)
             same = (res.clip_id == c) & (np.abs(res.frame / fps[c] - f / fps[c]) <= 0.5)
             poses = np.stack([full[k][fr] for k, fr in zip(res.clip_id, res.frame)])

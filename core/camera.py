@@ -38,6 +38,34 @@ VIEW_EL = np.radians([v[2] for v in PRINCIPAL_VIEWS])
 LOW_PRIORITY_PENALTY = 0.02
 VIEW_PENALTY = np.array([0.0, 0.0, 0.0, 0.0, LOW_PRIORITY_PENALTY, LOW_PRIORITY_PENALTY])
 
+# The principal views plus the eight cube corners (azimuth +-45 / +-135 deg, elevation
+# +-35.26 deg): a denser start, so that refinement begins near the right basin more often.
+_CORNER_EL = float(np.degrees(np.arctan(1 / np.sqrt(2))))
+CUBE_VIEWS: tuple[tuple[str, float, float], ...] = PRINCIPAL_VIEWS + tuple(
+    (f"corner{a:+d}{e:+.0f}", float(a), e) for a in (45, 135, -45, -135) for e in (_CORNER_EL, -_CORNER_EL))
+
+
+# A dense start grid for the fine pass: elevations -60..60 every 30 deg x azimuths every 30 deg,
+# plus the poles (62 views); refinement then starts at half the spacing.
+DENSE_VIEWS: tuple[tuple[str, float, float], ...] = PRINCIPAL_VIEWS[4:] + tuple(
+    (f"grid{a:+d}{e:+d}", float(a), float(e)) for e in (0, 30, -30, 60, -60) for a in range(-180, 180, 30))
+
+
+def view_set(name: str):
+    """Start views by name: ``"principal"`` (6), ``"cube"`` (14) or ``"dense"`` (62).
+
+    Returns ``(az [V], el [V], penalty [V])``: radians, and the normalised-error penalty added
+    when choosing the start (top and bottom views have low priority).
+    """
+    views = {"principal": PRINCIPAL_VIEWS, "cube": CUBE_VIEWS, "dense": DENSE_VIEWS}.get(name)
+    if views is None:
+        raise ValueError(f"unknown view set {name!r} (principal, cube or dense)")
+    az = np.radians([v[1] for v in views])
+    el = np.radians([v[2] for v in views])
+    pen = np.array([LOW_PRIORITY_PENALTY if v[0] in ("top", "bottom") else 0.0 for v in views])
+    return az, el, pen
+
+
 # Halving steps of the refinement (radians): 45 deg down to about 1.4 deg (final error of the
 # camera angles about half a step).
 REFINE_STEPS = np.radians(45.0 / 2.0 ** np.arange(6))
@@ -94,7 +122,8 @@ def canonical_camera(az, el):
     return wrap_angle(az), np.clip(el, -np.pi / 2, np.pi / 2)
 
 
-def refine_reference(err_fn, n: int, steps=REFINE_STEPS, az0=None, el0=None):
+def refine_reference(err_fn, n: int, steps=REFINE_STEPS, az0=None, el0=None, views=None, nstart: int = 1,
+                     _start=None):
     """The camera search of the paper, numpy reference, vectorised over ``n`` candidates.
 
     Parameters
@@ -107,30 +136,38 @@ def refine_reference(err_fn, n: int, steps=REFINE_STEPS, az0=None, el0=None):
     steps : array of float
         Halving schedule (radians) of the refinement rounds.
     az0, el0 : arrays [n] or None
-        Start cameras; None starts from the best principal view (top/bottom penalised).
+        Start cameras; None starts from the best start view (top/bottom penalised).
+    views : (az [V], el [V], penalty [V]) or None
+        Start views (default the six principal views).
+    nstart : int
+        Refine from the ``nstart`` best start views and keep the best result.
 
     Returns
     -------
     err, az, el, aux : arrays [n]
     """
     if az0 is None:
-        best_sel = np.full(n, np.inf)
-        err = np.full(n, np.inf)
-        az = np.zeros(n)
-        el = np.zeros(n)
-        aux = np.zeros(n, np.int64)
-        for v in range(len(VIEW_AZ)):
-            e, x = err_fn(np.full(n, VIEW_AZ[v]), np.full(n, VIEW_EL[v]))
-            better = e + VIEW_PENALTY[v] < best_sel
-            best_sel = np.where(better, e + VIEW_PENALTY[v], best_sel)
-            err = np.where(better, e, err)
-            az = np.where(better, VIEW_AZ[v], az)
-            el = np.where(better, VIEW_EL[v], el)
-            aux = np.where(better, x, aux)
-    else:
-        az = np.array(az0, float)
-        el = np.array(el0, float)
-        err, aux = err_fn(az, el)
+        vaz, vel, vpen = (VIEW_AZ, VIEW_EL, VIEW_PENALTY) if views is None else views
+        errs, auxs = zip(*(err_fn(np.full(n, vaz[v]), np.full(n, vel[v])) for v in range(len(vaz))))
+        errs = np.stack(errs)  # [V, n]
+        auxs = np.stack(auxs)
+        # stable ranking of the views per candidate: ties go to the earlier view
+        rank = np.argsort(errs + np.asarray(vpen)[:, None], axis=0, kind="stable")
+        best = None
+        cols = np.arange(n)
+        for k in range(min(int(nstart), len(vaz))):
+            v = rank[k]
+            res = refine_reference(err_fn, n, steps, np.asarray(vaz)[v], np.asarray(vel)[v],
+                                   _start=(errs[v, cols], auxs[v, cols]))
+            if best is None:
+                best = res
+            else:
+                b = res[0] < best[0]
+                best = tuple(np.where(b, x, y) for x, y in zip(res, best))
+        return best
+    az = np.array(az0, float)
+    el = np.array(el0, float)
+    err, aux = err_fn(az, el) if _start is None else _start
     for h in steps:
         cands = ((az + h, el), (az - h, el),
                  (az, np.minimum(el + h, np.pi / 2)), (az, np.maximum(el - h, -np.pi / 2)))

@@ -24,7 +24,7 @@ clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -37,7 +37,10 @@ from .skeleton import CANONICAL_INDEX, N_CANONICAL
 # ---------------------------------------------------------------------------------------------
 # The bone table: every bone compared, its joints and its importance weight (paper, Fig. 9).
 # Limb bones ("{s}" = l / r) are expanded into a left and a right slot.
-# Weights tuned with bench/robustness.py.
+# Weights: the paper's priorities (limb lines and limbs first). Measured with
+# bench/robustness.py at 5 % jitter: doubling the limb lines, doubling the spine, dropping the
+# shoulder/hip bones, adding collar->hand / collar->foot lines, or squared angles all moved pose
+# hit@1 by less than its noise (+-0.03 on 200 queries), so the simple table stays.
 BONE_KINDS: tuple[tuple[str, str, str, str, float], ...] = (
     # kind,        group,    from,           to,            weight
     ("spine",      "centre", "pelvis",       "collar",      1.0),
@@ -52,9 +55,17 @@ BONE_KINDS: tuple[tuple[str, str, str, str, float], ...] = (
     ("hip",        "leg",    "pelvis",       "{s}_hip",     0.5),
 )
 
+# Camera prior: elevations (deg) outside [low, high] are less likely (animators draw from about
+# eye level or a little above; from below and straight above are rare). The penalty on the
+# normalised error rises linearly in sin(elevation) from 0 at the bound to ``weight`` at the
+# pole; it is part of the reported score, and makes the depth-reversed reading of a pose (the
+# mirror-in-depth seen from the opposite elevation) lose against the upright one.
+ELEVATION_PRIOR = (-30.0, 60.0, 0.03)
+
 # A sketched bone shorter than this fraction of the figure's size gets a proportionally smaller
-# weight: its direction is mostly drawing noise (a shoulder seen from the side).
-RELIABLE_LENGTH = 0.0
+# weight: its direction is mostly drawing noise (a shoulder seen from the side). Measured:
+# 0 -> 0.25 raised pose hit@1 at 2 % jitter from 0.94 to 0.97; values up to 1.0 are the same.
+RELIABLE_LENGTH = 0.25
 
 
 def _expand_bones():
@@ -84,12 +95,19 @@ SWAP_NAMES: tuple[str, ...] = ("none", "arms", "legs", "both")
 
 LANES = 32  # snapshots per lock-step block
 _CHUNK = 16  # blocks per parallel task (scratch arrays are allocated once per task)
+# What keeps these loops vectorised (check with inspect_asm: zmm/ymm "ps" instructions):
+# * lane loops run over an UNSIGNED runtime count: numba adds a negative-index wraparound check
+#   to signed indices, and a compile-time trip count gets fully unrolled into scalar code;
+# * error_model="numpy": no ZeroDivisionError branch on every division;
+# * rows are taken as 1D views outside the lane loops; selects instead of branches.
+_JIT = dict(cache=True, fastmath=True, error_model="numpy")
 
 _f32 = np.float32
 _PI = _f32(math.pi)
 _HALF_PI = _f32(math.pi / 2)
 _TINY = _f32(1e-30)
 _INF = _f32(np.inf)
+_TWO_PI = _f32(2 * math.pi)
 _ZERO = _f32(0.0)
 _ONE = _f32(1.0)
 # atan(t) on [0, 1], Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad
@@ -211,6 +229,11 @@ class Query:
     lr_known: bool = False
 
     @property
+    def angles(self) -> np.ndarray:
+        """Sketched bone angles, float32 [N_BONES], ``atan2(y, x)`` in image coordinates."""
+        return np.arctan2(self.dirs[:, 1], self.dirs[:, 0]).astype(np.float32)
+
+    @property
     def weight_sum(self) -> float:
         return float(self.weights.sum(dtype=np.float64))
 
@@ -220,7 +243,7 @@ class Query:
         return tuple(n for n, w in zip(BONE_NAMES, self.weights) if w > 0)
 
 
-def prepare_query(pose: Pose2D, weights=None, reliable_length: float = RELIABLE_LENGTH) -> Query:
+def prepare_query(pose: Pose2D, weights=None, reliable_length: float | None = None) -> Query:
     """Sketched bone directions and weights of a 2D pose.
 
     Parameters
@@ -228,8 +251,8 @@ def prepare_query(pose: Pose2D, weights=None, reliable_length: float = RELIABLE_
     pose : Pose2D
     weights : array [N_BONES] or None
         Per-slot weights (default ``BONE_WEIGHT``).
-    reliable_length : float
-        Bones shorter than this fraction of the figure's size (the larger side of the bounding box
+    reliable_length : float or None
+        (default ``RELIABLE_LENGTH``) Bones shorter than this fraction of the figure's size (the larger side of the bounding box
         of its joints) are down-weighted in proportion.
 
     Raises
@@ -238,6 +261,8 @@ def prepare_query(pose: Pose2D, weights=None, reliable_length: float = RELIABLE_
         When the pose has no bone of the table.
     """
     w = BONE_WEIGHT if weights is None else np.asarray(weights, np.float64)
+    if reliable_length is None:
+        reliable_length = RELIABLE_LENGTH
     if w.shape != (N_BONES,):
         raise MatchError(f"weights must have shape ({N_BONES},), got {w.shape}")
     p = pose.points
@@ -271,85 +296,106 @@ def _as_query(q) -> Query:
 # numba kernels
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _angle(dot, cross):
-    """atan2(|cross|, dot) in [0, pi] with a polynomial, branch-free (float32)."""
-    ax = abs(dot)
-    ay = abs(cross)
+@njit(inline="always", **_JIT)
+def _atan2(y, x):
+    """atan2(y, x) in [-pi, pi] with a polynomial, branch-free (float32, |error| <= 1e-5 rad)."""
+    ax = abs(x)
+    ay = abs(y)
     mx = max(ax, ay)
     mn = min(ax, ay)
     t = mn / (mx + _TINY)
     t2 = t * t
     p = t * (_A1 + t2 * (_A3 + t2 * (_A5 + t2 * (_A7 + t2 * _A9))))
     p = _HALF_PI - p if ay > ax else p
-    p = _PI - p if dot < _ZERO else p
-    return p
+    p = _PI - p if x < _ZERO else p
+    return -p if y < _ZERO else p
 
 
-@njit(cache=True, fastmath=True)
-def _eval_cam(Vb, S, W, ct, st, cp, sp, lr_known, acc, tot, sw):
+@njit(inline="always", **_JIT)
+def _diff(a, b):
+    """|a - b| wrapped to [0, pi] for angles a, b in [-pi, pi]."""
+    d = abs(a - b)
+    return _TWO_PI - d if d > _PI else d
+
+
+@njit(**_JIT)
+def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
     """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
 
-    ``Vb`` [N_BONES, 3, LANES]; ``ct, st, cp, sp`` [LANES] cos/sin of azimuth and elevation.
-    Writes the best-assignment error ``tot`` and the swap code ``sw`` per lane.
+    ``Vb`` [N_BONES, 3, LANES] bone vectors; ``S`` [N_BONES] sketched bone angles (image, y
+    down); ``W`` [N_BONES] weights; ``ct, st, cp, sp`` [LANES] cos/sin of every lane's azimuth
+    and elevation; ``P`` = (sin low, weight low, sin high, weight high) of the elevation prior
+    (raw units). One polynomial atan2 per projected bone, shared by both left/right
+    assignments. Writes the best-assignment error ``tot`` and the swap code ``sw`` per lane.
+    Rows are taken as 1D views first so that the lane loops index with one unsigned index only.
     """
-    nl = ct.shape[0]
+    nl = np.uint64(ct.shape[0])
     for k in range(5):
+        ak = acc[k]
         for l in range(nl):
-            acc[k, l] = _ZERO
+            ak[l] = _ZERO
+    a0 = acc[0]
     for b in range(N_CENTRE):
-        sx = S[b, 0]
-        sy = S[b, 1]
+        s = S[b]
         w = W[b]
+        X = Vb[b, 0]
+        Y = Vb[b, 1]
+        Z = Vb[b, 2]
         for l in range(nl):
-            vx = Vb[b, 0, l]
-            vy = Vb[b, 1, l]
-            vz = Vb[b, 2, l]
-            px = vx * ct[l] - vz * st[l]
-            py = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
-            acc[0, l] += w * _angle(px * sx + py * sy, px * sy - py * sx)
+            px = X[l] * ct[l] - Z[l] * st[l]
+            py = (X[l] * st[l] + Z[l] * ct[l]) * sp[l] - Y[l] * cp[l]
+            a0[l] += w * _diff(_atan2(py, px), s)
     for g in range(2):
         base = N_CENTRE + g * 2 * N_LIMB
-        kn = 1 + 2 * g
-        ks = 2 + 2 * g
+        an = acc[1 + 2 * g]
+        asw = acc[2 + 2 * g]
         for a in range(N_LIMB):
             bl = base + a
             br = base + N_LIMB + a
-            slx = S[bl, 0]
-            sly = S[bl, 1]
+            sl = S[bl]
             wl = W[bl]
-            srx = S[br, 0]
-            sry = S[br, 1]
+            sr = S[br]
             wr = W[br]
+            XL = Vb[bl, 0]
+            YL = Vb[bl, 1]
+            ZL = Vb[bl, 2]
+            XR = Vb[br, 0]
+            YR = Vb[br, 1]
+            ZR = Vb[br, 2]
             for l in range(nl):
-                vx = Vb[bl, 0, l]
-                vy = Vb[bl, 1, l]
-                vz = Vb[bl, 2, l]
-                lx = vx * ct[l] - vz * st[l]
-                ly = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
-                vx = Vb[br, 0, l]
-                vy = Vb[br, 1, l]
-                vz = Vb[br, 2, l]
-                rx = vx * ct[l] - vz * st[l]
-                ry = (vx * st[l] + vz * ct[l]) * sp[l] - vy * cp[l]
-                acc[kn, l] += (wl * _angle(lx * slx + ly * sly, lx * sly - ly * slx)
-                               + wr * _angle(rx * srx + ry * sry, rx * sry - ry * srx))
-                acc[ks, l] += (wr * _angle(lx * srx + ly * sry, lx * sry - ly * srx)
-                               + wl * _angle(rx * slx + ry * sly, rx * sly - ry * slx))
-    for l in range(nl):
-        if lr_known:
-            tot[l] = acc[0, l] + acc[1, l] + acc[3, l]
+                lx = XL[l] * ct[l] - ZL[l] * st[l]
+                ly = (XL[l] * st[l] + ZL[l] * ct[l]) * sp[l] - YL[l] * cp[l]
+                rx = XR[l] * ct[l] - ZR[l] * st[l]
+                ry = (XR[l] * st[l] + ZR[l] * ct[l]) * sp[l] - YR[l] * cp[l]
+                tl = _atan2(ly, lx)
+                tr = _atan2(ry, rx)
+                an[l] += wl * _diff(tl, sl) + wr * _diff(tr, sr)
+                asw[l] += wr * _diff(tl, sr) + wl * _diff(tr, sl)
+    a1 = acc[1]
+    a2 = acc[2]
+    a3 = acc[3]
+    a4 = acc[4]
+    plo = P[0]
+    wlo = P[1]
+    phi = P[2]
+    whi = P[3]
+    if lr_known:
+        for l in range(nl):
+            prior = wlo * max(_ZERO, plo - sp[l]) + whi * max(_ZERO, sp[l] - phi)
+            tot[l] = a0[l] + a1[l] + a3[l] + prior
             sw[l] = 0
-        else:
-            sa = acc[2, l] < acc[1, l]
-            sl = acc[4, l] < acc[3, l]
-            tot[l] = acc[0, l] + min(acc[1, l], acc[2, l]) + min(acc[3, l], acc[4, l])
-            sw[l] = (1 if sa else 0) + (2 if sl else 0)
+    else:
+        for l in range(nl):
+            prior = wlo * max(_ZERO, plo - sp[l]) + whi * max(_ZERO, sp[l] - phi)
+            tot[l] = a0[l] + min(a1[l], a2[l]) + min(a3[l], a4[l]) + prior
+            sw[l] = (1 if a2[l] < a1[l] else 0) + (2 if a4[l] < a3[l] else 0)
 
 
-@njit(cache=True, fastmath=True)
+@njit(**_JIT)
 def _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw):
-    for l in range(tot.shape[0]):
+    """Per lane: take the candidate camera where it is better (branch-free selects)."""
+    nl = np.uint64(tot.shape[0])
+    for l in range(nl):
         b = tot[l] < err[l]
         err[l] = tot[l] if b else err[l]
         sw[l] = tsw[l] if b else sw[l]
@@ -361,18 +407,62 @@ def _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err,
         el[l] = cel[l] if b else el[l]
 
 
-@njit(parallel=True, cache=True, fastmath=True)
-def _refine_kernel(V, S, W, lr_known, init, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
+@njit(**_JIT)
+def _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
+            cct, cst, ccp, csp, caz, cel):
+    """Halving refinement rounds: per step h try az +- h, el +- h (clamped at the poles)."""
+    nl = np.uint64(ct.shape[0])
+    for r in range(steps.shape[0]):
+        h = steps[r]
+        ch = _f32(math.cos(h))
+        sh = _f32(math.sin(h))
+        # azimuth + h, then - h, by angle addition on the current camera
+        for sgn in range(2):
+            s = sh if sgn == 0 else -sh
+            hh = h if sgn == 0 else -h
+            for l in range(nl):
+                cct[l] = ct[l] * ch - st[l] * s
+                cst[l] = st[l] * ch + ct[l] * s
+                ccp[l] = cp[l]
+                csp[l] = sp[l]
+                caz[l] = az[l] + hh
+                cel[l] = el[l]
+            _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+            _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
+        # elevation + h, then - h, clamped to the poles
+        for sgn in range(2):
+            s = sh if sgn == 0 else -sh
+            hh = h if sgn == 0 else -h
+            for l in range(nl):
+                e2 = el[l] + hh
+                up = e2 > _HALF_PI
+                dn = e2 < -_HALF_PI
+                c2 = cp[l] * ch - sp[l] * s
+                s2 = sp[l] * ch + cp[l] * s
+                cct[l] = ct[l]
+                cst[l] = st[l]
+                ccp[l] = _ZERO if (up or dn) else c2
+                csp[l] = _ONE if up else (-_ONE if dn else s2)
+                cel[l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
+                caz[l] = az[l]
+            _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+            _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
+
+
+@njit(parallel=True, **_JIT)
+def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
     """Camera search for every block of snapshots.
 
     Parameters
     ----------
     V : float32 [n_blocks, N_BONES, 3, LANES]
-    S : float32 [N_BONES, 2]; W : float32 [N_BONES]
+    S : float32 [N_BONES] sketched bone angles; W : float32 [N_BONES] weights
+    P : float32 [4] elevation prior (see ``_eval_cam``)
     lr_known : bool
     init : bool
-        True: start from the best principal view (``view_*``, ``view_pen`` added to the error
-        when choosing); False: start from the cameras in ``AZ``, ``EL``.
+        True: evaluate the views ``view_az, view_el`` [V] and refine from the ``nstart`` best
+        of them (``view_pen`` added to the error when choosing), keeping the best result;
+        False: refine from the cameras in ``AZ``, ``EL``.
     steps : float32 [R]
         Refinement step of each round (radians).
     AZ, EL, ERR : float32 [n_blocks, LANES], SW : int32 [n_blocks, LANES]
@@ -380,9 +470,13 @@ def _refine_kernel(V, S, W, lr_known, init, steps, view_az, view_el, view_pen, A
     """
     nblk = V.shape[0]
     L = V.shape[3]
+    nl = np.uint64(L)
     nchunk = (nblk + _CHUNK - 1) // _CHUNK
-    nsteps = steps.shape[0]
     nview = view_az.shape[0]
+    vca = np.cos(view_az).astype(np.float32)
+    vsa = np.sin(view_az).astype(np.float32)
+    vce = np.cos(view_el).astype(np.float32)
+    vse = np.sin(view_el).astype(np.float32)
     for c in prange(nchunk):
         acc = np.empty((5, L), np.float32)
         tot = np.empty(L, np.float32)
@@ -395,98 +489,114 @@ def _refine_kernel(V, S, W, lr_known, init, steps, view_az, view_el, view_pen, A
         el = np.empty(L, np.float32)
         err = np.empty(L, np.float32)
         sw = np.empty(L, np.int32)
-        sel = np.empty(L, np.float32)
         cct = np.empty(L, np.float32)
         cst = np.empty(L, np.float32)
         ccp = np.empty(L, np.float32)
         csp = np.empty(L, np.float32)
         caz = np.empty(L, np.float32)
         cel = np.empty(L, np.float32)
+        verr = np.empty((nview, L), np.float32)
+        vsel = np.empty((nview, L), np.float32)
+        vsw = np.empty((nview, L), np.int32)
+        bst = np.empty((4, L), np.float32)
+        bsw = np.empty(L, np.int32)
         b1 = min(nblk, (c + 1) * _CHUNK)
         for blk in range(c * _CHUNK, b1):
             Vb = V[blk]
+            AZb = AZ[blk]
+            ELb = EL[blk]
+            ERRb = ERR[blk]
+            SWb = SW[blk]
             if init:
-                for l in range(L):
-                    sel[l] = _INF
-                    err[l] = _INF
                 for v in range(nview):
-                    a0 = view_az[v]
-                    e0 = view_el[v]
-                    ca = _f32(math.cos(a0))
-                    sa = _f32(math.sin(a0))
-                    ce = _f32(math.cos(e0))
-                    se = _f32(math.sin(e0))
-                    for l in range(L):
-                        cct[l] = ca
-                        cst[l] = sa
-                        ccp[l] = ce
-                        csp[l] = se
-                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
+                    for l in range(nl):
+                        cct[l] = vca[v]
+                        cst[l] = vsa[v]
+                        ccp[l] = vce[v]
+                        csp[l] = vse[v]
+                    ev = verr[v]
+                    es = vsel[v]
+                    ew = vsw[v]
+                    _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, ev, ew)
                     pen = view_pen[v]
-                    for l in range(L):
-                        b = tot[l] + pen < sel[l]
-                        sel[l] = tot[l] + pen if b else sel[l]
-                        err[l] = tot[l] if b else err[l]
-                        sw[l] = tsw[l] if b else sw[l]
-                        ct[l] = ca if b else ct[l]
-                        st[l] = sa if b else st[l]
-                        cp[l] = ce if b else cp[l]
-                        sp[l] = se if b else sp[l]
-                        az[l] = a0 if b else az[l]
-                        el[l] = e0 if b else el[l]
+                    for l in range(nl):
+                        es[l] = ev[l] + pen
+                be = bst[0]
+                for l in range(nl):
+                    be[l] = _INF
+                for k in range(nstart):
+                    # the k-th best view of every lane starts this refinement
+                    for l in range(nl):
+                        bi = 0
+                        bv = _INF
+                        for v in range(nview):
+                            if vsel[v, l] < bv:
+                                bv = vsel[v, l]
+                                bi = v
+                        vsel[bi, l] = _INF
+                        ct[l] = vca[bi]
+                        st[l] = vsa[bi]
+                        cp[l] = vce[bi]
+                        sp[l] = vse[bi]
+                        az[l] = view_az[bi]
+                        el[l] = view_el[bi]
+                        err[l] = verr[bi, l]
+                        sw[l] = vsw[bi, l]
+                    _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
+                            cct, cst, ccp, csp, caz, cel)
+                    ba = bst[1]
+                    bl = bst[2]
+                    for l in range(nl):
+                        b = err[l] < be[l]
+                        be[l] = err[l] if b else be[l]
+                        ba[l] = az[l] if b else ba[l]
+                        bl[l] = el[l] if b else bl[l]
+                        bsw[l] = sw[l] if b else bsw[l]
+                for l in range(nl):
+                    AZb[l] = bst[1, l]
+                    ELb[l] = bst[2, l]
+                    ERRb[l] = bst[0, l]
+                    SWb[l] = bsw[l]
             else:
-                for l in range(L):
-                    az[l] = AZ[blk, l]
-                    el[l] = EL[blk, l]
+                for l in range(nl):
+                    az[l] = AZb[l]
+                    el[l] = ELb[l]
                     ct[l] = math.cos(az[l])
                     st[l] = math.sin(az[l])
                     cp[l] = math.cos(el[l])
                     sp[l] = math.sin(el[l])
-                _eval_cam(Vb, S, W, ct, st, cp, sp, lr_known, acc, err, sw)
-            for r in range(nsteps):
-                h = steps[r]
-                ch = _f32(math.cos(h))
-                sh = _f32(math.sin(h))
-                # azimuth + h, then - h (angle addition on the current camera)
-                for sgn in range(2):
-                    s = sh if sgn == 0 else -sh
-                    hh = h if sgn == 0 else -h
-                    for l in range(L):
-                        cct[l] = ct[l] * ch - st[l] * s
-                        cst[l] = st[l] * ch + ct[l] * s
-                        ccp[l] = cp[l]
-                        csp[l] = sp[l]
-                        caz[l] = az[l] + hh
-                        cel[l] = el[l]
-                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
-                    _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
-                # elevation + h, then - h, clamped to the poles
-                for sgn in range(2):
-                    s = sh if sgn == 0 else -sh
-                    hh = h if sgn == 0 else -h
-                    for l in range(L):
-                        e2 = el[l] + hh
-                        up = e2 > _HALF_PI
-                        dn = e2 < -_HALF_PI
-                        c2 = cp[l] * ch - sp[l] * s
-                        s2 = sp[l] * ch + cp[l] * s
-                        cct[l] = ct[l]
-                        cst[l] = st[l]
-                        ccp[l] = _ZERO if (up or dn) else c2
-                        csp[l] = _ONE if up else (-_ONE if dn else s2)
-                        cel[l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
-                        caz[l] = az[l]
-                    _eval_cam(Vb, S, W, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
-                    _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
-            for l in range(L):
-                AZ[blk, l] = az[l]
-                EL[blk, l] = el[l]
-                ERR[blk, l] = err[l]
-                SW[blk, l] = sw[l]
+                _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, err, sw)
+                _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
+                        cct, cst, ccp, csp, caz, cel)
+                for l in range(nl):
+                    AZb[l] = az[l]
+                    ELb[l] = el[l]
+                    ERRb[l] = err[l]
+                    SWb[l] = sw[l]
 
 
-def _run_kernel(vectors, q: Query, steps, az=None, el=None):
-    """Run the camera search on blocked vectors; returns flat (err_raw, az, el, swap) [n_blocks*LANES]."""
+def _prior_raw(q: Query) -> np.ndarray:
+    """The elevation prior in the kernels' raw error units: (sin lo, w lo, sin hi, w hi)."""
+    lo, hi, lam = ELEVATION_PRIOR
+    slo, shi = math.sin(math.radians(lo)), math.sin(math.radians(hi))
+    raw = lam * math.pi * q.weight_sum
+    return np.array([slo, raw / (1 + slo), shi, raw / (1 - shi)], np.float32)
+
+
+def elevation_prior(el) -> np.ndarray:
+    """Normalised-error penalty of camera elevations ``el`` (radians): 0 inside
+    ``ELEVATION_PRIOR``'s range, rising linearly in sin(el) to its weight at the poles."""
+    lo, hi, lam = ELEVATION_PRIOR
+    slo, shi = math.sin(math.radians(lo)), math.sin(math.radians(hi))
+    se = np.sin(el)
+    return lam * (np.maximum(0.0, slo - se) / (1 + slo) + np.maximum(0.0, se - shi) / (1 - shi))
+
+
+def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: int = 1):
+    """Run the camera search on blocked vectors; returns flat (err_raw, az, el, swap) [n_blocks*LANES].
+
+    ``views``: (az, el, penalty) arrays of the start views (default the six principal views).
+    """
     nblk = vectors.shape[0]
     shape = (nblk, LANES)
     init = az is None
@@ -497,10 +607,11 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None):
         EL.reshape(-1)[: len(el)] = el
     ERR = np.empty(shape, np.float32)
     SW = np.empty(shape, np.int32)
-    pen = (cam.VIEW_PENALTY * math.pi * q.weight_sum).astype(np.float32)
-    _refine_kernel(vectors, q.dirs, q.weights, q.lr_known, init, np.asarray(steps, np.float32),
-                   cam.VIEW_AZ.astype(np.float32), cam.VIEW_EL.astype(np.float32), pen,
-                   AZ, EL, ERR, SW)
+    vaz, vel, vpen = (cam.VIEW_AZ, cam.VIEW_EL, cam.VIEW_PENALTY) if views is None else views
+    pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
+    nstart = max(1, min(int(nstart), len(vaz)))
+    _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, init, nstart, np.asarray(steps, np.float32),
+                   np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW)
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
@@ -554,7 +665,8 @@ def errors_reference(vectors: np.ndarray, q: Query, az, el):
     return err, swap
 
 
-def score_reference(vectors: np.ndarray, q: Query, steps=cam.REFINE_STEPS, az0=None, el0=None):
+def score_reference(vectors: np.ndarray, q: Query, steps=cam.REFINE_STEPS, az0=None, el0=None,
+                    views=None, nstart: int = 1):
     """Numpy reference of the camera search; returns ``(score, az, el, swap)`` arrays [n]."""
     q = _as_query(q)
     v = np.asarray(vectors, np.float64)
@@ -562,9 +674,9 @@ def score_reference(vectors: np.ndarray, q: Query, steps=cam.REFINE_STEPS, az0=N
 
     def err_fn(a, e):
         raw, swap = errors_reference(v, q, a, e)
-        return raw / norm, swap
+        return raw / norm + elevation_prior(e), swap
 
-    err, az, el, sw = cam.refine_reference(err_fn, len(v), steps, az0, el0)
+    err, az, el, sw = cam.refine_reference(err_fn, len(v), steps, az0, el0, views, nstart)
     return 1.0 - err, az, el, sw
 
 
@@ -649,50 +761,86 @@ class Candidates:
     swap: np.ndarray
 
 
-def score_all(index: SnapshotIndex, query, *, exhaustive: bool = False, coarse_rounds: int = 2,
-              keep_fraction: float = 0.01, min_keep: int = 256, steps=cam.REFINE_STEPS) -> Candidates:
-    """The staged camera search over the whole index (numba).
+@dataclass(frozen=True)
+class SearchPlan:
+    """How the camera search is staged (chosen with bench/robustness.py and bench/latency.py).
 
-    With ``exhaustive`` every snapshot runs the full schedule; otherwise every snapshot gets the
-    six views and ``coarse_rounds`` rounds and the best ``max(keep_fraction * n, min_keep)``
-    finish the schedule. Returns the finished candidates sorted by score.
+    Every snapshot gets the ``coarse_views`` and the halving rounds ``coarse_steps_deg``; the
+    best ``max(keep_fraction * n, min_keep)`` are searched again in full: the ``fine_views``,
+    refinement from the ``fine_starts`` best of them over the steps ``fine_steps_deg``, the
+    best result kept. ``exhaustive`` runs that full search on every snapshot.
+    """
+
+    coarse_views: str = "principal"
+    coarse_steps_deg: tuple = (45.0, 22.5)
+    fine_views: str = "dense"
+    fine_starts: int = 2
+    fine_steps_deg: tuple = (15.0, 7.5, 3.75, 1.875, 0.9375)
+    keep_fraction: float = 0.01
+    min_keep: int = 256
+    exhaustive: bool = False
+
+    @property
+    def coarse_steps(self) -> np.ndarray:
+        return np.radians(np.asarray(self.coarse_steps_deg, np.float64))
+
+    @property
+    def fine_steps(self) -> np.ndarray:
+        return np.radians(np.asarray(self.fine_steps_deg, np.float64))
+
+    def n_keep(self, n: int) -> int:
+        return min(n, max(int(math.ceil(self.keep_fraction * n)), self.min_keep))
+
+
+DEFAULT_PLAN = SearchPlan()
+
+
+def _plan(plan, kw) -> SearchPlan:
+    plan = DEFAULT_PLAN if plan is None else plan
+    return replace(plan, **kw) if kw else plan
+
+
+def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
+    """The staged camera search over the whole index (numba kernels).
+
+    Returns the fully searched candidates sorted by score (best first); ``plan_kw`` override
+    fields of ``plan`` (default :data:`DEFAULT_PLAN`).
     """
     q = _as_query(query)
+    p = _plan(plan, plan_kw)
     if index.n == 0:
         raise MatchError("the snapshot database is empty")
     norm = math.pi * q.weight_sum
-    steps = np.asarray(steps, np.float32)
-    if exhaustive or coarse_rounds >= len(steps):
-        err, az, el, sw = _run_kernel(index.vectors, q, steps)
+    fine = cam.view_set(p.fine_views)
+    if p.exhaustive:
         ids = np.arange(index.n)
-        err, az, el, sw = err[: index.n], az[: index.n], el[: index.n], sw[: index.n]
+        vec = index.vectors
     else:
-        err, az, el, sw = _run_kernel(index.vectors, q, steps[:coarse_rounds])
+        err, *_ = _run_kernel(index.vectors, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
+        m = p.n_keep(index.n)
         err = err[: index.n]
-        m = min(index.n, max(int(math.ceil(keep_fraction * index.n)), min_keep))
         ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)
-        sub = blocked(index.flat_vectors(ids))
-        err, az, el, sw = _run_kernel(sub, q, steps[coarse_rounds:], az[ids], el[ids])
-        err, az, el, sw = err[:m], az[:m], el[:m], sw[:m]
+        vec = blocked(index.flat_vectors(ids))
+    err, az, el, sw = _run_kernel(vec, q, p.fine_steps, views=fine, nstart=p.fine_starts)
+    m = len(ids)
+    err, az, el, sw = err[:m], az[:m], el[:m], sw[:m]
     order = np.lexsort((ids, err))
     return Candidates(ids[order], 1.0 - err[order].astype(np.float64) / norm,
                       az[order].astype(np.float64), el[order].astype(np.float64), sw[order].astype(np.int64))
 
 
-def score_all_reference(index: SnapshotIndex, query, *, steps=cam.REFINE_STEPS, coarse_rounds: int = 2,
-                        keep_fraction: float = 0.01, min_keep: int = 256,
-                        exhaustive: bool = False) -> Candidates:
+def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
     """:func:`score_all` in pure numpy (the reference the kernels are tested against)."""
     q = _as_query(query)
+    p = _plan(plan, plan_kw)
     v = index.flat_vectors()
-    if exhaustive or coarse_rounds >= len(steps):
-        s, az, el, sw = score_reference(v, q, steps)
+    if p.exhaustive:
         ids = np.arange(index.n)
     else:
-        s, az, el, sw = score_reference(v, q, steps[:coarse_rounds])
-        m = min(index.n, max(int(math.ceil(keep_fraction * index.n)), min_keep))
+        s, *_ = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
+        m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
-        s, az, el, sw = score_reference(v[ids], q, steps[coarse_rounds:], az[ids], el[ids])
+    s, az, el, sw = score_reference(v[ids], q, p.fine_steps, views=cam.view_set(p.fine_views), nstart=p.fine_starts)
     order = np.lexsort((ids, -s))
     return Candidates(ids[order], s[order], az[order], el[order], sw[order])
 
@@ -702,7 +850,7 @@ FrameSource = Callable[[int], np.ndarray]
 
 def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource | None = None,
            fps=None, window_s: float = 0.25, refine_top: int | None = None, suppress_s: float = 1.0,
-           reference: bool = False, **stage_kw) -> Matches:
+           reference: bool = False, plan: SearchPlan | None = None, **plan_kw) -> Matches:
     """Find the clips that contain a 2D pose.
 
     Parameters
@@ -722,11 +870,12 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
         same clip are dropped.
     reference : bool
         Use the numpy reference instead of the kernels (slow; for tests).
-    **stage_kw
-        Passed to :func:`score_all` (``exhaustive``, ``coarse_rounds``, ``keep_fraction``, ``min_keep``).
+    plan, **plan_kw
+        The :class:`SearchPlan` (default :data:`DEFAULT_PLAN`) and field overrides.
     """
     q = _as_query(query)
-    cands = (score_all_reference if reference else score_all)(index, q, **stage_kw)
+    p = _plan(plan, plan_kw)
+    cands = (score_all_reference if reference else score_all)(index, q, p)
     ids = cands.snapshot
     n_pick = top_k if frames is None else (refine_top or 2 * top_k)
     pick = suppress(index.clip_ids[ids], index.times[ids], np.arange(len(ids)), n_pick, suppress_s)
@@ -743,11 +892,13 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
             lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
             if hi <= lo:
                 continue
-            sub = blocked(bone_vectors(pos[lo:hi]))
+            fv = cam.view_set(p.fine_views)
             if reference:
-                s2, a2, e2, w2 = score_reference(bone_vectors(pos[lo:hi]), q)
+                s2, a2, e2, w2 = score_reference(bone_vectors(pos[lo:hi]), q, p.fine_steps, views=fv,
+                                                 nstart=p.fine_starts)
             else:
-                e_raw, a2, e2, w2 = _run_kernel(sub, q, cam.REFINE_STEPS)
+                e_raw, a2, e2, w2 = _run_kernel(blocked(bone_vectors(pos[lo:hi])), q, p.fine_steps, views=fv,
+                                                nstart=p.fine_starts)
                 s2 = 1.0 - e_raw[: hi - lo].astype(np.float64) / (math.pi * q.weight_sum)
             b = int(np.argmax(s2))
             if s2[b] > score[j]:

@@ -1,0 +1,231 @@
+"""The matching engine: exact projections found, cameras, left/right swaps, partial poses,
+frame refinement, one result per clip neighbourhood, numba kernels == numpy reference."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sketchanim.core import camera as cam
+from sketchanim.core import match as M
+from sketchanim.core.pose2d import Pose2D, Pose2DError, from_points
+from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _matchdata import random_poses  # noqa: E402
+
+J = CANONICAL_INDEX
+SKETCH_JOINTS = [n for n in CANONICAL_NAMES if n not in ("spine_lower", "spine_upper")]
+
+
+@pytest.fixture(scope="module")
+def db():
+    """3000 synthetic snapshots in 60 clips of 50 frames (30 fps)."""
+    pos = random_poses(3000, seed=3)
+    clip = np.arange(3000) // 50
+    frame = np.arange(3000) % 50
+    return pos, M.SnapshotIndex.build(pos, clip, frame, fps=30.0)
+
+
+def sketch(pose3d, az_deg, el_deg, drop=(), scale=300.0):
+    pts = cam.project(pose3d, math.radians(az_deg), math.radians(el_deg)) * scale + 500
+    joints = {n: pts[J[n]].tolist() for n in SKETCH_JOINTS if n not in drop}
+    return Pose2D.from_joints(joints)
+
+
+@pytest.mark.parametrize("az,el", [(0, 0), (35, 20), (-120, -15), (170, 50), (80, -30)])
+def test_exact_projection_found_first_with_its_camera(db, az, el):
+    pos, index = db
+    i = 1234
+    res = M.search(index, sketch(pos[i], az, el), 5)
+    assert res.snapshot[0] == i
+    assert res.score[0] > 0.995
+    assert res.swap_name(0) == "none"
+    assert abs((res.azimuth_deg[0] - az + 180) % 360 - 180) < 2.0
+    assert abs(res.elevation_deg[0] - el) < 2.0
+    assert np.all(np.diff(res.score) <= 0)
+
+
+@pytest.mark.parametrize("arms,legs,name", [(True, False, "arms"), (False, True, "legs"), (True, True, "both")])
+def test_left_right_swaps_found(db, arms, legs, name):
+    pos, index = db
+    i = 777
+    res = M.search(index, sketch(pos[i], 30, 10).swapped(arms, legs), 3)
+    assert res.snapshot[0] == i
+    assert res.score[0] > 0.995
+    assert res.swap_name(0) == name
+
+
+def test_lr_known_searches_only_the_given_assignment(db):
+    pos, index = db
+    i = 777
+    s = sketch(pos[i], 30, 10).swapped(True, False)
+    known = Pose2D(s.points, s.present, lr_known=True)
+    res = M.search(index, known, 3)
+    assert np.all(res.swap == 0)
+    assert not (res.snapshot[0] == i and res.score[0] > 0.995)
+
+
+def test_partial_pose_spine_head_one_arm(db):
+    pos, index = db
+    i = 2100
+    drop = ("l_shoulder", "l_elbow", "l_hand", "l_hip", "l_knee", "l_foot", "r_hip", "r_knee", "r_foot")
+    p = sketch(pos[i], -60, 15, drop=drop)
+    q = M.prepare_query(p)
+    assert set(q.bones) == {"spine", "neck_head", "r_upper_arm", "r_lower_arm", "r_arm_line", "r_shoulder"}
+    res = M.search(index, p, 10)
+    # few bones: other poses may fit as well, but the true one fits perfectly and ranks high
+    top = res.snapshot[res.score > 0.995]
+    assert i in top or i in res.snapshot[:3]
+    assert res.score[0] > 0.995
+
+
+def test_results_one_per_clip_neighbourhood(db):
+    pos, index = db
+    res = M.search(index, sketch(pos[500], 10, 5), 10)
+    assert len(res) == 10
+    for a in range(len(res)):
+        for b in range(a):
+            assert not (res.clip_id[a] == res.clip_id[b] and abs(res.time[a] - res.time[b]) < 1.0)
+    rec = res.records()[0]
+    assert set(rec) == {"clip_id", "frame", "time", "score", "camera", "swap"}
+    assert set(rec["camera"]) == {"azimuth_deg", "elevation_deg"}
+
+
+def test_frame_refinement_reports_the_full_rate_frame():
+    pos = random_poses(3000, seed=4)
+    # snapshots: every 4th frame; the query is a frame in between
+    keep = np.arange(0, 3000, 4)
+    clip, frame = np.arange(3000) // 50, np.arange(3000) % 50
+    index = M.SnapshotIndex.build(pos[keep], clip[keep], frame[keep], fps=30.0)
+    target = 1242  # clip 24, frame 42 (not a snapshot)
+    p = sketch(pos[target], 45, 10)
+    plain = M.search(index, p, 3)
+    refined = M.search(index, p, 3, frames=lambda c: pos[c * 50:(c + 1) * 50], fps=30.0)
+    assert refined.clip_id[0] == 24 and refined.frame[0] == 42
+    assert refined.score[0] > 0.995 and refined.score[0] >= plain.score[0]
+    assert refined.time[0] == pytest.approx(42 / 30.0)
+
+
+def test_staged_search_keeps_the_exhaustive_top(db):
+    pos, index = db
+    rng = np.random.default_rng(5)
+    agree = 0
+    for i in rng.choice(3000, 6, replace=False):
+        p = sketch(pos[i] + rng.normal(0, 0.01, pos[i].shape), rng.uniform(-180, 180), rng.uniform(-30, 60))
+        a = M.score_all(index, p, keep_fraction=0.05, min_keep=64)
+        b = M.score_all(index, p, exhaustive=True)
+        agree += np.array_equal(a.snapshot[:5], b.snapshot[:5])
+    assert agree >= 5
+
+
+def test_kernel_errors_equal_the_reference_formula(db):
+    pos, _ = db
+    rng = np.random.default_rng(2)
+    v = M.bone_vectors(pos[:256])
+    for i in (3, 100):
+        for lr in (False, True):
+            p = sketch(pos[i] + rng.normal(0, 0.03, pos[i].shape), 20, 10)
+            q = M.prepare_query(Pose2D(p.points, p.present, lr_known=lr))
+            for a, e in ((0.3, 0.1), (-2.0, -0.5), (1.2, 1.5)):
+                # one start view and no refinement: the kernel's error at exactly that camera
+                ek, _, _, swk = M._run_kernel(M.blocked(v), q, [], views=([a], [e], [0.0]))
+                er, swr = M.errors_reference(v, q, np.full(256, a), np.full(256, e))
+                er = er + M.elevation_prior(np.full(256, e)) * math.pi * q.weight_sum
+                np.testing.assert_allclose(ek[:256], er, rtol=2e-4, atol=2e-4)
+                assert np.mean(swk[:256] == swr) > 0.99
+
+
+def test_kernel_ranking_matches_numpy_reference(db):
+    pos, _ = db
+    small = M.SnapshotIndex.build(pos[:400:2], fps=30.0)
+    rng = np.random.default_rng(11)
+    for i in (10, 150, 350):
+        p = sketch(pos[i], rng.uniform(-180, 180), rng.uniform(-30, 60))
+        a = M.score_all(small, p, exhaustive=True)
+        b = M.score_all_reference(small, p, exhaustive=True)
+        assert a.snapshot[0] == b.snapshot[0] == i // 2
+        # the same ranking up to float32 near-ties: the kernel's top 10 are the reference's, in
+        # the reference's order where its scores differ by more than 3e-3 (float32 and the
+        # polynomial atan2 can send the greedy camera search of a few percent of the snapshots
+        # down another path, ending up to ~2e-3 apart)
+        sb = dict(zip(b.snapshot.tolist(), b.score.tolist()))
+        ref_scores = np.array([sb[k] for k in a.snapshot[:10]])
+        assert set(a.snapshot[:10]) <= set(b.snapshot[:12])
+        assert np.all(np.diff(ref_scores) < 3e-3)
+        np.testing.assert_allclose(a.score[:10], b.score[:10], atol=3e-3)
+        np.testing.assert_allclose(np.degrees(a.az[0]), np.degrees(b.az[0]), atol=0.1)
+
+
+def test_reference_errors_are_the_paper_formula():
+    # one bone, a known angle: error = w * alpha, score = 1 - alpha / pi
+    pos = np.zeros((1, 18, 3), np.float32)
+    pos[0, J["collar"]] = (0.0, 0.3, 0.0)
+    pos[0, J["head"]] = (0.0, 0.4, 0.0)
+    pts = np.full((18, 2), np.nan)
+    pts[J["pelvis"]] = (0.0, 0.0)
+    pts[J["collar"]] = (math.sin(0.3), -math.cos(0.3))  # the spine leans 0.3 rad (image y down)
+    q = M.prepare_query(from_points(pts))
+    assert q.bones == ("spine",)
+    v = M.bone_vectors(pos)
+    err, _ = M.errors_reference(v, q, np.zeros(1), np.zeros(1))
+    assert err[0] == pytest.approx(0.3, abs=1e-6)
+    # an upright camera (no roll) cannot tilt a vertical spine: the best score keeps the lean
+    s, *_ = M.score_reference(v, q)
+    assert s[0] == pytest.approx(1 - 0.3 / math.pi, abs=1e-6)
+
+
+def test_pose2d_document_round_trip_and_errors():
+    doc = {"format": "sketchanim.pose2d/1", "joints": {"pelvis": [0, 0], "collar": [0, -90], "head": [0, -130]},
+           "lr_known": False, "time": 1.5}
+    p = Pose2D.from_dict(doc)
+    assert p.present[J["spine_lower"]] and p.points[J["spine_upper"], 1] == pytest.approx(-60)
+    assert p.present[J["neck"]] and p.time == 1.5
+    assert Pose2D.from_dict(json.loads(json.dumps(p.to_dict()))).points[J["neck"]] == pytest.approx(p.points[J["neck"]])
+    with pytest.raises(Pose2DError, match="elbow_x"):
+        Pose2D.from_dict({**doc, "joints": {"elbow_x": [1, 2]}})
+    with pytest.raises(Pose2DError, match="format"):
+        Pose2D.from_dict({**doc, "format": "x"})
+    with pytest.raises(Pose2DError, match="'head'"):
+        Pose2D.from_dict({**doc, "joints": {"head": [1, "a"]}})
+    with pytest.raises(M.MatchError):
+        M.prepare_query(Pose2D.from_joints({"head": [1, 2]}))
+
+
+_JIT_OFF_SCRIPT = r"""
+import json, sys, numpy as np
+sys.path.insert(0, sys.argv[1])
+from _matchdata import random_poses
+from sketchanim.core import match as M, camera as cam
+from sketchanim.core.pose2d import from_points
+pos = random_poses(64, seed=9)
+index = M.SnapshotIndex.build(pos)
+out = []
+for i, (az, el) in ((5, (0.5, 0.2)), (40, (-2.0, -0.3))):
+    pts = cam.project(pos[i], az, el) * 300
+    c = M.score_all(index, from_points(pts), exhaustive=True)
+    out.append([c.snapshot[:10].tolist(), c.score[:10].tolist()])
+print(json.dumps(out))
+"""
+
+
+def test_kernels_with_jit_disabled_give_the_same_ranking():
+    here = str(Path(__file__).resolve().parent)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    off = subprocess.run([sys.executable, "-c", _JIT_OFF_SCRIPT, here], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert off.returncode == 0, off.stderr[-2000:]
+    on = subprocess.run([sys.executable, "-c", _JIT_OFF_SCRIPT, here], capture_output=True, text=True, timeout=600)
+    assert on.returncode == 0, on.stderr[-2000:]
+    a, b = json.loads(off.stdout), json.loads(on.stdout)
+    for (ia, sa), (ib, sb) in zip(a, b):
+        assert ia == ib
+        np.testing.assert_allclose(sa, sb, atol=1e-4)
+    assert a[0][0][0] == 5 and a[1][0][0] == 40
