@@ -35,6 +35,8 @@ def build_parser(load_all: bool = True) -> argparse.ArgumentParser:
         description="Sketch a stick figure and retrieve motion-capture sequences containing the pose.",
     )
     parser.add_argument("--version", action="version", version=f"sketchanim {__version__}")
+    parser.add_argument("--selftest", action="store_true",
+                        help="check this installation (rendering, Qt, a starter-library query, numba) and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -54,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         parser = build_parser(load_all=False)
     args = parser.parse_args(argv)
+    if args.selftest:
+        from sketchanim.selftest import main as selftest
+
+        return selftest()
     if args.command is None:
         if not argv:  # plain `sketchanim`: the application window
             from sketchanim.commands.app import run_app
