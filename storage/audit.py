@@ -27,6 +27,7 @@ Public API::
     verify(path, *, anchor=None) -> AuditVerification(ok, n_entries, first_bad_index, reason)
     read_entries(path) -> list[dict]
     anchor(path_or_log) -> {"entries": n, "head": hash}
+    with_audit_anchor(project, log) -> Project           # settings["audit_anchor"] for the report
     canonical_json(obj) -> str, entry_hash(entry) -> str
     AuditedHistory(RecordingHistory)                      # logs every timeline edit
     AuditError, AuditTamperedError
@@ -58,6 +59,7 @@ __all__ = [
     "entry_hash",
     "read_entries",
     "verify",
+    "with_audit_anchor",
 ]
 
 AUDIT_SUFFIX = ".audit.jsonl"
@@ -234,6 +236,16 @@ def anchor(log) -> dict:
         return {"entries": len(log.entries), "head": log.head}
     v = verify(log)
     return {"entries": v.n_entries, "head": v.head}
+
+
+def with_audit_anchor(project, log):
+    """A copy of ``project`` whose ``settings["audit_anchor"]`` is :func:`anchor` of ``log``: save
+    it with the project so that the report detects entries removed from the log's end."""
+    from dataclasses import replace
+
+    settings = dict(project.settings)
+    settings["audit_anchor"] = anchor(log)
+    return replace(project, settings=settings)
 
 
 def _now() -> str:

@@ -65,6 +65,7 @@ __all__ = [
     "placement_residuals",
     "apply_context",
     "apply_project_context",
+    "add_measurement",
 ]
 
 
@@ -289,6 +290,29 @@ def with_calibration(project, calibration: Calibration | None):
         settings.pop("calibration", None)
     else:
         settings["calibration"] = calibration.to_dict()
+    return replace(project, settings=settings)
+
+
+def add_measurement(project, frame: int, a: str, b: str | None = None, *, label: str = "", ground_y: float = 0.0):
+    """A copy of ``project`` with one more measurement request in ``settings["measurements"]``
+    (joint ``a`` to joint ``b``, or to the ground ``y = ground_y`` when ``b`` is None, at composed
+    ``frame``); the report measures every request on the exported composition
+    (:func:`sketchanim.core.measure.measure_all`)."""
+    from sketchanim.core.measure import MeasureError, _joint
+
+    try:
+        _joint(a)
+        if b is not None:
+            _joint(b)
+    except MeasureError as exc:
+        raise SceneError(f"measurement: {exc}") from None
+    if isinstance(frame, bool) or int(frame) != frame or frame < 0:
+        raise SceneError(f"measurement: frame must be an integer >= 0, got {frame!r}")
+    settings = dict(project.settings)
+    req = {"frame": int(frame), "a": a, "b": b, "label": str(label)}
+    if b is None:
+        req["ground_y"] = float(ground_y)
+    settings["measurements"] = list(settings.get("measurements") or []) + [req]
     return replace(project, settings=settings)
 
 

@@ -114,6 +114,25 @@ def test_audit_log_is_verified_and_tampering_shown(lib, tmp_path, capsys):
     assert "<span class='bad'>FAILED</span> at entry 2" in html.read_text(encoding="utf-8")
 
 
+
+def test_truncated_log_is_caught_by_the_projects_anchor(lib, tmp_path):
+    from sketchanim.storage.audit import with_audit_anchor
+    from sketchanim.storage.project import load_project, save_project
+
+    db, clips = lib
+    proj = F.make_project(tmp_path, db, clips)
+    log = AuditLog.open(audit_path(proj))
+    for k in range(3):
+        log.append("timeline.move", {"args": [0, k], "kwargs": {}})
+    save_project(proj, with_audit_anchor(load_project(proj), log))
+    lines = audit_path(proj).read_text().splitlines()
+    audit_path(proj).write_text("\n".join(lines[:-1]) + "\n")
+    out = tmp_path / "r.json"
+    assert main(["report", str(proj), "--out", str(out)]) == 0
+    au = json.loads(out.read_text())["audit"]
+    assert au["ok"] is False and au["first_bad_index"] == 2 and "removed from the end" in au["reason"]
+
+
 def test_errors(lib, tmp_path, monkeypatch, capsys):
     db, clips = lib
     seq = tmp_path / "seq.json"

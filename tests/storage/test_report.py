@@ -175,10 +175,34 @@ def _saturated(img: np.ndarray, channel: int) -> int:
     return int(np.sum((c[..., channel] > 140) & (c[..., others[0]] < 110) & (c[..., others[1]] < 110)))
 
 
-def test_html_is_self_contained_and_shows_its_images(project, tmp_path, screenshots):
-    from PIL import Image
+def _yellow(img: np.ndarray) -> int:
+    c = img[..., :3].astype(int)
+    return int(np.sum((c[..., 0] > 200) & (c[..., 1] > 180) & (c[..., 2] < 80)))
 
+
+def test_html_is_self_contained_and_shows_its_images(lib, tmp_path, screenshots):
+    from PIL import Image, ImageDraw
+
+    from sketchanim.storage.project import load_project, save_project
+    from sketchanim.storage.scene import Placement, Scene, import_image, import_mesh, with_scene
+
+    db, clips = lib
+    project = F.make_project(tmp_path, db, clips, settings={"camera": {"azimuth_deg": 40.0, "elevation_deg": 12.0}})
+    # A floor plan (a yellow room on white, 5 cm per pixel) and a table-sized box on it.
+    plan = Image.new("RGB", (240, 200), (255, 255, 255))
+    ImageDraw.Draw(plan).rectangle([20, 20, 220, 180], fill=(255, 220, 0), outline=(0, 0, 0), width=4)
+    plan.save(tmp_path / "plan.png")
+    (tmp_path / "table.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 0.8 0\nv 0 0.8 0\nv 0 0 1\nv 1 0 1\nv 1 0.8 1\n"
+                                         "v 0 0.8 1\nf 1 2 3 4\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n")
+    scene = Scene((import_mesh(tmp_path / "table.obj", position=(1.0, 0.0, 1.0)),),
+                  (import_image(tmp_path / "plan.png", 0.05),), (Placement(0, (-2.0, -2.0), 45.0),))
+    save_project(project, with_scene(load_project(project), scene, tmp_path))
     rep = build_report(project)
+    assert rep.document["placements"][0]["distance_m"] == pytest.approx(0.0, abs=1e-9)
+    assert [f["kind"] for f in rep.document["scene_files"]] == ["mesh", "image"]
+    # The floor plan shows in the renders (lit flat: its own colour).
+    assert _yellow(np.asarray(Image.open(__import__("io").BytesIO(rep.images["overview"])).convert("RGB"))) > 5000
+    assert _yellow(np.asarray(Image.open(__import__("io").BytesIO(rep.images["keyframe:0"])).convert("RGB"))) > 1000
     keys = [k for k in rep.images if k.startswith("keyframe:")]
     assert 4 <= len(keys) <= 8 and {"overview", "scores", "speeds"} <= set(rep.images)
     for k, png in rep.images.items():
@@ -203,7 +227,7 @@ def test_html_is_self_contained_and_shows_its_images(project, tmp_path, screensh
     # The key frames are near the top: the first screenful shows rendered figures (saturated red
     # and blue bones), not empty boxes, and the page is not a uniform colour.
     top = shot[:900]
-    assert _saturated(top, 0) > 300 and _saturated(top, 2) > 300
+    assert _saturated(top, 0) > 300 and _saturated(top, 2) > 300 and _yellow(top) > 5000
     assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 2000
     pdf = write_report(rep, tmp_path / "report.pdf", browser=browser)
     assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 50_000

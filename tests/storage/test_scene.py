@@ -126,3 +126,16 @@ def test_scene_in_project_settings_round_trip(tmp_path):
         Scene.from_dict({"meshes": [{"path": "../x.obj", "sha256": "0"}]}, tmp_path)
     with pytest.raises(SceneError, match="calibration"):
         calibration_of({"calibration": {"height_m": 99}})
+
+
+
+def test_measurement_requests_in_settings():
+    from sketchanim.storage.scene import add_measurement
+
+    p = add_measurement(add_measurement(Project(), 10, "l_hand", "r_hand", label="span"), 12, "head", ground_y=0.1)
+    assert p.settings["measurements"] == [{"frame": 10, "a": "l_hand", "b": "r_hand", "label": "span"},
+                                          {"frame": 12, "a": "head", "b": None, "label": "", "ground_y": 0.1}]
+    with pytest.raises(SceneError, match="unknown joint 'toe'"):
+        add_measurement(p, 1, "toe")
+    with pytest.raises(SceneError, match="frame"):
+        add_measurement(p, -1, "head")
