@@ -1,11 +1,14 @@
-"""The animation panel: the chosen blocks played one after another in 3D.
+"""The animation panel: the sequence's timeline composed and played in 3D.
 
-The composition here is deliberately simple (the timeline editor of a later issue replaces it
-with blends, gaps and facing alignment): the blocks of the
-:class:`~sketchanim.app.models.sequence_model.SequenceModel` are concatenated in order at the
-first block's frame rate (other rates resampled to the nearest frame), and every block after
-the first is moved horizontally so that its first pelvis position continues where the previous
-block's last one was (:func:`compose`).
+The composition is :func:`sketchanim.core.compose.compose` of the
+:class:`~sketchanim.app.models.sequence_model.SequenceModel`'s timeline with the clips'
+canonical motions from the library (:class:`ClipMotions`, cached per clip): overlaps are
+blended, gaps interpolated, resampled blocks retimed and every block after the first aligned
+("match pivot") to the one before, as :mod:`sketchanim.core.compose` describes. The result
+(:attr:`AnimationPanel.composed`, with the provenance of every frame) plays at its frame rate,
+the first block's source rate; :attr:`AnimationPanel.frame_changed` carries the frame shown
+so that the timeline's playhead follows, and :meth:`AnimationPanel.seek` is what the
+playhead's scrubbing calls.
 
 Rendering is off screen (one :class:`~sketchanim.app.views3d.TileScene` viewport shown in a
 :class:`~sketchanim.app.views3d.SceneLabel`) rather than in a ``pyvistaqt.QtInteractor``: it
@@ -22,56 +25,42 @@ import numpy as np
 from PyQt6.QtCore import Qt, QTimer, pyqtSignal
 from PyQt6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget
 
-from sketchanim.app.models.sequence_model import Block, SequenceModel
+from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCamera, camera_target, floor_height
-from sketchanim.core.skeleton import CANONICAL_INDEX
+from sketchanim.core.compose import KINDS, Composed, compose
+from sketchanim.core.skeleton import Motion
+from sketchanim.core.timeline import Block, TimelineError
 
 SLOW_MOTION = 0.25
 MAX_VIEW_PX = 720  # rendered at the label's size, up to this many pixels on the long side
-_PELVIS = CANONICAL_INDEX["pelvis"]
 
 
-def compose(blocks, positions_of) -> tuple[np.ndarray, float, np.ndarray]:
-    """Concatenate blocks into one animation.
+class ClipMotions:
+    """The canonical :class:`~sketchanim.core.skeleton.Motion` of a library's clips, cached.
 
-    Parameters
-    ----------
-    blocks : sequence of Block
-    positions_of : callable clip_id -> array [F, 18, 3]
-        World positions (metres) of a clip's frames.
-
-    Returns
-    -------
-    positions : float32 array [N, 18, 3]
-        World positions of the composition, at ``fps``.
-    fps : float
-        The first block's frame rate (0 when there are no blocks).
-    owner : int array [N]
-        Which block each frame comes from.
+    Called with a :class:`~sketchanim.core.timeline.Block` (what :func:`compose` accepts as
+    ``motions``). ``cache`` is the dict :func:`compose` keeps per-clip results in between calls.
     """
-    blocks = list(blocks)
-    if not blocks:
-        return np.zeros((0, 18, 3), np.float32), 0.0, np.zeros(0, np.int64)
-    fps = float(blocks[0].fps)
-    parts, owners = [], []
-    last = None
-    for k, b in enumerate(blocks):
-        world = np.asarray(positions_of(b.clip_id), np.float32)
-        hi = min(b.to_frame, len(world) - 1)
-        if b.fps == fps:
-            idx = np.arange(b.from_frame, hi + 1)
-        else:  # nearest source frame at the composition's rate
-            n = max(1, int(round((hi - b.from_frame + 1) * fps / b.fps)))
-            idx = np.clip(np.round(b.from_frame + np.arange(n) * b.fps / fps).astype(np.int64), b.from_frame, hi)
-        seg = world[idx].copy()
-        if last is not None:
-            shift = last[_PELVIS] - seg[0, _PELVIS]
-            seg[..., 0] += shift[0]
-            seg[..., 2] += shift[2]
-        last = seg[-1]
-        parts.append(seg)
-        owners.append(np.full(len(seg), k, np.int64))
-    return np.concatenate(parts), fps, np.concatenate(owners)
+
+    def __init__(self, library) -> None:
+        self.library = library
+        self._motions: dict[int, Motion] = {}
+        self.cache: dict = {}
+
+    def __call__(self, block: Block) -> Motion:
+        if block.clip_id is None:
+            raise TimelineError(f"{block.describe()}: a block of the window names its clip by id")
+        m = self._motions.get(block.clip_id)
+        if m is None:
+            self.library.clip(block.clip_id)  # KeyError naming the database when absent
+            clip = self.library.db().clip_motion(block.clip_id)
+            if clip.motion is None:
+                raise TimelineError(f"clip {block.clip_id} ({clip.source}) has no rotations stored; import it again")
+            m = self._motions[block.clip_id] = clip.motion
+        return m
+
+    def compose(self, timeline, *, foot_lock: bool = True) -> Composed:
+        return compose(timeline, self, foot_lock=foot_lock, cache=self.cache)
 
 
 class AnimationPanel(QWidget):
@@ -81,9 +70,16 @@ class AnimationPanel(QWidget):
     -------
     rendered()
         After every frame drawn.
+    frame_changed(int)
+        The composed frame now shown (playback, seeking).
+    composed_changed()
+        After every recomposition (:attr:`composed` is None when the timeline is empty or
+        cannot be composed; :attr:`error` says why).
     """
 
     rendered = pyqtSignal()
+    frame_changed = pyqtSignal(int)
+    composed_changed = pyqtSignal()
 
     def __init__(self, sequence: SequenceModel, library, parent: QWidget | None = None,
                  size: tuple[int, int] = (480, 360)) -> None:
@@ -91,7 +87,9 @@ class AnimationPanel(QWidget):
         self.sequence = sequence
         self.library = library
         self.positions = np.zeros((0, 18, 3), np.float32)
-        self.owner = np.zeros(0, np.int64)
+        self.motions = ClipMotions(library)
+        self.composed: Composed | None = None
+        self.error: str | None = None
         self.fps = 0.0
         self.stature = 1.7
         self.floor = 0.0
@@ -145,6 +143,7 @@ class AnimationPanel(QWidget):
 
     def set_library(self, library) -> None:
         self.library = library
+        self.motions = ClipMotions(library)
         self.rebuild()
 
     @property
@@ -152,28 +151,44 @@ class AnimationPanel(QWidget):
         return int(len(self.positions))
 
     def rebuild(self) -> None:
-        """Recompose from the sequence (after any change of it)."""
-        blocks = self.sequence.blocks
-        try:
-            self.positions, self.fps, self.owner = compose(blocks, self.library.clip_positions)
-        except KeyError as exc:  # a block of a clip that is not in this library
-            self.positions, self.fps, self.owner = np.zeros((0, 18, 3), np.float32), 0.0, np.zeros(0, np.int64)
-            self.info.setText(f"Cannot play the sequence: {exc.args[0] if exc.args else exc}")
-            raise
-        if blocks:
-            self.stature = float(np.mean([self.library.clip(b.clip_id).stature for b in blocks]))
+        """Recompose from the sequence's timeline (after any change of it).
+
+        A timeline that cannot be composed (a clip missing from the library, a clip stored
+        without rotations) leaves the panel empty with the reason in :attr:`error` and the
+        info line; it never raises into the edit that triggered it.
+        """
+        timeline = self.sequence.timeline
+        self.error = None
+        self.composed = None
+        if len(timeline):
+            try:
+                self.composed = self.motions.compose(timeline)
+            except (TimelineError, KeyError, ValueError) as exc:
+                self.error = f"Cannot play the sequence: {exc.args[0] if isinstance(exc, KeyError) and exc.args else exc}"
+        if self.composed is not None:
+            self.positions = np.asarray(self.composed.positions, np.float32)
+            self.fps = float(self.composed.fps)
+            statures = [self.library.clip(b.clip_id).stature for b in timeline.blocks if b.clip_id is not None]
+            self.stature = float(np.mean(statures)) if statures else 1.7
             self.floor = floor_height(self.positions)
+        else:
+            self.positions, self.fps = np.zeros((0, 18, 3), np.float32), 0.0
         n = self.n_frames
         self.slider.setEnabled(n > 0)
         self.slider.setRange(0, max(n - 1, 0))
         self.scene.set_tile_visible(0, n > 0)
         if n == 0:
-            self.info.setText("Add results to the sequence to see them played here.")
+            self.info.setText(self.error or "Add results to the sequence to see them played here.")
             self.set_playing(False)
             self.view.clear()
+            self.composed_changed.emit()
             return
-        self.info.setText(f"{len(blocks)} blocks, {n} frames at {self.fps:g} fps ({n / self.fps:.2f} s)")
+        kinds = np.bincount(self.composed.provenance.kind, minlength=len(KINDS))
+        synth = ", ".join(f"{int(c)} {k}" for k, c in zip(KINDS[1:], kinds[1:]) if c)
+        self.info.setText(f"{len(timeline)} blocks, {n} frames at {self.fps:g} fps ({n / self.fps:.2f} s)"
+                          + (f"; synthesised: {synth}" if synth else ""))
         self.frame = min(self.frame, n - 1)
+        self.composed_changed.emit()
         self.draw()
 
     # -- playback -------------------------------------------------------------------------------
@@ -216,6 +231,9 @@ class AnimationPanel(QWidget):
             self.frame = int(np.clip(frame, 0, self.n_frames - 1))
             self._paused_t = self.frame / self.fps
             self._t0 = time.monotonic()
+            self.slider.blockSignals(True)
+            self.slider.setValue(self.frame)
+            self.slider.blockSignals(False)
             self.draw()
 
     def set_view(self, az: float, el: float) -> None:
@@ -259,8 +277,13 @@ class AnimationPanel(QWidget):
         self.last_image = img
         self.n_renders += 1
         self.view.set_image(img)
-        b: Block = self.sequence.blocks[int(self.owner[self.frame])]
-        self.view.setToolTip(f"block {int(self.owner[self.frame]) + 1}: {b.source} frames {b.from_frame}..{b.to_frame}")
+        if self.composed is not None:
+            p = self.composed.provenance
+            ins = p.inputs(self.frame)
+            srcs = self.composed.sources
+            what = ", ".join(f"{srcs[s].path or srcs[s].clip_id} frame {f} ({w:.0%})" for s, f, w in ins[:2])
+            self.view.setToolTip(f"frame {self.frame}: {p.kind_name(self.frame)} from {what}")
+        self.frame_changed.emit(self.frame)
         self.rendered.emit()
 
     def close_scene(self) -> None:

@@ -14,8 +14,22 @@ Errors: every failure reaches the user as a status-bar message and a non-modal m
 traceback) and is logged with its traceback to ``<data dir>/logs/sketchanim.log``
 (:func:`setup_logging`).
 
-Shortcuts (all in the menus): Ctrl+Z / Ctrl+Shift+Z undo / redo, Ctrl+Del clear the sketch,
-Ctrl+O / Ctrl+S open / save a sketch, Ctrl+I import a folder, Space play / stop, Ctrl+M slow
+Sequence: the *Sequence* dock is the timeline editor (:mod:`sketchanim.app.timeline_view`); the
+*Animation* dock plays its composition (:func:`sketchanim.core.compose.compose`: blends,
+interpolation, alignment) and the timeline's playhead follows it and scrubs it.
+
+Projects: File > New / Open / Save / Save As project write ``.sketchanim`` files
+(:mod:`sketchanim.storage.project`: the sketch, the current query's results, the timeline with
+its edit log, the database's identity); an :class:`~sketchanim.storage.project.Autosaver`
+runs from a timer while there are unsaved changes, and opening a project whose autosave is
+newer offers to recover it (``ask_recovery``, injectable). File > Export writes the composed
+animation as BVH or glTF binary (:func:`sketchanim.storage.export.export`). The title shows the
+project's name, with ``*`` while it has unsaved changes.
+
+Shortcuts (all in the menus): Ctrl+Z / Ctrl+Shift+Z undo / redo (the timeline's edits when the
+timeline has the focus, else the sketch's), Ctrl+Del clear the sketch,
+Ctrl+O / Ctrl+S open / save a sketch, Ctrl+N new project, Ctrl+Shift+O / Ctrl+Shift+S open / save
+a project, Ctrl+E export, Ctrl+I import a folder, Space play / stop, Ctrl+M slow
 motion, Enter (or A) add the selected result to the sequence, ] / [ (or Alt+Right / Alt+Left) next /
 previous result, Ctrl+Q quit.
 """
@@ -27,6 +41,7 @@ import logging.handlers
 import time
 import traceback
 from pathlib import Path
+from typing import Callable
 
 from PyQt6.QtCore import QByteArray, QSettings, Qt, QTimer, pyqtSignal
 from PyQt6.QtGui import QAction, QKeySequence
@@ -36,8 +51,6 @@ from PyQt6.QtWidgets import (
     QFrame,
     QHBoxLayout,
     QLabel,
-    QListWidget,
-    QListWidgetItem,
     QMainWindow,
     QMessageBox,
     QProgressDialog,
@@ -52,8 +65,23 @@ from sketchanim.app.models.results_model import ResultsModel
 from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.models.sketch_model import SketchModel
 from sketchanim.app.results import PosePanel, ResultsPanel
+from sketchanim.app.timeline_view import ThumbnailRenderer, TimelinePanel
 from sketchanim.app.workers import CommandWorker, ImportWorker, QueryRunner
 from sketchanim.storage.library import DEFAULT_TOP_K, DatabaseChoice, Library, log_dir
+from sketchanim.storage.project import (
+    DEFAULT_AUTOSAVE_S,
+    MATCHES_FORMAT,
+    PROJECT_SUFFIX,
+    Autosaver,
+    DatabaseRef,
+    Project,
+    RecordingHistory,
+    discard_autosave,
+    load_project,
+    recover,
+    recovery_available,
+)
+from sketchanim.storage.project import save_project as write_project
 
 ORGANISATION = "sketchanim"
 APPLICATION = "sketchanim"
@@ -81,64 +109,6 @@ def setup_logging(folder: str | Path | None = None) -> Path:
     return path
 
 
-class SequencePanel(QWidget):
-    """The chosen blocks as a list (remove, move up / down); the timeline editor comes later."""
-
-    def __init__(self, model: SequenceModel, parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.model = model
-        self.list = QListWidget(self)
-        self.list.setFlow(QListWidget.Flow.LeftToRight)
-        self.list.setWrapping(True)
-        self.list.setSpacing(4)
-        self.remove_button = QPushButton("Remove", self)
-        self.up_button = QPushButton("Earlier", self)
-        self.down_button = QPushButton("Later", self)
-        self.clear_button = QPushButton("Clear", self)
-        self.remove_button.clicked.connect(self._remove)
-        self.up_button.clicked.connect(lambda: self._move(-1))
-        self.down_button.clicked.connect(lambda: self._move(1))
-        self.clear_button.clicked.connect(model.clear)
-        self.summary = QLabel(self)
-        buttons = QVBoxLayout()
-        for b in (self.remove_button, self.up_button, self.down_button, self.clear_button):
-            buttons.addWidget(b)
-        buttons.addStretch(1)
-        row = QHBoxLayout()
-        row.addWidget(self.list, 1)
-        row.addLayout(buttons)
-        lay = QVBoxLayout(self)
-        lay.setContentsMargins(2, 2, 2, 2)
-        lay.addLayout(row, 1)
-        lay.addWidget(self.summary)
-        model.changed.connect(self.refresh)
-        self.refresh()
-
-    def refresh(self) -> None:
-        row = self.list.currentRow()
-        self.list.clear()
-        for i, b in enumerate(self.model.blocks):
-            name = Path(b.source).name
-            it = QListWidgetItem(f"{i + 1}. {name}\nframes {b.from_frame}..{b.to_frame}\n"
-                                 f"{b.start:.2f}-{b.end:.2f} s")
-            it.setToolTip(f"{b.source}\nclip {b.clip_id}, {b.n_frames} frames at {b.fps:g} fps")
-            self.list.addItem(it)
-        if self.model.blocks:
-            self.list.setCurrentRow(min(max(row, 0), len(self.model) - 1))
-        self.summary.setText(f"{len(self.model)} blocks, {self.model.duration:.2f} s")
-
-    def _remove(self) -> None:
-        r = self.list.currentRow()
-        if r >= 0:
-            self.model.remove(r)
-
-    def _move(self, step: int) -> None:
-        r = self.list.currentRow()
-        if 0 <= r < len(self.model) and 0 <= r + step < len(self.model):
-            self.model.move(r, r + step)
-            self.list.setCurrentRow(r + step)
-
-
 class MainWindow(QMainWindow):
     """The sketchanim window.
 
@@ -152,6 +122,11 @@ class MainWindow(QMainWindow):
         Where window state is kept (default: ``QSettings("sketchanim", "sketchanim")``).
     top_k : int
         Results per query.
+    autosave_s : float
+        Seconds between an unsaved change and its autosave.
+    ask_recovery : callable Path -> bool, optional
+        Asked when an opened project has a newer autosave: True recovers it. Default: a
+        question box (tests pass a function instead).
 
     Signals
     -------
@@ -162,7 +137,9 @@ class MainWindow(QMainWindow):
     results_shown = pyqtSignal(int, float)
 
     def __init__(self, library: Library, *, choice: DatabaseChoice | None = None,
-                 settings: QSettings | None = None, top_k: int = DEFAULT_TOP_K) -> None:
+                 settings: QSettings | None = None, top_k: int = DEFAULT_TOP_K,
+                 autosave_s: float = DEFAULT_AUTOSAVE_S,
+                 ask_recovery: Callable[[Path], bool] | None = None) -> None:
         super().__init__()
         self.library = library
         self.choice = choice
@@ -186,8 +163,19 @@ class MainWindow(QMainWindow):
         self.runner = QueryRunner(library, self)
         self.results = ResultsPanel(self.results_model, library, self)
         self.pose_panel = PosePanel(library, self)
-        self.sequence_panel = SequencePanel(self.sequence, self)
+        self.thumbnails = ThumbnailRenderer(library)
+        self.sequence_panel = TimelinePanel(self.sequence, self.thumbnails, self)
+        self.timeline_view = self.sequence_panel.view
         self.animation = AnimationPanel(self.sequence, library, self)
+        self.animation.composed_changed.connect(lambda: self.timeline_view.set_composed(self.animation.composed))
+        self.animation.frame_changed.connect(self.timeline_view.set_playhead)
+        self.timeline_view.scrubbed.connect(self.animation.seek)
+        self.timeline_view.edit_failed.connect(lambda msg: self.statusBar().showMessage(msg, 10000))
+        self.project_path: Path | None = None
+        self.dirty = False
+        self._loading = False
+        self.ask_recovery = ask_recovery if ask_recovery is not None else self._ask_recovery
+        self.autosaver = Autosaver(self.project_snapshot, None, interval_s=autosave_s)
 
         central = QWidget(self)
         self.banner = self._make_banner(central)
@@ -232,6 +220,11 @@ class MainWindow(QMainWindow):
         self._fps_timer.setInterval(1000)
         self._fps_timer.timeout.connect(self._show_fps)
         self._fps_timer.start()
+        self.sequence.changed.connect(self._mark_dirty)
+        self._autosave_timer = QTimer(self)
+        self._autosave_timer.setInterval(int(min(5.0, autosave_s) * 1000))
+        self._autosave_timer.timeout.connect(self._autosave_tick)
+        self._autosave_timer.start()
         self._update_library_label()
         self._restore_state()
         self._update_prompt()
@@ -274,6 +267,12 @@ class MainWindow(QMainWindow):
     def _make_actions(self) -> None:
         mb = self.menuBar()
         m = mb.addMenu("&File")
+        self.act_new_project = self._action(m, "&New project", self.new_project, ["Ctrl+N"])
+        self.act_open_project = self._action(m, "Open &project...", self.open_project_dialog, ["Ctrl+Shift+O"])
+        self.act_save_project = self._action(m, "Save p&roject", self.save_project_dialog, ["Ctrl+Shift+S"])
+        self.act_save_project_as = self._action(m, "Save project &as...", self.save_project_as_dialog)
+        self.act_export = self._action(m, "&Export animation (BVH, glTF)...", self.export_dialog, ["Ctrl+E"])
+        m.addSeparator()
         self.act_open = self._action(m, "&Open sketch...", self.open_sketch_dialog, ["Ctrl+O"])
         self.act_save = self._action(m, "&Save sketch...", self.save_sketch_dialog, ["Ctrl+S"])
         m.addSeparator()
@@ -282,8 +281,8 @@ class MainWindow(QMainWindow):
         m.addSeparator()
         self.act_quit = self._action(m, "&Quit", self.close, ["Ctrl+Q"])
         m = mb.addMenu("&Edit")
-        self.act_undo = self._action(m, "&Undo", self.sketch.undo, ["Ctrl+Z"])
-        self.act_redo = self._action(m, "&Redo", self.sketch.redo, ["Ctrl+Shift+Z", "Ctrl+Y"])
+        self.act_undo = self._action(m, "&Undo", self.undo, ["Ctrl+Z"])
+        self.act_redo = self._action(m, "&Redo", self.redo, ["Ctrl+Shift+Z", "Ctrl+Y"])
         self.act_clear = self._action(m, "&Clear sketch", self.sketch.clear, ["Ctrl+Del", "Ctrl+Backspace"])
         m = mb.addMenu("&Results")
         self.act_next = self._action(m, "&Next result", lambda: self.results_model.select_next(1), ["]", "Alt+Right"])
@@ -291,6 +290,17 @@ class MainWindow(QMainWindow):
                                      ["[", "Alt+Left"])
         self.act_add = self._action(m, "&Add selected result to sequence", self.add_selected,
                                     ["Return", "Enter", "A"])
+        m = mb.addMenu("&Sequence")
+        self.act_timeline_undo = self._action(m, "&Undo timeline edit", self.sequence.undo)
+        self.act_timeline_redo = self._action(m, "&Redo timeline edit", self.sequence.redo)
+        self.act_rotate = self._action(m, "R&otate selected block...", lambda: self.timeline_view.rotate_dialog())
+        self.act_remove_block = self._action(m, "Re&move selected block", self.timeline_view.remove_selected)
+        self.act_retrieved_only = self._action(m, "Retrieved frames &only",
+                                               lambda: self.timeline_view.set_retrieved_only(
+                                                   self.act_retrieved_only.isChecked()))
+        self.act_retrieved_only.setCheckable(True)
+        self.act_clear_sequence = self._action(m, "&Clear sequence", self.sequence.clear)
+        self.sequence.changed.connect(lambda: self.act_retrieved_only.setChecked(self.sequence.retrieved_only))
         m = mb.addMenu("&Playback")
         self.act_play = self._action(m, "&Play / stop", self.toggle_play, ["Space"])
         self.act_slow = self._action(m, "&Slow motion", self.toggle_slow_motion, ["Ctrl+M"])
@@ -327,11 +337,16 @@ class MainWindow(QMainWindow):
         self.results.close_scene()
         self.pose_panel.close_scene()
         self.animation.close_scene()
+        self.thumbnails.close()
+        self._autosave_timer.stop()
+        if self.dirty:  # unsaved work survives as an autosave, offered again on opening
+            self.autosaver.save_now()
         super().closeEvent(event)
 
     def _update_library_label(self) -> None:
         lib = self.library
-        self.setWindowTitle(f"sketchanim - {lib.title}")
+        name = self.project_path.stem if self.project_path is not None else "Untitled"
+        self.setWindowTitle(f"{name}{'*' if self.dirty else ''} - sketchanim - {lib.title}")
         self.library_label.setText(f"{lib.title}: {lib.n_clips} clips, {lib.n_snapshots:,} snapshots")
 
     def _update_prompt(self) -> None:
@@ -369,6 +384,7 @@ class MainWindow(QMainWindow):
         self._update_prompt()
         if self.sketch.drawing:
             return
+        self._mark_dirty()
         pose = self.sketch.pose
         if not pose:
             self.results_model.clear("Draw the spine first: results appear after every stroke.")
@@ -431,7 +447,8 @@ class MainWindow(QMainWindow):
         self._add_window(result, lo, hi)
 
     def _add_window(self, result, lo: int, hi: int) -> None:
-        b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame)
+        b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame,
+                                 n_source_frames=result.n_frames)
         self.statusBar().showMessage(f"Added {Path(b.source).name} frames {lo}..{hi} to the sequence", 5000)
         if not self.animation.playing:
             self.animation.set_playing(True)
@@ -467,6 +484,196 @@ class MainWindow(QMainWindow):
         if path:
             self.save_sketch(path)
 
+    # -- undo -------------------------------------------------------------------------------------
+
+    def undo(self) -> None:
+        """Undo the timeline's last edit when the timeline has the focus, else the sketch's."""
+        if self.timeline_view.hasFocus():
+            self.sequence.undo()
+        else:
+            self.sketch.undo()
+
+    def redo(self) -> None:
+        if self.timeline_view.hasFocus():
+            self.sequence.redo()
+        else:
+            self.sketch.redo()
+
+    # -- projects ---------------------------------------------------------------------------------
+
+    def _mark_dirty(self, *_) -> None:
+        if self._loading:
+            return
+        self.autosaver.mark_dirty()
+        if not self.dirty:
+            self.dirty = True
+            self._update_library_label()
+
+    def _set_clean(self) -> None:
+        self.dirty = False
+        self._update_library_label()
+
+    def _autosave_tick(self) -> None:
+        try:
+            self.autosaver.maybe_save()
+        except Exception as exc:  # a value that cannot be written: tell once, never crash the timer
+            self.report_error(f"Autosave failed: {_readable(exc)}", traceback.format_exc())
+            self.autosaver.mark_saved()
+        if self.autosaver.last_error is not None:
+            self.statusBar().showMessage(f"Autosave failed: {self.autosaver.last_error}", 10000)
+
+    def project_snapshot(self) -> Project:
+        """The window's content as a :class:`~sketchanim.storage.project.Project`: the sketch,
+        the shown results (as the query of that sketch), the timeline with its edit log and the
+        library's identity."""
+        sketches = () if self.sketch.is_empty else (self.sketch.to_dict(),)
+        queries = ()
+        results = self.results_model.results
+        if sketches and results:
+            matches = {"format": MATCHES_FORMAT, "query_index": 0, "results": [r.record() for r in results]}
+            if self.results_model.elapsed_ms is not None:
+                matches["elapsed_ms"] = float(self.results_model.elapsed_ms)
+            queries = ({"sketches": [0], "matches": matches},)
+        try:
+            database = DatabaseRef.of(self.library.db())
+        except Exception:  # the identity is informative; a project is still worth saving without it
+            database = DatabaseRef(Path(self.library.path).resolve())
+        a = self.animation
+        settings = {"animation": {"azimuth_deg": a.camera.azimuth_deg, "elevation_deg": a.camera.elevation_deg,
+                                  "zoom": a.camera.zoom}, "top_k": self.top_k}
+        return Project(sketches=sketches, queries=queries, database=database, settings=settings).with_timeline(
+            self.sequence.timeline, self.sequence.history.edits)
+
+    def new_project(self) -> None:
+        """An empty project (sketch, results and sequence cleared; untitled)."""
+        self._loading = True
+        try:
+            self.sketch.clear()
+            self.results_model.clear("Draw the spine first: results appear after every stroke.")
+            self.sequence.reset()
+        finally:
+            self._loading = False
+        if self.dirty:
+            self.autosaver.discard()
+        self.project_path = None
+        self.autosaver = Autosaver(self.project_snapshot, None, interval_s=self.autosaver.interval_s)
+        self._set_clean()
+
+    def _ask_recovery(self, path: Path) -> bool:
+        box = QMessageBox(QMessageBox.Icon.Question, "Recover project",
+                          f"{path.name} has unsaved changes from a session that did not end normally. "
+                          "Recover them?", QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No, self)
+        return box.exec() == QMessageBox.StandardButton.Yes
+
+    def open_project(self, path, recover_autosave: bool | None = None) -> Project:
+        """Open a ``.sketchanim`` project; returns what was loaded.
+
+        When the project has a newer autosave (:func:`~sketchanim.storage.project.recovery_available`)
+        it is recovered if ``recover_autosave`` is True, discarded if False, and otherwise
+        :attr:`ask_recovery` decides. A recovered project is marked as having unsaved changes.
+        """
+        path = Path(path)
+        recovered = False
+        if recovery_available(path):
+            use = recover_autosave if recover_autosave is not None else bool(self.ask_recovery(path))
+            if use:
+                project, recovered = recover(path), True
+            else:
+                discard_autosave(path)
+        if not recovered:
+            project = load_project(path)
+        if project.edits:
+            history = project.history(str(path))
+            if history.current != project.timeline(str(path)):
+                log.warning("%s: the edit log does not end in the saved timeline; the timeline is used", path)
+                history = RecordingHistory(project.timeline(str(path)))
+        else:
+            history = RecordingHistory(project.timeline(str(path)))
+        self._loading = True
+        try:
+            if project.sketches:
+                self.sketch.load_dict(project.sketches[0])
+            else:
+                self.sketch.clear()
+            self.sequence.reset(history)
+        finally:
+            self._loading = False
+        cam = project.settings.get("animation") if isinstance(project.settings, dict) else None
+        if isinstance(cam, dict):
+            from dataclasses import replace
+
+            try:
+                self.animation.camera = replace(self.animation.camera, azimuth_deg=float(cam["azimuth_deg"]),
+                                                elevation_deg=float(cam["elevation_deg"]), zoom=float(cam["zoom"]))
+            except (KeyError, TypeError, ValueError):
+                pass
+        self.project_path = path
+        self.autosaver = Autosaver(self.project_snapshot, path, interval_s=self.autosaver.interval_s)
+        self.timeline_view.fit()
+        if recovered:
+            self.autosaver.mark_dirty()
+            self.dirty = True
+            self._update_library_label()
+        else:
+            self._set_clean()
+        msg = f"Opened {path}" + (" (recovered unsaved changes)" if recovered else "")
+        mismatch = project.database.mismatch(self.library.db()) if project.database is not None else None
+        if mismatch:
+            self.report_error(f"{path.name}: {mismatch}")
+        else:
+            self.statusBar().showMessage(msg, 5000)
+        return project
+
+    def save_project(self, path=None) -> Path:
+        """Save the project (to ``path``: Save As; default the current file); returns the path."""
+        path = Path(path) if path is not None else self.project_path
+        if path is None:
+            raise ValueError("the project has no file yet: use Save project as")
+        if path.suffix != PROJECT_SUFFIX:
+            path = path.with_name(path.name + PROJECT_SUFFIX)
+        write_project(path, self.project_snapshot())
+        self.autosaver.mark_saved(path)
+        self.project_path = path
+        self._set_clean()
+        self.statusBar().showMessage(f"Saved {path}", 5000)
+        return path
+
+    def export_animation(self, path, units: str = "m") -> Path:
+        """Write the composed animation to ``path`` (``.bvh`` or ``.glb``); returns the path."""
+        from sketchanim.storage.export import export
+
+        composed = self.animation.composed
+        if composed is None:
+            raise ValueError(self.animation.error or "Nothing to export: add results to the sequence first")
+        out = export(path, composed, units=units)
+        self.statusBar().showMessage(f"Exported {composed.n_frames} frames to {out}", 8000)
+        return Path(out)
+
+    def open_project_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open project", "", f"Projects (*{PROJECT_SUFFIX});;All files (*)")
+        if path:
+            self.open_project(path)
+
+    def save_project_dialog(self) -> None:
+        if self.project_path is None:
+            self.save_project_as_dialog()
+        else:
+            self.save_project()
+
+    def save_project_as_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", f"untitled{PROJECT_SUFFIX}",
+                                              f"Projects (*{PROJECT_SUFFIX})")
+        if path:
+            self.save_project(path)
+
+    def export_dialog(self) -> None:
+        path, chosen = QFileDialog.getSaveFileName(self, "Export animation", "animation.bvh",
+                                                   "BVH (*.bvh);;glTF binary (*.glb)")
+        if path:
+            if not Path(path).suffix:
+                path += ".glb" if "glb" in chosen else ".bvh"
+            self.export_animation(path)
+
     # -- library ----------------------------------------------------------------------------------
 
     @property
@@ -483,7 +690,8 @@ class MainWindow(QMainWindow):
         self.library = library
         self.runner.library = library
         self.results_model.clear("Library changed: draw or redraw a stroke to search it.")
-        self.sequence.clear()
+        self.sequence.reset()
+        self.thumbnails.set_library(library)
         self.results.set_library(library)
         self.pose_panel.set_library(library)
         self.animation.set_library(library)

@@ -1,136 +1,177 @@
-"""The chosen blocks of the composition, in order (no Qt): a minimal list the window fills.
+"""The window's sequence: a :class:`~sketchanim.core.timeline.Timeline` and its edit history (no Qt).
 
-Each :class:`Block` is a window of an imported clip (``from_frame``..``to_frame`` inclusive, the
-source's own frames at its own ``fps``) placed at ``start`` seconds on the timeline; blocks
-appended with :meth:`SequenceModel.append` start where the previous one ends, so the
-composition plays them one after another. :meth:`SequenceModel.to_dict` gives the
-``sketchanim.sequence/1`` document of FORMATS.md. The full timeline editor (overlaps, blends,
-resampling) is a later piece of work; this model holds what it needs.
+:class:`SequenceModel` wraps a :class:`~sketchanim.storage.project.RecordingHistory`, so every edit
+is an undoable step of :class:`~sketchanim.core.timeline.History` and is written to the project's
+edit log. The blocks are :class:`~sketchanim.core.timeline.Block` values (the window keeps the
+matched frame in ``block.info["match_frame"]``); blocks appended with :meth:`SequenceModel.append`
+start where the timeline currently ends, so they play one after another until the user moves
+them in the timeline editor (:mod:`sketchanim.app.timeline_view`).
 
-Events (psygnal): ``changed()`` after any change.
+With ``retrieved_only`` set, an edit that would need synthesised frames (an overlap, a gap, a
+resampled block) is refused with :class:`~sketchanim.core.timeline.RetrievedOnlyError` and
+records nothing.
+
+Events (psygnal): ``changed()`` after any change of the current timeline (edit, undo, redo,
+reset).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from typing import Any
 
 from psygnal import Signal
 
+from sketchanim.core.timeline import Block, RetrievedOnlyError, Timeline, TimelineError
+from sketchanim.storage.project import RecordingHistory
+from sketchanim.storage.sequence import timeline_to_document
+
+__all__ = ["SequenceModel", "SequenceError", "RetrievedOnlyError", "Block", "Timeline"]
+
 SEQUENCE_FORMAT = "sketchanim.sequence/1"
 
 
-class SequenceError(ValueError):
-    """A block that cannot be added (empty window, bad index); the message names it."""
-
-
-@dataclass(frozen=True)
-class Block:
-    """One window of a clip on the timeline.
-
-    Attributes
-    ----------
-    clip_id : int
-    source : str
-        The path as imported.
-    from_frame, to_frame : int
-        Inclusive, 0-based source frames.
-    start : float
-        Seconds on the timeline.
-    fps : float
-        The source's frame rate.
-    match_frame : int or None
-        The frame the sketch matched (what the block was chosen for), if any.
-    """
-
-    clip_id: int
-    source: str
-    from_frame: int
-    to_frame: int
-    start: float
-    fps: float
-    match_frame: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.to_frame < self.from_frame or self.from_frame < 0:
-            raise SequenceError(f"block of clip {self.clip_id}: frames {self.from_frame}..{self.to_frame} are empty")
-        if not self.fps > 0:
-            raise SequenceError(f"block of clip {self.clip_id}: fps must be positive, got {self.fps}")
-
-    @property
-    def n_frames(self) -> int:
-        return self.to_frame - self.from_frame + 1
-
-    @property
-    def duration(self) -> float:
-        """Seconds the block plays (frames / fps)."""
-        return self.n_frames / self.fps
-
-    @property
-    def end(self) -> float:
-        return self.start + self.duration
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"clip_id": self.clip_id, "source": self.source, "from_frame": self.from_frame,
-                "to_frame": self.to_frame, "start": self.start}
+class SequenceError(TimelineError):
+    """A block or an edit that cannot be (empty window, bad index); the message names it."""
 
 
 class SequenceModel:
-    """An ordered list of :class:`Block` with undo-free editing and a ``changed`` event."""
+    """The current timeline with undo / redo and an edit log.
+
+    Parameters
+    ----------
+    timeline : Timeline, optional
+        The starting timeline (not an undoable step).
+    """
 
     changed = Signal()
 
-    def __init__(self) -> None:
-        self._blocks: list[Block] = []
+    def __init__(self, timeline: Timeline | None = None) -> None:
+        self._history = RecordingHistory(timeline, on_change=self._emit)
+
+    def _emit(self, _timeline=None) -> None:
+        self.changed.emit()
+
+    # -- state ------------------------------------------------------------------------------------
+
+    @property
+    def history(self) -> RecordingHistory:
+        """The undo / redo states and the edit log (:attr:`RecordingHistory.edits`)."""
+        return self._history
+
+    @property
+    def timeline(self) -> Timeline:
+        return self._history.current
 
     @property
     def blocks(self) -> tuple[Block, ...]:
-        return tuple(self._blocks)
+        return self.timeline.blocks
 
     def __len__(self) -> int:
-        return len(self._blocks)
+        return len(self.timeline)
 
     @property
     def duration(self) -> float:
         """End of the last block in seconds (0 when empty)."""
-        return max((b.end for b in self._blocks), default=0.0)
+        return self.timeline.end if len(self.timeline) else 0.0
+
+    @property
+    def retrieved_only(self) -> bool:
+        return self.timeline.retrieved_only
+
+    @property
+    def can_undo(self) -> bool:
+        return self._history.can_undo
+
+    @property
+    def can_redo(self) -> bool:
+        return self._history.can_redo
+
+    @property
+    def undo_label(self) -> str | None:
+        return self._history.undo_label
+
+    @property
+    def redo_label(self) -> str | None:
+        return self._history.redo_label
+
+    # -- edits ------------------------------------------------------------------------------------
+
+    def do(self, operation: str, *args, label: str | None = None, **kwargs) -> Timeline:
+        """Apply the :class:`Timeline` edit ``operation`` (``trim_start``, ``move``, ...) as one
+        undoable step; returns the new timeline.
+
+        Raises
+        ------
+        TimelineError
+            The edit cannot be made (nothing is recorded).
+        RetrievedOnlyError
+            ``retrieved_only`` is set and the result would need synthesised frames.
+        """
+        if (self.timeline.retrieved_only and operation != "with_retrieved_only"
+                and not operation.startswith("_") and callable(getattr(Timeline, operation, None))):
+            getattr(self.timeline, operation)(*args, **kwargs).check()
+        return self._history.do(operation, *args, label=label, **kwargs)
 
     def append(self, clip_id: int, source: str, from_frame: int, to_frame: int, fps: float,
-               match_frame: int | None = None) -> Block:
-        """Add a block starting where the sequence currently ends; returns it."""
-        b = Block(int(clip_id), str(source), int(from_frame), int(to_frame), self.duration, float(fps),
-                  None if match_frame is None else int(match_frame))
-        self._blocks.append(b)
-        self.changed.emit()
-        return b
+               match_frame: int | None = None, n_source_frames: int | None = None) -> Block:
+        """Add a block starting where the timeline currently ends; returns it."""
+        info: dict[str, Any] = {} if match_frame is None else {"match_frame": int(match_frame)}
+        try:
+            b = Block(int(from_frame), int(to_frame), 0.0, float(fps), clip_id=int(clip_id), source=str(source),
+                      n_source_frames=n_source_frames, info=info)
+        except TimelineError as exc:
+            raise SequenceError(f"block of clip {clip_id}: {exc}") from None
+        self.do("append", b, label=f"add {_short(source)}")
+        return self.blocks[-1]
 
     def remove(self, index: int) -> None:
-        """Remove block ``index``; later blocks move up to close the gap."""
-        if not 0 <= index < len(self._blocks):
-            raise SequenceError(f"no block at index {index} (the sequence has {len(self._blocks)})")
-        del self._blocks[index]
-        self._restack()
-        self.changed.emit()
+        """Remove block ``index`` (the others keep their times)."""
+        try:
+            self.do("remove", index, label=f"remove block {index + 1}")
+        except TimelineError as exc:
+            raise SequenceError(str(exc)) from None
 
-    def move(self, index: int, to: int) -> None:
-        """Move block ``index`` to position ``to`` (blocks are re-stacked end to end)."""
-        n = len(self._blocks)
-        if not (0 <= index < n and 0 <= to < n):
-            raise SequenceError(f"cannot move block {index} to {to} (the sequence has {n})")
-        self._blocks.insert(to, self._blocks.pop(index))
-        self._restack()
-        self.changed.emit()
+    def set_retrieved_only(self, flag: bool) -> None:
+        """Forbid (or allow) synthesised frames; turning it on is refused with
+        :class:`RetrievedOnlyError` naming the join when the timeline has an overlap or a gap."""
+        if bool(flag) == self.retrieved_only:
+            return
+        if flag:
+            self.timeline.with_retrieved_only(True).check()
+        self.do("with_retrieved_only", bool(flag), label="retrieved only" if flag else "allow synthesised frames")
 
     def clear(self) -> None:
-        self._blocks.clear()
+        """Remove every block (one undoable step)."""
+        if len(self.timeline):
+            self._history.push(Timeline(retrieved_only=self.retrieved_only), "clear sequence")
+
+    def undo(self) -> bool:
+        """Undo the last edit; False when there is none."""
+        if not self._history.can_undo:
+            return False
+        self._history.undo()
+        return True
+
+    def redo(self) -> bool:
+        if not self._history.can_redo:
+            return False
+        self._history.redo()
+        return True
+
+    def reset(self, history: RecordingHistory | Timeline | None = None) -> None:
+        """Start again from ``history`` (a project's replayed edit log), a timeline, or empty."""
+        if not isinstance(history, RecordingHistory):
+            history = RecordingHistory(history)
+        history.on_change = self._emit
+        self._history = history
         self.changed.emit()
 
-    def _restack(self) -> None:
-        t = 0.0
-        for i, b in enumerate(self._blocks):
-            self._blocks[i] = replace(b, start=t)
-            t += b.duration
-
     def to_dict(self) -> dict[str, Any]:
-        """The ``sketchanim.sequence/1`` document."""
-        return {"format": SEQUENCE_FORMAT, "blocks": [b.to_dict() for b in self._blocks], "retrieved_only": False}
+        """The ``sketchanim.sequence/1`` document (block ``info`` such as ``match_frame`` beside
+        the format's fields)."""
+        return timeline_to_document(self.timeline)
+
+
+def _short(source: str) -> str:
+    return str(source).replace("\\", "/").rsplit("/", 1)[-1]
+

@@ -21,3 +21,32 @@ def _choose_platform() -> None:
 @pytest.hookimpl(trylast=True)
 def pytest_configure(config) -> None:
     _choose_platform()
+
+
+# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import. The same
+# list as tests/app/test_main_window.py's SUBSET.
+MOCAP_SUBSET = [
+    "cmu-asfamc/09/09_06.amc",
+    "cmu-asfamc/02/02_01.amc",
+    "cmu-asfamc/renamed-unknown-subject/gsimchoni/backflip.amc",
+    "cmu-asfamc/05/05_03.amc",
+    "cmu-asfamc/16/16_15.amc",
+    "cmu-asfamc/07/07_05.amc",
+    "cmu-asfamc/renamed-unknown-subject/gsimchoni/charleston1.amc",
+    "cmu-asfamc/05/05_16.amc",
+]
+
+
+@pytest.fixture(scope="session")
+def mocap_db(tmp_path_factory, mocap):
+    """A library of :data:`MOCAP_SUBSET` imported once per session (shared by the window and
+    timeline tests)."""
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.importer import import_paths
+
+    path = tmp_path_factory.mktemp("library") / "library.sqlite"
+    with Database.open(path) as db:
+        report = import_paths(db, [str(mocap / f) for f in MOCAP_SUBSET], jobs=1)
+        assert [o.status for o in report.outcomes] == ["imported"] * len(MOCAP_SUBSET), \
+            [o.reason for o in report.failed]
+    return path

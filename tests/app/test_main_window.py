@@ -27,7 +27,8 @@ from PyQt6.QtWidgets import QApplication  # noqa: E402
 
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
-# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import.
+# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import. The
+# session's library of them is the ``mocap_db`` fixture of tests/app/conftest.py (the same list).
 SUBSET = [
     "cmu-asfamc/09/09_06.amc",
     "cmu-asfamc/02/02_01.amc",
@@ -42,18 +43,6 @@ TARGET = "backflip.amc"  # the clip the sketch is drawn from
 TARGET_FRAME = 120
 NO_MOD = Qt.KeyboardModifier.NoModifier
 LEFT = Qt.MouseButton.LeftButton
-
-
-@pytest.fixture(scope="session")
-def mocap_db(tmp_path_factory, mocap):
-    from sketchanim.storage.db import Database
-    from sketchanim.storage.importer import import_paths
-
-    path = tmp_path_factory.mktemp("library") / "library.sqlite"
-    with Database.open(path) as db:
-        report = import_paths(db, [str(mocap / f) for f in SUBSET], jobs=1)
-        assert [o.status for o in report.outcomes] == ["imported"] * len(SUBSET), [o.reason for o in report.failed]
-    return path
 
 
 @pytest.fixture
@@ -199,17 +188,17 @@ def test_sketch_query_choose_and_play(qtbot, window, stylus, screenshots, mocap_
     fps = target.fps
     assert (b.clip_id, b.source) == (target.id, target.source)
     assert b.from_frame == max(0, hit.frame - round(fps)) and b.to_frame == min(target.n_frames - 1, hit.frame + round(fps))
-    assert b.start == 0.0 and b.match_frame == hit.frame
+    assert b.start == 0.0 and b.info["match_frame"] == hit.frame
     doc = w.sequence.to_dict()
     assert doc["format"] == "sketchanim.sequence/1" and doc["blocks"][0]["from_frame"] == b.from_frame
     json.dumps(doc)
-    assert w.sequence_panel.list.count() == 1
+    assert len(w.sequence_panel.view.shown) == 1 and w.sequence_panel.view.block_rect(0).width() > 10
 
     # a second block (the best result) follows the first on the timeline
     w.results_model.select(0 if row != 0 else 1)
     w.add_selected()
     b2 = w.sequence.blocks[1]
-    assert b2.start == pytest.approx(b.duration)
+    assert b2.start == pytest.approx(b.play_duration)
 
     # the animation plays the composition at the source rate
     anim = w.animation
