@@ -268,10 +268,10 @@ def retarget(positions: np.ndarray, fps: float) -> Retargeted:
         # Alternate: the children's median local vectors, then the rotation that best fits
         # them in each frame (Kabsch), so the error is shared rather than put on the limbs.
         for _ in range(3):
-            rest = np.median(np.einsum("fji,fkj->fki", rot, vecs), axis=0)  # R^T v, [3, 3]
+            rest = np.median(vecs @ rot, axis=0)  # rows R^T v, [3, 3]
             rot = _kabsch(rest, vecs, weights)
         grot[:, j] = quat.from_matrix(rot)
-        dirs = _unit(np.median(_unit(np.einsum("fji,fkj->fki", rot, vecs)), axis=0))
+        dirs = _unit(np.median(_unit(vecs @ rot), axis=0))
         offsets[kids] = dirs * lengths[kids, None]
     # Hierarchy order: every parent's world rotation is known before its children need it.
     lrot = np.empty((f, N_CANONICAL, 4))
