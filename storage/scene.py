@@ -341,7 +341,10 @@ def mesh_polydata(item: MeshItem):
     if isinstance(data, pv.MultiBlock):
         data = data.combine()
     if not isinstance(data, pv.PolyData):
-        data = data.extract_surface()
+        try:
+            data = data.extract_surface(algorithm="dataset_surface")
+        except TypeError:  # pyvista before the algorithm keyword
+            data = data.extract_surface()
     pts = np.asarray(data.points, dtype=np.float64) * item.scale
     if item.up_axis == "z":
         pts = np.stack([pts[:, 0], pts[:, 2], -pts[:, 1]], axis=1)

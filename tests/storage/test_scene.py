@@ -39,6 +39,17 @@ def test_meshes_of_several_formats(tmp_path):
     for name in ("cube.ply", "cube.stl"):
         b = mesh_polydata(import_mesh(tmp_path / name)).bounds
         np.testing.assert_allclose(b, (-1, 1, 0, 1, -2, 2), atol=1e-6)
+    # glTF (a MultiBlock in pyvista): a unit cube written by pyvista's exporter.
+    import os
+
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    pl = pv.Plotter(off_screen=True)
+    pl.add_mesh(pv.Cube())
+    pl.export_gltf(str(tmp_path / "cube.gltf"))
+    pl.close()
+    b = np.asarray(mesh_polydata(import_mesh(tmp_path / "cube.gltf", scale=2.0)).bounds)
+    np.testing.assert_allclose(b[1::2] - b[::2], [2.0, 2.0, 2.0], atol=1e-6)
     (tmp_path / "bad.obj").write_text("not a mesh at all\n")
     with pytest.raises(SceneError, match="bad.obj"):
         import_mesh(tmp_path / "bad.obj")
