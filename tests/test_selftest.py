@@ -10,7 +10,6 @@ import subprocess
 import sys
 import textwrap
 
-
 from sketchanim import selftest
 from sketchanim.numba_cache import BundleCacheLocator, cache_roots, executable_stamp
 
