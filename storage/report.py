@@ -24,7 +24,7 @@ Public API (Qt-free; the window can call every one)::
     build_report(input_path, db=None, *, foot_lock=True, units="m", render=True,
                  max_keyframes=8, size=(480, 360)) -> Report
     Report.document -> dict          # the sketchanim.provenance/1 document (with the added fields)
-    render_html(report) -> str
+    render_html(report, *, expand=False) -> str
     write_report(report, out, *, pdf=False, browser=None) -> Path   # .html, .json or .pdf
     collapse_ranges(per_frame) -> list[dict]
     synthesis_joins(timeline) -> list[dict]
@@ -716,8 +716,12 @@ def _inputs_text(inputs) -> str:
     return "; ".join(f"{s} frame {f} × {w:.4f}" for s, f, w in inputs)
 
 
-def render_html(report: Report) -> str:
-    """One self-contained HTML page (no external resources; images as data URIs)."""
+def render_html(report: Report, *, expand: bool = False) -> str:
+    """One self-contained HTML page (no external resources; images as data URIs).
+
+    ``expand`` opens the collapsible sections (the full per-frame table, the audit entries):
+    what a printed copy (PDF) shows.
+    """
     d = report.document
     e = html.escape
     out: list[str] = []
@@ -846,7 +850,7 @@ def render_html(report: Report) -> str:
                 what += f"; last: {_inputs_text(r['inputs_last'])}"
         a(f"<tr class='kind-{r['kind']}'><td>{fr}</td><td>{r['kind']}</td><td>{e(what)}</td></tr>")
     a("</table>")
-    a(f"<details><summary>Full per-frame table ({d['frames']} rows; also in the JSON report)</summary>"
+    a(f"<details{' open' if expand else ''}><summary>Full per-frame table ({d['frames']} rows; also in the JSON report)</summary>"
       "<table><tr><th>i</th><th>time (s)</th><th>kind</th><th>source / inputs (source, frame, weight)</th></tr>")
     for p in d["per_frame"]:
         t = p["i"] / d["fps"]
@@ -883,7 +887,7 @@ def render_html(report: Report) -> str:
         a(f"<p><code>{e(au['path'])}</code>: {status}"
           + ("" if au.get("anchor") else " (no anchor recorded in the project: removal of the last entries would not be "
                                           "detected)") + "</p>")
-        a("<details><summary>entries</summary><table><tr><th>n</th><th>time (UTC)</th><th>action</th><th>parameters</th>"
+        a(f"<details{' open' if expand else ''}><summary>entries</summary><table><tr><th>n</th><th>time (UTC)</th><th>action</th><th>parameters</th>"
           "<th>hash</th></tr>")
         for en in au["entries"]:
             a(f"<tr><td>{e(str(en.get('n')))}</td><td>{e(str(en.get('time')))}</td><td>{e(str(en.get('action')))}</td>"
@@ -965,12 +969,13 @@ def write_report(report: Report, out, *, pdf: bool = False, browser: str | None 
         raise ReportError(f"{p}: unknown report format {suffix or '(no suffix)'} (use .html, .json or .pdf)")
     page = render_html(report)
     if suffix == ".pdf" or pdf:
+        printed = render_html(report, expand=True)
         pdf_path = p if suffix == ".pdf" else p.with_suffix(".pdf")
         if suffix != ".pdf":
             atomic_write_text(p, page)
         with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
             h = Path(tmp) / "report.html"
-            h.write_text(page, encoding="utf-8")
+            h.write_text(printed, encoding="utf-8")
             html_to_pdf(h, pdf_path, browser)
         return pdf_path
     return atomic_write_text(p, page)

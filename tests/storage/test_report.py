@@ -231,3 +231,6 @@ def test_html_is_self_contained_and_shows_its_images(lib, tmp_path, screenshots)
     assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 2000
     pdf = write_report(rep, tmp_path / "report.pdf", browser=browser)
     assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 50_000
+    # The printed copy has the full per-frame table open (564 rows: many pages).
+    assert len(re.findall(rb"/Type\s*/Page[^s]", pdf.read_bytes())) >= 10
+    assert "<details open>" in render_html(rep, expand=True) and "<details open>" not in page
