@@ -214,8 +214,10 @@ def check_numba() -> str:
         misses += sum(d.stats.cache_misses.values())
         cache = getattr(d, "_cache", None)
         if isinstance(cache, FunctionCache):
-            folders.add(cache._cache_path)
-            if not os.path.isfile(cache._cache_file._index_path):
+            folders.add(getattr(cache, "_cache_path", "?"))
+            # numba internals: where the kernel's cache index is (skipped if numba renames them)
+            index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+            if index is not None and not os.path.isfile(index):
                 unsaved.append(name)
     if unsaved:
         raise CheckFailed(f"cache=True kernels without a cache index on disk: {unsaved} (in {sorted(folders)})")
