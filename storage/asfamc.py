@@ -372,12 +372,16 @@ _bone_kernel = Kernel(_bone_loop)  # compiled on first use; None without numba
 
 
 def _read_lines(path: Path) -> list[str]:
+    return _read_text(path).splitlines()
+
+
+def _read_text(path: Path) -> str:
     try:
         raw = path.read_bytes()
     except OSError as e:
         raise AsfAmcError(path, f"cannot read file ({e.strerror or e})") from None
     # latin-1 never fails; names and numbers are ASCII in every file met.
-    return raw.decode("latin-1").splitlines()
+    return raw.decode("latin-1")
 
 
 def _floats(path, lineno: int, tokens: list[str], n: int, what: str) -> np.ndarray:
@@ -664,11 +668,40 @@ def _parse_regular(lines: list[str], start: int, counts: dict[str, int]):
 
 def _parse_regular_fast(lines: list[str], start: int, counts: dict[str, int]):
     """The compiled path of :func:`_parse_regular`; None where the reference parser must decide."""
-    text = "\n".join(lines[start:])
+    return _parse_regular_text("\n".join(lines[start:]), counts)
+
+
+# Line ends as str.splitlines sees them in latin-1 text.
+_LINE_END = re.compile("\r\n|[\n\r\x0b\x0c\x1c\x1d\x1e\x85]")
+
+
+class _LazyLines:
+    """The lines of a text as ``text.splitlines()`` gives them, split only as far as iterated,
+    with each line's start offset (the header of an AMC is a few lines of a large file)."""
+
+    def __init__(self, text: str, pos: int = 0):
+        self.text = text
+        self.pos = pos
+        self.starts: list[int] = []
+
+    def __iter__(self):
+        text, pos = self.text, self.pos
+        for m in _LINE_END.finditer(text, pos):
+            self.starts.append(pos)
+            yield text[pos : m.start()]
+            pos = m.end()
+        if pos < len(text):
+            self.starts.append(pos)
+            yield text[pos:]
+
+
+def _parse_regular_text(text: str, counts: dict[str, int]):
+    """:func:`_parse_regular_fast` on the body text from the first frame line on (any line
+    ends: the scanner treats them as the whitespace they are)."""
     if "#" in text:  # comment lines: the reference parser drops them
         return None
     # The first frame block sets the pattern (as in the reference parser).
-    it = (ln for ln in lines[start:] if ln.strip())
+    it = (ln for ln in _LazyLines(text) if ln.strip())
     if next(it, None) is None:
         return None
     seq = []
@@ -1005,15 +1038,22 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
         asf = read_asf(asf)
     if not (np.isfinite(fps) and fps > 0):
         raise AsfAmcError(path, f"fps must be a positive number, got {fps}")
-    lines = _read_lines(path)
-    start, degrees = _amc_header(path, lines)
+    text = _read_text(path)
+    head = _LazyLines(text)
+    start, degrees = _amc_header(path, head)
     warnings = list(asf.warnings)
     counts = _bone_counts(asf)
-    parsed = _parse_regular(lines, start, counts)
+    # The compiled scanner reads the body straight from the text; only a file it is unsure of
+    # is split into lines for the reference parsers.
+    lines = None
+    parsed = None if _amc_scan.get() is None else _parse_regular_text(text[head.starts[start]:], counts)
+    if parsed is None:
+        lines = text.splitlines()
+        parsed = _parse_regular_py(lines, start, counts)
     if parsed is not None and not all(np.isfinite(v).all() for v in parsed[1].values()):
         parsed = None  # nan/inf: the line parser names the line
     if parsed is None:
-        parsed = _parse_lines(path, lines, start, counts, asf.source, warnings)
+        parsed = _parse_lines(path, text.splitlines() if lines is None else lines, start, counts, asf.source, warnings)
     ids, values, _ = parsed
     f = len(ids)
     if f > 1 and not np.all(np.diff(ids) == 1):

@@ -77,3 +77,24 @@ def test_bone_rotation_kernel_matches_compose_conjugate(order):
     ang[5:10] = np.pi
     ref = A._conjugate(c, A._compose(order, ang))
     np.testing.assert_allclose(A._bone_rotations(c, order, ang), ref, rtol=0, atol=1e-15)
+
+
+def test_lazy_lines_split_like_splitlines():
+    rng = np.random.default_rng(4)
+    alphabet = ["a", " ", "\t", "\n", "\r", "\r\n", "\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x1f", "\x85", "\xa0", "7"]
+    for _ in range(3000):
+        text = "".join(alphabet[i] for i in rng.integers(0, len(alphabet), rng.integers(0, 25)))
+        lazy = A._LazyLines(text)
+        got = list(lazy)
+        assert got == text.splitlines(), repr(text)
+        assert all(text.startswith(g, s) for s, g in zip(lazy.starts, got))
+
+
+def test_read_amc_same_with_and_without_the_scanner(mocap, monkeypatch):
+    amc = sorted((mocap / "cmu-asfamc").rglob("*.amc"))[0]
+    fast = A.load_amc(amc)
+    monkeypatch.setattr(A._amc_scan, "get", lambda: None)
+    slow = A.load_amc(amc)
+    assert np.array_equal(fast.frame_ids, slow.frame_ids) and fast.warnings == slow.warnings
+    np.testing.assert_allclose(fast.motion.rotations, slow.motion.rotations, rtol=0, atol=1e-15)
+    assert fast.motion.root_positions.tobytes() == slow.motion.root_positions.tobytes()
