@@ -174,6 +174,7 @@ class MainWindow(QMainWindow):
         self.project_path: Path | None = None
         self.dirty = False
         self._loading = False
+        self._recovered_from: Path | None = None
         self.ask_recovery = ask_recovery if ask_recovery is not None else self._ask_recovery
         self.autosaver = Autosaver(self.project_snapshot, None, interval_s=autosave_s)
 
@@ -271,7 +272,9 @@ class MainWindow(QMainWindow):
         self.act_open_project = self._action(m, "Open &project...", self.open_project_dialog, ["Ctrl+Shift+O"])
         self.act_save_project = self._action(m, "Save p&roject", self.save_project_dialog, ["Ctrl+Shift+S"])
         self.act_save_project_as = self._action(m, "Save project &as...", self.save_project_as_dialog)
+        self.act_recover_untitled = self._action(m, "Recover &unsaved project", self.recover_untitled)
         self.act_export = self._action(m, "&Export animation (BVH, glTF)...", self.export_dialog, ["Ctrl+E"])
+        self.act_report = self._action(m, "Forensic &report (HTML, JSON, PDF)...", self.report_dialog)
         m.addSeparator()
         self.act_open = self._action(m, "&Open sketch...", self.open_sketch_dialog, ["Ctrl+O"])
         self.act_save = self._action(m, "&Save sketch...", self.save_sketch_dialog, ["Ctrl+S"])
@@ -295,9 +298,7 @@ class MainWindow(QMainWindow):
         self.act_timeline_redo = self._action(m, "&Redo timeline edit", self.sequence.redo)
         self.act_rotate = self._action(m, "R&otate selected block...", lambda: self.timeline_view.rotate_dialog())
         self.act_remove_block = self._action(m, "Re&move selected block", self.timeline_view.remove_selected)
-        self.act_retrieved_only = self._action(m, "Retrieved frames &only",
-                                               lambda: self.timeline_view.set_retrieved_only(
-                                                   self.act_retrieved_only.isChecked()))
+        self.act_retrieved_only = self._action(m, "Retrieved frames &only", self._toggle_retrieved_only)
         self.act_retrieved_only.setCheckable(True)
         self.act_clear_sequence = self._action(m, "&Clear sequence", self.sequence.clear)
         self.sequence.changed.connect(lambda: self.act_retrieved_only.setChecked(self.sequence.retrieved_only))
@@ -339,8 +340,8 @@ class MainWindow(QMainWindow):
         self.animation.close_scene()
         self.thumbnails.close()
         self._autosave_timer.stop()
-        if self.dirty:  # unsaved work survives as an autosave, offered again on opening
-            self.autosaver.save_now()
+        if self.dirty and self.autosaver.save_now() is not None:  # unsaved work survives as an autosave
+            self._drop_recovered()
         super().closeEvent(event)
 
     def _update_library_label(self) -> None:
@@ -486,18 +487,28 @@ class MainWindow(QMainWindow):
 
     # -- undo -------------------------------------------------------------------------------------
 
+    def _timeline_focused(self) -> bool:
+        from PyQt6.QtWidgets import QApplication
+
+        f = QApplication.focusWidget()
+        return f is not None and (f is self.sequence_panel or self.sequence_panel.isAncestorOf(f))
+
     def undo(self) -> None:
-        """Undo the timeline's last edit when the timeline has the focus, else the sketch's."""
-        if self.timeline_view.hasFocus():
+        """Undo the timeline's last edit when the sequence panel has the focus, else the sketch's."""
+        if self._timeline_focused():
             self.sequence.undo()
         else:
             self.sketch.undo()
 
     def redo(self) -> None:
-        if self.timeline_view.hasFocus():
+        if self._timeline_focused():
             self.sequence.redo()
         else:
             self.sketch.redo()
+
+    def _toggle_retrieved_only(self) -> None:
+        self.timeline_view.set_retrieved_only(self.act_retrieved_only.isChecked())
+        self.act_retrieved_only.setChecked(self.sequence.retrieved_only)  # refused: back as it was
 
     # -- projects ---------------------------------------------------------------------------------
 
@@ -513,9 +524,18 @@ class MainWindow(QMainWindow):
         self.dirty = False
         self._update_library_label()
 
+    def _drop_recovered(self) -> None:
+        old, self._recovered_from = getattr(self, "_recovered_from", None), None
+        if old is not None:
+            try:
+                old.unlink()
+            except OSError:
+                pass
+
     def _autosave_tick(self) -> None:
         try:
-            self.autosaver.maybe_save()
+            if self.autosaver.maybe_save() is not None:
+                self._drop_recovered()
         except Exception as exc:  # a value that cannot be written: tell once, never crash the timer
             self.report_error(f"Autosave failed: {_readable(exc)}", traceback.format_exc())
             self.autosaver.mark_saved()
@@ -624,6 +644,35 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(msg, 5000)
         return project
 
+    def recover_untitled(self) -> Path | None:
+        """Open the newest autosave of a never-saved project (from the recovery folder) as an
+        untitled project with unsaved changes; returns the autosave's path (None when none)."""
+        from sketchanim.storage.project import untitled_recoveries
+
+        found = untitled_recoveries()
+        if not found:
+            self.statusBar().showMessage("No unsaved project to recover", 5000)
+            return None
+        project = load_project(found[0])
+        self._loading = True
+        try:
+            if project.sketches:
+                self.sketch.load_dict(project.sketches[0])
+            else:
+                self.sketch.clear()
+            self.sequence.reset(project.history(str(found[0])) if project.edits
+                                else RecordingHistory(project.timeline(str(found[0]))))
+        finally:
+            self._loading = False
+        self.project_path = None
+        self.autosaver = Autosaver(self.project_snapshot, None, interval_s=self.autosaver.interval_s)
+        self.autosaver.mark_dirty()
+        self.dirty = True
+        self._update_library_label()
+        self._recovered_from = found[0]  # removed once this content is saved or autosaved again
+        self.statusBar().showMessage(f"Recovered {found[0].name}", 5000)
+        return found[0]
+
     def save_project(self, path=None) -> Path:
         """Save the project (to ``path``: Save As; default the current file); returns the path."""
         path = Path(path) if path is not None else self.project_path
@@ -633,6 +682,7 @@ class MainWindow(QMainWindow):
             path = path.with_name(path.name + PROJECT_SUFFIX)
         write_project(path, self.project_snapshot())
         self.autosaver.mark_saved(path)
+        self._drop_recovered()
         self.project_path = path
         self._set_clean()
         self.statusBar().showMessage(f"Saved {path}", 5000)
@@ -648,6 +698,31 @@ class MainWindow(QMainWindow):
         out = export(path, composed, units=units)
         self.statusBar().showMessage(f"Exported {composed.n_frames} frames to {out}", 8000)
         return Path(out)
+
+    def write_report(self, out, *, render: bool = True) -> Path:
+        """The forensic report (:mod:`sketchanim.storage.report`) of the saved project, written to
+        ``out`` (``.html``, ``.json`` or ``.pdf``). The report is built from the project file, so
+        the project must be saved with no unsaved changes."""
+        from sketchanim.storage import report as _report
+
+        if self.project_path is None or self.dirty:
+            raise ValueError("Save the project first: the report is built from the project file")
+        rep = _report.build_report(self.project_path, self.library.path, render=render)
+        path = Path(_report.write_report(rep, out))
+        self.statusBar().showMessage(f"Report written to {path}", 8000)
+        return path
+
+    def report_dialog(self) -> None:
+        if self.project_path is None:
+            self.save_project_as_dialog()
+        elif self.dirty:
+            self.save_project()
+        if self.project_path is None:
+            return
+        path, _ = QFileDialog.getSaveFileName(self, "Forensic report", f"{self.project_path.stem}-report.html",
+                                              "HTML (*.html);;JSON (*.json);;PDF (*.pdf)")
+        if path:
+            self.write_report(path)
 
     def open_project_dialog(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open project", "", f"Projects (*{PROJECT_SUFFIX});;All files (*)")

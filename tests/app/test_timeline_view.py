@@ -256,3 +256,76 @@ def test_project_save_reopen_recover_and_export(qtbot, window, mocap_db, data_di
     w3.open_project(path, recover_autosave=False)  # declined: the saved file, autosave dropped
     assert w3.sequence.timeline == saved_tl and not w3.dirty
     w3.close()
+
+
+def test_menu_rotate_and_retrieved_only(qtbot, window):
+    w = window
+    add_blocks(w)
+    view = w.timeline_view
+    panel = w.sequence_panel
+    menu = view.context_menu(view.block_rect(1).center())
+    assert view.selected == 1
+    acts = {a.text(): a for a in menu.actions()}
+    acts["Turn +90\N{DEGREE SIGN}"].trigger()
+    assert w.sequence.timeline[1].yaw_deg == 90.0
+    assert w.sequence.undo_label == "turn block 2 by 90 deg"
+    # the composition turns block 1 by the extra 90 degrees about the vertical at its join
+    from sketchanim.core import quat
+
+    c = w.animation.composed
+    f = c.layout.first[1] + 5
+    yaw_turned = quat.yaw(c.motion.rotations[f, 0])
+    w.sequence.undo()
+    yaw_plain = quat.yaw(w.animation.composed.motion.rotations[f, 0])
+    d = np.degrees(np.angle(np.exp(1j * (yaw_turned - yaw_plain))))
+    assert abs(d - 90.0) < 1.0, d
+
+    # retrieved-only: allowed while the blocks butt; a gap made afterwards is refused
+    panel.retrieved_only.setChecked(True)
+    assert w.sequence.retrieved_only and w.act_retrieved_only.isChecked()
+    r = view.block_rect(1)
+    before = w.sequence.timeline
+    drag(qtbot, view, (r.center().x(), r.center().y()), (r.center().x() + 0.5 * view.px_per_s, r.center().y()))
+    assert w.sequence.timeline == before
+    assert "retrieved_only" in w.statusBar().currentMessage()
+    panel.retrieved_only.setChecked(False)
+    drag(qtbot, view, (r.center().x(), r.center().y()), (r.center().x() + 0.5 * view.px_per_s, r.center().y()))
+    assert [j.kind for j in w.sequence.timeline.joins()] == ["gap"]
+    panel.retrieved_only.setChecked(True)  # refused now: the checkbox goes back
+    assert not w.sequence.retrieved_only and not panel.retrieved_only.isChecked()
+    w.act_retrieved_only.trigger()
+    assert not w.sequence.retrieved_only and not w.act_retrieved_only.isChecked()
+
+
+def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_path):
+    from sketchanim.storage.project import untitled_recoveries
+
+    w = open_window(qtbot, mocap_db, tmp_path, autosave_s=0.2)
+    add_blocks(w)
+    assert w.dirty
+    qtbot.waitUntil(lambda: w.autosaver.last_saved is not None and w.autosaver.last_saved.is_file(), timeout=5000)
+    (saved,) = untitled_recoveries()
+    assert saved == w.autosaver.last_saved
+    tl = w.sequence.timeline
+    w.close()
+    w2 = open_window(qtbot, mocap_db, tmp_path)
+    assert w2.recover_untitled() == saved
+    assert w2.sequence.timeline == tl and w2.dirty and w2.project_path is None
+    w2.save_project(tmp_path / "kept.sketchanim")
+    assert untitled_recoveries() == [] and not w2.dirty
+    w2.close()
+
+
+def test_forensic_report_of_the_saved_project(qtbot, window, tmp_path):
+    report = pytest.importorskip("sketchanim.storage.report")
+    import json
+
+    w = window
+    add_blocks(w)
+    with pytest.raises(ValueError, match="Save the project first"):
+        w.write_report(tmp_path / "r.json", render=False)
+    w.save_project(tmp_path / "rep.sketchanim")
+    out = w.write_report(tmp_path / "r.json", render=False)
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "sketchanim.provenance/1" and len(doc["per_frame"]) == w.animation.composed.n_frames
+    assert report is not None
