@@ -106,7 +106,6 @@ def main(argv=None) -> int:
     ap.add_argument("--exhaustive", action="store_true", help="refine every snapshot (no staging)")
     ap.add_argument("--no-frames", action="store_true", help="no full-rate frame refinement")
     ap.add_argument("--coarse-views", default=M.DEFAULT_PLAN.coarse_views)
-    ap.add_argument("--coarse-rounds", type=int, default=M.DEFAULT_PLAN.coarse_rounds)
     ap.add_argument("--fine-views", default=M.DEFAULT_PLAN.fine_views)
     ap.add_argument("--fine-starts", type=int, default=M.DEFAULT_PLAN.fine_starts)
     ap.add_argument("--keep", type=float, default=M.DEFAULT_PLAN.keep_fraction, help="fraction kept by the coarse pass")
@@ -121,7 +120,7 @@ def main(argv=None) -> int:
             if name == kind or name[2:] == kind:
                 M.BONE_WEIGHT[i] = float(val)
 
-    plan = M.SearchPlan(coarse_views=args.coarse_views, coarse_rounds=args.coarse_rounds,
+    plan = M.SearchPlan(coarse_views=args.coarse_views, coarse_steps_deg=M.DEFAULT_PLAN.coarse_steps_deg,
                         fine_views=args.fine_views, fine_starts=args.fine_starts, keep_fraction=args.keep,
                         exhaustive=args.exhaustive)
     print(f"plan: {plan}")

@@ -769,10 +769,15 @@ class SearchPlan:
     best ``max(keep_fraction * n, min_keep)`` are searched again in full: the ``fine_views``,
     refinement from the ``fine_starts`` best of them over the steps ``fine_steps_deg``, the
     best result kept. ``exhaustive`` runs that full search on every snapshot.
+
+    Measured (bench/latency.py, 200k snapshots, 10 queries at 2 % jitter): the coarse pass
+    "principal views + 45/22.5 deg rounds" kept the exhaustive top 10 in 8/10 queries, with 3 %
+    kept 9/10, "principal + one round" 5/10, "cube + 30 deg" 8/10, "cube + 30/15 deg" 10/10 for
+    about 25 % more CPU time than the first: that is the default.
     """
 
-    coarse_views: str = "principal"
-    coarse_steps_deg: tuple = (45.0, 22.5)
+    coarse_views: str = "cube"
+    coarse_steps_deg: tuple = (30.0, 15.0)
     fine_views: str = "dense"
     fine_starts: int = 2
     fine_steps_deg: tuple = (15.0, 7.5, 3.75, 1.875, 0.9375)
