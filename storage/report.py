@@ -338,6 +338,8 @@ def render_keyframes(positions: np.ndarray, frames: Sequence[int], *, scene=None
             # Aim at mid-height of the figure (pelvis over the floor), not the pelvis itself.
             target[1] = 0.5 * (pos[f, :, 1].max() + min(0.0, pos[f, :, 1].min()))
             pl.camera_position = _camera_position(target, camera, 5.0)
+            # Actors were swapped without rendering: render now, or the screenshot is the last frame's.
+            pl.render()
             img = pl.screenshot(return_img=True)
             for actor in actors:
                 pl.remove_actor(actor, render=False)

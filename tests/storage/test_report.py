@@ -208,9 +208,15 @@ def test_html_is_self_contained_and_shows_its_images(lib, tmp_path, screenshots)
     for k, png in rep.images.items():
         img = np.asarray(Image.open(__import__("io").BytesIO(png)).convert("RGB"))
         assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50, k  # not a blank image
+    shown = []
     for k in keys:
         img = np.asarray(Image.open(__import__("io").BytesIO(rep.images[k])).convert("RGB"))
         assert _saturated(img, 0) > 100 and _saturated(img, 2) > 100, k  # red left side, blue right side
+        shown.append(img.astype(int))
+    # Each key frame shows its own pose (not the same picture again).
+    for i in range(len(shown) - 1):
+        changed = np.mean(np.any(shown[i] != shown[i + 1], axis=-1))
+        assert changed > 0.01, (keys[i], keys[i + 1], changed)
     path = write_report(rep, tmp_path / "report.html")
     page = path.read_text(encoding="utf-8")
     # One file: every image a data URI, nothing fetched from elsewhere.
