@@ -168,8 +168,10 @@ def _horn_py(rest, vecs, weights, out):
                     apq = a[p, q]
                     if apq == 0.0:
                         continue
+                    # An element below rounding of both diagonal entries is zero (after two sweeps,
+                    # when only such remnants are left: one sweep fewer than rotating them away).
                     g = 100.0 * abs(apq)
-                    if sweep > 3 and abs(a[p, p]) + g == abs(a[p, p]) and abs(a[q, q]) + g == abs(a[q, q]):
+                    if sweep > 1 and abs(a[p, p]) + g == abs(a[p, p]) and abs(a[q, q]) + g == abs(a[q, q]):
                         a[p, q] = 0.0
                         a[q, p] = 0.0
                         continue
