@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("sketchanim.commands.info", "clips, frames, snapshots, sources and size of the snapshot database"),
     "library": ("sketchanim.commands.library", "motion libraries: download-cmu downloads and imports CMU's collection"),
     "export": ("sketchanim.commands.export", "compose a project or sequence file and write it as BVH or glTF binary"),
+    "query": ("sketchanim.commands.query", "find the clips that contain a sketched 2D pose (sketchanim.matches/1)"),
     "report": ("sketchanim.commands.report", "forensic report of a project or sequence: provenance of every frame, renders, audit log"),
 }
 
