@@ -202,6 +202,9 @@ class MainWindow(QMainWindow):
         self.tabifyDockWidget(self.docks["results"], self.docks["pose"])
         self.docks["results"].raise_()
         self.resize(1500, 980)
+        # the timeline's two lanes and the animation need more than the docks' minimum height
+        self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [330, 330], Qt.Orientation.Vertical)
+        self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [900, 560], Qt.Orientation.Horizontal)
 
         self.library_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.library_label)

@@ -191,6 +191,7 @@ def test_playhead_scrubs_the_animation(qtbot, window, screenshots):
     qtbot.waitUntil(lambda: view.playhead != target, timeout=5000)
     anim.set_playing(False)
     assert view.playhead == anim.frame
+    w.grab().save(str(screenshots / "timeline_playhead.png"))
 
 
 def test_thumbnails_are_rendered_once(window):
@@ -295,6 +296,15 @@ def test_menu_rotate_and_retrieved_only(qtbot, window):
     assert not w.sequence.retrieved_only and not panel.retrieved_only.isChecked()
     w.act_retrieved_only.trigger()
     assert not w.sequence.retrieved_only and not w.act_retrieved_only.isChecked()
+    # keys on the focused timeline: Right nudges the selected block one frame, Delete removes it
+    view.setFocus()
+    qtbot.waitUntil(view.hasFocus)
+    view.select(1)
+    t = w.sequence.timeline[1].start
+    qtbot.keyClick(view, Qt.Key.Key_Right)
+    assert w.sequence.timeline[1].start == pytest.approx(t + 1 / w.sequence.timeline[1].fps)
+    qtbot.keyClick(view, Qt.Key.Key_Delete)
+    assert len(w.sequence) == 1 and view.selected == 0
 
 
 def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_path):
