@@ -854,7 +854,7 @@ FrameSource = Callable[[int], np.ndarray]
 
 
 def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource | None = None,
-           fps=None, window_s: float = 0.25, refine_top: int | None = None, suppress_s: float = 1.0,
+           fps=None, window_s: float = 0.5, refine_top: int | None = None, suppress_s: float = 1.0,
            reference: bool = False, plan: SearchPlan | None = None, **plan_kw) -> Matches:
     """Find the clips that contain a 2D pose.
 
@@ -890,25 +890,34 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
     time = index.times[snap].copy()
     score, az, el, sw = cands.score[pick].copy(), cands.az[pick].copy(), cands.el[pick].copy(), cands.swap[pick].copy()
     if frames is not None and len(snap):
+        # every candidate's window of full-rate frames, searched in one kernel call
+        spans, vecs = [], []
         for j in range(len(snap)):
             rate = _clip_fps(index, clip[j], fps)
             pos = np.asarray(frames(int(clip[j])))
             half = max(1, int(round(window_s * rate)))
             lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
-            if hi <= lo:
-                continue
+            if hi > lo:
+                spans.append((j, lo, hi, rate))
+                vecs.append(bone_vectors(pos[lo:hi]))
+        if spans:
+            allv = np.concatenate(vecs)
             fv = cam.view_set(p.fine_views)
             if reference:
-                s2, a2, e2, w2 = score_reference(bone_vectors(pos[lo:hi]), q, p.fine_steps, views=fv,
-                                                 nstart=p.fine_starts)
+                s_all, a_all, e_all, w_all = score_reference(allv, q, p.fine_steps, views=fv, nstart=p.fine_starts)
             else:
-                e_raw, a2, e2, w2 = _run_kernel(blocked(bone_vectors(pos[lo:hi])), q, p.fine_steps, views=fv,
-                                                nstart=p.fine_starts)
-                s2 = 1.0 - e_raw[: hi - lo].astype(np.float64) / (math.pi * q.weight_sum)
-            b = int(np.argmax(s2))
-            if s2[b] > score[j]:
-                frame[j], score[j], az[j], el[j], sw[j] = lo + b, s2[b], a2[b], e2[b], w2[b]
-                time[j] = (lo + b) / rate
+                e_raw, a_all, e_all, w_all = _run_kernel(blocked(allv), q, p.fine_steps, views=fv,
+                                                         nstart=p.fine_starts)
+                s_all = 1.0 - e_raw[: len(allv)].astype(np.float64) / (math.pi * q.weight_sum)
+            start = 0
+            for j, lo, hi, rate in spans:
+                s2 = s_all[start:start + hi - lo]
+                b = int(np.argmax(s2))
+                if s2[b] > score[j]:
+                    k = start + b
+                    frame[j], score[j], az[j], el[j], sw[j] = lo + b, s2[b], a_all[k], e_all[k], w_all[k]
+                    time[j] = (lo + b) / rate
+                start += hi - lo
         order = np.lexsort((frame, clip, -score))
         keep = suppress(clip, time, order, top_k, suppress_s)
         snap, clip, frame, time = snap[keep], clip[keep], frame[keep], time[keep]
