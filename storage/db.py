@@ -33,6 +33,7 @@ transaction), and a database newer than this code is refused with :class:`Schema
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sqlite3
@@ -569,7 +570,7 @@ class Database:
             raise DatabaseError(f"{self.path}: cannot write ({exc}); the database is as it was before this file") from exc
 
     def _add_prepared(self, prepared: PreparedClip, sha: str) -> int:
-        with self.db.atomic():
+        with self._write_transaction():
             if self.has_source(sha):
                 raise AlreadyPresentError(f"{prepared.source['path']}: already imported (sha256 {sha[:12]}...)")
             source_id = self.db["sources"].insert(dict(prepared.source, imported_at=_now())).last_pk
@@ -581,6 +582,31 @@ class Database:
                 clip_id, prepared.snap_frames, prepared.snap_positions, prepared.snap_yaw, prepared.snap_pelvis
             )
         return int(clip_id)
+
+    @contextlib.contextmanager
+    def _write_transaction(self):
+        """``BEGIN IMMEDIATE`` ... ``COMMIT``: the write lock is taken first, waiting up to the
+        connection's timeout for another process's transaction. (A deferred ``BEGIN`` that reads
+        first and then writes fails at once with "database is locked" while another process
+        holds the lock: SQLite cannot wait there without risking a deadlock.)"""
+        conn = self.db.conn
+        if conn.in_transaction:  # nested in a caller's transaction: a savepoint
+            with self.db.atomic():
+                yield
+            return
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            raise
+        try:
+            conn.execute("COMMIT")
+        except BaseException:  # e.g. disk full while committing
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            raise
 
     def add_clip(self, clip: CanonicalClip, *, sha256: str, **kwargs) -> int:
         """Prepare (see :func:`prepare_clip`, with this database's thresholds) and write ``clip``."""
