@@ -112,7 +112,7 @@ def main() -> int:
 
     def json_fuzzer(kind, doc):
         def f(rng):
-            ops = random_ops(rng, 16)
+            ops = random_ops(rng, 4 if kind == "pose2d_dict" else 16)  # from_dict takes decoded JSON
             data = json_mutate(doc, ops)
             return kind, ops, data, lambda: check_json(kind, w(f"m.{kind}", data), data)
 

@@ -129,7 +129,7 @@ def check_json(kind: str, path: Path, data: bytes) -> str:
         try:
             doc = json.loads(data.decode("utf-8"))
         except (UnicodeDecodeError, ValueError, RecursionError):
-            return "refused"  # not JSON: the file reader's business, tested above
+            return "not JSON"  # the file readers' business, fuzzed with them
         try:
             Pose2D.from_dict(doc, where=str(path))
         except Err as exc:

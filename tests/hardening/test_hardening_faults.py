@@ -259,9 +259,10 @@ def _lock(db: Path, seconds: float) -> subprocess.Popen:
 def test_a_briefly_locked_database_is_waited_for(one_clip_db, tmp_path, mocap):
     db = tmp_path / "busy.sqlite"
     shutil.copyfile(one_clip_db, db)
-    locker = _lock(db, 3.0)
+    locker = _lock(db, 8.0)  # still held when the clip is ready to be written
     try:
         proc = cli("import", mocap / BIG, "--db", db, "--no-progress", "-j", "1")
+        assert locker.poll() is not None, "the import finished while the lock was held"
     finally:
         locker.wait(timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -274,15 +275,15 @@ def test_a_database_locked_throughout_fails_clearly_after_a_bounded_wait(one_cli
     locker = _lock(db, 120.0)
     try:
         t0 = time.monotonic()
-        proc = cli("import", mocap / SMALL.replace("pfnn_hierarchy", "sinusoidal"), mocap / BIG, "--db", db,
-                   "--no-progress", "-j", "1", timeout=150)
+        proc = cli("import", mocap / BIG, "--db", db, "--no-progress", "-j", "1", timeout=150)
         waited = time.monotonic() - t0
         info = cli("info", "--db", db, "--json")  # readers are not blocked by the writer (WAL)
     finally:
         locker.kill()
         locker.wait(timeout=30)
     clean_failure(proc, "locked.sqlite", "database is locked")
-    assert waited < 120, "the wait for the lock is not bounded"
+    # It waited for the lock (SQLite's busy timeout, 30 s), then gave up: bounded.
+    assert 20 < waited < 120, waited
     assert info.returncode == 0 and '"clips": 1' in info.stdout, info.stderr
     assert counts(db)[:2] == (1, 1)
 

@@ -166,6 +166,8 @@ def test_json_document_mutations(work, kind):
     @given(ops=json_ops)
     def run(ops):
         # ops 0-3 replace values in the document tree, the others mutate its text.
+        if kind == "pose2d_dict":  # values only: from_dict takes decoded JSON
+            ops = [(op % 4, a, b) for op, a, b in ops]
         data = json_mutate(JSON_DOCS[kind], ops)
         _tally(f"json {kind}", check_json(kind, _write(work, f"m.{kind}", data), data))
 
