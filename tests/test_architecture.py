@@ -52,3 +52,20 @@ def test_packages_install_under_one_name():
     assert Path(sketchanim.core.__file__).parent == REPO / "core"
     assert Path(sketchanim.storage.__file__).parent == REPO / "storage"
     assert Path(sketchanim.app.__file__).parent == REPO / "app"
+
+
+def test_every_package_folder_is_listed_for_installation():
+    """A wheel holds only the packages pyproject lists: every folder with an __init__.py must be there."""
+    import tomllib
+
+    conf = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(conf["packages"])
+    dirs = {name: Path(folder) for name, folder in conf["package-dir"].items()}
+    found = set()
+    for name, folder in dirs.items():
+        for init in (REPO / folder).rglob("__init__.py"):
+            if "__pycache__" in init.parts:
+                continue
+            rel = init.parent.relative_to(REPO / folder).parts
+            found.add(".".join((name,) + rel))
+    assert found - listed == set(), f"packages missing from pyproject [tool.setuptools] packages: {sorted(found - listed)}"
