@@ -21,6 +21,15 @@ def run(args: argparse.Namespace) -> int:
     return run_app(db=args.db)
 
 
+def _icon():
+    """The application icon from the installed assets (also inside the PyInstaller bundle)."""
+    from importlib import resources
+
+    from PyQt6.QtGui import QIcon
+
+    return QIcon(str(resources.files("sketchanim.assets") / "icon.png"))
+
+
 def run_app(argv: list[str] | None = None, db=None) -> int:
     """Open the window and run the Qt event loop; returns the exit code."""
     from PyQt6.QtWidgets import QApplication, QMessageBox
@@ -33,6 +42,7 @@ def run_app(argv: list[str] | None = None, db=None) -> int:
     app = QApplication.instance() or QApplication([sys.argv[0]] + list(argv or []))
     app.setOrganizationName(ORGANISATION)
     app.setApplicationName(APPLICATION)
+    app.setWindowIcon(_icon())
     try:
         library, choice = Library.open_default(db)
     except (LibraryError, OSError, ValueError) as exc:
