@@ -772,6 +772,8 @@ class Database:
         mean_deg, max_deg = self.snapshot_thresholds()
         formats = dict(q("SELECT format, COUNT(*) FROM sources GROUP BY format").fetchall())
         licensed = int(q("SELECT COUNT(*) FROM sources WHERE licence IS NOT NULL").fetchone()[0])
+        # CMU's terms ask for an acknowledgement; other notes (the starter library's) do not.
+        cmu = int(q("SELECT COUNT(*) FROM sources WHERE licence LIKE 'CMU%'").fetchone()[0])
         return {
             "format": "sketchanim.info/1",
             "path": str(self.path),
@@ -779,6 +781,7 @@ class Database:
             "sources": self.count("sources"),
             "source_formats": {str(k): int(v) for k, v in formats.items()},
             "sources_with_licence_note": licensed,
+            "sources_cmu": cmu,
             "clips": self.count("clips"),
             "clips_starter": int(by_lib.get("starter", 0)),
             "clips_user": int(by_lib.get("user", 0)),

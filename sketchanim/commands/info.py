@@ -7,7 +7,11 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--db", default=None, help="database file (default: library.sqlite in the user data folder)")
+    parser.add_argument(
+        "--db", default=None,
+        help="database file (default: library.sqlite in the user data folder; the bundled starter "
+        "library while that has no clips)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object (integer clips, frames, snapshots, ...)")
 
 
@@ -23,8 +27,21 @@ def run(args: argparse.Namespace) -> int:
     from sketchanim.cli import UserError
     from sketchanim.storage.db import Database, DatabaseError
 
+    path, starter_note = args.db, None
+    if path is None:
+        # As the window does: the user's database once it has clips, else the starter library.
+        from sketchanim.storage.library import LibraryError, choose_database
+        from sketchanim.storage.starter import STARTER_LABEL
+
+        try:
+            choice = choose_database(None)
+        except (LibraryError, OSError, ValueError) as exc:
+            raise UserError(str(exc)) from None
+        path = choice.path
+        if choice.is_starter:
+            starter_note = f"{STARTER_LABEL}: no motion imported yet into {choice.user_path}"
     try:
-        db = Database.open(args.db, create=False)
+        db = Database.open(path, create=False)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
     import sqlite3
@@ -34,9 +51,12 @@ def run(args: argparse.Namespace) -> int:
             info = db.info()
         except sqlite3.DatabaseError as exc:  # pages damaged after the header: found on reading
             raise UserError(f"{db.path}: damaged database ({exc})") from None
+    info["starter_library"] = bool(starter_note) or info["clips"] == info["clips_starter"] > 0
     if args.json:
         print(json.dumps(info))
         return 0
+    if starter_note:
+        print(starter_note)
     ratio = info["frames_per_snapshot"]
     print(f"database   {info['path']} ({_size(info['size_bytes'])}, schema version {info['schema_version']})")
     formats = ", ".join(f"{k} {v:,}" for k, v in sorted(info["source_formats"].items()))
@@ -48,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
         + (f" ({ratio:.1f} frames per snapshot)" if ratio else "")
         + f"; thresholds: mean {info['snapshot_mean_deg']:g} deg, any joint {info['snapshot_max_deg']:g} deg"
     )
-    if info["sources_with_licence_note"]:
+    if info["sources_cmu"]:
         from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
 
-        print(f"{info['sources_with_licence_note']:,} sources are CMU motion capture: {CMU_ACKNOWLEDGEMENT}")
+        print(f"{info['sources_cmu']:,} sources are CMU motion capture: {CMU_ACKNOWLEDGEMENT}")
     return 0
