@@ -1,0 +1,331 @@
+"""Motion and rotation curve scores (Yoo et al. 2013, section 5.3) and a DTW baseline.
+
+A sketched motion curve (:class:`~sketchanim.core.sketch.MotionCurve`) is compared with the
+trajectory of the same joint over one second (+-0.5 s) around a candidate frame:
+
+* the trajectory is taken in world space relative to the pelvis at the candidate frame and
+  turned into that frame's body frame (heading removed, like the snapshots), so the candidate's
+  camera (azimuth/elevation in the body frame) projects it to the screen (x right, y down);
+  the root's travel is kept: a motion curve is drawn in screen space;
+* it is resampled to 100 points and expressed in the sketched curve's feature frame (its
+  origin and PCA axes), split into monotone blocks, and every block's prevailing direction
+  (up-left, up-right, down-left, down-right) is compared with the sketch's. A different block
+  count or any different direction gives ``S_m = 0`` (paper);
+* otherwise Eq. 3: ``S_m = 1 - 1/(2n) sum_i (|c'_p(i) - c'_r(i)| + |k_p(i) - k_r(i)|)`` over the
+  ``n`` block samples, with the tangent-angle difference normalised by pi (wrapped to [0, pi])
+  and the curvature difference (curvature x curve length, dimensionless) by
+  :data:`KAPPA_SCALE` and capped at 1, so each term lies in [0, 1] and ``S_m`` in [0, 1].
+
+A sketched rotation curve (:class:`~sketchanim.core.sketch.RotationCurve`) gives a rotation axis
+in camera coordinates (two candidates: a projected ellipse cannot tell the sign of its tilt) and
+a swept angle ``alpha_r``. The camera turns the axis into the body frame. The database side is
+the rotation of the joint's bone direction (:data:`ROTATION_BONES`) integrated over the window:
+the sum of the rotation vectors between consecutive frames, ``Omega``. The score extends Eq. 4
+(``1 - |alpha_p - alpha_r| / 2 pi``) to the axis: ``S_r = 1 - |Omega - alpha_r a| / 2 pi``
+(capped to [0, 1]), the distance between the two rotation vectors; with equal axes it is Eq. 4
+exactly, a rotation the other way round (clockwise vs counter-clockwise) costs ``2 alpha_r``,
+and a rotation about another axis costs in proportion to the axes' angle. The better of the two
+axis readings is kept. A joint that turns the other way round on screen (the sign of
+``Omega . view`` against the drawn sense) gets Eq. 4 with signed angles,
+``1 - (|Omega| + |alpha_r|) / 2 pi``, whichever tilt the ellipse has.
+
+Units: positions in metres (any unit: the features are scale-free), angles in radians, times in
+seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.spatial.transform import Rotation
+
+from . import camera as cam
+from .sketch import MotionCurve, RotationCurve, SketchError, curve_frame, motion_curve_features, to_frame
+from .skeleton import CANONICAL_INDEX, MIRROR_INDEX
+from .snapshots import body_yaw
+
+WINDOW_S = 0.5
+"""Half the window around a candidate frame (the paper's one-second interval)."""
+KAPPA_SCALE = 2.0 * math.pi
+"""Curvature difference (curvature x curve length) that counts as a full mismatch: one turn."""
+MIN_TRAJECTORY = 0.03
+"""A projected trajectory shorter than this (metres on screen) is a joint at rest: S_m = 0."""
+_PROJ_SCALE = 500.0  # metres -> pseudo-pixels before resampling (stroke cleaning thresholds are in px)
+
+# How a joint's rotation is measured: a frame built from a primary bone (from, to) and a
+# secondary one that fixes the turn about the primary (the pelvis and collar use the hip and
+# shoulder lines with the spine: their rotation about the spine is a turn of the body). Where
+# the two are nearly parallel (a straight arm) the step falls back to the primary bone's
+# shortest rotation.
+ROTATION_BONES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
+    "pelvis": (("r_hip", "l_hip"), ("pelvis", "spine_upper")),
+    "spine_lower": (("spine_lower", "spine_upper"), ("r_hip", "l_hip")),
+    "spine_upper": (("spine_upper", "collar"), ("r_shoulder", "l_shoulder")),
+    "collar": (("r_shoulder", "l_shoulder"), ("spine_upper", "collar")),
+    "neck": (("neck", "head"), ("r_shoulder", "l_shoulder")),
+    "head": (("neck", "head"), ("r_shoulder", "l_shoulder")),
+    **{f"{s}_{k}": v for s in "lr" for k, v in (
+        ("shoulder", ((f"{s}_shoulder", f"{s}_elbow"), (f"{s}_elbow", f"{s}_hand"))),
+        ("elbow", ((f"{s}_elbow", f"{s}_hand"), (f"{s}_shoulder", f"{s}_elbow"))),
+        ("hand", ((f"{s}_elbow", f"{s}_hand"), (f"{s}_shoulder", f"{s}_elbow"))),
+        ("hip", ((f"{s}_hip", f"{s}_knee"), (f"{s}_knee", f"{s}_foot"))),
+        ("knee", ((f"{s}_knee", f"{s}_foot"), (f"{s}_hip", f"{s}_knee"))),
+        ("foot", ((f"{s}_knee", f"{s}_foot"), (f"{s}_hip", f"{s}_knee"))))},
+}
+_PARALLEL = 0.15  # secondary bone's perpendicular part below this fraction: frame unreliable
+
+_ARM = {n for n in CANONICAL_INDEX if n[2:] in ("shoulder", "elbow", "hand")}
+_LEG = {n for n in CANONICAL_INDEX if n[2:] in ("hip", "knee", "foot")}
+_MIRROR_NAME = {n: [m for m, j in CANONICAL_INDEX.items() if j == MIRROR_INDEX[i]][0]
+                for n, i in CANONICAL_INDEX.items()}
+
+
+class CurveError(ValueError):
+    """Curve input that cannot be scored (wrong shapes, unknown joint)."""
+
+
+def matched_joint(joint: str, swap: int) -> str:
+    """The database joint a sketched joint stands for under a left/right ``swap``.
+
+    ``swap`` is an index into ``match.SWAP_NAMES`` (0 none, 1 arms, 2 legs, 3 both): a swapped
+    arm (leg) pair means the sketch's ``l_`` arm (leg) is the database's right one.
+    """
+    if joint not in CANONICAL_INDEX:
+        raise CurveError(f"unknown joint {joint!r}")
+    if (swap & 1 and joint in _ARM) or (swap & 2 and joint in _LEG):
+        return _MIRROR_NAME[joint]
+    return joint
+
+
+# ---------------------------------------------------------------------------------------------
+# Window geometry
+
+
+def _rot_y(v: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate vectors ``[..., 3]`` about +Y by ``angle`` radians (right-handed)."""
+    c, s = math.cos(angle), math.sin(angle)
+    out = np.empty(v.shape, np.float64)
+    out[..., 0] = c * v[..., 0] + s * v[..., 2]
+    out[..., 1] = v[..., 1]
+    out[..., 2] = -s * v[..., 0] + c * v[..., 2]
+    return out
+
+
+def window(n_frames: int, frame: int, fps: float, half_s: float = WINDOW_S) -> tuple[int, int]:
+    """Frame range ``[lo, hi)`` of ``half_s`` seconds either side of ``frame``, clamped."""
+    h = max(1, int(round(half_s * fps)))
+    return max(0, frame - h), min(n_frames, frame + h + 1)
+
+
+def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDOW_S) -> np.ndarray:
+    """World positions of the frames around ``frame`` in the body frame of ``frame``.
+
+    Parameters
+    ----------
+    world : array [F, 18, 3]
+        A clip's world positions (metres, Y up).
+
+    Returns
+    -------
+    float array [w, 18, 3]
+        ``R_y(-yaw_f) (p_t - pelvis_f)`` for the frames of :func:`window` (metres; not divided
+        by the stature: curve features are scale-free).
+    """
+    lo, hi = window(len(world), frame, fps, half_s)
+    f = np.asarray(world[frame], np.float64)
+    yaw = float(body_yaw(f[None])[0])
+    return _rot_y(np.asarray(world[lo:hi], np.float64) - f[0], -yaw)
+
+
+# ---------------------------------------------------------------------------------------------
+# Motion curves
+
+
+@dataclass(frozen=True)
+class CurveFeatures:
+    """Blocks and per-block samples of a curve in some feature frame (see ``core.sketch``)."""
+
+    codes: np.ndarray       # int [b]
+    derivative: np.ndarray  # float [b, m], radians
+    curvature: np.ndarray   # float [b, m], curvature x length
+
+
+def sketch_features(c: MotionCurve) -> CurveFeatures:
+    return CurveFeatures(np.asarray(c.codes), np.asarray(c.derivative), np.asarray(c.curvature))
+
+
+def curve_features(xy: np.ndarray, frame: tuple[np.ndarray, np.ndarray] | None = None,
+                   n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
+    """Features of a 2D curve ``[k, 2]`` (y down), in ``frame`` (origin, axes) or its own PCA frame."""
+    *_, codes, der, cur = motion_curve_features(xy, n, samples_per_block, frame=frame)
+    return CurveFeatures(codes, der, cur)
+
+
+def compare_features(a: CurveFeatures, b: CurveFeatures) -> float:
+    """Eq. 3 between two curves' features: 0 unless their block directions agree, else in [0, 1]."""
+    if a.codes.shape != b.codes.shape or not np.array_equal(a.codes, b.codes):
+        return 0.0
+    if a.derivative.shape != b.derivative.shape:
+        raise CurveError("curves sampled with different samples per block")
+    if a.derivative.size == 0:
+        return 0.0
+    d = np.abs(a.derivative - b.derivative)
+    d = np.abs((d + np.pi) % (2 * np.pi) - np.pi) / np.pi
+    k = np.minimum(np.abs(a.curvature - b.curvature) / KAPPA_SCALE, 1.0)
+    return float(np.clip(1.0 - (d.sum() + k.sum()) / (2 * d.size), 0.0, 1.0))
+
+
+def project_trajectory(body_win: np.ndarray, joint: int, az: float, el: float) -> np.ndarray:
+    """Screen trajectory ``[w, 2]`` (x right, y down, metres) of one joint of a body-frame window."""
+    return cam.project(body_win[:, joint], az, el)
+
+
+def motion_score(curve: MotionCurve, body_win: np.ndarray, az: float, el: float, swap: int = 0) -> float:
+    """S_m of a sketched motion curve against a candidate's window.
+
+    Parameters
+    ----------
+    curve : MotionCurve
+        The sketched curve (its joint is read through ``swap``).
+    body_win : array [w, 18, 3]
+        :func:`body_window` of the candidate.
+    az, el : float
+        The candidate's camera (radians, body frame).
+    swap : int
+        The candidate's left/right assignment (``match.SWAP_NAMES`` index).
+    """
+    j = CANONICAL_INDEX[matched_joint(curve.joint, swap)]
+    xy = project_trajectory(body_win, j, az, el)
+    if len(xy) < 3 or float(np.hypot(*np.diff(xy, axis=0).T).sum()) < MIN_TRAJECTORY:
+        return 0.0
+    xy = xy * _PROJ_SCALE
+    try:
+        f = curve_features(xy, frame=(xy[0], np.asarray(curve.axes)), n=len(curve.points),
+                           samples_per_block=curve.derivative.shape[1] if curve.derivative.ndim == 2 else 8)
+    except SketchError:
+        return 0.0
+    return compare_features(sketch_features(curve), f)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rotation curves
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def integrated_rotation(body_win: np.ndarray, joint: str) -> np.ndarray:
+    """Rotation vector ``[3]`` (radians, body frame) of a joint, summed over the window.
+
+    Each step between consecutive frames contributes the rotation vector of the relative
+    rotation of the joint's frame (:data:`ROTATION_BONES`), or, where that frame is unreliable,
+    of the shortest rotation of its primary bone (numerical integration of the rotation).
+    """
+    (a, b), (c, d) = ROTATION_BONES[joint]
+    J = CANONICAL_INDEX
+    p = body_win[:, J[b]] - body_win[:, J[a]]
+    q = body_win[:, J[d]] - body_win[:, J[c]]
+    if len(p) < 2:
+        return np.zeros(3)
+    e1 = _unit(p)
+    q_perp = q - np.einsum("ij,ij->i", q, e1)[:, None] * e1
+    ok = np.linalg.norm(q_perp, axis=-1) > _PARALLEL * np.linalg.norm(q, axis=-1)
+    e2 = _unit(q_perp)
+    R = np.stack([e1, e2, np.cross(e1, e2)], axis=-1)  # columns: the joint frame's axes
+    rel = Rotation.from_matrix(R[1:] @ np.swapaxes(R[:-1], -1, -2)).as_rotvec()
+    # fallback: shortest rotation of the primary bone
+    cr = np.cross(e1[:-1], e1[1:])
+    s = np.linalg.norm(cr, axis=-1)
+    ang = np.arctan2(s, np.einsum("ij,ij->i", e1[:-1], e1[1:]))
+    short = np.where(s[:, None] > 1e-12, cr / np.maximum(s, 1e-12)[:, None] * ang[:, None], 0.0)
+    both = ok[:-1] & ok[1:]
+    return np.where(both[:, None], rel, short).sum(axis=0)
+
+
+def camera_to_body(v_cam: np.ndarray, az: float, el: float) -> np.ndarray:
+    """Vectors ``[..., 3]`` in camera coordinates (x right, y up, z to the viewer) -> body frame."""
+    right, up, view = cam.camera_axes(az, el)
+    v = np.asarray(v_cam, np.float64)
+    return v[..., :1] * right + v[..., 1:2] * up + v[..., 2:3] * view
+
+
+def rotation_score_vector(curve: RotationCurve, omega: np.ndarray, az: float, el: float) -> float:
+    """S_r from a precomputed integrated rotation ``omega [3]`` (body frame, radians)."""
+    axes = camera_to_body(np.asarray(curve.normals), az, el)
+    alpha = float(curve.angle)
+    _, _, view = cam.camera_axes(az, el)
+    seen = float(omega @ view)  # > 0: the joint turns counter-clockwise on screen
+    if seen * alpha < 0 and abs(seen) > 1e-3:
+        # it turns the other way on screen (whichever way the ellipse is tilted): Eq. 4 with the
+        # signed angles, alpha_p = -|Omega|
+        return float(np.clip(1.0 - (np.linalg.norm(omega) + abs(alpha)) / (2 * np.pi), 0.0, 1.0))
+    dist = np.linalg.norm(abs(alpha) * axes - omega[None], axis=-1).min()
+    return float(np.clip(1.0 - dist / (2 * np.pi), 0.0, 1.0))
+
+
+def rotation_score(curve: RotationCurve, body_win: np.ndarray, az: float, el: float, swap: int = 0) -> float:
+    """S_r of a sketched rotation curve against a candidate's window (see the module docstring)."""
+    joint = matched_joint(curve.joint, swap)
+    return rotation_score_vector(curve, integrated_rotation(body_win, joint), az, el)
+
+
+def curve_scores(motion: tuple, rotation: tuple, body_win: np.ndarray, az: float, el: float,
+                 swap: int = 0) -> np.ndarray:
+    """Scores ``[len(motion) + len(rotation)]`` of every curve of a sketch for one candidate."""
+    out = [motion_score(c, body_win, az, el, swap) for c in motion]
+    out += [rotation_score(c, body_win, az, el, swap) for c in rotation]
+    return np.array(out, np.float64)
+
+
+def combine(pose_score, curve_mean, w: float = 0.25):
+    """Eq. 5: ``(1 - w) S_p + w mean(S_c)`` (``curve_mean`` already the mean over the curves)."""
+    return (1.0 - w) * np.asarray(pose_score, np.float64) + w * np.asarray(curve_mean, np.float64)
+
+
+# ---------------------------------------------------------------------------------------------
+# Comparing two free curves (the Fig. 15 protocol) and the DTW baseline
+
+
+def own_features(xy: np.ndarray, n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
+    """Features of a curve ``[k, 2]`` (y down) in its own PCA frame (for curve-to-curve comparison)."""
+    return curve_features(np.asarray(xy, np.float64), None, n, samples_per_block)
+
+
+def compare_curves(a: np.ndarray, b: np.ndarray, n: int = 100, samples_per_block: int = 8) -> float:
+    """S_m between two free 2D curves ``[k, 2]``: ``b`` is read in ``a``'s PCA frame."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    fa = own_features(a, n, samples_per_block)
+    _, axes = curve_frame(a)
+    fb = curve_features(b, (b[0], axes), n, samples_per_block)
+    return compare_features(fa, fb)
+
+
+def normalise_curve(xy: np.ndarray) -> np.ndarray:
+    """A curve ``[k, 2]`` in its PCA frame (first point at the origin) divided by its arc length."""
+    xy = np.asarray(xy, np.float64)
+    origin, axes = curve_frame(xy)
+    a = to_frame(xy, origin, axes)
+    L = float(np.hypot(*np.diff(a, axis=0).T).sum())
+    return a / max(L, 1e-12)
+
+
+@njit(cache=True)
+def dtw_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Dynamic time warping distance between curves ``a [n, 2]`` and ``b [m, 2]`` (Euclidean point
+    cost, steps (1,0), (0,1), (1,1)), divided by ``n + m``. The O(n m) dynamic programme; the
+    paper's recursive DTW (exponential) is the same distance computed without memoisation."""
+    n, m = a.shape[0], b.shape[0]
+    D = np.full((n + 1, m + 1), np.inf)
+    D[0, 0] = 0.0
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            dx = a[i - 1, 0] - b[j - 1, 0]
+            dy = a[i - 1, 1] - b[j - 1, 1]
+            c = math.sqrt(dx * dx + dy * dy)
+            D[i, j] = c + min(D[i - 1, j], D[i, j - 1], D[i - 1, j - 1])
+    return D[n, m] / (n + m)

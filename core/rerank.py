@@ -1,0 +1,163 @@
+"""Pose search reranked with motion and rotation curves (Yoo et al. 2013, Eq. 5).
+
+The pose search (:func:`sketchanim.core.match.score_all`) scores every snapshot; the best
+``n_candidates`` (before one-per-clip suppression) get their curve scores
+(:mod:`sketchanim.core.curves`) at their own camera and left/right assignment, and the final
+score is ``S = (1 - w) S_p + w mean(S_c)`` (``w = 0.25`` as in the paper). Candidates beyond the
+first ``n_candidates`` keep ``(1 - w) S_p`` (their curves are not looked at, so they cannot
+outrank a curve match they would not beat on the pose alone by ``w``). The ranking is then
+suppressed to one hit per clip neighbourhood, the best ``2 top_k`` are refined on the full-rate
+frames within +-0.5 s (the pose score of every frame; the three best frames by pose get their
+curve scores) and the top ``top_k`` are returned as :class:`~sketchanim.core.match.Matches`.
+
+With ``w = 0`` (or no curves) this is the plain pose ranking of :func:`match.search`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from . import camera as cam
+from . import curves as cv
+from . import match as M
+from . import snapshots as snap
+
+WorldSource = Callable[[int], np.ndarray]
+"""clip_id -> world positions [F, 18, 3] (metres, Y up) of every frame of the clip."""
+
+DEFAULT_W = 0.25
+DEFAULT_CANDIDATES = 200
+REFINE_FRAMES = 3  # frames per refined window whose curves are scored
+
+
+def camera_deg(az, el):
+    """Canonical camera angles in degrees (what ``Matches`` reports)."""
+    a, e = cam.canonical_camera(np.asarray(az, np.float64), np.asarray(el, np.float64))
+    return np.degrees(a), np.degrees(e)
+
+
+def _fps_of(fps, clip: int) -> float:
+    return float(fps(int(clip))) if callable(fps) else float(fps)
+
+
+def body_frames(world: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """Frames ``lo..hi-1`` normalised like snapshots but with stature 1 (pose scores are scale-free)."""
+    body, _, _ = snap.normalise(world, np.arange(lo, hi), 1.0)
+    return body
+
+
+def score_windows(q: M.Query, windows: list[np.ndarray], plan: M.SearchPlan | None = None) -> list[tuple]:
+    """Pose scores of every frame of some windows of body-frame poses, in one kernel pass.
+
+    Parameters
+    ----------
+    windows : list of arrays [w_i, 18, 3]
+
+    Returns
+    -------
+    list of (score [w_i], az [w_i], el [w_i], swap [w_i]) per window, in frame order.
+    """
+    sizes = [len(w) for w in windows]
+    if sum(sizes) == 0:
+        return [(np.zeros(0),) * 4 for _ in windows]
+    allp = np.concatenate([w for w in windows if len(w)])
+    idx = M.SnapshotIndex.build(allp)
+    c = M.score_all(idx, q, plan, exhaustive=True)
+    n = len(allp)
+    s, a, e, w = (np.empty(n) for _ in range(4))
+    s[c.snapshot], a[c.snapshot], e[c.snapshot], w[c.snapshot] = c.score, c.az, c.el, c.swap
+    out, start = [], 0
+    for k in sizes:
+        out.append((s[start:start + k], a[start:start + k], e[start:start + k], w[start:start + k].astype(np.int64)))
+        start += k
+    return out
+
+
+def candidate_curve_scores(motion, rotation, world: np.ndarray, frame: int, fps: float, az: float,
+                           el: float, swap: int) -> float:
+    """Mean curve score (S_m / S_r) of one candidate frame; 0 when there are no curves."""
+    if not motion and not rotation:
+        return 0.0
+    bw = cv.body_window(world, int(frame), fps)
+    return float(cv.curve_scores(tuple(motion), tuple(rotation), bw, az, el, int(swap)).mean())
+
+
+def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: WorldSource, fps,
+                  motion=(), rotation=(), w: float = DEFAULT_W, n_candidates: int = DEFAULT_CANDIDATES,
+                  suppress_s: float = 1.0, refine: bool = True, frames: M.FrameSource | None = None,
+                  plan: M.SearchPlan | None = None) -> M.Matches:
+    """Rank clips for a pose with motion / rotation curves (Eq. 5).
+
+    Parameters
+    ----------
+    index : SnapshotIndex
+    query : Pose2D or Query
+    top_k : int
+        Results (clip neighbourhoods).
+    world : callable clip_id -> array [F, 18, 3]
+        Full-rate world positions (metres, Y up) of a clip.
+    fps : callable clip_id -> float, or float
+    motion, rotation : sequences of MotionCurve / RotationCurve
+        The sketch's curves (``SketchPose.motion_curves`` / ``.rotation_curves``).
+    w : float
+        Curve weight of Eq. 5 (0.25 in the paper); 0 gives the plain pose ranking.
+    n_candidates : int
+        Snapshots (best by pose score, before suppression) whose curves are scored.
+    frames : callable clip_id -> body-frame positions [F, 18, 3], optional
+        Used for the full-rate pose refinement (default: normalised from ``world``).
+    """
+    q = query if isinstance(query, M.Query) else M.prepare_query(query)
+    motion, rotation = tuple(motion), tuple(rotation)
+    plan = M.DEFAULT_PLAN if plan is None else plan
+    use_curves = bool(motion or rotation) and w != 0
+    cands = M.score_all(index, q, plan, min_keep=max(plan.min_keep, n_candidates if use_curves else 0))
+    ids = cands.snapshot
+    clip = index.clip_ids[ids].copy()
+    frame = index.frames[ids].copy()
+    time = index.times[ids].copy()
+    ps, az, el, sw = cands.score.copy(), cands.az.copy(), cands.el.copy(), cands.swap.copy()
+    total = (1.0 - w) * ps if use_curves else ps.copy()
+    if use_curves:
+        for j in range(min(n_candidates, len(ids))):
+            c = int(clip[j])
+            total[j] = cv.combine(ps[j], candidate_curve_scores(
+                motion, rotation, world(c), frame[j], _fps_of(fps, c), az[j], el[j], sw[j]), w)
+    order = np.lexsort((np.arange(len(ids)), -total))
+    pick = M.suppress(clip, time, order, 2 * top_k if refine else top_k, suppress_s)
+    snap_id, clip, frame, time = ids[pick], clip[pick], frame[pick], time[pick]
+    ps, az, el, sw, total = ps[pick], az[pick], el[pick], sw[pick], total[pick]
+    if refine and len(pick):
+        spans, wins = [], []
+        for j in range(len(pick)):
+            c = int(clip[j])
+            rate = _fps_of(fps, c)
+            wpos = world(c) if frames is None else None
+            n_f = len(wpos) if wpos is not None else len(frames(c))
+            lo, hi = cv.window(n_f, int(frame[j]), rate)
+            spans.append((lo, hi, rate))
+            wins.append(body_frames(wpos, lo, hi) if frames is None else np.asarray(frames(c))[lo:hi])
+        scored = score_windows(q, wins, plan)
+        for j, ((lo, hi, rate), (s2, a2, e2, w2)) in enumerate(zip(spans, scored)):
+            if len(s2) == 0:
+                continue
+            if not use_curves:
+                b = int(np.argmax(s2))
+                if s2[b] > total[j]:
+                    frame[j], ps[j], total[j], az[j], el[j], sw[j] = lo + b, s2[b], s2[b], a2[b], e2[b], w2[b]
+                    time[j] = (lo + b) / rate
+                continue
+            c = int(clip[j])
+            for b in np.argsort(-s2, kind="stable")[:REFINE_FRAMES]:
+                t = cv.combine(s2[b], candidate_curve_scores(motion, rotation, world(c), lo + b, rate,
+                                                              a2[b], e2[b], w2[b]), w)
+                if t > total[j]:
+                    frame[j], ps[j], total[j], az[j], el[j], sw[j] = lo + b, s2[b], t, a2[b], e2[b], w2[b]
+                    time[j] = (lo + b) / rate
+        order = np.lexsort((frame, clip, -total))
+        keep = M.suppress(clip, time, order, top_k, suppress_s)
+        snap_id, clip, frame, time = snap_id[keep], clip[keep], frame[keep], time[keep]
+        total, az, el, sw = total[keep], az[keep], el[keep], sw[keep]
+    azd, eld = camera_deg(az, el)
+    return M.Matches(snap_id, clip, frame, time, np.asarray(total, np.float64), azd, eld, np.asarray(sw, np.int64))
