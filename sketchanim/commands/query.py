@@ -2,7 +2,14 @@
 
 Prints one ``sketchanim.matches/1`` document per query (one line each with ``--poses``): the
 clips that contain the pose, best first, with frame, score, camera and left/right swap.
-Single-pose matching only (motion/rotation curves and multi-pose scoring are not used yet).
+
+With ``--sketch``, the sketch's ``motion`` and ``rotation`` strokes rerank the pose matches
+(:func:`sketchanim.core.rerank.search_curves`, Eq. 5, w = 0.25; the document then carries
+``"curves": {"motion": n, "rotation": m}``), and a JSON list of two or more sketch documents,
+each with a ``time``, is ONE multi-pose query (:func:`sketchanim.core.multipose.search_multipose`,
+Eq. 6): its results are anchored at the first pose's frame and each lists every pose's matched
+``frame``, ``time``, ``score`` and time ``weight`` under ``poses``; the document carries
+``"poses": R``.
 """
 
 from __future__ import annotations
@@ -61,22 +68,38 @@ def _queries(args, UserError):
 
     doc = _read_json(args.sketch, UserError)
     docs = doc if isinstance(doc, list) else [doc]
+    if not docs:
+        raise UserError(f"{args.sketch}: an empty list of sketches")
     out = []
     for i, d in enumerate(docs):
         try:
             strokes = [(s["role"], s["points"]) + ((s["joint"],) if "joint" in s else ()) for s in d["strokes"]]
-            pose = sk.reconstruct(strokes, allow_partial=True).to_pose2d()
+            sp = sk.reconstruct(strokes, allow_partial=True)
         except (KeyError, TypeError) as exc:
             raise UserError(f"{args.sketch}: sketch {i}: not a sketchanim.sketch/1 document ({exc})") from None
         except ValueError as exc:
             raise UserError(f"{args.sketch}: sketch {i}: {exc}") from None
-        out.append(pose)
-    return out
+        t = d.get("time") if isinstance(d, dict) else None
+        if len(docs) > 1 and not isinstance(t, (int, float)):
+            raise UserError(f"{args.sketch}: sketch {i}: a multi-pose query (a list of sketches) needs a "
+                            f"numeric 'time' in every sketch")
+        out.append(_SketchQuery(sp.to_pose2d(), float(t or 0.0), tuple(sp.motion_curves),
+                                tuple(sp.rotation_curves)))
+    return [out] if len(out) > 1 else out
+
+
+class _SketchQuery:
+    """A reconstructed sketch: its pose, time and curves."""
+
+    def __init__(self, pose, time, motion, rotation):
+        self.pose, self.time, self.motion, self.rotation = pose, time, motion, rotation
 
 
 def run(args: argparse.Namespace) -> int:
     from sketchanim.cli import UserError
     from sketchanim.core import match as M
+    from sketchanim.core import multipose as mp
+    from sketchanim.core import rerank as rr
     from sketchanim.core import snapshots as snap
     from sketchanim.storage.db import Database, DatabaseError
 
@@ -105,11 +128,28 @@ def run(args: argparse.Namespace) -> int:
                 cache[clip_id] = body
             return cache[clip_id]
 
-        for qi, pose in enumerate(queries):
+        def world(clip_id: int):
+            key = ("world", int(clip_id))
+            if key not in cache:
+                cache[key] = db.clip_positions(int(clip_id))
+            return cache[key]
+
+        for qi, q in enumerate(queries):
             t0 = time.perf_counter()
+            extra: dict = {}
             try:
-                res = M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
-            except M.MatchError as exc:
+                if isinstance(q, list):  # multi-pose (Eq. 6)
+                    items = [mp.PoseItem(s.pose, s.time, s.motion, s.rotation) for s in q]
+                    res = mp.search_multipose(index, items, args.top, world=world, fps=lambda c: fps[int(c)])
+                    extra = {"poses": len(items)}
+                elif isinstance(q, _SketchQuery) and (q.motion or q.rotation):  # Eq. 5
+                    res = rr.search_curves(index, q.pose, args.top, world=world, fps=lambda c: fps[int(c)],
+                                           motion=q.motion, rotation=q.rotation, frames=frames)
+                    extra = {"curves": {"motion": len(q.motion), "rotation": len(q.rotation)}}
+                else:
+                    pose = q.pose if isinstance(q, _SketchQuery) else q
+                    res = M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
+            except (M.MatchError, mp.MultiPoseError) as exc:
                 raise UserError(f"query {qi}: {exc}") from None
             elapsed = (time.perf_counter() - t0) * 1e3
             results = []
@@ -118,6 +158,6 @@ def run(args: argparse.Namespace) -> int:
                 rec = {"clip_id": rec["clip_id"], "source": info.source, **{k: v for k, v in rec.items() if k != "clip_id"}}
                 results.append(rec)
             doc = {"format": "sketchanim.matches/1", "query_index": qi, "elapsed_ms": round(elapsed, 2),
-                   "results": results}
+                   **extra, "results": results}
             print(json.dumps(doc) if (args.json or args.poses) else json.dumps(doc, indent=1))
     return 0
