@@ -1,9 +1,10 @@
 """Matching a 2D pose against the snapshot database: scores and the staged camera search.
 
-For every snapshot the camera the sketch was drawn from is estimated (``camera.py``: six
-principal views, then halving refinement steps), and the pose error of the paper (Eq. 1) is the
+For every snapshot the camera the sketch was drawn from is estimated (``camera.py``: start
+views, then halving refinement steps around the best of them), and the pose error of the paper (Eq. 1) is the
 weighted mean angle between each projected 3D bone and the sketched bone, normalised to [0, 1]
-by pi and the total weight; the score is ``S_p = 1 - error`` (Eq. 2).
+by pi and the total weight, plus a small camera prior on extreme elevations
+(``ELEVATION_PRIOR``); the score is ``S_p = 1 - error`` (Eq. 2).
 
 Left and right are unknown in a sketch: arms and legs are independent terms of the sum, so the
 best of the four assignments is the better assignment per limb pair, found in one pass.
@@ -13,10 +14,12 @@ Two implementations of the same scores:
 * numba kernels (``_refine_kernel``): bone vectors in structure-of-arrays blocks of ``LANES``
   snapshots that run the same camera schedule in lock step with branch-free selects; neighbour
   cameras by angle addition (no trig in the loop); a polynomial atan2 per projected bone;
-* a pure-numpy reference (``score_reference`` / ``search_reference``) the tests compare with.
+* a pure-numpy reference (``errors_reference``, ``score_reference``, ``score_all_reference``,
+  ``search(..., reference=True)``) the tests compare with.
 
-The staged search: every snapshot gets the six views and the first ``coarse_rounds`` refinement
-rounds; the best fraction finishes the schedule. Top hits are then refined over the full-rate
+The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
+views and two rounds); the best fraction gets the full search (a dense grid of start views,
+refinement from the two best, down to about 1 deg). Top hits are then refined over the full-rate
 frames around the matched snapshot when the caller supplies them, and one result is kept per
 clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
 """
