@@ -201,12 +201,8 @@ def motion_score(curve: MotionCurve, body_win: np.ndarray, az: float, el: float,
     xy = project_trajectory(body_win, j, az, el)
     if len(xy) < 3 or float(np.hypot(*np.diff(xy, axis=0).T).sum()) < MIN_TRAJECTORY:
         return 0.0
-    xy = xy * _PROJ_SCALE
-    try:
-        f = curve_features(xy, frame=(xy[0], np.asarray(curve.axes)), n=len(curve.points),
-                           samples_per_block=curve.derivative.shape[1] if curve.derivative.ndim == 2 else 8)
-    except SketchError:
-        return 0.0
+    m = curve.derivative.shape[1] if curve.derivative.ndim == 2 and curve.derivative.shape[1] else 8
+    f = trajectory_features(xy * _PROJ_SCALE, np.asarray(curve.axes), len(curve.points), m)
     return compare_features(sketch_features(curve), f)
 
 
@@ -329,3 +325,233 @@ def dtw_distance(a: np.ndarray, b: np.ndarray) -> float:
             c = math.sqrt(dx * dx + dy * dy)
             D[i, j] = c + min(D[i - 1, j], D[i, j - 1], D[i - 1, j - 1])
     return D[n, m] / (n + m)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fast path for database trajectories (numba): the same features as ``core.sketch`` computes
+# for a sketched curve (arc-length resampling, Gaussian smoothing of 1.5 samples with the ends
+# kept, re-spacing, the feature frame, monotone blocks with short runs merged, tangent angle
+# and curvature per block), without the pen-specific cleaning (duplicate points, hooks) that a
+# sampled trajectory does not need. ``tests/core/test_curves.py`` checks it against
+# ``core.sketch.motion_curve_features``.
+
+_SMOOTH_SIGMA = 1.5
+_MIN_FRACTION = 0.04
+
+
+@njit(cache=True)
+def _arc(xy):
+    n = xy.shape[0]
+    s = np.zeros(n)
+    for i in range(1, n):
+        s[i] = s[i - 1] + math.hypot(xy[i, 0] - xy[i - 1, 0], xy[i, 1] - xy[i - 1, 1])
+    return s
+
+
+@njit(cache=True)
+def _resample(xy, n):
+    s = _arc(xy)
+    out = np.empty((n, 2))
+    if s[-1] <= 0:
+        for i in range(n):
+            out[i] = xy[0]
+        return out
+    u = np.linspace(0.0, s[-1], n)
+    out[:, 0] = np.interp(u, s, xy[:, 0])
+    out[:, 1] = np.interp(u, s, xy[:, 1])
+    return out
+
+
+@njit(cache=True)
+def _smooth(xy, sigma):
+    n = xy.shape[0]
+    if sigma <= 0 or n < 3:
+        return xy.copy()
+    r = int(4.0 * sigma + 0.5)  # scipy's truncate=4
+    w = np.empty(2 * r + 1)
+    for k in range(-r, r + 1):
+        w[k + r] = math.exp(-0.5 * (k / sigma) ** 2)
+    w /= w.sum()
+    out = np.empty_like(xy)
+    for i in range(n):
+        ax = 0.0
+        ay = 0.0
+        for k in range(-r, r + 1):
+            j = min(max(i + k, 0), n - 1)  # mode "nearest"
+            ax += w[k + r] * xy[j, 0]
+            ay += w[k + r] * xy[j, 1]
+        out[i, 0] = ax
+        out[i, 1] = ay
+    out[0] = xy[0]
+    out[-1] = xy[-1]
+    return out
+
+
+@njit(cache=True)
+def _blocks(al, min_fraction):
+    """``core.sketch.monotone_blocks`` (same rules): returns blocks [b, 2], codes [b]."""
+    n = al.shape[0] - 1
+    dx = np.empty(n)
+    dy = np.empty(n)
+    seg = np.empty(n)
+    for k in range(n):
+        dx[k] = al[k + 1, 0] - al[k, 0]
+        dy[k] = al[k + 1, 1] - al[k, 1]
+        seg[k] = math.hypot(dx[k], dy[k])
+    total = seg.sum()
+    eps = 1e-9 + 1e-4 * total
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    for k in range(n):
+        if abs(dx[k]) > eps:
+            sx[k] = 1.0 if dx[k] > 0 else -1.0
+        if abs(dy[k]) > eps:
+            sy[k] = 1.0 if dy[k] > 0 else -1.0
+    for sgn in (sx, sy):
+        first = -1
+        for k in range(n):
+            if sgn[k] != 0:
+                first = k
+                break
+        if first < 0:
+            sgn[:] = 1.0
+            continue
+        for k in range(first):
+            sgn[k] = sgn[first]
+        for k in range(first + 1, n):
+            if sgn[k] == 0:
+                sgn[k] = sgn[k - 1]
+    rs = []
+    re = []
+    rc = []
+    for k in range(n):
+        if sy[k] > 0:
+            c = 0 if sx[k] < 0 else 1
+        else:
+            c = 2 if sx[k] < 0 else 3
+        if len(rc) > 0 and rc[-1] == c:
+            re[-1] = k + 1
+        else:
+            rs.append(k)
+            re.append(k + 1)
+            rc.append(c)
+    while len(rc) > 1:
+        nr = len(rc)
+        lens = np.empty(nr)
+        for q in range(nr):
+            lens[q] = seg[rs[q]:re[q]].sum()
+        j = int(np.argmin(lens))
+        if lens[j] >= min_fraction * total:
+            break
+        if j == 0:
+            nb = 1
+        elif j == nr - 1:
+            nb = j - 1
+        else:
+            nb = j - 1 if lens[j - 1] >= lens[j + 1] else j + 1
+        lo = min(j, nb)
+        hi = max(j, nb)
+        code = rc[nb]
+        re[lo] = re[hi]
+        rc[lo] = code
+        rs.pop(hi)
+        re.pop(hi)
+        rc.pop(hi)
+        k = 0
+        while k < len(rc) - 1:
+            if rc[k] == rc[k + 1]:
+                re[k] = re[k + 1]
+                rs.pop(k + 1)
+                re.pop(k + 1)
+                rc.pop(k + 1)
+            else:
+                k += 1
+    b = len(rc)
+    blocks = np.empty((b, 2), np.int64)
+    codes = np.empty(b, np.int64)
+    for q in range(b):
+        blocks[q, 0] = rs[q]
+        blocks[q, 1] = re[q]
+        codes[q] = rc[q]
+    return blocks, codes
+
+
+@njit(cache=True)
+def _grad_nonuniform(f, x):
+    n = f.shape[0]
+    g = np.empty(n)
+    if n < 2:
+        g[:] = 0.0
+        return g
+    g[0] = (f[1] - f[0]) / (x[1] - x[0])
+    g[-1] = (f[-1] - f[-2]) / (x[-1] - x[-2])
+    for i in range(1, n - 1):
+        hs = x[i] - x[i - 1]
+        hd = x[i + 1] - x[i]
+        g[i] = (hs * hs * f[i + 1] + (hd * hd - hs * hs) * f[i] - hd * hd * f[i - 1]) / (hs * hd * (hd + hs))
+    return g
+
+
+@njit(cache=True)
+def _features(al, blocks, m):
+    """``core.sketch.block_features``: derivative, curvature [b, m]."""
+    n = al.shape[0]
+    s = _arc(al)
+    total = max(s[-1], 1e-12)
+    inc = True
+    for i in range(n - 1):
+        if not s[i + 1] - s[i] > 0:
+            inc = False
+    x = s if inc else np.arange(n).astype(np.float64)
+    gx = _grad_nonuniform(al[:, 0], x)
+    gy = _grad_nonuniform(al[:, 1], x)
+    theta = np.empty(n)
+    for i in range(n):
+        theta[i] = math.atan2(gy[i], gx[i])
+    for i in range(1, n):  # unwrap
+        d = theta[i] - theta[i - 1]
+        while d > math.pi:
+            theta[i] -= 2 * math.pi
+            d -= 2 * math.pi
+        while d < -math.pi:
+            theta[i] += 2 * math.pi
+            d += 2 * math.pi
+    one = np.arange(n).astype(np.float64)
+    dth = _grad_nonuniform(theta, one)
+    ds = _grad_nonuniform(s, one)
+    kappa = np.empty(n)
+    for i in range(n):
+        kappa[i] = dth[i] / max(ds[i], 1e-12) * total
+    b = blocks.shape[0]
+    der = np.empty((b, m))
+    cur = np.empty((b, m))
+    for k in range(b):
+        u = np.linspace(s[blocks[k, 0]], s[blocks[k, 1]], m)
+        der[k] = np.interp(u, s, theta)
+        cur[k] = np.interp(u, s, kappa)
+    return der, cur
+
+
+@njit(cache=True)
+def _trajectory_features(xy, axes, n, m, sigma, min_fraction):
+    even = _resample(xy, n)
+    sm = _smooth(even, sigma)
+    rs = _resample(sm, n)
+    al = np.empty((n, 2))
+    for i in range(n):
+        px = rs[i, 0] - xy[0, 0]
+        py = -(rs[i, 1] - xy[0, 1])  # screen up
+        al[i, 0] = px * axes[0, 0] + py * axes[0, 1]
+        al[i, 1] = px * axes[1, 0] + py * axes[1, 1]
+    blocks, codes = _blocks(al, min_fraction)
+    der, cur = _features(al, blocks, m)
+    return codes, der, cur
+
+
+def trajectory_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
+    """Features of a sampled trajectory ``[k, 2]`` (y down) in a curve frame's ``axes [2, 2]``
+    (numba; the same features as :func:`curve_features` gives for a clean curve)."""
+    xy = np.ascontiguousarray(xy, np.float64)
+    codes, der, cur = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
+                                           int(samples_per_block), _SMOOTH_SIGMA, _MIN_FRACTION)
+    return CurveFeatures(codes, der, cur)

@@ -184,3 +184,29 @@ def test_dtw_distance_basic():
     # warping absorbs a resampling of the same curve better than a shifted one
     c = np.stack([np.linspace(0, 1, 30) ** 2, np.zeros(30)], axis=1)
     assert cv.dtw_distance(a, c) < cv.dtw_distance(a, b)
+
+
+def test_fast_trajectory_features_equal_the_sketch_features(walk, other):
+    """The numba path for database trajectories gives core.sketch's features of the same curve."""
+    from sketchanim.core.strokes import remove_hooks
+
+    n_same = n_total = 0
+    for W in (walk, other):
+        for f in range(60, len(W) - 60, 37):
+            for joint in ("r_hand", "l_foot", "head", "l_elbow"):
+                bw = cv.body_window(W, f, FPS)
+                xy = cv.project_trajectory(bw, CANONICAL_INDEX[joint], AZ, EL) * 500.0
+                if np.hypot(*np.diff(xy, axis=0).T).sum() < 20:
+                    continue
+                _, cut = remove_hooks(xy)
+                if cut != (0, 0):  # the pen-hook cut of sketches does not apply to trajectories
+                    continue
+                _, axes = sk.curve_frame(xy)
+                ref = cv.curve_features(xy, (xy[0], axes))
+                fast = cv.trajectory_features(xy, axes)
+                n_total += 1
+                if np.array_equal(ref.codes, fast.codes):
+                    n_same += 1
+                    np.testing.assert_allclose(fast.derivative, ref.derivative, atol=1e-6)
+                    np.testing.assert_allclose(fast.curvature, ref.curvature, atol=1e-4)
+    assert n_total > 20 and n_same == n_total
