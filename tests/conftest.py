@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -12,8 +11,7 @@ SYNTHETIC = REPO / "tests" / "data" / "synthetic"
 SCREENSHOTS = REPO / "tests" / "screenshots"
 
 
-def mocap_root() -> Path:
-    return Path(os.environ.get("SKETCHANIM_TEST_DATA", REPO.parent / "shared" / "mocap")).resolve()
+from _testdata import mocap_root  # noqa: E402  (tests/ is on sys.path: this file's folder)
 
 
 @pytest.fixture(scope="session")

@@ -31,7 +31,7 @@ from _mutate import (  # noqa: E402  (tests/hardening on sys.path)
     mutate,
 )
 from _oracles import check_amc, check_asf, check_bvh, check_json, check_load  # noqa: E402
-from conftest import mocap_root
+from _testdata import mocap_root  # noqa: E402  (tests/ on sys.path via tests/conftest.py)
 
 _root = mocap_root()
 MOCAP = _root if (_root / "MANIFEST.tsv").is_file() else None
