@@ -77,6 +77,7 @@ ROTATION_BONES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
 }
 _PARALLEL = 0.15  # secondary bone's perpendicular part below this fraction: frame unreliable
 
+_L_HIP, _R_HIP = CANONICAL_INDEX["l_hip"], CANONICAL_INDEX["r_hip"]
 _ARM = {n for n in CANONICAL_INDEX if n[2:] in ("shoulder", "elbow", "hand")}
 _LEG = {n for n in CANONICAL_INDEX if n[2:] in ("hip", "knee", "foot")}
 _MIRROR_NAME = {n: [m for m, j in CANONICAL_INDEX.items() if j == MIRROR_INDEX[i]][0]
@@ -120,7 +121,8 @@ def window(n_frames: int, frame: int, fps: float, half_s: float = WINDOW_S) -> t
     return max(0, frame - h), min(n_frames, frame + h + 1)
 
 
-def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDOW_S) -> np.ndarray:
+def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDOW_S,
+                joints=None) -> np.ndarray:
     """World positions of the frames around ``frame`` in the body frame of ``frame``.
 
     Parameters
@@ -132,12 +134,23 @@ def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDO
     -------
     float array [w, 18, 3]
         ``R_y(-yaw_f) (p_t - pelvis_f)`` for the frames of :func:`window` (metres; not divided
-        by the stature: curve features are scale-free).
+        by the stature: curve features are scale-free). With ``joints`` (indices) only those
+        joints are computed; the others are left zero.
     """
     lo, hi = window(len(world), frame, fps, half_s)
     f = np.asarray(world[frame], np.float64)
-    yaw = float(body_yaw(f[None])[0])
-    return _rot_y(np.asarray(world[lo:hi], np.float64) - f[0], -yaw)
+    side = f[_L_HIP] - f[_R_HIP]
+    fx, fz = -side[2], side[0]
+    if math.hypot(fx, fz) > 0.1 * math.sqrt(side @ side) and math.hypot(fx, fz) > 1e-9:
+        yaw = math.atan2(fx, fz)  # body_yaw's hip-line heading, without its per-clip fallbacks
+    else:
+        yaw = float(body_yaw(f[None])[0])
+    if joints is None:
+        return _rot_y(np.asarray(world[lo:hi], np.float64) - f[0], -yaw)
+    joints = np.asarray(joints, np.int64)
+    out = np.zeros((hi - lo, world.shape[1], 3))
+    out[:, joints] = _rot_y(np.asarray(world[lo:hi, joints], np.float64) - f[0], -yaw)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -172,15 +185,31 @@ def compare_features(a: CurveFeatures, b: CurveFeatures) -> float:
         raise CurveError("curves sampled with different samples per block")
     if a.derivative.size == 0:
         return 0.0
-    d = np.abs(a.derivative - b.derivative)
-    d = np.abs((d + np.pi) % (2 * np.pi) - np.pi) / np.pi
-    k = np.minimum(np.abs(a.curvature - b.curvature) / KAPPA_SCALE, 1.0)
-    return float(np.clip(1.0 - (d.sum() + k.sum()) / (2 * d.size), 0.0, 1.0))
+    return _eq3(np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(b.derivative, np.float64),
+                np.ascontiguousarray(a.curvature, np.float64), np.ascontiguousarray(b.curvature, np.float64),
+                KAPPA_SCALE)
+
+
+@njit(cache=True)
+def _eq3(da, db, ka, kb, kscale):
+    tot = 0.0
+    for i in range(da.shape[0]):
+        for j in range(da.shape[1]):
+            d = abs(da[i, j] - db[i, j]) % (2 * math.pi)
+            d = min(d, 2 * math.pi - d) / math.pi  # wrapped to [0, pi], normalised
+            tot += d + min(abs(ka[i, j] - kb[i, j]) / kscale, 1.0)
+    return min(max(1.0 - tot / (2 * da.size), 0.0), 1.0)
 
 
 def project_trajectory(body_win: np.ndarray, joint: int, az: float, el: float) -> np.ndarray:
-    """Screen trajectory ``[w, 2]`` (x right, y down, metres) of one joint of a body-frame window."""
-    return cam.project(body_win[:, joint], az, el)
+    """Screen trajectory ``[w, 2]`` (x right, y down, metres) of one joint of a body-frame window
+    (``camera.project`` of those points, written out for one camera: it runs per candidate)."""
+    ca, sa, ce, se = math.cos(az), math.sin(az), math.cos(el), math.sin(el)
+    p = body_win[:, joint]
+    out = np.empty((len(p), 2))
+    out[:, 0] = ca * p[:, 0] - sa * p[:, 2]
+    out[:, 1] = sa * se * p[:, 0] - ce * p[:, 1] + ca * se * p[:, 2]
+    return out
 
 
 def motion_score(curve: MotionCurve, body_win: np.ndarray, az: float, el: float, swap: int = 0) -> float:
@@ -267,6 +296,17 @@ def rotation_score(curve: RotationCurve, body_win: np.ndarray, az: float, el: fl
     """S_r of a sketched rotation curve against a candidate's window (see the module docstring)."""
     joint = matched_joint(curve.joint, swap)
     return rotation_score_vector(curve, integrated_rotation(body_win, joint), az, el)
+
+
+def curve_joints(motion: tuple, rotation: tuple, swap: int = 0) -> np.ndarray:
+    """Joint indices the curves of a sketch read under ``swap`` (for :func:`body_window`)."""
+    out = set()
+    for c in motion:
+        out.add(CANONICAL_INDEX[matched_joint(c.joint, swap)])
+    for c in rotation:
+        for a, b in ROTATION_BONES[matched_joint(c.joint, swap)]:
+            out.update((CANONICAL_INDEX[a], CANONICAL_INDEX[b]))
+    return np.array(sorted(out), np.int64)
 
 
 def curve_scores(motion: tuple, rotation: tuple, body_win: np.ndarray, az: float, el: float,
@@ -555,3 +595,82 @@ def trajectory_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_
     codes, der, cur = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
                                            int(samples_per_block), _SMOOTH_SIGMA, _MIN_FRACTION)
     return CurveFeatures(codes, der, cur)
+
+
+@njit(cache=True)
+def _batch_motion(traj, lens, pelvis, yaw, az, el, axes, codes, der, cur, n, m, sigma, min_fraction,
+                  min_len, scale, kscale):
+    N = traj.shape[0]
+    out = np.zeros(N)
+    for q in range(N):
+        w = lens[q]
+        if w < 3:
+            continue
+        c, s = math.cos(-yaw[q]), math.sin(-yaw[q])
+        ca, sa, ce, se = math.cos(az[q]), math.sin(az[q]), math.cos(el[q]), math.sin(el[q])
+        xy = np.empty((w, 2))
+        L = 0.0
+        for i in range(w):
+            px = traj[q, i, 0] - pelvis[q, 0]
+            py = traj[q, i, 1] - pelvis[q, 1]
+            pz = traj[q, i, 2] - pelvis[q, 2]
+            bx = c * px + s * pz
+            bz = -s * px + c * pz
+            xy[i, 0] = ca * bx - sa * bz
+            xy[i, 1] = sa * se * bx - ce * py + ca * se * bz
+            if i > 0:
+                L += math.hypot(xy[i, 0] - xy[i - 1, 0], xy[i, 1] - xy[i - 1, 1])
+        if L < min_len:
+            continue
+        xy *= scale
+        k, d, kk = _trajectory_features(xy, axes, n, m, sigma, min_fraction)
+        if k.shape[0] != codes.shape[0]:
+            continue
+        same = True
+        for i in range(k.shape[0]):
+            if k[i] != codes[i]:
+                same = False
+        if same and k.shape[0] > 0:
+            out[q] = _eq3(der, d, cur, kk, kscale)
+    return out
+
+
+def motion_scores_batch(curve: MotionCurve, worlds: list, frames, fps, az, el, swap) -> np.ndarray:
+    """S_m of one sketched curve for many candidates at once (numba; same values as
+    :func:`motion_score` on each candidate's :func:`body_window`).
+
+    Parameters
+    ----------
+    worlds : list of arrays [F_q, 18, 3]
+        Each candidate's clip world positions.
+    frames, fps, az, el, swap : arrays [N]
+        Candidate frame, clip frame rate, camera (radians, body frame), swap index.
+    """
+    N = len(worlds)
+    if N == 0:
+        return np.zeros(0)
+    halves = [max(1, int(round(WINDOW_S * float(r)))) for r in np.broadcast_to(fps, (N,))]
+    wmax = 2 * max(halves) + 1
+    traj = np.zeros((N, wmax, 3))
+    lens = np.zeros(N, np.int64)
+    pel = np.empty((N, 3))
+    hips = np.empty((N, 2, 3))
+    jidx = {s: CANONICAL_INDEX[matched_joint(curve.joint, s)] for s in range(4)}
+    for q, (W, f, s, h) in enumerate(zip(worlds, frames, swap, halves)):
+        f = int(f)
+        lo, hi = max(0, f - h), min(len(W), f + h + 1)
+        traj[q, : hi - lo] = W[lo:hi, jidx[int(s)]]
+        lens[q] = hi - lo
+        pel[q] = W[f, 0]
+        hips[q, 0], hips[q, 1] = W[f, _L_HIP], W[f, _R_HIP]
+    side = hips[:, 0] - hips[:, 1]
+    fx, fz = -side[:, 2], side[:, 0]
+    yaw = np.arctan2(fx, fz)
+    bad = ~((np.hypot(fx, fz) > 0.1 * np.linalg.norm(side, axis=-1)) & (np.hypot(fx, fz) > 1e-9))
+    for q in np.flatnonzero(bad):  # the rare vertical hip line: body_yaw's fallback (shoulders)
+        yaw[q] = float(body_yaw(np.asarray(worlds[q][int(frames[q])], np.float64)[None])[0])
+    m = curve.derivative.shape[1] if curve.derivative.ndim == 2 and curve.derivative.shape[1] else 8
+    return _batch_motion(traj, lens, pel, yaw, np.asarray(az, np.float64), np.asarray(el, np.float64),
+                         np.ascontiguousarray(curve.axes, np.float64), np.asarray(curve.codes, np.int64),
+                         np.ascontiguousarray(curve.derivative, np.float64), np.ascontiguousarray(curve.curvature, np.float64),
+                         len(curve.points), m, _SMOOTH_SIGMA, _MIN_FRACTION, MIN_TRAJECTORY, _PROJ_SCALE, KAPPA_SCALE)

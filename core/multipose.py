@@ -121,7 +121,7 @@ def _anchor_scores(keys_i: np.ndarray, scores_i: np.ndarray, anchors: np.ndarray
 
 
 def search_multipose(index: M.SnapshotIndex, poses, top_k: int = 10, *, world: WorldSource,
-                     fps, sigma: float = SIGMA_S, w: float = DEFAULT_W, n_candidates: int = 2000,
+                     fps, sigma: float = SIGMA_S, w: float = DEFAULT_W, n_candidates: int = 256,
                      suppress_s: float = 1.0, plan: M.SearchPlan | None = None) -> MultiMatches:
     """Rank (clip, anchor time) pairs for several timed poses (Eq. 6, see the module docstring).
 

@@ -75,12 +75,28 @@ def score_windows(q: M.Query, windows: list[np.ndarray], plan: M.SearchPlan | No
     return out
 
 
+def batch_curve_scores(motion, rotation, world: WorldSource, clips, frames, fps, az, el, swap) -> np.ndarray:
+    """Mean curve score of many candidates (arrays [N]); motion curves in one numba batch."""
+    N = len(clips)
+    if N == 0 or (not motion and not rotation):
+        return np.zeros(N)
+    worlds = [world(int(c)) for c in clips]
+    rates = np.array([_fps_of(fps, int(c)) for c in clips])
+    tot = np.zeros(N)
+    for mc in motion:
+        tot += cv.motion_scores_batch(mc, worlds, frames, rates, az, el, swap)
+    for q in range(N) if rotation else ():
+        bw = cv.body_window(worlds[q], int(frames[q]), rates[q], joints=cv.curve_joints((), rotation, int(swap[q])))
+        tot[q] += sum(cv.rotation_score(rc, bw, az[q], el[q], int(swap[q])) for rc in rotation)
+    return tot / (len(motion) + len(rotation))
+
+
 def candidate_curve_scores(motion, rotation, world: np.ndarray, frame: int, fps: float, az: float,
                            el: float, swap: int) -> float:
     """Mean curve score (S_m / S_r) of one candidate frame; 0 when there are no curves."""
     if not motion and not rotation:
         return 0.0
-    bw = cv.body_window(world, int(frame), fps)
+    bw = cv.body_window(world, int(frame), fps, joints=cv.curve_joints(motion, rotation, int(swap)))
     return float(cv.curve_scores(tuple(motion), tuple(rotation), bw, az, el, int(swap)).mean())
 
 
@@ -120,10 +136,9 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
     ps, az, el, sw = cands.score.copy(), cands.az.copy(), cands.el.copy(), cands.swap.copy()
     total = (1.0 - w) * ps if use_curves else ps.copy()
     if use_curves:
-        for j in range(min(n_candidates, len(ids))):
-            c = int(clip[j])
-            total[j] = cv.combine(ps[j], candidate_curve_scores(
-                motion, rotation, world(c), frame[j], _fps_of(fps, c), az[j], el[j], sw[j]), w)
+        k = min(n_candidates, len(ids))
+        total[:k] = cv.combine(ps[:k], batch_curve_scores(motion, rotation, world, clip[:k], frame[:k], fps,
+                                                          az[:k], el[:k], sw[:k]), w)
     order = np.lexsort((np.arange(len(ids)), -total))
     pick = M.suppress(clip, time, order, 2 * top_k if refine else top_k, suppress_s)
     snap_id, clip, frame, time = ids[pick], clip[pick], frame[pick], time[pick]
@@ -149,9 +164,10 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
                     time[j] = (lo + b) / rate
                 continue
             c = int(clip[j])
-            for b in np.argsort(-s2, kind="stable")[:REFINE_FRAMES]:
-                t = cv.combine(s2[b], candidate_curve_scores(motion, rotation, world(c), lo + b, rate,
-                                                              a2[b], e2[b], w2[b]), w)
+            top = np.argsort(-s2, kind="stable")[:REFINE_FRAMES]
+            cs = batch_curve_scores(motion, rotation, world, np.full(len(top), c), lo + top, rate,
+                                    a2[top], e2[top], w2[top])
+            for b, t in zip(top, cv.combine(s2[top], cs, w)):
                 if t > total[j]:
                     frame[j], ps[j], total[j], az[j], el[j], sw[j] = lo + b, s2[b], t, a2[b], e2[b], w2[b]
                     time[j] = (lo + b) / rate

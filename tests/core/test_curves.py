@@ -210,3 +210,18 @@ def test_fast_trajectory_features_equal_the_sketch_features(walk, other):
                     np.testing.assert_allclose(fast.derivative, ref.derivative, atol=1e-6)
                     np.testing.assert_allclose(fast.curvature, ref.curvature, atol=1e-4)
     assert n_total > 20 and n_same == n_total
+
+
+def test_batch_motion_scores_equal_the_per_candidate_scores(fwd_back, other):
+    worlds, _, f = fwd_back
+    _, mc, _ = _sketch_of(worlds[0], f)
+    rng = np.random.default_rng(3)
+    Ws, fr, az, el, sw = [worlds[0]], [f], [AZ], [EL], [0]  # the true candidate first
+    for k in range(40):
+        W = (worlds[0], worlds[1], other)[k % 3]
+        Ws.append(W), fr.append(int(rng.integers(0, len(W))))
+        az.append(AZ + rng.normal(0, 0.2)), el.append(EL + rng.normal(0, 0.1)), sw.append(int(rng.integers(0, 4)))
+    got = cv.motion_scores_batch(mc, Ws, np.array(fr), FPS, np.array(az), np.array(el), np.array(sw))
+    want = [cv.motion_score(mc, cv.body_window(W, f_, FPS), a, e, s) for W, f_, a, e, s in zip(Ws, fr, az, el, sw)]
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert got[0] == pytest.approx(1.0, abs=1e-6) and (got == 0).sum() >= 3

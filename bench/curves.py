@@ -1,0 +1,264 @@
+"""Motion curves: the paper's Fig. 15 comparison with DTW, time per comparison, query latency.
+
+1. Precision (Yoo et al. 2013, Fig. 15 protocol, scaled down): a gallery of motion curves made
+   from real joint trajectories (CMU takes in /work/shared/mocap, 1 s windows of hands, feet,
+   head, elbows, knees seen by random cameras), each given as 50 vertices. Every curve is
+   jittered ``--copies`` times by displacing each vertex perpendicularly to the curve by a
+   uniform random distance of up to ``jitter x curve length``; the jittered copy is then looked
+   up in the whole gallery, by S_m (Eq. 3, 100-point features in each curve's own PCA frame)
+   and by DTW (curves in their PCA frame, unit length, resampled to 12 vertices as in the
+   paper, and to 50). Precision = share of copies whose best match is their own curve.
+2. Time per comparison of two 50-point curves: S_m on precomputed features, S_m including the
+   feature extraction of both curves, DTW (the O(n m) dynamic programme, numba).
+3. Query latency on 200k snapshots (real takes tiled with noise): plain pose query, pose + one
+   motion curve (:func:`sketchanim.core.rerank.search_curves`), three poses
+   (:func:`sketchanim.core.multipose.search_multipose`). Medians; ``uptime`` printed, the
+   machine is shared.
+
+Run:  python bench/curves.py [--curves 300] [--copies 5] [--queries 8] [--snapshots 200000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+from sketchanim.core import camera as cam  # noqa: E402
+from sketchanim.core import curves as cv  # noqa: E402
+from sketchanim.core import match as M  # noqa: E402
+from sketchanim.core import multipose as mp  # noqa: E402
+from sketchanim.core import rerank as rr  # noqa: E402
+from sketchanim.core import sketch as sk  # noqa: E402
+from sketchanim.core import snapshots as snap  # noqa: E402
+from sketchanim.core.pose2d import from_points  # noqa: E402
+from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
+
+FILES = ["02/02_01.amc", "05/05_10.amc", "05/05_03.amc", "16/16_15.amc", "09/09_06.amc",
+         "135/135_06.amc", "01/01_01.amc"]
+JOINTS = ["l_hand", "r_hand", "l_foot", "r_foot", "head", "l_elbow", "r_knee"]
+FPS = 120.0
+
+
+def mocap_root() -> Path:
+    return Path(os.environ.get("SKETCHANIM_TEST_DATA", REPO.parent / "shared" / "mocap")).resolve()
+
+
+def load_worlds() -> list[np.ndarray]:
+    from sketchanim.storage.loader import load_clip
+
+    root = mocap_root() / "cmu-asfamc"
+    return [np.asarray(load_clip(root / f).positions, np.float64) for f in FILES]
+
+
+def resample(xy: np.ndarray, n: int) -> np.ndarray:
+    s = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    u = np.linspace(0, s[-1], n)
+    return np.stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])], axis=1)
+
+
+def gallery(worlds, n: int, rng) -> list[np.ndarray]:
+    """``n`` curves [50, 2] (pixel-like units, y down) from real trajectories."""
+    out = []
+    while len(out) < n:
+        W = worlds[rng.integers(len(worlds))]
+        f = int(rng.integers(60, len(W) - 60))
+        j = CANONICAL_INDEX[JOINTS[rng.integers(len(JOINTS))]]
+        az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(-10, 40))
+        xy = cam.project(cv.body_window(W, f, FPS)[:, j], az, el) * 500.0
+        L = np.hypot(*np.diff(xy, axis=0).T).sum()
+        chord = np.hypot(*(xy[-1] - xy[0]))
+        if L < 60 or chord < 0.2 * L:  # a joint at rest, or a closed loop: not a motion curve
+            continue
+        out.append(resample(xy, 50))
+    return out
+
+
+def jitter(xy: np.ndarray, amount: float, rng) -> np.ndarray:
+    """Displace every vertex perpendicularly by U(-amount, amount) x the curve's length."""
+    L = np.hypot(*np.diff(xy, axis=0).T).sum()
+    t = np.gradient(xy, axis=0)
+    t /= np.maximum(np.hypot(*t.T), 1e-12)[:, None]
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    return xy + nrm * rng.uniform(-amount, amount, len(xy))[:, None] * L
+
+
+def features(xy):
+    _, axes = sk.curve_frame(xy)
+    return cv.trajectory_features(xy, axes)
+
+
+def precision(curves, copies, levels, rng):
+    feats = [features(c) for c in curves]
+    groups: dict[tuple, list[int]] = {}
+    for i, f in enumerate(feats):
+        groups.setdefault(tuple(f.codes.tolist()), []).append(i)
+    gstack = {k: (np.array(v), np.stack([feats[i].derivative for i in v]), np.stack([feats[i].curvature for i in v]))
+              for k, v in groups.items()}
+    norm12 = [cv.normalise_curve(resample(c, 12)) for c in curves]
+    norm50 = [cv.normalise_curve(c) for c in curves]
+    rows = []
+    for lev in levels:
+        hit_s = hit_12 = hit_50 = tot = 0
+        for i, c in enumerate(curves):
+            for _ in range(copies):
+                q = jitter(c, lev, rng)
+                tot += 1
+                fq = features(q)
+                g = gstack.get(tuple(fq.codes.tolist()))
+                if g is not None:
+                    ids, D, K = g
+                    d = np.abs(D - fq.derivative[None])
+                    d = np.abs((d + np.pi) % (2 * np.pi) - np.pi) / np.pi
+                    k = np.minimum(np.abs(K - fq.curvature[None]) / cv.KAPPA_SCALE, 1.0)
+                    s = 1 - (d.sum(axis=(1, 2)) + k.sum(axis=(1, 2))) / (2 * d[0].size)
+                    hit_s += int(ids[int(np.argmax(s))] == i)
+                q12 = cv.normalise_curve(resample(q, 12))
+                q50 = cv.normalise_curve(q)
+                hit_12 += int(np.argmin([cv.dtw_distance(q12, g12) for g12 in norm12]) == i)
+                hit_50 += int(np.argmin([cv.dtw_distance(q50, g50) for g50 in norm50]) == i)
+        rows.append((lev, hit_s / tot, hit_12 / tot, hit_50 / tot, tot))
+    return rows
+
+
+def per_call(fn, reps):
+    fn()
+    t = time.perf_counter()
+    for _ in range(reps):
+        fn()
+    return (time.perf_counter() - t) / reps * 1e3
+
+
+def comparison_times(curves):
+    a, b = curves[0], curves[1]
+    fa, fb = features(a), features(b)
+    fa2 = cv.CurveFeatures(fa.codes, fa.derivative, fa.curvature)
+    fb_same = cv.CurveFeatures(fa.codes, fb.derivative[: len(fa.codes)] if len(fb.codes) >= len(fa.codes)
+                               else np.resize(fb.derivative, fa.derivative.shape), fa.curvature * 0.9)
+    _, axes = sk.curve_frame(a)
+    out = {
+        "S_m, features given (same directions)": per_call(lambda: cv.compare_features(fa2, fb_same), 20000),
+        "S_m incl. features of both (numba)": per_call(
+            lambda: cv.compare_features(fa2, cv.trajectory_features(b, axes)) + cv.trajectory_features(a, axes).codes[0], 2000),
+        "S_m incl. features, core.sketch path": per_call(lambda: cv.compare_curves(a, b, n=50), 50),
+    }
+    for n in (12, 15, 50, 100):
+        qa, qb = cv.normalise_curve(resample(a, n)), cv.normalise_curve(resample(b, n))
+        out[f"DTW {n} x {n} points (O(nm), numba)"] = per_call(lambda: cv.dtw_distance(qa, qb), 5000)
+    return out
+
+
+def build_index(worlds, n_target, rng):
+    """``n_target`` snapshots: every 2nd frame of the takes, tiled with noise (one clip id per tile)."""
+    h = [snap.stature(positions=W) for W in worlds]
+    base = [snap.normalise(W, np.arange(0, len(W), 2), hh)[0] for W, hh in zip(worlds, h)]
+    frames0 = [np.arange(0, len(W), 2) for W in worlds]
+    per_tile = sum(len(b) for b in base)
+    tiles = -(-n_target // per_tile)
+    pos, cid, fr, owner = [], [], [], {}
+    c = 0
+    for t in range(tiles):
+        for k, b in enumerate(base):
+            noise = rng.normal(0, 0.01 if t else 0.0, b.shape).astype(np.float32)
+            pos.append(b + noise)
+            cid.append(np.full(len(b), c))
+            fr.append(frames0[k])
+            owner[c] = k
+            c += 1
+    pos = np.concatenate(pos)[:n_target]
+    cid = np.concatenate(cid)[:n_target]
+    fr = np.concatenate(fr)[:n_target]
+    return M.SnapshotIndex.build(pos, cid, fr, FPS), owner, h
+
+
+def latency(worlds, n_snap, n_queries, rng):
+    idx, owner, h = build_index(worlds, n_snap, rng)
+    world = lambda c: worlds[owner[int(c)]]  # noqa: E731
+    bodies = {}
+
+    def frames(c):
+        k = owner[int(c)]
+        if k not in bodies:
+            bodies[k] = snap.normalise(worlds[k], np.arange(len(worlds[k])), h[k])[0]
+        return bodies[k]
+
+    for k in range(len(worlds)):
+        frames(k)
+    t_plain, t_curve, t_multi, top_curve, top_multi = [], [], [], 0, 0
+    for qi in range(n_queries + 1):  # the first is a warm-up (numba compilation)
+        k = int(rng.integers(len(worlds)))
+        W = worlds[k]
+        if len(W) < 400:
+            k = 1
+            W = worlds[k]
+        f = int(rng.integers(60, len(W) - 250))
+        az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(0, 30))
+        body = snap.normalise(W, [f, f + 90, f + 180], h[k])[0]
+        px = cam.project(body, az, el) * 400 + 500
+        pose = from_points(px[0])
+        xy = cam.project(cv.body_window(W, f, FPS)[:, CANONICAL_INDEX["r_hand"]], az, el) * 400 + 500
+        mc = sk.motion_curve(xy, px[0], np.ones(18, bool), joint="r_hand")
+        t0 = time.perf_counter()
+        M.search(idx, pose, 10, frames=frames, fps=FPS)
+        t1 = time.perf_counter()
+        m = rr.search_curves(idx, pose, 10, world=world, fps=FPS, motion=[mc], frames=frames)
+        t2 = time.perf_counter()
+        items = [mp.PoseItem(from_points(px[i]), 0.75 * i) for i in range(3)]
+        r = mp.search_multipose(idx, items, 10, world=world, fps=FPS)
+        t3 = time.perf_counter()
+        if qi == 0:
+            continue
+        t_plain.append(t1 - t0), t_curve.append(t2 - t1), t_multi.append(t3 - t2)
+        top_curve += int(owner[int(m.clip_id[0])] == k and abs(int(m.frame[0]) - f) <= 12)
+        top_multi += int(owner[int(r.matches.clip_id[0])] == k and abs(int(r.matches.frame[0]) - f) <= 12)
+    ms = lambda v: f"{1e3 * np.median(v):7.1f} ms (min {1e3 * np.min(v):.1f})"  # noqa: E731
+    print(f"\nquery latency, {idx.n} snapshots, {n_queries} queries, numba threads "
+          f"{__import__('numba').get_num_threads()}")
+    print(f"  pose only (match.search)            {ms(t_plain)}")
+    print(f"  pose + 1 motion curve               {ms(t_curve)}   "
+          f"added: {1e3 * np.median(np.subtract(t_curve, t_plain)):.1f} ms; right take+frame first {top_curve}/{n_queries}")
+    print(f"  3 poses (0, 0.75, 1.5 s)            {ms(t_multi)}   "
+          f"= {np.median(np.divide(t_multi, t_plain)):.2f} x pose only; right take+frame first {top_multi}/{n_queries}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--curves", type=int, default=300)
+    ap.add_argument("--copies", type=int, default=5)
+    ap.add_argument("--levels", default="0,0.01,0.02,0.03,0.05,0.07,0.10")
+    ap.add_argument("--queries", type=int, default=8)
+    ap.add_argument("--snapshots", type=int, default=200_000)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+    t = time.perf_counter()
+    worlds = load_worlds()
+    print(f"loaded {len(worlds)} takes ({sum(map(len, worlds))} frames) in {time.perf_counter() - t:.1f} s")
+    curves = gallery(worlds, args.curves, rng)
+    print("\ntime per comparison (two 50-point curves):")
+    for k, v in comparison_times(curves).items():
+        print(f"  {k:42s} {v * 1e3:10.2f} us")
+    levels = [float(x) for x in args.levels.split(",")]
+    t = time.perf_counter()
+    rows = precision(curves, args.copies, levels, rng)
+    print(f"\nprecision of retrieving the jittered curve among {len(curves)} (Fig. 15 protocol, "
+          f"{args.copies} copies each, {time.perf_counter() - t:.0f} s):")
+    print("  jitter   S_m (ours)   DTW 12 pts   DTW 50 pts   trials")
+    for lev, s, d12, d50, tot in rows:
+        print(f"  {lev:5.2f}    {s:9.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
+    if args.queries > 0:
+        latency(worlds, args.snapshots, args.queries, rng)
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
