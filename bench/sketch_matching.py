@@ -29,7 +29,7 @@ Also printed: the 2D joint errors of the reconstruction (best arm/leg assignment
 sketchgen's figure height, the foot-to-head bone chain) next to the error the 2 % jitter puts on
 the same joints in the same unit; the time per query; and, for the queries that (b) misses and
 (a) hits, which joints the reconstruction got most wrong and how (a limb stroke read backwards,
-its elbow/knee misplaced, or an end joint off).
+or which of its joints is worst).
 
 Run:  python bench/sketch_matching.py [--n 300] [--seed 1] [--jitter 2] [--verbose]
 """
@@ -165,8 +165,8 @@ def limb_failures(g, sp, tol: float = 0.05) -> list[tuple[str, str]]:
 
     Returns ``(limb, kind)`` pairs, ``limb`` like ``"l_arm"`` (after the best arm/leg
     assignment), ``kind`` one of ``"backwards"`` (the stroke's ends exchanged: shoulder at the
-    hand and hand at the shoulder, both within ``tol``), ``"middle"`` (only the elbow/knee off)
-    or ``"end"`` (a shoulder/hip or hand/foot off otherwise).
+    hand and hand at the shoulder, both within ``tol``), else which joint is worst: ``"root"``
+    (shoulder/hip), ``"middle"`` (elbow/knee) or ``"tip"`` (hand/foot).
     """
     _, sw = best_assignment_errors(sp.positions, g.truth)
     rec = apply_swaps(sp.positions, sw)
@@ -179,7 +179,7 @@ def limb_failures(g, sp, tol: float = 0.05) -> list[tuple[str, str]]:
             if max(e) <= tol:
                 continue
             flipped = max(np.linalg.norm(rec[a] - t[b]), np.linalg.norm(rec[b] - t[a])) / H
-            kind = "backwards" if flipped <= tol else ("middle" if max(e[0], e[2]) <= tol else "end")
+            kind = "backwards" if flipped <= tol else ("root", "middle", "tip")[int(np.argmax(e))]
             out.append((f"{side}_{limb}", kind))
     return out
 
@@ -190,6 +190,7 @@ def analyse_losses(r: dict, full) -> list[str]:
     lost = np.nonzero((h["a"][:, 2] == 1) & (h["b"][:, 2] == 0))[0]
     won = np.nonzero((h["a"][:, 2] == 0) & (h["b"][:, 2] == 1))[0]
     both = np.nonzero((h["a"][:, 2] == 1) & (h["b"][:, 2] == 1))[0]
+    err = r["rec_err"]
     gross = np.isfinite(err).all(1) & (np.nan_to_num(err, nan=1.0).max(1) > 0.05)
     lines = [f"sketches with a joint > 5% of figure height off: {gross.sum()} of {len(err)}; pose@1 (b) "
              f"among them {h['b'][gross, 2].mean() if gross.any() else float('nan'):.3f} "
@@ -197,7 +198,6 @@ def analyse_losses(r: dict, full) -> list[str]:
              f"among the rest {h['b'][~gross, 2].mean():.3f} ((a) {h['a'][~gross, 2].mean():.3f})"]
     lines += [f"pose@1 lost by the sketch (a hit, b miss): {len(lost)}; won (a miss, b hit): {len(won)}; "
              f"both hit: {len(both)}"]
-    err = r["rec_err"]
     if len(lost):
         ok = np.isfinite(err[lost]).all(1)
         el, eb = err[lost][ok], err[both]
@@ -214,8 +214,9 @@ def analyse_losses(r: dict, full) -> list[str]:
         flat = [k for ks in kinds for k in ks]
         lines.append(f"  limb failures in lost queries (joint > 5% of figure height off): "
                      f"stroke read backwards {sum(k[1] == 'backwards' for k in flat)}, "
-                     f"middle joint misplaced {sum(k[1] == 'middle' for k in flat)}, "
-                     f"end joint off {sum(k[1] == 'end' for k in flat)}; lost queries without any: "
+                     f"worst at the shoulder/hip {sum(k[1] == 'root' for k in flat)}, "
+                     f"at the elbow/knee {sum(k[1] == 'middle' for k in flat)}, "
+                     f"at the hand/foot {sum(k[1] == 'tip' for k in flat)}; lost queries without any: "
                      f"{sum(not ks for ks in kinds)}")
         el_deg = np.degrees(r["views"][lost, 1])
         lines.append(f"  elevation of lost queries (deg): median {np.median(el_deg):.0f}, "
