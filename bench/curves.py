@@ -90,12 +90,26 @@ def jitter(xy: np.ndarray, amount: float, rng) -> np.ndarray:
     return xy + nrm * rng.uniform(-amount, amount, len(xy))[:, None] * L
 
 
+def smooth_jitter(xy: np.ndarray, amount: float, rng) -> np.ndarray:
+    """Pen wobble: a smooth perpendicular displacement (three random sines of 1-3 periods along
+    the curve) peaking at ``amount`` x the curve's length."""
+    L = np.hypot(*np.diff(xy, axis=0).T).sum()
+    t = np.gradient(xy, axis=0)
+    t /= np.maximum(np.hypot(*t.T), 1e-12)[:, None]
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    u = np.linspace(0, 1, len(xy))
+    d = sum(rng.uniform(-1, 1) * np.sin(2 * np.pi * rng.uniform(0.5, 3) * u + rng.uniform(0, 2 * np.pi))
+            for _ in range(3))
+    d = d / max(np.abs(d).max(), 1e-12) * rng.uniform(0, 1)
+    return xy + nrm * (amount * L * d)[:, None]
+
+
 def features(xy):
     _, axes = sk.curve_frame(xy)
     return cv.trajectory_features(xy, axes)
 
 
-def precision(curves, copies, levels, rng):
+def precision(curves, copies, levels, rng, jit=jitter):
     feats = [features(c) for c in curves]
     groups: dict[tuple, list[int]] = {}
     for i, f in enumerate(feats):
@@ -109,7 +123,7 @@ def precision(curves, copies, levels, rng):
         hit_s = hit_12 = hit_50 = tot = 0
         for i, c in enumerate(curves):
             for _ in range(copies):
-                q = jitter(c, lev, rng)
+                q = jit(c, lev, rng)
                 tot += 1
                 fq = features(q)
                 g = gstack.get(tuple(fq.codes.tolist()))
@@ -247,13 +261,15 @@ def main(argv=None) -> int:
     for k, v in comparison_times(curves).items():
         print(f"  {k:42s} {v * 1e3:10.2f} us")
     levels = [float(x) for x in args.levels.split(",")]
-    t = time.perf_counter()
-    rows = precision(curves, args.copies, levels, rng)
-    print(f"\nprecision of retrieving the jittered curve among {len(curves)} (Fig. 15 protocol, "
-          f"{args.copies} copies each, {time.perf_counter() - t:.0f} s):")
-    print("  jitter   S_m (ours)   DTW 12 pts   DTW 50 pts   trials")
-    for lev, s, d12, d50, tot in rows:
-        print(f"  {lev:5.2f}    {s:9.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
+    for name, jit in (("per-vertex uniform jitter (the paper's protocol)", jitter),
+                      ("smooth pen wobble (same peak displacement)", smooth_jitter)):
+        t = time.perf_counter()
+        rows = precision(curves, args.copies, levels, rng, jit)
+        print(f"\nprecision of retrieving the jittered curve among {len(curves)}, {name}, "
+              f"{args.copies} copies each ({time.perf_counter() - t:.0f} s):")
+        print("  jitter   S_m (ours)   DTW 12 pts   DTW 50 pts   trials")
+        for lev, s, d12, d50, tot in rows:
+            print(f"  {lev:5.2f}    {s:9.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
     if args.queries > 0:
         latency(worlds, args.snapshots, args.queries, rng)
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())

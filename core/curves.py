@@ -43,7 +43,7 @@ from numba import njit
 from scipy.spatial.transform import Rotation
 
 from . import camera as cam
-from .sketch import MotionCurve, RotationCurve, SketchError, curve_frame, motion_curve_features, to_frame
+from .sketch import MotionCurve, RotationCurve, curve_frame, motion_curve_features, to_frame
 from .skeleton import CANONICAL_INDEX, MIRROR_INDEX
 from .snapshots import body_yaw
 
