@@ -352,7 +352,7 @@ class Library:
     # -- queries ----------------------------------------------------------------------------------
 
     def query(self, pose: Pose2D | dict, top_k: int = DEFAULT_TOP_K, *, threads: int | None = None,
-              **search_kw) -> QueryOutcome:
+              curves: tuple | None = None, **search_kw) -> QueryOutcome:
         """Rank the clips for a 2D pose.
 
         Parameters
@@ -369,6 +369,11 @@ class Library:
             cores but one, which stays with the window's event loop and renders (on a 2-core
             machine that is one thread: median 250 ms instead of 900 ms per query on 200k
             snapshots in ``bench/ui_latency.py``).
+        curves : (motion_curves, rotation_curves), optional
+            A sketch's ``SketchPose.motion_curves`` / ``.rotation_curves``: when either is
+            non-empty the pose matches are reranked with them
+            (:func:`sketchanim.core.rerank.search_curves`, Eq. 5; ``search_kw`` then go to it:
+            ``w``, ``n_candidates``, ``suppress_s``...).
         **search_kw
             Passed to :func:`sketchanim.core.match.search`.
 
@@ -387,7 +392,14 @@ class Library:
         search_kw.setdefault("frames", self.body_positions)
         _set_threads(index.n if threads is None else threads, threads is not None)
         search_kw.setdefault("fps", lambda c: clips[int(c)].fps)
-        m = _match.search(index, pose, top_k, **search_kw)
+        motion, rotation = (tuple(curves[0]), tuple(curves[1])) if curves else ((), ())
+        if motion or rotation:
+            from sketchanim.core import rerank as _rerank
+
+            m = _rerank.search_curves(index, pose, top_k, world=self.clip_positions, motion=motion,
+                                      rotation=rotation, **search_kw)
+        else:
+            m = _match.search(index, pose, top_k, **search_kw)
         out = []
         for i, rec in enumerate(m.records()):
             info = clips[rec["clip_id"]]

@@ -187,3 +187,24 @@ def test_cli_list_of_timed_sketches_is_a_multipose_query(small_db, tmp_path):
     assert abs(r0["frame"] - P_FRAME) <= 24 and abs(r0["poses"][1]["frame"] - Q_FRAME) <= 24
     assert abs((r0["poses"][1]["frame"] - r0["frame"]) / 120.0 - 1.5) < 0.3
     assert out[0]["poses"] == 2
+
+
+def test_library_query_with_curves(small_db):
+    from sketchanim.core import sketch as sk
+    from sketchanim.storage.library import Library
+
+    path, ids, world = small_db
+    doc = _strokes_doc(world["02_01.amc"], 190, 80, 10, curve_joint="r_hand")
+    sp = sk.reconstruct([(s["role"], s["points"]) + ((s["joint"],) if "joint" in s else ()) for s in doc["strokes"]])
+    lib = Library(path)
+    try:
+        plain = lib.query(sp.to_pose2d(), 5)
+        with_c = lib.query(sp.to_pose2d(), 5, curves=(sp.motion_curves, sp.rotation_curves))
+        same = lib.query(sp.to_pose2d(), 5, curves=((), ()))
+    finally:
+        lib.close()
+    assert [r.record() for r in same.results] == [r.record() for r in plain.results]
+    assert with_c.results[0].clip_id == ids["02_01.amc"]
+    # Eq. 5 lowers scores without a matching curve by w = 0.25: the walk's lead grows
+    lead = lambda o: o.results[0].score - max((r.score for r in o.results if r.clip_id != ids["02_01.amc"]), default=0)  # noqa: E731
+    assert lead(with_c) > lead(plain)
