@@ -15,6 +15,14 @@ Rendering is off screen (one :class:`~sketchanim.app.views3d.TileScene` viewport
 works on every Qt platform including ``offscreen`` (no Xvfb in tests, no GL widget to fail on
 a remote desktop), and costs one small render per frame. Orbit by dragging, zoom with the
 wheel, and the Front / Side / Top buttons set the view; the camera follows the pelvis.
+
+Forensic context (:meth:`AnimationPanel.set_context`): the project's calibration and block
+placements are applied to the composition (:func:`sketchanim.storage.scene.apply_context`, what
+an export of the project applies), so :attr:`AnimationPanel.composed` is what is exported and
+measured; the scene's floor plans / photos (textured on ``y = 0``) and meshes are drawn around the
+figure. With :attr:`AnimationPanel.retrieved_only` on, synthesised frames (blends,
+interpolation, resampling) are not shown: the figure is hidden and the view says which frames
+are missing.
 """
 
 from __future__ import annotations
@@ -89,6 +97,12 @@ class AnimationPanel(QWidget):
         self.positions = np.zeros((0, 18, 3), np.float32)
         self.motions = ClipMotions(library)
         self.composed: Composed | None = None
+        self.calibration = None
+        self.scene_context = None
+        self.retrieved_only = False
+        self.showing_gap = False
+        self.summary = ""
+        self._scene_actors: list = []
         self.error: str | None = None
         self.fps = 0.0
         self.stature = 1.7
@@ -146,6 +160,48 @@ class AnimationPanel(QWidget):
         self.motions = ClipMotions(library)
         self.rebuild()
 
+    def set_context(self, calibration=None, scene=None) -> None:
+        """Use ``calibration`` (:class:`~sketchanim.core.calibrate.Calibration` or None) and
+        ``scene`` (:class:`~sketchanim.storage.scene.Scene` or None): recomposes and redraws."""
+        self.calibration = calibration
+        self.scene_context = scene
+        self._build_scene_actors()
+        self.rebuild()
+
+    def set_retrieved_only(self, on: bool) -> None:
+        """Refuse to show synthesised frames (see the module docstring)."""
+        if bool(on) != self.retrieved_only:
+            self.retrieved_only = bool(on)
+            self.draw()
+
+    def _build_scene_actors(self) -> None:
+        from sketchanim.storage.scene import image_plane, mesh_polydata
+
+        pl = self.scene.plotter
+        for a in self._scene_actors:
+            pl.remove_actor(a, render=False)
+        self._scene_actors = []
+        sc = self.scene_context
+        if sc is None:
+            return
+        pl.subplot(0, 0)
+        for item in sc.images:
+            quad, tex = image_plane(item)
+            # just above the ground plane and its grid, which lie at y = 0 too
+            quad.points[:, 1] += 0.003
+            self._scene_actors.append(pl.add_mesh(quad, texture=tex, lighting=False, reset_camera=False))
+        for item in sc.meshes:
+            self._scene_actors.append(pl.add_mesh(mesh_polydata(item), color=(0.62, 0.66, 0.72), opacity=0.55,
+                                                  smooth_shading=True, reset_camera=False))
+
+    def _context_settings(self) -> dict:
+        s: dict = {}
+        if self.calibration is not None:
+            s["calibration"] = self.calibration.to_dict()
+        if self.scene_context is not None:
+            s["scene"] = self.scene_context.to_dict()
+        return s
+
     @property
     def n_frames(self) -> int:
         return int(len(self.positions))
@@ -163,14 +219,24 @@ class AnimationPanel(QWidget):
         if len(timeline):
             try:
                 self.composed = self.motions.compose(timeline)
+                settings = self._context_settings()
+                if settings:
+                    from sketchanim.storage.scene import apply_context
+
+                    self.composed = apply_context(self.composed, settings)
             except (TimelineError, KeyError, ValueError) as exc:
+                self.composed = None
                 self.error = f"Cannot play the sequence: {exc.args[0] if isinstance(exc, KeyError) and exc.args else exc}"
         if self.composed is not None:
             self.positions = np.asarray(self.composed.positions, np.float32)
             self.fps = float(self.composed.fps)
             statures = [self.library.clip(b.clip_id).stature for b in timeline.blocks if b.clip_id is not None]
             self.stature = float(np.mean(statures)) if statures else 1.7
+            if self.calibration is not None:
+                self.stature = float(self.calibration.height_m)
             self.floor = floor_height(self.positions)
+            if self.scene_context is not None and self.scene_context.images:
+                self.floor = min(self.floor, 0.0)  # floor plans lie on y = 0: the ground must not hide them
         else:
             self.positions, self.fps = np.zeros((0, 18, 3), np.float32), 0.0
         n = self.n_frames
@@ -185,8 +251,11 @@ class AnimationPanel(QWidget):
             return
         kinds = np.bincount(self.composed.provenance.kind, minlength=len(KINDS))
         synth = ", ".join(f"{int(c)} {k}" for k, c in zip(KINDS[1:], kinds[1:]) if c)
-        self.info.setText(f"{len(timeline)} blocks, {n} frames at {self.fps:g} fps ({n / self.fps:.2f} s)"
-                          + (f"; synthesised: {synth}" if synth else ""))
+        units = (f"; calibrated: subject {self.calibration.height_m:.3f} m, units metres"
+                 if self.calibration is not None else "; uncalibrated (source skeleton), units metres")
+        self.summary = (f"{len(timeline)} blocks, {n} frames at {self.fps:g} fps ({n / self.fps:.2f} s)"
+                        + (f"; synthesised: {synth}" if synth else "") + units)
+        self.info.setText(self.summary)
         self.frame = min(self.frame, n - 1)
         self.composed_changed.emit()
         self.draw()
@@ -271,13 +340,23 @@ class AnimationPanel(QWidget):
 
         pos = self.positions[self.frame]
         self.scene.set_pose(0, pos, colour=FIGURE_COLOUR, floor=self.floor)
+        kind = self.composed.provenance.kind_name(self.frame) if self.composed is not None else "retrieved"
+        self.showing_gap = self.retrieved_only and kind != "retrieved"
+        # retrieved frames only: a synthesised frame is a gap in the evidence, not a pose to show
+        self.scene.figures[0].set_visible(not self.showing_gap)
         cam = replace(self.camera, stature=self.stature)
         self.scene.set_camera(0, cam, camera_target(pos, self.stature, self.floor))
         img = self.scene.render()
         self.last_image = img
         self.n_renders += 1
         self.view.set_image(img)
-        if self.composed is not None:
+        if self.showing_gap:
+            self.view.setToolTip(f"frame {self.frame}: {kind}: not shown (retrieved frames only)")
+            self.info.setText(f"Frame {self.frame} would be synthesised ({kind}): not shown in "
+                              "retrieved-frames-only mode")
+        elif self.composed is not None:
+            if self.info.text() != self.summary:
+                self.info.setText(self.summary)
             p = self.composed.provenance
             ins = p.inputs(self.frame)
             srcs = self.composed.sources

@@ -26,6 +26,15 @@ newer offers to recover it (``ask_recovery``, injectable). File > Export writes 
 animation as BVH or glTF binary (:func:`sketchanim.storage.export.export`). The title shows the
 project's name, with ``*`` while it has unsaved changes.
 
+Forensic work (:mod:`sketchanim.app.forensic`): every action is appended to the project's audit
+log (:mod:`sketchanim.storage.audit`, ``<project>.audit.jsonl``; buffered until an untitled
+project is first saved, then written in order); saving stores the log's anchor
+(``settings["audit_anchor"]``) and opening verifies the log against it (status bar, and a red
+banner when it does not verify). Sequence > Calibrate subject sets the subject's height / limbs
+(``settings["calibration"]``), File > Import floor plan / scene mesh and the *Forensic* dock's
+placement set the scene (``settings["scene"]``), and its measurement panel adds
+``settings["measurements"]``: the animation, exports and the report use them all.
+
 Shortcuts (all in the menus): Ctrl+Z / Ctrl+Shift+Z undo / redo (the timeline's edits when the
 timeline has the focus, else the sketch's), Ctrl+Del clear the sketch,
 Ctrl+O / Ctrl+S open / save a sketch, Ctrl+N new project, Ctrl+Shift+O / Ctrl+Shift+S open / save
@@ -55,12 +64,14 @@ from PyQt6.QtWidgets import (
     QMessageBox,
     QProgressDialog,
     QPushButton,
+    QTabWidget,
     QVBoxLayout,
     QWidget,
 )
 
 from sketchanim.app.animation import AnimationPanel
 from sketchanim.app.canvas import SketchCanvas
+from sketchanim.app.forensic import AuditBanner, CalibrationDialog, MeasurePanel, ProjectAudit, ScenePanel
 from sketchanim.app.models.results_model import ResultsModel
 from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.models.sketch_model import SketchModel
@@ -177,12 +188,33 @@ class MainWindow(QMainWindow):
         self._recovered_from: Path | None = None
         self.ask_recovery = ask_recovery if ask_recovery is not None else self._ask_recovery
         self.autosaver = Autosaver(self.project_snapshot, None, interval_s=autosave_s)
+        from sketchanim.storage.scene import Scene
+
+        self.audit = ProjectAudit()
+        self.scene_context = Scene()
+        self.calibration = None
+        self.measurements: list[dict] = []
+        self._opened_anchor = None
+        self.kept_settings: dict = {}  # settings of an opened project the window does not edit ("camera")
+        self._audit_history = self.sequence.history
+        self._audit_seen = len(self.sequence.history.edits)
+        self._query_params: dict[int, dict] = {}
+        self.calibration_dialog: CalibrationDialog | None = None
+        self.measure_panel = MeasurePanel(self.measure, self)
+        self.scene_panel = ScenePanel(self.place_block, self.import_floor_plan_dialog, self.import_scene_mesh_dialog,
+                                      self)
+        self.forensic = QTabWidget(self)
+        self.forensic.addTab(self.measure_panel, "Measure")
+        self.forensic.addTab(self.scene_panel, "Scene")
 
         central = QWidget(self)
         self.banner = self._make_banner(central)
+        self.audit_banner = AuditBanner(central)
+        self.warn_tampered: Callable[[str], None] = self.audit_banner.show_message
         cl = QVBoxLayout(central)
         cl.setContentsMargins(0, 0, 0, 0)
         cl.setSpacing(0)
+        cl.addWidget(self.audit_banner)
         cl.addWidget(self.banner)
         cl.addWidget(self.canvas, 1)
         self.setCentralWidget(central)
@@ -192,6 +224,7 @@ class MainWindow(QMainWindow):
             ("pose", "Pose", self.pose_panel, Qt.DockWidgetArea.RightDockWidgetArea),
             ("sequence", "Sequence", self.sequence_panel, Qt.DockWidgetArea.BottomDockWidgetArea),
             ("animation", "Animation", self.animation, Qt.DockWidgetArea.BottomDockWidgetArea),
+            ("forensic", "Forensic", self.forensic, Qt.DockWidgetArea.RightDockWidgetArea),
         ):
             d = QDockWidget(title, self)
             d.setObjectName(f"dock_{key}")
@@ -200,12 +233,15 @@ class MainWindow(QMainWindow):
             self.docks[key] = d
         self.splitDockWidget(self.docks["sequence"], self.docks["animation"], Qt.Orientation.Horizontal)
         self.tabifyDockWidget(self.docks["results"], self.docks["pose"])
+        self.tabifyDockWidget(self.docks["pose"], self.docks["forensic"])
         self.docks["results"].raise_()
         self.resize(1500, 980)
         # the timeline's two lanes and the animation need more than the docks' minimum height
         self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [330, 330], Qt.Orientation.Vertical)
         self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [900, 560], Qt.Orientation.Horizontal)
 
+        self.units_label = QLabel(self)
+        self.statusBar().addPermanentWidget(self.units_label)
         self.library_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.library_label)
         self.fps_label = QLabel(self)
@@ -225,6 +261,9 @@ class MainWindow(QMainWindow):
         self._fps_timer.timeout.connect(self._show_fps)
         self._fps_timer.start()
         self.sequence.changed.connect(self._mark_dirty)
+        self.sequence.changed.connect(self._audit_timeline)  # a new history: counts start again
+        self.sequence.recorded.connect(self._audit_timeline)
+        self._update_units_label()
         self._autosave_timer = QTimer(self)
         self._autosave_timer.setInterval(int(min(5.0, autosave_s) * 1000))
         self._autosave_timer.timeout.connect(self._autosave_tick)
@@ -278,6 +317,8 @@ class MainWindow(QMainWindow):
         self.act_recover_untitled = self._action(m, "Recover &unsaved project", self.recover_untitled)
         self.act_export = self._action(m, "&Export animation (BVH, glTF)...", self.export_dialog, ["Ctrl+E"])
         self.act_report = self._action(m, "Forensic &report (HTML, JSON, PDF)...", self.report_dialog)
+        self.act_import_plan = self._action(m, "Import &floor plan image...", self.import_floor_plan_dialog)
+        self.act_import_mesh = self._action(m, "Import scene &mesh...", self.import_scene_mesh_dialog)
         m.addSeparator()
         self.act_open = self._action(m, "&Open sketch...", self.open_sketch_dialog, ["Ctrl+O"])
         self.act_save = self._action(m, "&Save sketch...", self.save_sketch_dialog, ["Ctrl+S"])
@@ -304,7 +345,9 @@ class MainWindow(QMainWindow):
         self.act_retrieved_only = self._action(m, "Retrieved frames &only", self._toggle_retrieved_only)
         self.act_retrieved_only.setCheckable(True)
         self.act_clear_sequence = self._action(m, "&Clear sequence", self.sequence.clear)
+        self.act_calibrate = self._action(m, "Ca&librate subject...", self.calibration_dialog_show)
         self.sequence.changed.connect(lambda: self.act_retrieved_only.setChecked(self.sequence.retrieved_only))
+        self.sequence.changed.connect(lambda: self.animation.set_retrieved_only(self.sequence.retrieved_only))
         m = mb.addMenu("&Playback")
         self.act_play = self._action(m, "&Play / stop", self.toggle_play, ["Space"])
         self.act_slow = self._action(m, "&Slow motion", self.toggle_slow_motion, ["Ctrl+M"])
@@ -395,6 +438,9 @@ class MainWindow(QMainWindow):
             return
         gen = self.results_model.next_generation()
         self._pen_up[gen] = time.perf_counter()
+        self._query_params[gen] = {"generation": gen, "top_k": self.top_k, "joints": sorted(pose),
+                                   "pose": {k: [round(float(v[0]), 2), round(float(v[1]), 2)] for k, v in pose.items()},
+                                   "n_curves": len(self.sketch.curves)}
         self.runner.submit(gen, pose, self.top_k)
 
     def request_query(self) -> None:
@@ -405,6 +451,13 @@ class MainWindow(QMainWindow):
         self._awaiting_render = generation  # the previews render inside set_results
         if not self.results_model.set_results(generation, outcome.results, outcome.elapsed_ms):
             self._awaiting_render = None
+        else:
+            params = dict(self._query_params.get(generation, {"generation": generation}))
+            params.update(n_results=len(outcome.results), elapsed_ms=float(outcome.elapsed_ms),
+                          top=outcome.results[0].record() if outcome.results else None)
+            self._audit("query.run", params)
+        for g in [g for g in self._query_params if g <= generation]:
+            self._query_params.pop(g, None)
         for g in [g for g in self._pen_up if g < generation]:
             self._pen_up.pop(g, None)
 
@@ -451,6 +504,7 @@ class MainWindow(QMainWindow):
         self._add_window(result, lo, hi)
 
     def _add_window(self, result, lo: int, hi: int) -> None:
+        self._audit("result.chosen", {"result": result.record(), "from_frame": int(lo), "to_frame": int(hi)})
         b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame,
                                  n_source_frames=result.n_frames)
         self.statusBar().showMessage(f"Added {Path(b.source).name} frames {lo}..{hi} to the sequence", 5000)
@@ -545,10 +599,15 @@ class MainWindow(QMainWindow):
         if self.autosaver.last_error is not None:
             self.statusBar().showMessage(f"Autosave failed: {self.autosaver.last_error}", 10000)
 
-    def project_snapshot(self) -> Project:
+    def project_snapshot(self, base_dir=None) -> Project:
         """The window's content as a :class:`~sketchanim.storage.project.Project`: the sketch,
-        the shown results (as the query of that sketch), the timeline with its edit log and the
-        library's identity."""
+        the shown results (as the query of that sketch), the timeline with its edit log, the
+        library's identity and the forensic settings (``scene`` with paths relative to
+        ``base_dir``, default the project's folder; ``calibration``, ``measurements``,
+        ``audit_anchor`` of the log as it is now; ``camera`` and other keys of an opened
+        project kept as they were)."""
+        if base_dir is None and self.project_path is not None:
+            base_dir = self.project_path.resolve().parent
         sketches = () if self.sketch.is_empty else (self.sketch.to_dict(),)
         queries = ()
         results = self.results_model.results
@@ -562,10 +621,26 @@ class MainWindow(QMainWindow):
         except Exception:  # the identity is informative; a project is still worth saving without it
             database = DatabaseRef(Path(self.library.path).resolve())
         a = self.animation
-        settings = {"animation": {"azimuth_deg": a.camera.azimuth_deg, "elevation_deg": a.camera.elevation_deg,
-                                  "zoom": a.camera.zoom}, "top_k": self.top_k}
-        return Project(sketches=sketches, queries=queries, database=database, settings=settings).with_timeline(
+        settings = dict(self.kept_settings)
+        settings.update({"animation": {"azimuth_deg": a.camera.azimuth_deg, "elevation_deg": a.camera.elevation_deg,
+                                       "zoom": a.camera.zoom}, "top_k": self.top_k})
+        if self.measurements:
+            settings["measurements"] = [dict(m) for m in self.measurements]
+        project = Project(sketches=sketches, queries=queries, database=database, settings=settings).with_timeline(
             self.sequence.timeline, self.sequence.history.edits)
+        from sketchanim.storage.audit import with_audit_anchor
+        from sketchanim.storage.scene import with_calibration, with_scene
+
+        if not self.scene_context.empty:
+            project = with_scene(project, self.scene_context, base_dir)
+        project = with_calibration(project, self.calibration)
+        if self.audit.log is not None and self.audit.writable:
+            project = with_audit_anchor(project, self.audit.log)
+        elif self._opened_anchor is not None:  # a log that does not verify: keep what was recorded
+            from dataclasses import replace
+
+            project = replace(project, settings={**project.settings, "audit_anchor": self._opened_anchor})
+        return project
 
     def new_project(self) -> None:
         """An empty project (sketch, results and sequence cleared; untitled)."""
@@ -574,8 +649,12 @@ class MainWindow(QMainWindow):
             self.sketch.clear()
             self.results_model.clear("Draw the spine first: results appear after every stroke.")
             self.sequence.reset()
+            self._set_context(None, None, [], {})
         finally:
             self._loading = False
+        self.audit.reset()
+        self._opened_anchor = None
+        self.audit_banner.hide()
         if self.dirty:
             self.autosaver.discard()
         self.project_path = None
@@ -612,6 +691,17 @@ class MainWindow(QMainWindow):
                 history = RecordingHistory(project.timeline(str(path)))
         else:
             history = RecordingHistory(project.timeline(str(path)))
+        from sketchanim.storage.scene import calibration_of, scene_of
+
+        st = dict(project.settings) if isinstance(project.settings, dict) else {}
+        try:
+            scene = scene_of(project, path.resolve().parent)
+            calibration = calibration_of(project)
+        except ValueError as exc:
+            self.report_error(f"{path.name}: {exc} (scene / calibration not used)")
+            scene, calibration = None, None
+        kept = {k: v for k, v in st.items() if k not in ("scene", "calibration", "measurements", "audit_anchor",
+                                                          "animation", "top_k")}
         self._loading = True
         try:
             if project.sketches:
@@ -619,8 +709,11 @@ class MainWindow(QMainWindow):
             else:
                 self.sketch.clear()
             self.sequence.reset(history)
+            self._set_context(calibration, scene, list(st.get("measurements") or []), kept)
         finally:
             self._loading = False
+        verification = self.audit.open(path, st.get("audit_anchor"))
+        self._opened_anchor = st.get("audit_anchor")
         cam = project.settings.get("animation") if isinstance(project.settings, dict) else None
         if isinstance(cam, dict):
             from dataclasses import replace
@@ -640,6 +733,18 @@ class MainWindow(QMainWindow):
         else:
             self._set_clean()
         msg = f"Opened {path}" + (" (recovered unsaved changes)" if recovered else "")
+        if verification.ok:
+            self.audit_banner.hide()
+            msg += f"; audit log {verification.describe()}"
+            self._audit("project.open", {"path": str(path), "recovered": recovered,
+                                         "audit": verification.describe()})
+        else:
+            warning = (f"The audit log of {path.name} does not verify: {verification.describe()}. "
+                       "It is not written to any more; new actions are kept in memory only.")
+            log.warning("%s", warning)
+            self.audit.record("project.open", {"path": str(path), "audit": verification.describe()})
+            self.warn_tampered(warning)
+            msg += f"; AUDIT LOG {verification.describe()}"
         mismatch = project.database.mismatch(self.library.db()) if project.database is not None else None
         if mismatch:
             self.report_error(f"{path.name}: {mismatch}")
@@ -683,7 +788,9 @@ class MainWindow(QMainWindow):
             raise ValueError("the project has no file yet: use Save project as")
         if path.suffix != PROJECT_SUFFIX:
             path = path.with_name(path.name + PROJECT_SUFFIX)
-        write_project(path, self.project_snapshot())
+        self.audit.attach(path)
+        self._audit("project.save", {"path": str(path.resolve())})
+        write_project(path, self.project_snapshot(path.resolve().parent))
         self.autosaver.mark_saved(path)
         self._drop_recovered()
         self.project_path = path
@@ -699,6 +806,8 @@ class MainWindow(QMainWindow):
         if composed is None:
             raise ValueError(self.animation.error or "Nothing to export: add results to the sequence first")
         out = export(path, composed, units=units)
+        self._audit("export", {"path": str(Path(out).resolve()), "units": units, "n_frames": int(composed.n_frames),
+                               "calibration": None if self.calibration is None else self.calibration.to_dict()})
         self.statusBar().showMessage(f"Exported {composed.n_frames} frames to {out}", 8000)
         return Path(out)
 
@@ -712,6 +821,7 @@ class MainWindow(QMainWindow):
             raise ValueError("Save the project first: the report is built from the project file")
         rep = _report.build_report(self.project_path, self.library.path, render=render)
         path = Path(_report.write_report(rep, out))
+        self._audit("report", {"path": str(path.resolve()), "project": str(self.project_path)})
         self.statusBar().showMessage(f"Report written to {path}", 8000)
         return path
 
@@ -751,6 +861,161 @@ class MainWindow(QMainWindow):
             if not Path(path).suffix:
                 path += ".glb" if "glb" in chosen else ".bvh"
             self.export_animation(path)
+
+    # -- forensic ---------------------------------------------------------------------------------
+
+    def _audit(self, action: str, params: dict | None = None) -> None:
+        """Append to the project's audit log (buffered before the first save); a failure to
+        write is reported, never raised into the action."""
+        try:
+            self.audit.record(action, params)
+        except Exception as exc:
+            self.report_error(f"Audit log: {_readable(exc)}", traceback.format_exc())
+
+    def _audit_timeline(self) -> None:
+        h = self.sequence.history
+        if h is not self._audit_history or len(h.edits) < self._audit_seen:
+            # a new history (open, new project, library change): its replayed edits are not new
+            self._audit_history, self._audit_seen = h, len(h.edits)
+            return
+        for e in h.edits[self._audit_seen:]:
+            params = dict(e.get("params", {}))
+            if "label" in e:
+                params["label"] = e["label"]
+            self._audit(f"timeline.{e['op']}", params)
+        self._audit_seen = len(h.edits)
+
+    def _set_context(self, calibration, scene, measurements, kept) -> None:
+        from sketchanim.storage.scene import Scene
+
+        self.calibration = calibration
+        self.scene_context = scene if scene is not None else Scene()
+        self.measurements = list(measurements)
+        self.kept_settings = dict(kept)
+        self.animation.set_context(self.calibration, None if self.scene_context.empty else self.scene_context)
+        self._update_units_label()
+        self._update_scene_info()
+
+    def _context_changed(self) -> None:
+        self.animation.set_context(self.calibration, None if self.scene_context.empty else self.scene_context)
+        self._update_units_label()
+        self._update_scene_info()
+        self._mark_dirty()
+
+    def _update_units_label(self) -> None:
+        c = self.calibration
+        self.units_label.setText("units: metres; subject " + (f"calibrated to {c.height_m:.3f} m"
+                                                               + (f" ({len(c.limbs_m)} limbs stated)" if c.limbs_m else "")
+                                                               if c is not None else "uncalibrated"))
+
+    def _update_scene_info(self) -> None:
+        sc = self.scene_context
+        parts = [f"{i.label or i.path.name} ({i.size_px[0]}x{i.size_px[1]} px at {i.metres_per_pixel:g} m/px)"
+                 for i in sc.images] + [f"{m.label or m.path.name} (mesh, x{m.scale:g})" for m in sc.meshes]
+        parts += [f"block {p.block} at ({p.position[0]:.2f}, {p.position[1]:.2f}) m facing {p.facing_deg:g} deg"
+                  for p in sc.placements]
+        self.scene_panel.info.setText("; ".join(parts) if parts else "No scene imported.")
+
+    def set_calibration(self, calibration) -> None:
+        """Use ``calibration`` (:class:`~sketchanim.core.calibrate.Calibration`, None removes it)
+        for the animation, exports and the report."""
+        self.calibration = calibration
+        self._audit("calibration.set", {"calibration": None if calibration is None else calibration.to_dict()})
+        self._context_changed()
+        self.statusBar().showMessage("Calibration removed" if calibration is None
+                                     else f"Subject calibrated to {calibration.height_m:.3f} m", 5000)
+
+    def calibration_dialog_show(self) -> CalibrationDialog:
+        """Show the (non-modal) calibration dialog; returns it."""
+        if self.calibration_dialog is None:
+            self.calibration_dialog = CalibrationDialog(lambda c: self._guarded(lambda: self.set_calibration(c)),
+                                                        self.calibration, self)
+        self.calibration_dialog.show()
+        self.calibration_dialog.raise_()
+        return self.calibration_dialog
+
+    def import_floor_plan(self, path, metres_per_pixel: float, *, position=(0.0, 0.0), yaw_deg: float = 0.0,
+                          origin_px=None, label: str = ""):
+        """Lay a floor plan / photo on the ground (:func:`sketchanim.storage.scene.import_image`);
+        returns the item."""
+        from dataclasses import replace
+
+        from sketchanim.storage.scene import import_image
+
+        item = import_image(path, metres_per_pixel, origin_px=origin_px, position=position, yaw_deg=yaw_deg,
+                            label=label)
+        self.scene_context = replace(self.scene_context, images=self.scene_context.images + (item,))
+        self._audit("scene.import_image", {"path": str(item.path), "sha256": item.sha256,
+                                           "metres_per_pixel": item.metres_per_pixel, "size_px": list(item.size_px),
+                                           "position": list(item.position), "yaw_deg": item.yaw_deg})
+        self._context_changed()
+        return item
+
+    def import_scene_mesh(self, path, *, scale: float = 1.0, up_axis: str = "y", position=(0.0, 0.0, 0.0),
+                          yaw_deg: float = 0.0, label: str = ""):
+        """Add a mesh to the scene (:func:`sketchanim.storage.scene.import_mesh`); returns the item."""
+        from dataclasses import replace
+
+        from sketchanim.storage.scene import import_mesh
+
+        item = import_mesh(path, scale=scale, up_axis=up_axis, position=position, yaw_deg=yaw_deg, label=label)
+        self.scene_context = replace(self.scene_context, meshes=self.scene_context.meshes + (item,))
+        self._audit("scene.import_mesh", {"path": str(item.path), "sha256": item.sha256, "scale": item.scale,
+                                          "up_axis": item.up_axis, "position": list(item.position),
+                                          "yaw_deg": item.yaw_deg})
+        self._context_changed()
+        return item
+
+    def place_block(self, block: int, position, facing_deg: float):
+        """State where block ``block``'s subject is at its first frame (root ``(x, z)`` metres)
+        and where it faces (degrees about +Y, 0 = +Z); replaces that block's placement."""
+        from dataclasses import replace
+
+        from sketchanim.storage.scene import Placement, SceneError
+
+        if not 0 <= int(block) < len(self.sequence):
+            raise SceneError(f"placement: there is no block {block} (the sequence has {len(self.sequence)})")
+        p = Placement(int(block), position, float(facing_deg))
+        others = tuple(q for q in self.scene_context.placements if q.block != p.block)
+        self.scene_context = replace(self.scene_context, placements=others + (p,))
+        self._audit("scene.place", {"block": p.block, "position": list(p.position), "facing_deg": p.facing_deg})
+        self._context_changed()
+        return p
+
+    def import_floor_plan_dialog(self) -> None:
+        from sketchanim.app.forensic import floor_plan_dialog
+
+        got = floor_plan_dialog(self)
+        if got:
+            self._guarded(lambda: self.import_floor_plan(*got))
+
+    def import_scene_mesh_dialog(self) -> None:
+        from sketchanim.app.forensic import mesh_dialog
+
+        got = mesh_dialog(self)
+        if got:
+            self._guarded(lambda: self.import_scene_mesh(got[0], scale=got[1], up_axis=got[2]))
+
+    def measure(self, a: str, b: str | None = None, label: str = "", *, frame: int | None = None,
+                ground_y: float = 0.0):
+        """Measure joint ``a`` to ``b`` (or to the ground ``y = ground_y``) at ``frame`` (default
+        the animation's) of the composed, calibrated, placed animation
+        (:func:`sketchanim.core.measure.measure`), add the request to the project's
+        measurements (the report measures it again on its export) and return the Measurement."""
+        from sketchanim.core.measure import measure
+        from sketchanim.storage.scene import add_measurement
+
+        composed = self.animation.composed
+        if composed is None:
+            raise ValueError(self.animation.error or "Nothing to measure: add results to the sequence first")
+        frame = self.animation.frame if frame is None else int(frame)
+        m = measure(composed.motion, frame, a, b, ground_y=ground_y, label=label)
+        req = add_measurement(Project(settings={}), frame, a, b, label=label, ground_y=ground_y).settings
+        self.measurements.extend(req["measurements"])
+        self._audit("measurement.add", {**req["measurements"][0], "distance_m": m.distance_m})
+        self._mark_dirty()
+        self.statusBar().showMessage(f"{a} to {b or 'ground'} at frame {frame}: {m.distance_m:.4f} m", 8000)
+        return m
 
     # -- library ----------------------------------------------------------------------------------
 
@@ -812,6 +1077,8 @@ class MainWindow(QMainWindow):
             return
         n_ok = len(report.imported)
         failed = report.failed
+        self._audit("library.import", {"target": str(self.import_target), "imported": n_ok,
+                                       "present": len(report.present), "failed": len(failed), "cancelled": cancelled})
         msg = f"Imported {n_ok} files" + (f", {len(report.present)} already there" if report.present else "")
         if cancelled:
             msg += " (cancelled: the files imported so far are kept)"

@@ -194,6 +194,7 @@ class TimelineView(QWidget):
         self.t_left = 0.0
         self.composed: Composed | None = None
         self.playhead = 0
+        self.mark_synthesis = False  # red markers at joins that need synthesis (see set_retrieved_only)
         self.selected = -1
         self._drag: dict | None = None
         self._preview: Timeline | None = None
@@ -340,12 +341,52 @@ class TimelineView(QWidget):
         return False
 
     def set_retrieved_only(self, flag: bool) -> bool:
+        """Turn the model's retrieved-frames-only flag on / off; a refusal (the timeline has
+        joins that need synthesis) turns :attr:`mark_synthesis` on so that those joins show."""
         try:
             self.model.set_retrieved_only(flag)
         except TimelineError as exc:
+            self.mark_synthesis = True
+            self.update()
             self.edit_failed.emit(str(exc))
             return False
+        self.mark_synthesis = bool(flag)
+        self.update()
         return True
+
+    def synthesis_marks(self, tl: Timeline | None = None) -> list[tuple[str, float, float]]:
+        """``(kind, t0, t1)`` seconds of every join (gap, overlap, nested) and resampled block
+        of ``tl`` (default the shown timeline) that needs synthesised frames."""
+        from sketchanim.core.timeline import plays_retrieved
+
+        tl = self.shown if tl is None else tl
+        if not len(tl):
+            return []
+        lay = tl.layout()
+        out = []
+        for j in lay.joins:
+            if j.kind != "adjacent":
+                out.append((j.kind, float(j.times[0]), float(j.times[1])))
+        for k in lay.order:
+            b = tl.blocks[k]
+            if not plays_retrieved(b, lay.count[k], lay.fps):
+                out.append(("resampled", float(b.start), float(b.end)))
+        return out
+
+    def _paint_synthesis_marks(self, p: QPainter, tl: Timeline, h: int) -> None:
+        red = QColor("#d00000")
+        for kind, t0, t1 in self.synthesis_marks(tl):
+            x0, x1 = self.time_to_x(t0), self.time_to_x(t1)
+            p.setPen(QPen(red, 3))
+            for x in {x0, x1}:
+                p.drawLine(QPointF(x, self.RULER_H), QPointF(x, h))
+            p.setPen(Qt.PenStyle.NoPen)
+            p.setBrush(red)
+            xm = (x0 + x1) / 2
+            p.drawPolygon(QPolygonF([QPointF(xm - 7, self.RULER_H), QPointF(xm + 7, self.RULER_H),
+                                     QPointF(xm, self.RULER_H + 11)]))
+            p.setPen(red)
+            p.drawText(QRectF(xm - 60, h - 16, 120, 14), Qt.AlignmentFlag.AlignCenter, f"needs synthesis: {kind}")
 
     def undo(self) -> bool:
         return self.model.undo()
@@ -550,6 +591,8 @@ class TimelineView(QWidget):
                        "Choose a result (Enter) to add it here; drag blocks to move, their edges to trim, "
                        "Alt+drag the right edge to stretch.")
         self._paint_strip(p, w)
+        if len(tl) and (tl.retrieved_only or self.mark_synthesis):
+            self._paint_synthesis_marks(p, tl, h)
         if tl.retrieved_only:
             p.setPen(QColor("#a33"))
             p.drawText(QRectF(w - 160, 2, 150, self.RULER_H - 4), Qt.AlignmentFlag.AlignRight, "retrieved frames only")

@@ -12,7 +12,8 @@ resampled block) is refused with :class:`~sketchanim.core.timeline.RetrievedOnly
 records nothing.
 
 Events (psygnal): ``changed()`` after any change of the current timeline (edit, undo, redo,
-reset).
+reset); ``recorded()`` once the edit log holds the edit (``changed`` comes before the
+:class:`RecordingHistory` has appended it), which is what the window's audit log follows.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ class SequenceModel:
     """
 
     changed = Signal()
+    recorded = Signal()
 
     def __init__(self, timeline: Timeline | None = None) -> None:
         self._history = RecordingHistory(timeline, on_change=self._emit)
@@ -110,7 +112,9 @@ class SequenceModel:
         if (self.timeline.retrieved_only and operation != "with_retrieved_only"
                 and not operation.startswith("_") and callable(getattr(Timeline, operation, None))):
             getattr(self.timeline, operation)(*args, **kwargs).check()
-        return self._history.do(operation, *args, label=label, **kwargs)
+        out = self._history.do(operation, *args, label=label, **kwargs)
+        self.recorded.emit()
+        return out
 
     def append(self, clip_id: int, source: str, from_frame: int, to_frame: int, fps: float,
                match_frame: int | None = None, n_source_frames: int | None = None) -> Block:
@@ -144,18 +148,21 @@ class SequenceModel:
         """Remove every block (one undoable step)."""
         if len(self.timeline):
             self._history.push(Timeline(retrieved_only=self.retrieved_only), "clear sequence")
+            self.recorded.emit()
 
     def undo(self) -> bool:
         """Undo the last edit; False when there is none."""
         if not self._history.can_undo:
             return False
         self._history.undo()
+        self.recorded.emit()
         return True
 
     def redo(self) -> bool:
         if not self._history.can_redo:
             return False
         self._history.redo()
+        self.recorded.emit()
         return True
 
     def reset(self, history: RecordingHistory | Timeline | None = None) -> None:

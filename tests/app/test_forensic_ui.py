@@ -1,0 +1,287 @@
+"""Forensic work in the window, on the session library of real CMU takes (tests/app/conftest.py).
+
+The audit log records the edits, saves and exports of a project (buffered before its first save)
+and a tampered log is reported on reopening; the calibration dialog sets the exported BVH's
+stature (core.calibrate's definition) exactly; a measurement made in the animation panel equals
+core.measure on the composed positions and is in the report; a floor plan laid on the ground and a
+placed block show in the animation view; retrieved-frames-only mode marks the joins that need
+synthesis and hides synthesised frames. Screenshots go to tests/screenshots/forensic_*.png.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PyQt6.QtCore import QSettings, Qt  # noqa: E402
+
+_n = itertools.count()
+
+
+@pytest.fixture
+def data_dir(tmp_path, monkeypatch):
+    d = tmp_path / "data"
+    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
+    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
+    return d
+
+
+def open_window(qtbot, mocap_db, tmp_path):
+    from sketchanim.app.main_window import MainWindow
+    from sketchanim.storage.library import Library
+
+    settings = QSettings(str(tmp_path / f"settings{next(_n)}.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(Library(mocap_db), settings=settings)
+    w.show_error_dialogs = False
+    qtbot.addWidget(w)
+    w.resize(1500, 1000)
+    w.show()
+    qtbot.waitExposed(w)
+    w.docks["forensic"].raise_()
+    return w
+
+
+@pytest.fixture
+def window(qtbot, mocap_db, data_dir, tmp_path):
+    w = open_window(qtbot, mocap_db, tmp_path)
+    yield w
+    w.close()
+
+
+def add_blocks(w, seconds: float = 1.0, gap_s: float = 0.0):
+    """Blocks of the two longest clips at one frame rate, ``seconds`` long each; the second one
+    ``gap_s`` after the first ends."""
+    clips = sorted(w.library.clips(), key=lambda c: -c.n_frames)
+    pair = next((a, b) for a in clips for b in clips if a.id != b.id and a.fps == b.fps)
+    for c in pair:
+        n = int(round(seconds * c.fps))
+        lo = (c.n_frames - n) // 2
+        w.sequence.append(c.id, c.source, lo, lo + n - 1, c.fps, lo + n // 2, n_source_frames=c.n_frames)
+    if gap_s:
+        w.sequence.do("move", 1, w.sequence.blocks[1].start + gap_s, label="gap")
+    w.timeline_view.fit()
+    return pair
+
+
+def actions(entries) -> list[str]:
+    return [e["action"] for e in entries]
+
+
+def test_audit_log_records_edits_saves_exports_and_reports_tampering(qtbot, window, mocap_db, tmp_path):
+    from sketchanim.storage.audit import audit_path, read_entries, verify
+
+    w = window
+    add_blocks(w)
+    w.sequence.do("trim_start", 0, w.sequence.blocks[0].from_frame + 5, label="trim")
+    # untitled: buffered, nothing on disk yet
+    assert w.audit.log is None
+    assert actions(w.audit.entries) == ["timeline.append", "timeline.append", "timeline.trim_start"]
+    assert w.audit.entries[2]["params"]["label"] == "trim"
+    path = w.save_project(tmp_path / "case.sketchanim")
+    log = audit_path(path)
+    entries = read_entries(log)
+    assert actions(entries) == ["timeline.append", "timeline.append", "timeline.trim_start", "project.save"]
+    assert entries[0]["params"]["recorded_at"] <= entries[3]["time"]
+    w.sequence.undo()
+    w.export_animation(tmp_path / "out.bvh")
+    entries = read_entries(log)
+    assert actions(entries)[4:] == ["timeline.undo", "export"]
+    assert entries[5]["params"]["path"].endswith("out.bvh") and entries[5]["params"]["units"] == "m"
+    w.save_project()
+    doc = json.loads(path.read_text())
+    anchor = doc["settings"]["audit_anchor"]
+    assert anchor["entries"] == 7 and verify(log, anchor=anchor).ok
+    w.close()
+
+    # reopened intact: verified in the status bar, no warning
+    w2 = open_window(qtbot, mocap_db, tmp_path)
+    warnings: list[str] = []
+    w2.warn_tampered = warnings.append
+    w2.open_project(path)
+    assert warnings == [] and w2.audit.verification.ok
+    assert "audit log verified: 7 entries" in w2.statusBar().currentMessage()
+    assert actions(read_entries(log))[-1] == "project.open"
+    w2.close()
+
+    # an entry edited: the chain breaks at that entry; reported, the log is not appended to
+    lines = log.read_text().splitlines()
+    original = list(lines)
+    e = json.loads(lines[2])
+    e["params"]["label"] = "innocent"
+    lines[2] = json.dumps(e)
+    log.write_text("\n".join(lines) + "\n")
+    w3 = open_window(qtbot, mocap_db, tmp_path)
+    w3.open_project(path)
+    assert not w3.audit.verification.ok and w3.audit.verification.first_bad_index == 2
+    assert w3.audit_banner.isVisible() and "does not verify" in w3.audit_banner.text.text()
+    assert "AUDIT LOG FAILED at entry 2" in w3.statusBar().currentMessage()
+    n = len(log.read_text().splitlines())
+    w3.sequence.undo()
+    assert len(log.read_text().splitlines()) == n
+    assert [a for a, _ in w3.audit.pending][-1] == "timeline.undo"
+    w3.close()
+
+    # entries removed from the end leave a valid chain: the saved anchor catches it
+    log.write_text("\n".join(original[:4]) + "\n")
+    w4 = open_window(qtbot, mocap_db, tmp_path)
+    w4.warn_tampered = warnings.append
+    w4.open_project(path, recover_autosave=False)
+    assert len(warnings) == 1 and "entries removed from the end" in warnings[0]
+    w4.close()
+
+
+def test_calibration_dialog_sets_the_exported_stature(qtbot, window, tmp_path):
+    from sketchanim.core.calibrate import STATURE_DEFINITION
+    from sketchanim.core.snapshots import stature
+    from sketchanim.storage.bvh import read_bvh
+
+    assert "head joint's height above the ankle joints" in STATURE_DEFINITION  # the definition used below
+    w = window
+    add_blocks(w)
+    w.export_animation(tmp_path / "plain.bvh")
+    h0 = stature(offsets=read_bvh(tmp_path / "plain.bvh").skeleton.offsets)
+    assert abs(h0 - 1.80) > 0.05
+    dlg = w.calibration_dialog_show()
+    assert not dlg.isModal() and dlg.isVisible()
+    dlg.height.setValue(1.80)
+    qtbot.mouseClick(dlg.apply_button, Qt.MouseButton.LeftButton)
+    assert w.calibration is not None and w.calibration.height_m == pytest.approx(1.80)
+    assert "calibrated to 1.800 m" in w.units_label.text()
+    assert "calibrated: subject 1.800 m" in w.animation.info.text()
+    w.export_animation(tmp_path / "cal.bvh")
+    w.export_animation(tmp_path / "cal_cm.bvh", units="cm")
+    h = stature(offsets=read_bvh(tmp_path / "cal.bvh").skeleton.offsets)
+    h_cm = stature(offsets=read_bvh(tmp_path / "cal_cm.bvh").skeleton.offsets) / 100.0
+    assert abs(h - 1.80) < 1e-5 and abs(h_cm - 1.80) < 1e-5
+    assert w.audit.entries[-3]["action"] == "calibration.set"
+    assert w.audit.entries[-3]["params"]["calibration"] == {"height_m": 1.8, "limbs_m": {}}
+    # stored in the project and restored on reopening
+    path = w.save_project(tmp_path / "cal.sketchanim")
+    assert json.loads(path.read_text())["settings"]["calibration"] == {"height_m": 1.8, "limbs_m": {}}
+    dlg.close()
+
+
+def test_measurement_matches_core_measure_and_is_in_the_report(qtbot, window, tmp_path):
+    from sketchanim.core.measure import measure
+
+    w = window
+    add_blocks(w)
+    w.animation.seek(17)
+    panel = w.measure_panel
+    panel.a.setCurrentText("l_hand")
+    panel.b.setCurrentText("r_foot")
+    qtbot.mouseClick(panel.button, Qt.MouseButton.LeftButton)
+    c = w.animation.composed
+    want = measure(c.positions, 17, "l_hand", "r_foot", fps=c.fps)
+    assert "= %.4f m" % want.distance_m in panel.result.text()
+    panel.a.setCurrentText("head")
+    panel.b.setCurrentText("ground")
+    m2 = panel.measure()
+    assert m2.distance_m == pytest.approx(float(c.positions[17, _j("head"), 1]), abs=1e-9)
+    assert w.measurements == [{"frame": 17, "a": "l_hand", "b": "r_foot", "label": ""},
+                              {"frame": 17, "a": "head", "b": None, "label": "", "ground_y": 0.0}]
+    assert actions(w.audit.entries)[-1] == "measurement.add"
+    w.save_project(tmp_path / "m.sketchanim")
+    doc = json.loads(w.write_report(tmp_path / "m.json", render=False).read_text())
+    got = doc["measurements"]
+    assert [g["a"] for g in got] == ["l_hand", "head"]
+    assert got[0]["distance_m"] == pytest.approx(want.distance_m, abs=1e-9)
+    assert got[1]["distance_m"] == pytest.approx(m2.distance_m, abs=1e-9)
+
+
+def _j(name: str) -> int:
+    from sketchanim.core.skeleton import CANONICAL_INDEX
+
+    return CANONICAL_INDEX[name]
+
+
+PLAN_RGB = (230, 40, 200)  # a magenta nothing else in the view has
+
+
+def _floor_plan(path, size=300):
+    from PIL import Image
+
+    a = np.zeros((size, size, 3), np.uint8)
+    a[:] = PLAN_RGB
+    a[::50, :] = (20, 20, 20)  # walls every 0.5 m
+    a[:, ::50] = (20, 20, 20)
+    Image.fromarray(a).save(path)
+    return path
+
+
+def test_floor_plan_and_placement_show_in_the_animation(qtbot, window, tmp_path, screenshots):
+    from sketchanim.core.skeleton import CANONICAL_INDEX
+
+    w = window
+    add_blocks(w)
+    item = w.import_floor_plan(_floor_plan(tmp_path / "plan.png"), 0.01, position=(1.0, 2.0))
+    assert item.size_px == (300, 300)
+    w.place_block(0, (1.0, 2.0), 90.0)
+    w.animation.set_view(30.0, 35.0)
+    w.animation.seek(0)
+    qtbot.wait(50)
+    c = w.animation.composed
+    root = c.positions[0, CANONICAL_INDEX["pelvis"]]
+    assert root[0] == pytest.approx(1.0, abs=1e-6) and root[2] == pytest.approx(2.0, abs=1e-6)
+    img = w.animation.last_image
+    f = img.reshape(-1, 3).astype(int)
+    plan = (np.abs(f - np.array(PLAN_RGB)).max(axis=1) < 30).mean()
+    assert plan > 0.05, f"floor plan pixels: {plan:.3f} of the view"
+    assert f.std(axis=0).max() > 10
+    w.animation.grab().save(str(screenshots / "forensic_floor_plan.png"))
+    w.grab().save(str(screenshots / "forensic_window.png"))
+    assert "plan.png" in w.scene_panel.info.text() and "block 0 at (1.00, 2.00)" in w.scene_panel.info.text()
+    # the panel's place button: another facing for block 0 replaces the placement
+    w.forensic.setCurrentWidget(w.scene_panel)
+    qtbot.wait(20)
+    w.scene_panel.facing.setValue(0.0)
+    w.scene_panel.x.setValue(1.0)
+    w.scene_panel.z.setValue(2.0)
+    qtbot.mouseClick(w.scene_panel.button, Qt.MouseButton.LeftButton)
+    assert [p.facing_deg for p in w.scene_context.placements] == [0.0]
+    assert [e["action"] for e in w.audit.entries][-3:] == ["scene.import_image", "scene.place", "scene.place"]
+    # stored and in the report
+    (tmp_path / "scene").mkdir()
+    path = w.save_project(tmp_path / "scene" / "s.sketchanim")
+    saved = json.loads(path.read_text())["settings"]["scene"]
+    assert saved["images"][0]["metres_per_pixel"] == 0.01 and saved["placements"][0]["block"] == 0
+    doc = json.loads(w.write_report(tmp_path / "s.json", render=False).read_text())
+    assert doc["settings"]["scene"]["images"][0]["sha256"] == item.sha256
+
+
+def test_retrieved_only_marks_joins_and_hides_synthesised_frames(qtbot, window, screenshots):
+    w = window
+    add_blocks(w, gap_s=0.5)
+    kinds = w.animation.composed.provenance.kind
+    interp = np.flatnonzero(kinds == 2)
+    assert len(interp) > 0
+    # the flag is refused (the gap needs interpolation): the join is marked in red
+    assert not w.timeline_view.set_retrieved_only(True)
+    assert w.timeline_view.mark_synthesis
+    marks = w.timeline_view.synthesis_marks()
+    assert [m[0] for m in marks] == ["gap"]
+    w.timeline_view.repaint()
+    shot = w.timeline_view.grab()
+    shot.save(str(screenshots / "forensic_timeline_marks.png"))
+    img = shot.toImage()
+    x = int(round(w.timeline_view.time_to_x(marks[0][1])))
+    reds = sum(1 for y in range(img.height()) if (lambda c: c.red() > 180 and c.green() < 40 and c.blue() < 40)(
+        img.pixelColor(x, y)))
+    assert reds > 20
+    # the animation in retrieved-only mode: a synthesised frame is a gap, not a pose
+    w.animation.set_retrieved_only(True)
+    w.animation.seek(int(interp[len(interp) // 2]))
+    assert w.animation.showing_gap and not w.animation.scene.figures[0].bone_actor.GetVisibility()
+    assert "not shown in retrieved-frames-only mode" in w.animation.info.text()
+    w.animation.grab().save(str(screenshots / "forensic_gap.png"))
+    w.animation.seek(0)
+    assert not w.animation.showing_gap and w.animation.scene.figures[0].bone_actor.GetVisibility()
+    # closing the gap: the flag is accepted and the animation follows it
+    w.sequence.do("move", 1, w.sequence.blocks[0].end, label="close gap")
+    assert w.timeline_view.set_retrieved_only(True) and w.animation.retrieved_only
+    assert (w.animation.composed.provenance.kind == 0).all()
