@@ -1,0 +1,118 @@
+"""Load: a long ``sketchanim query --poses`` stream keeps its memory flat, bad lines in it are
+reported cleanly, and the window stays responsive while an import runs in its worker thread.
+
+The full-size figures (10,000 queries on a starter + real-takes database, an import of a few
+hundred thousand frames) come from ``bench/load.py``; these are bounded versions of the same
+measurements (the starter library only; a 60k-frame import) so that the suite stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+if not os.environ.get("QT_QPA_PLATFORM") and not os.environ.get("DISPLAY"):
+    os.environ["QT_QPA_PLATFORM"] = "offscreen"  # as tests/app/conftest.py, before any QApplication
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+import load  # noqa: E402  (bench/load.py: the same helpers the benchmark uses)
+
+N_QUERIES = 2000  # ~3-10 ms each on the starter library (OpenMP layer; see core/__init__.py)
+WARM = 500
+IMPORT_FRAMES = 60_000  # renamed, nudged copies of the CMU BVH takes: ~5-20 s of import
+
+
+@pytest.fixture(scope="module")
+def starter_db(tmp_path_factory) -> Path:
+    return load.build_query_db(tmp_path_factory.mktemp("load") / "starter.sqlite", None, [])
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "sketchanim", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ, SKETCHANIM_DB="/nonexistent/never-used.sqlite"))
+
+
+def test_query_stream_memory_stays_flat(starter_db, tmp_path):
+    docs = load.make_queries(starter_db, N_QUERIES, seed=3)
+    assert sum(len(d["joints"]) < 16 for d in docs) == N_QUERIES // 10  # one in ten is partial
+    poses = tmp_path / "poses.jsonl"
+    poses.write_text("".join(json.dumps(d) + "\n" for d in docs))
+    r = load.run_query_stream(starter_db, poses, N_QUERIES, top=5, sample_every=100, timeout=300)
+    assert r["returncode"] == 0, r["stderr"][-2000:]
+    assert r["answers"] == N_QUERIES  # every line a valid matches/1 doc, in order (checked as read)
+    assert len(r["rss"]) == N_QUERIES // 100 and all(v > 0 for _, v in r["rss"])
+    base, end, growth = load.rss_growth_kb(r["rss"], WARM)
+    assert growth < max(8 * 1024, 0.04 * base), (base, end, r["rss"])
+
+
+def test_query_stream_bad_line_names_it_and_runs_nothing(starter_db, tmp_path):
+    """The --poses file is read and checked in full before the first query: a malformed line
+    stops the run with exit 1 and a one-line message naming the file and line, and nothing is
+    printed on stdout (no partial answer set). The run does NOT skip the line and continue."""
+    docs = load.make_queries(starter_db, 20, seed=4)
+    lines = [json.dumps(d) for d in docs]
+    for bad, needle in (('{"format": "sketchanim.pose2d/1", "joints": {"pelvis": [1, 2]', "not valid JSON"),
+                        ('{"format": "sketchanim.pose2d/9", "joints": {}}', "format must be"),
+                        ('{"format": "sketchanim.pose2d/1", "joints": {"elbow": [1, 2]}}', "unknown joint 'elbow'"),
+                        ('{"format": "sketchanim.pose2d/1", "joints": {"head": [1, "x"]}}', "joint 'head'")):
+        f = tmp_path / "bad.jsonl"
+        f.write_text("\n".join(lines[:7] + [bad] + lines[7:]) + "\n")
+        proc = _cli("query", "--db", starter_db, "--poses", f, "--json")
+        assert proc.returncode == 1, (proc.returncode, proc.stderr)
+        assert "Traceback" not in proc.stderr and proc.stdout == ""
+        assert f"{f}: line 8" in proc.stderr and needle in proc.stderr, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_query_stream_unmatchable_pose_stops_after_the_answers_before_it(starter_db, tmp_path):
+    """A well-formed pose that cannot be matched (a single joint: no bone) ends the stream with
+    exit 1 and ``query K: ...``; the K answers before it were already printed, complete."""
+    docs = load.make_queries(starter_db, 12, seed=5)
+    docs.insert(5, {"format": "sketchanim.pose2d/1", "joints": {"l_hand": [400.0, 300.0]}})
+    f = tmp_path / "one-joint.jsonl"
+    f.write_text("".join(json.dumps(d) + "\n" for d in docs))
+    proc = _cli("query", "--db", starter_db, "--poses", f, "--json", "--top", "3")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "query 5:" in proc.stderr and "no bone" in proc.stderr, proc.stderr
+    out = proc.stdout.splitlines()
+    assert len(out) == 5
+    for i, line in enumerate(out):
+        load.check_matches(line, i, 3)
+
+
+def test_window_responsive_during_import(mocap, tmp_path, monkeypatch):
+    pytest.importorskip("PyQt6")
+    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "never-used.sqlite"))
+    files, frames = load.write_import_set(tmp_path / "import", mocap, IMPORT_FRAMES)
+    assert frames >= IMPORT_FRAMES
+    paths = [tmp_path / "import"]
+    target = tmp_path / "imported.sqlite"
+    r = load.import_responsiveness(target, paths, stroke_every_s=0.4, timeout_s=240,
+                                   settings_path=tmp_path / "settings.ini")
+    try:
+        assert r.get("error") == "" and r.get("cancelled") is False, r.get("error")
+        rep = r["report"]
+        assert len(rep.imported) == len(files), [o.reason for o in rep.failed]
+        # the event loop kept turning: a 10 ms timer saw no gap over 200 ms, p99 under 100 ms
+        st = load.gap_stats(r["gaps_ms"])
+        assert st["n"] >= 0.3 * r["seconds"] * 100, st  # at least a third of the ticks due
+        assert st["max"] < 200 and st["p99"] < 100, st
+        # the progress dialog followed the files, one value per file up to the count
+        values = [v for _, v in r["progress"]]
+        assert values == sorted(values) and values[-1] >= len(files) - 1, values
+        # strokes drawn mid-import were recorded, and the canvas repainted
+        assert len(r["strokes"]) >= 3 and all(b == a + 1 for a, b in r["strokes"]), r["strokes"]
+        assert r["paint_count"] >= len(r["strokes"])
+        # the window switched to the imported library when the import finished
+        assert r["window"].library.path == target and r["window"].library.n_clips == len(files)
+    finally:
+        r["window"].runner.wait(30000)
+        r["window"].close()
+        r["window"].deleteLater()
