@@ -57,12 +57,21 @@ class _QueryTask(QRunnable):
         try:
             outcome = self.library.query(r.pose, r.top_k)
         except (MatchError, Pose2DError) as exc:
-            self.signals.failed.emit(r.generation, str(exc), True)
+            self._emit(self.signals.failed, r.generation, str(exc), True)
         except Exception as exc:  # reported to the user by the window, with the traceback logged
             log.error("query failed:\n%s", traceback.format_exc())
-            self.signals.failed.emit(r.generation, f"the query failed: {type(exc).__name__}: {exc}", False)
+            self._emit(self.signals.failed, r.generation, f"the query failed: {type(exc).__name__}: {exc}", False)
         else:
-            self.signals.done.emit(r.generation, outcome)
+            self._emit(self.signals.done, r.generation, outcome)
+
+    @staticmethod
+    def _emit(signal, *args) -> None:
+        # The window may have been closed (and its runner's signal object deleted) while this
+        # query ran: the answer has no one to go to, which is not an error worth a crash.
+        try:
+            signal.emit(*args)
+        except RuntimeError:
+            log.debug("query answer dropped: its receiver was deleted")
 
 
 class QueryRunner(QObject):
