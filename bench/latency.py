@@ -9,6 +9,16 @@ exhaustive kernel search (every snapshot gets the full fine search) and of the n
 (staged, fewer queries), their ratios, how often the staged top 10 equals the exhaustive top 10,
 peak memory, and the first (cold) call against the warm median.
 
+With ``--baseline DIR`` an older matcher is timed on the same snapshots and queries in the same
+run (the machine is shared: only figures from one run compare). DIR holds ``match.py`` and
+``camera.py`` of that version as a package, e.g.::
+
+    mkdir -p /tmp/bl/core_base && touch /tmp/bl/core_base/__init__.py
+    git show HEAD~1:core/match.py | sed 's/^from \.pose2d/from sketchanim.core.pose2d/; \
+        s/^from \.skeleton/from sketchanim.core.skeleton/' > /tmp/bl/core_base/match.py
+    git show HEAD~1:core/camera.py > /tmp/bl/core_base/camera.py
+    python bench/latency.py --baseline /tmp/bl/core_base
+
 Run:  python bench/latency.py [--sizes 200000,2000000] [--queries 30] [--exhaustive-queries 10]
 """
 
@@ -50,6 +60,14 @@ def augment(pos: np.ndarray, n: int, rng) -> np.ndarray:
     return out[:n]
 
 
+def load_baseline(folder: str):
+    """The ``match`` module of an older version kept in ``folder`` (a package directory)."""
+    import importlib
+    p = Path(folder).resolve()
+    sys.path.insert(0, str(p.parent))
+    return importlib.import_module(f"{p.name}.match")
+
+
 def timed(fn):
     t, c = time.perf_counter(), time.process_time()
     r = fn()
@@ -88,49 +106,74 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-queries", type=int, default=3)
     ap.add_argument("--jitter", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--baseline", help="package folder with an older match.py / camera.py to time alongside")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold-start subprocesses")
     args = ap.parse_args(argv)
+    B = load_baseline(args.baseline) if args.baseline else None
 
     import tempfile
-    with tempfile.TemporaryDirectory() as d:
-        imp, compile_s = cold_start(d)
-    imp2, cached_s = cold_start(None)
-    print(f"cold start: import {imp:.2f} s; first search with an empty numba cache {compile_s:.2f} s "
-          f"(JIT compile), with the cache {cached_s:.2f} s")
+    if not args.no_cold:
+        with tempfile.TemporaryDirectory() as d:
+            imp, compile_s = cold_start(d)
+        imp2, cached_s = cold_start(None)
+        print(f"cold start: import {imp:.2f} s; first search with an empty numba cache {compile_s:.2f} s "
+              f"(JIT compile), with the cache {cached_s:.2f} s")
 
     clips = _devdata.load_iclone()
     base, *_ = _devdata.pseudo_db(clips, 4)
     rng = np.random.default_rng(args.seed)
+    import os
     print(f"plan: {M.DEFAULT_PLAN}")
+    print(f"load average at start: {' '.join(f'{x:.1f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs)")
     for n in [int(s) for s in args.sizes.split(",")]:
         pos = augment(base, n, rng)
         index, _, t_build, _ = (lambda r: (r[0], None, r[1], r[2]))(timed(lambda: M.SnapshotIndex.build(pos)))
-        queries = []
+        queries, poses = [], []
         for _ in range(args.queries):
             i = int(rng.integers(n))
             az = rng.uniform(-np.pi, np.pi)
             el = math.asin(rng.uniform(math.sin(math.radians(-30)), math.sin(math.radians(60))))
-            queries.append(M.prepare_query(robustness.sketch_of(pos[i], az, el, args.jitter, rng)[0]))
+            poses.append(robustness.sketch_of(pos[i], az, el, args.jitter, rng)[0])
+            queries.append(M.prepare_query(poses[-1]))
         _, first, _ = timed(lambda: M.score_all(index, queries[0]))
+        if B is not None:
+            bindex = B.SnapshotIndex.build(pos)
+            bqueries = [B.prepare_query(p) for p in poses]
+            B.score_all(bindex, bqueries[0])
         stw, stc, same = [], [], []
         exw, exc = [], []
+        blw, blc, bsame = [], [], []
         for k, q in enumerate(queries):
             a, w, c = timed(lambda: M.score_all(index, q))
             stw.append(w)
             stc.append(c)
+            if B is not None:
+                bl, w, c = timed(lambda: B.score_all(bindex, bqueries[k]))
+                blw.append(w)
+                blc.append(c)
             if k < args.exhaustive_queries:
                 b, w, c = timed(lambda: M.score_all(index, q, exhaustive=True))
                 exw.append(w)
                 exc.append(c)
                 same.append(np.array_equal(a.snapshot[:10], b.snapshot[:10]))
+                if B is not None:
+                    bsame.append(np.array_equal(bl.snapshot[:10], b.snapshot[:10]))
         rfw = []
         for q in queries[: args.reference_queries]:
             _, w, _ = timed(lambda: M.score_all_reference(index, q))
             rfw.append(w)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         ms = lambda v: np.median(v) * 1e3  # noqa: E731
-        print(f"\n== {n} snapshots (index build {t_build * 1e3:.0f} ms, {index.vectors.nbytes / 2**20:.0f} MiB of bone vectors)")
+        codes_mib = 0 if index.codes is None else index.codes.nbytes / 2**20
+        print(f"\n== {n} snapshots (index build {t_build * 1e3:.0f} ms, {index.vectors.nbytes / 2**20:.0f} MiB of bone vectors, "
+              f"{codes_mib:.0f} MiB of start-view codes)")
         print(f"staged search (kernels): median {ms(stw):.1f} ms wall, {ms(stc):.1f} ms CPU "
               f"over {len(stw)} queries; first call {first * 1e3:.1f} ms")
+        if B is not None:
+            print(f"baseline {args.baseline} (staged): median {ms(blw):.1f} ms wall, {ms(blc):.1f} ms CPU; "
+                  f"baseline/staged = {np.median(blw) / np.median(stw):.2f}x wall, {np.median(blc) / np.median(stc):.2f}x CPU; "
+                  f"its top-10 == exhaustive top-10 in {np.mean(bsame) * 100:.0f}% of {len(bsame)}")
+            del bindex
         print(f"exhaustive kernel search: median {ms(exw):.1f} ms wall, {ms(exc):.1f} ms CPU "
               f"({len(exw)} queries); staged/exhaustive = {np.median(stw) / np.median(exw):.3f}")
         print(f"numpy reference (staged): median {ms(rfw):.0f} ms wall ({len(rfw)} queries); "

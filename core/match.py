@@ -18,7 +18,8 @@ Two implementations of the same scores:
   ``search(..., reference=True)``) the tests compare with.
 
 The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
-views and two rounds); the best fraction gets the full search (a dense grid of start views,
+views read from angle codes precomputed with the index, then two projected rounds); the best
+fraction gets the full search (a dense grid of start views,
 refinement from the two best, down to about 1 deg). Top hits are then refined over the full-rate
 frames around the matched snapshot when the caller supplies them, and one result is kept per
 clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
@@ -96,14 +97,14 @@ BONE_WEIGHT = np.array([s[3] for s in BONE_SLOTS], np.float64)
 
 SWAP_NAMES: tuple[str, ...] = ("none", "arms", "legs", "both")
 
-LANES = 32  # snapshots per lock-step block
-_CHUNK = 16  # blocks per parallel task (scratch arrays are allocated once per task)
+LANES = 64  # snapshots per lock-step block (LLVM vectorises 16 wide x 4 interleaved: 32 ran the remainder loops)
+_CHUNK = 8  # blocks per parallel task (scratch arrays are allocated once per task)
 # What keeps these loops vectorised (check with inspect_asm: zmm/ymm "ps" instructions):
 # * lane loops run over an UNSIGNED runtime count: numba adds a negative-index wraparound check
 #   to signed indices, and a compile-time trip count gets fully unrolled into scalar code;
 # * error_model="numpy": no ZeroDivisionError branch on every division;
 # * rows are taken as 1D views outside the lane loops; selects instead of branches.
-_JIT = dict(cache=True, fastmath=True, error_model="numpy")
+_JIT = dict(cache=True, fastmath=True, error_model="numpy", nogil=True)  # nogil: the window's search thread never holds up the UI
 
 _f32 = np.float32
 _PI = _f32(math.pi)
@@ -155,6 +156,11 @@ class SnapshotIndex:
         Clip id and 0-based source frame of every snapshot.
     times : float array [n]
         Seconds into the clip (``frames / fps``).
+    codes : int8 array [n_blocks, T, N_BONES, LANES] or None
+        Angle codes of every bone seen from the start views of ``code_views``
+        (:func:`angle_codes`), read by the coarse pass instead of projecting.
+    code_views : str
+        The view set the codes were computed for.
     """
 
     vectors: np.ndarray
@@ -162,9 +168,11 @@ class SnapshotIndex:
     clip_ids: np.ndarray
     frames: np.ndarray
     times: np.ndarray
+    codes: np.ndarray | None = None
+    code_views: str = "cube"
 
     @classmethod
-    def build(cls, positions, clip_ids=None, frames=None, fps=120.0) -> "SnapshotIndex":
+    def build(cls, positions, clip_ids=None, frames=None, fps=120.0, code_views: str | None = "cube") -> "SnapshotIndex":
         """Index body-frame snapshot poses.
 
         Parameters
@@ -175,6 +183,9 @@ class SnapshotIndex:
             Default: one clip 0 with frames 0..N-1.
         fps : float or array [N]
             Source frame rate of each snapshot's clip (for the +-1 s neighbourhoods).
+        code_views : str or None
+            Start views whose angle codes are precomputed for the coarse pass (None: none; the
+            coarse pass then projects every start view; 7 bytes per bone and snapshot for "cube").
         """
         pos = np.asarray(positions)
         if pos.ndim != 3 or pos.shape[1:] != (N_CANONICAL, 3):
@@ -186,7 +197,8 @@ class SnapshotIndex:
             raise MatchError("clip_ids and frames must have one entry per snapshot")
         fps = np.broadcast_to(np.asarray(fps, np.float64), (n,))
         vec = blocked(bone_vectors(pos))
-        return cls(vec, n, clip_ids, frames, frames / fps)
+        codes = None if code_views is None else angle_codes(vec, code_views)
+        return cls(vec, n, clip_ids, frames, frames / fps, codes, code_views or "")
 
     @property
     def n_blocks(self) -> int:
@@ -578,6 +590,250 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                     SWb[l] = sw[l]
 
 
+# ---------------------------------------------------------------------------------------------
+# Start views from precomputed angle codes (the coarse pass)
+#
+# The start views are the same for every query, so the projected angle of every bone of every
+# snapshot seen from them is computed once, when the index is built, and stored as an 8-bit
+# code (units of 2 pi / 256, about 1.4 deg; the difference of two codes wraps modulo 256 like
+# the angles do). A start view then costs a subtraction, a wrap and a multiply-add per bone
+# instead of a projection and an atan2: the six principal and eight corner views of the coarse
+# pass cost about as much as one full camera evaluation. Views opposite each other (and the
+# two poles) see mirror images, so 7 tables serve the 14 cube views.
+
+CODE_UNIT = 2.0 * math.pi / 256.0  # radians per angle code
+_CODE_SCALE = _f32(256.0 / (2.0 * math.pi))
+_CODE_UNIT32 = _f32(CODE_UNIT)
+
+
+def _image_matrix(az: float, el: float) -> np.ndarray:
+    right, up, _ = cam.camera_axes(az, el)
+    return np.stack([right, -up])  # [2, 3]: image x, y (down) of a body-frame vector
+
+
+def view_tables(name: str):
+    """Which precomputed angle table serves each start view of a view set.
+
+    Returns ``(rep_az [T], rep_el [T], table [V], sign [V], offset [V])``: the cameras of the
+    ``T`` tables, and for every view the table it reads with its code mapping
+    ``code_view = sign * code_table + offset`` (sign +-1, offset 0 or 128: the image mirrored in
+    x and/or y, i.e. angle pi - a, -a or a + pi).
+    """
+    vaz, vel, _ = cam.view_set(name)
+    reps: list[int] = []
+    table, sign, offset = [], [], []
+    # an image flipped in x, y or both: angle -> pi - a, -a, a + pi
+    flips = ((np.diag([-1.0, 1.0]), -1, 128), (np.diag([1.0, -1.0]), -1, 0), (np.diag([-1.0, -1.0]), 1, 128))
+    for v in range(len(vaz)):
+        m = _image_matrix(vaz[v], vel[v])
+        for t, r in enumerate(reps):
+            mr = _image_matrix(vaz[r], vel[r])
+            hit = next(((s, o) for f, s, o in flips if np.allclose(f @ mr, m, atol=1e-9)), None)
+            if np.allclose(mr, m, atol=1e-9):
+                hit = (1, 0)
+            if hit is not None:
+                table.append(t)
+                sign.append(hit[0])
+                offset.append(hit[1])
+                break
+        else:
+            table.append(len(reps))
+            sign.append(1)
+            offset.append(0)
+            reps.append(v)
+    return (np.asarray(vaz)[reps], np.asarray(vel)[reps], np.array(table, np.int64),
+            np.array(sign, np.int32), np.array(offset, np.int32))
+
+
+@njit(inline="always", **_JIT)
+def _code(a):
+    """Angle (radians, [-pi, pi]) -> code in [-128, 127] (wrapped)."""
+    c = np.int32(math.floor(a * _CODE_SCALE + _f32(0.5)))
+    return ((c + 128) & 255) - 128
+
+
+@njit(parallel=True, **_JIT)
+def _code_kernel(V, ca, sa, ce, se, T):
+    """Angle codes ``T`` [n_blocks, n_tables, N_BONES, LANES] int8 of the blocked bone vectors
+    ``V`` seen from the cameras with cos/sin ``ca, sa, ce, se`` [n_tables]."""
+    nblk = V.shape[0]
+    nt = ca.shape[0]
+    nl = np.uint64(V.shape[3])
+    for blk in prange(nblk):
+        for t in range(nt):
+            ct = ca[t]
+            st = sa[t]
+            cp = ce[t]
+            sp = se[t]
+            for b in range(N_BONES):
+                X = V[blk, b, 0]
+                Y = V[blk, b, 1]
+                Z = V[blk, b, 2]
+                out = T[blk, t, b]
+                for l in range(nl):
+                    px = X[l] * ct - Z[l] * st
+                    py = (X[l] * st + Z[l] * ct) * sp - Y[l] * cp
+                    out[l] = np.int8(_code(_atan2(py, px)))
+
+
+def angle_codes(vectors: np.ndarray, name: str) -> np.ndarray:
+    """Precomputed start-view angle codes of blocked bone vectors for the view set ``name``."""
+    raz, rel, *_ = view_tables(name)
+    T = np.empty((vectors.shape[0], len(raz), N_BONES, LANES), np.int8)
+    _code_kernel(vectors, np.cos(raz).astype(np.float32), np.sin(raz).astype(np.float32),
+                 np.cos(rel).astype(np.float32), np.sin(rel).astype(np.float32), T)
+    return T
+
+
+@njit(inline="always", **_JIT)
+def _cdiff(c, s):
+    """|c - s| of two angle codes (float32, c in [-128, 128), s in [-128, 128)) wrapped to [0, 128]."""
+    d = abs(c - s)
+    return _f32(256.0) - d if d > _f32(128.0) else d
+
+
+@njit(inline="always", **_JIT)
+def _cmap(code, sg, of):
+    """Code of a start view from its table's code: ``sg * code + of`` brought back to [-128, 128)."""
+    c = sg * _f32(code) + of
+    return c - _f32(256.0) if c >= _f32(128.0) else c
+
+
+@njit(**_JIT)
+def _eval_codes(Tv, S8, W, sg, of, acc, C):
+    """Coded errors of one block from one start view: ``Tv`` [N_BONES, LANES] int8 table codes
+    mapped by ``sg, of``; writes the centre sum and the straight / crossed limb sums to ``acc``
+    [5, LANES] (raw units / ``CODE_UNIT``). ``C`` [N_BONES, LANES] float32 scratch: the codes
+    are converted in a loop of their own first (mixed int8 / float loops stayed scalar)."""
+    nl = np.uint64(Tv.shape[1])
+    for b in range(N_BONES):
+        src = Tv[b]
+        dst = C[b]
+        for l in range(nl):
+            dst[l] = _cmap(src[l], sg, of)
+    for k in range(5):
+        ak = acc[k]
+        for l in range(nl):
+            ak[l] = _ZERO
+    f0 = acc[0]
+    for b in range(N_CENTRE):
+        s = S8[b]
+        w = W[b]
+        row = C[b]
+        for l in range(nl):
+            f0[l] += w * _cdiff(row[l], s)
+    for g in range(2):
+        base = N_CENTRE + g * 2 * N_LIMB
+        fn = acc[1 + 2 * g]
+        fs = acc[2 + 2 * g]
+        for a in range(N_LIMB):
+            bl = base + a
+            br = base + N_LIMB + a
+            sl = S8[bl]
+            sr = S8[br]
+            wl = W[bl]
+            wr = W[br]
+            RL = C[bl]
+            RR = C[br]
+            for l in range(nl):
+                cl = RL[l]
+                cr = RR[l]
+                fn[l] += wl * _cdiff(cl, sl) + wr * _cdiff(cr, sr)
+                fs[l] += wr * _cdiff(cl, sr) + wl * _cdiff(cr, sl)
+
+
+@njit(parallel=True, **_JIT)
+def _coarse_kernel(V, T, vtab, vsign, voff, vpen, vaz, vel, S, S8, W, P, lr_known, steps, ERR, AZ, EL, SW):
+    """The coarse pass: start views from the codes ``T``, then full refinement rounds.
+
+    ``vtab, vsign, voff`` [V]: the table and code mapping of every start view (``view_tables``);
+    ``vpen`` [V] raw penalty used when choosing (camera prior of the view included);
+    ``S8`` [N_BONES] int32 codes of the sketched angles. The chosen view's error is its coded
+    error (the rounds keep a neighbour only when its exact error is lower). Out: ``ERR``,
+    ``AZ``, ``EL`` [n_blocks, LANES] float32, ``SW`` int32.
+    """
+    nblk = V.shape[0]
+    L = V.shape[3]
+    nl = np.uint64(L)
+    nchunk = (nblk + _CHUNK - 1) // _CHUNK
+    nview = vtab.shape[0]
+    vca = np.cos(vaz).astype(np.float32)
+    vsa = np.sin(vaz).astype(np.float32)
+    vce = np.cos(vel).astype(np.float32)
+    vse = np.sin(vel).astype(np.float32)
+    # the camera prior of every view, raw units
+    vprior = np.empty(nview, np.float32)
+    for v in range(nview):
+        vprior[v] = P[1] * max(_ZERO, P[0] - vse[v]) + P[3] * max(_ZERO, vse[v] - P[2])
+    for c in prange(nchunk):
+        acc = np.empty((5, L), np.float32)
+        tot = np.empty(L, np.float32)
+        tsw = np.empty(L, np.int32)
+        ct = np.empty(L, np.float32)
+        st = np.empty(L, np.float32)
+        cp = np.empty(L, np.float32)
+        sp = np.empty(L, np.float32)
+        az = np.empty(L, np.float32)
+        el = np.empty(L, np.float32)
+        err = np.empty(L, np.float32)
+        sw = np.empty(L, np.int32)
+        cct = np.empty(L, np.float32)
+        cst = np.empty(L, np.float32)
+        ccp = np.empty(L, np.float32)
+        csp = np.empty(L, np.float32)
+        caz = np.empty(L, np.float32)
+        cel = np.empty(L, np.float32)
+        cscr = np.empty((N_BONES, L), np.float32)
+        best = np.empty(L, np.float32)
+        bview = np.empty(L, np.int32)
+        b1 = min(nblk, (c + 1) * _CHUNK)
+        for blk in range(c * _CHUNK, b1):
+            Vb = V[blk]
+            for l in range(nl):
+                best[l] = _INF
+                bview[l] = 0
+            for v in range(nview):
+                Tv = T[blk, vtab[v]]
+                sg = _f32(vsign[v])
+                of = _f32(voff[v])
+                _eval_codes(Tv, S8, W, sg, of, acc, cscr)
+                f0 = acc[0]
+                f1 = acc[1]
+                f2 = acc[2]
+                f3 = acc[3]
+                f4 = acc[4]
+                pv = vpen[v]
+                pr = vprior[v]
+                if lr_known:
+                    for l in range(nl):
+                        f2[l] = _INF
+                        f4[l] = _INF
+                for l in range(nl):
+                    e = f0[l] + min(f1[l], f2[l]) + min(f3[l], f4[l])
+                    s_ = (1 if f2[l] < f1[l] else 0) + (2 if f4[l] < f3[l] else 0)
+                    e = e * _CODE_UNIT32 + pr
+                    b = e + pv < best[l]
+                    best[l] = e + pv if b else best[l]
+                    err[l] = e if b else err[l]
+                    sw[l] = s_ if b else sw[l]
+                    bview[l] = v if b else bview[l]
+            for l in range(nl):
+                v = bview[l]
+                ct[l] = vca[v]
+                st[l] = vsa[v]
+                cp[l] = vce[v]
+                sp[l] = vse[v]
+                az[l] = vaz[v]
+                el[l] = vel[v]
+            _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
+                    cct, cst, ccp, csp, caz, cel)
+            for l in range(nl):
+                ERR[blk, l] = err[l]
+                AZ[blk, l] = az[l]
+                EL[blk, l] = el[l]
+                SW[blk, l] = sw[l]
+
+
 def _prior_raw(q: Query) -> np.ndarray:
     """The elevation prior in the kernels' raw error units: (sin lo, w lo, sin hi, w hi)."""
     lo, hi, lam = ELEVATION_PRIOR
@@ -616,6 +872,22 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: 
     _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, init, nstart, np.asarray(steps, np.float32),
                    np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW)
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
+
+
+def _run_coarse(vectors, codes, q: Query, steps, views: str):
+    """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES]."""
+    vaz, vel, vpen = cam.view_set(views)
+    _, _, vtab, vsign, voff = view_tables(views)
+    shape = (vectors.shape[0], LANES)
+    ERR = np.empty(shape, np.float32)
+    AZ = np.empty(shape, np.float32)
+    EL = np.empty(shape, np.float32)
+    SW = np.empty(shape, np.int32)
+    s8 = np.array([_code(a) for a in q.angles], np.float32)
+    pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
+    _coarse_kernel(vectors, codes, vtab, vsign, voff, pen, np.asarray(vaz, np.float32), np.asarray(vel, np.float32),
+                   q.angles, s8, q.weights, _prior_raw(q), q.lr_known, np.asarray(steps, np.float32), ERR, AZ, EL, SW)
+    return ERR.reshape(-1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -776,7 +1048,15 @@ class SearchPlan:
     Measured (bench/latency.py, 200k snapshots, 10 queries at 2 % jitter): the coarse pass
     "principal views + 45/22.5 deg rounds" kept the exhaustive top 10 in 8/10 queries, with 3 %
     kept 9/10, "principal + one round" 5/10, "cube + 30 deg" 8/10, "cube + 30/15 deg" 10/10 for
-    about 25 % more CPU time than the first: that is the default.
+    about 25 % more CPU time than the first: that is the default. On 50 queries (seed 3) that
+    plan kept 84 %; keeping 2 % instead of 1 % (the fine pass is a few ms) raised it to 90 %.
+    The misses are true top-10 snapshots whose coarse search ends in another basin (coarse rank
+    beyond 10 000 of 200 000), not near ties. Worst coarse rank of the exhaustive top 10 over 30
+    queries (seed 5): cube + 30/15 deg median 104, max 3295 (all within 2 %); cube + 30 deg max
+    8784; cube + 30/15/7.5 deg max 2434.
+
+    ``coded_views``: read the start views from the index's precomputed angle codes when it has
+    them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
     """
 
     coarse_views: str = "cube"
@@ -784,9 +1064,10 @@ class SearchPlan:
     fine_views: str = "dense"
     fine_starts: int = 2
     fine_steps_deg: tuple = (15.0, 7.5, 3.75, 1.875, 0.9375)
-    keep_fraction: float = 0.01
+    keep_fraction: float = 0.02
     min_keep: int = 256
     exhaustive: bool = False
+    coded_views: bool = True
 
     @property
     def coarse_steps(self) -> np.ndarray:
@@ -824,7 +1105,10 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
         ids = np.arange(index.n)
         vec = index.vectors
     else:
-        err, *_ = _run_kernel(index.vectors, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
+        if p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
+            err = _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views)
+        else:
+            err, *_ = _run_kernel(index.vectors, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
         m = p.n_keep(index.n)
         err = err[: index.n]
         ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)

@@ -143,6 +143,59 @@ def test_kernel_errors_equal_the_reference_formula(db):
                 assert np.mean(swk[:256] == swr) > 0.99
 
 
+@pytest.mark.parametrize("views", ["principal", "cube", "dense"])
+def test_view_tables_map_every_view_to_its_table(db, views):
+    # every start view's codes, read from its table through the mapping, are the codes of the
+    # angles projected from that view (within one code: rounding at the code boundaries)
+    pos, _ = db
+    v = M.bone_vectors(pos[:128])
+    raz, rel, tab, sign, off = M.view_tables(views)
+    vaz, vel, _ = cam.view_set(views)
+    assert len(raz) < len(vaz)  # opposite views share a table
+    codes = M.angle_codes(M.blocked(v), views)  # [2, T, B, LANES]
+    flat = codes.transpose(1, 2, 0, 3).reshape(len(raz), M.N_BONES, -1)[:, :, :128]
+    for k in range(len(vaz)):
+        p = cam.project(v, vaz[k], vel[k])
+        direct = np.arctan2(p[..., 1], p[..., 0]).T / M.CODE_UNIT  # [B, 128]
+        mapped = sign[k] * flat[tab[k]].astype(np.float64) + off[k]
+        d = (mapped - direct + 128) % 256 - 128
+        assert np.abs(d).max() <= 1.0
+
+
+def test_coded_coarse_pass_matches_projected_start_views(db):
+    # with no refinement round, the coarse pass from codes gives each snapshot the error of its
+    # best start view up to the code quantisation (half a code per bone); with rounds it agrees
+    # with the projected coarse pass on the snapshots it keeps
+    pos, index = db
+    rng = np.random.default_rng(4)
+    for i, lr in ((5, False), (2222, True)):
+        p = sketch(pos[i] + rng.normal(0, 0.02, pos[i].shape), 40, 15)
+        q = M.prepare_query(Pose2D(p.points, p.present, lr_known=lr))
+        full, *_ = M._run_kernel(index.vectors, q, [], views=cam.view_set("cube"))
+        coded = M._run_coarse(index.vectors, index.codes, q, [], "cube")
+        n = index.n
+        bound = 0.5 * M.CODE_UNIT * q.weight_sum + 1e-3 * q.weight_sum
+        # a near tie between a side view and the penalised top/bottom view may go the other way
+        bound_tie = bound + cam.LOW_PRIORITY_PENALTY * math.pi * q.weight_sum
+        d = np.abs(coded[:n] - full[:n])
+        assert d.max() <= bound_tie
+        assert np.mean(d <= bound) > 0.99
+        a = M.score_all(index, q)
+        b = M.score_all(index, q, coded_views=False)
+        assert a.snapshot[0] == b.snapshot[0]
+        assert len(set(a.snapshot[:10]) & set(b.snapshot[:10])) >= 9
+
+
+def test_index_without_codes_searches_the_same(db):
+    pos, index = db
+    plain = M.SnapshotIndex.build(pos, index.clip_ids, index.frames, fps=30.0, code_views=None)
+    assert plain.codes is None
+    p = sketch(pos[42], -60, 25)
+    a = M.score_all(index, p, coded_views=False)
+    b = M.score_all(plain, p)
+    np.testing.assert_array_equal(a.snapshot, b.snapshot)
+
+
 def test_kernel_ranking_matches_numpy_reference(db):
     pos, _ = db
     small = M.SnapshotIndex.build(pos[:400:2], fps=30.0)
