@@ -15,6 +15,9 @@ Rendering is off screen (one :class:`~sketchanim.app.views3d.TileScene` viewport
 works on every Qt platform including ``offscreen`` (no Xvfb in tests, no GL widget to fail on
 a remote desktop), and costs one small render per frame. Orbit by dragging, zoom with the
 wheel, and the Front / Side / Top buttons set the view; the camera follows the pelvis.
+*Sketch view* (:meth:`AnimationPanel.sketch_view`, V in the window) shows the block under the
+playhead at its matched frame from the camera the matcher estimated for the sketch
+(``block.info["camera"]``, kept when the result was chosen).
 
 Forensic context (:meth:`AnimationPanel.set_context`): the project's calibration and block
 placements are applied to the composition (:func:`sketchanim.storage.scene.apply_context`, what
@@ -27,6 +30,7 @@ are missing.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -35,6 +39,7 @@ from PyQt6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QSlider
 
 from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCamera, camera_target, floor_height
+from sketchanim.core import quat
 from sketchanim.core.compose import KINDS, Composed, compose
 from sketchanim.core.skeleton import Motion
 from sketchanim.core.timeline import Block, TimelineError
@@ -138,6 +143,11 @@ class AnimationPanel(QWidget):
             b = QPushButton(name, self)
             b.clicked.connect(lambda _=False, az=az, el=el: self.set_view(az, el))
             views.addWidget(b)
+        self.sketch_button = QPushButton("Sketch view", self)
+        self.sketch_button.setToolTip("The block under the playhead at its matched frame, seen from the camera "
+                                      "the matcher estimated for its sketch (V)")
+        self.sketch_button.clicked.connect(lambda _=False: self.sketch_view())
+        views.addWidget(self.sketch_button)
         controls = QHBoxLayout()
         controls.addWidget(self.play_button)
         controls.addWidget(self.slow)
@@ -306,10 +316,72 @@ class AnimationPanel(QWidget):
             self.draw()
 
     def set_view(self, az: float, el: float) -> None:
+        """A view in the composition's world frame (yaw 0: azimuth 0 looks along -Z at +Z)."""
         from dataclasses import replace
 
-        self.camera = replace(self.camera, azimuth_deg=az, elevation_deg=el)
+        self.camera = replace(self.camera, azimuth_deg=az, elevation_deg=el, yaw=0.0)
         self.draw()
+
+    def block_at(self, frame: int) -> int | None:
+        """Index (listed order) of the block playing at composed ``frame``: the latest starting
+        one whose frames hold it (an overlap shows the later block), else the nearest; None
+        when nothing is composed."""
+        if self.composed is None or not len(self.composed.timeline):
+            return None
+        lay = self.composed.layout
+        best, best_d = None, None
+        for i in lay.order:
+            lo, hi = lay.first[i], lay.first[i] + lay.count[i] - 1
+            d = 0 if lo <= frame <= hi else min(abs(frame - lo), abs(frame - hi))
+            if best_d is None or d <= best_d:
+                best, best_d = i, d
+        return best
+
+    def sketch_view(self) -> bool:
+        """View the block under the playhead as it was sketched; False (reason in the info line)
+        when that block has no estimated camera.
+
+        The playhead goes to the block's matched frame and playback stops; the camera is the
+        matcher's ``info["camera"]`` (azimuth / elevation in the body frame of the matched
+        frame) turned by the heading of that frame *as composed* (the composition may turn a
+        block to align it, from the root rotations; for a first, unturned block it is the stored
+        ``yaw_deg`` exactly).
+        The projection stays orthographic, as the sketch was matched.
+        """
+        from dataclasses import replace
+
+        i = self.block_at(self.frame)
+        if i is None:
+            self.info.setText("Sketch view: the sequence is empty")
+            return False
+        block = self.composed.timeline.blocks[i]
+        cam = block.info.get("camera")
+        if not cam:
+            self.info.setText(f"Sketch view: {block.describe()} has no camera estimated by the matcher")
+            return False
+        lay = self.composed.layout
+        frame = self.frame
+        mf = block.info.get("match_frame")
+        if mf is not None:
+            span = max(block.to_frame - block.from_frame, 1)
+            u = float(np.clip((int(mf) - block.from_frame) / span, 0.0, 1.0))
+            frame = lay.first[i] + int(round(u * (lay.count[i] - 1)))
+        frame = int(np.clip(frame, 0, self.n_frames - 1))
+        yaw = math.radians(float(cam.get("yaw_deg", 0.0)))
+        if mf is not None:
+            # the turn the composition (alignment, block yaw, placement) gave the block at its
+            # matched frame, from the root rotations: the stored heading is the clip's own
+            try:
+                src = self.motions(block)
+                yaw += float(quat.yaw(self.composed.motion.rotations[frame, 0])) \
+                    - float(quat.yaw(src.rotations[int(np.clip(mf, 0, src.n_frames - 1)), 0]))
+            except (TimelineError, KeyError):
+                pass
+        self.set_playing(False)
+        self.camera = replace(self.camera, azimuth_deg=float(cam["azimuth_deg"]),
+                              elevation_deg=float(cam["elevation_deg"]), yaw=float(yaw), zoom=1.0)
+        self.seek(frame)  # draws
+        return True
 
     def _resized(self, w: int, h: int) -> None:
         scale = min(1.0, MAX_VIEW_PX / max(w, h, 1))

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import logging
 import logging.handlers
+import math
 import time
 import traceback
 from pathlib import Path
@@ -352,6 +353,9 @@ class MainWindow(QMainWindow):
         self.act_play = self._action(m, "&Play / stop", self.toggle_play, ["Space"])
         self.act_slow = self._action(m, "&Slow motion", self.toggle_slow_motion, ["Ctrl+M"])
         self.act_slow.setCheckable(True)
+        self.act_sketch_view = self._action(m, "S&ketch view", self.sketch_view, ["V"],
+                                            "View the block under the playhead from the camera its sketch was "
+                                            "matched with")
         m = mb.addMenu("&View")
         for d in self.docks.values():
             m.addAction(d.toggleViewAction())
@@ -505,11 +509,34 @@ class MainWindow(QMainWindow):
 
     def _add_window(self, result, lo: int, hi: int) -> None:
         self._audit("result.chosen", {"result": result.record(), "from_frame": int(lo), "to_frame": int(hi)})
+        camera = self._estimated_camera(result)
         b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame,
-                                 n_source_frames=result.n_frames)
+                                 n_source_frames=result.n_frames, camera=camera)
+        if camera is not None:
+            # the project's render camera (storage/report.py: world azimuth about +Y from +Z)
+            # is the latest chosen result's view, so the report shows the sketch's viewpoint
+            self.kept_settings["camera"] = {
+                "azimuth_deg": (camera["azimuth_deg"] + camera["yaw_deg"] + 180.0) % 360.0 - 180.0,
+                "elevation_deg": camera["elevation_deg"], "distance_m": 5.0}
         self.statusBar().showMessage(f"Added {Path(b.source).name} frames {lo}..{hi} to the sequence", 5000)
         if not self.animation.playing:
             self.animation.set_playing(True)
+
+    def _estimated_camera(self, result) -> dict | None:
+        """The matcher's camera of ``result`` with the heading of its matched frame (the
+        convention of the results' previews: :class:`~sketchanim.app.views3d.ViewCamera`)."""
+        from sketchanim.app.views3d import heading
+
+        try:
+            ref = self.library.clip_positions(result.clip_id)[result.frame]
+        except (KeyError, IndexError):
+            return None
+        return {"azimuth_deg": float(result.azimuth_deg), "elevation_deg": float(result.elevation_deg),
+                "yaw_deg": math.degrees(heading(ref))}
+
+    def sketch_view(self) -> None:
+        if not self.animation.sketch_view():
+            self.statusBar().showMessage(self.animation.info.text(), 5000)
 
     def toggle_play(self) -> None:
         on = not (self.results.playing or self.animation.playing)

@@ -117,9 +117,17 @@ class SequenceModel:
         return out
 
     def append(self, clip_id: int, source: str, from_frame: int, to_frame: int, fps: float,
-               match_frame: int | None = None, n_source_frames: int | None = None) -> Block:
-        """Add a block starting where the timeline currently ends; returns it."""
+               match_frame: int | None = None, n_source_frames: int | None = None,
+               camera: dict[str, float] | None = None) -> Block:
+        """Add a block starting where the timeline currently ends; returns it.
+
+        ``camera`` (the matcher's estimated view of the chosen result: ``azimuth_deg``,
+        ``elevation_deg`` in the body frame of the matched frame and that frame's heading
+        ``yaw_deg``) is kept in ``info["camera"]``, for the animation's Sketch view.
+        """
         info: dict[str, Any] = {} if match_frame is None else {"match_frame": int(match_frame)}
+        if camera is not None:
+            info["camera"] = {k: float(v) for k, v in camera.items()}
         try:
             b = Block(int(from_frame), int(to_frame), 0.0, float(fps), clip_id=int(clip_id), source=str(source),
                       n_source_frames=n_source_frames, info=info)
