@@ -23,8 +23,7 @@ def pytest_configure(config) -> None:
     _choose_platform()
 
 
-# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import. The same
-# list as tests/app/test_main_window.py's SUBSET.
+# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import.
 MOCAP_SUBSET = [
     "cmu-asfamc/09/09_06.amc",
     "cmu-asfamc/02/02_01.amc",
@@ -50,3 +49,18 @@ def mocap_db(tmp_path_factory, mocap):
         assert [o.status for o in report.outcomes] == ["imported"] * len(MOCAP_SUBSET), \
             [o.reason for o in report.failed]
     return path
+
+
+@pytest.fixture(scope="session")
+def mocap_subset() -> list[str]:
+    """:data:`MOCAP_SUBSET`, the files behind ``mocap_db`` (relative to the mocap folder)."""
+    return list(MOCAP_SUBSET)
+
+
+@pytest.fixture
+def data_dir(tmp_path, monkeypatch):
+    """A private data folder and user database path, so no test touches the real ones."""
+    d = tmp_path / "data"
+    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
+    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
+    return d

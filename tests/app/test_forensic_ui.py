@@ -23,14 +23,6 @@ from PyQt6.QtCore import QSettings, Qt  # noqa: E402
 _n = itertools.count()
 
 
-@pytest.fixture
-def data_dir(tmp_path, monkeypatch):
-    d = tmp_path / "data"
-    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
-    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
-    return d
-
-
 def open_window(qtbot, mocap_db, tmp_path):
     from sketchanim.app.main_window import MainWindow
     from sketchanim.storage.library import Library

@@ -27,30 +27,10 @@ from PyQt6.QtWidgets import QApplication  # noqa: E402
 
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
-# Short CMU takes of different kinds (run, walk, backflip, dance...): fast to import. The
-# session's library of them is the ``mocap_db`` fixture of tests/app/conftest.py (the same list).
-SUBSET = [
-    "cmu-asfamc/09/09_06.amc",
-    "cmu-asfamc/02/02_01.amc",
-    "cmu-asfamc/renamed-unknown-subject/gsimchoni/backflip.amc",
-    "cmu-asfamc/05/05_03.amc",
-    "cmu-asfamc/16/16_15.amc",
-    "cmu-asfamc/07/07_05.amc",
-    "cmu-asfamc/renamed-unknown-subject/gsimchoni/charleston1.amc",
-    "cmu-asfamc/05/05_16.amc",
-]
 TARGET = "backflip.amc"  # the clip the sketch is drawn from
 TARGET_FRAME = 120
 NO_MOD = Qt.KeyboardModifier.NoModifier
 LEFT = Qt.MouseButton.LeftButton
-
-
-@pytest.fixture
-def data_dir(tmp_path, monkeypatch):
-    d = tmp_path / "data"
-    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
-    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
-    return d
 
 
 @pytest.fixture
@@ -274,7 +254,7 @@ def test_errors_reach_the_user_and_the_log(window, tmp_path, data_dir):
     assert "bad.json" in log and "Traceback" in log
 
 
-def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, monkeypatch):
+def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, mocap_subset, monkeypatch):
     """No user database: the starter library opens with the first-run banner; importing a file
     (in the background, with progress) switches the window to the user's new database."""
     from sketchanim.storage.library import STARTER_TITLE, Library
@@ -286,7 +266,7 @@ def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, 
     assert STARTER_TITLE in w.windowTitle() and STARTER_TITLE in w.library_label.text()
     assert w.banner.isVisible()
     w.grab().save(str(__import__("pathlib").Path(__file__).parents[1] / "screenshots" / "window_first_run.png"))
-    worker = w.start_import([str(mocap / SUBSET[0]), str(mocap / SUBSET[1])])
+    worker = w.start_import([str(mocap / mocap_subset[0]), str(mocap / mocap_subset[1])])
     qtbot.waitUntil(lambda: worker.isFinished() and w.library is not lib, timeout=60000)
     assert w.library.path == choice.user_path
     assert w.library.n_clips == 2 and not w.library.is_starter
@@ -295,7 +275,7 @@ def test_starter_library_first_run_and_import(qtbot, data_dir, settings, mocap, 
     w.close()
 
 
-def test_import_cancel_keeps_what_was_imported(qtbot, mocap_db, data_dir, settings, mocap, tmp_path):
+def test_import_cancel_keeps_what_was_imported(qtbot, mocap_db, data_dir, settings, mocap, mocap_subset, tmp_path):
     """Cancelling an import stops after the file in progress; the files done stay imported and
     the window switches to (or reloads) the user's database."""
     from sketchanim.storage.db import Database
@@ -308,14 +288,14 @@ def test_import_cancel_keeps_what_was_imported(qtbot, mocap_db, data_dir, settin
     from sketchanim.storage.library import DatabaseChoice
 
     w.choice = DatabaseChoice(w.library.path, False, False, target)
-    worker = w.start_import([str(mocap / f) for f in SUBSET[:4]])
+    worker = w.start_import([str(mocap / f) for f in mocap_subset[:4]])
     # cancel from the worker thread right after the first file's outcome (deterministic)
     worker.file_done.connect(lambda *a: worker.cancel(), Qt.ConnectionType.DirectConnection)
     qtbot.waitUntil(lambda: worker.isFinished() and w.library.path == target, timeout=60000)
     assert worker.report is not None and len(worker.report.outcomes) == 1
     with Database.open(target) as db:
         assert db.count("clips") == 1
-    assert w.library.n_clips == 1 and n0 == len(SUBSET)
+    assert w.library.n_clips == 1 and n0 == len(mocap_subset)
     assert "Imported 1 files" in w.last_import_message and "cancelled" in w.last_import_message
     w.close()
 

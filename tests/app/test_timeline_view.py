@@ -25,14 +25,6 @@ LEFT = Qt.MouseButton.LeftButton
 NO_MOD = Qt.KeyboardModifier.NoModifier
 
 
-@pytest.fixture
-def data_dir(tmp_path, monkeypatch):
-    d = tmp_path / "data"
-    monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(d))
-    monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
-    return d
-
-
 def open_window(qtbot, mocap_db, tmp_path, **kw):
     from sketchanim.app.main_window import MainWindow
     from sketchanim.storage.library import Library
