@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -48,6 +47,7 @@ import numpy as np
 
 from ..core import quat
 from ..core.skeleton import Motion, Skeleton
+from .atomic import atomic_write_text
 
 __all__ = [
     "BvhError",
@@ -1064,41 +1064,9 @@ def write_bvh(
         that BVH cannot hold, joints not in depth-first order.
     """
     text = format_bvh(skeleton, motion, end_sites, channels, precision, frame_time)
-    _atomic_write_text(Path(path), text)
+    atomic_write_text(Path(path), text)
 
 
 def write_document(path: str | os.PathLike, doc: BvhDocument, precision: int = 6) -> None:
     """Write a :class:`BvhDocument` back with its own channels, End Sites and frame time."""
     write_bvh(path, doc.skeleton, doc.motion, doc.end_sites, doc.channels, precision, doc.frame_time)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        try:
-            mode = path.stat().st_mode & 0o777
-        except FileNotFoundError:
-            mode = 0o644
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:  # make the rename itself durable; not possible on every platform
-        dfd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
