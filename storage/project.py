@@ -549,10 +549,8 @@ _EDIT_OPS = ("add", "append", "remove", "replace_block", "trim_start", "trim_end
 HISTORY_OPS = _EDIT_OPS + ("undo", "redo", "push", "clear")
 
 
-def block_to_dict(block: Block) -> dict:
-    """A timeline block as a project block: the ``sketchanim.sequence/1`` fields, plus ``fps`` and
-    ``n_source_frames`` so that it is rebuilt without a database, and the entries of ``info``
-    (JSON values) beside them (entries named like a block field are left out)."""
+def sequence_fields(block: Block) -> dict:
+    """The ``sketchanim.sequence/1`` fields of a timeline block (optional ones only when set)."""
     d: dict[str, Any] = {}
     if block.clip_id is not None:
         d["clip_id"] = block.clip_id
@@ -563,6 +561,14 @@ def block_to_dict(block: Block) -> dict:
         d["duration"] = block.duration
     if block.yaw_deg:
         d["yaw_deg"] = block.yaw_deg
+    return d
+
+
+def block_to_dict(block: Block) -> dict:
+    """A timeline block as a project block: the ``sketchanim.sequence/1`` fields, plus ``fps`` and
+    ``n_source_frames`` so that it is rebuilt without a database, and the entries of ``info``
+    (JSON values) beside them (entries named like a block field are left out)."""
+    d = sequence_fields(block)
     d["fps"] = block.fps
     if block.n_source_frames is not None:
         d["n_source_frames"] = block.n_source_frames

@@ -27,14 +27,13 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
 
 from sketchanim.core.compose import Composed, compose, provenance_document
 from sketchanim.core.skeleton import Motion
 from sketchanim.core.timeline import Block, Timeline, TimelineError
 
 from .atomic import atomic_write_text
-from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, validate_sequence
+from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, sequence_fields, validate_sequence
 
 __all__ = [
     "SEQUENCE_FORMAT",
@@ -210,16 +209,7 @@ def timeline_to_document(timeline: Timeline, *, include_info: bool = True) -> di
     """
     out = []
     for b in timeline.blocks:
-        d: dict[str, Any] = {}
-        if b.clip_id is not None:
-            d["clip_id"] = b.clip_id
-        if b.source is not None:
-            d["source"] = b.source
-        d.update(from_frame=b.from_frame, to_frame=b.to_frame, start=b.start)
-        if b.duration is not None:
-            d["duration"] = b.duration
-        if b.yaw_deg:
-            d["yaw_deg"] = b.yaw_deg
+        d = sequence_fields(b)
         if include_info:
             d.update({k: v for k, v in b.info.items() if k not in _KNOWN})
         out.append(d)
