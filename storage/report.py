@@ -52,7 +52,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -502,7 +502,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     from . import audit as _audit
     from .db import Database, DatabaseError
     from .export import ExportError, export
-    from .project import PROJECT_SUFFIX, ProjectError, database_sha256, load_project
+    from .project import PROJECT_SUFFIX, ProjectError, load_project
     from .scene import Scene, SceneError, apply_context, calibration_of, placement_residuals
     from .sequence import SequenceError, clip_motions, load_timeline, provenance
 
