@@ -27,6 +27,7 @@ clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Callable
@@ -645,6 +646,11 @@ def view_tables(name: str):
             np.array(sign, np.int32), np.array(offset, np.int32))
 
 
+@functools.lru_cache(maxsize=None)
+def _view_tables_cached(name: str):
+    return view_tables(name)
+
+
 @njit(inline="always", **_JIT)
 def _code(a):
     """Angle (radians, [-pi, pi]) -> code in [-128, 127] (wrapped)."""
@@ -877,7 +883,7 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: 
 def _run_coarse(vectors, codes, q: Query, steps, views: str):
     """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES]."""
     vaz, vel, vpen = cam.view_set(views)
-    _, _, vtab, vsign, voff = view_tables(views)
+    _, _, vtab, vsign, voff = _view_tables_cached(views)  # 6 ms of numpy per call: once per view set
     shape = (vectors.shape[0], LANES)
     ERR = np.empty(shape, np.float32)
     AZ = np.empty(shape, np.float32)
