@@ -919,12 +919,20 @@ class MainWindow(QMainWindow):
         self.scene_context = scene if scene is not None else Scene()
         self.measurements = list(measurements)
         self.kept_settings = dict(kept)
-        self.animation.set_context(self.calibration, None if self.scene_context.empty else self.scene_context)
+        self._show_scene()
         self._update_units_label()
         self._update_scene_info()
 
+    def _show_scene(self) -> None:
+        """Give the calibration and scene to the animation, the scene to the pose view and the
+        result previews (every 3D view shows the scene)."""
+        scene = None if self.scene_context.empty else self.scene_context
+        self.animation.set_context(self.calibration, scene)
+        self.pose_panel.set_context(scene)
+        self.results.set_context(scene)
+
     def _context_changed(self) -> None:
-        self.animation.set_context(self.calibration, None if self.scene_context.empty else self.scene_context)
+        self._show_scene()
         self._update_units_label()
         self._update_scene_info()
         self._mark_dirty()

@@ -15,6 +15,17 @@ frame rate actually achieved (renders per second over the last second).
 
 Mouse on a preview: click selects, double-click chooses (adds to the sequence), drag orbits,
 wheel zooms (the orbit and zoom belong to that result until new results arrive).
+
+Forensic scene
+--------------
+:meth:`ResultsPanel.set_context` and :meth:`PosePanel.set_context` draw the project's scene
+(:class:`~sketchanim.storage.scene.Scene`: floor plans / photos on the ground, meshes) in the
+previews and the pose view. A result is not placed in the scene yet (only sequence blocks are,
+by the animation's placements), so the scene is shown relative to the ground under the figure:
+its origin is put at the matched frame's pelvis ``(x, z)`` on the clip's floor height, a pure
+translation (no turn), fixed while the window plays: "this pose, standing at the scene's origin"
+in the clip's own heading. Where a chosen block really stands is the animation view's business
+(its placements, :func:`~sketchanim.storage.scene.apply_context`).
 """
 
 from __future__ import annotations
@@ -41,6 +52,7 @@ from PyQt6.QtWidgets import (
 )
 
 from sketchanim.app.models.results_model import ResultsModel
+from sketchanim.core.skeleton import CANONICAL_INDEX
 from sketchanim.app.views3d import (
     FIGURE_COLOUR,
     MATCH_COLOUR,
@@ -127,6 +139,13 @@ class ResultTile(QFrame):
                            else "ResultTile { border: 3px solid transparent; }")
 
 
+def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
+    """Where a result's view puts the scene's origin: on the floor (height ``floor``, metres)
+    under the pelvis of ``pose`` ``[18, 3]``; ``[3]`` metres (see the module docstring)."""
+    pel = np.asarray(pose, np.float64)[CANONICAL_INDEX["pelvis"]]
+    return np.array([pel[0], float(floor), pel[2]])
+
+
 class _Preview:
     """Per-result playback state."""
 
@@ -139,6 +158,7 @@ class _Preview:
         self.highlight = max(1, int(round(HIGHLIGHT_S * result.fps)))
         self.frame = result.frame
         self.floor = floor_height(world)
+        self.origin = scene_origin(ref, self.floor)
 
     def frame_at(self, t: float) -> int:
         n = self.hi - self.lo + 1
@@ -224,6 +244,17 @@ class ResultsPanel(QWidget):
     def set_library(self, library) -> None:
         self.library = library
 
+    def set_context(self, scene=None) -> None:
+        """Draw ``scene`` (:class:`~sketchanim.storage.scene.Scene`, None or empty: nothing) in
+        every preview, under each result's figure (see the module docstring)."""
+        self.scene.set_context_scene(scene)
+        for i, p in enumerate(self._previews):
+            self.scene.set_tile_visible(i, p is not None)
+            if p is not None:
+                self.scene.place_context(i, p.origin)
+        self._dirty = True
+        self.tick(force=True)
+
     def _on_results(self) -> None:
         results = self.model.results[: self.n_previews]
         for i in range(self.n_previews):
@@ -245,6 +276,7 @@ class ResultsPanel(QWidget):
             tile.setVisible(True)
             self.scene.set_tile_visible(i, True)
             self.scene.set_ghost(i, world[r.frame])
+            self.scene.place_context(i, p.origin)
         n = len(self.model)
         if n:
             ms = f" in {self.model.elapsed_ms:.0f} ms" if self.model.elapsed_ms is not None else ""
@@ -422,6 +454,15 @@ class PosePanel(QWidget):
         self.library = library
         self.show_result(None)
 
+    def set_context(self, scene=None) -> None:
+        """Draw ``scene`` (:class:`~sketchanim.storage.scene.Scene`, None or empty: nothing)
+        around the figure, its origin on the floor under the matched pose (module docstring)."""
+        self.scene.set_context_scene(scene)
+        self.scene.set_tile_visible(0, self.result is not None)
+        if self.result is not None:
+            self.scene.place_context(0, scene_origin(self.world[self.result.frame], self.floor))
+        self.render()
+
     def window(self) -> tuple[int, int]:
         """Inclusive frames ``(from, to)`` of the window around the matched frame."""
         if self.result is None:
@@ -452,6 +493,7 @@ class PosePanel(QWidget):
         self.slider.setEnabled(True)
         self.add_button.setEnabled(True)
         self.scene.set_tile_visible(0, True)
+        self.scene.place_context(0, scene_origin(self.world[result.frame], self.floor))
         self._window_changed()
 
     def _window_changed(self, *_) -> None:

@@ -182,7 +182,8 @@ class TileScene:
     """One off-screen render window cut into ``rows x cols`` viewports ("tiles").
 
     Each tile has a moving :class:`StickFigure`, an optional ghost figure (the matched pose,
-    translucent) and a :class:`Ground`. :meth:`render` draws every tile in one render and
+    translucent), a :class:`Ground` and, once :meth:`set_context_scene` is given one, the forensic
+    scene's actors (moved by :meth:`place_context`). :meth:`render` draws every tile in one render and
     returns the image ``[rows * tile_h, cols * tile_w, 3]``; :meth:`tile_image` cuts one out.
 
     Parameters
@@ -215,6 +216,7 @@ class TileScene:
                 self.figures.append(StickFigure(self.plotter, line_width=line_width, point_size=point_size))
                 self.plotter.renderer.camera.parallel_projection = True
         self._visible = [True] * len(self.figures)
+        self._context_actors: list[list] = [[] for _ in self.figures]
         self.plotter.show(auto_close=False)
         self._closed = False
 
@@ -230,6 +232,8 @@ class TileScene:
         self._visible[i] = bool(on)
         self.figures[i].set_visible(on)
         self.grounds[i].set_visible(on)
+        for a in self._context_actors[i]:
+            a.SetVisibility(bool(on))
         if self.ghosts[i] is not None:
             self.ghosts[i].set_visible(on)
 
@@ -240,6 +244,42 @@ class TileScene:
         self.figures[i].set_colour(colour)
         pel = positions[CANONICAL_INDEX["pelvis"]]
         self.grounds[i].follow(pel[0], pel[2], floor)
+
+    def set_context_scene(self, scene) -> None:
+        """Draw a forensic scene (:class:`~sketchanim.storage.scene.Scene`: floor plans / photos
+        on ``y = 0``, meshes) in every tile; None or an empty scene removes it.
+
+        The geometry is read once and shared by the tiles: each tile has its own actors (so
+        each can be moved under its own figure by :meth:`place_context`) over the same data.
+        """
+        from sketchanim.storage.scene import image_plane, mesh_polydata
+
+        for i, actors in enumerate(self._context_actors):
+            for a in actors:
+                self.plotter.renderers[i].remove_actor(a, render=False)
+        self._context_actors = [[] for _ in self.figures]
+        if scene is None or (not scene.images and not scene.meshes):
+            return
+        items = []
+        for item in scene.images:
+            quad, tex = image_plane(item)
+            quad.points[:, 1] += 0.003  # just above the ground plane and its grid (y = 0 too)
+            items.append((quad, {"texture": tex, "lighting": False}))
+        for item in scene.meshes:
+            items.append((mesh_polydata(item), {"color": (0.62, 0.66, 0.72), "opacity": 0.55,
+                                                "smooth_shading": True}))
+        for i in range(self.n_tiles):
+            self.plotter.subplot(*divmod(i, self.cols))
+            for data, kw in items:
+                a = self.plotter.add_mesh(data, reset_camera=False, **kw)
+                a.SetVisibility(self._visible[i])
+                self._context_actors[i].append(a)
+
+    def place_context(self, i: int, origin) -> None:
+        """Draw tile ``i``'s scene with its origin at world ``origin`` ``[3]`` (metres; a translation)."""
+        o = tuple(float(v) for v in origin)
+        for a in self._context_actors[i]:
+            a.SetPosition(o)
 
     def set_ghost(self, i: int, positions: np.ndarray | None) -> None:
         g = self.ghosts[i]
