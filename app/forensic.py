@@ -40,6 +40,7 @@ from PyQt6.QtWidgets import (
 
 from sketchanim.core.calibrate import LIMBS, Calibration
 from sketchanim.core.skeleton import CANONICAL_NAMES
+from sketchanim.storage.atomic import atomic_write_bytes
 from sketchanim.storage.audit import AuditLog, AuditTamperedError, AuditVerification, audit_path
 
 GROUND = "ground"
@@ -98,6 +99,12 @@ class ProjectAudit:
         written first. A log that does not verify keeps them pending."""
         p = audit_path(project_path)
         if self.log is None or self.log.path != p:
+            old = self.log
+            if old is not None and old.verification.ok and Path(old.path).is_file():
+                # Save As: the project's history goes with it (a copy, so the hash chain runs on
+                # unbroken and replaces whatever log was at the new place).
+                p.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_bytes(p, Path(old.path).read_bytes())
             self.log = AuditLog.open(p, strict=False)
             self.verification = self.log.verification
         if not self.log.verification.ok:

@@ -277,3 +277,19 @@ def test_retrieved_only_marks_joins_and_hides_synthesised_frames(qtbot, window, 
     w.sequence.do("move", 1, w.sequence.blocks[0].end, label="close gap")
     assert w.timeline_view.set_retrieved_only(True) and w.animation.retrieved_only
     assert (w.animation.composed.provenance.kind == 0).all()
+
+
+def test_save_as_carries_the_audit_history_to_the_new_file(qtbot, window, tmp_path):
+    from sketchanim.storage.audit import audit_path, read_entries, verify
+
+    w = window
+    add_blocks(w)
+    first = w.save_project(tmp_path / "a" / "case.sketchanim")
+    before = read_entries(audit_path(first))
+    w.sequence.do("trim_start", 0, w.sequence.blocks[0].from_frame + 3, label="trim")
+    second = w.save_project(tmp_path / "b" / "case-copy.sketchanim")
+    after = read_entries(audit_path(second))
+    # The copy's log starts with the whole earlier history and goes on from it, unbroken.
+    assert [e["hash"] for e in after[: len(before)]] == [e["hash"] for e in before]
+    assert "timeline.trim_start" in actions(after[len(before):])
+    assert verify(audit_path(second)).ok
