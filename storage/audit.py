@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from .jsonvalues import json_default
 from .project import RecordingHistory
 
 __all__ = [
@@ -113,23 +114,7 @@ class AuditVerification:
 def canonical_json(obj: Any) -> str:
     """Keys sorted, no whitespace, non-ASCII kept, NaN refused: the text that is hashed."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False,
-                      default=_json_default)
-
-
-def _json_default(v):
-    import numpy as np
-
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, Path):
-        return str(v)
-    if hasattr(v, "items"):
-        return dict(v.items())
-    if isinstance(v, (tuple, set, frozenset)):
-        return list(v)
-    raise TypeError(f"{type(v).__name__} is not a JSON value")
+                      default=json_default)
 
 
 def entry_hash(entry: Mapping) -> str:

@@ -71,6 +71,7 @@ from sketchanim.core.sketch import SketchError
 from sketchanim.core.timeline import Block, History, Timeline, TimelineError
 
 from .atomic import atomic_write_text
+from .jsonvalues import json_default
 from .sketchfile import SketchFileError, sketch_from_dict
 
 PROJECT_FORMAT = "sketchanim.project/1"
@@ -739,23 +740,10 @@ class RecordingHistory(History):
 # ----------------------------------------------------------------------------- files
 
 
-def _json_default(v):
-    # numpy values in settings or a block's info (a matched frame, a curve) become plain JSON.
-    import numpy as np
-
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if hasattr(v, "items"):
-        return dict(v.items())
-    raise TypeError(f"{type(v).__name__} is not a JSON value")
-
-
 def _dumps(project: Project, base_dir, file: str) -> str:
     try:
         return json.dumps(project.to_dict(base_dir), indent=1, ensure_ascii=False, allow_nan=False,
-                          default=_json_default) + "\n"
+                          default=json_default) + "\n"
     except (TypeError, ValueError) as exc:
         raise ProjectError(file, None, f"cannot be written as JSON: {exc}") from None
 

@@ -60,6 +60,8 @@ from sketchanim.core.compose import KINDS, Composed
 from sketchanim.core.skeleton import CANONICAL_NAMES, CANONICAL_PARENTS
 from sketchanim.core.timeline import Timeline, plays_retrieved
 
+from .jsonvalues import json_default
+
 __all__ = [
     "Report",
     "ReportError",
@@ -965,7 +967,7 @@ def write_report(report: Report, out, *, pdf: bool = False, browser: str | None 
     p = Path(out)
     suffix = p.suffix.lower()
     if suffix == ".json":
-        text = json.dumps(report.document, indent=1, ensure_ascii=False, allow_nan=False, default=_json_default) + "\n"
+        text = json.dumps(report.document, indent=1, ensure_ascii=False, allow_nan=False, default=json_default) + "\n"
         return atomic_write_text(p, text)
     if suffix not in (".html", ".htm", ".pdf"):
         raise ReportError(f"{p}: unknown report format {suffix or '(no suffix)'} (use .html, .json or .pdf)")
@@ -983,11 +985,3 @@ def write_report(report: Report, out, *, pdf: bool = False, browser: str | None 
     return atomic_write_text(p, page)
 
 
-def _json_default(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, Path):
-        return str(v)
-    raise TypeError(f"{type(v).__name__} is not a JSON value")
