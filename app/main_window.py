@@ -253,6 +253,12 @@ class MainWindow(QMainWindow):
         self.sketch.mode_changed.connect(self._update_prompt)
         self.runner.finished.connect(self._query_done)
         self.runner.failed.connect(self._query_failed)
+        self.runner.warmed.connect(self._engine_ready)
+        self.engine_ready_s: float | None = None
+        # Compile the matching kernels while the person starts drawing: on a fresh installation
+        # that takes about half a minute, later runs load them from numba's cache at once.
+        QTimer.singleShot(0, self.runner.warm_up)
+        QTimer.singleShot(1500, self._engine_pending)
         self.results_model.selection_changed.connect(self._selection_changed)
         self.results.chosen.connect(self.add_result)
         self.results.rendered.connect(self._previews_rendered)
@@ -1060,6 +1066,17 @@ class MainWindow(QMainWindow):
         if self.choice is not None:
             return self.choice.user_path
         return self.library.path
+
+    def _engine_pending(self) -> None:
+        if self.engine_ready_s is None and self.runner.busy:
+            self.statusBar().showMessage(
+                "Preparing the matching engine (the first run after installation takes about half a minute)...")
+
+    def _engine_ready(self, seconds: float) -> None:
+        self.engine_ready_s = seconds
+        log.info("matching engine ready after %.1f s", seconds)
+        if seconds > 1.5:
+            self.statusBar().showMessage(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)", 8000)
 
     def set_library(self, library: Library) -> None:
         """Switch to another library (results and the sequence are cleared: clip ids differ)."""

@@ -31,6 +31,9 @@ from PyQt6.QtCore import QObject, QProcess, QRunnable, QThread, QThreadPool, pyq
 log = logging.getLogger("sketchanim.app")
 
 
+WARM_UP = -1  # the generation of the runner's warm-up request (never shown)
+
+
 @dataclass(frozen=True)
 class QueryRequest:
     generation: int
@@ -55,7 +58,10 @@ class _QueryTask(QRunnable):
 
         r = self.request
         try:
-            outcome = self.library.query(r.pose, r.top_k)
+            if r.generation == WARM_UP:
+                outcome = self.library.warm_up()
+            else:
+                outcome = self.library.query(r.pose, r.top_k)
         except (MatchError, Pose2DError) as exc:
             self._emit(self.signals.failed, r.generation, str(exc), True)
         except Exception as exc:  # reported to the user by the window, with the traceback logged
@@ -85,9 +91,12 @@ class QueryRunner(QObject):
         ``(generation, message, expected)``; ``expected`` for poses that cannot be matched yet
         (too few bones) rather than errors.
     busy_changed(bool)
+    warmed(float)
+        The warm-up (:meth:`warm_up`) finished after so many seconds.
     """
 
     finished = pyqtSignal(int, object)
+    warmed = pyqtSignal(float)
     failed = pyqtSignal(int, str, bool)
     busy_changed = pyqtSignal(bool)
 
@@ -118,6 +127,15 @@ class QueryRunner(QObject):
                 self.n_superseded += 1
             self._pending = req
 
+    def warm_up(self) -> None:
+        """Compile the matching kernels now, on the query thread (:meth:`Library.warm_up`).
+
+        Queries asked for meanwhile wait for it (they would wait for the compilation anyway);
+        its answer is not a result and goes to :attr:`warmed`, never to :attr:`finished`.
+        """
+        if self._running is None:
+            self._start(QueryRequest(WARM_UP, {}, 1))
+
     def _start(self, req: QueryRequest) -> None:
         self._running = req
         self.n_started += 1
@@ -134,11 +152,17 @@ class QueryRunner(QObject):
 
     def _on_done(self, generation: int, outcome) -> None:
         self._next()
-        self.finished.emit(generation, outcome)
+        if generation == WARM_UP:
+            self.warmed.emit(float(outcome))
+        else:
+            self.finished.emit(generation, outcome)
 
     def _on_failed(self, generation: int, message: str, expected: bool) -> None:
         self._next()
-        self.failed.emit(generation, message, expected)
+        if generation == WARM_UP:  # logged by the task; the person's own queries will report it
+            log.warning("matching warm-up failed: %s", message)
+        else:
+            self.failed.emit(generation, message, expected)
 
     def wait(self, msecs: int = 30000) -> bool:
         """Block until the pool is idle (for shutdown and tests)."""

@@ -351,6 +351,29 @@ class Library:
 
     # -- queries ----------------------------------------------------------------------------------
 
+    def warm_up(self) -> float:
+        """Prepare the matching kernels with one throw-away query of the rest pose seen from the front.
+
+        The staged search's numba kernels take about 28 s to compile on a 2-core machine
+        (``cache=True`` makes that once per installation and CPU; later processes load them in
+        well under a second). The window calls this on a worker thread as it opens, so that the
+        person's first strokes do not pay for it.
+
+        Returns
+        -------
+        float
+            Seconds taken; 0.0 when the library is empty (nothing to compile against).
+        """
+        if self._index is None:
+            return 0.0
+        from sketchanim.core.pose2d import from_points
+        from sketchanim.core.skeleton import CANONICAL
+
+        rest = CANONICAL.rest_positions()
+        t0 = time.perf_counter()
+        self.query(from_points(np.c_[rest[:, 0], -rest[:, 1]] * 100.0), top_k=1)
+        return time.perf_counter() - t0
+
     def query(self, pose: Pose2D | dict, top_k: int = DEFAULT_TOP_K, *, threads: int | None = None,
               curves: tuple | None = None, **search_kw) -> QueryOutcome:
         """Rank the clips for a 2D pose.

@@ -42,12 +42,21 @@ def mocap_db(tmp_path_factory, mocap):
     timeline tests)."""
     from sketchanim.storage.db import Database
     from sketchanim.storage.importer import import_paths
+    from sketchanim.storage.library import Library
 
     path = tmp_path_factory.mktemp("library") / "library.sqlite"
     with Database.open(path) as db:
         report = import_paths(db, [str(mocap / f) for f in MOCAP_SUBSET], jobs=1)
         assert [o.status for o in report.outcomes] == ["imported"] * len(MOCAP_SUBSET), \
             [o.reason for o in report.failed]
+    # Compile the matching kernels here, once: on a fresh numba cache that takes about half a
+    # minute, which would otherwise land inside whichever window test queries first (and its
+    # timeouts are about the window, not the compiler).
+    lib = Library(path)
+    try:
+        lib.warm_up()
+    finally:
+        lib.close()
     return path
 
 
