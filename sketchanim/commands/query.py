@@ -10,12 +10,23 @@ each with a ``time``, is ONE multi-pose query (:func:`sketchanim.core.multipose.
 Eq. 6): its results are anchored at the first pose's frame and each lists every pose's matched
 ``frame``, ``time``, ``score`` and time ``weight`` under ``poses``; the document carries
 ``"poses": R``.
+
+With ``--poses`` the file is read one line at a time and every non-blank line gets exactly one
+answer line, in order, so that the answers can be zipped with the input: each document also
+carries ``"line"`` (the 1-based line number in the file). A line that cannot be answered (not
+JSON, not UTF-8, a pose that fails validation, a pose with no bone to match) is answered with
+``"error": "<message naming the file and line>"`` and empty ``results``, the same message goes to
+stderr, and the stream carries on with the next line. Exit status (as ``import``): 0 when every
+line was answered, 1 when some lines failed (each reported) or the file held no poses, 2 on a
+usage error.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import sys
 import time
 
 
@@ -45,23 +56,6 @@ def _queries(args, UserError):
     try:
         if args.pose:
             return [Pose2D.from_dict(_read_json(args.pose, UserError), where=args.pose)]
-        if args.poses:
-            out = []
-            try:
-                lines = open(args.poses, encoding="utf-8").read().splitlines()
-            except OSError as exc:
-                raise UserError(f"{args.poses}: cannot read ({exc.strerror or exc})") from None
-            for n, line in enumerate(lines, 1):
-                if not line.strip():
-                    continue
-                try:
-                    doc = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise UserError(f"{args.poses}: line {n}: not valid JSON ({exc.msg})") from None
-                out.append(Pose2D.from_dict(doc, where=f"{args.poses}: line {n}"))
-            if not out:
-                raise UserError(f"{args.poses}: no poses")
-            return out
     except Pose2DError as exc:
         raise UserError(str(exc)) from None
     from sketchanim.core import sketch as sk
@@ -105,12 +99,22 @@ def run(args: argparse.Namespace) -> int:
 
     if args.top < 1:
         raise UserError("--top must be at least 1")
-    queries = _queries(args, UserError)
+    if args.poses:
+        try:  # binary: each line is decoded on its own, so a bad byte fails that line only
+            stream = open(args.poses, "rb")
+        except OSError as exc:
+            raise UserError(f"{args.poses}: cannot read ({exc.strerror or exc})") from None
+        queries = None
+    else:
+        stream = None
+        queries = _queries(args, UserError)
     try:
         db = Database.open(args.db, create=False)
     except DatabaseError as exc:
+        if stream is not None:
+            stream.close()
         raise UserError(str(exc)) from None
-    with db:
+    with db, (stream or contextlib.nullcontext()):
         arrays = db.load_snapshots()
         if len(arrays) == 0:
             raise UserError(f"{db.path}: the database holds no snapshots (import some motion first)")
@@ -134,30 +138,115 @@ def run(args: argparse.Namespace) -> int:
                 cache[key] = db.clip_positions(int(clip_id))
             return cache[key]
 
+        def answer(q):
+            """(extra fields, MatchResult) of one query; raises MatchError / MultiPoseError."""
+            if isinstance(q, list):  # multi-pose (Eq. 6)
+                items = [mp.PoseItem(s.pose, s.time, s.motion, s.rotation) for s in q]
+                res = mp.search_multipose(index, items, args.top, world=world, fps=lambda c: fps[int(c)])
+                return {"poses": len(items)}, res
+            if isinstance(q, _SketchQuery) and (q.motion or q.rotation):  # Eq. 5
+                res = rr.search_curves(index, q.pose, args.top, world=world, fps=lambda c: fps[int(c)],
+                                       motion=q.motion, rotation=q.rotation, frames=frames)
+                return {"curves": {"motion": len(q.motion), "rotation": len(q.rotation)}}, res
+            pose = q.pose if isinstance(q, _SketchQuery) else q
+            return {}, M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
+
+        def records(res):
+            out = []
+            for rec in res.records():
+                info = clips[rec["clip_id"]]
+                out.append({"clip_id": rec["clip_id"], "source": info.source,
+                            **{k: v for k, v in rec.items() if k != "clip_id"}})
+            return out
+
+        if stream is not None:
+            return _run_stream(args.poses, stream, answer, records, UserError)
+
         for qi, q in enumerate(queries):
             t0 = time.perf_counter()
-            extra: dict = {}
             try:
-                if isinstance(q, list):  # multi-pose (Eq. 6)
-                    items = [mp.PoseItem(s.pose, s.time, s.motion, s.rotation) for s in q]
-                    res = mp.search_multipose(index, items, args.top, world=world, fps=lambda c: fps[int(c)])
-                    extra = {"poses": len(items)}
-                elif isinstance(q, _SketchQuery) and (q.motion or q.rotation):  # Eq. 5
-                    res = rr.search_curves(index, q.pose, args.top, world=world, fps=lambda c: fps[int(c)],
-                                           motion=q.motion, rotation=q.rotation, frames=frames)
-                    extra = {"curves": {"motion": len(q.motion), "rotation": len(q.rotation)}}
-                else:
-                    pose = q.pose if isinstance(q, _SketchQuery) else q
-                    res = M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
+                extra, res = answer(q)
             except (M.MatchError, mp.MultiPoseError) as exc:
                 raise UserError(f"query {qi}: {exc}") from None
             elapsed = (time.perf_counter() - t0) * 1e3
-            results = []
-            for rec in res.records():
-                info = clips[rec["clip_id"]]
-                rec = {"clip_id": rec["clip_id"], "source": info.source, **{k: v for k, v in rec.items() if k != "clip_id"}}
-                results.append(rec)
             doc = {"format": "sketchanim.matches/1", "query_index": qi, "elapsed_ms": round(elapsed, 2),
-                   **extra, "results": results}
-            print(json.dumps(doc) if (args.json or args.poses) else json.dumps(doc, indent=1))
+                   **extra, "results": records(res)}
+            print(json.dumps(doc) if args.json else json.dumps(doc, indent=1))
+    return 0
+
+
+MAX_LINE_BYTES = 1 << 20  # a pose line is well under 2 KB; a longer one is not read into memory
+
+
+def _lines(stream, limit: int = MAX_LINE_BYTES):
+    """The lines of binary ``stream``, each with at most ``limit`` bytes held in memory: a longer
+    line is consumed in ``limit``-sized pieces and yielded as ``None``."""
+    while True:
+        line = stream.readline(limit + 1)
+        if not line:
+            return
+        if len(line) > limit and not line.endswith(b"\n"):
+            while line and not line.endswith(b"\n"):
+                line = stream.readline(limit)
+            yield None
+        else:
+            yield line
+
+
+def _run_stream(path: str, stream, answer, records, UserError) -> int:
+    """Answer every non-blank line of the ``--poses`` file ``stream`` (opened binary), one
+    compact matches/1 line each, flushed as it is made; a bad line gets an ``error`` answer and
+    a stderr line, and the run goes on. Returns the exit status (1 when any line failed).
+
+    Nothing is kept per line (the input is read lazily, answers are written out), so memory
+    stays flat however long the stream is.
+    """
+    from sketchanim.core import match as M
+    from sketchanim.core import multipose as mp
+    from sketchanim.core.pose2d import Pose2D, Pose2DError
+
+    qi = failed = 0
+    for n, raw in enumerate(_lines(stream), 1):
+        if raw is not None and not raw.strip():
+            continue
+        where = f"{path}: line {n}"
+        t0 = time.perf_counter()
+        extra, results, error = {}, [], None
+        try:
+            if raw is None:
+                raise Pose2DError(f"{where}: longer than {MAX_LINE_BYTES:,} bytes (not a pose; skipped)")
+            try:
+                text = raw.decode("utf-8").strip()
+                if n == 1:
+                    text = text.removeprefix("\ufeff")  # a byte-order mark some editors write
+            except UnicodeDecodeError as exc:
+                raise Pose2DError(f"{where}: not UTF-8 text (byte {exc.start + 1}: {exc.reason})") from None
+            try:
+                doc = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise Pose2DError(f"{where}: not valid JSON (column {exc.colno}: {exc.msg})") from None
+            except RecursionError:  # [[[[...]]]] nested past the parser's stack
+                raise Pose2DError(f"{where}: not valid JSON (nested too deeply)") from None
+            pose = Pose2D.from_dict(doc, where=where)
+            try:
+                extra, res = answer(pose)
+            except (M.MatchError, mp.MultiPoseError) as exc:
+                raise Pose2DError(f"{where}: query {qi}: {exc}") from None
+            results = records(res)
+        except Pose2DError as exc:
+            error = str(exc)
+            failed += 1
+        out = {"format": "sketchanim.matches/1", "query_index": qi, "line": n,
+               "elapsed_ms": round((time.perf_counter() - t0) * 1e3, 2), **extra, "results": results}
+        if error is not None:
+            out["error"] = error
+            print(f"sketchanim query: {error}", file=sys.stderr, flush=True)
+        print(json.dumps(out), flush=True)
+        qi += 1
+    if qi == 0:
+        raise UserError(f"{path}: no poses")
+    if failed:
+        print(f"sketchanim query: {path}: {failed} of {qi} lines failed (each answered with an 'error')",
+              file=sys.stderr, flush=True)
+        return 1
     return 0
