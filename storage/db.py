@@ -70,6 +70,23 @@ class AlreadyPresentError(DatabaseError):
     """A source with this content hash is already in the database."""
 
 
+class DatabaseLockedError(DatabaseError):
+    """Another process held the database's write lock for longer than the busy timeout; the
+    message names the file and what was not done (nothing of it was written)."""
+
+
+#: Seconds a write waits for another process's write lock (SQLite's busy timeout).
+BUSY_TIMEOUT_S = 30.0
+
+
+def _is_busy(exc: BaseException) -> bool:
+    """SQLITE_BUSY / SQLITE_LOCKED (any extended code), e.g. "database is locked"."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    if code is not None:
+        return code & 0xFF in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED)
+    return "locked" in str(exc) or "busy" in str(exc)
+
+
 def default_path() -> Path:
     """``$SKETCHANIM_DB`` if set, else ``<data dir>/library.sqlite`` (:func:`paths.data_dir`)."""
     env = os.environ.get("SKETCHANIM_DB")
@@ -392,14 +409,16 @@ class Database:
     killed mid-import leaves the database as it was after the last committed file.
     """
 
-    def __init__(self, path: Path, db: sqlite_utils.Database):
+    def __init__(self, path: Path, db: sqlite_utils.Database, timeout: float = BUSY_TIMEOUT_S):
         self.path = Path(path)
         self.db = db
+        self.timeout = float(timeout)
 
     # ------------------------------------------------------------------ opening
 
     @classmethod
-    def open(cls, path: str | os.PathLike | None = None, *, create: bool = True, max_version: int | None = None) -> "Database":
+    def open(cls, path: str | os.PathLike | None = None, *, create: bool = True, max_version: int | None = None,
+             timeout: float = BUSY_TIMEOUT_S) -> "Database":
         """Open (and migrate) the database at ``path`` (default: :func:`default_path`).
 
         Parameters
@@ -409,6 +428,9 @@ class Database:
             :class:`DatabaseNotFoundError`.
         max_version : int, optional
             Migrate only up to this schema version (for tests of migrations).
+        timeout : float
+            Seconds every write (and the migration at opening) waits for another process's
+            write lock before it fails with :class:`DatabaseLockedError`.
 
         Raises
         ------
@@ -416,6 +438,9 @@ class Database:
             The file is not a sketchanim database (or not SQLite at all).
         SchemaTooNewError
             It was written by a newer sketchanim.
+        DatabaseLockedError
+            A migration (or switching a new file to WAL) needed the write lock, and another
+            process held it for ``timeout`` seconds.
         """
         path = Path(default_path() if path is None else path)
         if not path.exists():
@@ -425,31 +450,37 @@ class Database:
         elif path.is_dir():
             raise DatabaseError(f"{path}: is a folder, not a database file")
         try:
-            conn = sqlite3.connect(str(path), timeout=30.0)
+            conn = sqlite3.connect(str(path), timeout=timeout)
             db = sqlite_utils.Database(conn)
             db.execute("PRAGMA foreign_keys = ON")
             db.enable_wal()
             # WAL + NORMAL: a killed process never corrupts the file and loses at most the
             # transaction in flight (only an OS crash can lose recent commits).
             db.execute("PRAGMA synchronous = NORMAL")
-            self = cls(path, db)
+            self = cls(path, db, timeout)
             self._migrate(SCHEMA_VERSION if max_version is None else max_version)
         except sqlite3.DatabaseError as exc:
+            if _is_busy(exc):
+                conn.close()
+                raise DatabaseLockedError(
+                    f"{path}: locked by another process (database is locked: no write lock within "
+                    f"{timeout:g} s); it was not opened (its schema could not be checked or upgraded)"
+                ) from exc
             if path.exists() and not (os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)):
                 # A read-only file or folder (e.g. a library on a read-only share): open for
                 # reading; every write then fails with a DatabaseError naming the file.
-                return cls._open_read_only(path, exc)
+                return cls._open_read_only(path, exc, timeout)
             raise DatabaseError(f"{path}: not a usable sketchanim database ({exc})") from exc
         return self
 
     @classmethod
-    def _open_read_only(cls, path: Path, first: Exception) -> "Database":
+    def _open_read_only(cls, path: Path, first: Exception, timeout: float = BUSY_TIMEOUT_S) -> "Database":
         # mode=ro still needs to create the WAL index next to the file; immutable=1 does not
         # (nothing else can be writing where nobody may write).
         for query in ("mode=ro", "immutable=1"):
             try:
                 conn = sqlite3.connect(f"{path.resolve().as_uri()}?{query}", uri=True)
-                self = cls(path, sqlite_utils.Database(conn))
+                self = cls(path, sqlite_utils.Database(conn), timeout)
                 version = self.schema_version
             except sqlite3.DatabaseError:
                 continue
@@ -515,7 +546,7 @@ class Database:
         return {k: json.loads(v) for k, v in self.db.execute("SELECT key, value FROM settings").fetchall()}
 
     def set_setting(self, key: str, value) -> None:
-        with self.db.atomic():
+        with self._write_transaction(f"setting {key!r} was not changed"):
             self.db["settings"].upsert({"key": key, "value": json.dumps(value)}, pk="key")
 
     def snapshot_thresholds(self) -> tuple[float, float]:
@@ -526,11 +557,16 @@ class Database:
     def set_snapshot_thresholds(self, mean_deg: float, max_deg: float, *, rebuild: bool = True) -> int:
         """Store new thresholds and (by default) recompute every clip's snapshots with them.
 
-        Returns the new total number of snapshots. One transaction.
+        Returns the new total number of snapshots. One transaction (``BEGIN IMMEDIATE``).
+
+        Raises
+        ------
+        DatabaseLockedError
+            Another process held the write lock for the busy timeout: nothing changed.
         """
         if not (mean_deg > 0 and max_deg > 0):
             raise ValueError(f"thresholds must be positive, got mean {mean_deg}, max {max_deg}")
-        with self.db.atomic():
+        with self._write_transaction("the snapshot thresholds were not changed and no snapshot was rebuilt"):
             self.set_setting("snapshot_mean_deg", float(mean_deg))
             self.set_setting("snapshot_max_deg", float(max_deg))
             if rebuild:
@@ -564,13 +600,8 @@ class Database:
         same sha256 is already stored (nothing is written then).
         """
         sha = prepared.source["sha256"]
-        try:
-            return self._add_prepared(prepared, sha)
-        except sqlite3.OperationalError as exc:  # disk full, read-only, locked past the timeout
-            raise DatabaseError(f"{self.path}: cannot write ({exc}); the database is as it was before this file") from exc
-
-    def _add_prepared(self, prepared: PreparedClip, sha: str) -> int:
-        with self._write_transaction():
+        # disk full, read-only, locked past the timeout: a DatabaseError (DatabaseLockedError)
+        with self._write_transaction("the database is as it was before this file"):
             if self.has_source(sha):
                 raise AlreadyPresentError(f"{prepared.source['path']}: already imported (sha256 {sha[:12]}...)")
             source_id = self.db["sources"].insert(dict(prepared.source, imported_at=_now())).last_pk
@@ -584,29 +615,47 @@ class Database:
         return int(clip_id)
 
     @contextlib.contextmanager
-    def _write_transaction(self):
+    def _write_transaction(self, not_done: str):
         """``BEGIN IMMEDIATE`` ... ``COMMIT``: the write lock is taken first, waiting up to the
-        connection's timeout for another process's transaction. (A deferred ``BEGIN`` that reads
-        first and then writes fails at once with "database is locked" while another process
-        holds the lock: SQLite cannot wait there without risking a deadlock.)"""
+        busy timeout for another process's transaction. (A deferred ``BEGIN`` that reads first
+        and then writes fails at once with "database is locked" while another process holds the
+        lock, or as soon as that process commits: SQLite cannot wait there without risking a
+        deadlock, and the reader's snapshot is stale.) Every write method goes through here.
+
+        SQLite's operational errors become a :class:`DatabaseError` naming the file and
+        ``not_done`` (what the rolled-back transaction did not do): :class:`DatabaseLockedError`
+        for a lock held past the timeout, plain :class:`DatabaseError` for disk full, read-only
+        and the like.
+        """
         conn = self.db.conn
-        if conn.in_transaction:  # nested in a caller's transaction: a savepoint
+        if conn.in_transaction:  # nested in a caller's transaction: a savepoint (the caller maps errors)
             with self.db.atomic():
                 yield
             return
-        conn.execute("BEGIN IMMEDIATE")
         try:
-            yield
-        except BaseException:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
-            raise
-        try:
-            conn.execute("COMMIT")
-        except BaseException:  # e.g. disk full while committing
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
-            raise
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield
+            except BaseException:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+            try:
+                conn.execute("COMMIT")
+            except BaseException:  # e.g. disk full while committing
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+        except sqlite3.OperationalError as exc:
+            raise self._write_error(exc, not_done) from exc
+
+    def _write_error(self, exc: sqlite3.OperationalError, not_done: str) -> DatabaseError:
+        if _is_busy(exc):
+            return DatabaseLockedError(
+                f"{self.path}: locked by another process (database is locked: no write lock within "
+                f"{self.timeout:g} s); {not_done}"
+            )
+        return DatabaseError(f"{self.path}: cannot write ({exc}); {not_done}")
 
     def add_clip(self, clip: CanonicalClip, *, sha256: str, **kwargs) -> int:
         """Prepare (see :func:`prepare_clip`, with this database's thresholds) and write ``clip``."""
@@ -628,16 +677,22 @@ class Database:
         _write_packed(self.db, clip_id, frames, body, yaw, pelvis)
 
     def remove_source(self, source_id: int) -> None:
-        """Delete a source with its clips, arrays and snapshots (one transaction)."""
-        with self.db.atomic():
+        """Delete a source with its clips, arrays and snapshots (one transaction).
+
+        Raises :class:`DatabaseLockedError` (nothing deleted) when another process holds the
+        write lock past the busy timeout."""
+        with self._write_transaction(f"source {int(source_id)} was not removed"):
             self.db.execute("DELETE FROM sources WHERE id = ?", [int(source_id)])
 
     def remove_library(self, library: str) -> int:
         """Delete every source whose clips are all in ``library`` (e.g. to reinstall the starter
-        library after its sampler changed); returns how many sources went. One transaction."""
+        library after its sampler changed); returns how many sources went. One transaction.
+
+        Raises :class:`DatabaseLockedError` (nothing deleted) when another process holds the
+        write lock past the busy timeout."""
         if library not in LIBRARIES:
             raise ValueError(f"library must be one of {LIBRARIES}, got {library!r}")
-        with self.db.atomic():
+        with self._write_transaction(f"the {library!r} library was not removed"):
             ids = [
                 r[0]
                 for r in self.db.execute(
