@@ -28,3 +28,22 @@ def screenshots() -> Path:
     """Folder where UI and render tests save images for review."""
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     return SCREENSHOTS
+
+
+@pytest.fixture(scope="session")
+def cmu_zip(mocap) -> bytes:
+    """A zip laid out like CMU's ``allasfamc.zip``, of a few shared mocap files (``_range_server``)."""
+    from _range_server import build_cmu_zip
+
+    return build_cmu_zip(mocap)
+
+
+@pytest.fixture
+def server(cmu_zip):
+    """A 127.0.0.1 HTTP server with Range support (``_range_server.RangeServer``) serving
+    ``cmu_zip`` as ``allasfamc.zip``."""
+    from _range_server import RangeServer
+
+    srv = RangeServer({"allasfamc.zip": cmu_zip})
+    yield srv
+    srv.close()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from _range_server import CMU_SUBSET, RangeServer, build_cmu_zip, refused_url
+from _range_server import CMU_SUBSET, RangeServer, refused_url
 from sketchanim.cli import main
 from sketchanim.storage.db import Database
 from sketchanim.storage.download import CMU_ACKNOWLEDGEMENT, CMU_TERMS, manifest_path, part_path
@@ -40,17 +40,6 @@ def clip_frames(db: Path) -> dict[str, int]:
     with Database.open(db, create=False) as d:
         return {Path(c.source).stem: c.n_frames for c in d.clips()}
 
-
-@pytest.fixture(scope="module")
-def cmu_zip(mocap) -> bytes:
-    return build_cmu_zip(mocap)
-
-
-@pytest.fixture
-def server(cmu_zip):
-    srv = RangeServer({NAME: cmu_zip})
-    yield srv
-    srv.close()
 
 
 @pytest.fixture(scope="module")

@@ -15,23 +15,12 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from _range_server import CMU_SUBSET, RangeServer, build_cmu_zip, refused_url  # noqa: E402
+from _range_server import CMU_SUBSET, refused_url  # noqa: E402
 
 from sketchanim.storage import download as dl  # noqa: E402
 
 NAME = "allasfamc.zip"
 
-
-@pytest.fixture(scope="session")
-def cmu_zip(mocap) -> bytes:
-    return build_cmu_zip(mocap)
-
-
-@pytest.fixture
-def server(cmu_zip):
-    srv = RangeServer({NAME: cmu_zip})
-    yield srv
-    srv.close()
 
 
 def no_sleep(record):
