@@ -21,8 +21,15 @@ Memory: numba's TBB threading layer leaked ~7 KB per parallel kernel launch (RSS
 1,000 queries); ``sketchanim/core/__init__.py`` now prefers OpenMP. ``NUMBA_THREADING_LAYER=tbb
 python bench/load.py --skip-import --queries 2000`` shows the leak again.
 
+  The gaps are split into those while the worker imports and the one gap that holds the end
+  of the import on the UI thread (``MainWindow._import_finished``: the library reload), with
+  the longest gaps and when they happened, the load average and the CPU the process got, and
+  the per-frame costs extrapolated to ``--extrapolate`` frames (default 4,000,000: the issue's
+  case, ~12 GB of BVH and ~2 GB of database, for when running it is not feasible).
+
 Usage: python bench/load.py [--queries 10000] [--files 8] [--import-frames 400000] [--skip-queries]
-       [--skip-import] [--data ../shared/mocap]
+       [--skip-import] [--data ../shared/mocap] [--extrapolate 4000000] [--keep]
+The scratch folder (import set, databases) is deleted at the end unless ``--keep``.
 Runs on Qt's offscreen platform unless QT_QPA_PLATFORM says otherwise.
 """
 
@@ -31,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -274,6 +282,7 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
             w.sketch.clear()
 
     ticks: list[float] = []
+    t_done: list[float] = []
     timer = QTimer()
     timer.setTimerType(Qt.TimerType.PreciseTimer)
     timer.setInterval(10)
@@ -282,7 +291,10 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
     done = {}
     t0 = time.perf_counter()
     worker = w.start_import(paths, jobs=jobs)
-    worker.finished_report.connect(lambda rep, cancelled, err: done.update(report=rep, cancelled=cancelled, error=err))
+    # connected after MainWindow's own slot: this runs once _import_finished has returned
+    worker.finished_report.connect(lambda rep, cancelled, err: (t_done.append(time.perf_counter()),
+                                                                done.update(report=rep, cancelled=cancelled, error=err)))
+    cpu0, main0 = time.process_time(), time.thread_time()
     timer.start()
     last_stroke = time.perf_counter()
     while not done and time.perf_counter() - t0 < timeout_s:
@@ -294,12 +306,28 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
             stroke()
             last_stroke = time.perf_counter()
         time.sleep(0.001)
-    timer.stop()
     seconds = time.perf_counter() - t0
+    t_tail = time.perf_counter()
+    while time.perf_counter() - t_tail < 0.5:  # the tick after the finish handler closes its gap
+        app.processEvents()
+        time.sleep(0.001)
+    timer.stop()
+    cpu, main_cpu = time.process_time() - cpu0, time.thread_time() - main0
     worker.wait(60000)
     app.processEvents()
-    gaps = np.diff(np.array(ticks)) * 1e3 if len(ticks) > 1 else np.zeros(0)
-    out = {"gaps_ms": gaps, "progress": progress, "strokes": strokes, "seconds": seconds,
+    tk = np.array(ticks)
+    gaps = np.diff(tk) * 1e3 if len(ticks) > 1 else np.zeros(0)
+    # gaps that ended before the finish signal was handled: the import itself; the gap that
+    # spans it holds _import_finished (progress dialog closed, library reloaded on the UI thread)
+    td = t_done[0] if t_done else np.inf
+    ends = tk[1:] if len(tk) > 1 else np.zeros(0)
+    during = gaps[ends < td]
+    spans = np.nonzero((tk[:-1] < td) & (ends >= td))[0] if len(tk) > 1 else []
+    finish = float(gaps[spans[0]]) if len(spans) else float("nan")
+    order = np.argsort(gaps)[::-1][:5]
+    top = [(float(gaps[i]), float(tk[i] - t0)) for i in order]
+    out = {"gaps_ms": gaps, "gaps_during_ms": during, "finish_gap_ms": finish, "top_gaps": top,
+           "progress": progress, "strokes": strokes, "seconds": seconds, "cpu_s": cpu, "main_cpu_s": main_cpu,
            "paint_count": paints[0], "window": w, "library": lib, **done}
     return out
 
@@ -321,8 +349,30 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-queries", action="store_true")
     ap.add_argument("--skip-import", action="store_true")
     ap.add_argument("--data", type=Path, default=REPO.parent / "shared" / "mocap")
+    ap.add_argument("--extrapolate", type=int, default=4_000_000, help="frames to extrapolate the import figures to")
+    ap.add_argument("--keep", action="store_true", help="keep the scratch folder (import set, databases)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="sketchanim-load-"))
+    try:
+        return _main(args, tmp)
+    finally:
+        if args.keep:
+            print(f"scratch folder kept: {tmp}")
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "?"
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+
+
+def _main(args, tmp: Path) -> int:
+    print(f"commit {_commit()}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; "
+          f"nice {os.nice(0)}; {os.cpu_count()} CPUs")
     os.environ["SKETCHANIM_DATA_DIR"] = str(tmp / "data")
     os.environ["SKETCHANIM_DB"] = str(tmp / "never-used.sqlite")
 
@@ -357,8 +407,25 @@ def main(argv=None) -> int:
         rep = r.get("report")
         print(f"import through MainWindow.start_import: {r['seconds']:.0f} s, {frames / r['seconds']:,.0f} frames/s, "
               f"{len(rep.imported) if rep else '?'} imported, error {r.get('error')!r}")
+        print(f"CPU: process {r['cpu_s']:.0f} s ({100 * r['cpu_s'] / r['seconds']:.0f}% of one core), main thread "
+              f"{r['main_cpu_s']:.1f} s; load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         print(f"event loop (10 ms timer, {st['n']:,} ticks): max gap {st['max']:.1f} ms, p99 {st['p99']:.1f} ms, "
               f"median {st['p50']:.1f} ms; gaps > 100 ms: {int((r['gaps_ms'] > 100).sum())}")
+        d = r["gaps_during_ms"]
+        if len(d):
+            sd = gap_stats(d)
+            print(f"  while importing ({sd['n']:,} ticks): max {sd['max']:.1f} ms, p99 {sd['p99']:.1f} ms, median "
+                  f"{sd['p50']:.1f} ms; > 100 ms: {int((d > 100).sum())}, > 500 ms: {int((d > 500).sum())}")
+        print(f"  the gap holding the end of the import (MainWindow._import_finished, library reload): "
+              f"{r['finish_gap_ms']:.1f} ms")
+        print("  longest gaps (ms at s): " + ", ".join(f"{g:.0f} at {t:.1f}" for g, t in r["top_gaps"]))
+        n = args.extrapolate
+        k = n / frames
+        print(f"per frame: {1e6 * r['seconds'] / frames:.0f} us wall, {1e6 * r['cpu_s'] / frames:.0f} us CPU; "
+              f"at this rate {n:,} frames would take {k * r['seconds'] / 60:.0f} min of import "
+              f"(~{k * len(files):,.0f} files), the finish gap (linear in the library's snapshots) "
+              f"~{k * r['finish_gap_ms'] / 1e3:.1f} s (compare two sizes to see whether the gaps while "
+              f"importing grow with the database)")
         print(f"progress dialog updates: {len(r['progress'])} (last value {r['progress'][-1][1] if r['progress'] else None}); "
               f"strokes recorded mid-import: {sum(b == a + 1 for a, b in r['strokes'])}/{len(r['strokes'])}; "
               f"canvas paints: {r['paint_count']}")
