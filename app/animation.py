@@ -20,9 +20,13 @@ playhead at its matched frame from the camera the matcher estimated for the sket
 (``block.info["camera"]``, kept when the result was chosen).
 
 Forensic context (:meth:`AnimationPanel.set_context`): the project's calibration and block
-placements are applied to the composition (:func:`sketchanim.storage.scene.apply_context`, what
-an export of the project applies), so :attr:`AnimationPanel.composed` is what is exported and
-measured; the scene's floor plans / photos (textured on ``y = 0``) and meshes are drawn around the
+placements are applied to the composition (:func:`sketchanim.storage.scene.compose_in_context`,
+what an export of the project applies: every placed block lands where it is placed, the joins
+into placed blocks absorb the difference), so :attr:`AnimationPanel.composed` is what is exported
+and measured; an adjacent join that jumps to a placement is named in the info line, and in
+retrieved-frames-only mode a placement that would need synthesised frames is shown relaxed with
+the reason (:attr:`AnimationPanel.refusal`; :func:`sketchanim.storage.export.export` refuses
+such a composition); the scene's floor plans / photos (textured on ``y = 0``) and meshes are drawn around the
 figure. With :attr:`AnimationPanel.retrieved_only` on, synthesised frames (blends,
 interpolation, resampling) are not shown: the figure is hidden and the view says which frames
 are missing.
@@ -102,6 +106,7 @@ class AnimationPanel(QWidget):
         self.positions = np.zeros((0, 18, 3), np.float32)
         self.motions = ClipMotions(library)
         self.composed: Composed | None = None
+        self.refusal: str | None = None
         self.calibration = None
         self.scene_context = None
         self.retrieved_only = False
@@ -226,14 +231,26 @@ class AnimationPanel(QWidget):
         timeline = self.sequence.timeline
         self.error = None
         self.composed = None
+        self.refusal = None
         if len(timeline):
-            try:
-                self.composed = self.motions.compose(timeline)
-                settings = self._context_settings()
-                if settings:
-                    from sketchanim.storage.scene import apply_context
+            from dataclasses import replace
 
-                    self.composed = apply_context(self.composed, settings)
+            from sketchanim.core.timeline import RetrievedOnlyError
+            from sketchanim.storage.scene import compose_in_context
+
+            settings = self._context_settings()
+            try:
+                try:
+                    self.composed = compose_in_context(timeline, self.motions, settings, cache=self.motions.cache)
+                except RetrievedOnlyError as exc:
+                    if not timeline.retrieved_only or "placed" not in str(exc):
+                        raise
+                    # A placement that retrieved frames cannot join: shown (relaxed) so the
+                    # investigator sees where it jumps, refused for export, said in the info line.
+                    self.refusal = str(exc)
+                    self.composed = replace(compose_in_context(timeline.with_retrieved_only(False), self.motions,
+                                                               settings, cache=self.motions.cache),
+                                            refusal=self.refusal)
             except (TimelineError, KeyError, ValueError) as exc:
                 self.composed = None
                 self.error = f"Cannot play the sequence: {exc.args[0] if isinstance(exc, KeyError) and exc.args else exc}"
@@ -263,8 +280,14 @@ class AnimationPanel(QWidget):
         synth = ", ".join(f"{int(c)} {k}" for k, c in zip(KINDS[1:], kinds[1:]) if c)
         units = (f"; calibrated: subject {self.calibration.height_m:.3f} m, units metres"
                  if self.calibration is not None else "; uncalibrated (source skeleton), units metres")
+        jumps = [r for r in self.composed.placements if r.jumps]
         self.summary = (f"{len(timeline)} blocks, {n} frames at {self.fps:g} fps ({n / self.fps:.2f} s)"
-                        + (f"; synthesised: {synth}" if synth else "") + units)
+                        + (f"; synthesised: {synth}" if synth else "") + units
+                        + (f"; {len(self.composed.placements)} placed" if self.composed.placements else ""))
+        if self.refusal:
+            self.summary += f". NOT EXPORTABLE in retrieved-frames-only mode: {self.refusal}"
+        elif jumps:
+            self.summary += ". " + "; ".join(r.describe() for r in jumps)
         self.info.setText(self.summary)
         self.frame = min(self.frame, n - 1)
         self.composed_changed.emit()

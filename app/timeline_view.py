@@ -356,7 +356,10 @@ class TimelineView(QWidget):
 
     def synthesis_marks(self, tl: Timeline | None = None) -> list[tuple[str, float, float]]:
         """``(kind, t0, t1)`` seconds of every join (gap, overlap, nested) and resampled block
-        of ``tl`` (default the shown timeline) that needs synthesised frames."""
+        of ``tl`` (default the shown timeline) that needs synthesised frames, and (kind
+        ``placement``, at the block's start) every placed block of the current composition that
+        the block before it cannot reach without synthesised frames (see
+        :class:`sketchanim.core.compose.PlacementReport`)."""
         from sketchanim.core.timeline import plays_retrieved
 
         tl = self.shown if tl is None else tl
@@ -371,6 +374,12 @@ class TimelineView(QWidget):
             b = tl.blocks[k]
             if not plays_retrieved(b, lay.count[k], lay.fps):
                 out.append(("resampled", float(b.start), float(b.end)))
+        c = self.composed
+        if c is not None and c.timeline.blocks == tl.blocks:
+            for r in c.placements:
+                if r.needs_synthesis and (tl.retrieved_only or r.jumps):
+                    t = float(tl.blocks[r.block].start)
+                    out.append(("placement", t, t))
         return out
 
     def _paint_synthesis_marks(self, p: QPainter, tl: Timeline, h: int) -> None:

@@ -27,7 +27,7 @@ from .skeleton import CANONICAL_INDEX, N_CANONICAL, Motion, Skeleton
 from .snapshots import _LEG_CHAINS, _SPINE_CHAIN, stature
 
 __all__ = ["LIMBS", "Calibration", "CalibrationError", "calibrate", "calibrated_skeleton", "limb_lengths",
-           "STATURE_DEFINITION"]
+           "root_scale", "STATURE_DEFINITION"]
 
 STATURE_DEFINITION = (
     "sum of the bone lengths pelvis-spine_lower-spine_upper-collar-neck-head plus the mean over both legs of "
@@ -156,6 +156,14 @@ def calibrated_skeleton(skeleton: Skeleton, calibration: Calibration) -> Skeleto
                 if j not in stated:
                     off[j] *= t
     return Skeleton(skeleton.names, skeleton.parents, off, skeleton.orders)
+
+
+def root_scale(skeleton: Skeleton, calibration: Calibration) -> float:
+    """The factor :func:`calibrate` multiplies root translations by: the calibrated skeleton's
+    rest leg height over ``skeleton``'s (so a position ``p / root_scale`` before calibrating is
+    ``p`` after it, up to float rounding)."""
+    sk = calibrated_skeleton(skeleton, calibration)
+    return _leg_height(sk) / max(_leg_height(skeleton), 1e-12)
 
 
 def calibrate(motion: Motion, calibration: Calibration) -> Motion:

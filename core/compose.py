@@ -18,6 +18,22 @@ on the grid of :meth:`~sketchanim.core.timeline.Timeline.layout` (the first bloc
    the stream's frame at that time; across a gap (or between adjacent blocks), the stream's
    last frame carried on by the mean of the two ends' velocities (root velocity and heading
    rate, each averaged over :data:`VELOCITY_WINDOW_S`) for the gap's duration.
+
+   **Placements** (``placements``: where the subject stood in a scene) override the pivot. A
+   placement refers to the block's *first frame* (source frame ``from_frame``, the block's
+   first sample): the block is turned about +Y and moved on the ground, rigidly, so that at
+   that frame its root is at the stated ``(x, z)`` and its heading is ``facing_deg`` (its
+   ``yaw_deg`` is then not used; its height stays the source's). The earliest placed block in
+   time is the *anchor*: every frame composed before it (the unplaced blocks leading to it and
+   their joins) is turned and moved rigidly with it, so nothing before it jumps. Any later
+   placed block lands where it is placed whatever the stream before it did: the join into it
+   absorbs the difference between the placement and where the pivot would have put it
+   (:class:`PlacementReport` ``offset_m`` / ``offset_deg``): a gap is interpolated towards the
+   placed block (step 3; its frames are ``interpolated``), an overlap is blended (``blend``),
+   and an adjacent join has no frame to absorb it, so the animation jumps there (reported, and
+   with ``timeline.retrieved_only`` an offset above :data:`PLACEMENT_TOLERANCE_M` /
+   :data:`PLACEMENT_TOLERANCE_DEG` raises :class:`RetrievedOnlyError`: honouring it would need
+   synthesised frames). Blocks after a placed one follow it by the pivot.
 3. **Join**: an overlap is blended frame by frame, ``w = smoothstep((j + 1) / (L + 1))`` over its
    ``L`` frames, slerp per joint and lerp of the root; a block lying inside the stream is
    blended in and out (``w`` rises to the middle and falls); a gap of ``G`` frames is
@@ -34,16 +50,16 @@ turns it into the ``sketchanim.provenance/1`` document of FORMATS.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
 from . import footlock, quat
 from .skeleton import N_CANONICAL, Motion, Skeleton, forward_kinematics
 from .snapshots import stature as _stature
-from .timeline import Block, Join, Layout, Timeline, TimelineError, plays_retrieved, same_rate
+from .timeline import Block, Join, Layout, RetrievedOnlyError, Timeline, TimelineError, plays_retrieved, same_rate
 
 __all__ = [
     "compose",
@@ -51,6 +67,10 @@ __all__ = [
     "FrameProvenance",
     "SourceRef",
     "BlendReport",
+    "BlockPlacement",
+    "PlacementReport",
+    "PLACEMENT_TOLERANCE_M",
+    "PLACEMENT_TOLERANCE_DEG",
     "KINDS",
     "PROVENANCE_FORMAT",
     "VELOCITY_WINDOW_S",
@@ -64,6 +84,10 @@ RETRIEVED, BLEND, INTERPOLATED, RESAMPLED = range(4)
 # Root velocity and heading rate at a join are averaged over this long: a walk's pelvis sways
 # about +-8 degrees per step, so an instantaneous rate would turn a long gap into a curve.
 VELOCITY_WINDOW_S = 0.25
+# A placement this close to where the match pivot puts a block needs no synthesised frame to
+# join it (about one frame of walking at 120 fps); further off, retrieved-only mode refuses it.
+PLACEMENT_TOLERANCE_M = 0.01
+PLACEMENT_TOLERANCE_DEG = 1.0
 
 
 def smoothstep(u):
@@ -140,6 +164,107 @@ class BlendReport:
     sliding_locked: np.ndarray
 
 
+@dataclass(frozen=True)
+class BlockPlacement:
+    """Where the subject is at the first frame of block ``block`` (listed order).
+
+    Attributes
+    ----------
+    block : int
+    position : (float, float)
+        Root's horizontal position ``(x, z)``, metres.
+    facing_deg : float
+        Heading about +Y (0 faces +Z, 90 faces +X: :func:`sketchanim.core.quat.yaw`).
+
+    Any object with these three attributes can be given to :func:`compose`
+    (``sketchanim.storage.scene.Placement`` is one).
+    """
+
+    block: int
+    position: tuple[float, float]
+    facing_deg: float
+
+
+@dataclass(frozen=True)
+class PlacementReport:
+    """How one placement was honoured by :func:`compose` (metres, degrees; world of the composition).
+
+    Attributes
+    ----------
+    block, frame : int
+        The placed block (listed order) and its first composed frame.
+    join : str
+        Kind of the join into the block (``adjacent``, ``gap``, ``overlap``, ``nested``), or
+        ``first`` for the first block in time.
+    anchor : bool
+        The earliest placed block: the frames before it were moved and turned with it.
+    stated_position, stated_facing_deg
+        The placement.
+    achieved_position, achieved_facing_deg
+        The block's first frame as placed (root ``(x, z)``, heading).
+    pivot_position, pivot_facing_deg : or None
+        Where the match pivot would have put that frame (None for the first block in time).
+    offset_m, offset_deg : float
+        Stated minus pivot (distance, wrapped angle): what the join into the block absorbs
+        (0 for an anchor: the frames before it move with it).
+    absorbed_by : (int, int) or None
+        Composed frames synthesised at the join that absorb the offset (gap or overlap);
+        None when none (first block, anchor with nothing before, adjacent join).
+    """
+
+    block: int
+    frame: int
+    join: str
+    anchor: bool
+    stated_position: tuple[float, float]
+    stated_facing_deg: float
+    achieved_position: tuple[float, float]
+    achieved_facing_deg: float
+    pivot_position: tuple[float, float] | None
+    pivot_facing_deg: float | None
+    offset_m: float
+    offset_deg: float
+    absorbed_by: tuple[int, int] | None
+
+    @property
+    def needs_synthesis(self) -> bool:
+        """Whether joining this placement to the block before it needs synthesised frames
+        (beyond :data:`PLACEMENT_TOLERANCE_M` / :data:`PLACEMENT_TOLERANCE_DEG` of the pivot)."""
+        return (not self.anchor and self.join != "first"
+                and (self.offset_m > PLACEMENT_TOLERANCE_M or abs(self.offset_deg) > PLACEMENT_TOLERANCE_DEG))
+
+    @property
+    def jumps(self) -> bool:
+        """An adjacent join that cannot absorb the offset: the animation jumps at ``frame``."""
+        return self.join == "adjacent" and self.needs_synthesis
+
+    def scaled(self, ratio: float) -> "PlacementReport":
+        """Positions and distances times ``ratio`` (a calibration's root scale); angles kept."""
+        from dataclasses import replace as _replace
+
+        def sc(p):
+            return None if p is None else (float(p[0]) * ratio, float(p[1]) * ratio)
+
+        return _replace(self, stated_position=sc(self.stated_position), achieved_position=sc(self.achieved_position),
+                        pivot_position=sc(self.pivot_position), offset_m=self.offset_m * ratio)
+
+    def describe(self) -> str:
+        """One line for messages and the report."""
+        s = (f"block {self.block} placed at ({self.stated_position[0]:.3f}, {self.stated_position[1]:.3f}) m "
+             f"facing {self.stated_facing_deg:.1f} deg")
+        if self.join == "first":
+            return s + " (the first block)"
+        if self.anchor:
+            return s + " (the anchor: the frames before it are moved and turned with it)"
+        s += (f", {self.offset_m:.3f} m and {self.offset_deg:+.1f} deg from where the match pivot puts it after "
+              f"the block before")
+        if self.absorbed_by is not None:
+            return s + f"; absorbed by the {self.join} frames {self.absorbed_by[0]}-{self.absorbed_by[1]}"
+        if self.jumps:
+            return s + f"; the join is adjacent, so the animation jumps at frame {self.frame}"
+        return s
+
+
 @dataclass(frozen=True, eq=False)
 class Composed:
     """A composed animation.
@@ -159,6 +284,14 @@ class Composed:
     contacts : bool array [F, 2]
         Foot contacts (left, right) of the composed frames.
     blends : tuple of BlendReport
+    placements : tuple of PlacementReport
+        One per placement given, in time order of their blocks.
+    motions, foot_lock, cache
+        What it was composed with (so that it can be composed again with other placements:
+        ``compose(c.timeline, c.motions, foot_lock=c.foot_lock, cache=c.cache, placements=...)``).
+    refusal : str or None
+        Set by a caller that composed a ``retrieved_only`` timeline relaxed, to show it: why
+        it must not be exported (:func:`sketchanim.storage.export.export` refuses it).
     """
 
     motion: Motion
@@ -168,6 +301,11 @@ class Composed:
     layout: Layout
     contacts: np.ndarray
     blends: tuple[BlendReport, ...]
+    placements: tuple[PlacementReport, ...] = ()
+    motions: Any = field(default=None, repr=False)
+    foot_lock: bool = True
+    cache: dict | None = field(default=None, repr=False)
+    refusal: str | None = None
 
     @property
     def fps(self) -> float:
@@ -304,6 +442,7 @@ def compose(
     *,
     foot_lock: bool = True,
     cache: dict | None = None,
+    placements: Iterable[Any] = (),
 ) -> Composed:
     """Evaluate ``timeline`` into one motion (see the module docstring for the method).
 
@@ -318,16 +457,22 @@ def compose(
     cache : dict, optional
         Keeps per-clip results (each clip's floor height, from the forward kinematics of the
         whole clip) between calls: pass the same dict when composing again after an edit.
+    placements : iterable of BlockPlacement (or objects with ``block``, ``position``, ``facing_deg``)
+        Where blocks start in the scene (see the module docstring, step 2); at most one per block.
 
     Raises
     ------
     RetrievedOnlyError
-        ``timeline.retrieved_only`` and a join or block needs synthesised frames.
+        ``timeline.retrieved_only`` and a join or block needs synthesised frames, or a
+        placement lies beyond the tolerance from where the pivot puts its block
+        (:attr:`PlacementReport.needs_synthesis`).
     TimelineError
-        An empty timeline, a missing motion, a window past its clip's end.
+        An empty timeline, a missing motion, a window past its clip's end, a placement of a
+        block the timeline does not have (or two of one block).
     """
     timeline.check()
     lay = timeline.layout()
+    placed = _placements(placements, len(timeline.blocks))
     fps = lay.fps
     resolve = _Resolver(motions)
     blocks = timeline.blocks
@@ -422,12 +567,41 @@ def compose(
         piece.rot[:, 0] = quat.mul(np.broadcast_to(q, piece.rot[:, 0].shape), piece.rot[:, 0])
         piece.root = quat.rotate(np.broadcast_to(q, piece.root.shape[:-1] + (4,)), piece.root) + d
 
-    # The first block keeps its root, turned by its yaw_deg about its first frame's root.
+    reports: list[PlacementReport] = []
+    anchored = False
+
+    def placement_turn(piece: _Piece, p) -> tuple[float, np.ndarray]:
+        """(theta, d) that put ``piece``'s first frame at placement ``p``."""
+        theta_q = math.radians(p.facing_deg) - float(quat.yaw(piece.rot[0, 0]))
+        r0 = quat.rotate(_qy(theta_q), piece.root[0])
+        return theta_q, np.array([p.position[0] - r0[0], 0.0, p.position[1] - r0[2]])
+
+    def report(k: int, p, piece: _Piece, join: str, anchor: bool, pivot, absorbed) -> None:
+        """After ``piece`` was turned by its placement ``p``."""
+        achieved = (float(piece.root[0, 0]), float(piece.root[0, 2]))
+        facing = math.degrees(float(quat.yaw(piece.rot[0, 0])))
+        if pivot is None or anchor:
+            off_m, off_deg = 0.0, 0.0
+        else:
+            off_m = math.hypot(p.position[0] - pivot[0][0], p.position[1] - pivot[0][1])
+            off_deg = (p.facing_deg - pivot[1] + 180.0) % 360.0 - 180.0
+        reports.append(PlacementReport(
+            k, int(lay.first[k]), join, anchor, (float(p.position[0]), float(p.position[1])), float(p.facing_deg),
+            achieved, facing, None if pivot is None else pivot[0], None if pivot is None else pivot[1],
+            off_m, off_deg, absorbed))
+
+    # The first block keeps its root, turned by its yaw_deg about its first frame's root (or
+    # goes where it is placed).
     k0 = lay.order[0]
     piece = realise(first, lay.count[k0])
-    theta = math.radians(first.yaw_deg)
-    c = np.array([piece.root[0, 0], 0.0, piece.root[0, 2]])
-    turn(piece, theta, c - quat.rotate(_qy(theta), c))
+    if k0 in placed:
+        turn(piece, *placement_turn(piece, placed[k0]))
+        report(k0, placed[k0], piece, "first", True, None, None)
+        anchored = True
+    else:
+        theta = math.radians(first.yaw_deg)
+        c = np.array([piece.root[0, 0], 0.0, piece.root[0, 2]])
+        turn(piece, theta, c - quat.rotate(_qy(theta), c))
     place(piece, lay.first[k0])
     stream_end = lay.first[k0] + lay.count[k0] - 1
 
@@ -451,7 +625,37 @@ def compose(
             target = root[stream_end] + T * (v_s + quat.rotate(q, v_n)) / 2
             d = target - quat.rotate(q, piece.root[0])
         d[1] = 0.0  # the height stays the source's
-        turn(piece, _wrap(theta), d)
+        p = placed.get(join.b)
+        if p is not None:
+            # A placement overrides the pivot (see the module docstring, step 2).
+            r0 = quat.rotate(_qy(theta), piece.root[0]) + d
+            pivot = ((float(r0[0]), float(r0[2])), math.degrees(float(_wrap(yaw_n + theta))))
+            theta_q, d_q = placement_turn(piece, p)
+            anchor = not anchored
+            if anchor:
+                # Everything composed so far moves with the anchor: turned by the difference
+                # of the two turns about the pivot's first frame, then onto the placement.
+                alpha = theta_q - theta
+                qa = _qy(alpha)
+                e = np.array([p.position[0], 0.0, p.position[1]]) - quat.rotate(qa, r0)
+                e[1] = 0.0
+                sl = slice(0, stream_end + 1)
+                rot[sl, 0] = quat.mul(np.broadcast_to(qa, rot[sl, 0].shape), rot[sl, 0])
+                root[sl] = quat.rotate(np.broadcast_to(qa, root[sl].shape[:-1] + (4,)), root[sl]) + e
+                anchored = True
+            theta, d = theta_q, d_q
+            turn(piece, _wrap(theta), d)
+            absorbed = tuple(int(x) for x in join.frames) if join.kind != "adjacent" and not anchor else None
+            report(join.b, p, piece, join.kind, anchor, pivot, absorbed)
+            pr = reports[-1]
+            if timeline.retrieved_only and pr.needs_synthesis:
+                raise RetrievedOnlyError(
+                    f"retrieved_only: block {join.b} is placed {pr.offset_m:.3f} m and {pr.offset_deg:+.1f} deg from "
+                    f"where the match pivot puts it after block {join.a} ({join.describe()}, adjacent): honouring "
+                    f"the placement needs synthesised frames to join them; remove block {join.b}'s placement "
+                    "or allow synthesised frames")
+        else:
+            turn(piece, _wrap(theta), d)
 
         if join.kind == "adjacent":
             place(piece, f0)
@@ -524,4 +728,25 @@ def compose(
         for c, (a, f, w) in enumerate(ins):
             src[i, c], frm[i, c], wts[i, c] = a, f, w
     prov = FrameProvenance(kind, src, frm, wts)
-    return Composed(motion, prov, tuple(sources), timeline, lay, contacts, tuple(blends))
+    return Composed(motion, prov, tuple(sources), timeline, lay, contacts, tuple(blends), tuple(reports),
+                    motions, bool(foot_lock), cache)
+
+
+def _placements(placements: Iterable[Any], n_blocks: int) -> dict[int, BlockPlacement]:
+    """Placements by block index, checked (finite numbers, an existing block, one per block)."""
+    out: dict[int, BlockPlacement] = {}
+    for p in placements or ():
+        try:
+            k = p.block
+            pos = (float(p.position[0]), float(p.position[1]))
+            facing = float(p.facing_deg)
+        except (AttributeError, TypeError, IndexError, ValueError):
+            raise TimelineError(f"a placement needs block, position (x, z) and facing_deg, got {p!r}") from None
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= int(k) < n_blocks:
+            raise TimelineError(f"placement of block {k!r}: the timeline has {n_blocks} blocks")
+        if not all(math.isfinite(v) for v in (*pos, facing)):
+            raise TimelineError(f"placement of block {k}: position and facing must be finite numbers")
+        if int(k) in out:
+            raise TimelineError(f"block {k} is placed twice")
+        out[int(k)] = BlockPlacement(int(k), pos, facing)
+    return out

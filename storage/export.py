@@ -148,12 +148,16 @@ def export(path, composed: Composed | Motion, *, units: str = "m", rotation_orde
     Raises
     ------
     ExportError
-        An unknown suffix, unit or rotation order (the message names the file).
+        An unknown suffix, unit or rotation order, or a composition with a ``refusal``
+        (a retrieved-only sequence shown relaxed); the message names the file.
     OSError
         The file cannot be written.
     """
     p = Path(path)
     suffix = p.suffix.lower()
+    if isinstance(composed, Composed) and composed.refusal:
+        # a retrieved-only sequence composed relaxed to be shown is not evidence to export
+        raise ExportError(f"{p}: not exported: {composed.refusal}")
     if suffix == ".bvh":
         return export_bvh(p, composed, units=units, rotation_order=rotation_order, precision=precision)
     if suffix == ".glb":

@@ -11,8 +11,11 @@ file in the same process and records its sha256, and gathers:
   units, calibration, scene), ``export`` (the exact rebuild command and the BVH's sha256),
   ``blocks`` (each block's window, the query results and sketches that led to it), ``joins``
   (how every join was synthesised: ease curve, interpolation), ``ranges`` (runs of consecutive
-  retrieved frames of one source collapsed), ``retrieved_only`` (the joins that would need
-  synthesis), ``measurements``, ``placements`` and ``audit`` (the log's verification);
+  retrieved frames of one source collapsed), ``retrieved_only`` (the joins, resampled blocks
+  and placements that would need synthesis), ``measurements``, ``placements`` (per placement:
+  stated, achieved and composed position / facing, the match pivot's and how the join into the
+  block absorbs the difference: :func:`storage.scene.placement_residuals`) and ``audit`` (the
+  log's verification);
 - key frames rendered off screen (pyvista) from the project's camera, with the scene;
 - plots (matplotlib, Agg) of every block's match score and of joint speeds over time.
 
@@ -505,7 +508,9 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     from .db import Database, DatabaseError
     from .export import ExportError, export
     from .project import PROJECT_SUFFIX, ProjectError, load_project
-    from .scene import Scene, SceneError, apply_context, calibration_of, placement_residuals
+    from sketchanim.core.timeline import RetrievedOnlyError
+
+    from .scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
     from .sequence import SequenceError, clip_motions, load_timeline, provenance
 
     src = Path(input_path)
@@ -536,12 +541,28 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         violations = synthesis_joins(timeline)
         refused = timeline.retrieved_only and bool(violations)
         relaxed = timeline.with_retrieved_only(False) if refused else timeline
-        try:
-            composed = compose(relaxed, clip_motions(relaxed, database), foot_lock=foot_lock)
+
+        def compose_it(tl):
             if project is not None:
-                composed = apply_context(composed, settings, base_dir)
+                # the export's code path (scene.apply_project_context) in one composition
+                return compose_in_context(tl, clip_motions(tl, database), settings, foot_lock=foot_lock)
+            return compose(tl, clip_motions(tl, database), foot_lock=foot_lock)
+
+        try:
+            try:
+                composed = compose_it(relaxed)
+            except RetrievedOnlyError:
+                # a placement that needs synthesised frames: shown relaxed, not exported
+                refused, relaxed = True, timeline.with_retrieved_only(False)
+                composed = compose_it(relaxed)
         except (SequenceError, TimelineError, SceneError) as exc:
             raise ReportError(f"{src}: {exc}") from None
+        if timeline.retrieved_only:
+            for r in composed.placements:
+                if r.needs_synthesis:
+                    violations.append({"what": "placement", "kind": "placement", "a": r.block, "b": r.block,
+                                       "frames": [r.frame, r.frame], "n_frames": 0, "times": [None, None],
+                                       "description": r.describe() + ": honouring it needs synthesised frames"})
         doc = provenance(composed, database)
         rows = {r["id"]: r for r in database.sources()}
         for key, s in doc["sources"].items():
@@ -616,6 +637,11 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
             if (jd["a"], jd["b"]) == (br.join.a, br.join.b):
                 jd["foot_sliding_m_per_s"] = {"plain": [None if not np.isfinite(v) else float(v) for v in br.sliding_plain],
                                               "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked]}
+    for r in composed.placements:
+        for jd in doc["joins"]:
+            if jd["b"] == r.block and not r.anchor:
+                jd["placement"] = {"block": r.block, "offset_m": r.offset_m, "offset_deg": r.offset_deg,
+                                   "jumps": r.jumps, "description": r.describe()}
     doc["resampling"] = EASE_DESCRIPTIONS["resampled"]
     doc["ranges"] = collapse_ranges(per_frame)
     counts = {k: int(np.sum(composed.provenance.kind == i)) for i, k in enumerate(KINDS)}
@@ -759,12 +785,23 @@ def render_html(report: Report, *, expand: bool = False) -> str:
               f"<td class='mono {'ok' if same else 'bad'}'>{e(str(s['sha256_now']))}</td></tr>")
         a("</table>")
     if d["placements"]:
-        a("<table><tr><th>block</th><th>stated position / facing</th><th>composed position / facing</th>"
-          "<th>difference</th></tr>")
+        a("<p>Placements: each refers to the block's first frame (its root on the ground and its heading about +Y, "
+          "0° = +Z). The earliest placed block carries the frames before it rigidly; the join into a later placed "
+          "block absorbs the difference between the placement and where the match pivot would have put it.</p>")
+        a("<table><tr><th>block</th><th>frame</th><th>stated position / facing</th><th>achieved (block's first "
+          "frame)</th><th>residual</th><th>composed frame</th><th>match pivot / offset</th><th>how it is joined</th></tr>")
         for p in d["placements"]:
-            a(f"<tr><td>{p['block']}</td><td>{p['stated_position']} / {p['stated_facing_deg']:.1f}°</td>"
-              f"<td>[{p['composed_position'][0]:.3f}, {p['composed_position'][1]:.3f}] / {p['composed_facing_deg']:.1f}°</td>"
-              f"<td>{p['distance_m']:.3f} m, {p['facing_error_deg']:.1f}°</td></tr>")
+            piv = ("—" if p.get("pivot_position") is None else
+                   f"[{p['pivot_position'][0]:.3f}, {p['pivot_position'][1]:.3f}] / {p['pivot_facing_deg']:.1f}°; "
+                   f"{p['offset_m']:.3f} m, {p['offset_deg']:+.1f}°")
+            bad = p.get("jumps") or p.get("needs_synthesis") and d["retrieved_only"]["set"]
+            a(f"<tr><td>{p['block']}</td><td>{p['frame']}</td>"
+              f"<td>[{p['stated_position'][0]:.3f}, {p['stated_position'][1]:.3f}] / {p['stated_facing_deg']:.1f}°</td>"
+              f"<td>[{p['achieved_position'][0]:.4f}, {p['achieved_position'][1]:.4f}] / {p['achieved_facing_deg']:.2f}°</td>"
+              f"<td>{p['distance_m'] * 1000:.3f} mm, {p['facing_error_deg']:.3f}°</td>"
+              f"<td>{p['frame_kind']}: [{p['composed_position'][0]:.3f}, {p['composed_position'][1]:.3f}] / "
+              f"{p['composed_facing_deg']:.1f}°</td><td>{e(piv)}</td>"
+              f"<td class='{'bad' if bad else ''}'>{e(p['description'])}</td></tr>")
         a("</table>")
 
     a("<h2>2. Identity of the inputs</h2><table>")
@@ -823,8 +860,9 @@ def render_html(report: Report, *, expand: bool = False) -> str:
         fs = j.get("foot_sliding_m_per_s")
         fs_t = "" if not fs else f"{fs['plain']} → {fs['locked']}"
         fr = f"{j['frames'][0]}–{j['frames'][1]}" if j["n_frames"] else "none"
+        method = j["method"] + (f"; placement: {j['placement']['description']}" if j.get("placement") else "")
         a(f"<tr><td>{j['index']}</td><td>{j['a']} → {j['b']}</td><td>{j['kind']}</td><td>{fr}</td>"
-          f"<td>{e(j['method'])}</td><td>{e(fs_t)}</td></tr>")
+          f"<td>{e(method)}</td><td>{e(fs_t)}</td></tr>")
     a("</table>")
     a(f"<p>Resampled blocks: {e(d['resampling'])}.</p>")
     ro = d["retrieved_only"]
@@ -833,6 +871,9 @@ def render_html(report: Report, *, expand: bool = False) -> str:
             a("<p class='bad'>Retrieved-only mode is set, and these joins or blocks would need synthesised frames "
               "(the composition below shows them only to locate the problem; no export is made):</p><ul>")
             for v in ro["needs_synthesis"]:
+                if v["what"] == "placement":
+                    a(f"<li>placement: {e(v['description'])} (the animation jumps at composed frame {v['frames'][0]})</li>")
+                    continue
                 a(f"<li>{e(v['kind'])}: {e(v['description'])}; composed frames {v['frames'][0]}–{v['frames'][1]} "
                   f"({v['n_frames']} frames)</li>")
             a("</ul>")

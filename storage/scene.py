@@ -19,16 +19,24 @@ Stored in a project's ``settings["scene"]`` (free JSON values that the project f
 - A **placement** states where the subject is on the ground at the first frame of block
   ``block`` (its root's horizontal position, metres) and where it faces (``facing_deg``:
   heading about +Y, 0 = +Z, 90 = +X, the convention of :func:`sketchanim.core.quat.yaw`).
-  The composition aligns every block to the one before it (root continuity), so one placement
-  fixes the whole reconstruction: the earliest placed block (in time) moves and turns the
-  composed animation rigidly (:func:`place`); any later placement is a stated position the
-  report compares with where the composition has the subject (:func:`placement_residuals`).
+  Every placed block lands where it is placed: the composition is made with the placements
+  (:func:`sketchanim.core.compose.compose`, step 2 of its method): the earliest placed block
+  in time is the anchor (the blocks before it move and turn with it, rigidly); a later placed
+  block overrides the match pivot, and the join into it absorbs the difference (interpolated
+  across a gap, blended over an overlap; an adjacent join jumps, and retrieved-only mode
+  refuses a placement that would need synthesised frames). :func:`placement_residuals` gives,
+  per placement, the stated and the achieved position / facing, where the pivot would have put
+  the block and which frames absorb the difference (what the report shows).
 
 Paths are stored relative to the project's folder when the file lies inside it, else absolute;
 every file's sha256 is kept so the report can show that the scene is the one imported.
 
-:func:`apply_context` is what an export of a project applies after composing: the calibration
-(``settings["calibration"]``, :mod:`sketchanim.core.calibrate`) and then the placement.
+:func:`apply_context` is what an export of a project applies after composing: the placements
+(composing again with them) and the calibration (``settings["calibration"]``,
+:mod:`sketchanim.core.calibrate`). The calibration scales root translations about the origin
+(:func:`sketchanim.core.calibrate.root_scale`), so the placements are composed at ``position /
+scale``: after calibrating, every placed block stands at its stated position (to float rounding).
+:func:`compose_in_context` does both from a timeline in one composition.
 """
 
 from __future__ import annotations
@@ -42,8 +50,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from sketchanim.core import quat
-from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate
-from sketchanim.core.compose import Composed
+from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate, root_scale
+from sketchanim.core.compose import Composed, compose
 from sketchanim.core.skeleton import Motion
 
 __all__ = [
@@ -65,6 +73,8 @@ __all__ = [
     "placement_residuals",
     "apply_context",
     "apply_project_context",
+    "compose_in_context",
+    "placements_of",
     "add_measurement",
 ]
 
@@ -369,79 +379,176 @@ def image_plane(item: ImageItem):
     return quad, tex
 
 
-def _rigid(motion: Motion, theta: float, d: np.ndarray) -> Motion:
-    q = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0])
-    rot = np.array(motion.rotations)
-    rot[:, 0] = quat.mul(np.broadcast_to(q, rot[:, 0].shape), rot[:, 0])
-    root = quat.rotate(np.broadcast_to(q, motion.root_positions.shape[:-1] + (4,)), motion.root_positions) + d
-    return Motion(motion.skeleton, rot, root, motion.fps, motion.translations)
-
-
-def _anchor(composed: Composed, scene: Scene) -> Placement | None:
-    lay = composed.layout
-    placed = {p.block: p for p in scene.placements}
-    for k in lay.order:
-        if k in placed:
-            return placed[k]
-    bad = [p.block for p in scene.placements if p.block >= len(lay.first)]
+def _check_blocks(placements, n_blocks: int) -> None:
+    bad = [p.block for p in placements if p.block >= n_blocks]
     if bad:
-        raise SceneError(f"placement of block {bad[0]}: the timeline has {len(lay.first)} blocks")
-    return None
+        raise SceneError(f"placement of block {bad[0]}: the timeline has {n_blocks} blocks")
+
+
+def _scaled_placements(placements, ratio: float):
+    return tuple(Placement(p.block, (p.position[0] / ratio, p.position[1] / ratio), p.facing_deg)
+                 for p in placements)
+
+
+def _first_skeleton(timeline, motions):
+    b = timeline.blocks[timeline.order()[0]]
+    if callable(motions) and not isinstance(motions, Mapping):
+        return motions(b).skeleton
+    return motions[b.key].skeleton
+
+
+def _composed_in_context(timeline, motions, cal: Calibration | None, placements, *, foot_lock: bool = True,
+                         cache: dict | None = None) -> Composed:
+    """Compose with ``placements`` (at ``position / root_scale``) and then calibrate."""
+    _check_blocks(placements, len(timeline.blocks))
+    ratio = 1.0
+    if cal is not None:
+        try:
+            ratio = root_scale(_first_skeleton(timeline, motions), cal)
+        except CalibrationError as exc:
+            raise SceneError(f"settings.calibration: {exc}") from None
+    c = compose(timeline, motions, foot_lock=foot_lock, cache=cache,
+                placements=_scaled_placements(placements, ratio) if ratio != 1.0 else placements)
+    if cal is not None:
+        try:
+            motion = calibrate(c.motion, cal)
+        except CalibrationError as exc:
+            raise SceneError(f"settings.calibration: {exc}") from None
+        stated = {p.block: p for p in placements}
+        reports = tuple(replace(r.scaled(ratio), stated_position=tuple(stated[r.block].position))
+                        for r in c.placements)
+        c = replace(c, motion=motion, placements=reports)
+    return c
 
 
 def place(composed: Composed, scene: Scene) -> Composed:
-    """``composed`` moved and turned rigidly so the earliest placed block starts where its
-    placement says (root's horizontal position and heading); unchanged without placements."""
-    p = _anchor(composed, scene)
-    if p is None:
+    """``composed`` composed again with ``scene``'s placements (every placed block where its
+    placement says; see the module docstring); unchanged without placements.
+
+    Raises
+    ------
+    SceneError
+        A placement of a block the timeline does not have, or a composition that does not
+        keep what it was composed from (``composed.motions``).
+    RetrievedOnlyError
+        A retrieved-only timeline and a placement that needs synthesised frames.
+    """
+    if not scene.placements:
         return composed
-    m = composed.motion
-    f0 = composed.layout.first[p.block]
-    heading = float(quat.yaw(m.rotations[f0, 0]))
-    theta = math.radians(p.facing_deg) - heading
-    q = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0])
-    r = quat.rotate(q, m.root_positions[f0])
-    d = np.array([p.position[0] - r[0], 0.0, p.position[1] - r[2]])
-    return replace(composed, motion=_rigid(m, theta, d))
+    _check_blocks(scene.placements, len(composed.timeline.blocks))
+    if composed.motions is None:
+        raise SceneError("placement: the composition does not keep its motions; compose it with "
+                         "sketchanim.core.compose.compose")
+    return compose(composed.timeline, composed.motions, foot_lock=composed.foot_lock, cache=composed.cache,
+                   placements=scene.placements)
 
 
 def placement_residuals(composed: Composed, scene: Scene) -> list[dict]:
-    """Per placement: where the (placed) composition has the subject at that block's first
-    frame and how far that is from the stated placement (metres, degrees)."""
+    """Per placement of ``scene``: what was stated, what the composition achieved and how.
+
+    Keys: ``block``, ``frame`` (the block's first composed frame), ``stated_position``
+    ``[x, z]``, ``stated_facing_deg``; ``achieved_position``, ``achieved_facing_deg`` (the
+    block's first frame as placed) with ``distance_m`` / ``facing_error_deg`` (achieved minus
+    stated: 0 up to rounding when the placement was applied); ``composed_position``,
+    ``composed_facing_deg``, ``frame_kind`` (the composed animation at ``frame``: the same
+    as achieved unless that frame is a blend) with ``composed_distance_m`` /
+    ``composed_facing_error_deg``; ``applied`` (False when ``composed`` was made without this
+    placement, then ``achieved`` is the composed frame); ``join``, ``anchor``,
+    ``pivot_position``, ``pivot_facing_deg``, ``offset_m``, ``offset_deg``, ``absorbed_by``,
+    ``jumps``, ``needs_synthesis`` and ``description`` from
+    :class:`sketchanim.core.compose.PlacementReport`.
+    """
+    from sketchanim.core.compose import KINDS
+
     out = []
     m = composed.motion
     lay = composed.layout
+    reports = {r.block: r for r in composed.placements}
     for p in scene.placements:
         if p.block >= len(lay.first):
             raise SceneError(f"placement of block {p.block}: the timeline has {len(lay.first)} blocks")
         f0 = lay.first[p.block]
         root = m.root_positions[f0]
         heading = math.degrees(float(quat.yaw(m.rotations[f0, 0])))
-        dpos = math.hypot(root[0] - p.position[0], root[2] - p.position[1])
-        dface = (heading - p.facing_deg + 180.0) % 360.0 - 180.0
-        out.append({"block": p.block, "frame": int(f0), "stated_position": list(p.position),
-                    "stated_facing_deg": p.facing_deg, "composed_position": [float(root[0]), float(root[2])],
-                    "composed_facing_deg": heading, "distance_m": dpos, "facing_error_deg": dface})
+        r = reports.get(p.block)
+        applied = r is not None and math.isclose(r.stated_facing_deg, p.facing_deg, abs_tol=1e-9) and all(
+            math.isclose(a, b, abs_tol=1e-9) for a, b in zip(r.stated_position, p.position))
+        ach = (tuple(r.achieved_position), r.achieved_facing_deg) if applied else ((float(root[0]), float(root[2])), heading)
+
+        def err(pos, face):
+            return (math.hypot(pos[0] - p.position[0], pos[1] - p.position[1]),
+                    (face - p.facing_deg + 180.0) % 360.0 - 180.0)
+
+        d_ach, f_ach = err(*ach)
+        d_c, f_c = err((float(root[0]), float(root[2])), heading)
+        e = {"block": p.block, "frame": int(f0), "stated_position": list(p.position),
+             "stated_facing_deg": p.facing_deg, "achieved_position": list(ach[0]), "achieved_facing_deg": ach[1],
+             "distance_m": d_ach, "facing_error_deg": f_ach,
+             "composed_position": [float(root[0]), float(root[2])], "composed_facing_deg": heading,
+             "composed_distance_m": d_c, "composed_facing_error_deg": f_c,
+             "frame_kind": KINDS[int(composed.provenance.kind[f0])], "applied": bool(applied)}
+        if applied:
+            e.update({"join": r.join, "anchor": r.anchor,
+                      "pivot_position": None if r.pivot_position is None else list(r.pivot_position),
+                      "pivot_facing_deg": r.pivot_facing_deg, "offset_m": r.offset_m, "offset_deg": r.offset_deg,
+                      "absorbed_by": None if r.absorbed_by is None else list(r.absorbed_by), "jumps": r.jumps,
+                      "needs_synthesis": r.needs_synthesis, "description": r.describe()})
+        else:
+            e.update({"join": None, "anchor": False, "pivot_position": None, "pivot_facing_deg": None,
+                      "offset_m": None, "offset_deg": None, "absorbed_by": None, "jumps": False,
+                      "needs_synthesis": False,
+                      "description": f"block {p.block}: the placement was not applied to this composition"})
+        out.append(e)
     return out
 
 
-def apply_context(composed: Composed, settings: Mapping[str, Any] | None, base_dir=None) -> Composed:
-    """What a project's settings change in its composed animation, in order: the calibration
-    (``settings["calibration"]``), then the scene placement (``settings["scene"]``)."""
-    settings = dict(settings or {})
-    cal = calibration_of(settings)
-    if cal is not None:
-        try:
-            composed = replace(composed, motion=calibrate(composed.motion, cal))
-        except CalibrationError as exc:
-            raise SceneError(f"settings.calibration: {exc}") from None
-    sd = settings.get("scene") or {}
+def placements_of(settings: Mapping[str, Any] | None) -> tuple[Placement, ...]:
+    """The placements in a project's ``settings["scene"]`` (empty when none)."""
+    sd = dict(settings or {}).get("scene") or {}
     try:
-        placements = tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
-                           for p in (sd.get("placements") or []))
+        return tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
+                     for p in (sd.get("placements") or []))
     except (KeyError, TypeError, AttributeError) as exc:
         raise SceneError(f"settings.scene.placements: malformed entry ({exc!r})") from None
-    return place(composed, Scene(placements=placements))
+
+
+def apply_context(composed: Composed, settings: Mapping[str, Any] | None, base_dir=None) -> Composed:
+    """What a project's settings change in its composed animation: its placements
+    (``settings["scene"]``: composed again with them) and its calibration
+    (``settings["calibration"]``); see the module docstring."""
+    settings = dict(settings or {})
+    cal = calibration_of(settings)
+    placements = placements_of(settings)
+    if not placements:
+        if cal is None:
+            return composed
+        try:
+            return replace(composed, motion=calibrate(composed.motion, cal))
+        except CalibrationError as exc:
+            raise SceneError(f"settings.calibration: {exc}") from None
+    _check_blocks(placements, len(composed.timeline.blocks))
+    if composed.motions is None:
+        raise SceneError("placement: the composition does not keep its motions; compose it with "
+                         "sketchanim.core.compose.compose")
+    return _composed_in_context(composed.timeline, composed.motions, cal, placements, foot_lock=composed.foot_lock,
+                                cache=composed.cache)
+
+
+def compose_in_context(timeline, motions, settings: Mapping[str, Any] | None, *, foot_lock: bool = True,
+                       cache: dict | None = None) -> Composed:
+    """``compose(timeline, motions)`` with a project's placements and calibration (one
+    composition; equal to ``apply_context(compose(timeline, motions), settings)``).
+
+    Raises
+    ------
+    SceneError
+        Bad settings (a placement of a missing block, an impossible calibration).
+    TimelineError
+        As :func:`sketchanim.core.compose.compose` (``RetrievedOnlyError`` included).
+    """
+    settings = dict(settings or {})
+    return _composed_in_context(timeline, motions, calibration_of(settings), placements_of(settings),
+                                foot_lock=foot_lock, cache=cache)
 
 
 def apply_project_context(composed: Composed, project_path) -> Composed:

@@ -240,3 +240,65 @@ def test_html_is_self_contained_and_shows_its_images(lib, tmp_path, screenshots)
     # The printed copy has the full per-frame table open (564 rows: many pages).
     assert len(re.findall(rb"/Type\s*/Page[^s]", pdf.read_bytes())) >= 10
     assert "<details open>" in render_html(rep, expand=True) and "<details open>" not in page
+
+
+def _placed_project(lib, folder, placements, *, timeline=None):
+    from sketchanim.storage.project import load_project, save_project
+    from sketchanim.storage.scene import Placement, Scene, with_scene
+
+    db, clips = lib
+    path = F.make_project(folder, db, clips)
+    proj = load_project(path)
+    if timeline is not None:
+        proj = proj.with_timeline(timeline)
+    save_project(path, with_scene(proj, Scene(placements=tuple(Placement(*p) for p in placements)), folder))
+    return path
+
+
+def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path):
+    from sketchanim.cli import main
+
+    db, _ = lib
+    placed = [(0, (-2.0, -2.0), 45.0), (2, (3.0, 1.0), -90.0)]
+    path = _placed_project(lib, tmp_path, placed)
+    rep = build_report(path, db, render=False)
+    d = rep.document
+    got = d["placements"]
+    assert [g["block"] for g in got] == [0, 2] and all(g["applied"] for g in got)
+    for g in got:
+        assert g["distance_m"] < 1e-9 and abs(g["facing_error_deg"]) < 1e-9
+        # block 0 starts with a retrieved frame, block 2 (resampled) with its source frame 10 unchanged
+        assert g["composed_distance_m"] < 1e-3 and abs(g["composed_facing_error_deg"]) < 0.1
+    assert got[0]["anchor"] and got[1]["join"] == "gap" and got[1]["absorbed_by"] == [345, 383]
+    assert got[1]["offset_m"] > 0.5 and d["joins"][1]["placement"]["block"] == 2
+    # the provenance stays complete: every frame once, the same kinds as unplaced, weights sum to 1
+    assert [p["i"] for p in d["per_frame"]] == list(range(564))
+    assert d["counts"] == {"retrieved": 288, "blend": 57, "interpolated": 39, "resampled": 180}
+    assert all(sum(w for _, _, w in p["inputs"]) == pytest.approx(1.0, abs=1e-12)
+               for p in d["per_frame"] if p["kind"] != "retrieved")
+    page = render_html(rep)
+    assert "absorbed by the gap frames 345-383" in page and "0.000 mm" in page
+    # sketchanim export of the project (compose, then apply_project_context) rebuilds the same file
+    out = tmp_path / "rebuilt.bvh"
+    assert main(["export", str(path), "--db", str(db), "--out", str(out)]) == 0
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == d["export"]["bvh_sha256"]
+
+
+def test_retrieved_only_placement_that_needs_synthesis_is_listed(lib, tmp_path):
+    from sketchanim.cli import main
+    from sketchanim.core.timeline import Block, Timeline
+
+    db, clips = lib
+    a, b = clips["02_01.amc"], clips["07_05.amc"]
+    tl = Timeline((Block(0, 99, 0.0, a.fps, clip_id=a.id, source=a.source),
+                   Block(30, 129, 100 / a.fps, b.fps, clip_id=b.id, source=b.source)), retrieved_only=True)
+    path = _placed_project(lib, tmp_path, [(0, (0.0, 0.0), 0.0), (1, (2.0, 3.0), 90.0)], timeline=tl)
+    rep = build_report(path, db, render=False)
+    ro = rep.document["retrieved_only"]
+    assert ro["set"] and ro["refused"]
+    assert [(v["what"], v["b"]) for v in ro["needs_synthesis"]] == [("placement", 1)]
+    assert "needs synthesised frames" in ro["needs_synthesis"][0]["description"]
+    assert rep.document["export"]["command"] is None
+    assert rep.document["placements"][1]["jumps"] and rep.document["placements"][1]["distance_m"] < 1e-9
+    assert "placement: block 1 placed at (2.000, 3.000) m" in render_html(rep)
+    assert main(["export", str(path), "--db", str(db), "--out", str(tmp_path / "x.bvh")]) == 1

@@ -150,3 +150,62 @@ def test_measurement_requests_in_settings():
         add_measurement(p, 1, "toe")
     with pytest.raises(SceneError, match="frame"):
         add_measurement(p, -1, "head")
+
+
+def _two_walks():
+    """Two walk blocks with a half-second gap, a third adjacent to the second (synthetic clips
+    on the canonical skeleton, walking +Z at 1 m/s)."""
+    tl = Timeline((Block(0, 29, 0.0, 30.0, clip_id=1), Block(0, 29, 1.5, 30.0, clip_id=1),
+                   Block(0, 29, 2.5, 30.0, clip_id=1)))
+    return tl, {1: _walk()}
+
+
+def test_every_placed_block_lands_where_placed_after_calibration(tmp_path):
+    from sketchanim.core.calibrate import Calibration
+    from sketchanim.core.snapshots import stature
+    from sketchanim.storage.scene import compose_in_context
+
+    tl, ms = _two_walks()
+    scene = Scene(placements=(Placement(0, (1.0, 2.0), 90.0), Placement(1, (-2.0, 4.0), 200.0)))
+    proj = with_calibration(with_scene(Project(), scene, tmp_path), Calibration(1.9))
+    c = compose_in_context(tl, ms, proj.settings, foot_lock=False)
+    assert stature(offsets=c.motion.skeleton.offsets) == pytest.approx(1.9, rel=1e-12)
+    r = placement_residuals(c, scene)
+    for e, p in zip(r, scene.placements):
+        assert e["applied"] and e["frame_kind"] == "retrieved"
+        assert e["distance_m"] < 1e-9 and abs(e["facing_error_deg"]) < 1e-9  # the block's own first frame
+        assert e["composed_distance_m"] < 1e-3 and abs(e["composed_facing_error_deg"]) < 0.1  # composed frame
+        root = c.motion.root_positions[e["frame"]]
+        assert math.hypot(root[0] - p.position[0], root[2] - p.position[1]) < 1e-9
+    assert r[0]["anchor"] and not r[1]["anchor"] and r[1]["join"] == "gap" and r[1]["absorbed_by"] == [30, 44]
+    # the pivot and the offset are in calibrated metres too (the offset is stated - pivot)
+    assert math.hypot(*np.subtract(r[1]["pivot_position"], r[1]["stated_position"])) == pytest.approx(r[1]["offset_m"])
+    # block 2 (unplaced, adjacent) follows block 1
+    f2 = c.layout.first[2]
+    assert np.linalg.norm(np.diff(c.motion.root_positions[f2 - 1 : f2 + 1, [0, 2]], axis=0)) < 0.06
+    # the export's path (compose, then apply_context) gives the same composition
+    again = apply_context(compose(tl, ms, foot_lock=False), proj.settings, tmp_path)
+    np.testing.assert_array_equal(again.motion.root_positions, c.motion.root_positions)
+    np.testing.assert_array_equal(again.motion.rotations, c.motion.rotations)
+    # a placement of a block the timeline lacks names it
+    with pytest.raises(SceneError, match="block 7"):
+        compose_in_context(tl, ms, {"scene": {"placements": [{"block": 7, "position": [0, 0]}]}})
+
+
+def test_retrieved_only_placement_is_refused_and_not_exported(tmp_path):
+    from sketchanim.core.timeline import RetrievedOnlyError
+    from sketchanim.storage.export import ExportError, export
+    from sketchanim.storage.scene import compose_in_context
+
+    tl = Timeline((Block(0, 29, 0.0, 30.0, clip_id=1), Block(0, 29, 1.0, 30.0, clip_id=1)), retrieved_only=True)
+    settings = {"scene": {"placements": [{"block": 0, "position": [0, 0], "facing_deg": 0},
+                                         {"block": 1, "position": [2.0, 0.0], "facing_deg": 0}]}}
+    with pytest.raises(RetrievedOnlyError, match="block 1 is placed 2.236 m"):
+        compose_in_context(tl, {1: _walk()}, settings)
+    shown = compose_in_context(tl.with_retrieved_only(False), {1: _walk()}, settings)
+    from dataclasses import replace
+
+    shown = replace(shown, refusal="retrieved_only: block 1's placement needs synthesised frames")
+    with pytest.raises(ExportError, match="out.bvh: not exported: retrieved_only"):
+        export(tmp_path / "out.bvh", shown)
+    assert not (tmp_path / "out.bvh").exists()
