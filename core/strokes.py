@@ -52,8 +52,9 @@ def as_stroke_array(points, name: str = "stroke") -> np.ndarray:
     """Return ``points`` as a float array ``[n, 4]`` (x, y, t, pressure).
 
     ``[n, 2]`` input gets ``t = 0..n-1`` (unit steps) and ``pressure = 1``; ``[n, 3]`` gets
-    ``pressure = 1``. Raises :class:`StrokeError` naming ``name`` for other shapes or for
-    non-finite coordinates.
+    ``pressure = 1``. Raises :class:`StrokeError` naming ``name`` and the point for other
+    shapes, for non-finite coordinates, times or pressures and for times that decrease (see
+    :func:`point_problem`); a finite pressure outside 0..1 is clipped.
     """
     try:
         a = np.array(points, dtype=np.float64)  # a copy: repairs below must not touch the input
@@ -64,15 +65,64 @@ def as_stroke_array(points, name: str = "stroke") -> np.ndarray:
     if a.shape[1] < 4:
         extra = [np.arange(a.shape[0], dtype=np.float64)[:, None], np.ones((a.shape[0], 1))]
         a = np.hstack([a] + extra[a.shape[1] - 2 :])
-    bad = ~np.isfinite(a[:, :2]).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise StrokeError(f"{name}: point {i} has a non-finite coordinate {a[i, :2].tolist()}")
-    # Time and pressure are optional niceties: repair rather than refuse them.
-    if not np.isfinite(a[:, 2]).all():
-        a[:, 2] = np.arange(a.shape[0], dtype=np.float64)
-    a[:, 3] = np.clip(np.nan_to_num(a[:, 3], nan=1.0), 0.0, 1.0)
+    # Times are not required to increase here: strokes built in code (generators, reversed
+    # strokes) carry synthetic times; the sketch file reader refuses decreasing ones.
+    problem = point_problem(a, monotonic=False)
+    if problem is not None:
+        raise StrokeError(f"{name}: point {problem[0]} {problem[1]}")
+    # A finite pressure outside 0..1 (a device's own scale) is clipped, not refused.
+    a[:, 3] = np.clip(a[:, 3], 0.0, 1.0)
     return a
+
+
+#: Largest |x| or |y| (pixels) a stroke point may have.
+MAX_COORD_PX = 1e9
+
+
+def point_problem(points: np.ndarray, monotonic: bool = True) -> tuple[int, str] | None:
+    """The first point of a stroke that no reader may accept, and what is wrong with it.
+
+    Shared by :func:`as_stroke_array` (reconstruction) and the sketch file reader
+    (``sketchanim.storage.sketchfile``), so that both refuse the same points.
+
+    Parameters
+    ----------
+    points : float array [n, 4]
+        ``(x, y, t, pressure)``: pixels, seconds since the stroke began, 0..1.
+    monotonic : bool
+        Also refuse a time earlier than the point before it.
+
+    Returns
+    -------
+    (int, str) or None
+        ``(index, reason)`` of the first bad point, e.g. ``(7, "has a non-finite time nan")``;
+        None when every coordinate, time and pressure is finite (coordinates within
+        +-:data:`MAX_COORD_PX`) and (with ``monotonic``) the
+        times never decrease (equal times are allowed: tablets report several events in one
+        millisecond).
+    """
+    a = np.asarray(points, dtype=np.float64)
+    finite = np.isfinite(a)
+    # a coordinate beyond MAX_COORD_PX is finite but not a drawing: lengths and OpenCV's
+    # polygon fit overflow on it (1e308 px crashed cv2.approxPolyDP)
+    with np.errstate(invalid="ignore"):
+        finite[:, :2] &= np.abs(a[:, :2]) <= MAX_COORD_PX
+    bad_value = np.flatnonzero(~finite.all(axis=1))
+    bad_time = np.flatnonzero(np.diff(a[:, 2]) < 0) + 1 if monotonic else bad_value[:0]
+    if len(bad_value) == 0 and len(bad_time) == 0:
+        return None
+    if len(bad_value) == 0 or (len(bad_time) and bad_time[0] < bad_value[0]):
+        i = int(bad_time[0])
+        return i, (f"has time {a[i, 2]:g} s, before point {i - 1}'s {a[i - 1, 2]:g} s "
+                   f"(times in a stroke must not decrease)")
+    i = int(bad_value[0])
+    if not np.isfinite(a[i, :2]).all():
+        return i, f"has a non-finite coordinate {a[i, :2].tolist()}"
+    if not finite[i, :2].all():
+        return i, f"has a coordinate beyond {MAX_COORD_PX:g} px {a[i, :2].tolist()}"
+    if not finite[i, 2]:
+        return i, f"has a non-finite time {float(a[i, 2])!r}"
+    return i, f"has a non-finite pressure {float(a[i, 3])!r}"
 
 
 def drop_duplicates(points: np.ndarray, tol: float = 1e-6) -> np.ndarray:

@@ -17,6 +17,7 @@ import numpy as np
 
 from sketchanim.core.sketch import POSE2D_JOINTS, ROLES, Sketch, SketchError, SketchPose, Stroke
 from sketchanim.core.skeleton import CANONICAL_INDEX
+from sketchanim.core.strokes import point_problem
 
 # The project's crash-safe write (temp file beside the target, fsync, os.replace, fsync dir);
 # re-exported here because the canvas saves sketches through this module.
@@ -93,12 +94,28 @@ def sketch_from_dict(d, source: str = "<sketch>", doc: int | None = None) -> Ske
                     or not all(_number(v) for v in p)):
                 raise SketchFileError(f"{lab}: point {k} must be [x, y, t, pressure] numbers, "
                                       f"got {p!r}", i, role)
-            if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-                raise SketchFileError(f"{lab}: point {k} has a non-finite coordinate", i, role)
-            if len(p) == 4 and not (0.0 <= p[3] <= 1.0):
-                raise SketchFileError(f"{lab}: point {k} pressure {p[3]} is outside 0..1", i, role)
         # [x, y] -> t 0, pressure 1; [x, y, t] -> pressure 1.
         arr = np.array([list(p) + [0.0, 1.0][len(p) - 2:] for p in pts], dtype=np.float64)
+        # finite x, y, t and pressure, times that never decrease (the rule reconstruction
+        # shares), pressure in 0..1: the first point that breaks any of them is reported
+        problems = [point_problem(arr)]
+        with np.errstate(invalid="ignore"):
+            out_of_range = np.flatnonzero(np.isfinite(arr[:, 3]) & ~((arr[:, 3] >= 0.0) & (arr[:, 3] <= 1.0)))
+        if len(out_of_range):
+            k = int(out_of_range[0])
+            problems.append((k, f"pressure {pts[k][3]} is outside 0..1"))
+        problem = min((q for q in problems if q is not None), default=None)
+        if problem is not None:
+            raise SketchFileError(f"{lab}: point {problem[0]} {problem[1]}", i, role)
+        tilt = s.get("tilt")  # optional pen tilt the canvas records: [[x_tilt, y_tilt], ...] degrees
+        if tilt is not None:
+            if (not isinstance(tilt, list) or len(tilt) != len(pts)
+                    or not all(isinstance(v, list) and len(v) == 2 and all(_number(c) for c in v) for v in tilt)):
+                raise SketchFileError(f"{lab}: 'tilt' must be one [x_tilt, y_tilt] pair of numbers per point "
+                                      f"({len(pts)})", i, role)
+            bad = next((k for k, v in enumerate(tilt) if not all(math.isfinite(c) for c in v)), None)
+            if bad is not None:
+                raise SketchFileError(f"{lab}: point {bad} has a non-finite tilt {tilt[bad]!r}", i, role)
         joint = s.get("joint")
         if joint is not None:
             if role not in ("motion", "rotation"):

@@ -59,25 +59,22 @@ def _queries(args, UserError):
     except Pose2DError as exc:
         raise UserError(str(exc)) from None
     from sketchanim.core import sketch as sk
+    from sketchanim.storage.sketchfile import SketchFileError, load_sketches
 
-    doc = _read_json(args.sketch, UserError)
-    docs = doc if isinstance(doc, list) else [doc]
-    if not docs:
-        raise UserError(f"{args.sketch}: an empty list of sketches")
+    try:  # the file reader's validation (finite points, increasing times, roles, joints...)
+        docs = load_sketches(args.sketch)
+    except SketchFileError as exc:
+        raise UserError(str(exc)) from None
     out = []
     for i, d in enumerate(docs):
         try:
-            strokes = [(s["role"], s["points"]) + ((s["joint"],) if "joint" in s else ()) for s in d["strokes"]]
-            sp = sk.reconstruct(strokes, allow_partial=True)
-        except (KeyError, TypeError) as exc:
-            raise UserError(f"{args.sketch}: sketch {i}: not a sketchanim.sketch/1 document ({exc})") from None
+            sp = sk.reconstruct(d.strokes, allow_partial=True)
         except ValueError as exc:
             raise UserError(f"{args.sketch}: sketch {i}: {exc}") from None
-        t = d.get("time") if isinstance(d, dict) else None
-        if len(docs) > 1 and not isinstance(t, (int, float)):
+        if len(docs) > 1 and d.time is None:
             raise UserError(f"{args.sketch}: sketch {i}: a multi-pose query (a list of sketches) needs a "
                             f"numeric 'time' in every sketch")
-        out.append(_SketchQuery(sp.to_pose2d(), float(t or 0.0), tuple(sp.motion_curves),
+        out.append(_SketchQuery(sp.to_pose2d(), float(d.time or 0.0), tuple(sp.motion_curves),
                                 tuple(sp.rotation_curves)))
     return [out] if len(out) > 1 else out
 

@@ -140,9 +140,22 @@ def check_json(kind: str, path: Path, data: bytes) -> str:
     else:
         raise ValueError(kind)
     try:
-        bounded(lambda: read(path), len(data))
+        doc = bounded(lambda: read(path), len(data))
     except Err as exc:
         assert isinstance(exc, ValueError)
         _names_file(exc, path)
         return "refused"
+    if kind == "sketch":
+        for sketch in doc:
+            check_sketch_points(sketch)
     return "ok"
+
+
+def check_sketch_points(sketch) -> None:
+    """An accepted sketch: finite [n, 4] points, times that never decrease, pressure in 0..1."""
+    for i, st in enumerate(sketch.strokes):
+        p = np.asarray(st.points)
+        assert p.ndim == 2 and p.shape[1] == 4 and len(p) > 0, f"stroke {i}: points of shape {p.shape}"
+        assert np.isfinite(p).all(), f"stroke {i}: non-finite values accepted"
+        assert (np.diff(p[:, 2]) >= 0).all(), f"stroke {i}: decreasing times accepted"
+        assert ((p[:, 3] >= 0) & (p[:, 3] <= 1)).all(), f"stroke {i}: pressure outside 0..1 accepted"

@@ -12,10 +12,12 @@ bench/fuzz_long.py. Run with ``-s`` to see how many inputs each fuzzer tried.
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from datetime import timedelta
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -172,3 +174,119 @@ def test_json_document_mutations(work, kind):
         _tally(f"json {kind}", check_json(kind, _write(work, f"m.{kind}", data), data))
 
     run()
+
+
+# --------------------------------------------------------------------------- sketch points
+# Faults put into one point of a well-formed sketch: a non-finite or huge coordinate, time,
+# pressure or tilt, a time earlier than the point before, a pressure outside 0..1. The reader
+# must refuse exactly the faults the format forbids, naming the stroke (index and role) and the
+# first bad point; what it accepts must reconstruct or fail with a SketchError, never crash.
+
+
+def _figure_doc() -> dict:
+    def seg(pts, t0=0.0):
+        out = []
+        for k, (x, y) in enumerate(pts):
+            out.append([float(x), float(y), round(t0 + 0.01 * k, 3), 0.8])
+        return out
+
+    def line(a, b, n=12):
+        return [(a[0] + (b[0] - a[0]) * k / (n - 1), a[1] + (b[1] - a[1]) * k / (n - 1)) for k in range(n)]
+
+    head = [(400 + 20 * math.cos(a), 110 + 20 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 16)]
+    strokes = [
+        {"role": "spine", "points": seg(line((400, 300), (400, 160)))},
+        {"role": "head", "points": seg(head)},
+        {"role": "arm", "points": seg(line((430, 165), (460, 220)) + line((460, 220), (480, 270))[1:])},
+        {"role": "arm", "points": seg(line((370, 165), (340, 220)) + line((340, 220), (320, 270))[1:])},
+        {"role": "leg", "points": seg(line((420, 305), (430, 380)) + line((430, 380), (435, 460))[1:])},
+        {"role": "leg", "points": seg(line((380, 305), (370, 380)) + line((370, 380), (365, 460))[1:])},
+        {"role": "motion", "joint": "l_hand", "points": seg(line((480, 270), (560, 220)))},
+    ]
+    for s in strokes:
+        s["tilt"] = [[10.0, -5.0] for _ in s["points"]]
+    return {"format": "sketchanim.sketch/1", "canvas": [800, 600], "strokes": strokes}
+
+
+FIGURE = _figure_doc()
+POINT_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e30, -0.0, 0.0, 0.5, 1.0, 1.5, -1.0, -1e-9, 1e9]
+FIELDS = ("x", "y", "t", "pressure", "x_tilt", "y_tilt", "t_before_previous")
+
+
+def _first_bad(points, tilts):
+    """The oracle, written out point by point: (k, reasons) of the first point with a forbidden
+    value (any of ``reasons`` may be the one reported), or None."""
+    for k, p in enumerate(points):
+        why = []
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+            why.append("non-finite coordinate")
+        elif max(abs(p[0]), abs(p[1])) > 1e9:
+            why.append("coordinate beyond")
+        if not math.isfinite(p[2]):
+            why.append("non-finite time")
+        if not math.isfinite(p[3]):
+            why.append("non-finite pressure")
+        elif not 0.0 <= p[3] <= 1.0:
+            why.append("outside 0..1")
+        if k and math.isfinite(p[2]) and math.isfinite(points[k - 1][2]) and p[2] < points[k - 1][2]:
+            why.append("must not decrease")
+        if why:
+            return k, why
+    for k, v in enumerate(tilts):  # tilt is checked after the points
+        if not all(math.isfinite(c) for c in v):
+            return k, ["tilt"]
+    return None
+
+
+@fuzz(300)
+@given(stroke=st.integers(0, len(FIGURE["strokes"]) - 1), where=st.integers(0, 1 << 16),
+       field=st.sampled_from(FIELDS), value=st.sampled_from(POINT_VALUES) | st.floats(allow_nan=True),
+       second=st.none() | st.tuples(st.integers(0, 1 << 16), st.sampled_from(FIELDS), st.sampled_from(POINT_VALUES)))
+def test_sketch_point_faults(work, stroke, where, field, value, second):
+    import copy
+
+    from sketchanim.core.sketch import SketchError, reconstruct
+    from sketchanim.storage.sketchfile import SketchFileError, load_sketches
+
+    doc = copy.deepcopy(FIGURE)
+    s = doc["strokes"][stroke]
+    for k, f, v in [(where, field, value)] + ([second] if second else []):
+        k %= len(s["points"])
+        p = s["points"][k]
+        if f == "t_before_previous":
+            if k == 0:
+                k = 1
+                p = s["points"][1]
+            p[2] = s["points"][k - 1][2] - (abs(v) if math.isfinite(v) and v else 0.005)
+        elif f in ("x_tilt", "y_tilt"):
+            s["tilt"][k][f == "y_tilt"] = v
+        else:
+            p[{"x": 0, "y": 1, "t": 2, "pressure": 3}[f]] = v
+    expected = _first_bad(s["points"], s["tilt"])
+    data = json.dumps(doc, allow_nan=True).encode()
+    path = _write(work, "points.json", data)
+    try:
+        sketches = bounded_read(load_sketches, path, len(data))
+    except SketchFileError as exc:
+        msg = str(exc)
+        assert expected is not None, f"refused a valid sketch: {msg}"
+        assert msg.startswith(f"{path}: stroke {stroke} ({s['role']}): point {expected[0]} "), msg
+        assert any(w in msg for w in expected[1]) and exc.index == stroke and exc.role == s["role"], (expected, msg)
+        _tally("sketch point faults", "refused")
+        return
+    assert expected is None, f"accepted a sketch whose stroke {stroke} point {expected[0]} has a bad {expected[1]}"
+    from _oracles import check_sketch_points
+
+    check_sketch_points(sketches[0])
+    try:
+        reconstruct(sketches[0].strokes, allow_partial=True)
+        _tally("sketch point faults", "ok")
+    except SketchError as exc:  # e.g. a 1e308 coordinate: an unusable figure, said so
+        assert "stroke" in str(exc), str(exc)
+        _tally("sketch point faults", "ok, not reconstructed")
+
+
+def bounded_read(read, path, size):
+    from _oracles import bounded
+
+    return bounded(lambda: read(path), size)

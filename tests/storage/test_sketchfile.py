@@ -27,16 +27,23 @@ def line(a, b, n=20):
     return np.column_stack([xy, np.linspace(0, 0.3, n), np.full(n, 0.7)])
 
 
+def two(a, b, c):
+    """Two segments a-b-c as one stroke, its times increasing throughout (0 .. 0.6 s)."""
+    first, second = line(a, b), line(b, c)[1:]
+    second[:, 2] += first[-1, 2]
+    return np.vstack([first, second])
+
+
 def body():
     th = np.linspace(0, 2 * np.pi, 40)
     return (
         Stroke("spine", line((300, 400), (300, 250))),
         Stroke("head", np.column_stack([300 + 25 * np.cos(th), 200 + 25 * np.sin(th),
                                         np.linspace(0, 0.3, 40), np.ones(40)])),
-        Stroke("arm", np.vstack([line((345, 250), (370, 325)), line((370, 325), (430, 360))[1:]])),
-        Stroke("arm", np.vstack([line((255, 250), (235, 325)), line((235, 325), (200, 250))[1:]])),
-        Stroke("leg", np.vstack([line((322, 400), (350, 480)), line((350, 480), (330, 560))[1:]])),
-        Stroke("leg", np.vstack([line((278, 400), (260, 480)), line((260, 480), (200, 540))[1:]])),
+        Stroke("arm", two((345, 250), (370, 325), (430, 360))),
+        Stroke("arm", two((255, 250), (235, 325), (200, 250))),
+        Stroke("leg", two((322, 400), (350, 480), (330, 560))),
+        Stroke("leg", two((278, 400), (260, 480), (200, 540))),
         Stroke("motion", line((420, 380), (480, 330)), joint="l_hand"),
     )
 
