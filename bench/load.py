@@ -21,8 +21,10 @@ Memory: numba's TBB threading layer leaked ~7 KB per parallel kernel launch (RSS
 1,000 queries); ``sketchanim/core/__init__.py`` now prefers OpenMP. ``NUMBA_THREADING_LAYER=tbb
 python bench/load.py --skip-import --queries 2000`` shows the leak again.
 
-  The gaps are split into those while the worker imports and the one gap that holds the end
-  of the import on the UI thread (``MainWindow._import_finished``: the library reload), with
+  The gaps are split into those while the worker imports, the one gap that holds the end of
+  the import on the UI thread (``MainWindow._import_finished``) and the longest one from then
+  until the window shows the imported library (reloaded on the UI thread, or in the
+  background and swapped in), with
   the longest gaps and when they happened, the load average and the CPU the process got, and
   the per-frame costs extrapolated to ``--extrapolate`` frames (default 4,000,000: the issue's
   case, ~12 GB of BVH and ~2 GB of database, for when running it is not feasible).
@@ -307,8 +309,18 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
             last_stroke = time.perf_counter()
         time.sleep(0.001)
     seconds = time.perf_counter() - t0
+    # the window switches to the imported library after the import: on the UI thread in the
+    # finish handler, or (read in the background) whenever its signal arrives; wait for it
+    t_swap = None
+    while done and not done.get("error") and time.perf_counter() - t0 < timeout_s + 300:
+        lib_path = getattr(w.library, "path", None)
+        if lib_path is not None and Path(lib_path) == Path(db_path):
+            t_swap = time.perf_counter()
+            break
+        app.processEvents()
+        time.sleep(0.001)
     t_tail = time.perf_counter()
-    while time.perf_counter() - t_tail < 0.5:  # the tick after the finish handler closes its gap
+    while time.perf_counter() - t_tail < 0.5:  # the tick after the last handler closes its gap
         app.processEvents()
         time.sleep(0.001)
     timer.stop()
@@ -324,9 +336,12 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
     during = gaps[ends < td]
     spans = np.nonzero((tk[:-1] < td) & (ends >= td))[0] if len(tk) > 1 else []
     finish = float(gaps[spans[0]]) if len(spans) else float("nan")
+    after = gaps[ends >= td]  # from the finish signal to the library swap and 0.5 s on
+    after_max = float(after.max()) if len(after) else float("nan")
     order = np.argsort(gaps)[::-1][:5]
     top = [(float(gaps[i]), float(tk[i] - t0)) for i in order]
-    out = {"gaps_ms": gaps, "gaps_during_ms": during, "finish_gap_ms": finish, "top_gaps": top,
+    out = {"gaps_ms": gaps, "gaps_during_ms": during, "finish_gap_ms": finish, "after_max_ms": after_max,
+           "swap_s": None if t_swap is None or not t_done else t_swap - t_done[0], "top_gaps": top,
            "progress": progress, "strokes": strokes, "seconds": seconds, "cpu_s": cpu, "main_cpu_s": main_cpu,
            "paint_count": paints[0], "window": w, "library": lib, **done}
     return out
@@ -416,8 +431,9 @@ def _main(args, tmp: Path) -> int:
             sd = gap_stats(d)
             print(f"  while importing ({sd['n']:,} ticks): max {sd['max']:.1f} ms, p99 {sd['p99']:.1f} ms, median "
                   f"{sd['p50']:.1f} ms; > 100 ms: {int((d > 100).sum())}, > 500 ms: {int((d > 500).sum())}")
-        print(f"  the gap holding the end of the import (MainWindow._import_finished, library reload): "
-              f"{r['finish_gap_ms']:.1f} ms")
+        print(f"  the gap holding the end of the import (MainWindow._import_finished): {r['finish_gap_ms']:.1f} ms; "
+              f"the window showed the imported library {r['swap_s'] if r['swap_s'] is None else round(r['swap_s'], 2)} s "
+              f"later, longest gap from the finish to 0.5 s after that: {r['after_max_ms']:.1f} ms")
         print("  longest gaps (ms at s): " + ", ".join(f"{g:.0f} at {t:.1f}" for g, t in r["top_gaps"]))
         n = args.extrapolate
         k = n / frames
