@@ -197,11 +197,20 @@ class CalibrationDialog(QDialog):
 
 class MeasurePanel(QWidget):
     """Joint ``a`` to joint ``b`` (or the ground) at the animation's current frame; the
-    *Measure* button calls ``measure(a, b_or_None, label)`` which returns the Measurement."""
+    *Measure* button calls ``measure(a, b_or_None, label)`` which returns the Measurement.
+
+    *Pick in 3D view* is the other way to choose them: while it is on, the animation view
+    (:meth:`attach_view`, default the window's ``animation``) takes clicks: a joint, then a
+    second joint or the ground (:meth:`sketchanim.app.animation.AnimationPanel.pick_at`); each
+    completed pick is measured by the same ``measure`` call (so it goes into the project's
+    measurements and the report) and the combo boxes show what was picked.
+    """
 
     def __init__(self, measure: Callable, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self._measure = measure
+        self._view = None
+        self.last = None  # the last Measurement made
         self.a = QComboBox(self)
         self.b = QComboBox(self)
         self.a.addItems(CANONICAL_NAMES)
@@ -212,7 +221,12 @@ class MeasurePanel(QWidget):
         self.label.setPlaceholderText("label (optional)")
         self.button = QPushButton("Measure", self)
         self.button.clicked.connect(self.measure)
-        self.result = QLabel("Pick two joints (or a joint and the ground) and press Measure.", self)
+        self.pick_button = QPushButton("Pick in 3D view", self)
+        self.pick_button.setCheckable(True)
+        self.pick_button.setToolTip("Click a joint in the animation view, then a second joint or the ground")
+        self.pick_button.toggled.connect(self.set_picking)
+        self.result = QLabel("Pick two joints (or a joint and the ground) and press Measure, or pick them in the "
+                             "3D view.", self)
         self.result.setWordWrap(True)
         row = QHBoxLayout()
         row.addWidget(QLabel("from", self))
@@ -221,6 +235,7 @@ class MeasurePanel(QWidget):
         row.addWidget(self.b)
         row.addWidget(self.label, 1)
         row.addWidget(self.button)
+        row.addWidget(self.pick_button)
         lay = QVBoxLayout(self)
         lay.addLayout(row)
         lay.addWidget(self.result)
@@ -228,12 +243,59 @@ class MeasurePanel(QWidget):
 
     def measure(self):
         b = self.b.currentText()
-        m = self._measure(self.a.currentText(), None if b == GROUND else b, self.label.text())
+        return self._show(self._measure(self.a.currentText(), None if b == GROUND else b, self.label.text()))
+
+    def _show(self, m, how: str = ""):
         if m is not None:
+            self.last = m
             to = m.b if m.b is not None else f"the ground (y = {m.ground_y:g} m)"
             self.result.setText(f"frame {m.frame} ({m.time_s:.3f} s): {m.a} to {to} = {m.distance_m:.4f} m "
-                                "(added to the project's measurements)")
+                                f"{how}(added to the project's measurements)")
         return m
+
+    def attach_view(self, view) -> None:
+        """The :class:`~sketchanim.app.animation.AnimationPanel` whose clicks pick joints."""
+        if self._view is view:
+            return
+        if self._view is not None:
+            try:
+                self._view.joints_picked.disconnect(self.picked)
+            except (TypeError, RuntimeError):
+                pass
+        self._view = view
+        if view is not None:
+            view.joints_picked.connect(self.picked)
+
+    def view(self):
+        if self._view is None:
+            self.attach_view(getattr(self.window(), "animation", None))
+        return self._view
+
+    def set_picking(self, on: bool) -> None:
+        """Turn picking in the 3D view on / off."""
+        view = self.view()
+        if view is None:
+            self.result.setText("No 3D view to pick in.")
+            on = False
+        else:
+            view.set_pick_mode(on)
+            if on:
+                self.result.setText("Click a joint in the animation view, then a second joint or the ground.")
+        if self.pick_button.isChecked() != bool(on):
+            self.pick_button.blockSignals(True)
+            self.pick_button.setChecked(bool(on))
+            self.pick_button.blockSignals(False)
+
+    def picked(self, a: str, b) -> object:
+        """A completed pick: measured like the combo boxes (``measure(a, b_or_None, label)``)."""
+        self.a.setCurrentText(a)
+        self.b.setCurrentText(GROUND if b is None else b)
+        try:
+            m = self._measure(a, b, self.label.text())
+        except (ValueError, KeyError) as exc:  # a slot must not raise: say it
+            self.result.setText(f"Cannot measure: {exc}")
+            return None
+        return self._show(m, "picked in the 3D view ")
 
 
 class ScenePanel(QWidget):

@@ -100,6 +100,199 @@ def camera_vectors(az_deg: float, el_deg: float, yaw: float) -> tuple[np.ndarray
     return rot @ d, rot @ up
 
 
+# The sketch's l_/r_ labels only group the limbs (pose2d.py): these chains are swapped to try
+# every assignment when fitting a sketch to a pose.
+_ARM_SWAP = (("l_shoulder", "r_shoulder"), ("l_elbow", "r_elbow"), ("l_hand", "r_hand"))
+_LEG_SWAP = (("l_hip", "r_hip"), ("l_knee", "r_knee"), ("l_foot", "r_foot"))
+PAPER = (255, 255, 255)  # the sketch canvas's paper (app/canvas.py paints the photo over it)
+
+
+@dataclass(frozen=True)
+class SketchProjection:
+    """How a world pose maps onto a sketch's canvas: an orthographic view without roll,
+    ``canvas_xy = scale * (p . right, -p . up) + offset`` (pixels, x right, y down).
+
+    Attributes
+    ----------
+    right, up, direction : (float, float, float)
+        World unit vectors: the canvas's x axis, its up (-y) axis and the direction to the camera.
+    scale : float
+        Canvas pixels per metre.
+    offset : (float, float)
+        Canvas pixels of the world origin's projection.
+    canvas : (int, int)
+        Width and height of the canvas, pixels.
+    depth : float
+        ``p . direction`` of the fitted pose's pelvis (where the camera's focal point lies).
+    rms_px : float
+        RMS distance (canvas pixels) between the sketched joints and the pose's projected ones.
+    n_joints : int
+        Sketched joints used in the fit.
+    used : tuple of str
+        Their names (the sketch's labels); the others were left out as outliers (a stick
+        figure's limbs start at the pelvis and the collar, so its hips and shoulders are often
+        there, and a bend it does not show is a guess).
+    swap : str
+        Which of the sketch's limb labels were swapped to fit (``none``, ``arms``, ``legs``, ``both``).
+    """
+
+    right: tuple[float, float, float]
+    up: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    scale: float
+    offset: tuple[float, float]
+    canvas: tuple[int, int]
+    depth: float
+    rms_px: float
+    n_joints: int
+    swap: str
+    used: tuple[str, ...] = ()
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Canvas pixels ``[..., 2]`` of world points ``[..., 3]``."""
+        p = np.asarray(points, np.float64)
+        return np.stack([self.scale * (p @ np.asarray(self.right)) + self.offset[0],
+                         -self.scale * (p @ np.asarray(self.up)) + self.offset[1]], axis=-1)
+
+    def unproject(self, xy) -> np.ndarray:
+        """The world point ``[3]`` at canvas pixel ``xy`` at the fitted pose's depth."""
+        x, y = float(xy[0]), float(xy[1])
+        return ((x - self.offset[0]) / self.scale * np.asarray(self.right)
+                - (y - self.offset[1]) / self.scale * np.asarray(self.up) + self.depth * np.asarray(self.direction))
+
+    def canvas_rect(self, width: int, height: int) -> tuple[float, float, float]:
+        """``(k, x0, y0)``: a viewport of ``width x height`` pixels shows the canvas scaled by ``k``
+        with its top-left corner at ``(x0, y0)`` (fitted and centred, as the canvas widget does)."""
+        cw, ch = self.canvas
+        k = min(width / cw, height / ch)
+        return k, (width - k * cw) / 2.0, (height - k * ch) / 2.0
+
+    def to_view(self, xy, width: int, height: int) -> np.ndarray:
+        """Viewport pixels ``[..., 2]`` of canvas pixels ``xy [..., 2]``."""
+        k, x0, y0 = self.canvas_rect(width, height)
+        return np.asarray(xy, np.float64) * k + np.array([x0, y0])
+
+
+def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int], azimuth_deg: float,
+                          elevation_deg: float, yaw: float) -> SketchProjection:
+    """The :class:`SketchProjection` of a body-frame camera (:func:`camera_vectors`) that puts
+    the pose ``positions [18, 3]`` (world, metres) on the sketched ``joints`` (canonical name ->
+    canvas ``(x, y)`` pixels).
+
+    The view direction is the camera's; scale and offset are fitted by linear least squares
+    over the joints the sketch has, for each assignment of its left / right arm and leg labels
+    (the best kept), then once more without joints over 2.5 times the median residual (a
+    sketch's knee or elbow on a straight limb is a guess along the stroke).
+
+    Raises
+    ------
+    ValueError
+        Fewer than three sketched joints, or a fit that mirrors the pose (negative scale).
+    """
+    d, up = camera_vectors(azimuth_deg, elevation_deg, yaw)
+    right = np.cross(up, d)
+    pos = np.asarray(positions, np.float64)
+    names = [n for n in joints if n in CANONICAL_INDEX]
+    if len(names) < 3:
+        raise ValueError(f"the sketch has {len(names)} joints; at least 3 are needed to fit it to the pose")
+    xy = np.array([joints[n] for n in names], np.float64)
+    best = None
+    for arms in (False, True):
+        for legs in (False, True):
+            swap = {}
+            for on, pairs in ((arms, _ARM_SWAP), (legs, _LEG_SWAP)):
+                if on:
+                    for a, b in pairs:
+                        swap[a], swap[b] = b, a
+            idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
+            u, v = pos[idx] @ right, -(pos[idx] @ up)
+            keep = np.ones(len(names), bool)
+            for _ in range(2):
+                A = np.zeros((2 * keep.sum(), 3))
+                A[0::2, 0], A[0::2, 1] = u[keep], 1.0
+                A[1::2, 0], A[1::2, 2] = v[keep], 1.0
+                rhs = xy[keep].reshape(-1)
+                (sc, tx, ty), *_ = np.linalg.lstsq(A, rhs, rcond=None)
+                res = np.hypot(sc * u + tx - xy[:, 0], sc * v + ty - xy[:, 1])
+                med = float(np.median(res))
+                new = res <= max(2.5 * med, 1.0)
+                if new.sum() < 3 or np.array_equal(new, keep):
+                    break
+                keep = new
+            rms = float(np.sqrt(np.mean(res[keep] ** 2)))
+            if sc > 0 and (best is None or rms < best[0]):
+                name = {(False, False): "none", (True, False): "arms", (False, True): "legs", (True, True): "both"}
+                best = (rms, sc, tx, ty, int(keep.sum()), name[(arms, legs)],
+                        tuple(n for n, k in zip(names, keep) if k))
+    if best is None:
+        raise ValueError("the sketch does not fit the pose from this camera (the fit mirrors it)")
+    rms, sc, tx, ty, n, swap_name, used = best
+    depth = float(pos[CANONICAL_INDEX["pelvis"]] @ d)
+    return SketchProjection(tuple(map(float, right)), tuple(map(float, up)), tuple(map(float, d)), float(sc),
+                            (float(tx), float(ty)), (int(canvas[0]), int(canvas[1])), depth, rms, n, swap_name,
+                            used)
+
+
+def sketch_backdrop(photo: np.ndarray | None, opacity: float, canvas: tuple[int, int], width: int, height: int,
+                    fill=BACKGROUND) -> np.ndarray:
+    """What the sketch canvas shows under the ink, fitted into a ``width x height`` viewport
+    (the canvas fitted and centred in it, ``fill`` around): paper white with ``photo``
+    (``[h, w, 3]`` uint8) fitted and centred in the canvas at ``opacity`` (0..1), as
+    :meth:`sketchanim.app.canvas.SketchCanvas._paint_background` draws it. ``uint8 [height, width, 3]``."""
+    from PIL import Image
+
+    cw, ch = int(canvas[0]), int(canvas[1])
+    k = min(width / cw, height / ch)
+    out = np.empty((int(height), int(width), 3), np.float32)
+    out[:] = np.asarray(fill, np.float32) * (255.0 if max(fill) <= 1.0 else 1.0)
+    # the canvas rectangle in the viewport, then the photo's rectangle inside it
+    x0, y0 = (width - k * cw) / 2.0, (height - k * ch) / 2.0
+    cx0, cy0, cx1, cy1 = (int(round(x0)), int(round(y0)), int(round(x0 + k * cw)), int(round(y0 + k * ch)))
+    out[cy0:cy1, cx0:cx1] = PAPER
+    if photo is not None and opacity > 0.0:
+        ph = np.asarray(photo)[..., :3]
+        kp = min(cw / ph.shape[1], ch / ph.shape[0]) * k
+        pw, phh = ph.shape[1] * kp, ph.shape[0] * kp
+        px0, py0 = x0 + (k * cw - pw) / 2.0, y0 + (k * ch - phh) / 2.0
+        ix0, iy0 = int(round(px0)), int(round(py0))
+        ix1, iy1 = int(round(px0 + pw)), int(round(py0 + phh))
+        if ix1 > ix0 and iy1 > iy0:
+            scaled = np.asarray(Image.fromarray(np.ascontiguousarray(ph, np.uint8)).resize(
+                (ix1 - ix0, iy1 - iy0), Image.Resampling.BILINEAR), np.float32)
+            a = float(min(max(opacity, 0.0), 1.0))
+            out[iy0:iy1, ix0:ix1] = a * scaled + (1.0 - a) * out[iy0:iy1, ix0:ix1]
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+def project_to_view(renderer, points: np.ndarray) -> np.ndarray:
+    """Pixels ``[..., 2]`` (x right, y down from the top-left of the renderer's viewport) of
+    world points ``[..., 3]`` through the renderer's active camera (what the screenshot shows)."""
+    w, h = renderer.GetSize()
+    cam = renderer.GetActiveCamera()
+    m = cam.GetCompositeProjectionTransformMatrix(w / max(h, 1), -1.0, 1.0)
+    M = np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)])
+    p = np.asarray(points, np.float64)
+    hp = np.concatenate([p, np.ones(p.shape[:-1] + (1,))], axis=-1) @ M.T
+    ndc = hp[..., :3] / hp[..., 3:4]
+    return np.stack([(ndc[..., 0] + 1.0) * 0.5 * w, (1.0 - ndc[..., 1]) * 0.5 * h], axis=-1)
+
+
+def view_ray(renderer, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(origin [3], unit direction [3])`` of the ray through viewport pixel ``(x, y)`` (x right,
+    y down), from the near clipping plane into the scene."""
+    w, h = renderer.GetSize()
+    cam = renderer.GetActiveCamera()
+    m = cam.GetCompositeProjectionTransformMatrix(w / max(h, 1), -1.0, 1.0)
+    M = np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)])
+    inv = np.linalg.inv(M)
+    nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
+    a = inv @ np.array([nx, ny, -1.0, 1.0])
+    b = inv @ np.array([nx, ny, 1.0, 1.0])
+    a, b = a[:3] / a[3], b[:3] / b[3]
+    d = b - a
+    return a, d / max(np.linalg.norm(d), 1e-12)
+
+
 def heading(positions: np.ndarray) -> float:
     """Heading (radians about +Y) of one pose ``[18, 3]`` from its hip line (as the snapshots')."""
     from sketchanim.core.snapshots import body_yaw
@@ -224,6 +417,11 @@ class TileScene:
     def n_tiles(self) -> int:
         return len(self.figures)
 
+    @property
+    def closed(self) -> bool:
+        """After :meth:`close` (a widget may still get resize events on its way out)."""
+        return self._closed
+
     def renderer(self, i: int):
         return self.plotter.renderers[i]
 
@@ -305,6 +503,32 @@ class TileScene:
         vc.SetClippingRange(0.1, dist + 2.0 * GROUND_SIZE)
         ren.camera_set = True  # pyvista must not reset it on a first render
 
+    def set_view_camera(self, i: int, focal, position, up, parallel_scale: float) -> None:
+        """Tile ``i``'s orthographic camera given directly (world ``focal`` point, ``position``,
+        ``up``, half the view's height in metres)."""
+        ren = self.renderer(i)
+        vc = ren.GetActiveCamera()
+        vc.SetFocalPoint(*map(float, focal))
+        vc.SetPosition(*map(float, position))
+        vc.SetViewUp(*map(float, up))
+        vc.SetParallelScale(float(parallel_scale))
+        dist = float(np.linalg.norm(np.subtract(position, focal)))
+        vc.SetClippingRange(0.1, dist + 2.0 * GROUND_SIZE)
+        ren.camera_set = True
+
+    def set_backdrop(self, i: int, rgb: np.ndarray | None) -> None:
+        """Show ``rgb`` (``uint8 [h, w, 3]``, row 0 at the top) stretched over tile ``i``'s whole
+        viewport behind everything drawn (a textured background: no depth, nothing hides it
+        but the actors in front); None restores the plain background."""
+        ren = self.renderer(i)
+        if rgb is None:
+            ren.SetTexturedBackground(False)
+            return
+        tex = pv.Texture(np.ascontiguousarray(rgb[..., :3], np.uint8))
+        tex.SetInterpolate(True)
+        ren.SetBackgroundTexture(tex)
+        ren.SetTexturedBackground(True)
+
     def render(self) -> np.ndarray:
         """Render every tile (one render, one read-back); ``uint8 [H, W, 3]``."""
         self.plotter.render()
@@ -353,6 +577,9 @@ class SceneLabel(QLabel):
         Factor to zoom by (a wheel step: 1.15 in, 1 / 1.15 out).
     clicked()
         A press without a drag.
+    clicked_at(float, float)
+        The same click in pixels of the image shown (x right, y down; what :meth:`set_image`
+        was given, whatever the label scaled it to).
     double_clicked()
     resized(int, int)
         The label's new content size (views that render at the label's size follow it).
@@ -362,6 +589,7 @@ class SceneLabel(QLabel):
     zoom = pyqtSignal(float)
     resized = pyqtSignal(int, int)
     clicked = pyqtSignal()
+    clicked_at = pyqtSignal(float, float)
     double_clicked = pyqtSignal()
 
     DEG_PER_PX = 0.5
@@ -370,6 +598,8 @@ class SceneLabel(QLabel):
         super().__init__(parent)
         self._last: QPointF | None = None
         self._moved = False
+        self._image_size: tuple[int, int] | None = None  # (w, h) given to set_image
+        self._shown_size: tuple[int, int] | None = None  # (w, h) of the pixmap shown
         self.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
         self.setMouseTracking(False)
@@ -377,10 +607,23 @@ class SceneLabel(QLabel):
     def set_image(self, rgb: np.ndarray) -> None:
         """Show an ``[H, W, 3]`` image, scaled down (aspect kept) when the label is smaller."""
         pm = QPixmap.fromImage(to_qimage(rgb))
+        self._image_size = (pm.width(), pm.height())
         size = self.contentsRect().size()
         if size.width() > 0 and size.height() > 0 and (pm.width() > size.width() or pm.height() > size.height()):
             pm = pm.scaled(size, Qt.AspectRatioMode.KeepAspectRatio, Qt.TransformationMode.SmoothTransformation)
+        self._shown_size = (pm.width(), pm.height())
         self.setPixmap(pm)
+
+    def to_image(self, pos: QPointF) -> tuple[float, float] | None:
+        """Pixels of the image shown at widget position ``pos`` (the pixmap is centred and may be
+        scaled down); None when nothing is shown."""
+        if self._image_size is None or self._shown_size is None or not self._shown_size[0]:
+            return None
+        r = self.contentsRect()
+        sw, sh = self._shown_size
+        x0, y0 = r.x() + (r.width() - sw) / 2.0, r.y() + (r.height() - sh) / 2.0
+        k = self._image_size[0] / sw
+        return (pos.x() - x0) * k, (pos.y() - y0) * k
 
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
@@ -405,6 +648,9 @@ class SceneLabel(QLabel):
     def mouseReleaseEvent(self, event: QMouseEvent) -> None:
         if self._last is not None and not self._moved:
             self.clicked.emit()
+            xy = self.to_image(event.position())
+            if xy is not None:
+                self.clicked_at.emit(float(xy[0]), float(xy[1]))
         self._last = None
         super().mouseReleaseEvent(event)
 

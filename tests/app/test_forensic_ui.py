@@ -293,3 +293,88 @@ def test_save_as_carries_the_audit_history_to_the_new_file(qtbot, window, tmp_pa
     assert [e["hash"] for e in after[: len(before)]] == [e["hash"] for e in before]
     assert "timeline.trim_start" in actions(after[len(before):])
     assert verify(audit_path(second)).ok
+
+
+def _click_image(qtbot, label, x: float, y: float) -> None:
+    """A left click on ``label`` (a SceneLabel) at pixel ``(x, y)`` of the image it shows."""
+    from PyQt6.QtCore import QPoint
+
+    r = label.contentsRect()
+    pm = label.pixmap()
+    img_w = label._image_size[0]
+    k = pm.width() / img_w
+    px = r.x() + (r.width() - pm.width()) / 2.0 + x * k
+    py = r.y() + (r.height() - pm.height()) / 2.0 + y * k
+    qtbot.mouseClick(label, Qt.MouseButton.LeftButton, pos=QPoint(int(round(px)), int(round(py))))
+
+
+def _vtk_pixel(anim, p):
+    """Image pixel of world point ``p`` by VTK's own world-to-display (independent of the panel)."""
+    ren = anim.scene.renderer(0)
+    ren.SetWorldPoint(float(p[0]), float(p[1]), float(p[2]), 1.0)
+    ren.WorldToDisplay()
+    x, y, _ = ren.GetDisplayPoint()
+    return x, anim.last_image.shape[0] - y
+
+
+def test_measure_by_picking_joints_in_the_3d_view(qtbot, window, tmp_path, screenshots):
+    from sketchanim.core.measure import measure
+
+    w = window
+    add_blocks(w)
+    anim = w.animation
+    anim.set_view(30.0, 20.0)
+    anim.seek(17)
+    w.forensic.setCurrentWidget(w.measure_panel)
+    qtbot.mouseClick(w.measure_panel.pick_button, Qt.MouseButton.LeftButton)
+    assert anim.pick_mode and w.measure_panel.pick_button.isChecked()
+    c = anim.composed
+    pos = c.positions[17]
+    # the panel's projection of the joints is VTK's (what the image shows)
+    vtk = np.array([_vtk_pixel(anim, p) for p in pos])
+    np.testing.assert_allclose(anim.joints_in_view(), vtk, atol=0.5)
+    # a joint: a click 4 px off its dot picks it; then a second joint
+    x, y = vtk[_j("l_hand")]
+    _click_image(qtbot, anim.view, x + 3, y - 2)
+    assert anim.picked == _j("l_hand") and "l_hand picked" in anim.info.text()
+    assert anim._pick_actor.GetVisibility()
+    anim.grab().save(str(screenshots / "forensic_pick.png"))
+    x, y = vtk[_j("r_foot")]
+    _click_image(qtbot, anim.view, x, y)
+    want = measure(c.positions, 17, "l_hand", "r_foot", fps=c.fps)
+    assert w.measurements[-1] == {"frame": 17, "a": "l_hand", "b": "r_foot", "label": ""}
+    assert "= %.4f m" % want.distance_m in w.measure_panel.result.text()
+    assert "picked in the 3D view" in w.measure_panel.result.text()
+    assert w.measure_panel.a.currentText() == "l_hand" and w.measure_panel.b.currentText() == "r_foot"
+    assert actions(w.audit.entries)[-1] == "measurement.add" and anim.picked is None
+    # a joint and the ground: a click on the drawn ground, away from the figure
+    x, y = vtk[_j("head")]
+    _click_image(qtbot, anim.view, x, y)
+    pel = pos[_j("pelvis")]
+    gx, gy = _vtk_pixel(anim, (pel[0] + 1.2, anim.floor, pel[2] + 0.6))
+    assert anim.nearest_joint(gx, gy) is None and anim.ground_at(gx, gy) is not None
+    w.measure_panel.label.setText("head height")
+    _click_image(qtbot, anim.view, gx, gy)
+    assert w.measurements[-1] == {"frame": 17, "a": "head", "b": None, "label": "head height", "ground_y": 0.0}
+    assert w.measure_panel.last.distance_m == pytest.approx(float(pos[_j("head"), 1]), abs=1e-9)
+    # a click on nothing (above the horizon of a level view) measures nothing
+    n = len(w.measurements)
+    anim.set_view(0.0, 2.0)
+    _click_image(qtbot, anim.view, vtk[_j("head")][0], 2.0)
+    assert anim.picked is None and "no joint there" in anim.info.text()
+    x, y = anim.joints_in_view()[_j("r_hand")]
+    _click_image(qtbot, anim.view, x, y)
+    _click_image(qtbot, anim.view, 3.0, 2.0)
+    assert len(w.measurements) == n and anim.picked == _j("r_hand")
+    # off: clicks orbit/select again, nothing picked
+    qtbot.mouseClick(w.measure_panel.pick_button, Qt.MouseButton.LeftButton)
+    assert not anim.pick_mode and anim.picked is None
+    _click_image(qtbot, anim.view, x, y)
+    assert len(w.measurements) == n
+    # the picked measurements are in the report, as the combo boxes' are
+    w.save_project(tmp_path / "pick.sketchanim")
+    doc = json.loads(w.write_report(tmp_path / "pick.json", render=False).read_text())
+    got = doc["measurements"]
+    assert [(g["a"], g["b"]) for g in got] == [("l_hand", "r_foot"), ("head", None)]
+    assert got[0]["distance_m"] == pytest.approx(want.distance_m, abs=1e-9)
+    assert got[1]["distance_m"] == pytest.approx(float(pos[_j("head"), 1]), abs=1e-9) and got[1]["label"] == "head height"

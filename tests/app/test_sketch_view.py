@@ -156,3 +156,163 @@ def test_sketch_view_uses_the_matched_camera(qtbot, window, tmp_path, screenshot
     w.open_project(path)
     assert dict(w.sequence.blocks[0].info["camera"]) == pytest.approx(dict(w2_block.info["camera"]), abs=1e-9)
     assert w.kept_settings["camera"] == doc["settings"]["camera"]
+
+
+PHOTO_BASE = (40, 150, 140)  # teal "photo" ...
+PHOTO_MARK = (235, 30, 200)  # ... with magenta discs where the person's joints are (what the sketch traces)
+PHOTO_OPACITY = 0.7
+
+
+def _photo_of(pose2d: dict, canvas: tuple[int, int], size=(800, 520), radius=34):
+    """A photo ``size`` px (another aspect than the canvas: the canvas fits it, centred) showing a
+    gradient and a disc at every joint the sketch traced; returns (rgb array, canvas->photo map)."""
+    from PIL import Image, ImageDraw
+
+    w, h = size
+    cw, ch = canvas
+    kp = min(cw / w, ch / h)
+    x0, y0 = (cw - kp * w) / 2, (ch - kp * h) / 2
+    a = np.zeros((h, w, 3), np.uint8)
+    a[:] = PHOTO_BASE
+    a[..., 1] = np.linspace(110, 190, w).astype(np.uint8)[None, :]  # a gradient: misplacement shows
+    im = Image.fromarray(a)
+    d = ImageDraw.Draw(im)
+    for name in ("head", "l_hand", "r_hand", "l_foot", "r_foot"):
+        x, y = pose2d[name]
+        u, v = (x - x0) / kp, (y - y0) / kp
+        d.ellipse([u - radius, v - radius, u + radius, v + radius], fill=PHOTO_MARK)
+    return np.asarray(im), lambda xy: ((np.asarray(xy) - (x0, y0)) / kp)
+
+
+def test_sketch_view_over_the_photo(qtbot, mocap_db, screenshots):
+    """The Sketch view of a sketch drawn over a photo shows the photo behind the figure, aligned
+    so that the figure's projected joints land on the sketched joints (AnimationPanel alone, a
+    sketch generated from a backflip frame from a known camera; the block keeps that camera)."""
+    from sketchanim.app.animation import AnimationPanel
+    from sketchanim.app.canvas import SketchCanvas
+    from sketchanim.app.models.sequence_model import SequenceModel
+    from sketchanim.app.models.sketch_model import SketchModel
+    from sketchanim.app.views3d import FIGURE_COLOUR, heading
+    from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES
+    from sketchanim.storage.library import Library
+
+    lib = Library(mocap_db)
+    clip = next(c for c in lib.clips() if c.source.endswith(TARGET))
+    pose = np.asarray(lib.clip_positions(clip.id)[TARGET_FRAME], np.float64)
+    yaw_deg = float(np.degrees(heading(pose)))
+
+    canvas = SketchCanvas(SketchModel())
+    qtbot.addWidget(canvas)
+    canvas.resize(900, 675)
+    canvas.show()
+    qtbot.waitExposed(canvas)
+    cw, ch = canvas.model.canvas_size
+    assert (cw, ch) == (900, 675)
+    cam = Camera(yaw_deg + SKETCH_AZ_OFFSET, 8.0, 0.62 * ch / figure_height(pose), (0.0, 0.0))
+    centre = cam.project(pose).mean(axis=0)
+    cam = Camera(cam.azimuth_deg, cam.elevation_deg, cam.scale, tuple(np.array([cw * 0.45, ch * 0.5]) - centre))
+    g = generate_sketch(pose, np.random.default_rng(5), camera=cam, canvas=(cw, ch))
+    for stroke in g.sketch.strokes:
+        canvas.model.add_stroke(stroke.points)
+    joints = canvas.model.pose
+    assert joints and len(joints) == 18
+    photo, to_photo = _photo_of(joints, (cw, ch))
+    from PyQt6.QtGui import QImage as _Q
+
+    canvas.set_background_image(_Q(np.ascontiguousarray(photo).data, photo.shape[1], photo.shape[0],
+                                   3 * photo.shape[1], _Q.Format.Format_RGB888).copy())
+    canvas.set_background_opacity(PHOTO_OPACITY)
+
+    seq = SequenceModel()
+    anim = AnimationPanel(seq, lib, size=(560, 420))
+    qtbot.addWidget(anim)
+    anim.resize(600, 560)
+    anim.show()
+    qtbot.waitExposed(anim)
+    anim.set_sketch_source(canvas)
+    lo, hi = TARGET_FRAME - 40, TARGET_FRAME + 40
+    seq.append(clip.id, clip.source, lo, hi, clip.fps, TARGET_FRAME, n_source_frames=clip.n_frames,
+               camera={"azimuth_deg": SKETCH_AZ_OFFSET, "elevation_deg": 8.0, "yaw_deg": yaw_deg})
+    qtbot.waitUntil(lambda: anim.n_frames > 0, timeout=10000)
+    anim.seek(0)
+    assert anim.sketch_view()
+    pv_ = anim.photo_view
+    assert pv_ is not None and anim.frame == TARGET_FRAME - lo
+    assert "over the sketch's photo" in anim.info.text()
+    img = anim.last_image.astype(int)
+    H, W = img.shape[:2]
+    pr = pv_.projection
+    assert pr.swap == "none" or pr.swap in ("arms", "legs", "both")
+
+    # 1. The figure's joints, projected by VTK's own camera, land on the sketched joints.
+    ren = anim.scene.renderer(0)
+    shown = anim.positions[anim.frame]
+    got = []
+    for p in shown:
+        ren.SetWorldPoint(float(p[0]), float(p[1]), float(p[2]), 1.0)
+        ren.WorldToDisplay()
+        x, y, _ = ren.GetDisplayPoint()
+        got.append((x, H - y))
+    got = np.array(got)
+    sw = {a: b for pair in (("l_shoulder", "r_shoulder"), ("l_elbow", "r_elbow"), ("l_hand", "r_hand"))
+          for a, b in (pair, pair[::-1])} if pr.swap in ("arms", "both") else {}
+    if pr.swap in ("legs", "both"):
+        sw.update({a: b for pair in (("l_hip", "r_hip"), ("l_knee", "r_knee"), ("l_foot", "r_foot"))
+                   for a, b in (pair, pair[::-1])})
+    want = np.array([pr.to_view(joints[sw.get(n, n)], W, H) for n in CANONICAL_NAMES])
+    err = np.hypot(*(got - want).T)
+    k = pr.canvas_rect(W, H)[0]  # rendered pixels per canvas pixel
+    ends = [CANONICAL_INDEX[n] for n in ("head", "l_hand", "r_hand", "l_foot", "r_foot", "pelvis")]
+    # the joints the fit kept (a stick figure's hips and shoulders sit at its pelvis and collar,
+    # and a bend it does not draw is a guess: those are left out as outliers) and the ends
+    used = [CANONICAL_INDEX[sw.get(n, n)] for n in pr.used]
+    assert len(used) >= 10 and {"head", "l_hand", "r_hand", "l_foot", "r_foot", "pelvis"} <= set(pr.used)
+    assert np.median(err[used]) < 3.0 and err[ends].max() < 6.0, dict(zip(CANONICAL_NAMES, err.round(2)))
+    assert pr.rms_px * k < 4.0
+
+    # 2. The photo is behind the figure, where the canvas shows it: away from the figure the
+    # render shows the photo at its opacity over the paper, mapped through the same fit.
+    rng = np.random.default_rng(1)
+    fig_d = lambda x, y: np.min(np.hypot(got[:, 0] - x, got[:, 1] - y))  # noqa: E731
+    checked = bad = 0
+    for cx, cy in rng.uniform((0, 0), (cw, ch), size=(400, 2)):
+        u, v = to_photo((cx, cy))
+        if not (2 <= u < photo.shape[1] - 2 and 2 <= v < photo.shape[0] - 2):
+            continue
+        x, y = pr.to_view((cx, cy), W, H)
+        if fig_d(x, y) < 25 or not (1 <= x < W - 1 and 1 <= y < H - 1):
+            continue
+        expect = PHOTO_OPACITY * photo[int(v), int(u)] + (1 - PHOTO_OPACITY) * 255.0
+        checked += 1
+        bad += int(np.abs(img[int(y), int(x)] - expect).max() > 25)
+    assert checked > 150 and bad <= 0.05 * checked, (checked, bad)
+    # The photo's discs (where the person's hands, feet and head are) surround the figure's joints.
+    mark = PHOTO_OPACITY * np.array(PHOTO_MARK) + (1 - PHOTO_OPACITY) * 255.0
+    is_mark = np.abs(img - mark).max(axis=-1) < 30
+    yy, xx = np.mgrid[0:H, 0:W]
+    for n in ("head", "l_hand", "r_hand", "l_foot", "r_foot"):
+        j = CANONICAL_INDEX[sw.get(n, n)]
+        near = np.hypot(xx - got[j, 0], yy - got[j, 1]) < 34 * k
+        assert is_mark[near].mean() > 0.3, (n, is_mark[near].mean())
+    # The figure is drawn over the photo at its joints.
+    fig = np.array(FIGURE_COLOUR) * 255
+    assert np.mean([np.abs(img[int(round(y)), int(round(x))] - fig).max() < 40 for x, y in got[ends]]) >= 0.8
+    # Orbiting leaves the photo view; the ground is back.
+    anim._orbit(10.0, 0.0)
+    assert anim.photo_view is None and anim.scene.grounds[0].plane_actor.GetVisibility()
+
+    # screenshot: the sketch over its photo (left) and the Sketch view (right)
+    assert anim.sketch_view() and anim.photo_view is not None
+    from PyQt6.QtGui import QPainter
+
+    render = QImage(np.ascontiguousarray(anim.last_image).data, W, H, 3 * W, QImage.Format.Format_RGB888).copy()
+    left = canvas.grab().toImage().scaledToHeight(H, Qt.TransformationMode.SmoothTransformation)
+    out = QImage(left.width() + W, H, QImage.Format.Format_RGB888)
+    out.fill(Qt.GlobalColor.white)
+    qp = QPainter(out)
+    qp.drawImage(0, 0, left)
+    qp.drawImage(left.width(), 0, render)
+    qp.end()
+    assert out.save(str(screenshots / "forensic_sketch_photo.png"))
+    anim.close_scene()
+    lib.close()
