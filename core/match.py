@@ -407,190 +407,6 @@ def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
             sw[l] = (1 if a2[l] < a1[l] else 0) + (2 if a4[l] < a3[l] else 0)
 
 
-@njit(**_JIT)
-def _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw):
-    """Per lane: take the candidate camera where it is better (branch-free selects)."""
-    nl = np.uint64(tot.shape[0])
-    for l in range(nl):
-        b = tot[l] < err[l]
-        err[l] = tot[l] if b else err[l]
-        sw[l] = tsw[l] if b else sw[l]
-        ct[l] = cct[l] if b else ct[l]
-        st[l] = cst[l] if b else st[l]
-        cp[l] = ccp[l] if b else cp[l]
-        sp[l] = csp[l] if b else sp[l]
-        az[l] = caz[l] if b else az[l]
-        el[l] = cel[l] if b else el[l]
-
-
-@njit(**_JIT)
-def _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
-            cct, cst, ccp, csp, caz, cel):
-    """Halving refinement rounds: per step h try az +- h, el +- h (clamped at the poles)."""
-    nl = np.uint64(ct.shape[0])
-    for r in range(steps.shape[0]):
-        h = steps[r]
-        ch = _f32(math.cos(h))
-        sh = _f32(math.sin(h))
-        # azimuth + h, then - h, by angle addition on the current camera
-        for sgn in range(2):
-            s = sh if sgn == 0 else -sh
-            hh = h if sgn == 0 else -h
-            for l in range(nl):
-                cct[l] = ct[l] * ch - st[l] * s
-                cst[l] = st[l] * ch + ct[l] * s
-                ccp[l] = cp[l]
-                csp[l] = sp[l]
-                caz[l] = az[l] + hh
-                cel[l] = el[l]
-            _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
-            _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
-        # elevation + h, then - h, clamped to the poles
-        for sgn in range(2):
-            s = sh if sgn == 0 else -sh
-            hh = h if sgn == 0 else -h
-            for l in range(nl):
-                e2 = el[l] + hh
-                up = e2 > _HALF_PI
-                dn = e2 < -_HALF_PI
-                c2 = cp[l] * ch - sp[l] * s
-                s2 = sp[l] * ch + cp[l] * s
-                cct[l] = ct[l]
-                cst[l] = st[l]
-                ccp[l] = _ZERO if (up or dn) else c2
-                csp[l] = _ONE if up else (-_ONE if dn else s2)
-                cel[l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
-                caz[l] = az[l]
-            _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, tot, tsw)
-            _accept(tot, tsw, cct, cst, ccp, csp, caz, cel, ct, st, cp, sp, az, el, err, sw)
-
-
-@njit(parallel=True, **_JIT)
-def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
-    """Camera search for every block of snapshots.
-
-    Parameters
-    ----------
-    V : float32 [n_blocks, N_BONES, 3, LANES]
-    S : float32 [N_BONES] sketched bone angles; W : float32 [N_BONES] weights
-    P : float32 [4] elevation prior (see ``_eval_cam``)
-    lr_known : bool
-    init : bool
-        True: evaluate the views ``view_az, view_el`` [V] and refine from the ``nstart`` best
-        of them (``view_pen`` added to the error when choosing), keeping the best result;
-        False: refine from the cameras in ``AZ``, ``EL``.
-    steps : float32 [R]
-        Refinement step of each round (radians).
-    AZ, EL, ERR : float32 [n_blocks, LANES], SW : int32 [n_blocks, LANES]
-        Camera (in/out), raw weighted angle error and swap code (out).
-    """
-    nblk = V.shape[0]
-    L = V.shape[3]
-    nl = np.uint64(L)
-    nchunk = (nblk + _CHUNK - 1) // _CHUNK
-    nview = view_az.shape[0]
-    vca = np.cos(view_az).astype(np.float32)
-    vsa = np.sin(view_az).astype(np.float32)
-    vce = np.cos(view_el).astype(np.float32)
-    vse = np.sin(view_el).astype(np.float32)
-    for c in prange(nchunk):
-        acc = np.empty((5, L), np.float32)
-        tot = np.empty(L, np.float32)
-        tsw = np.empty(L, np.int32)
-        ct = np.empty(L, np.float32)
-        st = np.empty(L, np.float32)
-        cp = np.empty(L, np.float32)
-        sp = np.empty(L, np.float32)
-        az = np.empty(L, np.float32)
-        el = np.empty(L, np.float32)
-        err = np.empty(L, np.float32)
-        sw = np.empty(L, np.int32)
-        cct = np.empty(L, np.float32)
-        cst = np.empty(L, np.float32)
-        ccp = np.empty(L, np.float32)
-        csp = np.empty(L, np.float32)
-        caz = np.empty(L, np.float32)
-        cel = np.empty(L, np.float32)
-        verr = np.empty((nview, L), np.float32)
-        vsel = np.empty((nview, L), np.float32)
-        vsw = np.empty((nview, L), np.int32)
-        bst = np.empty((4, L), np.float32)
-        bsw = np.empty(L, np.int32)
-        b1 = min(nblk, (c + 1) * _CHUNK)
-        for blk in range(c * _CHUNK, b1):
-            Vb = V[blk]
-            AZb = AZ[blk]
-            ELb = EL[blk]
-            ERRb = ERR[blk]
-            SWb = SW[blk]
-            if init:
-                for v in range(nview):
-                    for l in range(nl):
-                        cct[l] = vca[v]
-                        cst[l] = vsa[v]
-                        ccp[l] = vce[v]
-                        csp[l] = vse[v]
-                    ev = verr[v]
-                    es = vsel[v]
-                    ew = vsw[v]
-                    _eval_cam(Vb, S, W, P, cct, cst, ccp, csp, lr_known, acc, ev, ew)
-                    pen = view_pen[v]
-                    for l in range(nl):
-                        es[l] = ev[l] + pen
-                be = bst[0]
-                for l in range(nl):
-                    be[l] = _INF
-                for k in range(nstart):
-                    # the k-th best view of every lane starts this refinement
-                    for l in range(nl):
-                        bi = 0
-                        bv = _INF
-                        for v in range(nview):
-                            if vsel[v, l] < bv:
-                                bv = vsel[v, l]
-                                bi = v
-                        vsel[bi, l] = _INF
-                        ct[l] = vca[bi]
-                        st[l] = vsa[bi]
-                        cp[l] = vce[bi]
-                        sp[l] = vse[bi]
-                        az[l] = view_az[bi]
-                        el[l] = view_el[bi]
-                        err[l] = verr[bi, l]
-                        sw[l] = vsw[bi, l]
-                    _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
-                            cct, cst, ccp, csp, caz, cel)
-                    ba = bst[1]
-                    bl = bst[2]
-                    for l in range(nl):
-                        b = err[l] < be[l]
-                        be[l] = err[l] if b else be[l]
-                        ba[l] = az[l] if b else ba[l]
-                        bl[l] = el[l] if b else bl[l]
-                        bsw[l] = sw[l] if b else bsw[l]
-                for l in range(nl):
-                    AZb[l] = bst[1, l]
-                    ELb[l] = bst[2, l]
-                    ERRb[l] = bst[0, l]
-                    SWb[l] = bsw[l]
-            else:
-                for l in range(nl):
-                    az[l] = AZb[l]
-                    el[l] = ELb[l]
-                    ct[l] = math.cos(az[l])
-                    st[l] = math.sin(az[l])
-                    cp[l] = math.cos(el[l])
-                    sp[l] = math.sin(el[l])
-                _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, err, sw)
-                _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
-                        cct, cst, ccp, csp, caz, cel)
-                for l in range(nl):
-                    AZb[l] = az[l]
-                    ELb[l] = el[l]
-                    ERRb[l] = err[l]
-                    SWb[l] = sw[l]
-
-
 # ---------------------------------------------------------------------------------------------
 # Start views from precomputed angle codes (the coarse pass)
 #
@@ -705,139 +521,527 @@ def _cmap(code, sg, of):
     return c - _f32(256.0) if c >= _f32(128.0) else c
 
 
+# ---------------------------------------------------------------------------------------------
+# The camera search kernel
+#
+# Every parallel task owns one float32 scratch array ``R`` [rows, LANES] and one int32 ``I``
+# (``_scratch``); the rows named below hold the lane vectors of the search state. Rows are
+# indexed with unsigned constants, never taken as views: a view of an array costs an atomic
+# reference count increment and decrement (NRT), and with two threads these land on the same
+# cache line of the shared bone-vector array.
+
+_R_ACC = 0      # 5 rows: centre sum, straight / crossed arm sums, straight / crossed leg sums
+_R_CUR = 5      # 4 rows: cos az, sin az, cos el, sin el of the current camera
+_R_AZ = 9
+_R_EL = 10
+_R_ERR = 11     # error of the current camera (raw units)
+_R_CAND = 12    # 4 rows: cos/sin of the candidate camera
+_R_CAZ = 16
+_R_CEL = 17
+_R_BERR = 18    # best result over the start views refined
+_R_BAZ = 19
+_R_BEL = 20
+_R_BEST = 21    # selection of the next start view
+_R_BCS = 22     # 4 rows: cos/sin of the best camera over the start views
+_R_CODE = 26    # N_BONES rows: one start view's angle codes as float32
+_R_VIEWS = _R_CODE + N_BONES  # then 2 x nview rows: every start view's error, and with its penalty
+_I_SW = 0       # swap code of the current camera
+_I_BSW = 1
+_I_BVIEW = 2
+_I_VIEWS = 3    # nview rows: swap code of every start view
+
+
 @njit(**_JIT)
-def _eval_codes(Tv, S8, W, sg, of, acc, C):
-    """Coded errors of one block from one start view: ``Tv`` [N_BONES, LANES] int8 table codes
-    mapped by ``sg, of``; writes the centre sum and the straight / crossed limb sums to ``acc``
-    [5, LANES] (raw units / ``CODE_UNIT``). ``C`` [N_BONES, LANES] float32 scratch: the codes
-    are converted in a loop of their own first (mixed int8 / float loops stayed scalar)."""
-    nl = np.uint64(Tv.shape[1])
-    for b in range(N_BONES):
-        src = Tv[b]
-        dst = C[b]
-        for l in range(nl):
-            dst[l] = _cmap(src[l], sg, of)
+def _scratch(L, nview):
+    """Per-task scratch of the kernel: ``(R float32 [rows, L], I int32 [rows, L])``."""
+    return (np.empty((_R_VIEWS + 2 * nview, L), np.float32),
+            np.empty((_I_VIEWS + nview, L), np.int32))
+
+
+@njit(**_JIT)
+def _eval_rows(V, blk, S, W, P, lr_known, R, I, cam, out_err, out_sw, accept):
+    """Errors of block ``blk`` of ``V`` [n_blocks, N_BONES, 3, L], each lane seen from the camera
+    in rows ``cam .. cam + 3`` of ``R`` (cos az, sin az, cos el, sin el).
+
+    ``accept`` False: the error goes to row ``out_err`` of ``R`` and the swap code to row
+    ``out_sw`` of ``I``. True (``cam`` is then the candidate ``_R_CAND``): a lane takes the
+    candidate camera, its error and swap code where the error is below ``_R_ERR`` (branch-free
+    selects; the same test as ``_accept`` made in a separate pass).
+    """
+    nl = np.uint64(R.shape[1])
+    ub = np.uint64(blk)
+    c0 = np.uint64(cam)
+    c1 = c0 + np.uint64(1)
+    c2 = c0 + np.uint64(2)
+    c3 = c0 + np.uint64(3)
+    a0 = np.uint64(_R_ACC)
+    u0 = np.uint64(0)
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
     for k in range(5):
-        ak = acc[k]
+        kk = np.uint64(_R_ACC + k)
         for l in range(nl):
-            ak[l] = _ZERO
-    f0 = acc[0]
+            R[kk, l] = _ZERO
     for b in range(N_CENTRE):
-        s = S8[b]
+        s = S[b]
         w = W[b]
-        row = C[b]
+        bb = np.uint64(b)
         for l in range(nl):
-            f0[l] += w * _cdiff(row[l], s)
+            ct = R[c0, l]
+            st = R[c1, l]
+            X = V[ub, bb, u0, l]
+            Z = V[ub, bb, u2, l]
+            px = X * ct - Z * st
+            py = (X * st + Z * ct) * R[c3, l] - V[ub, bb, u1, l] * R[c2, l]
+            R[a0, l] += w * _diff(_atan2(py, px), s)
     for g in range(2):
         base = N_CENTRE + g * 2 * N_LIMB
-        fn = acc[1 + 2 * g]
-        fs = acc[2 + 2 * g]
+        an = np.uint64(_R_ACC + 1 + 2 * g)
+        asw = an + np.uint64(1)
         for a in range(N_LIMB):
             bl = base + a
             br = base + N_LIMB + a
-            sl = S8[bl]
-            sr = S8[br]
+            sl = S[bl]
             wl = W[bl]
+            sr = S[br]
             wr = W[br]
-            RL = C[bl]
-            RR = C[br]
+            ul = np.uint64(bl)
+            ur = np.uint64(br)
             for l in range(nl):
-                cl = RL[l]
-                cr = RR[l]
-                fn[l] += wl * _cdiff(cl, sl) + wr * _cdiff(cr, sr)
-                fs[l] += wr * _cdiff(cl, sr) + wl * _cdiff(cr, sl)
+                ct = R[c0, l]
+                st = R[c1, l]
+                cp = R[c2, l]
+                sp = R[c3, l]
+                XL = V[ub, ul, u0, l]
+                ZL = V[ub, ul, u2, l]
+                XR = V[ub, ur, u0, l]
+                ZR = V[ub, ur, u2, l]
+                lx = XL * ct - ZL * st
+                ly = (XL * st + ZL * ct) * sp - V[ub, ul, u1, l] * cp
+                rx = XR * ct - ZR * st
+                ry = (XR * st + ZR * ct) * sp - V[ub, ur, u1, l] * cp
+                tl = _atan2(ly, lx)
+                tr = _atan2(ry, rx)
+                R[an, l] += wl * _diff(tl, sl) + wr * _diff(tr, sr)
+                R[asw, l] += wr * _diff(tl, sr) + wl * _diff(tr, sl)
+    plo = P[0]
+    wlo = P[1]
+    phi = P[2]
+    whi = P[3]
+    a1 = np.uint64(_R_ACC + 1)
+    a2 = np.uint64(_R_ACC + 2)
+    a3 = np.uint64(_R_ACC + 3)
+    a4 = np.uint64(_R_ACC + 4)
+    if lr_known:
+        # one assignment: the crossed sums are never chosen
+        for l in range(nl):
+            R[a2, l] = R[a1, l]
+            R[a4, l] = R[a3, l]
+    if accept:
+        re = np.uint64(_R_ERR)
+        isw = np.uint64(_I_SW)
+        k0 = np.uint64(_R_CUR)
+        raz = np.uint64(_R_AZ)
+        rel = np.uint64(_R_EL)
+        caz = np.uint64(_R_CAZ)
+        cel = np.uint64(_R_CEL)
+        for l in range(nl):
+            sp = R[c3, l]
+            prior = wlo * max(_ZERO, plo - sp) + whi * max(_ZERO, sp - phi)
+            f1 = R[a1, l]
+            f2 = R[a2, l]
+            f3 = R[a3, l]
+            f4 = R[a4, l]
+            tot = R[a0, l] + min(f1, f2) + min(f3, f4) + prior
+            tsw = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
+            b = tot < R[re, l]
+            R[re, l] = tot if b else R[re, l]
+            I[isw, l] = tsw if b else I[isw, l]
+            R[k0, l] = R[c0, l] if b else R[k0, l]
+            R[k0 + u1, l] = R[c1, l] if b else R[k0 + u1, l]
+            R[k0 + u2, l] = R[c2, l] if b else R[k0 + u2, l]
+            R[k0 + np.uint64(3), l] = sp if b else R[k0 + np.uint64(3), l]
+            R[raz, l] = R[caz, l] if b else R[raz, l]
+            R[rel, l] = R[cel, l] if b else R[rel, l]
+    else:
+        oe = np.uint64(out_err)
+        ow = np.uint64(out_sw)
+        for l in range(nl):
+            sp = R[c3, l]
+            prior = wlo * max(_ZERO, plo - sp) + whi * max(_ZERO, sp - phi)
+            f1 = R[a1, l]
+            f2 = R[a2, l]
+            f3 = R[a3, l]
+            f4 = R[a4, l]
+            R[oe, l] = R[a0, l] + min(f1, f2) + min(f3, f4) + prior
+            I[ow, l] = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
+
+
+@njit(**_JIT)
+def _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps):
+    """Halving refinement rounds on the current camera rows: per step h try az +- h, then
+    el +- h (clamped at the poles), each taken at once where it is better."""
+    nl = np.uint64(R.shape[1])
+    c0 = np.uint64(_R_CAND)
+    c1 = c0 + np.uint64(1)
+    c2 = c0 + np.uint64(2)
+    c3 = c0 + np.uint64(3)
+    k0 = np.uint64(_R_CUR)
+    k1 = k0 + np.uint64(1)
+    k2 = k0 + np.uint64(2)
+    k3 = k0 + np.uint64(3)
+    raz = np.uint64(_R_AZ)
+    rel = np.uint64(_R_EL)
+    caz = np.uint64(_R_CAZ)
+    cel = np.uint64(_R_CEL)
+    for r in range(steps.shape[0]):
+        h = steps[r]
+        ch = _f32(math.cos(h))
+        sh = _f32(math.sin(h))
+        for d in range(4):
+            s = sh if d % 2 == 0 else -sh
+            hh = h if d % 2 == 0 else -h
+            if d < 2:
+                # azimuth +- h by angle addition on the current camera
+                for l in range(nl):
+                    ct = R[k0, l]
+                    st = R[k1, l]
+                    R[c0, l] = ct * ch - st * s
+                    R[c1, l] = st * ch + ct * s
+                    R[c2, l] = R[k2, l]
+                    R[c3, l] = R[k3, l]
+                    R[caz, l] = R[raz, l] + hh
+                    R[cel, l] = R[rel, l]
+            else:
+                # elevation +- h, clamped to the poles
+                for l in range(nl):
+                    e2 = R[rel, l] + hh
+                    up = e2 > _HALF_PI
+                    dn = e2 < -_HALF_PI
+                    cp = R[k2, l]
+                    sp = R[k3, l]
+                    c_ = cp * ch - sp * s
+                    s_ = sp * ch + cp * s
+                    R[c0, l] = R[k0, l]
+                    R[c1, l] = R[k1, l]
+                    R[c2, l] = _ZERO if (up or dn) else c_
+                    R[c3, l] = _ONE if up else (-_ONE if dn else s_)
+                    R[cel, l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
+                    R[caz, l] = R[raz, l]
+            _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CAND, 0, 0, True)
+
+
+@njit(**_JIT)
+def _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I):
+    """Errors of every start view of block ``blk`` from its angle codes ``T`` (the view's table
+    ``vtab[v]`` mapped by ``vsign, voff``), written to the view rows like projected views:
+    raw error (coded error x ``CODE_UNIT`` + the view's camera prior ``vprior``) and swap code.
+    The codes are converted in a loop of their own first (mixed int8 / float loops stayed scalar)."""
+    nl = np.uint64(R.shape[1])
+    ub = np.uint64(blk)
+    nview = vtab.shape[0]
+    a0 = np.uint64(_R_ACC)
+    a1 = a0 + np.uint64(1)
+    a2 = a0 + np.uint64(2)
+    a3 = a0 + np.uint64(3)
+    a4 = a0 + np.uint64(4)
+    for v in range(nview):
+        tb = np.uint64(vtab[v])
+        sg = _f32(vsign[v])
+        of = _f32(voff[v])
+        for b in range(N_BONES):
+            bb = np.uint64(b)
+            row = np.uint64(_R_CODE + b)
+            for l in range(nl):
+                R[row, l] = _cmap(T[ub, tb, bb, l], sg, of)
+        for k in range(5):
+            kk = np.uint64(_R_ACC + k)
+            for l in range(nl):
+                R[kk, l] = _ZERO
+        for b in range(N_CENTRE):
+            s = S8[b]
+            w = W[b]
+            row = np.uint64(_R_CODE + b)
+            for l in range(nl):
+                R[a0, l] += w * _cdiff(R[row, l], s)
+        for g in range(2):
+            base = N_CENTRE + g * 2 * N_LIMB
+            fn = np.uint64(_R_ACC + 1 + 2 * g)
+            fs = fn + np.uint64(1)
+            for a in range(N_LIMB):
+                bl = base + a
+                br = base + N_LIMB + a
+                sl = S8[bl]
+                sr = S8[br]
+                wl = W[bl]
+                wr = W[br]
+                rl = np.uint64(_R_CODE + bl)
+                rr = np.uint64(_R_CODE + br)
+                for l in range(nl):
+                    cl = R[rl, l]
+                    cr = R[rr, l]
+                    R[fn, l] += wl * _cdiff(cl, sl) + wr * _cdiff(cr, sr)
+                    R[fs, l] += wr * _cdiff(cl, sr) + wl * _cdiff(cr, sl)
+        if lr_known:
+            for l in range(nl):
+                R[a2, l] = R[a1, l]
+                R[a4, l] = R[a3, l]
+        ve = np.uint64(_R_VIEWS + v)
+        vw = np.uint64(_I_VIEWS + v)
+        pr = vprior[v]
+        for l in range(nl):
+            f1 = R[a1, l]
+            f2 = R[a2, l]
+            f3 = R[a3, l]
+            f4 = R[a4, l]
+            e = R[a0, l] + min(f1, f2) + min(f3, f4)
+            sw = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
+            R[ve, l] = e * _CODE_UNIT32 + pr
+            I[vw, l] = sw
+
+
+@njit(**_JIT)
+def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps):
+    """Refine block ``blk`` from the ``nstart`` best start views (their raw errors and swap
+    codes already in the view rows; ``view_pen`` added when choosing, ties to the earlier view)
+    over ``steps``; the best result is left in rows ``_R_BERR, _R_BAZ, _R_BEL`` / ``_I_BSW``.
+    ``vcs`` [4, nview]: cos az, sin az, cos el, sin el of the views."""
+    nl = np.uint64(R.shape[1])
+    k0 = np.uint64(_R_CUR)
+    k1 = k0 + np.uint64(1)
+    k2 = k0 + np.uint64(2)
+    k3 = k0 + np.uint64(3)
+    raz = np.uint64(_R_AZ)
+    rel = np.uint64(_R_EL)
+    rerr = np.uint64(_R_ERR)
+    rbest = np.uint64(_R_BEST)
+    rberr = np.uint64(_R_BERR)
+    rbaz = np.uint64(_R_BAZ)
+    rbel = np.uint64(_R_BEL)
+    rbcs = np.uint64(_R_BCS)
+    isw = np.uint64(_I_SW)
+    ibsw = np.uint64(_I_BSW)
+    ibv = np.uint64(_I_BVIEW)
+    for v in range(nview):
+        pen = view_pen[v]
+        ve = np.uint64(_R_VIEWS + v)
+        vs = np.uint64(_R_VIEWS + nview + v)
+        for l in range(nl):
+            R[vs, l] = R[ve, l] + pen
+    for l in range(nl):
+        R[rberr, l] = _INF
+    for k in range(nstart):
+        # the k-th best view of every lane starts this refinement
+        for l in range(nl):
+            R[rbest, l] = _INF
+            I[ibv, l] = 0
+        for v in range(nview):
+            vs = np.uint64(_R_VIEWS + nview + v)
+            for l in range(nl):
+                b = R[vs, l] < R[rbest, l]
+                R[rbest, l] = R[vs, l] if b else R[rbest, l]
+                I[ibv, l] = v if b else I[ibv, l]
+        for l in range(nl):
+            bi = np.uint64(I[ibv, l])
+            R[np.uint64(_R_VIEWS + nview) + bi, l] = _INF
+            R[k0, l] = vcs[0, bi]
+            R[k1, l] = vcs[1, bi]
+            R[k2, l] = vcs[2, bi]
+            R[k3, l] = vcs[3, bi]
+            R[raz, l] = view_az[bi]
+            R[rel, l] = view_el[bi]
+            R[rerr, l] = R[np.uint64(_R_VIEWS) + bi, l]
+            I[isw, l] = I[np.uint64(_I_VIEWS) + bi, l]
+        _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
+        for l in range(nl):
+            b = R[rerr, l] < R[rberr, l]
+            R[rberr, l] = R[rerr, l] if b else R[rberr, l]
+            R[rbaz, l] = R[raz, l] if b else R[rbaz, l]
+            R[rbel, l] = R[rel, l] if b else R[rbel, l]
+            I[ibsw, l] = I[isw, l] if b else I[ibsw, l]
+            R[rbcs, l] = R[k0, l] if b else R[rbcs, l]
+            R[rbcs + np.uint64(1), l] = R[k1, l] if b else R[rbcs + np.uint64(1), l]
+            R[rbcs + np.uint64(2), l] = R[k2, l] if b else R[rbcs + np.uint64(2), l]
+            R[rbcs + np.uint64(3), l] = R[k3, l] if b else R[rbcs + np.uint64(3), l]
+
+
+@njit(**_JIT)
+def _view_trig(view_az, view_el, P):
+    """``(vcs [4, V] cos/sin of the views' azimuth and elevation, prior [V] their camera prior, raw)``."""
+    nview = view_az.shape[0]
+    vcs = np.empty((4, nview), np.float32)
+    prior = np.empty(nview, np.float32)
+    for v in range(nview):
+        vcs[0, v] = math.cos(view_az[v])
+        vcs[1, v] = math.sin(view_az[v])
+        vcs[2, v] = math.cos(view_el[v])
+        vcs[3, v] = math.sin(view_el[v])
+        prior[v] = P[1] * max(_ZERO, P[0] - vcs[3, v]) + P[3] * max(_ZERO, vcs[3, v] - P[2])
+    return vcs, prior
 
 
 @njit(parallel=True, **_JIT)
-def _coarse_kernel(V, T, vtab, vsign, voff, vpen, vaz, vel, S, S8, W, P, lr_known, steps, ERR, AZ, EL, SW):
-    """The coarse pass: start views from the codes ``T``, then full refinement rounds.
+def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
+    """Camera search for every block of snapshots (the fine pass, and the coarse pass without codes).
 
-    ``vtab, vsign, voff`` [V]: the table and code mapping of every start view (``view_tables``);
-    ``vpen`` [V] raw penalty used when choosing (camera prior of the view included);
-    ``S8`` [N_BONES] int32 codes of the sketched angles. The chosen view's error is its coded
-    error (the rounds keep a neighbour only when its exact error is lower). Out: ``ERR``,
-    ``AZ``, ``EL`` [n_blocks, LANES] float32, ``SW`` int32.
+    Parameters
+    ----------
+    V : float32 [n_blocks, N_BONES, 3, LANES]
+    S : float32 [N_BONES] sketched bone angles; W : float32 [N_BONES] weights
+    P : float32 [4] elevation prior (see ``_eval_cam``)
+    lr_known : bool
+    init : bool
+        True: evaluate the views ``view_az, view_el`` [V] and refine from the ``nstart`` best
+        of them (``view_pen`` added to the error when choosing), keeping the best result;
+        False: refine from the cameras in ``AZ``, ``EL``.
+    steps : float32 [R]
+        Refinement step of each round (radians).
+    AZ, EL, ERR : float32 [n_blocks, LANES], SW : int32 [n_blocks, LANES]
+        Camera (in/out), raw weighted angle error and swap code (out).
     """
     nblk = V.shape[0]
     L = V.shape[3]
     nl = np.uint64(L)
     nchunk = (nblk + _CHUNK - 1) // _CHUNK
-    nview = vtab.shape[0]
-    vca = np.cos(vaz).astype(np.float32)
-    vsa = np.sin(vaz).astype(np.float32)
-    vce = np.cos(vel).astype(np.float32)
-    vse = np.sin(vel).astype(np.float32)
-    # the camera prior of every view, raw units
-    vprior = np.empty(nview, np.float32)
-    for v in range(nview):
-        vprior[v] = P[1] * max(_ZERO, P[0] - vse[v]) + P[3] * max(_ZERO, vse[v] - P[2])
+    nview = view_az.shape[0]
+    vcs, _ = _view_trig(view_az, view_el, P)
+    k0 = np.uint64(_R_CUR)
     for c in prange(nchunk):
-        acc = np.empty((5, L), np.float32)
-        tot = np.empty(L, np.float32)
-        tsw = np.empty(L, np.int32)
-        ct = np.empty(L, np.float32)
-        st = np.empty(L, np.float32)
-        cp = np.empty(L, np.float32)
-        sp = np.empty(L, np.float32)
-        az = np.empty(L, np.float32)
-        el = np.empty(L, np.float32)
-        err = np.empty(L, np.float32)
-        sw = np.empty(L, np.int32)
-        cct = np.empty(L, np.float32)
-        cst = np.empty(L, np.float32)
-        ccp = np.empty(L, np.float32)
-        csp = np.empty(L, np.float32)
-        caz = np.empty(L, np.float32)
-        cel = np.empty(L, np.float32)
-        cscr = np.empty((N_BONES, L), np.float32)
-        best = np.empty(L, np.float32)
-        bview = np.empty(L, np.int32)
+        R, I = _scratch(L, nview)
         b1 = min(nblk, (c + 1) * _CHUNK)
         for blk in range(c * _CHUNK, b1):
-            Vb = V[blk]
-            for l in range(nl):
-                best[l] = _INF
-                bview[l] = 0
-            for v in range(nview):
-                Tv = T[blk, vtab[v]]
-                sg = _f32(vsign[v])
-                of = _f32(voff[v])
-                _eval_codes(Tv, S8, W, sg, of, acc, cscr)
-                f0 = acc[0]
-                f1 = acc[1]
-                f2 = acc[2]
-                f3 = acc[3]
-                f4 = acc[4]
-                pv = vpen[v]
-                pr = vprior[v]
-                if lr_known:
+            ub = np.uint64(blk)
+            if init:
+                for v in range(nview):
                     for l in range(nl):
-                        f2[l] = _INF
-                        f4[l] = _INF
+                        R[k0, l] = vcs[0, v]
+                        R[k0 + np.uint64(1), l] = vcs[1, v]
+                        R[k0 + np.uint64(2), l] = vcs[2, v]
+                        R[k0 + np.uint64(3), l] = vcs[3, v]
+                    _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CUR, _R_VIEWS + v, _I_VIEWS + v, False)
+                _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
                 for l in range(nl):
-                    e = f0[l] + min(f1[l], f2[l]) + min(f3[l], f4[l])
-                    s_ = (1 if f2[l] < f1[l] else 0) + (2 if f4[l] < f3[l] else 0)
-                    e = e * _CODE_UNIT32 + pr
-                    b = e + pv < best[l]
-                    best[l] = e + pv if b else best[l]
-                    err[l] = e if b else err[l]
-                    sw[l] = s_ if b else sw[l]
-                    bview[l] = v if b else bview[l]
+                    AZ[ub, l] = R[np.uint64(_R_BAZ), l]
+                    EL[ub, l] = R[np.uint64(_R_BEL), l]
+                    ERR[ub, l] = R[np.uint64(_R_BERR), l]
+                    SW[ub, l] = I[np.uint64(_I_BSW), l]
+            else:
+                for l in range(nl):
+                    a = AZ[ub, l]
+                    e = EL[ub, l]
+                    R[np.uint64(_R_AZ), l] = a
+                    R[np.uint64(_R_EL), l] = e
+                    R[k0, l] = math.cos(a)
+                    R[k0 + np.uint64(1), l] = math.sin(a)
+                    R[k0 + np.uint64(2), l] = math.cos(e)
+                    R[k0 + np.uint64(3), l] = math.sin(e)
+                _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CUR, _R_ERR, _I_SW, False)
+                _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
+                for l in range(nl):
+                    AZ[ub, l] = R[np.uint64(_R_AZ), l]
+                    EL[ub, l] = R[np.uint64(_R_EL), l]
+                    ERR[ub, l] = R[np.uint64(_R_ERR), l]
+                    SW[ub, l] = I[np.uint64(_I_SW), l]
+
+
+_COARSE_CHUNK = 16  # blocks per task of the coarse kernel: the survivors of a task are packed into fewer blocks
+
+
+@njit(parallel=True, **_JIT)
+def _coarse_kernel(V, T, vtab, vsign, voff, view_az, view_el, view_pen, S, S8, W, P, lr_known,
+                   nstart, steps_a, thr, steps_b, ERR, AZ, EL, SW):
+    """The coarse pass, in two stages, with the start views read from angle codes.
+
+    Stage A, every snapshot: the ``nstart`` best start views (codes ``T`` [n_blocks, n_tables,
+    N_BONES, LANES] int8; view ``v`` reads table ``vtab[v]`` mapped by ``vsign[v], voff[v]``;
+    ``view_pen`` [V] raw penalty when choosing), each refined over the rounds ``steps_a``, the
+    best kept. Stage B, only the snapshots whose stage-A error is below ``thr`` (raw units),
+    packed into dense blocks per task: the rounds ``steps_b`` continue from the stage-A camera.
+    ``S8`` [N_BONES] float32: codes of the sketched angles. A view's error is its coded error
+    (the rounds keep a neighbour only where its exact error is lower). Out: ``ERR, AZ, EL``
+    [n_blocks, LANES] float32, ``SW`` int32.
+    """
+    nblk = V.shape[0]
+    L = V.shape[3]
+    nl = np.uint64(L)
+    CH = _COARSE_CHUNK
+    nchunk = (nblk + CH - 1) // CH
+    nview = vtab.shape[0]
+    vcs, vprior = _view_trig(view_az, view_el, P)
+    stage_b = steps_b.shape[0] > 0
+    k0 = np.uint64(_R_CUR)
+    raz = np.uint64(_R_AZ)
+    rel = np.uint64(_R_EL)
+    rerr = np.uint64(_R_ERR)
+    isw = np.uint64(_I_SW)
+    rberr = np.uint64(_R_BERR)
+    rbaz = np.uint64(_R_BAZ)
+    rbel = np.uint64(_R_BEL)
+    rbcs = np.uint64(_R_BCS)
+    ibsw = np.uint64(_I_BSW)
+    for c in prange(nchunk):
+        R, I = _scratch(L, nview)
+        b0 = c * CH
+        b1 = min(nblk, b0 + CH)
+        # the stage-A camera (cos/sin) of this task's lanes, where stage B continues
+        CS = np.empty((4, (b1 - b0) * L), np.float32)
+        for blk in range(b0, b1):
+            ub = np.uint64(blk)
+            _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
+            _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps_a)
+            o = np.uint64((blk - b0) * L)
             for l in range(nl):
-                v = bview[l]
-                ct[l] = vca[v]
-                st[l] = vsa[v]
-                cp[l] = vce[v]
-                sp[l] = vse[v]
-                az[l] = vaz[v]
-                el[l] = vel[v]
-            _rounds(Vb, S, W, P, lr_known, steps, acc, tot, tsw, ct, st, cp, sp, az, el, err, sw,
-                    cct, cst, ccp, csp, caz, cel)
-            for l in range(nl):
-                ERR[blk, l] = err[l]
-                AZ[blk, l] = az[l]
-                EL[blk, l] = el[l]
-                SW[blk, l] = sw[l]
+                ERR[ub, l] = R[rberr, l]
+                AZ[ub, l] = R[rbaz, l]
+                EL[ub, l] = R[rbel, l]
+                SW[ub, l] = I[ibsw, l]
+            for k in range(4):
+                kk = np.uint64(k)
+                for l in range(nl):
+                    CS[kk, o + l] = R[rbcs + kk, l]
+        if not stage_b:
+            continue
+        # stage B: this task's survivors packed into dense blocks
+        src = np.empty((b1 - b0) * L, np.int64)
+        nc = 0
+        for blk in range(b0, b1):
+            for l in range(L):
+                if ERR[blk, l] < thr:
+                    src[nc] = blk * L + l
+                    nc += 1
+        if nc == 0:
+            continue
+        ncb = (nc + L - 1) // L
+        VC = np.empty((ncb, N_BONES, 3, L), np.float32)
+        for b in range(N_BONES):
+            for k in range(3):
+                for j in range(ncb * L):
+                    jj = src[min(j, nc - 1)]  # padding lanes repeat the last survivor
+                    VC[j // L, b, k, j % L] = V[jj // L, b, k, jj % L]
+        for jb in range(ncb):
+            m = min(L, nc - jb * L)
+            for jl in range(L):
+                jj = src[jb * L + min(jl, m - 1)]
+                sb = jj // L
+                sl = jj % L
+                o = jj - b0 * L
+                R[k0, jl] = CS[0, o]
+                R[k0 + np.uint64(1), jl] = CS[1, o]
+                R[k0 + np.uint64(2), jl] = CS[2, o]
+                R[k0 + np.uint64(3), jl] = CS[3, o]
+                R[raz, jl] = AZ[sb, sl]
+                R[rel, jl] = EL[sb, sl]
+                R[rerr, jl] = ERR[sb, sl]
+                I[isw, jl] = SW[sb, sl]
+            _rounds_rows(VC, jb, S, W, P, lr_known, R, I, steps_b)
+            for jl in range(m):
+                jj = src[jb * L + jl]
+                sb = jj // L
+                sl = jj % L
+                ERR[sb, sl] = R[rerr, jl]
+                AZ[sb, sl] = R[raz, jl]
+                EL[sb, sl] = R[rel, jl]
+                SW[sb, sl] = I[isw, jl]
 
 
 def _prior_raw(q: Query) -> np.ndarray:
@@ -880,8 +1084,18 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: 
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
-def _run_coarse(vectors, codes, q: Query, steps, views: str):
-    """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES]."""
+def _run_coarse(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=()):
+    """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES].
+
+    Stage A (every snapshot): the ``nstart`` best start views of ``views`` from the codes, each
+    refined over ``steps``, the best kept. Stage B (the snapshots whose stage-A raw error is
+    below ``thr``): the rounds ``steps_b`` continue from there.
+    """
+    return _run_coarse_full(vectors, codes, q, steps, views, nstart, thr, steps_b)[0]
+
+
+def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=()):
+    """:func:`_run_coarse` returning flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
     vaz, vel, vpen = cam.view_set(views)
     _, _, vtab, vsign, voff = _view_tables_cached(views)  # 6 ms of numpy per call: once per view set
     shape = (vectors.shape[0], LANES)
@@ -891,9 +1105,11 @@ def _run_coarse(vectors, codes, q: Query, steps, views: str):
     SW = np.empty(shape, np.int32)
     s8 = np.array([_code(a) for a in q.angles], np.float32)
     pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
-    _coarse_kernel(vectors, codes, vtab, vsign, voff, pen, np.asarray(vaz, np.float32), np.asarray(vel, np.float32),
-                   q.angles, s8, q.weights, _prior_raw(q), q.lr_known, np.asarray(steps, np.float32), ERR, AZ, EL, SW)
-    return ERR.reshape(-1)
+    nstart = max(1, min(int(nstart), len(vaz)))
+    _coarse_kernel(vectors, codes, vtab, vsign, voff, np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen,
+                   q.angles, s8, q.weights, _prior_raw(q), q.lr_known, nstart, np.asarray(steps, np.float32),
+                   _f32(thr), np.asarray(steps_b, np.float32), ERR, AZ, EL, SW)
+    return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1063,6 +1279,13 @@ class SearchPlan:
 
     ``coded_views``: read the start views from the index's precomputed angle codes when it has
     them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
+
+    The coarse pass runs in two stages: stage A, every snapshot, refines the ``coarse_starts``
+    best coarse views over ``coarse_steps_deg`` and keeps the best; stage B continues the
+    refinement over ``coarse_refine_deg`` for the ``prune_fraction`` best of them only (with
+    codes: their stage-A error below the quantile measured on a sample of about
+    ``_SAMPLE_BLOCKS`` blocks; databases under ``_PRUNE_MIN_BLOCKS`` blocks, or without codes,
+    continue every snapshot).
     """
 
     coarse_views: str = "cube"
@@ -1074,10 +1297,17 @@ class SearchPlan:
     min_keep: int = 256
     exhaustive: bool = False
     coded_views: bool = True
+    coarse_starts: int = 1
+    prune_fraction: float = 1.0
+    coarse_refine_deg: tuple = ()
 
     @property
     def coarse_steps(self) -> np.ndarray:
         return np.radians(np.asarray(self.coarse_steps_deg, np.float64))
+
+    @property
+    def coarse_refine(self) -> np.ndarray:
+        return np.radians(np.asarray(self.coarse_refine_deg, np.float64))
 
     @property
     def fine_steps(self) -> np.ndarray:
@@ -1093,6 +1323,24 @@ DEFAULT_PLAN = SearchPlan()
 def _plan(plan, kw) -> SearchPlan:
     plan = DEFAULT_PLAN if plan is None else plan
     return replace(plan, **kw) if kw else plan
+
+
+_SAMPLE_BLOCKS = 96  # blocks of stage A run first to set the stage-B threshold
+_PRUNE_MIN_BLOCKS = 128
+
+
+def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
+    """Both stages of the coded coarse pass (:class:`SearchPlan`); flat raw errors [n_blocks*LANES]."""
+    thr = np.inf
+    nb = index.n_blocks
+    if len(p.coarse_refine_deg) and p.prune_fraction < 1.0 and nb >= _PRUNE_MIN_BLOCKS:
+        # the stage-A error quantile of a sample of whole blocks (the last, padded one left out)
+        pick = np.arange(0, nb - 1, max(1, (nb - 1) // _SAMPLE_BLOCKS))
+        e = _run_coarse(index.vectors[pick], index.codes[pick], q, p.coarse_steps, p.coarse_views, p.coarse_starts)
+        k = int(p.prune_fraction * len(e))
+        thr = float(np.partition(e, k)[k])
+    return _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views, p.coarse_starts, thr=thr,
+                       steps_b=p.coarse_refine)
 
 
 def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
@@ -1112,9 +1360,10 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
         vec = index.vectors
     else:
         if p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
-            err = _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views)
+            err = _coarse_pass(index, q, p)
         else:
-            err, *_ = _run_kernel(index.vectors, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
+            steps = np.concatenate([p.coarse_steps, p.coarse_refine])
+            err, *_ = _run_kernel(index.vectors, q, steps, views=cam.view_set(p.coarse_views), nstart=p.coarse_starts)
         m = p.n_keep(index.n)
         err = err[: index.n]
         ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)
