@@ -378,3 +378,37 @@ def test_measure_by_picking_joints_in_the_3d_view(qtbot, window, tmp_path, scree
     assert [(g["a"], g["b"]) for g in got] == [("l_hand", "r_foot"), ("head", None)]
     assert got[0]["distance_m"] == pytest.approx(want.distance_m, abs=1e-9)
     assert got[1]["distance_m"] == pytest.approx(float(pos[_j("head"), 1]), abs=1e-9) and got[1]["label"] == "head height"
+
+
+def test_placed_blocks_in_the_animation_and_retrieved_only_refusal(qtbot, window, tmp_path):
+    import math
+
+    from sketchanim.core import quat
+    from sketchanim.storage.export import ExportError
+
+    w = window
+    add_blocks(w)  # two adjacent one-second blocks
+    w.place_block(0, (1.0, 2.0), 90.0)
+    w.place_block(1, (-1.0, 4.0), 180.0)
+    c = w.animation.composed
+    for p in w.scene_context.placements:
+        f0 = c.layout.first[p.block]
+        r = c.motion.root_positions[f0]
+        assert math.hypot(r[0] - p.position[0], r[2] - p.position[1]) < 1e-3
+        face = math.degrees(float(quat.yaw(c.motion.rotations[f0, 0])))
+        assert abs((face - p.facing_deg + 180) % 360 - 180) < 0.1
+    rep = c.placements[1]
+    assert rep.jumps and "jumps at frame" in w.animation.info.text() and "2 placed" in w.animation.info.text()
+    # retrieved frames only: that placement would need synthesised frames; shown, marked, not exportable
+    assert w.timeline_view.set_retrieved_only(True)
+    assert w.animation.refusal and "block 1 is placed" in w.animation.refusal
+    assert "NOT EXPORTABLE" in w.animation.info.text()
+    assert w.animation.composed is not None and w.animation.composed.refusal
+    marks = w.timeline_view.synthesis_marks()
+    assert [m[0] for m in marks] == ["placement"] and marks[0][1] == pytest.approx(w.sequence.blocks[1].start)
+    with pytest.raises(ExportError, match="not exported: retrieved_only: block 1 is placed"):
+        w.export_animation(tmp_path / "x.bvh")
+    # placed where the pivot puts it, the join needs no synthesis: exportable again
+    w.place_block(1, rep.pivot_position, rep.pivot_facing_deg)
+    assert w.animation.refusal is None and w.timeline_view.synthesis_marks() == []
+    assert w.export_animation(tmp_path / "ok.bvh").is_file()
