@@ -410,6 +410,7 @@ class TileScene:
                 self.plotter.renderer.camera.parallel_projection = True
         self._visible = [True] * len(self.figures)
         self._context_actors: list[list] = [[] for _ in self.figures]
+        self._backdrops: dict[int, np.ndarray] = {}
         self.plotter.show(auto_close=False)
         self._closed = False
 
@@ -523,7 +524,11 @@ class TileScene:
         ren = self.renderer(i)
         if rgb is None:
             ren.SetTexturedBackground(False)
+            self._backdrops.pop(i, None)
             return
+        if self._backdrops.get(i) is rgb:  # per frame while playing: upload a texture once
+            return
+        self._backdrops[i] = rgb
         tex = pv.Texture(np.ascontiguousarray(rgb[..., :3], np.uint8))
         tex.SetInterpolate(True)
         ren.SetBackgroundTexture(tex)

@@ -255,8 +255,10 @@ def _placed_project(lib, folder, placements, *, timeline=None):
     return path
 
 
-def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path):
+def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path, screenshots):
     from sketchanim.cli import main
+    from sketchanim.storage.report import _render_overview
+    from sketchanim.storage.scene import Placement
 
     db, _ = lib
     placed = [(0, (-2.0, -2.0), 45.0), (2, (3.0, 1.0), -90.0)]
@@ -282,6 +284,9 @@ def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path):
     out = tmp_path / "rebuilt.bvh"
     assert main(["export", str(path), "--db", str(db), "--out", str(out)]) == 0
     assert hashlib.sha256(out.read_bytes()).hexdigest() == d["export"]["bvh_sha256"]
+    # the top view: the root's path starts at the first green arrow and passes through the second
+    png = _render_overview(rep.composed.positions, None, [Placement(*p) for p in placed])
+    (screenshots / "forensic_placements.png").write_bytes(png)
 
 
 def test_retrieved_only_placement_that_needs_synthesis_is_listed(lib, tmp_path):
