@@ -17,7 +17,14 @@ a remote desktop), and costs one small render per frame. Orbit by dragging, zoom
 wheel, and the Front / Side / Top buttons set the view; the camera follows the pelvis.
 *Sketch view* (:meth:`AnimationPanel.sketch_view`, V in the window) shows the block under the
 playhead at its matched frame from the camera the matcher estimated for the sketch
-(``block.info["camera"]``, kept when the result was chosen).
+(``block.info["camera"]``, kept when the result was chosen); when the sketch was drawn over a
+photo (the canvas's background image), the photo is shown behind the figure, aligned so that the
+figure's joints lie on the sketched ones (:class:`PhotoView`).
+
+Measuring by picking (:meth:`AnimationPanel.set_pick_mode`, the Measure panel's *Pick in 3D
+view*): a click near a joint's dot picks it (the joints are projected through the view's camera
+and the nearest within :data:`PICK_RADIUS_PX` taken, which works off screen), a second click on
+another joint or on the drawn ground completes it (:attr:`AnimationPanel.joints_picked`).
 
 Forensic context (:meth:`AnimationPanel.set_context`): the project's calibration and block
 placements are applied to the composition (:func:`sketchanim.storage.scene.compose_in_context`,

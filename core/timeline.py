@@ -89,7 +89,8 @@ class Block:
     yaw_deg : float
         Turn about the vertical axis (degrees, counter-clockwise seen from above): the first
         block is turned about its first frame's root; a later block's facing at its join is
-        the previous block's plus this.
+        the previous block's plus this. Not used for a block given a placement
+        (:func:`sketchanim.core.compose.compose`: the placement states its facing).
     n_source_frames : int or None
         Frames in the whole source clip (bounds for trimming outwards); None: unknown.
     info : mapping
