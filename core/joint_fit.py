@@ -1,0 +1,116 @@
+"""How well a candidate's 3D pose, seen from its estimated camera, lands on the sketched joints.
+
+The matcher's score compares bone *directions* (Eq. 1), which ignores drawn lengths: right for
+proportions nobody draws exactly, but with noisy joints many different poses reach nearly the
+same angle error (at 5 % joint jitter the first two results differ by 0.003 of S_p in the
+median). The drawn joint *positions* still tell them apart: project the candidate with its
+camera, fit scale and translation to the sketch in least squares (orthographic, no roll: the
+camera's rotation is already the matcher's), and measure the mean joint distance that remains,
+in units of the figure's size. :func:`rerank_scores` subtracts ``beta`` times that residual
+from S_p; the matcher's candidates are then reordered by it.
+
+Left/right: each of the four arm/leg label assignments is tried, the smallest residual kept
+(the sketch's labels are unknown, as in the matcher).
+
+Measured with ``bench/robustness.py --fit 1`` (cmu-iclone library, 300 held-out queries per
+level, see the module's report in bench/out/): pose hit@1 at 5 % jitter 0.63 -> 0.79, at 2 %
+0.957 -> 0.983; with bone lengths drawn 20 % wrong (``--length-error 0.2``) it still helps.
+
+Pure numpy; the caller passes the sketch, the candidates' body-frame poses and cameras.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .camera import camera_axes
+from .skeleton import CANONICAL_INDEX
+
+DEFAULT_BETA = 1.0
+"""Weight of the joint residual (units of figure size) against S_p, chosen on a tuning split."""
+
+FIT_JOINTS: tuple[str, ...] = (
+    "pelvis", "collar", "neck", "head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow",
+    "r_hand", "l_hip", "l_knee", "l_foot", "r_hip", "r_knee", "r_foot")
+"""Joints compared (a sketch's own joints; the spine joints are interpolated by Pose2D)."""
+_FIT = np.array([CANONICAL_INDEX[n] for n in FIT_JOINTS], np.int64)
+
+
+def _assignments() -> np.ndarray:
+    """[4, 18] joint permutations: none, arms, legs, both swapped."""
+    out = []
+    for arms in (False, True):
+        for legs in (False, True):
+            p = np.arange(len(CANONICAL_INDEX))
+            for names, on in ((("shoulder", "elbow", "hand"), arms), (("hip", "knee", "foot"), legs)):
+                if on:
+                    for n in names:
+                        a, b = CANONICAL_INDEX["l_" + n], CANONICAL_INDEX["r_" + n]
+                        p[a], p[b] = b, a
+            out.append(p)
+    return np.array(out)
+
+
+_PERMS = _assignments()
+
+
+def residuals(points: np.ndarray, present: np.ndarray, poses: np.ndarray, azimuth, elevation) -> np.ndarray:
+    """Joint residual of every candidate after the best scale and translation.
+
+    Parameters
+    ----------
+    points : float array [18, 2]
+        Sketched joints (image pixels, y down).
+    present : bool array [18]
+        Which joints were drawn (only drawn joints of :data:`FIT_JOINTS` count).
+    poses : float array [K, 18, 3]
+        Candidates' body-frame poses (stature 1).
+    azimuth, elevation : float arrays [K]
+        Each candidate's estimated camera, radians (:func:`sketchanim.core.camera.project`'s
+        convention).
+
+    Returns
+    -------
+    float array [K]
+        Mean distance between the sketched and the fitted projected joints, as a fraction of the
+        figure's size (the larger side of the bounding box of the drawn fit joints); the best of
+        the four left/right assignments. ``inf`` for all when fewer than three fit joints are drawn.
+    """
+    pts = np.asarray(points, np.float64)
+    present = np.asarray(present, bool)
+    poses = np.asarray(poses, np.float64)
+    az = np.atleast_1d(np.asarray(azimuth, np.float64))
+    el = np.atleast_1d(np.asarray(elevation, np.float64))
+    k = len(poses)
+    if poses.ndim != 3 or poses.shape[1:] != (len(CANONICAL_INDEX), 3) or az.shape != (k,) or el.shape != (k,):
+        raise ValueError(f"poses [K, 18, 3] and cameras [K] expected, got {poses.shape}, {az.shape}, {el.shape}")
+    use = _FIT[present[_FIT]]
+    if len(use) < 3:
+        return np.full(k, np.inf)
+    q = pts[use]
+    size = float(np.max(q.max(0) - q.min(0)))
+    if not size > 0:
+        return np.full(k, np.inf)
+    qc = q - q.mean(0)
+    right, up, _ = camera_axes(az, el)  # [K, 3] each
+    right = np.asarray(right).reshape(k, 3)
+    up = np.asarray(up).reshape(k, 3)
+    best = np.full(k, np.inf)
+    for perm in _PERMS:
+        # candidate joint perm[j] is compared with sketched joint j
+        x = poses[:, perm[use]]  # [K, m, 3]
+        p2 = np.stack([np.einsum("kmd,kd->km", x, right), -np.einsum("kmd,kd->km", x, up)], -1)
+        pc = p2 - p2.mean(1, keepdims=True)
+        den = (pc * pc).sum((1, 2))
+        s = np.where(den > 0, (pc * qc).sum((1, 2)) / np.where(den > 0, den, 1.0), 0.0)
+        r = np.linalg.norm(s[:, None, None] * pc - qc, axis=-1).mean(1) / size
+        best = np.minimum(best, r)
+    return best
+
+
+def rerank_scores(scores: np.ndarray, residual: np.ndarray, beta: float = DEFAULT_BETA) -> np.ndarray:
+    """``scores - beta * residual`` (non-finite residuals rank last)."""
+    if beta < 0:
+        raise ValueError(f"beta must be >= 0, got {beta}")
+    r = np.asarray(residual, np.float64)
+    return np.asarray(scores, np.float64) - beta * np.where(np.isfinite(r), r, 1e3)
