@@ -73,6 +73,17 @@ def _qimage_rgb(image) -> np.ndarray:
     return buf[:, : 3 * w].reshape(h, w, 3).copy()
 
 
+def _ancestor_attr(widget, name: str):
+    """``name`` of the nearest parent that has it (the window: a floating dock is its own
+    top-level window but still the window's child), or None."""
+    w = widget.parent()
+    while w is not None:
+        if hasattr(w, name):
+            return getattr(w, name)
+        w = w.parent()
+    return None
+
+
 class PhotoView:
     """The Sketch view over the sketch's photo: a fixed orthographic camera that puts the
     composed pose at the matched frame on the sketched joints (:class:`SketchProjection`), with
@@ -501,7 +512,7 @@ class AnimationPanel(QWidget):
 
     def _sketch_reference(self):
         """``(photo QImage, opacity, joints, canvas size)`` of the sketch, or None."""
-        canvas = self.sketch_source if self.sketch_source is not None else getattr(self.window(), "canvas", None)
+        canvas = self.sketch_source if self.sketch_source is not None else _ancestor_attr(self, "canvas")
         try:
             img, opacity, model = canvas.background_image(), canvas.background_opacity(), canvas.model
             return img, float(opacity), model.pose, tuple(model.canvas_size)

@@ -268,7 +268,10 @@ class MeasurePanel(QWidget):
 
     def view(self):
         if self._view is None:
-            self.attach_view(getattr(self.window(), "animation", None))
+            w = self.parent()
+            while w is not None and not hasattr(w, "animation"):
+                w = w.parent()
+            self.attach_view(None if w is None else w.animation)
         return self._view
 
     def set_picking(self, on: bool) -> None:

@@ -146,6 +146,19 @@ def test_sketch_view_uses_the_matched_camera(qtbot, window, tmp_path, screenshot
     p.end()
     assert out.save(str(screenshots / "forensic_sketch_view.png"))
 
+    # with a photo behind the sketch, the window's Sketch view shows it (the panel finds the
+    # window's canvas) and fits the figure to the drawn joints
+    photo = QImage(640, 480, QImage.Format.Format_RGB888)
+    photo.fill(Qt.GlobalColor.darkCyan)
+    canvas.set_background_image(photo)
+    w.act_sketch_view.trigger()
+    # (the matcher's view direction is kept: coarse, so the fit is looser than with the exact
+    # camera of test_sketch_view_over_the_photo; the info line says by how much)
+    assert anim.photo_view is not None and "px RMS" in anim.info.text()
+    assert anim.photo_view.projection.rms_px < 0.1 * canvas.model.canvas_size[1]
+    assert not anim.scene.grounds[0].plane_actor.GetVisibility()
+    canvas.set_background_image(None)
+
     # the saved project keeps the block's camera and the render camera (world azimuth)
     path = w.save_project(tmp_path / "scene.sketchanim")
     doc = json.loads(path.read_text())
