@@ -15,8 +15,10 @@ With ``w = 0`` (or no curves) this is the plain pose ranking of :func:`match.sea
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from typing import Callable
 
+import numba
 import numpy as np
 
 from . import camera as cam
@@ -30,6 +32,25 @@ WorldSource = Callable[[int], np.ndarray]
 DEFAULT_W = 0.25
 DEFAULT_CANDIDATES = 200
 REFINE_FRAMES = 3  # frames per refined window whose curves are scored
+SERIAL_BELOW = 20_000
+"""Kernel calls on fewer snapshots than this run on the calling thread alone: the work is a few
+ms, and a parallel launch waits for every worker (on a loaded 2-core machine one descheduled
+worker held up such calls by 10-150 ms in ``bench/multipose.py``)."""
+
+
+@contextmanager
+def serial_below(n: int, limit: int = SERIAL_BELOW):
+    """Run the numba kernels of the block on one thread when ``n`` (snapshots) is below ``limit``
+    (``numba.set_num_threads`` is per calling thread; the previous count is restored)."""
+    if n >= limit:
+        yield
+        return
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
 
 
 def camera_deg(az, el):
@@ -63,8 +84,9 @@ def score_windows(q: M.Query, windows: list[np.ndarray], plan: M.SearchPlan | No
     if sum(sizes) == 0:
         return [(np.zeros(0),) * 4 for _ in windows]
     allp = np.concatenate([w for w in windows if len(w)])
-    idx = M.SnapshotIndex.build(allp)
-    c = M.score_all(idx, q, plan, exhaustive=True)
+    idx = M.SnapshotIndex.build(allp, code_views=None)  # exhaustive: no coarse pass to code for
+    with serial_below(len(allp)):
+        c = M.score_all(idx, q, plan, exhaustive=True)
     n = len(allp)
     s, a, e, w = (np.empty(n) for _ in range(4))
     s[c.snapshot], a[c.snapshot], e[c.snapshot], w[c.snapshot] = c.score, c.az, c.el, c.swap

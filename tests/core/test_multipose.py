@@ -91,6 +91,36 @@ def test_timing_is_weighted_by_the_gaussian(dance, takes):
         mp.search_multipose(idx, [], 3, **kw)
 
 
+def test_anchor_strategy_agrees_with_searching_every_pose(dance, takes):
+    """The default strategy searches one pose over the index and the others only where its
+    candidates expect them: the same best window, frames and score as searching every pose."""
+    worlds, idx = takes
+    kw = dict(world=lambda c: worlds[int(c)], fps=FPS)
+    for times, azs in (((0.0, 1.5), (30, 50)), ((0.0, 0.75, 1.5), (30, 40, 50))):
+        frames = [P_FRAME + int(round(t * FPS)) for t in times]
+        items = [mp.PoseItem(_pose(dance, f, az_deg=a), t) for f, a, t in zip(frames, azs, times)]
+        a = mp.search_multipose(idx, items, 5, **kw)
+        b = mp.search_multipose(idx, items, 5, strategy="every_pose", **kw)
+        assert int(a.matches.clip_id[0]) == int(b.matches.clip_id[0]) == 1
+        assert np.array_equal(a.pose_frame[0], b.pose_frame[0])
+        assert a.matches.score[0] == pytest.approx(b.matches.score[0], abs=1e-9)
+        assert np.all(np.abs(a.pose_frame[0] - frames) <= 3)
+    with pytest.raises(mp.MultiPoseError, match="strategy"):
+        mp.search_multipose(idx, items, 3, strategy="bogus", **kw)
+
+
+def test_timeline_thins_snapshots_per_clip(takes):
+    _, idx = takes
+    keys, ids = mp._timeline(idx, 0.25)
+    assert np.all(np.diff(keys) > 0)
+    c, t = idx.clip_ids[ids], idx.times[ids]
+    for cl in np.unique(c):
+        b = np.floor(t[c == cl] / 0.25)
+        assert np.all(np.diff(b) >= 1)  # one per quarter second at most
+        # and every quarter second holding a snapshot is represented
+        assert set(b) == set(np.floor(idx.times[idx.clip_ids == cl] / 0.25))
+
+
 # --------------------------------------------------------------------------- the command line
 
 
