@@ -105,40 +105,49 @@ def smooth_jitter(xy: np.ndarray, amount: float, rng) -> np.ndarray:
 
 
 def features(xy):
+    """What S_m compares (the matching scale, in the curve's own PCA frame)."""
+    _, axes = sk.curve_frame(xy)
+    return cv.matching_features(xy, axes)
+
+
+def paper_features(xy):
+    """The sketch's own features (1.5 samples of smoothing, 4 % blocks merged), as before."""
     _, axes = sk.curve_frame(xy)
     return cv.trajectory_features(xy, axes)
 
 
 def precision(curves, copies, levels, rng, jit=jitter):
+    """Rows (jitter, S_m, S_m strict, DTW 12, DTW 50, trials): share of jittered copies whose best
+    match in the gallery is their own curve (ties: the first best, in gallery order)."""
     feats = [features(c) for c in curves]
+    packed = cv.pack_features(feats)
+    pfeats = [paper_features(c) for c in curves]
     groups: dict[tuple, list[int]] = {}
-    for i, f in enumerate(feats):
+    for i, f in enumerate(pfeats):
         groups.setdefault(tuple(f.codes.tolist()), []).append(i)
-    gstack = {k: (np.array(v), np.stack([feats[i].derivative for i in v]), np.stack([feats[i].curvature for i in v]))
-              for k, v in groups.items()}
     norm12 = [cv.normalise_curve(resample(c, 12)) for c in curves]
     norm50 = [cv.normalise_curve(c) for c in curves]
     rows = []
     for lev in levels:
-        hit_s = hit_12 = hit_50 = tot = 0
+        hit_s = hit_x = hit_12 = hit_50 = tot = 0
         for i, c in enumerate(curves):
             for _ in range(copies):
                 q = jit(c, lev, rng)
                 tot += 1
                 fq = features(q)
-                g = gstack.get(tuple(fq.codes.tolist()))
-                if g is not None:
-                    ids, D, K = g
-                    d = np.abs(D - fq.derivative[None])
-                    d = np.abs((d + np.pi) % (2 * np.pi) - np.pi) / np.pi
-                    k = np.minimum(np.abs(K - fq.curvature[None]) / cv.KAPPA_SCALE, 1.0)
-                    s = 1 - (d.sum(axis=(1, 2)) + k.sum(axis=(1, 2))) / (2 * d[0].size)
-                    hit_s += int(ids[int(np.argmax(s))] == i)
+                s = cv.compare_packed(fq, packed)
+                hit_s += int(np.argmax(s) == i and s[i] > 0)
+                # the paper's hard rule: only curves with the same block directions score
+                pq = paper_features(q)
+                g = groups.get(tuple(pq.codes.tolist()), [])
+                if g:
+                    sx = [cv.compare_features_strict(pq, pfeats[k]) for k in g]
+                    hit_x += int(g[int(np.argmax(sx))] == i)
                 q12 = cv.normalise_curve(resample(q, 12))
                 q50 = cv.normalise_curve(q)
                 hit_12 += int(np.argmin([cv.dtw_distance(q12, g12) for g12 in norm12]) == i)
                 hit_50 += int(np.argmin([cv.dtw_distance(q50, g50) for g50 in norm50]) == i)
-        rows.append((lev, hit_s / tot, hit_12 / tot, hit_50 / tot, tot))
+        rows.append((lev, hit_s / tot, hit_x / tot, hit_12 / tot, hit_50 / tot, tot))
     return rows
 
 
@@ -153,15 +162,15 @@ def per_call(fn, reps):
 def comparison_times(curves):
     a, b = curves[0], curves[1]
     fa, fb = features(a), features(b)
-    fa2 = cv.CurveFeatures(fa.codes, fa.derivative, fa.curvature)
-    fb_same = cv.CurveFeatures(fa.codes, fb.derivative[: len(fa.codes)] if len(fb.codes) >= len(fa.codes)
-                               else np.resize(fb.derivative, fa.derivative.shape), fa.curvature * 0.9)
     _, axes = sk.curve_frame(a)
+    packed = cv.pack_features([fb] * 100)
     out = {
-        "S_m, features given (same directions)": per_call(lambda: cv.compare_features(fa2, fb_same), 20000),
+        "S_m, features given": per_call(lambda: cv.compare_features(fa, fb), 20000),
+        "S_m, features given, batch of 100 (each)": per_call(lambda: cv.compare_packed(fa, packed), 2000) / 100,
         "S_m incl. features of both (numba)": per_call(
-            lambda: cv.compare_features(fa2, cv.trajectory_features(b, axes)) + cv.trajectory_features(a, axes).codes[0], 2000),
-        "S_m incl. features, core.sketch path": per_call(lambda: cv.compare_curves(a, b, n=50), 50),
+            lambda: cv.compare_features(cv.matching_features(a, axes), cv.matching_features(b, axes)), 2000),
+        "S_m incl. features, core.sketch path": per_call(
+            lambda: cv.compare_curves(a, b, n=50), 50),
     }
     for n in (12, 15, 50, 100):
         qa, qb = cv.normalise_curve(resample(a, n)), cv.normalise_curve(resample(b, n))
@@ -267,9 +276,9 @@ def main(argv=None) -> int:
         rows = precision(curves, args.copies, levels, rng, jit)
         print(f"\nprecision of retrieving the jittered curve among {len(curves)}, {name}, "
               f"{args.copies} copies each ({time.perf_counter() - t:.0f} s):")
-        print("  jitter   S_m (ours)   DTW 12 pts   DTW 50 pts   trials")
-        for lev, s, d12, d50, tot in rows:
-            print(f"  {lev:5.2f}    {s:9.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
+        print("  jitter   S_m (ours)   S_m hard rule   DTW 12 pts   DTW 50 pts   trials")
+        for lev, s, sx, d12, d50, tot in rows:
+            print(f"  {lev:5.2f}    {s:9.3f}   {sx:13.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
     if args.queries > 0:
         latency(worlds, args.snapshots, args.queries, rng)
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())

@@ -51,6 +51,9 @@ WINDOW_S = 0.5
 """Half the window around a candidate frame (the paper's one-second interval)."""
 KAPPA_SCALE = 2.0 * math.pi
 """Curvature difference (curvature x curve length) that counts as a full mismatch: one turn."""
+MAX_MISMATCH = 0.5
+"""Share of block samples whose prevailing direction may differ before S_m is 0 (the curves then
+do not go the same way)."""
 MIN_TRAJECTORY = 0.03
 """A projected trajectory shorter than this (metres on screen) is a joint at rest: S_m = 0."""
 _PROJ_SCALE = 500.0  # metres -> pseudo-pixels before resampling (stroke cleaning thresholds are in px)
@@ -159,26 +162,107 @@ def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDO
 
 @dataclass(frozen=True)
 class CurveFeatures:
-    """Blocks and per-block samples of a curve in some feature frame (see ``core.sketch``)."""
+    """Blocks and per-block samples of a curve in some feature frame (see ``core.sketch``).
+
+    ``bounds`` [b + 1] are the blocks' ends as fractions of the arc length (0 ... 1); None reads
+    as equal blocks.
+    """
 
     codes: np.ndarray       # int [b]
     derivative: np.ndarray  # float [b, m], radians
     curvature: np.ndarray   # float [b, m], curvature x length
+    bounds: np.ndarray | None = None  # float [b + 1]
+
+    def block_bounds(self) -> np.ndarray:
+        if self.bounds is not None:
+            return np.ascontiguousarray(self.bounds, np.float64)
+        return np.linspace(0.0, 1.0, len(self.codes) + 1)
+
+
+def arc_bounds(points: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """Arc-length fractions [b + 1] of the ends of ``blocks`` ([b, 2] inclusive point indices)."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.asarray(points, np.float64), axis=0).T))])
+    blocks = np.asarray(blocks, np.int64)
+    if len(blocks) == 0 or s[-1] <= 0:
+        return np.linspace(0.0, 1.0, len(blocks) + 1)
+    return np.concatenate([s[blocks[:, 0]], s[blocks[-1:, 1]]]) / s[-1]
 
 
 def sketch_features(c: MotionCurve) -> CurveFeatures:
-    return CurveFeatures(np.asarray(c.codes), np.asarray(c.derivative), np.asarray(c.curvature))
+    return CurveFeatures(np.asarray(c.codes), np.asarray(c.derivative), np.asarray(c.curvature),
+                         arc_bounds(c.aligned, c.blocks))
 
 
 def curve_features(xy: np.ndarray, frame: tuple[np.ndarray, np.ndarray] | None = None,
                    n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
     """Features of a 2D curve ``[k, 2]`` (y down), in ``frame`` (origin, axes) or its own PCA frame."""
-    *_, codes, der, cur = motion_curve_features(xy, n, samples_per_block, frame=frame)
-    return CurveFeatures(codes, der, cur)
+    _, _, _, aligned, _, blocks, codes, der, cur = motion_curve_features(xy, n, samples_per_block, frame=frame)
+    return CurveFeatures(codes, der, cur, arc_bounds(aligned, blocks))
 
 
 def compare_features(a: CurveFeatures, b: CurveFeatures) -> float:
-    """Eq. 3 between two curves' features: 0 unless their block directions agree, else in [0, 1]."""
+    """S_m between two curves' features (Eq. 3 with blocks aligned by arc length), in [0, 1].
+
+    Every block sample of one curve is compared with the other curve at the same fraction of
+    the arc length: where the block there has the same prevailing direction, by Eq. 3's terms
+    (tangent angle difference / pi and curvature difference / :data:`KAPPA_SCALE`, capped at 1,
+    averaged); where it has another direction, at the full cost 1. The score is one minus the
+    mean cost over the samples of both curves (symmetric). When more than
+    :data:`MAX_MISMATCH` of the samples disagree in direction the curves do not go the same way
+    and ``S_m = 0`` (the paper's rule). With equal blocks this is Eq. 3 exactly; per-vertex jitter
+    that shifts a block end or leaves a small block costs in proportion to the length it
+    affects, instead of zeroing the score (the paper's hard rule, see ``bench/curves.py``).
+    """
+    if a.derivative.shape[1:] != b.derivative.shape[1:]:
+        raise CurveError("curves sampled with different samples per block")
+    if a.derivative.size == 0 or b.derivative.size == 0:
+        return 0.0
+    return _soft_eq3(a.block_bounds(), np.ascontiguousarray(a.codes, np.int64),
+                     np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(a.curvature, np.float64),
+                     b.block_bounds(), np.ascontiguousarray(b.codes, np.int64),
+                     np.ascontiguousarray(b.derivative, np.float64), np.ascontiguousarray(b.curvature, np.float64),
+                     KAPPA_SCALE, MAX_MISMATCH)
+
+
+def pack_features(feats) -> tuple:
+    """Many curves' features in flat arrays for :func:`compare_packed` (bounds, codes, samples
+    and per-curve offsets)."""
+    feats = list(feats)
+    nb = np.array([len(f.codes) for f in feats], np.int64)
+    off = np.concatenate([[0], np.cumsum(nb)])
+    m = feats[0].derivative.shape[1] if feats else 8
+    bounds = np.concatenate([f.block_bounds() for f in feats]) if feats else np.zeros(0)
+    codes = np.concatenate([np.asarray(f.codes, np.int64) for f in feats]) if feats else np.zeros(0, np.int64)
+    der = np.concatenate([np.asarray(f.derivative, np.float64).reshape(-1, m) for f in feats]) if feats else np.zeros((0, m))
+    cur = np.concatenate([np.asarray(f.curvature, np.float64).reshape(-1, m) for f in feats]) if feats else np.zeros((0, m))
+    return off, bounds, codes, der, cur
+
+
+def compare_packed(a: CurveFeatures, packed: tuple) -> np.ndarray:
+    """:func:`compare_features` of ``a`` against every curve of :func:`pack_features` ([G])."""
+    off, bounds, codes, der, cur = packed
+    if a.derivative.size == 0:
+        return np.zeros(len(off) - 1)
+    return _compare_packed(a.block_bounds(), np.ascontiguousarray(a.codes, np.int64),
+                           np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(a.curvature, np.float64),
+                           off, bounds, codes, der, cur, KAPPA_SCALE, MAX_MISMATCH)
+
+
+@njit(cache=True)
+def _compare_packed(ba, ca, da, ka, off, bounds, codes, der, cur, kscale, max_mismatch):
+    G = off.shape[0] - 1
+    out = np.zeros(G)
+    for g in range(G):
+        lo, hi = off[g], off[g + 1]
+        if hi > lo:
+            out[g] = _soft_eq3(ba, ca, da, ka, bounds[lo + g:hi + g + 1], codes[lo:hi], der[lo:hi], cur[lo:hi],
+                               kscale, max_mismatch)
+    return out
+
+
+def compare_features_strict(a: CurveFeatures, b: CurveFeatures) -> float:
+    """The paper's Eq. 3 with its hard rule: 0 unless both curves have the same block directions
+    (what :func:`compare_features` did before; kept for ``bench/curves.py``)."""
     if a.codes.shape != b.codes.shape or not np.array_equal(a.codes, b.codes):
         return 0.0
     if a.derivative.shape != b.derivative.shape:
@@ -188,6 +272,60 @@ def compare_features(a: CurveFeatures, b: CurveFeatures) -> float:
     return _eq3(np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(b.derivative, np.float64),
                 np.ascontiguousarray(a.curvature, np.float64), np.ascontiguousarray(b.curvature, np.float64),
                 KAPPA_SCALE)
+
+
+_SLACK = 0.02  # arc-length fraction by which block ends of two curves may differ for free
+
+
+@njit(cache=True)
+def _half_cost(ba, ca, da, ka, bb, cb, db, kb, kscale):
+    """Summed cost of ``a``'s block samples against ``b`` read at the same arc fractions, and the
+    number of those samples whose direction differs. ``ba`` [na + 1] bounds, ``ca`` [na] codes,
+    ``da``/``ka`` [na, m] samples (likewise for ``b``)."""
+    na, m = da.shape
+    nb = cb.shape[0]
+    q = 0
+    tot = 0.0
+    mis = 0
+    for p in range(na):
+        for s in range(m):
+            u = ba[p] + (ba[p + 1] - ba[p]) * (s / (m - 1) if m > 1 else 0.0)
+            while q + 1 < nb and bb[q + 1] < u:
+                q += 1
+            qq = q
+            # near a block end (within _SLACK of the length), read the neighbour that has this
+            # sample's direction: block ends of two curves never coincide exactly
+            if cb[qq] != ca[p]:
+                if qq + 1 < nb and cb[qq + 1] == ca[p] and bb[qq + 1] - u <= _SLACK:
+                    qq += 1
+                elif qq > 0 and cb[qq - 1] == ca[p] and u - bb[qq] <= _SLACK:
+                    qq -= 1
+            if cb[qq] != ca[p]:
+                tot += 1.0
+                mis += 1
+                continue
+            w = bb[qq + 1] - bb[qq]
+            x = (u - bb[qq]) / w * (m - 1) if w > 0 else 0.0
+            x = min(max(x, 0.0), m - 1.0)
+            i0 = min(int(x), max(m - 2, 0))
+            f = x - i0
+            i1 = min(i0 + 1, m - 1)
+            dv = db[qq, i0] * (1.0 - f) + db[qq, i1] * f
+            kv = kb[qq, i0] * (1.0 - f) + kb[qq, i1] * f
+            d = abs(da[p, s] - dv) % (2 * math.pi)
+            d = min(d, 2 * math.pi - d) / math.pi
+            tot += 0.5 * (d + min(abs(ka[p, s] - kv) / kscale, 1.0))
+    return tot, mis
+
+
+@njit(cache=True)
+def _soft_eq3(ba, ca, da, ka, bb, cb, db, kb, kscale, max_mismatch):
+    t1, m1 = _half_cost(ba, ca, da, ka, bb, cb, db, kb, kscale)
+    t2, m2 = _half_cost(bb, cb, db, kb, ba, ca, da, ka, kscale)
+    n = da.size + db.size
+    if m1 + m2 > max_mismatch * n:
+        return 0.0
+    return min(max(1.0 - (t1 + t2) / n, 0.0), 1.0)
 
 
 @njit(cache=True)
@@ -231,8 +369,8 @@ def motion_score(curve: MotionCurve, body_win: np.ndarray, az: float, el: float,
     if len(xy) < 3 or float(np.hypot(*np.diff(xy, axis=0).T).sum()) < MIN_TRAJECTORY:
         return 0.0
     m = curve.derivative.shape[1] if curve.derivative.ndim == 2 and curve.derivative.shape[1] else 8
-    f = trajectory_features(xy * _PROJ_SCALE, np.asarray(curve.axes), len(curve.points), m)
-    return compare_features(sketch_features(curve), f)
+    f = matching_features(xy * _PROJ_SCALE, np.asarray(curve.axes), len(curve.points), m)
+    return compare_features(sketch_matching_features(curve), f)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -377,6 +515,14 @@ def dtw_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 _SMOOTH_SIGMA = 1.5
 _MIN_FRACTION = 0.04
+MATCH_SIGMA = 6.0
+"""Gaussian smoothing (samples of the 100-point curve) of the features S_m compares. Measured
+with bench/curves.py (per-vertex jitter of 50-vertex curves, 150 curves): 1.5 (the sketch's
+own smoothing) retrieved 0.72 / 0.35 / 0.17 at 1 / 3 / 5 % jitter, 3: 0.89 / 0.53 / 0.42,
+5: 0.95 / 0.74 / 0.51, 6: 0.95 / 0.75 / 0.55, 8: 0.91 / 0.78 / 0.58 (MATCH_MIN_FRACTION 0.08);
+6 with 0.12: 0.95 / 0.78 / 0.58 (DTW on 12 points: 0.96 / 0.65 / 0.45)."""
+MATCH_MIN_FRACTION = 0.12
+"""Blocks shorter than this fraction of the length are merged before S_m compares blocks."""
 
 
 @njit(cache=True)
@@ -403,7 +549,7 @@ def _resample(xy, n):
 
 
 @njit(cache=True)
-def _smooth(xy, sigma):
+def _smooth(xy, sigma, keep_ends=True):
     n = xy.shape[0]
     if sigma <= 0 or n < 3:
         return xy.copy()
@@ -422,8 +568,9 @@ def _smooth(xy, sigma):
             ay += w[k + r] * xy[j, 1]
         out[i, 0] = ax
         out[i, 1] = ay
-    out[0] = xy[0]
-    out[-1] = xy[-1]
+    if keep_ends:
+        out[0] = xy[0]
+        out[-1] = xy[-1]
     return out
 
 
@@ -534,7 +681,8 @@ def _grad_nonuniform(f, x):
 
 @njit(cache=True)
 def _features(al, blocks, m):
-    """``core.sketch.block_features``: derivative, curvature [b, m]."""
+    """``core.sketch.block_features``: derivative, curvature [b, m], and the blocks' ends as arc
+    fractions [b + 1]."""
     n = al.shape[0]
     s = _arc(al)
     total = max(s[-1], 1e-12)
@@ -565,18 +713,23 @@ def _features(al, blocks, m):
     b = blocks.shape[0]
     der = np.empty((b, m))
     cur = np.empty((b, m))
+    bounds = np.empty(b + 1)
     for k in range(b):
         u = np.linspace(s[blocks[k, 0]], s[blocks[k, 1]], m)
         der[k] = np.interp(u, s, theta)
         cur[k] = np.interp(u, s, kappa)
-    return der, cur
+        bounds[k] = s[blocks[k, 0]] / total
+    bounds[b] = s[blocks[b - 1, 1]] / total if b > 0 else 1.0
+    return der, cur, bounds
 
 
 @njit(cache=True)
-def _trajectory_features(xy, axes, n, m, sigma, min_fraction):
+def _trajectory_features(xy, axes, n, m, sigma, min_fraction, match_sigma=0.0):
     even = _resample(xy, n)
     sm = _smooth(even, sigma)
     rs = _resample(sm, n)
+    if match_sigma > 0:  # the matching scale (see matching_features)
+        rs = _resample(_smooth(rs, match_sigma, False), n)
     al = np.empty((n, 2))
     for i in range(n):
         px = rs[i, 0] - xy[0, 0]
@@ -584,22 +737,55 @@ def _trajectory_features(xy, axes, n, m, sigma, min_fraction):
         al[i, 0] = px * axes[0, 0] + py * axes[0, 1]
         al[i, 1] = px * axes[1, 0] + py * axes[1, 1]
     blocks, codes = _blocks(al, min_fraction)
-    der, cur = _features(al, blocks, m)
-    return codes, der, cur
+    der, cur, bounds = _features(al, blocks, m)
+    return codes, der, cur, bounds
 
 
 def trajectory_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
     """Features of a sampled trajectory ``[k, 2]`` (y down) in a curve frame's ``axes [2, 2]``
     (numba; the same features as :func:`curve_features` gives for a clean curve)."""
     xy = np.ascontiguousarray(xy, np.float64)
-    codes, der, cur = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
-                                           int(samples_per_block), _SMOOTH_SIGMA, _MIN_FRACTION)
-    return CurveFeatures(codes, der, cur)
+    codes, der, cur, bounds = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
+                                                   int(samples_per_block), _SMOOTH_SIGMA, _MIN_FRACTION)
+    return CurveFeatures(codes, der, cur, bounds)
+
+
+def matching_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_per_block: int = 8,
+                      sketched: bool = False) -> CurveFeatures:
+    """The features S_m compares: :func:`trajectory_features` at the matching scale
+    (:data:`MATCH_SIGMA` samples of smoothing, blocks under :data:`MATCH_MIN_FRACTION` of the
+    length merged), so that jitter at the scale of a curve's vertices makes neither blocks nor
+    tangent noise (``bench/curves.py``). The ends are not pinned (at this scale a pinned end
+    makes a kink whose curvature is noise). A raw curve first gets the sketch's own resampling
+    and smoothing; ``sketched=True``: ``xy`` are a sketched curve's points, which had them."""
+    xy = np.ascontiguousarray(xy, np.float64)
+    codes, der, cur, bounds = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
+                                                   int(samples_per_block), 0.0 if sketched else _SMOOTH_SIGMA,
+                                                   MATCH_MIN_FRACTION, MATCH_SIGMA)
+    return CurveFeatures(codes, der, cur, bounds)
+
+
+def sketch_matching_features(c: MotionCurve) -> CurveFeatures:
+    """:func:`matching_features` of a sketched curve (its cleaned, resampled points in its own
+    feature frame), cached on the curve object's id for the many candidates of one query."""
+    key = id(c)
+    hit = _SKETCH_CACHE.get(key)
+    if hit is not None and hit[0] is c:
+        return hit[1]
+    m = c.derivative.shape[1] if c.derivative.ndim == 2 and c.derivative.shape[1] else 8
+    f = matching_features(np.asarray(c.points, np.float64)[:, :2], np.asarray(c.axes), len(c.points), m, sketched=True)
+    if len(_SKETCH_CACHE) > 64:
+        _SKETCH_CACHE.clear()
+    _SKETCH_CACHE[key] = (c, f)
+    return f
+
+
+_SKETCH_CACHE: dict = {}
 
 
 @njit(cache=True)
-def _batch_motion(traj, lens, pelvis, yaw, az, el, axes, codes, der, cur, n, m, sigma, min_fraction,
-                  min_len, scale, kscale):
+def _batch_motion(traj, lens, pelvis, yaw, az, el, axes, bounds, codes, der, cur, n, m, sigma, min_fraction,
+                  min_len, scale, kscale, max_mismatch, match_sigma):
     N = traj.shape[0]
     out = np.zeros(N)
     for q in range(N):
@@ -623,15 +809,9 @@ def _batch_motion(traj, lens, pelvis, yaw, az, el, axes, codes, der, cur, n, m, 
         if L < min_len:
             continue
         xy *= scale
-        k, d, kk = _trajectory_features(xy, axes, n, m, sigma, min_fraction)
-        if k.shape[0] != codes.shape[0]:
-            continue
-        same = True
-        for i in range(k.shape[0]):
-            if k[i] != codes[i]:
-                same = False
-        if same and k.shape[0] > 0:
-            out[q] = _eq3(der, d, cur, kk, kscale)
+        k, d, kk, bb = _trajectory_features(xy, axes, n, m, sigma, min_fraction, match_sigma)
+        if k.shape[0] > 0 and codes.shape[0] > 0:
+            out[q] = _soft_eq3(bounds, codes, der, cur, bb, k, d, kk, kscale, max_mismatch)
     return out
 
 
@@ -670,7 +850,9 @@ def motion_scores_batch(curve: MotionCurve, worlds: list, frames, fps, az, el, s
     for q in np.flatnonzero(bad):  # the rare vertical hip line: body_yaw's fallback (shoulders)
         yaw[q] = float(body_yaw(np.asarray(worlds[q][int(frames[q])], np.float64)[None])[0])
     m = curve.derivative.shape[1] if curve.derivative.ndim == 2 and curve.derivative.shape[1] else 8
+    sf = sketch_matching_features(curve)
     return _batch_motion(traj, lens, pel, yaw, np.asarray(az, np.float64), np.asarray(el, np.float64),
-                         np.ascontiguousarray(curve.axes, np.float64), np.asarray(curve.codes, np.int64),
-                         np.ascontiguousarray(curve.derivative, np.float64), np.ascontiguousarray(curve.curvature, np.float64),
-                         len(curve.points), m, _SMOOTH_SIGMA, _MIN_FRACTION, MIN_TRAJECTORY, _PROJ_SCALE, KAPPA_SCALE)
+                         np.ascontiguousarray(curve.axes, np.float64), sf.block_bounds(), np.asarray(sf.codes, np.int64),
+                         np.ascontiguousarray(sf.derivative, np.float64), np.ascontiguousarray(sf.curvature, np.float64),
+                         len(curve.points), m, _SMOOTH_SIGMA, MATCH_MIN_FRACTION, MIN_TRAJECTORY, _PROJ_SCALE, KAPPA_SCALE,
+                         MAX_MISMATCH, MATCH_SIGMA)

@@ -70,18 +70,22 @@ def test_curve_of_the_true_trajectory_lifts_its_clip_over_the_reversed_walk(fwd_
     # the pose alone cannot tell forward from backward
     assert set(plain.clip_id.tolist()) == {0, 1}
     assert plain.score[0] == pytest.approx(plain.score[1], abs=1e-6)
-    m = rr.search_curves(idx, pose, 2, motion=[mc], **kw)
-    assert m.clip_id.tolist() == [0, 1]
+    m = rr.search_curves(idx, pose, 5, motion=[mc], **kw)
+    assert int(m.clip_id[0]) == 0
     assert abs(int(m.frame[0]) - f) <= 2
-    assert m.score[0] > 0.99 and m.score[0] - m.score[1] > 0.2
-    # the backward clip's curve runs the other way: S_m = 0, only (1 - w) S_p is left
-    assert m.score[1] == pytest.approx(0.75 * plain.score[1], abs=2e-3)
+    # the backward clip's curve runs the other way: S_m = 0, only (1 - w) S_p is left (other
+    # steps of the forward walk, with the same hand motion, may rank between them)
+    back = m.score[m.clip_id == 1]
+    assert m.score[0] > 0.99 and len(back) and m.score[0] - back[0] > 0.2
+    assert back[0] == pytest.approx(0.75 * plain.score[1], abs=2e-3)
 
 
 def test_mismatched_prevailing_direction_scores_zero(fwd_back):
     worlds, _, f = fwd_back
     _, mc, bw = _sketch_of(worlds[0], f)
-    assert cv.motion_score(mc, bw, AZ, EL) == pytest.approx(1.0, abs=1e-6)
+    # (S_m compares both curves at the matching scale: the sketch's points smoothed once more
+    # against the raw trajectory smoothed twice, equal to about 1e-3)
+    assert cv.motion_score(mc, bw, AZ, EL) == pytest.approx(1.0, abs=2e-3)
     back = cv.body_window(worlds[1], len(worlds[0]) - 1 - f, FPS)
     assert cv.motion_score(mc, back, AZ, EL) == 0.0
     # the same curve seen from the other side (camera turned 180 deg) runs the other way too
@@ -224,4 +228,29 @@ def test_batch_motion_scores_equal_the_per_candidate_scores(fwd_back, other):
     got = cv.motion_scores_batch(mc, Ws, np.array(fr), FPS, np.array(az), np.array(el), np.array(sw))
     want = [cv.motion_score(mc, cv.body_window(W, f_, FPS), a, e, s) for W, f_, a, e, s in zip(Ws, fr, az, el, sw)]
     np.testing.assert_allclose(got, want, atol=1e-9)
-    assert got[0] == pytest.approx(1.0, abs=1e-6) and (got == 0).sum() >= 3
+    assert got[0] == pytest.approx(1.0, abs=2e-3) and (got == 0).sum() >= 3
+
+
+def test_aligned_blocks_are_eq3_on_equal_blocks_and_tolerate_a_shifted_block_end():
+    rng = np.random.default_rng(0)
+    d1, d2 = rng.normal(0, 0.5, (3, 8)), rng.normal(0, 0.5, (3, 8))
+    k1, k2 = rng.normal(0, 2, (3, 8)), rng.normal(0, 2, (3, 8))
+    codes = np.array([1, 3, 1])
+    b = np.array([0.0, 0.3, 0.7, 1.0])
+    a_ = cv.CurveFeatures(codes, d1, k1, b)
+    c_ = cv.CurveFeatures(codes, d2, k2, b)
+    assert cv.compare_features(a_, c_) == pytest.approx(cv.compare_features_strict(a_, c_), abs=1e-12)
+    assert cv.compare_features(a_, a_) == pytest.approx(1.0)
+    # a block end moved by 10 % of the length: the hard rule still scores (same codes), the
+    # aligned score loses about the share of samples read in the other direction, not all
+    moved = cv.CurveFeatures(codes, d1, k1, np.array([0.0, 0.4, 0.7, 1.0]))
+    s = cv.compare_features(a_, moved)
+    assert 0.75 < s < 0.99
+    # an extra small block (jitter): no longer 0 as under the hard rule
+    extra = cv.CurveFeatures(np.array([1, 3, 2, 3, 1]), np.vstack([d1[:2], d1[1:2], d1[1:]]),
+                             np.vstack([k1[:2], k1[1:2], k1[1:]]), np.array([0.0, 0.3, 0.45, 0.5, 0.7, 1.0]))
+    assert cv.compare_features_strict(a_, extra) == 0.0
+    assert cv.compare_features(a_, extra) > 0.7
+    # the other way round everywhere: 0
+    rev = cv.CurveFeatures(np.array([2, 0, 2]), d1, k1, b)
+    assert cv.compare_features(a_, rev) == 0.0
