@@ -52,7 +52,6 @@ import numpy as np
 from sketchanim.core import quat
 from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate, root_scale
 from sketchanim.core.compose import Composed, compose
-from sketchanim.core.skeleton import Motion
 
 __all__ = [
     "SceneError",
