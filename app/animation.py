@@ -316,16 +316,14 @@ class AnimationPanel(QWidget):
         if len(timeline):
             from dataclasses import replace
 
-            from sketchanim.core.timeline import RetrievedOnlyError
+            from sketchanim.core.compose import PlacementSynthesisError
             from sketchanim.storage.scene import compose_in_context
 
             settings = self._context_settings()
             try:
                 try:
                     self.composed = compose_in_context(timeline, self.motions, settings, cache=self.motions.cache)
-                except RetrievedOnlyError as exc:
-                    if not timeline.retrieved_only or "placed" not in str(exc):
-                        raise
+                except PlacementSynthesisError as exc:
                     # A placement that retrieved frames cannot join: shown (relaxed) so the
                     # investigator sees where it jumps, refused for export, said in the info line.
                     self.refusal = str(exc)

@@ -69,6 +69,7 @@ __all__ = [
     "BlendReport",
     "BlockPlacement",
     "PlacementReport",
+    "PlacementSynthesisError",
     "PLACEMENT_TOLERANCE_M",
     "PLACEMENT_TOLERANCE_DEG",
     "KINDS",
@@ -162,6 +163,15 @@ class BlendReport:
     contact_frames: np.ndarray
     sliding_plain: np.ndarray
     sliding_locked: np.ndarray
+
+
+class PlacementSynthesisError(RetrievedOnlyError):
+    """Retrieved-only and a placement the block before cannot reach without synthesised
+    frames; ``report`` is its :class:`PlacementReport`."""
+
+    def __init__(self, message: str, report: "PlacementReport"):
+        super().__init__(message)
+        self.report = report
 
 
 @dataclass(frozen=True)
@@ -463,9 +473,9 @@ def compose(
     Raises
     ------
     RetrievedOnlyError
-        ``timeline.retrieved_only`` and a join or block needs synthesised frames, or a
-        placement lies beyond the tolerance from where the pivot puts its block
-        (:attr:`PlacementReport.needs_synthesis`).
+        ``timeline.retrieved_only`` and a join or block needs synthesised frames, or (its
+        subclass :class:`PlacementSynthesisError`) a placement lies beyond the tolerance from
+        where the pivot puts its block (:attr:`PlacementReport.needs_synthesis`).
     TimelineError
         An empty timeline, a missing motion, a window past its clip's end, a placement of a
         block the timeline does not have (or two of one block).
@@ -649,11 +659,11 @@ def compose(
             report(join.b, p, piece, join.kind, anchor, pivot, absorbed)
             pr = reports[-1]
             if timeline.retrieved_only and pr.needs_synthesis:
-                raise RetrievedOnlyError(
+                raise PlacementSynthesisError(
                     f"retrieved_only: block {join.b} is placed {pr.offset_m:.3f} m and {pr.offset_deg:+.1f} deg from "
                     f"where the match pivot puts it after block {join.a} ({join.describe()}, adjacent): honouring "
                     f"the placement needs synthesised frames to join them; remove block {join.b}'s placement "
-                    "or allow synthesised frames")
+                    "or allow synthesised frames", pr)
         else:
             turn(piece, _wrap(theta), d)
 

@@ -508,7 +508,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     from .db import Database, DatabaseError
     from .export import ExportError, export
     from .project import PROJECT_SUFFIX, ProjectError, load_project
-    from sketchanim.core.timeline import RetrievedOnlyError
+    from sketchanim.core.compose import PlacementSynthesisError
 
     from .scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
     from .sequence import SequenceError, clip_motions, load_timeline, provenance
@@ -551,7 +551,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         try:
             try:
                 composed = compose_it(relaxed)
-            except RetrievedOnlyError:
+            except PlacementSynthesisError:
                 # a placement that needs synthesised frames: shown relaxed, not exported
                 refused, relaxed = True, timeline.with_retrieved_only(False)
                 composed = compose_it(relaxed)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sketchanim.core import quat
-from sketchanim.core.compose import KINDS, BlockPlacement, compose
+from sketchanim.core.compose import KINDS, BlockPlacement, PlacementSynthesisError, compose
 from sketchanim.core.skeleton import Motion, forward_kinematics
 from sketchanim.core.timeline import Block, RetrievedOnlyError, Timeline, TimelineError
 
@@ -200,8 +200,9 @@ def test_adjacent_join_jumps_and_retrieved_only_refuses_it(clips):
     assert "jumps at frame 120" in r.describe()
     assert np.all(c.provenance.kind == KINDS.index("retrieved"))
     strict = free.with_retrieved_only(True)
-    with pytest.raises(RetrievedOnlyError, match=r"block 1 is placed [0-9.]+ m .*needs synthesised frames"):
+    with pytest.raises(RetrievedOnlyError, match=r"block 1 is placed [0-9.]+ m .*needs synthesised frames") as exc:
         compose(strict, motions(a, b), placements=far)
+    assert isinstance(exc.value, PlacementSynthesisError) and exc.value.report.block == 1
     # A placement where the pivot puts the block anyway needs no synthesis: accepted.
     at_pivot = (far[1], BlockPlacement(1, r.pivot_position, r.pivot_facing_deg))
     ok = compose(strict, motions(a, b), placements=at_pivot)
