@@ -728,7 +728,7 @@ def _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps):
                     R[c3, l] = _ONE if up else (-_ONE if dn else s_)
                     R[cel, l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
                     R[caz, l] = R[raz, l]
-            _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CAND, 0, 0, True)
+            _eval_rows(V, blk, S, W, P, lr_known, R, I, np.int64(_R_CAND), np.int64(0), np.int64(0), True)
 
 
 @njit(**_JIT)
@@ -880,9 +880,14 @@ def _view_trig(view_az, view_el, P):
     return vcs, prior
 
 
+_COARSE_CHUNK = 16  # blocks per task with a stage B: the survivors of a task are packed into fewer blocks
+
+
 @njit(parallel=True, **_JIT)
-def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW):
-    """Camera search for every block of snapshots (the fine pass, and the coarse pass without codes).
+def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW,
+                   T, vtab, vsign, voff, S8, thr, steps_b):
+    """Camera search for every block of snapshots: the coarse and the fine pass (one kernel, one
+    compilation).
 
     Parameters
     ----------
@@ -892,83 +897,32 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     lr_known : bool
     init : bool
         True: evaluate the views ``view_az, view_el`` [V] and refine from the ``nstart`` best
-        of them (``view_pen`` added to the error when choosing), keeping the best result;
-        False: refine from the cameras in ``AZ``, ``EL``.
+        of them (``view_pen`` raw penalty added to the error when choosing), keeping the best
+        result (stage A); False: refine from the cameras in ``AZ``, ``EL``.
     steps : float32 [R]
         Refinement step of each round (radians).
     AZ, EL, ERR : float32 [n_blocks, LANES], SW : int32 [n_blocks, LANES]
         Camera (in/out), raw weighted angle error and swap code (out).
+    T, vtab, vsign, voff, S8
+        When ``T`` has blocks, the start views are read from angle codes instead of projected:
+        ``T`` int8 [n_blocks, n_tables, N_BONES, LANES] (:func:`angle_codes`), view ``v``
+        reads table ``vtab[v]`` mapped by ``vsign[v], voff[v]`` (:func:`view_tables`), ``S8``
+        float32 [N_BONES] the codes of the sketched angles. A view's error is then its coded
+        error (the rounds keep a neighbour only where its exact error is lower).
+    thr, steps_b
+        Stage B (``init`` only, when ``steps_b`` [R2] is not empty): the snapshots whose stage-A
+        error is below ``thr`` (raw units), packed into dense blocks per task, continue the
+        refinement from their stage-A camera over ``steps_b``.
     """
     nblk = V.shape[0]
     L = V.shape[3]
     nl = np.uint64(L)
-    nchunk = (nblk + _CHUNK - 1) // _CHUNK
-    nview = view_az.shape[0]
-    vcs, _ = _view_trig(view_az, view_el, P)
-    k0 = np.uint64(_R_CUR)
-    for c in prange(nchunk):
-        R, I = _scratch(L, nview)
-        b1 = min(nblk, (c + 1) * _CHUNK)
-        for blk in range(c * _CHUNK, b1):
-            ub = np.uint64(blk)
-            if init:
-                for v in range(nview):
-                    for l in range(nl):
-                        R[k0, l] = vcs[0, v]
-                        R[k0 + np.uint64(1), l] = vcs[1, v]
-                        R[k0 + np.uint64(2), l] = vcs[2, v]
-                        R[k0 + np.uint64(3), l] = vcs[3, v]
-                    _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CUR, _R_VIEWS + v, _I_VIEWS + v, False)
-                _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
-                for l in range(nl):
-                    AZ[ub, l] = R[np.uint64(_R_BAZ), l]
-                    EL[ub, l] = R[np.uint64(_R_BEL), l]
-                    ERR[ub, l] = R[np.uint64(_R_BERR), l]
-                    SW[ub, l] = I[np.uint64(_I_BSW), l]
-            else:
-                for l in range(nl):
-                    a = AZ[ub, l]
-                    e = EL[ub, l]
-                    R[np.uint64(_R_AZ), l] = a
-                    R[np.uint64(_R_EL), l] = e
-                    R[k0, l] = math.cos(a)
-                    R[k0 + np.uint64(1), l] = math.sin(a)
-                    R[k0 + np.uint64(2), l] = math.cos(e)
-                    R[k0 + np.uint64(3), l] = math.sin(e)
-                _eval_rows(V, blk, S, W, P, lr_known, R, I, _R_CUR, _R_ERR, _I_SW, False)
-                _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
-                for l in range(nl):
-                    AZ[ub, l] = R[np.uint64(_R_AZ), l]
-                    EL[ub, l] = R[np.uint64(_R_EL), l]
-                    ERR[ub, l] = R[np.uint64(_R_ERR), l]
-                    SW[ub, l] = I[np.uint64(_I_SW), l]
-
-
-_COARSE_CHUNK = 16  # blocks per task of the coarse kernel: the survivors of a task are packed into fewer blocks
-
-
-@njit(parallel=True, **_JIT)
-def _coarse_kernel(V, T, vtab, vsign, voff, view_az, view_el, view_pen, S, S8, W, P, lr_known,
-                   nstart, steps_a, thr, steps_b, ERR, AZ, EL, SW):
-    """The coarse pass, in two stages, with the start views read from angle codes.
-
-    Stage A, every snapshot: the ``nstart`` best start views (codes ``T`` [n_blocks, n_tables,
-    N_BONES, LANES] int8; view ``v`` reads table ``vtab[v]`` mapped by ``vsign[v], voff[v]``;
-    ``view_pen`` [V] raw penalty when choosing), each refined over the rounds ``steps_a``, the
-    best kept. Stage B, only the snapshots whose stage-A error is below ``thr`` (raw units),
-    packed into dense blocks per task: the rounds ``steps_b`` continue from the stage-A camera.
-    ``S8`` [N_BONES] float32: codes of the sketched angles. A view's error is its coded error
-    (the rounds keep a neighbour only where its exact error is lower). Out: ``ERR, AZ, EL``
-    [n_blocks, LANES] float32, ``SW`` int32.
-    """
-    nblk = V.shape[0]
-    L = V.shape[3]
-    nl = np.uint64(L)
-    CH = _COARSE_CHUNK
+    stage_b = init and steps_b.shape[0] > 0
+    coded = T.shape[0] > 0
+    CH = _COARSE_CHUNK if stage_b else _CHUNK
     nchunk = (nblk + CH - 1) // CH
-    nview = vtab.shape[0]
+    nview = view_az.shape[0]
     vcs, vprior = _view_trig(view_az, view_el, P)
-    stage_b = steps_b.shape[0] > 0
     k0 = np.uint64(_R_CUR)
     raz = np.uint64(_R_AZ)
     rel = np.uint64(_R_EL)
@@ -984,21 +938,50 @@ def _coarse_kernel(V, T, vtab, vsign, voff, view_az, view_el, view_pen, S, S8, W
         b0 = c * CH
         b1 = min(nblk, b0 + CH)
         # the stage-A camera (cos/sin) of this task's lanes, where stage B continues
-        CS = np.empty((4, (b1 - b0) * L), np.float32)
+        CS = np.empty((4, (b1 - b0) * L if stage_b else 0), np.float32)
         for blk in range(b0, b1):
             ub = np.uint64(blk)
-            _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
-            _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps_a)
-            o = np.uint64((blk - b0) * L)
+            ib = np.int64(blk)
+            if not init:
+                for l in range(nl):
+                    a = AZ[ub, l]
+                    e = EL[ub, l]
+                    R[raz, l] = a
+                    R[rel, l] = e
+                    R[k0, l] = math.cos(a)
+                    R[k0 + np.uint64(1), l] = math.sin(a)
+                    R[k0 + np.uint64(2), l] = math.cos(e)
+                    R[k0 + np.uint64(3), l] = math.sin(e)
+                _eval_rows(V, ib, S, W, P, lr_known, R, I, np.int64(_R_CUR), np.int64(_R_ERR), np.int64(_I_SW), False)
+                _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
+                for l in range(nl):
+                    AZ[ub, l] = R[raz, l]
+                    EL[ub, l] = R[rel, l]
+                    ERR[ub, l] = R[rerr, l]
+                    SW[ub, l] = I[isw, l]
+                continue
+            if coded:
+                _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
+            else:
+                for v in range(nview):
+                    for l in range(nl):
+                        R[k0, l] = vcs[0, v]
+                        R[k0 + np.uint64(1), l] = vcs[1, v]
+                        R[k0 + np.uint64(2), l] = vcs[2, v]
+                        R[k0 + np.uint64(3), l] = vcs[3, v]
+                    _eval_rows(V, ib, S, W, P, lr_known, R, I, np.int64(_R_CUR), np.int64(_R_VIEWS + v), np.int64(_I_VIEWS + v), False)
+            _from_views(V, ib, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
             for l in range(nl):
                 ERR[ub, l] = R[rberr, l]
                 AZ[ub, l] = R[rbaz, l]
                 EL[ub, l] = R[rbel, l]
                 SW[ub, l] = I[ibsw, l]
-            for k in range(4):
-                kk = np.uint64(k)
-                for l in range(nl):
-                    CS[kk, o + l] = R[rbcs + kk, l]
+            if stage_b:
+                o = np.uint64((blk - b0) * L)
+                for k in range(4):
+                    kk = np.uint64(k)
+                    for l in range(nl):
+                        CS[kk, o + l] = R[rbcs + kk, l]
         if not stage_b:
             continue
         # stage B: this task's survivors packed into dense blocks
@@ -1033,7 +1016,7 @@ def _coarse_kernel(V, T, vtab, vsign, voff, view_az, view_el, view_pen, S, S8, W
                 R[rel, jl] = EL[sb, sl]
                 R[rerr, jl] = ERR[sb, sl]
                 I[isw, jl] = SW[sb, sl]
-            _rounds_rows(VC, jb, S, W, P, lr_known, R, I, steps_b)
+            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
             for jl in range(m):
                 jj = src[jb * L + jl]
                 sb = jj // L
@@ -1080,7 +1063,7 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: 
     pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
     nstart = max(1, min(int(nstart), len(vaz)))
     _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, init, nstart, np.asarray(steps, np.float32),
-                   np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW)
+                   np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW, *_NO_CODES)
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
@@ -1106,10 +1089,15 @@ def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 
     s8 = np.array([_code(a) for a in q.angles], np.float32)
     pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
     nstart = max(1, min(int(nstart), len(vaz)))
-    _coarse_kernel(vectors, codes, vtab, vsign, voff, np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen,
-                   q.angles, s8, q.weights, _prior_raw(q), q.lr_known, nstart, np.asarray(steps, np.float32),
-                   _f32(thr), np.asarray(steps_b, np.float32), ERR, AZ, EL, SW)
+    _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, True, nstart, np.asarray(steps, np.float32),
+                   np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW,
+                   codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32))
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
+
+
+# the code and stage-B arguments of _refine_kernel when the start views are projected
+_NO_CODES = (np.zeros((0, 1, N_BONES, LANES), np.int8), np.zeros(0, np.int64), np.zeros(0, np.int32),
+             np.zeros(0, np.int32), np.zeros(N_BONES, np.float32), _f32(np.inf), np.zeros(0, np.float32))
 
 
 # ---------------------------------------------------------------------------------------------

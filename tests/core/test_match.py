@@ -282,3 +282,45 @@ def test_kernels_with_jit_disabled_give_the_same_ranking():
         assert ia == ib
         np.testing.assert_allclose(sa, sb, atol=1e-4)
     assert a[0][0][0] == 5 and a[1][0][0] == 40
+
+
+@pytest.fixture(scope="module")
+def big_db():
+    """10 000 synthetic snapshots: enough blocks (157) for the coarse pass to prune."""
+    pos = random_poses(10000, seed=8)
+    return pos, M.SnapshotIndex.build(pos, np.arange(10000) // 50, np.arange(10000) % 50, fps=30.0)
+
+
+def test_coarse_stage_b_continues_stage_a_where_it_survives(big_db):
+    # stage B continues stage A's camera: with one start it is bit-identical to running all the
+    # rounds in stage A; snapshots at or above the threshold keep their stage-A result
+    pos, index = big_db
+    p = sketch(pos[77] + np.random.default_rng(1).normal(0, 0.02, pos[77].shape), 60, 20)
+    q = M.prepare_query(p)
+    R = np.radians
+    one = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube")
+    a = M._run_coarse_full(index.vectors, index.codes, q, R([30.0]), "cube")
+    both = M._run_coarse_full(index.vectors, index.codes, q, R([30.0]), "cube", thr=np.inf, steps_b=R([15.0]))
+    for x, y in zip(one, both):
+        np.testing.assert_array_equal(x, y)
+    thr = float(np.quantile(a[0][: index.n], 0.2))
+    part = M._run_coarse_full(index.vectors, index.codes, q, R([30.0]), "cube", thr=thr, steps_b=R([15.0]))
+    survive = a[0] < thr
+    assert 0.15 < survive[: index.n].mean() < 0.25
+    for x, y, z in zip(part, one, a):
+        np.testing.assert_array_equal(x[survive], y[survive])
+        np.testing.assert_array_equal(x[~survive], z[~survive])
+
+
+def test_pruned_two_start_plan_keeps_the_exhaustive_top(big_db):
+    pos, index = big_db
+    rng = np.random.default_rng(6)
+    plan = M.SearchPlan(coarse_starts=2, prune_fraction=0.2, coarse_refine_deg=(7.5,), keep_fraction=0.03, min_keep=64)
+    agree = 0
+    for i in rng.choice(10000, 5, replace=False):
+        p = sketch(pos[i] + rng.normal(0, 0.01, pos[i].shape), rng.uniform(-180, 180), rng.uniform(-30, 60))
+        a = M.score_all(index, p, plan)
+        b = M.score_all(index, p, exhaustive=True)
+        assert len(a.snapshot) == plan.n_keep(10000)
+        agree += np.array_equal(a.snapshot[:5], b.snapshot[:5])
+    assert agree >= 4
