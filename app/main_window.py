@@ -7,8 +7,15 @@ layout and window geometry are saved with :class:`QSettings` on close and restor
 Live matching: after every finished stroke (body strokes give partial poses, curves too) the
 window asks its :class:`~sketchanim.app.workers.QueryRunner` for a query of the current 2D pose,
 numbered by the :class:`~sketchanim.app.models.results_model.ResultsModel`'s generation
-counter; an older query's answer arriving late is dropped. :attr:`MainWindow.last_latency_ms`
-is the time from the pen-up to the results' previews being on screen.
+counter; an older query's answer arriving late is dropped. The result previews hold their
+animation while a query runs (the CPU goes to the query). :attr:`MainWindow.last_latency_ms`
+is the time from the pen-up to the results' previews being on screen, and
+:attr:`MainWindow.last_latency_stamps` its ``perf_counter`` stamps.
+
+Imports: the library is reloaded on a worker thread when an import ends
+(:class:`~sketchanim.app.workers.LibraryLoader`) and swapped in once complete
+(:attr:`MainWindow.library_loading` meanwhile); queries asked in between run on the library
+shown until then.
 
 Errors: every failure reaches the user as a status-bar message and a non-modal message box (no
 traceback) and is logged with its traceback to ``<data dir>/logs/sketchanim.log``
@@ -78,7 +85,7 @@ from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.models.sketch_model import SketchModel
 from sketchanim.app.results import PosePanel, ResultsPanel
 from sketchanim.app.timeline_view import ThumbnailRenderer, TimelinePanel
-from sketchanim.app.workers import CommandWorker, ImportWorker, QueryRunner
+from sketchanim.app.workers import CommandWorker, ImportWorker, LibraryLoader, QueryRunner
 from sketchanim.storage.library import DEFAULT_TOP_K, DatabaseChoice, Library, log_dir
 from sketchanim.storage.project import (
     DEFAULT_AUTOSAVE_S,
@@ -159,8 +166,15 @@ class MainWindow(QMainWindow):
         self.top_k = int(top_k)
         self.last_error: str | None = None
         self.last_latency_ms: float | None = None
+        self.last_latency_stamps: dict[str, float] = {}
+        self._stamps: dict[int, dict[str, float]] = {}
+        self._loader: LibraryLoader | None = None
+        self._reload_again = False
+        self._retired: list[Library] = []
+        self._closing = False
         self.last_import_message: str | None = None
         self.show_error_dialogs = True
+        self.hold_previews_during_query = True  # see the module docstring (bench/ui_latency.py --ab hold)
         self._awaiting_render: int | None = None
         self._pen_up: dict[int, float] = {}
         self._import: ImportWorker | None = None
@@ -254,6 +268,7 @@ class MainWindow(QMainWindow):
         self.runner.finished.connect(self._query_done)
         self.runner.failed.connect(self._query_failed)
         self.runner.warmed.connect(self._engine_ready)
+        self.runner.busy_changed.connect(self._runner_busy)
         self.engine_ready_s: float | None = None
         # Compile the matching kernels while the person starts drawing: on a fresh installation
         # that takes about half a minute, later runs load them from numba's cache at once.
@@ -390,7 +405,11 @@ class MainWindow(QMainWindow):
             self._import.wait(30000)
         if self._download is not None:
             self._download.stop()
-        self.runner.wait(30000)
+        self._closing = True
+        if self._loader is not None:
+            self._loader.wait(60000)
+        self.runner.stop(30000)
+        self._close_retired()
         self.results.close_scene()
         self.pose_panel.close_scene()
         self.animation.close_scene()
@@ -448,6 +467,7 @@ class MainWindow(QMainWindow):
             return
         gen = self.results_model.next_generation()
         self._pen_up[gen] = time.perf_counter()
+        self._stamps[gen] = {"submitted": self._pen_up[gen]}
         self._query_params[gen] = {"generation": gen, "top_k": self.top_k, "joints": sorted(pose),
                                    "pose": {k: [round(float(v[0]), 2), round(float(v[1]), 2)] for k, v in pose.items()},
                                    "n_curves": len(self.sketch.curves)}
@@ -457,7 +477,14 @@ class MainWindow(QMainWindow):
         """Query the current pose now (as after a stroke)."""
         self._sketch_changed()
 
+    def _runner_busy(self, busy: bool) -> None:
+        self.results.hold(busy and self.hold_previews_during_query)
+        if not busy:
+            self._close_retired()
+
     def _query_done(self, generation: int, outcome) -> None:
+        if generation in self._stamps:
+            self._stamps[generation]["answered"] = time.perf_counter()
         self._awaiting_render = generation  # the previews render inside set_results
         if not self.results_model.set_results(generation, outcome.results, outcome.elapsed_ms):
             self._awaiting_render = None
@@ -470,6 +497,8 @@ class MainWindow(QMainWindow):
             self._query_params.pop(g, None)
         for g in [g for g in self._pen_up if g < generation]:
             self._pen_up.pop(g, None)
+        for g in [g for g in self._stamps if g < generation]:
+            self._stamps.pop(g, None)
 
     def _previews_rendered(self) -> None:
         gen = self._awaiting_render
@@ -478,11 +507,14 @@ class MainWindow(QMainWindow):
         self._awaiting_render = None
         t0 = self._pen_up.pop(gen, None)
         if t0 is not None:
-            self.last_latency_ms = (time.perf_counter() - t0) * 1e3
+            now = time.perf_counter()
+            self.last_latency_ms = (now - t0) * 1e3
+            self.last_latency_stamps = dict(self._stamps.pop(gen, {}), shown=now)
             self.results_shown.emit(gen, self.last_latency_ms)
 
     def _query_failed(self, generation: int, message: str, expected: bool) -> None:
         self._pen_up.pop(generation, None)
+        self._stamps.pop(generation, None)
         if generation < self.results_model.generation:
             return  # a newer query is on its way
         if expected:
@@ -1078,12 +1110,20 @@ class MainWindow(QMainWindow):
         if seconds > 1.5:
             self.statusBar().showMessage(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)", 8000)
 
+    @property
+    def library_loading(self) -> bool:
+        """A library is being read in the background (after an import) to replace this one."""
+        return self._loader is not None
+
     def set_library(self, library: Library) -> None:
-        """Switch to another library (results and the sequence are cleared: clip ids differ)."""
+        """Switch to another library (results and the sequence are cleared: clip ids differ).
+
+        A query still running on the old library finishes there (its answer is dropped); the
+        old library is closed once the query thread is idle.
+        """
         old = self.library
-        self.runner.wait(30000)
         self.library = library
-        self.runner.library = library
+        self.runner.set_library(library)
         self.results_model.clear("Library changed: draw or redraw a stroke to search it.")
         self.sequence.reset()
         self.thumbnails.set_library(library)
@@ -1092,8 +1132,15 @@ class MainWindow(QMainWindow):
         self.animation.set_library(library)
         self._update_library_label()
         if old is not library:
-            old.close()
+            self._retired.append(old)
+            if not self.runner.busy:
+                self._close_retired()
         self.request_query()
+
+    def _close_retired(self) -> None:
+        retired, self._retired = self._retired, []
+        for lib in retired:
+            lib.close()
 
     def import_folder_dialog(self) -> None:
         path = QFileDialog.getExistingDirectory(self, "Import motion capture folder")
@@ -1144,25 +1191,56 @@ class MainWindow(QMainWindow):
             self.report_error(msg)
 
     def _switch_to_user_library(self) -> None:
+        """Reload the library imports went to, on a worker thread (:class:`LibraryLoader`); the
+        window keeps running and querying the current library until it is swapped in."""
+        if self._closing:
+            return
+        if self._loader is not None:  # another import ended meanwhile: read once more after this
+            self._reload_again = True
+            return
         target = self.import_target
+        same = self.library.path == target
+        loader = LibraryLoader(target, self.library if same else None, self)
+        loader.loaded.connect(lambda state, lib, error: self._library_loaded(loader, state, lib, error))
+        self._loader = loader
+        self.library_label.setText(f"{self.library_label.text()} (reloading...)")
+        loader.start()
+
+    def _library_loaded(self, loader: LibraryLoader, state, lib, error: str) -> None:
+        loader.wait()
+        loader.deleteLater()
+        self._loader = None
+        target = loader.path
+        if self._closing:  # read while the window closed: nobody will use it
+            if lib is not None:
+                lib.close()
+            return
         try:
-            if self.library.path == target:
-                self.library.reload()
-                self.runner.library = self.library
+            if error:
                 self._update_library_label()
-                self.animation.rebuild()
-                self.request_query()
+                self.report_error(f"Cannot open the library {target}: {error}")
+            elif state is not None:
+                if loader.library is self.library:
+                    self.library.apply_state(state)
+                    self.runner.set_library(self.library)
+                    self._update_library_label()
+                    self.animation.rebuild()
+                    self.request_query()
+                else:  # the window changed libraries meanwhile: read the one it has now
+                    self._reload_again = True
+            elif lib.n_clips == 0:
+                lib.close()
+                self._update_library_label()
             else:
-                lib = Library(target)
-                if lib.n_clips == 0:
-                    lib.close()
-                    return
                 if self.choice is not None:
                     self.choice = DatabaseChoice(target, False, False, target)
                 self.banner.hide()
                 self.set_library(lib)
         except Exception as exc:
             self.report_error(f"Cannot open the library {target}: {_readable(exc)}", traceback.format_exc())
+        if self._reload_again:
+            self._reload_again = False
+            self._switch_to_user_library()
 
     def download_cmu(self) -> None:
         """Run ``sketchanim library download-cmu --db <user db>`` in the background."""

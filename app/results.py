@@ -10,8 +10,15 @@ the window, the matched frame and the playhead.
 
 All previews are viewports of ONE off-screen render window (:class:`~sketchanim.app.views3d.TileScene`):
 a tick of the preview timer updates the figures' points in place, renders once, reads the
-image back once and cuts it into the tiles' pixmaps. :attr:`ResultsPanel.measured_fps` is the
-frame rate actually achieved (renders per second over the last second).
+image back once and cuts it into the tiles' pixmaps. Only the previews inside the scroll area's
+viewport are drawn (the render's cost grows with the tiles drawn: 16 ms for 12, 7 ms for 3 on
+the 2-core machine); scrolling brings the others in at the next tick.
+:attr:`ResultsPanel.measured_fps` is the frame rate actually achieved (renders per second over
+the last second).
+
+While a query runs the window holds the animation (:meth:`ResultsPanel.hold`): the previews
+are about to be replaced, and their renders would take CPU (and the answer's delivery to the
+UI thread would wait for the render in progress) from the query the person is waiting for.
 
 Mouse on a preview: click selects, double-click chooses (adds to the sequence), drag orbits,
 wheel zooms (the orbit and zoom belong to that result until new results arrive).
@@ -200,6 +207,9 @@ class ResultsPanel(QWidget):
         self.render_ms: deque[float] = deque(maxlen=240)
         self.last_image: np.ndarray | None = None
         self.n_renders = 0
+        self.held = False
+        self._drawn: set[int] = set()  # tiles drawn by the last render
+        self._in_scene = [False] * self.n_previews  # tiles whose actors are visible in the scene
 
         self.status = QLabel("Draw a stick figure: results appear after every stroke.", self)
         self.status.setWordWrap(True)
@@ -221,6 +231,8 @@ class ResultsPanel(QWidget):
         self.scroll = QScrollArea(self)
         self.scroll.setWidget(grid_host)
         self.scroll.setWidgetResizable(True)
+        self.scroll.verticalScrollBar().valueChanged.connect(self._viewport_moved)
+        self.scroll.horizontalScrollBar().valueChanged.connect(self._viewport_moved)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         lay.addWidget(self.status)
@@ -236,6 +248,11 @@ class ResultsPanel(QWidget):
         for i in range(self.scene.n_tiles):
             self.scene.set_tile_visible(i, False)
 
+    def _show_in_scene(self, i: int, on: bool) -> None:
+        if self._in_scene[i] != on:
+            self._in_scene[i] = on
+            self.scene.set_tile_visible(i, on)
+
     def sizeHint(self) -> QSize:
         return QSize(GRID_COLS * (TILE_SIZE[0] + 12) + 30, 700)
 
@@ -249,6 +266,7 @@ class ResultsPanel(QWidget):
         every preview, under each result's figure (see the module docstring)."""
         self.scene.set_context_scene(scene)
         for i, p in enumerate(self._previews):
+            self._in_scene[i] = p is not None
             self.scene.set_tile_visible(i, p is not None)
             if p is not None:
                 self.scene.place_context(i, p.origin)
@@ -263,7 +281,7 @@ class ResultsPanel(QWidget):
             if r is None:
                 self._previews[i] = None
                 tile.setVisible(False)
-                self.scene.set_tile_visible(i, False)
+                self._show_in_scene(i, False)
                 continue
             world = self.library.clip_positions(r.clip_id)
             p = _Preview(r, world, self.window_s)
@@ -274,7 +292,7 @@ class ResultsPanel(QWidget):
                             f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}")
             tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), r.frame)
             tile.setVisible(True)
-            self.scene.set_tile_visible(i, True)
+            self._show_in_scene(i, True)
             self.scene.set_ghost(i, world[r.frame])
             self.scene.place_context(i, p.origin)
         n = len(self.model)
@@ -287,6 +305,37 @@ class ResultsPanel(QWidget):
         self._paused_t = 0.0
         self._dirty = True
         self.tick(force=True)
+
+    def _viewport_moved(self, *_) -> None:
+        self._dirty = True
+        if not self.playing or self.held:
+            self.tick(force=True)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        self._viewport_moved()
+
+    def hold(self, on: bool) -> None:
+        """Stop (True) or resume (False) the timer's renders; :meth:`tick` with ``force`` still
+        renders (new results are drawn at once)."""
+        self.held = bool(on)
+
+    def on_screen(self) -> list[int]:
+        """Previews with results inside the scroll area's viewport (all of them while the panel
+        is not shown: nothing to clip against)."""
+        active = [i for i, p in enumerate(self._previews) if p is not None]
+        if not self.isVisible():
+            return active
+        vp = self.scroll.viewport()
+        area = vp.rect()
+        out = []
+        for i in active:
+            img = self.tiles[i].image
+            if img.isVisible():
+                top_left = img.mapTo(vp, img.rect().topLeft())
+                if area.intersects(img.rect().translated(top_left)):
+                    out.append(i)
+        return out
 
     def _on_selection(self, row: int) -> None:
         for i, t in enumerate(self.tiles):
@@ -348,13 +397,21 @@ class ResultsPanel(QWidget):
             return 0.0
         return (len(recent) - 1) / max(recent[-1] - recent[0], 1e-6)
 
-    def tick(self, force: bool = False) -> None:
-        """Advance every preview to the playback clock and render them (one render)."""
+    def tick(self, force: bool = False, every_tile: bool = False) -> None:
+        """Advance the previews on screen to the playback clock and render them (one render).
+
+        ``force`` renders even when stopped, held or hidden; ``every_tile`` draws the previews
+        scrolled out of view too.
+        """
         active = [i for i, p in enumerate(self._previews) if p is not None]
-        if not active or not (force or self.playing or self._dirty) or not self.isVisible() and not force:
+        if not active or not force and (self.held or not (self.playing or self._dirty) or not self.isVisible()):
             return
+        drawn = active if every_tile else self.on_screen()
         t = self.clock()
+        keep = set(drawn)
         for i in active:
+            self._show_in_scene(i, i in keep)
+        for i in drawn:
             p = self._previews[i]
             f = p.frame_at(t)
             p.frame = f
@@ -369,15 +426,19 @@ class ResultsPanel(QWidget):
         self._render_times.append(time.monotonic())
         self.last_image = img
         self.n_renders += 1
-        for i in active:
+        self._drawn = keep
+        for i in drawn:
             self.tiles[i].image.set_image(self.scene.tile_image(img, i))
         self._dirty = False
         self.rendered.emit()
 
     def tile_image(self, i: int) -> np.ndarray | None:
-        """The last rendered image ``[h, w, 3]`` of preview ``i`` (None before any render)."""
+        """The last rendered image ``[h, w, 3]`` of preview ``i`` (None before any render); a
+        preview the last render skipped (scrolled out of view) is rendered first."""
         if self.last_image is None:
             return None
+        if self._previews[i] is not None and i not in self._drawn:
+            self.tick(force=True, every_tile=True)
         return self.scene.tile_image(self.last_image, i)
 
     def close_scene(self) -> None:

@@ -4,9 +4,15 @@ Queries (:class:`QueryRunner`)
     One query at a time runs on a :class:`QThreadPool` thread; a query asked for while one is
     running replaces any query still waiting (only the newest pose matters), and the window's
     :class:`~sketchanim.app.models.results_model.ResultsModel` drops answers of older
-    generations. The UI keeps running during a query: measured on 200k snapshots, the main
-    thread's longest stall during a 455 ms query was 40 ms (the parallel kernels let it run;
-    declaring the kernels ``nogil=True`` in ``core/match.py`` would guarantee it).
+    generations. The UI keeps running during a query (the kernels release the GIL). While it
+    has nothing to do, the query thread fills the library's clip cache in short steps
+    (:meth:`Library.prefetch <sketchanim.storage.library.Library.prefetch>`, about 5 ms each),
+    so that the frame refinement of the person's queries finds the clips in memory; a query
+    asked for meanwhile waits for the step in progress only.
+
+Library reloads (:class:`LibraryLoader`)
+    Reads a library's new state (clips, snapshots, matcher index) after an import on a
+    :class:`QThread`; the window swaps it in when it is complete.
 
 Imports (:class:`ImportWorker`)
     A :class:`QThread` that runs :func:`sketchanim.storage.importer.import_paths` on its own
@@ -32,6 +38,8 @@ log = logging.getLogger("sketchanim.app")
 
 
 WARM_UP = -1  # the generation of the runner's warm-up request (never shown)
+PREFETCH = -2  # the generation of a cache prefetch step (never shown)
+PREFETCH_STEP_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -60,22 +68,23 @@ class _QueryTask(QRunnable):
         try:
             if r.generation == WARM_UP:
                 outcome = self.library.warm_up()
+            elif r.generation == PREFETCH:
+                outcome = bool(self.library.prefetch(PREFETCH_STEP_S))
             else:
                 outcome = self.library.query(r.pose, r.top_k)
         except (MatchError, Pose2DError) as exc:
-            self._emit(self.signals.failed, r.generation, str(exc), True)
+            self._emit("failed", r.generation, str(exc), True)
         except Exception as exc:  # reported to the user by the window, with the traceback logged
             log.error("query failed:\n%s", traceback.format_exc())
-            self._emit(self.signals.failed, r.generation, f"the query failed: {type(exc).__name__}: {exc}", False)
+            self._emit("failed", r.generation, f"the query failed: {type(exc).__name__}: {exc}", False)
         else:
-            self._emit(self.signals.done, r.generation, outcome)
+            self._emit("done", r.generation, outcome)
 
-    @staticmethod
-    def _emit(signal, *args) -> None:
+    def _emit(self, name: str, *args) -> None:
         # The window may have been closed (and its runner's signal object deleted) while this
         # query ran: the answer has no one to go to, which is not an error worth a crash.
         try:
-            signal.emit(*args)
+            getattr(self.signals, name).emit(*args)
         except RuntimeError:
             log.debug("query answer dropped: its receiver was deleted")
 
@@ -91,82 +100,179 @@ class QueryRunner(QObject):
         ``(generation, message, expected)``; ``expected`` for poses that cannot be matched yet
         (too few bones) rather than errors.
     busy_changed(bool)
+        :attr:`busy` changed: True when a query (or the warm-up) is asked for with none
+        running or waiting, False when the last one has answered.
     warmed(float)
         The warm-up (:meth:`warm_up`) finished after so many seconds.
+    prefetched()
+        The library's clip cache is as full as it gets (no more prefetch steps).
     """
 
     finished = pyqtSignal(int, object)
     warmed = pyqtSignal(float)
     failed = pyqtSignal(int, str, bool)
     busy_changed = pyqtSignal(bool)
+    prefetched = pyqtSignal()
 
     def __init__(self, library, parent: QObject | None = None) -> None:
         super().__init__(parent)
         self.library = library
         self.pool = QThreadPool(self)
         self.pool.setMaxThreadCount(1)
-        self._running: QueryRequest | None = None
-        self._pending: QueryRequest | None = None
+        self._running: QueryRequest | None = None  # a query or the warm-up, on the pool thread
+        self._pending: QueryRequest | None = None  # the newest request waiting
+        self._stepping = False  # a prefetch step is on the pool thread
+        self._prefetch = False  # more prefetch steps wanted
+        self._busy = False
+        self._stopped = False
         self._signals = _QuerySignals()
         self._signals.done.connect(self._on_done)
         self._signals.failed.connect(self._on_failed)
         self.n_started = 0
         self.n_superseded = 0
+        self.n_prefetch_steps = 0
 
     @property
     def busy(self) -> bool:
-        return self._running is not None
+        """A query (or the warm-up) is running or waiting; prefetch steps alone do not count."""
+        return self._running is not None or self._pending is not None
+
+    def _update_busy(self) -> None:
+        if self.busy != self._busy:
+            self._busy = self.busy
+            self.busy_changed.emit(self._busy)
 
     def submit(self, generation: int, pose: dict, top_k: int) -> None:
         """Ask for a query; supersedes a request still waiting."""
-        req = QueryRequest(int(generation), dict(pose), int(top_k))
-        if self._running is None:
-            self._start(req)
-        else:
-            if self._pending is not None:
-                self.n_superseded += 1
-            self._pending = req
+        self._ask(QueryRequest(int(generation), dict(pose), int(top_k)))
 
     def warm_up(self) -> None:
         """Compile the matching kernels now, on the query thread (:meth:`Library.warm_up`).
 
         Queries asked for meanwhile wait for it (they would wait for the compilation anyway);
-        its answer is not a result and goes to :attr:`warmed`, never to :attr:`finished`.
+        its answer is not a result and goes to :attr:`warmed`, never to :attr:`finished`. Once
+        it is done the runner starts prefetching (:meth:`start_prefetch`).
         """
-        if self._running is None:
-            self._start(QueryRequest(WARM_UP, {}, 1))
+        if self._running is None and self._pending is None and not self._stepping:
+            self._ask(QueryRequest(WARM_UP, {}, 1))
 
-    def _start(self, req: QueryRequest) -> None:
-        self._running = req
-        self.n_started += 1
-        self.busy_changed.emit(True)
-        self.pool.start(_QueryTask(self.library, req, self._signals))
+    def set_library(self, library) -> None:
+        """Run the next queries on ``library`` (one running keeps its own); prefetching restarts."""
+        self.library = library
+        self.start_prefetch()
 
-    def _next(self) -> None:
-        self._running = None
+    def start_prefetch(self) -> None:
+        """Fill the library's clip cache in steps whenever no query runs or waits (see the module
+        docstring); a library without a ``prefetch`` method is left alone."""
+        self._prefetch = callable(getattr(self.library, "prefetch", None))
+        self._dispatch()
+
+    def _ask(self, req: QueryRequest) -> None:
+        if self._pending is not None:
+            self.n_superseded += 1
+        self._pending = req
+        self._dispatch()
+        self._update_busy()
+
+    def _dispatch(self) -> None:
+        # the pool has one thread: start something only when nothing is on it
+        if self._running is not None or self._stepping or self._stopped:
+            return
         if self._pending is not None:
             req, self._pending = self._pending, None
-            self._start(req)
-        else:
-            self.busy_changed.emit(False)
+            self._running = req
+            self.n_started += 1
+            self.pool.start(_QueryTask(self.library, req, self._signals))
+        elif self._prefetch:
+            self._stepping = True
+            self.n_prefetch_steps += 1
+            self.pool.start(_QueryTask(self.library, QueryRequest(PREFETCH, {}, 0), self._signals))
+
+    def _finish(self) -> None:
+        self._dispatch()
+        self._update_busy()
 
     def _on_done(self, generation: int, outcome) -> None:
-        self._next()
+        if generation == PREFETCH:
+            self._stepping = False
+            if not outcome and self._prefetch:
+                self._prefetch = False
+                self.prefetched.emit()
+            self._finish()
+            return
+        self._running = None
+        self._finish()
         if generation == WARM_UP:
             self.warmed.emit(float(outcome))
+            self.start_prefetch()
         else:
             self.finished.emit(generation, outcome)
 
     def _on_failed(self, generation: int, message: str, expected: bool) -> None:
-        self._next()
+        if generation == PREFETCH:  # e.g. the database went away: stop; queries will say why
+            log.warning("clip prefetch stopped: %s", message)
+            self._stepping = self._prefetch = False
+            self._finish()
+            return
+        self._running = None
+        self._finish()
         if generation == WARM_UP:  # logged by the task; the person's own queries will report it
             log.warning("matching warm-up failed: %s", message)
+            self.start_prefetch()
         else:
             self.failed.emit(generation, message, expected)
 
     def wait(self, msecs: int = 30000) -> bool:
-        """Block until the pool is idle (for shutdown and tests)."""
+        """Block until the pool is idle (for shutdown and tests); prefetching stops."""
+        self._prefetch = False
         return self.pool.waitForDone(msecs)
+
+    def stop(self, msecs: int = 30000) -> bool:
+        """Start nothing more (the window is closing) and wait for what runs (:meth:`wait`)."""
+        self._stopped = True
+        self._pending = None
+        return self.wait(msecs)
+
+
+class LibraryLoader(QThread):
+    """Reads a library's state in the background: the window's reload after an import.
+
+    Parameters
+    ----------
+    path : path
+        The database.
+    library : Library, optional
+        When given (the window's library is this database), only its new state is read
+        (:meth:`Library.load_state`) and handed over for :meth:`Library.apply_state`;
+        otherwise a new :class:`Library` of ``path`` is opened.
+
+    Signals
+    -------
+    loaded(object, object, str)
+        ``(LibraryState or None, Library or None, error message or "")``, exactly one of the
+        three given; a state or library is complete (never half-built).
+    """
+
+    loaded = pyqtSignal(object, object, str)
+
+    def __init__(self, path, library=None, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.path = path
+        self.library = library
+
+    def run(self) -> None:
+        from sketchanim.storage.library import Library, LibraryError
+
+        try:
+            if self.library is not None:
+                self.loaded.emit(self.library.load_state(), None, "")
+            else:
+                self.loaded.emit(None, Library(self.path), "")
+        except LibraryError as exc:
+            self.loaded.emit(None, None, str(exc))
+        except Exception as exc:
+            log.error("library reload failed:\n%s", traceback.format_exc())
+            self.loaded.emit(None, None, f"{type(exc).__name__}: {exc}")
 
 
 class ImportCancelled(Exception):

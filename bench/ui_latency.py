@@ -4,8 +4,17 @@ Figures printed:
 
 - **pen-up -> results shown**: from the TabletRelease of a sketch's last stroke on the canvas
   to the results' previews being on screen (query in the worker thread, results model, first
-  render of the 12 previews), median / 90th percentile over ``--n`` sketches (default 50). Goal
-  <= 100 ms. The library query's own time (``QueryOutcome.elapsed_ms``) is printed beside it.
+  render of the previews in view), median / 90th percentile over ``--n`` sketches (default 50).
+  Goal <= 100 ms. Its breakdown (medians): pen-up -> query asked (the stroke's reconstruction
+  on the UI thread), asked -> started on the query thread, the library query
+  (``QueryOutcome.elapsed_ms``; numba threads used; clips read from the database during the
+  measured queries), query done -> answer on the UI thread, answer -> previews shown (results
+  model, first render: tiles drawn and render time). CPU seconds of the process and the load
+  average are printed beside the wall times.
+- ``--ab threads|hold|cache``: the same, alternating sketch by sketch between two variants in
+  one process (A: as the window runs; B: ``threads`` one numba thread, ``hold`` previews keep
+  animating during queries, ``cache`` the clip cache emptied before each query, as on a library
+  too big for it), each variant's figures printed.
 - **preview frame rate** with 12 animated results: frames of the whole grid rendered per second
   while playing (``ResultsPanel.measured_fps``) and the median time of one render + read-back
   (one render for all 12 previews). Goal >= 30 fps.
@@ -22,7 +31,8 @@ which is what the matcher's cost depends on. The database is cached in ``bench/o
 Sketches: random frames of the library, projected by random cameras and drawn as hand-made
 strokes (``core.sketchgen``), sent to the canvas as QTabletEvents.
 
-Usage: python bench/ui_latency.py [--n 50] [--snapshots 200000] [--rebuild] [--data ../shared/mocap]
+Usage: python bench/ui_latency.py [--n 50] [--short] [--ab threads|hold|cache] [--snapshots 200000]
+[--rebuild] [--data ../shared/mocap]
 Runs on Qt's offscreen platform unless QT_QPA_PLATFORM says otherwise.
 """
 
@@ -114,9 +124,14 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--threads", type=int, default=None, help="numba threads per query (default: the library's rule)")
     ap.add_argument("--seconds", type=float, default=5.0, help="preview playing time measured")
+    ap.add_argument("--short", action="store_true", help="quick run: 12 sketches, 2 s of preview playing")
+    ap.add_argument("--ab", choices=("threads", "hold", "cache"), default=None,
+                    help="alternate sketch by sketch between the window's way (A) and a variant (B)")
     ap.add_argument("--data", type=Path, default=Path(os.environ.get(
         "SKETCHANIM_TEST_DATA", str(REPO.parent / "shared" / "mocap"))))
     args = ap.parse_args(argv)
+    if args.short:
+        args.n, args.seconds = min(args.n, 12), min(args.seconds, 2.0)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.rebuild or not args.db.exists():
         build_library(args.db, args.data, args.snapshots, args.thresholds, args.jobs)
@@ -155,26 +170,42 @@ def main(argv=None) -> int:
                                                     Qt.MouseButton.LeftButton, buttons))
 
     # time stamps of the library query inside the worker, to split the latency
-    stamps: list[tuple[float, float]] = []
+    stamps: list[tuple[float, float, float, int]] = []
     real_query = lib.query
+    variant = {"b": False}
 
     def timed_query(*a, **kw):
-        t = time.perf_counter()
         if args.threads is not None:
             kw.setdefault("threads", args.threads)
+        if variant["b"] and args.ab == "threads":
+            kw["threads"] = 1
+        t, c = time.perf_counter(), time.thread_time()
         try:
             return real_query(*a, **kw)
         finally:
-            stamps.append((t, time.perf_counter()))
+            stamps.append((t, time.perf_counter(), (time.thread_time() - c) * 1e3, lib.last_threads))
 
     lib.query = timed_query
+    # a person opens the window and takes seconds to draw: the kernels' warm-up and the clip
+    # prefetch run meanwhile (both on the query thread); wait for them as a person would
+    t0 = time.perf_counter()
+    wait(app, lambda: w.engine_ready_s is not None, timeout=120)
+    t_engine = time.perf_counter() - t0
+    wait(app, lambda: not w.runner._prefetch, timeout=60)
+    print(f"window open: matching engine ready after {t_engine:.1f} s, clip cache filled after "
+          f"{time.perf_counter() - t0:.1f} s ({lib.cache_bytes / 1e6:.0f} MB, {lib.n_clip_loads} clips read)")
     shown: list[tuple[int, float]] = []
     w.results_shown.connect(lambda g, ms: shown.append((g, time.perf_counter())))
     rng = np.random.default_rng(1)
     clips = lib.clips()
-    latencies, query_ms, n_results, before_ms, after_ms = [], [], [], [], []
+    rows = {False: [], True: []}
     warm = 3
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    prefetch_done_at = None
     for k in range(args.n + warm):
+        variant["b"] = args.ab is not None and k % 2 == 1
+        w.hold_previews_during_query = not (variant["b"] and args.ab == "hold")
         c = clips[int(rng.integers(len(clips)))]
         world = lib.clip_positions(c.id)
         pose = world[int(rng.integers(len(world)))]
@@ -183,12 +214,20 @@ def main(argv=None) -> int:
         for s in g.sketch.strokes[:-1]:  # the first five strokes, then wait as a user would
             w.sketch.add_stroke(s.points)
         wait(app, lambda: not w.runner.busy)
+        if prefetch_done_at is None and not w.runner._prefetch:
+            prefetch_done_at = k
         pts = g.sketch.strokes[-1].points
         send(QEvent.Type.TabletPress, pts[0, :2], pts[0, 3])
         for p in pts[1:-1]:
             send(QEvent.Type.TabletMove, p[:2], p[3])
+        if variant["b"] and args.ab == "cache":
+            with lib._lock:
+                lib._cache.clear()
+                lib._cache_bytes = 0
         shown.clear()
         stamps.clear()
+        loads0 = lib.n_clip_loads
+        c_up = time.process_time()
         t_up = time.perf_counter()
         send(QEvent.Type.TabletRelease, pts[-1, :2], pts[-1, 3])
         gen = w.results_model.generation
@@ -198,20 +237,51 @@ def main(argv=None) -> int:
             continue
         if k >= warm:
             t_shown = next(t for gg, t in shown if gg == gen)
-            latencies.append((t_shown - t_up) * 1e3)
-            q0, q1 = stamps[-1]
-            before_ms.append((q0 - t_up) * 1e3)
-            after_ms.append((t_shown - q1) * 1e3)
-            query_ms.append(w.results_model.elapsed_ms)
-            n_results.append(len(w.results_model))
-    lat = np.array(latencies)
-    print(f"\npen-up -> results shown, {len(lat)} sketches on {lib.n_snapshots:,} snapshots: "
-          f"median {np.median(lat):.0f} ms, p90 {np.percentile(lat, 90):.0f} ms, max {lat.max():.0f} ms "
-          f"(goal <= 100 ms)")
-    print(f"  of which the library query: median {np.median(query_ms):.0f} ms, p90 {np.percentile(query_ms, 90):.0f} ms;"
-          f" results per query: {int(np.median(n_results))}")
-    print(f"  pen-up -> query starts in the worker (stroke reconstruction, signals): median {np.median(before_ms):.0f} ms;"
-          f" query done -> previews on screen: median {np.median(after_ms):.0f} ms, p90 {np.percentile(after_ms, 90):.0f} ms")
+            q0, q1, q_cpu, q_threads = stamps[-1]
+            st = w.last_latency_stamps
+            rows[variant["b"]].append(dict(
+                total=(t_shown - t_up) * 1e3, cpu=(time.process_time() - c_up) * 1e3,
+                up_to_submit=(st["submitted"] - t_up) * 1e3, submit_to_start=(q0 - st["submitted"]) * 1e3,
+                query=w.results_model.elapsed_ms, query_cpu=q_cpu, threads=q_threads,
+                to_answer=(st["answered"] - q1) * 1e3, answer_to_shown=(t_shown - st["answered"]) * 1e3,
+                render=w.results.render_ms[-1], tiles=len(w.results._drawn), n_results=len(w.results_model),
+                loads=lib.n_clip_loads - loads0))
+    cpu_s, wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+    def report(label, rs):
+        if not rs:
+            return
+        col = {key: np.array([r[key] for r in rs], float) for key in rs[0]}
+        lat, q = col["total"], col["query"]
+        med = {key: float(np.median(v)) for key, v in col.items()}
+        print(f"\n{label}pen-up -> results shown, {len(lat)} sketches on {lib.n_snapshots:,} snapshots: "
+              f"median {med['total']:.0f} ms, p90 {np.percentile(lat, 90):.0f} ms, max {lat.max():.0f} ms "
+              f"(goal <= 100 ms); process CPU median {med['cpu']:.0f} ms")
+        print(f"  breakdown (medians): pen-up -> query asked (stroke reconstruction) {med['up_to_submit']:.1f} ms"
+              f" | asked -> started on the query thread {med['submit_to_start']:.1f} ms"
+              f" | library query {med['query']:.1f} ms (p90 {np.percentile(q, 90):.0f}; its thread's CPU "
+              f"{med['query_cpu']:.0f} ms, {med['threads']:.0f} numba thread(s), clips read per query: mean "
+              f"{col['loads'].mean():.1f})"
+              f" | query done -> answer on the UI thread {med['to_answer']:.1f} ms"
+              f" | answer -> shown {med['answer_to_shown']:.1f} ms (p90 {np.percentile(col['answer_to_shown'], 90):.0f};"
+              f" first render {med['render']:.1f} ms for {med['tiles']:.0f} previews in view)")
+        print(f"  results per query: {int(med['n_results'])}")
+
+    names = {"threads": "1 numba thread", "hold": "previews animating during queries",
+             "cache": "clip cache emptied before each query"}
+    if args.ab:
+        report("A (the window's way): ", rows[False])
+        report(f"B ({names[args.ab]}): ", rows[True])
+    else:
+        report("", rows[False])
+    print(f"\nmeasured loop: {wall_s:.1f} s wall, {cpu_s:.1f} s process CPU; load average {load0:.1f} at the start, "
+          f"{load1:.1f} at the end, {os.cpu_count()} cores; clip prefetch "
+          + (f"done before sketch {prefetch_done_at}" if prefetch_done_at is not None else "not done")
+          + f" ({lib.cache_bytes / 1e6:.0f} MB cached)")
+    if not rows[False]:
+        return 1
+    w.results.scroll.verticalScrollBar().setValue(0)
 
     # preview frame rate with 12 animated results
     assert len(w.results_model) == 12, len(w.results_model)
@@ -227,9 +297,10 @@ def main(argv=None) -> int:
     dt = time.perf_counter() - t0
     frames = w.results.n_renders - n0
     rms = np.median(w.results.render_ms)
-    print(f"preview frame rate, 12 animated results ({w.results.scene.cols * w.results.scene.tile_w}x"
-          f"{w.results.scene.rows * w.results.scene.tile_h} px, one render for all): {frames / dt:.1f} fps over {dt:.1f} s "
-          f"(goal >= 30); one render + read-back: median {rms:.1f} ms (= {1000 / rms:.0f} fps if rendering alone)")
+    print(f"preview frame rate, 12 animated results ({len(w.results._drawn)} in view, drawn in one render of "
+          f"{w.results.scene.cols * w.results.scene.tile_w}x{w.results.scene.rows * w.results.scene.tile_h} px): "
+          f"{frames / dt:.1f} fps over {dt:.1f} s (goal >= 30); one render + read-back: median {rms:.1f} ms "
+          f"(= {1000 / rms:.0f} fps if rendering alone)")
     try:
         print(f"machine load average: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     except OSError:

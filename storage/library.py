@@ -200,20 +200,53 @@ class QueryOutcome:
 # --------------------------------------------------------------------------- the library
 
 PARALLEL_MIN_SNAPSHOTS = 50_000
+DEFAULT_CACHE_MB = 256.0
 
 
-def _set_threads(n: int, explicit: bool) -> None:
+def _runnable_elsewhere() -> int | None:
+    """Threads other than the caller that are running or ready to run on this machine right now
+    (Linux ``/proc/loadavg``, 4th field, which counts the reading thread too); None elsewhere."""
+    try:
+        with open("/proc/loadavg", "rb") as f:
+            return max(0, int(f.read().split()[3].split(b"/")[0]) - 1)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _auto_threads(n_snapshots: int, n_cores: int) -> int:
+    """numba threads for a query of ``n_snapshots`` on ``n_cores`` (see :meth:`Library.query`)."""
+    if n_snapshots < PARALLEL_MIN_SNAPSHOTS or n_cores <= 1:
+        return 1
+    busy = _runnable_elsewhere()
+    if busy is None:
+        return max(1, n_cores - 1)  # keep a core for the window's event loop
+    # The kernels split their rows evenly between threads up front, so a thread that shares a
+    # busy core holds the whole query back: use the cores nothing else wants right now.
+    return max(1, min(n_cores, n_cores - busy))
+
+
+def _set_threads(n: int, explicit: bool) -> int:
+    """Set the calling thread's numba thread count (``n`` threads when ``explicit``, else the rule
+    of :func:`_auto_threads` for ``n`` snapshots); returns it (0 without numba)."""
     try:
         import numba
     except ImportError:  # pragma: no cover
-        return
-    if explicit:
-        want = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
-    else:
-        # one core stays with the window (its renders and event loop run beside the query)
-        want = 1 if n < PARALLEL_MIN_SNAPSHOTS else max(1, numba.config.NUMBA_NUM_THREADS - 1)
+        return 0
+    cores = numba.config.NUMBA_NUM_THREADS
+    want = max(1, min(int(n), cores)) if explicit else _auto_threads(int(n), cores)
     numba.set_num_threads(want)
+    return want
 
+
+@dataclass(frozen=True)
+class LibraryState:
+    """What :meth:`Library.load_state` reads: the clips by id and the matcher index (None when
+    the database has no snapshots). Immutable: built on any thread, swapped in whole by
+    :meth:`Library.apply_state`."""
+
+    clips: dict
+    index: _match.SnapshotIndex | None
+    seconds: float
 
 
 class Library:
@@ -225,8 +258,12 @@ class Library:
         The SQLite database.
     is_starter : bool
         Whether this is the bundled starter library (shown as such in the window).
-    cache_clips : int
-        Clips whose full-rate positions are kept in memory (LRU), for previews and refinement.
+    cache_mb : float
+        Memory (MB) for the clips' full-rate world and body-frame positions, kept for previews
+        and the frame refinement (least recently used clips go first). The default holds about
+        600k frames: a 200k-snapshot library whole. :meth:`prefetch` fills it ahead of queries.
+    cache_clips : int, optional
+        Also keep at most this many clips.
 
     Raises
     ------
@@ -234,17 +271,23 @@ class Library:
         The file cannot be opened as a sketchanim database.
     """
 
-    def __init__(self, path: str | os.PathLike, *, is_starter: bool = False, cache_clips: int = 64) -> None:
+    def __init__(self, path: str | os.PathLike, *, is_starter: bool = False, cache_mb: float = DEFAULT_CACHE_MB,
+                 cache_clips: int | None = None, state: LibraryState | None = None) -> None:
         self.path = Path(path)
         self.is_starter = bool(is_starter)
         self._local = threading.local()
         self._lock = threading.Lock()
         self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._cache_size = int(cache_clips)
+        self._cache_bytes = 0
+        self._cache_budget = int(float(cache_mb) * 1e6)
+        self._cache_size = None if cache_clips is None else int(cache_clips)
         self._clips: dict[int, ClipInfo] = {}
         self._index: _match.SnapshotIndex | None = None
         self._connections: list[Database] = []
-        self.reload()
+        self._prefetch_order: list[int] = []
+        self.n_clip_loads = 0  # clip arrays read from the database (cache misses and prefetches)
+        self.last_threads = 0  # numba threads of the last query
+        self.apply_state(self.load_state() if state is None else state)
 
     @classmethod
     def open_default(cls, path: str | os.PathLike | None = None) -> tuple["Library", DatabaseChoice]:
@@ -296,19 +339,44 @@ class Library:
                 self._connections.append(db)
         return db
 
-    def reload(self) -> None:
-        """Re-read clips and snapshots (after an import) and rebuild the index."""
-        db = self.db()
-        clips = {c.id: c for c in db.clips()}
-        arrays = db.load_snapshots()
+    def load_state(self) -> LibraryState:
+        """Read the clips and snapshots and build the matcher index, changing nothing.
+
+        Safe on any thread, beside queries on the current state: it reads through a connection
+        of its own, closed before it returns (the window reloads a library after an import
+        this way, on a worker thread, then swaps the state in with :meth:`apply_state`).
+
+        Raises
+        ------
+        LibraryError
+            The file cannot be opened as a sketchanim database.
+        """
+        t0 = time.perf_counter()
+        try:
+            with Database.open(self.path, create=False) as db:
+                clips = {c.id: c for c in db.clips()}
+                arrays = db.load_snapshots()
+        except DatabaseError as exc:
+            raise LibraryError(str(exc)) from exc
         index = None
         if len(arrays):
             fps = np.array([clips[int(c)].fps for c in arrays.clip_ids], np.float64) if clips else 120.0
             index = _match.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames, fps)
+        return LibraryState(clips, index, time.perf_counter() - t0)
+
+    def apply_state(self, state: LibraryState) -> None:
+        """Swap in a state from :meth:`load_state` (cheap: the clip caches are emptied). A query
+        already running keeps the index it started with."""
         with self._lock:
-            self._clips = clips
-            self._index = index
+            self._clips = dict(state.clips)
+            self._index = state.index
             self._cache.clear()
+            self._cache_bytes = 0
+            self._prefetch_order = sorted(self._clips, reverse=True)  # popped from the end: by id
+
+    def reload(self) -> None:
+        """Re-read clips and snapshots (after an import) and rebuild the index, on this thread."""
+        self.apply_state(self.load_state())
 
     def close(self) -> None:
         """Close every connection this library opened (from any thread)."""
@@ -330,16 +398,69 @@ class Library:
             if hit is not None:
                 self._cache.move_to_end(clip_id)
                 return hit
+        return self._load_clip(clip_id, recent=True)
+
+    def _load_clip(self, clip_id: int, recent: bool) -> tuple[np.ndarray, np.ndarray]:
         world = np.asarray(self.db().clip_positions(clip_id), dtype=np.float32)
         info = self.clip(clip_id)
         body, _, _ = _snap.normalise(world, np.arange(len(world)), info.stature)
         world.setflags(write=False)
         body.setflags(write=False)
         with self._lock:
-            self._cache[clip_id] = (world, body)
-            while len(self._cache) > self._cache_size:
-                self._cache.popitem(last=False)
+            self.n_clip_loads += 1
+            if clip_id in self._clips and clip_id not in self._cache:  # not dropped by a reload meanwhile
+                self._cache[clip_id] = (world, body)
+                self._cache_bytes += world.nbytes + body.nbytes
+                if not recent:  # a prefetched clip goes first when room is needed
+                    self._cache.move_to_end(clip_id, last=False)
+                self._trim()
         return world, body
+
+    def _trim(self) -> None:
+        # with self._lock held; the clip just added stays even when alone over the budget
+        while len(self._cache) > 1 and (self._cache_bytes > self._cache_budget
+                                        or (self._cache_size is not None and len(self._cache) > self._cache_size)):
+            _, (w, b) = self._cache.popitem(last=False)
+            self._cache_bytes -= w.nbytes + b.nbytes
+
+    @property
+    def cache_bytes(self) -> int:
+        """Bytes of clip positions held in memory."""
+        return self._cache_bytes
+
+    def prefetch(self, max_s: float = 0.005) -> bool:
+        """Load clips into the cache ahead of queries, for about ``max_s`` seconds.
+
+        Clips are read in id order, skipping those cached, until the cache would be full (the
+        least recently used clip would have to go) or every clip is in. A query's frame
+        refinement reads the full-rate frames of about 24 candidate clips; on a cold cache that
+        is about 1 ms per clip (read, body-frame normalisation), 10-25 ms a query on 200k
+        snapshots. The window's query thread calls this while it has nothing else to do.
+
+        Returns
+        -------
+        bool
+            Whether there is more to prefetch.
+        """
+        end = time.perf_counter() + max_s
+        while True:
+            with self._lock:
+                while self._prefetch_order and self._prefetch_order[-1] in self._cache:
+                    self._prefetch_order.pop()
+                if not self._prefetch_order:
+                    return False
+                clip_id = self._prefetch_order[-1]
+                info = self._clips[clip_id]
+                need = 2 * info.n_frames * 18 * 3 * 4
+                if self._cache_bytes + need > self._cache_budget or (
+                        self._cache_size is not None and len(self._cache) >= self._cache_size):
+                    self._prefetch_order.clear()
+                    return False
+                self._prefetch_order.pop()
+            self._load_clip(clip_id, recent=False)
+            if time.perf_counter() >= end:
+                with self._lock:
+                    return bool(self._prefetch_order)
 
     def clip_positions(self, clip_id: int) -> np.ndarray:
         """World positions ``float32 [F, 18, 3]`` (metres, Y up) of every frame of a clip (read-only)."""
@@ -388,10 +509,13 @@ class Library:
         threads : int, optional
             numba threads for this query in the calling thread. Default: one thread below
             :data:`PARALLEL_MIN_SNAPSHOTS` snapshots (launching a parallel kernel costs more than
-            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), else all
-            cores but one, which stays with the window's event loop and renders (on a 2-core
-            machine that is one thread: median 250 ms instead of 900 ms per query on 200k
-            snapshots in ``bench/ui_latency.py``).
+            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), else the
+            cores that no other thread wants at the moment of the query (Linux: the running
+            count of ``/proc/loadavg``; elsewhere all cores but one). The kernels split their
+            work evenly between threads, so one thread on a busy core holds the whole query up:
+            on the 2-core machine at load 4.7, 1 thread took 64 ms where 2 took 129 ms (bare
+            ``match.search`` on 200k snapshots). The window stops its preview renders while a
+            query runs, so its own cores are free then (:attr:`last_threads` says what was used).
         curves : (motion_curves, rotation_curves), optional
             A sketch's ``SketchPose.motion_curves`` / ``.rotation_curves``: when either is
             non-empty the pose matches are reranked with them
@@ -413,7 +537,7 @@ class Library:
             raise _match.MatchError(f"{self.title}: the library has no motion yet (import some first)")
         clips = self._clips
         search_kw.setdefault("frames", self.body_positions)
-        _set_threads(index.n if threads is None else threads, threads is not None)
+        self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
         search_kw.setdefault("fps", lambda c: clips[int(c)].fps)
         motion, rotation = (tuple(curves[0]), tuple(curves[1])) if curves else ((), ())
         if motion or rotation:

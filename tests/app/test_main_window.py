@@ -321,3 +321,91 @@ def test_plain_sketchanim_opens_the_window(monkeypatch):
     calls = []
     monkeypatch.setattr(appcmd, "run_app", lambda *a, **k: calls.append((a, k)) or 0)
     assert cli.main([]) == 0 and len(calls) == 1
+
+
+def _answer_once(qtbot, w):
+    """Sketch a frame of the target clip (through the model, a query per stroke) and wait for
+    the last query's previews."""
+    if not len(w.sketch.strokes):
+        target = next(c for c in w.library.clips() if c.source.endswith(TARGET))
+        g = sketch_of(w.library.clip_positions(target.id)[TARGET_FRAME], w.canvas.width(), w.canvas.height())
+        for st in g.sketch.strokes:
+            w.sketch.add_stroke(st.points)
+    else:
+        w.request_query()
+    gen = w.results_model.generation
+    qtbot.waitUntil(lambda: w.results_model.shown_generation == gen and len(w.results_model) > 0, timeout=30000)
+    return gen
+
+
+def test_previews_hold_while_a_query_runs(qtbot, window):
+    """The previews stop rendering while the query thread works (the CPU is the query's), then
+    show the new answer at once; only the previews in the scroll area's view are drawn."""
+    import threading
+
+    w = window
+    _answer_once(qtbot, w)
+    qtbot.waitUntil(lambda: w.results.n_renders > 2 and not w.results.held, timeout=10000)
+    gate = threading.Event()
+    real = w.library.query
+
+    def slow_query(*a, **k):
+        gate.wait(10)
+        return real(*a, **k)
+
+    w.library.query = slow_query
+    try:
+        shown = []
+        w.results_shown.connect(lambda g, ms: shown.append(g))
+        w.request_query()
+        gen = w.results_model.generation
+        assert w.runner.busy and w.results.held
+        n = w.results.n_renders
+        qtbot.wait(300)  # ten preview intervals
+        assert w.results.n_renders == n, "the previews rendered while the query ran"
+        gate.set()
+        qtbot.waitUntil(lambda: gen in shown, timeout=30000)
+        assert not w.results.held
+        stamps = w.last_latency_stamps
+        assert stamps["submitted"] <= stamps["answered"] <= stamps["shown"]
+        qtbot.waitUntil(lambda: w.results.n_renders > n + 2, timeout=10000)  # playing again
+    finally:
+        w.library.query = real
+    drawn, on = w.results._drawn, set(w.results.on_screen())
+    assert drawn == on and on, (drawn, on)
+    vp = w.results.scroll.viewport().rect()
+    for i in range(len(w.results_model)):
+        img = w.results.tiles[i].image
+        r = img.rect().translated(img.mapTo(w.results.scroll.viewport(), img.rect().topLeft()))
+        assert (i in on) == vp.intersects(r)
+        image_checks(w.results.tile_image(i), f"preview {i}")  # drawn on demand when out of view
+
+
+def test_reload_after_import_runs_beside_the_window(qtbot, window, monkeypatch):
+    """The library is read on a worker thread: the window answers queries on the current state
+    meanwhile and swaps the complete new state in at the end (no half-built library)."""
+    import threading
+
+    from sketchanim.storage.library import Library
+
+    w = window
+    lib = w.library
+    gate, reading = threading.Event(), threading.Event()
+    real = Library.load_state
+
+    def slow_load_state(self):
+        reading.set()
+        gate.wait(30)
+        return real(self)
+
+    monkeypatch.setattr(Library, "load_state", slow_load_state)
+    assert w.import_target == lib.path  # no choice given: the window's library is reloaded in place
+    old_index = lib.index
+    w._switch_to_user_library()
+    assert w.library_loading and reading.wait(10)
+    _answer_once(qtbot, w)  # the UI and queries go on, on the state shown
+    assert lib.index is old_index and w.library_loading
+    gate.set()
+    qtbot.waitUntil(lambda: not w.library_loading, timeout=60000)
+    assert w.library is lib and lib.index is not old_index and lib.n_snapshots == old_index.n
+    assert "reloading" not in w.library_label.text()

@@ -86,38 +86,102 @@ def test_query_stream_unmatchable_pose_stops_after_the_answers_before_it(starter
         load.check_matches(line, i, 3)
 
 
+def _ticks_until(done, timeout_s: float) -> list[float]:
+    """Turn the event loop until ``done()`` (or ``timeout_s``), with a 10 ms timer; its tick times."""
+    import time
+
+    from PyQt6.QtCore import Qt, QTimer
+    from PyQt6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    assert app is not None
+    ticks: list[float] = [time.perf_counter()]
+    timer = QTimer()
+    timer.setTimerType(Qt.TimerType.PreciseTimer)
+    timer.setInterval(10)
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start()
+    end = time.perf_counter() + timeout_s
+    while not done() and time.perf_counter() < end:
+        app.processEvents()
+        time.sleep(0.001)
+    # a few more ticks after the swap: the slots that ran with it are inside the measured gaps
+    stop = time.perf_counter() + 0.1
+    while time.perf_counter() < stop:
+        app.processEvents()
+        time.sleep(0.001)
+    timer.stop()
+    ticks.append(time.perf_counter())
+    return ticks
+
+
 def test_window_responsive_during_import(mocap, tmp_path, monkeypatch):
     pytest.importorskip("PyQt6")
+    from PyQt6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication([])  # kept alive past import_responsiveness
+
     monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(tmp_path / "data"))
     monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "never-used.sqlite"))
     files, frames = load.write_import_set(tmp_path / "import", mocap, IMPORT_FRAMES)
     assert frames >= IMPORT_FRAMES
     paths = [tmp_path / "import"]
     target = tmp_path / "imported.sqlite"
+    # time the UI thread's share of the import's end: the import's report, and the swap of the
+    # library read in the background (whenever its signal is delivered)
+    import time
+
+    from sketchanim.app.main_window import MainWindow
+
+    ui_ms: dict[str, list[float]] = {"_import_finished": [], "_library_loaded": []}
+    for name in ui_ms:
+        def timed(self, *a, _real=getattr(MainWindow, name), _name=name):
+            t = time.perf_counter()
+            try:
+                return _real(self, *a)
+            finally:
+                ui_ms[_name].append((time.perf_counter() - t) * 1e3)
+        monkeypatch.setattr(MainWindow, name, timed)
     r = load.import_responsiveness(target, paths, stroke_every_s=0.4, timeout_s=240,
                                    settings_path=tmp_path / "settings.ini")
+    w = r["window"]
     try:
         assert r.get("error") == "" and r.get("cancelled") is False, r.get("error")
+        # The import is over; the window reloads the library on a worker thread and swaps it in
+        # when it is ready (MainWindow._switch_to_user_library). Keep measuring the event loop
+        # until then: that reload used to run on the UI thread (a 181-307 ms stall).
+        reload_ticks = _ticks_until(lambda: not w.library_loading and w.library.path == target, timeout_s=60)
+        assert w.library.path == target, "the imported library was not swapped in within 60 s"
         rep = r["report"]
         assert len(rep.imported) == len(files), [o.reason for o in rep.failed]
-        # the event loop kept turning: a 10 ms timer saw p99 under 150 ms and no freeze. The
-        # single longest gap (181-307 ms measured) is the library reload on the UI thread when
-        # the import ends (MainWindow._import_finished): a known stall, bounded here at 1 s.
+        # the event loop kept turning: a 10 ms timer saw p99 under 150 ms and no freeze, during the
+        # import and while the library was read after it. The longest gaps left (300-480 ms at
+        # load 5.7-7.7 on 2 cores) are preview renders and query answers starved of CPU by the
+        # import and the machine's other work, hence the loose bound on the single longest one.
         st = load.gap_stats(r["gaps_ms"])
         assert st["n"] >= 0.3 * r["seconds"] * 100, st  # at least a third of the ticks due
         assert st["max"] < 1000 and st["p99"] < 150, st  # measured p99 51-118 ms on 2 cores
+        reload_gaps = np.diff(np.array(reload_ticks)) * 1e3
+        assert len(reload_gaps) >= 1 and reload_gaps.max() < 1000, load.gap_stats(reload_gaps)
+        # The end of the import costs the UI thread next to nothing now: the report's handler
+        # starts the background read (0.5-0.6 ms measured) and the swap of the complete library
+        # (MainWindow._library_loaded: results cleared, panels pointed at it) took 7-16 ms, where
+        # the reload on the UI thread was a 181-307 ms stall.
+        assert len(ui_ms["_import_finished"]) == 1 and len(ui_ms["_library_loaded"]) == 1, ui_ms
+        assert max(ui_ms["_import_finished"]) < 50 and max(ui_ms["_library_loaded"]) < 100, ui_ms
+        assert app is QApplication.instance()
         # the progress dialog followed the files, one value per file up to the count
         values = [v for _, v in r["progress"]]
         assert values == sorted(values) and values[-1] >= len(files) - 1, values
         # strokes drawn mid-import were recorded, and the canvas repainted
         assert len(r["strokes"]) >= 3 and all(b == a + 1 for a, b in r["strokes"]), r["strokes"]
         assert r["paint_count"] >= len(r["strokes"])
-        # the window switched to the imported library when the import finished
-        assert r["window"].library.path == target and r["window"].library.n_clips == len(files)
+        # the window switched to the imported library: complete, with its index
+        assert w.library.n_clips == len(files) and w.library.n_snapshots > 0
     finally:
         try:  # see the report: the runner's pool / signals object can already be deleted here
-            r["window"].runner.wait(30000)
-            r["window"].close()
-            r["window"].deleteLater()
+            w.runner.wait(30000)
+            w.close()
+            w.deleteLater()
         except RuntimeError:
             pass
