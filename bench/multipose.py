@@ -110,8 +110,10 @@ def entries(m: M.Matches):
     return [(int(c), float(t)) for c, t in zip(m.clip_id, m.time)]
 
 
-def overlap(a, b) -> int:
-    return sum(any(c == d and abs(t - u) < TOL_S for d, u in b) for c, t in a)
+def overlap(a, b, same=None) -> int:
+    """Results of ``a`` that ``b`` holds too (same clip, or ``same(c, d)``, within TOL_S)."""
+    same = same or (lambda c, d: c == d)
+    return sum(any(same(c, d) and abs(t - u) < TOL_S for d, u in b) for c, t in a)
 
 
 def main(argv=None) -> int:
@@ -140,7 +142,7 @@ def main(argv=None) -> int:
     names = ["pose", "anchor"] + ([] if args.no_reference else ["every_pose"]) + ["curve", "curve0"]
     wall = {k: [] for k in names}
     cpu = {k: [] for k in names}
-    ov, top1, diffs, truth = [], [], [], {k: 0 for k in names}
+    ov, ov_take, top1, diffs, truth = [], [], [], [], {k: 0 for k in names}
     for qi, q in enumerate(queries):
         items = [mp.PoseItem(p, float(t)) for p, t in zip(q["poses"], q["times"])]
         runs = {
@@ -167,6 +169,7 @@ def main(argv=None) -> int:
         if "every_pose" in res:
             a, b = entries(res["anchor"]), entries(res["every_pose"])
             ov.append(overlap(a, b))
+            ov_take.append(overlap(a, b, lambda c, d: take_of(infos[c]) == take_of(infos[d])))
             top1.append(bool(a and b and a[0][0] == b[0][0] and abs(a[0][1] - b[0][1]) < TOL_S))
             sa, sb = res["anchor"].score, res["every_pose"].score
             k = min(len(sa), len(sb))
@@ -186,16 +189,22 @@ def main(argv=None) -> int:
           f"{np.median(np.subtract(cpu['anchor'], cpu['pose'])) * 1e3:.1f} ms CPU (median of per-query differences)")
     if "every_pose" in names:
         print(f"  every_pose / anchor: {med['every_pose'] / med['anchor']:.2f}x wall, {medc['every_pose'] / medc['anchor']:.2f}x CPU")
-    print(f"  curve - pose only: {np.median(np.subtract(wall['curve'], wall['pose'])) * 1e3:.1f} ms wall; "
-          f"curve - curve0 (the curve scoring itself): {np.median(np.subtract(wall['curve'], wall['curve0'])) * 1e3:.1f} ms")
+    dif = lambda a, b, t: np.median(np.subtract(t[a], t[b])) * 1e3  # noqa: E731
+    print(f"  curve - pose only: {dif('curve', 'pose', wall):.1f} ms wall, {dif('curve', 'pose', cpu):.1f} ms CPU; "
+          f"curve - curve0 (the curve scoring itself): {dif('curve', 'curve0', wall):.1f} ms wall, "
+          f"{dif('curve', 'curve0', cpu):.1f} ms CPU")
     if ov:
         ov = np.array(ov)
         d = np.concatenate(diffs)
         print(f"\nagreement anchor vs every_pose over {len(ov)} queries (same clip, first pose within {TOL_S} s):")
         print(f"  top-10 overlap mean {ov.mean():.2f}/10, all 10 in {np.mean(ov == 10) * 100:.0f} %, >= 9 in "
               f"{np.mean(ov >= 9) * 100:.0f} %, min {ov.min()}; top-1 equal in {np.mean(top1) * 100:.0f} %")
+        ot = np.array(ov_take)
+        print(f"  counting the variants of one capture (as captured, mirrored, wobbled: near-equal scores) as one: "
+              f"mean {ot.mean():.2f}/10, all 10 in {np.mean(ot == 10) * 100:.0f} %, min {ot.min()}")
         print(f"  score of the k-th result, anchor - every_pose: median {np.median(d):+.4f}, min {d.min():+.4f}, "
-              f"share below -0.002: {np.mean(d < -0.002) * 100:.1f} %")
+              f"share below -0.002: {np.mean(d < -0.002) * 100:.1f} %, "
+              f"below -0.01: {np.mean(d < -0.01) * 100:.1f} %")
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     lib.close()
     return 0

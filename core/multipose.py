@@ -54,6 +54,7 @@ SAMPLE_DT = 1.0 / 15.0  # "anchor": other poses are scored on one snapshot per S
 REFINE_HALF = 0.2  # "anchor": full-rate refinement within this many seconds of where a pose is expected
 NEAR = 1.25  # "anchor": other poses are looked for within NEAR * sigma (G = 0.46) of their time
 EXTEND_ROUNDS = 3  # "anchor": refinements again around a best frame found on its window's edge
+ANCHOR_KEEP = 0.02  # "anchor": share of the index the anchor pose's fine pass keeps (its proposals)
 KEEP_OTHER = 0.3  # "anchor": share of those snapshots the other poses' coarse pass keeps
 _KEY = 1.0e6  # clip key spacing in seconds (longer clips than 11 days do not exist)
 
@@ -213,7 +214,8 @@ def _anchor_stage(index, qs, d, sigma, top_k, plan, n_candidates, suppress_s):
     R = len(qs)
     a = int(np.argmax([q.weight_sum for q in qs]))  # the most complete sketch (first on ties)
     da = d - d[a]
-    c = M.score_all(index, qs[a], plan, min_keep=max(plan.min_keep, n_candidates))
+    c = M.score_all(index, qs[a], plan, min_keep=max(plan.min_keep, n_candidates),
+                    keep_fraction=max(plan.keep_fraction, ANCHOR_KEEP))
     ka = index.clip_ids[c.snapshot] * _KEY + index.times[c.snapshot]
     o = np.argsort(ka, kind="stable")
     keys = {a: ka[o]}

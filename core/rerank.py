@@ -176,6 +176,8 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
             spans.append((lo, hi, rate))
             wins.append(body_frames(wpos, lo, hi) if frames is None else np.asarray(frames(c))[lo:hi])
         scored = score_windows(q, wins, plan)
+        # the REFINE_FRAMES best frames (by pose) of every window get their curve scores in one batch
+        tops = []
         for j, ((lo, hi, rate), (s2, a2, e2, w2)) in enumerate(zip(spans, scored)):
             if len(s2) == 0:
                 continue
@@ -185,14 +187,19 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
                     frame[j], ps[j], total[j], az[j], el[j], sw[j] = lo + b, s2[b], s2[b], a2[b], e2[b], w2[b]
                     time[j] = (lo + b) / rate
                 continue
-            c = int(clip[j])
-            top = np.argsort(-s2, kind="stable")[:REFINE_FRAMES]
-            cs = batch_curve_scores(motion, rotation, world, np.full(len(top), c), lo + top, rate,
-                                    a2[top], e2[top], w2[top])
-            for b, t in zip(top, cv.combine(s2[top], cs, w)):
+            tops.append((j, np.argsort(-s2, kind="stable")[:REFINE_FRAMES]))
+        if tops:
+            jj = np.concatenate([np.full(len(t), j) for j, t in tops])
+            bb = np.concatenate([t for _, t in tops])
+            lo_ = np.array([spans[j][0] for j in jj], np.int64)
+            s_, a_, e_, w_ = (np.array([scored[j][k][b] for j, b in zip(jj, bb)]) for k in range(4))
+            cs = batch_curve_scores(motion, rotation, world, clip[jj], lo_ + bb,
+                                    fps, a_, e_, w_.astype(np.int64))
+            for j, b, t, k in zip(jj, bb, cv.combine(s_, cs, w), range(len(jj))):
                 if t > total[j]:
-                    frame[j], ps[j], total[j], az[j], el[j], sw[j] = lo + b, s2[b], t, a2[b], e2[b], w2[b]
-                    time[j] = (lo + b) / rate
+                    rate = spans[j][2]
+                    frame[j], ps[j], total[j], az[j], el[j], sw[j] = spans[j][0] + b, s_[k], t, a_[k], e_[k], w_[k]
+                    time[j] = (spans[j][0] + b) / rate
         order = np.lexsort((frame, clip, -total))
         keep = M.suppress(clip, time, order, top_k, suppress_s)
         snap_id, clip, frame, time = snap_id[keep], clip[keep], frame[keep], time[keep]
