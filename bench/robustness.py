@@ -39,7 +39,15 @@ Levers (for tuning; the defaults are the application's): ``--weights``, ``--reli
 ``--window``, ``--refine-top``, ``--suppress``, ``--keep``, ``--fine-views``, ``--fine-starts``.
 ``--dump F.npz`` saves every query's results (for offline analysis of result selection).
 
+Result selection (``--fit``, ``--consensus``, ``--recommended``): the ``--pool`` results of
+Library.query, all refined on full-rate frames, are reordered by :mod:`sketchanim.core.joint_fit`
+(S_p minus beta x the 2D joint residual under each result's camera) and/or chosen by
+:mod:`sketchanim.core.consensus` (expected coverage of near-tied poses), then cut to ``--top``.
+``--length-error`` (drawn bone lengths off by up to X) and ``--sketches`` (pen sketches through
+core.sketchgen + core.sketch) check that the selection does not only fit the jitter model.
+
 Run:  python bench/robustness.py [--n 300] [--jitter 0,2,5,10,15] [--seed 1] [--split test]
+      python bench/robustness.py --recommended --split test
       python bench/robustness.py --pipeline devdata [--baseline]
       python bench/robustness.py --short          (n=40, jitter 0,5: a quick check)
 """
@@ -306,6 +314,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sketches", action="store_true",
                     help="queries are synthetic pen sketches (core.sketchgen) reconstructed by core.sketch "
                          "(jitter levels then ignored: one level)")
+    ap.add_argument("--recommended", action="store_true",
+                    help="the selection recommended by this bench: --fit 1 over --pool 40 refined results")
     ap.add_argument("--consensus", action="store_true",
                     help="order the results by core.consensus.select (expected coverage of the near-tied poses)")
     ap.add_argument("--pool", type=int, default=20,
@@ -317,6 +327,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.short:
         args.n, args.jitter = 40, "0,5"
+    if args.recommended:
+        args.fit = 1.0 if args.fit is None else args.fit
+        args.pool = 40 if args.pool == 20 else args.pool
 
     # levers: module constants read by match.prepare_query at call time
     if args.reliable is not None:
@@ -390,7 +403,8 @@ def main(argv=None) -> int:
             poses = np.stack([full[k][f] for k, f in zip(res[0], res[1])])
             score = np.asarray(res[2], np.float64)
             if args.fit is not None:
-                r = joint_fit.residuals(pose.points, pose.present, poses, np.radians(res[3]), np.radians(res[4]))
+                r = joint_fit.residuals(pose.points, pose.present, poses, np.radians(res[3]), np.radians(res[4]),
+                                        lr_known=pose.lr_known)
                 score = joint_fit.rerank_scores(score, r, args.fit)
             if args.consensus:
                 order = consensus.select(score, consensus.pose_distances(poses), top_k, **ckw)

@@ -54,7 +54,8 @@ def _assignments() -> np.ndarray:
 _PERMS = _assignments()
 
 
-def residuals(points: np.ndarray, present: np.ndarray, poses: np.ndarray, azimuth, elevation) -> np.ndarray:
+def residuals(points: np.ndarray, present: np.ndarray, poses: np.ndarray, azimuth, elevation,
+              lr_known: bool = False) -> np.ndarray:
     """Joint residual of every candidate after the best scale and translation.
 
     Parameters
@@ -68,6 +69,8 @@ def residuals(points: np.ndarray, present: np.ndarray, poses: np.ndarray, azimut
     azimuth, elevation : float arrays [K]
         Each candidate's estimated camera, radians (:func:`sketchanim.core.camera.project`'s
         convention).
+    lr_known : bool
+        The sketch's left/right labels are known (``Pose2D.lr_known``): no swapped assignment.
 
     Returns
     -------
@@ -96,7 +99,7 @@ def residuals(points: np.ndarray, present: np.ndarray, poses: np.ndarray, azimut
     right = np.asarray(right).reshape(k, 3)
     up = np.asarray(up).reshape(k, 3)
     best = np.full(k, np.inf)
-    for perm in _PERMS:
+    for perm in _PERMS[:1] if lr_known else _PERMS:
         # candidate joint perm[j] is compared with sketched joint j
         x = poses[:, perm[use]]  # [K, m, 3]
         p2 = np.stack([np.einsum("kmd,kd->km", x, right), -np.einsum("kmd,kd->km", x, up)], -1)

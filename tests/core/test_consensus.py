@@ -182,6 +182,9 @@ def test_joint_residual_is_zero_for_the_drawn_pose_whatever_scale_offset_and_lab
     r = JF.residuals(pose.points, pose.present, p, np.full(3, az), np.full(3, el))
     assert r[0] < 1e-9
     assert r[1] > 0.02 and r[2] > 0.02
+    # with the labels declared known, the exchanged arms are an error
+    known = JF.residuals(pose.points, pose.present, p[:1], [az], [el], lr_known=True)
+    assert known[0] > 0.01
 
 
 def test_joint_residual_grows_with_a_moved_joint_and_needs_three_joints():
