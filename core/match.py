@@ -1372,7 +1372,14 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
     if p.exhaustive:
         ids = np.arange(index.n)
     else:
-        s, *_ = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views))
+        s, a, e, w = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views), nstart=p.coarse_starts)
+        if len(p.coarse_refine_deg):
+            # stage B: the prune_fraction best continue their refinement (all of them in small databases)
+            go = np.arange(index.n)
+            if p.prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
+                go = np.argpartition(-s, int(p.prune_fraction * index.n))[: int(p.prune_fraction * index.n)]
+            s2, *_ = score_reference(v[go], q, p.coarse_refine, a[go], e[go])
+            s[go] = np.maximum(s[go], s2)
         m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
     s, az, el, sw = score_reference(v[ids], q, p.fine_steps, views=cam.view_set(p.fine_views), nstart=p.fine_starts)

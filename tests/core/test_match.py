@@ -324,3 +324,16 @@ def test_pruned_two_start_plan_keeps_the_exhaustive_top(big_db):
         assert len(a.snapshot) == plan.n_keep(10000)
         agree += np.array_equal(a.snapshot[:5], b.snapshot[:5])
     assert agree >= 4
+
+
+def test_staged_reference_follows_a_two_stage_plan(db):
+    pos, _ = db
+    small = M.SnapshotIndex.build(pos[:400:2], fps=30.0)
+    plan = M.SearchPlan(coarse_starts=2, coarse_steps_deg=(30.0,), coarse_refine_deg=(15.0, 7.5),
+                        keep_fraction=0.1, min_keep=16)
+    p = sketch(pos[90], 130, 25)
+    a = M.score_all(small, p, plan)
+    b = M.score_all_reference(small, p, plan)
+    assert a.snapshot[0] == b.snapshot[0] == 45
+    assert len(a.snapshot) == len(b.snapshot) == 20
+    assert len(set(a.snapshot[:10]) & set(b.snapshot[:10])) >= 8
