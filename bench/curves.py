@@ -7,10 +7,15 @@
    uniform random distance of up to ``jitter x curve length``; the jittered copy is then looked
    up in the whole gallery, by S_m (Eq. 3, 100-point features in each curve's own PCA frame)
    and by DTW (curves in their PCA frame, unit length, resampled to 12 vertices as in the
-   paper, and to 50). Precision = share of copies whose best match is their own curve.
+   paper, and to 50). Precision = share of copies whose best match is their own curve. Two
+   S_m columns: the score as matched now (blocks aligned by arc length, soft direction
+   mismatch, matching-scale smoothing: ``curves.compare_features``) and the paper's hard rule
+   (any block direction differs -> 0: ``curves.compare_features_strict``, the sketch's features).
 2. Time per comparison of two 50-point curves: S_m on precomputed features, S_m including the
    feature extraction of both curves, DTW (the O(n m) dynamic programme, numba).
-3. Query latency on 200k snapshots (real takes tiled with noise): plain pose query, pose + one
+3. Query latency on 200k snapshots (real takes tiled with noise; ``bench/multipose.py`` times the
+   same calls on the 200k library of ``bench/ui_latency.py`` with CPU time and the agreement of
+   the multi-pose strategies, use that for the issue's figures): plain pose query, pose + one
    motion curve (:func:`sketchanim.core.rerank.search_curves`), three poses
    (:func:`sketchanim.core.multipose.search_multipose`). Medians; ``uptime`` printed, the
    machine is shared.

@@ -22,8 +22,12 @@ Two strategies compute it (``strategy=``):
   camera search as the pose search's second pass (so a snapshot gets the same score either
   way). Anchors are taken in batches, best anchor score first, until the next batch cannot
   beat the ``2 top_k``-th result even with the best scores the other poses reached so far.
-  Measured on 200k snapshots (``bench/multipose.py``): a third of the time of scoring every
-  pose over the whole index, the same top 10 in most queries (see that script for figures).
+  Measured on the 200k-snapshot library (``bench/multipose.py``, 30 queries of 3 poses, one
+  numba thread, loaded 2-core machine): 2.7x less CPU than ``"every_pose"`` (the pose search of
+  the anchor plus about 20-30 ms); the same top result in 93 % (the rest: a mirrored or wobbled
+  copy of the same capture with a score 1e-4 away), top-10 overlap 8.3/10 (8.7 counting the
+  copies of one capture as one), the k-th score lower by more than 0.01 in 1.3 % of places
+  (a result whose anchor pose scores below the anchor search's kept 2 %).
 * ``"every_pose"``: every pose gets the staged search over the whole index (R full searches);
   every candidate of any pose proposes an anchor ``T = t - d_i``, anchors are scored with the
   formula over the candidates. The reference the first is checked against.
@@ -250,9 +254,10 @@ def _anchor_stage(index, qs, d, sigma, top_k, plan, n_candidates, suppress_s):
     # each anchor moved (by up to sigma) to the best S(T) its sampled scores give: proposals sit
     # on the anchor pose's snapshots, which may lie a few tenths of a second from where it is best
     shifts = np.linspace(-sigma, sigma, 2 * int(np.ceil(sigma * REFINE_RATE)) + 1)
-    for j in range(len(A)):
-        T = A[j] + shifts
-        A[j] = T[int(np.argmax(sum(_anchor_scores(keys[i], vals[i], T, da[i], sigma) for i in range(R))))]
+    if len(A):
+        T = (A[:, None] + shifts[None, :]).ravel()  # every anchor's shifts, in one pass per pose
+        tot = sum(_anchor_scores(keys[i], vals[i], T, da[i], sigma) for i in range(R)).reshape(len(A), -1)
+        A = A + shifts[np.argmax(tot, axis=1)]
     spans = []
     for i in range(R):
         row = []
