@@ -1223,6 +1223,7 @@ class MainWindow(QMainWindow):
                 if loader.library is self.library:
                     self.library.apply_state(state)
                     self.runner.set_library(self.library)
+                    self.results.set_library(self.library)
                     self._update_library_label()
                     self.animation.rebuild()
                     self.request_query()

@@ -139,11 +139,14 @@ class ResultTile(QFrame):
         lay.addWidget(self.timeline)
         lay.addWidget(self.caption)
         self.setFrameShape(QFrame.Shape.Box)
+        self.selected: bool | None = None
         self.set_selected(False)
 
     def set_selected(self, on: bool) -> None:
-        self.setStyleSheet("ResultTile { border: 3px solid #f07300; }" if on
-                           else "ResultTile { border: 3px solid transparent; }")
+        if on != self.selected:  # a style sheet costs ~0.5 ms to apply: only on a change
+            self.selected = bool(on)
+            self.setStyleSheet("ResultTile { border: 3px solid #f07300; }" if on
+                               else "ResultTile { border: 3px solid transparent; }")
 
 
 def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
@@ -156,7 +159,7 @@ def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
 class _Preview:
     """Per-result playback state."""
 
-    def __init__(self, result: MatchResult, world: np.ndarray, window_s: float) -> None:
+    def __init__(self, result: MatchResult, world: np.ndarray, window_s: float, floor: float | None = None) -> None:
         self.result = result
         self.world = world
         self.lo, self.hi = result.window(window_s, window_s)
@@ -164,7 +167,7 @@ class _Preview:
         self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(ref), 1.0, result.stature)
         self.highlight = max(1, int(round(HIGHLIGHT_S * result.fps)))
         self.frame = result.frame
-        self.floor = floor_height(world)
+        self.floor = floor_height(world) if floor is None else float(floor)
         self.origin = scene_origin(ref, self.floor)
 
     def frame_at(self, t: float) -> int:
@@ -209,6 +212,7 @@ class ResultsPanel(QWidget):
         self.n_renders = 0
         self.held = False
         self._drawn: set[int] = set()  # tiles drawn by the last render
+        self._floors: dict[int, float] = {}
         self._in_scene = [False] * self.n_previews  # tiles whose actors are visible in the scene
 
         self.status = QLabel("Draw a stick figure: results appear after every stroke.", self)
@@ -260,6 +264,17 @@ class ResultsPanel(QWidget):
 
     def set_library(self, library) -> None:
         self.library = library
+        self._floors.clear()
+
+    def _floor(self, clip_id: int, world: np.ndarray) -> float:
+        # a percentile over the whole clip (~0.2 ms, 12 a query): once per clip (a clip's frames
+        # never change; another library clears this in set_library)
+        f = self._floors.get(clip_id)
+        if f is None:
+            if len(self._floors) > 4096:
+                self._floors.clear()
+            f = self._floors[clip_id] = floor_height(world)
+        return f
 
     def set_context(self, scene=None) -> None:
         """Draw ``scene`` (:class:`~sketchanim.storage.scene.Scene`, None or empty: nothing) in
@@ -284,7 +299,7 @@ class ResultsPanel(QWidget):
                 self._show_in_scene(i, False)
                 continue
             world = self.library.clip_positions(r.clip_id)
-            p = _Preview(r, world, self.window_s)
+            p = _Preview(r, world, self.window_s, self._floor(r.clip_id, world))
             self._previews[i] = p
             src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
             tile.caption.setText(f"#{i + 1}  score {r.score:.3f}\n{src}  frame {r.frame} ({r.time:.2f} s)")

@@ -220,10 +220,12 @@ def main(argv=None) -> int:
         send(QEvent.Type.TabletPress, pts[0, :2], pts[0, 3])
         for p in pts[1:-1]:
             send(QEvent.Type.TabletMove, p[:2], p[3])
-        if variant["b"] and args.ab == "cache":
-            with lib._lock:
-                lib._cache.clear()
-                lib._cache_bytes = 0
+        if args.ab == "cache":
+            if variant["b"]:
+                lib.clear_cache()
+            else:  # A: the cache as the window's prefetch leaves it (refilled after a B query)
+                while lib.prefetch(1.0):
+                    pass
         shown.clear()
         stamps.clear()
         loads0 = lib.n_clip_loads

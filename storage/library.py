@@ -370,9 +370,7 @@ class Library:
         with self._lock:
             self._clips = dict(state.clips)
             self._index = state.index
-            self._cache.clear()
-            self._cache_bytes = 0
-            self._prefetch_order = sorted(self._clips, reverse=True)  # popped from the end: by id
+        self.clear_cache()
 
     def reload(self) -> None:
         """Re-read clips and snapshots (after an import) and rebuild the index, on this thread."""
@@ -422,6 +420,13 @@ class Library:
                                         or (self._cache_size is not None and len(self._cache) > self._cache_size)):
             _, (w, b) = self._cache.popitem(last=False)
             self._cache_bytes -= w.nbytes + b.nbytes
+
+    def clear_cache(self) -> None:
+        """Drop every clip's positions from memory (:meth:`prefetch` starts again)."""
+        with self._lock:
+            self._cache.clear()
+            self._cache_bytes = 0
+            self._prefetch_order = sorted(self._clips, reverse=True)
 
     @property
     def cache_bytes(self) -> int:
