@@ -8,14 +8,25 @@ Prints MB/s (file bytes per second, best of ``--repeat`` runs) for each of the l
 - ``write``: :func:`format_bvh` of the document with its own channels (quaternion -> Euler and
   ``%.6f`` text), for comparison.
 
-Usage: ``python bench/bvh_parse.py [--root DIR] [--count 5] [--repeat 5]``
+With ``--against REV`` the ``text`` stage is also timed with ``storage/bvh.py`` as it was at git
+revision REV (loaded beside the current one), the two interleaved (new, old, new, old, ...) on
+each file: medians of wall and process CPU time, and the ratio. Use it to check that a change
+to the reader costs no parse speed on a busy machine.
+
+Usage: ``python bench/bvh_parse.py [--root DIR] [--count 5] [--repeat 5] [--against REV]``
 (default root: $SKETCHANIM_TEST_DATA or ../shared/mocap next to the repository).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,13 +42,69 @@ def _best(fn, repeat: int) -> float:
     return best
 
 
-def _text_only(path: Path) -> None:
+def _text_only(path: Path, mod=bvh) -> None:
     # The reader's own stages up to the value array, without the rotations (private API on
     # purpose: this is what the figure measures).
     text = path.read_bytes().decode("utf-8-sig")
     warns: list[str] = []
-    header = bvh._parse_header(text, str(path), warns)
-    bvh._parse_motion_block(text, header, str(path), warns)
+    header = mod._parse_header(text, str(path), warns)
+    mod._parse_motion_block(text, header, str(path), warns)
+
+
+def load_revision(rev: str, relpath: str):
+    """The module at ``relpath`` (e.g. ``storage/bvh.py``) as it was at git revision ``rev``,
+    imported beside the current one as ``sketchanim.storage._at_<rev>_<name>`` (so that its
+    relative imports resolve to the current package)."""
+    repo = Path(__file__).resolve().parents[1]
+    src = subprocess.run(["git", "-C", str(repo), "show", f"{rev}:{relpath}"], capture_output=True, text=True,
+                         check=True).stdout
+    safe = re.sub(r"\W", "_", rev)
+    name = f"sketchanim.storage._at_{safe}_{Path(relpath).stem}"
+    f = Path(tempfile.mkdtemp(prefix="sketchanim-rev-")) / f"{name.rsplit('.', 1)[1]}.py"
+    f.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, f)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def interleaved(fns: dict, repeat: int) -> dict:
+    """``{name: (median wall s, median process CPU s)}`` of each function, run in turn ``repeat``
+    times (A, B, A, B, ...) so that a change in the machine's load hits all of them alike."""
+    wall = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
+
+
+def compare(files, root: Path, rev: str, repeat: int) -> None:
+    old = load_revision(rev, "storage/bvh.py")
+    for p in files[:1]:  # compile / load both kernels before timing
+        _text_only(p)
+        _text_only(p, old)
+    print(f"\ntext stage, this tree vs {rev} (interleaved, median of {repeat}; load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())})")
+    print(f"{'file':36s} {'MB':>6s} {'new MB/s':>9s} {'old MB/s':>9s} {'new/old':>8s} {'CPU new/old':>12s}")
+    tot = {"new": [0.0, 0.0], "old": [0.0, 0.0]}
+    tot_mb = 0.0
+    for p in files:
+        mb = p.stat().st_size / 1e6
+        r = interleaved({"new": lambda: _text_only(p), "old": lambda: _text_only(p, old)}, repeat)
+        for k in tot:
+            tot[k][0] += r[k][0]
+            tot[k][1] += r[k][1]
+        tot_mb += mb
+        print(f"{p.relative_to(root).as_posix():36s} {mb:6.2f} {mb / r['new'][0]:9.1f} {mb / r['old'][0]:9.1f} "
+              f"{r['old'][0] / r['new'][0]:8.3f} {r['old'][1] / max(r['new'][1], 1e-9):12.3f}")
+    print(f"{'all ' + str(len(files)):36s} {tot_mb:6.2f} {tot_mb / tot['new'][0]:9.1f} {tot_mb / tot['old'][0]:9.1f} "
+          f"{tot['old'][0] / tot['new'][0]:8.3f} {tot['old'][1] / max(tot['new'][1], 1e-9):12.3f}   "
+          f"(new/old > 1: this tree is faster)")
 
 
 def main(argv=None) -> int:
@@ -46,6 +113,7 @@ def main(argv=None) -> int:
     ap.add_argument("--root", type=Path, default=Path(os.environ.get("SKETCHANIM_TEST_DATA", repo.parent / "shared" / "mocap")))
     ap.add_argument("--count", type=int, default=5)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--against", metavar="REV", help="also time the text stage of storage/bvh.py at git revision REV")
     args = ap.parse_args(argv)
     files = sorted(args.root.rglob("*.bvh"), key=lambda p: p.stat().st_size, reverse=True)[: args.count]
     if not files:
@@ -74,6 +142,8 @@ def main(argv=None) -> int:
         f"{'all ' + str(len(files)):36s} {tot_mb:6.2f} {'':7s} {'':6s} "
         f"{tot_mb / tot_text:10.1f} {tot_mb / tot_read:10.1f} {tot_mb / tot_write:11.1f}"
     )
+    if args.against:
+        compare(files, args.root, args.against, args.repeat)
     return 0
 
 

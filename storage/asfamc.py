@@ -59,6 +59,8 @@ from sketchanim.core import quat
 from sketchanim.core._jit import Kernel
 from sketchanim.core.skeleton import Motion, Skeleton, world_positions
 
+from ._numscan import scan_decimal
+
 __all__ = [
     "AsfAmcError",
     "AsfSkeleton",
@@ -733,7 +735,7 @@ def _parse_regular_text(text: str, counts: dict[str, int]):
     ids = np.empty(cap_tok // width + 1, np.int64)
     vals = np.empty(cap_tok // width * n_num + n_num)
     slow = np.zeros((_AMC_SLOW_CAPACITY, 3), np.int64)
-    n_tok, n_slow, ok = _amc_scan.get()(buf, slot, names, name_off, ids, vals, slow, _POW10)
+    n_tok, n_slow, ok = _amc_scan.get()(buf, slot, names, name_off, ids, vals, slow)
     if not ok or n_tok == 0 or n_tok % width or n_slow > _AMC_SLOW_CAPACITY:
         return None
     f = n_tok // width
@@ -793,11 +795,10 @@ def _parse_regular_py(lines: list[str], start: int, counts: dict[str, int]):
     return ids, values, seq
 
 
-_POW10 = np.array([10.0**k for k in range(23)])  # exactly representable powers of ten
 _AMC_SLOW_CAPACITY = 4096  # values left to Python's float per file; beyond that the reference parser
 
 
-def _amc_scan_py(buf, slot, names, name_off, ids, vals, slow, pow10):
+def _amc_scan_py(buf, slot, names, name_off, ids, vals, slow):
     """Scan a regular AMC body ``buf`` (ASCII bytes) token by token.
 
     Token ``t`` sits in column ``t % width`` of its frame (``width = slot.size``):
@@ -806,9 +807,8 @@ def _amc_scan_py(buf, slot, names, name_off, ids, vals, slow, pow10):
     match. Returns ``(tokens, slow tokens, ok)``; ``ok`` is False on anything the reference
     parser must judge (a wrong name, a frame number that is not a plain integer, a byte other
     than printable ASCII and ``\\t \\n \\v \\f \\r``, a ``#``). A value is computed here only on
-    the exact fast path (at most 15 significant digits and a power of ten up to 1e22: one
-    correctly rounded IEEE multiply or divide, so bit-identical to Python's ``float``); others
-    are listed in ``slow`` as (value index, start, end) for Python to parse.
+    the exact fast path of :func:`storage._numscan.scan_decimal` (bit-identical to Python's
+    ``float``); others are listed in ``slow`` as (value index, start, end) for Python to parse.
     """
     n = buf.size
     width = slot.size
@@ -856,80 +856,14 @@ def _amc_scan_py(buf, slot, names, name_off, ids, vals, slow, pow10):
                 if buf[i + q] != names[a + q]:
                     return ntok, nslow, False
         else:
-            j = i
-            neg = False
-            if buf[j] == 45:
-                neg = True
-                j += 1
-            elif buf[j] == 43:
-                j += 1
-            m = 0
-            nd = 0
-            e10 = 0
-            digits = 0
-            ok = True
-            while j < k and buf[j] >= 48 and buf[j] <= 57:
-                d = buf[j] - 48
-                if m == 0 and d == 0:
-                    pass
-                elif nd < 18:
-                    m = m * 10 + d
-                    nd += 1
-                else:
-                    ok = False
-                digits += 1
-                j += 1
-            if j < k and buf[j] == 46:
-                j += 1
-                while j < k and buf[j] >= 48 and buf[j] <= 57:
-                    d = buf[j] - 48
-                    if m == 0 and d == 0:
-                        e10 -= 1
-                    elif nd < 18:
-                        m = m * 10 + d
-                        nd += 1
-                        e10 -= 1
-                    else:
-                        ok = False
-                    digits += 1
-                    j += 1
-            if digits == 0:
-                ok = False
-            if ok and j < k and (buf[j] == 101 or buf[j] == 69):
-                j += 1
-                es = 1
-                if j < k and (buf[j] == 43 or buf[j] == 45):
-                    if buf[j] == 45:
-                        es = -1
-                    j += 1
-                ed = 0
-                ev = 0
-                while j < k and buf[j] >= 48 and buf[j] <= 57:
-                    if ev < 100000:
-                        ev = ev * 10 + (buf[j] - 48)
-                    ed += 1
-                    j += 1
-                if ed == 0:
-                    ok = False
-                e10 += es * ev
-            if j != k:
-                ok = False
-            if ok and m == 0:
-                vals[nval] = -0.0 if neg else 0.0
-            elif ok and nd <= 15 and e10 >= -22 and e10 <= 22:
-                v = float(m)
-                if e10 >= 0:
-                    v = v * pow10[e10]
-                else:
-                    v = v / pow10[-e10]
-                vals[nval] = -v if neg else v
-            else:
+            v, _ = scan_decimal(buf, i, k)
+            vals[nval] = v
+            if v != v:  # NaN: a token for Python's float to parse (or the reference parser to refuse)
                 if nslow < cap:
                     slow[nslow, 0] = nval
                     slow[nslow, 1] = i
                     slow[nslow, 2] = k
                 nslow += 1
-                vals[nval] = np.nan
             nval += 1
         ntok += 1
         if ntok // width >= ids.size:  # more tokens than the buffers were sized for

@@ -47,6 +47,7 @@ import numpy as np
 
 from ..core import quat
 from ..core.skeleton import Motion, Skeleton
+from ._numscan import scan_decimal
 from .atomic import atomic_write_text
 
 __all__ = [
@@ -627,7 +628,6 @@ def _fromstring_values(data: str, raw: np.ndarray, rows: np.ndarray, n_values: i
 
 # --- compiled scanner -----------------------------------------------------------------------
 
-_POW10 = np.array([10.0**k for k in range(23)])  # exactly representable powers of ten
 _SLOW_CAPACITY = 4096  # tokens left to Python per block; beyond that numpy parses the block
 
 
@@ -646,21 +646,20 @@ def _scan_with_kernel(raw: np.ndarray):
     out = np.empty((raw.size + 1) // 2)
     counts = np.zeros(n_lines, np.int64)
     slow = np.zeros((_SLOW_CAPACITY, 4), np.int64)
-    n_tok, n_used, n_slow = _scan_kernel(raw, out, counts, slow, _POW10)
+    n_tok, n_used, n_slow = _scan_kernel(raw, out, counts, slow)
     flat = out[:n_tok].copy()
     if n_slow > _SLOW_CAPACITY:
         return counts[:n_used], None, None
     return counts[:n_used], flat, slow[:n_slow]
 
 
-def _scan_kernel_py(buf, out, counts, slow, pow10):
+def _scan_kernel_py(buf, out, counts, slow):
     """Parse whitespace-separated decimal numbers in ``buf`` (uint8) and count them per line.
 
     Writes values to ``out``, per-line counts to ``counts`` (lines end at LF or a lone CR) and
     returns (tokens, lines, slow tokens). A value is computed here only on the exact fast path
-    (at most 15 significant digits and a power of ten up to 1e22: one correctly rounded IEEE
-    multiply or divide, so the result is bit-identical to strtod). Everything else (longer
-    mantissas, big exponents, nan/inf, malformed tokens) is listed in ``slow`` as
+    of :func:`storage._numscan.scan_decimal` (bit-identical to strtod). Everything else
+    (longer mantissas, big exponents, nan/inf, malformed tokens) is listed in ``slow`` as
     (value index, start, end, line) for Python to parse or report.
     """
     n = buf.size
@@ -677,84 +676,15 @@ def _scan_kernel_py(buf, out, counts, slow, pow10):
             i += 1
             continue
         start = i
-        j = i
-        neg = False
-        if c == 45:
-            neg = True
-            j += 1
-        elif c == 43:
-            j += 1
-        m = 0
-        nd = 0
-        e10 = 0
-        digits = 0
-        ok = True
-        while j < n and buf[j] >= 48 and buf[j] <= 57:
-            d = buf[j] - 48
-            if m == 0 and d == 0:
-                pass
-            elif nd < 18:
-                m = m * 10 + d
-                nd += 1
-            else:
-                ok = False
-            digits += 1
-            j += 1
-        if j < n and buf[j] == 46:
-            j += 1
-            while j < n and buf[j] >= 48 and buf[j] <= 57:
-                d = buf[j] - 48
-                if m == 0 and d == 0:
-                    e10 -= 1
-                elif nd < 18:
-                    m = m * 10 + d
-                    nd += 1
-                    e10 -= 1
-                else:
-                    ok = False
-                digits += 1
-                j += 1
-        if digits == 0:
-            ok = False
-        if ok and j < n and (buf[j] == 101 or buf[j] == 69):
-            j += 1
-            es = 1
-            if j < n and (buf[j] == 43 or buf[j] == 45):
-                if buf[j] == 45:
-                    es = -1
-                j += 1
-            ed = 0
-            ev = 0
-            while j < n and buf[j] >= 48 and buf[j] <= 57:
-                if ev < 100000:
-                    ev = ev * 10 + (buf[j] - 48)
-                ed += 1
-                j += 1
-            if ed == 0:
-                ok = False
-            e10 += es * ev
-        k = j
-        while k < n and buf[k] > 32:
-            k += 1
-        if k != j:
-            ok = False
-        if ok and m == 0:
-            out[ntok] = -0.0 if neg else 0.0
-        elif ok and nd <= 15 and e10 >= -22 and e10 <= 22:
-            v = float(m)
-            if e10 >= 0:
-                v = v * pow10[e10]
-            else:
-                v = v / pow10[-e10]
-            out[ntok] = -v if neg else v
-        else:
+        v, k = scan_decimal(buf, i, n)
+        out[ntok] = v
+        if v != v:  # NaN: a token for Python's float to parse or refuse
             if nslow < cap:
                 slow[nslow, 0] = ntok
                 slow[nslow, 1] = start
                 slow[nslow, 2] = k
                 slow[nslow, 3] = line
             nslow += 1
-            out[ntok] = np.nan
         counts[line] += 1
         ntok += 1
         i = k
