@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="numba threads per query (default: the library's rule)")
     ap.add_argument("--seconds", type=float, default=5.0, help="preview playing time measured")
     ap.add_argument("--short", action="store_true", help="quick run: 12 sketches, 2 s of preview playing")
-    ap.add_argument("--ab", choices=("threads", "hold", "cache"), default=None,
+    ap.add_argument("--ab", choices=("threads", "hold", "cache", "switch"), default=None,
                     help="alternate sketch by sketch between the window's way (A) and a variant (B)")
     ap.add_argument("--data", type=Path, default=Path(os.environ.get(
         "SKETCHANIM_TEST_DATA", str(REPO.parent / "shared" / "mocap"))))
@@ -206,6 +206,8 @@ def main(argv=None) -> int:
     for k in range(args.n + warm):
         variant["b"] = args.ab is not None and k % 2 == 1
         w.hold_previews_during_query = not (variant["b"] and args.ab == "hold")
+        if args.ab == "switch":
+            sys.setswitchinterval(0.001 if variant["b"] else 0.005)
         c = clips[int(rng.integers(len(clips)))]
         world = lib.clip_positions(c.id)
         pose = world[int(rng.integers(len(world)))]
@@ -270,7 +272,7 @@ def main(argv=None) -> int:
               f" first render {med['render']:.1f} ms for {med['tiles']:.0f} previews in view)")
         print(f"  results per query: {int(med['n_results'])}")
 
-    names = {"threads": "1 numba thread", "hold": "previews animating during queries",
+    names = {"threads": "1 numba thread", "hold": "previews animating during queries", "switch": "GIL switch interval 1 ms",
              "cache": "clip cache emptied before each query"}
     if args.ab:
         report("A (the window's way): ", rows[False])

@@ -360,7 +360,11 @@ class Library:
             raise LibraryError(str(exc)) from exc
         index = None
         if len(arrays):
-            fps = np.array([clips[int(c)].fps for c in arrays.clip_ids], np.float64) if clips else 120.0
+            if clips:  # per clip, then spread over its snapshots (no per-snapshot Python)
+                uniq, inv = np.unique(np.asarray(arrays.clip_ids), return_inverse=True)
+                fps = np.array([clips[int(c)].fps for c in uniq], np.float64)[inv.reshape(-1)]
+            else:
+                fps = 120.0
             index = _match.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames, fps)
         return LibraryState(clips, index, time.perf_counter() - t0)
 
@@ -462,7 +466,10 @@ class Library:
                     self._prefetch_order.clear()
                     return False
                 self._prefetch_order.pop()
-            self._load_clip(clip_id, recent=False)
+            try:
+                self._load_clip(clip_id, recent=False)
+            except KeyError:  # dropped by a reload meanwhile (apply_state starts a new order)
+                pass
             if time.perf_counter() >= end:
                 with self._lock:
                     return bool(self._prefetch_order)
@@ -537,10 +544,10 @@ class Library:
         t0 = time.perf_counter()
         if not isinstance(pose, Pose2D):
             pose = Pose2D.from_joints(dict(pose))
-        index = self._index
+        with self._lock:  # one state: apply_state swaps both together
+            index, clips = self._index, self._clips
         if index is None:
             raise _match.MatchError(f"{self.title}: the library has no motion yet (import some first)")
-        clips = self._clips
         search_kw.setdefault("frames", self.body_positions)
         self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
         search_kw.setdefault("fps", lambda c: clips[int(c)].fps)
