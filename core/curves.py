@@ -49,8 +49,11 @@ from .snapshots import body_yaw
 
 WINDOW_S = 0.5
 """Half the window around a candidate frame (the paper's one-second interval)."""
-KAPPA_SCALE = 2.0 * math.pi
-"""Curvature difference (curvature x curve length) that counts as a full mismatch: one turn."""
+KAPPA_SCALE = math.pi
+"""Curvature difference (curvature x curve length) that counts as a full mismatch: half a turn.
+Measured with bench/curves.py (200 curves, 3 copies, per-vertex jitter 1 / 2 / 5 %, matching
+scale): 2 pi retrieved 0.945 / 0.837 / 0.565, pi 0.968 / 0.870 / 0.578, pi / 2 0.978 / 0.872 /
+0.540, 4 pi 0.925 / 0.797 / 0.540, curvature ignored 0.838 / 0.702 / 0.438."""
 MAX_MISMATCH = 0.5
 """Share of block samples whose prevailing direction may differ before S_m is 0 (the curves then
 do not go the same way)."""
