@@ -16,9 +16,13 @@ sketch. When every candidate is covered the rest follow in score order. A candid
 weight counts ``1 + self_weight`` times, so with a clean sketch (the top score dominates the
 weights) the exact frame stays first.
 
-Measured with ``bench/robustness.py --consensus`` (cmu-iclone library, 300 held-out queries per
-level): pose hit@1 at 5 % jitter 0.63 -> 0.71, at 2 % 0.957 -> 0.973, unchanged at 0 %;
-``tau`` and ``radius`` were chosen on a disjoint tuning split.
+Measured with ``bench/robustness.py`` (cmu-iclone library through Library.query, 300 held-out
+queries per level, seed 1, test split): alone (``--consensus``, 20 refined results) pose hit@1
+at 5 % jitter 0.630 -> 0.677, pose hit@10 0.963 -> 0.970; on top of the joint fit
+(``--recommended --consensus``, :mod:`sketchanim.core.joint_fit`) 0.807 -> 0.827 and pose hit@10
+0.980 -> 0.987. ``tau``, ``radius`` and ``self_weight`` were chosen on a disjoint tuning split.
+The price: results are no longer in score order, and take hit@10 falls (5 %: 0.66 -> 0.53)
+because near-duplicate poses of other takes give way to other readings of the sketch.
 
 Pure numpy, no dependence on the matcher: the caller passes the candidates' scores and 3D poses.
 """

@@ -12,9 +12,14 @@ from S_p; the matcher's candidates are then reordered by it.
 Left/right: each of the four arm/leg label assignments is tried, the smallest residual kept
 (the sketch's labels are unknown, as in the matcher).
 
-Measured with ``bench/robustness.py --fit 1`` (cmu-iclone library, 300 held-out queries per
-level, see the module's report in bench/out/): pose hit@1 at 5 % jitter 0.63 -> 0.79, at 2 %
-0.957 -> 0.983; with bone lengths drawn 20 % wrong (``--length-error 0.2``) it still helps.
+Measured with ``bench/robustness.py --recommended`` (beta 1 over the 40 best matches, all
+refined on full-rate frames; cmu-iclone takes imported into a library, queried through
+Library.query; 300 held-out queries per level, seeds 1 and 2): pose hit@1 at 5 % joint jitter
+0.630 / 0.697 -> 0.807 / 0.847, at 2 % 0.957 / 0.940 -> 0.987 / 0.983, at 0 % 0.990 / 0.970 ->
+1.000 / 0.987; pose hit@10 at 5 % 0.963 / 0.957 -> 0.980 / 0.980. It does not only fit the
+jitter model: with every drawn bone's length off by up to 20 % or 40 % it still helps (5 %:
+0.63 -> 0.82 / 0.76), and on reconstructed synthetic pen sketches pose hit@1 rose 0.927 -> 0.953.
+beta was chosen on a disjoint tuning split (0.5: 0.81, 1: 0.85, 2: 0.84 at 5 %).
 
 Pure numpy; the caller passes the sketch, the candidates' body-frame poses and cameras.
 """
@@ -117,3 +122,36 @@ def rerank_scores(scores: np.ndarray, residual: np.ndarray, beta: float = DEFAUL
         raise ValueError(f"beta must be >= 0, got {beta}")
     r = np.asarray(residual, np.float64)
     return np.asarray(scores, np.float64) - beta * np.where(np.isfinite(r), r, 1e3)
+
+
+def rank(points: np.ndarray, present: np.ndarray, scores: np.ndarray, poses: np.ndarray, azimuth, elevation,
+         k: int, *, beta: float = DEFAULT_BETA, lr_known: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Reorder matches by ``S_p - beta * residual``: what a caller of the matcher applies.
+
+    Parameters
+    ----------
+    points, present : the sketch (:class:`~sketchanim.core.pose2d.Pose2D` ``.points`` / ``.present``).
+    scores : float array [K]
+        The matches' S_p.
+    poses : float array [K, 18, 3]
+        Their body-frame poses (the matched frames).
+    azimuth, elevation : float arrays [K]
+        Their cameras, radians.
+    k : int
+        Results wanted.
+    beta, lr_known : see :func:`rerank_scores` and :func:`residuals`.
+
+    Returns
+    -------
+    order : int array [min(k, K)]
+        Positions into the matches, best first (ties keep the given order).
+    score : float array [min(k, K)]
+        Their combined scores, clipped to [0, 1], non-increasing.
+    """
+    s = np.asarray(scores, np.float64)
+    if len(s) == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    r = residuals(points, present, poses, azimuth, elevation, lr_known)
+    c = rerank_scores(s, r, beta)
+    order = np.lexsort((np.arange(len(c)), -c))[: max(0, int(k))]
+    return order.astype(np.int64), np.clip(c[order], 0.0, 1.0)

@@ -208,3 +208,17 @@ def test_rerank_scores():
     assert s[1] < -100
     with pytest.raises(ValueError, match="beta"):
         JF.rerank_scores(np.array([0.9]), np.array([0.1]), -1.0)
+
+
+def test_rank_puts_the_pose_that_lands_on_the_joints_first():
+    p = random_poses(150, seed=12)[::50]
+    az, el = -0.4, 0.3
+    pose = from_points(cam.project(p[2], az, el) * 300.0 + 500.0)
+    # the drawn pose (index 2) has the lowest S_p of the three but fits the joints exactly
+    order, score = JF.rank(pose.points, pose.present, np.array([0.960, 0.955, 0.950]), p,
+                           np.full(3, az), np.full(3, el), 2)
+    assert order.tolist()[0] == 2 and len(order) == 2
+    assert score[0] == pytest.approx(0.950, abs=1e-9)
+    assert np.all(np.diff(score) <= 0) and np.all((score >= 0) & (score <= 1))
+    empty, _ = JF.rank(pose.points, pose.present, np.zeros(0), np.zeros((0, 18, 3)), np.zeros(0), np.zeros(0), 5)
+    assert len(empty) == 0
