@@ -177,6 +177,22 @@ def comparison_times(curves):
         "S_m incl. features, core.sketch path": per_call(
             lambda: cv.compare_curves(a, b, n=50), 50),
     }
+    # the same inside numba, as the database batch runs it (no Python call per curve)
+    from numba import njit
+
+    @njit
+    def both(a, b, axes, reps, sig, mf, msig, ks, mm):
+        s = 0.0
+        for _ in range(reps):
+            ca, da, ka, ba = cv._trajectory_features(a, axes, 100, 8, sig, mf, msig)
+            cb, db, kb, bb = cv._trajectory_features(b, axes, 100, 8, sig, mf, msig)
+            s += cv._soft_eq3(ba, ca, da, ka, bb, cb, db, kb, ks, mm)
+        return s
+
+    args = (np.ascontiguousarray(a), np.ascontiguousarray(b), np.ascontiguousarray(axes))
+    consts = (cv._SMOOTH_SIGMA, cv.MATCH_MIN_FRACTION, cv.MATCH_SIGMA, cv.KAPPA_SCALE, cv.MAX_MISMATCH)
+    both(*args, 1, *consts)
+    out["S_m incl. features of both, in numba (db batch)"] = per_call(lambda: both(*args, 1000, *consts), 3) / 1000
     for n in (12, 15, 50, 100):
         qa, qb = cv.normalise_curve(resample(a, n)), cv.normalise_curve(resample(b, n))
         out[f"DTW {n} x {n} points (O(nm), numba)"] = per_call(lambda: cv.dtw_distance(qa, qb), 5000)
