@@ -45,7 +45,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import camera as cam
 from . import curves as cv
 from . import match as M
 from .rerank import (DEFAULT_W, WorldSource, _fps_of, body_frames, camera_deg, candidate_curve_scores,
