@@ -17,8 +17,9 @@ refined on full-rate frames; cmu-iclone takes imported into a library, queried t
 Library.query; 300 held-out queries per level, seeds 1 and 2): pose hit@1 at 5 % joint jitter
 0.630 / 0.697 -> 0.807 / 0.847, at 2 % 0.957 / 0.940 -> 0.987 / 0.983, at 0 % 0.990 / 0.970 ->
 1.000 / 0.987; pose hit@10 at 5 % 0.963 / 0.957 -> 0.980 / 0.980. It does not only fit the
-jitter model: with every drawn bone's length off by up to 20 % or 40 % it still helps (5 %:
-0.63 -> 0.82 / 0.76), and on reconstructed synthetic pen sketches pose hit@1 rose 0.927 -> 0.953.
+jitter model: with every drawn bone's length off by up to 20 % it still helps (5 %: 0.633 ->
+0.830; off by up to 40 %, beta 1 over 20 results: 0.627 -> 0.763), and on reconstructed
+synthetic pen sketches (core.sketchgen + core.sketch) pose hit@1 rose 0.927 -> 0.963.
 beta was chosen on a disjoint tuning split (0.5: 0.81, 1: 0.85, 2: 0.84 at 5 %).
 
 Pure numpy; the caller passes the sketch, the candidates' body-frame poses and cameras.
