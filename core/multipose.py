@@ -337,7 +337,11 @@ def _refine(qs, d, a_clip, a_time, spans, world, fps, sigma, plan):
             stepc[i].append(step)
             endc[i].append(hi >= len(pos) - step + 1)
             frs.append((fr, rate))
-            wins.append(np.zeros((0, 18, 3), np.float32) if len(fr) == 0 else body_frames(pos[fr], 0, len(fr)))
+            wins.append(pos[fr])
+        # one normalisation for all windows (per window it cost ~0.3 ms of numpy overhead each)
+        sizes = np.cumsum([len(x) for x in wins])[:-1]
+        allw = np.concatenate(wins) if sum(len(x) for x in wins) else np.zeros((0, 18, 3), np.float32)
+        wins = np.split(body_frames(allw, 0, len(allw)), sizes) if len(allw) else wins
         scored.append([(fr, rate, *s) for (fr, rate), s in zip(frs, score_windows(qs[i], wins, plan))])
     for j in range(A):
         # S(T) for every shifted anchor: sum_i max_t S_i(t) G(t - (T + d_i))
