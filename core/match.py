@@ -18,8 +18,8 @@ Two implementations of the same scores:
   ``search(..., reference=True)``) the tests compare with.
 
 The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
-views read from angle codes precomputed with the index, then two projected rounds); the best
-fraction gets the full search (a dense grid of start views,
+views read from angle codes precomputed with the index, then two projected rounds from each of
+the two best, and a third round for the best tenth); the best fraction gets the full search (a dense grid of start views,
 refinement from the two best, down to about 1 deg). Top hits are then refined over the full-rate
 frames around the matched snapshot when the caller supplies them, and one result is kept per
 clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
@@ -337,6 +337,9 @@ def _diff(a, b):
 @njit(**_JIT)
 def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
     """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
+
+    Kept for callers of the earlier kernels; the search kernels use :func:`_eval_rows`, the
+    same arithmetic on the rows of one scratch array.
 
     ``Vb`` [N_BONES, 3, LANES] bone vectors; ``S`` [N_BONES] sketched bone angles (image, y
     down); ``W`` [N_BONES] weights; ``ct, st, cp, sp`` [LANES] cos/sin of every lane's azimuth
@@ -1250,10 +1253,35 @@ class Candidates:
 class SearchPlan:
     """How the camera search is staged (chosen with bench/robustness.py and bench/latency.py).
 
-    Every snapshot gets the ``coarse_views`` and the halving rounds ``coarse_steps_deg``; the
-    best ``max(keep_fraction * n, min_keep)`` are searched again in full: the ``fine_views``,
+    Every snapshot gets the coarse search: its ``coarse_starts`` best ``coarse_views``, each
+    refined over the halving rounds ``coarse_steps_deg``, the best kept; the best
+    ``max(keep_fraction * n, min_keep)`` are searched again in full: the ``fine_views``,
     refinement from the ``fine_starts`` best of them over the steps ``fine_steps_deg``, the
     best result kept. ``exhaustive`` runs that full search on every snapshot.
+
+    Measured (200 000 augmented snapshots, bench/latency.py's queries at 2 % jitter, 200 queries,
+    seed 11; /tmp scripts of helper H1, the rank of every exhaustive top-10 snapshot after the
+    coarse pass): the fraction of queries whose exhaustive top 10 all rank within the kept
+    fraction, i.e. staged top 10 == exhaustive top 10, at keep 1 / 1.5 / 2 / 3 %, and the
+    coarse pass's CPU time relative to the first line:
+
+    ======================================================  =========================  =====
+    coarse pass                                             kept 1 / 1.5 / 2 / 3 %     CPU
+    ======================================================  =========================  =====
+    one start, 30/15 deg (the plan until now)               88.0 / 91.0 / 92.5 / 94.0  1.0
+    two starts, 30/15 deg                                   94.5 / 96.5 / 99.0 / 99.5  1.7
+    two starts, 30/15, the best 10 % continue 7.5 deg       99.0 / 99.5 / 100 / 100    2.0
+    two starts, 30, the best 20 % continue 15/7.5 deg       96.0 / 97.0 / 98.0 / 98.0  1.6
+    three starts, 30, the best 20 % continue 15/7.5 deg     97.0 / 98.5 / 98.5 / 99.0  2.0
+    one start, 30, the best 20 % continue 15/7.5 deg        90.5 / 92.0 / 94.0 / 95.5  1.2
+    ======================================================  =========================  =====
+
+    The default is the third line with 1.5 % kept. The misses are true top-10 snapshots whose
+    coarse search ends in another basin: the augmented database holds many turned copies of
+    every pose, which tie within the fine search's precision, so a copy whose coarse search
+    fails is a miss. A second start removes most of them; pruning after a single 30 deg round
+    loses some for good (worst ranks 40 000-80 000 of 200 000); after two rounds the worst
+    rank was 6 489 (two starts), so keeping the best 10 % for the 7.5 deg round is safe.
 
     Measured (bench/latency.py, 200k snapshots, 10 queries at 2 % jitter): the coarse pass
     "principal views + 45/22.5 deg rounds" kept the exhaustive top 10 in 8/10 queries, with 3 %
@@ -1281,13 +1309,13 @@ class SearchPlan:
     fine_views: str = "dense"
     fine_starts: int = 2
     fine_steps_deg: tuple = (15.0, 7.5, 3.75, 1.875, 0.9375)
-    keep_fraction: float = 0.02
+    keep_fraction: float = 0.015
     min_keep: int = 256
     exhaustive: bool = False
     coded_views: bool = True
-    coarse_starts: int = 1
-    prune_fraction: float = 1.0
-    coarse_refine_deg: tuple = ()
+    coarse_starts: int = 2
+    prune_fraction: float = 0.1
+    coarse_refine_deg: tuple = (7.5,)
 
     @property
     def coarse_steps(self) -> np.ndarray:
