@@ -13,14 +13,12 @@
    (any block direction differs -> 0: ``curves.compare_features_strict``, the sketch's features).
 2. Time per comparison of two 50-point curves: S_m on precomputed features, S_m including the
    feature extraction of both curves, DTW (the O(n m) dynamic programme, numba).
-3. Query latency on 200k snapshots (real takes tiled with noise; ``bench/multipose.py`` times the
-   same calls on the 200k library of ``bench/ui_latency.py`` with CPU time and the agreement of
-   the multi-pose strategies, use that for the issue's figures): plain pose query, pose + one
-   motion curve (:func:`sketchanim.core.rerank.search_curves`), three poses
-   (:func:`sketchanim.core.multipose.search_multipose`). Medians; ``uptime`` printed, the
-   machine is shared.
+3. Query latency on the 200k-snapshot library (``bench/multipose.py``, run from here with
+   ``--queries N``): pose only, pose + one motion curve, three poses (anchor strategy and every
+   pose searched), wall and CPU time, agreement of the two multi-pose strategies.
 
-Run:  python bench/curves.py [--curves 300] [--copies 5] [--queries 8] [--snapshots 200000]
+Run:  python bench/curves.py [--curves 300] [--copies 5] [--queries 30] [--threads 1]
+      python bench/curves.py --curves 100 --copies 2 --queries 8      (short)
 """
 
 from __future__ import annotations
@@ -38,12 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 from sketchanim.core import camera as cam  # noqa: E402
 from sketchanim.core import curves as cv  # noqa: E402
-from sketchanim.core import match as M  # noqa: E402
-from sketchanim.core import multipose as mp  # noqa: E402
-from sketchanim.core import rerank as rr  # noqa: E402
 from sketchanim.core import sketch as sk  # noqa: E402
-from sketchanim.core import snapshots as snap  # noqa: E402
-from sketchanim.core.pose2d import from_points  # noqa: E402
 from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
 
 FILES = ["02/02_01.amc", "05/05_10.amc", "05/05_03.amc", "16/16_15.amc", "09/09_06.amc",
@@ -199,86 +192,13 @@ def comparison_times(curves):
     return out
 
 
-def build_index(worlds, n_target, rng):
-    """``n_target`` snapshots: every 2nd frame of the takes, tiled with noise (one clip id per tile)."""
-    h = [snap.stature(positions=W) for W in worlds]
-    base = [snap.normalise(W, np.arange(0, len(W), 2), hh)[0] for W, hh in zip(worlds, h)]
-    frames0 = [np.arange(0, len(W), 2) for W in worlds]
-    per_tile = sum(len(b) for b in base)
-    tiles = -(-n_target // per_tile)
-    pos, cid, fr, owner = [], [], [], {}
-    c = 0
-    for t in range(tiles):
-        for k, b in enumerate(base):
-            noise = rng.normal(0, 0.01 if t else 0.0, b.shape).astype(np.float32)
-            pos.append(b + noise)
-            cid.append(np.full(len(b), c))
-            fr.append(frames0[k])
-            owner[c] = k
-            c += 1
-    pos = np.concatenate(pos)[:n_target]
-    cid = np.concatenate(cid)[:n_target]
-    fr = np.concatenate(fr)[:n_target]
-    return M.SnapshotIndex.build(pos, cid, fr, FPS), owner, h
-
-
-def latency(worlds, n_snap, n_queries, rng):
-    idx, owner, h = build_index(worlds, n_snap, rng)
-    world = lambda c: worlds[owner[int(c)]]  # noqa: E731
-    bodies = {}
-
-    def frames(c):
-        k = owner[int(c)]
-        if k not in bodies:
-            bodies[k] = snap.normalise(worlds[k], np.arange(len(worlds[k])), h[k])[0]
-        return bodies[k]
-
-    for k in range(len(worlds)):
-        frames(k)
-    t_plain, t_curve, t_multi, top_curve, top_multi = [], [], [], 0, 0
-    for qi in range(n_queries + 1):  # the first is a warm-up (numba compilation)
-        k = int(rng.integers(len(worlds)))
-        W = worlds[k]
-        if len(W) < 400:
-            k = 1
-            W = worlds[k]
-        f = int(rng.integers(60, len(W) - 250))
-        az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(0, 30))
-        body = snap.normalise(W, [f, f + 90, f + 180], h[k])[0]
-        px = cam.project(body, az, el) * 400 + 500
-        pose = from_points(px[0])
-        xy = cam.project(cv.body_window(W, f, FPS)[:, CANONICAL_INDEX["r_hand"]], az, el) * 400 + 500
-        mc = sk.motion_curve(xy, px[0], np.ones(18, bool), joint="r_hand")
-        t0 = time.perf_counter()
-        M.search(idx, pose, 10, frames=frames, fps=FPS)
-        t1 = time.perf_counter()
-        m = rr.search_curves(idx, pose, 10, world=world, fps=FPS, motion=[mc], frames=frames)
-        t2 = time.perf_counter()
-        items = [mp.PoseItem(from_points(px[i]), 0.75 * i) for i in range(3)]
-        r = mp.search_multipose(idx, items, 10, world=world, fps=FPS)
-        t3 = time.perf_counter()
-        if qi == 0:
-            continue
-        t_plain.append(t1 - t0), t_curve.append(t2 - t1), t_multi.append(t3 - t2)
-        top_curve += int(owner[int(m.clip_id[0])] == k and abs(int(m.frame[0]) - f) <= 12)
-        top_multi += int(owner[int(r.matches.clip_id[0])] == k and abs(int(r.matches.frame[0]) - f) <= 12)
-    ms = lambda v: f"{1e3 * np.median(v):7.1f} ms (min {1e3 * np.min(v):.1f})"  # noqa: E731
-    print(f"\nquery latency, {idx.n} snapshots, {n_queries} queries, numba threads "
-          f"{__import__('numba').get_num_threads()}")
-    print(f"  pose only (match.search)            {ms(t_plain)}")
-    print(f"  pose + 1 motion curve               {ms(t_curve)}   "
-          f"added: {1e3 * np.median(np.subtract(t_curve, t_plain)):.1f} ms; right take+frame first {top_curve}/{n_queries}")
-    print(f"  3 poses (0, 0.75, 1.5 s)            {ms(t_multi)}   "
-          f"= {np.median(np.divide(t_multi, t_plain)):.2f} x pose only; right take+frame first {top_multi}/{n_queries}")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--curves", type=int, default=300)
     ap.add_argument("--copies", type=int, default=5)
     ap.add_argument("--levels", default="0,0.01,0.02,0.03,0.05,0.07,0.10")
-    ap.add_argument("--queries", type=int, default=8)
-    ap.add_argument("--snapshots", type=int, default=200_000)
+    ap.add_argument("--queries", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=None, help="numba threads for the latency part")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
@@ -301,7 +221,11 @@ def main(argv=None) -> int:
         for lev, s, sx, d12, d50, tot in rows:
             print(f"  {lev:5.2f}    {s:9.3f}   {sx:13.3f}   {d12:10.3f}   {d50:10.3f}   {tot:6d}")
     if args.queries > 0:
-        latency(worlds, args.snapshots, args.queries, rng)
+        # query latency on the 200k library of bench/ui_latency.py (bench/multipose.py)
+        sys.path.insert(0, str(REPO / "bench"))
+        import multipose as mpb
+
+        mpb.main(["--queries", str(args.queries)] + (["--threads", str(args.threads)] if args.threads else []))
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     return 0
 

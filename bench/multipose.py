@@ -19,7 +19,8 @@ uniform on the sphere), 2 % jitter and shuffled left/right labels (``bench/robus
 * ``curve``: the first pose with a motion curve of its right hand over +-0.5 s
   (``rerank.search_curves``, as the library calls it), and ``curve0`` the same call with ``w=0``.
 
-Printed: median wall and CPU (process) time of each, ratios, the agreement of the anchor
+Printed: median wall and CPU (process) time of each (the order of the calls turns from query to query),
+ratios, the agreement of the anchor
 strategy's top 10 with the every-pose top 10 (a result agrees when the other list has the same
 clip with the first pose within 0.25 s; mean overlap, share of queries with all 10, top-1
 equal), the score differences of the k-th results, how often each finds the true take (any of
@@ -154,7 +155,9 @@ def main(argv=None) -> int:
                                                frames=lib.body_positions, **kw),
         }
         res = {}
-        for k in names:
+        # the order turns with every query: the first call of a query loads its clips into the
+        # library's cache (a few ms) and must not always be the same one
+        for k in names[qi % len(names):] + names[: qi % len(names)]:
             r, w, c = timed(runs[k])
             res[k] = r.matches if isinstance(r, mp.MultiMatches) else r
             if qi:  # the first query warms the caches (clip positions, numba)
