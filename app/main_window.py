@@ -172,6 +172,7 @@ class MainWindow(QMainWindow):
         self._reload_again = False
         self._retired: list[Library] = []
         self._closing = False
+        self._autosave_deferred = False
         self.last_import_message: str | None = None
         self.show_error_dialogs = True
         self.hold_previews_during_query = True  # see the module docstring (bench/ui_latency.py --ab hold)
@@ -655,6 +656,12 @@ class MainWindow(QMainWindow):
                 pass
 
     def _autosave_tick(self) -> None:
+        # not while the person waits for a query's answer (the save runs on this thread): the
+        # next tick saves, and a save is never put off twice in a row
+        if self.runner.busy and not self._autosave_deferred:
+            self._autosave_deferred = True
+            return
+        self._autosave_deferred = False
         try:
             if self.autosaver.maybe_save() is not None:
                 self._drop_recovered()

@@ -1,5 +1,8 @@
-"""Load: a long ``sketchanim query --poses`` stream keeps its memory flat, bad lines in it are
-reported cleanly, and the window stays responsive while an import runs in its worker thread.
+"""Load: a long ``sketchanim query --poses`` stream keeps its memory flat, and the window stays
+responsive while an import runs in its worker thread (and while the library is reloaded after it).
+
+Bad lines in a ``--poses`` stream are answered line by line and the stream goes on
+(``tests/hardening/test_hardening_query_stream.py``, with the command's contract since 55c3a6a).
 
 The full-size figures (10,000 queries on a starter + real-takes database, an import of a few
 hundred thousand frames) come from ``bench/load.py``; these are bounded versions of the same
@@ -10,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -33,11 +35,6 @@ def starter_db(tmp_path_factory) -> Path:
     return load.build_query_db(tmp_path_factory.mktemp("load") / "starter.sqlite", None, [])
 
 
-def _cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sketchanim", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ, SKETCHANIM_DB="/nonexistent/never-used.sqlite"))
-
-
 def test_query_stream_memory_stays_flat(starter_db, tmp_path):
     docs = load.make_queries(starter_db, N_QUERIES, seed=3)
     assert sum(len(d["joints"]) < 16 for d in docs) == N_QUERIES // 10  # one in ten is partial
@@ -49,41 +46,6 @@ def test_query_stream_memory_stays_flat(starter_db, tmp_path):
     assert len(r["rss"]) == N_QUERIES // 100 and all(v > 0 for _, v in r["rss"])
     base, end, growth = load.rss_growth_kb(r["rss"], WARM)
     assert growth < max(8 * 1024, 0.04 * base), (base, end, r["rss"])
-
-
-def test_query_stream_bad_line_names_it_and_runs_nothing(starter_db, tmp_path):
-    """The --poses file is read and checked in full before the first query: a malformed line
-    stops the run with exit 1 and a one-line message naming the file and line, and nothing is
-    printed on stdout (no partial answer set). The run does NOT skip the line and continue."""
-    docs = load.make_queries(starter_db, 20, seed=4)
-    lines = [json.dumps(d) for d in docs]
-    for bad, needle in (('{"format": "sketchanim.pose2d/1", "joints": {"pelvis": [1, 2]', "not valid JSON"),
-                        ('{"format": "sketchanim.pose2d/9", "joints": {}}', "format must be"),
-                        ('{"format": "sketchanim.pose2d/1", "joints": {"elbow": [1, 2]}}', "unknown joint 'elbow'"),
-                        ('{"format": "sketchanim.pose2d/1", "joints": {"head": [1, "x"]}}', "joint 'head'")):
-        f = tmp_path / "bad.jsonl"
-        f.write_text("\n".join(lines[:7] + [bad] + lines[7:]) + "\n")
-        proc = _cli("query", "--db", starter_db, "--poses", f, "--json")
-        assert proc.returncode == 1, (proc.returncode, proc.stderr)
-        assert "Traceback" not in proc.stderr and proc.stdout == ""
-        assert f"{f}: line 8" in proc.stderr and needle in proc.stderr, proc.stderr
-        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-
-
-def test_query_stream_unmatchable_pose_stops_after_the_answers_before_it(starter_db, tmp_path):
-    """A well-formed pose that cannot be matched (a single joint: no bone) ends the stream with
-    exit 1 and ``query K: ...``; the K answers before it were already printed, complete."""
-    docs = load.make_queries(starter_db, 12, seed=5)
-    docs.insert(5, {"format": "sketchanim.pose2d/1", "joints": {"l_hand": [400.0, 300.0]}})
-    f = tmp_path / "one-joint.jsonl"
-    f.write_text("".join(json.dumps(d) + "\n" for d in docs))
-    proc = _cli("query", "--db", starter_db, "--poses", f, "--json", "--top", "3")
-    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert "query 5:" in proc.stderr and "no bone" in proc.stderr, proc.stderr
-    out = proc.stdout.splitlines()
-    assert len(out) == 5
-    for i, line in enumerate(out):
-        load.check_matches(line, i, 3)
 
 
 def _ticks_until(done, timeout_s: float) -> list[float]:
