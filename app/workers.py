@@ -122,6 +122,7 @@ class QueryRunner(QObject):
         self._running: QueryRequest | None = None  # a query or the warm-up, on the pool thread
         self._pending: QueryRequest | None = None  # the newest request waiting
         self._stepping = False  # a prefetch step is on the pool thread
+        self._step_library = None  # the library that step runs on
         self._prefetch = False  # more prefetch steps wanted
         self._busy = False
         self._stopped = False
@@ -185,6 +186,7 @@ class QueryRunner(QObject):
             self.pool.start(_QueryTask(self.library, req, self._signals))
         elif self._prefetch:
             self._stepping = True
+            self._step_library = self.library
             self.n_prefetch_steps += 1
             self.pool.start(_QueryTask(self.library, QueryRequest(PREFETCH, {}, 0), self._signals))
 
@@ -195,7 +197,8 @@ class QueryRunner(QObject):
     def _on_done(self, generation: int, outcome) -> None:
         if generation == PREFETCH:
             self._stepping = False
-            if not outcome and self._prefetch:
+            # "nothing more" from a step on a library replaced meanwhile says nothing of this one
+            if not outcome and self._prefetch and self._step_library is self.library:
                 self._prefetch = False
                 self.prefetched.emit()
             self._finish()
@@ -211,7 +214,9 @@ class QueryRunner(QObject):
     def _on_failed(self, generation: int, message: str, expected: bool) -> None:
         if generation == PREFETCH:  # e.g. the database went away: stop; queries will say why
             log.warning("clip prefetch stopped: %s", message)
-            self._stepping = self._prefetch = False
+            if self._step_library is self.library:
+                self._prefetch = False
+            self._stepping = False
             self._finish()
             return
         self._running = None
