@@ -11,13 +11,16 @@ Figures printed:
   measured queries), query done -> answer on the UI thread, answer -> previews shown (results
   model, first render: tiles drawn and render time). CPU seconds of the process and the load
   average are printed beside the wall times.
-- ``--ab threads|hold|cache``: the same, alternating sketch by sketch between two variants in
-  one process (A: as the window runs; B: ``threads`` one numba thread, ``hold`` previews keep
-  animating during queries, ``cache`` the clip cache emptied before each query, as on a library
-  too big for it), each variant's figures printed.
-- **preview frame rate** with 12 animated results: frames of the whole grid rendered per second
-  while playing (``ResultsPanel.measured_fps``) and the median time of one render + read-back
-  (one render for all 12 previews). Goal >= 30 fps.
+- ``--ab threads|hold|cache|switch``: the same, alternating sketch by sketch between two variants in
+  one process (A: as the window runs; B: ``threads`` the other thread count (1 where the
+  window's rule chose more, else all cores), ``hold`` previews keep animating during queries,
+  ``cache`` the clip cache emptied before each query, as on a library too big for it,
+  ``switch`` a 1 ms GIL switch interval), each variant's figures printed.
+- Before the sketches the bench waits, as a person opening the window would, for the kernels'
+  warm-up and the clip prefetch (both on the query thread), and prints how long they took.
+- **preview frame rate** with 12 animated results: frames of the grid rendered per second while
+  playing (``ResultsPanel.measured_fps``) and the median time of one render + read-back (one
+  render for the previews in view). Goal >= 30 fps.
 
 The library: every CMU take of the shared mocap folder (``cmu-asfamc`` ASF/AMC and
 ``cmu-iclone`` BVH, about 77k frames) is imported with the project's importer, then turned into
@@ -31,8 +34,8 @@ which is what the matcher's cost depends on. The database is cached in ``bench/o
 Sketches: random frames of the library, projected by random cameras and drawn as hand-made
 strokes (``core.sketchgen``), sent to the canvas as QTabletEvents.
 
-Usage: python bench/ui_latency.py [--n 50] [--short] [--ab threads|hold|cache] [--snapshots 200000]
-[--rebuild] [--data ../shared/mocap]
+Usage: python bench/ui_latency.py [--n 50] [--short] [--ab threads|hold|cache|switch] [--threads N]
+[--snapshots 200000] [--rebuild] [--data ../shared/mocap]
 Runs on Qt's offscreen platform unless QT_QPA_PLATFORM says otherwise.
 """
 
@@ -172,18 +175,22 @@ def main(argv=None) -> int:
     # time stamps of the library query inside the worker, to split the latency
     stamps: list[tuple[float, float, float, int]] = []
     real_query = lib.query
-    variant = {"b": False}
+    variant = {"b": False, "a_threads": 1}
 
     def timed_query(*a, **kw):
         if args.threads is not None:
             kw.setdefault("threads", args.threads)
-        if variant["b"] and args.ab == "threads":
-            kw["threads"] = 1
+        if variant["b"] and args.ab == "threads":  # the other choice than the rule's last one
+            import numba
+
+            kw["threads"] = 1 if variant["a_threads"] > 1 else numba.config.NUMBA_NUM_THREADS
         t, c = time.perf_counter(), time.thread_time()
         try:
             return real_query(*a, **kw)
         finally:
             stamps.append((t, time.perf_counter(), (time.thread_time() - c) * 1e3, lib.last_threads))
+            if not variant["b"]:
+                variant["a_threads"] = lib.last_threads
 
     lib.query = timed_query
     # a person opens the window and takes seconds to draw: the kernels' warm-up and the clip
@@ -272,7 +279,7 @@ def main(argv=None) -> int:
               f" first render {med['render']:.1f} ms for {med['tiles']:.0f} previews in view)")
         print(f"  results per query: {int(med['n_results'])}")
 
-    names = {"threads": "1 numba thread", "hold": "previews animating during queries", "switch": "GIL switch interval 1 ms",
+    names = {"threads": "the other numba thread count", "hold": "previews animating during queries", "switch": "GIL switch interval 1 ms",
              "cache": "clip cache emptied before each query"}
     if args.ab:
         report("A (the window's way): ", rows[False])
