@@ -218,6 +218,10 @@ def _auto_threads(n_snapshots: int, n_cores: int) -> int:
     if n_snapshots < PARALLEL_MIN_SNAPSHOTS or n_cores <= 1:
         return 1
     busy = _runnable_elsewhere()
+    if busy:  # a second look 0.2 ms on: a thread that only passed through (an event loop's turn)
+        time.sleep(0.0002)
+        again = _runnable_elsewhere()
+        busy = busy if again is None else min(busy, again)
     if busy is None:
         return max(1, n_cores - 1)  # keep a core for the window's event loop
     # The kernels split their rows evenly between threads up front, so a thread that shares a
