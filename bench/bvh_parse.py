@@ -20,9 +20,11 @@ Usage: ``python bench/bvh_parse.py [--root DIR] [--count 5] [--repeat 5] [--agai
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib.util
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -60,7 +62,9 @@ def load_revision(rev: str, relpath: str):
                          check=True).stdout
     safe = re.sub(r"\W", "_", rev)
     name = f"sketchanim.storage._at_{safe}_{Path(relpath).stem}"
-    f = Path(tempfile.mkdtemp(prefix="sketchanim-rev-")) / f"{name.rsplit('.', 1)[1]}.py"
+    folder = Path(tempfile.mkdtemp(prefix="sketchanim-rev-"))
+    atexit.register(shutil.rmtree, folder, True)  # the copy and its numba cache
+    f = folder / f"{name.rsplit('.', 1)[1]}.py"
     f.write_text(src)
     spec = importlib.util.spec_from_file_location(name, f)
     mod = importlib.util.module_from_spec(spec)
