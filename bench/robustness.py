@@ -39,15 +39,17 @@ Levers (for tuning; the defaults are the application's): ``--weights``, ``--reli
 ``--window``, ``--refine-top``, ``--suppress``, ``--keep``, ``--fine-views``, ``--fine-starts``.
 ``--dump F.npz`` saves every query's results (for offline analysis of result selection).
 
-Result selection (``--fit``, ``--consensus``, ``--recommended``): the ``--pool`` results of
-Library.query, all refined on full-rate frames, are reordered by :mod:`sketchanim.core.joint_fit`
-(S_p minus beta x the 2D joint residual under each result's camera) and/or chosen by
-:mod:`sketchanim.core.consensus` (expected coverage of near-tied poses), then cut to ``--top``.
+Result selection: the application's search reorders its refined hits by
+:mod:`sketchanim.core.joint_fit` (S_p minus beta x the 2D joint residual under each result's
+camera; ``match.search(fit_beta=, fit_pool=)``): ``--fit 0`` shows the ranking without it,
+``--fit BETA`` / ``--fit-pool N`` other settings. ``--consensus`` then chooses among the ``--pool``
+results by :mod:`sketchanim.core.consensus` (expected coverage of near-tied poses; not in the
+application: it breaks score order), cut to ``--top``.
 ``--length-error`` (drawn bone lengths off by up to X) and ``--sketches`` (pen sketches through
 core.sketchgen + core.sketch) check that the selection does not only fit the jitter model.
 
 Run:  python bench/robustness.py [--n 300] [--jitter 0,2,5,10,15] [--seed 1] [--split test]
-      python bench/robustness.py --recommended --split test
+      python bench/robustness.py --fit 0 --split test     (without the joint fit)
       python bench/robustness.py --pipeline devdata [--baseline]
       python bench/robustness.py --short          (n=40, jitter 0,5: a quick check)
 """
@@ -308,14 +310,14 @@ def main(argv=None) -> int:
     ap.add_argument("--length-power", type=float, default=None,
                     help="bone weights x min(length / (knee x size), 1)^P (core.bone_weights.length_factor; knee = --reliable)")
     ap.add_argument("--fit", type=float, default=None, metavar="BETA",
-                    help="reorder the refined results by S_p - BETA x joint residual (core.joint_fit)")
+                    help="match.search's joint-fit weight fit_beta (default core.joint_fit.DEFAULT_BETA, "
+                         "the application's; 0: angle scores only, the ranking before the fit)")
+    ap.add_argument("--fit-pool", type=int, default=None, help="match.search's fit_pool (hits refined and refitted)")
     ap.add_argument("--length-error", type=float, default=0.0, metavar="X",
                     help="robustness of --fit: every drawn bone's length x U(1-X, 1+X) (directions kept) before the jitter")
     ap.add_argument("--sketches", action="store_true",
                     help="queries are synthetic pen sketches (core.sketchgen) reconstructed by core.sketch "
                          "(jitter levels then ignored: one level)")
-    ap.add_argument("--recommended", action="store_true",
-                    help="the selection recommended by this bench: --fit 1 over --pool 40 refined results")
     ap.add_argument("--consensus", action="store_true",
                     help="order the results by core.consensus.select (expected coverage of the near-tied poses)")
     ap.add_argument("--pool", type=int, default=20,
@@ -327,9 +329,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.short:
         args.n, args.jitter = 40, "0,5"
-    if args.recommended:
-        args.fit = 1.0 if args.fit is None else args.fit
-        args.pool = 40 if args.pool == 20 else args.pool
 
     # levers: module constants read by match.prepare_query at call time
     if args.reliable is not None:
@@ -359,13 +358,14 @@ def main(argv=None) -> int:
     if args.exhaustive:
         plan_kw["exhaustive"] = True
     search_kw = dict(plan_kw)
-    for k, v in (("window_s", args.window), ("refine_top", args.refine_top), ("suppress_s", args.suppress)):
+    for k, v in (("window_s", args.window), ("refine_top", args.refine_top), ("suppress_s", args.suppress),
+                 ("fit_beta", args.fit), ("fit_pool", args.fit_pool)):
         if v is not None:
             search_kw[k] = v
     if args.no_frames:
         search_kw["frames"] = None
 
-    if args.consensus or args.fit is not None:
+    if args.consensus:
         search_kw.setdefault("refine_top", args.pool)
     t0 = time.perf_counter()
     if args.pipeline == "library":
@@ -383,17 +383,14 @@ def main(argv=None) -> int:
     full, fps = pipe.full, pipe.fps
     print(f"plan: {dataclasses.replace(M.DEFAULT_PLAN, **plan_kw) if plan_kw else M.DEFAULT_PLAN}")
     kinds = {n[2:] if n[:2] in ("l_", "r_") else n: float(w) for n, w in zip(M.BONE_NAMES, M.BONE_WEIGHT)}
-    if args.consensus or args.fit is not None:
-        from sketchanim.core import consensus, joint_fit
+    if args.consensus:
+        from sketchanim.core import consensus
 
         ckw = {k: v for k, v in (("tau", args.tau), ("radius", args.radius), ("self_weight", args.self_weight))
                if v is not None}
-        if args.fit is not None:
-            print(f"fit: the {args.pool} refined results reordered by S_p - {args.fit} x joint residual (core.joint_fit)")
-        if args.consensus:
-            print(f"consensus: results chosen by core.consensus.select among {args.pool} refined results "
-                  f"(tau {ckw.get('tau', consensus.DEFAULT_TAU)}, radius {ckw.get('radius', consensus.DEFAULT_RADIUS)}, "
-                  f"self_weight {ckw.get('self_weight', consensus.DEFAULT_SELF_WEIGHT)})")
+        print(f"consensus: results chosen by core.consensus.select among {args.pool} refined results "
+              f"(tau {ckw.get('tau', consensus.DEFAULT_TAU)}, radius {ckw.get('radius', consensus.DEFAULT_RADIUS)}, "
+              f"self_weight {ckw.get('self_weight', consensus.DEFAULT_SELF_WEIGHT)})")
         base_query = pipe.query
 
         def chosen(pose, top_k):
@@ -402,14 +399,7 @@ def main(argv=None) -> int:
                 return res
             poses = np.stack([full[k][f] for k, f in zip(res[0], res[1])])
             score = np.asarray(res[2], np.float64)
-            if args.fit is not None:
-                r = joint_fit.residuals(pose.points, pose.present, poses, np.radians(res[3]), np.radians(res[4]),
-                                        lr_known=pose.lr_known)
-                score = joint_fit.rerank_scores(score, r, args.fit)
-            if args.consensus:
-                order = consensus.select(score, consensus.pose_distances(poses), top_k, **ckw)
-            else:
-                order = np.lexsort((np.arange(len(score)), -score))[:top_k]
+            order = consensus.select(score, consensus.pose_distances(poses), top_k, **ckw)
             return tuple(np.asarray(a)[order] for a in res)
 
         pipe.query = chosen

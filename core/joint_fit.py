@@ -40,6 +40,8 @@ FIT_JOINTS: tuple[str, ...] = (
     "r_hand", "l_hip", "l_knee", "l_foot", "r_hip", "r_knee", "r_foot")
 """Joints compared (a sketch's own joints; the spine joints are interpolated by Pose2D)."""
 _FIT = np.array([CANONICAL_INDEX[n] for n in FIT_JOINTS], np.int64)
+FIT_INDEX = _FIT
+"""Canonical indices of :data:`FIT_JOINTS` (a fit needs three or more of them drawn)."""
 
 
 def _assignments() -> np.ndarray:

@@ -21,8 +21,11 @@ The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera sea
 views read from angle codes precomputed with the index, then two projected rounds from each of
 the two best, and a third round for the best tenth); the best fraction gets the full search (a dense grid of start views,
 refinement from the two best, down to about 1 deg). Top hits are then refined over the full-rate
-frames around the matched snapshot when the caller supplies them, and one result is kept per
-clip neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
+frames around the matched snapshot when the caller supplies them, reordered by how well their
+joints, seen from their cameras, land on the drawn joints (:mod:`joint_fit`: the reported score
+is then ``S_p - beta x joint residual``, which separates the many poses whose bone angles tie
+under pen noise), and one result is kept per clip neighbourhood (hits within ``suppress_s`` of a
+better one in the same clip are dropped).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import camera as cam
+from . import joint_fit as _fit
 from .pose2d import Pose2D
 from .skeleton import CANONICAL_INDEX, N_CANONICAL
 
@@ -1418,9 +1422,13 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
 FrameSource = Callable[[int], np.ndarray]
 
 
+FIT_POOL = 40  # hits refined and reranked by the joint fit (bench/robustness.py: 20 -> 40 gave +0.01-0.02)
+
+
 def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource | None = None,
            fps=None, window_s: float = 0.5, refine_top: int | None = None, suppress_s: float = 1.0,
-           reference: bool = False, plan: SearchPlan | None = None, **plan_kw) -> Matches:
+           fit_beta: float | None = None, fit_pool: int = FIT_POOL, reference: bool = False,
+           plan: SearchPlan | None = None, **plan_kw) -> Matches:
     """Find the clips that contain a 2D pose.
 
     Parameters
@@ -1438,16 +1446,30 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
     suppress_s : float
         One result per clip neighbourhood: hits within this many seconds of a better hit of the
         same clip are dropped.
+    fit_beta : float, optional
+        Joint-fit reranking (:mod:`sketchanim.core.joint_fit`; default
+        ``joint_fit.DEFAULT_BETA``, 0 turns it off): when ``frames`` are given and ``query`` is
+        a :class:`Pose2D` with three or more drawn joints, the refined hits are reordered by
+        ``S_p - fit_beta * joint residual`` and that (clipped to [0, 1]) is their score. At 5 %
+        joint jitter the angle scores of many different poses tie within 0.003; the drawn joint
+        positions tell them apart (pose hit@1 0.63-0.70 -> 0.81-0.85 in bench/robustness.py).
+    fit_pool : int
+        With the fit, at least this many hits are refined (``refine_top`` when larger).
     reference : bool
         Use the numpy reference instead of the kernels (slow; for tests).
     plan, **plan_kw
         The :class:`SearchPlan` (default :data:`DEFAULT_PLAN`) and field overrides.
     """
+    beta = _fit.DEFAULT_BETA if fit_beta is None else float(fit_beta)
+    fit = (beta > 0 and frames is not None and isinstance(query, Pose2D)
+           and int(query.present[_fit.FIT_INDEX].sum()) >= 3)
     q = _as_query(query)
     p = _plan(plan, plan_kw)
     cands = (score_all_reference if reference else score_all)(index, q, p)
     ids = cands.snapshot
     n_pick = top_k if frames is None else (refine_top or 2 * top_k)
+    if fit:
+        n_pick = max(n_pick, int(fit_pool), top_k)
     pick = suppress(index.clip_ids[ids], index.times[ids], np.arange(len(ids)), n_pick, suppress_s)
     snap = ids[pick]
     clip = index.clip_ids[snap].copy()
@@ -1456,10 +1478,11 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
     score, az, el, sw = cands.score[pick].copy(), cands.az[pick].copy(), cands.el[pick].copy(), cands.swap[pick].copy()
     if frames is not None and len(snap):
         # every candidate's window of full-rate frames, searched in one kernel call
-        spans, vecs = [], []
+        spans, vecs, clip_pos = [], [], []
         for j in range(len(snap)):
             rate = _clip_fps(index, clip[j], fps)
             pos = np.asarray(frames(int(clip[j])))
+            clip_pos.append(pos)
             half = max(1, int(round(window_s * rate)))
             lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
             if hi > lo:
@@ -1483,6 +1506,10 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
                     frame[j], score[j], az[j], el[j], sw[j] = lo + b, s2[b], a_all[k], e_all[k], w_all[k]
                     time[j] = (lo + b) / rate
                 start += hi - lo
+        if fit:
+            body = np.stack([clip_pos[j][frame[j]] for j in range(len(snap))])
+            resid = _fit.residuals(query.points, query.present, body, az, el, bool(query.lr_known))
+            score = np.clip(_fit.rerank_scores(score, resid, beta), 0.0, 1.0)
         order = np.lexsort((frame, clip, -score))
         keep = suppress(clip, time, order, top_k, suppress_s)
         snap, clip, frame, time = snap[keep], clip[keep], frame[keep], time[keep]

@@ -114,6 +114,37 @@ def test_frame_refinement_reports_the_full_rate_frame():
     assert refined.time[0] == pytest.approx(42 / 30.0)
 
 
+def test_joint_fit_reorders_refined_hits_and_is_their_score():
+    from sketchanim.core import joint_fit
+
+    pos = random_poses(3000, seed=4)
+    keep = np.arange(0, 3000, 4)
+    clip, frame = np.arange(3000) // 50, np.arange(3000) % 50
+    index = M.SnapshotIndex.build(pos[keep], clip[keep], frame[keep], fps=30.0)
+    frames = lambda c: pos[c * 50:(c + 1) * 50]  # noqa: E731
+    rng = np.random.default_rng(8)
+    target = 1242
+    p0 = sketch(pos[target], 45, 10)
+    p = from_points(p0.points + rng.uniform(-6, 6, p0.points.shape))  # ~2 % of the figure's size
+    angle = M.search(index, p, 8, frames=frames, fps=30.0, fit_beta=0)
+    fitted = M.search(index, p, 8, frames=frames, fps=30.0)
+    # without the fit the scores are S_p; with it S_p - beta x residual, sorted, in [0, 1]
+    assert np.all(np.diff(fitted.score) <= 0) and np.all((fitted.score >= 0) & (fitted.score <= 1))
+    body = np.stack([frames(c)[f] for c, f in zip(fitted.clip_id, fitted.frame)])
+    resid = joint_fit.residuals(p.points, p.present, body, np.radians(fitted.azimuth_deg),
+                                np.radians(fitted.elevation_deg))
+    assert np.all(resid > 0) and np.all(fitted.score < 1.0)
+    assert fitted.clip_id[0] == 24 and abs(int(fitted.frame[0]) - 42) <= 3  # the jittered pose, nearly
+    # the fit only reorders the angle search's hits and lowers their scores
+    for c, f, s in zip(fitted.clip_id, fitted.frame, fitted.score):
+        same = (angle.clip_id == c) & (angle.frame == f)
+        if same.any():
+            assert s <= angle.score[same][0] + 1e-9
+    # a query that is not a Pose2D (a prepared Query) has no joints to fit: plain S_p order
+    q = M.search(index, M.prepare_query(p), 8, frames=frames, fps=30.0)
+    np.testing.assert_array_equal(q.score, angle.score)
+
+
 def test_staged_search_keeps_the_exhaustive_top(db):
     pos, index = db
     rng = np.random.default_rng(5)
