@@ -223,10 +223,12 @@ def _auto_threads(n_snapshots: int, n_cores: int) -> int:
         again = _runnable_elsewhere()
         busy = busy if again is None else min(busy, again)
     if busy is None:
-        return max(1, n_cores - 1)  # keep a core for the window's event loop
+        return n_cores
     # The kernels split their rows evenly between threads up front, so a thread that shares a
-    # busy core holds the whole query back: use the cores nothing else wants right now.
-    return max(1, min(n_cores, n_cores - busy))
+    # busy core holds the whole query back: leave out the cores other work wants right now, but
+    # one other runnable thread is tolerated (the window's event loop, which mostly waits while a
+    # query runs: on the quiet 2-core machine 2 threads answered in 89 ms, 1 thread in 127 ms).
+    return max(1, min(n_cores, n_cores - (busy - 1)))
 
 
 def _set_threads(n: int, explicit: bool) -> int:
@@ -525,9 +527,9 @@ class Library:
         threads : int, optional
             numba threads for this query in the calling thread. Default: one thread below
             :data:`PARALLEL_MIN_SNAPSHOTS` snapshots (launching a parallel kernel costs more than
-            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), else the
-            cores that no other thread wants at the moment of the query (Linux: the running
-            count of ``/proc/loadavg``; elsewhere all cores but one). The kernels split their
+            it saves on small work, up to 15 ms per launch on a loaded 2-core machine), else all
+            cores less those that other threads beyond one want at the moment of the query
+            (Linux: the running count of ``/proc/loadavg``; elsewhere all cores). The kernels split their
             work evenly between threads, so one thread on a busy core holds the whole query up:
             on the 2-core machine at load 4.7, 1 thread took 64 ms where 2 took 129 ms (bare
             ``match.search`` on 200k snapshots). The window stops its preview renders while a

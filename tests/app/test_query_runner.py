@@ -202,9 +202,11 @@ def test_query_threads_follow_the_free_cores(monkeypatch):
     monkeypatch.setattr(library, "_runnable_elsewhere", lambda: 0)
     assert library._auto_threads(200_000, 2) == 2  # a quiet machine: both cores
     assert library._auto_threads(10_000, 2) == 1  # small work: never parallel
-    monkeypatch.setattr(library, "_runnable_elsewhere", lambda: 1)
+    monkeypatch.setattr(library, "_runnable_elsewhere", lambda: 1)  # the event loop passing: tolerated
+    assert library._auto_threads(200_000, 2) == 2 and library._auto_threads(200_000, 8) == 8
+    monkeypatch.setattr(library, "_runnable_elsewhere", lambda: 2)
     assert library._auto_threads(200_000, 2) == 1 and library._auto_threads(200_000, 8) == 7
     monkeypatch.setattr(library, "_runnable_elsewhere", lambda: 12)
     assert library._auto_threads(200_000, 8) == 1
-    monkeypatch.setattr(library, "_runnable_elsewhere", lambda: None)  # no /proc: keep a core for the UI
-    assert library._auto_threads(200_000, 2) == 1 and library._auto_threads(200_000, 8) == 7
+    monkeypatch.setattr(library, "_runnable_elsewhere", lambda: None)  # no /proc: all cores
+    assert library._auto_threads(200_000, 2) == 2 and library._auto_threads(200_000, 8) == 8
