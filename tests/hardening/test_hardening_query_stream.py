@@ -11,6 +11,7 @@ test_hardening_load.py's; here a long stream that is half bad lines.
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import random
@@ -165,7 +166,8 @@ def test_fuzzed_pose_lines_each_get_one_answer(starter_db, tmp_path):
         if "error" not in a:
             assert len(a["results"]) == 1 and 0.0 <= a["results"][0]["score"] <= 1.0
     assert proc.returncode == (1 if errors else 0)
-    assert 50 < len(errors) < len(out)  # the mutations reach both outcomes
+    kinds = collections.Counter(a["error"].split(": ", 2)[-1][:60] for a in errors)
+    assert 50 < len(errors) < len(out), kinds.most_common(8)  # the mutations reach both outcomes
     print(f"\n--poses fuzz: {len(out)} lines, {len(errors)} refused, {len(out) - len(errors)} answered")
 
 
