@@ -283,7 +283,7 @@ def json_mutate(doc, ops) -> bytes:
             if k < len(HOSTILE_VALUES):
                 doc = json_replace(doc, path, HOSTILE_VALUES[k])
             elif k == len(HOSTILE_VALUES) and path:
-                parent = json_replace(doc, (), doc)
+                parent = json.loads(json.dumps(doc))  # a copy: the caller's document (often a module constant) stays whole
                 node = parent
                 for key in path[:-1]:
                     node = node[key]
