@@ -10,9 +10,10 @@ import pytest
 pytest.importorskip("pytestqt")
 
 from PyQt6.QtCore import QEvent, QPoint, QPointF, Qt  # noqa: E402
-from PyQt6.QtGui import QColor, QImage, QInputDevice, QMouseEvent, QPointingDevice, QTabletEvent  # noqa: E402
+from PyQt6.QtGui import QColor, QImage, QInputDevice, QMouseEvent, QPointingDevice  # noqa: E402
 from PyQt6.QtWidgets import QApplication  # noqa: E402
 
+from _pen import stylus_device, tablet  # noqa: E402  (tests/app is on sys.path)
 from sketchanim.app.canvas import (  # noqa: E402
     JOINT_COLOUR,
     SLOT_COLOURS,
@@ -49,10 +50,7 @@ def densify(poly, step=6.0):
 
 @pytest.fixture
 def stylus():
-    caps = (QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
-            | QInputDevice.Capability.XTilt | QInputDevice.Capability.YTilt)
-    return QPointingDevice("test pen", 4242, QInputDevice.DeviceType.Stylus,
-                           QPointingDevice.PointerType.Pen, caps, 1, 3)
+    return stylus_device(4242)
 
 
 @pytest.fixture
@@ -66,15 +64,6 @@ def canvas(qtbot):
     c.clock = lambda: 1000.0 + 0.008 * next(ticks)  # synthetic events carry no timestamps
     assert c.model.canvas_size == (W, H)
     return c
-
-
-def tablet(widget, kind, dev, xy, pressure, tilt=(0.0, 0.0)):
-    buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else LEFT
-    p = QPointF(float(xy[0]), float(xy[1]))
-    ev = QTabletEvent(kind, dev, p, QPointF(widget.mapToGlobal(p)), float(pressure), float(tilt[0]),
-                      float(tilt[1]), 0.0, 0.0, 0.0, NO_MOD, LEFT, buttons)
-    QApplication.sendEvent(widget, ev)
-    return ev
 
 
 def tablet_stroke(widget, dev, pts, pressures=None, tilts=None):

@@ -21,16 +21,13 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from PyQt6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
-from PyQt6.QtGui import QInputDevice, QPointingDevice, QTabletEvent  # noqa: E402
-from PyQt6.QtWidgets import QApplication  # noqa: E402
+from PyQt6.QtCore import QSettings, Qt  # noqa: E402
 
+from _pen import draw_stroke, stylus_device  # noqa: E402  (tests/app is on sys.path)
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
 TARGET = "backflip.amc"  # the clip the sketch is drawn from
 TARGET_FRAME = 120
-NO_MOD = Qt.KeyboardModifier.NoModifier
-LEFT = Qt.MouseButton.LeftButton
 
 
 @pytest.fixture
@@ -40,10 +37,7 @@ def settings(tmp_path):
 
 @pytest.fixture
 def stylus():
-    caps = (QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
-            | QInputDevice.Capability.XTilt | QInputDevice.Capability.YTilt)
-    return QPointingDevice("test pen", 4343, QInputDevice.DeviceType.Stylus,
-                           QPointingDevice.PointerType.Pen, caps, 1, 3)
+    return stylus_device()
 
 
 def make_window(qtbot, library, settings, choice=None):
@@ -70,21 +64,6 @@ def window(qtbot, mocap_db, data_dir, settings):
     w = make_window(qtbot, lib, settings)
     yield w
     w.close()
-
-
-def tablet(widget, kind, dev, xy, pressure):
-    buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else LEFT
-    p = QPointF(float(xy[0]), float(xy[1]))
-    ev = QTabletEvent(kind, dev, p, QPointF(widget.mapToGlobal(p)), float(pressure), 0.0, 0.0, 0.0, 0.0, 0.0,
-                      NO_MOD, LEFT, buttons)
-    QApplication.sendEvent(widget, ev)
-
-
-def draw_stroke(widget, dev, pts) -> None:
-    tablet(widget, QEvent.Type.TabletPress, dev, pts[0, :2], pts[0, 3])
-    for p in pts[1:-1]:
-        tablet(widget, QEvent.Type.TabletMove, dev, p[:2], p[3])
-    tablet(widget, QEvent.Type.TabletRelease, dev, pts[-1, :2], pts[-1, 3])
 
 
 def sketch_of(world_pose: np.ndarray, width: int, height: int, seed: int = 3):

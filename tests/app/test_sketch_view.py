@@ -19,16 +19,15 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from PyQt6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
-from PyQt6.QtGui import QImage, QInputDevice, QPainter, QPointingDevice, QTabletEvent  # noqa: E402
-from PyQt6.QtWidgets import QApplication  # noqa: E402
+from PyQt6.QtCore import QSettings, Qt  # noqa: E402
+from PyQt6.QtGui import QImage, QPainter  # noqa: E402
 
+from _pen import draw_stroke, stylus_device  # noqa: E402  (tests/app is on sys.path)
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
 TARGET = "backflip.amc"
 TARGET_FRAME = 120
 SKETCH_AZ_OFFSET = -30.0  # the sketch is seen from 30 deg right of the figure's front
-NO_MOD = Qt.KeyboardModifier.NoModifier
 LEFT = Qt.MouseButton.LeftButton
 
 
@@ -52,23 +51,8 @@ def window(qtbot, mocap_db, tmp_path, monkeypatch):
     w.close()
 
 
-def _tablet(widget, kind, dev, xy, pressure):
-    buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else LEFT
-    p = QPointF(float(xy[0]), float(xy[1]))
-    ev = QTabletEvent(kind, dev, p, QPointF(widget.mapToGlobal(p)), float(pressure), 0.0, 0.0, 0.0, 0.0, 0.0,
-                      NO_MOD, LEFT, buttons)
-    QApplication.sendEvent(widget, ev)
-
-
 def _draw(widget, pts) -> None:
-    caps = (QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
-            | QInputDevice.Capability.XTilt | QInputDevice.Capability.YTilt)
-    dev = QPointingDevice("test pen", 4343, QInputDevice.DeviceType.Stylus,
-                          QPointingDevice.PointerType.Pen, caps, 1, 3)
-    _tablet(widget, QEvent.Type.TabletPress, dev, pts[0, :2], pts[0, 3])
-    for p in pts[1:-1]:
-        _tablet(widget, QEvent.Type.TabletMove, dev, p[:2], p[3])
-    _tablet(widget, QEvent.Type.TabletRelease, dev, pts[-1, :2], pts[-1, 3])
+    draw_stroke(widget, stylus_device(), pts)
 
 
 def _wrap(deg: float) -> float:
