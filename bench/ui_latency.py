@@ -108,13 +108,29 @@ def build_library(path: Path, data: Path, target: int, thresholds: float, jobs: 
 
 
 def wait(app, cond, timeout=30.0) -> bool:
-    end = time.perf_counter() + timeout
-    while time.perf_counter() < end:
-        app.processEvents()
-        if cond():
-            return True
-        time.sleep(0.0005)
-    return False
+    """Run the window's event loop until ``cond()`` holds (checked every 5 ms) or ``timeout`` s.
+
+    The loop sleeps between events, as it does for a person: a polling loop that spins on
+    ``processEvents`` keeps a core busy and takes the GIL thousands of times a second, which
+    slowed the 2-thread query it was timing by about a quarter. The latency itself is the
+    window's own measurement (pen-up to the first render of the answer), not this loop's.
+    """
+    from PyQt6.QtCore import QEventLoop, QTimer
+
+    if cond():
+        return True
+    loop = QEventLoop()
+    poll, deadline = QTimer(), QTimer()
+    poll.setInterval(5)
+    poll.timeout.connect(lambda: loop.quit() if cond() else None)
+    deadline.setSingleShot(True)
+    deadline.timeout.connect(loop.quit)
+    poll.start()
+    deadline.start(int(timeout * 1000))
+    loop.exec()
+    poll.stop()
+    deadline.stop()
+    return bool(cond())
 
 
 def main(argv=None) -> int:
