@@ -20,6 +20,8 @@ pytest.importorskip("pytestqt")
 
 from PyQt6.QtCore import QSettings, Qt  # noqa: E402
 
+from _window import show_window  # noqa: E402  (tests/app is on sys.path)
+
 _n = itertools.count()
 
 
@@ -28,12 +30,7 @@ def open_window(qtbot, mocap_db, tmp_path):
     from sketchanim.storage.library import Library
 
     settings = QSettings(str(tmp_path / f"settings{next(_n)}.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(Library(mocap_db), settings=settings)
-    w.show_error_dialogs = False
-    qtbot.addWidget(w)
-    w.resize(1500, 1000)
-    w.show()
-    qtbot.waitExposed(w)
+    w = show_window(qtbot, MainWindow(Library(mocap_db), settings=settings))
     w.docks["forensic"].raise_()
     return w
 

@@ -12,7 +12,6 @@ Runs on Qt's offscreen platform: every 3D view renders off screen (EGL), no Xvfb
 
 from __future__ import annotations
 
-import itertools
 import json
 import logging
 
@@ -24,6 +23,7 @@ pytest.importorskip("pytestqt")
 from PyQt6.QtCore import QSettings, Qt  # noqa: E402
 
 from _pen import draw_stroke, stylus_device  # noqa: E402  (tests/app is on sys.path)
+from _window import show_window  # noqa: E402
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
 TARGET = "backflip.amc"  # the clip the sketch is drawn from
@@ -43,15 +43,7 @@ def stylus():
 def make_window(qtbot, library, settings, choice=None):
     from sketchanim.app.main_window import MainWindow
 
-    w = MainWindow(library, choice=choice, settings=settings)
-    w.show_error_dialogs = False
-    qtbot.addWidget(w)
-    w.resize(1500, 1000)
-    w.show()
-    qtbot.waitExposed(w)
-    ticks = itertools.count()
-    w.canvas.clock = lambda: 1000.0 + 0.008 * next(ticks)  # synthetic events carry no timestamps
-    return w
+    return show_window(qtbot, MainWindow(library, choice=choice, settings=settings), synthetic_clock=True)
 
 
 @pytest.fixture

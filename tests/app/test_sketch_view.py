@@ -10,7 +10,6 @@ Screenshot: tests/screenshots/forensic_sketch_view.png (the sketch, left; the sk
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 
@@ -23,6 +22,7 @@ from PyQt6.QtCore import QSettings, Qt  # noqa: E402
 from PyQt6.QtGui import QImage, QPainter  # noqa: E402
 
 from _pen import draw_stroke, stylus_device  # noqa: E402  (tests/app is on sys.path)
+from _window import show_window  # noqa: E402
 from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # noqa: E402
 
 TARGET = "backflip.amc"
@@ -39,14 +39,7 @@ def window(qtbot, mocap_db, tmp_path, monkeypatch):
     monkeypatch.setenv("SKETCHANIM_DATA_DIR", str(tmp_path / "data"))
     monkeypatch.setenv("SKETCHANIM_DB", str(tmp_path / "user" / "library.sqlite"))
     settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(Library(mocap_db), settings=settings)
-    w.show_error_dialogs = False
-    qtbot.addWidget(w)
-    w.resize(1500, 1000)
-    w.show()
-    qtbot.waitExposed(w)
-    ticks = itertools.count()
-    w.canvas.clock = lambda: 1000.0 + 0.008 * next(ticks)  # synthetic events carry no timestamps
+    w = show_window(qtbot, MainWindow(Library(mocap_db), settings=settings), synthetic_clock=True)
     yield w
     w.close()
 

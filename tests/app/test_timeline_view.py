@@ -21,6 +21,8 @@ pytest.importorskip("pytestqt")
 from PyQt6.QtCore import QPoint, QSettings, Qt  # noqa: E402
 from PyQt6.QtGui import QColor  # noqa: E402
 
+from _window import show_window  # noqa: E402  (tests/app is on sys.path)
+
 LEFT = Qt.MouseButton.LeftButton
 NO_MOD = Qt.KeyboardModifier.NoModifier
 
@@ -30,12 +32,7 @@ def open_window(qtbot, mocap_db, tmp_path, **kw):
     from sketchanim.storage.library import Library
 
     settings = QSettings(str(tmp_path / f"settings{next(_n)}.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(Library(mocap_db), settings=settings, **kw)
-    w.show_error_dialogs = False
-    qtbot.addWidget(w)
-    w.resize(1500, 1000)
-    w.show()
-    qtbot.waitExposed(w)
+    w = show_window(qtbot, MainWindow(Library(mocap_db), settings=settings, **kw))
     w.docks["animation"].hide()  # the whole bottom row for the timeline: more pixels per frame
     w.docks["results"].hide()
     w.docks["pose"].hide()
