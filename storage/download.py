@@ -27,7 +27,6 @@ Everything here uses the standard library (``urllib.request``) and tqdm for prog
 from __future__ import annotations
 
 import errno
-import hashlib
 import http.client
 import json
 import os
@@ -45,6 +44,8 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path, PurePosixPath
 from typing import Callable
+
+from .filehash import file_sha256
 
 CMU_URL = "http://mocap.cs.cmu.edu/allasfamc.zip"
 CMU_ARCHIVE = "allasfamc.zip"
@@ -519,14 +520,6 @@ class ArchiveCheck:
         }
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def verify_archive(path: str | os.PathLike, *, sha256: str | None = None,
                    limits: ExtractLimits = ExtractLimits()) -> ArchiveCheck:
     """Check that ``path`` is an intact zip of ASF/AMC files and return its :class:`ArchiveCheck`.
@@ -569,7 +562,7 @@ def verify_archive(path: str | os.PathLike, *, sha256: str | None = None,
                 "not an ASF/AMC motion-capture collection"
             )
         uncompressed = sum(i.file_size for i in files)
-    digest = _sha256(path)
+    digest = file_sha256(path)
     if sha256 is not None and digest != sha256.strip().lower():
         raise ArchiveError(f"{path}: sha256 is {digest}, expected {sha256.strip().lower()}")
     return ArchiveCheck(path, path.stat().st_size, digest, len(files), n_asf, n_amc, uncompressed)

@@ -11,7 +11,6 @@ loader), and a lone ``.asf`` is a skeleton, not a clip.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import multiprocessing
 import os
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
+from .filehash import file_sha256  # noqa: F401  (also importer.file_sha256 for its callers)
 
 CLIP_SUFFIXES = (".bvh", ".amc")
 SKELETON_SUFFIXES = (".asf",)
@@ -166,15 +166,6 @@ def discover(paths: Iterable[str | os.PathLike]) -> tuple[list[ImportItem], list
         else:
             add(p, str(raw))
     return items, notes
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def licence_for(path: str, mapping: dict | None = None, asf_path: str | None = None) -> str | None:

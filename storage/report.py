@@ -43,7 +43,6 @@ Public API (Qt-free; the window can call every one)::
 from __future__ import annotations
 
 import base64
-import hashlib
 import html
 import io
 import json
@@ -63,6 +62,7 @@ from sketchanim.core.compose import KINDS, Composed
 from sketchanim.core.skeleton import CANONICAL_NAMES, CANONICAL_PARENTS
 from sketchanim.core.timeline import Timeline, plays_retrieved
 
+from .filehash import file_sha256
 from .jsonvalues import json_default
 
 __all__ = [
@@ -130,14 +130,6 @@ class Report:
 
 
 # ----------------------------------------------------------------------------- pieces
-
-
-def _sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def collapse_ranges(per_frame: Sequence[Mapping]) -> list[dict]:
@@ -580,7 +572,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     per_frame = doc["per_frame"]
     _annotate_per_frame(per_frame, composed)
     doc["input"] = {"path": str(src.resolve()), "kind": "project" if is_project else "sequence",
-                    "sha256": _sha256_file(src)}
+                    "sha256": file_sha256(src)}
     cal = calibration_of(settings) if project is not None else None
     from sketchanim.core.calibrate import STATURE_DEFINITION
     from sketchanim.core.snapshots import stature
@@ -606,7 +598,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                 export(out, composed, units=units)
             except ExportError as exc:
                 raise ReportError(str(exc)) from None
-            sha = _sha256_file(out)
+            sha = file_sha256(out)
             size_b = out.stat().st_size
         cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units)
         doc["export"] = {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
@@ -661,10 +653,10 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     except SceneError as exc:
         raise ReportError(f"{src}: {exc}") from None
     doc["scene_files"] = ([{"path": str(m.path), "sha256": m.sha256,
-                            "sha256_now": _sha256_file(m.path) if m.path.is_file() else None, "kind": "mesh"}
+                            "sha256_now": file_sha256(m.path) if m.path.is_file() else None, "kind": "mesh"}
                            for m in scene.meshes] +
                           [{"path": str(i.path), "sha256": i.sha256,
-                            "sha256_now": _sha256_file(i.path) if i.path.is_file() else None, "kind": "image"}
+                            "sha256_now": file_sha256(i.path) if i.path.is_file() else None, "kind": "image"}
                            for i in scene.images])
 
     # The audit log.

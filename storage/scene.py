@@ -41,7 +41,6 @@ scale``: after calibrating, every placed block stands at its stated position (to
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -52,6 +51,7 @@ import numpy as np
 from sketchanim.core import quat
 from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate, root_scale
 from sketchanim.core.compose import Composed, compose
+from .filehash import file_sha256
 
 __all__ = [
     "SceneError",
@@ -80,15 +80,6 @@ __all__ = [
 
 class SceneError(ValueError):
     """A scene file or value that cannot be used (names the file or the field)."""
-
-
-def file_sha256(path) -> str:
-    """sha256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _vec(v, n: int, what: str) -> tuple[float, ...]:
