@@ -196,6 +196,17 @@ def build_database(path: Path, folders, jobs: int = 2) -> None:
     os.replace(tmp, path)
 
 
+def search_takes(index, pose, top_k, search_kw, full, fps):
+    """match.search on an index over the takes ``full`` (refined on their frames at rates ``fps``);
+    returns (take, frame, score, azimuth_deg, elevation_deg, swap) arrays, as every pipeline's query."""
+    kw = dict(search_kw)
+    kw.setdefault("frames", lambda k: full[k])
+    kw.setdefault("fps", lambda k: fps[k])
+    res = M.search(index, pose, top_k, **kw)
+    return (res.clip_id.astype(np.int64), res.frame.astype(np.int64), res.score, res.azimuth_deg,
+            res.elevation_deg, res.swap.astype(np.int64))
+
+
 class LibraryPipeline:
     """Queries through :meth:`sketchanim.storage.library.Library.query`."""
 
@@ -225,12 +236,7 @@ class LibraryPipeline:
 
     def query(self, pose, top_k):
         if getattr(self, "dense", None) is not None:
-            kw = dict(self.search_kw)
-            kw.setdefault("frames", lambda k: self.full[k])
-            kw.setdefault("fps", lambda k: self.fps[k])
-            res = M.search(self.dense, pose, top_k, **kw)
-            return (res.clip_id.astype(np.int64), res.frame.astype(np.int64), res.score, res.azimuth_deg,
-                    res.elevation_deg, res.swap.astype(np.int64))
+            return search_takes(self.dense, pose, top_k, self.search_kw, self.full, self.fps)
         out = self.lib.query(pose, top_k=top_k, **self.search_kw)
         r = out.results
         return (np.array([self.pos_of[x.clip_id] for x in r], np.int64), np.array([x.frame for x in r], np.int64),
@@ -255,12 +261,7 @@ class DevPipeline:
                          f"snapshots (every {step}th frame); match.search with {search_kw or 'its defaults'}")
 
     def query(self, pose, top_k):
-        kw = dict(self.search_kw)
-        kw.setdefault("frames", lambda k: self.full[k])
-        kw.setdefault("fps", lambda k: self.fps[k])
-        res = M.search(self.index, pose, top_k, **kw)
-        return (res.clip_id.astype(np.int64), res.frame.astype(np.int64), res.score, res.azimuth_deg,
-                res.elevation_deg, res.swap.astype(np.int64))
+        return search_takes(self.index, pose, top_k, self.search_kw, self.full, self.fps)
 
 
 # --------------------------------------------------------------------------- main
