@@ -774,16 +774,8 @@ class MainWindow(QMainWindow):
             scene, calibration = None, None
         kept = {k: v for k, v in st.items() if k not in ("scene", "calibration", "measurements", "audit_anchor",
                                                           "animation", "top_k")}
-        self._loading = True
-        try:
-            if project.sketches:
-                self.sketch.load_dict(project.sketches[0])
-            else:
-                self.sketch.clear()
-            self.sequence.reset(history)
-            self._set_context(calibration, scene, list(st.get("measurements") or []), kept)
-        finally:
-            self._loading = False
+        self._show_project(project, history,
+                           lambda: self._set_context(calibration, scene, list(st.get("measurements") or []), kept))
         verification = self.audit.open(path, st.get("audit_anchor"))
         self._opened_anchor = st.get("audit_anchor")
         cam = project.settings.get("animation") if isinstance(project.settings, dict) else None
@@ -824,6 +816,21 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(msg, 5000)
         return project
 
+    def _show_project(self, project, history, then=None) -> None:
+        """Put an opened project's first sketch and its timeline ``history`` in the window (and
+        run ``then``, e.g. restoring its forensic context) without marking it edited."""
+        self._loading = True
+        try:
+            if project.sketches:
+                self.sketch.load_dict(project.sketches[0])
+            else:
+                self.sketch.clear()
+            self.sequence.reset(history)
+            if then is not None:
+                then()
+        finally:
+            self._loading = False
+
     def recover_untitled(self) -> Path | None:
         """Open the newest autosave of a never-saved project (from the recovery folder) as an
         untitled project with unsaved changes; returns the autosave's path (None when none)."""
@@ -834,16 +841,8 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("No unsaved project to recover", 5000)
             return None
         project = load_project(found[0])
-        self._loading = True
-        try:
-            if project.sketches:
-                self.sketch.load_dict(project.sketches[0])
-            else:
-                self.sketch.clear()
-            self.sequence.reset(project.history(str(found[0])) if project.edits
-                                else RecordingHistory(project.timeline(str(found[0]))))
-        finally:
-            self._loading = False
+        self._show_project(project, project.history(str(found[0])) if project.edits
+                           else RecordingHistory(project.timeline(str(found[0]))))
         self.project_path = None
         self.autosaver = Autosaver(self.project_snapshot, None, interval_s=self.autosaver.interval_s)
         self.autosaver.mark_dirty()
