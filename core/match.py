@@ -40,29 +40,14 @@ from numba import njit, prange
 
 from . import camera as cam
 from . import joint_fit as _fit
+from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _diff, _f32  # noqa: F401 (CODE_UNIT re-exported)
+from ._kernel_ops import (_I_BSW, _I_BVIEW, _I_SW, _I_VIEWS, _R_AZ, _R_BAZ, _R_BCS, _R_BEL, _R_BERR, _R_BEST,
+                          _R_CUR, _R_EL, _R_ERR, _R_VIEWS)
+from ._unrolled_eval import coded_view as _coded_view, step_azimuth as _step_azimuth, step_elevation as _step_elevation
+from ._unrolled_eval import eval_current as _eval_current
+from .bone_table import BONE_KINDS, BONE_SLOTS, N_CENTRE, N_LIMB  # noqa: F401  (BONE_KINDS re-exported)
 from .pose2d import Pose2D
 from .skeleton import CANONICAL_INDEX, N_CANONICAL
-
-# ---------------------------------------------------------------------------------------------
-# The bone table: every bone compared, its joints and its importance weight (paper, Fig. 9).
-# Limb bones ("{s}" = l / r) are expanded into a left and a right slot.
-# Weights: the paper's priorities (limb lines and limbs first). Measured with
-# bench/robustness.py at 5 % jitter: doubling the limb lines, doubling the spine, dropping the
-# shoulder/hip bones, adding collar->hand / collar->foot lines, or squared angles all moved pose
-# hit@1 by less than its noise (+-0.03 on 200 queries), so the simple table stays.
-BONE_KINDS: tuple[tuple[str, str, str, str, float], ...] = (
-    # kind,        group,    from,           to,            weight
-    ("spine",      "centre", "pelvis",       "collar",      1.0),
-    ("neck_head",  "centre", "collar",       "head",        0.5),
-    ("upper_arm",  "arm",    "{s}_shoulder", "{s}_elbow",   1.0),
-    ("lower_arm",  "arm",    "{s}_elbow",    "{s}_hand",    1.0),
-    ("arm_line",   "arm",    "{s}_shoulder", "{s}_hand",    1.0),
-    ("shoulder",   "arm",    "collar",       "{s}_shoulder", 0.5),
-    ("thigh",      "leg",    "{s}_hip",      "{s}_knee",    1.0),
-    ("shin",       "leg",    "{s}_knee",     "{s}_foot",    1.0),
-    ("leg_line",   "leg",    "{s}_hip",      "{s}_foot",    1.0),
-    ("hip",        "leg",    "pelvis",       "{s}_hip",     0.5),
-)
 
 # Camera prior: elevations (deg) outside [low, high] are less likely (animators draw from about
 # eye level or a little above; from below and straight above are rare). The penalty on the
@@ -77,23 +62,6 @@ ELEVATION_PRIOR = (-30.0, 60.0, 0.03)
 RELIABLE_LENGTH = 0.25
 
 
-def _expand_bones():
-    centre = [k for k in BONE_KINDS if k[1] == "centre"]
-    arms = [k for k in BONE_KINDS if k[1] == "arm"]
-    legs = [k for k in BONE_KINDS if k[1] == "leg"]
-    if len(arms) != len(legs):
-        raise AssertionError("the kernel pairs arm and leg slots: keep as many arm as leg bones")
-    slots = []
-    for kind, _, a, b, w in centre:
-        slots.append((kind, a, b, w))
-    for group in (arms, legs):
-        for s in ("l", "r"):
-            for kind, _, a, b, w in group:
-                slots.append((f"{s}_{kind}", a.format(s=s), b.format(s=s), w))
-    return tuple(slots), len(centre), len(arms)
-
-
-BONE_SLOTS, N_CENTRE, N_LIMB = _expand_bones()
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
 BONE_FROM = np.array([CANONICAL_INDEX[s[1]] for s in BONE_SLOTS], np.int64)
@@ -102,26 +70,12 @@ BONE_WEIGHT = np.array([s[3] for s in BONE_SLOTS], np.float64)
 
 SWAP_NAMES: tuple[str, ...] = ("none", "arms", "legs", "both")
 
-LANES = 64  # snapshots per lock-step block (LLVM vectorises 16 wide x 4 interleaved: 32 ran the remainder loops)
 _CHUNK = 8  # blocks per parallel task (scratch arrays are allocated once per task)
 # What keeps these loops vectorised (check with inspect_asm: zmm/ymm "ps" instructions):
 # * lane loops run over an UNSIGNED runtime count: numba adds a negative-index wraparound check
 #   to signed indices, and a compile-time trip count gets fully unrolled into scalar code;
 # * error_model="numpy": no ZeroDivisionError branch on every division;
 # * rows are taken as 1D views outside the lane loops; selects instead of branches.
-_JIT = dict(cache=True, fastmath=True, error_model="numpy", nogil=True)  # nogil: the window's search thread never holds up the UI
-
-_f32 = np.float32
-_PI = _f32(math.pi)
-_HALF_PI = _f32(math.pi / 2)
-_TINY = _f32(1e-30)
-_INF = _f32(np.inf)
-_TWO_PI = _f32(2 * math.pi)
-_ZERO = _f32(0.0)
-_ONE = _f32(1.0)
-# atan(t) on [0, 1], Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad
-_A1, _A3, _A5, _A7, _A9 = (_f32(0.9998660), _f32(-0.3302995), _f32(0.1801410),
-                           _f32(-0.0851330), _f32(0.0208351))
 
 
 class MatchError(ValueError):
@@ -316,28 +270,6 @@ def _as_query(q) -> Query:
 # numba kernels
 
 
-@njit(inline="always", **_JIT)
-def _atan2(y, x):
-    """atan2(y, x) in [-pi, pi] with a polynomial, branch-free (float32, |error| <= 1e-5 rad)."""
-    ax = abs(x)
-    ay = abs(y)
-    mx = max(ax, ay)
-    mn = min(ax, ay)
-    t = mn / (mx + _TINY)
-    t2 = t * t
-    p = t * (_A1 + t2 * (_A3 + t2 * (_A5 + t2 * (_A7 + t2 * _A9))))
-    p = _HALF_PI - p if ay > ax else p
-    p = _PI - p if x < _ZERO else p
-    return -p if y < _ZERO else p
-
-
-@njit(inline="always", **_JIT)
-def _diff(a, b):
-    """|a - b| wrapped to [0, pi] for angles a, b in [-pi, pi]."""
-    d = abs(a - b)
-    return _TWO_PI - d if d > _PI else d
-
-
 @njit(**_JIT)
 def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
     """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
@@ -425,9 +357,6 @@ def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
 # pass cost about as much as one full camera evaluation. Views opposite each other (and the
 # two poles) see mirror images, so 7 tables serve the 14 cube views.
 
-CODE_UNIT = 2.0 * math.pi / 256.0  # radians per angle code
-_CODE_SCALE = _f32(256.0 / (2.0 * math.pi))
-_CODE_UNIT32 = _f32(CODE_UNIT)
 
 
 def _image_matrix(az: float, el: float) -> np.ndarray:
@@ -474,13 +403,6 @@ def _view_tables_cached(name: str):
     return view_tables(name)
 
 
-@njit(inline="always", **_JIT)
-def _code(a):
-    """Angle (radians, [-pi, pi]) -> code in [-128, 127] (wrapped)."""
-    c = np.int32(math.floor(a * _CODE_SCALE + _f32(0.5)))
-    return ((c + 128) & 255) - 128
-
-
 @njit(parallel=True, **_JIT)
 def _code_kernel(V, ca, sa, ce, se, T):
     """Angle codes ``T`` [n_blocks, n_tables, N_BONES, LANES] int8 of the blocked bone vectors
@@ -514,297 +436,45 @@ def angle_codes(vectors: np.ndarray, name: str) -> np.ndarray:
     return T
 
 
-@njit(inline="always", **_JIT)
-def _cdiff(c, s):
-    """|c - s| of two angle codes (float32, c in [-128, 128), s in [-128, 128)) wrapped to [0, 128]."""
-    d = abs(c - s)
-    return _f32(256.0) - d if d > _f32(128.0) else d
-
-
-@njit(inline="always", **_JIT)
-def _cmap(code, sg, of):
-    """Code of a start view from its table's code: ``sg * code + of`` brought back to [-128, 128)."""
-    c = sg * _f32(code) + of
-    return c - _f32(256.0) if c >= _f32(128.0) else c
-
-
 # ---------------------------------------------------------------------------------------------
-# The camera search kernel
-#
-# Every parallel task owns one float32 scratch array ``R`` [rows, LANES] and one int32 ``I``
-# (``_scratch``); the rows named below hold the lane vectors of the search state. Rows are
-# indexed with unsigned constants, never taken as views: a view of an array costs an atomic
-# reference count increment and decrement (NRT), and with two threads these land on the same
-# cache line of the shared bone-vector array.
-
-_R_ACC = 0      # 5 rows: centre sum, straight / crossed arm sums, straight / crossed leg sums
-_R_CUR = 5      # 4 rows: cos az, sin az, cos el, sin el of the current camera
-_R_AZ = 9
-_R_EL = 10
-_R_ERR = 11     # error of the current camera (raw units)
-_R_CAND = 12    # 4 rows: cos/sin of the candidate camera
-_R_CAZ = 16
-_R_CEL = 17
-_R_BERR = 18    # best result over the start views refined
-_R_BAZ = 19
-_R_BEL = 20
-_R_BEST = 21    # selection of the next start view
-_R_BCS = 22     # 4 rows: cos/sin of the best camera over the start views
-_R_CODE = 26    # N_BONES rows: one start view's angle codes as float32
-_R_VIEWS = _R_CODE + N_BONES  # then 2 x nview rows: every start view's error, and with its penalty
-_I_SW = 0       # swap code of the current camera
-_I_BSW = 1
-_I_BVIEW = 2
-_I_VIEWS = 3    # nview rows: swap code of every start view
+# The camera search kernel (its scratch row layout: _kernel_ops)
 
 
 @njit(**_JIT)
 def _scratch(L, nview):
-    """Per-task scratch of the kernel: ``(R float32 [rows, L], I int32 [rows, L])``."""
-    return (np.empty((_R_VIEWS + 2 * nview, L), np.float32),
-            np.empty((_I_VIEWS + nview, L), np.int32))
+    """Per-task scratch of the kernel: flat ``R`` float32 [rows * L] and ``I`` int32 [rows * L]
+    (row layout in :mod:`_kernel_ops`; ``L`` must be ``LANES``, whose offsets are compiled in)."""
+    return (np.empty((_R_VIEWS + 2 * nview) * L, np.float32),
+            np.empty((_I_VIEWS + nview) * L, np.int32))
 
 
-@njit(**_JIT)
-def _eval_rows(V, blk, S, W, P, lr_known, R, I, cam, out_err, out_sw, accept):
-    """Errors of block ``blk`` of ``V`` [n_blocks, N_BONES, 3, L], each lane seen from the camera
-    in rows ``cam .. cam + 3`` of ``R`` (cos az, sin az, cos el, sin el).
-
-    ``accept`` False: the error goes to row ``out_err`` of ``R`` and the swap code to row
-    ``out_sw`` of ``I``. True (``cam`` is then the candidate ``_R_CAND``): a lane takes the
-    candidate camera, its error and swap code where the error is below ``_R_ERR`` (branch-free
-    selects; the same test as ``_accept`` made in a separate pass).
-    """
-    nl = np.uint64(R.shape[1])
-    ub = np.uint64(blk)
-    c0 = np.uint64(cam)
-    c1 = c0 + np.uint64(1)
-    c2 = c0 + np.uint64(2)
-    c3 = c0 + np.uint64(3)
-    a0 = np.uint64(_R_ACC)
-    u0 = np.uint64(0)
-    u1 = np.uint64(1)
-    u2 = np.uint64(2)
-    for k in range(5):
-        kk = np.uint64(_R_ACC + k)
-        for l in range(nl):
-            R[kk, l] = _ZERO
-    for b in range(N_CENTRE):
-        s = S[b]
-        w = W[b]
-        bb = np.uint64(b)
-        for l in range(nl):
-            ct = R[c0, l]
-            st = R[c1, l]
-            X = V[ub, bb, u0, l]
-            Z = V[ub, bb, u2, l]
-            px = X * ct - Z * st
-            py = (X * st + Z * ct) * R[c3, l] - V[ub, bb, u1, l] * R[c2, l]
-            R[a0, l] += w * _diff(_atan2(py, px), s)
-    for g in range(2):
-        base = N_CENTRE + g * 2 * N_LIMB
-        an = np.uint64(_R_ACC + 1 + 2 * g)
-        asw = an + np.uint64(1)
-        for a in range(N_LIMB):
-            bl = base + a
-            br = base + N_LIMB + a
-            sl = S[bl]
-            wl = W[bl]
-            sr = S[br]
-            wr = W[br]
-            ul = np.uint64(bl)
-            ur = np.uint64(br)
-            for l in range(nl):
-                ct = R[c0, l]
-                st = R[c1, l]
-                cp = R[c2, l]
-                sp = R[c3, l]
-                XL = V[ub, ul, u0, l]
-                ZL = V[ub, ul, u2, l]
-                XR = V[ub, ur, u0, l]
-                ZR = V[ub, ur, u2, l]
-                lx = XL * ct - ZL * st
-                ly = (XL * st + ZL * ct) * sp - V[ub, ul, u1, l] * cp
-                rx = XR * ct - ZR * st
-                ry = (XR * st + ZR * ct) * sp - V[ub, ur, u1, l] * cp
-                tl = _atan2(ly, lx)
-                tr = _atan2(ry, rx)
-                R[an, l] += wl * _diff(tl, sl) + wr * _diff(tr, sr)
-                R[asw, l] += wr * _diff(tl, sr) + wl * _diff(tr, sl)
-    plo = P[0]
-    wlo = P[1]
-    phi = P[2]
-    whi = P[3]
-    a1 = np.uint64(_R_ACC + 1)
-    a2 = np.uint64(_R_ACC + 2)
-    a3 = np.uint64(_R_ACC + 3)
-    a4 = np.uint64(_R_ACC + 4)
-    if lr_known:
-        # one assignment: the crossed sums are never chosen
-        for l in range(nl):
-            R[a2, l] = R[a1, l]
-            R[a4, l] = R[a3, l]
-    if accept:
-        re = np.uint64(_R_ERR)
-        isw = np.uint64(_I_SW)
-        k0 = np.uint64(_R_CUR)
-        raz = np.uint64(_R_AZ)
-        rel = np.uint64(_R_EL)
-        caz = np.uint64(_R_CAZ)
-        cel = np.uint64(_R_CEL)
-        for l in range(nl):
-            sp = R[c3, l]
-            prior = wlo * max(_ZERO, plo - sp) + whi * max(_ZERO, sp - phi)
-            f1 = R[a1, l]
-            f2 = R[a2, l]
-            f3 = R[a3, l]
-            f4 = R[a4, l]
-            tot = R[a0, l] + min(f1, f2) + min(f3, f4) + prior
-            tsw = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
-            b = tot < R[re, l]
-            R[re, l] = tot if b else R[re, l]
-            I[isw, l] = tsw if b else I[isw, l]
-            R[k0, l] = R[c0, l] if b else R[k0, l]
-            R[k0 + u1, l] = R[c1, l] if b else R[k0 + u1, l]
-            R[k0 + u2, l] = R[c2, l] if b else R[k0 + u2, l]
-            R[k0 + np.uint64(3), l] = sp if b else R[k0 + np.uint64(3), l]
-            R[raz, l] = R[caz, l] if b else R[raz, l]
-            R[rel, l] = R[cel, l] if b else R[rel, l]
-    else:
-        oe = np.uint64(out_err)
-        ow = np.uint64(out_sw)
-        for l in range(nl):
-            sp = R[c3, l]
-            prior = wlo * max(_ZERO, plo - sp) + whi * max(_ZERO, sp - phi)
-            f1 = R[a1, l]
-            f2 = R[a2, l]
-            f3 = R[a3, l]
-            f4 = R[a4, l]
-            R[oe, l] = R[a0, l] + min(f1, f2) + min(f3, f4) + prior
-            I[ow, l] = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
+_LU = np.uint64(LANES)  # row offsets of the flat scratch (compile-time constants)
+_LU2 = np.uint64(2 * LANES)
+_LU3 = np.uint64(3 * LANES)
 
 
 @njit(**_JIT)
 def _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps):
     """Halving refinement rounds on the current camera rows: per step h try az +- h, then
     el +- h (clamped at the poles), each taken at once where it is better."""
-    nl = np.uint64(R.shape[1])
-    c0 = np.uint64(_R_CAND)
-    c1 = c0 + np.uint64(1)
-    c2 = c0 + np.uint64(2)
-    c3 = c0 + np.uint64(3)
-    k0 = np.uint64(_R_CUR)
-    k1 = k0 + np.uint64(1)
-    k2 = k0 + np.uint64(2)
-    k3 = k0 + np.uint64(3)
-    raz = np.uint64(_R_AZ)
-    rel = np.uint64(_R_EL)
-    caz = np.uint64(_R_CAZ)
-    cel = np.uint64(_R_CEL)
     for r in range(steps.shape[0]):
         h = steps[r]
         ch = _f32(math.cos(h))
         sh = _f32(math.sin(h))
-        for d in range(4):
-            s = sh if d % 2 == 0 else -sh
-            hh = h if d % 2 == 0 else -h
-            if d < 2:
-                # azimuth +- h by angle addition on the current camera
-                for l in range(nl):
-                    ct = R[k0, l]
-                    st = R[k1, l]
-                    R[c0, l] = ct * ch - st * s
-                    R[c1, l] = st * ch + ct * s
-                    R[c2, l] = R[k2, l]
-                    R[c3, l] = R[k3, l]
-                    R[caz, l] = R[raz, l] + hh
-                    R[cel, l] = R[rel, l]
-            else:
-                # elevation +- h, clamped to the poles
-                for l in range(nl):
-                    e2 = R[rel, l] + hh
-                    up = e2 > _HALF_PI
-                    dn = e2 < -_HALF_PI
-                    cp = R[k2, l]
-                    sp = R[k3, l]
-                    c_ = cp * ch - sp * s
-                    s_ = sp * ch + cp * s
-                    R[c0, l] = R[k0, l]
-                    R[c1, l] = R[k1, l]
-                    R[c2, l] = _ZERO if (up or dn) else c_
-                    R[c3, l] = _ONE if up else (-_ONE if dn else s_)
-                    R[cel, l] = _HALF_PI if up else (-_HALF_PI if dn else e2)
-                    R[caz, l] = R[raz, l]
-            _eval_rows(V, blk, S, W, P, lr_known, R, I, np.int64(_R_CAND), np.int64(0), np.int64(0), True)
+        _step_azimuth(V, blk, S, W, P, lr_known, R, I, ch, sh, h)
+        _step_azimuth(V, blk, S, W, P, lr_known, R, I, ch, -sh, -h)
+        _step_elevation(V, blk, S, W, P, lr_known, R, I, ch, sh, h)
+        _step_elevation(V, blk, S, W, P, lr_known, R, I, ch, -sh, -h)
 
 
 @njit(**_JIT)
 def _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I):
     """Errors of every start view of block ``blk`` from its angle codes ``T`` (the view's table
     ``vtab[v]`` mapped by ``vsign, voff``), written to the view rows like projected views:
-    raw error (coded error x ``CODE_UNIT`` + the view's camera prior ``vprior``) and swap code.
-    The codes are converted in a loop of their own first (mixed int8 / float loops stayed scalar)."""
-    nl = np.uint64(R.shape[1])
-    ub = np.uint64(blk)
-    nview = vtab.shape[0]
-    a0 = np.uint64(_R_ACC)
-    a1 = a0 + np.uint64(1)
-    a2 = a0 + np.uint64(2)
-    a3 = a0 + np.uint64(3)
-    a4 = a0 + np.uint64(4)
-    for v in range(nview):
-        tb = np.uint64(vtab[v])
-        sg = _f32(vsign[v])
-        of = _f32(voff[v])
-        for b in range(N_BONES):
-            bb = np.uint64(b)
-            row = np.uint64(_R_CODE + b)
-            for l in range(nl):
-                R[row, l] = _cmap(T[ub, tb, bb, l], sg, of)
-        for k in range(5):
-            kk = np.uint64(_R_ACC + k)
-            for l in range(nl):
-                R[kk, l] = _ZERO
-        for b in range(N_CENTRE):
-            s = S8[b]
-            w = W[b]
-            row = np.uint64(_R_CODE + b)
-            for l in range(nl):
-                R[a0, l] += w * _cdiff(R[row, l], s)
-        for g in range(2):
-            base = N_CENTRE + g * 2 * N_LIMB
-            fn = np.uint64(_R_ACC + 1 + 2 * g)
-            fs = fn + np.uint64(1)
-            for a in range(N_LIMB):
-                bl = base + a
-                br = base + N_LIMB + a
-                sl = S8[bl]
-                sr = S8[br]
-                wl = W[bl]
-                wr = W[br]
-                rl = np.uint64(_R_CODE + bl)
-                rr = np.uint64(_R_CODE + br)
-                for l in range(nl):
-                    cl = R[rl, l]
-                    cr = R[rr, l]
-                    R[fn, l] += wl * _cdiff(cl, sl) + wr * _cdiff(cr, sr)
-                    R[fs, l] += wr * _cdiff(cl, sr) + wl * _cdiff(cr, sl)
-        if lr_known:
-            for l in range(nl):
-                R[a2, l] = R[a1, l]
-                R[a4, l] = R[a3, l]
-        ve = np.uint64(_R_VIEWS + v)
-        vw = np.uint64(_I_VIEWS + v)
-        pr = vprior[v]
-        for l in range(nl):
-            f1 = R[a1, l]
-            f2 = R[a2, l]
-            f3 = R[a3, l]
-            f4 = R[a4, l]
-            e = R[a0, l] + min(f1, f2) + min(f3, f4)
-            sw = (1 if f2 < f1 else 0) + (2 if f4 < f3 else 0)
-            R[ve, l] = e * _CODE_UNIT32 + pr
-            I[vw, l] = sw
+    raw error (coded error x ``CODE_UNIT`` + the view's camera prior ``vprior``) and swap code."""
+    for v in range(vtab.shape[0]):
+        _coded_view(T, blk, np.uint64(vtab[v]), _f32(vsign[v]), _f32(voff[v]), vprior[v], S8, W, lr_known, R, I,
+                    np.uint64((_R_VIEWS + v) * LANES), np.uint64((_I_VIEWS + v) * LANES))
 
 
 @njit(**_JIT)
@@ -813,63 +483,63 @@ def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el
     codes already in the view rows; ``view_pen`` added when choosing, ties to the earlier view)
     over ``steps``; the best result is left in rows ``_R_BERR, _R_BAZ, _R_BEL`` / ``_I_BSW``.
     ``vcs`` [4, nview]: cos az, sin az, cos el, sin el of the views."""
-    nl = np.uint64(R.shape[1])
-    k0 = np.uint64(_R_CUR)
-    k1 = k0 + np.uint64(1)
-    k2 = k0 + np.uint64(2)
-    k3 = k0 + np.uint64(3)
-    raz = np.uint64(_R_AZ)
-    rel = np.uint64(_R_EL)
-    rerr = np.uint64(_R_ERR)
-    rbest = np.uint64(_R_BEST)
-    rberr = np.uint64(_R_BERR)
-    rbaz = np.uint64(_R_BAZ)
-    rbel = np.uint64(_R_BEL)
-    rbcs = np.uint64(_R_BCS)
-    isw = np.uint64(_I_SW)
-    ibsw = np.uint64(_I_BSW)
-    ibv = np.uint64(_I_BVIEW)
+    nl = np.uint64(V.shape[3])
+    k0 = np.uint64(_R_CUR * LANES)
+    raz = np.uint64(_R_AZ * LANES)
+    rel = np.uint64(_R_EL * LANES)
+    rerr = np.uint64(_R_ERR * LANES)
+    rbest = np.uint64(_R_BEST * LANES)
+    rberr = np.uint64(_R_BERR * LANES)
+    rbaz = np.uint64(_R_BAZ * LANES)
+    rbel = np.uint64(_R_BEL * LANES)
+    rbcs = np.uint64(_R_BCS * LANES)
+    isw = np.uint64(_I_SW * LANES)
+    ibsw = np.uint64(_I_BSW * LANES)
+    ibv = np.uint64(_I_BVIEW * LANES)
+    rv = np.uint64(_R_VIEWS * LANES)
+    rvs = np.uint64((_R_VIEWS + nview) * LANES)  # the views' errors with their penalty
+    iv = np.uint64(_I_VIEWS * LANES)
     for v in range(nview):
         pen = view_pen[v]
-        ve = np.uint64(_R_VIEWS + v)
-        vs = np.uint64(_R_VIEWS + nview + v)
+        ve = rv + np.uint64(v) * _LU
+        vs = rvs + np.uint64(v) * _LU
         for l in range(nl):
-            R[vs, l] = R[ve, l] + pen
+            R[vs + l] = R[ve + l] + pen
     for l in range(nl):
-        R[rberr, l] = _INF
+        R[rberr + l] = _INF
     for k in range(nstart):
         # the k-th best view of every lane starts this refinement
         for l in range(nl):
-            R[rbest, l] = _INF
-            I[ibv, l] = 0
+            R[rbest + l] = _INF
+            I[ibv + l] = 0
         for v in range(nview):
-            vs = np.uint64(_R_VIEWS + nview + v)
+            vs = rvs + np.uint64(v) * _LU
             for l in range(nl):
-                b = R[vs, l] < R[rbest, l]
-                R[rbest, l] = R[vs, l] if b else R[rbest, l]
-                I[ibv, l] = v if b else I[ibv, l]
+                b = R[vs + l] < R[rbest + l]
+                R[rbest + l] = R[vs + l] if b else R[rbest + l]
+                I[ibv + l] = v if b else I[ibv + l]
         for l in range(nl):
-            bi = np.uint64(I[ibv, l])
-            R[np.uint64(_R_VIEWS + nview) + bi, l] = _INF
-            R[k0, l] = vcs[0, bi]
-            R[k1, l] = vcs[1, bi]
-            R[k2, l] = vcs[2, bi]
-            R[k3, l] = vcs[3, bi]
-            R[raz, l] = view_az[bi]
-            R[rel, l] = view_el[bi]
-            R[rerr, l] = R[np.uint64(_R_VIEWS) + bi, l]
-            I[isw, l] = I[np.uint64(_I_VIEWS) + bi, l]
+            bi = np.uint64(I[ibv + l])
+            R[rvs + bi * _LU + l] = _INF
+            R[k0 + l] = vcs[0, bi]
+            R[k0 + _LU + l] = vcs[1, bi]
+            R[k0 + _LU2 + l] = vcs[2, bi]
+            R[k0 + _LU3 + l] = vcs[3, bi]
+            R[raz + l] = view_az[bi]
+            R[rel + l] = view_el[bi]
+            R[rerr + l] = R[rv + bi * _LU + l]
+            I[isw + l] = I[iv + bi * _LU + l]
         _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
         for l in range(nl):
-            b = R[rerr, l] < R[rberr, l]
-            R[rberr, l] = R[rerr, l] if b else R[rberr, l]
-            R[rbaz, l] = R[raz, l] if b else R[rbaz, l]
-            R[rbel, l] = R[rel, l] if b else R[rbel, l]
-            I[ibsw, l] = I[isw, l] if b else I[ibsw, l]
-            R[rbcs, l] = R[k0, l] if b else R[rbcs, l]
-            R[rbcs + np.uint64(1), l] = R[k1, l] if b else R[rbcs + np.uint64(1), l]
-            R[rbcs + np.uint64(2), l] = R[k2, l] if b else R[rbcs + np.uint64(2), l]
-            R[rbcs + np.uint64(3), l] = R[k3, l] if b else R[rbcs + np.uint64(3), l]
+            b = R[rerr + l] < R[rberr + l]
+            R[rberr + l] = R[rerr + l] if b else R[rberr + l]
+            R[rbaz + l] = R[raz + l] if b else R[rbaz + l]
+            R[rbel + l] = R[rel + l] if b else R[rbel + l]
+            I[ibsw + l] = I[isw + l] if b else I[ibsw + l]
+            R[rbcs + l] = R[k0 + l] if b else R[rbcs + l]
+            R[rbcs + _LU + l] = R[k0 + _LU + l] if b else R[rbcs + _LU + l]
+            R[rbcs + _LU2 + l] = R[k0 + _LU2 + l] if b else R[rbcs + _LU2 + l]
+            R[rbcs + _LU3 + l] = R[k0 + _LU3 + l] if b else R[rbcs + _LU3 + l]
 
 
 @njit(**_JIT)
@@ -930,16 +600,16 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     nchunk = (nblk + CH - 1) // CH
     nview = view_az.shape[0]
     vcs, vprior = _view_trig(view_az, view_el, P)
-    k0 = np.uint64(_R_CUR)
-    raz = np.uint64(_R_AZ)
-    rel = np.uint64(_R_EL)
-    rerr = np.uint64(_R_ERR)
-    isw = np.uint64(_I_SW)
-    rberr = np.uint64(_R_BERR)
-    rbaz = np.uint64(_R_BAZ)
-    rbel = np.uint64(_R_BEL)
-    rbcs = np.uint64(_R_BCS)
-    ibsw = np.uint64(_I_BSW)
+    k0 = np.uint64(_R_CUR * LANES)
+    raz = np.uint64(_R_AZ * LANES)
+    rel = np.uint64(_R_EL * LANES)
+    rerr = np.uint64(_R_ERR * LANES)
+    isw = np.uint64(_I_SW * LANES)
+    rberr = np.uint64(_R_BERR * LANES)
+    rbaz = np.uint64(_R_BAZ * LANES)
+    rbel = np.uint64(_R_BEL * LANES)
+    rbcs = np.uint64(_R_BCS * LANES)
+    ibsw = np.uint64(_I_BSW * LANES)
     for c in prange(nchunk):
         R, I = _scratch(L, nview)
         b0 = c * CH
@@ -953,42 +623,47 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 for l in range(nl):
                     a = AZ[ub, l]
                     e = EL[ub, l]
-                    R[raz, l] = a
-                    R[rel, l] = e
-                    R[k0, l] = math.cos(a)
-                    R[k0 + np.uint64(1), l] = math.sin(a)
-                    R[k0 + np.uint64(2), l] = math.cos(e)
-                    R[k0 + np.uint64(3), l] = math.sin(e)
-                _eval_rows(V, ib, S, W, P, lr_known, R, I, np.int64(_R_CUR), np.int64(_R_ERR), np.int64(_I_SW), False)
+                    R[raz + l] = a
+                    R[rel + l] = e
+                    R[k0 + l] = math.cos(a)
+                    R[k0 + _LU + l] = math.sin(a)
+                    R[k0 + _LU2 + l] = math.cos(e)
+                    R[k0 + _LU3 + l] = math.sin(e)
+                _eval_current(V, ib, S, W, P, lr_known, R, I)
                 _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
                 for l in range(nl):
-                    AZ[ub, l] = R[raz, l]
-                    EL[ub, l] = R[rel, l]
-                    ERR[ub, l] = R[rerr, l]
-                    SW[ub, l] = I[isw, l]
+                    AZ[ub, l] = R[raz + l]
+                    EL[ub, l] = R[rel + l]
+                    ERR[ub, l] = R[rerr + l]
+                    SW[ub, l] = I[isw + l]
                 continue
             if coded:
                 _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
             else:
                 for v in range(nview):
                     for l in range(nl):
-                        R[k0, l] = vcs[0, v]
-                        R[k0 + np.uint64(1), l] = vcs[1, v]
-                        R[k0 + np.uint64(2), l] = vcs[2, v]
-                        R[k0 + np.uint64(3), l] = vcs[3, v]
-                    _eval_rows(V, ib, S, W, P, lr_known, R, I, np.int64(_R_CUR), np.int64(_R_VIEWS + v), np.int64(_I_VIEWS + v), False)
+                        R[k0 + l] = vcs[0, v]
+                        R[k0 + _LU + l] = vcs[1, v]
+                        R[k0 + _LU2 + l] = vcs[2, v]
+                        R[k0 + _LU3 + l] = vcs[3, v]
+                    _eval_current(V, ib, S, W, P, lr_known, R, I)
+                    ve = np.uint64((_R_VIEWS + v) * LANES)
+                    vw = np.uint64((_I_VIEWS + v) * LANES)
+                    for l in range(nl):
+                        R[ve + l] = R[rerr + l]
+                        I[vw + l] = I[isw + l]
             _from_views(V, ib, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
             for l in range(nl):
-                ERR[ub, l] = R[rberr, l]
-                AZ[ub, l] = R[rbaz, l]
-                EL[ub, l] = R[rbel, l]
-                SW[ub, l] = I[ibsw, l]
+                ERR[ub, l] = R[rberr + l]
+                AZ[ub, l] = R[rbaz + l]
+                EL[ub, l] = R[rbel + l]
+                SW[ub, l] = I[ibsw + l]
             if stage_b:
                 o = np.uint64((blk - b0) * L)
                 for k in range(4):
                     kk = np.uint64(k)
                     for l in range(nl):
-                        CS[kk, o + l] = R[rbcs + kk, l]
+                        CS[kk, o + l] = R[rbcs + kk * _LU + l]
         if not stage_b:
             continue
         # stage B: this task's survivors packed into dense blocks
@@ -1010,28 +685,30 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                     VC[j // L, b, k, j % L] = V[jj // L, b, k, jj % L]
         for jb in range(ncb):
             m = min(L, nc - jb * L)
-            for jl in range(L):
-                jj = src[jb * L + min(jl, m - 1)]
+            for j0 in range(L):
+                jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
+                jj = src[jb * L + min(j0, m - 1)]
                 sb = jj // L
                 sl = jj % L
                 o = jj - b0 * L
-                R[k0, jl] = CS[0, o]
-                R[k0 + np.uint64(1), jl] = CS[1, o]
-                R[k0 + np.uint64(2), jl] = CS[2, o]
-                R[k0 + np.uint64(3), jl] = CS[3, o]
-                R[raz, jl] = AZ[sb, sl]
-                R[rel, jl] = EL[sb, sl]
-                R[rerr, jl] = ERR[sb, sl]
-                I[isw, jl] = SW[sb, sl]
+                R[k0 + jl] = CS[0, o]
+                R[k0 + _LU + jl] = CS[1, o]
+                R[k0 + _LU2 + jl] = CS[2, o]
+                R[k0 + _LU3 + jl] = CS[3, o]
+                R[raz + jl] = AZ[sb, sl]
+                R[rel + jl] = EL[sb, sl]
+                R[rerr + jl] = ERR[sb, sl]
+                I[isw + jl] = SW[sb, sl]
             _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
-            for jl in range(m):
-                jj = src[jb * L + jl]
+            for j0 in range(m):
+                jl = np.uint64(j0)
+                jj = src[jb * L + j0]
                 sb = jj // L
                 sl = jj % L
-                ERR[sb, sl] = R[rerr, jl]
-                AZ[sb, sl] = R[raz, jl]
-                EL[sb, sl] = R[rel, jl]
-                SW[sb, sl] = I[isw, jl]
+                ERR[sb, sl] = R[rerr + jl]
+                AZ[sb, sl] = R[raz + jl]
+                EL[sb, sl] = R[rel + jl]
+                SW[sb, sl] = I[isw + jl]
 
 
 def _prior_raw(q: Query) -> np.ndarray:

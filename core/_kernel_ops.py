@@ -1,0 +1,103 @@
+"""The scalar building blocks of the matching kernels (float32, branch-free, inlined).
+
+Shared by the kernels of :mod:`match` and the generated unrolled evaluation
+(:mod:`_unrolled_eval`); each is ``inline="always"`` so that LLVM vectorises the lane loops
+that call it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+LANES = 64  # snapshots per lock-step block of the kernels (measured: 32 was slower)
+
+_JIT = dict(cache=True, fastmath=True, error_model="numpy", nogil=True)  # nogil: the window's search thread never holds up the UI
+
+_f32 = np.float32
+_PI = _f32(math.pi)
+_HALF_PI = _f32(math.pi / 2)
+_TINY = _f32(1e-30)
+_INF = _f32(np.inf)
+_TWO_PI = _f32(2 * math.pi)
+_ZERO = _f32(0.0)
+_ONE = _f32(1.0)
+# atan(t) on [0, 1], Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad
+_A1, _A3, _A5, _A7, _A9 = (_f32(0.9998660), _f32(-0.3302995), _f32(0.1801410),
+                           _f32(-0.0851330), _f32(0.0208351))
+CODE_UNIT = 2.0 * math.pi / 256.0  # radians per angle code
+_CODE_SCALE = _f32(256.0 / (2.0 * math.pi))
+_CODE_UNIT32 = _f32(CODE_UNIT)
+
+
+@njit(inline="always", **_JIT)
+def _atan2(y, x):
+    """atan2(y, x) in [-pi, pi] with a polynomial, branch-free (float32, |error| <= 1e-5 rad)."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    mn = min(ax, ay)
+    t = mn / (mx + _TINY)
+    t2 = t * t
+    p = t * (_A1 + t2 * (_A3 + t2 * (_A5 + t2 * (_A7 + t2 * _A9))))
+    p = _HALF_PI - p if ay > ax else p
+    p = _PI - p if x < _ZERO else p
+    return -p if y < _ZERO else p
+
+
+@njit(inline="always", **_JIT)
+def _diff(a, b):
+    """|a - b| wrapped to [0, pi] for angles a, b in [-pi, pi]."""
+    d = abs(a - b)
+    return _TWO_PI - d if d > _PI else d
+
+
+@njit(inline="always", **_JIT)
+def _code(a):
+    """Angle (radians, [-pi, pi]) -> code in [-128, 127] (wrapped)."""
+    c = np.int32(math.floor(a * _CODE_SCALE + _f32(0.5)))
+    return ((c + 128) & 255) - 128
+
+
+@njit(inline="always", **_JIT)
+def _cdiff(c, s):
+    """|c - s| of two angle codes (float32, c in [-128, 128), s in [-128, 128)) wrapped to [0, 128]."""
+    d = abs(c - s)
+    return _f32(256.0) - d if d > _f32(128.0) else d
+
+
+@njit(inline="always", **_JIT)
+def _cmap(code, sg, of):
+    """Code of a start view from its table's code: ``sg * code + of`` brought back to [-128, 128)."""
+    c = sg * _f32(code) + of
+    return c - _f32(256.0) if c >= _f32(128.0) else c
+
+
+# ---------------------------------------------------------------------------------------------
+# The scratch rows of the camera search kernel (match._refine_kernel, _unrolled_eval)
+#
+# Every parallel task owns one flat float32 scratch array ``R`` [rows * LANES] and one int32
+# ``I`` (``match._scratch``): row ``r`` holds one lane vector of the search state at
+# ``R[r * LANES:(r + 1) * LANES]``. Rows are addressed by offsets known at compile time, so LLVM
+# sees a constant distance between a row a loop reads and one it writes and vectorises the loop
+# without run-time alias checks (with a [rows, LANES] array the distance is the run-time row
+# stride, and loops that read and wrote several rows stayed scalar). Rows are never taken as
+# views: a view costs an atomic reference count increment and decrement (NRT), and with two
+# threads these land on the same cache line.
+
+_R_CUR = 0      # 4 rows: cos az, sin az, cos el, sin el of the current camera
+_R_AZ = 4
+_R_EL = 5
+_R_ERR = 6      # error of the current camera (raw units)
+_R_BERR = 7     # best result over the start views refined
+_R_BAZ = 8
+_R_BEL = 9
+_R_BEST = 10    # selection of the next start view
+_R_BCS = 11     # 4 rows: cos/sin of the best camera over the start views
+_R_VIEWS = 15   # then 2 x nview rows: every start view's error, and with its penalty
+_I_SW = 0       # swap code of the current camera
+_I_BSW = 1
+_I_BVIEW = 2
+_I_VIEWS = 3    # nview rows: swap code of every start view

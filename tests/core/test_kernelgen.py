@@ -1,0 +1,24 @@
+"""The generated unrolled kernels (core/_unrolled_eval.py) match their generator and the bone table."""
+
+from sketchanim.core import _kernel_ops, _kernelgen, _unrolled_eval, match
+
+
+def test_generated_file_is_up_to_date():
+    # a change to the bone table or the scratch layout needs `python -m sketchanim.core._kernelgen`
+    assert _kernelgen.TARGET.read_text() == _kernelgen.source()
+    assert _kernelgen.main(["--check"]) == 0
+
+
+def test_generated_constants_match_the_tables():
+    assert (_unrolled_eval.N_CENTRE, _unrolled_eval.N_LIMB) == (match.N_CENTRE, match.N_LIMB)
+    assert _unrolled_eval.LANES == match.LANES == _kernel_ops.LANES
+    assert int(_unrolled_eval.O_ERR) == _kernel_ops._R_ERR * _kernel_ops.LANES
+    assert int(_unrolled_eval.O_EL) == _kernel_ops._R_EL * _kernel_ops.LANES
+
+
+def test_check_reports_a_stale_file(tmp_path, monkeypatch, capsys):
+    stale = tmp_path / "_unrolled_eval.py"
+    stale.write_text("# old\n")
+    monkeypatch.setattr(_kernelgen, "TARGET", stale)
+    assert _kernelgen.main(["--check"]) == 1
+    assert "STALE" in capsys.readouterr().out
