@@ -69,10 +69,10 @@ def _cdiff(c, s):
 
 
 @njit(inline="always", **_JIT)
-def _cmap(code, sg, of):
-    """Code of a start view from its table's code: ``sg * code + of`` brought back to [-128, 128)."""
-    c = sg * _f32(code) + of
-    return c - _f32(256.0) if c >= _f32(128.0) else c
+def _cwrap(c):
+    """An angle code (float32, in [-384, 384)) brought back to [-128, 128)."""
+    c = c - _f32(256.0) if c >= _f32(128.0) else c
+    return c + _f32(256.0) if c < _f32(-128.0) else c
 
 
 # ---------------------------------------------------------------------------------------------
@@ -94,10 +94,12 @@ _R_ERR = 6      # error of the current camera (raw units)
 _R_BERR = 7     # best result over the start views refined
 _R_BAZ = 8
 _R_BEL = 9
-_R_BEST = 10    # selection of the next start view
+_R_BEST = 10    # the best start view's error with its penalty
 _R_BCS = 11     # 4 rows: cos/sin of the best camera over the start views
-_R_VIEWS = 15   # then 2 x nview rows: every start view's error, and with its penalty
+_R_BEST2 = 15   # the second best start view's error with its penalty
+_R_VIEWS = 16   # then 2 x nview rows: every start view's error, and with its penalty
 _I_SW = 0       # swap code of the current camera
 _I_BSW = 1
-_I_BVIEW = 2
-_I_VIEWS = 3    # nview rows: swap code of every start view
+_I_BVIEW = 2    # the best start view
+_I_BVIEW2 = 3   # the second best start view
+_I_VIEWS = 4    # nview rows: swap code of every start view

@@ -9,8 +9,9 @@ rows of a scratch array whose row distances LLVM could not prove, which left the
 accept loops scalar. Here each candidate camera is one lane loop: the candidate made by angle
 addition, every bone written out with the sums in registers, and the branch-free accept, on a
 flat scratch array whose rows sit at compile-time offsets (``row * LANES``), so every
-dependence has a known distance. Measured (200 000 snapshots, one thread): 15.9 ns per
-snapshot and candidate camera before, see ``bench/latency.py`` for the search as a whole.
+dependence has a known distance. Measured (200 000 random snapshots, one thread, a round of
+four candidates repeated on each block): 15.9 -> 11.5 ns per snapshot and candidate camera;
+``bench/latency.py`` times the search as a whole.
 
 The bone structure comes from :mod:`bone_table` (centre bones, then left/right pairs of arm and
 leg bones) and the scratch layout from :mod:`_kernel_ops`. Regenerate after changing either::
@@ -48,7 +49,7 @@ flat scratch arrays of the task (:func:`match._scratch`).
 import numpy as np
 from numba import njit
 
-from ._kernel_ops import _CODE_UNIT32, _HALF_PI, _JIT, _ONE, _ZERO, _atan2, _cdiff, _cmap, _diff
+from ._kernel_ops import _CODE_UNIT32, _HALF_PI, _JIT, _ONE, _ZERO, _atan2, _cdiff, _cwrap, _diff, _f32
 
 N_CENTRE = {n_centre}
 N_LIMB = {n_limb}
@@ -188,12 +189,15 @@ def source() -> str:
     L += ["", "", "@njit(**_JIT)",
           "def coded_view(T, blk, tb, sg, of, pr, S, W, lr_known, R, I, ve, vw):",
           '    """Error of one start view of every lane from the angle codes ``T`` int8 [n_blocks, n_tables,',
-          "    N_BONES, LANES] of its table ``tb``, mapped by ``sg * code + of`` (``S`` holds the sketched",
-          "    angles as codes): ``(coded error x CODE_UNIT + pr)`` to ``R[ve:ve + LANES]``, the swap code",
-          '    to ``I[vw:vw + LANES]`` (``ve, vw``: flat offsets)."""']
+          "    N_BONES, LANES] of its table ``tb``, whose codes map to the view's as ``sg * code + of``",
+          "    (``S``: the sketched angles as codes): ``(coded error x CODE_UNIT + pr)`` to",
+          '    ``R[ve:ve + LANES]``, the swap code to ``I[vw:vw + LANES]`` (``ve, vw``: flat offsets)."""']
     L += _prologue(prior=False, lanes_of="T")
+    # |view code - s| = |sg * table code + of - s| = |table code - sg * (s - of)| (mod 256, sg = +-1):
+    # the sketch's codes are mapped into the table's frame once, not every lane's codes
+    L += [f"    s{b} = _cwrap(sg * (s{b} - of))" for b in range(N)]
     L += ["    for l in range(nl):"]
-    L += [f"        c{b} = _cmap(T[ub, tb, B{b}, l], sg, of)" for b in range(N)]
+    L += [f"        c{b} = _f32(T[ub, tb, B{b}, l])" for b in range(N)]
     L += _sums("        ", "_cdiff", "c")
     L += ["        R[ve + l] = (e + min(f0, f1) + min(f2, f3)) * _CODE_UNIT32 + pr",
           "        I[vw + l] = tsw"]

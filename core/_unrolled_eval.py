@@ -15,7 +15,7 @@ flat scratch arrays of the task (:func:`match._scratch`).
 import numpy as np
 from numba import njit
 
-from ._kernel_ops import _CODE_UNIT32, _HALF_PI, _JIT, _ONE, _ZERO, _atan2, _cdiff, _cmap, _diff
+from ._kernel_ops import _CODE_UNIT32, _HALF_PI, _JIT, _ONE, _ZERO, _atan2, _cdiff, _cwrap, _diff, _f32
 
 N_CENTRE = 2
 N_LIMB = 4
@@ -473,9 +473,9 @@ def step_elevation(V, blk, S, W, P, lr_known, R, I, ch, sh, h):
 @njit(**_JIT)
 def coded_view(T, blk, tb, sg, of, pr, S, W, lr_known, R, I, ve, vw):
     """Error of one start view of every lane from the angle codes ``T`` int8 [n_blocks, n_tables,
-    N_BONES, LANES] of its table ``tb``, mapped by ``sg * code + of`` (``S`` holds the sketched
-    angles as codes): ``(coded error x CODE_UNIT + pr)`` to ``R[ve:ve + LANES]``, the swap code
-    to ``I[vw:vw + LANES]`` (``ve, vw``: flat offsets)."""
+    N_BONES, LANES] of its table ``tb``, whose codes map to the view's as ``sg * code + of``
+    (``S``: the sketched angles as codes): ``(coded error x CODE_UNIT + pr)`` to
+    ``R[ve:ve + LANES]``, the swap code to ``I[vw:vw + LANES]`` (``ve, vw``: flat offsets)."""
     nl = np.uint64(T.shape[3])
     ub = np.uint64(blk)
     B0 = np.uint64(0)
@@ -532,25 +532,43 @@ def coded_view(T, blk, tb, sg, of, pr, S, W, lr_known, R, I, ve, vw):
     B17 = np.uint64(17)
     s17 = S[17]
     w17 = W[17]
+    s0 = _cwrap(sg * (s0 - of))
+    s1 = _cwrap(sg * (s1 - of))
+    s2 = _cwrap(sg * (s2 - of))
+    s3 = _cwrap(sg * (s3 - of))
+    s4 = _cwrap(sg * (s4 - of))
+    s5 = _cwrap(sg * (s5 - of))
+    s6 = _cwrap(sg * (s6 - of))
+    s7 = _cwrap(sg * (s7 - of))
+    s8 = _cwrap(sg * (s8 - of))
+    s9 = _cwrap(sg * (s9 - of))
+    s10 = _cwrap(sg * (s10 - of))
+    s11 = _cwrap(sg * (s11 - of))
+    s12 = _cwrap(sg * (s12 - of))
+    s13 = _cwrap(sg * (s13 - of))
+    s14 = _cwrap(sg * (s14 - of))
+    s15 = _cwrap(sg * (s15 - of))
+    s16 = _cwrap(sg * (s16 - of))
+    s17 = _cwrap(sg * (s17 - of))
     for l in range(nl):
-        c0 = _cmap(T[ub, tb, B0, l], sg, of)
-        c1 = _cmap(T[ub, tb, B1, l], sg, of)
-        c2 = _cmap(T[ub, tb, B2, l], sg, of)
-        c3 = _cmap(T[ub, tb, B3, l], sg, of)
-        c4 = _cmap(T[ub, tb, B4, l], sg, of)
-        c5 = _cmap(T[ub, tb, B5, l], sg, of)
-        c6 = _cmap(T[ub, tb, B6, l], sg, of)
-        c7 = _cmap(T[ub, tb, B7, l], sg, of)
-        c8 = _cmap(T[ub, tb, B8, l], sg, of)
-        c9 = _cmap(T[ub, tb, B9, l], sg, of)
-        c10 = _cmap(T[ub, tb, B10, l], sg, of)
-        c11 = _cmap(T[ub, tb, B11, l], sg, of)
-        c12 = _cmap(T[ub, tb, B12, l], sg, of)
-        c13 = _cmap(T[ub, tb, B13, l], sg, of)
-        c14 = _cmap(T[ub, tb, B14, l], sg, of)
-        c15 = _cmap(T[ub, tb, B15, l], sg, of)
-        c16 = _cmap(T[ub, tb, B16, l], sg, of)
-        c17 = _cmap(T[ub, tb, B17, l], sg, of)
+        c0 = _f32(T[ub, tb, B0, l])
+        c1 = _f32(T[ub, tb, B1, l])
+        c2 = _f32(T[ub, tb, B2, l])
+        c3 = _f32(T[ub, tb, B3, l])
+        c4 = _f32(T[ub, tb, B4, l])
+        c5 = _f32(T[ub, tb, B5, l])
+        c6 = _f32(T[ub, tb, B6, l])
+        c7 = _f32(T[ub, tb, B7, l])
+        c8 = _f32(T[ub, tb, B8, l])
+        c9 = _f32(T[ub, tb, B9, l])
+        c10 = _f32(T[ub, tb, B10, l])
+        c11 = _f32(T[ub, tb, B11, l])
+        c12 = _f32(T[ub, tb, B12, l])
+        c13 = _f32(T[ub, tb, B13, l])
+        c14 = _f32(T[ub, tb, B14, l])
+        c15 = _f32(T[ub, tb, B15, l])
+        c16 = _f32(T[ub, tb, B16, l])
+        c17 = _f32(T[ub, tb, B17, l])
         e = w0 * _cdiff(c0, s0) + w1 * _cdiff(c1, s1)
         f0 = w2 * _cdiff(c2, s2) + w6 * _cdiff(c6, s6) + w3 * _cdiff(c3, s3) + w7 * _cdiff(c7, s7) + w4 * _cdiff(c4, s4) + w8 * _cdiff(c8, s8) + w5 * _cdiff(c5, s5) + w9 * _cdiff(c9, s9)
         f1 = w6 * _cdiff(c2, s6) + w2 * _cdiff(c6, s2) + w7 * _cdiff(c3, s7) + w3 * _cdiff(c7, s3) + w8 * _cdiff(c4, s8) + w4 * _cdiff(c8, s4) + w9 * _cdiff(c5, s9) + w5 * _cdiff(c9, s5)

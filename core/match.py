@@ -18,9 +18,10 @@ Two implementations of the same scores:
   ``search(..., reference=True)``) the tests compare with.
 
 The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
-views read from angle codes precomputed with the index, then two projected rounds from each of
-the two best, and a third round for the best tenth); the best fraction gets the full search (a dense grid of start views,
-refinement from the two best, down to about 1 deg). Top hits are then refined over the full-rate
+views read from angle codes precomputed with the index, then two projected rounds from the
+best; the best fifth get a third round and a second start from the next best view); the best
+fraction gets the full search (a dense grid of start views, refinement from the two best, down
+to about 1 deg). The inner lane loops are generated (:mod:`_kernelgen`). Top hits are then refined over the full-rate
 frames around the matched snapshot when the caller supplies them, reordered by how well their
 joints, seen from their cameras, land on the drawn joints (:mod:`joint_fit`: the reported score
 is then ``S_p - beta x joint residual``, which separates the many poses whose bone angles tie
@@ -41,8 +42,8 @@ from numba import njit, prange
 from . import camera as cam
 from . import joint_fit as _fit
 from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _diff, _f32  # noqa: F401 (CODE_UNIT re-exported)
-from ._kernel_ops import (_I_BSW, _I_BVIEW, _I_SW, _I_VIEWS, _R_AZ, _R_BAZ, _R_BCS, _R_BEL, _R_BERR, _R_BEST,
-                          _R_CUR, _R_EL, _R_ERR, _R_VIEWS)
+from ._kernel_ops import (_I_BSW, _I_BVIEW, _I_BVIEW2, _I_SW, _I_VIEWS, _R_AZ, _R_BAZ, _R_BCS, _R_BEL, _R_BERR,
+                          _R_BEST, _R_BEST2, _R_CUR, _R_EL, _R_ERR, _R_VIEWS)
 from ._unrolled_eval import coded_view as _coded_view, step_azimuth as _step_azimuth, step_elevation as _step_elevation
 from ._unrolled_eval import eval_current as _eval_current
 from .bone_table import BONE_KINDS, BONE_SLOTS, N_CENTRE, N_LIMB  # noqa: F401  (BONE_KINDS re-exported)
@@ -499,28 +500,52 @@ def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el
     rv = np.uint64(_R_VIEWS * LANES)
     rvs = np.uint64((_R_VIEWS + nview) * LANES)  # the views' errors with their penalty
     iv = np.uint64(_I_VIEWS * LANES)
-    for v in range(nview):
-        pen = view_pen[v]
-        ve = rv + np.uint64(v) * _LU
-        vs = rvs + np.uint64(v) * _LU
+    rb2 = np.uint64(_R_BEST2 * LANES)
+    ibv2 = np.uint64(_I_BVIEW2 * LANES)
+    if nstart <= 2:
+        # one pass: every lane's best and second best view (ties to the earlier view)
         for l in range(nl):
-            R[vs + l] = R[ve + l] + pen
+            R[rbest + l] = _INF
+            R[rb2 + l] = _INF
+            I[ibv + l] = 0
+            I[ibv2 + l] = 0
+        for v in range(nview):
+            pen = view_pen[v]
+            ve = rv + np.uint64(v) * _LU
+            for l in range(nl):
+                e = R[ve + l] + pen
+                c1 = e < R[rbest + l]
+                c2 = e < R[rb2 + l]
+                R[rb2 + l] = R[rbest + l] if c1 else (e if c2 else R[rb2 + l])
+                I[ibv2 + l] = I[ibv + l] if c1 else (v if c2 else I[ibv2 + l])
+                R[rbest + l] = e if c1 else R[rbest + l]
+                I[ibv + l] = v if c1 else I[ibv + l]
+    else:
+        for v in range(nview):
+            pen = view_pen[v]
+            ve = rv + np.uint64(v) * _LU
+            vs = rvs + np.uint64(v) * _LU
+            for l in range(nl):
+                R[vs + l] = R[ve + l] + pen
     for l in range(nl):
         R[rberr + l] = _INF
     for k in range(nstart):
         # the k-th best view of every lane starts this refinement
-        for l in range(nl):
-            R[rbest + l] = _INF
-            I[ibv + l] = 0
-        for v in range(nview):
-            vs = rvs + np.uint64(v) * _LU
+        if nstart > 2:
             for l in range(nl):
-                b = R[vs + l] < R[rbest + l]
-                R[rbest + l] = R[vs + l] if b else R[rbest + l]
-                I[ibv + l] = v if b else I[ibv + l]
+                R[rbest + l] = _INF
+                I[ibv + l] = 0
+            for v in range(nview):
+                vs = rvs + np.uint64(v) * _LU
+                for l in range(nl):
+                    b = R[vs + l] < R[rbest + l]
+                    R[rbest + l] = R[vs + l] if b else R[rbest + l]
+                    I[ibv + l] = v if b else I[ibv + l]
+        src = ibv if (nstart > 2 or k == 0) else ibv2
         for l in range(nl):
-            bi = np.uint64(I[ibv + l])
-            R[rvs + bi * _LU + l] = _INF
+            bi = np.uint64(I[src + l])
+            if nstart > 2:
+                R[rvs + bi * _LU + l] = _INF
             R[k0 + l] = vcs[0, bi]
             R[k0 + _LU + l] = vcs[1, bi]
             R[k0 + _LU2 + l] = vcs[2, bi]
@@ -562,7 +587,7 @@ _COARSE_CHUNK = 16  # blocks per task with a stage B: the survivors of a task ar
 
 @njit(parallel=True, **_JIT)
 def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW,
-                   T, vtab, vsign, voff, S8, thr, steps_b):
+                   T, vtab, vsign, voff, S8, thr, steps_b, late):
     """Camera search for every block of snapshots: the coarse and the fine pass (one kernel, one
     compilation).
 
@@ -590,9 +615,15 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         Stage B (``init`` only, when ``steps_b`` [R2] is not empty): the snapshots whose stage-A
         error is below ``thr`` (raw units), packed into dense blocks per task, continue the
         refinement from their stage-A camera over ``steps_b``.
+    late : bool
+        Stage B with ``nstart == 1``: the survivors also refine from their second best start
+        view over ``steps`` then ``steps_b``, and keep the better of the two results (a second
+        start for the best few only; see :class:`SearchPlan`).
     """
     nblk = V.shape[0]
     L = V.shape[3]
+    if L != LANES:
+        raise ValueError("blocks must hold LANES snapshots (the scratch offsets are compiled in)")
     nl = np.uint64(L)
     stage_b = init and steps_b.shape[0] > 0
     coded = T.shape[0] > 0
@@ -610,12 +641,19 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     rbel = np.uint64(_R_BEL * LANES)
     rbcs = np.uint64(_R_BCS * LANES)
     ibsw = np.uint64(_I_BSW * LANES)
+    ibv2 = np.uint64(_I_BVIEW2 * LANES)
+    iv = np.uint64(_I_VIEWS * LANES)
+    rv = np.uint64(_R_VIEWS * LANES)
     for c in prange(nchunk):
         R, I = _scratch(L, nview)
         b0 = c * CH
         b1 = min(nblk, b0 + CH)
-        # the stage-A camera (cos/sin) of this task's lanes, where stage B continues
+        # the stage-A camera (cos/sin) of this task's lanes, where stage B continues, and with
+        # ``late`` their second best start view (index, coded error, swap code)
         CS = np.empty((4, (b1 - b0) * L if stage_b else 0), np.float32)
+        late_b = stage_b and late
+        V2 = np.empty((2, (b1 - b0) * L if late_b else 0), np.int32)
+        E2 = np.empty((b1 - b0) * L if late_b else 0, np.float32)
         for blk in range(b0, b1):
             ub = np.uint64(blk)
             ib = np.int64(blk)
@@ -664,33 +702,44 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                     kk = np.uint64(k)
                     for l in range(nl):
                         CS[kk, o + l] = R[rbcs + kk * _LU + l]
+                if late_b:
+                    for l in range(nl):
+                        bi = np.uint64(I[ibv2 + l])
+                        V2[0, o + l] = I[ibv2 + l]
+                        V2[1, o + l] = I[iv + bi * _LU + l]
+                        E2[o + l] = R[rv + bi * _LU + l]
         if not stage_b:
             continue
-        # stage B: this task's survivors packed into dense blocks
-        src = np.empty((b1 - b0) * L, np.int64)
+        # stage B: this task's survivors packed into dense blocks (lane arithmetic with the
+        # compile-time LANES: divisions by the run-time L cost more than the copy)
+        src = np.empty((b1 - b0) * LANES, np.int64)
         nc = 0
         for blk in range(b0, b1):
-            for l in range(L):
+            for l in range(LANES):
                 if ERR[blk, l] < thr:
-                    src[nc] = blk * L + l
+                    src[nc] = blk * LANES + l
                     nc += 1
         if nc == 0:
             continue
-        ncb = (nc + L - 1) // L
-        VC = np.empty((ncb, N_BONES, 3, L), np.float32)
-        for b in range(N_BONES):
-            for k in range(3):
-                for j in range(ncb * L):
-                    jj = src[min(j, nc - 1)]  # padding lanes repeat the last survivor
-                    VC[j // L, b, k, j % L] = V[jj // L, b, k, jj % L]
+        ncb = (nc + LANES - 1) // LANES
+        VC = np.empty((ncb, N_BONES, 3, LANES), np.float32)
+        for j in range(ncb * LANES):
+            jj = src[min(j, nc - 1)]  # padding lanes repeat the last survivor
+            sb = jj // LANES
+            sl = jj % LANES
+            jb = j // LANES
+            jl = j % LANES
+            for b in range(N_BONES):
+                for k in range(3):
+                    VC[jb, b, k, jl] = V[sb, b, k, sl]
         for jb in range(ncb):
-            m = min(L, nc - jb * L)
-            for j0 in range(L):
+            m = min(LANES, nc - jb * LANES)
+            for j0 in range(LANES):
                 jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
-                jj = src[jb * L + min(j0, m - 1)]
-                sb = jj // L
-                sl = jj % L
-                o = jj - b0 * L
+                jj = src[jb * LANES + min(j0, m - 1)]
+                sb = jj // LANES
+                sl = jj % LANES
+                o = jj - b0 * LANES
                 R[k0 + jl] = CS[0, o]
                 R[k0 + _LU + jl] = CS[1, o]
                 R[k0 + _LU2 + jl] = CS[2, o]
@@ -702,13 +751,40 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
             _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
             for j0 in range(m):
                 jl = np.uint64(j0)
-                jj = src[jb * L + j0]
-                sb = jj // L
-                sl = jj % L
+                jj = src[jb * LANES + j0]
+                sb = jj // LANES
+                sl = jj % LANES
                 ERR[sb, sl] = R[rerr + jl]
                 AZ[sb, sl] = R[raz + jl]
                 EL[sb, sl] = R[rel + jl]
                 SW[sb, sl] = I[isw + jl]
+            if not late_b:
+                continue
+            # the second best start view of the same lanes, refined over steps then steps_b
+            for j0 in range(LANES):
+                jl = np.uint64(j0)
+                o = src[jb * LANES + min(j0, m - 1)] - b0 * LANES
+                v = np.uint64(V2[0, o])
+                R[k0 + jl] = vcs[0, v]
+                R[k0 + _LU + jl] = vcs[1, v]
+                R[k0 + _LU2 + jl] = vcs[2, v]
+                R[k0 + _LU3 + jl] = vcs[3, v]
+                R[raz + jl] = view_az[v]
+                R[rel + jl] = view_el[v]
+                R[rerr + jl] = E2[o]
+                I[isw + jl] = V2[1, o]
+            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
+            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
+            for j0 in range(m):
+                jl = np.uint64(j0)
+                jj = src[jb * LANES + j0]
+                sb = jj // LANES
+                sl = jj % LANES
+                if R[rerr + jl] < ERR[sb, sl]:
+                    ERR[sb, sl] = R[rerr + jl]
+                    AZ[sb, sl] = R[raz + jl]
+                    EL[sb, sl] = R[rel + jl]
+                    SW[sb, sl] = I[isw + jl]
 
 
 def _prior_raw(q: Query) -> np.ndarray:
@@ -751,17 +827,21 @@ def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: 
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
-def _run_coarse(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=()):
+def _run_coarse(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=(),
+                late: bool = False):
     """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES].
 
     Stage A (every snapshot): the ``nstart`` best start views of ``views`` from the codes, each
     refined over ``steps``, the best kept. Stage B (the snapshots whose stage-A raw error is
-    below ``thr``): the rounds ``steps_b`` continue from there.
+    below ``thr``): the rounds ``steps_b`` continue from there, and with ``late`` (``nstart``
+    1) their second best start view is refined over ``steps`` and ``steps_b`` too, the better
+    kept.
     """
-    return _run_coarse_full(vectors, codes, q, steps, views, nstart, thr, steps_b)[0]
+    return _run_coarse_full(vectors, codes, q, steps, views, nstart, thr, steps_b, late)[0]
 
 
-def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=()):
+def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=(),
+                     late: bool = False):
     """:func:`_run_coarse` returning flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
     vaz, vel, vpen = cam.view_set(views)
     _, _, vtab, vsign, voff = _view_tables_cached(views)  # 6 ms of numpy per call: once per view set
@@ -775,13 +855,13 @@ def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 
     nstart = max(1, min(int(nstart), len(vaz)))
     _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, True, nstart, np.asarray(steps, np.float32),
                    np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW,
-                   codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32))
+                   codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32), bool(late and nstart == 1))
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
 # the code and stage-B arguments of _refine_kernel when the start views are projected
 _NO_CODES = (np.zeros((0, 1, N_BONES, LANES), np.int8), np.zeros(0, np.int64), np.zeros(0, np.int32),
-             np.zeros(0, np.int32), np.zeros(N_BONES, np.float32), _f32(np.inf), np.zeros(0, np.float32))
+             np.zeros(0, np.int32), np.zeros(N_BONES, np.float32), _f32(np.inf), np.zeros(0, np.float32), False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -957,7 +1037,17 @@ class SearchPlan:
     one start, 30, the best 20 % continue 15/7.5 deg        90.5 / 92.0 / 94.0 / 95.5  1.2
     ======================================================  =========================  =====
 
-    The default is the third line with 1.5 % kept. The misses are true top-10 snapshots whose
+    Session 3 (after the generated kernels, bench/latency.py's protocol, 200 queries, seed 7,
+    1.5 % kept): the plan above kept the exhaustive top 10 in 99.5 % at 42.6 ms median; one
+    start for every snapshot, the best 15 % / 20 % continuing 7.5 deg and also refining from
+    their second best start view (``late_start``), 99.5 % / 100 % at 33.9 / 35.5 ms (on 60
+    queries, seed 5: one start alone 95.0 %, with the late start for 10 % 96.7 %, 15 % 98.3 %).
+    The default is now the last: the second start is what rescues a true top-10 snapshot whose
+    first start ends in another basin, and such snapshots still rank within the best 10 % after
+    the first start's two rounds (worst rank over 40 queries, seed 11: 8.9 %), so they need not
+    pay it everywhere.
+
+    Before that, the default was the third line of the table with 1.5 % kept. The misses are true top-10 snapshots whose
     coarse search ends in another basin: the augmented database holds many turned copies of
     every pose, which tie within the fine search's precision, so a copy whose coarse search
     fails is a miss. A second start removes most of them; pruning after a single 30 deg round
@@ -979,7 +1069,9 @@ class SearchPlan:
 
     The coarse pass runs in two stages: stage A, every snapshot, refines the ``coarse_starts``
     best coarse views over ``coarse_steps_deg`` and keeps the best; stage B continues the
-    refinement over ``coarse_refine_deg`` for the ``prune_fraction`` best of them only (with
+    refinement over ``coarse_refine_deg`` (and with ``late_start`` and one coarse start, also
+    refines from the second best view over both step lists, the better kept) for the
+    ``prune_fraction`` best of them only (with
     codes: their stage-A error below the quantile measured on a sample of about
     ``_SAMPLE_BLOCKS`` blocks; databases under ``_PRUNE_MIN_BLOCKS`` blocks, or without codes,
     continue every snapshot).
@@ -994,9 +1086,10 @@ class SearchPlan:
     min_keep: int = 256
     exhaustive: bool = False
     coded_views: bool = True
-    coarse_starts: int = 2
-    prune_fraction: float = 0.1
+    coarse_starts: int = 1
+    prune_fraction: float = 0.2
     coarse_refine_deg: tuple = (7.5,)
+    late_start: bool = True
 
     @property
     def coarse_steps(self) -> np.ndarray:
@@ -1037,7 +1130,7 @@ def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
         k = int(p.prune_fraction * len(e))
         thr = float(np.partition(e, k)[k])
     return _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views, p.coarse_starts, thr=thr,
-                       steps_b=p.coarse_refine)
+                       steps_b=p.coarse_refine, late=p.late_start)
 
 
 def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
@@ -1059,8 +1152,10 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
         if p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
             err = _coarse_pass(index, q, p)
         else:
+            # no codes: no pruning either, every snapshot gets the late second start
             steps = np.concatenate([p.coarse_steps, p.coarse_refine])
-            err, *_ = _run_kernel(index.vectors, q, steps, views=cam.view_set(p.coarse_views), nstart=p.coarse_starts)
+            nstart = p.coarse_starts + (1 if p.late_start and p.coarse_starts == 1 else 0)
+            err, *_ = _run_kernel(index.vectors, q, steps, views=cam.view_set(p.coarse_views), nstart=nstart)
         m = p.n_keep(index.n)
         err = err[: index.n]
         ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)
@@ -1087,7 +1182,13 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
             go = np.arange(index.n)
             if p.prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
                 go = np.argpartition(-s, int(p.prune_fraction * index.n))[: int(p.prune_fraction * index.n)]
-            s2, *_ = score_reference(v[go], q, p.coarse_refine, a[go], e[go])
+            if p.late_start and p.coarse_starts == 1:
+                # continuing the best start over the refine steps is refining it over all steps;
+                # the late second start runs the same steps: the better of the two best starts
+                allsteps = np.concatenate([p.coarse_steps, p.coarse_refine])
+                s2, *_ = score_reference(v[go], q, allsteps, views=cam.view_set(p.coarse_views), nstart=2)
+            else:
+                s2, *_ = score_reference(v[go], q, p.coarse_refine, a[go], e[go])
             s[go] = np.maximum(s[go], s2)
         m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)

@@ -343,6 +343,32 @@ def test_coarse_stage_b_continues_stage_a_where_it_survives(big_db):
         np.testing.assert_array_equal(x[~survive], z[~survive])
 
 
+def test_late_second_start_equals_two_starts_where_it_runs(big_db):
+    # the late start (plan.late_start): a survivor of stage B gets the best of its best start
+    # continued and its second best start refined over both step lists, bit-identical to two
+    # starts over all the steps in stage A; the others keep their one-start stage-A result
+    pos, index = big_db
+    p = sketch(pos[403] + np.random.default_rng(4).normal(0, 0.02, pos[403].shape), -120, 35)
+    q = M.prepare_query(p)
+    R = np.radians
+    two = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0, 7.5]), "cube", nstart=2)
+    late = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube", nstart=1, thr=np.inf,
+                              steps_b=R([7.5]), late=True)
+    for x, y in zip(two, late):
+        np.testing.assert_array_equal(x, y)
+    a = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube", nstart=1)
+    thr = float(np.quantile(a[0][: index.n], 0.2))
+    part = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube", nstart=1, thr=thr,
+                              steps_b=R([7.5]), late=True)
+    survive = a[0] < thr
+    for x, y, z in zip(part, two, a):
+        np.testing.assert_array_equal(x[survive], y[survive])
+        np.testing.assert_array_equal(x[~survive], z[~survive])
+    # a second start never makes the coarse error worse, and here it improves some snapshots
+    assert np.all(late[0][: index.n] <= a[0][: index.n] + 1e-6)
+    assert np.sum(late[0][: index.n] < a[0][: index.n] - 1e-3) > 10
+
+
 def test_pruned_two_start_plan_keeps_the_exhaustive_top(big_db):
     pos, index = big_db
     rng = np.random.default_rng(6)
