@@ -19,7 +19,7 @@ Two implementations of the same scores:
 
 The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
 views read from angle codes precomputed with the index, then two projected rounds from the
-best; the best fifth get a third round and a second start from the next best view); the best
+best; the best 30 % get a second start from the next best view and a third round); the best
 fraction gets the full search (a dense grid of start views, refinement from the two best, down
 to about 1 deg). The inner lane loops are generated (:mod:`_kernelgen`). Top hits are then refined over the full-rate
 frames around the matched snapshot when the caller supplies them, reordered by how well their
@@ -617,8 +617,8 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         refinement from their stage-A camera over ``steps_b``.
     late : bool
         Stage B with ``nstart == 1``: the survivors also refine from their second best start
-        view over ``steps`` then ``steps_b``, and keep the better of the two results (a second
-        start for the best few only; see :class:`SearchPlan`).
+        view over ``steps``, and the better of the two starts continues over ``steps_b`` (a
+        second start for the best few only, as if stage A had had two; see :class:`SearchPlan`).
     """
     nblk = V.shape[0]
     L = V.shape[3]
@@ -734,12 +734,30 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                     VC[jb, b, k, jl] = V[sb, b, k, sl]
         for jb in range(ncb):
             m = min(LANES, nc - jb * LANES)
+            if late_b:
+                # the second best start view of these lanes, refined over ``steps`` like the best
+                for j0 in range(LANES):
+                    jl = np.uint64(j0)
+                    o = src[jb * LANES + min(j0, m - 1)] - b0 * LANES
+                    v = np.uint64(V2[0, o])
+                    R[k0 + jl] = vcs[0, v]
+                    R[k0 + _LU + jl] = vcs[1, v]
+                    R[k0 + _LU2 + jl] = vcs[2, v]
+                    R[k0 + _LU3 + jl] = vcs[3, v]
+                    R[raz + jl] = view_az[v]
+                    R[rel + jl] = view_el[v]
+                    R[rerr + jl] = E2[o]
+                    I[isw + jl] = V2[1, o]
+                _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
             for j0 in range(LANES):
                 jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
                 jj = src[jb * LANES + min(j0, m - 1)]
                 sb = jj // LANES
                 sl = jj % LANES
                 o = jj - b0 * LANES
+                # stage A's camera continues unless the second start beat it (ties to the first)
+                if late_b and R[rerr + jl] < ERR[sb, sl]:
+                    continue
                 R[k0 + jl] = CS[0, o]
                 R[k0 + _LU + jl] = CS[1, o]
                 R[k0 + _LU2 + jl] = CS[2, o]
@@ -758,33 +776,6 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 AZ[sb, sl] = R[raz + jl]
                 EL[sb, sl] = R[rel + jl]
                 SW[sb, sl] = I[isw + jl]
-            if not late_b:
-                continue
-            # the second best start view of the same lanes, refined over steps then steps_b
-            for j0 in range(LANES):
-                jl = np.uint64(j0)
-                o = src[jb * LANES + min(j0, m - 1)] - b0 * LANES
-                v = np.uint64(V2[0, o])
-                R[k0 + jl] = vcs[0, v]
-                R[k0 + _LU + jl] = vcs[1, v]
-                R[k0 + _LU2 + jl] = vcs[2, v]
-                R[k0 + _LU3 + jl] = vcs[3, v]
-                R[raz + jl] = view_az[v]
-                R[rel + jl] = view_el[v]
-                R[rerr + jl] = E2[o]
-                I[isw + jl] = V2[1, o]
-            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
-            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
-            for j0 in range(m):
-                jl = np.uint64(j0)
-                jj = src[jb * LANES + j0]
-                sb = jj // LANES
-                sl = jj % LANES
-                if R[rerr + jl] < ERR[sb, sl]:
-                    ERR[sb, sl] = R[rerr + jl]
-                    AZ[sb, sl] = R[raz + jl]
-                    EL[sb, sl] = R[rel + jl]
-                    SW[sb, sl] = I[isw + jl]
 
 
 def _prior_raw(q: Query) -> np.ndarray:
@@ -833,9 +824,9 @@ def _run_coarse(vectors, codes, q: Query, steps, views: str, nstart: int = 1, th
 
     Stage A (every snapshot): the ``nstart`` best start views of ``views`` from the codes, each
     refined over ``steps``, the best kept. Stage B (the snapshots whose stage-A raw error is
-    below ``thr``): the rounds ``steps_b`` continue from there, and with ``late`` (``nstart``
-    1) their second best start view is refined over ``steps`` and ``steps_b`` too, the better
-    kept.
+    below ``thr``): the rounds ``steps_b`` continue from there; with ``late`` (``nstart`` 1)
+    their second best start view is refined over ``steps`` first, and the better of the two
+    continues.
     """
     return _run_coarse_full(vectors, codes, q, steps, views, nstart, thr, steps_b, late)[0]
 
@@ -1037,15 +1028,16 @@ class SearchPlan:
     one start, 30, the best 20 % continue 15/7.5 deg        90.5 / 92.0 / 94.0 / 95.5  1.2
     ======================================================  =========================  =====
 
-    Session 3 (after the generated kernels, bench/latency.py's protocol, 200 queries, seed 7,
-    1.5 % kept): the plan above kept the exhaustive top 10 in 99.5 % at 42.6 ms median; one
-    start for every snapshot, the best 15 % / 20 % continuing 7.5 deg and also refining from
-    their second best start view (``late_start``), 99.5 % / 100 % at 33.9 / 35.5 ms (on 60
-    queries, seed 5: one start alone 95.0 %, with the late start for 10 % 96.7 %, 15 % 98.3 %).
-    The default is now the last: the second start is what rescues a true top-10 snapshot whose
-    first start ends in another basin, and such snapshots still rank within the best 10 % after
-    the first start's two rounds (worst rank over 40 queries, seed 11: 8.9 %), so they need not
-    pay it everywhere.
+    Session 3 (after the generated kernels; bench/latency.py's protocol, 200 queries at 2 %
+    jitter, 200 000 snapshots): the plan above kept the exhaustive top 10 in 99.5 % of the
+    queries of seed 7 at 42.6 ms median. One start for every snapshot, where the best fraction
+    also refine their second best start view (``late_start``) and the better of the two
+    continues over 7.5 deg: seed 7, best 15 % / 20 % late, 99.5 % / 100 % at 33.9 / 35.5 ms;
+    seed 3 (the bench's), with the times of that run: 20 % late 98.0 % (42.3 ms), 30 % 99.0 %
+    (43.8), 30 % late and 2 % kept 99.5 % (45.4), 40 % and 2 % 100 % (47.9). The default is
+    30 % late, 2 % kept. The second start is what rescues a true top-10 snapshot whose first
+    start ends in another basin; after the first start's two rounds such a snapshot ranks
+    19-29 % (the misses of seed 3 at 20 %), so only the best 30 % pay for it.
 
     Before that, the default was the third line of the table with 1.5 % kept. The misses are true top-10 snapshots whose
     coarse search ends in another basin: the augmented database holds many turned copies of
@@ -1082,12 +1074,12 @@ class SearchPlan:
     fine_views: str = "dense"
     fine_starts: int = 2
     fine_steps_deg: tuple = (15.0, 7.5, 3.75, 1.875, 0.9375)
-    keep_fraction: float = 0.015
+    keep_fraction: float = 0.02
     min_keep: int = 256
     exhaustive: bool = False
     coded_views: bool = True
     coarse_starts: int = 1
-    prune_fraction: float = 0.2
+    prune_fraction: float = 0.3
     coarse_refine_deg: tuple = (7.5,)
     late_start: bool = True
 
@@ -1182,13 +1174,11 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
             go = np.arange(index.n)
             if p.prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
                 go = np.argpartition(-s, int(p.prune_fraction * index.n))[: int(p.prune_fraction * index.n)]
+            a0, e0 = a[go], e[go]
             if p.late_start and p.coarse_starts == 1:
-                # continuing the best start over the refine steps is refining it over all steps;
-                # the late second start runs the same steps: the better of the two best starts
-                allsteps = np.concatenate([p.coarse_steps, p.coarse_refine])
-                s2, *_ = score_reference(v[go], q, allsteps, views=cam.view_set(p.coarse_views), nstart=2)
-            else:
-                s2, *_ = score_reference(v[go], q, p.coarse_refine, a[go], e[go])
+                # the survivors as if stage A had refined their two best start views
+                _, a0, e0, _ = score_reference(v[go], q, p.coarse_steps, views=cam.view_set(p.coarse_views), nstart=2)
+            s2, *_ = score_reference(v[go], q, p.coarse_refine, a0, e0)
             s[go] = np.maximum(s[go], s2)
         m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)

@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -344,14 +346,15 @@ def test_coarse_stage_b_continues_stage_a_where_it_survives(big_db):
 
 
 def test_late_second_start_equals_two_starts_where_it_runs(big_db):
-    # the late start (plan.late_start): a survivor of stage B gets the best of its best start
-    # continued and its second best start refined over both step lists, bit-identical to two
-    # starts over all the steps in stage A; the others keep their one-start stage-A result
+    # the late start (plan.late_start): a survivor of stage B also refines its second best start
+    # view, and the better of its two starts continues: bit-identical to two starts in stage A
+    # and the continuation in stage B; the others keep their one-start stage-A result
     pos, index = big_db
     p = sketch(pos[403] + np.random.default_rng(4).normal(0, 0.02, pos[403].shape), -120, 35)
     q = M.prepare_query(p)
     R = np.radians
-    two = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0, 7.5]), "cube", nstart=2)
+    two = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube", nstart=2, thr=np.inf,
+                             steps_b=R([7.5]))
     late = M._run_coarse_full(index.vectors, index.codes, q, R([30.0, 15.0]), "cube", nstart=1, thr=np.inf,
                               steps_b=R([7.5]), late=True)
     for x, y in zip(two, late):
@@ -381,6 +384,33 @@ def test_pruned_two_start_plan_keeps_the_exhaustive_top(big_db):
         assert len(a.snapshot) == plan.n_keep(10000)
         agree += np.array_equal(a.snapshot[:5], b.snapshot[:5])
     assert agree >= 4
+
+
+def test_late_start_plan_keeps_the_exhaustive_top(big_db):
+    # the default plan's shape (one start, the late second start for the best 30 %) on a
+    # database large enough to prune
+    pos, index = big_db
+    rng = np.random.default_rng(9)
+    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.03, min_keep=64)
+    assert plan.coarse_starts == 1 and plan.late_start
+    agree = 0
+    for i in rng.choice(10000, 5, replace=False):
+        p = sketch(pos[i] + rng.normal(0, 0.01, pos[i].shape), rng.uniform(-180, 180), rng.uniform(-30, 60))
+        a = M.score_all(index, p, plan)
+        b = M.score_all(index, p, exhaustive=True)
+        agree += np.array_equal(a.snapshot[:5], b.snapshot[:5])
+    assert agree >= 4
+
+
+def test_staged_reference_follows_the_late_start_plan(db):
+    pos, _ = db
+    small = M.SnapshotIndex.build(pos[:400:2], fps=30.0)
+    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.1, min_keep=16)
+    p = sketch(pos[90], 130, 25)
+    a = M.score_all(small, p, plan)
+    b = M.score_all_reference(small, p, plan)
+    assert a.snapshot[0] == b.snapshot[0] == 45
+    assert len(set(a.snapshot[:10]) & set(b.snapshot[:10])) >= 8
 
 
 def test_staged_reference_follows_a_two_stage_plan(db):
