@@ -1125,6 +1125,26 @@ def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
                        steps_b=p.coarse_refine, late=p.late_start)
 
 
+def _smallest(err: np.ndarray, m: int) -> np.ndarray:
+    """Indices of the ``m`` smallest of ``err`` [n] (any order; ``np.argpartition``'s set).
+
+    A full argpartition of 200 000 errors costs 2 ms, as much as the fine pass; a quantile of
+    every 16th error bounds the candidates first (every excluded error is above every one
+    kept, so the set is exact), and the full partition is the fallback when the bound is short.
+    """
+    n = len(err)
+    if m >= n:
+        return np.arange(n)
+    if n >= 32768 and 8 * m <= n:
+        sample = err[::16]
+        k = min(len(sample) - 1, int(1.25 * m / 16) + 8)
+        thr = np.partition(sample, k)[k]
+        cand = np.flatnonzero(err <= thr)
+        if len(cand) >= m:
+            return cand[np.argpartition(err[cand], m - 1)[:m]]
+    return np.argpartition(err, m - 1)[:m]
+
+
 def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
     """The staged camera search over the whole index (numba kernels).
 
@@ -1150,7 +1170,7 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
             err, *_ = _run_kernel(index.vectors, q, steps, views=cam.view_set(p.coarse_views), nstart=nstart)
         m = p.n_keep(index.n)
         err = err[: index.n]
-        ids = np.argpartition(err, m - 1)[:m] if m < index.n else np.arange(index.n)
+        ids = _smallest(err, m)
         vec = blocked(index.flat_vectors(ids))
     err, az, el, sw = _run_kernel(vec, q, p.fine_steps, views=fine, nstart=p.fine_starts)
     m = len(ids)

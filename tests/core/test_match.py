@@ -441,3 +441,13 @@ def test_single_block_evaluator_matches_the_kernel(db):
                 full(math.cos(e)), full(math.sin(e)), q.lr_known, acc, tot, sw)
     np.testing.assert_allclose(tot, ek[:L], rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(sw, swk[:L])
+
+
+@pytest.mark.parametrize("n,m", [(200_000, 4000), (100_000, 256), (40_000, 39_999), (5000, 100)])
+def test_smallest_is_the_set_of_a_full_partition(n, m):
+    # the kept set of the fine pass: exact, ties included (errors rounded to make many)
+    rng = np.random.default_rng(n + m)
+    for err in (rng.gamma(2.0, 1.0, n).astype(np.float32), np.round(rng.gamma(2.0, 1.0, n), 1).astype(np.float32)):
+        ids = M._smallest(err, m)
+        assert len(np.unique(ids)) == m
+        np.testing.assert_array_equal(np.sort(err[ids]), np.sort(np.partition(err, m - 1)[:m]))
