@@ -1275,9 +1275,9 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
             lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
             if hi > lo:
                 spans.append((j, lo, hi, rate))
-                vecs.append(bone_vectors(pos[lo:hi]))
+                vecs.append(pos[lo:hi])
         if spans:
-            allv = np.concatenate(vecs)
+            allv = bone_vectors(np.concatenate(vecs))  # one call: 40 small ones cost 1.3 ms
             fv = cam.view_set(p.fine_views)
             if reference:
                 s_all, a_all, e_all, w_all = score_reference(allv, q, p.fine_steps, views=fv, nstart=p.fine_starts)
