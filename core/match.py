@@ -21,12 +21,12 @@ The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera sea
 views read from angle codes precomputed with the index, then two projected rounds from the
 best; the best 30 % get a second start from the next best view and a third round); the best
 fraction gets the full search (a dense grid of start views, refinement from the two best, down
-to about 1 deg). The inner lane loops are generated (:mod:`_kernelgen`). Top hits are then refined over the full-rate
-frames around the matched snapshot when the caller supplies them, reordered by how well their
-joints, seen from their cameras, land on the drawn joints (:mod:`joint_fit`: the reported score
-is then ``S_p - beta x joint residual``, which separates the many poses whose bone angles tie
-under pen noise), and one result is kept per clip neighbourhood (hits within ``suppress_s`` of a
-better one in the same clip are dropped).
+to about 1 deg); the inner lane loops of both are generated (:mod:`_kernelgen`). Top hits are
+then refined over the full-rate frames around the matched snapshot when the caller supplies
+them, reordered by how well their joints, seen from their cameras, land on the drawn joints
+(:mod:`joint_fit`: the reported score is then ``S_p - beta x joint residual``, which separates
+the many poses whose bone angles tie under pen noise), and one result is kept per clip
+neighbourhood (hits within ``suppress_s`` of a better one in the same clip are dropped).
 """
 
 from __future__ import annotations
@@ -275,8 +275,8 @@ def _as_query(q) -> Query:
 def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
     """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
 
-    Kept for callers of the earlier kernels; the search kernels use :func:`_eval_rows`, the
-    same arithmetic on the rows of one scratch array.
+    Kept for callers of the earlier kernels; the search kernels use the generated
+    :mod:`_unrolled_eval` loops, the same arithmetic with the bones unrolled.
 
     ``Vb`` [N_BONES, 3, LANES] bone vectors; ``S`` [N_BONES] sketched bone angles (image, y
     down); ``W`` [N_BONES] weights; ``ct, st, cp, sp`` [LANES] cos/sin of every lane's azimuth
@@ -478,6 +478,21 @@ def _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I):
                     np.uint64((_R_VIEWS + v) * LANES), np.uint64((_I_VIEWS + v) * LANES))
 
 
+@njit(inline="always", **_JIT)
+def _start_at_view(R, I, l, v, vcs, view_az, view_el, err, sw):
+    """Lane ``l`` (uint64) of the current camera rows set to start view ``v`` (uint64; ``vcs``
+    [4, V] its cos/sin, ``view_az, view_el`` its angles) with its error ``err`` and swap code ``sw``."""
+    k0 = np.uint64(_R_CUR * LANES)
+    R[k0 + l] = vcs[0, v]
+    R[k0 + _LU + l] = vcs[1, v]
+    R[k0 + _LU2 + l] = vcs[2, v]
+    R[k0 + _LU3 + l] = vcs[3, v]
+    R[np.uint64(_R_AZ * LANES) + l] = view_az[v]
+    R[np.uint64(_R_EL * LANES) + l] = view_el[v]
+    R[np.uint64(_R_ERR * LANES) + l] = err
+    I[np.uint64(_I_SW * LANES) + l] = sw
+
+
 @njit(**_JIT)
 def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps):
     """Refine block ``blk`` from the ``nstart`` best start views (their raw errors and swap
@@ -546,14 +561,7 @@ def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el
             bi = np.uint64(I[src + l])
             if nstart > 2:
                 R[rvs + bi * _LU + l] = _INF
-            R[k0 + l] = vcs[0, bi]
-            R[k0 + _LU + l] = vcs[1, bi]
-            R[k0 + _LU2 + l] = vcs[2, bi]
-            R[k0 + _LU3 + l] = vcs[3, bi]
-            R[raz + l] = view_az[bi]
-            R[rel + l] = view_el[bi]
-            R[rerr + l] = R[rv + bi * _LU + l]
-            I[isw + l] = I[iv + bi * _LU + l]
+            _start_at_view(R, I, l, bi, vcs, view_az, view_el, R[rv + bi * _LU + l], I[iv + bi * _LU + l])
         _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
         for l in range(nl):
             b = R[rerr + l] < R[rberr + l]
@@ -739,15 +747,7 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 for j0 in range(LANES):
                     jl = np.uint64(j0)
                     o = src[jb * LANES + min(j0, m - 1)] - b0 * LANES
-                    v = np.uint64(V2[0, o])
-                    R[k0 + jl] = vcs[0, v]
-                    R[k0 + _LU + jl] = vcs[1, v]
-                    R[k0 + _LU2 + jl] = vcs[2, v]
-                    R[k0 + _LU3 + jl] = vcs[3, v]
-                    R[raz + jl] = view_az[v]
-                    R[rel + jl] = view_el[v]
-                    R[rerr + jl] = E2[o]
-                    I[isw + jl] = V2[1, o]
+                    _start_at_view(R, I, jl, np.uint64(V2[0, o]), vcs, view_az, view_el, E2[o], V2[1, o])
                 _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
             for j0 in range(LANES):
                 jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
