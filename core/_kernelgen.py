@@ -18,7 +18,10 @@ leg bones) and the scratch layout from :mod:`_kernel_ops`. Regenerate after chan
 
     python -m sketchanim.core._kernelgen
 
-``tests/core/test_kernelgen.py`` fails while the file on disk differs from what this writes.
+and set ``KERNEL_SOURCES_SHA256`` in match.py to the digest it prints (see
+:func:`kernel_sources_digest`: it renews numba's cache of match.py's kernels).
+``tests/core/test_kernelgen.py`` fails while the file on disk differs from what this writes, or
+while match.py records another digest.
 """
 
 from __future__ import annotations
@@ -204,8 +207,31 @@ def source() -> str:
     return "\n".join(L) + "\n"
 
 
+# the files whose code match.py's kernels compile in (see kernel_sources_digest)
+KERNEL_SOURCES = ("_kernel_ops.py", "_unrolled_eval.py", "bone_table.py")
+
+
+def kernel_sources_digest() -> str:
+    """SHA-256 (hex) of :data:`KERNEL_SOURCES` as they are on disk.
+
+    numba stamps the on-disk cache of a ``cache=True`` kernel with its own source file only, and
+    a kernel's compiled code includes the code of every jitted function it calls: after a change
+    to one of these files, match.py's cached kernels would still be loaded, with the old code.
+    match.py therefore records this digest (``KERNEL_SOURCES_SHA256``), the tests check it, and
+    updating that line is what renews match.py's cache.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in KERNEL_SOURCES:
+        h.update(name.encode() + b"\0" + TARGET.with_name(name).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def main(argv=None) -> int:
-    """Write (or with ``--check``, compare) :data:`TARGET`; exit 1 when a check finds it stale."""
+    """Write (or with ``--check``, compare) :data:`TARGET`; exit 1 when a check finds it stale.
+
+    Prints the digest match.py must record (:func:`kernel_sources_digest`)."""
     argv = sys.argv[1:] if argv is None else argv
     text = source()
     if "--check" in argv:
@@ -214,6 +240,7 @@ def main(argv=None) -> int:
         return 0 if same else 1
     TARGET.write_text(text)
     print(f"wrote {TARGET} ({len(text.splitlines())} lines)")
+    print(f"set KERNEL_SOURCES_SHA256 in core/match.py to {kernel_sources_digest()!r}")
     return 0
 
 

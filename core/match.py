@@ -63,6 +63,12 @@ ELEVATION_PRIOR = (-30.0, 60.0, 0.03)
 RELIABLE_LENGTH = 0.25
 
 
+# numba stamps the cache of this module's kernels with this file only, yet they compile in the
+# code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
+# here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
+# so that changing them changes this file and renews the cache instead of loading stale kernels.
+KERNEL_SOURCES_SHA256 = "b38cf8249ade8b544bc24c0922f13d5e4b6166f586da6944b1064489553b4346"
+
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
 BONE_FROM = np.array([CANONICAL_INDEX[s[1]] for s in BONE_SLOTS], np.int64)

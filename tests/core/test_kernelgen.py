@@ -22,3 +22,11 @@ def test_check_reports_a_stale_file(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(_kernelgen, "TARGET", stale)
     assert _kernelgen.main(["--check"]) == 1
     assert "STALE" in capsys.readouterr().out
+
+
+def test_match_records_the_digest_of_the_files_its_kernels_compile_in():
+    # numba's cache of match.py's kernels is stamped with match.py alone: a change to these
+    # files must come with a new KERNEL_SOURCES_SHA256 line, or stale kernels are loaded
+    assert match.KERNEL_SOURCES_SHA256 == _kernelgen.kernel_sources_digest(), (
+        "core/_kernel_ops.py, core/_unrolled_eval.py or core/bone_table.py changed: set "
+        f"KERNEL_SOURCES_SHA256 in core/match.py to {_kernelgen.kernel_sources_digest()!r}")
