@@ -763,19 +763,8 @@ class MainWindow(QMainWindow):
                 history = RecordingHistory(project.timeline(str(path)))
         else:
             history = RecordingHistory(project.timeline(str(path)))
-        from sketchanim.storage.scene import calibration_of, scene_of
-
         st = dict(project.settings) if isinstance(project.settings, dict) else {}
-        try:
-            scene = scene_of(project, path.resolve().parent)
-            calibration = calibration_of(project)
-        except ValueError as exc:
-            self.report_error(f"{path.name}: {exc} (scene / calibration not used)")
-            scene, calibration = None, None
-        kept = {k: v for k, v in st.items() if k not in ("scene", "calibration", "measurements", "audit_anchor",
-                                                          "animation", "top_k")}
-        self._show_project(project, history,
-                           lambda: self._set_context(calibration, scene, list(st.get("measurements") or []), kept))
+        self._show_project(project, history, self._context_of(project, path.resolve().parent, path.name))
         verification = self.audit.open(path, st.get("audit_anchor"))
         self._opened_anchor = st.get("audit_anchor")
         cam = project.settings.get("animation") if isinstance(project.settings, dict) else None
@@ -816,6 +805,24 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(msg, 5000)
         return project
 
+    def _context_of(self, project, base_dir, name: str):
+        """What restores an opened project's forensic context: a callable that sets its scene
+        (image paths relative to ``base_dir``), calibration, measurements and the other settings
+        kept as they were. A scene or calibration that cannot be used is reported (naming
+        ``name``) and left out."""
+        from sketchanim.storage.scene import calibration_of, scene_of
+
+        st = dict(project.settings) if isinstance(project.settings, dict) else {}
+        try:
+            scene = scene_of(project, base_dir)
+            calibration = calibration_of(project)
+        except ValueError as exc:
+            self.report_error(f"{name}: {exc} (scene / calibration not used)")
+            scene, calibration = None, None
+        kept = {k: v for k, v in st.items() if k not in ("scene", "calibration", "measurements", "audit_anchor",
+                                                          "animation", "top_k")}
+        return lambda: self._set_context(calibration, scene, list(st.get("measurements") or []), kept)
+
     def _show_project(self, project, history, then=None) -> None:
         """Put an opened project's first sketch and its timeline ``history`` in the window (and
         run ``then``, e.g. restoring its forensic context) without marking it edited."""
@@ -841,8 +848,10 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("No unsaved project to recover", 5000)
             return None
         project = load_project(found[0])
+        # an untitled project's autosave keeps scene paths absolute (it has no folder yet)
         self._show_project(project, project.history(str(found[0])) if project.edits
-                           else RecordingHistory(project.timeline(str(found[0]))))
+                           else RecordingHistory(project.timeline(str(found[0]))),
+                           self._context_of(project, None, found[0].name))
         self.project_path = None
         self.autosaver = Autosaver(self.project_snapshot, None, interval_s=self.autosaver.interval_s)
         self.autosaver.mark_dirty()

@@ -299,8 +299,15 @@ def test_menu_rotate_and_retrieved_only(qtbot, window):
 def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_path):
     from sketchanim.storage.project import untitled_recoveries
 
+    from sketchanim.core.calibrate import Calibration
+
     w = open_window(qtbot, mocap_db, tmp_path, autosave_s=0.2)
     add_blocks(w)
+    # the forensic context comes back too: calibration, measurements, other settings kept
+    w.set_calibration(Calibration(height_m=1.8))
+    w.measurements = [{"kind": "distance", "a": "l_hand", "b": "r_hand", "frame": 3}]
+    w.kept_settings = {"case_note": "scene 4"}
+    w.autosaver.mark_dirty()
     assert w.dirty
     qtbot.waitUntil(lambda: w.autosaver.last_saved is not None and w.autosaver.last_saved.is_file(), timeout=5000)
     (saved,) = untitled_recoveries()
@@ -308,8 +315,13 @@ def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_pat
     tl = w.sequence.timeline
     w.close()
     w2 = open_window(qtbot, mocap_db, tmp_path)
+    assert w2.calibration is None and w2.measurements == []
     assert w2.recover_untitled() == saved
     assert w2.sequence.timeline == tl and w2.dirty and w2.project_path is None
+    assert w2.calibration is not None and w2.calibration.height_m == pytest.approx(1.8)
+    assert w2.measurements == [{"kind": "distance", "a": "l_hand", "b": "r_hand", "frame": 3}]
+    assert w2.kept_settings == {"case_note": "scene 4"}
+    assert "calibrated to 1.800 m" in w2.units_label.text()
     w2.save_project(tmp_path / "kept.sketchanim")
     assert untitled_recoveries() == [] and not w2.dirty
     w2.close()
