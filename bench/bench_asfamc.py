@@ -22,26 +22,22 @@ from sketchanim.storage.asfamc import load_amc
 
 def compare(files, root: Path, rev: str, repeat: int) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from bvh_parse import interleaved, load_revision
+    from bvh_parse import interleaved_files, load_revision
 
     old = load_revision(rev, "storage/asfamc.py")
     load_amc(files[0])
     old.load_amc(files[0])  # compile / load both kernels before timing
     print(f"\nread, this tree vs {rev} (interleaved, median of {repeat}; load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())})")
-    tot = {"new": [0.0, 0.0], "old": [0.0, 0.0]}
-    tot_mb = 0.0
-    for amc in files:
-        mb = amc.stat().st_size / 1e6
-        r = interleaved({"new": lambda: load_amc(amc), "old": lambda: old.load_amc(amc)}, repeat)
-        for k in tot:
-            tot[k][0] += r[k][0]
-            tot[k][1] += r[k][1]
-        tot_mb += mb
-        print(f"{amc.relative_to(root).as_posix():60s} {mb:6.2f} MB  new {mb / r['new'][0]:6.1f} MB/s  old "
-              f"{mb / r['old'][0]:6.1f} MB/s  new/old {r['old'][0] / r['new'][0]:.3f} (CPU {r['old'][1] / max(r['new'][1], 1e-9):.3f})")
-    print(f"all {len(files)}: {tot_mb:.1f} MB  new {tot_mb / tot['new'][0]:.1f} MB/s  old {tot_mb / tot['old'][0]:.1f} MB/s  "
-          f"new/old {tot['old'][0] / tot['new'][0]:.3f} (CPU {tot['old'][1] / max(tot['new'][1], 1e-9):.3f}; > 1: this tree is faster)")
+    for amc, mb, r in interleaved_files(files, load_amc, lambda f: old.load_amc(f), repeat):
+        if amc is None:
+            print(f"all {len(files)}: {mb:.1f} MB  new {mb / r['new'][0]:.1f} MB/s  old {mb / r['old'][0]:.1f} MB/s  "
+                  f"new/old {r['old'][0] / r['new'][0]:.3f} (CPU {r['old'][1] / max(r['new'][1], 1e-9):.3f}; "
+                  "> 1: this tree is faster)")
+        else:
+            print(f"{amc.relative_to(root).as_posix():60s} {mb:6.2f} MB  new {mb / r['new'][0]:6.1f} MB/s  old "
+                  f"{mb / r['old'][0]:6.1f} MB/s  new/old {r['old'][0] / r['new'][0]:.3f} "
+                  f"(CPU {r['old'][1] / max(r['new'][1], 1e-9):.3f})")
 
 
 def main(argv: list[str]) -> int:

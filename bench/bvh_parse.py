@@ -87,6 +87,23 @@ def interleaved(fns: dict, repeat: int) -> dict:
     return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
 
 
+def interleaved_files(files, new, old, repeat: int):
+    """The rows of a this-tree-vs-revision throughput table: for every file ``(path, MB, timings)``
+    with :func:`interleaved` timings of ``new(path)`` and ``old(path)``, then ``(None, total MB,
+    summed timings)``."""
+    tot = {"new": [0.0, 0.0], "old": [0.0, 0.0]}
+    tot_mb = 0.0
+    for p in files:
+        mb = p.stat().st_size / 1e6
+        r = interleaved({"new": lambda: new(p), "old": lambda: old(p)}, repeat)
+        for k in tot:
+            tot[k][0] += r[k][0]
+            tot[k][1] += r[k][1]
+        tot_mb += mb
+        yield p, mb, r
+    yield None, tot_mb, tot
+
+
 def compare(files, root: Path, rev: str, repeat: int) -> None:
     old = load_revision(rev, "storage/bvh.py")
     for p in files[:1]:  # compile / load both kernels before timing
@@ -95,20 +112,11 @@ def compare(files, root: Path, rev: str, repeat: int) -> None:
     print(f"\ntext stage, this tree vs {rev} (interleaved, median of {repeat}; load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())})")
     print(f"{'file':36s} {'MB':>6s} {'new MB/s':>9s} {'old MB/s':>9s} {'new/old':>8s} {'CPU new/old':>12s}")
-    tot = {"new": [0.0, 0.0], "old": [0.0, 0.0]}
-    tot_mb = 0.0
-    for p in files:
-        mb = p.stat().st_size / 1e6
-        r = interleaved({"new": lambda: _text_only(p), "old": lambda: _text_only(p, old)}, repeat)
-        for k in tot:
-            tot[k][0] += r[k][0]
-            tot[k][1] += r[k][1]
-        tot_mb += mb
-        print(f"{p.relative_to(root).as_posix():36s} {mb:6.2f} {mb / r['new'][0]:9.1f} {mb / r['old'][0]:9.1f} "
-              f"{r['old'][0] / r['new'][0]:8.3f} {r['old'][1] / max(r['new'][1], 1e-9):12.3f}")
-    print(f"{'all ' + str(len(files)):36s} {tot_mb:6.2f} {tot_mb / tot['new'][0]:9.1f} {tot_mb / tot['old'][0]:9.1f} "
-          f"{tot['old'][0] / tot['new'][0]:8.3f} {tot['old'][1] / max(tot['new'][1], 1e-9):12.3f}   "
-          f"(new/old > 1: this tree is faster)")
+    for p, mb, r in interleaved_files(files, _text_only, lambda f: _text_only(f, old), repeat):
+        name = p.relative_to(root).as_posix() if p is not None else f"all {len(files)}"
+        print(f"{name:36s} {mb:6.2f} {mb / r['new'][0]:9.1f} {mb / r['old'][0]:9.1f} "
+              f"{r['old'][0] / r['new'][0]:8.3f} {r['old'][1] / max(r['new'][1], 1e-9):12.3f}"
+              + ("" if p is not None else "   (new/old > 1: this tree is faster)"))
 
 
 def main(argv=None) -> int:
