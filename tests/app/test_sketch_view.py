@@ -48,6 +48,19 @@ def _draw(widget, pts) -> None:
     draw_stroke(widget, stylus_device(), pts)
 
 
+def _side_by_side(left: QImage, right: QImage, height: int) -> QImage:
+    """A screenshot of two images scaled to ``height`` pixels, ``left`` then ``right``."""
+    smooth = Qt.TransformationMode.SmoothTransformation
+    left, right = (im if im.height() == height else im.scaledToHeight(height, smooth) for im in (left, right))
+    out = QImage(left.width() + right.width(), height, QImage.Format.Format_RGB888)
+    out.fill(Qt.GlobalColor.white)
+    p = QPainter(out)
+    p.drawImage(0, 0, left)
+    p.drawImage(left.width(), 0, right)
+    p.end()
+    return out
+
+
 def _wrap(deg: float) -> float:
     return (deg + 180.0) % 360.0 - 180.0
 
@@ -111,17 +124,7 @@ def test_sketch_view_uses_the_matched_camera(qtbot, window, tmp_path, screenshot
     img = anim.last_image
     render = QImage(np.ascontiguousarray(img).data, img.shape[1], img.shape[0], 3 * img.shape[1],
                     QImage.Format.Format_RGB888).copy()
-    sketch = canvas.grab().toImage()
-    h = 480
-    left, right = sketch.scaledToHeight(h, Qt.TransformationMode.SmoothTransformation), \
-        render.scaledToHeight(h, Qt.TransformationMode.SmoothTransformation)
-    out = QImage(left.width() + right.width(), h, QImage.Format.Format_RGB888)
-    out.fill(Qt.GlobalColor.white)
-    p = QPainter(out)
-    p.drawImage(0, 0, left)
-    p.drawImage(left.width(), 0, right)
-    p.end()
-    assert out.save(str(screenshots / "forensic_sketch_view.png"))
+    assert _side_by_side(canvas.grab().toImage(), render, 480).save(str(screenshots / "forensic_sketch_view.png"))
 
     # with a photo behind the sketch, the window's Sketch view shows it (the panel finds the
     # window's canvas) and fits the figure to the drawn joints
@@ -293,16 +296,7 @@ def test_sketch_view_over_the_photo(qtbot, mocap_db, screenshots):
 
     # screenshot: the sketch over its photo (left) and the Sketch view (right)
     assert anim.sketch_view() and anim.photo_view is not None
-    from PyQt6.QtGui import QPainter
-
     render = QImage(np.ascontiguousarray(anim.last_image).data, W, H, 3 * W, QImage.Format.Format_RGB888).copy()
-    left = canvas.grab().toImage().scaledToHeight(H, Qt.TransformationMode.SmoothTransformation)
-    out = QImage(left.width() + W, H, QImage.Format.Format_RGB888)
-    out.fill(Qt.GlobalColor.white)
-    qp = QPainter(out)
-    qp.drawImage(0, 0, left)
-    qp.drawImage(left.width(), 0, render)
-    qp.end()
-    assert out.save(str(screenshots / "forensic_sketch_photo.png"))
+    assert _side_by_side(canvas.grab().toImage(), render, H).save(str(screenshots / "forensic_sketch_photo.png"))
     anim.close_scene()
     lib.close()
