@@ -103,3 +103,24 @@ _I_BSW = 1
 _I_BVIEW = 2    # the best start view
 _I_BVIEW2 = 3   # the second best start view
 _I_VIEWS = 4    # nview rows: swap code of every start view
+
+# Flat offsets of those rows (numba freezes these globals into the kernels as constants).
+O_CUR = np.uint64(_R_CUR * LANES)
+O_CUR1 = np.uint64((_R_CUR + 1) * LANES)
+O_CUR2 = np.uint64((_R_CUR + 2) * LANES)
+O_CUR3 = np.uint64((_R_CUR + 3) * LANES)
+O_AZ = np.uint64(_R_AZ * LANES)
+O_EL = np.uint64(_R_EL * LANES)
+O_ERR = np.uint64(_R_ERR * LANES)
+O_BERR = np.uint64(_R_BERR * LANES)
+O_BAZ = np.uint64(_R_BAZ * LANES)
+O_BEL = np.uint64(_R_BEL * LANES)
+O_BEST = np.uint64(_R_BEST * LANES)
+O_BCS = np.uint64(_R_BCS * LANES)
+O_BEST2 = np.uint64(_R_BEST2 * LANES)
+O_VIEWS = np.uint64(_R_VIEWS * LANES)
+OI_SW = np.uint64(_I_SW * LANES)
+OI_BSW = np.uint64(_I_BSW * LANES)
+OI_BVIEW = np.uint64(_I_BVIEW * LANES)
+OI_BVIEW2 = np.uint64(_I_BVIEW2 * LANES)
+OI_VIEWS = np.uint64(_I_VIEWS * LANES)

@@ -59,10 +59,10 @@ N_LIMB = {n_limb}
 LANES = {lanes}
 '''
 
-# scratch offsets used by the generated loops (name -> row of _kernel_ops)
-_ROWS = {"O_CUR": K._R_CUR, "O_CUR1": K._R_CUR + 1, "O_CUR2": K._R_CUR + 2, "O_CUR3": K._R_CUR + 3,
-         "O_AZ": K._R_AZ, "O_EL": K._R_EL, "O_ERR": K._R_ERR}
-_IROWS = {"OI_SW": K._I_SW}
+# The scratch offsets the generated loops use (_kernel_ops's). They are written into the file as
+# numbers, not imported: numba stamps the generated kernels' cache with that file alone, so a
+# change of the layout must change it.
+OFFSETS = ("O_CUR", "O_CUR1", "O_CUR2", "O_CUR3", "O_AZ", "O_EL", "O_ERR", "OI_SW")
 
 
 def _groups():
@@ -138,8 +138,8 @@ def _accept(ind: str, rows: dict[str, str]) -> list[str]:
 def source() -> str:
     """The text of :mod:`_unrolled_eval` for the current bone table and scratch layout."""
     L = [_HEAD.format(n_centre=N_CENTRE, n_limb=N_LIMB, lanes=K.LANES)]
-    for name, row in {**_ROWS, **_IROWS}.items():
-        L.append(f"{name} = np.uint64({row * K.LANES})")
+    for name in OFFSETS:
+        L.append(f"{name} = np.uint64({int(getattr(K, name))})")
     L += ["", "", "@njit(**_JIT)",
           "def eval_current(V, blk, S, W, P, lr_known, R, I):",
           '    """Error and swap code of every lane seen from its current camera (rows ``_R_CUR``), written to',

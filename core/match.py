@@ -42,8 +42,8 @@ from numba import njit, prange
 from . import camera as cam
 from . import joint_fit as _fit
 from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _diff, _f32  # noqa: F401 (CODE_UNIT re-exported)
-from ._kernel_ops import (_I_BSW, _I_BVIEW, _I_BVIEW2, _I_SW, _I_VIEWS, _R_AZ, _R_BAZ, _R_BCS, _R_BEL, _R_BERR,
-                          _R_BEST, _R_BEST2, _R_CUR, _R_EL, _R_ERR, _R_VIEWS)
+from ._kernel_ops import (O_AZ, O_BAZ, O_BCS, O_BEL, O_BERR, O_BEST, O_BEST2, O_CUR, O_CUR1, O_CUR2, O_CUR3, O_EL,
+                          O_ERR, O_VIEWS, OI_BSW, OI_BVIEW, OI_BVIEW2, OI_SW, OI_VIEWS, _I_VIEWS, _R_VIEWS)
 from ._unrolled_eval import coded_view as _coded_view, step_azimuth as _step_azimuth, step_elevation as _step_elevation
 from ._unrolled_eval import eval_current as _eval_current
 from .bone_table import BONE_KINDS, BONE_SLOTS, N_CENTRE, N_LIMB  # noqa: F401  (BONE_KINDS re-exported)
@@ -67,7 +67,7 @@ RELIABLE_LENGTH = 0.25
 # code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
 # here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
 # so that changing them changes this file and renews the cache instead of loading stale kernels.
-KERNEL_SOURCES_SHA256 = "b38cf8249ade8b544bc24c0922f13d5e4b6166f586da6944b1064489553b4346"
+KERNEL_SOURCES_SHA256 = "7db4e2c1411f035d3bda4694b3ba2065ed4c8b8494cb7d0ffc98847dd8cd0bd1"
 
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
@@ -481,22 +481,21 @@ def _coded_views(T, blk, vtab, vsign, voff, vprior, S8, W, lr_known, R, I):
     raw error (coded error x ``CODE_UNIT`` + the view's camera prior ``vprior``) and swap code."""
     for v in range(vtab.shape[0]):
         _coded_view(T, blk, np.uint64(vtab[v]), _f32(vsign[v]), _f32(voff[v]), vprior[v], S8, W, lr_known, R, I,
-                    np.uint64((_R_VIEWS + v) * LANES), np.uint64((_I_VIEWS + v) * LANES))
+                    O_VIEWS + np.uint64(v) * _LU, OI_VIEWS + np.uint64(v) * _LU)
 
 
 @njit(inline="always", **_JIT)
 def _start_at_view(R, I, l, v, vcs, view_az, view_el, err, sw):
     """Lane ``l`` (uint64) of the current camera rows set to start view ``v`` (uint64; ``vcs``
     [4, V] its cos/sin, ``view_az, view_el`` its angles) with its error ``err`` and swap code ``sw``."""
-    k0 = np.uint64(_R_CUR * LANES)
-    R[k0 + l] = vcs[0, v]
-    R[k0 + _LU + l] = vcs[1, v]
-    R[k0 + _LU2 + l] = vcs[2, v]
-    R[k0 + _LU3 + l] = vcs[3, v]
-    R[np.uint64(_R_AZ * LANES) + l] = view_az[v]
-    R[np.uint64(_R_EL * LANES) + l] = view_el[v]
-    R[np.uint64(_R_ERR * LANES) + l] = err
-    I[np.uint64(_I_SW * LANES) + l] = sw
+    R[O_CUR + l] = vcs[0, v]
+    R[O_CUR1 + l] = vcs[1, v]
+    R[O_CUR2 + l] = vcs[2, v]
+    R[O_CUR3 + l] = vcs[3, v]
+    R[O_AZ + l] = view_az[v]
+    R[O_EL + l] = view_el[v]
+    R[O_ERR + l] = err
+    I[OI_SW + l] = sw
 
 
 @njit(**_JIT)
@@ -506,79 +505,63 @@ def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el
     over ``steps``; the best result is left in rows ``_R_BERR, _R_BAZ, _R_BEL`` / ``_I_BSW``.
     ``vcs`` [4, nview]: cos az, sin az, cos el, sin el of the views."""
     nl = np.uint64(V.shape[3])
-    k0 = np.uint64(_R_CUR * LANES)
-    raz = np.uint64(_R_AZ * LANES)
-    rel = np.uint64(_R_EL * LANES)
-    rerr = np.uint64(_R_ERR * LANES)
-    rbest = np.uint64(_R_BEST * LANES)
-    rberr = np.uint64(_R_BERR * LANES)
-    rbaz = np.uint64(_R_BAZ * LANES)
-    rbel = np.uint64(_R_BEL * LANES)
-    rbcs = np.uint64(_R_BCS * LANES)
-    isw = np.uint64(_I_SW * LANES)
-    ibsw = np.uint64(_I_BSW * LANES)
-    ibv = np.uint64(_I_BVIEW * LANES)
-    rv = np.uint64(_R_VIEWS * LANES)
-    rvs = np.uint64((_R_VIEWS + nview) * LANES)  # the views' errors with their penalty
-    iv = np.uint64(_I_VIEWS * LANES)
-    rb2 = np.uint64(_R_BEST2 * LANES)
-    ibv2 = np.uint64(_I_BVIEW2 * LANES)
+    rvs = O_VIEWS + np.uint64(nview) * _LU  # the views' errors with their penalty
     if nstart <= 2:
         # one pass: every lane's best and second best view (ties to the earlier view)
         for l in range(nl):
-            R[rbest + l] = _INF
-            R[rb2 + l] = _INF
-            I[ibv + l] = 0
-            I[ibv2 + l] = 0
+            R[O_BEST + l] = _INF
+            R[O_BEST2 + l] = _INF
+            I[OI_BVIEW + l] = 0
+            I[OI_BVIEW2 + l] = 0
         for v in range(nview):
             pen = view_pen[v]
-            ve = rv + np.uint64(v) * _LU
+            ve = O_VIEWS + np.uint64(v) * _LU
             for l in range(nl):
                 e = R[ve + l] + pen
-                c1 = e < R[rbest + l]
-                c2 = e < R[rb2 + l]
-                R[rb2 + l] = R[rbest + l] if c1 else (e if c2 else R[rb2 + l])
-                I[ibv2 + l] = I[ibv + l] if c1 else (v if c2 else I[ibv2 + l])
-                R[rbest + l] = e if c1 else R[rbest + l]
-                I[ibv + l] = v if c1 else I[ibv + l]
+                c1 = e < R[O_BEST + l]
+                c2 = e < R[O_BEST2 + l]
+                R[O_BEST2 + l] = R[O_BEST + l] if c1 else (e if c2 else R[O_BEST2 + l])
+                I[OI_BVIEW2 + l] = I[OI_BVIEW + l] if c1 else (v if c2 else I[OI_BVIEW2 + l])
+                R[O_BEST + l] = e if c1 else R[O_BEST + l]
+                I[OI_BVIEW + l] = v if c1 else I[OI_BVIEW + l]
     else:
         for v in range(nview):
             pen = view_pen[v]
-            ve = rv + np.uint64(v) * _LU
+            ve = O_VIEWS + np.uint64(v) * _LU
             vs = rvs + np.uint64(v) * _LU
             for l in range(nl):
                 R[vs + l] = R[ve + l] + pen
     for l in range(nl):
-        R[rberr + l] = _INF
+        R[O_BERR + l] = _INF
     for k in range(nstart):
         # the k-th best view of every lane starts this refinement
         if nstart > 2:
             for l in range(nl):
-                R[rbest + l] = _INF
-                I[ibv + l] = 0
+                R[O_BEST + l] = _INF
+                I[OI_BVIEW + l] = 0
             for v in range(nview):
                 vs = rvs + np.uint64(v) * _LU
                 for l in range(nl):
-                    b = R[vs + l] < R[rbest + l]
-                    R[rbest + l] = R[vs + l] if b else R[rbest + l]
-                    I[ibv + l] = v if b else I[ibv + l]
-        src = ibv if (nstart > 2 or k == 0) else ibv2
+                    b = R[vs + l] < R[O_BEST + l]
+                    R[O_BEST + l] = R[vs + l] if b else R[O_BEST + l]
+                    I[OI_BVIEW + l] = v if b else I[OI_BVIEW + l]
+        src = OI_BVIEW if (nstart > 2 or k == 0) else OI_BVIEW2
         for l in range(nl):
             bi = np.uint64(I[src + l])
             if nstart > 2:
                 R[rvs + bi * _LU + l] = _INF
-            _start_at_view(R, I, l, bi, vcs, view_az, view_el, R[rv + bi * _LU + l], I[iv + bi * _LU + l])
+            _start_at_view(R, I, l, bi, vcs, view_az, view_el, R[O_VIEWS + bi * _LU + l], I[OI_VIEWS + bi * _LU + l])
         _rounds_rows(V, blk, S, W, P, lr_known, R, I, steps)
         for l in range(nl):
-            b = R[rerr + l] < R[rberr + l]
-            R[rberr + l] = R[rerr + l] if b else R[rberr + l]
-            R[rbaz + l] = R[raz + l] if b else R[rbaz + l]
-            R[rbel + l] = R[rel + l] if b else R[rbel + l]
-            I[ibsw + l] = I[isw + l] if b else I[ibsw + l]
-            R[rbcs + l] = R[k0 + l] if b else R[rbcs + l]
-            R[rbcs + _LU + l] = R[k0 + _LU + l] if b else R[rbcs + _LU + l]
-            R[rbcs + _LU2 + l] = R[k0 + _LU2 + l] if b else R[rbcs + _LU2 + l]
-            R[rbcs + _LU3 + l] = R[k0 + _LU3 + l] if b else R[rbcs + _LU3 + l]
+            b = R[O_ERR + l] < R[O_BERR + l]
+            R[O_BERR + l] = R[O_ERR + l] if b else R[O_BERR + l]
+            R[O_BAZ + l] = R[O_AZ + l] if b else R[O_BAZ + l]
+            R[O_BEL + l] = R[O_EL + l] if b else R[O_BEL + l]
+            I[OI_BSW + l] = I[OI_SW + l] if b else I[OI_BSW + l]
+            R[O_BCS + l] = R[O_CUR + l] if b else R[O_BCS + l]
+            R[O_BCS + _LU + l] = R[O_CUR1 + l] if b else R[O_BCS + _LU + l]
+            R[O_BCS + _LU2 + l] = R[O_CUR2 + l] if b else R[O_BCS + _LU2 + l]
+            R[O_BCS + _LU3 + l] = R[O_CUR3 + l] if b else R[O_BCS + _LU3 + l]
 
 
 @njit(**_JIT)
@@ -645,19 +628,6 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     nchunk = (nblk + CH - 1) // CH
     nview = view_az.shape[0]
     vcs, vprior = _view_trig(view_az, view_el, P)
-    k0 = np.uint64(_R_CUR * LANES)
-    raz = np.uint64(_R_AZ * LANES)
-    rel = np.uint64(_R_EL * LANES)
-    rerr = np.uint64(_R_ERR * LANES)
-    isw = np.uint64(_I_SW * LANES)
-    rberr = np.uint64(_R_BERR * LANES)
-    rbaz = np.uint64(_R_BAZ * LANES)
-    rbel = np.uint64(_R_BEL * LANES)
-    rbcs = np.uint64(_R_BCS * LANES)
-    ibsw = np.uint64(_I_BSW * LANES)
-    ibv2 = np.uint64(_I_BVIEW2 * LANES)
-    iv = np.uint64(_I_VIEWS * LANES)
-    rv = np.uint64(_R_VIEWS * LANES)
     for c in prange(nchunk):
         R, I = _scratch(L, nview)
         b0 = c * CH
@@ -675,53 +645,53 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 for l in range(nl):
                     a = AZ[ub, l]
                     e = EL[ub, l]
-                    R[raz + l] = a
-                    R[rel + l] = e
-                    R[k0 + l] = math.cos(a)
-                    R[k0 + _LU + l] = math.sin(a)
-                    R[k0 + _LU2 + l] = math.cos(e)
-                    R[k0 + _LU3 + l] = math.sin(e)
+                    R[O_AZ + l] = a
+                    R[O_EL + l] = e
+                    R[O_CUR + l] = math.cos(a)
+                    R[O_CUR1 + l] = math.sin(a)
+                    R[O_CUR2 + l] = math.cos(e)
+                    R[O_CUR3 + l] = math.sin(e)
                 _eval_current(V, ib, S, W, P, lr_known, R, I)
                 _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
                 for l in range(nl):
-                    AZ[ub, l] = R[raz + l]
-                    EL[ub, l] = R[rel + l]
-                    ERR[ub, l] = R[rerr + l]
-                    SW[ub, l] = I[isw + l]
+                    AZ[ub, l] = R[O_AZ + l]
+                    EL[ub, l] = R[O_EL + l]
+                    ERR[ub, l] = R[O_ERR + l]
+                    SW[ub, l] = I[OI_SW + l]
                 continue
             if coded:
                 _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
             else:
                 for v in range(nview):
                     for l in range(nl):
-                        R[k0 + l] = vcs[0, v]
-                        R[k0 + _LU + l] = vcs[1, v]
-                        R[k0 + _LU2 + l] = vcs[2, v]
-                        R[k0 + _LU3 + l] = vcs[3, v]
+                        R[O_CUR + l] = vcs[0, v]
+                        R[O_CUR1 + l] = vcs[1, v]
+                        R[O_CUR2 + l] = vcs[2, v]
+                        R[O_CUR3 + l] = vcs[3, v]
                     _eval_current(V, ib, S, W, P, lr_known, R, I)
-                    ve = np.uint64((_R_VIEWS + v) * LANES)
-                    vw = np.uint64((_I_VIEWS + v) * LANES)
+                    ve = O_VIEWS + np.uint64(v) * _LU
+                    vw = OI_VIEWS + np.uint64(v) * _LU
                     for l in range(nl):
-                        R[ve + l] = R[rerr + l]
-                        I[vw + l] = I[isw + l]
+                        R[ve + l] = R[O_ERR + l]
+                        I[vw + l] = I[OI_SW + l]
             _from_views(V, ib, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
             for l in range(nl):
-                ERR[ub, l] = R[rberr + l]
-                AZ[ub, l] = R[rbaz + l]
-                EL[ub, l] = R[rbel + l]
-                SW[ub, l] = I[ibsw + l]
+                ERR[ub, l] = R[O_BERR + l]
+                AZ[ub, l] = R[O_BAZ + l]
+                EL[ub, l] = R[O_BEL + l]
+                SW[ub, l] = I[OI_BSW + l]
             if stage_b:
                 o = np.uint64((blk - b0) * L)
                 for k in range(4):
                     kk = np.uint64(k)
                     for l in range(nl):
-                        CS[kk, o + l] = R[rbcs + kk * _LU + l]
+                        CS[kk, o + l] = R[O_BCS + kk * _LU + l]
                 if late_b:
                     for l in range(nl):
-                        bi = np.uint64(I[ibv2 + l])
-                        V2[0, o + l] = I[ibv2 + l]
-                        V2[1, o + l] = I[iv + bi * _LU + l]
-                        E2[o + l] = R[rv + bi * _LU + l]
+                        bi = np.uint64(I[OI_BVIEW2 + l])
+                        V2[0, o + l] = I[OI_BVIEW2 + l]
+                        V2[1, o + l] = I[OI_VIEWS + bi * _LU + l]
+                        E2[o + l] = R[O_VIEWS + bi * _LU + l]
         if not stage_b:
             continue
         # stage B: this task's survivors packed into dense blocks (lane arithmetic with the
@@ -762,26 +732,26 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 sl = jj % LANES
                 o = jj - b0 * LANES
                 # stage A's camera continues unless the second start beat it (ties to the first)
-                if late_b and R[rerr + jl] < ERR[sb, sl]:
+                if late_b and R[O_ERR + jl] < ERR[sb, sl]:
                     continue
-                R[k0 + jl] = CS[0, o]
-                R[k0 + _LU + jl] = CS[1, o]
-                R[k0 + _LU2 + jl] = CS[2, o]
-                R[k0 + _LU3 + jl] = CS[3, o]
-                R[raz + jl] = AZ[sb, sl]
-                R[rel + jl] = EL[sb, sl]
-                R[rerr + jl] = ERR[sb, sl]
-                I[isw + jl] = SW[sb, sl]
+                R[O_CUR + jl] = CS[0, o]
+                R[O_CUR1 + jl] = CS[1, o]
+                R[O_CUR2 + jl] = CS[2, o]
+                R[O_CUR3 + jl] = CS[3, o]
+                R[O_AZ + jl] = AZ[sb, sl]
+                R[O_EL + jl] = EL[sb, sl]
+                R[O_ERR + jl] = ERR[sb, sl]
+                I[OI_SW + jl] = SW[sb, sl]
             _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
             for j0 in range(m):
                 jl = np.uint64(j0)
                 jj = src[jb * LANES + j0]
                 sb = jj // LANES
                 sl = jj % LANES
-                ERR[sb, sl] = R[rerr + jl]
-                AZ[sb, sl] = R[raz + jl]
-                EL[sb, sl] = R[rel + jl]
-                SW[sb, sl] = I[isw + jl]
+                ERR[sb, sl] = R[O_ERR + jl]
+                AZ[sb, sl] = R[O_AZ + jl]
+                EL[sb, sl] = R[O_EL + jl]
+                SW[sb, sl] = I[OI_SW + jl]
 
 
 def _prior_raw(q: Query) -> np.ndarray:

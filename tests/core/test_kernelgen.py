@@ -14,6 +14,8 @@ def test_generated_constants_match_the_tables():
     assert _unrolled_eval.LANES == match.LANES == _kernel_ops.LANES
     assert int(_unrolled_eval.O_ERR) == _kernel_ops._R_ERR * _kernel_ops.LANES
     assert int(_unrolled_eval.O_EL) == _kernel_ops._R_EL * _kernel_ops.LANES
+    for name in _kernelgen.OFFSETS:  # the offsets match.py's kernels use too
+        assert getattr(_unrolled_eval, name) == getattr(_kernel_ops, name), name
 
 
 def test_check_reports_a_stale_file(tmp_path, monkeypatch, capsys):
