@@ -70,8 +70,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from sketchanim.core import camera as cam  # noqa: E402
 from sketchanim.core import match as M  # noqa: E402
+# the pose hit criterion: mean joint distance after the best turn about +Y, mirror allowed
+from sketchanim.core.consensus import turned_distance as pose_distance  # noqa: E402
 from sketchanim.core.pose2d import from_points  # noqa: E402
-from sketchanim.core.skeleton import CANONICAL_INDEX, MIRROR_INDEX  # noqa: E402
+from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "bench" / "out"
@@ -83,25 +85,6 @@ CANVAS_HEIGHT = 400.0  # pixels of stature
 TAKE_SETS = {"iclone": ("cmu-iclone",), "cmu": ("cmu-iclone", "cmu-asfamc")}
 GOALS = {0.0: (0.98, None), 0.02: (0.85, None), 0.05: (0.70, 0.97)}  # pose hit@1, pose hit@10
 ISSUE_BASELINE = {0.0: (0.95, None), 0.02: (0.75, None), 0.05: (0.53, 0.93)}
-
-
-def pose_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Mean joint distance of poses ``a`` [..., 18, 3] to ``b`` [18, 3] (body frame, pelvis at the
-    origin), after the best turn about +Y, mirror allowed; units of stature."""
-    a = np.asarray(a, np.float64)
-    b = np.asarray(b, np.float64)
-    a = a - a[..., :1, :]
-    b = b - b[:1]
-    out = []
-    for m in (False, True):
-        x = a[..., MIRROR_INDEX, :] * np.array([-1.0, 1.0, 1.0]) if m else a
-        num = (x[..., 2] * b[:, 0] - x[..., 0] * b[:, 2]).sum(-1)
-        den = (x[..., 0] * b[:, 0] + x[..., 2] * b[:, 2]).sum(-1)
-        t = np.arctan2(num, den)[..., None]
-        c, s = np.cos(t), np.sin(t)
-        r = np.stack([x[..., 0] * c + x[..., 2] * s, x[..., 1], -x[..., 0] * s + x[..., 2] * c], -1)
-        out.append(np.linalg.norm(r - b, axis=-1).mean(-1))
-    return np.minimum(out[0], out[1])
 
 
 def eligible_frames(full, fps, split: str = "all"):

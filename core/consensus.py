@@ -44,9 +44,32 @@ exact frame (weight 1, every other candidate ~0) then stays first instead of a n
 pose hit stayed; chosen on the tuning split, where 0 and 1 gave the same pose hit at 5 %)."""
 
 
+def turned_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Mean joint distance of body-frame poses ``a`` to ``b`` (arrays [..., 18, 3] that broadcast)
+    after centring the pelvis and the best turn of ``a`` about the vertical (+Y), mirror
+    (left/right swap) allowed: the pose hit criterion of issue 4 (units of stature; the best turn
+    is the one aligning the horizontal components in least squares, symmetric up to rounding)."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    if a.shape[-2:] != (len(MIRROR_INDEX), 3) or b.shape[-2:] != (len(MIRROR_INDEX), 3):
+        raise ValueError(f"poses must have shape (..., {len(MIRROR_INDEX)}, 3), got {a.shape} and {b.shape}")
+    a = a - a[..., :1, :]
+    b = b - b[..., :1, :]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    best = None
+    for mirrored in (False, True):
+        x = a[..., MIRROR_INDEX, :] * np.array([-1.0, 1.0, 1.0]) if mirrored else a
+        ax, ay, az = x[..., 0], x[..., 1], x[..., 2]
+        t = np.arctan2((az * bx - ax * bz).sum(-1), (ax * bx + az * bz).sum(-1))[..., None]
+        c, s = np.cos(t), np.sin(t)
+        rx, rz = ax * c + az * s, -ax * s + az * c
+        d = np.sqrt((rx - bx) ** 2 + (ay - by) ** 2 + (rz - bz) ** 2).mean(-1)
+        best = d if best is None else np.minimum(best, d)
+    return best
+
+
 def pose_distances(poses: np.ndarray) -> np.ndarray:
-    """Pairwise distance of body-frame poses: mean joint distance after centring the pelvis and
-    the best turn of the first about the vertical (+Y), mirror (left/right swap) allowed.
+    """Pairwise :func:`turned_distance` of body-frame poses.
 
     Parameters
     ----------
@@ -56,25 +79,12 @@ def pose_distances(poses: np.ndarray) -> np.ndarray:
     Returns
     -------
     float array [K, K]
-        ``D[a, b]``: distance of pose ``a`` turned onto pose ``b`` (units of stature; the best
-        turn is the one aligning the horizontal components in least squares, which is
-        symmetric up to rounding).
+        ``D[a, b]``: distance of pose ``a`` turned onto pose ``b`` (units of stature).
     """
     p = np.asarray(poses, np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(MIRROR_INDEX), 3):
         raise ValueError(f"poses must have shape (K, {len(MIRROR_INDEX)}, 3), got {p.shape}")
-    p = p - p[:, :1, :]
-    best = np.full((len(p), len(p)), np.inf)
-    for mirrored in (False, True):
-        a = p[:, MIRROR_INDEX] * np.array([-1.0, 1.0, 1.0]) if mirrored else p
-        ax, ay, az = a[:, None, :, 0], a[:, None, :, 1], a[:, None, :, 2]
-        bx, by, bz = p[None, :, :, 0], p[None, :, :, 1], p[None, :, :, 2]
-        t = np.arctan2((az * bx - ax * bz).sum(-1), (ax * bx + az * bz).sum(-1))[..., None]
-        c, s = np.cos(t), np.sin(t)
-        rx, rz = ax * c + az * s, -ax * s + az * c
-        d = np.sqrt((rx - bx) ** 2 + (ay - by) ** 2 + (rz - bz) ** 2).mean(-1)
-        best = np.minimum(best, d)
-    return best
+    return turned_distance(p[:, None], p[None, :])
 
 
 def select(scores: np.ndarray, distances: np.ndarray, k: int, *, tau: float = DEFAULT_TAU,

@@ -222,3 +222,13 @@ def test_rank_puts_the_pose_that_lands_on_the_joints_first():
     assert np.all(np.diff(score) <= 0) and np.all((score >= 0) & (score <= 1))
     empty, _ = JF.rank(pose.points, pose.present, np.zeros(0), np.zeros((0, 18, 3)), np.zeros(0), np.zeros(0), 5)
     assert len(empty) == 0
+
+
+def test_turned_distance_of_many_to_one_is_a_column_of_the_pairwise_distances():
+    # the pose hit criterion of the benches (many poses against the true one) and the pairwise
+    # distances of the consensus are one computation
+    poses = random_poses(12, seed=4)
+    D = C.pose_distances(poses)
+    for j in (0, 5, 11):
+        np.testing.assert_allclose(C.turned_distance(poses, poses[j]), D[:, j], rtol=0, atol=1e-12)
+    assert C.turned_distance(poses[2], poses[2]) == pytest.approx(0.0, abs=1e-12)
