@@ -17,11 +17,11 @@ Two strategies compute it (``strategy=``):
 * ``"anchor"`` (default): only one pose, the anchor (the one with the most bone weight: the
   most complete sketch), gets the staged search over the whole index
   (:func:`match.score_all`). Its candidates propose anchor times; the other poses are scored
-  only where those anchors expect them, on the index's snapshots within ``REACH * sigma`` of
-  ``T + d_i``, thinned to one snapshot per ``SAMPLE_DT`` seconds of a clip, with the same fine
-  camera search as the pose search's second pass (so a snapshot gets the same score either
-  way). Anchors are taken in batches, best anchor score first, until the next batch cannot
-  beat the ``2 top_k``-th result even with the best scores the other poses reached so far.
+  only where those anchors expect them, on the index's snapshots within ``NEAR * sigma`` of
+  ``T + d_i``, thinned to one snapshot per ``SAMPLE_DT`` seconds of a clip, with the same staged
+  camera search as the pose search (on those snapshots; the ``KEEP_OTHER`` best get its fine
+  pass, so such a snapshot gets the same score either way). Every proposal is scored with the
+  formula at once, and the best ``2 top_k`` anchors, one per clip neighbourhood, go on.
   Measured on the 200k-snapshot library (``bench/multipose.py``, 30 queries of 3 poses, one
   numba thread, loaded 2-core machine): 2.7x less CPU than ``"every_pose"`` (the pose search of
   the anchor plus about 20-30 ms); the same top result in 93 % (the rest: a mirrored or wobbled
@@ -127,6 +127,14 @@ def gaussian(dt, sigma: float = SIGMA_S):
     return np.exp(-0.5 * (dt / sigma) ** 2)
 
 
+def _expand(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The integers of the half-open ranges ``[lo_k, hi_k)`` (empty where ``hi_k <= lo_k``) in
+    one flat array, with the range ``k`` of each: ``(k [m], value [m])``."""
+    n = np.maximum(np.asarray(hi) - np.asarray(lo), 0)
+    rep = np.repeat(np.arange(len(n)), n)
+    return rep, np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
+
+
 def _anchor_scores(keys_i: np.ndarray, scores_i: np.ndarray, anchors: np.ndarray, d: float,
                    sigma: float) -> np.ndarray:
     """max_t S_i(t) G(t - (T + d)) over sorted candidate keys ``keys_i`` for anchor keys ``anchors``."""
@@ -136,11 +144,9 @@ def _anchor_scores(keys_i: np.ndarray, scores_i: np.ndarray, anchors: np.ndarray
     hi = np.searchsorted(keys_i, want + reach, "right")
     out = np.zeros(len(anchors))
     # the ranges are short (a few snapshots): expand them into one flat gather
-    n = hi - lo
-    if n.sum() == 0:
+    rep, pos = _expand(lo, hi)
+    if len(pos) == 0:
         return out
-    rep = np.repeat(np.arange(len(anchors)), n)
-    pos = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
     val = scores_i[pos] * gaussian(keys_i[pos] - want[rep], sigma)
     np.maximum.at(out, rep, val)
     return out
@@ -193,11 +199,7 @@ def _sub_index(index: M.SnapshotIndex, ids: np.ndarray) -> M.SnapshotIndex:
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Sorted unique integers of the half-open ranges ``[lo_k, hi_k)``."""
-    n = np.maximum(hi - lo, 0)
-    if n.sum() == 0:
-        return np.zeros(0, np.int64)
-    pos = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
-    return np.unique(pos)
+    return np.unique(_expand(lo, hi)[1])
 
 
 def _best_in_window(keys: np.ndarray, scores: np.ndarray, want: float, sigma: float):
