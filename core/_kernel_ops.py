@@ -10,7 +10,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 LANES = 64  # snapshots per lock-step block of the kernels (measured: 32 was slower)
 
@@ -73,6 +76,39 @@ def _cwrap(c):
     """An angle code (float32, in [-384, 384)) brought back to [-128, 128)."""
     c = c - _f32(256.0) if c >= _f32(128.0) else c
     return c + _f32(256.0) if c < _f32(-128.0) else c
+
+
+@intrinsic
+def prefetch_l2(typingctx, arr, idx):
+    """Hint the CPU to fetch the cache line of ``arr[idx]`` into L2 (``idx`` a tuple of
+    integers, one per dimension, not bounds-checked: any address is harmless).
+
+    numba has no prefetch; this emits LLVM's ``llvm.prefetch`` (read, locality 2, data), which
+    is ``prefetcht1`` on x86. Why the kernels need it: a block's first camera evaluation
+    otherwise waits on its 14 KB of bone vectors coming from memory in 54 interleaved row
+    streams, which the hardware prefetcher does not follow (measured, one thread: the first
+    refinement round cost 19.7 ns per snapshot and evaluation, the second 12.6; with the next
+    block prefetched, 14.6 and 11.8). Prefetching into L1 instead (the current block, during
+    its coded start views) measured no better: the block's data then crowd the scratch out.
+    """
+    if not isinstance(arr, types.Array) or not isinstance(idx, types.BaseTuple) or len(idx) != arr.ndim:
+        return None
+    sig = types.void(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        inds = [context.cast(builder, v, t, types.intp)
+                for v, t in zip(cgutils.unpack_tuple(builder, args[1], len(idxty)), idxty)]
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, inds, wraparound=False)
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0")
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 2), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 # ---------------------------------------------------------------------------------------------

@@ -42,6 +42,7 @@ from numba import njit, prange
 from . import camera as cam
 from . import joint_fit as _fit
 from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _diff, _f32  # noqa: F401 (CODE_UNIT re-exported)
+from ._kernel_ops import prefetch_l2
 from ._kernel_ops import (O_AZ, O_BAZ, O_BCS, O_BEL, O_BERR, O_BEST, O_BEST2, O_CUR, O_CUR1, O_CUR2, O_CUR3, O_EL,
                           O_ERR, O_VIEWS, OI_BSW, OI_BVIEW, OI_BVIEW2, OI_SW, OI_VIEWS, _I_VIEWS, _R_VIEWS)
 from ._unrolled_eval import coded_view as _coded_view, step_azimuth as _step_azimuth, step_elevation as _step_elevation
@@ -67,7 +68,7 @@ RELIABLE_LENGTH = 0.25
 # code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
 # here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
 # so that changing them changes this file and renews the cache instead of loading stale kernels.
-KERNEL_SOURCES_SHA256 = "7db4e2c1411f035d3bda4694b3ba2065ed4c8b8494cb7d0ffc98847dd8cd0bd1"
+KERNEL_SOURCES_SHA256 = "5792731e0c2470222434e2bf5319cb93e0a4f40e6c30a35a461f7367012d0a4d"
 
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
@@ -517,13 +518,19 @@ def _from_views(V, blk, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el
             pen = view_pen[v]
             ve = O_VIEWS + np.uint64(v) * _LU
             for l in range(nl):
+                # min / max, not nested selects: those left this loop scalar (12.9 -> 2.9 ns per
+                # snapshot for 14 views); b1 <= b2 always, so min(b2, max(e, b1)) is the new second
                 e = R[ve + l] + pen
-                c1 = e < R[O_BEST + l]
-                c2 = e < R[O_BEST2 + l]
-                R[O_BEST2 + l] = R[O_BEST + l] if c1 else (e if c2 else R[O_BEST2 + l])
-                I[OI_BVIEW2 + l] = I[OI_BVIEW + l] if c1 else (v if c2 else I[OI_BVIEW2 + l])
-                R[O_BEST + l] = e if c1 else R[O_BEST + l]
-                I[OI_BVIEW + l] = v if c1 else I[OI_BVIEW + l]
+                b1 = R[O_BEST + l]
+                b2 = R[O_BEST2 + l]
+                i1 = I[OI_BVIEW + l]
+                i2 = I[OI_BVIEW2 + l]
+                c1 = e < b1
+                c2 = e < b2
+                R[O_BEST2 + l] = min(b2, max(e, b1))
+                I[OI_BVIEW2 + l] = i1 if c1 else (v if c2 else i2)
+                R[O_BEST + l] = min(e, b1)
+                I[OI_BVIEW + l] = v if c1 else i1
     else:
         for v in range(nview):
             pen = view_pen[v]
@@ -577,6 +584,36 @@ def _view_trig(view_az, view_el, P):
         vcs[3, v] = math.sin(view_el[v])
         prior[v] = P[1] * max(_ZERO, P[0] - vcs[3, v]) + P[3] * max(_ZERO, vcs[3, v] - P[2])
     return vcs, prior
+
+
+@njit(**_JIT)
+def _prefetch_block(V, T, blk):
+    """Ask for block ``blk`` of the bone vectors ``V`` (and of the codes ``T`` when it has
+    blocks) in L2, a block ahead of its use (:func:`_kernel_ops.prefetch_l2`)."""
+    _prefetch_range(V, blk, 16)
+    if T.shape[0] > 0:
+        _prefetch_range(T, blk, 64)
+
+
+@njit(inline="always", **_JIT)
+def _prefetch_range(A, blk, per_line):
+    """Every 64-byte line of ``A[blk]`` (C-contiguous [.., n1, n2, n3]; ``per_line`` items per
+    line), whatever its alignment, walked with counters: an index division per line cost more
+    than the prefetch saved."""
+    n1, n2, n3 = A.shape[1], A.shape[2], A.shape[3]
+    i = 0
+    j = 0
+    k = 0
+    while i < n1:
+        prefetch_l2(A, (blk, i, j, k))
+        k += per_line
+        while k >= n3:
+            k -= n3
+            j += 1
+            if j == n2:
+                j = 0
+                i += 1
+    prefetch_l2(A, (blk, n1 - 1, n2 - 1, n3 - 1))
 
 
 _COARSE_CHUNK = 16  # blocks per task with a stage B: the survivors of a task are packed into fewer blocks
@@ -638,9 +675,16 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         late_b = stage_b and late
         V2 = np.empty((2, (b1 - b0) * L if late_b else 0), np.int32)
         E2 = np.empty((b1 - b0) * L if late_b else 0, np.float32)
+        # stage B's survivors, packed into dense blocks as each block's stage A ends (its bone
+        # vectors still in L1; a separate pass over the task's blocks cost 5 ms per query)
+        src = np.empty((b1 - b0) * LANES if stage_b else 0, np.int64)
+        VC = np.empty((b1 - b0 if stage_b else 0, N_BONES, 3, LANES), np.float32)
+        nc = 0
         for blk in range(b0, b1):
             ub = np.uint64(blk)
             ib = np.int64(blk)
+            if blk + 1 < b1:
+                _prefetch_block(V, T, blk + 1)
             if not init:
                 for l in range(nl):
                     a = AZ[ub, l]
@@ -692,30 +736,26 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                         V2[0, o + l] = I[OI_BVIEW2 + l]
                         V2[1, o + l] = I[OI_VIEWS + bi * _LU + l]
                         E2[o + l] = R[O_VIEWS + bi * _LU + l]
-        if not stage_b:
-            continue
-        # stage B: this task's survivors packed into dense blocks (lane arithmetic with the
-        # compile-time LANES: divisions by the run-time L cost more than the copy)
-        src = np.empty((b1 - b0) * LANES, np.int64)
-        nc = 0
-        for blk in range(b0, b1):
-            for l in range(LANES):
-                if ERR[blk, l] < thr:
-                    src[nc] = blk * LANES + l
-                    nc += 1
-        if nc == 0:
+                # (lane arithmetic with the compile-time LANES: divisions by the run-time L
+                # cost more than the copy)
+                for l in range(LANES):
+                    if ERR[blk, l] < thr:
+                        src[nc] = blk * LANES + l
+                        jb = nc // LANES
+                        jl = nc % LANES
+                        for b in range(N_BONES):
+                            for k in range(3):
+                                VC[jb, b, k, jl] = V[blk, b, k, l]
+                        nc += 1
+        if not stage_b or nc == 0:
             continue
         ncb = (nc + LANES - 1) // LANES
-        VC = np.empty((ncb, N_BONES, 3, LANES), np.float32)
-        for j in range(ncb * LANES):
-            jj = src[min(j, nc - 1)]  # padding lanes repeat the last survivor
-            sb = jj // LANES
-            sl = jj % LANES
+        for j in range(nc, ncb * LANES):  # padding lanes repeat the last survivor
             jb = j // LANES
             jl = j % LANES
             for b in range(N_BONES):
                 for k in range(3):
-                    VC[jb, b, k, jl] = V[sb, b, k, sl]
+                    VC[jb, b, k, jl] = VC[(nc - 1) // LANES, b, k, (nc - 1) % LANES]
         for jb in range(ncb):
             m = min(LANES, nc - jb * LANES)
             if late_b:

@@ -32,3 +32,29 @@ def test_match_records_the_digest_of_the_files_its_kernels_compile_in():
     assert match.KERNEL_SOURCES_SHA256 == _kernelgen.kernel_sources_digest(), (
         "core/_kernel_ops.py, core/_unrolled_eval.py or core/bone_table.py changed: set "
         f"KERNEL_SOURCES_SHA256 in core/match.py to {_kernelgen.kernel_sources_digest()!r}")
+
+
+def test_prefetch_is_a_hint_that_changes_nothing_and_checks_its_index():
+    import numpy as np
+    import pytest
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    @njit
+    def total_with_prefetch(a):
+        s = 0.0
+        for i in range(a.shape[0]):
+            _kernel_ops.prefetch_l2(a, (i + 4096, 0))  # past the end: a hint, never a read
+            s += a[i, 0] + a[i, 1]
+        return s
+
+    a = np.arange(20.0).reshape(10, 2)
+    assert total_with_prefetch(a) == a.sum()
+
+    @njit
+    def wrong_arity(a):
+        _kernel_ops.prefetch_l2(a, (0,))
+
+    with pytest.raises(TypingError):
+        wrong_arity(a)
+
