@@ -669,16 +669,18 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         R, I = _scratch(L, nview)
         b0 = c * CH
         b1 = min(nblk, b0 + CH)
-        # the stage-A camera (cos/sin) of this task's lanes, where stage B continues, and with
-        # ``late`` their second best start view (index, coded error, swap code)
-        CS = np.empty((4, (b1 - b0) * L if stage_b else 0), np.float32)
         late_b = stage_b and late
-        V2 = np.empty((2, (b1 - b0) * L if late_b else 0), np.int32)
-        E2 = np.empty((b1 - b0) * L if late_b else 0, np.float32)
-        # stage B's survivors, packed into dense blocks as each block's stage A ends (its bone
-        # vectors still in L1; a separate pass over the task's blocks cost 5 ms per query)
-        src = np.empty((b1 - b0) * LANES if stage_b else 0, np.int64)
+        # stage B's survivors, packed as each block's stage A ends (its bone vectors still in
+        # L1; a separate pass over the task's blocks cost 5 ms per query): their bone vectors
+        # ``VC`` in dense blocks, their flat index ``src``, and their stage-A state in the same
+        # lane order, ``PS`` rows: cos az, sin az, cos el, sin el, az, el, error, and with
+        # ``late`` the second best start view's coded error; ``PI`` rows: swap code, and with
+        # ``late`` the second best start view and its swap code
+        n_b = (b1 - b0) * LANES if stage_b else 0
+        src = np.empty(n_b, np.int64)
         VC = np.empty((b1 - b0 if stage_b else 0, N_BONES, 3, LANES), np.float32)
+        PS = np.empty((8, n_b), np.float32)
+        PI = np.empty((3, n_b), np.int32)
         nc = 0
         for blk in range(b0, b1):
             ub = np.uint64(blk)
@@ -725,27 +727,12 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 EL[ub, l] = R[O_BEL + l]
                 SW[ub, l] = I[OI_BSW + l]
             if stage_b:
-                o = np.uint64((blk - b0) * L)
-                for k in range(4):
-                    kk = np.uint64(k)
-                    for l in range(nl):
-                        CS[kk, o + l] = R[O_BCS + kk * _LU + l]
-                if late_b:
-                    for l in range(nl):
-                        bi = np.uint64(I[OI_BVIEW2 + l])
-                        V2[0, o + l] = I[OI_BVIEW2 + l]
-                        V2[1, o + l] = I[OI_VIEWS + bi * _LU + l]
-                        E2[o + l] = R[O_VIEWS + bi * _LU + l]
                 # (lane arithmetic with the compile-time LANES: divisions by the run-time L
                 # cost more than the copy)
                 for l in range(LANES):
                     if ERR[blk, l] < thr:
+                        _pack_lane(V, blk, l, VC, nc, R, I, late_b, PS, PI)
                         src[nc] = blk * LANES + l
-                        jb = nc // LANES
-                        jl = nc % LANES
-                        for b in range(N_BONES):
-                            for k in range(3):
-                                VC[jb, b, k, jl] = V[blk, b, k, l]
                         nc += 1
         if not stage_b or nc == 0:
             continue
@@ -756,42 +743,68 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
             for b in range(N_BONES):
                 for k in range(3):
                     VC[jb, b, k, jl] = VC[(nc - 1) // LANES, b, k, (nc - 1) % LANES]
+            for k in range(8):
+                PS[k, j] = PS[k, nc - 1]
+            for k in range(3):
+                PI[k, j] = PI[k, nc - 1]
         for jb in range(ncb):
             m = min(LANES, nc - jb * LANES)
+            o = jb * LANES
             if late_b:
                 # the second best start view of these lanes, refined over ``steps`` like the best
                 for j0 in range(LANES):
                     jl = np.uint64(j0)
-                    o = src[jb * LANES + min(j0, m - 1)] - b0 * LANES
-                    _start_at_view(R, I, jl, np.uint64(V2[0, o]), vcs, view_az, view_el, E2[o], V2[1, o])
+                    _start_at_view(R, I, jl, np.uint64(PI[1, o + j0]), vcs, view_az, view_el, PS[7, o + j0],
+                                   PI[2, o + j0])
                 _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
             for j0 in range(LANES):
                 jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
-                jj = src[jb * LANES + min(j0, m - 1)]
-                sb = jj // LANES
-                sl = jj % LANES
-                o = jj - b0 * LANES
                 # stage A's camera continues unless the second start beat it (ties to the first)
-                if late_b and R[O_ERR + jl] < ERR[sb, sl]:
-                    continue
-                R[O_CUR + jl] = CS[0, o]
-                R[O_CUR1 + jl] = CS[1, o]
-                R[O_CUR2 + jl] = CS[2, o]
-                R[O_CUR3 + jl] = CS[3, o]
-                R[O_AZ + jl] = AZ[sb, sl]
-                R[O_EL + jl] = EL[sb, sl]
-                R[O_ERR + jl] = ERR[sb, sl]
-                I[OI_SW + jl] = SW[sb, sl]
+                a = not (late_b and R[O_ERR + jl] < PS[6, o + j0])
+                R[O_CUR + jl] = PS[0, o + j0] if a else R[O_CUR + jl]
+                R[O_CUR1 + jl] = PS[1, o + j0] if a else R[O_CUR1 + jl]
+                R[O_CUR2 + jl] = PS[2, o + j0] if a else R[O_CUR2 + jl]
+                R[O_CUR3 + jl] = PS[3, o + j0] if a else R[O_CUR3 + jl]
+                R[O_AZ + jl] = PS[4, o + j0] if a else R[O_AZ + jl]
+                R[O_EL + jl] = PS[5, o + j0] if a else R[O_EL + jl]
+                R[O_ERR + jl] = PS[6, o + j0] if a else R[O_ERR + jl]
+                I[OI_SW + jl] = PI[0, o + j0] if a else I[OI_SW + jl]
             _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
             for j0 in range(m):
                 jl = np.uint64(j0)
-                jj = src[jb * LANES + j0]
+                jj = src[o + j0]
                 sb = jj // LANES
                 sl = jj % LANES
                 ERR[sb, sl] = R[O_ERR + jl]
                 AZ[sb, sl] = R[O_AZ + jl]
                 EL[sb, sl] = R[O_EL + jl]
                 SW[sb, sl] = I[OI_SW + jl]
+
+
+@njit(inline="always", **_JIT)
+def _pack_lane(V, blk, l, VC, j, R, I, late, PS, PI):
+    """Lane ``l`` of block ``blk`` after stage A copied to lane ``j`` of the packed survivors
+    (its bone vectors to ``VC``, its state from the scratch rows to ``PS`` / ``PI``: see
+    :func:`_refine_kernel`)."""
+    jb = j // LANES
+    jl = j % LANES
+    for b in range(N_BONES):
+        for k in range(3):
+            VC[jb, b, k, jl] = V[blk, b, k, l]
+    ul = np.uint64(l)
+    PS[0, j] = R[O_BCS + ul]
+    PS[1, j] = R[O_BCS + _LU + ul]
+    PS[2, j] = R[O_BCS + _LU2 + ul]
+    PS[3, j] = R[O_BCS + _LU3 + ul]
+    PS[4, j] = R[O_BAZ + ul]
+    PS[5, j] = R[O_BEL + ul]
+    PS[6, j] = R[O_BERR + ul]
+    PI[0, j] = I[OI_BSW + ul]
+    if late:
+        bi = np.uint64(I[OI_BVIEW2 + ul])
+        PI[1, j] = I[OI_BVIEW2 + ul]
+        PI[2, j] = I[OI_VIEWS + bi * _LU + ul]
+        PS[7, j] = R[O_VIEWS + bi * _LU + ul]
 
 
 def _prior_raw(q: Query) -> np.ndarray:
