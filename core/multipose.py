@@ -40,10 +40,12 @@ window ``T + d_i +- (REACH + 1) sigma``), the anchor itself moved by up to ``sig
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import curves as cv
 from . import match as M
@@ -127,28 +129,37 @@ def gaussian(dt, sigma: float = SIGMA_S):
     return np.exp(-0.5 * (dt / sigma) ** 2)
 
 
-def _expand(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The integers of the half-open ranges ``[lo_k, hi_k)`` (empty where ``hi_k <= lo_k``) in
-    one flat array, with the range ``k`` of each: ``(k [m], value [m])``."""
-    n = np.maximum(np.asarray(hi) - np.asarray(lo), 0)
-    rep = np.repeat(np.arange(len(n)), n)
-    return rep, np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
-
-
 def _anchor_scores(keys_i: np.ndarray, scores_i: np.ndarray, anchors: np.ndarray, d: float,
                    sigma: float) -> np.ndarray:
-    """max_t S_i(t) G(t - (T + d)) over sorted candidate keys ``keys_i`` for anchor keys ``anchors``."""
-    want = anchors + d
+    """max_t S_i(t) G(t - (T + d)) over sorted candidate keys ``keys_i`` for anchor keys
+    ``anchors`` (0 where none is within REACH sigma, or all scores are below 0)."""
+    want = np.asarray(anchors, np.float64) + d
     reach = REACH * sigma
     lo = np.searchsorted(keys_i, want - reach, "left")
     hi = np.searchsorted(keys_i, want + reach, "right")
-    out = np.zeros(len(anchors))
-    # the ranges are short (a few snapshots): expand them into one flat gather
-    rep, pos = _expand(lo, hi)
-    if len(pos) == 0:
-        return out
-    val = scores_i[pos] * gaussian(keys_i[pos] - want[rep], sigma)
-    np.maximum.at(out, rep, val)
+    return _best_weighted(np.asarray(keys_i, np.float64), np.asarray(scores_i, np.float64), want, lo, hi,
+                          0.5 / sigma ** 2)
+
+
+@njit(cache=True, nogil=True)
+def _best_weighted(keys, scores, want, lo, hi, k):
+    """``out[a] = max(0, max_{lo[a] <= p < hi[a]} scores[p] exp(-k (keys[p] - want[a])^2))``.
+
+    A loop, not numpy: each anchor's range holds about 30 keys and numpy's flat expansion of
+    them with its temporaries took 0.3 ms a call; a key whose score is below the best so far
+    cannot win (G <= 1) and skips its exp.
+    """
+    out = np.zeros(want.shape[0])
+    for a in range(want.shape[0]):
+        m = 0.0
+        for p in range(lo[a], hi[a]):
+            s = scores[p]
+            if s > m:
+                dt = keys[p] - want[a]
+                v = s * math.exp(-k * dt * dt)
+                if v > m:
+                    m = v
+        out[a] = m
     return out
 
 
@@ -186,20 +197,25 @@ def _sub_index(index: M.SnapshotIndex, ids: np.ndarray) -> M.SnapshotIndex:
     """The snapshots ``ids`` of an index as an index of their own (vectors and start-view codes
     gathered, so :func:`match.score_all` runs its usual staged search on them)."""
     ids = np.asarray(ids, np.int64)
-    vec = M.blocked(index.flat_vectors(ids))
-    codes = None
-    if index.codes is not None:
-        g = index.codes[ids // M.LANES, :, :, ids % M.LANES]  # [m, T, N_BONES]
-        out = np.zeros((vec.shape[0] * M.LANES,) + g.shape[1:], np.int8)
-        out[: len(ids)] = g
-        codes = np.ascontiguousarray(out.reshape(vec.shape[0], M.LANES, *g.shape[1:]).transpose(0, 2, 3, 1))
+    vec = M.gather_blocks(index.vectors, ids)
+    codes = None if index.codes is None else M.gather_blocks(index.codes, ids)
     return M.SnapshotIndex(vec, len(ids), index.clip_ids[ids], index.frames[ids], index.times[ids], codes,
                            index.code_views)
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Sorted unique integers of the half-open ranges ``[lo_k, hi_k)``."""
-    return np.unique(_expand(lo, hi)[1])
+    """Sorted unique integers of the half-open ranges ``[lo_k, hi_k)`` (non-negative).
+
+    The ranges overlap a lot (anchors a frame apart); counting starts minus ends and keeping
+    where the running sum is positive avoids expanding them and sorting (1 ms -> 0.1 ms).
+    """
+    lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+    some = hi > lo
+    if not some.any():
+        return np.zeros(0, np.int64)
+    lo, hi = lo[some], hi[some]
+    m = int(hi.max()) + 1
+    return np.flatnonzero(np.cumsum(np.bincount(lo, minlength=m) - np.bincount(hi, minlength=m)) > 0)
 
 
 def _best_in_window(keys: np.ndarray, scores: np.ndarray, want: float, sigma: float):

@@ -451,3 +451,18 @@ def test_smallest_is_the_set_of_a_full_partition(n, m):
         ids = M._smallest(err, m)
         assert len(np.unique(ids)) == m
         np.testing.assert_array_equal(np.sort(err[ids]), np.sort(np.partition(err, m - 1)[:m]))
+
+
+@pytest.mark.parametrize("m", [0, 1, 63, 64, 65, 300])
+def test_gather_blocks_is_blocked_flat_rows_for_vectors_and_codes(m):
+    rng = np.random.default_rng(m)
+    index = M.SnapshotIndex.build(rng.normal(size=(700, 18, 3)).astype(np.float32))
+    ids = rng.choice(index.n, m, replace=False).astype(np.int64)
+    got = M.gather_blocks(index.vectors, ids)
+    want = M.blocked(index.flat_vectors(ids)) if m else np.zeros_like(got)
+    assert got.dtype == np.float32 and np.array_equal(got, want)
+    codes = M.gather_blocks(index.codes, ids)
+    assert codes.dtype == np.int8 and codes.shape == (got.shape[0],) + index.codes.shape[1:]
+    flat = codes.transpose(0, 3, 1, 2).reshape(-1, *index.codes.shape[1:3])
+    assert np.array_equal(flat[:m], index.codes[ids // M.LANES, :, :, ids % M.LANES])
+    assert not flat[m:].any()  # zero padded, like blocked()

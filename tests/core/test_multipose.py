@@ -238,3 +238,23 @@ def test_library_query_with_curves(small_db):
     # Eq. 5 lowers scores without a matching curve by w = 0.25: the walk's lead grows
     lead = lambda o: o.results[0].score - max((r.score for r in o.results if r.clip_id != ids["02_01.amc"]), default=0)  # noqa: E731
     assert lead(with_c) > lead(plain)
+
+
+def test_ranges_and_anchor_scores_equal_their_plain_definitions():
+    # the vectorised helpers of the anchor stage against loops that say what they compute
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        n = int(rng.integers(0, 60))
+        lo = rng.integers(0, 300, n)
+        hi = np.maximum(0, lo + rng.integers(-3, 25, n))
+        want = sorted({v for a, b in zip(lo, hi) for v in range(a, b)})
+        assert mp._ranges(lo, hi).tolist() == want
+        keys = np.sort(rng.uniform(0, 20, int(rng.integers(1, 200))))
+        scores = rng.uniform(-0.2, 1.0, len(keys))
+        anchors = rng.uniform(-2, 22, int(rng.integers(0, 40)))
+        sigma, d = 0.3, 0.4
+        got = mp._anchor_scores(keys, scores, anchors, d, sigma)
+        for a, g in zip(anchors, got):
+            near = np.abs(keys - (a + d)) <= mp.REACH * sigma
+            best = max([0.0] + [s * mp.gaussian(k - (a + d), sigma) for k, s in zip(keys[near], scores[near])])
+            assert g == pytest.approx(best, abs=1e-12)
