@@ -3,8 +3,9 @@
 The library is ``bench/out/ui_latency.sqlite`` (built by ``bench/ui_latency.py``: every CMU take
 of the shared mocap folder, as captured, mirrored and with a smooth +-2 cm wobble, nearly every
 frame a snapshot, 200,000 snapshots), opened read-only through
-:class:`sketchanim.storage.library.Library`; build it first with ``python bench/ui_latency.py
---n 1`` if it is missing.
+:class:`sketchanim.storage.library.Library`, its clip cache filled first as the window fills it
+after opening (``Library.prefetch``); build it first with ``python bench/ui_latency.py --n 1``
+if it is missing.
 
 Queries: a random take and frame at least 0.5 s from its start, three poses at 0, t1, t1 + t2
 (gaps uniform in 0.5-1.5 s) seen by one random camera (azimuth uniform, elevation -30..60 deg
@@ -64,8 +65,12 @@ def load(db: Path):
         raise SystemExit(f"{db}: missing; build it with python bench/ui_latency.py --n 1")
     t = time.perf_counter()
     lib = Library(db)
+    t1 = time.perf_counter()
+    while lib.prefetch(1.0):  # the window's query thread fills the clip cache after opening
+        pass
     print(f"library {db.name}: {lib.n_clips} clips, {lib.n_snapshots:,} snapshots "
-          f"(loaded and indexed in {time.perf_counter() - t:.1f} s)")
+          f"(loaded and indexed in {t1 - t:.1f} s; clips prefetched as the window does, "
+          f"{lib.cache_bytes / 1e6:.0f} MB in {time.perf_counter() - t1:.1f} s)")
     return lib
 
 
