@@ -24,12 +24,11 @@ result, and the load average at start and end (the machine is shared: compare fi
 run only, and CPU time beside wall time).
 
 With ``--baseline DIR`` an older matcher is timed on the same snapshots and queries in the same
-run, interleaved. DIR holds ``match.py`` and ``camera.py`` of that version as a package::
+run, interleaved. DIR is that version's ``core`` folder, renamed so it imports as a package of
+its own (its relative imports then resolve inside it)::
 
-    mkdir -p /tmp/bl/core_base && touch /tmp/bl/core_base/__init__.py
-    git show HEAD~1:core/match.py | sed 's/^from \\.pose2d/from sketchanim.core.pose2d/; \\
-        s/^from \\.skeleton/from sketchanim.core.skeleton/' > /tmp/bl/core_base/match.py
-    git show HEAD~1:core/camera.py > /tmp/bl/core_base/camera.py
+    rm -rf /tmp/bl && mkdir -p /tmp/bl && git archive REV core | tar -x -C /tmp/bl
+    mv /tmp/bl/core /tmp/bl/core_base
     python bench/latency.py --baseline /tmp/bl/core_base
 
 Run:  python bench/latency.py            (full: 200k and 2M, about 10 minutes on a quiet machine)
