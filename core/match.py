@@ -695,7 +695,8 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         b1 = min(nblk, b0 + CH)
         late_b = stage_b and late
         # stage B's survivors, packed as each block's stage A ends (its bone vectors still in
-        # L1; a separate pass over the task's blocks cost 5 ms per query): their bone vectors
+        # L1; a separate pass over the task's blocks, reading them again from memory, cost
+        # about 5 ms per query on one thread): their bone vectors
         # ``VC`` in dense blocks, their flat index ``src``, and their stage-A state in the same
         # lane order, ``PS`` rows: cos az, sin az, cos el, sin el, az, el, error, and with
         # ``late`` the second best start view's coded error; ``PI`` rows: swap code, and with

@@ -145,9 +145,10 @@ def _anchor_scores(keys_i: np.ndarray, scores_i: np.ndarray, anchors: np.ndarray
 def _best_weighted(keys, scores, want, lo, hi, k):
     """``out[a] = max(0, max_{lo[a] <= p < hi[a]} scores[p] exp(-k (keys[p] - want[a])^2))``.
 
-    A loop, not numpy: each anchor's range holds about 30 keys and numpy's flat expansion of
-    them with its temporaries took 0.3 ms a call; a key whose score is below the best so far
-    cannot win (G <= 1) and skips its exp.
+    A loop, not numpy: each anchor's range holds about 30 keys, and numpy's flat expansion of
+    them with its temporaries made :func:`_anchor_scores` 0.31 ms a call (now 0.20, most of it
+    the searches); a key whose score is below the best so far cannot win (G <= 1) and skips
+    its exp.
     """
     out = np.zeros(want.shape[0])
     for a in range(want.shape[0]):
@@ -207,7 +208,8 @@ def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Sorted unique integers of the half-open ranges ``[lo_k, hi_k)`` (non-negative).
 
     The ranges overlap a lot (anchors a frame apart); counting starts minus ends and keeping
-    where the running sum is positive avoids expanding them and sorting (1 ms -> 0.1 ms).
+    where the running sum is positive avoids expanding them and sorting (0.6 -> 0.15 ms a call in
+    bench/multipose.py).
     """
     lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
     some = hi > lo

@@ -113,7 +113,11 @@ def test_ctrl_c_keeps_the_part_and_the_next_run_resumes(server, cmu_zip, mocap, 
     server.throttle = 0.1  # about 3 s for the whole zip; interrupted well before
     cmd = [sys.executable, "-m", "sketchanim", "library", "download-cmu", "--url", server.url(NAME),
            "--dest", str(dest), "--db", str(db), "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT back to its default in the child: a suite started as a background job (nohup ...
+    # &) ignores SIGINT, the child would inherit that, and Python installs no Ctrl-C handler
+    # over an ignored signal (the download then completes and exits 0)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 30
         while not (part.exists() and part.stat().st_size > 0) and time.monotonic() < deadline:
