@@ -83,7 +83,9 @@ _CHUNK = 8  # blocks per parallel task (scratch arrays are allocated once per ta
 # * lane loops run over an UNSIGNED runtime count: numba adds a negative-index wraparound check
 #   to signed indices, and a compile-time trip count gets fully unrolled into scalar code;
 # * error_model="numpy": no ZeroDivisionError branch on every division;
-# * rows are taken as 1D views outside the lane loops; selects instead of branches.
+# * rows are taken as 1D views outside the lane loops; selects instead of branches;
+# * no select of a select on loaded values (``a if c1 else (b if c2 else d)``): such a loop
+#   stayed scalar; min / max where they say the same (match._from_views, 4x faster).
 
 
 class MatchError(ValueError):
@@ -183,9 +185,10 @@ class SnapshotIndex:
 def gather_blocks(A, ids):
     """Lanes ``ids`` (int64 [m], flat snapshot indices) of a blocked array ``A`` [n_blocks, n1,
     n2, LANES] (bone vectors or angle codes) as a blocked array of their own, zero padded:
-    ``blocked(A's flat rows ids)`` in one pass (numpy's fancy indexing and re-blocking took
-    1.6 ms for 2 800 snapshots, this 0.3). Each lane reads ``n1 * n2`` values 256 bytes apart,
-    mostly cache misses: sorted ``ids`` share lines, and the blocks go to both cores.
+    ``blocked(A's flat rows ids)`` in one pass. Measured for 2 800 of 200 000 snapshots: numpy's
+    fancy indexing and re-blocking 1.6 ms with the vectors coming from memory, 0.27 ms from
+    cache; this 0.46 ms on one thread from memory, 0.16 ms on two from cache. Each lane reads
+    ``n1 * n2`` values 256 bytes apart: sorted ``ids`` share cache lines.
     """
     m = ids.shape[0]
     n1 = A.shape[1]
