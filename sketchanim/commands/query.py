@@ -27,6 +27,7 @@ import argparse
 import contextlib
 import json
 import sys
+import threading
 import time
 
 
@@ -86,6 +87,44 @@ class _SketchQuery:
         self.pose, self.time, self.motion, self.rotation = pose, time, motion, rotation
 
 
+FIRST_USE_NOTICE_S = 3.0
+"""Seconds into the index build and first answer after which the command says why it is slow."""
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced or closed
+        return False
+
+
+class _FirstUseNotice:
+    """One stderr line when the index build and first answer take long: on the first run after
+    installation numba compiles the matcher's kernels (about half a minute on 2 cores; later
+    runs load them from its cache at once), and a silent command looks hung. Only for a person
+    at a terminal: a script reading stderr gets the errors alone, whatever the timing."""
+
+    def __init__(self, delay_s: float) -> None:
+        self._timer = threading.Timer(delay_s, self._say)
+        self._timer.daemon = True
+        if _stderr_is_terminal():
+            self._timer.start()
+
+    @staticmethod
+    def _say() -> None:
+        print("sketchanim: compiling the matcher's kernels (once per installation, about half a minute; "
+              "later runs load them at once) ...", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        self._timer.cancel()
+
+    def __enter__(self) -> "_FirstUseNotice":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.done()  # whatever ends the command (an error included) ends the wait
+
+
 def run(args: argparse.Namespace) -> int:
     from sketchanim.cli import UserError
     from sketchanim.core import match as M
@@ -111,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         if stream is not None:
             stream.close()
         raise UserError(str(exc)) from None
-    with db, (stream or contextlib.nullcontext()):
+    with db, (stream or contextlib.nullcontext()), _FirstUseNotice(FIRST_USE_NOTICE_S) as notice:
         arrays = db.load_snapshots()
         if len(arrays) == 0:
             raise UserError(f"{db.path}: the database holds no snapshots (import some motion first)")
@@ -137,6 +176,12 @@ def run(args: argparse.Namespace) -> int:
 
         def answer(q):
             """(extra fields, MatchResult) of one query; raises MatchError / MultiPoseError."""
+            try:
+                return _answer(q)
+            finally:
+                notice.done()  # the kernels this query needed are compiled now
+
+        def _answer(q):
             if isinstance(q, list):  # multi-pose (Eq. 6)
                 items = [mp.PoseItem(s.pose, s.time, s.motion, s.rotation) for s in q]
                 res = mp.search_multipose(index, items, args.top, world=world, fps=lambda c: fps[int(c)])

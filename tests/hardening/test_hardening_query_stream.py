@@ -17,6 +17,7 @@ import os
 import random
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -199,3 +200,35 @@ def test_memory_flat_over_a_stream_with_bad_lines(starter_db, good, tmp_path):
     assert k == 3000 and proc.returncode == 1
     base, end, growth = load.rss_growth_kb(rss, 750)
     assert growth < 8 * 1024, rss
+
+
+def test_a_slow_first_answer_says_the_kernels_are_compiling(starter_db, good, tmp_path, monkeypatch, capsys):
+    # on a fresh installation the first query compiles numba's kernels for half a minute: the
+    # command says so on stderr (to a person at a terminal) instead of looking hung; a warm run
+    # stays silent, and so does a run whose stderr is read by a script (the other tests here)
+    from sketchanim import cli
+    from sketchanim.commands import query
+
+    f = _write(tmp_path / "two.jsonl", good[:2])
+    monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 0.0)
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    assert capsys.readouterr().err == ""  # not a terminal: nothing, however slow
+
+    monkeypatch.setattr(query, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 3.0)
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    quiet = capsys.readouterr()
+    assert "compiling" not in quiet.err and len(quiet.out.splitlines()) == 2
+
+    monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 0.0)  # as if the first answer were slow
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    told = capsys.readouterr()
+    assert told.err.count("compiling the matcher's kernels (once per installation") == 1
+    untimed = lambda out: [{k: v for k, v in json.loads(x).items() if k != "elapsed_ms"}  # noqa: E731
+                           for x in out.splitlines()]
+    assert untimed(told.out) == untimed(quiet.out)  # the answers themselves are untouched
+
+    notice = query._FirstUseNotice(0.2)  # answered in time: nothing is said, even later
+    notice.done()
+    time.sleep(0.4)
+    assert capsys.readouterr().err == ""
