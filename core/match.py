@@ -41,7 +41,7 @@ from numba import njit, prange
 
 from . import camera as cam
 from . import joint_fit as _fit
-from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _diff, _f32  # noqa: F401 (CODE_UNIT re-exported)
+from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _f32  # noqa: F401 (CODE_UNIT re-exported)
 from ._kernel_ops import prefetch_l2
 from ._kernel_ops import (O_AZ, O_BAZ, O_BCS, O_BEL, O_BERR, O_BEST, O_BEST2, O_CUR, O_CUR1, O_CUR2, O_CUR3, O_EL,
                           O_ERR, O_VIEWS, OI_BSW, OI_BVIEW, OI_BVIEW2, OI_SW, OI_VIEWS, _I_VIEWS, _R_VIEWS)
@@ -299,86 +299,6 @@ def _as_query(q) -> Query:
     if isinstance(q, Pose2D):
         return prepare_query(q)
     raise TypeError(f"expected a Pose2D or Query, got {type(q).__name__}")
-
-
-# ---------------------------------------------------------------------------------------------
-# numba kernels
-
-
-@njit(**_JIT)
-def _eval_cam(Vb, S, W, P, ct, st, cp, sp, lr_known, acc, tot, sw):
-    """Errors of one block of snapshots, each seen from its own camera (lanes innermost).
-
-    Kept for callers of the earlier kernels; the search kernels use the generated
-    :mod:`_unrolled_eval` loops, the same arithmetic with the bones unrolled.
-
-    ``Vb`` [N_BONES, 3, LANES] bone vectors; ``S`` [N_BONES] sketched bone angles (image, y
-    down); ``W`` [N_BONES] weights; ``ct, st, cp, sp`` [LANES] cos/sin of every lane's azimuth
-    and elevation; ``P`` = (sin low, weight low, sin high, weight high) of the elevation prior
-    (raw units). One polynomial atan2 per projected bone, shared by both left/right
-    assignments. Writes the best-assignment error ``tot`` and the swap code ``sw`` per lane.
-    Rows are taken as 1D views first so that the lane loops index with one unsigned index only.
-    """
-    nl = np.uint64(ct.shape[0])
-    for k in range(5):
-        ak = acc[k]
-        for l in range(nl):
-            ak[l] = _ZERO
-    a0 = acc[0]
-    for b in range(N_CENTRE):
-        s = S[b]
-        w = W[b]
-        X = Vb[b, 0]
-        Y = Vb[b, 1]
-        Z = Vb[b, 2]
-        for l in range(nl):
-            px = X[l] * ct[l] - Z[l] * st[l]
-            py = (X[l] * st[l] + Z[l] * ct[l]) * sp[l] - Y[l] * cp[l]
-            a0[l] += w * _diff(_atan2(py, px), s)
-    for g in range(2):
-        base = N_CENTRE + g * 2 * N_LIMB
-        an = acc[1 + 2 * g]
-        asw = acc[2 + 2 * g]
-        for a in range(N_LIMB):
-            bl = base + a
-            br = base + N_LIMB + a
-            sl = S[bl]
-            wl = W[bl]
-            sr = S[br]
-            wr = W[br]
-            XL = Vb[bl, 0]
-            YL = Vb[bl, 1]
-            ZL = Vb[bl, 2]
-            XR = Vb[br, 0]
-            YR = Vb[br, 1]
-            ZR = Vb[br, 2]
-            for l in range(nl):
-                lx = XL[l] * ct[l] - ZL[l] * st[l]
-                ly = (XL[l] * st[l] + ZL[l] * ct[l]) * sp[l] - YL[l] * cp[l]
-                rx = XR[l] * ct[l] - ZR[l] * st[l]
-                ry = (XR[l] * st[l] + ZR[l] * ct[l]) * sp[l] - YR[l] * cp[l]
-                tl = _atan2(ly, lx)
-                tr = _atan2(ry, rx)
-                an[l] += wl * _diff(tl, sl) + wr * _diff(tr, sr)
-                asw[l] += wr * _diff(tl, sr) + wl * _diff(tr, sl)
-    a1 = acc[1]
-    a2 = acc[2]
-    a3 = acc[3]
-    a4 = acc[4]
-    plo = P[0]
-    wlo = P[1]
-    phi = P[2]
-    whi = P[3]
-    if lr_known:
-        for l in range(nl):
-            prior = wlo * max(_ZERO, plo - sp[l]) + whi * max(_ZERO, sp[l] - phi)
-            tot[l] = a0[l] + a1[l] + a3[l] + prior
-            sw[l] = 0
-    else:
-        for l in range(nl):
-            prior = wlo * max(_ZERO, plo - sp[l]) + whi * max(_ZERO, sp[l] - phi)
-            tot[l] = a0[l] + min(a1[l], a2[l]) + min(a3[l], a4[l]) + prior
-            sw[l] = (1 if a2[l] < a1[l] else 0) + (2 if a4[l] < a3[l] else 0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -656,7 +576,7 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     ----------
     V : float32 [n_blocks, N_BONES, 3, LANES]
     S : float32 [N_BONES] sketched bone angles; W : float32 [N_BONES] weights
-    P : float32 [4] elevation prior (see ``_eval_cam``)
+    P : float32 [4] elevation prior: (sin low, weight low, sin high, weight high), raw units (:func:`_prior_raw`)
     lr_known : bool
     init : bool
         True: evaluate the views ``view_az, view_el`` [V] and refine from the ``nstart`` best

@@ -426,23 +426,6 @@ def test_staged_reference_follows_a_two_stage_plan(db):
     assert len(set(a.snapshot[:10]) & set(b.snapshot[:10])) >= 8
 
 
-def test_single_block_evaluator_matches_the_kernel(db):
-    # _eval_cam (kept for callers of the earlier kernels) gives the kernel's error at a camera
-    pos, index = db
-    p = sketch(pos[7], 50, 10)
-    q = M.prepare_query(p)
-    a, e = 0.4, 0.2
-    ek, _, _, swk = M._run_kernel(index.vectors[:1], q, [], views=([a], [e], [0.0]))
-    L = M.LANES
-    f = np.float32
-    acc, tot, sw = np.empty((5, L), f), np.empty(L, f), np.empty(L, np.int32)
-    full = lambda x: np.full(L, x, f)  # noqa: E731
-    M._eval_cam(index.vectors[0], q.angles, q.weights, M._prior_raw(q), full(math.cos(a)), full(math.sin(a)),
-                full(math.cos(e)), full(math.sin(e)), q.lr_known, acc, tot, sw)
-    np.testing.assert_allclose(tot, ek[:L], rtol=1e-5, atol=1e-5)
-    np.testing.assert_array_equal(sw, swk[:L])
-
-
 @pytest.mark.parametrize("n,m", [(200_000, 4000), (100_000, 256), (40_000, 39_999), (5000, 100)])
 def test_smallest_is_the_set_of_a_full_partition(n, m):
     # the kept set of the fine pass: exact, ties included (errors rounded to make many)
