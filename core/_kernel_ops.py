@@ -30,6 +30,10 @@ _ONE = _f32(1.0)
 # atan(t) on [0, 1], Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad
 _A1, _A3, _A5, _A7, _A9 = (_f32(0.9998660), _f32(-0.3302995), _f32(0.1801410),
                            _f32(-0.0851330), _f32(0.0208351))
+# the closed-form start camera (_unrolled_eval.fit_camera): its ridge, relative to the trace of
+# the normal matrix, and the squared length under which a view direction counts as none
+_FIT_EPS = _f32(1e-5)
+_FIT_SMALL = _f32(1e-12)
 CODE_UNIT = 2.0 * math.pi / 256.0  # radians per angle code
 _CODE_SCALE = _f32(256.0 / (2.0 * math.pi))
 _CODE_UNIT32 = _f32(CODE_UNIT)
@@ -78,9 +82,36 @@ def _cwrap(c):
     return c + _f32(256.0) if c < _f32(-128.0) else c
 
 
-@intrinsic
-def prefetch_l2(typingctx, arr, idx):
-    """Hint the CPU to fetch the cache line of ``arr[idx]`` into L2 (``idx`` a tuple of
+def _prefetch_intrinsic(locality: int):
+    """An intrinsic ``f(arr, idx)`` that emits LLVM's ``llvm.prefetch`` (read, data) of the cache
+    line of ``arr[idx]`` with ``locality`` (3: ``prefetcht0``, into L1; 2: ``prefetcht1``, L2)."""
+
+    def prefetch(typingctx, arr, idx):
+        if not isinstance(arr, types.Array) or not isinstance(idx, types.BaseTuple) or len(idx) != arr.ndim:
+            return None
+        sig = types.void(arr, idx)
+
+        def codegen(context, builder, signature, args):
+            aryty, idxty = signature.args
+            ary = context.make_array(aryty)(context, builder, args[0])
+            inds = [context.cast(builder, v, t, types.intp)
+                    for v, t in zip(cgutils.unpack_tuple(builder, args[1], len(idxty)), idxty)]
+            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, inds, wraparound=False)
+            i8p = ir.IntType(8).as_pointer()
+            i32 = ir.IntType(32)
+            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                                "llvm.prefetch.p0")
+            builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, locality),
+                              ir.Constant(i32, 1)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return prefetch
+
+
+prefetch_l2 = intrinsic(_prefetch_intrinsic(2))
+prefetch_l2.__doc__ = """Hint the CPU to fetch the cache line of ``arr[idx]`` into L2 (``idx`` a tuple of
     integers, one per dimension, not bounds-checked: any address is harmless).
 
     numba has no prefetch; this emits LLVM's ``llvm.prefetch`` (read, locality 2, data), which
@@ -91,24 +122,15 @@ def prefetch_l2(typingctx, arr, idx):
     block prefetched, 14.6 and 11.8). Prefetching into L1 instead (the current block, during
     its coded start views) measured no better: the block's data then crowd the scratch out.
     """
-    if not isinstance(arr, types.Array) or not isinstance(idx, types.BaseTuple) or len(idx) != arr.ndim:
-        return None
-    sig = types.void(arr, idx)
 
-    def codegen(context, builder, signature, args):
-        aryty, idxty = signature.args
-        ary = context.make_array(aryty)(context, builder, args[0])
-        inds = [context.cast(builder, v, t, types.intp)
-                for v, t in zip(cgutils.unpack_tuple(builder, args[1], len(idxty)), idxty)]
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, inds, wraparound=False)
-        i8p = ir.IntType(8).as_pointer()
-        i32 = ir.IntType(32)
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
-                                            "llvm.prefetch.p0")
-        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 2), ir.Constant(i32, 1)])
-        return context.get_dummy_value()
+prefetch_l1 = intrinsic(_prefetch_intrinsic(3))
+prefetch_l1.__doc__ = """:func:`prefetch_l2` into L1 (``prefetcht0``).
 
-    return sig, codegen
+    The fitted start camera (``match._fit_kernel``) is the first to read a block, in loops that
+    touch 30 rows of it at once, one new cache line of each per 16 lanes: asking for the whole
+    block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000 snapshots, the
+    next block already asked for in L2).
+    """
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,6 +156,8 @@ _R_BEST = 10    # the best start view's error with its penalty
 _R_BCS = 11     # 4 rows: cos/sin of the best camera over the start views
 _R_BEST2 = 15   # the second best start view's error with its penalty
 _R_VIEWS = 16   # then 2 x nview rows: every start view's error, and with its penalty
+_R_FIT = _R_VIEWS  # match._fit_kernel (no start views): FIT_ROWS rows of the sums of the fit
+FIT_ROWS = 48
 _I_SW = 0       # swap code of the current camera
 _I_BSW = 1
 _I_BVIEW = 2    # the best start view
@@ -153,8 +177,12 @@ O_BAZ = np.uint64(_R_BAZ * LANES)
 O_BEL = np.uint64(_R_BEL * LANES)
 O_BEST = np.uint64(_R_BEST * LANES)
 O_BCS = np.uint64(_R_BCS * LANES)
+O_BCS1 = np.uint64((_R_BCS + 1) * LANES)
+O_BCS2 = np.uint64((_R_BCS + 2) * LANES)
+O_BCS3 = np.uint64((_R_BCS + 3) * LANES)
 O_BEST2 = np.uint64(_R_BEST2 * LANES)
 O_VIEWS = np.uint64(_R_VIEWS * LANES)
+O_FIT = np.uint64(_R_FIT * LANES)
 OI_SW = np.uint64(_I_SW * LANES)
 OI_BSW = np.uint64(_I_BSW * LANES)
 OI_BVIEW = np.uint64(_I_BVIEW * LANES)

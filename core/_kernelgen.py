@@ -49,10 +49,13 @@ assignments per limb pair, swap code bit 0 arms, bit 1 legs), ``R`` float32 / ``
 flat scratch arrays of the task (:func:`match._scratch`).
 """
 
+import math
+
 import numpy as np
 from numba import njit
 
-from ._kernel_ops import _CODE_UNIT32, _HALF_PI, _JIT, _ONE, _ZERO, _atan2, _cdiff, _cwrap, _diff, _f32
+from ._kernel_ops import _CODE_UNIT32, _FIT_EPS, _FIT_SMALL, _HALF_PI, _INF, _JIT, _ONE, _TINY, _ZERO, _atan2, _cdiff
+from ._kernel_ops import _cwrap, _diff, _f32
 
 N_CENTRE = {n_centre}
 N_LIMB = {n_limb}
@@ -62,7 +65,10 @@ LANES = {lanes}
 # The scratch offsets the generated loops use (_kernel_ops's). They are written into the file as
 # numbers, not imported: numba stamps the generated kernels' cache with that file alone, so a
 # change of the layout must change it.
-OFFSETS = ("O_CUR", "O_CUR1", "O_CUR2", "O_CUR3", "O_AZ", "O_EL", "O_ERR", "OI_SW")
+OFFSETS = ("O_CUR", "O_CUR1", "O_CUR2", "O_CUR3", "O_AZ", "O_EL", "O_ERR", "OI_SW",
+           "O_BCS", "O_BCS1", "O_BCS2", "O_BCS3", "O_BAZ", "O_BEL")
+
+_GK = ("xx", "xy", "xz", "yy", "yz", "zz")  # the entries of a symmetric 3 x 3 matrix kept
 
 
 def _groups():
@@ -135,6 +141,92 @@ def _accept(ind: str, rows: dict[str, str]) -> list[str]:
     return out
 
 
+def _fit_camera() -> list[str]:
+    """The lane loops of ``fit_camera`` (see its docstring in the generated file).
+
+    Per lane the sums of the normal equations of the affine least-squares fit ``M b_i ~ s_i``
+    (``G = sum w b b^T``, symmetric 3 x 3; ``C = sum w s b^T``, 2 x 3) are kept for the arms
+    straight and crossed (``a0 / a1``, the centre bones in both) and the legs straight and
+    crossed (``l0 / l1``); each of the four assignments is then ``G = G_arms + G_legs``, solved
+    with the adjugate (``M det(G) = C adj(G)``), and scored by the sum of squares it explains,
+    ``tr(M C^T)``: the residual of the fit is the sketch's sum of squares less that.
+
+    The arms' and the legs' sums are made in two lane loops that store them in scratch rows,
+    and a third loop solves: in one loop the 48 sums and their products did not fit the
+    registers (measured, one thread: the single loop spilled and cost about 50 ns per snapshot)."""
+    centre, groups = _groups()
+    names = {g: [f"{g}g{k}" for k in _GK] + [f"{g}c{r}{k}" for r in "xy" for k in "xyz"]
+             for g in ("a0", "a1", "l0", "l1")}
+    rows = {n: i for i, n in enumerate(n for g in names.values() for n in g)}
+    fit0 = int(K.O_FIT)
+    row = lambda n: f"R[np.uint64({fit0 + rows[n] * K.LANES}) + l]"  # noqa: E731
+    out = ["    nl = np.uint64(V.shape[3])", "    ub = np.uint64(blk)",
+           "    u0 = np.uint64(0)", "    u1 = np.uint64(1)", "    u2 = np.uint64(2)",
+           # the legs crossed lose every comparison when left and right are known (and the
+           # second camera, arms crossed, is not used: match._fit_kernel)
+           "    pen = _INF if lr_known else _ZERO"]
+    for b in range(N):
+        out += [f"    B{b} = np.uint64({b})", f"    w{b} = F[0, {b}]", f"    p{b} = F[1, {b}]", f"    q{b} = F[2, {b}]"]
+    ind = "        "
+    # (bone, sketch slot) pairs of every set of sums
+    pairs = {"a0": centre + groups[0][0], "a1": centre + groups[0][1], "l0": groups[1][0], "l1": groups[1][1]}
+    for sets in (("a0", "a1"), ("l0", "l1")):
+        out.append("    for l in range(nl):")
+        out += [f"{ind}{n} = _ZERO" for g in sets for n in names[g]]
+        for b in sorted({bb for g in sets for bb, _ in pairs[g]}):
+            out += [f"{ind}x = V[ub, B{b}, u0, l]", f"{ind}y = V[ub, B{b}, u1, l]", f"{ind}z = V[ub, B{b}, u2, l]"]
+            out += [f"{ind}{k} = {k[0]} * {k[1]}" for k in _GK]
+            for g in sets:
+                for bb, s_ in pairs[g]:
+                    if bb == b:
+                        out += [f"{ind}{g}g{k} += w{s_} * {k}" for k in _GK]
+                        out += [f"{ind}{g}cx{k} += p{s_} * {k}" for k in "xyz"]
+                        out += [f"{ind}{g}cy{k} += q{s_} * {k}" for k in "xyz"]
+        out += [f"{ind}{row(n)} = {n}" for g in sets for n in names[g]]
+    out.append("    for l in range(nl):")
+    for code, (ga, gl) in enumerate((("a0", "l0"), ("a1", "l0"), ("a0", "l1"), ("a1", "l1"))):
+        out += [f"{ind}{k} = {row(ga + 'g' + k)} + {row(gl + 'g' + k)}" for k in _GK]
+        out += [f"{ind}c{r}{k} = {row(ga + 'c' + r + k)} + {row(gl + 'c' + r + k)}" for r in "xy" for k in "xyz"]
+        out += [f"{ind}r = (xx + yy + zz) * _FIT_EPS",  # a ridge: a flat pose leaves G singular
+                f"{ind}xx += r", f"{ind}yy += r", f"{ind}zz += r",
+                f"{ind}j00 = yy * zz - yz * yz", f"{ind}j01 = xz * yz - xy * zz", f"{ind}j02 = xy * yz - xz * yy",
+                f"{ind}j11 = xx * zz - xz * xz", f"{ind}j12 = xy * xz - xx * yz", f"{ind}j22 = xx * yy - xy * xy",
+                f"{ind}inv = _ONE / (xx * j00 + xy * j01 + xz * j02 + _TINY)"]
+        for r in "xy":
+            out += [f"{ind}m{r}0 = (c{r}x * j00 + c{r}y * j01 + c{r}z * j02) * inv",
+                    f"{ind}m{r}1 = (c{r}x * j01 + c{r}y * j11 + c{r}z * j12) * inv",
+                    f"{ind}m{r}2 = (c{r}x * j02 + c{r}y * j12 + c{r}z * j22) * inv"]
+        fit = "mx0 * cxx + mx1 * cxy + mx2 * cxz + my0 * cyx + my1 * cyy + my2 * cyz"
+        ms = [f"m{r}{i}" for r in "xy" for i in range(3)]
+        # two cameras: the better legs assignment with the arms straight (codes 0, 2: ``b``) and
+        # with the arms crossed (codes 1, 3: ``s``); see camera_fit for why these two
+        fam = "b" if code % 2 == 0 else "s"
+        if code < 2:
+            out += [f"{ind}{fam}f = {fit}"] + [f"{ind}{fam}{n} = {n}" for n in ms]
+        else:
+            out += [f"{ind}fk = {fit} - pen", f"{ind}tk = fk > {fam}f", f"{ind}{fam}f = fk if tk else {fam}f"]
+            out += [f"{ind}{fam}{n} = {n} if tk else {fam}{n}" for n in ms]
+    # the view direction is right x up = (row y) x (row x) of the fit (image y points down)
+    for pre, rows_ in (("b", ("O_CUR", "O_CUR1", "O_CUR2", "O_CUR3", "O_AZ", "O_EL")),
+                       ("s", ("O_BCS", "O_BCS1", "O_BCS2", "O_BCS3", "O_BAZ", "O_BEL"))):
+        out += [f"{ind}vx = {pre}my1 * {pre}mx2 - {pre}my2 * {pre}mx1",
+                f"{ind}vy = {pre}my2 * {pre}mx0 - {pre}my0 * {pre}mx2",
+                f"{ind}vz = {pre}my0 * {pre}mx1 - {pre}my1 * {pre}mx0",
+                f"{ind}h2 = vx * vx + vz * vz",
+                f"{ind}n2 = h2 + vy * vy",
+                f"{ind}hok = h2 > _FIT_SMALL",
+                f"{ind}nok = n2 > _FIT_SMALL",
+                f"{ind}hi = _ONE / math.sqrt(h2 + _TINY)",
+                f"{ind}ni = _ONE / math.sqrt(n2 + _TINY)",
+                f"{ind}ca = vz * hi if hok else _ONE",
+                f"{ind}sa = vx * hi if hok else _ZERO",
+                f"{ind}ce = math.sqrt(h2) * ni if nok else _ONE",
+                f"{ind}se = vy * ni if nok else _ZERO"]
+        out += [f"{ind}R[{r} + l] = {v}" for r, v in zip(rows_, ("ca", "sa", "ce", "se", "_atan2(sa, ca)",
+                                                                  "_atan2(se, ce)"))]
+    return out
+
+
 def source() -> str:
     """The text of :mod:`_unrolled_eval` for the current bone table and scratch layout."""
     L = [_HEAD.format(n_centre=N_CENTRE, n_limb=N_LIMB, lanes=K.LANES)]
@@ -189,6 +281,19 @@ def source() -> str:
           "        e3 = _HALF_PI if up else (-_HALF_PI if dn else e2)"]
     L += _error("        ")
     L += _accept("        ", {"O_CUR2": ("cp", "kp"), "O_CUR3": ("sp", "ks"), "O_EL": ("e3", "e0")})
+    L += ["", "", "@njit(**_JIT)",
+          "def fit_camera(V, blk, F, lr_known, R):",
+          '    """Two start cameras for every lane, fitted in closed form: the affine projection that maps the',
+          "    lane's 3D bone vectors closest to the sketched 2D ones (weighted least squares) turned into",
+          "    the orthographic zero-roll camera that looks along its view direction (the cross product of",
+          "    its rows), for the left/right assignment that fits best: with the arms as drawn",
+          "    (the better legs assignment) to the current camera rows (cos/sin and angles), with the arms",
+          "    swapped to rows ``_R_BCS``, ``_R_BAZ``, ``_R_BEL`` (:mod:`camera_fit` says why two); a",
+          '    lane without a fit (zero bones) gets the front view.',
+          "",
+          '    ``F`` float32 [3, N_BONES]: the weight of every sketched bone, and its 2D vector (units of',
+          '    the figure size, image y down) times the weight."""']
+    L += _fit_camera()
     L += ["", "", "@njit(**_JIT)",
           "def coded_view(T, blk, tb, sg, of, pr, S, W, lr_known, R, I, ve, vw):",
           '    """Error of one start view of every lane from the angle codes ``T`` int8 [n_blocks, n_tables,',

@@ -17,10 +17,13 @@ Two implementations of the same scores:
 * a pure-numpy reference (``errors_reference``, ``score_reference``, ``score_all_reference``,
   ``search(..., reference=True)``) the tests compare with.
 
-The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search (start
-views read from angle codes precomputed with the index, then two projected rounds from the
-best; the best 30 % get a second start from the next best view and a third round); the best
-fraction gets the full search (a dense grid of start views, refinement from the two best, down
+The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search. For a
+sketch with most of its bones it starts from cameras fitted in closed form to the sketch
+(:mod:`camera_fit`: the two best left/right assignments' least-squares fits, the better by pose
+error) refined by one 7.5 deg round; for a sketch with few bones, from start views read from
+angle codes precomputed with the index, then two projected rounds from the best, the best 30 %
+getting a second start from the next best view and a third round. The best fraction gets the
+full search (a dense grid of start views, refinement from the two best, down
 to about 1 deg); the inner lane loops of both are generated (:mod:`_kernelgen`). Top hits are
 then refined over the full-rate frames around the matched snapshot when the caller supplies
 them, reordered by how well their joints, seen from their cameras, land on the drawn joints
@@ -40,13 +43,15 @@ import numpy as np
 from numba import njit, prange
 
 from . import camera as cam
+from . import camera_fit as _cfit
 from . import joint_fit as _fit
 from ._kernel_ops import CODE_UNIT, LANES, _INF, _JIT, _ZERO, _atan2, _code, _f32  # noqa: F401 (CODE_UNIT re-exported)
-from ._kernel_ops import prefetch_l2
+from ._kernel_ops import FIT_ROWS, prefetch_l1, prefetch_l2
 from ._kernel_ops import (O_AZ, O_BAZ, O_BCS, O_BEL, O_BERR, O_BEST, O_BEST2, O_CUR, O_CUR1, O_CUR2, O_CUR3, O_EL,
                           O_ERR, O_VIEWS, OI_BSW, OI_BVIEW, OI_BVIEW2, OI_SW, OI_VIEWS, _I_VIEWS, _R_VIEWS)
 from ._unrolled_eval import coded_view as _coded_view, step_azimuth as _step_azimuth, step_elevation as _step_elevation
 from ._unrolled_eval import eval_current as _eval_current
+from ._unrolled_eval import fit_camera as _fit_camera
 from .bone_table import BONE_KINDS, BONE_SLOTS, N_CENTRE, N_LIMB  # noqa: F401  (BONE_KINDS re-exported)
 from .pose2d import Pose2D
 from .skeleton import CANONICAL_INDEX, N_CANONICAL
@@ -68,7 +73,7 @@ RELIABLE_LENGTH = 0.25
 # code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
 # here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
 # so that changing them changes this file and renews the cache instead of loading stale kernels.
-KERNEL_SOURCES_SHA256 = "5792731e0c2470222434e2bf5319cb93e0a4f40e6c30a35a461f7367012d0a4d"
+KERNEL_SOURCES_SHA256 = "582c686f40f141ac1887728e04749c460e77fcecd4bf7ee05b6460f8ad9d97c5"
 
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
@@ -231,11 +236,16 @@ class Query:
         Importance weight of every sketched bone (0 where absent).
     lr_known : bool
         False: search all four left/right assignments.
+    vecs : float32 array [N_BONES, 2] or None
+        Sketched bone vectors in units of the figure's size (the larger side of its joints'
+        bounding box), zero where absent: what the fitted start camera is fitted to
+        (:mod:`camera_fit`). None: unknown (the coarse pass then uses start views).
     """
 
     dirs: np.ndarray
     weights: np.ndarray
     lr_known: bool = False
+    vecs: np.ndarray | None = None
 
     @property
     def angles(self) -> np.ndarray:
@@ -283,14 +293,15 @@ def prepare_query(pose: Pose2D, weights=None, reliable_length: float | None = No
         raise MatchError("the pose has no bone to match (need at least two connected joints)")
     dirs = np.where(have[:, None], d / np.where(length > 0, length, 1.0)[:, None], 0.0)
     ww = np.where(have, w, 0.0)
-    if reliable_length > 0:
-        pts = p[pose.present]
-        size = float(np.max(pts.max(0) - pts.min(0)))
-        if size > 0:
-            ww = ww * np.clip(length / (reliable_length * size), 0.0, 1.0)
+    pts = p[pose.present]
+    size = float(np.max(pts.max(0) - pts.min(0)))
+    if reliable_length > 0 and size > 0:
+        ww = ww * np.clip(length / (reliable_length * size), 0.0, 1.0)
     if not np.any(ww > 0):
         raise MatchError("the pose's bones all have zero weight")
-    return Query(dirs.astype(np.float32), ww.astype(np.float32), bool(pose.lr_known))
+    vecs = np.where(have[:, None], d / size, 0.0) if size > 0 else None
+    return Query(dirs.astype(np.float32), ww.astype(np.float32), bool(pose.lr_known),
+                 None if vecs is None else vecs.astype(np.float32))
 
 
 def _as_query(q) -> Query:
@@ -543,16 +554,19 @@ def _prefetch_block(V, T, blk):
 
 
 @njit(inline="always", **_JIT)
-def _prefetch_range(A, blk, per_line):
+def _prefetch_range(A, blk, per_line, l1=False):
     """Every 64-byte line of ``A[blk]`` (C-contiguous [.., n1, n2, n3]; ``per_line`` items per
     line), whatever its alignment, walked with counters: an index division per line cost more
-    than the prefetch saved."""
+    than the prefetch saved. ``l1``: into L1 (:func:`_kernel_ops.prefetch_l1`), else L2."""
     n1, n2, n3 = A.shape[1], A.shape[2], A.shape[3]
     i = 0
     j = 0
     k = 0
     while i < n1:
-        prefetch_l2(A, (blk, i, j, k))
+        if l1:
+            prefetch_l1(A, (blk, i, j, k))
+        else:
+            prefetch_l2(A, (blk, i, j, k))
         k += per_line
         while k >= n3:
             k -= n3
@@ -560,7 +574,10 @@ def _prefetch_range(A, blk, per_line):
             if j == n2:
                 j = 0
                 i += 1
-    prefetch_l2(A, (blk, n1 - 1, n2 - 1, n3 - 1))
+    if l1:
+        prefetch_l1(A, (blk, n1 - 1, n2 - 1, n3 - 1))
+    else:
+        prefetch_l2(A, (blk, n1 - 1, n2 - 1, n3 - 1))
 
 
 _COARSE_CHUNK = 16  # blocks per task with a stage B: the survivors of a task are packed into fewer blocks
@@ -682,72 +699,178 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                         _pack_lane(V, blk, l, VC, nc, R, I, late_b, PS, PI)
                         src[nc] = blk * LANES + l
                         nc += 1
-        if not stage_b or nc == 0:
-            continue
-        ncb = (nc + LANES - 1) // LANES
-        for j in range(nc, ncb * LANES):  # padding lanes repeat the last survivor
-            jb = j // LANES
-            jl = j % LANES
-            for b in range(N_BONES):
-                for k in range(3):
-                    VC[jb, b, k, jl] = VC[(nc - 1) // LANES, b, k, (nc - 1) % LANES]
-            for k in range(8):
-                PS[k, j] = PS[k, nc - 1]
+        if stage_b and nc > 0:
+            _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, late_b, vcs, view_az, view_el,
+                     AZ, EL, ERR, SW)
+
+
+@njit(**_JIT)
+def _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, late_b, vcs, view_az, view_el,
+             AZ, EL, ERR, SW):
+    """Stage B of a task: its ``nc`` packed survivors (bone vectors ``VC``, flat indices ``src``,
+    stage-A state ``PS`` / ``PI``: see :func:`_refine_kernel`) continue from their stage-A camera
+    over ``steps_b`` (with ``late_b``, after their second best start view was refined over
+    ``steps``, the better start continuing); results scattered back to ``AZ, EL, ERR, SW``."""
+    ncb = (nc + LANES - 1) // LANES
+    for j in range(nc, ncb * LANES):  # padding lanes repeat the last survivor
+        jb = j // LANES
+        jl = j % LANES
+        for b in range(N_BONES):
             for k in range(3):
-                PI[k, j] = PI[k, nc - 1]
-        for jb in range(ncb):
-            m = min(LANES, nc - jb * LANES)
-            o = jb * LANES
-            if late_b:
-                # the second best start view of these lanes, refined over ``steps`` like the best
-                for j0 in range(LANES):
-                    jl = np.uint64(j0)
-                    _start_at_view(R, I, jl, np.uint64(PI[1, o + j0]), vcs, view_az, view_el, PS[7, o + j0],
-                                   PI[2, o + j0])
-                _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
+                VC[jb, b, k, jl] = VC[(nc - 1) // LANES, b, k, (nc - 1) % LANES]
+        for k in range(8):
+            PS[k, j] = PS[k, nc - 1]
+        for k in range(3):
+            PI[k, j] = PI[k, nc - 1]
+    for jb in range(ncb):
+        m = min(LANES, nc - jb * LANES)
+        o = jb * LANES
+        if late_b:
+            # the second best start view of these lanes, refined over ``steps`` like the best
             for j0 in range(LANES):
-                jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
-                # stage A's camera continues unless the second start beat it (ties to the first)
-                a = not (late_b and R[O_ERR + jl] < PS[6, o + j0])
-                R[O_CUR + jl] = PS[0, o + j0] if a else R[O_CUR + jl]
-                R[O_CUR1 + jl] = PS[1, o + j0] if a else R[O_CUR1 + jl]
-                R[O_CUR2 + jl] = PS[2, o + j0] if a else R[O_CUR2 + jl]
-                R[O_CUR3 + jl] = PS[3, o + j0] if a else R[O_CUR3 + jl]
-                R[O_AZ + jl] = PS[4, o + j0] if a else R[O_AZ + jl]
-                R[O_EL + jl] = PS[5, o + j0] if a else R[O_EL + jl]
-                R[O_ERR + jl] = PS[6, o + j0] if a else R[O_ERR + jl]
-                I[OI_SW + jl] = PI[0, o + j0] if a else I[OI_SW + jl]
-            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
-            for j0 in range(m):
                 jl = np.uint64(j0)
-                jj = src[o + j0]
-                sb = jj // LANES
-                sl = jj % LANES
-                ERR[sb, sl] = R[O_ERR + jl]
-                AZ[sb, sl] = R[O_AZ + jl]
-                EL[sb, sl] = R[O_EL + jl]
-                SW[sb, sl] = I[OI_SW + jl]
+                _start_at_view(R, I, jl, np.uint64(PI[1, o + j0]), vcs, view_az, view_el, PS[7, o + j0],
+                               PI[2, o + j0])
+            _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps)
+        for j0 in range(LANES):
+            jl = np.uint64(j0)  # unsigned: uint64 + int64 would be a float index
+            # stage A's camera continues unless the second start beat it (ties to the first)
+            a = not (late_b and R[O_ERR + jl] < PS[6, o + j0])
+            R[O_CUR + jl] = PS[0, o + j0] if a else R[O_CUR + jl]
+            R[O_CUR1 + jl] = PS[1, o + j0] if a else R[O_CUR1 + jl]
+            R[O_CUR2 + jl] = PS[2, o + j0] if a else R[O_CUR2 + jl]
+            R[O_CUR3 + jl] = PS[3, o + j0] if a else R[O_CUR3 + jl]
+            R[O_AZ + jl] = PS[4, o + j0] if a else R[O_AZ + jl]
+            R[O_EL + jl] = PS[5, o + j0] if a else R[O_EL + jl]
+            R[O_ERR + jl] = PS[6, o + j0] if a else R[O_ERR + jl]
+            I[OI_SW + jl] = PI[0, o + j0] if a else I[OI_SW + jl]
+        _rounds_rows(VC, np.int64(jb), S, W, P, lr_known, R, I, steps_b)
+        for j0 in range(m):
+            jl = np.uint64(j0)
+            jj = src[o + j0]
+            sb = jj // LANES
+            sl = jj % LANES
+            ERR[sb, sl] = R[O_ERR + jl]
+            AZ[sb, sl] = R[O_AZ + jl]
+            EL[sb, sl] = R[O_EL + jl]
+            SW[sb, sl] = I[OI_SW + jl]
+
+
+@njit(parallel=True, **_JIT)
+def _fit_kernel(V, F, S, W, P, lr_known, steps, AZ, EL, ERR, SW, thr, steps_b):
+    """The coarse pass from fitted start cameras: every lane of every block starts at the better
+    of the two cameras of :func:`_unrolled_eval.fit_camera` (``F`` float32 [3, N_BONES]: the
+    sketched bones' weights and weighted 2D vectors) and is refined over ``steps`` [R] (radians;
+    none: the fitted camera is kept); stage B (``steps_b`` [R2] not empty): the lanes whose
+    error is then below ``thr`` (raw units), packed into dense blocks per task, continue over
+    ``steps_b``. Outputs as :func:`_refine_kernel`'s."""
+    nblk = V.shape[0]
+    L = V.shape[3]
+    if L != LANES:
+        raise ValueError("blocks must hold LANES snapshots (the scratch offsets are compiled in)")
+    nl = np.uint64(L)
+    stage_b = steps_b.shape[0] > 0
+    CH = _COARSE_CHUNK if stage_b else _CHUNK
+    nchunk = (nblk + CH - 1) // CH
+    no_views = np.zeros((4, 0), np.float32)  # stage B here has no late start from start views
+    no_angles = np.zeros(0, np.float32)
+    for c in prange(nchunk):
+        R, I = _scratch(L, FIT_ROWS // 2)  # (two rows per start view)
+        b0 = c * CH
+        b1 = min(nblk, b0 + CH)
+        n_b = (b1 - b0) * LANES if stage_b else 0
+        src = np.empty(n_b, np.int64)
+        VC = np.empty((b1 - b0 if stage_b else 0, N_BONES, 3, LANES), np.float32)
+        PS = np.empty((8, n_b), np.float32)
+        PI = np.empty((3, n_b), np.int32)
+        nc = 0
+        for blk in range(b0, b1):
+            ub = np.uint64(blk)
+            ib = np.int64(blk)
+            _prefetch_range(V, ib, 16, True)
+            if blk + 1 < b1:
+                _prefetch_range(V, blk + 1, 16)
+            _fit_camera(V, ib, F, lr_known, R)
+            _eval_current(V, ib, S, W, P, lr_known, R, I)
+            if not lr_known:
+                _second_fit(V, ib, S, W, P, lr_known, R, I)
+            _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
+            for l in range(nl):
+                AZ[ub, l] = R[O_AZ + l]
+                EL[ub, l] = R[O_EL + l]
+                ERR[ub, l] = R[O_ERR + l]
+                SW[ub, l] = I[OI_SW + l]
+            if stage_b:
+                for l in range(LANES):
+                    if ERR[blk, l] < thr:
+                        _pack_lane(V, blk, l, VC, nc, R, I, False, PS, PI, True)
+                        src[nc] = blk * LANES + l
+                        nc += 1
+        if stage_b and nc > 0:
+            _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, False, no_views, no_angles,
+                     no_angles, AZ, EL, ERR, SW)
+
+
+@njit(**_JIT)
+def _second_fit(V, blk, S, W, P, lr_known, R, I):
+    """The camera of the second best fit (rows ``_R_BCS``, ``_R_BAZ``, ``_R_BEL``) evaluated, and
+    taken where its error is lower than the current camera's (ties to the current)."""
+    nl = np.uint64(V.shape[3])
+    for l in range(nl):  # the first camera's state to the B rows, the second to the current rows
+        a = R[O_CUR + l]
+        R[O_CUR + l] = R[O_BCS + l]
+        R[O_BCS + l] = a
+        a = R[O_CUR1 + l]
+        R[O_CUR1 + l] = R[O_BCS + _LU + l]
+        R[O_BCS + _LU + l] = a
+        a = R[O_CUR2 + l]
+        R[O_CUR2 + l] = R[O_BCS + _LU2 + l]
+        R[O_BCS + _LU2 + l] = a
+        a = R[O_CUR3 + l]
+        R[O_CUR3 + l] = R[O_BCS + _LU3 + l]
+        R[O_BCS + _LU3 + l] = a
+        a = R[O_AZ + l]
+        R[O_AZ + l] = R[O_BAZ + l]
+        R[O_BAZ + l] = a
+        a = R[O_EL + l]
+        R[O_EL + l] = R[O_BEL + l]
+        R[O_BEL + l] = a
+        R[O_BERR + l] = R[O_ERR + l]
+        I[OI_BSW + l] = I[OI_SW + l]
+    _eval_current(V, blk, S, W, P, lr_known, R, I)
+    for l in range(nl):
+        k = R[O_BERR + l] <= R[O_ERR + l]
+        R[O_CUR + l] = R[O_BCS + l] if k else R[O_CUR + l]
+        R[O_CUR1 + l] = R[O_BCS + _LU + l] if k else R[O_CUR1 + l]
+        R[O_CUR2 + l] = R[O_BCS + _LU2 + l] if k else R[O_CUR2 + l]
+        R[O_CUR3 + l] = R[O_BCS + _LU3 + l] if k else R[O_CUR3 + l]
+        R[O_AZ + l] = R[O_BAZ + l] if k else R[O_AZ + l]
+        R[O_EL + l] = R[O_BEL + l] if k else R[O_EL + l]
+        R[O_ERR + l] = R[O_BERR + l] if k else R[O_ERR + l]
+        I[OI_SW + l] = I[OI_BSW + l] if k else I[OI_SW + l]
 
 
 @njit(inline="always", **_JIT)
-def _pack_lane(V, blk, l, VC, j, R, I, late, PS, PI):
+def _pack_lane(V, blk, l, VC, j, R, I, late, PS, PI, cur=False):
     """Lane ``l`` of block ``blk`` after stage A copied to lane ``j`` of the packed survivors
     (its bone vectors to ``VC``, its state from the scratch rows to ``PS`` / ``PI``: see
-    :func:`_refine_kernel`)."""
+    :func:`_refine_kernel`): the best over the start views (rows ``_R_BCS``, ``_R_BAZ``...), or
+    with ``cur`` the current camera (rows ``_R_CUR``, ``_R_AZ``...)."""
     jb = j // LANES
     jl = j % LANES
     for b in range(N_BONES):
         for k in range(3):
             VC[jb, b, k, jl] = V[blk, b, k, l]
     ul = np.uint64(l)
-    PS[0, j] = R[O_BCS + ul]
-    PS[1, j] = R[O_BCS + _LU + ul]
-    PS[2, j] = R[O_BCS + _LU2 + ul]
-    PS[3, j] = R[O_BCS + _LU3 + ul]
-    PS[4, j] = R[O_BAZ + ul]
-    PS[5, j] = R[O_BEL + ul]
-    PS[6, j] = R[O_BERR + ul]
-    PI[0, j] = I[OI_BSW + ul]
+    o_cs = O_CUR if cur else O_BCS
+    PS[0, j] = R[o_cs + ul]
+    PS[1, j] = R[o_cs + _LU + ul]
+    PS[2, j] = R[o_cs + _LU2 + ul]
+    PS[3, j] = R[o_cs + _LU3 + ul]
+    PS[4, j] = R[(O_AZ if cur else O_BAZ) + ul]
+    PS[5, j] = R[(O_EL if cur else O_BEL) + ul]
+    PS[6, j] = R[(O_ERR if cur else O_BERR) + ul]
+    PI[0, j] = I[(OI_SW if cur else OI_BSW) + ul]
     if late:
         bi = np.uint64(I[OI_BVIEW2 + ul])
         PI[1, j] = I[OI_BVIEW2 + ul]
@@ -824,6 +947,19 @@ def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 
     _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, True, nstart, np.asarray(steps, np.float32),
                    np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW,
                    codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32), bool(late and nstart == 1))
+    return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
+
+
+def _run_fit(vectors, q: Query, steps, thr: float = np.inf, steps_b=()):
+    """The coarse pass from fitted start cameras (:func:`_fit_kernel`: refined over ``steps``,
+    then those below ``thr`` over ``steps_b``); flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
+    shape = (vectors.shape[0], LANES)
+    AZ = np.empty(shape, np.float32)
+    EL = np.empty(shape, np.float32)
+    ERR = np.empty(shape, np.float32)
+    SW = np.empty(shape, np.int32)
+    _fit_kernel(vectors, _cfit.fit_inputs(q.weights, q.vecs), q.angles, q.weights, _prior_raw(q), q.lr_known,
+                np.asarray(steps, np.float32), AZ, EL, ERR, SW, _f32(thr), np.asarray(steps_b, np.float32))
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
@@ -1033,6 +1169,29 @@ class SearchPlan:
     queries (seed 5): cube + 30/15 deg median 104, max 3295 (all within 2 %); cube + 30 deg max
     8784; cube + 30/15/7.5 deg max 2434.
 
+    ``fit_start``: when the query has at least ``fit_min_bones`` weighted bones and its bone
+    vectors (:attr:`Query.vecs`), the coarse pass is instead the fitted start camera of every
+    snapshot (:mod:`camera_fit`; the better of the two best fits by pose error) refined over
+    ``fit_steps_deg``, with no start views and no stage B. Measured (session 5, bench/latency.py's
+    protocol, 200 000 snapshots, 2 % jitter; the fraction of queries whose exhaustive top 10 all
+    rank within the best 2 % after the coarse pass, i.e. staged top 10 == exhaustive top 10):
+
+    ===============================  ===================  ======  =====
+    coarse pass                      seed 3 / 7 / 11      5 %     time
+    ===============================  ===================  ======  =====
+    the coded plan below              0.995 / 1.0 / 1.0   0.970   1.0
+    fitted, scored at the one best    0.990 (seed 3)       --     --
+    fitted, the better of two         1.0 / 1.0 / 0.980   0.940   0.30
+    fitted, the better of two, 7.5    1.0 / 1.0 / 0.990   0.970   0.50
+    fitted, the better of two, 15/7.5 1.0 / 1.0 / 0.990   0.990   0.70
+    ===============================  ===================  ======  =====
+
+    (5 %: seed 5, 100 queries at 5 % jitter; time: the coarse pass's, one thread, against the
+    coded plan's 250 ns per snapshot.) The misses left: a flat pose whose fits put the right
+    camera third (its two best fits were both mirrored in depth), and one whose fits all missed
+    the elevation by 35 deg. With 10 bones (no legs) the fit and the coded plan both keep the top
+    10 in about 80 % of queries; with 14 (one leg missing), 0.967 against 0.983.
+
     ``coded_views``: read the start views from the index's precomputed angle codes when it has
     them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
 
@@ -1059,6 +1218,18 @@ class SearchPlan:
     prune_fraction: float = 0.3
     coarse_refine_deg: tuple = (7.5,)
     late_start: bool = True
+    fit_start: bool = True
+    fit_steps_deg: tuple = (7.5,)
+    fit_prune_fraction: float = 0.2
+    fit_min_bones: int = 10
+
+    @property
+    def fit_steps(self) -> np.ndarray:
+        return np.radians(np.asarray(self.fit_steps_deg, np.float64))
+
+    def fits(self, q: Query) -> bool:
+        """Whether the coarse pass of ``q`` starts from fitted cameras (:mod:`camera_fit`)."""
+        return self.fit_start and q.vecs is not None and int(np.count_nonzero(q.weights > 0)) >= self.fit_min_bones
 
     @property
     def coarse_steps(self) -> np.ndarray:
@@ -1102,6 +1273,20 @@ def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
                        steps_b=p.coarse_refine, late=p.late_start)
 
 
+def _fit_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
+    """The coarse pass from fitted cameras (:attr:`SearchPlan.fit_start`); flat raw errors
+    [n_blocks*LANES]. Every snapshot is scored at its fitted camera; the ``fit_prune_fraction``
+    best (their error below the quantile of a sample of blocks, as :func:`_coarse_pass`) continue
+    over ``fit_steps_deg``; small databases refine every snapshot."""
+    nb = index.n_blocks
+    if p.fit_prune_fraction >= 1.0 or nb < _PRUNE_MIN_BLOCKS:
+        return _run_fit(index.vectors, q, p.fit_steps)[0]
+    pick = np.arange(0, nb - 1, max(1, (nb - 1) // _SAMPLE_BLOCKS))
+    e = _run_fit(index.vectors[pick], q, ())[0]
+    k = int(p.fit_prune_fraction * len(e))
+    return _run_fit(index.vectors, q, (), thr=float(np.partition(e, k)[k]), steps_b=p.fit_steps)[0]
+
+
 def _smallest(err: np.ndarray, m: int) -> np.ndarray:
     """Indices of the ``m`` smallest of ``err`` [n] (any order; ``np.argpartition``'s set).
 
@@ -1138,7 +1323,9 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
         ids = np.arange(index.n)
         vec = index.vectors
     else:
-        if p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
+        if p.fits(q):
+            err = _fit_pass(index, q, p)
+        elif p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
             err = _coarse_pass(index, q, p)
         else:
             # no codes: no pruning either, every snapshot gets the late second start
@@ -1164,6 +1351,19 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
     v = index.flat_vectors()
     if p.exhaustive:
         ids = np.arange(index.n)
+    elif p.fits(q):
+        a1, e1, a2, e2 = _cfit.fit_cameras_reference(v, q.weights, q.vecs, q.lr_known)
+        s1, *_ = score_reference(v, q, (), a1, e1)
+        s2, *_ = score_reference(v, q, (), a2, e2)
+        second = s2 > s1  # ties: the arms as drawn
+        s, a0, e0 = np.maximum(s1, s2), np.where(second, a2, a1), np.where(second, e2, e1)
+        go = np.arange(index.n)
+        if p.fit_prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
+            k = int(p.fit_prune_fraction * index.n)
+            go = np.argpartition(-s, k)[:k]
+        s[go] = np.maximum(s[go], score_reference(v[go], q, p.fit_steps, a0[go], e0[go])[0])
+        m = p.n_keep(index.n)
+        ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
     else:
         s, a, e, w = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views), nstart=p.coarse_starts)
         if len(p.coarse_refine_deg):

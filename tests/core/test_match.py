@@ -391,7 +391,7 @@ def test_late_start_plan_keeps_the_exhaustive_top(big_db):
     # database large enough to prune
     pos, index = big_db
     rng = np.random.default_rng(9)
-    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.03, min_keep=64)
+    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.03, min_keep=64, fit_start=False)
     assert plan.coarse_starts == 1 and plan.late_start
     agree = 0
     for i in rng.choice(10000, 5, replace=False):
@@ -405,7 +405,7 @@ def test_late_start_plan_keeps_the_exhaustive_top(big_db):
 def test_staged_reference_follows_the_late_start_plan(db):
     pos, _ = db
     small = M.SnapshotIndex.build(pos[:400:2], fps=30.0)
-    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.1, min_keep=16)
+    plan = replace(M.DEFAULT_PLAN, keep_fraction=0.1, min_keep=16, fit_start=False)
     p = sketch(pos[90], 130, 25)
     a = M.score_all(small, p, plan)
     b = M.score_all_reference(small, p, plan)
