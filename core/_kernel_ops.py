@@ -126,9 +126,9 @@ prefetch_l2.__doc__ = """Hint the CPU to fetch the cache line of ``arr[idx]`` in
 prefetch_l1 = intrinsic(_prefetch_intrinsic(3))
 prefetch_l1.__doc__ = """:func:`prefetch_l2` into L1 (``prefetcht0``).
 
-    The fitted start camera (``match._fit_kernel``) is the first to read a block, in loops that
-    touch 30 rows of it at once, one new cache line of each per 16 lanes: asking for the whole
-    block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000 snapshots, the
+    The fitted start camera (``match._refine_kernel`` with ``F``) is the first to read a block,
+    in loops that touch 30 rows of it at once, one new cache line of each per 16 lanes: asking
+    for the whole block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000 snapshots, the
     next block already asked for in L2).
     """
 
@@ -156,7 +156,7 @@ _R_BEST = 10    # the best start view's error with its penalty
 _R_BCS = 11     # 4 rows: cos/sin of the best camera over the start views
 _R_BEST2 = 15   # the second best start view's error with its penalty
 _R_VIEWS = 16   # then 2 x nview rows: every start view's error, and with its penalty
-_R_FIT = _R_VIEWS  # match._fit_kernel (no start views): FIT_ROWS rows of the sums of the fit
+_R_FIT = _R_VIEWS  # the fit start of match._refine_kernel (no start views): FIT_ROWS rows of the fit's sums
 FIT_ROWS = 48
 _I_SW = 0       # swap code of the current camera
 _I_BSW = 1

@@ -163,7 +163,7 @@ def _fit_camera() -> list[str]:
     out = ["    nl = np.uint64(V.shape[3])", "    ub = np.uint64(blk)",
            "    u0 = np.uint64(0)", "    u1 = np.uint64(1)", "    u2 = np.uint64(2)",
            # the legs crossed lose every comparison when left and right are known (and the
-           # second camera, arms crossed, is not used: match._fit_kernel)
+           # second camera, arms crossed, is not used: match._refine_kernel)
            "    pen = _INF if lr_known else _ZERO"]
     for b in range(N):
         out += [f"    B{b} = np.uint64({b})", f"    w{b} = F[0, {b}]", f"    p{b} = F[1, {b}]", f"    q{b} = F[2, {b}]"]

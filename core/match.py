@@ -73,7 +73,7 @@ RELIABLE_LENGTH = 0.25
 # code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
 # here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
 # so that changing them changes this file and renews the cache instead of loading stale kernels.
-KERNEL_SOURCES_SHA256 = "582c686f40f141ac1887728e04749c460e77fcecd4bf7ee05b6460f8ad9d97c5"
+KERNEL_SOURCES_SHA256 = "1d10e670cf455523610c011b95a7578e7a8f254821f2f0434378bff108eabf26"
 
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
@@ -585,9 +585,10 @@ _COARSE_CHUNK = 16  # blocks per task with a stage B: the survivors of a task ar
 
 @njit(parallel=True, **_JIT)
 def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, view_pen, AZ, EL, ERR, SW,
-                   T, vtab, vsign, voff, S8, thr, steps_b, late):
-    """Camera search for every block of snapshots: the coarse and the fine pass (one kernel, one
-    compilation).
+                   T, vtab, vsign, voff, S8, thr, steps_b, late, F):
+    """Camera search for every block of snapshots: the coarse passes and the fine pass (one
+    kernel, one compilation: a second kernel calling the same generated loops measured 17 s more
+    of compilation on a fresh installation).
 
     Parameters
     ----------
@@ -617,6 +618,11 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
         Stage B with ``nstart == 1``: the survivors also refine from their second best start
         view over ``steps``, and the better of the two starts continues over ``steps_b`` (a
         second start for the best few only, as if stage A had had two; see :class:`SearchPlan`).
+    F : float32 [3, N_BONES] or [3, 0]
+        With bones (``init`` only): no start views; every lane starts at the better of the two
+        cameras of :func:`_unrolled_eval.fit_camera` fitted to the sketched bones' weights and
+        weighted 2D vectors ``F`` (:func:`camera_fit.fit_inputs`), refined over ``steps``, then
+        stage B as above (without ``late``).
     """
     nblk = V.shape[0]
     L = V.shape[3]
@@ -625,15 +631,16 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
     nl = np.uint64(L)
     stage_b = init and steps_b.shape[0] > 0
     coded = T.shape[0] > 0
+    fit = init and F.shape[1] > 0
     CH = _COARSE_CHUNK if stage_b else _CHUNK
     nchunk = (nblk + CH - 1) // CH
     nview = view_az.shape[0]
     vcs, vprior = _view_trig(view_az, view_el, P)
     for c in prange(nchunk):
-        R, I = _scratch(L, nview)
+        R, I = _scratch(L, max(nview, FIT_ROWS // 2) if fit else nview)  # (two rows per start view)
         b0 = c * CH
         b1 = min(nblk, b0 + CH)
-        late_b = stage_b and late
+        late_b = stage_b and late and not fit
         # stage B's survivors, packed as each block's stage A ends (its bone vectors still in
         # L1; a separate pass over the task's blocks, reading them again from memory, cost
         # about 5 ms per query on one thread): their bone vectors
@@ -669,6 +676,25 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                     EL[ub, l] = R[O_EL + l]
                     ERR[ub, l] = R[O_ERR + l]
                     SW[ub, l] = I[OI_SW + l]
+                continue
+            if fit:
+                _prefetch_range(V, ib, 16, True)
+                _fit_camera(V, ib, F, lr_known, R)
+                _eval_current(V, ib, S, W, P, lr_known, R, I)
+                if not lr_known:
+                    _second_fit(V, ib, S, W, P, lr_known, R, I)
+                _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
+                for l in range(nl):
+                    AZ[ub, l] = R[O_AZ + l]
+                    EL[ub, l] = R[O_EL + l]
+                    ERR[ub, l] = R[O_ERR + l]
+                    SW[ub, l] = I[OI_SW + l]
+                if stage_b:
+                    for l in range(LANES):
+                        if ERR[blk, l] < thr:
+                            _pack_lane(V, blk, l, VC, nc, R, I, False, PS, PI, True)
+                            src[nc] = blk * LANES + l
+                            nc += 1
                 continue
             if coded:
                 _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
@@ -754,61 +780,6 @@ def _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, late_
             AZ[sb, sl] = R[O_AZ + jl]
             EL[sb, sl] = R[O_EL + jl]
             SW[sb, sl] = I[OI_SW + jl]
-
-
-@njit(parallel=True, **_JIT)
-def _fit_kernel(V, F, S, W, P, lr_known, steps, AZ, EL, ERR, SW, thr, steps_b):
-    """The coarse pass from fitted start cameras: every lane of every block starts at the better
-    of the two cameras of :func:`_unrolled_eval.fit_camera` (``F`` float32 [3, N_BONES]: the
-    sketched bones' weights and weighted 2D vectors) and is refined over ``steps`` [R] (radians;
-    none: the fitted camera is kept); stage B (``steps_b`` [R2] not empty): the lanes whose
-    error is then below ``thr`` (raw units), packed into dense blocks per task, continue over
-    ``steps_b``. Outputs as :func:`_refine_kernel`'s."""
-    nblk = V.shape[0]
-    L = V.shape[3]
-    if L != LANES:
-        raise ValueError("blocks must hold LANES snapshots (the scratch offsets are compiled in)")
-    nl = np.uint64(L)
-    stage_b = steps_b.shape[0] > 0
-    CH = _COARSE_CHUNK if stage_b else _CHUNK
-    nchunk = (nblk + CH - 1) // CH
-    no_views = np.zeros((4, 0), np.float32)  # stage B here has no late start from start views
-    no_angles = np.zeros(0, np.float32)
-    for c in prange(nchunk):
-        R, I = _scratch(L, FIT_ROWS // 2)  # (two rows per start view)
-        b0 = c * CH
-        b1 = min(nblk, b0 + CH)
-        n_b = (b1 - b0) * LANES if stage_b else 0
-        src = np.empty(n_b, np.int64)
-        VC = np.empty((b1 - b0 if stage_b else 0, N_BONES, 3, LANES), np.float32)
-        PS = np.empty((8, n_b), np.float32)
-        PI = np.empty((3, n_b), np.int32)
-        nc = 0
-        for blk in range(b0, b1):
-            ub = np.uint64(blk)
-            ib = np.int64(blk)
-            _prefetch_range(V, ib, 16, True)
-            if blk + 1 < b1:
-                _prefetch_range(V, blk + 1, 16)
-            _fit_camera(V, ib, F, lr_known, R)
-            _eval_current(V, ib, S, W, P, lr_known, R, I)
-            if not lr_known:
-                _second_fit(V, ib, S, W, P, lr_known, R, I)
-            _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
-            for l in range(nl):
-                AZ[ub, l] = R[O_AZ + l]
-                EL[ub, l] = R[O_EL + l]
-                ERR[ub, l] = R[O_ERR + l]
-                SW[ub, l] = I[OI_SW + l]
-            if stage_b:
-                for l in range(LANES):
-                    if ERR[blk, l] < thr:
-                        _pack_lane(V, blk, l, VC, nc, R, I, False, PS, PI, True)
-                        src[nc] = blk * LANES + l
-                        nc += 1
-        if stage_b and nc > 0:
-            _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, False, no_views, no_angles,
-                     no_angles, AZ, EL, ERR, SW)
 
 
 @njit(**_JIT)
@@ -946,26 +917,31 @@ def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 
     nstart = max(1, min(int(nstart), len(vaz)))
     _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, True, nstart, np.asarray(steps, np.float32),
                    np.asarray(vaz, np.float32), np.asarray(vel, np.float32), pen, AZ, EL, ERR, SW,
-                   codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32), bool(late and nstart == 1))
+                   codes, vtab, vsign, voff, s8, _f32(thr), np.asarray(steps_b, np.float32), bool(late and nstart == 1),
+                   _NO_FIT)
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
 def _run_fit(vectors, q: Query, steps, thr: float = np.inf, steps_b=()):
-    """The coarse pass from fitted start cameras (:func:`_fit_kernel`: refined over ``steps``,
+    """The coarse pass from fitted start cameras (:func:`_refine_kernel` with ``F``: refined over ``steps``,
     then those below ``thr`` over ``steps_b``); flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
     shape = (vectors.shape[0], LANES)
     AZ = np.empty(shape, np.float32)
     EL = np.empty(shape, np.float32)
     ERR = np.empty(shape, np.float32)
     SW = np.empty(shape, np.int32)
-    _fit_kernel(vectors, _cfit.fit_inputs(q.weights, q.vecs), q.angles, q.weights, _prior_raw(q), q.lr_known,
-                np.asarray(steps, np.float32), AZ, EL, ERR, SW, _f32(thr), np.asarray(steps_b, np.float32))
+    none = np.zeros(0, np.float32)
+    _refine_kernel(vectors, q.angles, q.weights, _prior_raw(q), q.lr_known, True, 1, np.asarray(steps, np.float32),
+                   none, none, none, AZ, EL, ERR, SW, *_NO_CODES[:5], _f32(thr), np.asarray(steps_b, np.float32), False,
+                   _cfit.fit_inputs(q.weights, q.vecs))
     return ERR.reshape(-1), AZ.reshape(-1), EL.reshape(-1), SW.reshape(-1)
 
 
-# the code and stage-B arguments of _refine_kernel when the start views are projected
+# the code, stage-B and fit arguments of _refine_kernel when the start views are projected
+_NO_FIT = np.zeros((3, 0), np.float32)
 _NO_CODES = (np.zeros((0, 1, N_BONES, LANES), np.int8), np.zeros(0, np.int64), np.zeros(0, np.int32),
-             np.zeros(0, np.int32), np.zeros(N_BONES, np.float32), _f32(np.inf), np.zeros(0, np.float32), False)
+             np.zeros(0, np.int32), np.zeros(N_BONES, np.float32), _f32(np.inf), np.zeros(0, np.float32), False,
+             _NO_FIT)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1170,27 +1146,30 @@ class SearchPlan:
     8784; cube + 30/15/7.5 deg max 2434.
 
     ``fit_start``: when the query has at least ``fit_min_bones`` weighted bones and its bone
-    vectors (:attr:`Query.vecs`), the coarse pass is instead the fitted start camera of every
-    snapshot (:mod:`camera_fit`; the better of the two best fits by pose error) refined over
-    ``fit_steps_deg``, with no start views and no stage B. Measured (session 5, bench/latency.py's
-    protocol, 200 000 snapshots, 2 % jitter; the fraction of queries whose exhaustive top 10 all
-    rank within the best 2 % after the coarse pass, i.e. staged top 10 == exhaustive top 10):
+    vectors (:attr:`Query.vecs`), the coarse pass is instead: every snapshot scored at the better
+    of its two fitted start cameras (:mod:`camera_fit`), and the ``fit_prune_fraction`` best
+    refined over ``fit_steps_deg`` (no start views; small databases refine every snapshot).
+    Measured (session 5; bench/latency.py's protocol, 200 000 snapshots, 200 queries at 2 %
+    jitter per seed, and seed 5 with 100 queries at 5 %): the fraction of queries whose
+    exhaustive top 10 all rank within the kept 2 % after the coarse pass, i.e. staged top 10 ==
+    exhaustive top 10; and the median query (two threads, 60 queries interleaved):
 
-    ===============================  ===================  ======  =====
-    coarse pass                      seed 3 / 7 / 11      5 %     time
-    ===============================  ===================  ======  =====
-    the coded plan below              0.995 / 1.0 / 1.0   0.970   1.0
-    fitted, scored at the one best    0.990 (seed 3)       --     --
-    fitted, the better of two         1.0 / 1.0 / 0.980   0.940   0.30
-    fitted, the better of two, 7.5    1.0 / 1.0 / 0.990   0.970   0.50
-    fitted, the better of two, 15/7.5 1.0 / 1.0 / 0.990   0.990   0.70
-    ===============================  ===================  ======  =====
+    ===============================================  =====================  =====  =======
+    coarse pass                                      seed 3 / 7 / 11        5 %    query
+    ===============================================  =====================  =====  =======
+    the coded plan below (the default until now)     0.995 / 1.000 / 1.000  0.970  28.9 ms
+    the best fit's camera alone                      0.990 / -- / --        --     --
+    the two best fits                                1.000 / 1.000 / 0.980  0.940  --
+    the two best fits, all refined over 7.5 deg      1.000 / 1.000 / 0.990  0.970  --
+    one fit per arms assignment, all over 7.5 deg    1.000 / 1.000 / 0.995  0.980  15.1 ms
+    the same, the best 20 % over 7.5 deg (default)   1.000 / 1.000 / 0.995  0.980  12.6 ms
+    the same, the best 10 %                          1.000 / 1.000 / 0.990  0.980  11.8 ms
+    ===============================================  =====================  =====  =======
 
-    (5 %: seed 5, 100 queries at 5 % jitter; time: the coarse pass's, one thread, against the
-    coded plan's 250 ns per snapshot.) The misses left: a flat pose whose fits put the right
-    camera third (its two best fits were both mirrored in depth), and one whose fits all missed
-    the elevation by 35 deg. With 10 bones (no legs) the fit and the coded plan both keep the top
-    10 in about 80 % of queries; with 14 (one leg missing), 0.967 against 0.983.
+    At 2 000 000 snapshots (30 queries): 130.5 ms against the coded plan's 304.5 (10 %: 121.9).
+    The misses left are flat poses whose fits all missed the camera's elevation by 35 deg or
+    more. With 10 bones (no legs: 60 queries, seed 13) the fit and the coded plan kept the top
+    10 in about 80 % of the queries, with 14 (one leg missing) 0.967 against 0.983.
 
     ``coded_views``: read the start views from the index's precomputed angle codes when it has
     them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
