@@ -272,7 +272,7 @@ class MainWindow(QMainWindow):
         self.runner.busy_changed.connect(self._runner_busy)
         self.engine_ready_s: float | None = None
         # Compile the matching kernels while the person starts drawing: on a fresh installation
-        # that takes about half a minute, later runs load them from numba's cache at once.
+        # that takes about 45 s on 2 cores, later runs load them from numba's cache at once.
         QTimer.singleShot(0, self.runner.warm_up)
         QTimer.singleShot(1500, self._engine_pending)
         self.results_model.selection_changed.connect(self._selection_changed)
@@ -1117,7 +1117,7 @@ class MainWindow(QMainWindow):
     def _engine_pending(self) -> None:
         if self.engine_ready_s is None and self.runner.busy:
             self.statusBar().showMessage(
-                "Preparing the matching engine (the first run after installation takes about half a minute)...")
+                "Preparing the matching engine (the first run after installation takes under a minute)...")
 
     def _engine_ready(self, seconds: float) -> None:
         self.engine_ready_s = seconds

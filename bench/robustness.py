@@ -36,7 +36,8 @@ identical neighbouring frames never straddle the split); tune levers on one, rep
 
 Levers (for tuning; the defaults are the application's): ``--weights``, ``--reliable``,
 ``--length-power`` (bone weights from sketched lengths, :mod:`sketchanim.core.bone_weights`),
-``--window``, ``--refine-top``, ``--suppress``, ``--keep``, ``--fine-views``, ``--fine-starts``.
+``--window``, ``--refine-top``, ``--suppress``, ``--keep``, ``--fine-views``, ``--fine-starts``,
+``--coarse`` (fitted start cameras or coded start views).
 ``--dump F.npz`` saves every query's results (for offline analysis of result selection).
 
 Result selection: the application's search reorders its refined hits by
@@ -286,6 +287,9 @@ def main(argv=None) -> int:
     ap.add_argument("--fine-starts", type=int, default=None)
     ap.add_argument("--keep", type=float, default=None, help="fraction kept by the coarse pass")
     ap.add_argument("--min-keep", type=int, default=None)
+    ap.add_argument("--coarse", choices=("fit", "coded"), default=None,
+                    help="the coarse pass: fitted start cameras (the default for sketches of 10 bones or more) "
+                         "or the coded start views (SearchPlan.fit_start False)")
     ap.add_argument("--window", type=float, default=None, help="frame refinement half window (s)")
     ap.add_argument("--refine-top", type=int, default=None, help="hits refined on full-rate frames")
     ap.add_argument("--suppress", type=float, default=None, help="one result per this many seconds of a clip")
@@ -341,6 +345,8 @@ def main(argv=None) -> int:
                                   ("keep_fraction", args.keep), ("min_keep", args.min_keep)) if v is not None}
     if args.exhaustive:
         plan_kw["exhaustive"] = True
+    if args.coarse:
+        plan_kw["fit_start"] = args.coarse == "fit"
     search_kw = dict(plan_kw)
     for k, v in (("window_s", args.window), ("refine_top", args.refine_top), ("suppress_s", args.suppress),
                  ("fit_beta", args.fit), ("fit_pool", args.fit_pool)):

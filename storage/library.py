@@ -493,10 +493,11 @@ class Library:
     def warm_up(self) -> float:
         """Prepare the matching kernels with one throw-away query of the rest pose seen from the front.
 
-        The staged search's numba kernels take about 31 s to compile on a 2-core machine
-        (``cache=True`` makes that once per installation and CPU; later processes load them in
-        well under a second). The window calls this on a worker thread as it opens, so that the
-        person's first strokes do not pay for it.
+        The staged search's numba kernels take about 45 s to compile on a 2-core machine
+        (measured 44.5 s on a fresh cache; 28.4 s before the coarse pass had its fitted
+        start cameras; ``cache=True`` makes that once per installation and CPU; later processes
+        load them in well under a second). The window calls this on a worker thread as it
+        opens, so that the person's first strokes do not pay for it.
 
         Returns
         -------

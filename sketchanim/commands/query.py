@@ -100,7 +100,7 @@ def _stderr_is_terminal() -> bool:
 
 class _FirstUseNotice:
     """One stderr line when the index build and first answer take long: on the first run after
-    installation numba compiles the matcher's kernels (about half a minute on 2 cores; later
+    installation numba compiles the matcher's kernels (about 45 s on 2 cores; later
     runs load them from its cache at once), and a silent command looks hung. Only for a person
     at a terminal: a script reading stderr gets the errors alone, whatever the timing."""
 
@@ -112,7 +112,7 @@ class _FirstUseNotice:
 
     @staticmethod
     def _say() -> None:
-        print("sketchanim: compiling the matcher's kernels (once per installation, about half a minute; "
+        print("sketchanim: compiling the matcher's kernels (once per installation, under a minute; "
               "later runs load them at once) ...", file=sys.stderr, flush=True)
 
     def done(self) -> None:

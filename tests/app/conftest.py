@@ -49,9 +49,9 @@ def mocap_db(tmp_path_factory, mocap):
         report = import_paths(db, [str(mocap / f) for f in MOCAP_SUBSET], jobs=1)
         assert [o.status for o in report.outcomes] == ["imported"] * len(MOCAP_SUBSET), \
             [o.reason for o in report.failed]
-    # Compile the matching kernels here, once: on a fresh numba cache that takes about half a
-    # minute, which would otherwise land inside whichever window test queries first (and its
-    # timeouts are about the window, not the compiler).
+    # Compile the matching kernels here, once: on a fresh numba cache that takes about 45 s,
+    # which would otherwise land inside whichever window test queries first (and its timeouts
+    # are about the window, not the compiler).
     lib = Library(path)
     try:
         lib.warm_up()

@@ -203,7 +203,7 @@ def test_memory_flat_over_a_stream_with_bad_lines(starter_db, good, tmp_path):
 
 
 def test_a_slow_first_answer_says_the_kernels_are_compiling(starter_db, good, tmp_path, monkeypatch, capsys):
-    # on a fresh installation the first query compiles numba's kernels for half a minute: the
+    # on a fresh installation the first query compiles numba's kernels for 45 s: the
     # command says so on stderr (to a person at a terminal) instead of looking hung; a warm run
     # stays silent, and so does a run whose stderr is read by a script (the other tests here)
     from sketchanim import cli
