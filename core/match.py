@@ -684,45 +684,40 @@ def _refine_kernel(V, S, W, P, lr_known, init, nstart, steps, view_az, view_el, 
                 if not lr_known:
                     _second_fit(V, ib, S, W, P, lr_known, R, I)
                 _rounds_rows(V, ib, S, W, P, lr_known, R, I, steps)
-                for l in range(nl):
-                    AZ[ub, l] = R[O_AZ + l]
-                    EL[ub, l] = R[O_EL + l]
-                    ERR[ub, l] = R[O_ERR + l]
-                    SW[ub, l] = I[OI_SW + l]
-                if stage_b:
-                    for l in range(LANES):
-                        if ERR[blk, l] < thr:
-                            _pack_lane(V, blk, l, VC, nc, R, I, False, PS, PI, True)
-                            src[nc] = blk * LANES + l
-                            nc += 1
-                continue
-            if coded:
-                _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
             else:
-                for v in range(nview):
-                    for l in range(nl):
-                        R[O_CUR + l] = vcs[0, v]
-                        R[O_CUR1 + l] = vcs[1, v]
-                        R[O_CUR2 + l] = vcs[2, v]
-                        R[O_CUR3 + l] = vcs[3, v]
-                    _eval_current(V, ib, S, W, P, lr_known, R, I)
-                    ve = O_VIEWS + np.uint64(v) * _LU
-                    vw = OI_VIEWS + np.uint64(v) * _LU
-                    for l in range(nl):
-                        R[ve + l] = R[O_ERR + l]
-                        I[vw + l] = I[OI_SW + l]
-            _from_views(V, ib, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
+                if coded:
+                    _coded_views(T, ib, vtab, vsign, voff, vprior, S8, W, lr_known, R, I)
+                else:
+                    for v in range(nview):
+                        for l in range(nl):
+                            R[O_CUR + l] = vcs[0, v]
+                            R[O_CUR1 + l] = vcs[1, v]
+                            R[O_CUR2 + l] = vcs[2, v]
+                            R[O_CUR3 + l] = vcs[3, v]
+                        _eval_current(V, ib, S, W, P, lr_known, R, I)
+                        ve = O_VIEWS + np.uint64(v) * _LU
+                        vw = OI_VIEWS + np.uint64(v) * _LU
+                        for l in range(nl):
+                            R[ve + l] = R[O_ERR + l]
+                            I[vw + l] = I[OI_SW + l]
+                _from_views(V, ib, S, W, P, lr_known, R, I, nview, nstart, view_az, view_el, vcs, view_pen, steps)
+            # the result: the current camera's rows after a fitted start, the best over the start
+            # views' otherwise
+            o_err = O_ERR if fit else O_BERR
+            o_az = O_AZ if fit else O_BAZ
+            o_el = O_EL if fit else O_BEL
+            o_sw = OI_SW if fit else OI_BSW
             for l in range(nl):
-                ERR[ub, l] = R[O_BERR + l]
-                AZ[ub, l] = R[O_BAZ + l]
-                EL[ub, l] = R[O_BEL + l]
-                SW[ub, l] = I[OI_BSW + l]
+                ERR[ub, l] = R[o_err + l]
+                AZ[ub, l] = R[o_az + l]
+                EL[ub, l] = R[o_el + l]
+                SW[ub, l] = I[o_sw + l]
             if stage_b:
                 # (lane arithmetic with the compile-time LANES: divisions by the run-time L
                 # cost more than the copy)
                 for l in range(LANES):
                     if ERR[blk, l] < thr:
-                        _pack_lane(V, blk, l, VC, nc, R, I, late_b, PS, PI)
+                        _pack_lane(V, blk, l, VC, nc, R, I, late_b, PS, PI, fit)
                         src[nc] = blk * LANES + l
                         nc += 1
         if stage_b and nc > 0:
