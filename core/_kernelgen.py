@@ -153,7 +153,8 @@ def _fit_camera() -> list[str]:
 
     The arms' and the legs' sums are made in two lane loops that store them in scratch rows,
     and a third loop solves: in one loop the 48 sums and their products did not fit the
-    registers (measured, one thread: the single loop spilled and cost about 50 ns per snapshot)."""
+    registers and spilled (measured, one thread, 200 000 snapshots, the fitted start and its
+    evaluation: 62.8 ns per snapshot in one loop, 57.4 in three)."""
     centre, groups = _groups()
     names = {g: [f"{g}g{k}" for k in _GK] + [f"{g}c{r}{k}" for r in "xy" for k in "xyz"]
              for g in ("a0", "a1", "l0", "l1")}

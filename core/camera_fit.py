@@ -19,10 +19,11 @@ top 10 stayed within the best 2 % after one 7.5 deg round: the two best fits 0.9
 arms assignment 0.995, all four fits 0.995 (for two more evaluations).
 
 For a snapshot that matches the sketch this camera is close to the one the full search finds
-(measured, bench/latency.py's queries at 2 % jitter, 200 000 snapshots: the exhaustive top 10
-rank within the best 0.2 % when each snapshot is scored at its fitted camera alone), so the
-coarse pass needs neither start views nor wide refinement rounds; snapshots that do not match
-get a poor camera and stay out of the fine pass, as they should.
+(measured, 200 of bench/latency.py's queries at 2 % jitter, 200 000 snapshots, seed 3: scored
+at the better of its two fitted cameras alone, the exhaustive top 10 of 199 queries ranked
+within the best 2 %, the worst of them 28th in the median query), so the coarse pass needs
+neither start views nor wide refinement rounds; snapshots that do not match get a poor camera
+and stay out of the fine pass, as they should.
 
 A flat pose (every bone in one plane) leaves ``G`` singular: the fit cannot tell the depth
 direction, and a small ridge (``_FIT_EPS`` times the trace) takes the smallest solution.

@@ -18,13 +18,14 @@ Two implementations of the same scores:
   ``search(..., reference=True)``) the tests compare with.
 
 The staged search (:class:`SearchPlan`): every snapshot gets a coarse camera search. For a
-sketch with most of its bones it starts from cameras fitted in closed form to the sketch
-(:mod:`camera_fit`: the two best left/right assignments' least-squares fits, the better by pose
-error) refined by one 7.5 deg round; for a sketch with few bones, from start views read from
-angle codes precomputed with the index, then two projected rounds from the best, the best 30 %
-getting a second start from the next best view and a third round. The best fraction gets the
-full search (a dense grid of start views, refinement from the two best, down
-to about 1 deg); the inner lane loops of both are generated (:mod:`_kernelgen`). Top hits are
+sketch of 6 bones or more it starts from cameras fitted in closed form to the sketch
+(:mod:`camera_fit`: least-squares fits with the arms as drawn and swapped, the better camera by
+pose error), the best 20 % refined by one 7.5 deg round (15 and 7.5 deg for a partial
+sketch); for fewer bones, from start views read from angle codes precomputed with the index,
+then two projected rounds from the best, the best 30 % getting a second start from the next
+best view and a third round. The best fraction gets the full search (a dense grid of start
+views, refinement from the two best, down to about 1 deg); the inner lane loops of both are
+generated (:mod:`_kernelgen`). Top hits are
 then refined over the full-rate frames around the matched snapshot when the caller supplies
 them, reordered by how well their joints, seen from their cameras, land on the drawn joints
 (:mod:`joint_fit`: the reported score is then ``S_p - beta x joint residual``, which separates
@@ -779,8 +780,8 @@ def _stage_b(VC, PS, PI, src, nc, S, W, P, lr_known, R, I, steps, steps_b, late_
 
 @njit(**_JIT)
 def _second_fit(V, blk, S, W, P, lr_known, R, I):
-    """The camera of the second best fit (rows ``_R_BCS``, ``_R_BAZ``, ``_R_BEL``) evaluated, and
-    taken where its error is lower than the current camera's (ties to the current)."""
+    """The second fitted camera (the arms swapped: rows ``_R_BCS``, ``_R_BAZ``, ``_R_BEL``)
+    evaluated, and taken where its error is lower than the current camera's (ties to the current)."""
     nl = np.uint64(V.shape[3])
     for l in range(nl):  # the first camera's state to the B rows, the second to the current rows
         a = R[O_CUR + l]
@@ -1143,7 +1144,8 @@ class SearchPlan:
     ``fit_start``: when the query has at least ``fit_min_bones`` weighted bones and its bone
     vectors (:attr:`Query.vecs`), the coarse pass is instead: every snapshot scored at the better
     of its two fitted start cameras (:mod:`camera_fit`), and the ``fit_prune_fraction`` best
-    refined over ``fit_steps_deg`` (no start views; small databases refine every snapshot).
+    refined over ``fit_steps_deg`` (``fit_partial_steps_deg`` when bones are missing; no start
+    views; small databases refine every snapshot).
     Measured (session 5; bench/latency.py's protocol, 200 000 snapshots, 200 queries at 2 %
     jitter per seed, and seed 5 with 100 queries at 5 %): the fraction of queries whose
     exhaustive top 10 all rank within the kept 2 % after the coarse pass, i.e. staged top 10 ==
@@ -1162,9 +1164,15 @@ class SearchPlan:
     ===============================================  =====================  =====  =======
 
     At 2 000 000 snapshots (30 queries): 130.5 ms against the coded plan's 304.5 (10 %: 121.9).
+    bench/latency.py with the default: 12.9 ms at 200 000 and 122.4 ms at 2 000 000, the top 10
+    equal to the exhaustive search's in 200 / 200 and 100 / 100 queries.
     The misses left are flat poses whose fits all missed the camera's elevation by 35 deg or
-    more. With 10 bones (no legs: 60 queries, seed 13) the fit and the coded plan kept the top
-    10 in about 80 % of the queries, with 14 (one leg missing) 0.967 against 0.983.
+    more. A partial sketch's fit is looser: its survivors refine over ``fit_partial_steps_deg``
+    (15 and 7.5 deg) instead. Partial sketches, 60 queries each, this plan against the coded
+    one: 6 bones (spine, head, one arm; seed 17) 0.900 against 0.567 (13.8 against 28.4 ms);
+    10 bones (no legs, seed 13) 0.983 against 0.833 (0.917 with the 7.5 deg round alone); 14
+    bones (one leg missing, seed 15) 0.967 against 0.983. Under ``fit_min_bones`` (6) the coded
+    plan runs: three bones determine an affine fit, but barely.
 
     ``coded_views``: read the start views from the index's precomputed angle codes when it has
     them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
@@ -1194,12 +1202,15 @@ class SearchPlan:
     late_start: bool = True
     fit_start: bool = True
     fit_steps_deg: tuple = (7.5,)
+    fit_partial_steps_deg: tuple = (15.0, 7.5)
     fit_prune_fraction: float = 0.2
-    fit_min_bones: int = 10
+    fit_min_bones: int = 6
 
-    @property
-    def fit_steps(self) -> np.ndarray:
-        return np.radians(np.asarray(self.fit_steps_deg, np.float64))
+    def fit_steps(self, q: Query) -> np.ndarray:
+        """The refinement rounds after a fitted start: ``fit_steps_deg`` for a sketch with every
+        bone, ``fit_partial_steps_deg`` for one with some missing (its fit is looser)."""
+        full = int(np.count_nonzero(q.weights > 0)) == N_BONES
+        return np.radians(np.asarray(self.fit_steps_deg if full else self.fit_partial_steps_deg, np.float64))
 
     def fits(self, q: Query) -> bool:
         """Whether the coarse pass of ``q`` starts from fitted cameras (:mod:`camera_fit`)."""
@@ -1254,11 +1265,11 @@ def _fit_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
     over ``fit_steps_deg``; small databases refine every snapshot."""
     nb = index.n_blocks
     if p.fit_prune_fraction >= 1.0 or nb < _PRUNE_MIN_BLOCKS:
-        return _run_fit(index.vectors, q, p.fit_steps)[0]
+        return _run_fit(index.vectors, q, p.fit_steps(q))[0]
     pick = np.arange(0, nb - 1, max(1, (nb - 1) // _SAMPLE_BLOCKS))
     e = _run_fit(index.vectors[pick], q, ())[0]
     k = int(p.fit_prune_fraction * len(e))
-    return _run_fit(index.vectors, q, (), thr=float(np.partition(e, k)[k]), steps_b=p.fit_steps)[0]
+    return _run_fit(index.vectors, q, (), thr=float(np.partition(e, k)[k]), steps_b=p.fit_steps(q))[0]
 
 
 def _smallest(err: np.ndarray, m: int) -> np.ndarray:
@@ -1335,7 +1346,7 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
         if p.fit_prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
             k = int(p.fit_prune_fraction * index.n)
             go = np.argpartition(-s, k)[:k]
-        s[go] = np.maximum(s[go], score_reference(v[go], q, p.fit_steps, a0[go], e0[go])[0])
+        s[go] = np.maximum(s[go], score_reference(v[go], q, p.fit_steps(q), a0[go], e0[go])[0])
         m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
     else:

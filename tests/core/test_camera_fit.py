@@ -120,10 +120,17 @@ def test_assignment_codes_swap_the_limb_slots():
 def test_the_plan_fits_full_poses_and_falls_back_for_few_bones(big_db):
     pos, index = big_db
     full = M.prepare_query(sketch(pos[10], 20, 10))
-    few = M.prepare_query(sketch(pos[10], 20, 10, drop=("l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow",
-                                                        "r_hand", "l_knee", "l_foot")))
+    # spine, head, an arm: fitted (rounds for a partial sketch); spine, head, a shoulder and an
+    # upper arm: too few bones, the coded plan
+    arm = M.prepare_query(sketch(pos[10], 20, 10, drop=("r_shoulder", "r_elbow", "r_hand", "l_hip", "l_knee", "l_foot",
+                                                        "r_hip", "r_knee", "r_foot")))
+    few = M.prepare_query(sketch(pos[10], 20, 10, drop=("l_hand", "r_shoulder", "r_elbow", "r_hand", "l_hip", "l_knee",
+                                                        "l_foot", "r_hip", "r_knee", "r_foot")))
     plan = M.DEFAULT_PLAN
-    assert plan.fits(full) and not plan.fits(few)
+    assert int((arm.weights > 0).sum()) == 6 and int((few.weights > 0).sum()) == 4
+    assert plan.fits(full) and plan.fits(arm) and not plan.fits(few)
+    np.testing.assert_allclose(np.degrees(plan.fit_steps(full)), plan.fit_steps_deg)
+    np.testing.assert_allclose(np.degrees(plan.fit_steps(arm)), plan.fit_partial_steps_deg)
     assert not replace(plan, fit_start=False).fits(full)
     assert not plan.fits(replace(full, vecs=None))
     # the fallback is the coded coarse pass: same result as a plan without the fit
