@@ -1146,10 +1146,11 @@ class SearchPlan:
     of its two fitted start cameras (:mod:`camera_fit`), and the ``fit_prune_fraction`` best
     refined over ``fit_steps_deg`` (``fit_partial_steps_deg`` when bones are missing; no start
     views; small databases refine every snapshot).
-    Measured (session 5; bench/latency.py's protocol, 200 000 snapshots, 200 queries at 2 %
-    jitter per seed, and seed 5 with 100 queries at 5 %): the fraction of queries whose
-    exhaustive top 10 all rank within the kept 2 % after the coarse pass, i.e. staged top 10 ==
-    exhaustive top 10; and the median query (two threads, 60 queries interleaved):
+    Measured (session 5; ``bench/coarse_fidelity.py`` prints the passes of the table that stayed
+    in the code: bench/latency.py's protocol, 200 000 snapshots, 200 queries at 2 % jitter per
+    seed, and seed 5 with 100 queries at 5 %): the fraction of queries whose exhaustive top 10
+    all rank within the kept 2 % after the coarse pass, i.e. staged top 10 == exhaustive top 10;
+    and the median query (two threads, 60 queries interleaved):
 
     ===============================================  =====================  =====  =======
     coarse pass                                      seed 3 / 7 / 11        5 %    query
