@@ -128,8 +128,8 @@ prefetch_l1.__doc__ = """:func:`prefetch_l2` into L1 (``prefetcht0``).
 
     The fitted start camera (``match._refine_kernel`` with ``F``) is the first to read a block,
     in loops that touch 30 rows of it at once, one new cache line of each per 16 lanes: asking
-    for the whole block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000 snapshots, the
-    next block already asked for in L2).
+    for the whole block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000
+    snapshots, the next block already asked for in L2).
     """
 
 

@@ -74,7 +74,7 @@ RELIABLE_LENGTH = 0.25
 # code of _kernel_ops.py, _unrolled_eval.py and bone_table.py: the digest of those files is kept
 # here (tests/core/test_kernelgen.py checks it; `python -m sketchanim.core._kernelgen` prints it),
 # so that changing them changes this file and renews the cache instead of loading stale kernels.
-KERNEL_SOURCES_SHA256 = "1d10e670cf455523610c011b95a7578e7a8f254821f2f0434378bff108eabf26"
+KERNEL_SOURCES_SHA256 = "09a83595b6c54d663ca68aa79fa6f99b43ee54dfb79c10e53163d26e505ff4cf"
 
 N_BONES = len(BONE_SLOTS)
 BONE_NAMES: tuple[str, ...] = tuple(s[0] for s in BONE_SLOTS)
