@@ -98,11 +98,12 @@ def fit_cameras_reference(vectors: np.ndarray, weights: np.ndarray, vecs: np.nda
     # the better legs assignment with the arms as drawn (codes 0, 2) and with the arms swapped
     # (codes 1, 3); ties to the earlier code, as the kernel
     cols = np.arange(len(b))
+    mats = np.stack(mats)
     out = []
     for pair in ((0, 2), (1, 3)):
         pair = [c for c in pair if c < len(fits)] or [0]
         best = pair[0] if len(pair) == 1 else np.where(fits[pair[1]] > fits[pair[0]], pair[1], pair[0])
-        m = np.stack(mats)[best, cols] if len(pair) > 1 else mats[pair[0]]
+        m = mats[best, cols]
         v = np.cross(m[:, 1], m[:, 0])
         h = np.hypot(v[:, 0], v[:, 2])
         out.append(np.where(h > 1e-6, np.arctan2(v[:, 0], v[:, 2]), 0.0))

@@ -1245,16 +1245,23 @@ _SAMPLE_BLOCKS = 96  # blocks of stage A run first to set the stage-B threshold
 _PRUNE_MIN_BLOCKS = 128
 
 
+def _sample_threshold(n_blocks: int, fraction: float, stage_a) -> float:
+    """The stage-A raw error below which about the ``fraction`` best continue into stage B: its
+    quantile over a sample of about ``_SAMPLE_BLOCKS`` whole blocks (the last, padded one left
+    out); ``stage_a(pick)`` returns the flat stage-A errors of the blocks ``pick``."""
+    pick = np.arange(0, n_blocks - 1, max(1, (n_blocks - 1) // _SAMPLE_BLOCKS))
+    e = stage_a(pick)
+    k = int(fraction * len(e))
+    return float(np.partition(e, k)[k])
+
+
 def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
     """Both stages of the coded coarse pass (:class:`SearchPlan`); flat raw errors [n_blocks*LANES]."""
     thr = np.inf
     nb = index.n_blocks
     if len(p.coarse_refine_deg) and p.prune_fraction < 1.0 and nb >= _PRUNE_MIN_BLOCKS:
-        # the stage-A error quantile of a sample of whole blocks (the last, padded one left out)
-        pick = np.arange(0, nb - 1, max(1, (nb - 1) // _SAMPLE_BLOCKS))
-        e = _run_coarse(index.vectors[pick], index.codes[pick], q, p.coarse_steps, p.coarse_views, p.coarse_starts)
-        k = int(p.prune_fraction * len(e))
-        thr = float(np.partition(e, k)[k])
+        thr = _sample_threshold(nb, p.prune_fraction, lambda pick: _run_coarse(
+            index.vectors[pick], index.codes[pick], q, p.coarse_steps, p.coarse_views, p.coarse_starts))
     return _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views, p.coarse_starts, thr=thr,
                        steps_b=p.coarse_refine, late=p.late_start)
 
@@ -1262,15 +1269,13 @@ def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
 def _fit_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
     """The coarse pass from fitted cameras (:attr:`SearchPlan.fit_start`); flat raw errors
     [n_blocks*LANES]. Every snapshot is scored at its fitted camera; the ``fit_prune_fraction``
-    best (their error below the quantile of a sample of blocks, as :func:`_coarse_pass`) continue
-    over ``fit_steps_deg``; small databases refine every snapshot."""
+    best (their error below a sampled threshold, as in :func:`_coarse_pass`) continue over
+    ``fit_steps_deg``; small databases refine every snapshot."""
     nb = index.n_blocks
     if p.fit_prune_fraction >= 1.0 or nb < _PRUNE_MIN_BLOCKS:
         return _run_fit(index.vectors, q, p.fit_steps(q))[0]
-    pick = np.arange(0, nb - 1, max(1, (nb - 1) // _SAMPLE_BLOCKS))
-    e = _run_fit(index.vectors[pick], q, ())[0]
-    k = int(p.fit_prune_fraction * len(e))
-    return _run_fit(index.vectors, q, (), thr=float(np.partition(e, k)[k]), steps_b=p.fit_steps(q))[0]
+    thr = _sample_threshold(nb, p.fit_prune_fraction, lambda pick: _run_fit(index.vectors[pick], q, ())[0])
+    return _run_fit(index.vectors, q, (), thr=thr, steps_b=p.fit_steps(q))[0]
 
 
 def _smallest(err: np.ndarray, m: int) -> np.ndarray:
@@ -1330,6 +1335,16 @@ def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **pla
                       az[order].astype(np.float64), el[order].astype(np.float64), sw[order].astype(np.int64))
 
 
+def _survivors_reference(s: np.ndarray, fraction: float, index: SnapshotIndex) -> np.ndarray:
+    """The snapshots of coarse scores ``s`` [n] that continue into stage B: the ``fraction`` best
+    (the kernels take them by a sampled threshold, :func:`_sample_threshold`), all of them in
+    databases under ``_PRUNE_MIN_BLOCKS`` blocks."""
+    if fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
+        k = int(fraction * index.n)
+        return np.argpartition(-s, k)[:k]
+    return np.arange(index.n)
+
+
 def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
     """:func:`score_all` in pure numpy (the reference the kernels are tested against)."""
     q = _as_query(query)
@@ -1337,32 +1352,27 @@ def score_all_reference(index: SnapshotIndex, query, plan: SearchPlan | None = N
     v = index.flat_vectors()
     if p.exhaustive:
         ids = np.arange(index.n)
-    elif p.fits(q):
-        a1, e1, a2, e2 = _cfit.fit_cameras_reference(v, q.weights, q.vecs, q.lr_known)
-        s1, *_ = score_reference(v, q, (), a1, e1)
-        s2, *_ = score_reference(v, q, (), a2, e2)
-        second = s2 > s1  # ties: the arms as drawn
-        s, a0, e0 = np.maximum(s1, s2), np.where(second, a2, a1), np.where(second, e2, e1)
-        go = np.arange(index.n)
-        if p.fit_prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
-            k = int(p.fit_prune_fraction * index.n)
-            go = np.argpartition(-s, k)[:k]
-        s[go] = np.maximum(s[go], score_reference(v[go], q, p.fit_steps(q), a0[go], e0[go])[0])
-        m = p.n_keep(index.n)
-        ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
     else:
-        s, a, e, w = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views), nstart=p.coarse_starts)
-        if len(p.coarse_refine_deg):
-            # stage B: the prune_fraction best continue their refinement (all of them in small databases)
-            go = np.arange(index.n)
-            if p.prune_fraction < 1.0 and index.n_blocks >= _PRUNE_MIN_BLOCKS:
-                go = np.argpartition(-s, int(p.prune_fraction * index.n))[: int(p.prune_fraction * index.n)]
-            a0, e0 = a[go], e[go]
-            if p.late_start and p.coarse_starts == 1:
-                # the survivors as if stage A had refined their two best start views
-                _, a0, e0, _ = score_reference(v[go], q, p.coarse_steps, views=cam.view_set(p.coarse_views), nstart=2)
-            s2, *_ = score_reference(v[go], q, p.coarse_refine, a0, e0)
-            s[go] = np.maximum(s[go], s2)
+        if p.fits(q):
+            a1, e1, a2, e2 = _cfit.fit_cameras_reference(v, q.weights, q.vecs, q.lr_known)
+            s1, *_ = score_reference(v, q, (), a1, e1)
+            s2, *_ = score_reference(v, q, (), a2, e2)
+            second = s2 > s1  # ties: the arms as drawn
+            s, a0, e0 = np.maximum(s1, s2), np.where(second, a2, a1), np.where(second, e2, e1)
+            go = _survivors_reference(s, p.fit_prune_fraction, index)
+            s[go] = np.maximum(s[go], score_reference(v[go], q, p.fit_steps(q), a0[go], e0[go])[0])
+        else:
+            s, a, e, w = score_reference(v, q, p.coarse_steps, views=cam.view_set(p.coarse_views),
+                                         nstart=p.coarse_starts)
+            if len(p.coarse_refine_deg):
+                go = _survivors_reference(s, p.prune_fraction, index)
+                a0, e0 = a[go], e[go]
+                if p.late_start and p.coarse_starts == 1:
+                    # the survivors as if stage A had refined their two best start views
+                    _, a0, e0, _ = score_reference(v[go], q, p.coarse_steps, views=cam.view_set(p.coarse_views),
+                                                   nstart=2)
+                s2, *_ = score_reference(v[go], q, p.coarse_refine, a0, e0)
+                s[go] = np.maximum(s[go], s2)
         m = p.n_keep(index.n)
         ids = np.argpartition(-s, m - 1)[:m] if m < index.n else np.arange(index.n)
     s, az, el, sw = score_reference(v[ids], q, p.fine_steps, views=cam.view_set(p.fine_views), nstart=p.fine_starts)
