@@ -6,6 +6,7 @@ import hashlib
 import importlib
 import io
 import os
+import stat
 import subprocess
 import sys
 import textwrap
@@ -84,21 +85,24 @@ def test_locator_uses_numba_cache_dir_per_module_whatever_the_cwd(tmp_path, monk
         assert loc.get_source_stamp() == executable_stamp() == hashlib.sha256(f.read()).hexdigest()
 
 
-def test_locator_falls_back_to_the_temporary_folder(tmp_path, monkeypatch):
+def test_locator_falls_back_to_the_user_cache_folder_never_the_temporary_one(tmp_path, monkeypatch):
     from numba.core import config
 
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
     monkeypatch.setattr(config, "CACHE_DIR", str(blocker / "numba"))  # cannot be created
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     import tempfile
 
     monkeypatch.setattr(tempfile, "tempdir", None)  # re-read TMPDIR
     roots = cache_roots()
-    assert roots[0] == str(blocker / "numba") and roots[1].startswith(str(tmp_path / "tmp" / "sketchanim-numba-"))
+    assert roots == [str(blocker / "numba"), str(tmp_path / "xdg" / "sketchanim" / "numba")]
     loc = BundleCacheLocator.from_function(_func, "x.py")
     assert loc.get_cache_path() == os.path.join(roots[1], __name__)
+    assert stat.S_IMODE(os.lstat(roots[1]).st_mode) == 0o700
+    assert not list((tmp_path / "tmp").iterdir())
 
 
 def test_kernel_cached_through_the_locator_class_setting(tmp_path, monkeypatch):
