@@ -6,10 +6,14 @@
   **Before the project has a file** the entries are buffered in memory (each keeps the time it
   was recorded as ``params["recorded_at"]``) and written, in order, to the new project's log
   on its first save (:meth:`ProjectAudit.attach`); the log file's own ``time`` is the time of
-  writing. Opening a project verifies its log against the anchor saved in the project
-  (``settings["audit_anchor"]``, :func:`~sketchanim.storage.audit.with_audit_anchor`); a log
-  that does not verify is opened read-only (appends would hide the damage), what the window
-  records from then on stays buffered, and the window shows a warning banner.
+  writing. Every entry is signed with the user's key (:mod:`sketchanim.storage.signing`).
+  Saving goes through :meth:`ProjectAudit.save` (:func:`~sketchanim.storage.audit.save_project_logged`:
+  the project with the anchor of the log before the save, then a ``project.save`` entry with the
+  sha256 of the bytes written). Opening a project verifies its log against the anchor saved in
+  the project (``settings["audit_anchor"]``) and against the project file's content; a log that
+  fails is opened read-only (appends would sign over the damage), what the window records from
+  then on stays buffered, and the window shows a warning banner. An unsigned (legacy) or absent
+  log stays writable: the signed entries written after it cover it.
 - :class:`AuditBanner`: the non-blocking warning shown when a log does not verify.
 - :class:`CalibrationDialog`: subject height and optional limb lengths (non-modal).
 - :class:`MeasurePanel`: two joints (or a joint and the ground) at the animation's frame.
@@ -41,7 +45,8 @@ from PyQt6.QtWidgets import (
 from sketchanim.core.calibrate import LIMBS, Calibration
 from sketchanim.core.skeleton import CANONICAL_NAMES
 from sketchanim.storage.atomic import atomic_write_bytes
-from sketchanim.storage.audit import AuditLog, AuditTamperedError, AuditVerification, audit_path
+from sketchanim.storage.audit import (AuditError, AuditLog, AuditTamperedError, AuditVerification, audit_path,
+                                      save_project_logged, verify)
 
 GROUND = "ground"
 
@@ -59,7 +64,8 @@ class ProjectAudit:
     log : AuditLog or None
         The open log (None before the first save).
     verification : AuditVerification or None
-        The last verification of an opened log (None for a new project).
+        The last verification of an opened project's log, with its anchor and the project
+        file's content (None for a new project).
     pending : list of (action, params)
         Entries not written yet (no file, or a log that did not verify).
     """
@@ -71,7 +77,8 @@ class ProjectAudit:
 
     @property
     def writable(self) -> bool:
-        return self.log is not None and self.log.verification.ok
+        """Whether actions are written to the log (it exists and nothing in it failed)."""
+        return self.log is not None and self.log.appendable
 
     def record(self, action: str, params: dict | None = None) -> None:
         """Append ``action`` (written at once when the log is writable, else buffered)."""
@@ -88,11 +95,46 @@ class ProjectAudit:
 
     def open(self, project_path, anchor: dict | None) -> AuditVerification:
         """Open and verify the log of an opened project (anything pending is dropped: it
-        belonged to the project that was open before)."""
+        belonged to the project that was open before).
+
+        The returned verification also checks the project file against the last
+        ``project.save`` entry; the log stays writable when only that fails (the log itself is
+        intact: what the user does next, including the opening with its finding, is recorded)."""
         self.pending = []
-        self.log = AuditLog.open(audit_path(project_path), strict=False, anchor=anchor)
-        self.verification = self.log.verification
+        p = audit_path(project_path)
+        self.log = AuditLog.open(p, strict=False, anchor=anchor)
+        self.verification = verify(p, anchor=anchor, project_path=project_path) if self.log.appendable \
+            else self.log.verification
         return self.verification
+
+    def save(self, path, project) -> tuple[Path, str | None]:
+        """Save ``project`` to ``path`` and log it (:func:`save_project_logged`) when the log is
+        writable; otherwise save it as it is (its anchor unchanged) and keep the ``project.save``
+        pending. Call :meth:`attach` first.
+
+        Returns
+        -------
+        (Path, str or None)
+            The saved path, and why the save could not be logged (the project is saved).
+        """
+        import hashlib
+
+        from sketchanim.storage.project import save_project
+
+        if self.writable:
+            try:
+                return save_project_logged(path, project, self.log)[0], None
+            except AuditTamperedError as exc:  # broken by another writer since it was opened
+                self.verification = self.log.verification
+                problem = str(exc)
+            except AuditError as exc:  # saved, but the entry could not be written
+                return Path(path), str(exc)
+        else:
+            problem = None
+        saved = save_project(path, project)
+        self.record("project.save", {"sha256": hashlib.sha256(Path(saved).read_bytes()).hexdigest(),
+                                     "path": Path(saved).name})
+        return saved, problem
 
     def attach(self, project_path) -> None:
         """Write to ``project_path``'s log from now on (Save / Save As): the pending entries are
@@ -100,14 +142,14 @@ class ProjectAudit:
         p = audit_path(project_path)
         if self.log is None or self.log.path != p:
             old = self.log
-            if old is not None and old.verification.ok and Path(old.path).is_file():
+            if old is not None and old.appendable and Path(old.path).is_file():
                 # Save As: the project's history goes with it (a copy, so the hash chain runs on
                 # unbroken and replaces whatever log was at the new place).
                 p.parent.mkdir(parents=True, exist_ok=True)
                 atomic_write_bytes(p, Path(old.path).read_bytes())
             self.log = AuditLog.open(p, strict=False)
             self.verification = self.log.verification
-        if not self.log.verification.ok:
+        if not self.log.appendable:
             return
         while self.pending:
             action, params = self.pending[0]

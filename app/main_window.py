@@ -35,12 +35,13 @@ project's name, with ``*`` while it has unsaved changes.
 
 Forensic work (:mod:`sketchanim.app.forensic`): every action is appended to the project's audit
 log (:mod:`sketchanim.storage.audit`, ``<project>.audit.jsonl``; buffered until an untitled
-project is first saved, then written in order); saving stores the log's anchor
-(``settings["audit_anchor"]``) and opening verifies the log against it (status bar, and a red
-banner when it does not verify). Sequence > Calibrate subject sets the subject's height / limbs
-(``settings["calibration"]``), File > Import floor plan / scene mesh and the *Forensic* dock's
-placement set the scene (``settings["scene"]``), and its measurement panel adds
-``settings["measurements"]``: the animation, exports and the report use them all.
+project is first saved, then written in order, each entry signed with the user's key); saving
+stores the log's anchor (``settings["audit_anchor"]``) and appends a ``project.save`` entry with
+the sha256 of the saved file, and opening verifies the log against both (status bar, and a red
+banner when it does not verify, is unsigned or is absent). Sequence > Calibrate subject sets the
+subject's height / limbs (``settings["calibration"]``), File > Import floor plan / scene mesh and
+the *Forensic* dock's placement set the scene (``settings["scene"]``), and its measurement panel
+adds ``settings["measurements"]``: the animation, exports and the report use them all.
 
 Shortcuts (all in the menus): Ctrl+Z / Ctrl+Shift+Z undo / redo (the timeline's edits when the
 timeline has the focus, else the sketch's), Ctrl+Del clear the sketch,
@@ -100,7 +101,6 @@ from sketchanim.storage.project import (
     recover,
     recovery_available,
 )
-from sketchanim.storage.project import save_project as write_project
 
 ORGANISATION = "sketchanim"
 APPLICATION = "sketchanim"
@@ -792,10 +792,21 @@ class MainWindow(QMainWindow):
             self._audit("project.open", {"path": str(path), "recovered": recovered,
                                          "audit": verification.describe()})
         else:
-            warning = (f"The audit log of {path.name} does not verify: {verification.describe()}. "
-                       "It is not written to any more; new actions are kept in memory only.")
+            if verification.status == "unsigned":
+                warning = (f"The audit log of {path.name} is not signed: {verification.describe()}. "
+                           "New entries are signed with your key.")
+            elif verification.status == "absent":
+                warning = (f"{path.name} has no audit log: its history is not on record. A new log starts "
+                           "with this opening.")
+            elif self.audit.writable:  # the log is intact, the project is not what it recorded
+                warning = (f"The audit log of {path.name} does not verify: {verification.describe()}. "
+                           "This finding is recorded in the log.")
+            else:
+                warning = (f"The audit log of {path.name} does not verify: {verification.describe()}. "
+                           "It is not written to any more; new actions are kept in memory only.")
             log.warning("%s", warning)
-            self.audit.record("project.open", {"path": str(path), "audit": verification.describe()})
+            self._audit("project.open", {"path": str(path), "recovered": recovered,
+                                         "audit": verification.describe()})
             self.warn_tampered(warning)
             msg += f"; AUDIT LOG {verification.describe()}"
         mismatch = project.database.mismatch(self.library.db()) if project.database is not None else None
@@ -869,8 +880,11 @@ class MainWindow(QMainWindow):
         if path.suffix != PROJECT_SUFFIX:
             path = path.with_name(path.name + PROJECT_SUFFIX)
         self.audit.attach(path)
-        self._audit("project.save", {"path": str(path.resolve())})
-        write_project(path, self.project_snapshot(path.resolve().parent))
+        # the snapshot's anchor is replaced by the log's before the project.save entry, which
+        # records the sha256 of the bytes written (ProjectAudit.save)
+        path, unlogged = self.audit.save(path, self.project_snapshot(path.resolve().parent))
+        if unlogged:
+            self.report_error(f"Audit log: {unlogged}")
         self.autosaver.mark_saved(path)
         self._drop_recovered()
         self.project_path = path

@@ -14,6 +14,20 @@ SCREENSHOTS = REPO / "tests" / "screenshots"
 from _testdata import mocap_root  # noqa: E402  (tests/ is on sys.path: this file's folder)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_data_dir(tmp_path_factory):
+    """Without ``SKETCHANIM_DATA_DIR``, a per-session temporary data folder: no test writes a
+    signing key (or anything else) into the real user folder."""
+    import os
+
+    if os.environ.get("SKETCHANIM_DATA_DIR"):
+        yield
+        return
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SKETCHANIM_DATA_DIR", str(tmp_path_factory.mktemp("sketchanim-data")))
+        yield
+
+
 @pytest.fixture(scope="session")
 def mocap() -> Path:
     """The shared motion-capture folder; tests needing it skip with the reason when absent."""

@@ -84,7 +84,15 @@ def test_audit_log_records_edits_saves_exports_and_reports_tampering(qtbot, wind
     w.save_project()
     doc = json.loads(path.read_text())
     anchor = doc["settings"]["audit_anchor"]
-    assert anchor["entries"] == 7 and verify(log, anchor=anchor).ok
+    # the anchor names the log before the save; the signed save entry names the bytes saved
+    entries = read_entries(log)
+    assert anchor["entries"] == 6 and anchor["head"] == entries[5]["hash"] == entries[6]["prev"]
+    assert entries[6]["action"] == "project.save" and entries[6]["params"]["path"] == path.name
+    import hashlib
+
+    assert entries[6]["params"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    v = verify(log, anchor=anchor, project_path=path)
+    assert v.ok and v.status == "verified" and v.project_ok and all(e["sig"] for e in entries)
     w.close()
 
     # reopened intact: verified in the status bar, no warning
@@ -122,6 +130,35 @@ def test_audit_log_records_edits_saves_exports_and_reports_tampering(qtbot, wind
     w4.open_project(path, recover_autosave=False)
     assert len(warnings) == 1 and "entries removed from the end" in warnings[0]
     w4.close()
+
+
+def test_project_edited_outside_is_reported_on_opening_and_recorded(qtbot, window, mocap_db, tmp_path):
+    from sketchanim.storage.audit import audit_path, read_entries, verify
+
+    w = window
+    add_blocks(w)
+    path = w.save_project(tmp_path / "case.sketchanim")
+    w.close()
+    doc = json.loads(path.read_text())
+    doc["sequence"]["blocks"][0]["start"] = 3.5  # a block moved by hand, outside the program
+    path.write_text(json.dumps(doc, indent=1))
+    w2 = open_window(qtbot, mocap_db, tmp_path)
+    warnings: list[str] = []
+    w2.warn_tampered = warnings.append
+    w2.open_project(path, recover_autosave=False)
+    v = w2.audit.verification
+    assert v.status == "failed" and v.project_ok is False
+    assert len(warnings) == 1 and "changed after its last recorded save" in warnings[0]
+    assert "verified" not in warnings[0] and "AUDIT LOG FAILED" in w2.statusBar().currentMessage()
+    # the log itself is intact: the finding goes into it, signed
+    last = read_entries(audit_path(path))[-1]
+    assert last["action"] == "project.open" and "changed after its last recorded save" in last["params"]["audit"]
+    assert last["sig"] and w2.audit.writable
+    # saving adopts the content on record
+    w2.save_project()
+    anchor = json.loads(path.read_text())["settings"]["audit_anchor"]
+    assert verify(audit_path(path), anchor=anchor, project_path=path).ok
+    w2.close()
 
 
 def test_calibration_dialog_sets_the_exported_stature(qtbot, window, tmp_path):

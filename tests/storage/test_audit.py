@@ -39,15 +39,23 @@ def test_path_and_chain(tmp_path):
     for a, b in zip(entries, entries[1:]):
         assert b["prev"] == a["hash"]
     for e in entries:
-        # The hash is sha256 over the canonical JSON of the entry (with prev, without hash).
+        # The hash is sha256 over the canonical JSON of the entry (with prev and key, without
+        # hash and sig); sig is the Ed25519 signature of those same bytes by the key named.
+        import base64
         import hashlib
 
-        body = {k: v for k, v in e.items() if k != "hash"}
-        assert e["hash"] == hashlib.sha256(canonical_json(body).encode()).hexdigest() == entry_hash(e)
+        from sketchanim.storage import signing
+
+        body = {k: v for k, v in e.items() if k not in ("hash", "sig")}
+        data = canonical_json(body).encode()
+        assert e["hash"] == hashlib.sha256(data).hexdigest() == entry_hash(e)
+        assert signing.verify_signature(base64.b64decode(e["key"]), data, e["sig"])
         assert e["time"].endswith("Z") and e["action"] == "timeline.move"
     v = verify(p)
-    assert v.ok and v.n_entries == 5 and v.first_bad_index is None and v.head == entries[-1]["hash"]
-    assert anchor(p) == {"entries": 5, "head": entries[-1]["hash"]} == anchor(log)
+    assert v.ok and v.status == "verified" and v.n_entries == 5 and v.first_bad_index is None
+    assert v.head == entries[-1]["hash"] and v.signers == (audit.key_fingerprint(),) and v.problems == ()
+    assert v.describe().startswith("verified: 5 entries") and audit.key_fingerprint() in v.describe()
+    assert anchor(p) == {"entries": 5, "head": entries[-1]["hash"], "key": audit.key_fingerprint()} == anchor(log)
     # Reopening continues the chain.
     again = AuditLog.open(p)
     e = again.append("report", {"out": "r.html"})
@@ -62,7 +70,8 @@ def test_edited_parameters_are_detected(tmp_path):
     lines[2] = canonical_json(e)
     _write(p, lines)
     v = verify(p)
-    assert not v.ok and v.first_bad_index == 2 and "edited" in v.reason
+    assert not v.ok and v.status == "failed" and v.first_bad_index == 2 and "edited" in v.reason
+    assert v.problems[0].startswith(f"{p}: entry 2: ") and "verified" not in v.describe()
     with pytest.raises(AuditTamperedError, match="entry 2"):
         AuditLog.open(p)
     # Opened for reading only, it refuses appends.
@@ -81,7 +90,9 @@ def test_edit_with_recomputed_hash_breaks_the_next_link(tmp_path):
     lines[1] = canonical_json(e)
     _write(p, lines)
     v = verify(p)
-    assert not v.ok and v.first_bad_index == 2 and "prev" in v.reason
+    # the signature catches the edited entry itself; the next link breaks too
+    assert not v.ok and v.first_bad_index == 1 and "signature" in v.reason
+    assert "entry 2: its 'prev'" in v.problems[1]
 
 
 def test_deleted_and_reordered_entries_are_detected(tmp_path):
@@ -98,6 +109,10 @@ def test_deleted_and_reordered_entries_are_detected(tmp_path):
     _write(p, lines[:3] + ["not json"] + lines[4:])
     v = verify(p)
     assert not v.ok and v.first_bad_index == 3 and "not a JSON entry" in v.reason
+    # the same bad line last is a torn final record (an interrupted append), not tampering
+    _write(p, lines[:4] + ["not json"])
+    v = verify(p)
+    assert v.ok and v.n_entries == 4 and v.torn_tail_bytes == len("not json\n") and "torn" in v.warnings[0]
 
 
 def test_truncation_is_detected_against_an_anchor(tmp_path):
@@ -126,7 +141,7 @@ def test_appends_are_fsynced(tmp_path, monkeypatch):
     log.append("a", {})
     n_first = len(calls)
     log.append("b", {})
-    assert n_first >= 2  # the line, then the new file's folder
+    assert n_first >= 2  # the line, then the new file's folder (the new key's too: made on first use)
     assert len(calls) == n_first + 1
 
 
