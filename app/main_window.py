@@ -1136,7 +1136,13 @@ class MainWindow(QMainWindow):
     def _engine_ready(self, seconds: float) -> None:
         self.engine_ready_s = seconds
         log.info("matching engine ready after %.1f s", seconds)
-        if seconds > 1.5:
+        from sketchanim.numba_cache import cache_status
+
+        status = cache_status()
+        if status is not None:  # no safe cache folder: every run compiles again
+            log.warning("%s", status)
+            self.statusBar().showMessage(f"Matching engine ready after {seconds:.0f} s; {status}", 15000)
+        elif seconds > 1.5:
             self.statusBar().showMessage(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)", 8000)
 
     @property

@@ -203,6 +203,8 @@ def compiled_kernels() -> list[tuple[str, object]]:
 def check_numba() -> str:
     from numba.core.caching import FunctionCache
 
+    from sketchanim.numba_cache import DISABLED_PATH, cache_status
+
     kernels = compiled_kernels()
     names = [n for n, _ in kernels]
     if "sketchanim.core.match._refine_kernel" not in names:
@@ -214,16 +216,20 @@ def check_numba() -> str:
         misses += sum(d.stats.cache_misses.values())
         cache = getattr(d, "_cache", None)
         if isinstance(cache, FunctionCache):
-            folders.add(getattr(cache, "_cache_path", "?"))
+            path = getattr(cache, "_cache_path", "?")
+            if path == DISABLED_PATH:  # compiled in memory: no safe cache folder (cache_status says why)
+                continue
+            folders.add(path)
             # numba internals: where the kernel's cache index is (skipped if numba renames them)
             index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
             if index is not None and not os.path.isfile(index):
                 unsaved.append(name)
     if unsaved:
         raise CheckFailed(f"cache=True kernels without a cache index on disk: {unsaved} (in {sorted(folders)})")
-    where = ", ".join(sorted(folders)) if folders else "none (no cache=True kernel used)"
+    where = ", ".join(sorted(folders)) if folders else "none (no cache=True kernel cached)"
+    status = cache_status()
     return (f"{len(kernels)} kernels compiled: {hits} signatures loaded from the cache, "
-            f"{misses} compiled now; cache in {where}")
+            f"{misses} compiled now; cache in {where}" + (f"; {status}" if status else ""))
 
 
 def _use_egl_without_display() -> None:
