@@ -8,7 +8,8 @@ Tables
     units, scale to metres, up axis, frame rate, licence note, warnings (JSON), import time.
 ``clips``
     One row per take: source, name, frames, fps, duration, ``library`` (``"starter"`` for
-    the bundled library, ``"user"`` for imports), stature (metres) and snapshot count.
+    the bundled library, ``"user"`` for imports), stature (metres), snapshot count and
+    ``motion_sha256`` (:func:`motion_digest` of its ``clip_arrays`` rows, written at import).
 ``clip_arrays``
     Full-rate canonical motion per clip as raw little-endian blobs with their ``dtype`` and
     ``shape`` stored beside them: ``positions`` float32 [F, 18, 3] (world, metres, Y up),
@@ -27,15 +28,28 @@ Tables
     One row per migration applied; the current version is the largest.
 
 Migrations are the functions of :data:`MIGRATIONS`, ``MIGRATIONS[i]`` taking a database from
-version ``i`` to ``i + 1``; opening an older database runs the missing ones (each in its own
-transaction), and a database newer than this code is refused with :class:`SchemaTooNewError`.
+version ``i`` to ``i + 1``; a read-write open that may migrate (an import into the file) runs the
+missing ones (each in its own transaction), a read-only open of an older file is refused with
+:class:`SchemaUpgradeError`, and a database newer than this code with :class:`SchemaTooNewError`.
+
+The file is untrusted input. :meth:`Database.open` recognises it before anything can change it:
+it reads the schema through a read-only connection (``PRAGMA trusted_schema=OFF`` on every
+connection) and refuses, with :class:`UnrecognisedDatabaseError` naming them, any object the
+migrations of its version do not create (a trigger, a view, an unknown table or index, a table
+defined otherwise, a missing one). Every row and blob is checked before numpy or numba sees it
+(:class:`DatabaseContentError`), and a clip's stored motion is checked against the
+``motion_sha256`` written at import (:class:`StoredMotionError`, :meth:`Database.motion_problem`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import json
+import math
 import os
+import re
 import sqlite3
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -75,6 +89,27 @@ class DatabaseLockedError(DatabaseError):
     message names the file and what was not done (nothing of it was written)."""
 
 
+class UnrecognisedDatabaseError(DatabaseError):
+    """Not a file this program wrote: not SQLite, or a schema that holds objects sketchanim did
+    not create (triggers, views, unknown tables or indexes) or lacks or redefines its own. Raised
+    before anything in the file is changed; the message names the objects."""
+
+
+class SchemaUpgradeError(DatabaseError):
+    """An older schema, opened where no migration may run (a read-only command): the message
+    says how to upgrade it (an import into that file)."""
+
+
+class DatabaseContentError(DatabaseError):
+    """A row or blob this program would not have written; the message names the file, the
+    table, the row (clip id, setting key) and what is wrong with it."""
+
+
+class StoredMotionError(DatabaseContentError):
+    """A clip's stored motion (its ``clip_arrays`` rows) is malformed, or no longer hashes to
+    the ``motion_sha256`` written when it was imported."""
+
+
 #: Seconds a write waits for another process's write lock (SQLite's busy timeout).
 BUSY_TIMEOUT_S = 30.0
 
@@ -109,6 +144,139 @@ def pack(a: np.ndarray, dtype=np.float32) -> tuple[str, str, bytes]:
 def unpack(dtype: str, shape: str, data: bytes) -> np.ndarray:
     """Inverse of :func:`pack` (a read-only array over ``data``)."""
     return np.frombuffer(data, dtype=np.dtype(dtype)).reshape(json.loads(shape))
+
+
+def motion_digest(rows) -> str:
+    """sha256 (hex) of a clip's ``clip_arrays`` rows, the binding of its stored motion.
+
+    Parameters
+    ----------
+    rows : iterable of (name, dtype, shape, data)
+        In name order (SQLite's ``ORDER BY name``, which for these ASCII names is Python's
+        ``sorted``). Each of the four values is hashed as an 8-byte big-endian length followed
+        by its bytes (text as UTF-8), so no two row lists hash alike by shifting a boundary.
+    """
+    h = hashlib.sha256()
+    for row in rows:
+        for value in row:
+            b = value if isinstance(value, bytes) else str(value).encode("utf-8", "surrogatepass")
+            h.update(len(b).to_bytes(8, "big"))
+            h.update(b)
+    return h.hexdigest()
+
+
+def prepared_motion_digest(arrays: dict) -> str:
+    """:func:`motion_digest` of ``name -> (dtype, shape JSON, bytes)`` (a :class:`PreparedClip`'s)."""
+    return motion_digest((name, *arrays[name]) for name in sorted(arrays))
+
+
+# --------------------------------------------------------------------------- checks of what is read
+
+#: ``clips.n_frames`` must be below this (and above 0).
+MAX_FRAMES = 10**8
+#: Largest frame rate accepted (frames per second).
+MAX_FPS = 1e6
+#: Largest magnitude of any stored coordinate (metres, or statures in the body frame).
+MAX_ABS_VALUE = 1e6
+#: A stored rotation quaternion's norm must lie within this of 1.
+QUAT_NORM_TOL = 1e-3
+
+# name -> (dtype string, shape with None for the clip's frame count)
+ARRAY_SPECS = {
+    "offsets": ("<f4", (N_CANONICAL, 3)),
+    "positions": ("<f4", (None, N_CANONICAL, 3)),
+    "root": ("<f4", (None, 3)),
+    "rotations": ("<f4", (None, N_CANONICAL, 4)),
+}
+_MOTION_NAMES = ("offsets", "root", "rotations")  # stored together or not at all
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+_MAX_SHAPE_CHARS = 100
+_MAX_SETTING_CHARS = 1 << 20
+
+
+def _show(value, n: int = 40) -> str:
+    """A short repr of a stored value for a message (long text and blobs cut)."""
+    if isinstance(value, bytes):
+        return f"a {len(value)}-byte blob"
+    r = repr(value)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def _printable(text: str, n: int = 80) -> str:
+    """``text`` for a one-line message: control characters escaped, cut to ``n`` characters."""
+    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return out if len(out) <= n else out[: n - 3] + "..."
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_real(v) -> bool:
+    """A finite number as SQLite returns it (REAL columns may hold integers)."""
+    return (isinstance(v, float) or _is_int(v)) and math.isfinite(v)
+
+
+def _within(a: np.ndarray, bound: float) -> bool:
+    """Every value finite and within ``[-bound, bound]`` (NaN propagates through min and max)."""
+    return a.size == 0 or bool(a.min() >= -bound and a.max() <= bound)
+
+
+def check_blob(where: str, name: str, dtype, shape, data, n_frames: int) -> np.ndarray:
+    """One ``clip_arrays`` row checked and viewed as an array (read-only, over ``data``).
+
+    Parameters
+    ----------
+    where : str
+        Prefix of the message (file, table, clip).
+    name, dtype, shape, data
+        The row's columns as stored: the dtype string must be exactly the expected one
+        (``'<f4'``), ``shape`` JSON of exactly the expected shape (see :data:`ARRAY_SPECS`,
+        the frame count being ``n_frames``), ``data`` a blob of exactly that many bytes, every
+        value finite and within :data:`MAX_ABS_VALUE`, every rotation quaternion of norm
+        1 +- :data:`QUAT_NORM_TOL`.
+
+    Raises
+    ------
+    StoredMotionError
+        Naming ``where``, the array and what is wrong; nothing was allocated for the values.
+    """
+    def bad(what: str) -> StoredMotionError:
+        return StoredMotionError(f"{where}: array {name!r}: {what}")
+
+    if not isinstance(name, str) or name not in ARRAY_SPECS:
+        raise StoredMotionError(f"{where}: an array this program does not write ({_show(name)})")
+    want_dtype, spec = ARRAY_SPECS[name]
+    want = tuple(n_frames if d is None else d for d in spec)
+    if dtype != want_dtype:
+        raise bad(f"dtype is {_show(dtype)}, expected {want_dtype!r}")
+    if not isinstance(shape, str) or len(shape) > _MAX_SHAPE_CHARS:
+        raise bad(f"shape is {_show(shape)}, expected {json.dumps(list(want))}")
+    try:
+        got = json.loads(shape)
+    except (ValueError, RecursionError):
+        raise bad(f"shape {_show(shape)} is not JSON") from None
+    if not (isinstance(got, list) and all(_is_int(d) for d in got) and tuple(got) == want):
+        raise bad(f"shape is {_show(shape)}, expected {json.dumps(list(want))} (clips.n_frames {n_frames})")
+    if not isinstance(data, bytes):
+        raise bad(f"data is {_show(data)}, not a blob")
+    size = 4 * math.prod(want)
+    if len(data) != size:
+        raise bad(f"data holds {len(data)} bytes, shape {list(want)} of {want_dtype} needs {size}")
+    a = np.frombuffer(data, dtype=want_dtype).reshape(want)
+    if not _within(a, MAX_ABS_VALUE):
+        finite = np.isfinite(a)
+        if not finite.all():
+            i = np.argwhere(~finite)[0]
+            raise bad(f"a value that is not finite ({a[tuple(i)]}) at index {i.tolist()}")
+        raise bad(f"a value beyond +-{MAX_ABS_VALUE:g}")
+    if name == "rotations" and a.size:
+        norm = np.sqrt(np.einsum("...i,...i->...", a, a))  # float32: ample for a 1e-3 tolerance
+        off = np.abs(norm - 1.0) > QUAT_NORM_TOL
+        if off.any():
+            f, j = np.argwhere(off)[0]
+            raise bad(f"frame {f}, joint {j}: a rotation quaternion of norm {norm[f, j]:.6g} (not a unit quaternion)")
+    return a
 
 
 # --------------------------------------------------------------------------- prepared clips
@@ -217,6 +385,7 @@ def prepare_clip(
         "n_snapshots": int(frames.shape[0]),
         "snapshot_mean_deg": float(mean_deg),
         "snapshot_max_deg": float(max_deg),
+        "motion_sha256": prepared_motion_digest(arrays),
     }
     return PreparedClip(source, row, arrays, frames, body, yaw, pelvis)
 
@@ -376,7 +545,21 @@ def _migrate_2(db: sqlite_utils.Database) -> None:
         _write_packed(db, clip_id, frames, pos, yaw, pelvis)
 
 
-MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_migrate_1, _migrate_2]
+def _migrate_3(db: sqlite_utils.Database) -> None:
+    """``clips.motion_sha256``: each clip's stored motion bound to what was imported.
+
+    Clips already stored get the hash of their arrays as they are now (this runs only on an
+    explicit import into the file, after its schema was recognised).
+    """
+    db.execute("ALTER TABLE clips ADD COLUMN motion_sha256 TEXT")
+    for (clip_id,) in db.execute("SELECT id FROM clips ORDER BY id").fetchall():
+        rows = db.execute(
+            "SELECT name, dtype, shape, data FROM clip_arrays WHERE clip_id = ? ORDER BY name", [clip_id]
+        ).fetchall()
+        db.execute("UPDATE clips SET motion_sha256 = ? WHERE id = ?", [motion_digest(rows), clip_id])
+
+
+MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_migrate_1, _migrate_2, _migrate_3]
 """``MIGRATIONS[i]`` takes a database from schema version ``i`` to ``i + 1``; only append."""
 SCHEMA_VERSION = len(MIGRATIONS)
 
@@ -399,6 +582,147 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
+# --------------------------------------------------------------------------- recognising a file
+
+_SCHEMA_VERSION_SQL = "CREATE TABLE schema_version (version INTEGER PRIMARY KEY, applied_at TEXT NOT NULL)"
+_SQLITE_HEADER = b"SQLite format 3\x00"
+# Objects SQLite itself may add to a file this program wrote: ANALYZE's statistics tables.
+# (sqlite_autoindex_* come with the tables' UNIQUE/PRIMARY KEY constraints and are part of the
+# expected schema; sqlite_sequence would need an AUTOINCREMENT table, which this schema has not.)
+_SQLITE_OWN = {
+    ("table", "sqlite_stat1"): ("sqlite_stat1", "CREATE TABLE sqlite_stat1(tbl,idx,stat)"),
+    ("table", "sqlite_stat4"): ("sqlite_stat4", "CREATE TABLE sqlite_stat4(tbl,idx,neq,nlt,ndlt,sample)"),
+}
+
+
+def _norm_sql(sql) -> str | None:
+    """A schema statement with whitespace runs collapsed and none beside ``( ) ,``."""
+    if sql is None:
+        return None
+    text = re.sub(r"\s+", " ", str(sql)).strip()
+    return re.sub(r" ?([(),]) ?", r"\1", text)
+
+
+def _schema_of(conn: sqlite3.Connection) -> dict[tuple[str, str], tuple[str, str | None]]:
+    """``(type, name) -> (tbl_name, normalised sql)`` of every object in ``sqlite_master``."""
+    rows = conn.execute("SELECT type, name, tbl_name, sql FROM sqlite_master").fetchall()
+    return {(str(t), str(n)): (str(tb), _norm_sql(q)) for t, n, tb, q in rows}
+
+
+@functools.lru_cache(maxsize=None)
+def expected_schema(version: int) -> dict[tuple[str, str], tuple[str, str | None]]:
+    """The schema (as :func:`_schema_of` gives it) that :data:`MIGRATIONS` produce at ``version``,
+    built once per version in an in-memory database."""
+    conn = sqlite3.connect(":memory:")
+    try:
+        db = sqlite_utils.Database(conn, recursive_triggers=False, execute_plugins=False)
+        db.execute(_SCHEMA_VERSION_SQL)
+        for migration in MIGRATIONS[:version]:
+            migration(db)
+        return _schema_of(conn)
+    finally:
+        conn.close()
+
+
+def _describe(key: tuple[str, str], tbl: str) -> str:
+    kind, name = key
+    return f"{kind} {name!r}" + (f" on {tbl}" if kind in ("trigger", "index") and tbl != name else "")
+
+
+def _schema_problems(actual: dict, expected: dict) -> list[str]:
+    """What differs between two schemas, worded for the refusal (empty when they agree)."""
+    foreign_tables = {k[1] for k in actual if k[0] == "table" and k not in expected}
+    foreign, differs, missing = [], [], []
+    for key, (tbl, sql) in sorted(actual.items()):
+        if key in expected:
+            if expected[key] != (tbl, sql):
+                differs.append(_describe(key, tbl))
+        elif _SQLITE_OWN.get(key, (None, None)) == (tbl, sql):
+            continue
+        elif key[1].startswith("sqlite_autoindex_") and tbl in foreign_tables:
+            continue  # comes with a foreign table, which is named already
+        else:
+            foreign.append(_describe(key, tbl))
+    missing = [_describe(key, tbl) for key, (tbl, _) in sorted(expected.items()) if key not in actual]
+    parts = []
+    if foreign:
+        parts.append(f"it holds objects sketchanim did not create ({', '.join(foreign)})")
+    if differs:
+        parts.append(f"defined otherwise than sketchanim defines them: {', '.join(differs)}")
+    if missing:
+        parts.append(f"missing: {', '.join(missing)}")
+    return parts
+
+
+def recognise(conn: sqlite3.Connection, path: Path) -> int:
+    """The schema version of the database behind ``conn``, once it is recognised as this
+    program's; reads only (``sqlite_master`` and ``schema_version``).
+
+    Returns 0 for an empty database (no objects at all).
+
+    Raises
+    ------
+    UnrecognisedDatabaseError
+        Its schema is not exactly the one :data:`MIGRATIONS` produce for its version; the
+        message names every foreign, redefined and missing object.
+    SchemaTooNewError
+        Its version is newer than this program's (its schema is not compared then).
+    """
+    try:
+        actual = _schema_of(conn)
+        if not actual:
+            return 0
+        latest = expected_schema(SCHEMA_VERSION)
+        key = ("table", "schema_version")
+        versions = None
+        if actual.get(key) == latest[key]:
+            versions = [r[0] for r in conn.execute("SELECT version FROM schema_version").fetchall()]
+    except RecursionError:  # a schema statement nested past the parser's stack
+        raise UnrecognisedDatabaseError(f"{path}: not a sketchanim database (its schema cannot be read)") from None
+    if versions is None:
+        parts = [part for part in _schema_problems(actual, latest) if not part.startswith("missing")]
+        raise UnrecognisedDatabaseError(
+            f"{path}: not a sketchanim database (no schema_version table)" + (": " + "; ".join(parts) if parts else "")
+        )
+    if not versions or not all(_is_int(v) for v in versions):
+        raise UnrecognisedDatabaseError(
+            f"{path}: not a sketchanim database: table schema_version holds {_show(sorted(map(str, versions)))}, "
+            "not the versions of its migrations"
+        )
+    version = max(versions)
+    if version > SCHEMA_VERSION:
+        raise SchemaTooNewError(
+            f"{path}: database schema version {version} is newer than this sketchanim "
+            f"understands (version {SCHEMA_VERSION}); upgrade sketchanim to open it"
+        )
+    if sorted(versions) != list(range(1, version + 1)):
+        raise UnrecognisedDatabaseError(
+            f"{path}: not a sketchanim database: table schema_version holds versions {_show(sorted(versions))}, "
+            f"not 1 to {version}"
+        )
+    parts = _schema_problems(actual, expected_schema(version))
+    if parts:
+        raise UnrecognisedDatabaseError(f"{path}: not a sketchanim database (schema version {version}): " + "; ".join(parts))
+    return version
+
+
+def _connect(path: Path, query: str | None, timeout: float) -> sqlite3.Connection:
+    """A connection with ``trusted_schema`` off before anything reads the schema: read-write
+    (``query`` None) or through a URI (``mode=ro``, ``immutable=1``)."""
+    if query is None:
+        conn = sqlite3.connect(str(path), timeout=timeout)
+    else:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?{query}", uri=True, timeout=timeout)
+    try:
+        # No function with side effects and no virtual table may run from a view or trigger
+        # stored in the file (none is expected: this is defence in depth behind recognise()).
+        conn.execute("PRAGMA trusted_schema = OFF")
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
 # --------------------------------------------------------------------------- the database
 
 
@@ -413,19 +737,38 @@ class Database:
         self.path = Path(path)
         self.db = db
         self.timeout = float(timeout)
+        #: Opened with ``read_only`` (or read-only on disk): every write fails.
+        self.read_only = False
 
     # ------------------------------------------------------------------ opening
 
     @classmethod
-    def open(cls, path: str | os.PathLike | None = None, *, create: bool = True, max_version: int | None = None,
+    def open(cls, path: str | os.PathLike | None = None, *, create: bool = True, read_only: bool = False,
+             migrate: bool | None = None, max_version: int | None = None,
              timeout: float = BUSY_TIMEOUT_S) -> "Database":
-        """Open (and migrate) the database at ``path`` (default: :func:`default_path`).
+        """Open the database at ``path`` (default: :func:`default_path`), recognised first.
+
+        The file is read through a read-only connection and its schema compared with the one
+        this program's migrations make for its version (:func:`recognise`) before anything can
+        change it; only a recognised file is then opened read-write, switched to WAL and (when
+        allowed) migrated. Every connection runs with ``PRAGMA trusted_schema=OFF``.
 
         Parameters
         ----------
         create : bool
             Create the file (and its folder) when missing; otherwise raise
-            :class:`DatabaseNotFoundError`.
+            :class:`DatabaseNotFoundError`. Ignored with ``read_only`` (nothing is created).
+        read_only : bool
+            Never write: no WAL switch, no migration, ``PRAGMA query_only``, every write
+            method fails with a :class:`DatabaseError`. For the commands that only read
+            (info, query, export, report, verify). SQLite's read-only access to a WAL file
+            creates its ``-wal``/``-shm`` companions when they are missing (the database file
+            itself is not changed); in a folder where they cannot be made it reads the file as
+            immutable.
+        migrate : bool, optional
+            Run the missing migrations (an explicit import into the file). Default: True for a
+            read-write open, False (and True refused) with ``read_only``. An older schema that
+            may not be migrated is refused with :class:`SchemaUpgradeError`.
         max_version : int, optional
             Migrate only up to this schema version (for tests of migrations).
         timeout : float
@@ -434,67 +777,161 @@ class Database:
 
         Raises
         ------
-        DatabaseError
-            The file is not a sketchanim database (or not SQLite at all).
+        UnrecognisedDatabaseError
+            Not SQLite, or not this program's schema (the message names the foreign objects);
+            the file is left as it was.
+        SchemaUpgradeError
+            An older schema opened ``read_only`` (or with ``migrate=False``).
         SchemaTooNewError
             It was written by a newer sketchanim.
         DatabaseLockedError
             A migration (or switching a new file to WAL) needed the write lock, and another
             process held it for ``timeout`` seconds.
+        DatabaseError
+            Any other reason it cannot be opened (a folder, damaged pages).
         """
+        if migrate is None:
+            migrate = not read_only
+        if read_only and migrate:
+            raise ValueError("a read-only open cannot migrate")
+        target = SCHEMA_VERSION if max_version is None else int(max_version)
+        if not 0 <= target <= SCHEMA_VERSION:
+            raise ValueError(f"max_version must be within 0..{SCHEMA_VERSION}, got {max_version}")
         path = Path(default_path() if path is None else path)
         if not path.exists():
-            if not create:
+            if read_only or not create:
                 raise DatabaseNotFoundError(f"{path}: no database here (import motion first: sketchanim import PATH)")
             path.parent.mkdir(parents=True, exist_ok=True)
+            version = 0
         elif path.is_dir():
             raise DatabaseError(f"{path}: is a folder, not a database file")
+        elif not path.is_file():  # a FIFO or a device: reading it could block or never end
+            raise DatabaseError(f"{path}: not a regular file, not a database file")
+        else:
+            version = cls._recognise_file(path, timeout)
+        if version < min(target, SCHEMA_VERSION) and not migrate or read_only and version < SCHEMA_VERSION:
+            raise cls._upgrade_needed(path, version)
+        if read_only:
+            return cls._open_read_only(path, version, timeout)
+        if path.exists() and not (os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)):
+            # A read-only file or folder (e.g. a library on a read-only share): open for
+            # reading; every write then fails with a DatabaseError naming the file.
+            if version < SCHEMA_VERSION:
+                raise DatabaseError(f"{path}: read-only, and its schema (version {version}) needs an upgrade")
+            return cls._open_read_only(path, version, timeout)
+        conn = None
         try:
-            conn = sqlite3.connect(str(path), timeout=timeout)
-            db = sqlite_utils.Database(conn)
+            conn = _connect(path, None, timeout)
+            # The same check on the connection that will write (the file may have been replaced
+            # since it was recognised, or migrated by another import meanwhile).
+            recognise(conn, path)
+            db = sqlite_utils.Database(conn, recursive_triggers=False)
             db.execute("PRAGMA foreign_keys = ON")
-            db.enable_wal()
+            if db.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
+                db.enable_wal()
             # WAL + NORMAL: a killed process never corrupts the file and loses at most the
             # transaction in flight (only an OS crash can lose recent commits).
             db.execute("PRAGMA synchronous = NORMAL")
             self = cls(path, db, timeout)
-            self._migrate(SCHEMA_VERSION if max_version is None else max_version)
-        except sqlite3.DatabaseError as exc:
-            if _is_busy(exc):
+            if migrate:
+                self._migrate(target)
+        except DatabaseError:
+            if conn is not None:
                 conn.close()
+            raise
+        except sqlite3.DatabaseError as exc:
+            if conn is not None:
+                conn.close()
+            if _is_busy(exc):
                 raise DatabaseLockedError(
                     f"{path}: locked by another process (database is locked: no write lock within "
                     f"{timeout:g} s); it was not opened (its schema could not be checked or upgraded)"
                 ) from exc
-            if path.exists() and not (os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)):
-                # A read-only file or folder (e.g. a library on a read-only share): open for
-                # reading; every write then fails with a DatabaseError naming the file.
-                return cls._open_read_only(path, exc, timeout)
             raise DatabaseError(f"{path}: not a usable sketchanim database ({exc})") from exc
         return self
 
+    @staticmethod
+    def _upgrade_needed(path: Path, version: int) -> DatabaseError:
+        if version == 0:
+            return SchemaUpgradeError(
+                f"{path}: an empty file, not a sketchanim database yet (import motion into it: "
+                f"sketchanim import PATH --db {path})"
+            )
+        return SchemaUpgradeError(
+            f"{path}: schema version {version} is older than this sketchanim's ({SCHEMA_VERSION}) and is "
+            f"not upgraded by a command that only reads; upgrade it by importing into it: "
+            f"sketchanim import PATH --db {path}"
+        )
+
+    @staticmethod
+    def _recognise_file(path: Path, timeout: float) -> int:
+        """:func:`recognise` the file at ``path`` without changing it or creating anything beside it.
+
+        The header is read first (no SQLite for a file that is not SQLite). With no ``-wal`` or
+        ``-journal`` beside it the file is all there is, and it is read as ``immutable`` (which
+        creates no ``-shm``); otherwise through ``mode=ro``, which sees what the log holds.
+        """
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(len(_SQLITE_HEADER))
+        except OSError as exc:
+            raise DatabaseError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        if not head:
+            return 0  # an empty file: SQLite's empty database
+        if head != _SQLITE_HEADER:
+            raise UnrecognisedDatabaseError(f"{path}: not a sketchanim database (not an SQLite file)")
+        logs = any(Path(str(path) + s).exists() for s in ("-wal", "-journal"))
+        queries = ["mode=ro"] if logs else ["immutable=1", "mode=ro"]
+        last: Exception | None = None
+        for query in queries:
+            try:
+                conn = _connect(path, query, timeout)
+            except sqlite3.Error as exc:
+                last = exc
+                continue
+            try:
+                return recognise(conn, path)
+            except sqlite3.Error as exc:  # damaged, or a writer checkpointing meanwhile: try the next
+                last = exc
+            finally:
+                conn.close()
+        if last is not None and _is_busy(last):
+            raise DatabaseLockedError(
+                f"{path}: locked by another process (database is locked within {timeout:g} s); it was not opened"
+            ) from last
+        raise UnrecognisedDatabaseError(f"{path}: not a usable sketchanim database ({last})") from last
+
     @classmethod
-    def _open_read_only(cls, path: Path, first: Exception, timeout: float = BUSY_TIMEOUT_S) -> "Database":
-        # mode=ro still needs to create the WAL index next to the file; immutable=1 does not
-        # (nothing else can be writing where nobody may write).
+    def _open_read_only(cls, path: Path, version: int, timeout: float = BUSY_TIMEOUT_S) -> "Database":
+        # mode=ro needs the WAL index beside the file (created when missing); immutable=1 does
+        # not, for a folder where nobody may write (nothing else can be writing there either).
+        last: Exception | None = None
         for query in ("mode=ro", "immutable=1"):
             try:
-                conn = sqlite3.connect(f"{path.resolve().as_uri()}?{query}", uri=True)
-                self = cls(path, sqlite_utils.Database(conn), timeout)
-                version = self.schema_version
-            except sqlite3.DatabaseError:
+                conn = _connect(path, query, timeout)
+            except sqlite3.Error as exc:
+                last = exc
                 continue
-            if version > SCHEMA_VERSION:
-                self.close()
-                raise SchemaTooNewError(
-                    f"{path}: database schema version {version} is newer than this sketchanim "
-                    f"understands (version {SCHEMA_VERSION}); upgrade sketchanim to open it"
-                )
-            if version < SCHEMA_VERSION:
-                self.close()
-                raise DatabaseError(f"{path}: read-only, and its schema (version {version}) needs an upgrade")
+            try:
+                if recognise(conn, path) < version:  # as above: the file may have been replaced meanwhile
+                    raise cls._upgrade_needed(path, 0)
+                conn.execute("PRAGMA query_only = ON")
+                conn.execute("PRAGMA foreign_keys = ON")
+            except sqlite3.Error as exc:
+                conn.close()
+                last = exc
+                continue
+            except BaseException:
+                conn.close()
+                raise
+            self = cls(path, sqlite_utils.Database(conn, recursive_triggers=False), timeout)
+            self.read_only = True
             return self
-        raise DatabaseError(f"{path}: not a usable sketchanim database ({first})") from first
+        if last is not None and _is_busy(last):
+            raise DatabaseLockedError(
+                f"{path}: locked by another process (database is locked within {timeout:g} s); it was not opened"
+            ) from last
+        raise DatabaseError(f"{path}: not a usable sketchanim database ({last})") from last
 
     def close(self) -> None:
         self.db.close()
@@ -519,16 +956,16 @@ class Database:
                 f"{self.path}: database schema version {current} is newer than this sketchanim "
                 f"understands (version {SCHEMA_VERSION}); upgrade sketchanim to open it"
             )
-        if current == 0 and self.db.table_names():
-            raise DatabaseError(f"{self.path}: an SQLite file, but not a sketchanim database (no schema_version table)")
         conn = self.db.conn
         while current < target:
             # IMMEDIATE: two processes opening a new file at once do not both migrate it.
             conn.execute("BEGIN IMMEDIATE")
             try:
-                if not self.db["schema_version"].exists():
-                    self.db.execute("CREATE TABLE schema_version (version INTEGER PRIMARY KEY, applied_at TEXT NOT NULL)")
-                current = self.schema_version
+                # Recognised again under the write lock: nothing can be added between this
+                # check and the migration (which would otherwise fire a planted trigger).
+                current = recognise(conn, self.path)
+                if current == 0:
+                    self.db.execute(_SCHEMA_VERSION_SQL)
                 if current < target:
                     MIGRATIONS[current](self.db)
                     current += 1
@@ -542,8 +979,31 @@ class Database:
     # ------------------------------------------------------------------ settings
 
     def settings(self) -> dict:
-        """All settings, ``key -> value`` (JSON-decoded)."""
-        return {k: json.loads(v) for k, v in self.db.execute("SELECT key, value FROM settings").fetchall()}
+        """All settings, ``key -> value`` (JSON-decoded).
+
+        Raises
+        ------
+        DatabaseContentError
+            A value that is not JSON text, or a known setting of the wrong type: the snapshot
+            thresholds must be numbers within (0, 180] degrees, ``starter_sha256`` text.
+        """
+        out = {}
+        for k, v in self.db.execute("SELECT key, value FROM settings").fetchall():
+            where = f"{self.path}: table settings, key {_show(k)}"
+            if not isinstance(k, str):
+                raise DatabaseContentError(f"{where}: the key is not text")
+            if not isinstance(v, str) or len(v) > _MAX_SETTING_CHARS:
+                raise DatabaseContentError(f"{where}: the value is {_show(v)}, not JSON text")
+            try:
+                value = json.loads(v)
+            except (ValueError, RecursionError):
+                raise DatabaseContentError(f"{where}: the value {_show(v)} is not JSON") from None
+            if k in ("snapshot_mean_deg", "snapshot_max_deg") and not (_is_real(value) and 0 < value <= 180):
+                raise DatabaseContentError(f"{where}: the value is {_show(v)}, not a number of degrees in (0, 180]")
+            if k == "starter_sha256" and not isinstance(value, str):
+                raise DatabaseContentError(f"{where}: the value is {_show(v)}, not text")
+            out[k] = value
+        return out
 
     def set_setting(self, key: str, value) -> None:
         with self._write_transaction(f"setting {key!r} was not changed"):
@@ -590,8 +1050,13 @@ class Database:
         return self.db.execute("SELECT 1 FROM sources WHERE sha256 = ?", [sha256]).fetchone() is not None
 
     def source_hashes(self) -> set[str]:
-        """sha256 of every imported source."""
-        return {r[0] for r in self.db.execute("SELECT sha256 FROM sources").fetchall()}
+        """sha256 of every imported source (DatabaseContentError for one that is not text)."""
+        out = set()
+        for sid, sha in self.db.execute("SELECT id, sha256 FROM sources").fetchall():
+            if not isinstance(sha, str):
+                raise DatabaseContentError(f"{self.path}: table sources, source {_show(sid)}: sha256 is {_show(sha)}, not text")
+            out.add(sha)
+        return out
 
     def add_prepared(self, prepared: PreparedClip) -> int:
         """Write one prepared clip (source, clip, arrays, snapshots) in one transaction.
@@ -605,7 +1070,12 @@ class Database:
             if self.has_source(sha):
                 raise AlreadyPresentError(f"{prepared.source['path']}: already imported (sha256 {sha[:12]}...)")
             source_id = self.db["sources"].insert(dict(prepared.source, imported_at=_now())).last_pk
-            clip_id = self.db["clips"].insert(dict(prepared.clip, source_id=source_id)).last_pk
+            row = dict(prepared.clip, source_id=source_id)
+            if self._has_motion_hash():
+                row.setdefault("motion_sha256", prepared_motion_digest(prepared.arrays))
+            else:  # a file kept at an older schema (max_version, tests of migrations)
+                row.pop("motion_sha256", None)
+            clip_id = self.db["clips"].insert(row).last_pk
             self.db["clip_arrays"].insert_all(
                 {"clip_id": clip_id, "name": k, "dtype": d, "shape": s, "data": b} for k, (d, s, b) in prepared.arrays.items()
             )
@@ -712,78 +1182,261 @@ class Database:
     def load_snapshots(self, library: str | None = None) -> SnapshotArrays:
         """All snapshots (optionally of one ``library``) as contiguous arrays, in clip order.
 
-        No per-snapshot Python work: one row per clip, whose packed blobs are joined and viewed
-        with ``np.frombuffer``.
+        No per-snapshot Python work: one row per clip, whose packed blobs are checked, joined and
+        viewed with ``np.frombuffer``.
+
+        Raises
+        ------
+        DatabaseContentError
+            A ``clip_snapshots`` row that is not what this program writes: an orphan (no clip,
+            or a clip without a source), ``n`` not the clip's ``n_snapshots``, a blob of another
+            length than ``n`` snapshots need, frames unsorted, repeated or outside
+            ``[0, n_frames)``, values not finite or beyond :data:`MAX_ABS_VALUE`. The message
+            names the file, the table and the clip.
         """
-        sql = "SELECT cs.clip_id, cs.n, cs.frames, cs.positions, cs.yaw, cs.pelvis FROM clip_snapshots cs"
+        sql = (
+            "SELECT cs.clip_id, cs.n, cs.frames, cs.positions, cs.yaw, cs.pelvis, c.id, c.n_frames, c.n_snapshots, s.id "
+            "FROM clip_snapshots cs LEFT JOIN clips c ON c.id = cs.clip_id LEFT JOIN sources s ON s.id = c.source_id"
+        )
         params: list = []
         if library is not None:
-            sql += " JOIN clips c ON c.id = cs.clip_id WHERE c.library = ?"
+            sql += " WHERE c.library = ? OR c.id IS NULL"  # an orphan belongs to no library: reported
             params.append(library)
         rows = self.db.execute(sql + " ORDER BY cs.clip_id", params).fetchall()
+        per_snapshot = (("frames", 4), ("positions", 4 * N_CANONICAL * 3), ("yaw", 4), ("pelvis", 12))
+        for cid, n, *blobs, c_id, n_frames, n_snaps, s_id in rows:
+            where = f"{self.path}: table clip_snapshots, clip {_show(cid)}"
+            if c_id is None:
+                raise DatabaseContentError(f"{where}: an orphan row (no clip with this id)")
+            if s_id is None:
+                raise DatabaseContentError(f"{self.path}: table clips, clip {cid}: an orphan row (its source is not in sources)")
+            if not (_is_int(n_frames) and 0 < n_frames < MAX_FRAMES):
+                raise DatabaseContentError(f"{self.path}: table clips, clip {cid}: n_frames is {_show(n_frames)}")
+            if not (_is_int(n) and 0 <= n <= n_frames):
+                raise DatabaseContentError(f"{where}: n is {_show(n)} (the clip has {n_frames} frames)")
+            if n_snaps != n:
+                raise DatabaseContentError(f"{where}: n is {n} but clips.n_snapshots is {_show(n_snaps)}")
+            for (name, size), blob in zip(per_snapshot, blobs):
+                if not isinstance(blob, bytes):
+                    raise DatabaseContentError(f"{where}: column {name} is {_show(blob)}, not a blob")
+                if len(blob) != n * size:
+                    raise DatabaseContentError(
+                        f"{where}: column {name} holds {len(blob)} bytes, {n} snapshots need {n * size}"
+                    )
         ids = np.fromiter((r[0] for r in rows), dtype=np.int32, count=len(rows))
         counts = np.fromiter((r[1] for r in rows), dtype=np.int64, count=len(rows))
 
         def cat(i: int, dtype: str, tail: tuple) -> np.ndarray:
             return np.frombuffer(b"".join(r[i] for r in rows), dtype=dtype).reshape((-1,) + tail)
 
-        return SnapshotArrays(
+        out = SnapshotArrays(
             positions=cat(3, "<f4", (N_CANONICAL, 3)),
             clip_ids=np.repeat(ids, counts),
             frames=cat(2, "<i4", ()),
             yaw=cat(4, "<f4", ()),
             pelvis=cat(5, "<f4", (3,)),
         )
+        self._check_snapshots(out, np.repeat(np.fromiter((r[7] for r in rows), np.int64, len(rows)), counts))
+        return out
+
+    def _check_snapshots(self, s: SnapshotArrays, n_frames: np.ndarray) -> None:
+        """Frames sorted, unique and in range per clip; values finite and bounded (vectorised)."""
+        outside = (s.frames < 0) | (s.frames >= n_frames)
+        repeated = np.zeros(len(s), bool)
+        if len(s) > 1:
+            repeated[1:] = (s.clip_ids[1:] == s.clip_ids[:-1]) & (s.frames[1:] <= s.frames[:-1])
+        for bad, what in ((outside, "is outside [0, {n})"), (repeated, "is not after the one before it ({p})")):
+            if bad.any():
+                i = int(np.argmax(bad))
+                what = what.format(n=int(n_frames[i]), p=int(s.frames[i - 1]) if i else None)
+                raise DatabaseContentError(
+                    f"{self.path}: table clip_snapshots, clip {int(s.clip_ids[i])}: snapshot frame {int(s.frames[i])} {what}"
+                )
+        for name, a in (("positions", s.positions), ("yaw", s.yaw), ("pelvis", s.pelvis)):
+            if not _within(a, MAX_ABS_VALUE):
+                rows = ~np.isfinite(a).reshape(len(s), -1).all(axis=1) | (np.abs(a).reshape(len(s), -1) > MAX_ABS_VALUE).any(axis=1)
+                i = int(np.argmax(rows))
+                raise DatabaseContentError(
+                    f"{self.path}: table clip_snapshots, clip {int(s.clip_ids[i])}: column {name} holds a value that "
+                    f"is not finite or beyond +-{MAX_ABS_VALUE:g} (snapshot at frame {int(s.frames[i])})"
+                )
 
     _CLIP_SQL = (
         "SELECT c.id, c.source_id, s.path, s.sha256, s.format, c.name, c.n_frames, c.fps, c.duration, "
-        "c.library, c.stature, c.n_snapshots FROM clips c JOIN sources s ON s.id = c.source_id"
+        "c.library, c.stature, c.n_snapshots, s.id FROM clips c LEFT JOIN sources s ON s.id = c.source_id"
     )
 
+    def _clip_info(self, r: tuple) -> ClipInfo:
+        """A :data:`_CLIP_SQL` row checked (DatabaseContentError naming the clip and column)."""
+        cid = r[0]
+        where = f"{self.path}: table clips, clip {_show(cid)}"
+        if not _is_int(cid):
+            raise DatabaseContentError(f"{where}: the id is not an integer")
+        if r[12] is None:
+            raise DatabaseContentError(f"{where}: an orphan row (its source {_show(r[1])} is not in sources)")
+        checks = (
+            (2, "sources.path", lambda v: isinstance(v, str), "text"),
+            (3, "sources.sha256", lambda v: isinstance(v, str), "text"),
+            (4, "sources.format", lambda v: isinstance(v, str), "text"),
+            (5, "name", lambda v: isinstance(v, str), "text"),
+            (6, "n_frames", lambda v: _is_int(v) and 0 < v < MAX_FRAMES, f"an integer in [1, {MAX_FRAMES})"),
+            (7, "fps", lambda v: _is_real(v) and 0 < v <= MAX_FPS, "a finite frame rate > 0"),
+            (8, "duration", lambda v: _is_real(v) and v >= 0, "a finite number of seconds"),
+            (9, "library", lambda v: v in LIBRARIES, f"one of {LIBRARIES}"),
+            (10, "stature", lambda v: _is_real(v) and 0 < v <= MAX_ABS_VALUE, "a finite height in metres > 0"),
+            (11, "n_snapshots", lambda v: _is_int(v) and 0 <= v <= r[6], "an integer within [0, n_frames]"),
+        )
+        for i, column, ok, what in checks:
+            if not ok(r[i]):
+                raise DatabaseContentError(f"{where}: {column} is {_show(r[i])}, not {what}")
+        return ClipInfo(*r[:12])
+
     def clips(self, library: str | None = None) -> list[ClipInfo]:
-        """Every clip (optionally of one ``library``), by id."""
+        """Every clip (optionally of one ``library``), by id (DatabaseContentError for a bad row)."""
         sql, params = self._CLIP_SQL, []
         if library is not None:
             sql += " WHERE c.library = ?"
             params.append(library)
-        return [ClipInfo(*r) for r in self.db.execute(sql + " ORDER BY c.id", params).fetchall()]
+        return [self._clip_info(r) for r in self.db.execute(sql + " ORDER BY c.id", params).fetchall()]
 
     def clip(self, clip_id: int) -> ClipInfo:
         """One clip's row (KeyError naming it when absent)."""
         r = self.db.execute(self._CLIP_SQL + " WHERE c.id = ?", [int(clip_id)]).fetchone()
         if r is None:
             raise KeyError(f"{self.path}: no clip with id {clip_id}")
-        return ClipInfo(*r)
+        return self._clip_info(r)
 
     def clip_by_source(self, path: str) -> ClipInfo:
         """The clip imported from ``path`` (the path as imported; KeyError when absent)."""
         r = self.db.execute(self._CLIP_SQL + " WHERE s.path = ? ORDER BY c.id LIMIT 1", [str(path)]).fetchone()
         if r is None:
             raise KeyError(f"{self.path}: no clip imported from {path!r}")
-        return ClipInfo(*r)
+        return self._clip_info(r)
 
-    def _arrays(self, clip_id: int, names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    # ------------------------------------------------------------------ stored motion
+
+    def _has_motion_hash(self) -> bool:
+        cols = {r[1] for r in self.db.execute("PRAGMA table_info(clips)").fetchall()}
+        return "motion_sha256" in cols
+
+    def _clip_label(self, info: ClipInfo) -> str:
+        return f"clip {info.id} ({_printable(Path(info.source).name)})"
+
+    def motion_sha256(self, clip_id: int) -> str:
+        """The ``motion_sha256`` written when the clip was imported (hex, 64 characters).
+
+        Raises
+        ------
+        KeyError
+            No clip with this id.
+        StoredMotionError
+            The clip has no such hash (a file below schema version 3) or not a hex digest.
+        """
+        return self._stored_motion_sha256(self.clip(clip_id))
+
+    def _stored_motion_sha256(self, info: ClipInfo) -> str:
+        where = f"{self.path}: stored motion of {self._clip_label(info)}"
+        if not self._has_motion_hash():
+            raise StoredMotionError(f"{where}: no motion_sha256 (schema version {self.schema_version}; "
+                                    f"upgrade it by importing into it: sketchanim import PATH --db {self.path})")
+        stored = self.db.execute("SELECT motion_sha256 FROM clips WHERE id = ?", [info.id]).fetchone()[0]
+        if not (isinstance(stored, str) and _HEX64.fullmatch(stored)):
+            raise StoredMotionError(f"{where}: clips.motion_sha256 is {_show(stored)}, not the sha256 written at import")
+        return stored
+
+    def _motion_arrays(self, clip_id: int, names: tuple[str, ...] | None, check: bool) -> tuple[ClipInfo, dict]:
+        """A clip's row and its arrays (``names`` only, or all), every one read through
+        :func:`check_blob`; with ``check`` every row is hashed and compared with
+        ``motion_sha256``."""
+        info = self.clip(clip_id)
+        label = self._clip_label(info)
         sql = "SELECT name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
-        rows = self.db.execute(sql, [int(clip_id)]).fetchall()
-        if not rows:
-            raise KeyError(f"{self.path}: no clip with id {clip_id}")
-        return {n: unpack(d, s, b) for n, d, s, b in rows if names is None or n in names}
+        params: list = [info.id]
+        if names is not None and not check:
+            sql += f" AND name IN ({', '.join('?' * len(names))})"
+            params += list(names)
+        rows = self.db.execute(sql + " ORDER BY name", params).fetchall()
+        where = f"{self.path}: table clip_arrays, {label}"
+        arrays = {}
+        for name, dtype, shape, data in rows:
+            if names is None or name in names:
+                arrays[name] = check_blob(where, name, dtype, shape, data, info.n_frames)
+        if names is None or check:
+            present = {r[0] for r in rows}
+            if "positions" not in present:
+                raise StoredMotionError(f"{where}: no 'positions' array")
+            motion = present & set(_MOTION_NAMES)
+            if motion and motion != set(_MOTION_NAMES):
+                raise StoredMotionError(f"{where}: arrays {sorted(motion)} without {sorted(set(_MOTION_NAMES) - motion)}")
+            unknown = present - set(ARRAY_SPECS)
+            if unknown:
+                raise StoredMotionError(f"{where}: an array this program does not write ({_show(sorted(map(str, unknown)))})")
+        elif set(names) - set(arrays):
+            raise StoredMotionError(f"{where}: no {sorted(set(names) - set(arrays))} array")
+        if check:
+            stored = self._stored_motion_sha256(info)
+            now = motion_digest(rows)
+            if now != stored:
+                raise StoredMotionError(
+                    f"{self.path}: stored motion of {label} no longer matches what was imported "
+                    f"(sha256 {now[:16]}..., imported {stored[:16]}...)"
+                )
+        return info, arrays
 
-    def clip_positions(self, clip_id: int) -> np.ndarray:
-        """World positions ``float32 [F, 18, 3]`` (metres, Y up) of every frame of a clip."""
-        return self._arrays(clip_id, ("positions",))["positions"]
+    def motion_problem(self, clip_id: int) -> str | None:
+        """None when the clip's stored arrays are well formed and hash to the ``motion_sha256``
+        written at import; else one line naming the file and the clip, e.g.
+        ``"<db>: stored motion of clip 3 (walk.bvh) no longer matches what was imported (sha256 ...)"``.
 
-    def clip_motion(self, clip_id: int) -> CanonicalClip:
+        Raises KeyError when there is no clip with this id.
+        """
+        try:
+            self._motion_arrays(clip_id, None, True)
+        except DatabaseContentError as exc:
+            return str(exc)
+        return None
+
+    def _arrays(self, clip_id: int, names: tuple[str, ...] | None = None, *, check: bool = False) -> dict[str, np.ndarray]:
+        return self._motion_arrays(clip_id, names, check)[1]
+
+    def clip_positions(self, clip_id: int, *, check: bool = True) -> np.ndarray:
+        """World positions ``float32 [F, 18, 3]`` (metres, Y up) of every frame of a clip.
+
+        Parameters
+        ----------
+        check : bool
+            Also hash every stored array of the clip and compare with ``motion_sha256``
+            (otherwise only the positions blob is read and checked for dtype, shape, length and
+            finite values).
+
+        Raises
+        ------
+        KeyError
+            No clip with this id.
+        StoredMotionError
+            A malformed blob, or (``check``) motion that no longer matches what was imported.
+        """
+        return self._arrays(clip_id, ("positions",), check=check)["positions"]
+
+    def clip_motion(self, clip_id: int, *, check: bool = True) -> CanonicalClip:
         """A stored clip back as a :class:`CanonicalClip` (float64; ``motion`` when stored).
 
         ``motion`` is the canonical Motion (rotations, root, this clip's offsets); its forward
-        kinematics reproduces ``positions`` up to float32 rounding.
+        kinematics reproduces ``positions`` up to float32 rounding. With ``check`` (the default:
+        what feeds an export or a report) the stored arrays must hash to the ``motion_sha256``
+        written at import.
+
+        Raises
+        ------
+        KeyError
+            No clip with this id.
+        StoredMotionError
+            A malformed blob, or (``check``) motion that no longer matches what was imported.
+        DatabaseContentError
+            The clip's ``sources`` row is malformed.
         """
-        info = self.clip(clip_id)
-        a = self._arrays(clip_id)
-        src = self.db.execute(
-            "SELECT mapping, units, scale_to_m, up_axis, warnings FROM sources WHERE id = ?", [info.source_id]
-        ).fetchone()
+        info, a = self._motion_arrays(clip_id, None, check)
+        src = self._source_row(info.source_id)
         motion = None
         if "rotations" in a:
             motion = Motion(canonical_skeleton(a["offsets"]), a["rotations"], a["root"], info.fps)
@@ -793,21 +1446,112 @@ class Database:
             source=info.source,
             kind=info.format,
             motion=motion,
-            mapping=json.loads(src[0]),
-            units=src[1],
-            scale_to_m=src[2] if src[2] is not None else 1.0,
-            up_axis=src[3],
-            warnings=tuple(json.loads(src[4])),
+            mapping=src["mapping"],
+            units=src["units"],
+            scale_to_m=src["scale_to_m"] if src["scale_to_m"] is not None else 1.0,
+            up_axis=src["up_axis"],
+            warnings=tuple(src["warnings"]),
         )
 
-    def sources(self) -> list[dict]:
-        """Every ``sources`` row as a dict (``mapping`` and ``warnings`` JSON-decoded)."""
-        out = []
-        for row in self.db["sources"].rows_where(order_by="id"):
-            row["mapping"] = json.loads(row["mapping"])
-            row["warnings"] = json.loads(row["warnings"])
-            out.append(row)
+    # ------------------------------------------------------------------ sources
+
+    def _check_source(self, row: dict) -> dict:
+        """A ``sources`` row (as a dict) checked, ``mapping`` and ``warnings`` JSON-decoded."""
+        where = f"{self.path}: table sources, source {_show(row.get('id'))}"
+        for col in ("path", "sha256", "format"):
+            if not isinstance(row.get(col), str):
+                raise DatabaseContentError(f"{where}: {col} is {_show(row.get(col))}, not text")
+        for col in ("abs_path", "asf_path", "asf_sha256", "units", "up_axis", "licence", "imported_at"):
+            if row.get(col) is not None and not isinstance(row[col], str):
+                raise DatabaseContentError(f"{where}: {col} is {_show(row[col])}, not text")
+        for col, most in (("scale_to_m", MAX_ABS_VALUE), ("fps", MAX_FPS)):
+            v = row.get(col)
+            if v is not None and not (_is_real(v) and 0 < v <= most):
+                raise DatabaseContentError(f"{where}: {col} is {_show(v)}, not a finite number > 0")
+        if row.get("size_bytes") is not None and not (_is_int(row["size_bytes"]) and row["size_bytes"] >= 0):
+            raise DatabaseContentError(f"{where}: size_bytes is {_show(row['size_bytes'])}")
+        out = dict(row)
+        for col, kind in (("mapping", dict), ("warnings", list)):
+            v = row.get(col)
+            try:
+                value = json.loads(v) if isinstance(v, str) and len(v) <= _MAX_SETTING_CHARS else None
+            except (ValueError, RecursionError):
+                value = None
+            if kind is dict:
+                ok = isinstance(value, dict) and all(isinstance(x, str) for x in value.values())
+            else:
+                ok = isinstance(value, list) and all(isinstance(x, str) for x in value)
+            if not ok:
+                raise DatabaseContentError(f"{where}: {col} is {_show(v)}, not a JSON {'object of text' if kind is dict else 'list of text'}")
+            out[col] = value
         return out
+
+    def _source_row(self, source_id: int) -> dict:
+        row = next(iter(self.db["sources"].rows_where("id = ?", [source_id])), None)
+        if row is None:
+            raise DatabaseContentError(f"{self.path}: table sources: no source {source_id}")
+        return self._check_source(row)
+
+    def sources(self) -> list[dict]:
+        """Every ``sources`` row as a dict (``mapping`` and ``warnings`` JSON-decoded; a row that
+        is not what this program writes raises :class:`DatabaseContentError`)."""
+        return [self._check_source(row) for row in self.db["sources"].rows_where(order_by="id")]
+
+    # ------------------------------------------------------------------ checking every row
+
+    def content_problems(self, limit: int = 20) -> list[str]:
+        """What in the rows (not the blobs) is not what this program writes, one line each.
+
+        Settings that are not JSON or of the wrong type, ``clips`` and ``sources`` rows of the
+        wrong types or out of range, and orphan rows: clips without a source, arrays, snapshots
+        or packed snapshots without a clip, clips without positions or packed snapshots. At
+        most ``limit`` lines; empty when all is well. The blobs are checked where they are read
+        (:meth:`load_snapshots`, :meth:`clip_motion`, :meth:`motion_problem`).
+        """
+        problems: list[str] = []
+
+        def attempt(fn) -> None:
+            try:
+                fn()
+            except DatabaseContentError as exc:
+                problems.append(str(exc))
+
+        attempt(self.settings)
+        for r in self.db.execute(self._CLIP_SQL + " ORDER BY c.id").fetchall():
+            if len(problems) >= limit:
+                return problems
+            attempt(lambda r=r: self._clip_info(r))
+        for row in self.db["sources"].rows_where(order_by="id"):
+            if len(problems) >= limit:
+                return problems
+            attempt(lambda row=row: self._check_source(row))
+        q = self.db.execute
+        orphans = (
+            ("clip_arrays", "SELECT DISTINCT clip_id FROM clip_arrays WHERE clip_id NOT IN (SELECT id FROM clips)",
+             "arrays of no clip (clip id {})"),
+            ("snapshots", "SELECT DISTINCT clip_id FROM snapshots WHERE clip_id NOT IN (SELECT id FROM clips)",
+             "snapshots of no clip (clip id {})"),
+            ("clip_snapshots", "SELECT clip_id FROM clip_snapshots WHERE clip_id NOT IN (SELECT id FROM clips)",
+             "packed snapshots of no clip (clip id {})"),
+            ("clips", "SELECT id FROM clips WHERE id NOT IN (SELECT clip_id FROM clip_arrays WHERE name = 'positions')",
+             "clip {} has no stored positions"),
+            ("clips", "SELECT id FROM clips WHERE id NOT IN (SELECT clip_id FROM clip_snapshots)",
+             "clip {} has no packed snapshots"),
+        )
+        for table, sql, what in orphans:
+            for (cid,) in q(sql + f" LIMIT {int(limit)}").fetchall():
+                if len(problems) >= limit:
+                    return problems
+                problems.append(f"{self.path}: table {table}: an orphan row: {what.format(_show(cid))}")
+        return problems
+
+    def check_content(self) -> None:
+        """Raise :class:`DatabaseContentError` with the first of :meth:`content_problems` (and
+        how many more there are), on one line."""
+        problems = self.content_problems()
+        if problems:
+            more = f" (and {len(problems) - 1} more problem{'s' if len(problems) > 2 else ''})" if len(problems) > 1 else ""
+            raise DatabaseContentError(problems[0] + more)
 
     def file_size(self) -> int:
         """Bytes on disk: the database file plus its write-ahead log."""
@@ -819,7 +1563,9 @@ class Database:
         return total
 
     def info(self) -> dict:
-        """Summary counts (what ``sketchanim info --json`` prints)."""
+        """Summary counts (what ``sketchanim info --json`` prints), once :meth:`check_content`
+        found every row well formed (DatabaseContentError otherwise)."""
+        self.check_content()
         q = self.db.execute
         frames, seconds = q("SELECT COALESCE(SUM(n_frames), 0), COALESCE(SUM(n_frames / fps), 0.0) FROM clips").fetchone()
         by_lib = dict(q("SELECT library, COUNT(*) FROM clips GROUP BY library").fetchall())

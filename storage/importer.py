@@ -282,10 +282,15 @@ def import_paths(
     ------
     ImportUsageError
         A path does not exist (nothing is imported then).
+    DatabaseContentError
+        ``db`` holds rows this program would not have written (nothing is imported then).
     """
     t0 = time.perf_counter()
     items, notes = discover(paths)
     report = ImportReport(notes=list(notes))
+    # Rows this program would not have written (not JSON, orphans, a text frame rate) stop the
+    # import before anything is written (DatabaseContentError naming the table and row).
+    db.check_content()
 
     def decide(o: FileOutcome) -> None:
         report.outcomes.append(o)

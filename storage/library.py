@@ -60,7 +60,7 @@ def log_dir() -> Path:
 
 def _clip_count(path: Path) -> int:
     try:
-        with Database.open(path, create=False) as db:
+        with Database.open(path, read_only=True) as db:
             return db.count("clips")
     except DatabaseError:
         return -1
@@ -79,7 +79,7 @@ def build_starter_database(path: str | os.PathLike | None = None, *, force: bool
     want = starter.starter_sha256()
     if path.exists() and not force:
         try:
-            with Database.open(path, create=False) as db:
+            with Database.open(path, read_only=True) as db:
                 if db.settings().get("starter_sha256") == want and db.count("clips") > 0:
                     return path
         except DatabaseError:
@@ -132,9 +132,11 @@ def choose_database(path: str | os.PathLike | None = None) -> DatabaseChoice:
     """
     if path is not None:
         p = Path(path)
-        n = _clip_count(p)
-        if n < 0:
-            raise LibraryError(f"{p}: not a usable sketchanim database")
+        try:  # read-only: opening a library changes nothing in it (an import upgrades it)
+            with Database.open(p, read_only=True) as db:
+                n = db.count("clips")
+        except DatabaseError as exc:
+            raise LibraryError(str(exc)) from exc
         return DatabaseChoice(p, False, n == 0, p)
     user = default_path()
     if user.exists() and _clip_count(user) > 0:
@@ -337,7 +339,7 @@ class Library:
         db = getattr(self._local, "db", None)
         if db is None:
             try:
-                db = Database.open(self.path, create=False)
+                db = Database.open(self.path, read_only=True)
             except DatabaseError as exc:
                 raise LibraryError(str(exc)) from exc
             self._local.db = db
@@ -359,7 +361,7 @@ class Library:
         """
         t0 = time.perf_counter()
         try:
-            with Database.open(self.path, create=False) as db:
+            with Database.open(self.path, read_only=True) as db:
                 clips = {c.id: c for c in db.clips()}
                 arrays = db.load_snapshots()
         except DatabaseError as exc:

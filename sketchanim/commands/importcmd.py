@@ -80,10 +80,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"sketchanim import: {exc}", file=sys.stderr)
         return 2
     try:
-        db = Database.open(args.db)
+        # An explicit import: the one command that may upgrade the file's schema. A file that is
+        # not this program's (a trigger, a view, a foreign table) is refused before anything is
+        # written, and so is one whose rows this program would not have written.
+        db = Database.open(args.db, migrate=True)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
     with db:
+        try:
+            db.check_content()
+        except DatabaseError as exc:
+            raise UserError(f"{exc}; nothing was imported") from None
         try:
             report = import_paths(db, args.paths, jobs=jobs, progress=False if args.no_progress else None)
         except ImportUsageError as exc:  # a path vanished since the check above

@@ -1,4 +1,9 @@
-"""``sketchanim info [--db DB] [--json]``: what the snapshot database holds."""
+"""``sketchanim info [--db DB] [--json]``: what the snapshot database holds.
+
+Opens the database read-only (:meth:`Database.open` with ``read_only``): a file that is not this
+program's, holds objects it did not create, needs a schema upgrade or has malformed rows is
+refused with one line (exit 1) and left as it was.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
         if choice.is_starter:
             starter_note = f"{STARTER_LABEL}: no motion imported yet into {choice.user_path}"
     try:
-        db = Database.open(path, create=False)
+        # Read-only: the file is recognised (schema, then every row) and never changed, not
+        # even switched to WAL or upgraded; a foreign or hostile file is refused in one line.
+        db = Database.open(path, read_only=True)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
     import sqlite3
@@ -49,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     with db:
         try:
             info = db.info()
+        except DatabaseError as exc:  # a row this program would not have written
+            raise UserError(str(exc)) from None
         except sqlite3.DatabaseError as exc:  # pages damaged after the header: found on reading
             raise UserError(f"{db.path}: damaged database ({exc})") from None
     info["starter_library"] = bool(starter_note) or info["clips"] == info["clips_starter"] > 0

@@ -164,7 +164,11 @@ def test_old_version_migrates(tmp_path):
         prepared = dbmod.prepare_clip(clip, sha256="5" * 64)
         with old.db.atomic():
             sid = old.db["sources"].insert(dict(prepared.source, imported_at="2020-01-01T00:00:00+00:00")).last_pk
-            cid = old.db["clips"].insert(dict(prepared.clip, source_id=sid)).last_pk
+            row = {k: v for k, v in prepared.clip.items() if k != "motion_sha256"}  # a version-3 column
+            cid = old.db["clips"].insert(dict(row, source_id=sid)).last_pk
+            old.db["clip_arrays"].insert_all(
+                {"clip_id": cid, "name": k, "dtype": d, "shape": sh, "data": b} for k, (d, sh, b) in prepared.arrays.items()
+            )
             for f, y, p, b in zip(prepared.snap_frames, prepared.snap_yaw, prepared.snap_pelvis, prepared.snap_positions):
                 old.db["snapshots"].insert(
                     {"clip_id": cid, "frame": int(f), "yaw": float(y), "pelvis_x": float(p[0]), "pelvis_y": float(p[1]),
@@ -179,6 +183,8 @@ def test_old_version_migrates(tmp_path):
         np.testing.assert_array_equal(s.positions, prepared.snap_positions)
         np.testing.assert_array_equal(s.yaw, prepared.snap_yaw)
         np.testing.assert_allclose(s.pelvis, prepared.snap_pelvis)
+        # version 3 bound the stored motion to what was imported
+        assert new.motion_sha256(cid) == prepared.clip["motion_sha256"] and new.motion_problem(cid) is None
 
 
 def test_newer_version_is_refused(tmp_path):
