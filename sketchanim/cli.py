@@ -3,7 +3,8 @@
 Each subcommand lives in ``sketchanim.commands.<name>`` with ``add_arguments(parser)`` and
 ``run(args) -> int``; modules are imported only for the command being run, so that
 ``sketchanim --help`` stays fast and a broken optional dependency affects one command only.
-Exit codes: 0 success, 1 some inputs failed (each reported), 2 usage error.
+Exit codes: 0 success, 1 some inputs failed (each reported), 2 usage error, 3 a verification
+failed (``verify``, and ``report``, which still writes the report with the problems first).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("sketchanim.commands.export", "compose a project or sequence file and write it as BVH or glTF binary"),
     "query": ("sketchanim.commands.query", "find the clips that contain a sketched 2D pose (sketchanim.matches/1)"),
     "report": ("sketchanim.commands.report", "forensic report of a project or sequence: provenance of every frame, renders, audit log"),
+    "verify": ("sketchanim.commands.verify", "check everything a report would state (sources, stored motion, audit log, database); exit 3 when something fails"),
 }
 
 

@@ -5,6 +5,11 @@ exactly as ``sketchanim export`` does (the same code path: :func:`storage.sequen
 then, for a project, :func:`storage.scene.apply_project_context`), writes the BVH to a temporary
 file in the same process and records its sha256, and gathers:
 
+- the verification (:func:`storage.verify.verify_input`, the code ``sketchanim verify`` runs):
+  the document's ``verification`` (``ok``, ``problems``, FORMATS.md) and each source's
+  ``sha256_now`` and ``verified``; when the database is not this program's or stored motion is
+  not what was imported, nothing is composed and the report is the verification alone
+  (``composition_refused``);
 - the ``sketchanim.provenance/1`` document (:func:`storage.sequence.provenance`: per frame, its
   source, take and frame, or the inputs and weights it was synthesised from), with added fields
   (FORMATS.md allows them): ``input`` (the file and its sha256), ``settings`` (foot locking,
@@ -14,13 +19,17 @@ file in the same process and records its sha256, and gathers:
   retrieved frames of one source collapsed), ``retrieved_only`` (the joins, resampled blocks
   and placements that would need synthesis), ``measurements``, ``placements`` (per placement:
   stated, achieved and composed position / facing, the match pivot's and how the join into the
-  block absorbs the difference: :func:`storage.scene.placement_residuals`) and ``audit`` (the
-  log's verification);
+  block absorbs the difference: :func:`storage.scene.placement_residuals`), ``scene_files``
+  (re-hashed) and ``audit`` (the log's verification, its signers' key fingerprints, its entries);
 - key frames rendered off screen (pyvista) from the project's camera, with the scene;
 - plots (matplotlib, Agg) of every block's match score and of joint speeds over time.
 
-:func:`render_html` turns it into one self-contained HTML file (images as base64 data URIs, no
-external resources); :func:`html_to_pdf` prints it with a headless Chromium-family browser.
+:func:`render_html` (:mod:`storage.report_html`: a Jinja2 template, autoescaped, no script, a
+Content-Security-Policy that forbids one) turns it into one self-contained HTML file with the
+verification's failures first, in a banner at the top; :func:`html_to_pdf`
+(:mod:`storage.report_browser`) prints that same page with a headless Chromium-family browser,
+JavaScript off, atomically. The database is opened read-only; no output may be one of the
+report's inputs.
 
 Public API (Qt-free; the window can call every one)::
 
@@ -28,7 +37,9 @@ Public API (Qt-free; the window can call every one)::
                  max_keyframes=8, size=(480, 360)) -> Report
     Report.document -> dict          # the sketchanim.provenance/1 document (with the added fields)
     render_html(report, *, expand=False) -> str
+    Report.verification -> storage.verify.Verification
     write_report(report, out, *, pdf=False, browser=None) -> Path   # .html, .json or .pdf
+    refuse_inputs(out, protected_paths) -> None                     # ReportError when out is an input
     collapse_ranges(per_frame) -> list[dict]
     synthesis_joins(timeline) -> list[dict]
     block_matches(project, timeline) -> list[list[dict]]
@@ -42,15 +53,11 @@ Public API (Qt-free; the window can call every one)::
 
 from __future__ import annotations
 
-import base64
-import html
 import io
 import json
 import math
 import os
 import shlex
-import shutil
-import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +71,8 @@ from sketchanim.core.timeline import Timeline, plays_retrieved
 
 from .filehash import file_sha256
 from .jsonvalues import json_default
+from .report_browser import NoBrowserError, ReportError, find_browser, html_to_pdf, html_to_png
+from .report_html import render_html
 
 __all__ = [
     "Report",
@@ -80,6 +89,7 @@ __all__ = [
     "find_browser",
     "html_to_pdf",
     "html_to_png",
+    "refuse_inputs",
     "EASE_DESCRIPTIONS",
 ]
 
@@ -97,14 +107,6 @@ _BONE_COLOURS = {"l_": (0.85, 0.25, 0.2), "r_": (0.2, 0.4, 0.85)}
 _KIND_COLOURS = {"retrieved": "#2e7d32", "blend": "#ef6c00", "interpolated": "#c62828", "resampled": "#6a1b9a"}
 
 
-class ReportError(ValueError):
-    """A report that cannot be made (bad input, unknown output format); names the file."""
-
-
-class NoBrowserError(ReportError):
-    """No headless browser to print a PDF with."""
-
-
 @dataclass
 class Report:
     """Everything the report shows.
@@ -120,6 +122,8 @@ class Report:
         PNG images: ``"keyframe:<i>"`` per rendered frame, ``"overview"``, ``"scores"``, ``"speeds"``.
     sketches : list of dict
         The project's ``sketchanim.sketch/1`` documents (empty for a sequence file).
+    verification : storage.verify.Verification or None
+        What was verified when the report was made (the document's ``verification``).
     """
 
     document: dict
@@ -127,6 +131,7 @@ class Report:
     timeline: Timeline
     images: dict = field(default_factory=dict)
     sketches: list = field(default_factory=list)
+    verification: object = None
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -473,7 +478,13 @@ def _keyframe_choice(composed: Composed, limit: int) -> list[int]:
 
 def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m", render: bool = True,
                  max_keyframes: int = 8, size=(480, 360)) -> Report:
-    """Compose ``input_path`` and gather the report (see the module docstring).
+    """Verify and compose ``input_path`` and gather the report (see the module docstring).
+
+    The verification (:func:`storage.verify.verify_input`) runs first; its result is the
+    document's ``verification`` and each source's ``sha256_now`` / ``verified``. When the
+    database is not this program's or a clip's stored motion is not what was imported, nothing
+    is composed from it: the report holds the verification, the sources and the audit log, and
+    ``composition_refused`` says why.
 
     Parameters
     ----------
@@ -481,6 +492,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         A ``.sketchanim`` project or a ``sketchanim.sequence/1`` JSON file.
     db : path, optional
         The database; default the project's recorded database, else the user's default one.
+        Opened read-only.
     foot_lock, units
         As ``sketchanim export`` (``--no-foot-lock``, ``--units``).
     render : bool
@@ -491,36 +503,42 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     ReportError
         The input or the database cannot be used (the message names the file).
     """
-    from sketchanim import __version__
-    from sketchanim.core.compose import compose
+    from dataclasses import replace
+
+    from sketchanim.core.compose import PlacementSynthesisError, compose
     from sketchanim.core.measure import MeasureError, measure_all
     from sketchanim.core.timeline import TimelineError
 
-    from . import audit as _audit
-    from .db import Database, DatabaseError
+    from .db import DatabaseError
     from .export import ExportError, export
     from .project import PROJECT_SUFFIX, ProjectError, load_project
-    from sketchanim.core.compose import PlacementSynthesisError
-
     from .scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
     from .sequence import SequenceError, clip_motions, load_timeline, provenance
+    from .verify import VerifyError, open_database_read_only, verify_input
 
     src = Path(input_path)
-    if not src.is_file():
-        raise ReportError(f"{src}: no such file")
+    try:
+        verification = verify_input(src, db)
+    except VerifyError as exc:
+        raise ReportError(str(exc)) from None
     is_project = src.suffix.lower() == PROJECT_SUFFIX
     project = None
-    base_dir = src.resolve().parent
     if is_project:
         try:
             project = load_project(src)
         except ProjectError as exc:
             raise ReportError(str(exc)) from None
-    db_path = db
-    if db_path is None and project is not None and project.database is not None and project.database.path is not None:
-        db_path = project.database.path
+    if not verification.motion_ok:
+        if not verification.database.get("recognised"):
+            reason = f"the database {verification.database['path']} is not this program's: nothing in it was read"
+        else:
+            bad = [str(c["clip_id"]) for c in verification.sources.values() if not c.get("motion_verified")]
+            reason = (f"the stored motion of clip{'s' if len(bad) > 1 else ''} {', '.join(bad)} is not the motion "
+                      "imported: nothing is composed from it")
+        return _unverified_report(src, project, verification, reason)
+    db_path = verification.database["path"]
     try:
-        database = Database.open(db_path, create=False)
+        database = open_database_read_only(db_path)
     except DatabaseError as exc:
         raise ReportError(str(exc)) from None
     settings = dict(project.settings) if project is not None else {}
@@ -549,6 +567,10 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                 composed = compose_it(relaxed)
         except (SequenceError, TimelineError, SceneError) as exc:
             raise ReportError(f"{src}: {exc}") from None
+        except DatabaseError as exc:
+            # The stored motion changed (or stopped reading) after it was verified: nothing composed.
+            verification = replace(verification, ok=False, problems=verification.problems + (str(exc),))
+            return _unverified_report(src, project, verification, str(exc))
         if timeline.retrieved_only:
             for r in composed.placements:
                 if r.needs_synthesis:
@@ -557,6 +579,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                                        "description": r.describe() + ": honouring it needs synthesised frames"})
         doc = provenance(composed, database)
         rows = {r["id"]: r for r in database.sources()}
+        checked = {s["clip_id"]: s for s in verification.sources.values()}
         for key, s in doc["sources"].items():
             if s.get("clip_id") is None:
                 continue
@@ -566,13 +589,16 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                       "imported_at": row.get("imported_at"), "abs_path": row.get("abs_path")})
             if row.get("asf_path"):
                 s["skeleton_file"] = {"path": row["asf_path"], "sha256": row.get("asf_sha256")}
-        db_abs = str(Path(database.path).resolve())
-        doc["database"]["path"] = db_abs
+            _merge_check(s, checked.get(s["clip_id"]))
+        for s in doc["sources"].values():
+            s.setdefault("sha256_now", None)
+            s.setdefault("verified", False)
+        doc["database"]["path"] = verification.database["path"]
 
     per_frame = doc["per_frame"]
     _annotate_per_frame(per_frame, composed)
-    doc["input"] = {"path": str(src.resolve()), "kind": "project" if is_project else "sequence",
-                    "sha256": file_sha256(src)}
+    doc["verification"] = _verification_summary(verification)
+    doc["input"] = dict(verification.input)
     cal = calibration_of(settings) if project is not None else None
     from sketchanim.core.calibrate import STATURE_DEFINITION
     from sketchanim.core.snapshots import stature
@@ -587,6 +613,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         doc["settings"]["database_warning"] = db_warning
 
     # The export the report was made with, written by the export code path in this process.
+    db_abs = verification.database["path"]
     if refused:
         doc["export"] = {"command": None, "bvh_sha256": None,
                          "refused": "retrieved_only is set and the joins listed under retrieved_only need "
@@ -648,35 +675,17 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         raise ReportError(f"{src}: settings.measurements: {exc}") from None
     doc["measurements"] = [m.to_dict() for m in ms]
     try:
-        scene = Scene.from_dict(settings.get("scene"), base_dir) if project is not None else Scene()
+        scene = Scene.from_dict(settings.get("scene"), src.resolve().parent) if project is not None else Scene()
         doc["placements"] = placement_residuals(composed, scene)
     except SceneError as exc:
         raise ReportError(f"{src}: {exc}") from None
-    doc["scene_files"] = ([{"path": str(m.path), "sha256": m.sha256,
-                            "sha256_now": file_sha256(m.path) if m.path.is_file() else None, "kind": "mesh"}
-                           for m in scene.meshes] +
-                          [{"path": str(i.path), "sha256": i.sha256,
-                            "sha256_now": file_sha256(i.path) if i.path.is_file() else None, "kind": "image"}
-                           for i in scene.images])
-
-    # The audit log.
-    if project is not None:
-        ap = _audit.audit_path(src)
-        v = _audit.verify(ap, anchor=settings.get("audit_anchor"))
-        try:
-            entries = _audit.read_entries(ap) if ap.exists() else []
-        except _audit.AuditError:
-            entries = []
-        doc["audit"] = {"path": str(ap), "exists": ap.exists(), "ok": v.ok, "n_entries": v.n_entries,
-                        "first_bad_index": v.first_bad_index, "reason": v.reason, "head": v.head,
-                        "anchor": settings.get("audit_anchor"), "entries": entries}
-    else:
-        doc["audit"] = {"path": None, "exists": False, "ok": None, "n_entries": 0, "first_bad_index": None,
-                        "reason": "a sequence file has no audit log", "head": None, "anchor": None, "entries": []}
+    doc["scene_files"] = [dict(f) for f in verification.scene_files]
+    doc["audit"] = _audit_section(src, project, verification)
     doc["software"]["python_packages"] = _versions()
-    doc["software"]["version"] = __version__
+    doc["software"]["version"] = _version()
 
-    report = Report(doc, composed, timeline, {}, list(project.sketches) if project is not None else [])
+    report = Report(doc, composed, timeline, {}, list(project.sketches) if project is not None else [],
+                    verification)
     if render:
         frames = _keyframe_choice(composed, max_keyframes)
         pngs = render_keyframes(positions, frames, scene=scene, camera=settings.get("camera"), size=size,
@@ -687,6 +696,101 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         report.images["scores"] = _plot_scores(blocks)
         report.images["speeds"] = _plot_speeds(positions, composed.fps, composed.provenance.kind)
     return report
+
+
+def _version() -> str:
+    from sketchanim import __version__
+
+    return __version__
+
+
+def _merge_check(entry: dict, checked: Mapping | None) -> None:
+    """Add a source's verification (:class:`storage.verify.Verification` ``sources`` entry)."""
+    if checked is None:
+        entry.update({"sha256_now": None, "verified": False})
+        return
+    for k in ("abs_path", "sha256_now", "file_verified", "motion_verified", "motion_problem", "verified"):
+        entry[k] = checked.get(k)
+    if checked.get("skeleton_file"):
+        entry["skeleton_file"] = dict(checked["skeleton_file"])
+
+
+def _verification_summary(verification) -> dict:
+    """The document's ``verification`` (FORMATS.md: ``ok``, ``problems``; with ``warnings``,
+    ``checked_at`` and ``database`` beside them)."""
+    return {"ok": verification.ok, "problems": list(verification.problems), "warnings": list(verification.warnings),
+            "checked_at": verification.checked_at, "database": dict(verification.database)}
+
+
+def _audit_section(src: Path, project, verification) -> dict:
+    """The document's ``audit``: the log's verification, its anchor and its entries."""
+    from . import audit as _audit
+
+    if project is None or verification.audit is None:
+        return {"path": None, "exists": False, "ok": None, "status": None, "signers": [], "n_entries": 0,
+                "reason": "a sequence file has no audit log", "head": None, "anchor": None, "entries": []}
+    au = dict(verification.audit)
+    ap = Path(au["path"])
+    try:
+        entries = _audit.read_entries(ap) if ap.is_file() else []
+    except (_audit.AuditError, ValueError):
+        entries = []
+    anchor = project.settings.get("audit_anchor")
+    au.update({"exists": ap.is_file(), "anchor": anchor if isinstance(anchor, Mapping) else None,
+               "entries": [_with_signer(e) for e in entries if isinstance(e, Mapping)]})
+    return au
+
+
+def _with_signer(entry: Mapping) -> dict:
+    """An audit entry with ``signer``: the fingerprint of the key it names (None when unsigned
+    or not a key); whether the signature holds is the log's verification."""
+    import base64
+    import binascii
+
+    from . import signing
+
+    out = dict(entry)
+    out["signer"] = None
+    if isinstance(entry.get("key"), str):
+        try:
+            out["signer"] = signing.fingerprint(base64.b64decode(entry["key"], validate=True))
+        except (binascii.Error, ValueError):
+            pass
+    return out
+
+
+def _unverified_report(src: Path, project, verification, reason: str) -> Report:
+    """A report of the verification alone: nothing composed from a database or stored motion
+    that did not verify (``composition_refused`` says why)."""
+    from sketchanim.core.compose import PROVENANCE_FORMAT
+    from sketchanim.core.timeline import Timeline
+
+    from .project import database_sha256
+    from .verify import open_database_read_only
+
+    db_sha = None
+    if verification.database.get("recognised"):
+        try:
+            with open_database_read_only(verification.database["path"]) as database:
+                db_sha = database_sha256(database)
+        except Exception:  # noqa: BLE001 - the identity is shown when it can be read
+            db_sha = None
+    sources = {}
+    for key, s in verification.sources.items():
+        entry = {"path": s.get("path"), "sha256": s.get("sha256"), "clip_id": s.get("clip_id"), "take": s.get("take"),
+                 "format": s.get("format")}
+        if s.get("skeleton_file"):
+            entry["skeleton_file"] = {"path": s["skeleton_file"].get("path"), "sha256": s["skeleton_file"].get("sha256")}
+        _merge_check(entry, s)
+        sources[key] = entry
+    doc = {"format": PROVENANCE_FORMAT, "fps": None, "frames": 0,
+           "software": {"name": "sketchanim", "version": _version(), "python_packages": _versions()},
+           "database": {"path": verification.database["path"], "sha256": db_sha},
+           "sources": sources, "per_frame": [], "verification": _verification_summary(verification),
+           "input": dict(verification.input), "composition_refused": reason, "counts": {},
+           "scene_files": [dict(f) for f in verification.scene_files],
+           "audit": _audit_section(src, project, verification)}
+    return Report(doc, None, Timeline(()), {}, [], verification)
 
 
 def _versions() -> dict:
@@ -701,320 +805,66 @@ def _versions() -> dict:
     return out
 
 
-# ----------------------------------------------------------------------------- HTML
-
-_CSS = """
-body{font-family:DejaVu Sans,Helvetica,Arial,sans-serif;margin:24px;color:#222;max-width:1150px}
-h1{font-size:22px}h2{font-size:17px;border-bottom:1px solid #bbb;padding-bottom:3px;margin-top:28px}
-table{border-collapse:collapse;font-size:12px;margin:6px 0}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left;vertical-align:top}
-th{background:#eee}code,.mono{font-family:DejaVu Sans Mono,monospace;font-size:12px;word-break:break-all}
-.ok{color:#1b5e20;font-weight:bold}.bad{color:#b71c1c;font-weight:bold}
-.kind-retrieved{background:#e8f5e9}.kind-blend{background:#fff3e0}.kind-interpolated{background:#ffebee}.kind-resampled{background:#f3e5f5}
-.frames{display:flex;flex-wrap:wrap;gap:8px}.frames figure{margin:0}.frames figcaption{font-size:11px}
-pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;font-size:12px}
-"""
-
-
-def _img(png: bytes, alt: str, width: int | None = None) -> str:
-    w = f' width="{width}"' if width else ""
-    return f'<img alt="{html.escape(alt)}"{w} src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
-
-
-def _sketch_svg(sketch: Mapping, width: int = 160) -> str:
-    cw, ch = (sketch.get("canvas") or [1200, 900])[:2]
-    h = int(width * ch / max(cw, 1))
-    parts = []
-    colours = {"spine": "#333", "head": "#333", "arm": "#1565c0", "leg": "#2e7d32", "motion": "#e65100",
-               "rotation": "#6a1b9a"}
-    for s in sketch.get("strokes", []):
-        pts = " ".join(f"{p[0]:.1f},{p[1]:.1f}" for p in s.get("points", []))
-        parts.append(f'<polyline points="{pts}" fill="none" stroke="{colours.get(s.get("role"), "#000")}" '
-                     f'stroke-width="6" stroke-linecap="round"/>')
-    return (f'<svg width="{width}" height="{h}" viewBox="0 0 {cw} {ch}" '
-            f'style="border:1px solid #ccc;background:#fff">{"".join(parts)}</svg>')
-
-
-def _inputs_text(inputs) -> str:
-    return "; ".join(f"{s} frame {f} × {w:.4f}" for s, f, w in inputs)
-
-
-def render_html(report: Report, *, expand: bool = False) -> str:
-    """One self-contained HTML page (no external resources; images as data URIs).
-
-    ``expand`` opens the collapsible sections (the full per-frame table, the audit entries):
-    what a printed copy (PDF) shows.
-    """
-    d = report.document
-    e = html.escape
-    out: list[str] = []
-    a = out.append
-    a("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>")
-    a(f"<title>sketchanim forensic report: {e(Path(d['input']['path']).name)}</title><style>{_CSS}</style></head><body>")
-    a(f"<h1>Forensic reconstruction report — {e(Path(d['input']['path']).name)}</h1>")
-    cnt = d["counts"]
-    a(f"<p>{d['frames']} frames at {d['fps']:g} fps ({d['frames'] / d['fps']:.3f} s) from {len(d['blocks'])} blocks: "
-      + ", ".join(f"<span class='kind-{k}'>{v} {k}</span>" for k, v in cnt.items()) + ".</p>")
-
-    a("<h2>1. Key frames</h2>")
-    cam = d["settings"].get("camera") or {"azimuth_deg": 35.0, "elevation_deg": 12.0, "distance_m": 5.0}
-    a(f"<p>Rendered off screen from the camera {e(json.dumps(cam))} (azimuth about +Y from +Z). "
-      "Left side red, right side blue; grid squares 1 m; grey line: the root's path.</p><div class='frames'>")
-    kinds = {p["i"]: p["kind"] for p in d["per_frame"]}
-    for key, png in report.images.items():
-        if key.startswith("keyframe:"):
-            f = int(key.split(":")[1])
-            a(f"<figure>{_img(png, f'frame {f}', 270)}<figcaption>frame {f} ({f / d['fps']:.3f} s, {kinds.get(f)})"
-              "</figcaption></figure>")
-    a("</div>")
-    if "overview" in report.images:
-        a(f"<figure>{_img(report.images['overview'], 'top view')}<figcaption>top view: the root's path over the "
-          "scene (first and last pose; green arrows: stated placements)</figcaption></figure>")
-    if d["scene_files"]:
-        a("<table><tr><th>scene file</th><th>kind</th><th>sha256 at import</th><th>sha256 now</th></tr>")
-        for s in d["scene_files"]:
-            same = s["sha256_now"] == s["sha256"]
-            a(f"<tr><td class='mono'>{e(s['path'])}</td><td>{s['kind']}</td><td class='mono'>{s['sha256']}</td>"
-              f"<td class='mono {'ok' if same else 'bad'}'>{e(str(s['sha256_now']))}</td></tr>")
-        a("</table>")
-    if d["placements"]:
-        a("<p>Placements: each refers to the block's first frame (its root on the ground and its heading about +Y, "
-          "0° = +Z). The earliest placed block carries the frames before it rigidly; the join into a later placed "
-          "block absorbs the difference between the placement and where the match pivot would have put it.</p>")
-        a("<table><tr><th>block</th><th>frame</th><th>stated position / facing</th><th>achieved (block's first "
-          "frame)</th><th>residual</th><th>composed frame</th><th>match pivot / offset</th><th>how it is joined</th></tr>")
-        for p in d["placements"]:
-            piv = ("—" if p.get("pivot_position") is None else
-                   f"[{p['pivot_position'][0]:.3f}, {p['pivot_position'][1]:.3f}] / {p['pivot_facing_deg']:.1f}°; "
-                   f"{p['offset_m']:.3f} m, {p['offset_deg']:+.1f}°")
-            bad = p.get("jumps") or p.get("needs_synthesis") and d["retrieved_only"]["set"]
-            a(f"<tr><td>{p['block']}</td><td>{p['frame']}</td>"
-              f"<td>[{p['stated_position'][0]:.3f}, {p['stated_position'][1]:.3f}] / {p['stated_facing_deg']:.1f}°</td>"
-              f"<td>[{p['achieved_position'][0]:.4f}, {p['achieved_position'][1]:.4f}] / {p['achieved_facing_deg']:.2f}°</td>"
-              f"<td>{p['distance_m'] * 1000:.3f} mm, {p['facing_error_deg']:.3f}°</td>"
-              f"<td>{p['frame_kind']}: [{p['composed_position'][0]:.3f}, {p['composed_position'][1]:.3f}] / "
-              f"{p['composed_facing_deg']:.1f}°</td><td>{e(piv)}</td>"
-              f"<td class='{'bad' if bad else ''}'>{e(p['description'])}</td></tr>")
-        a("</table>")
-
-    a("<h2>2. Identity of the inputs</h2><table>")
-    rows = [("input", f"{d['input']['path']} ({d['input']['kind']})"), ("input sha256", d["input"]["sha256"]),
-            ("software", f"{d['software']['name']} {d['software']['version']} — "
-                         + ", ".join(f"{k} {v}" for k, v in d["software"].get("python_packages", {}).items())),
-            ("database", d["database"]["path"]), ("database content sha256", d["database"]["sha256"]),
-            ("settings", json.dumps({k: v for k, v in d["settings"].items() if k not in ("scene",)}, default=str))]
-    for k, v in rows:
-        a(f"<tr><th>{e(k)}</th><td class='mono'>{e(str(v))}</td></tr>")
-    a("</table>")
-    if d["settings"].get("database_warning"):
-        a(f"<p class='bad'>{e(d['settings']['database_warning'])}</p>")
-
-    a("<h2>3. Rebuilding the export</h2>")
-    ex = d["export"]
-    if ex.get("command"):
-        a(f"<p>The BVH this report was made with has sha256 <code>{ex['bvh_sha256']}</code> ({ex['bvh_bytes']} bytes). "
-          "Rebuilding it from the input gives a byte-identical file; to check, run:</p>")
-        a(f"<pre>{e(ex['command'])}\nsha256sum rebuilt.bvh    # must print {ex['bvh_sha256']}</pre>")
-    else:
-        a(f"<p class='bad'>No export: {e(ex.get('refused', ''))}</p>")
-
-    a("<h2>4. Sources</h2><table><tr><th>key</th><th>file (as imported)</th><th>take</th><th>clip</th>"
-      "<th>fps</th><th>sha256 (database sources table)</th><th>skeleton file</th></tr>")
-    for k, s in d["sources"].items():
-        sk = s.get("skeleton_file")
-        a(f"<tr><td>{e(k)}</td><td class='mono'>{e(str(s.get('path')))}</td><td>{e(str(s.get('take', '')))}</td>"
-          f"<td>{s.get('clip_id')}</td><td>{s.get('fps', '')}</td><td class='mono'>{e(str(s.get('sha256')))}</td>"
-          f"<td class='mono'>{e(sk['path'] + ' ' + str(sk['sha256'])) if sk else ''}</td></tr>")
-    a("</table>")
-
-    a("<h2>5. Blocks and the queries that led to them</h2>")
-    a(f"<p>{e(d['queries_note'])}.</p><table><tr><th>block</th><th>source window</th><th>timeline</th>"
-      "<th>composed frames</th><th>speed / yaw</th><th>best match</th><th>all matches in the window</th></tr>")
-    for b in d["blocks"]:
-        best = b["best_match"]
-        bm = "—" if best is None else (f"S = {best['score']:.4f}: query {best['query']} (sketches {best['sketches']}), "
-                                       f"rank {best['rank']}, frame {best['frame']}, camera {best['camera']}, swap {best['swap']}")
-        allm = "; ".join(f"q{h['query']}#{h['rank']} f{h['frame']} S={h['score']:.3f}" for h in b["matches"]) or "—"
-        a(f"<tr><td>{b['index']}</td><td>{e(str(b['source']))} (clip {b['clip_id']}) frames {b['from_frame']}–{b['to_frame']}</td>"
-          f"<td>{b['start']:.4f}–{b['end']:.4f} s</td><td>{b['composed_frames'][0]}–{b['composed_frames'][1]}</td>"
-          f"<td>{b['speed']:.4f}× / {b['yaw_deg']:g}°</td><td>{e(bm)}</td><td>{e(allm)}</td></tr>")
-    a("</table>")
-    if report.sketches:
-        a("<div class='frames'>")
-        for i, s in enumerate(report.sketches):
-            a(f"<figure>{_sketch_svg(s)}<figcaption>sketch {i}</figcaption></figure>")
-        a("</div>")
-    if "scores" in report.images:
-        a(_img(report.images["scores"], "match scores per block"))
-
-    a("<h2>6. Joins and synthesised frames</h2><table><tr><th>join</th><th>blocks</th><th>kind</th>"
-      "<th>composed frames</th><th>method (ease curve, interpolation)</th><th>foot sliding m/s (plain → locked)</th></tr>")
-    for j in d["joins"]:
-        fs = j.get("foot_sliding_m_per_s")
-        fs_t = "" if not fs else f"{fs['plain']} → {fs['locked']}"
-        fr = f"{j['frames'][0]}–{j['frames'][1]}" if j["n_frames"] else "none"
-        method = j["method"] + (f"; placement: {j['placement']['description']}" if j.get("placement") else "")
-        a(f"<tr><td>{j['index']}</td><td>{j['a']} → {j['b']}</td><td>{j['kind']}</td><td>{fr}</td>"
-          f"<td>{e(method)}</td><td>{e(fs_t)}</td></tr>")
-    a("</table>")
-    a(f"<p>Resampled blocks: {e(d['resampling'])}.</p>")
-    ro = d["retrieved_only"]
-    if ro["set"]:
-        if ro["needs_synthesis"]:
-            a("<p class='bad'>Retrieved-only mode is set, and these joins or blocks would need synthesised frames "
-              "(the composition below shows them only to locate the problem; no export is made):</p><ul>")
-            for v in ro["needs_synthesis"]:
-                if v["what"] == "placement":
-                    a(f"<li>placement: {e(v['description'])} (the animation jumps at composed frame {v['frames'][0]})</li>")
-                    continue
-                a(f"<li>{e(v['kind'])}: {e(v['description'])}; composed frames {v['frames'][0]}–{v['frames'][1]} "
-                  f"({v['n_frames']} frames)</li>")
-            a("</ul>")
-        else:
-            a("<p class='ok'>Retrieved-only mode: every frame is a source frame (no synthesis).</p>")
-    elif ro["needs_synthesis"]:
-        a(f"<p>Retrieved-only mode is off; {len(ro['needs_synthesis'])} joins or blocks are synthesised (listed above).</p>")
-
-    a("<h2>7. Provenance of every frame</h2><table><tr><th>composed frames</th><th>kind</th><th>from</th></tr>")
-    for r in d["ranges"]:
-        fr = f"{r['from']}–{r['to']}" if r["to"] > r["from"] else f"{r['from']}"
-        if r["kind"] == "retrieved":
-            src = d["sources"][r["source"]]
-            what = (f"{r['source']} = {src.get('path')} (take {src.get('take', '?')}), source frames "
-                    f"{r['source_from']}–{r['source_to']} (block {r['block']})")
-        else:
-            what = f"first: {_inputs_text(r['inputs_first'])}"
-            if r["to"] > r["from"]:
-                what += f"; last: {_inputs_text(r['inputs_last'])}"
-        a(f"<tr class='kind-{r['kind']}'><td>{fr}</td><td>{r['kind']}</td><td>{e(what)}</td></tr>")
-    a("</table>")
-    a(f"<details{' open' if expand else ''}><summary>Full per-frame table ({d['frames']} rows; also in the JSON report)</summary>"
-      "<table><tr><th>i</th><th>time (s)</th><th>kind</th><th>source / inputs (source, frame, weight)</th></tr>")
-    for p in d["per_frame"]:
-        t = p["i"] / d["fps"]
-        what = f"{p['source']} frame {p['frame']}" if p["kind"] == "retrieved" else _inputs_text(p["inputs"])
-        a(f"<tr class='kind-{p['kind']}'><td>{p['i']}</td><td>{t:.4f}</td><td>{p['kind']}</td><td>{e(what)}</td></tr>")
-    a("</table></details>")
-
-    a("<h2>8. Motion and measurements</h2>")
-    if "speeds" in report.images:
-        a(_img(report.images["speeds"], "joint speeds"))
-    st = d["settings"]
-    a(f"<p>Stature of the exported character: {st['stature_m']:.6f} m ({e(st['stature_definition'])})"
-      + (f"; calibrated to {e(json.dumps(st['calibration']))}" if st.get("calibration") else "; not calibrated")
-      + f". Units of the export: {e(st['units'])}.</p>")
-    if d["measurements"]:
-        a("<table><tr><th>label</th><th>frame</th><th>time (s)</th><th>what</th><th>distance (m)</th></tr>")
-        for m in d["measurements"]:
-            what = f"{m['a']} – {m['b']}" if m["kind"] == "joint_joint" else f"{m['a']} above the ground (y = {m['ground_y']:g})"
-            a(f"<tr><td>{e(m['label'])}</td><td>{m['frame']}</td><td>{m['time_s']:.4f}</td><td>{e(what)}</td>"
-              f"<td>{m['distance_m']:.4f}</td></tr>")
-        a("</table>")
-    else:
-        a("<p>No measurements recorded.</p>")
-
-    a("<h2>9. Audit log</h2>")
-    au = d["audit"]
-    if au["path"] is None:
-        a(f"<p>{e(au['reason'])}.</p>")
-    elif not au["exists"]:
-        a(f"<p class='bad'>No audit log at <code>{e(au['path'])}</code>.</p>")
-    else:
-        status = (f"<span class='ok'>verified</span>: {au['n_entries']} entries, hash chain intact, head <code>{au['head']}</code>"
-                  if au["ok"] else f"<span class='bad'>FAILED</span> at entry {au['first_bad_index']}: {e(au['reason'])}")
-        a(f"<p><code>{e(au['path'])}</code>: {status}"
-          + ("" if au.get("anchor") else " (no anchor recorded in the project: removal of the last entries would not be "
-                                          "detected)") + "</p>")
-        a(f"<details{' open' if expand else ''}><summary>entries</summary><table><tr><th>n</th><th>time (UTC)</th><th>action</th><th>parameters</th>"
-          "<th>hash</th></tr>")
-        for en in au["entries"]:
-            a(f"<tr><td>{e(str(en.get('n')))}</td><td>{e(str(en.get('time')))}</td><td>{e(str(en.get('action')))}</td>"
-              f"<td class='mono'>{e(json.dumps(en.get('params'), ensure_ascii=False)[:400])}</td>"
-              f"<td class='mono'>{e(str(en.get('hash'))[:16])}…</td></tr>")
-        a("</table></details>")
-    a("</body></html>")
-    return "\n".join(out)
-
-
 # ----------------------------------------------------------------------------- output files
 
 
-def find_browser() -> str | None:
-    """A headless-capable Chromium-family browser: ``$SKETCHANIM_BROWSER``, else the first of
-    chromium, chromium-browser, google-chrome(-stable), microsoft-edge, msedge on the PATH."""
-    env = os.environ.get("SKETCHANIM_BROWSER")
-    if env:
-        return env if (shutil.which(env) or Path(env).is_file()) else None
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "microsoft-edge", "msedge"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
+def _same_file(a: Path, b: Path) -> bool:
+    """``a`` and ``b`` name one file (resolved paths, or the same inode: hard links)."""
+    try:
+        if a.resolve() == b.resolve():
+            return True
+    except (OSError, RuntimeError):
+        pass
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
-def _run_browser(browser: str | None, args: list[str], target: Path, what: str) -> Path:
-    b = browser or find_browser()
-    if b is None:
-        raise NoBrowserError(f"{target}: no headless browser found to make the {what} (install Chromium, e.g. "
-                             "'apt-get install chromium', or set SKETCHANIM_BROWSER); the HTML report is the "
-                             "complete report")
-    with tempfile.TemporaryDirectory(prefix="sketchanim-browser-") as profile:
-        cmd = [b, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", f"--user-data-dir={profile}",
-               *args]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise ReportError(f"{target}: {b} failed ({exc})") from None
-    if not target.is_file() or target.stat().st_size == 0:
-        tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-3:]
-        raise ReportError(f"{target}: {b} wrote no {what} (exit {proc.returncode}: {' / '.join(tail)})")
-    return target
-
-
-def html_to_pdf(html_path, pdf_path, browser: str | None = None) -> Path:
-    """Print an HTML file to PDF with a headless browser (:func:`find_browser`)."""
-    target = Path(pdf_path).resolve()
-    target.unlink(missing_ok=True)
-    return _run_browser(browser, ["--no-pdf-header-footer", f"--print-to-pdf={target}",
-                                  Path(html_path).resolve().as_uri()], target, "PDF")
-
-
-def html_to_png(html_path, png_path, browser: str | None = None, window_size=(1200, 2000)) -> Path:
-    """A screenshot of an HTML file by a headless browser (what a reader sees first)."""
-    target = Path(png_path).resolve()
-    target.unlink(missing_ok=True)
-    return _run_browser(browser, [f"--screenshot={target}", f"--window-size={window_size[0]},{window_size[1]}",
-                                  Path(html_path).resolve().as_uri()], target, "screenshot")
+def refuse_inputs(out, protected) -> None:
+    """Raise :class:`ReportError` when ``out`` is one of the ``protected`` paths (a report's inputs)."""
+    o = Path(out)
+    for p in protected:
+        if _same_file(o, Path(p)):
+            raise ReportError(f"{o}: is one of the report's inputs ({p}); it is not overwritten: choose another --out")
 
 
 def write_report(report: Report, out, *, pdf: bool = False, browser: str | None = None) -> Path:
     """Write ``report`` to ``out``: ``.json`` (the provenance document), ``.html``, or ``.pdf``
-    (``pdf=True`` or the suffix; the HTML is printed by a headless browser). Atomic for JSON/HTML.
+    (``pdf=True`` or the suffix; the HTML page printed by a headless browser, JavaScript off).
+    Every file is written atomically (a temporary file in its folder, fsync, rename): a failed
+    write or print leaves an older file there as it was.
 
     Raises
     ------
     ReportError
-        Unknown suffix; :class:`NoBrowserError` for a PDF without a browser.
+        Unknown suffix; an output that is one of the report's inputs (the input file, the
+        database, the audit log, a source or scene file); :class:`NoBrowserError` for a PDF
+        without a browser; a print that wrote no PDF.
     """
     from .atomic import atomic_write_text
 
     p = Path(out)
     suffix = p.suffix.lower()
+    if suffix not in (".json", ".html", ".htm", ".pdf"):
+        raise ReportError(f"{p}: unknown report format {suffix or '(no suffix)'} (use .html, .json or .pdf)")
+    targets = [p] + ([p.with_suffix(".pdf")] if pdf and suffix in (".html", ".htm") else [])
+    protected = report.verification.protected_paths() if report.verification is not None else ()
+    if report.document.get("input", {}).get("path"):
+        protected = (*protected, Path(report.document["input"]["path"]))
+    for t in targets:
+        refuse_inputs(t, protected)
     if suffix == ".json":
         text = json.dumps(report.document, indent=1, ensure_ascii=False, allow_nan=False, default=json_default) + "\n"
         return atomic_write_text(p, text)
-    if suffix not in (".html", ".htm", ".pdf"):
-        raise ReportError(f"{p}: unknown report format {suffix or '(no suffix)'} (use .html, .json or .pdf)")
-    page = render_html(report)
     if suffix == ".pdf" or pdf:
         printed = render_html(report, expand=True)
-        pdf_path = p if suffix == ".pdf" else p.with_suffix(".pdf")
+        pdf_path = targets[-1]
         if suffix != ".pdf":
-            atomic_write_text(p, page)
+            atomic_write_text(p, render_html(report))
         with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
             h = Path(tmp) / "report.html"
             h.write_text(printed, encoding="utf-8")
             html_to_pdf(h, pdf_path, browser)
         return pdf_path
-    return atomic_write_text(p, page)
-
-
+    return atomic_write_text(p, render_html(report))

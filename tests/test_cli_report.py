@@ -1,5 +1,6 @@
 """``sketchanim report``: JSON and HTML out, the byte-identical rebuild its report states, a
-calibrated export's exact scale, the audit log's verification, PDF without a browser."""
+calibrated export's exact scale, the signed audit log's verification (exit 3 when it fails, an
+entry appended only with --log), PDF without a browser, an output that is one of the inputs."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pytest
 import _forensic as F
 from sketchanim.cli import main
 from sketchanim.core.snapshots import stature
-from sketchanim.storage.audit import AuditLog, audit_path, canonical_json, read_entries
+from sketchanim.storage.audit import AuditLog, audit_path, canonical_json, key_fingerprint, read_entries
 from sketchanim.storage.bvh import read_bvh
 
 
@@ -26,13 +27,25 @@ def _sha(p: Path) -> str:
     return hashlib.sha256(Path(p).read_bytes()).hexdigest()
 
 
+def signed_project(folder: Path, db, clips, **kw) -> Path:
+    """:func:`_forensic.make_project`, saved again with its signed audit log (``project.save``)."""
+    from sketchanim.storage.audit import save_project_logged
+    from sketchanim.storage.project import load_project
+
+    path = F.make_project(folder, db, clips, **kw)
+    save_project_logged(path, load_project(path))
+    return path
+
+
 def test_json_report_and_byte_identical_rebuild(lib, tmp_path, monkeypatch, capsys):
     db, clips = lib
-    proj = F.make_project(tmp_path, db, clips)
+    proj = signed_project(tmp_path, db, clips)
     out = tmp_path / "prov.json"
     assert main(["report", str(proj), "--out", str(out)]) == 0
     assert "564 frames" in capsys.readouterr().out
     doc = json.loads(out.read_text())
+    assert doc["verification"]["ok"] is True and doc["verification"]["problems"] == []
+    assert all(s["verified"] and s["sha256_now"] == s["sha256"] for s in doc["sources"].values())
     assert doc["format"] == "sketchanim.provenance/1" and len(doc["per_frame"]) == doc["frames"] == 564
     ex = doc["export"]
     # Exporting twice from the project file gives identical bytes, equal to the report's sha256.
@@ -57,7 +70,7 @@ def test_json_report_and_byte_identical_rebuild(lib, tmp_path, monkeypatch, caps
 
 def test_calibration_sets_the_exported_stature_exactly(lib, tmp_path):
     db, clips = lib
-    proj = F.make_project(tmp_path, db, clips, settings={"calibration": {"height_m": 1.80}})
+    proj = signed_project(tmp_path, db, clips, settings={"calibration": {"height_m": 1.80}})
     out = tmp_path / "prov.json"
     assert main(["report", str(proj), "--units", "cm", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
@@ -85,19 +98,24 @@ def test_calibration_sets_the_exported_stature_exactly(lib, tmp_path):
 
 def test_audit_log_is_verified_and_tampering_shown(lib, tmp_path, capsys):
     db, clips = lib
-    proj = F.make_project(tmp_path, db, clips)
+    proj = signed_project(tmp_path, db, clips)
     log = AuditLog.open(audit_path(proj))
-    log.append("project.create", {"path": str(proj)})
     log.append("timeline.add", {"args": [{"clip_id": 1}], "kwargs": {}})
     log.append("timeline.move", {"args": [1, 1.2], "kwargs": {}})
     html = tmp_path / "r.html"
+    n0 = len(read_entries(audit_path(proj)))
+    # Signed entries after the signed save of the file on disk: everything verifies.
     assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 0
     page = html.read_text(encoding="utf-8")
     assert "<span class='ok'>verified</span>: 3 entries" in page and "timeline.move" in page
+    assert "audit log verified" in page and key_fingerprint() in page  # who signed it
+    assert len(read_entries(audit_path(proj))) == n0  # without --log nothing is appended
+    assert main(["report", str(proj), "--out", str(html), "--no-render", "--log"]) == 0
     entries = read_entries(audit_path(proj))
-    assert [e["action"] for e in entries][-1] == "report"  # the report is logged...
+    assert len(entries) == n0 + 1 and entries[-1]["action"] == "report"  # logged when asked...
     assert entries[-1]["params"]["sha256"] == _sha(html)  # ...with the file it wrote
-    # Change one entry's parameters: the report shows where the chain breaks, the CLI warns.
+    assert entries[-1]["params"]["verification_ok"] is True
+    # Change one entry's parameters: the report shows where it fails, and exits 3.
     lines = audit_path(proj).read_text().splitlines()
     e = json.loads(lines[2])
     e["params"]["args"][1] = 9.9
@@ -105,32 +123,68 @@ def test_audit_log_is_verified_and_tampering_shown(lib, tmp_path, capsys):
     audit_path(proj).write_text("\n".join(lines) + "\n")
     out = tmp_path / "r.json"
     capsys.readouterr()
-    assert main(["report", str(proj), "--out", str(out)]) == 0
-    au = json.loads(out.read_text())["audit"]
-    assert au["ok"] is False and au["first_bad_index"] == 2 and "edited" in au["reason"]
-    assert "audit log" in capsys.readouterr().err
-    assert len(read_entries(audit_path(proj))) == 4  # nothing appended to a broken log
-    assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 0
-    assert "<span class='bad'>FAILED</span> at entry 2" in html.read_text(encoding="utf-8")
+    assert main(["report", str(proj), "--out", str(out), "--log"]) == 3
+    doc = json.loads(out.read_text())
+    au = doc["audit"]
+    assert au["ok"] is False and au["status"] == "failed" and au["first_bad_index"] == 2
+    assert doc["verification"]["ok"] is False
+    assert any("audit log" in p and "entry 2" in p for p in doc["verification"]["problems"])
+    err = capsys.readouterr().err
+    assert "verification FAILED" in err and "nothing appended" in err and "Traceback" not in err
+    assert len(read_entries(audit_path(proj))) == n0 + 1  # nothing appended to a broken log
+    assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 3
+    page = html.read_text(encoding="utf-8")
+    assert "<span class='bad'>FAILED</span> at entry 2" in page
+    assert "audit log verified" not in page and "<span class='ok'>verified</span>" not in page
+    assert page.index("VERIFICATION FAILED") < page.index("<h1>")  # the banner comes first
 
+
+def test_unsigned_or_absent_log_is_not_verified(lib, tmp_path, capsys):
+    db, clips = lib
+    proj = F.make_project(tmp_path, db, clips)
+    html = tmp_path / "r.html"
+    assert main(["report", str(proj), "--out", str(html), "--no-render", "--log"]) == 3
+    assert not audit_path(proj).exists()  # --log does not create a log for a project without one
+    page = html.read_text(encoding="utf-8")
+    assert "ABSENT" in page and "audit log verified" not in page
+    # A legacy log: hash-chained but unsigned.
+    legacy = []
+    prev = "0" * 64
+    for n, action in enumerate(["project.create", "timeline.add"]):
+        entry = {"n": n, "time": f"2026-01-01T00:00:0{n}.000000Z", "action": action, "params": {}, "prev": prev}
+        entry["hash"] = hashlib.sha256(canonical_json(entry).encode()).hexdigest()
+        prev = entry["hash"]
+        legacy.append(canonical_json(entry))
+    audit_path(proj).write_text("\n".join(legacy) + "\n")
+    out = tmp_path / "r.json"
+    capsys.readouterr()
+    assert main(["report", str(proj), "--out", str(out)]) == 3
+    doc = json.loads(out.read_text())
+    assert doc["audit"]["status"] == "unsigned" and doc["audit"]["ok"] is False
+    assert any("unsigned" in p for p in doc["verification"]["problems"])
+    assert "audit log UNSIGNED" in capsys.readouterr().out
+    assert main(["report", str(proj), "--out", str(html), "--no-render"]) == 3
+    page = html.read_text(encoding="utf-8")
+    assert "UNSIGNED" in page and "audit log verified" not in page
 
 
 def test_truncated_log_is_caught_by_the_projects_anchor(lib, tmp_path):
-    from sketchanim.storage.audit import with_audit_anchor
-    from sketchanim.storage.project import load_project, save_project
+    from sketchanim.storage.audit import save_project_logged
+    from sketchanim.storage.project import load_project
 
     db, clips = lib
-    proj = F.make_project(tmp_path, db, clips)
+    proj = signed_project(tmp_path, db, clips)
     log = AuditLog.open(audit_path(proj))
     for k in range(3):
         log.append("timeline.move", {"args": [0, k], "kwargs": {}})
-    save_project(proj, with_audit_anchor(load_project(proj), log))
+    save_project_logged(proj, load_project(proj), log)
     lines = audit_path(proj).read_text().splitlines()
-    audit_path(proj).write_text("\n".join(lines[:-1]) + "\n")
+    audit_path(proj).write_text("\n".join(lines[:-2]) + "\n")  # the last move and the save removed
     out = tmp_path / "r.json"
-    assert main(["report", str(proj), "--out", str(out)]) == 0
+    assert main(["report", str(proj), "--out", str(out)]) == 3
     au = json.loads(out.read_text())["audit"]
-    assert au["ok"] is False and au["first_bad_index"] == 2 and "removed from the end" in au["reason"]
+    assert au["ok"] is False and au["status"] == "failed"
+    assert any("removed from the end" in p for p in au["problems"])
 
 
 def test_errors(lib, tmp_path, monkeypatch, capsys):
@@ -149,3 +203,38 @@ def test_errors(lib, tmp_path, monkeypatch, capsys):
     bad.write_text('{"format": "sketchanim.sequence/1", "blocks": [{"clip_id": 999, "from_frame": 0, "to_frame": 5, "start": 0}]}')
     assert main(["report", str(bad), "--db", str(db), "--out", str(tmp_path / "r.json")]) == 1
     assert "no clip 999" in capsys.readouterr().err
+
+
+def test_an_output_that_is_an_input_is_refused(lib, tmp_path, capsys):
+    db, clips = lib
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(F.sequence_doc(clips)))
+    before = seq.read_bytes()
+    db_before = _sha(db)
+    assert main(["report", str(seq), "--db", str(db), "--out", str(seq)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is one of the report's inputs" in err and "Traceback" not in err
+    assert seq.read_bytes() == before
+    # The same file by another name: a symbolic link and a hard link to the input.
+    (tmp_path / "link.json").symlink_to(seq)
+    __import__("os").link(seq, tmp_path / "hard.json")
+    for other in ("link.json", "hard.json"):
+        assert main(["report", str(seq), "--db", str(db), "--out", str(tmp_path / other)]) == 1
+        assert "is one of the report's inputs" in capsys.readouterr().err
+    assert seq.read_bytes() == before
+    # An --out that is a link to the database, the audit log, the project or a source file.
+    proj = signed_project(tmp_path, db, clips)
+    source = Path(clips["16_15.bvh"].source)
+    for k, target in enumerate((db, audit_path(proj), proj, source)):
+        keep = _sha(target)
+        evil = tmp_path / f"evil{k}.html"
+        evil.symlink_to(target)
+        assert main(["report", str(proj), "--out", str(evil), "--no-render"]) == 1
+        assert "is one of the report's inputs" in capsys.readouterr().err
+        assert _sha(target) == keep and evil.is_symlink()
+    # --pdf writes FILE.pdf beside FILE.html: that path is checked too.
+    (tmp_path / "seq.pdf").symlink_to(seq)
+    assert main(["report", str(seq), "--db", str(db), "--out", str(tmp_path / "seq.html"), "--pdf"]) == 1
+    assert "is one of the report's inputs" in capsys.readouterr().err
+    assert seq.read_bytes() == before and not (tmp_path / "seq.html").exists()
+    assert _sha(db) == db_before

@@ -97,14 +97,29 @@ def test_synthesised_weights_sum_to_one_and_follow_the_ease_curve(report):
 def test_sources_are_the_imported_files(report, mocap):
     d = report.document
     for s in d["sources"].values():
-        # The sha256 recorded at import is the file's (as MANIFEST.tsv lists it).
+        # The sha256 recorded at import is the file's (as MANIFEST.tsv lists it), re-hashed now.
         assert s["sha256"] == hashlib.sha256(Path(s["path"]).read_bytes()).hexdigest()
+        assert s["sha256_now"] == s["sha256"] and s["verified"] is True and s["motion_verified"] is True
         assert s["take"] and s["fps"] == pytest.approx(FPS, rel=1e-6)
     amc = [s for s in d["sources"].values() if s["path"].endswith(".amc")]
     assert amc and all(s["skeleton_file"]["path"].endswith(".asf") for s in amc)
     assert len(d["database"]["sha256"]) == 64 and Path(d["database"]["path"]).is_file()
     assert d["input"]["kind"] == "project" and len(d["input"]["sha256"]) == 64
     assert d["software"]["name"] == "sketchanim" and d["software"]["version"]
+
+
+def test_the_verification_comes_first(report):
+    d = report.document
+    # The module's project has no audit log: the report says so, first, and nothing else failed.
+    v = d["verification"]
+    assert v["ok"] is False and len(v["problems"]) == 1 and "absent" in v["problems"][0]
+    assert v["database"]["recognised"] and v["database"]["read_only"]
+    assert d["audit"]["status"] == "absent" and d["audit"]["ok"] is False
+    page = render_html(report)
+    assert page.index('<meta http-equiv="Content-Security-Policy"') < page.index("<style>") < page.index("<body>")
+    body = page[page.index("<body>"):]
+    assert body.index("VERIFICATION FAILED: 1 problem.") < body.index("<h1>")
+    assert "<script" not in page.lower() and "audit log verified" not in page and "ABSENT" in page
 
 
 def test_blocks_carry_the_queries_that_chose_them(report):

@@ -1,0 +1,190 @@
+"""The forensic report's HTML page: a Jinja2 template (``templates/report.html.j2``) with autoescape on.
+
+Every value of the report document reaches the page through the template, escaped
+(:func:`_escape`: ``& < > " '`` and ``=``); the template marks no value safe: images are base64
+text in ``data:`` URIs and the sketches' SVG is built in the template from numbers formatted
+here. The page carries no script and a Content-Security-Policy that forbids one
+(``default-src 'none'``, no ``script-src``), allows images only as ``data:`` URIs and the one
+style block only by its sha256: whatever a project field holds, it cannot run, load anything,
+or restyle the verification banner at the top of the page.
+
+Public API::
+
+    render_html(report, *, expand=False) -> str
+    CONTENT_SECURITY_POLICY -> str
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Mapping
+
+import jinja2
+import markupsafe
+
+__all__ = ["render_html", "CONTENT_SECURITY_POLICY", "CSS"]
+
+CSS = """
+body{font-family:DejaVu Sans,Helvetica,Arial,sans-serif;margin:24px;color:#222;max-width:1150px}
+h1{font-size:22px}h2{font-size:17px;border-bottom:1px solid #bbb;padding-bottom:3px;margin-top:28px}
+table{border-collapse:collapse;font-size:12px;margin:6px 0}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left;vertical-align:top}
+th{background:#eee}code,.mono{font-family:DejaVu Sans Mono,monospace;font-size:12px;word-break:break-all}
+.ok{color:#1b5e20;font-weight:bold}.bad{color:#b71c1c;font-weight:bold}
+.banner{padding:10px 16px;margin:0 0 16px 0;border:3px solid;font-size:14px}
+.banner ul{margin:4px 0 0 0}.banner li{word-break:break-all}
+.banner-bad{background:#ffebee;border-color:#b71c1c;color:#7f0000}
+.banner-ok{background:#e8f5e9;border-color:#1b5e20;color:#1b5e20}
+.banner-title{font-size:17px;font-weight:bold;margin:0}
+.warnings{background:#fff8e1;border:1px solid #f9a825;padding:4px 12px;font-size:12px}
+.kind-retrieved{background:#e8f5e9}.kind-blend{background:#fff3e0}.kind-interpolated{background:#ffebee}.kind-resampled{background:#f3e5f5}
+.frames{display:flex;flex-wrap:wrap;gap:8px}.frames figure{margin:0}.frames figcaption{font-size:11px}
+.sketch{border:1px solid #ccc;background:#fff}
+pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;font-size:12px}
+"""
+_STROKE_COLOURS = {"spine": "#333", "head": "#333", "arm": "#1565c0", "leg": "#2e7d32", "motion": "#e65100",
+                   "rotation": "#6a1b9a"}
+
+
+def _escape(value) -> markupsafe.Markup:
+    """HTML escaping of one value, ``=`` included (``&#61;``): a hostile value then holds no
+    ``name=`` either, whatever context it lands in; a browser reads ``&#61;`` back as ``=``.
+    None is shown as a dash."""
+    if isinstance(value, markupsafe.Markup):
+        return value
+    if value is None:
+        return markupsafe.Markup("—")  # a value not known or not recorded
+    return markupsafe.Markup(str(markupsafe.escape(value)).replace("=", "&#61;"))
+
+
+# The style block is allowed by the hash of its exact text as the template writes it (escaped:
+# the CSS holds no character that escaping changes, so the two are the same).
+_CSS_TEXT = str(_escape(CSS))
+if _CSS_TEXT != CSS:  # pragma: no cover - a change to CSS that escaping would alter
+    raise RuntimeError("the report's CSS must not hold characters that HTML escaping changes (&<>\"'=)")
+_CSS_HASH = base64.b64encode(hashlib.sha256(CSS.encode("utf-8")).digest()).decode("ascii")
+CONTENT_SECURITY_POLICY = (f"default-src 'none'; img-src data:; style-src 'sha256-{_CSS_HASH}'; "
+                           "base-uri 'none'; form-action 'none'")
+
+
+def _fmt(value, spec: str) -> str:
+    """``format(value, spec)`` for numbers; anything else (None, text) as ``str``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return "—" if value is None else str(value)
+    return format(value, spec)
+
+
+def _json(value) -> str:
+    # Plain text: the template escapes it like any other value.
+    return json.dumps(value, ensure_ascii=False, default=str)
+
+
+_ENV = jinja2.Environment(
+    loader=jinja2.FileSystemLoader(str(Path(__file__).resolve().parent / "templates")),
+    autoescape=True,
+    undefined=jinja2.StrictUndefined,
+    trim_blocks=True,
+    lstrip_blocks=True,
+    keep_trailing_newline=True,
+    # Every {{ value }} goes through _escape (a Markup result is not escaped again by autoescape).
+    finalize=_escape,
+)
+_ENV.filters["fmt"] = _fmt
+_ENV.filters["json"] = _json
+
+
+def _number(v) -> float | None:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _sketch(sketch: Mapping, width: int = 160) -> dict:
+    """A sketch as numbers for the template's SVG: ``width``, ``height``, ``cw``, ``ch`` and per
+    stroke a colour (by role, from a fixed table) and its points formatted here from floats."""
+    canvas = sketch.get("canvas") if isinstance(sketch.get("canvas"), (list, tuple)) else None
+    cw = _number(canvas[0]) if canvas and len(canvas) >= 2 else None
+    ch = _number(canvas[1]) if canvas and len(canvas) >= 2 else None
+    cw = cw if cw and cw > 0 else 1200.0
+    ch = ch if ch and ch > 0 else 900.0
+    strokes = []
+    for s in sketch.get("strokes") or []:
+        if not isinstance(s, Mapping):
+            continue
+        pts = []
+        for p in s.get("points") or []:
+            if isinstance(p, (list, tuple)) and len(p) >= 2:
+                x, y = _number(p[0]), _number(p[1])
+                if x is not None and y is not None:
+                    pts.append(f"{x:.1f},{y:.1f}")
+        role = s.get("role")
+        colour = _STROKE_COLOURS.get(role, "#000") if isinstance(role, str) else "#000"
+        strokes.append({"colour": colour, "points": " ".join(pts)})
+    return {"width": int(width), "height": int(width * ch / cw), "cw": f"{cw:g}", "ch": f"{ch:g}", "strokes": strokes}
+
+
+def _inputs_text(inputs) -> str:
+    return "; ".join(f"{s} frame {f} × {w:.4f}" for s, f, w in inputs)
+
+
+def _ranges(d: dict) -> list[dict]:
+    out = []
+    for r in d["ranges"]:
+        frames = f"{r['from']}–{r['to']}" if r["to"] > r["from"] else f"{r['from']}"
+        if r["kind"] == "retrieved":
+            src = d["sources"].get(r["source"], {})
+            what = (f"{r['source']} = {src.get('path')} (take {src.get('take', '?')}), source frames "
+                    f"{r['source_from']}–{r['source_to']} (block {r['block']})")
+        else:
+            what = f"first: {_inputs_text(r['inputs_first'])}"
+            if r["to"] > r["from"]:
+                what += f"; last: {_inputs_text(r['inputs_last'])}"
+        out.append({"kind": r["kind"], "frames": frames, "what": what})
+    return out
+
+
+def _per_frame(d: dict) -> list[dict]:
+    fps = d["fps"]
+    return [{"i": p["i"], "time": p["i"] / fps, "kind": p["kind"],
+             "what": f"{p['source']} frame {p['frame']}" if p["kind"] == "retrieved" else _inputs_text(p["inputs"])}
+            for p in d["per_frame"]]
+
+
+def _signers(audit: Mapping) -> str:
+    signers = [str(s) for s in audit.get("signers") or []]
+    return ", ".join(f"key {s}" for s in signers) if signers else "no key"
+
+
+def render_html(report, *, expand: bool = False) -> str:
+    """One self-contained HTML page of ``report`` (a :class:`sketchanim.storage.report.Report`):
+    the verification banner first, then the report's sections; images as data URIs.
+
+    ``expand`` opens the collapsible sections (the full per-frame table, the audit entries):
+    what a printed copy (PDF) shows.
+    """
+    d = report.document
+    composed = not d.get("composition_refused")
+    images = {k: base64.b64encode(v).decode("ascii") for k, v in report.images.items()}
+    keyframes = []
+    if composed:
+        kinds = {p["i"]: p["kind"] for p in d["per_frame"]}
+        for key in report.images:
+            if key.startswith("keyframe:"):
+                f = int(key.split(":")[1])
+                keyframes.append({"frame": f, "time": f / d["fps"], "kind": kinds.get(f), "b64": images[key]})
+    settings = d.get("settings") or {}
+    ctx = {
+        "d": d, "composed": composed, "expand": bool(expand), "css": _CSS_TEXT, "csp": CONTENT_SECURITY_POLICY,
+        "name": Path(d["input"]["path"]).name, "images": images, "keyframes": keyframes,
+        "camera": settings.get("camera") or {"azimuth_deg": 35.0, "elevation_deg": 12.0, "distance_m": 5.0},
+        "settings_json": _json({k: v for k, v in settings.items() if k != "scene"}),
+        "sketches": [_sketch(s) for s in report.sketches if isinstance(s, Mapping)] if composed else [],
+        "ranges": _ranges(d) if composed else [], "per_frame": _per_frame(d) if composed else [],
+        "signers": _signers(d["audit"]),
+    }
+    return _ENV.get_template("report.html.j2").render(**ctx)

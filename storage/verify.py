@@ -1,0 +1,416 @@
+"""One verification of everything a forensic report states: ``sketchanim verify`` and ``report`` both run it.
+
+:func:`verify_input` takes a project (``.sketchanim``) or a ``sketchanim.sequence/1`` file and
+checks, without writing anything:
+
+- **the sources**: every source file the composition uses is re-hashed now (``sha256_now``,
+  the file at the absolute path recorded at import; an AMC's ASF skeleton file too). A file
+  missing, unreadable or with another sha256 than the one in the database's ``sources`` table
+  is not verified;
+- **the stored motion**: every clip the input uses must still hold the arrays that were
+  imported (``Database.motion_problem``: the arrays validate and hash to the sha256 recorded at
+  import);
+- **the audit log** of a project (:func:`sketchanim.storage.audit.verify` with the project's
+  anchor and file): anything but ``"verified"`` (``"unsigned"``, ``"failed"``, ``"absent"``) is
+  a problem. A sequence file has no log;
+- **the database**: opened read-only; a file this program did not make (foreign or hostile
+  schema, not SQLite) is refused at opening, and the refusal is a problem;
+- **the scene files** of a project (meshes and images, with the sha256 recorded when they were
+  added) re-hashed now.
+
+The source keys (``"s1"``, ``"s2"``, ...) are those of the provenance document: sources in the
+order of their first block in time (:func:`sketchanim.core.compose.compose`).
+
+Public API (Qt-free)::
+
+    verify_input(input_path, db=None) -> Verification
+    Verification.ok, .problems, .warnings, .sources, .audit, .database, .scene_files, .input
+    Verification.to_dict() -> {"ok": bool, "problems": [str], ...}   # FORMATS.md's "verification"
+    Verification.protected_paths() -> tuple[Path, ...]   # what an output must never overwrite
+    open_database_read_only(path) -> Database
+    source_keys(timeline) -> dict[int | str, str]        # Block.key -> "s1", ...
+    VerifyError(ValueError)                              # unusable input (one line, names the file)
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import os
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+from .filehash import file_sha256
+
+__all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys"]
+
+# Problems listed per audit log at most (a broken log can name one problem per entry).
+_MAX_AUDIT_PROBLEMS = 5
+
+
+class VerifyError(ValueError):
+    """Input that cannot be verified at all (no such file, not a project or sequence, clips the
+    database does not hold); the message is one line naming the file."""
+
+
+@dataclass(frozen=True)
+class Verification:
+    """What :func:`verify_input` found.
+
+    Attributes
+    ----------
+    ok : bool
+        True when every check held (``problems`` is empty).
+    problems : tuple of str
+        One line each, naming the file (or source key and file) and what failed.
+    warnings : tuple of str
+        What a reader should know that does not make a statement of the report false (a
+        database whose content differs from when the project was saved, a torn audit tail
+        recovered, ...).
+    sources : dict str -> dict
+        Per provenance key (``"s1"``, ...): ``path`` (as imported), ``abs_path``, ``clip_id``,
+        ``take``, ``format``, ``sha256`` (recorded at import), ``sha256_now`` (None when missing
+        or unreadable), ``file_verified``, ``motion_verified``, ``motion_problem`` (str or
+        None), ``skeleton_file`` (an AMC's ASF: ``path``, ``abs_path``, ``sha256``,
+        ``sha256_now``, ``verified``; None otherwise) and ``verified`` (the file, its skeleton
+        file and its stored motion all hold).
+    audit : dict or None
+        The audit log's verification (:class:`sketchanim.storage.audit.AuditVerification` as a
+        dict, with ``path`` and ``description``); None for a sequence file.
+    database : dict
+        ``path`` (absolute), ``recognised`` (opened as this program's database), ``problems``
+        (list of str), ``read_only`` (True).
+    scene_files : tuple of dict
+        A project's meshes and images: ``path``, ``kind`` ("mesh"|"image"), ``sha256``,
+        ``sha256_now``, ``verified``.
+    input : dict
+        ``path`` (absolute), ``kind`` ("project"|"sequence"), ``sha256``.
+    checked_at : str
+        When the checks ran (UTC, ISO 8601).
+    """
+
+    ok: bool
+    problems: tuple[str, ...]
+    warnings: tuple[str, ...] = ()
+    sources: Mapping[str, dict] = field(default_factory=dict)
+    audit: dict | None = None
+    database: dict = field(default_factory=dict)
+    scene_files: tuple[dict, ...] = ()
+    input: dict = field(default_factory=dict)
+    checked_at: str = ""
+
+    def to_dict(self) -> dict:
+        """FORMATS.md's ``verification`` object (``ok``, ``problems``) with the other fields
+        beside it (JSON values, deep-copied)."""
+        return {"ok": self.ok, "problems": list(self.problems), "warnings": list(self.warnings),
+                "checked_at": self.checked_at, "input": copy.deepcopy(self.input), "database": copy.deepcopy(self.database),
+                "sources": copy.deepcopy(dict(self.sources)), "audit": copy.deepcopy(self.audit),
+                "scene_files": copy.deepcopy(list(self.scene_files))}
+
+    @property
+    def motion_ok(self) -> bool:
+        """The database was recognised and every clip's stored motion is the imported one."""
+        return bool(self.database.get("recognised")) and all(s.get("motion_verified") for s in self.sources.values())
+
+    def protected_paths(self) -> tuple[Path, ...]:
+        """Every file this verification read: the input, the database (and its WAL files), the
+        audit log, the source and skeleton files, the scene files. A report must not be
+        written over any of them."""
+        out: list[str] = []
+        if self.input.get("path"):
+            out.append(self.input["path"])
+        db = self.database.get("path")
+        if db:
+            out += [db, db + "-wal", db + "-shm", db + "-journal"]
+        if self.audit and self.audit.get("path"):
+            out.append(self.audit["path"])
+        for s in self.sources.values():
+            out += [p for p in (s.get("abs_path"), s.get("path")) if p]
+            sk = s.get("skeleton_file") or {}
+            out += [p for p in (sk.get("abs_path"), sk.get("path")) if p]
+        out += [f["path"] for f in self.scene_files if f.get("path")]
+        seen: list[Path] = []
+        for p in out:
+            q = Path(p)
+            if q not in seen:
+                seen.append(q)
+        return tuple(seen)
+
+
+# ----------------------------------------------------------------------------- pieces
+
+
+def _short(h: str | None) -> str:
+    return "none" if h is None else f"{h[:16]}…"
+
+
+def _hash_now(path: str | None) -> tuple[str | None, str | None]:
+    """``(sha256, None)`` of the file now, or ``(None, why)`` when it cannot be read."""
+    if not path:
+        return None, "no path recorded"
+    p = Path(path)
+    if not p.exists():
+        return None, "missing"
+    if not p.is_file():
+        return None, "not a file"
+    try:
+        return file_sha256(p), None
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+
+
+def open_database_read_only(path):
+    """Open the database at ``path`` read-only, refusing a file this program did not make.
+
+    Raises
+    ------
+    DatabaseError
+        Not this program's database (the message names the file and the objects);
+        ``DatabaseNotFoundError`` when there is no file.
+    """
+    from .db import Database
+
+    return Database.open(path, create=False, read_only=True)
+
+
+def source_keys(timeline) -> dict:
+    """``Block.key -> "s1", ...``: the provenance document's source keys, sources in the order
+    of their first block in time (as :func:`sketchanim.core.compose.compose` names them)."""
+    out: dict = {}
+    lay = timeline.layout()
+    for k in lay.order:
+        b = timeline.blocks[k]
+        if b.key not in out:
+            out[b.key] = f"s{len(out) + 1}"
+    return out
+
+
+def _skeleton_abs(row: Mapping) -> str | None:
+    """The ASF's absolute path: ``asf_path`` as recorded, resolved like the AMC's own path
+    (against the folder the import ran in, which ``abs_path`` minus ``path`` gives)."""
+    asf = row.get("asf_path")
+    if not asf:
+        return None
+    if os.path.isabs(asf):
+        return asf
+    path, absolute = row.get("path") or "", row.get("abs_path") or ""
+    norm = os.path.normpath(path)
+    if absolute and absolute.endswith(norm) and not os.path.isabs(path):
+        return os.path.normpath(os.path.join(absolute[: len(absolute) - len(norm)], asf))
+    if absolute:
+        return os.path.join(os.path.dirname(absolute), os.path.basename(asf))
+    return os.path.abspath(asf)
+
+
+def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
+    rows = {r["id"]: r for r in database.sources()}
+    keys = source_keys(timeline)
+    out: dict[str, dict] = {}
+    for b in timeline.blocks:
+        key = keys[b.key]
+        if key in out:
+            continue
+        info = database.clip(b.clip_id)
+        row = rows.get(info.source_id, {})
+        abs_path = row.get("abs_path") or row.get("path")
+        now, why = _hash_now(abs_path)
+        recorded = row.get("sha256")
+        file_ok = now is not None and now == recorded
+        label = f"{key}: {abs_path}"
+        if why is not None:
+            problems.append(f"{label} {why} (recorded at import with sha256 {_short(recorded)})")
+        elif not file_ok:
+            problems.append(f"{label} changed since import (sha256 {_short(recorded)} at import, now {_short(now)})")
+        skeleton = None
+        if row.get("asf_path"):
+            sk_abs = _skeleton_abs(row)
+            sk_now, sk_why = _hash_now(sk_abs)
+            sk_ok = sk_now is not None and sk_now == row.get("asf_sha256")
+            skeleton = {"path": row["asf_path"], "abs_path": sk_abs, "sha256": row.get("asf_sha256"),
+                        "sha256_now": sk_now, "verified": sk_ok}
+            if sk_why is not None:
+                problems.append(f"{key}: skeleton file {sk_abs} {sk_why} (recorded at import with sha256 "
+                                f"{_short(row.get('asf_sha256'))})")
+            elif not sk_ok:
+                problems.append(f"{key}: skeleton file {sk_abs} changed since import (sha256 "
+                                f"{_short(row.get('asf_sha256'))} at import, now {_short(sk_now)})")
+        try:
+            motion = database.motion_problem(info.id)
+        except Exception as exc:  # noqa: BLE001 - whatever a hostile blob raises is a failed check
+            motion = f"cannot be read ({type(exc).__name__}: {exc})"
+        if motion is not None:
+            # motion_problem's line names the database and the clip itself.
+            problems.append(f"{key}: {motion}" if "stored motion" in motion else
+                            f"{key}: stored motion of clip {info.id} ({info.source}) in {database.path}: {motion}")
+        out[key] = {"path": row.get("path", info.source), "abs_path": abs_path, "clip_id": info.id,
+                    "take": info.name, "format": info.format, "sha256": recorded, "sha256_now": now,
+                    "file_verified": file_ok, "motion_verified": motion is None, "motion_problem": motion,
+                    "skeleton_file": skeleton,
+                    "verified": file_ok and motion is None and (skeleton is None or skeleton["verified"])}
+    return out
+
+
+def _audit_dict(v, path: Path) -> dict:
+    """:class:`~sketchanim.storage.audit.AuditVerification` as JSON values, with ``path`` and
+    ``description`` (its :meth:`describe`)."""
+    out = {k: list(val) if isinstance(val, tuple) else val for k, val in dataclasses.asdict(v).items()}
+    out["path"] = str(path)
+    out["description"] = v.describe()
+    return out
+
+
+def _check_audit(src: Path, project, problems: list[str], warnings: list[str]) -> dict:
+    from . import audit as _audit
+
+    src = src.absolute()
+    path = _audit.audit_path(src)
+    anchor = project.settings.get("audit_anchor")
+    if anchor is not None and not isinstance(anchor, Mapping):
+        problems.append(f"{src}: settings.audit_anchor is not an object (the audit log cannot be checked against it)")
+        anchor = None
+    try:
+        v = _audit.verify(path, anchor=anchor, project_path=src)
+    except Exception as exc:  # noqa: BLE001 - a log that cannot be read is a failed verification
+        problems.append(f"audit log {path}: cannot be verified ({exc})")
+        return {"path": str(path), "ok": False, "status": "failed", "signers": [], "problems": [str(exc)],
+                "warnings": [], "n_entries": 0, "head": None, "description": f"FAILED: {exc}"}
+    d = _audit_dict(v, path)
+    status = d.get("status")
+    if status == "absent":
+        problems.append(f"audit log {path}: absent (the project's actions are not on record)")
+    elif status == "unsigned":
+        problems.append(f"audit log {path}: unsigned (a log without signatures can be rewritten by anyone; "
+                        "it is not verified)")
+    elif status != "verified" or not d.get("ok"):
+        # audit.verify's problems name the log (and the entry) themselves.
+        listed = [str(p) for p in d.get("problems") or []] or [f"{path}: {d.get('description') or 'does not verify'}"]
+        for p in listed[:_MAX_AUDIT_PROBLEMS]:
+            problems.append(f"audit log {p}" if p.startswith(str(path)) else f"audit log {path}: {p}")
+        if len(listed) > _MAX_AUDIT_PROBLEMS:
+            problems.append(f"audit log {path}: {len(listed) - _MAX_AUDIT_PROBLEMS} more problems")
+    elif d.get("project_ok") is False:
+        problems.append(f"audit log {path}: the project file {src} is not the one the last save entry names")
+    for w in (d.get("warnings") or []) if status != "absent" else []:
+        w = str(w)
+        warnings.append(f"audit log {w}" if w.startswith(str(path)) else f"audit log {path}: {w}")
+    return d
+
+
+def _check_scene(src: Path, project, problems: list[str]) -> tuple[dict, ...]:
+    from .scene import Scene, SceneError
+
+    try:
+        scene = Scene.from_dict(project.settings.get("scene"), src.resolve().parent)
+    except SceneError as exc:
+        raise VerifyError(f"{src}: {exc}") from None
+    out = []
+    for kind, items in (("mesh", scene.meshes), ("image", scene.images)):
+        for item in items:
+            now, why = _hash_now(str(item.path))
+            ok = now is not None and now == item.sha256
+            if why is not None:
+                problems.append(f"scene {kind} {item.path} {why} (recorded with sha256 {_short(item.sha256)})")
+            elif not ok:
+                problems.append(f"scene {kind} {item.path} changed since it was added (sha256 "
+                                f"{_short(item.sha256)} then, now {_short(now)})")
+            out.append({"path": str(item.path), "kind": kind, "sha256": item.sha256, "sha256_now": now,
+                        "verified": ok})
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------- the verification
+
+
+def verify_input(input_path, db=None) -> Verification:
+    """Check everything a report of ``input_path`` would state (see the module docstring).
+
+    Parameters
+    ----------
+    input_path : path
+        A ``.sketchanim`` project or a ``sketchanim.sequence/1`` JSON file.
+    db : path, optional
+        The database; default the project's recorded database, else the user's default one.
+
+    Returns
+    -------
+    Verification
+        ``ok`` False with its problems when anything failed; nothing is written anywhere.
+
+    Raises
+    ------
+    VerifyError
+        The input cannot be verified at all: no such file, not a usable project or sequence,
+        no database file, clips the database does not hold (one line naming the file).
+    """
+    from sketchanim.core.timeline import TimelineError
+
+    from .db import DatabaseError, DatabaseNotFoundError, default_path
+    from .project import PROJECT_SUFFIX, ProjectError, load_project
+    from .sequence import SequenceError, load_timeline
+
+    checked_at = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    src = Path(input_path)
+    if not src.is_file():
+        raise VerifyError(f"{src}: no such file")
+    is_project = src.suffix.lower() == PROJECT_SUFFIX
+    project = None
+    if is_project:
+        try:
+            project = load_project(src)
+        except ProjectError as exc:
+            raise VerifyError(str(exc)) from None
+    try:
+        input_sha = file_sha256(src)
+    except OSError as exc:
+        raise VerifyError(f"{src}: cannot be read ({exc.strerror or exc})") from None
+    problems: list[str] = []
+    warnings: list[str] = []
+    db_path = db
+    if db_path is None and project is not None and project.database is not None and project.database.path is not None:
+        db_path = project.database.path
+    db_path = Path(default_path() if db_path is None else db_path)
+    database_info = {"path": str(db_path.resolve()), "recognised": False, "problems": [], "read_only": True}
+    sources: dict[str, dict] = {}
+    try:
+        database = open_database_read_only(db_path)
+    except DatabaseNotFoundError as exc:
+        raise VerifyError(str(exc)) from None
+    except DatabaseError as exc:
+        # Not this program's database: nothing in it is read, and what it would name is unchecked.
+        database_info["problems"].append(str(exc))
+        problems.append(str(exc) if str(db_path) in str(exc) else f"{db_path}: {exc}")
+        database = None
+    if database is not None:
+        with database:
+            database_info["recognised"] = True
+            try:
+                timeline = load_timeline(src, database)
+            except (SequenceError, TimelineError) as exc:
+                raise VerifyError(str(exc) if str(src) in str(exc) else f"{src}: {exc}") from None
+            except DatabaseError as exc:
+                raise VerifyError(str(exc)) from None
+            try:
+                sources = _check_sources(database, timeline, problems)
+            except DatabaseError as exc:
+                database_info["problems"].append(str(exc))
+                problems.append(str(exc))
+            if project is not None and project.database is not None:
+                try:
+                    mismatch = project.database.mismatch(database)
+                except DatabaseError as exc:
+                    mismatch = str(exc)
+                if mismatch:
+                    warnings.append(mismatch)
+    audit = None
+    scene_files: tuple[dict, ...] = ()
+    if project is not None:
+        audit = _check_audit(src, project, problems, warnings)
+        scene_files = _check_scene(src, project, problems)
+    return Verification(
+        ok=not problems, problems=tuple(problems), warnings=tuple(warnings), sources=sources, audit=audit,
+        database=database_info, scene_files=scene_files,
+        input={"path": str(src.resolve()), "kind": "project" if is_project else "sequence", "sha256": input_sha},
+        checked_at=checked_at,
+    )
