@@ -76,6 +76,16 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:
+        # A database refused while being read (a hostile row or blob, stored motion that is not
+        # what was imported): its message names the file, table and clip. Imported here so that
+        # --help does not load the storage layer.
+        from sketchanim.storage.db import DatabaseError
+
+        if not isinstance(exc, DatabaseError):
+            raise
+        print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

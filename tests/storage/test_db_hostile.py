@@ -383,10 +383,6 @@ POSE = {"format": "sketchanim.pose2d/1", "joints": {
     "r_hand": [320, 270], "l_hip": [420, 305], "l_knee": [430, 380], "l_foot": [435, 460],
     "r_hip": [380, 305], "r_knee": [370, 380], "r_foot": [365, 460]}}
 
-# sketchanim/cli.py (or each command) must turn a DatabaseError raised while reading into its
-# one-line message: query and export catch only the errors of their own inputs today.
-NEEDS_CLI_CATCH = pytest.mark.xfail(strict=True, reason="query/export let a DatabaseError raised on reading propagate")
-
 TAMPERED = {
     "trigger": (["CREATE TRIGGER t AFTER INSERT ON sources BEGIN DELETE FROM clips; END"], "trigger 't' on sources"),
     "view for clips": (["DROP TABLE clips", "CREATE VIEW clips AS SELECT * FROM sources"], "view 'clips'"),
@@ -409,8 +405,7 @@ def _cases():
     for what in sorted(TAMPERED):
         for cmd in sorted(COMMANDS):
             if what in REFUSED_AT_OPEN or what in READS[cmd]:
-                marks = [NEEDS_CLI_CATCH] if cmd != "info" and what not in REFUSED_AT_OPEN else []
-                yield pytest.param(what, cmd, marks=marks, id=f"{cmd}-{what.replace(' ', '_')}")
+                yield pytest.param(what, cmd, id=f"{cmd}-{what.replace(' ', '_')}")
 
 
 @pytest.mark.parametrize("what, cmd", list(_cases()))
