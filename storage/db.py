@@ -170,6 +170,23 @@ def prepared_motion_digest(arrays: dict) -> str:
     return motion_digest((name, *arrays[name]) for name in sorted(arrays))
 
 
+def motion_arrays(clip: CanonicalClip) -> dict[str, tuple[str, str, bytes]]:
+    """The ``clip_arrays`` rows an import stores for ``clip``: ``name -> (dtype, shape JSON, bytes)``
+    (``positions``; ``rotations``, ``root`` and ``offsets`` when it has a canonical motion)."""
+    arrays = {"positions": pack(clip.positions)}
+    if clip.motion is not None:
+        arrays["rotations"] = pack(clip.motion.rotations)
+        arrays["root"] = pack(clip.motion.root_positions)
+        arrays["offsets"] = pack(clip.motion.skeleton.offsets)
+    return arrays
+
+
+def clip_motion_digest(clip: CanonicalClip) -> str:
+    """The ``motion_sha256`` an import of ``clip`` records (deterministic: the same file read by
+    the same reader gives the same digest, which is how a verification re-derives it)."""
+    return prepared_motion_digest(motion_arrays(clip))
+
+
 # --------------------------------------------------------------------------- checks of what is read
 
 #: ``clips.n_frames`` must be below this (and above 0).
@@ -354,11 +371,7 @@ def prepare_clip(
         raise ValueError(f"{path}: {exc}") from None
     rotations = motion.rotations if motion is not None else None
     frames, body, yaw, pelvis = compute_snapshots(clip.positions, rotations, height, mean_deg, max_deg)
-    arrays = {"positions": pack(clip.positions)}
-    if motion is not None:
-        arrays["rotations"] = pack(motion.rotations)
-        arrays["root"] = pack(motion.root_positions)
-        arrays["offsets"] = pack(motion.skeleton.offsets)
+    arrays = motion_arrays(clip)
     source = {
         "path": path,
         "abs_path": os.path.abspath(path),

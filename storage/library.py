@@ -22,7 +22,6 @@ The data directory (logs, the starter database) is ``$SKETCHANIM_DATA_DIR`` when
 
 from __future__ import annotations
 
-import hashlib
 import os
 import threading
 import time
@@ -91,7 +90,7 @@ def build_starter_database(path: str | os.PathLike | None = None, *, force: bool
         with Database.open(tmp) as db:
             for clip in starter.starter_clips():
                 name = clip.source.split(":", 1)[-1]
-                sha = hashlib.sha256(f"{want}:{clip.source}".encode()).hexdigest()
+                sha = starter.starter_source_sha256(clip.source, want)
                 db.add_clip(clip, sha256=sha, path=clip.source, name=name, library="starter",
                             licence="sketchanim starter library (authored keyframes)")
             db.set_setting("starter_sha256", want)

@@ -167,6 +167,14 @@ def starter_sha256() -> str:
     return h.hexdigest()
 
 
+def starter_source_sha256(source: str, library_sha256: str | None = None) -> str:
+    """The sha256 a starter clip's ``sources`` row records: of the library's identity
+    (:func:`starter_sha256`, the installed assets when not given) and the clip's source name
+    (``"starter:<name>"``)."""
+    want = starter_sha256() if library_sha256 is None else library_sha256
+    return hashlib.sha256(f"{want}:{source}".encode()).hexdigest()
+
+
 def load_spec(name: str) -> StarterSpec:
     """Parse the bundled motion ``name`` (see :func:`starter_names`)."""
     path = _asset_dir().joinpath(f"{name}.json")

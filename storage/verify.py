@@ -204,6 +204,35 @@ def _skeleton_abs(row: Mapping) -> str | None:
     return os.path.abspath(asf)
 
 
+def _rederived_problem(database, info, abs_path: str) -> str | None:
+    """None when reading the source file now gives exactly the motion stored for clip ``info``
+    (:func:`~sketchanim.storage.db.clip_motion_digest` equals ``motion_sha256``), else one line."""
+    from .db import clip_motion_digest
+
+    try:
+        digest = clip_motion_digest(_load_source(info, abs_path))
+    except Exception as exc:  # noqa: BLE001 - a file that no longer reads is a failed check, not a crash
+        return f"{abs_path} can no longer be read as motion ({type(exc).__name__}: {str(exc)[:200]})"
+    stored = database.motion_sha256(info.id)
+    if digest == stored:
+        return None
+    return (f"{database.path}: stored motion of clip {info.id} ({info.source}) is not what its source file gives "
+            f"when read again (sha256 {_short(digest)} from the file, {_short(stored)} stored): the database's "
+            "arrays and their recorded hash were both changed, or the file was imported by another reader version")
+
+
+def _load_source(info, abs_path: str):
+    """The clip as an import of its source reads it now: the bundled starter clip for the starter
+    library, else the file at its recorded absolute path."""
+    if info.library == "starter" and info.source.startswith("starter:"):
+        from .starter import starter_clip
+
+        return starter_clip(info.source.split(":", 1)[1])
+    from .loader import load_clip
+
+    return load_clip(abs_path)
+
+
 def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
     rows = {r["id"]: r for r in database.sources()}
     keys = source_keys(timeline)
@@ -215,7 +244,15 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
         info = database.clip(b.clip_id)
         row = rows.get(info.source_id, {})
         abs_path = row.get("abs_path") or row.get("path")
-        now, why = _hash_now(abs_path)
+        if info.library == "starter":
+            from .starter import starter_source_sha256
+
+            # The bundled starter library has no file: its clips are built from the installed
+            # keyframe assets, whose identity is what the library recorded as each clip's sha256.
+            abs_path = info.source
+            now, why = starter_source_sha256(info.source), None
+        else:
+            now, why = _hash_now(abs_path)
         recorded = row.get("sha256")
         file_ok = now is not None and now == recorded
         label = f"{key}: {abs_path}"
@@ -244,6 +281,13 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
             # motion_problem's line names the database and the clip itself.
             problems.append(f"{key}: {motion}" if "stored motion" in motion else
                             f"{key}: stored motion of clip {info.id} ({info.source}) in {database.path}: {motion}")
+        elif file_ok and (skeleton is None or skeleton["verified"]):
+            # The recorded hash lives in the same file as the arrays: whoever rewrites both passes
+            # motion_problem. Reading the (verified) source again and comparing what an import
+            # of it stores binds the stored motion to the file itself.
+            motion = _rederived_problem(database, info, abs_path)
+            if motion is not None:
+                problems.append(f"{key}: {motion}")
         out[key] = {"path": row.get("path", info.source), "abs_path": abs_path, "clip_id": info.id,
                     "take": info.name, "format": info.format, "sha256": recorded, "sha256_now": now,
                     "file_verified": file_ok, "motion_verified": motion is None, "motion_problem": motion,

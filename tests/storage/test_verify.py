@@ -186,3 +186,45 @@ def test_a_project_without_a_log_or_with_an_unsigned_one_fails(case, tmp_path):
     v = verify_input(proj)
     assert not v.ok and v.audit["status"] == "absent"
     assert v.problems == (f"audit log {proj.absolute()}.audit.jsonl: absent (the project's actions are not on record)",)
+
+
+def test_stored_motion_and_its_recorded_hash_rewritten_together_fail(case):
+    """An attacker who edits the arrays and writes their new hash into ``clips.motion_sha256``
+    passes the database's own check; reading the source file again catches it."""
+    from sketchanim.storage.db import motion_digest
+
+    db, clips, root, seq = case
+    clip = clips["16_15.bvh"]
+    con = sqlite3.connect(db)
+    blob = bytearray(con.execute("SELECT data FROM clip_arrays WHERE clip_id = ? AND name = 'root'",
+                                 [clip.id]).fetchone()[0])
+    blob[4 * 3 * 20 + 1] ^= 0x10  # frame 20's root x, a few millimetres off
+    con.execute("UPDATE clip_arrays SET data = ? WHERE clip_id = ? AND name = 'root'", [bytes(blob), clip.id])
+    rows = con.execute("SELECT name, dtype, shape, data FROM clip_arrays WHERE clip_id = ? ORDER BY name",
+                       [clip.id]).fetchall()
+    con.execute("UPDATE clips SET motion_sha256 = ? WHERE id = ?", [motion_digest(rows), clip.id])
+    con.commit()
+    con.close()
+    v = verify_input(seq, db)
+    assert not v.ok
+    key = next(k for k, s in v.sources.items() if s["clip_id"] == clip.id)
+    assert v.sources[key]["file_verified"] and not v.sources[key]["motion_verified"]
+    assert len(v.problems) == 1 and v.problems[0].startswith(f"{key}: {db}: stored motion of clip {clip.id}")
+    assert "is not what its source file gives when read again" in v.problems[0]
+
+
+def test_the_starter_library_verifies_against_its_bundled_assets(tmp_path, monkeypatch):
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.library import build_starter_database
+
+    db = tmp_path / "starter.sqlite"
+    build_starter_database(db)
+    with Database.open(db, create=False, read_only=True) as database:
+        clip = database.clips()[0]
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({"format": "sketchanim.sequence/1", "blocks": [
+        {"clip_id": clip.id, "from_frame": 0, "to_frame": min(20, clip.n_frames - 1), "start": 0.0}]}))
+    v = verify_input(seq, db)
+    assert v.ok, v.problems
+    s = v.sources["s1"]
+    assert s["verified"] and s["sha256_now"] == s["sha256"] and s["path"].startswith("starter:")
