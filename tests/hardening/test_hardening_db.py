@@ -77,3 +77,52 @@ def test_fuzz_hostile_databases(seed, tmp_path):
     # the mutations reach every layer: recognition, the rows, the blobs, the motion hash
     kinds = {k.split()[-1] for k in tally}
     assert {"UnrecognisedDatabaseError", "DatabaseContentError", "StoredMotionError", "ok"} <= kinds, tally
+
+
+def test_random_bit_flips_in_the_file_never_export_other_motion(seed, tmp_path, capsys):
+    """24 copies of the database with 1 to 8 random bits of the file flipped, as a disk, a copy
+    or an attacker might: ``sketchanim export`` of one sequence either writes exactly the BVH of
+    the untouched database or refuses in one line naming the file. Never other motion."""
+    import json
+    import shutil
+
+    from sketchanim.cli import main
+    from sketchanim.storage.db import Database
+
+    with Database.open(seed, read_only=True) as db:
+        clips = db.clips()
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({"format": "sketchanim.sequence/1", "blocks": [
+        {"clip_id": c.id, "from_frame": 0, "to_frame": min(40, c.n_frames - 1), "start": 2.0 * k}
+        for k, c in enumerate(clips)]}))
+
+    def export(db_path, out):
+        rc = main(["export", str(seq), "--db", str(db_path), "--out", str(out)])
+        return rc, capsys.readouterr().err.strip()
+
+    rc, err = export(seed, tmp_path / "ref.bvh")
+    assert rc == 0, err
+    reference = (tmp_path / "ref.bvh").read_bytes()
+    rng = random.Random(24)
+    size = seed.stat().st_size
+    outcomes = Counter()
+    for n in range(24):
+        db = tmp_path / f"flip{n}.sqlite"
+        shutil.copyfile(seed, db)
+        data = bytearray(db.read_bytes())
+        for _ in range(rng.randint(1, 8)):
+            bit = rng.randrange(100 * 8, size * 8)  # past the 100-byte SQLite header
+            data[bit // 8] ^= 1 << (bit % 8)
+        db.write_bytes(bytes(data))
+        out = tmp_path / f"flip{n}.bvh"
+        rc, err = export(db, out)
+        assert "Traceback" not in err
+        if rc == 0:
+            assert out.read_bytes() == reference, f"flip{n}: exported other motion without a word"
+            outcomes["same motion"] += 1
+        else:
+            assert rc == 1 and "\n" not in err and str(db) in err, (rc, err)
+            assert not out.exists()
+            outcomes["refused: stored motion" if "stored motion" in err else "refused: other"] += 1
+    print(f"bit-flipped databases exported: {dict(outcomes)}")
+    assert sum(outcomes.values()) == 24 and outcomes["refused: stored motion"] > 0
