@@ -80,12 +80,20 @@ def main(argv: list[str] | None = None) -> int:
         # A database refused while being read (a hostile row or blob, stored motion that is not
         # what was imported): its message names the file, table and clip. Imported here so that
         # --help does not load the storage layer.
-        from sketchanim.storage.db import DatabaseError
+        import sqlite3
 
-        if not isinstance(exc, DatabaseError):
-            raise
-        print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
-        return 1
+        from sketchanim.storage.db import DatabaseError, default_path
+
+        if isinstance(exc, DatabaseError):
+            print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
+            return 1
+        if isinstance(exc, sqlite3.DatabaseError) and not isinstance(exc, sqlite3.OperationalError):
+            # SQLite's own "malformed" / "not a database" from a page read after the file was
+            # recognised: the file is damaged there (sqlite3 does not name it).
+            db = getattr(args, "db", None) or default_path()
+            print(f"sketchanim {args.command}: {db}: the database file is damaged ({exc})", file=sys.stderr)
+            return 1
+        raise
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
