@@ -21,7 +21,8 @@ start; a block starts at frame ``round((start - t0) * fps)`` and holds
 ``max(1, round(play_duration * fps))`` frames. Consecutive blocks in time order meet in one of
 three ways (:class:`Join`): ``adjacent`` (the next one's first frame follows the previous
 one's last), ``overlap`` (blended by :mod:`sketchanim.core.compose`) or ``gap``
-(interpolated).
+(interpolated). A layout longer than :data:`MAX_COMPOSED_FRAMES` is refused
+(:class:`CompositionTooLongError`, naming the block) before anything is allocated for it.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ __all__ = [
     "History",
     "TimelineError",
     "RetrievedOnlyError",
+    "CompositionTooLongError",
+    "MAX_COMPOSED_FRAMES",
     "JOIN_KINDS",
     "FPS_RTOL",
     "same_rate",
@@ -45,6 +48,10 @@ __all__ = [
 ]
 
 JOIN_KINDS = ("adjacent", "overlap", "nested", "gap")
+# Most frames a composition may hold, checked by Timeline.layout before anything is allocated:
+# 1,000,000 frames are 2.3 hours at 120 fps (9.3 at 30), and compose keeps about 1 KB per
+# frame (rotations, roots, provenance, positions), so at most about 1 GB.
+MAX_COMPOSED_FRAMES = 1_000_000
 # Frame rates this close count as one: files write Frame Time with 7-8 digits
 # (0.0083333 s is 120.0005 fps), and a drift of 1e-4 is one frame in 10,000.
 FPS_RTOL = 1e-4
@@ -62,6 +69,20 @@ def plays_retrieved(block: "Block", count: int, fps: float) -> bool:
 
 class TimelineError(ValueError):
     """An edit or a block that cannot be (empty window, bad index, non-positive duration)."""
+
+
+class CompositionTooLongError(TimelineError):
+    """The blocks would compose into more than :data:`MAX_COMPOSED_FRAMES` frames.
+
+    Attributes
+    ----------
+    block : int
+        Index of the block that reaches past the limit.
+    """
+
+    def __init__(self, block: int, message: str):
+        self.block = block
+        super().__init__(message)
 
 
 class RetrievedOnlyError(TimelineError):
@@ -320,6 +341,13 @@ class Timeline:
         first = [0] * len(self.blocks)
         count = [0] * len(self.blocks)
         for k, b in enumerate(self.blocks):
+            # Bounded in floats first: compose allocates this many frames (a block at 1e9 s
+            # would ask for terabytes), and int() of an infinity raises.
+            last = ((b.start - t0) + b.play_duration) * fps
+            if not last <= MAX_COMPOSED_FRAMES:
+                raise CompositionTooLongError(
+                    k, f"block {k} ({b.describe()}) ends {b.end - t0:.6g} s after the composition starts: "
+                    f"{last:.6g} frames at {fps:g} fps, more than the {MAX_COMPOSED_FRAMES:,} a composition may hold")
             first[k] = int(round((b.start - t0) * fps))
             count[k] = b.frames_at(fps)
         joins = []

@@ -32,7 +32,6 @@ world (metres, Y up), and :func:`check_human` refuses what does not move like a 
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -223,12 +222,14 @@ def read_mapping_file(path) -> dict:
         The file is unreadable, not JSON, not an object of strings, or names an unknown
         canonical joint.
     """
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    from .jsonlimits import JsonInputError, load_json_file
+
+    try:  # a mapping is a few hundred bytes: 1 MiB is far beyond any
+        data = load_json_file(path, max_bytes=1 << 20, what="a mapping file")
     except OSError as e:
         raise MappingError(path, problems=[f"cannot read the mapping file ({e.strerror or e})"]) from None
-    except json.JSONDecodeError as e:
-        raise MappingError(path, problems=[f"mapping file is not valid JSON (line {e.lineno}: {e.msg})"]) from None
+    except JsonInputError as e:  # too large, not UTF-8, too deep, NaN, a huge number, not JSON
+        raise MappingError(path, problems=[f"mapping file: {e.detail}"]) from None
     if isinstance(data, dict) and isinstance(data.get("mapping"), dict):
         data = data["mapping"]
     if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):

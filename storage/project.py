@@ -27,13 +27,20 @@ The document (JSON, UTF-8)
   database lies inside it (a portable project folder), absolute otherwise (the user's data
   folder). A relative path is always resolved against the project file's folder and may not
   climb out of it.
-- ``settings``: free JSON values of the window (view, camera, query options).
+- ``settings``: JSON values of the window (view, camera, query options); those this program
+  reads back (``camera``, ``measurements``, ``audit_anchor``, ``calibration``, ``scene``) are
+  checked on reading by :func:`validate_settings`.
 
 Every field but ``format`` is optional on reading. Fields this version does not know are kept
 (``Project.extra``) and written back, so a file from a newer 1.x writer survives a round trip;
 a newer major version (``sketchanim.project/2``) is refused with :class:`ProjectVersionError`.
 Validation errors are :class:`ProjectError` naming the file and the JSON path of the field at
 fault, e.g. ``proj.sketchanim: $.queries[1].matches.results[0].score: must be in [0, 1]``.
+The file is read by :func:`sketchanim.storage.jsonlimits.load_json_file` (at most
+:data:`MAX_PROJECT_BYTES`, nesting, number and encoding limits; a NaN or infinity anywhere is
+refused by its JSON path), and a block's numbers are bounded before anything is allocated from
+them (:data:`MAX_CLIP_ID`, :data:`MAX_SOURCE_FRAME`, :data:`MAX_TIME_S`, :data:`MAX_YAW_DEG`,
+:data:`MAX_FPS`).
 
 Timeline and edit log
 ---------------------
@@ -68,9 +75,10 @@ from pathlib import Path, PurePosixPath
 from typing import Any, Callable
 
 from sketchanim.core.sketch import SketchError
-from sketchanim.core.timeline import Block, History, Timeline, TimelineError
+from sketchanim.core.timeline import MAX_COMPOSED_FRAMES, Block, History, Timeline, TimelineError
 
 from .atomic import atomic_write_text
+from .jsonlimits import JsonInputError, find_nonfinite, load_json_file
 from .jsonvalues import json_default
 from .sketchfile import SketchFileError, sketch_from_dict
 
@@ -83,6 +91,17 @@ SEQUENCE_FORMAT = "sketchanim.sequence/1"
 MATCHES_FORMAT = "sketchanim.matches/1"
 SWAPS = ("none", "arms", "legs", "both")
 DEFAULT_AUTOSAVE_S = 60.0
+
+# Bounds of the numbers a block holds, checked on reading, before the database is asked or
+# anything is allocated from them.
+MAX_CLIP_ID = 2**63 - 1  # SQLite's INTEGER is 64-bit: a larger id raises OverflowError in sqlite3
+MAX_SOURCE_FRAME = 10**8  # a source frame index: 10^8 frames are 230 hours at 120 fps
+MAX_TIME_S = 24 * 3600.0  # |start| and duration, seconds: a day (a composition holds hours at most)
+MAX_YAW_DEG = 1e6  # |yaw_deg|: some 2,800 turns, far inside the range where degrees stay exact
+MAX_FPS = 100_000.0  # a block's source rate (the fastest capture systems record a few thousand)
+# Largest project file read: sketches of 100,000-point strokes, long edit logs and their
+# timelines fit; the decoded document takes about ten times its size in memory.
+MAX_PROJECT_BYTES = 64 << 20
 
 _KNOWN_KEYS = ("format", "software", "database", "sketches", "queries", "sequence", "edits", "settings")
 
@@ -129,20 +148,23 @@ class _Check:
             self.fail(at, f"must be a JSON list, got {_kind(v)}")
         return v
 
-    def integer(self, v, at: str, lo: int | None = 0) -> int:
+    def integer(self, v, at: str, lo: int | None = 0, hi: int | None = None) -> int:
         if isinstance(v, bool) or not isinstance(v, int):
             if isinstance(v, float) and v.is_integer():
                 v = int(v)
             else:
-                self.fail(at, f"must be an integer, got {v!r}")
+                self.fail(at, f"must be an integer, got {_short(v)}")
         if lo is not None and v < lo:
-            self.fail(at, f"must be >= {lo}, got {v}")
+            self.fail(at, f"must be >= {lo}, got {_short(v)}")
+        if hi is not None and v > hi:
+            self.fail(at, f"must be <= {hi:,}, got {_short(v)}")
         return int(v)
 
     def number(self, v, at: str, lo: float | None = None, hi: float | None = None, *,
                strict_lo: bool = False) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(at, f"must be a finite number, got {v!r}")
+        if (isinstance(v, bool) or not isinstance(v, (int, float))
+                or (isinstance(v, int) and not -1e308 <= v <= 1e308) or not math.isfinite(v)):
+            self.fail(at, f"must be a finite number, got {_short(v)}")
         v = float(v)
         if lo is not None and (v <= lo if strict_lo else v < lo):
             self.fail(at, f"must be {'>' if strict_lo else '>='} {lo:g}, got {v:g}")
@@ -152,13 +174,23 @@ class _Check:
 
     def string(self, v, at: str, *, empty: bool = False) -> str:
         if not isinstance(v, str) or (not empty and not v):
-            self.fail(at, f"must be a {'' if empty else 'non-empty '}string, got {v!r}")
+            self.fail(at, f"must be a {'' if empty else 'non-empty '}string, got {_short(v)}")
         return v
+
+    def optional(self, d: dict, key: str, at: str, check, *args, **kwargs):
+        """``check(d[key], f"{at}.{key}", ...)`` when ``key`` is present and not null; None otherwise."""
+        return None if d.get(key) is None else check(d[key], f"{at}.{key}", *args, **kwargs)
 
     def boolean(self, v, at: str) -> bool:
         if not isinstance(v, bool):
             self.fail(at, f"must be true or false, got {v!r}")
         return v
+
+
+def _short(v) -> str:
+    """``repr(v)`` cut to 60 characters (a 300-digit number or a long list in a message)."""
+    r = repr(v)
+    return r if len(r) <= 60 else f"{r[:40]}...{r[-12:]} ({_kind(v)} of {len(r):,} characters)"
 
 
 def _kind(v) -> str:
@@ -180,25 +212,28 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
     if "clip_id" not in b and "source" not in b:
         c.fail(at, "a block needs a clip_id or a source")
     if "clip_id" in b:
-        b["clip_id"] = c.integer(b["clip_id"], f"{at}.clip_id")
+        b["clip_id"] = c.integer(b["clip_id"], f"{at}.clip_id", lo=0, hi=MAX_CLIP_ID)
     if "source" in b:
         b["source"] = c.string(b["source"], f"{at}.source")
+        if "\0" in b["source"]:
+            c.fail(f"{at}.source", "must not hold a NUL character")
     for k in ("from_frame", "to_frame", "start"):
         if k not in b:
             c.fail(f"{at}.{k}", "missing")
-    b["from_frame"] = c.integer(b["from_frame"], f"{at}.from_frame")
-    b["to_frame"] = c.integer(b["to_frame"], f"{at}.to_frame")
+    b["from_frame"] = c.integer(b["from_frame"], f"{at}.from_frame", lo=0, hi=MAX_SOURCE_FRAME)
+    b["to_frame"] = c.integer(b["to_frame"], f"{at}.to_frame", lo=0, hi=MAX_SOURCE_FRAME)
     if b["to_frame"] < b["from_frame"]:
         c.fail(f"{at}.to_frame", f"must be >= from_frame ({b['from_frame']}), got {b['to_frame']}")
-    b["start"] = c.number(b["start"], f"{at}.start")
+    b["start"] = c.number(b["start"], f"{at}.start", lo=-MAX_TIME_S, hi=MAX_TIME_S)
     if b.get("duration") is not None:
-        b["duration"] = c.number(b["duration"], f"{at}.duration", lo=0.0, strict_lo=True)
+        b["duration"] = c.number(b["duration"], f"{at}.duration", lo=0.0, hi=MAX_TIME_S, strict_lo=True)
     if b.get("yaw_deg") is not None:
-        b["yaw_deg"] = c.number(b["yaw_deg"], f"{at}.yaw_deg")
+        b["yaw_deg"] = c.number(b["yaw_deg"], f"{at}.yaw_deg", lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
     if b.get("fps") is not None:
-        b["fps"] = c.number(b["fps"], f"{at}.fps", lo=0.0, strict_lo=True)
+        b["fps"] = c.number(b["fps"], f"{at}.fps", lo=0.0, hi=MAX_FPS, strict_lo=True)
     if b.get("n_source_frames") is not None:
-        n = b["n_source_frames"] = c.integer(b["n_source_frames"], f"{at}.n_source_frames", lo=1)
+        n = b["n_source_frames"] = c.integer(b["n_source_frames"], f"{at}.n_source_frames", lo=1,
+                                             hi=MAX_SOURCE_FRAME + 1)
         if b["to_frame"] >= n:
             c.fail(f"{at}.to_frame", f"{b['to_frame']} is past the clip's last frame {n - 1}")
     return b
@@ -239,8 +274,8 @@ def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
         for k in ("clip_id", "frame", "score"):
             if k not in r:
                 c.fail(f"{ra}.{k}", "missing")
-        c.integer(r["clip_id"], f"{ra}.clip_id")
-        c.integer(r["frame"], f"{ra}.frame")
+        c.integer(r["clip_id"], f"{ra}.clip_id", hi=MAX_CLIP_ID)
+        c.integer(r["frame"], f"{ra}.frame", hi=MAX_SOURCE_FRAME)
         score = c.number(r["score"], f"{ra}.score")
         if not 0.0 <= score <= 1.0:
             c.fail(f"{ra}.score", f"must be in [0, 1], got {score:g}")
@@ -261,6 +296,137 @@ def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
     return d
 
 
+_HEX = frozenset("0123456789abcdef")
+MAX_COORD_M = 1e6  # a scene position or ground height, metres (1000 km)
+MAX_SIZE_PX = 1_000_000  # an image side, pixels
+
+
+def _sha256(c: _Check, v, at: str) -> str:
+    if not isinstance(v, str) or len(v) != 64 or not set(v) <= _HEX:
+        c.fail(at, f"must be 64 lower-case hex digits, got {_short(v)}")
+    return v
+
+
+def _vector(c: _Check, v, at: str, n: int, bound: float) -> list:
+    c.arr(v, at)
+    if len(v) != n:
+        c.fail(at, f"must be a list of {n} numbers, got {_short(v)}")
+    return [c.number(x, f"{at}[{i}]", lo=-bound, hi=bound) for i, x in enumerate(v)]
+
+
+def _strings(c: _Check, d: dict, at: str, keys) -> None:
+    for k in keys:
+        if d.get(k) is not None:
+            c.string(d[k], f"{at}.{k}", empty=True)
+
+
+def validate_settings(settings, at: str = "$.settings", file: str = "<project>") -> dict:
+    """Check the settings this program reads back; returns a copy (other keys kept as they are).
+
+    Checked, each only when present and not null (types, finite numbers within bounds, the
+    fields the readers need):
+
+    - ``camera`` (the report's render camera): ``azimuth_deg``, ``elevation_deg`` (-90..90),
+      ``distance_m`` (> 0);
+    - ``measurements``: a list of ``{"frame": int, "a": joint, "b": joint or null,
+      "label": str, "ground_y": m}``;
+    - ``audit_anchor``: ``{"entries": int >= 0, "head": str or null, ...}`` (the audit log's
+      anchor, :mod:`sketchanim.storage.audit`; further string fields such as ``key`` kept);
+    - ``calibration``: ``{"height_m": m, "limbs_m": {limb: m}}`` (its ranges are
+      :class:`sketchanim.core.calibrate.Calibration`'s);
+    - ``scene`` (:mod:`sketchanim.storage.scene`): ``meshes``, ``images``, ``placements`` with
+      their fields (paths non-empty strings, ``sha256`` 64 hex digits, positions, scales).
+
+    Raises :class:`ProjectError` naming ``file`` and the JSON path (``$.settings.camera.azimuth_deg``).
+    """
+    c = _Check(file)
+    d = dict(c.obj(settings, at))
+    if d.get("camera") is not None:
+        ca = f"{at}.camera"
+        cam = c.obj(d["camera"], ca)
+        c.optional((cam), "azimuth_deg", ca, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        c.optional((cam), "elevation_deg", ca, c.number, lo=-90.0, hi=90.0)
+        c.optional((cam), "distance_m", ca, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
+    if d.get("measurements") is not None:
+        for i, m in enumerate(c.arr(d["measurements"], f"{at}.measurements")):
+            ma = f"{at}.measurements[{i}]"
+            c.obj(m, ma)
+            for k in ("frame", "a"):
+                if k not in m:
+                    c.fail(f"{ma}.{k}", "missing")
+            c.integer(m["frame"], f"{ma}.frame", hi=MAX_COMPOSED_FRAMES)
+            c.string(m["a"], f"{ma}.a")
+            if m.get("b") is not None:
+                c.string(m["b"], f"{ma}.b")
+            _strings(c, m, ma, ("label",))
+            c.optional((m), "ground_y", ma, c.number, lo=-MAX_COORD_M, hi=MAX_COORD_M)
+    if d.get("audit_anchor") is not None:
+        aa = f"{at}.audit_anchor"
+        anchor = c.obj(d["audit_anchor"], aa)
+        c.optional((anchor), "entries", aa, c.integer, hi=MAX_AUDIT_ENTRIES)
+        _strings(c, anchor, aa, ("head", "key"))
+    if d.get("calibration") is not None:
+        ka = f"{at}.calibration"
+        cal = c.obj(d["calibration"], ka)
+        if "height_m" not in cal:
+            c.fail(f"{ka}.height_m", "missing")
+        c.number(cal["height_m"], f"{ka}.height_m")
+        if cal.get("limbs_m") is not None:
+            for k, v in c.obj(cal["limbs_m"], f"{ka}.limbs_m").items():
+                c.number(v, f"{ka}.limbs_m.{k}")
+    if d.get("scene") is not None:
+        _validate_scene(c, d["scene"], f"{at}.scene")
+    return d
+
+
+MAX_AUDIT_ENTRIES = 10**9  # an anchor's entry count (a log appends a few entries per save)
+
+
+def _validate_scene(c: _Check, scene, at: str) -> None:
+    sc = c.obj(scene, at)
+    for i, m in enumerate(c.arr(sc.get("meshes") or [], f"{at}.meshes")):
+        ma = f"{at}.meshes[{i}]"
+        c.obj(m, ma)
+        c.string(m.get("path"), f"{ma}.path")
+        _sha256(c, m.get("sha256"), f"{ma}.sha256")
+        c.optional((m), "scale", ma, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
+        if m.get("up_axis") is not None and m["up_axis"] not in ("y", "z"):
+            c.fail(f"{ma}.up_axis", f"must be 'y' or 'z', got {_short(m['up_axis'])}")
+        if m.get("position") is not None:
+            _vector(c, m["position"], f"{ma}.position", 3, MAX_COORD_M)
+        c.optional((m), "yaw_deg", ma, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        _strings(c, m, ma, ("label",))
+    for i, im in enumerate(c.arr(sc.get("images") or [], f"{at}.images")):
+        ia = f"{at}.images[{i}]"
+        c.obj(im, ia)
+        c.string(im.get("path"), f"{ia}.path")
+        _sha256(c, im.get("sha256"), f"{ia}.sha256")
+        if "metres_per_pixel" not in im:
+            c.fail(f"{ia}.metres_per_pixel", "missing")
+        c.number(im["metres_per_pixel"], f"{ia}.metres_per_pixel", lo=0.0, hi=MAX_COORD_M, strict_lo=True)
+        size = c.arr(im.get("size_px"), f"{ia}.size_px")
+        if len(size) != 2:
+            c.fail(f"{ia}.size_px", f"must be [width, height] in pixels, got {_short(size)}")
+        for k, v in enumerate(size):
+            c.integer(v, f"{ia}.size_px[{k}]", lo=1, hi=MAX_SIZE_PX)
+        if im.get("origin_px") is not None:
+            _vector(c, im["origin_px"], f"{ia}.origin_px", 2, MAX_COORD_M)
+        if im.get("position") is not None:
+            _vector(c, im["position"], f"{ia}.position", 2, MAX_COORD_M)
+        c.optional((im), "yaw_deg", ia, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        _strings(c, im, ia, ("label",))
+    for i, pl in enumerate(c.arr(sc.get("placements") or [], f"{at}.placements")):
+        pa = f"{at}.placements[{i}]"
+        c.obj(pl, pa)
+        if "block" not in pl:
+            c.fail(f"{pa}.block", "missing")
+        c.integer(pl["block"], f"{pa}.block", hi=MAX_SOURCE_FRAME)
+        if "position" not in pl:
+            c.fail(f"{pa}.position", "missing")
+        _vector(c, pl["position"], f"{pa}.position", 2, MAX_COORD_M)
+        c.optional((pl), "facing_deg", pa, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+
+
 # ----------------------------------------------------------------------------- database identity
 
 
@@ -279,7 +445,7 @@ def database_sha256(db) -> str:
     from .db import Database
 
     if not isinstance(db, Database):
-        with Database.open(db, create=False) as opened:
+        with Database.open(db, read_only=True) as opened:
             return database_sha256(opened)
     joined = "\n".join(sorted(db.source_hashes()))
     return hashlib.sha256(joined.encode("ascii")).hexdigest()
@@ -310,7 +476,7 @@ class DatabaseRef:
         from .db import Database
 
         if not isinstance(db, Database):
-            with Database.open(db, create=False) as opened:
+            with Database.open(db, read_only=True) as opened:
                 return cls.of(opened)
         return cls(Path(db.path).resolve(), database_sha256(db), db.count("clips"))
 
@@ -531,7 +697,7 @@ class Project:
             e["params"] = dict(c.obj(e.get("params", {}), f"{at}.params"))
             edits.append(e)
 
-        settings = dict(c.obj(doc.get("settings", {}), "$.settings"))
+        settings = validate_settings(doc.get("settings", {}), "$.settings", file)
         extra = {k: v for k, v in doc.items() if k not in _KNOWN_KEYS}
         return cls(tuple(sketches), tuple(queries), tuple(seq["blocks"]), seq["retrieved_only"],
                    tuple(edits), database, settings, extra)
@@ -750,20 +916,21 @@ def _dumps(project: Project, base_dir, file: str) -> str:
 
 def _read(path: Path, base_dir: Path) -> Project:
     try:
-        text = path.read_text(encoding="utf-8")
+        # NaN is let through the decoder so that the fields' own checks name it first (a sketch's
+        # "stroke 0 (spine): point 4 has a non-finite time"); any left after them is refused below.
+        doc = load_json_file(path, max_bytes=MAX_PROJECT_BYTES, what="a project file", allow_nonfinite=True)
     except FileNotFoundError:
         raise ProjectError(str(path), None, "no such file") from None
     except OSError as exc:
         raise ProjectError(str(path), None, f"cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ProjectError(str(path), None, "not UTF-8 text: not a sketchanim project") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ProjectError(str(path), None, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
-    except RecursionError:  # [[[[... nested deeper than the decoder's stack
-        raise ProjectError(str(path), None, "JSON nested too deeply") from None
-    return Project.from_dict(doc, str(path), base_dir)
+    except JsonInputError as exc:  # too large, not UTF-8, too deep, huge numbers, not JSON
+        raise ProjectError(exc.file, exc.place if exc.place and exc.place.startswith("$") else None,
+                           exc.reason if exc.place and exc.place.startswith("$") else exc.detail) from None
+    project = Project.from_dict(doc, str(path), base_dir)
+    bad = find_nonfinite(doc)
+    if bad is not None:  # in a free-form field (settings, a block's info): not JSON, not writable
+        raise ProjectError(str(path), *bad)
+    return project
 
 
 def load_project(path) -> Project:

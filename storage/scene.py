@@ -221,7 +221,7 @@ class Scene:
                            for k, i in enumerate(d.get("images", [])))
             placements = tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
                                for p in d.get("placements", []))
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
             if isinstance(exc, SceneError):
                 raise
             raise SceneError(f"settings.scene: malformed entry ({exc!r})") from None
@@ -279,7 +279,7 @@ def calibration_of(project_or_settings) -> Calibration | None:
         return None
     try:
         return Calibration.from_dict(d)
-    except CalibrationError as exc:
+    except (CalibrationError, TypeError, ValueError) as exc:  # limbs_m not a mapping, a length not a number
         raise SceneError(f"settings.calibration: {exc}") from None
 
 
@@ -495,10 +495,16 @@ def placement_residuals(composed: Composed, scene: Scene) -> list[dict]:
 def placements_of(settings: Mapping[str, Any] | None) -> tuple[Placement, ...]:
     """The placements in a project's ``settings["scene"]`` (empty when none)."""
     sd = dict(settings or {}).get("scene") or {}
+    if not isinstance(sd, Mapping):
+        raise SceneError(f"settings.scene must be an object, got {type(sd).__name__}")
+    placements = sd.get("placements") or []
+    if not isinstance(placements, list):
+        raise SceneError(f"settings.scene.placements must be a list, got {type(placements).__name__}")
     try:
-        return tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0))
-                     for p in (sd.get("placements") or []))
-    except (KeyError, TypeError, AttributeError) as exc:
+        return tuple(Placement(p["block"], p["position"], p.get("facing_deg", 0.0)) for p in placements)
+    except (KeyError, TypeError, AttributeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, SceneError):
+            raise
         raise SceneError(f"settings.scene.placements: malformed entry ({exc!r})") from None
 
 

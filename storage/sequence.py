@@ -7,7 +7,12 @@ against its clip (frames in range, ``clip_id`` and ``source`` naming the same cl
 given), and :func:`compose_sequence` composes it with the clips' canonical motions from the
 database. Validation of the JSON shape is :func:`sketchanim.storage.project.validate_sequence`
 (the same checks a project's embedded sequence gets); every error names the file and the
-JSON path of the field at fault, e.g. ``seq.json: $.blocks[1].to_frame: ...``.
+JSON path of the field at fault, e.g. ``seq.json: $.blocks[1].to_frame: ...``. The file is read
+by :func:`sketchanim.storage.jsonlimits.load_json_file` (at most :data:`MAX_SEQUENCE_BYTES`,
+nesting, number and encoding limits), the block's numbers are bounded by the project's limits
+(:data:`sketchanim.storage.project.MAX_CLIP_ID` and the others), and a sequence that would
+compose into more than :data:`sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames is refused
+naming the block, before anything is allocated.
 
 Public API::
 
@@ -30,13 +35,15 @@ from pathlib import Path
 
 from sketchanim.core.compose import Composed, compose, provenance_document
 from sketchanim.core.skeleton import Motion
-from sketchanim.core.timeline import Block, Timeline, TimelineError
+from sketchanim.core.timeline import Block, CompositionTooLongError, Timeline, TimelineError
 
 from .atomic import atomic_write_text
+from .jsonlimits import JsonInputError, load_json_file
 from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, sequence_fields, validate_sequence
 
 __all__ = [
     "SEQUENCE_FORMAT",
+    "MAX_SEQUENCE_BYTES",
     "SequenceError",
     "read_sequence",
     "timeline_from_document",
@@ -48,6 +55,11 @@ __all__ = [
     "provenance",
 ]
 
+
+# Largest sequence file read: a block is about 150 bytes, so 16 MiB is some 100,000 blocks,
+# far past any hand-written or scripted sequence (the decoded document takes about ten times
+# its size in memory).
+MAX_SEQUENCE_BYTES = 16 << 20
 
 # Block fields of the format (and "fps", "n_source_frames", which project files add: the
 # database gives both here); others go to Block.info.
@@ -76,17 +88,18 @@ def read_sequence(path) -> dict:
     Raises
     ------
     SequenceError
-        Not JSON, not a sequence, or a malformed field (named by its JSON path).
+        Not JSON (or over the limits of :mod:`sketchanim.storage.jsonlimits`: larger than
+        :data:`MAX_SEQUENCE_BYTES`, nested too deeply, NaN, a huge number), not a sequence, or
+        a malformed field (named by its JSON path).
     OSError
         The file cannot be read.
     """
     p = Path(path)
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SequenceError(str(p), None, f"not UTF-8 text ({exc.reason})") from None
-    except json.JSONDecodeError as exc:
-        raise SequenceError(str(p), None, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        doc = load_json_file(p, max_bytes=MAX_SEQUENCE_BYTES, what="a sequence file")
+    except JsonInputError as exc:  # a JSON path (a NaN's) is the pointer; a line and column part of the reason
+        at_path = exc.place is not None and exc.place.startswith("$")
+        raise SequenceError(exc.file, exc.place if at_path else None, exc.reason if at_path else exc.detail) from None
     if isinstance(doc, dict) and "format" not in doc:
         raise SequenceError(str(p), "$.format", f"missing (expected {SEQUENCE_FORMAT!r})")
     try:
@@ -136,7 +149,8 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
     ------
     SequenceError
         A clip that is not in the database, frames past its end, ``clip_id`` and ``source``
-        naming different clips, or an empty sequence.
+        naming different clips, an empty sequence, or blocks that would compose into more
+        than :data:`~sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames.
     """
     try:
         doc = validate_sequence(doc, "$", file)
@@ -169,7 +183,12 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
             )
         except TimelineError as exc:
             raise SequenceError(file, at, str(exc)) from None
-    return Timeline(tuple(blocks), retrieved_only=doc["retrieved_only"])
+    timeline = Timeline(tuple(blocks), retrieved_only=doc["retrieved_only"])
+    try:  # the composed length, from the numbers alone: refused here before compose allocates it
+        timeline.layout()
+    except CompositionTooLongError as exc:
+        raise SequenceError(file, f"$.blocks[{exc.block}]", str(exc)) from None
+    return timeline
 
 
 def load_timeline(path, db) -> Timeline:

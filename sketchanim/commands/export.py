@@ -23,15 +23,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _project_database(args):
-    """The database reference a project file records (None for a sequence file or none)."""
+    """The database reference a project file records (None for a sequence file or none).
+
+    A project that cannot be read is reported here, before any database is opened: otherwise a
+    bad project without ``--db`` would be reported as a missing default database.
+    """
     if Path(args.input).suffix.lower() != ".sketchanim":
         return None
+    from sketchanim.cli import UserError
     from sketchanim.storage.project import ProjectError, load_project
 
     try:
         return load_project(args.input).database
-    except (ProjectError, OSError):
-        return None  # reported properly when the project is read below
+    except ProjectError as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"{args.input}: {exc.strerror or exc}") from None
 
 
 def _database_path(args, ref) -> str | None:
@@ -59,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{out}: unknown output format {out.suffix or '(no suffix)'} (use {' or '.join(EXPORT_SUFFIXES)})")
     ref = _project_database(args)
     try:
-        db = Database.open(_database_path(args, ref), create=False)
+        db = Database.open(_database_path(args, ref), read_only=True)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
     with db:

@@ -38,8 +38,11 @@ def run(args) -> int:
     except ValueError as e:  # reader errors (BvhError, AsfAmcError), --frames, unknown suffix
         raise UserError(str(e)) from None
     if args.json:
-        json.dump(doc, sys.stdout, indent=1)
-        sys.stdout.write("\n")
+        try:  # allow_nan=False: NaN is not JSON (the loader refuses non-finite motion, so never met)
+            text = json.dumps(doc, indent=1, allow_nan=False)
+        except ValueError as e:
+            raise UserError(f"{args.file}: the description holds a value that is not a number ({e})") from None
+        sys.stdout.write(text + "\n")
         return 0
     sys.stdout.write(format_text(doc))
     return 0

@@ -19,6 +19,13 @@ JSON, not UTF-8, a pose that fails validation, a pose with no bone to match) is 
 stderr, and the stream carries on with the next line. Exit status (as ``import``): 0 when every
 line was answered, 1 when some lines failed (each reported) or the file held no poses, 2 on a
 usage error.
+
+Every input is read with the limits of :mod:`sketchanim.storage.jsonlimits` (size, nesting,
+encoding, NaN, huge numbers), a ``--poses`` line at most :data:`MAX_LINE_BYTES`; messages name
+the file and the place (line and column, byte offset or JSON path). The output is strict JSON:
+a result whose score, time or camera is not a finite number (a clip whose stored motion is
+damaged) is left out with one stderr warning naming the clip and frame, rather than failing
+the query, so that the other results, which are sound, still arrive.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 import threading
 import time
@@ -42,13 +50,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _read_json(path: str, UserError):
+    from sketchanim.storage.jsonlimits import JsonInputError, load_json_file
+    from sketchanim.storage.sketchfile import MAX_POSE2D_BYTES
+
     try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+        return load_json_file(path, max_bytes=MAX_POSE2D_BYTES, what="a pose2d file")
     except OSError as exc:
         raise UserError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except JsonInputError as exc:  # too large, not UTF-8, too deep, NaN, a huge number, not JSON
+        raise UserError(str(exc)) from None
+
+
+MAX_MESSAGE_CHARS = 500  # a validation message quotes the bad value: a line-long quote at most
+
+
+def _one_line(message: str) -> str:
+    """``message`` on one line of at most :data:`MAX_MESSAGE_CHARS` characters (a pose's message
+    quotes the value at fault, which a hostile line makes as long as the line)."""
+    message = " ".join(message.split())
+    if len(message) <= MAX_MESSAGE_CHARS:
+        return message
+    return f"{message[:MAX_MESSAGE_CHARS - 60]} ... {message[-40:]} ({len(message):,} characters)"
+
+
+def _finite(v) -> bool:
+    """Whether every number in the JSON-like value ``v`` is finite."""
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, dict):
+        return all(_finite(x) for x in v.values())
+    if isinstance(v, (list, tuple)):
+        return all(_finite(x) for x in v)
+    return True
+
+
+def _dumps(doc, indent=None) -> str:
+    # allow_nan=False: json.dumps would write NaN / Infinity, which is not JSON; records()
+    # drops any result carrying one, so this never raises on what run() prints.
+    return json.dumps(doc, indent=indent, allow_nan=False)
 
 
 def _queries(args, UserError):
@@ -58,7 +97,7 @@ def _queries(args, UserError):
         if args.pose:
             return [Pose2D.from_dict(_read_json(args.pose, UserError), where=args.pose)]
     except Pose2DError as exc:
-        raise UserError(str(exc)) from None
+        raise UserError(_one_line(str(exc))) from None
     from sketchanim.core import sketch as sk
     from sketchanim.storage.sketchfile import SketchFileError, load_sketches
 
@@ -145,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
         stream = None
         queries = _queries(args, UserError)
     try:
-        db = Database.open(args.db, create=False)
+        db = Database.open(args.db, read_only=True)
     except DatabaseError as exc:
         if stream is not None:
             stream.close()
@@ -193,12 +232,22 @@ def run(args: argparse.Namespace) -> int:
             pose = q.pose if isinstance(q, _SketchQuery) else q
             return {}, M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
 
-        def records(res):
-            out = []
+        def records(res, where: str):
+            """The results as matches/1 records; one whose score, time or camera is not a finite
+            number (a clip whose stored motion is broken) is left out with a stderr warning:
+            NaN is not JSON, and a NaN score has no place in a ranking."""
+            out, dropped = [], []
             for rec in res.records():
+                if not _finite(rec):
+                    dropped.append(f"clip {rec.get('clip_id')} frame {rec.get('frame')}")
+                    continue
                 info = clips[rec["clip_id"]]
                 out.append({"clip_id": rec["clip_id"], "source": info.source,
                             **{k: v for k, v in rec.items() if k != "clip_id"}})
+            if dropped:
+                print(f"sketchanim query: warning: {where}: {len(dropped)} result(s) left out, their score or time "
+                      f"is not a number ({', '.join(dropped[:5])}{', ...' if len(dropped) > 5 else ''}); "
+                      f"the clip's stored motion may be damaged", file=sys.stderr, flush=True)
             return out
 
         if stream is not None:
@@ -211,9 +260,10 @@ def run(args: argparse.Namespace) -> int:
             except (M.MatchError, mp.MultiPoseError) as exc:
                 raise UserError(f"query {qi}: {exc}") from None
             elapsed = (time.perf_counter() - t0) * 1e3
+            where = args.pose or args.sketch
             doc = {"format": "sketchanim.matches/1", "query_index": qi, "elapsed_ms": round(elapsed, 2),
-                   **extra, "results": records(res)}
-            print(json.dumps(doc) if args.json else json.dumps(doc, indent=1))
+                   **extra, "results": records(res, f"{where}: query {qi}")}
+            print(_dumps(doc) if args.json else _dumps(doc, indent=1))
     return 0
 
 
@@ -233,6 +283,21 @@ def _lines(stream, limit: int = MAX_LINE_BYTES):
             yield None
         else:
             yield line
+
+
+def parse_line(raw: bytes, where: str):
+    """One ``--poses`` line (bytes, at most :data:`MAX_LINE_BYTES`) parsed as JSON, with the
+    limits of :func:`sketchanim.storage.jsonlimits.loads_json` (UTF-8, depth, NaN, huge
+    numbers); a byte-order mark is skipped. Raises ``Pose2DError`` naming ``where`` (the file
+    and line) and the column or byte offset."""
+    from sketchanim.core.pose2d import Pose2DError
+    from sketchanim.storage.jsonlimits import JsonInputError, loads_json
+
+    try:
+        return loads_json(raw, source=where, max_bytes=MAX_LINE_BYTES, what="a --poses line",
+                          line_numbers=False)
+    except JsonInputError as exc:
+        raise Pose2DError(str(exc)) from None
 
 
 def _run_stream(path: str, stream, answer, records, UserError) -> int:
@@ -257,33 +322,22 @@ def _run_stream(path: str, stream, answer, records, UserError) -> int:
         try:
             if raw is None:
                 raise Pose2DError(f"{where}: longer than {MAX_LINE_BYTES:,} bytes (not a pose; skipped)")
-            try:
-                text = raw.decode("utf-8").strip()
-                if n == 1:
-                    text = text.removeprefix("\ufeff")  # a byte-order mark some editors write
-            except UnicodeDecodeError as exc:
-                raise Pose2DError(f"{where}: not UTF-8 text (byte {exc.start + 1}: {exc.reason})") from None
-            try:
-                doc = json.loads(text)
-            except json.JSONDecodeError as exc:
-                raise Pose2DError(f"{where}: not valid JSON (column {exc.colno}: {exc.msg})") from None
-            except RecursionError:  # [[[[...]]]] nested past the parser's stack
-                raise Pose2DError(f"{where}: not valid JSON (nested too deeply)") from None
+            doc = parse_line(raw, where)
             pose = Pose2D.from_dict(doc, where=where)
             try:
                 extra, res = answer(pose)
             except (M.MatchError, mp.MultiPoseError) as exc:
                 raise Pose2DError(f"{where}: query {qi}: {exc}") from None
-            results = records(res)
+            results = records(res, f"{where}: query {qi}")
         except Pose2DError as exc:
-            error = str(exc)
+            error = _one_line(str(exc))
             failed += 1
         out = {"format": "sketchanim.matches/1", "query_index": qi, "line": n,
                "elapsed_ms": round((time.perf_counter() - t0) * 1e3, 2), **extra, "results": results}
         if error is not None:
             out["error"] = error
             print(f"sketchanim query: {error}", file=sys.stderr, flush=True)
-        print(json.dumps(out), flush=True)
+        print(_dumps(out), flush=True)
         qi += 1
     if qi == 0:
         raise UserError(f"{path}: no poses")

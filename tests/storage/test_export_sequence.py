@@ -98,7 +98,7 @@ def test_clip_id_and_source_must_agree(db):
 def test_read_sequence_errors(tmp_path):
     p = tmp_path / "s.json"
     p.write_text("{not json")
-    with pytest.raises(SequenceError, match=r"s\.json: not valid JSON \(line 1, column 2"):
+    with pytest.raises(SequenceError, match=r"s\.json: line 1, column 2: not valid JSON"):
         read_sequence(p)
     p.write_text(json.dumps({"blocks": []}))
     with pytest.raises(SequenceError, match=r"s\.json: \$\.format: missing"):

@@ -209,7 +209,7 @@ def test_bad_fields_are_named_by_file_and_json_path(tmp_path, mutate, pointer, m
 def test_whole_file_problems(tmp_path):
     with pytest.raises(ProjectError, match=r"nope\.sketchanim: no such file"):
         load_project(tmp_path / "nope.sketchanim")
-    with pytest.raises(ProjectError, match=r"invalid JSON at line 2, column 1"):
+    with pytest.raises(ProjectError, match=r"line 2, column 1: not valid JSON"):
         load_project(_write(tmp_path, '{"format":\n}'))
     with pytest.raises(ProjectError, match="not a sketchanim project"):
         load_project(_write(tmp_path, [1, 2]))

@@ -128,7 +128,7 @@ def test_list_document_index_in_message(tmp_path):
 def test_invalid_json_and_missing_file(tmp_path):
     p = tmp_path / "broken.json"
     p.write_text('{"format": "sketchanim.sketch/1",\n "strokes": [,]}')
-    with pytest.raises(SketchFileError, match=r"invalid JSON at line 2, column"):
+    with pytest.raises(SketchFileError, match=r"line 2, column \d+: not valid JSON"):
         load_sketches(p)
     with pytest.raises(SketchFileError, match="cannot read"):
         load_sketches(tmp_path / "nope.json")
