@@ -9,9 +9,15 @@ hand to Python. It is a plain Python function that numba compiles into the kerne
 (``register_jitable``: inlined in their machine code, so no call overhead per value), which
 keeps one copy of the digit loop for storage/bvh.py's MOTION scanner and storage/asfamc.py's AMC
 scanner.
+
+Both readers also share :func:`read_bounded`: the file read in chunks, refused
+(:class:`TextLimitError`) when it is larger than their limit or holds a line longer than
+theirs, before the oversized part is held in memory.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -137,3 +143,101 @@ def scan_decimal(buf, i, end):
             v = v / POW10[-e10]
         return (-v if neg else v), k
     return np.nan, k
+
+
+# --- bounded reading ---------------------------------------------------------------------------
+
+#: Bytes read at a time by :func:`read_bounded`: a line over the limit is refused after at most
+#: this much more than the limit has been read.
+READ_CHUNK = 1 << 20
+
+
+class TextLimitError(ValueError):
+    """A file over a size limit or with a line over a length limit.
+
+    Attributes
+    ----------
+    reason : str
+    line : int or None
+        1-based line number of the long line (lines end at LF, or at CR in a file without LF),
+        None for the whole file.
+    """
+
+    def __init__(self, reason: str, line: int | None = None):
+        self.reason, self.line = reason, line
+        super().__init__(reason)
+
+
+def read_bounded(path, *, max_bytes: int, max_line_bytes: int) -> bytearray:
+    """The bytes of ``path``, read in :data:`READ_CHUNK` pieces with every line's length checked
+    as it arrives, so that a hostile file costs no more memory than its legitimate part.
+
+    Parameters
+    ----------
+    path : path-like
+    max_bytes : int
+        Largest file accepted (checked on the file's size before reading, and while reading:
+        a pipe or device reports none).
+    max_line_bytes : int
+        Longest line accepted (bytes between line ends; LF and CR both end a line).
+
+    Returns
+    -------
+    bytearray
+        The whole file.
+
+    Raises
+    ------
+    TextLimitError
+        Too large, or a line too long (its line number given).
+    OSError
+        The file cannot be read.
+    """
+    buf = bytearray()
+    with open(path, "rb") as fh:
+        try:
+            size = os.fstat(fh.fileno()).st_size
+        except OSError:
+            size = 0
+        if size > max_bytes:
+            raise TextLimitError(f"{size:,} bytes, more than the {max_bytes:,} this reader accepts")
+        run = 0  # bytes of the current (unfinished) line so far
+        n_lf = n_cr = 0  # line ends before this chunk
+        while True:
+            chunk = fh.read(READ_CHUNK)
+            if not chunk:
+                return buf
+            if len(buf) + len(chunk) > max_bytes:
+                raise TextLimitError(f"more than the {max_bytes:,} bytes this reader accepts")
+            a = np.frombuffer(chunk, np.uint8)
+            ends = np.flatnonzero((a == 10) | (a == 13))
+            if ends.size:
+                # lengths of the lines this chunk completes (the first continues the last chunk's)
+                lengths = np.diff(ends, prepend=-1) - 1
+                lengths[0] += run
+                k = int(np.argmax(lengths))
+                if lengths[k] > max_line_bytes:
+                    start = 0 if k == 0 else int(ends[k - 1]) + 1
+                    raise TextLimitError(f"a line of {int(lengths[k]):,} bytes, longer than the "
+                                         f"{max_line_bytes:,} this reader accepts",
+                                         _line_number(chunk, start, n_lf, n_cr))
+                run = len(chunk) - int(ends[-1]) - 1
+            else:
+                run += len(chunk)
+            if run > max_line_bytes:
+                start = 0 if not ends.size else int(ends[-1]) + 1
+                raise TextLimitError(f"a line longer than the {max_line_bytes:,} bytes this reader accepts",
+                                     _line_number(chunk, start, n_lf, n_cr))
+            n_lf += chunk.count(b"\n")
+            n_cr += chunk.count(b"\r")
+            buf += chunk
+
+
+def _line_number(chunk: bytes, start: int, n_lf: int, n_cr: int) -> int:
+    """1-based number of the line that begins at ``chunk[start]``, or that runs into the chunk
+    from before when ``start`` is 0 (``n_lf`` / ``n_cr``: line ends before the chunk). Lines end
+    at LF, or at CR in a file with no LF."""
+    lf = n_lf + chunk.count(b"\n", 0, start)
+    if n_lf or b"\n" in chunk:
+        return lf + 1
+    return n_cr + chunk.count(b"\r", 0, start) + 1

@@ -59,7 +59,7 @@ from sketchanim.core import quat
 from sketchanim.core._jit import Kernel
 from sketchanim.core.skeleton import Motion, Skeleton, world_positions
 
-from ._numscan import scan_decimal
+from ._numscan import TextLimitError, read_bounded, scan_decimal
 
 __all__ = [
     "AsfAmcError",
@@ -82,6 +82,14 @@ _ALL_DOFS = _ROT_DOFS + _TRANS_DOFS + ("l",)
 _INT_RE = re.compile(r"^[+-]?\d+$")
 MAX_BONES = 10_000
 """Real skeletons have a few hundred bones at most; more is refused (memory and time bound)."""
+# Digits of a frame number: 18 fit an int64 (the compiled scanner's bound too); AMC frames
+# count from 1, so a longer number is damage, not a long take.
+MAX_FRAME_DIGITS = 18
+# An AMC line holds one bone's values (under 200 bytes in every file met), an ASF line one
+# keyword's; 1 MiB is far beyond any, and keeps a hostile one-line file out of memory.
+MAX_LINE_BYTES = 1 << 20
+# The largest CMU AMC is 4 MB; 256 MiB is hours of capture (reading holds a few times that).
+MAX_FILE_BYTES = 256 << 20
 
 
 class AsfAmcError(ValueError):
@@ -379,7 +387,9 @@ def _read_lines(path: Path) -> list[str]:
 
 def _read_text(path: Path) -> str:
     try:
-        raw = path.read_bytes()
+        raw = read_bounded(path, max_bytes=MAX_FILE_BYTES, max_line_bytes=MAX_LINE_BYTES)
+    except TextLimitError as e:  # refused as it is read: a hostile file is never held whole
+        raise AsfAmcError(path, e.reason, e.line) from None
     except OSError as e:
         raise AsfAmcError(path, f"cannot read file ({e.strerror or e})") from None
     # latin-1 never fails; names and numbers are ASCII in every file met.
@@ -788,7 +798,7 @@ def _parse_regular_py(lines: list[str], start: int, counts: dict[str, int]):
         values = {}
         for c, n in zip(name_cols, seq):
             values[n] = grid[:, c + 1 : c + 1 + counts[n]].astype(np.float64)
-    except (ValueError, TypeError):
+    except (ValueError, TypeError, OverflowError):  # a frame number past int64: the line parser names it
         return None
     # A bone line holding another frame's number (a truncated frame) would be caught by the
     # name check; a frame line must be one integer token, which the width check ensures.
@@ -886,6 +896,9 @@ def _parse_lines(path: Path, lines: list[str], start: int, counts: dict[str, int
             continue
         t = s.split()
         if len(t) == 1 and _INT_RE.match(t[0]):
+            if len(t[0].lstrip("+-")) > MAX_FRAME_DIGITS:
+                raise AsfAmcError(path, f"frame number {t[0][:24]}{'...' if len(t[0]) > 24 else ''} has "
+                                  f"{len(t[0].lstrip('+-'))} digits (at most {MAX_FRAME_DIGITS})", lineno)
             ids.append(int(t[0]))
             in_frame = set()
             continue

@@ -47,12 +47,14 @@ import numpy as np
 
 from ..core import quat
 from ..core.skeleton import Motion, Skeleton
-from ._numscan import scan_decimal
+from ._numscan import TextLimitError, read_bounded, scan_decimal
 from .atomic import atomic_write_text
 
 __all__ = [
     "BvhError",
     "BvhDocument",
+    "MAX_BVH_BYTES",
+    "MAX_LINE_BYTES",
     "POSITION_CHANNELS",
     "ROTATION_CHANNELS",
     "read_bvh",
@@ -77,6 +79,13 @@ _FRAME_TIME = re.compile(r"\s*frame\s*time\s*:?\s*(.*)", re.IGNORECASE)
 # Real skeletons have at most a few hundred joints (fingers, toes, face); a hostile file with
 # 10^6 would take gigabytes and minutes, so it is refused (counted cheaply before tokenising).
 MAX_JOINTS = 10_000
+# A MOTION row holds one value per channel: a few hundred joints of 6 channels at 20 bytes a
+# value is under 40 KB (the longest line in the CMU, iClone and other test files is 3 KB);
+# 1 MiB is far beyond any, and keeps a hostile one-line file of gigabytes out of memory.
+MAX_LINE_BYTES = 1 << 20
+# The largest CMU take is 4 MB; 256 MiB is hours of dense capture. Reading holds about 8 bytes
+# per byte of file (text, bytes, the values), so at most about 2 GB.
+MAX_BVH_BYTES = 256 << 20
 _JOINT_LINE = re.compile(r"^[ \t]*(?:ROOT|JOINT)\b", re.IGNORECASE | re.MULTILINE)
 
 
@@ -168,12 +177,17 @@ def read_bvh(path: str | os.PathLike) -> BvhDocument:
     Raises
     ------
     BvhError
-        The file is not valid BVH (the message names the file and line).
+        The file is not valid BVH (the message names the file and line), is larger than
+        :data:`MAX_BVH_BYTES` or holds a line longer than :data:`MAX_LINE_BYTES` (refused as
+        it is read, before the rest is in memory).
     OSError
         The file cannot be read.
     """
     source = str(path)
-    raw = Path(path).read_bytes()
+    try:
+        raw = read_bounded(path, max_bytes=MAX_BVH_BYTES, max_line_bytes=MAX_LINE_BYTES)
+    except TextLimitError as exc:
+        raise BvhError(exc.reason, source, exc.line) from None
     extra: list[str] = []
     try:
         if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with its BOM (a Windows editor's "Unicode")
