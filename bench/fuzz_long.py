@@ -4,7 +4,9 @@
 
 Uses the mutations and checks of tests/hardening (_mutate.py, _oracles.py) with a
 ``random.Random(seed)``: the same seed gives the same inputs. Time is split evenly between
-the fuzzers (BVH reader, BVH loader, ASF, AMC, sketch / pose2d / project JSON). Each input is
+the fuzzers (BVH reader, BVH loader, ASF, AMC, sketch / pose2d / project JSON, sketches with
+many points and strokes read and reconstructed as ``query --sketch`` does, and ``--poses``
+JSON-lines streams through the command's stream code). Each input is
 parsed in this process under a per-input time limit (SIGALRM) and the memory bound of
 _oracles.py; a failure prints the fuzzer, the seed file and the operation list that rebuilds
 the input, and saves the input under --out. Prints how many inputs each fuzzer tried and
@@ -28,8 +30,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "hardening"))
 sys.path.insert(0, str(REPO / "tests"))
 
-from _mutate import N_OPS, POSE2D_DOC, PROJECT_DOC, SKETCH_DOC, asf_amc_seeds, bvh_seeds, json_mutate, mutate  # noqa: E402
-from _oracles import check_amc, check_asf, check_bvh, check_json, check_load  # noqa: E402
+from _mutate import (N_OPS, POSE2D_DOC, PROJECT_DOC, SKETCH_DOC, asf_amc_seeds, bvh_seeds, json_mutate,  # noqa: E402
+                     mutate, poses_stream, sketch_points_doc)
+from _oracles import (check_amc, check_asf, check_bvh, check_json, check_load, check_poses_stream,  # noqa: E402
+                      check_sketch_query)
 from conftest import mocap_root  # noqa: E402
 
 
@@ -118,6 +122,45 @@ def main() -> int:
 
         return f
 
+    from sketchanim.storage.sketchfile import MAX_POINTS_PER_STROKE, MAX_STROKES_PER_SKETCH
+
+    big_docs: dict[tuple, bytes] = {}
+
+    def f_sketch_points(rng):
+        # Sizes at and around the limits of storage/sketchfile.py; a large document is mutated
+        # as text (json_mutate walks every path of its structure).
+        # Mostly small figures (structural mutations), then the stroke limit, then one stroke at
+        # the point limit (read under tracemalloc, a 100,000-point stroke takes seconds).
+        u = rng.random()
+        if u < 0.75:
+            n_str, n_pts = rng.choice([1, 2, 6, 8, 40]), rng.choice([1, 2, 3, 20, 200])
+        elif u < 0.92:
+            n_str, n_pts = rng.choice([MAX_STROKES_PER_SKETCH, MAX_STROKES_PER_SKETCH + 1]), rng.choice([1, 3])
+        else:
+            n_str = 1
+            n_pts = rng.choice([MAX_POINTS_PER_STROKE - 1, MAX_POINTS_PER_STROKE, MAX_POINTS_PER_STROKE + 1])
+        shape = rng.randrange(9)  # sketch_points_doc's point forms and scales
+        if n_str * n_pts <= 2000:
+            ops = random_ops(rng, 16)
+            data = json_mutate(sketch_points_doc(n_str, n_pts, shape), ops)
+        else:
+            key = (n_str, n_pts, shape)
+            if key not in big_docs:  # built once: a document at the limits takes a second to make
+                big_docs[key] = json.dumps(sketch_points_doc(*key)).encode()
+            ops = random_ops(rng, N_OPS)
+            data = mutate(big_docs[key], ops)
+        recipe = {"sketch_points_doc": [n_str, n_pts, shape], "ops": ops}
+        return f"{n_str} strokes x {n_pts} points", recipe, data, lambda: check_sketch_query(w("m.sketch", data), data)
+
+    def f_poses(rng):
+        # A JSON-lines stream of poses, each line possibly mutated, then the whole stream.
+        line_ops = [random_ops(rng, 16) if rng.random() < 0.6 else [] for _ in range(rng.randint(1, 8))]
+        stream_ops = random_ops(rng, N_OPS) if rng.random() < 0.5 else []
+        data = poses_stream(line_ops, stream_ops)
+        recipe = {"poses_stream": [line_ops, stream_ops]}
+        return f"{len(line_ops)} lines", recipe, data, lambda: check_poses_stream(w("m.jsonl", data), data)
+
+    # One entry per fuzzer: name -> make(rng) returning (seed name, recipe, input bytes, check).
     fuzzers = {
         "bvh read_bvh": f_bvh,
         "bvh load_clip": f_load,
@@ -127,6 +170,8 @@ def main() -> int:
         "json pose2d": json_fuzzer("pose2d", POSE2D_DOC),
         "json pose2d_dict": json_fuzzer("pose2d_dict", POSE2D_DOC),
         "json project": json_fuzzer("project", PROJECT_DOC),
+        "sketch points": f_sketch_points,
+        "query --poses": f_poses,
     }
     rng = random.Random(args.seed)
     tally = {k: Counter() for k in fuzzers}

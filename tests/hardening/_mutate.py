@@ -300,3 +300,45 @@ def json_mutate(doc, ops) -> bytes:
     for n in deep_levels:
         data = data.replace(json.dumps(_DEEP).encode(), b"[" * n + b"]" * n, 1)
     return mutate(data, text_ops)
+
+
+# ------------------------------------------------------------------------------ sketch points, --poses streams
+
+_BODY_ROLES = ("spine", "head", "arm", "arm", "leg", "leg")
+
+
+def sketch_points_doc(n_strokes: int, n_points: int, shape: int) -> dict:
+    """A ``sketchanim.sketch/1`` document of ``n_strokes`` strokes of ``n_points`` points each:
+    the body strokes in drawing order, then motion curves; ``shape`` (any int) picks the point
+    form (``[x, y]``, ``[x, y, t]`` or ``[x, y, t, pressure]``) and the figure's size.
+
+    Built for the limits: at and past the points-per-stroke and strokes-per-sketch limits
+    (storage/sketchfile.py) the document is large, so mutate its text (:func:`mutate`), not
+    its structure (:func:`json_mutate` walks every path).
+    """
+    form = 2 + shape % 3
+    scale = (1.0, 0.01, 1000.0)[(shape // 3) % 3]
+    strokes = []
+    for s in range(n_strokes):
+        role = _BODY_ROLES[s] if s < len(_BODY_ROLES) else "motion"
+        x0, y0 = 400.0 + 40.0 * (s % 7), 100.0 + 60.0 * (s % 5)
+        pts = []
+        for i in range(n_points):
+            u = i / max(1, n_points - 1)
+            p = [round((x0 + 120.0 * u) * scale, 3), round((y0 + 200.0 * u * (1 - u)) * scale, 3),
+                 round(0.001 * i, 6), 0.5]
+            pts.append(p[:form])
+        stroke = {"role": role, "points": pts}
+        if role == "motion" and s % 2:
+            stroke["joint"] = "r_hand"
+        strokes.append(stroke)
+    return {"format": "sketchanim.sketch/1", "canvas": [1200, 900], "strokes": strokes, "time": 0.0}
+
+
+def poses_stream(line_ops, stream_ops) -> bytes:
+    """A ``--poses`` JSON-lines stream: one line per entry of ``line_ops`` (each a list of
+    ``(op, a, b)`` for :func:`json_mutate` of :data:`POSE2D_DOC`; an empty list: the pose as it
+    is), joined with LF, then the whole stream mutated by ``stream_ops`` (:func:`mutate`: line
+    endings, junk bytes, encodings, moved and duplicated lines)."""
+    lines = [json_mutate(POSE2D_DOC, ops) if ops else json.dumps(POSE2D_DOC).encode() for ops in line_ops]
+    return mutate(b"\n".join(lines) + b"\n", stream_ops)

@@ -159,3 +159,78 @@ def check_sketch_points(sketch) -> None:
         assert np.isfinite(p).all(), f"stroke {i}: non-finite values accepted"
         assert (np.diff(p[:, 2]) >= 0).all(), f"stroke {i}: decreasing times accepted"
         assert ((p[:, 3] >= 0) & (p[:, 3] <= 1)).all(), f"stroke {i}: pressure outside 0..1 accepted"
+
+
+def check_sketch_query(path: Path, data: bytes) -> str:
+    """What ``sketchanim query --sketch`` does with a file before the database: read it
+    (storage/sketchfile.py's limits and validation), then reconstruct every sketch as the
+    command does. ``"ok"``, ``"refused"`` (the reader) or ``"refused (reconstruct)"``."""
+    from sketchanim.core import sketch as sk
+    from sketchanim.storage.sketchfile import (MAX_POINTS_PER_STROKE, MAX_STROKES_PER_SKETCH, SketchFileError,
+                                               load_sketches)
+
+    try:
+        docs = bounded(lambda: load_sketches(path), len(data))
+    except SketchFileError as exc:
+        _names_file(exc, path)
+        return "refused"
+    outcome = "ok"
+    for d in docs:
+        assert len(d.strokes) <= MAX_STROKES_PER_SKETCH, f"{len(d.strokes)} strokes accepted"
+        assert all(len(s.points) <= MAX_POINTS_PER_STROKE for s in d.strokes), "a stroke past the point limit accepted"
+        check_sketch_points(d)
+        try:
+            sk.reconstruct(d.strokes, allow_partial=True)
+        except ValueError:  # the command reports it as "<file>: sketch i: ..."
+            outcome = "refused (reconstruct)"
+    return outcome
+
+
+def check_poses_stream(path: Path, data: bytes) -> str:
+    """A ``--poses`` stream through the command's own code (sketchanim/commands/query.py
+    ``_run_stream``: bounded line reading, the JSON limits, Pose2D validation), answered by a
+    stub in place of the matcher. Every answer must be one strict-JSON line with an increasing
+    1-based ``line``, an ``error`` naming the file and the line (also on stderr) or results,
+    and exit 1 exactly when a line failed. ``"ok"``, ``"refused"`` (some lines failed) or
+    ``"no poses"``."""
+    import contextlib
+    import io
+    import json
+
+    from sketchanim.cli import UserError
+    from sketchanim.commands import query
+
+    class _NoResults:
+        def records(self):
+            return []
+
+    out, err = io.StringIO(), io.StringIO()
+
+    def run():
+        with open(path, "rb") as stream, contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            return query._run_stream(str(path), stream, lambda pose: ({}, _NoResults()),
+                                     lambda res, where: [], UserError)
+
+    try:
+        rc = bounded(run, len(data))
+    except UserError as exc:
+        assert str(path) in str(exc) and "no poses" in str(exc), str(exc)
+        return "no poses"
+
+    def strict(name):
+        raise AssertionError(f"{name} in an answer: not JSON")
+
+    answers = [json.loads(line, parse_constant=strict) for line in out.getvalue().splitlines()]
+    assert answers, "no answer for a stream with poses"
+    lines = [a["line"] for a in answers]
+    assert lines == sorted(set(lines)) and lines[0] >= 1, f"answer lines out of order: {lines[:10]}"
+    assert [a["query_index"] for a in answers] == list(range(len(answers)))
+    errors = [a for a in answers if "error" in a]
+    for a in errors:
+        assert a["results"] == [] and a["error"].startswith(f"{path}: line {a['line']}: "), a["error"][:200]
+        assert "\n" not in a["error"] and len(a["error"]) < 2000, "error message unbounded"
+    stderr = err.getvalue()
+    assert "Traceback" not in stderr
+    assert len(stderr.splitlines()) == len(errors) + (1 if errors else 0), stderr[-500:]
+    assert rc == (1 if errors else 0)
+    return "refused" if errors else "ok"
