@@ -5,8 +5,9 @@
 Uses the mutations and checks of tests/hardening (_mutate.py, _oracles.py) with a
 ``random.Random(seed)``: the same seed gives the same inputs. Time is split evenly between
 the fuzzers (BVH reader, BVH loader, ASF, AMC, sketch / pose2d / project JSON, sketches with
-many points and strokes read and reconstructed as ``query --sketch`` does, and ``--poses``
-JSON-lines streams through the command's stream code). Each input is
+many points and strokes read and reconstructed as ``query --sketch`` does, ``--poses``
+JSON-lines streams through the command's stream code, and hostile databases: schema and blob
+mutations of a real imported database, _dbmutate.py). Each input is
 parsed in this process under a per-input time limit (SIGALRM) and the memory bound of
 _oracles.py; a failure prints the fuzzer, the seed file and the operation list that rebuilds
 the input, and saves the input under --out. Prints how many inputs each fuzzer tried and
@@ -160,6 +161,17 @@ def main() -> int:
         recipe = {"poses_stream": [line_ops, stream_ops]}
         return f"{len(line_ops)} lines", recipe, data, lambda: check_poses_stream(w("m.jsonl", data), data)
 
+    import _dbmutate
+
+    seed_db = _dbmutate.seed_database(work / "db", mocap)
+
+    def f_database(rng):
+        # Schema and blob mutations of a real imported database (tests/hardening/_dbmutate.py),
+        # opened read-only by everything a command reads (check_db).
+        ops = _dbmutate.random_ops(rng)
+        path = _dbmutate.mutate_db(seed_db, work / "mutant.sqlite", ops)
+        return "seed.sqlite", ops, path.read_bytes(), lambda: _dbmutate.check_db(path)
+
     # One entry per fuzzer: name -> make(rng) returning (seed name, recipe, input bytes, check).
     fuzzers = {
         "bvh read_bvh": f_bvh,
@@ -172,6 +184,7 @@ def main() -> int:
         "json project": json_fuzzer("project", PROJECT_DOC),
         "sketch points": f_sketch_points,
         "query --poses": f_poses,
+        "database": f_database,
     }
     rng = random.Random(args.seed)
     tally = {k: Counter() for k in fuzzers}

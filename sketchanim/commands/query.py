@@ -170,10 +170,14 @@ def run(args: argparse.Namespace) -> int:
     from sketchanim.core import multipose as mp
     from sketchanim.core import rerank as rr
     from sketchanim.core import snapshots as snap
+    from sketchanim.numba_cache import cache_status
     from sketchanim.storage.db import Database, DatabaseError
 
     if args.top < 1:
         raise UserError("--top must be at least 1")
+    status = cache_status()  # known once the kernels are decorated (importing match)
+    if status is not None:
+        print(f"sketchanim: {status}", file=sys.stderr, flush=True)
     if args.poses:
         try:  # binary: each line is decoded on its own, so a bad byte fails that line only
             stream = open(args.poses, "rb")
