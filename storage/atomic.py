@@ -12,7 +12,9 @@ import tempfile
 from pathlib import Path
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
+    """fsync the folder ``folder``: makes a rename or a new file in it durable where the platform
+    allows it (Windows cannot open folders: a no-op there)."""
     # Makes the rename itself durable where the platform allows it (not on Windows).
     try:
         dfd = os.open(folder, os.O_RDONLY)
@@ -26,7 +28,7 @@ def _fsync_dir(folder: Path) -> None:
         os.close(dfd)
 
 
-def _target_mode(p: Path) -> int:
+def target_mode(p: Path) -> int:
     """The mode the file should get: an existing file's own, else 0o666 less the umask.
 
     ``mkstemp`` creates 0600 files; an exported animation or a project must be readable the
@@ -54,7 +56,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, _target_mode(p))
+        os.chmod(tmp, target_mode(p))
         os.replace(tmp, p)
     except BaseException:
         try:
@@ -62,7 +64,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
         except OSError:
             pass
         raise
-    _fsync_dir(folder)
+    fsync_dir(folder)
     return p
 
 

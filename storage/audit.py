@@ -80,6 +80,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from .atomic import fsync_dir
 from . import signing
 from .jsonvalues import json_default
 from .project import RecordingHistory
@@ -714,19 +715,6 @@ class _Lock:
         self._unlock()
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return  # Windows cannot open folders; its metadata is journaled by NTFS
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _write_all(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
@@ -868,7 +856,7 @@ class AuditLog:
         finally:
             os.close(fd)
         if new:
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
         return written
 
     def _append_locked(self, fd: int, action: str, params: dict, key, key_b64: str, own) -> dict:

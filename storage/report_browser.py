@@ -29,6 +29,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from .atomic import fsync_dir, target_mode
+
 __all__ = ["BROWSER_FLAGS", "PROFILE_PREFERENCES", "find_browser", "html_to_pdf", "html_to_png", "ReportError", "NoBrowserError"]
 
 BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--disable-javascript",
@@ -58,19 +60,6 @@ def find_browser() -> str | None:
         if found:
             return found
     return None
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return  # Windows cannot open folders
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def _run_browser(browser: str | None, flag: str, extra: list[str], html_path, target: Path, what: str) -> Path:
@@ -107,21 +96,12 @@ def _run_browser(browser: str | None, flag: str, extra: list[str], html_path, ta
                               f"{target} was not changed")
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.chmod(tmp, _mode(target))
+        os.chmod(tmp, target_mode(target))
         os.replace(tmp, target)
     finally:
         tmp.unlink(missing_ok=True)
-    _fsync_dir(folder)
+    fsync_dir(folder)
     return target
-
-
-def _mode(p: Path) -> int:
-    try:
-        return p.stat().st_mode & 0o7777
-    except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
 
 
 def html_to_pdf(html_path, pdf_path, browser: str | None = None) -> Path:

@@ -55,6 +55,7 @@ from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
+from .atomic import fsync_dir
 from .paths import data_dir
 
 __all__ = [
@@ -193,19 +194,6 @@ def load_key() -> Ed25519PrivateKey | None:
     return None if data is None else _parse_private(path, data)
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def load_or_create_key() -> Ed25519PrivateKey:
     """This user's key, made on first use (see the module docstring for where and how).
 
@@ -251,7 +239,7 @@ def load_or_create_key() -> Ed25519PrivateKey:
             os.unlink(tmp)
         except OSError:
             pass
-    _fsync_dir(folder)
+    fsync_dir(folder)
     again = load_key()
     if again is None:  # pragma: no cover - removed between the write and the read
         raise SigningError(f"{path}: the private key file vanished after it was written")
