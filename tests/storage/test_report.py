@@ -322,3 +322,32 @@ def test_retrieved_only_placement_that_needs_synthesis_is_listed(lib, tmp_path):
     assert rep.document["placements"][1]["jumps"] and rep.document["placements"][1]["distance_m"] < 1e-9
     assert "placement: block 1 placed at (2.000, 3.000) m" in render_html(rep)
     assert main(["export", str(path), "--db", str(db), "--out", str(tmp_path / "x.bvh")]) == 1
+
+
+def test_a_verified_log_with_a_legacy_unsigned_prefix_says_so(lib, tmp_path):
+    """A log written before signing (hash-chained, unsigned) and then saved by this program is
+    verified through the signed save that chains over it; the page must not claim that every
+    entry is signed."""
+    from sketchanim.storage.audit import GENESIS, audit_path, canonical_json, entry_hash, save_project_logged
+    from sketchanim.storage.project import load_project, save_project
+    from dataclasses import replace
+
+    db, clips = lib
+    path = F.make_project(tmp_path, db, clips)
+    rows, prev = [], GENESIS
+    for i, action in enumerate(["timeline.add_block", "timeline.trim_start"]):
+        e = {"n": i, "time": f"2026-01-0{i + 1}T10:00:00.000000Z", "action": action, "params": {}, "prev": prev}
+        e["hash"] = entry_hash(e)
+        rows.append(canonical_json(e))
+        prev = e["hash"]
+    audit_path(path).write_text("\n".join(rows) + "\n")
+    project = load_project(path)
+    save_project(path, replace(project, settings={**project.settings, "audit_anchor": {"entries": 2, "head": prev}}))
+    save_project_logged(path, load_project(path))
+    report = build_report(path, db, render=False)
+    au = report.document["audit"]
+    assert report.document["verification"]["ok"] and au["status"] == "verified" and au["unsigned_entries"] == 2
+    page = render_html(report)
+    assert "every entry signed" not in page
+    assert "the 2 earliest unsigned (written before signing), covered by the signed entries after them" in page
+    assert "(2 earliest unsigned, covered by the signed chain)" in page
