@@ -26,6 +26,16 @@ class Pose2DError(ValueError):
     """A ``sketchanim.pose2d/1`` document (or arrays) that cannot be used; the message names the item."""
 
 
+#: Characters of a value quoted in a message: a hostile document can hold megabytes in one field.
+_SHOW_CHARS = 80
+
+
+def _show(value) -> str:
+    """``repr(value)``, cut to :data:`_SHOW_CHARS` characters."""
+    text = repr(value)
+    return text if len(text) <= _SHOW_CHARS else text[: _SHOW_CHARS - 1] + "…"
+
+
 @dataclass(frozen=True, eq=False)
 class Pose2D:
     """A sketched 2D pose.
@@ -76,13 +86,13 @@ class Pose2D:
         pres = np.zeros(N_CANONICAL, bool)
         for name, xy in joints.items():
             if name not in CANONICAL_INDEX:
-                raise Pose2DError(f"{where}: unknown joint {name!r} (expected one of the canonical names)")
+                raise Pose2DError(f"{where}: unknown joint {_show(name)} (expected one of the canonical names)")
             try:
                 v = np.asarray(xy, dtype=np.float64)
             except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond float range
-                raise Pose2DError(f"{where}: joint {name!r} is not a pair of numbers: {xy!r}") from None
+                raise Pose2DError(f"{where}: joint {_show(name)} is not a pair of numbers: {_show(xy)}") from None
             if v.shape != (2,) or not np.all(np.isfinite(v)):
-                raise Pose2DError(f"{where}: joint {name!r} must be [x, y] with finite numbers, got {xy!r}")
+                raise Pose2DError(f"{where}: joint {_show(name)} must be [x, y] with finite numbers, got {_show(xy)}")
             pts[CANONICAL_INDEX[name]] = v
             pres[CANONICAL_INDEX[name]] = True
         _derive(pts, pres)
@@ -97,16 +107,16 @@ class Pose2D:
             raise Pose2DError(f"{where}: expected a JSON object, got {type(doc).__name__}")
         fmt = doc.get("format")
         if fmt != POSE2D_FORMAT:
-            raise Pose2DError(f"{where}: format must be {POSE2D_FORMAT!r}, got {fmt!r}")
+            raise Pose2DError(f"{where}: format must be {POSE2D_FORMAT!r}, got {_show(fmt)}")
         joints = doc.get("joints")
         if not isinstance(joints, dict):
             raise Pose2DError(f"{where}: 'joints' must be an object of name -> [x, y]")
         lr = doc.get("lr_known", False)
         if not isinstance(lr, bool):
-            raise Pose2DError(f"{where}: 'lr_known' must be true or false, got {lr!r}")
+            raise Pose2DError(f"{where}: 'lr_known' must be true or false, got {_show(lr)}")
         t = doc.get("time")
         if t is not None and (not isinstance(t, (int, float)) or isinstance(t, bool) or not -1e308 <= t <= 1e308):
-            raise Pose2DError(f"{where}: 'time' must be a finite number, got {t!r}")  # NaN fails the range too
+            raise Pose2DError(f"{where}: 'time' must be a finite number, got {_show(t)}")  # NaN fails the range too
         return cls.from_joints(joints, lr, None if t is None else float(t), where)
 
     def to_dict(self) -> dict:
