@@ -733,7 +733,22 @@ def _connect(path: Path, query: str | None, timeout: float) -> sqlite3.Connectio
     except BaseException:
         conn.close()
         raise
+    conn.text_factory = _strict_text(path)
     return conn
+
+
+def _strict_text(path: Path):
+    """sqlite3 ``text_factory``: UTF-8 text, or a :class:`DatabaseContentError` naming the file
+    (sqlite3's own decoding error names neither the file nor the value, and escapes as a bare
+    ``OperationalError``)."""
+    def decode(data: bytes) -> str:
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise DatabaseContentError(f"{path}: a text value is not UTF-8 (byte {exc.start} of "
+                                       f"{_show(data[:40])}): not written by this program") from None
+
+    return decode
 
 
 # --------------------------------------------------------------------------- the database
