@@ -72,7 +72,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     module = importlib.import_module(COMMANDS[args.command][0])
     try:
-        return int(module.run(args) or 0)
+        status = int(module.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not as an error at interpreter exit
+        return status
+    except BrokenPipeError:
+        # The reader of stdout went away (`sketchanim verify X | head -1`): nothing more to say.
+        # stdout now points at the null device so that Python's final flush does not fail again.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except UserError as exc:
         print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
         return 1
