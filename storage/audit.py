@@ -113,6 +113,11 @@ STATUSES = ("verified", "unsigned", "failed", "absent")
 _REQUIRED = ("n", "time", "action", "params", "prev", "hash")
 _SIGNATURE = ("key", "sig")
 _NOT_HASHED = ("hash", "sig")
+#: Largest log read (bytes): a log of a long investigation is a few MB; past this it is refused
+#: rather than read into memory.
+MAX_LOG_BYTES = 256 * 1024 * 1024
+#: Longest entry line (bytes): entries hold a few parameters; a longer line is not parsed.
+MAX_ENTRY_BYTES = 1024 * 1024
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 
@@ -282,8 +287,12 @@ def _read_log(p: Path) -> tuple[bytes, bool, str | None]:
     except OSError as exc:
         return b"", True, f"cannot be read ({exc.strerror or exc})"
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
             return b"", True, "the audit log is not a regular file; refused"
+        if st.st_size > MAX_LOG_BYTES:
+            return b"", True, (f"the audit log is {st.st_size:,} bytes, more than the {MAX_LOG_BYTES:,} a log may "
+                               "hold; refused")
         return _read_fd(fd), True, None
     except OSError as exc:
         return b"", True, f"cannot be read ({exc.strerror or exc})"
@@ -300,6 +309,10 @@ def _split(data: bytes, first_line: int = 0) -> tuple[list, int]:
     torn = len(data) - end
     out: list = []
     for k, raw in enumerate(lines):
+        if len(raw) > MAX_ENTRY_BYTES:
+            out.append(f"line {first_line + k + 1} is {len(raw):,} bytes long, more than the {MAX_ENTRY_BYTES:,} an "
+                       "entry may hold")
+            continue
         try:
             e = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -506,6 +519,10 @@ def _check_project(chk: _Checker, log_path: Path, project_path: Path, warnings: 
         chk.bad(save[0], f"the last project.save records sha256 {recorded[:16]}…, but {project_path.name} has "
                          f"sha256 {now[:16]}… now: the project was changed after its last recorded save")
         return False
+    name = save[1]["params"].get("path")
+    if isinstance(name, str) and name != project_path.name:
+        warnings.append(f"{log_path}: entry {save[0]}: the project was saved as {name!r} and is now named "
+                        f"{project_path.name!r} (renamed or copied outside this program)")
     return True
 
 
@@ -640,7 +657,10 @@ def save_project_logged(path, project, log: "AuditLog | None" = None) -> tuple[P
     The project is written atomically by :func:`~sketchanim.storage.project.save_project` with
     ``settings["audit_anchor"]`` naming the log as it is *before* the save entry (so the signed
     save entry, whose ``params.sha256`` is the sha256 of the bytes written, covers the anchor
-    and every entry before it); then ``{"sha256": ..., "path": <file name>}`` is appended.
+    and every entry before it); then ``{"sha256": ..., "path": <file name>, "clips": {...}}`` is
+    appended, ``clips`` being what the project's database holds for each clip its blocks use
+    (:func:`~sketchanim.storage.verify.project_clip_identities`; left out when that database
+    cannot be read), so that a verification can tell the clips from others put in their place.
 
     Parameters
     ----------
@@ -673,12 +693,18 @@ def save_project_logged(path, project, log: "AuditLog | None" = None) -> tuple[P
         raise AuditError(f"{log.path}: not the audit log of {p} (expected {audit_path(p)})")
     if not log.appendable or not log.refresh().appendable:
         raise AuditTamperedError(log.path, log.verification)
+    from .verify import project_clip_identities
+
+    clips = project_clip_identities(project)
     saved = save_project(p, with_audit_anchor(project, log))
     try:
         digest = hashlib.sha256(Path(saved).read_bytes()).hexdigest()
     except OSError as exc:
         raise AuditError(f"{saved}: saved, but cannot be read back to log it ({exc.strerror or exc})") from None
-    entry = log.append("project.save", {"sha256": digest, "path": Path(saved).name})
+    params = {"sha256": digest, "path": Path(saved).name}
+    if clips is not None:
+        params["clips"] = clips
+    entry = log.append("project.save", params)
     return Path(saved), entry
 
 

@@ -742,21 +742,47 @@ def _audit_section(src: Path, project, verification) -> dict:
 
 
 def _with_signer(entry: Mapping) -> dict:
-    """An audit entry with ``signer``: the fingerprint of the key it names (None when unsigned
-    or not a key); whether the signature holds is the log's verification."""
+    """An audit entry as the report shows it, with ``signer``: the fingerprint of the key whose
+    signature of the entry holds (``"invalid signature (claims <fingerprint>)"`` when it does
+    not, None when unsigned). Lone surrogates and non-finite numbers, which a hostile log can
+    hold and no UTF-8 JSON or HTML can, are shown as U+FFFD and as text."""
     import base64
     import binascii
 
+    from . import audit as _audit
     from . import signing
 
-    out = dict(entry)
+    out = _printable(dict(entry))
     out["signer"] = None
-    if isinstance(entry.get("key"), str):
+    key, sig = entry.get("key"), entry.get("sig")
+    if isinstance(key, str):
         try:
-            out["signer"] = signing.fingerprint(base64.b64decode(entry["key"], validate=True))
+            raw = base64.b64decode(key, validate=True)
+            fp = signing.fingerprint(raw)
         except (binascii.Error, ValueError):
-            pass
+            out["signer"] = "invalid key"
+            return out
+        try:
+            body = _audit.canonical_json(_audit.entry_body(entry)).encode("utf-8")
+            holds = len(raw) == 32 and isinstance(sig, str) and signing.verify_signature(raw, body, sig)
+        except (TypeError, ValueError, UnicodeEncodeError):
+            holds = False
+        out["signer"] = fp if holds else f"invalid signature (claims {fp})"
     return out
+
+
+def _printable(value):
+    """``value`` with every string's lone surrogates replaced (U+FFFD) and non-finite floats as
+    their text, recursively: what a report (UTF-8, JSON without NaN) can carry."""
+    if isinstance(value, str):
+        return value.encode("utf-8", "surrogatepass").decode("utf-8", "replace")
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return {_printable(k): _printable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_printable(v) for v in value]
+    return value
 
 
 def _unverified_report(src: Path, project, verification, reason: str) -> Report:

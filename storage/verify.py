@@ -10,6 +10,10 @@ checks, without writing anything:
 - **the stored motion**: every clip the input uses must still hold the arrays that were
   imported (``Database.motion_problem``: the arrays validate and hash to the sha256 recorded at
   import);
+- **the clips of a project**: the signed ``project.save`` entry records what each block's clip
+  was in the database when the project was saved (:data:`IDENTITY_FIELDS`: source path, its
+  sha256 and its ASF's, ``motion_sha256``, fps, frame count, take); each must be the same now,
+  so that a database edited to name other files, other motion or another frame rate fails;
 - **the audit log** of a project (:func:`sketchanim.storage.audit.verify` with the project's
   anchor and file): anything but ``"verified"`` (``"unsigned"``, ``"failed"``, ``"absent"``) is
   a problem. A sequence file has no log;
@@ -29,6 +33,8 @@ Public API (Qt-free)::
     Verification.protected_paths() -> tuple[Path, ...]   # what an output must never overwrite
     open_database_read_only(path) -> Database
     source_keys(timeline) -> dict[int | str, str]        # Block.key -> "s1", ...
+    clip_identities(database, clip_ids) -> dict          # what a project.save records per clip
+    project_clip_identities(project) -> dict | None      # the same from the project's database
     VerifyError(ValueError)                              # unusable input (one line, names the file)
 """
 
@@ -44,7 +50,8 @@ from typing import Mapping
 
 from .filehash import file_sha256
 
-__all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys"]
+__all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys", "clip_identities",
+           "project_clip_identities", "IDENTITY_FIELDS"]
 
 # Problems listed per audit log at most (a broken log can name one problem per entry).
 _MAX_AUDIT_PROBLEMS = 5
@@ -210,9 +217,14 @@ def _rederived_problem(database, info, abs_path: str) -> str | None:
     from .db import clip_motion_digest
 
     try:
-        digest = clip_motion_digest(_load_source(info, abs_path))
+        clip = _load_source(info, abs_path)
+        digest = clip_motion_digest(clip)
     except Exception as exc:  # noqa: BLE001 - a file that no longer reads is a failed check, not a crash
         return f"{abs_path} can no longer be read as motion ({type(exc).__name__}: {str(exc)[:200]})"
+    if clip.fps != info.fps or clip.n_frames != info.n_frames:
+        # the arrays' hash does not cover the clips row, whose fps times every exported frame
+        return (f"{database.path}: clip {info.id} ({info.source}) is recorded at {info.fps!r} fps with "
+                f"{info.n_frames} frames, but its source file gives {clip.fps!r} fps and {clip.n_frames} frames")
     stored = database.motion_sha256(info.id)
     if digest == stored:
         return None
@@ -244,7 +256,7 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
         info = database.clip(b.clip_id)
         row = rows.get(info.source_id, {})
         abs_path = row.get("abs_path") or row.get("path")
-        if info.library == "starter":
+        if info.library == "starter" and info.source.startswith("starter:"):
             from .starter import starter_source_sha256
 
             # The bundled starter library has no file: its clips are built from the installed
@@ -294,6 +306,102 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
                     "skeleton_file": skeleton,
                     "verified": file_ok and motion is None and (skeleton is None or skeleton["verified"])}
     return out
+
+
+#: What a signed ``project.save`` entry records of each clip the project's blocks use
+#: (``params["clips"]``, keyed by clip id): the clip as the database held it when the project
+#: was saved. The database can be edited by whoever has the file; the signed record cannot.
+IDENTITY_FIELDS = ("source", "sha256", "asf_sha256", "motion_sha256", "fps", "n_frames", "take")
+
+
+def clip_identities(database, clip_ids) -> dict[str, dict]:
+    """``{str(clip id): {field: value}}`` (:data:`IDENTITY_FIELDS`) of ``clip_ids`` in ``database``.
+
+    Raises
+    ------
+    KeyError
+        A clip the database does not hold.
+    DatabaseError
+        A row or hash the database cannot give.
+    """
+    rows = {r["id"]: r for r in database.sources()}
+    out: dict[str, dict] = {}
+    for cid in sorted({int(c) for c in clip_ids}):
+        info = database.clip(cid)
+        row = rows.get(info.source_id, {})
+        out[str(cid)] = {"source": info.source, "sha256": row.get("sha256"), "asf_sha256": row.get("asf_sha256"),
+                         "motion_sha256": database.motion_sha256(cid), "fps": float(info.fps),
+                         "n_frames": int(info.n_frames), "take": info.name}
+    return out
+
+
+def project_clip_identities(project) -> dict[str, dict] | None:
+    """:func:`clip_identities` of the clips ``project``'s blocks use, from the database it records;
+    None when it records none or that database cannot give them (the save then records none,
+    and a verification says so)."""
+    from .db import DatabaseError
+
+    ref = project.database
+    if ref is None or ref.path is None:
+        return None
+    try:
+        ids = [b.clip_id for b in project.timeline().blocks if b.clip_id is not None]
+        with open_database_read_only(ref.path) as database:
+            return clip_identities(database, ids)
+    except (DatabaseError, KeyError, OSError, ValueError):
+        return None
+
+
+def _saved_identities(log_path: Path):
+    """``params["clips"]`` of the last ``project.save`` entry of a verified log (None when it
+    records none)."""
+    from . import audit as _audit
+
+    try:
+        entries = _audit.read_entries(log_path)
+    except (_audit.AuditError, ValueError):
+        return None
+    save = next((e for e in reversed(entries) if isinstance(e, Mapping) and e.get("action") == "project.save"), None)
+    params = save.get("params") if save is not None else None
+    clips = params.get("clips") if isinstance(params, Mapping) else None
+    return clips if isinstance(clips, Mapping) else None
+
+
+def _check_identities(database, timeline, sources: dict, recorded, log_path: Path, problems: list[str],
+                      warnings: list[str]) -> None:
+    """Each block's clip in ``database`` must be the clip the signed save recorded (every field
+    of :data:`IDENTITY_FIELDS`); ``sources[key]["bound_to_save"]`` says whether it is."""
+    if recorded is None:
+        warnings.append(f"audit log {log_path}: its last project.save records no clip identities (saved without "
+                        "its database): the clips are checked against the database alone")
+        return
+    keys = source_keys(timeline)
+    try:
+        now = clip_identities(database, [b.clip_id for b in timeline.blocks])
+    except (KeyError, ValueError) as exc:
+        problems.append(f"{database.path}: the clips of the project cannot be read ({exc})")
+        return
+    for b in timeline.blocks:
+        key = keys[b.key]
+        was, cur = recorded.get(str(b.clip_id)), now.get(str(b.clip_id))
+        if key in sources and "bound_to_save" in sources[key]:
+            continue
+        if not isinstance(was, Mapping):
+            diff = ["the clip is not among those the save recorded"]
+        else:
+            diff = [f"{f} is {_brief(cur.get(f))} in the database, {_brief(was.get(f))} at the save"
+                    for f in IDENTITY_FIELDS if cur.get(f) != was.get(f)]
+        if key in sources:
+            sources[key]["bound_to_save"] = not diff
+            sources[key]["verified"] = sources[key]["verified"] and not diff
+        if diff:
+            problems.append(f"{key}: clip {b.clip_id} in {database.path} is not the clip the project was saved with "
+                            f"(signed in {log_path.name}): " + "; ".join(diff))
+
+
+def _brief(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:19] + "…" + text[-19:]
 
 
 def _audit_dict(v, path: Path) -> dict:
@@ -426,6 +534,9 @@ def verify_input(input_path, db=None) -> Verification:
         database_info["problems"].append(str(exc))
         problems.append(str(exc) if str(db_path) in str(exc) else f"{db_path}: {exc}")
         database = None
+    audit = None
+    if project is not None:
+        audit = _check_audit(src, project, problems, warnings)
     if database is not None:
         with database:
             database_info["recognised"] = True
@@ -437,6 +548,10 @@ def verify_input(input_path, db=None) -> Verification:
                 raise VerifyError(str(exc)) from None
             try:
                 sources = _check_sources(database, timeline, problems)
+                if audit is not None and audit.get("status") == "verified":
+                    log_path = Path(audit["path"])
+                    _check_identities(database, timeline, sources, _saved_identities(log_path), log_path, problems,
+                                      warnings)
             except DatabaseError as exc:
                 database_info["problems"].append(str(exc))
                 problems.append(str(exc))
@@ -447,11 +562,12 @@ def verify_input(input_path, db=None) -> Verification:
                     mismatch = str(exc)
                 if mismatch:
                     warnings.append(mismatch)
-    audit = None
     scene_files: tuple[dict, ...] = ()
     if project is not None:
-        audit = _check_audit(src, project, problems, warnings)
         scene_files = _check_scene(src, project, problems)
+    else:
+        warnings.append(f"{src}: a sequence file is not signed: the clips it names are bound only by the database "
+                        "and the source files")
     return Verification(
         ok=not problems, problems=tuple(problems), warnings=tuple(warnings), sources=sources, audit=audit,
         database=database_info, scene_files=scene_files,

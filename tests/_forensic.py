@@ -3,6 +3,7 @@ database, composed with an overlap (blend), a gap (interpolation) and a resample
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 FILES = ("cmu-asfamc/02/02_01.amc", "cmu-asfamc/07/07_05.amc", "cmu-bvh-variants/imusim/16_15.bvh")
@@ -87,3 +88,19 @@ def library(mocap: Path, tmp_path_factory):
     if "lib" not in _CACHE:
         _CACHE["lib"] = make_library(mocap, tmp_path_factory.mktemp("forensic-lib"))
     return _CACHE["lib"]
+
+
+def copied_library(mocap: Path, folder: Path):
+    """The forensic library imported from *copies* of its files (so that tests may change them):
+    ``(db, clips, root)``."""
+    root = folder / "mocap"
+    for rel in FILES:
+        src = mocap / rel
+        dst = root / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, dst)
+        if src.suffix == ".amc":
+            for asf in src.parent.glob("*.asf"):
+                shutil.copy2(asf, dst.parent / asf.name)
+    db, clips = make_library(root, folder)
+    return db, clips, root

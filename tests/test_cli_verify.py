@@ -17,13 +17,11 @@ import pytest
 import _forensic as F
 from sketchanim.cli import main
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "storage"))
-from test_verify import copied_library  # noqa: E402  (the library imported from copies of its files)
 
 
 @pytest.fixture
 def case(mocap, tmp_path):
-    db, clips, root = copied_library(mocap, tmp_path)
+    db, clips, root = F.copied_library(mocap, tmp_path)
     seq = tmp_path / "seq.json"
     seq.write_text(json.dumps(F.sequence_doc(clips)))
     return db, clips, root, seq

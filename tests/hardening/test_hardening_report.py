@@ -21,8 +21,6 @@ import _forensic as F
 from sketchanim.cli import main
 from sketchanim.storage.report import build_report, find_browser, html_to_pdf, html_to_png, render_html, write_report
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "storage"))
-from test_verify import copied_library  # noqa: E402
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "storage" / "templates" / "report.html.j2"
 
@@ -54,7 +52,7 @@ def hostile(mocap, tmp_path_factory):
     from sketchanim.storage.scene import Scene, import_image, import_mesh, with_scene
 
     folder = tmp_path_factory.mktemp("hostile")
-    db, clips, root = copied_library(mocap, folder)
+    db, clips, root = F.copied_library(mocap, folder)
     Image.new("RGB", (40, 30), (255, 220, 0)).save(folder / "plan.png")
     (folder / "box.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     proj = F.make_project(folder, db, clips, settings={
@@ -232,7 +230,7 @@ def _fake_browser(folder: Path, name: str, body: str) -> Path:
 @pytest.fixture(scope="module")
 def seq_case(mocap, tmp_path_factory):
     folder = tmp_path_factory.mktemp("pdfcase")
-    db, clips, root = copied_library(mocap, folder)
+    db, clips, root = F.copied_library(mocap, folder)
     seq = folder / "seq.json"
     seq.write_text(json.dumps(F.sequence_doc(clips)))
     return db, seq
@@ -270,7 +268,7 @@ def test_report_writes_nothing_into_the_evidence_folder_without_log(mocap, tmp_p
     from sketchanim.storage.audit import audit_path, save_project_logged
     from sketchanim.storage.project import load_project
 
-    db, clips, root = copied_library(mocap, tmp_path)
+    db, clips, root = F.copied_library(mocap, tmp_path)
     proj = F.make_project(tmp_path, db, clips)
     save_project_logged(proj, load_project(proj))
     log = audit_path(proj)

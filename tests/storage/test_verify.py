@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 import sqlite3
 from pathlib import Path
 
@@ -16,25 +15,9 @@ import _forensic as F
 from sketchanim.storage.verify import Verification, VerifyError, source_keys, verify_input
 
 
-def copied_library(mocap: Path, folder: Path):
-    """The forensic library imported from *copies* of its files (so that tests may change them):
-    ``(db, clips, root)``."""
-    root = folder / "mocap"
-    for rel in F.FILES:
-        src = mocap / rel
-        dst = root / rel
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(src, dst)
-        if src.suffix == ".amc":
-            for asf in src.parent.glob("*.asf"):
-                shutil.copy2(asf, dst.parent / asf.name)
-    db, clips = F.make_library(root, folder)
-    return db, clips, root
-
-
 @pytest.fixture
 def case(mocap, tmp_path):
-    db, clips, root = copied_library(mocap, tmp_path)
+    db, clips, root = F.copied_library(mocap, tmp_path)
     seq = tmp_path / "seq.json"
     seq.write_text(json.dumps(F.sequence_doc(clips)))
     return db, clips, root, seq
