@@ -26,6 +26,9 @@ class Pose2DError(ValueError):
     """A ``sketchanim.pose2d/1`` document (or arrays) that cannot be used; the message names the item."""
 
 
+#: Largest image coordinate accepted (pixels): a canvas is at most a few thousand pixels; bone
+#: vectors of coordinates near 1e308 overflow to inf in the matcher's arithmetic.
+MAX_COORD_PX = 1e7
 #: Characters of a value quoted in a message: a hostile document can hold megabytes in one field.
 _SHOW_CHARS = 80
 
@@ -93,6 +96,9 @@ class Pose2D:
                 raise Pose2DError(f"{where}: joint {_show(name)} is not a pair of numbers: {_show(xy)}") from None
             if v.shape != (2,) or not np.all(np.isfinite(v)):
                 raise Pose2DError(f"{where}: joint {_show(name)} must be [x, y] with finite numbers, got {_show(xy)}")
+            if np.any(np.abs(v) > MAX_COORD_PX):
+                raise Pose2DError(f"{where}: joint {_show(name)} at {_show(xy)} is more than {MAX_COORD_PX:g} pixels "
+                                  "from the origin")
             pts[CANONICAL_INDEX[name]] = v
             pres[CANONICAL_INDEX[name]] = True
         _derive(pts, pres)

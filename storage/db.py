@@ -191,6 +191,9 @@ def clip_motion_digest(clip: CanonicalClip) -> str:
 
 #: ``clips.n_frames`` must be below this (and above 0).
 MAX_FRAMES = 10**8
+#: Longest file path a ``sources`` row may hold (characters; PATH_MAX on Linux).
+MAX_PATH_CHARS = 4096
+_HEX64 = re.compile(r"[0-9a-f]{64}")
 #: Largest frame rate accepted (frames per second).
 MAX_FPS = 1e6
 #: Largest magnitude of any stored coordinate (metres, or statures in the body frame).
@@ -609,10 +612,14 @@ _SQLITE_OWN = {
 
 
 def _norm_sql(sql) -> str | None:
-    """A schema statement with whitespace runs collapsed and none beside ``( ) ,``."""
+    """A schema statement with whitespace runs collapsed and none beside ``( ) ,``.
+
+    Only SQLite's own whitespace (space, tab, newline, form feed, carriage return) is folded:
+    Python's ``\s`` also matches U+00A0 and other Unicode spaces, which SQLite reads as part of
+    a name, so a statement equal after a Unicode-aware fold can declare another table."""
     if sql is None:
         return None
-    text = re.sub(r"\s+", " ", str(sql)).strip()
+    text = re.sub(r"[ \t\n\f\r]+", " ", str(sql)).strip(" ")
     return re.sub(r" ?([(),]) ?", r"\1", text)
 
 
@@ -1078,11 +1085,12 @@ class Database:
         return self.db.execute("SELECT 1 FROM sources WHERE sha256 = ?", [sha256]).fetchone() is not None
 
     def source_hashes(self) -> set[str]:
-        """sha256 of every imported source (DatabaseContentError for one that is not text)."""
+        """sha256 of every imported source (DatabaseContentError for one that is not a sha256)."""
         out = set()
         for sid, sha in self.db.execute("SELECT id, sha256 FROM sources").fetchall():
-            if not isinstance(sha, str):
-                raise DatabaseContentError(f"{self.path}: table sources, source {_show(sid)}: sha256 is {_show(sha)}, not text")
+            if not (isinstance(sha, str) and _HEX64.fullmatch(sha)):
+                raise DatabaseContentError(f"{self.path}: table sources, source {_show(sid)}: sha256 is {_show(sha)}, "
+                                           "not a sha256 (64 hex digits)")
             out.add(sha)
         return out
 
@@ -1339,6 +1347,11 @@ class Database:
         r = self.db.execute(self._CLIP_SQL + " WHERE s.path = ? ORDER BY c.id LIMIT 1", [str(path)]).fetchone()
         if r is None:
             raise KeyError(f"{self.path}: no clip imported from {path!r}")
+        if r[2] != str(path):
+            # The lookup went through the index sources_path: an index edited to point at
+            # another row would hand back another take under this name.
+            raise DatabaseContentError(f"{self.path}: index sources_path gives the row of {_show(r[2])} for "
+                                       f"{_show(str(path))}: the index does not match its table")
         return self._clip_info(r)
 
     # ------------------------------------------------------------------ stored motion
@@ -1378,13 +1391,19 @@ class Database:
         ``motion_sha256``."""
         info = self.clip(clip_id)
         label = self._clip_label(info)
-        sql = "SELECT name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
+        sql = "SELECT clip_id, name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
         params: list = [info.id]
         if names is not None and not check:
             sql += f" AND name IN ({', '.join('?' * len(names))})"
             params += list(names)
-        rows = self.db.execute(sql + " ORDER BY name", params).fetchall()
         where = f"{self.path}: table clip_arrays, {label}"
+        rows = []
+        for row in self.db.execute(sql + " ORDER BY name", params).fetchall():
+            # read through the primary key's index: one edited to point at another clip's rows
+            # would hand back that clip's motion
+            if row[0] != info.id:
+                raise StoredMotionError(f"{where}: the index of clip_arrays gives a row of clip {_show(row[0])}")
+            rows.append(row[1:])
         arrays = {}
         for name, dtype, shape, data in rows:
             if names is None or name in names:
@@ -1492,6 +1511,14 @@ class Database:
         for col in ("abs_path", "asf_path", "asf_sha256", "units", "up_axis", "licence", "imported_at"):
             if row.get(col) is not None and not isinstance(row[col], str):
                 raise DatabaseContentError(f"{where}: {col} is {_show(row[col])}, not text")
+        for col in ("sha256", "asf_sha256"):
+            v = row.get(col)
+            if v is not None and not _HEX64.fullmatch(v):
+                raise DatabaseContentError(f"{where}: {col} is {_show(v)}, not a sha256 (64 hex digits)")
+        for col in ("path", "abs_path", "asf_path"):
+            v = row.get(col)
+            if v is not None and (len(v) > MAX_PATH_CHARS or "\0" in v):
+                raise DatabaseContentError(f"{where}: {col} is {_show(v)}, not a file path")
         for col, most in (("scale_to_m", MAX_ABS_VALUE), ("fps", MAX_FPS)):
             v = row.get(col)
             if v is not None and not (_is_real(v) and 0 < v <= most):

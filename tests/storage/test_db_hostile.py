@@ -239,6 +239,9 @@ ROWS = [  # (tampering, expected error, words of the message)
     (["DELETE FROM sources"], DatabaseContentError, ["orphan row", "not in sources"]),
     (["DELETE FROM clips"], DatabaseContentError, ["orphan row", "of no clip"]),
     (["UPDATE sources SET mapping = '[1, 2'"], DatabaseContentError, ["table sources", "mapping"]),
+    (["UPDATE sources SET sha256 = 'é'"], DatabaseContentError, ["table sources", "not a sha256"]),
+    (["UPDATE sources SET abs_path = printf('%.5000c', 'x')"], DatabaseContentError, ["abs_path", "not a file path"]),
+    (["UPDATE sources SET licence = CAST(X'c328' AS TEXT)"], DatabaseContentError, ["is not UTF-8"]),
 ]
 
 
@@ -455,3 +458,22 @@ def test_the_window_rebuilds_an_old_starter_library_and_leaves_an_old_user_datab
     with Database.open(user) as db:
         assert db.schema_version == SCHEMA_VERSION and db.motion_problem(db.clips()[0].id) is None
     assert choose_database().path == user
+
+
+def test_a_schema_with_a_unicode_space_in_a_definition_is_not_recognised(lib, capsys):
+    """U+00A0 folds like a space for Python's ``\\s``, but SQLite reads it as part of a name:
+    ``name\\u00a0TEXT`` declares a column named so, and every read of ``c.name`` would fail."""
+    con = sqlite3.connect(lib)
+    sql = con.execute("SELECT sql FROM sqlite_master WHERE name = 'clips'").fetchone()[0]
+    con.execute("PRAGMA writable_schema = ON")
+    con.execute("UPDATE sqlite_master SET sql = ? WHERE name = 'clips'", [sql.replace("name TEXT", "name\u00a0TEXT", 1)])
+    con.commit()
+    con.close()
+    before = snapshot(lib)[0]
+    for argv in (["info", "--db", str(lib)], ["export", str(lib.with_suffix(".json")), "--db", str(lib), "--out",
+                                                str(lib.with_suffix(".bvh"))]):
+        lib.with_suffix(".json").write_text(json.dumps({"format": "sketchanim.sequence/1", "blocks": [
+            {"clip_id": 1, "from_frame": 0, "to_frame": 10, "start": 0.0}]}))
+        rc, _, err = run_cli(argv, capsys)
+        assert_refused(rc, err, lib, "defined otherwise than sketchanim defines them: table 'clips'")
+    assert snapshot(lib)[0] == before
