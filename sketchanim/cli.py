@@ -97,11 +97,11 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(exc, DatabaseError):
             print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
             return 1
-        if isinstance(exc, sqlite3.DatabaseError) and not isinstance(exc, sqlite3.OperationalError):
-            # SQLite's own "malformed" / "not a database" from a page read after the file was
-            # recognised: the file is damaged there (sqlite3 does not name it).
+        if isinstance(exc, sqlite3.DatabaseError):
+            # SQLite's own error from a page read after the file was recognised ("malformed",
+            # "not a database", an I/O error): the file is damaged there (sqlite3 names no file).
             db = getattr(args, "db", None) or default_path()
-            print(f"sketchanim {args.command}: {db}: the database file is damaged ({exc})", file=sys.stderr)
+            print(f"sketchanim {args.command}: {db}: the database file cannot be read ({exc})", file=sys.stderr)
             return 1
         raise
     except KeyboardInterrupt:
