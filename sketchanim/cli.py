@@ -32,6 +32,15 @@ class UserError(Exception):
     """An error with a message meant for the user (no traceback); exit code 1."""
 
 
+_CONTROL = {c: f"\\x{c:02x}" for c in (*range(0x00, 0x20), 0x7F)}
+
+
+def one_line(message) -> str:
+    """``message`` as one line of plain text: control characters (a newline or a terminal escape
+    in a file name the message quotes) written as ``\\xNN``."""
+    return str(message).translate(_CONTROL)
+
+
 def build_parser(load_all: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sketchanim",
@@ -84,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 1
     except UserError as exc:
-        print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
+        print(f"sketchanim {args.command}: {one_line(exc)}", file=sys.stderr)
         return 1
     except Exception as exc:
         # A database refused while being read (a hostile row or blob, stored motion that is not
@@ -95,13 +104,13 @@ def main(argv: list[str] | None = None) -> int:
         from sketchanim.storage.db import DatabaseError, default_path
 
         if isinstance(exc, DatabaseError):
-            print(f"sketchanim {args.command}: {exc}", file=sys.stderr)
+            print(f"sketchanim {args.command}: {one_line(exc)}", file=sys.stderr)
             return 1
         if isinstance(exc, sqlite3.DatabaseError):
             # SQLite's own error from a page read after the file was recognised ("malformed",
             # "not a database", an I/O error): the file is damaged there (sqlite3 names no file).
             db = getattr(args, "db", None) or default_path()
-            print(f"sketchanim {args.command}: {db}: the database file cannot be read ({exc})", file=sys.stderr)
+            print(one_line(f"sketchanim {args.command}: {db}: the database file cannot be read ({exc})"), file=sys.stderr)
             return 1
         raise
     except KeyboardInterrupt:
