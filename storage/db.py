@@ -615,7 +615,7 @@ def _norm_sql(sql) -> str | None:
     """A schema statement with whitespace runs collapsed and none beside ``( ) ,``.
 
     Only SQLite's own whitespace (space, tab, newline, form feed, carriage return) is folded:
-    Python's ``\s`` also matches U+00A0 and other Unicode spaces, which SQLite reads as part of
+    Python's ``\\s`` also matches U+00A0 and other Unicode spaces, which SQLite reads as part of
     a name, so a statement equal after a Unicode-aware fold can declare another table."""
     if sql is None:
         return None
@@ -1347,11 +1347,14 @@ class Database:
         r = self.db.execute(self._CLIP_SQL + " WHERE s.path = ? ORDER BY c.id LIMIT 1", [str(path)]).fetchone()
         if r is None:
             raise KeyError(f"{self.path}: no clip imported from {path!r}")
-        if r[2] != str(path):
-            # The lookup went through the index sources_path: an index edited to point at
-            # another row would hand back another take under this name.
-            raise DatabaseContentError(f"{self.path}: index sources_path gives the row of {_show(r[2])} for "
-                                       f"{_show(str(path))}: the index does not match its table")
+        # The lookup went through the index sources_path, and SQLite may take s.path from the
+        # index itself: an index edited to point at another row would hand back another take
+        # under this name. The row's own path, read by its id from the table, must be the one asked for.
+        own = self.db.execute("SELECT path FROM sources WHERE id = ?", [r[1]]).fetchone()
+        if own is None or own[0] != str(path):
+            raise DatabaseContentError(f"{self.path}: index sources_path gives the row of "
+                                       f"{_show(own[0] if own else None)} for {_show(str(path))}: the index does "
+                                       "not match its table")
         return self._clip_info(r)
 
     # ------------------------------------------------------------------ stored motion
@@ -1391,7 +1394,7 @@ class Database:
         ``motion_sha256``."""
         info = self.clip(clip_id)
         label = self._clip_label(info)
-        sql = "SELECT clip_id, name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
+        sql = "SELECT rowid, name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
         params: list = [info.id]
         if names is not None and not check:
             sql += f" AND name IN ({', '.join('?' * len(names))})"
@@ -1399,10 +1402,13 @@ class Database:
         where = f"{self.path}: table clip_arrays, {label}"
         rows = []
         for row in self.db.execute(sql + " ORDER BY name", params).fetchall():
-            # read through the primary key's index: one edited to point at another clip's rows
-            # would hand back that clip's motion
-            if row[0] != info.id:
-                raise StoredMotionError(f"{where}: the index of clip_arrays gives a row of clip {_show(row[0])}")
+            # Found through the primary key's index, from which SQLite may also take the key
+            # columns: an index edited to point at another clip's rows would hand back that
+            # clip's motion. The row's own clip id, read by rowid from the table, must be this one.
+            own = self.db.execute("SELECT clip_id, name FROM clip_arrays WHERE rowid = ?", [row[0]]).fetchone()
+            if own is None or own[0] != info.id or own[1] != row[1]:
+                raise StoredMotionError(f"{where}: the index of clip_arrays gives a row of "
+                                        f"{'no clip' if own is None else f'clip {_show(own[0])}'}")
             rows.append(row[1:])
         arrays = {}
         for name, dtype, shape, data in rows:

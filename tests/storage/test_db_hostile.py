@@ -477,3 +477,38 @@ def test_a_schema_with_a_unicode_space_in_a_definition_is_not_recognised(lib, ca
         rc, _, err = run_cli(argv, capsys)
         assert_refused(rc, err, lib, "defined otherwise than sketchanim defines them: table 'clips'")
     assert snapshot(lib)[0] == before
+
+
+def test_a_stale_index_naming_another_take_is_refused(mocap, tmp_path, capsys):
+    """The rows as imported, but the index sources_path edited (through writable_schema) to map
+    one take's path to the other's row: a block named by ``source`` would export the other take."""
+    db = tmp_path / "two.sqlite"
+    assert _import([mocap / TAKE, mocap / "cmu-bvh-variants/imusim/16_15.bvh"], db) == 0
+    c = sqlite3.connect(db)
+    c.execute("PRAGMA journal_mode = DELETE")
+    (a,), (b,) = c.execute("SELECT path FROM sources ORDER BY id").fetchall()
+
+    def swap(con, x, y):
+        con.execute("UPDATE sources SET path = CASE id WHEN 1 THEN ? WHEN 2 THEN ? END WHERE id IN (1, 2)", [x, y])
+        con.commit()
+
+    swap(c, b, a)  # the index now maps a to row 2
+    root, sql = c.execute("SELECT rootpage, sql FROM sqlite_master WHERE name = 'sources_path'").fetchone()
+    c.execute("PRAGMA writable_schema = ON")
+    c.execute("DELETE FROM sqlite_master WHERE name = 'sources_path'")
+    c.commit()
+    c.close()
+    c = sqlite3.connect(db)
+    swap(c, a, b)  # the table back as imported; the index is left as it was
+    c.execute("PRAGMA writable_schema = ON")
+    c.execute("INSERT INTO sqlite_master VALUES ('index', 'sources_path', 'sources', ?, ?)", [root, sql])
+    c.commit()
+    c.close()
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({"format": "sketchanim.sequence/1",
+                               "blocks": [{"source": a, "from_frame": 0, "to_frame": 20, "start": 0.0}]}))
+    for argv in (["export", str(seq), "--db", str(db), "--out", str(tmp_path / "o.bvh")],
+                 ["verify", str(seq), "--db", str(db)]):
+        rc, _, err = run_cli(argv, capsys)
+        assert_refused(rc, err, db, "index sources_path gives the row of", "the index does not match its table")
+    assert not (tmp_path / "o.bvh").exists()
