@@ -9,9 +9,9 @@ place (line and column, or byte offset):
   are ever read);
 - text that is not UTF-8 (the byte offset of the first bad byte); a leading UTF-8 byte-order
   mark is skipped;
-- nesting deeper than ``max_depth``: the brackets outside strings are counted with regular
-  expressions and numpy *before* :func:`json.loads` runs, so ``[[[[...`` 100k deep never
-  reaches the recursive decoder;
+- nesting deeper than ``max_depth``: the brackets outside strings are counted with numpy, in
+  time linear in the input (an unterminated string of escaped quotes included), *before*
+  :func:`json.loads` runs, so ``[[[[...`` 100k deep never reaches the recursive decoder;
 - an integer with more than :data:`MAX_INT_DIGITS` digits (Python's own limit is 4300 digits,
   raised as a bare ValueError, and converting one costs time quadratic in its length);
 - a number beyond float range (``1e400``, read by Python as infinity);
@@ -78,18 +78,17 @@ class JsonInputError(ValueError):
         return f"{self.place}: {self.reason}" if self.place else self.reason
 
 
-# A JSON string (escapes included); on bytes, so that offsets are byte offsets. Valid UTF-8
-# never holds an ASCII byte inside a multi-byte character, so quotes and brackets are exact.
-_STRING = rb'"[^"\\]*(?:\\.[^"\\]*)*"'
-_STRING_RE = re.compile(_STRING, re.DOTALL)
+# Offsets are byte offsets into the UTF-8 bytes. Valid UTF-8 never holds an ASCII byte inside a
+# multi-byte character, so quotes, backslashes and brackets found byte by byte are exact.
 _NL = b"\n"
+_QUOTE, _BACKSLASH = ord('"'), ord("\\")
 _READ_PIECE = 1 << 20
-_NOT_BRACKETS = bytes(sorted(set(range(256)) - set(b"[]{}")))  # for bytes.translate(None, ...)
 _BRACKET = np.zeros(256, np.int8)
 _BRACKET[[ord("["), ord("{")]] = 1
 _BRACKET[[ord("]"), ord("}")]] = -1
-# A string, or a number / constant token outside strings (for locating a refused number).
-_TOKEN_RE = re.compile(_STRING + rb"|(-?(?:\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|NaN|Infinity))", re.DOTALL)
+# A number or constant token (for locating a refused number; matches inside strings are skipped
+# by position). No alternative can backtrack across a quote, so a scan is linear in the input.
+_NUMBER_RE = re.compile(rb"-?(?:\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|NaN|Infinity)")
 # Numbers the C decoder could turn into a huge int or an infinity: a digit run of 299 or more
 # (an integer past MAX_INT_DIGITS, or a mantissa that an exponent below 10 pushes past 1e308),
 # or an exponent of two digits or more. Only a text holding one (anywhere: a match inside a
@@ -138,34 +137,57 @@ def _place(raw: bytes, offset: int, line_numbers: bool) -> str:
     return f"line {raw.count(_NL, 0, offset) + 1}, column {col}"
 
 
+def _string_quotes(a: np.ndarray) -> np.ndarray:
+    """Byte offsets (int64, sorted) of the quotes that open and close strings in ``a``.
+
+    ``a`` is the document as uint8 (shape ``(n,)``). Opening and closing quotes alternate, so
+    string ``k`` runs from entry ``2k`` to entry ``2k + 1`` (an odd count: the last string is
+    unterminated and runs to the end). A quote is escaped, and part of its string, when an odd
+    run of backslashes precedes it. Outside strings a backslash is not JSON, and the decoder
+    stops at the first one, before any quote the rule could misjudge; up to that point these
+    spans are the decoder's own. Numpy only (no regular expression, whose retry from every quote
+    of an unterminated string is quadratic): linear in the input.
+    """
+    quotes = np.flatnonzero(a == _QUOTE)
+    # Only a quote right after a backslash can be escaped: few in ordinary text.
+    maybe = np.flatnonzero((a[np.maximum(quotes - 1, 0)] == _BACKSLASH) & (quotes > 0))
+    if not maybe.size:
+        return quotes
+    backslashes = np.flatnonzero(a == _BACKSLASH)
+    # Runs of consecutive backslashes: the offsets of their first and last bytes.
+    breaks = np.flatnonzero(np.diff(backslashes) != 1)
+    run_first = backslashes[np.concatenate(([0], breaks + 1))]
+    run_last = backslashes[np.concatenate((breaks, [backslashes.size - 1]))]
+    k = np.searchsorted(run_last, quotes[maybe] - 1)  # the run that ends right before the quote
+    odd = (run_last[k] - run_first[k]) % 2 == 0  # its length, run_last - run_first + 1, is odd
+    keep = np.ones(quotes.size, bool)
+    keep[maybe[odd]] = False
+    return quotes[keep]
+
+
 def _too_deep(raw: bytes, max_depth: int) -> int | None:
     """Byte offset of the first bracket (outside strings) that opens level ``max_depth + 1``,
-    or None. Regular expressions and numpy only: no Python work per byte or per bracket."""
+    or None. Numpy only: no Python work per byte or per bracket, linear in ``len(raw)``."""
     if raw.count(b"[") + raw.count(b"{") <= max_depth:
         return None
-    stripped = _STRING_RE.sub(b"", raw)
-    brackets = stripped.translate(None, _NOT_BRACKETS)
-    depth = np.cumsum(_BRACKET[np.frombuffer(brackets, np.uint8)], dtype=np.int64)
+    a = np.frombuffer(raw, np.uint8)
+    step = _BRACKET[a]
+    at = np.flatnonzero(step)
+    step = step[at]
+    # A bracket is outside strings when an even number of string quotes precede it.
+    outside = (np.searchsorted(_string_quotes(a), at) & 1) == 0
+    depth = np.cumsum(step[outside], dtype=np.int64)
     over = np.flatnonzero(depth > max_depth)
-    if not over.size:
-        return None
-    # Where that bracket is in ``stripped``, then in ``raw`` (adding back the removed strings).
-    is_bracket = _BRACKET[np.frombuffer(stripped, np.uint8)] != 0
-    pos = int(np.flatnonzero(is_bracket)[int(over[0])])
-    spans = np.array([m.span() for m in _STRING_RE.finditer(raw)], dtype=np.int64).reshape(-1, 2)
-    lengths = spans[:, 1] - spans[:, 0]
-    removed_before = np.concatenate([[0], np.cumsum(lengths)])
-    starts_in_stripped = spans[:, 0] - removed_before[:-1]
-    k = int(np.searchsorted(starts_in_stripped, pos, side="right"))
-    return pos + int(removed_before[k])
+    return int(at[outside][over[0]]) if over.size else None
 
 
 def _number_offset(raw: bytes, token: str) -> int | None:
     """Byte offset of the first number token ``token`` outside strings (error path only)."""
     want = token.encode("ascii")
-    for m in _TOKEN_RE.finditer(raw):
-        if m.group(1) == want:
-            return m.start(1)
+    quotes = _string_quotes(np.frombuffer(raw, np.uint8))
+    for m in _NUMBER_RE.finditer(raw):
+        if m.group(0) == want and int(np.searchsorted(quotes, m.start())) % 2 == 0:
+            return m.start()
     return None
 
 

@@ -12,7 +12,9 @@ by :func:`sketchanim.storage.jsonlimits.load_json_file` (at most :data:`MAX_SEQU
 nesting, number and encoding limits), the block's numbers are bounded by the project's limits
 (:data:`sketchanim.storage.project.MAX_CLIP_ID` and the others), and a sequence that would
 compose into more than :data:`sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames is refused
-naming the block, before anything is allocated.
+naming the block, before anything is allocated, as is one listing more than
+:data:`MAX_SEQUENCE_BLOCKS` blocks (``$.blocks``). Blocks naming the same clip, by id or by
+source, look it up once.
 
 Public API::
 
@@ -44,6 +46,7 @@ from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, sequence_fie
 __all__ = [
     "SEQUENCE_FORMAT",
     "MAX_SEQUENCE_BYTES",
+    "MAX_SEQUENCE_BLOCKS",
     "SequenceError",
     "read_sequence",
     "timeline_from_document",
@@ -60,6 +63,12 @@ __all__ = [
 # far past any hand-written or scripted sequence (the decoded document takes about ten times
 # its size in memory).
 MAX_SEQUENCE_BYTES = 16 << 20
+
+# Most blocks a sequence may list. Composing costs about half a millisecond per block (20,000
+# one-frame blocks take some 11 s and 400 MB to export), so 10,000 keeps the worst export to
+# seconds; sequences built by hand or from query results hold tens of blocks, and even a
+# 10-hour composition in 4-second blocks (9,000) stays under it.
+MAX_SEQUENCE_BLOCKS = 10_000
 
 # Block fields of the format (and "fps", "n_source_frames", which project files add: the
 # database gives both here); others go to Block.info.
@@ -82,6 +91,15 @@ class SequenceError(ValueError):
         super().__init__(f"{file}: {pointer}: {reason}" if pointer else f"{file}: {reason}")
 
 
+def _check_block_count(doc, file: str) -> None:
+    """Refuse a document listing more than :data:`MAX_SEQUENCE_BLOCKS` blocks (before the blocks
+    are validated one by one)."""
+    blocks = doc.get("blocks") if isinstance(doc, dict) else None
+    if isinstance(blocks, list) and len(blocks) > MAX_SEQUENCE_BLOCKS:
+        raise SequenceError(file, "$.blocks",
+                            f"{len(blocks):,} blocks, more than the {MAX_SEQUENCE_BLOCKS:,} a sequence may hold")
+
+
 def read_sequence(path) -> dict:
     """Read and validate a ``sketchanim.sequence/1`` JSON file (not yet resolved).
 
@@ -102,23 +120,26 @@ def read_sequence(path) -> dict:
         raise SequenceError(exc.file, exc.place if at_path else None, exc.reason if at_path else exc.detail) from None
     if isinstance(doc, dict) and "format" not in doc:
         raise SequenceError(str(p), "$.format", f"missing (expected {SEQUENCE_FORMAT!r})")
+    _check_block_count(doc, str(p))
     try:
         return validate_sequence(doc, "$", str(p))
     except ProjectError as exc:
         raise SequenceError(exc.file, exc.pointer, exc.reason) from None
 
 
-def _clip_info(db, b: dict, at: str, file: str):
+def _clip_info(clips: _Clips, b: dict, at: str, file: str):
     by_id = by_src = None
     if "clip_id" in b:
         try:
-            by_id = db.clip(b["clip_id"])
+            by_id = clips.by_id(b["clip_id"])
         except KeyError:
-            raise SequenceError(file, f"{at}.clip_id", f"no clip {b['clip_id']} in the database {db.path}") from None
+            raise SequenceError(file, f"{at}.clip_id",
+                                f"no clip {b['clip_id']} in the database {clips.db.path}") from None
     if "source" in b:
-        by_src = _clip_by_source(db, b["source"])
+        by_src = clips.by_source(b["source"])
         if by_src is None and by_id is None:
-            raise SequenceError(file, f"{at}.source", f"no clip imported from {b['source']!r} in the database {db.path}")
+            raise SequenceError(file, f"{at}.source",
+                                f"no clip imported from {b['source']!r} in the database {clips.db.path}")
     if by_id is not None and by_src is not None and by_id.id != by_src.id:
         raise SequenceError(
             file, at, f"clip_id {by_id.id} is {by_id.source!r}, but source names {b['source']!r} (clip {by_src.id})"
@@ -126,17 +147,45 @@ def _clip_info(db, b: dict, at: str, file: str):
     return by_id if by_id is not None else by_src
 
 
-def _clip_by_source(db, source: str):
-    """The clip imported as ``source``: the path as imported, else the same absolute path."""
-    try:
-        return db.clip_by_source(source)
-    except KeyError:
-        pass
-    absolute = os.path.abspath(source)
-    for row in db.sources():
-        if row.get("abs_path") == absolute:
-            return db.clip_by_source(row["path"])
-    return None
+class _Clips:
+    """The clips of ``db`` by id and by source, each looked up once (for one timeline).
+
+    A source is the path as imported, else the same absolute path as a ``sources`` row's
+    ``abs_path`` (the first such row by id). The map from absolute paths is built from one read
+    of the ``sources`` table when a block first needs it, so resolving ``n`` blocks against
+    ``m`` sources costs ``O(n + m)`` lookups, not ``O(n * m)``.
+    """
+
+    def __init__(self, db):
+        self.db = db
+        self._by_id: dict[int, object] = {}
+        self._by_source: dict[str, object] = {}
+        self._by_abs_path: dict[str, str] | None = None
+
+    def by_id(self, clip_id: int):
+        """The clip's row (KeyError when absent)."""
+        if clip_id not in self._by_id:
+            self._by_id[clip_id] = self.db.clip(clip_id)
+        return self._by_id[clip_id]
+
+    def by_source(self, source: str):
+        """The clip imported as ``source``, or None."""
+        if source not in self._by_source:
+            self._by_source[source] = self._find(source)
+        return self._by_source[source]
+
+    def _find(self, source: str):
+        try:
+            return self.db.clip_by_source(source)
+        except KeyError:
+            pass
+        if self._by_abs_path is None:
+            self._by_abs_path = {}
+            for row in self.db.sources():
+                if row.get("abs_path") is not None:
+                    self._by_abs_path.setdefault(row["abs_path"], row["path"])
+        path = self._by_abs_path.get(os.path.abspath(source))
+        return None if path is None else self.db.clip_by_source(path)
 
 
 def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
@@ -152,16 +201,18 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
         naming different clips, an empty sequence, or blocks that would compose into more
         than :data:`~sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames.
     """
+    _check_block_count(doc, file)
     try:
         doc = validate_sequence(doc, "$", file)
     except ProjectError as exc:
         raise SequenceError(exc.file, exc.pointer, exc.reason) from None
     if not doc["blocks"]:
         raise SequenceError(file, "$.blocks", "the sequence has no blocks")
+    clips = _Clips(db)
     blocks = []
     for i, b in enumerate(doc["blocks"]):
         at = f"$.blocks[{i}]"
-        info = _clip_info(db, b, at, file)
+        info = _clip_info(clips, b, at, file)
         if b["to_frame"] >= info.n_frames:
             raise SequenceError(
                 file, f"{at}.to_frame", f"is {b['to_frame']}, past the last frame {info.n_frames - 1} of {info.source!r}"
@@ -250,10 +301,11 @@ def clip_motions(timeline: Timeline, db) -> dict[int | str, Motion]:
         A clip stored without rotations (imported by an old version: re-import it).
     """
     out: dict[int | str, Motion] = {}
+    clips = _Clips(db)
     for i, b in enumerate(timeline.blocks):
         if b.key in out:
             continue
-        clip_id = b.clip_id if b.clip_id is not None else _clip_by_source(db, b.source).id
+        clip_id = b.clip_id if b.clip_id is not None else clips.by_source(b.source).id
         clip = db.clip_motion(clip_id)
         if clip.motion is None:
             raise SequenceError(
@@ -286,9 +338,10 @@ def provenance(composed: Composed, db=None) -> dict:
     info: dict[str, dict] = {}
     if db is not None:
         database = {"path": str(db.path), "sha256": database_sha256(db)}
+        clips = _Clips(db)
         for s in composed.sources:
             try:
-                row = db.clip(s.clip_id) if s.clip_id is not None else _clip_by_source(db, s.path)
+                row = db.clip(s.clip_id) if s.clip_id is not None else clips.by_source(s.path)
             except KeyError:
                 row = None
             if row is not None:
