@@ -10,7 +10,8 @@ hand to Python. It is a plain Python function that numba compiles into the kerne
 keeps one copy of the digit loop for storage/bvh.py's MOTION scanner and storage/asfamc.py's AMC
 scanner.
 
-Both readers also share :func:`read_bounded`: the file read in chunks, refused
+Both readers also share the budgets :data:`MAX_MOTION_CELLS` and :data:`MAX_MOTION_VALUES`
+and :func:`read_bounded`: the file read in chunks, refused
 (:class:`TextLimitError`) when it is larger than their limit or holds a line longer than
 theirs, before the oversized part is held in memory.
 """
@@ -143,6 +144,20 @@ def scan_decimal(buf, i, end):
             v = v / POW10[-e10]
         return (-v if neg else v), k
     return np.nan, k
+
+
+# --- budgets on a motion ------------------------------------------------------------------------
+
+# A document costs about 100 bytes per frame and joint (angles, quaternions, positions and their
+# temporaries) and mapping it about as much again, and a value 8 bytes as parsed: 10^7 joint
+# poses and 3e7 values keep a read well under 2 GB, where real takes are at most ~10^5 frames
+# (14 minutes at 120 fps) of ~100 joints / ~300 channels (the longest CMU take: 2.4e4 frames of
+# 31 joints). Without them a text line of two bytes is a frame of every joint: a 2 MB file of
+# blank BVH rows under 20 joints took 5 GB, one of bare AMC frame numbers 6.8 GB.
+#: Frames x joints a motion read from a file may hold (the BVH and AMC readers refuse more).
+MAX_MOTION_CELLS = 10_000_000
+#: Frames x values per frame (channels, dofs) a motion read from a file may hold.
+MAX_MOTION_VALUES = 30_000_000
 
 
 # --- bounded reading ---------------------------------------------------------------------------

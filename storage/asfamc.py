@@ -59,7 +59,7 @@ from sketchanim.core import quat
 from sketchanim.core._jit import Kernel
 from sketchanim.core.skeleton import Motion, Skeleton, world_positions
 
-from ._numscan import TextLimitError, read_bounded, scan_decimal
+from ._numscan import MAX_MOTION_CELLS, MAX_MOTION_VALUES, TextLimitError, read_bounded, scan_decimal
 
 __all__ = [
     "AsfAmcError",
@@ -90,6 +90,16 @@ MAX_FRAME_DIGITS = 18
 MAX_LINE_BYTES = 1 << 20
 # The largest CMU AMC is 4 MB; 256 MiB is hours of capture (reading holds a few times that).
 MAX_FILE_BYTES = 256 << 20
+# MAX_MOTION_CELLS (frames x joints) and MAX_MOTION_VALUES (frames x dof values) are shared with
+# the BVH reader (storage/_numscan.py says why their values): the frame lines are counted, and
+# a file with more frames refused, before the body is parsed.
+# Line ends as str.splitlines sees them in latin-1 text (the text _read_text gives).
+_SEPARATORS = "\n\r\x0b\x0c\x1c\x1d\x1e\x85"
+# A frame line as _parse_lines sees one (an integer alone, maybe a comment after it), matched
+# from the line end before it.
+_FRAME_LINE = re.compile(
+    rf"[{_SEPARATORS}][^\S{_SEPARATORS}]*[+-]?\d+[^\S{_SEPARATORS}]*(?:#[^{_SEPARATORS}]*)?(?=[{_SEPARATORS}]|\Z)"
+)
 
 
 class AsfAmcError(ValueError):
@@ -957,6 +967,34 @@ def _hold_last(arr: np.ndarray) -> np.ndarray:
     return arr[idx]
 
 
+def _max_frames(n_joints: int, n_values: int) -> int:
+    """Most frames a motion of ``n_joints`` joints and ``n_values`` dof values a frame may hold
+    (:data:`MAX_MOTION_CELLS`, :data:`MAX_MOTION_VALUES`)."""
+    cap = MAX_MOTION_CELLS // max(n_joints, 1)
+    return min(cap, MAX_MOTION_VALUES // n_values) if n_values else cap
+
+
+def _budget_reason(max_frames: int, n_joints: int, n_values: int) -> str:
+    return (f"more than {max_frames:,} frames of {n_joints} joints and {n_values} values: over the "
+            f"{MAX_MOTION_CELLS:,} joint poses or {MAX_MOTION_VALUES:,} values this reader holds")
+
+
+def _check_frame_count(path, text: str, body: int, max_frames: int, n_joints: int, n_values: int) -> None:
+    """Refuse ``text`` when it holds more than ``max_frames`` frame lines from offset ``body``
+    (the first frame line), naming the first line past the budget. Real files have fewer lines
+    than the budget allows frames and are never searched."""
+    n_ends = sum(text.count(c, body) for c in _SEPARATORS)
+    if n_ends < max_frames:  # at most n_ends + 1 lines, hence frames
+        return
+    seen = 1  # the first frame line, found by the header scan
+    for m in _FRAME_LINE.finditer(text, body):
+        seen += 1
+        if seen > max_frames:
+            q = m.start() + 1  # the frame line starts after the separator matched
+            line = sum(text.count(c, 0, q) for c in _SEPARATORS) - text.count("\r\n", 0, q) + 1
+            raise AsfAmcError(path, _budget_reason(max_frames, n_joints, n_values), line)
+
+
 def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
     """Read an AMC motion with its skeleton.
 
@@ -977,8 +1015,9 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
     Raises
     ------
     AsfAmcError
-        Unknown bone, wrong number of values, non-numeric value, no frames; the message names
-        the file and line.
+        Unknown bone, wrong number of values, non-numeric value, no frames, more frames than
+        :data:`MAX_MOTION_CELLS` / :data:`MAX_MOTION_VALUES` allow (refused before the body
+        is parsed); the message names the file and line.
     """
     path = Path(path)
     if not isinstance(asf, AsfSkeleton):
@@ -990,6 +1029,10 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
     start, degrees = _amc_header(path, head)
     warnings = list(asf.warnings)
     counts = _bone_counts(asf)
+    sk, bone_joint, bone_end_joint = asf.skeleton()
+    n_joints, n_values = sk.n_joints, sum(counts.values())
+    max_frames = _max_frames(n_joints, n_values)
+    _check_frame_count(path, text, head.starts[start], max_frames, n_joints, n_values)
     # The compiled scanner reads the body straight from the text; only a file it is unsure of
     # is split into lines for the reference parsers.
     lines = None
@@ -1003,6 +1046,8 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
         parsed = _parse_lines(path, text.splitlines() if lines is None else lines, start, counts, asf.source, warnings)
     ids, values, _ = parsed
     f = len(ids)
+    if f > max_frames:  # frame lines the count missed (odd line ends): still before the arrays
+        raise AsfAmcError(path, _budget_reason(max_frames, n_joints, n_values) + f" (frame {ids[max_frames]})")
     if f > 1 and not np.all(np.diff(ids) == 1):
         warnings.append(f"{path}: frame numbers are not consecutive ({ids[0]}..{ids[-1]} over {f} frames)")
     if degrees is None:
@@ -1015,7 +1060,6 @@ def read_amc(path, asf, fps: float = DEFAULT_FPS) -> AmcDocument:
     if "root" not in values:
         warnings.append(f"{path}: no root values, root held at its ASF position")
 
-    sk, bone_joint, bone_end_joint = asf.skeleton()
     j = sk.n_joints
     rot = quat.identity((f, j))
     # Root: translation from its t* values, rotation from its r* values in order.

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..core import quat
 from ..core.skeleton import Motion, Skeleton
-from ._numscan import TextLimitError, read_bounded, scan_decimal
+from ._numscan import MAX_MOTION_CELLS, MAX_MOTION_VALUES, TextLimitError, read_bounded, scan_decimal
 from .atomic import atomic_write_text
 
 __all__ = [
@@ -55,6 +55,8 @@ __all__ = [
     "BvhDocument",
     "MAX_BVH_BYTES",
     "MAX_LINE_BYTES",
+    "MAX_MOTION_CELLS",
+    "MAX_MOTION_VALUES",
     "POSITION_CHANNELS",
     "ROTATION_CHANNELS",
     "read_bvh",
@@ -83,9 +85,13 @@ MAX_JOINTS = 10_000
 # value is under 40 KB (the longest line in the CMU, iClone and other test files is 3 KB);
 # 1 MiB is far beyond any, and keeps a hostile one-line file of gigabytes out of memory.
 MAX_LINE_BYTES = 1 << 20
-# The largest CMU take is 4 MB; 256 MiB is hours of dense capture. Reading holds about 8 bytes
-# per byte of file (text, bytes, the values), so at most about 2 GB.
+# The largest CMU take is 4 MB; 256 MiB is hours of dense capture. Reading holds the file's
+# bytes and its text (2 bytes per byte) and arrays only up to MAX_MOTION_CELLS and
+# MAX_MOTION_VALUES, whatever the file holds: a file at this limit peaks well under 2 GB.
 MAX_BVH_BYTES = 256 << 20
+# MAX_MOTION_CELLS (frames x joints) and MAX_MOTION_VALUES (frames x channels), shared with the
+# AMC reader (storage/_numscan.py says why their values): checked on the rows before any array
+# that scales with them is allocated.
 _JOINT_LINE = re.compile(r"^[ \t]*(?:ROOT|JOINT)\b", re.IGNORECASE | re.MULTILINE)
 
 
@@ -179,7 +185,9 @@ def read_bvh(path: str | os.PathLike) -> BvhDocument:
     BvhError
         The file is not valid BVH (the message names the file and line), is larger than
         :data:`MAX_BVH_BYTES` or holds a line longer than :data:`MAX_LINE_BYTES` (refused as
-        it is read, before the rest is in memory).
+        it is read, before the rest is in memory), or more frames than
+        :data:`MAX_MOTION_CELLS` / :data:`MAX_MOTION_VALUES` allow (refused at the first row
+        past them, before the motion's arrays are allocated).
     OSError
         The file cannot be read.
     """
@@ -189,6 +197,8 @@ def read_bvh(path: str | os.PathLike) -> BvhDocument:
     except TextLimitError as exc:
         raise BvhError(exc.reason, source, exc.line) from None
     extra: list[str] = []
+    if raw.isascii():  # every real file: the bytes are the text's encoding, no copy needed
+        return parse_bvh(raw.decode("ascii"), source, _warnings=extra, _ascii=raw)
     try:
         if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with its BOM (a Windows editor's "Unicode")
             text = raw.decode("utf-16")
@@ -199,10 +209,13 @@ def read_bvh(path: str | os.PathLike) -> BvhDocument:
         # Old exporters write joint names in a local code page; Latin-1 never fails.
         text = raw.decode("latin-1")
         extra.append(f"{source}: not valid UTF-8, read as Latin-1")
+    del raw  # the text is what is parsed: one copy of the file, not two
     return parse_bvh(text, source, _warnings=extra)
 
 
-def parse_bvh(text: str, source: str = "<string>", *, _warnings: list[str] | None = None) -> BvhDocument:
+def parse_bvh(
+    text: str, source: str = "<string>", *, _warnings: list[str] | None = None, _ascii: bytearray | None = None
+) -> BvhDocument:
     """Parse BVH text (see the module docstring for what is accepted).
 
     Parameters
@@ -211,6 +224,9 @@ def parse_bvh(text: str, source: str = "<string>", *, _warnings: list[str] | Non
         The whole file.
     source : str
         Name used in warnings and errors.
+    _ascii : bytearray, optional
+        The ASCII bytes ``text`` was decoded from (private, for :func:`read_bvh`): the MOTION
+        block is scanned in them instead of in a fresh encoding of the text.
 
     Returns
     -------
@@ -219,12 +235,15 @@ def parse_bvh(text: str, source: str = "<string>", *, _warnings: list[str] | Non
     Raises
     ------
     BvhError
+        Also for a MOTION block over :data:`MAX_MOTION_CELLS` or :data:`MAX_MOTION_VALUES`
+        (refused before its arrays are allocated).
     """
     warns = list(_warnings or ())
     if text.startswith("\ufeff"):
         text = text[1:]
+        _ascii = None
     header = _parse_header(text, source, warns)
-    values = _parse_motion_block(text, header, source, warns)
+    values = _parse_motion_block(text, header, source, warns, _ascii)
     return _build_document(header, values, source, warns)
 
 
@@ -525,44 +544,64 @@ def _parse_header(text: str, source: str, warns: list[str]) -> _Header:
     return _Header(joints, frames, frame_time, data_start, data_line)
 
 
-def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str]) -> np.ndarray:
+def _parse_motion_block(
+    text: str, header: _Header, source: str, warns: list[str], ascii_bytes: bytearray | None = None
+) -> np.ndarray:
     """The MOTION rows as a float array ``[F, C]``, C the total channel count.
 
     The block is scanned once, as bytes: a compiled kernel (:func:`_scan_kernel`) parses every
-    value and counts the values on each line; without numba's JIT the same happens with one
-    ``numpy.fromstring`` over the block and array arithmetic on the bytes for the counts. No
-    Python code runs per value or per row unless there is an error to report.
+    value and counts the values on each row (a line that is not blank); without numba's JIT the
+    same happens with one ``numpy.fromstring`` over the block and array arithmetic on the bytes
+    for the counts. No Python code runs per value or per row unless there is an error to
+    report. The rows beyond the budget (:func:`_max_frames`) are refused at the first of them,
+    before the values or the document are allocated: the kernel's arrays are sized by it.
     """
-    n_ch = sum(len(j.channels) for j in header.joints)
-    data = text[header.data_start :]
-    raw = np.frombuffer(data.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    joints = header.joints
+    n_ch = sum(len(j.channels) for j in joints)
+    max_frames = _max_frames(len(joints), n_ch)
+    if ascii_bytes is not None:  # char offsets are byte offsets
+        buf, off = ascii_bytes, header.data_start
+    else:
+        buf = text.encode("utf-8", "surrogatepass")
+        off = len(text[: header.data_start].encode("utf-8", "surrogatepass"))
+    raw = np.frombuffer(buf, dtype=np.uint8, offset=off) if len(buf) > off else np.zeros(0, np.uint8)
     flat = None
     slow = np.zeros((0, 4), np.int64)
     if _kernel_enabled() and raw.size:
-        per_line, flat, slow = _scan_with_kernel(raw)
+        rows, counts, n_lines, over, flat, slow = _scan_with_kernel(raw, buf, off, n_ch, max_frames)
     else:
         per_line = _line_token_counts(raw)
-    rows = np.flatnonzero(per_line)  # data lines that are not blank (0-based within the block)
+        n_lines = int(per_line.size)
+        rows = np.flatnonzero(per_line)  # data lines that are not blank (0-based within the block)
+        over = int(rows[max_frames]) if rows.size > max_frames else -1
+        rows = rows[:max_frames]
+        counts = per_line[rows]
     n_rows = rows.size
     if n_ch == 0:
-        if n_rows:
+        if n_rows or over >= 0:
             raise BvhError(
-                "the hierarchy has no channels but the MOTION block holds values", source, header.data_line + int(rows[0])
+                "the hierarchy has no channels but the MOTION block holds values",
+                source,
+                header.data_line + (int(rows[0]) if n_rows else over),
             )
         # Rows without values are blank lines (what format_bvh writes): a declared count beyond
-        # the lines present (``Frames: 999999999999`` over an empty block) must not allocate.
-        n_rows = min(header.declared_frames, int(per_line.size))
+        # the lines present (``Frames: 999999999999`` over an empty block) must not allocate,
+        # and the lines present count toward the budget.
+        n_rows = min(header.declared_frames, n_lines)
+        if n_rows > max_frames:
+            _raise_budget(header, source, max_frames, header.data_line + max_frames)
         values = np.zeros((n_rows, 0))
     else:
-        bad = rows[per_line[rows] != n_ch]
+        bad = np.flatnonzero(counts != n_ch)
         if bad.size:
-            r = int(bad[0])
-            frame = int(np.searchsorted(rows, r))
+            frame = int(bad[0])
             raise BvhError(
-                f"frame {frame} has {int(per_line[r])} values, expected {n_ch} (one per channel)",
+                f"frame {frame} has {int(counts[frame])} values, expected {n_ch} (one per channel)",
                 source,
-                header.data_line + r,
+                header.data_line + int(rows[frame]),
             )
+        if over >= 0:
+            _raise_budget(header, source, max_frames, header.data_line + over)
         if n_rows == 0:
             values = np.zeros((0, n_ch))
         else:
@@ -573,22 +612,23 @@ def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str
                     tok = raw[s0:s1].tobytes().decode("utf-8", "replace")
                     if not _NUMBER.match(tok) and tok.lower().lstrip("+-") not in ("nan", "inf", "infinity"):
                         frame = int(np.searchsorted(rows, ln))
-                        j, name = _channel_at(header.joints, idx - frame * n_ch)
+                        j, name = _channel_at(joints, idx - frame * n_ch)
                         raise BvhError(
-                            f"frame {frame}: {tok!r} ({header.joints[j].name}.{name}) is not a number",
+                            f"frame {frame}: {tok!r} ({joints[j].name}.{name}) is not a number",
                             source,
                             header.data_line + ln,
                         )
                     flat[idx] = float(tok)
             else:
+                data = raw.tobytes().decode("utf-8", "surrogatepass")
                 flat = _fromstring_values(data, raw, rows, n_rows * n_ch, header, source)
             values = flat.reshape(n_rows, n_ch)
             finite = np.isfinite(values)
             if not finite.all():
                 f, c = (int(x) for x in np.argwhere(~finite)[0])
-                j, name = _channel_at(header.joints, c)
+                j, name = _channel_at(joints, c)
                 raise BvhError(
-                    f"frame {f}: value {float(values[f, c])!r} of {header.joints[j].name}.{name} is not finite",
+                    f"frame {f}: value {float(values[f, c])!r} of {joints[j].name}.{name} is not finite",
                     source,
                     header.data_line + int(rows[f]),
                 )
@@ -598,6 +638,24 @@ def _parse_motion_block(text: str, header: _Header, source: str, warns: list[str
             f"{'all ' if n_rows > header.declared_frames else 'only '}{n_rows} read"
         )
     return values
+
+
+def _max_frames(n_joints: int, n_channels: int) -> int:
+    """Most frames a motion of ``n_joints`` joints and ``n_channels`` values a frame may hold
+    (:data:`MAX_MOTION_CELLS`, :data:`MAX_MOTION_VALUES`)."""
+    cap = MAX_MOTION_CELLS // max(n_joints, 1)
+    return min(cap, MAX_MOTION_VALUES // n_channels) if n_channels else cap
+
+
+def _raise_budget(header: _Header, source: str, max_frames: int, line: int) -> None:
+    n_j = len(header.joints)
+    n_ch = sum(len(j.channels) for j in header.joints)
+    raise BvhError(
+        f"more than {max_frames:,} frames of {n_j} joints and {n_ch} channels: over the "
+        f"{MAX_MOTION_CELLS:,} joint poses or {MAX_MOTION_VALUES:,} values this reader holds",
+        source,
+        line,
+    )
 
 
 def _line_ends(raw: np.ndarray) -> np.ndarray:
@@ -650,38 +708,75 @@ def _kernel_enabled() -> bool:
     return _scan_kernel is not None and not _numba_config.DISABLE_JIT
 
 
-def _scan_with_kernel(raw: np.ndarray):
-    """Per-line token counts, all values ``[n]`` and the slow tokens ``[k, 4]`` of a block.
+def _scan_with_kernel(raw: np.ndarray, buf, off: int, n_ch: int, max_frames: int):
+    """Scan a block with the kernel, its arrays sized by the budget and the line count.
 
-    ``slow`` rows are (value index, byte start, byte end, line), for the values the kernel left
-    to Python; None when there were too many of them (the values must then come from numpy).
+    Parameters
+    ----------
+    raw : uint8 array [n]
+        The block's bytes (a view of ``buf`` from ``off``).
+    buf : bytes or bytearray
+        The buffer ``raw`` views, whose line ends are counted without a copy.
+    off : int
+    n_ch : int
+        Values a row must hold.
+    max_frames : int
+        Rows accepted; the first one past them stops the scan.
+
+    Returns
+    -------
+    rows : int64 array [R]
+        Block line index of each row (line that is not blank), R <= ``max_frames``.
+    counts : int64 array [R]
+        Values on each row.
+    n_lines : int
+        Lines of the block (exact only when ``over`` is -1).
+    over : int
+        Block line index of the first row past ``max_frames``, or -1.
+    flat : float array [R * n_ch] or None
+        The values in file order when every row holds ``n_ch`` of them; None when the kernel
+        left too many to Python (numpy must then parse the block).
+    slow : int64 array [k, 4] or None
+        (value index, byte start, byte end, line) of the values left to Python.
     """
-    n_lines = int(np.count_nonzero(raw == 10) + np.count_nonzero(raw == 13)) + 1
-    out = np.empty((raw.size + 1) // 2)
-    counts = np.zeros(n_lines, np.int64)
+    # An upper bound (a CRLF counts twice), from the buffer itself: no temporary array.
+    n_lines = buf.count(b"\n", off) + buf.count(b"\r", off) + 1
+    cap_rows = min(max_frames, n_lines)
+    out = np.empty(cap_rows * n_ch)
+    rows = np.zeros(cap_rows, np.int64)
+    counts = np.zeros(cap_rows, np.int64)
     slow = np.zeros((_SLOW_CAPACITY, 4), np.int64)
-    n_tok, n_used, n_slow = _scan_kernel(raw, out, counts, slow)
-    flat = out[:n_tok].copy()
+    n_tok, n_rows, n_slow, over, lines = _scan_kernel(raw, out, rows, counts, slow)
+    rows, counts = rows[:n_rows], counts[:n_rows]
+    # Tight unless blank lines were many: a view then, else a copy that frees the rest.
+    flat = out[:n_tok] if 2 * n_tok >= out.size else out[:n_tok].copy()
     if n_slow > _SLOW_CAPACITY:
-        return counts[:n_used], None, None
-    return counts[:n_used], flat, slow[:n_slow]
+        return rows, counts, lines, over, None, None
+    return rows, counts, lines, over, flat, slow[:n_slow]
 
 
-def _scan_kernel_py(buf, out, counts, slow):
-    """Parse whitespace-separated decimal numbers in ``buf`` (uint8) and count them per line.
+def _scan_kernel_py(buf, out, rows, counts, slow):
+    """Parse whitespace-separated decimal numbers in ``buf`` (uint8) and count them per row.
 
-    Writes values to ``out``, per-line counts to ``counts`` (lines end at LF or a lone CR) and
-    returns (tokens, lines, slow tokens). A value is computed here only on the exact fast path
-    of :func:`storage._numscan.scan_decimal` (bit-identical to strtod). Everything else
-    (longer mantissas, big exponents, nan/inf, malformed tokens) is listed in ``slow`` as
-    (value index, start, end, line) for Python to parse or report.
+    A row is a line (lines end at LF or a lone CR) that holds a token. Writes the values to
+    ``out`` (as many as it holds: a row with too many values is for the caller to report from
+    ``counts``), each row's line index to ``rows`` and its token count to ``counts``, and stops
+    at the first row past ``rows.size``. Returns (tokens, rows, slow tokens, line index of the
+    row it stopped at or -1, lines). A value is computed here only on the exact fast path of
+    :func:`storage._numscan.scan_decimal` (bit-identical to strtod). Everything else (longer
+    mantissas, big exponents, nan/inf, malformed tokens) is listed in ``slow`` as (value index,
+    start, end, line) for Python to parse or report.
     """
     n = buf.size
     i = 0
     ntok = 0
     line = 0
     nslow = 0
+    nrows = 0
+    row_line = -1  # line of the row being read
     cap = slow.shape[0]
+    cap_out = out.size
+    cap_rows = rows.size
     while i < n:
         c = buf[i]
         if c <= 32:
@@ -689,20 +784,27 @@ def _scan_kernel_py(buf, out, counts, slow):
                 line += 1
             i += 1
             continue
+        if row_line != line:
+            if nrows == cap_rows:
+                return ntok, nrows, nslow, line, line + 1
+            rows[nrows] = line
+            nrows += 1
+            row_line = line
         start = i
         v, k = scan_decimal(buf, i, n)
-        out[ntok] = v
-        if v != v:  # NaN: a token for Python's float to parse or refuse
-            if nslow < cap:
-                slow[nslow, 0] = ntok
-                slow[nslow, 1] = start
-                slow[nslow, 2] = k
-                slow[nslow, 3] = line
-            nslow += 1
-        counts[line] += 1
+        if ntok < cap_out:
+            out[ntok] = v
+            if v != v:  # NaN: a token for Python's float to parse or refuse
+                if nslow < cap:
+                    slow[nslow, 0] = ntok
+                    slow[nslow, 1] = start
+                    slow[nslow, 2] = k
+                    slow[nslow, 3] = line
+                nslow += 1
+        counts[nrows - 1] += 1
         ntok += 1
         i = k
-    return ntok, line + 1, nslow
+    return ntok, nrows, nslow, -1, line + 1
 
 
 try:  # numba is a dependency of the project, but the reader works without it
@@ -749,6 +851,10 @@ def _rotation_order(channels: Sequence[str]) -> str | None:
     return "".join(axes) + "".join(a for a in "XYZ" if a not in axes)
 
 
+# Frames x joints turned into quaternions at a time by _build_document (tens of MB of temporaries).
+_BUILD_CELLS = 1 << 18
+
+
 def _build_document(header: _Header, values: np.ndarray, source: str, warns: list[str]) -> BvhDocument:
     joints = header.joints
     n_j = len(joints)
@@ -771,18 +877,28 @@ def _build_document(header: _Header, values: np.ndarray, source: str, warns: lis
                 rot_cols.append(col), rot_j.append(j), rot_slot.append(orders[j].index(c[0]))
             col += 1
 
-    angles = np.zeros((n_f, n_j, 3))
-    angles[:, rot_j, rot_slot] = values[:, rot_cols]
     rotations = np.empty((n_f, n_j, 4))
     order_arr = np.array(orders)
-    for o in sorted(set(orders)):
-        idx = np.flatnonzero(order_arr == o)
-        rotations[:, idx] = quat.from_euler(angles[:, idx], o)
+    by_order = [(o, np.flatnonzero(order_arr == o)) for o in sorted(set(orders))]
+    # In blocks of frames: the angles and from_euler's temporaries are several times the
+    # quaternions' size, and each frame's quaternions depend on its own angles only.
+    step = max(1, _BUILD_CELLS // max(n_j, 1))
+    for a in range(0, n_f, step):
+        v = values[a : a + step]
+        angles = np.zeros((v.shape[0], n_j, 3))
+        angles[:, rot_j, rot_slot] = v[:, rot_cols]
+        for o, idx in by_order:
+            rotations[a : a + step, idx] = quat.from_euler(angles[:, idx], o)
 
-    local = np.broadcast_to(offsets, (n_f, n_j, 3)).copy()
-    local[:, pos_j, pos_ax] = values[:, pos_cols]
-    root_positions = local[:, 0].copy()
-    translations = local if any(j > 0 for j in pos_j) else None
+    if any(j > 0 for j in pos_j):
+        local = np.broadcast_to(offsets, (n_f, n_j, 3)).copy()
+        local[:, pos_j, pos_ax] = values[:, pos_cols]
+        root_positions = local[:, 0].copy()
+        translations = local
+    else:  # only the root moves: no [F, J, 3] positions to hold
+        root_positions = np.broadcast_to(offsets[0], (n_f, 3)).copy()
+        root_positions[:, pos_ax] = values[:, pos_cols]
+        translations = None
 
     skeleton = Skeleton(tuple(j.name for j in joints), [j.parent for j in joints], offsets, tuple(orders))
     fps = 1.0 / header.frame_time

@@ -29,6 +29,7 @@ from sketchanim.storage.sketchfile import (MAX_POINTS_PER_STROKE, MAX_POSE2D_BYT
                                            MAX_SKETCHES_PER_FILE, MAX_STROKES_PER_SKETCH, load_sketches)
 
 from _mutate import POSE2D_DOC, SKETCH_DOC  # noqa: E402  (tests/hardening on sys.path)
+from _oracles import bounded  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SYNTHETIC = REPO / "tests" / "data" / "synthetic"
@@ -497,3 +498,221 @@ def test_numbers_and_strings(text, needle):
     with pytest.raises(JsonInputError) as info:
         loads_json(text, source="f.json")
     assert needle in str(info.value)
+
+
+# ----------------------------------------------------------------------------- linear-time reading (F5, F8)
+
+def _escaped_quotes(n_bytes: int) -> bytes:
+    """More than MAX_DEPTH brackets, so the depth scan runs, then a string of escaped quotes
+    that never closes (a regular expression retried from every quote: quadratic)."""
+    prefix = b"[]" * (MAX_DEPTH + 1)
+    return prefix + b'"' + b'\\"' * ((n_bytes - len(prefix)) // 2)
+
+
+@pytest.mark.parametrize("name", ["seq.json", "p.sketchanim"])
+def test_json_of_escaped_quotes_is_refused_in_linear_time(db, tmp_path, capsys, name):
+    path, _ = db
+    f = tmp_path / name
+    f.write_bytes(_escaped_quotes(4 << 20))  # 4 MiB: days with a quadratic scan
+    t0 = time.perf_counter()
+    rc, _, err = run(capsys, "export", f, "--db", path, "--out", tmp_path / "o.bvh")
+    assert time.perf_counter() - t0 < 5
+    assert_refused(rc, err, f, "line 1, column 3", "not valid JSON (Extra data)")
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def _blocks(clip_id: int, n: int, **extra) -> list[dict]:
+    return [{"clip_id": clip_id, "from_frame": 0, "to_frame": 1, "start": i / 60.0, **extra} for i in range(n)]
+
+
+def test_sequence_with_too_many_blocks_is_refused_at_once(db, tmp_path, capsys):
+    from sketchanim.storage.sequence import MAX_SEQUENCE_BLOCKS, read_sequence
+
+    path, clip_id = db
+    seq = tmp_path / "seq.json"
+    doc = {"format": "sketchanim.sequence/1", "blocks": _blocks(clip_id, MAX_SEQUENCE_BLOCKS)}
+    seq.write_text(json.dumps(doc))
+    assert len(read_sequence(seq)["blocks"]) == MAX_SEQUENCE_BLOCKS  # at the limit
+    doc["blocks"] = _blocks(clip_id, 100_000)  # 7 MB, under MAX_SEQUENCE_BYTES: a minute to compose
+    seq.write_text(json.dumps(doc))
+    assert seq.stat().st_size < MAX_SEQUENCE_BYTES
+    out = tmp_path / "o.bvh"
+    t0 = time.perf_counter()
+    rc, _, err = run(capsys, "export", seq, "--db", path, "--out", out)
+    assert time.perf_counter() - t0 < 10
+    line = assert_refused(rc, err, seq, "$.blocks:", f"100,000 blocks, more than the {MAX_SEQUENCE_BLOCKS:,}")
+    assert "$.blocks[" not in line and not out.exists()
+
+
+def test_project_with_too_many_blocks_is_refused(db, tmp_path, capsys):
+    from sketchanim.storage.sequence import MAX_SEQUENCE_BLOCKS
+
+    path, clip_id = db
+    proj = tmp_path / "p.sketchanim"
+    doc = _project(path, clip_id, {})
+    doc["sequence"]["blocks"] = _blocks(clip_id, MAX_SEQUENCE_BLOCKS + 1, fps=120.0, n_source_frames=343)
+    proj.write_text(json.dumps(doc))
+    out = tmp_path / "o.bvh"
+    rc, _, err = run(capsys, "export", proj, "--out", out)
+    assert_refused(rc, err, proj, "$.sequence.blocks:", f"{MAX_SEQUENCE_BLOCKS + 1:,} blocks, more than the")
+    assert not out.exists()
+
+
+def test_blocks_naming_sources_by_absolute_path_read_the_sources_once(db, tmp_path, monkeypatch):
+    """3000 blocks naming 1500 clips by absolute path: one read of the sources table (a scan
+    of every source row per block took minutes), every block resolved to its own clip."""
+    import shutil
+    import sqlite3
+
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.sequence import load_timeline
+
+    src, clip_id = db
+    copy = tmp_path / "many.sqlite"
+    with Database.open(src):  # closing checkpoints the write-ahead log into the file copied
+        pass
+    shutil.copyfile(src, copy)
+    n = 1500
+    c = sqlite3.connect(copy)
+    cols_s = [r[1] for r in c.execute("PRAGMA table_info(sources)")]
+    cols_c = [r[1] for r in c.execute("PRAGMA table_info(clips)")]
+    sel_s = ", ".join({"id": "1000+k", "path": "'rel/take_'||k||'.bvh'", "abs_path": "'/abs/take_'||k||'.bvh'",
+                       "sha256": "printf('%064x', k)"}.get(col, col) for col in cols_s)
+    sel_c = ", ".join({"id": "1000+k", "source_id": "1000+k", "name": "'take_'||k"}.get(col, col) for col in cols_c)
+    cte = f"WITH RECURSIVE r(k) AS (SELECT 1 UNION ALL SELECT k+1 FROM r WHERE k<{n})"
+    c.execute(f"INSERT INTO sources {cte} SELECT {sel_s} FROM sources, r WHERE sources.id={clip_id}")
+    c.execute(f"INSERT INTO clips {cte} SELECT {sel_c} FROM clips, r WHERE clips.id={clip_id}")
+    c.commit()
+    c.close()
+    blocks = [{"source": f"/abs/take_{i % n + 1}.bvh", "from_frame": 0, "to_frame": 1, "start": i / 60.0}
+              for i in range(2 * n)]
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({"format": "sketchanim.sequence/1", "blocks": blocks}))
+    reads = []
+    real_sources = Database.sources
+    monkeypatch.setattr(Database, "sources", lambda self: reads.append(1) or real_sources(self))
+    with Database.open(copy) as d:
+        t0 = time.perf_counter()
+        timeline = load_timeline(seq, d)
+        seconds = time.perf_counter() - t0
+    assert len(reads) == 1
+    assert [b.clip_id for b in timeline.blocks] == [1000 + i % n + 1 for i in range(2 * n)]
+    assert {b.source for b in timeline.blocks[:n]} == {f"rel/take_{k}.bvh" for k in range(1, n + 1)}
+    assert seconds < 10, seconds
+
+
+# ----------------------------------------------------------------------------- motion budgets
+# MAX_MOTION_CELLS (frames x joints) and MAX_MOTION_VALUES (frames x channels) bound what a few
+# bytes a frame may become: a 2 MB file of blank BVH rows under 20 joints took 5 GB, one of bare
+# AMC frame numbers 6.8 GB. The budgets are lowered here so that small files exceed them.
+
+def _chain_bvh(n_joints: int, channels: str, rows: bytes, root: str | None = None,
+               frames: int = 5) -> tuple[bytes, int]:
+    """A chain of ``n_joints`` joints with ``channels`` each (e.g. ``"CHANNELS 0"``; the root
+    ``root`` when given) and the MOTION rows ``rows``; also the line number of the first row."""
+    head = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0", root or channels]
+    for k in range(1, n_joints):
+        head += [f"JOINT j{k}", "{", "OFFSET 0 1 0", channels]
+    head += ["}"] * n_joints + ["MOTION", f"Frames: {frames}", "Frame Time: 0.01"]
+    return ("\n".join(head) + "\n").encode() + rows, len(head) + 1
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def bvh_scanner(request, monkeypatch):
+    if request.param == "numpy":
+        monkeypatch.setattr(bvh_mod, "_kernel_enabled", lambda: False)
+    return request.param
+
+
+def _refused_bvh(capsys, p: Path, data: bytes, line: int) -> None:
+    def read():
+        with pytest.raises(bvh_mod.BvhError) as exc:
+            bvh_mod.read_bvh(p)
+        return exc.value
+
+    exc = bounded(read, len(data))
+    assert exc.line == line and "more than" in exc.reason, str(exc)
+    rc, _, err = run(capsys, "inspect", p)
+    assert_refused(rc, err, p, f"line {line}", "joint poses or")
+
+
+def test_bvh_blank_rows_count_toward_the_joint_budget(tmp_path, capsys, monkeypatch, bvh_scanner):
+    """No channels: blank rows are the frames (what the writer emits), so they count."""
+    monkeypatch.setattr(bvh_mod, "MAX_MOTION_CELLS", 1000)  # 50 frames of 20 joints
+    data, first = _chain_bvh(20, "CHANNELS 0", b"\n" * 200_000, frames=200_000)
+    p = tmp_path / "blank.bvh"
+    p.write_bytes(data)
+    _refused_bvh(capsys, p, data, first + 50)
+    data, _ = _chain_bvh(20, "CHANNELS 0", b"\n" * 49, frames=200_000)  # 50 lines: at the budget
+    p.write_bytes(data)
+    assert bvh_mod.read_bvh(p).n_frames == 50  # the lines present, under the declared count
+
+
+def test_bvh_rows_over_the_value_budget(tmp_path, capsys, monkeypatch, bvh_scanner):
+    monkeypatch.setattr(bvh_mod, "MAX_MOTION_VALUES", 300)  # 100 frames of 3 channels
+    data, first = _chain_bvh(1, "CHANNELS 3 Zrotation Xrotation Yrotation", b"0 0 0\n" * 100_000)
+    p = tmp_path / "rows.bvh"
+    p.write_bytes(data)
+    _refused_bvh(capsys, p, data, first + 100)
+
+
+def test_bvh_rows_over_the_joint_budget(tmp_path, capsys, monkeypatch, bvh_scanner):
+    """One value a row under 10 joints: a 2-byte row is a frame of 10 joint poses."""
+    monkeypatch.setattr(bvh_mod, "MAX_MOTION_CELLS", 400)  # 40 frames of 10 joints
+    rows = b"\n\n".join([b"1"] * 10_000) + b"\n"  # a blank line between rows: not frames
+    data, first = _chain_bvh(10, "CHANNELS 0", rows, root="CHANNELS 1 Zrotation")
+    p = tmp_path / "joints.bvh"
+    p.write_bytes(data)
+    _refused_bvh(capsys, p, data, first + 2 * 40)  # the 41st row
+
+
+def test_bvh_blank_lines_between_rows_are_not_frames(tmp_path, monkeypatch, bvh_scanner):
+    monkeypatch.setattr(bvh_mod, "MAX_MOTION_VALUES", 300)  # 100 frames of 3 channels
+    rows = b"0 0 0\n" + b"\n" * 10_000 + b"1 2 3\n" * 99
+    data, _ = _chain_bvh(1, "CHANNELS 3 Zrotation Xrotation Yrotation", rows)
+    p = tmp_path / "sparse.bvh"
+    p.write_bytes(data)
+    doc = bounded(lambda: bvh_mod.read_bvh(p), len(data))
+    assert doc.n_frames == 100 and doc.values[-1].tolist() == [1.0, 2.0, 3.0]
+
+
+def test_bvh_frame_errors_before_the_budget_keep_their_line(tmp_path, monkeypatch, bvh_scanner):
+    monkeypatch.setattr(bvh_mod, "MAX_MOTION_VALUES", 300)
+    rows = b"0 0 0\n" * 7 + b"0 0\n" + b"0 0 0\n" * 1000
+    data, first = _chain_bvh(1, "CHANNELS 3 Zrotation Xrotation Yrotation", rows)
+    p = tmp_path / "short.bvh"
+    p.write_bytes(data)
+    with pytest.raises(bvh_mod.BvhError, match=rf"line {first + 7}: frame 7 has 2 values, expected 3"):
+        bvh_mod.read_bvh(p)
+
+
+@pytest.mark.parametrize("jit", ["compiled", "reference"])
+@pytest.mark.parametrize("budget", ["MAX_MOTION_CELLS", "MAX_MOTION_VALUES"])
+def test_amc_of_bare_frame_numbers_is_refused(tmp_path, capsys, monkeypatch, jit, budget):
+    """The red team's file: one frame, then only frame numbers (2 bytes a frame of every joint)."""
+    from sketchanim.storage import asfamc
+
+    if jit == "reference":
+        monkeypatch.setattr(asfamc, "_parse_regular_text", lambda text, counts: None)
+    monkeypatch.setattr(asfamc, budget, 64)
+    head = b":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 0 0 0 0\nupper 0\nlower 0\n"
+    amc = head + b"".join(b"%d\n" % k for k in range(2, 100_002))
+    p = _amc_pair(tmp_path, amc)
+    asf = asfamc.read_asf(p.with_suffix(".asf"))
+    n_j = asf.skeleton()[0].n_joints
+    cap = 64 // (n_j if budget == "MAX_MOTION_CELLS" else 8)  # 8 values: root 6, upper 1, lower 1
+    line = head.count(b"\n") + cap  # frame cap + 1 (frame 1 is 4 lines)
+
+    def read():
+        with pytest.raises(asfamc.AsfAmcError) as exc:
+            asfamc.read_amc(p, asf)
+        return exc.value
+
+    exc = bounded(read, len(amc))
+    assert exc.line == line, str(exc)
+    rc, _, err = run(capsys, "inspect", p)
+    assert_refused(rc, err, p, f"line {line}", f"more than {cap:,} frames")
+    # at the budget (and with CRLF line ends) it is read
+    ok = head + b"".join(b"%d\n" % k for k in range(2, cap + 1))
+    p.write_bytes(ok.replace(b"\n", b"\r\n"))
+    assert asfamc.read_amc(p, asf).n_frames == cap
