@@ -172,6 +172,9 @@ class AuditVerification:
         The log checked.
     unsigned_entries : int
         Entries without a signature (a legacy prefix in a log that verifies).
+    last_save : dict or None
+        ``params`` of the last ``project.save`` entry among those checked (its ``sha256`` and,
+        when the project's database could be read at the save, its ``clips``); None when none.
     """
 
     ok: bool
@@ -187,6 +190,7 @@ class AuditVerification:
     project_ok: bool | None = None
     path: str = ""
     unsigned_entries: int = 0
+    last_save: dict | None = None
 
     @property
     def appendable(self) -> bool:
@@ -549,7 +553,9 @@ def _result(p: Path, chk: _Checker, exists: bool, torn: int, warnings: list, pro
         ok=status == "verified", n_entries=chk.n, first_bad_index=None if first is None else first[0],
         reason="" if first is None else first[1], head=chk.prev, status=status, signers=tuple(chk.signers),
         problems=problems, warnings=tuple(warnings), torn_tail_bytes=torn, project_ok=project_ok, path=str(p),
-        unsigned_entries=chk.unsigned)
+        unsigned_entries=chk.unsigned,
+        last_save=dict(chk.last_save[1]["params"]) if chk.last_save and isinstance(chk.last_save[1]["params"], dict)
+        else None)
 
 
 def _load_trusted(trusted, chk_problems: list) -> dict[str, bytes]:

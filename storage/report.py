@@ -511,7 +511,6 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
 
     from .db import DatabaseError
     from .export import ExportError, export
-    from .project import PROJECT_SUFFIX, ProjectError, load_project
     from .scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
     from .sequence import SequenceError, clip_motions, load_timeline, provenance
     from .verify import VerifyError, open_database_read_only, verify_input
@@ -521,13 +520,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         verification = verify_input(src, db)
     except VerifyError as exc:
         raise ReportError(str(exc)) from None
-    is_project = src.suffix.lower() == PROJECT_SUFFIX
-    project = None
-    if is_project:
-        try:
-            project = load_project(src)
-        except ProjectError as exc:
-            raise ReportError(str(exc)) from None
+    project = verification.project
     if not verification.motion_ok:
         if not verification.database.get("recognised"):
             reason = f"the database {verification.database['path']} is not this program's: nothing in it was read"
@@ -543,7 +536,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         raise ReportError(str(exc)) from None
     settings = dict(project.settings) if project is not None else {}
     with database:
-        db_warning = project.database.mismatch(database) if project is not None and project.database else None
+        db_warning = verification.database.get("mismatch")
         try:
             timeline = load_timeline(src, database)
         except (SequenceError, TimelineError) as exc:

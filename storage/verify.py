@@ -88,7 +88,8 @@ class Verification:
         dict, with ``path`` and ``description``); None for a sequence file.
     database : dict
         ``path`` (absolute), ``recognised`` (opened as this program's database), ``problems``
-        (list of str), ``read_only`` (True).
+        (list of str), ``read_only`` (True), ``mismatch`` (a project's database whose content
+        differs from when it was saved: the message, else None).
     scene_files : tuple of dict
         A project's meshes and images: ``path``, ``kind`` ("mesh"|"image"), ``sha256``,
         ``sha256_now``, ``verified``.
@@ -96,6 +97,9 @@ class Verification:
         ``path`` (absolute), ``kind`` ("project"|"sequence"), ``sha256``.
     checked_at : str
         When the checks ran (UTC, ISO 8601).
+    project : Project or None
+        The project as read for these checks (None for a sequence file): what a report
+        composes, so that it states what was verified, not a second reading of the file.
     """
 
     ok: bool
@@ -107,6 +111,7 @@ class Verification:
     scene_files: tuple[dict, ...] = ()
     input: dict = field(default_factory=dict)
     checked_at: str = ""
+    project: object = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict:
         """FORMATS.md's ``verification`` object (``ok``, ``problems``) with the other fields
@@ -352,21 +357,6 @@ def project_clip_identities(project) -> dict[str, dict] | None:
         return None
 
 
-def _saved_identities(log_path: Path):
-    """``params["clips"]`` of the last ``project.save`` entry of a verified log (None when it
-    records none)."""
-    from . import audit as _audit
-
-    try:
-        entries = _audit.read_entries(log_path)
-    except (_audit.AuditError, ValueError):
-        return None
-    save = next((e for e in reversed(entries) if isinstance(e, Mapping) and e.get("action") == "project.save"), None)
-    params = save.get("params") if save is not None else None
-    clips = params.get("clips") if isinstance(params, Mapping) else None
-    return clips if isinstance(clips, Mapping) else None
-
-
 def _check_identities(database, timeline, sources: dict, recorded, log_path: Path, problems: list[str],
                       warnings: list[str]) -> None:
     """Each block's clip in ``database`` must be the clip the signed save recorded (every field
@@ -523,7 +513,8 @@ def verify_input(input_path, db=None) -> Verification:
     if db_path is None and project is not None and project.database is not None and project.database.path is not None:
         db_path = project.database.path
     db_path = Path(default_path() if db_path is None else db_path)
-    database_info = {"path": str(db_path.resolve()), "recognised": False, "problems": [], "read_only": True}
+    database_info = {"path": str(db_path.resolve()), "recognised": False, "problems": [], "read_only": True,
+                     "mismatch": None}
     sources: dict[str, dict] = {}
     try:
         database = open_database_read_only(db_path)
@@ -549,9 +540,9 @@ def verify_input(input_path, db=None) -> Verification:
             try:
                 sources = _check_sources(database, timeline, problems)
                 if audit is not None and audit.get("status") == "verified":
-                    log_path = Path(audit["path"])
-                    _check_identities(database, timeline, sources, _saved_identities(log_path), log_path, problems,
-                                      warnings)
+                    clips = (audit.get("last_save") or {}).get("clips")
+                    _check_identities(database, timeline, sources, clips if isinstance(clips, Mapping) else None,
+                                      Path(audit["path"]), problems, warnings)
             except DatabaseError as exc:
                 database_info["problems"].append(str(exc))
                 problems.append(str(exc))
@@ -561,6 +552,7 @@ def verify_input(input_path, db=None) -> Verification:
                 except DatabaseError as exc:
                     mismatch = str(exc)
                 if mismatch:
+                    database_info["mismatch"] = mismatch
                     warnings.append(mismatch)
     scene_files: tuple[dict, ...] = ()
     if project is not None:
@@ -572,5 +564,5 @@ def verify_input(input_path, db=None) -> Verification:
         ok=not problems, problems=tuple(problems), warnings=tuple(warnings), sources=sources, audit=audit,
         database=database_info, scene_files=scene_files,
         input={"path": str(src.resolve()), "kind": "project" if is_project else "sequence", "sha256": input_sha},
-        checked_at=checked_at,
+        checked_at=checked_at, project=project,
     )
