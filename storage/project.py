@@ -344,9 +344,9 @@ def validate_settings(settings, at: str = "$.settings", file: str = "<project>")
     if d.get("camera") is not None:
         ca = f"{at}.camera"
         cam = c.obj(d["camera"], ca)
-        c.optional((cam), "azimuth_deg", ca, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
-        c.optional((cam), "elevation_deg", ca, c.number, lo=-90.0, hi=90.0)
-        c.optional((cam), "distance_m", ca, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
+        c.optional(cam, "azimuth_deg", ca, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        c.optional(cam, "elevation_deg", ca, c.number, lo=-90.0, hi=90.0)
+        c.optional(cam, "distance_m", ca, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
     if d.get("measurements") is not None:
         for i, m in enumerate(c.arr(d["measurements"], f"{at}.measurements")):
             ma = f"{at}.measurements[{i}]"
@@ -359,11 +359,11 @@ def validate_settings(settings, at: str = "$.settings", file: str = "<project>")
             if m.get("b") is not None:
                 c.string(m["b"], f"{ma}.b")
             _strings(c, m, ma, ("label",))
-            c.optional((m), "ground_y", ma, c.number, lo=-MAX_COORD_M, hi=MAX_COORD_M)
+            c.optional(m, "ground_y", ma, c.number, lo=-MAX_COORD_M, hi=MAX_COORD_M)
     if d.get("audit_anchor") is not None:
         aa = f"{at}.audit_anchor"
         anchor = c.obj(d["audit_anchor"], aa)
-        c.optional((anchor), "entries", aa, c.integer, hi=MAX_AUDIT_ENTRIES)
+        c.optional(anchor, "entries", aa, c.integer, hi=MAX_AUDIT_ENTRIES)
         _strings(c, anchor, aa, ("head", "key"))
     if d.get("calibration") is not None:
         ka = f"{at}.calibration"
@@ -389,12 +389,12 @@ def _validate_scene(c: _Check, scene, at: str) -> None:
         c.obj(m, ma)
         c.string(m.get("path"), f"{ma}.path")
         _sha256(c, m.get("sha256"), f"{ma}.sha256")
-        c.optional((m), "scale", ma, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
+        c.optional(m, "scale", ma, c.number, lo=0.0, hi=MAX_COORD_M, strict_lo=True)
         if m.get("up_axis") is not None and m["up_axis"] not in ("y", "z"):
             c.fail(f"{ma}.up_axis", f"must be 'y' or 'z', got {_short(m['up_axis'])}")
         if m.get("position") is not None:
             _vector(c, m["position"], f"{ma}.position", 3, MAX_COORD_M)
-        c.optional((m), "yaw_deg", ma, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        c.optional(m, "yaw_deg", ma, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
         _strings(c, m, ma, ("label",))
     for i, im in enumerate(c.arr(sc.get("images") or [], f"{at}.images")):
         ia = f"{at}.images[{i}]"
@@ -413,7 +413,7 @@ def _validate_scene(c: _Check, scene, at: str) -> None:
             _vector(c, im["origin_px"], f"{ia}.origin_px", 2, MAX_COORD_M)
         if im.get("position") is not None:
             _vector(c, im["position"], f"{ia}.position", 2, MAX_COORD_M)
-        c.optional((im), "yaw_deg", ia, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        c.optional(im, "yaw_deg", ia, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
         _strings(c, im, ia, ("label",))
     for i, pl in enumerate(c.arr(sc.get("placements") or [], f"{at}.placements")):
         pa = f"{at}.placements[{i}]"
@@ -424,7 +424,7 @@ def _validate_scene(c: _Check, scene, at: str) -> None:
         if "position" not in pl:
             c.fail(f"{pa}.position", "missing")
         _vector(c, pl["position"], f"{pa}.position", 2, MAX_COORD_M)
-        c.optional((pl), "facing_deg", pa, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        c.optional(pl, "facing_deg", pa, c.number, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
 
 
 # ----------------------------------------------------------------------------- database identity
