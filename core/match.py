@@ -1096,84 +1096,18 @@ class SearchPlan:
     refinement from the ``fine_starts`` best of them over the steps ``fine_steps_deg``, the
     best result kept. ``exhaustive`` runs that full search on every snapshot.
 
-    Measured (200 000 augmented snapshots, bench/latency.py's queries at 2 % jitter, 200 queries,
-    seed 11; /tmp scripts of helper H1, the rank of every exhaustive top-10 snapshot after the
-    coarse pass): the fraction of queries whose exhaustive top 10 all rank within the kept
-    fraction, i.e. staged top 10 == exhaustive top 10, at keep 1 / 1.5 / 2 / 3 %, and the
-    coarse pass's CPU time relative to the first line:
-
-    ======================================================  =========================  =====
-    coarse pass                                             kept 1 / 1.5 / 2 / 3 %     CPU
-    ======================================================  =========================  =====
-    one start, 30/15 deg (the plan until now)               88.0 / 91.0 / 92.5 / 94.0  1.0
-    two starts, 30/15 deg                                   94.5 / 96.5 / 99.0 / 99.5  1.7
-    two starts, 30/15, the best 10 % continue 7.5 deg       99.0 / 99.5 / 100 / 100    2.0
-    two starts, 30, the best 20 % continue 15/7.5 deg       96.0 / 97.0 / 98.0 / 98.0  1.6
-    three starts, 30, the best 20 % continue 15/7.5 deg     97.0 / 98.5 / 98.5 / 99.0  2.0
-    one start, 30, the best 20 % continue 15/7.5 deg        90.5 / 92.0 / 94.0 / 95.5  1.2
-    ======================================================  =========================  =====
-
-    Session 3 (after the generated kernels; bench/latency.py's protocol, 200 queries at 2 %
-    jitter, 200 000 snapshots): the plan above kept the exhaustive top 10 in 99.5 % of the
-    queries of seed 7 at 42.6 ms median. One start for every snapshot, where the best fraction
-    also refine their second best start view (``late_start``) and the better of the two
-    continues over 7.5 deg: seed 7, best 15 % / 20 % late, 99.5 % / 100 % at 33.9 / 35.5 ms;
-    seed 3 (the bench's), with the times of that run: 20 % late 98.0 % (42.3 ms), 30 % 99.0 %
-    (43.8), 30 % late and 2 % kept 99.5 % (45.4), 40 % and 2 % 100 % (47.9). The default is
-    30 % late, 2 % kept. The second start is what rescues a true top-10 snapshot whose first
-    start ends in another basin; after the first start's two rounds such a snapshot ranks
-    19-29 % (the misses of seed 3 at 20 %), so only the best 30 % pay for it.
-
-    Before that, the default was the third line of the table with 1.5 % kept. The misses are true top-10 snapshots whose
-    coarse search ends in another basin: the augmented database holds many turned copies of
-    every pose, which tie within the fine search's precision, so a copy whose coarse search
-    fails is a miss. A second start removes most of them; pruning after a single 30 deg round
-    loses some for good (worst ranks 40 000-80 000 of 200 000); after two rounds the worst
-    rank was 6 489 (two starts), so keeping the best 10 % for the 7.5 deg round is safe.
-
-    Measured (bench/latency.py, 200k snapshots, 10 queries at 2 % jitter): the coarse pass
-    "principal views + 45/22.5 deg rounds" kept the exhaustive top 10 in 8/10 queries, with 3 %
-    kept 9/10, "principal + one round" 5/10, "cube + 30 deg" 8/10, "cube + 30/15 deg" 10/10 for
-    about 25 % more CPU time than the first: that is the default. On 50 queries (seed 3) that
-    plan kept 84 %; keeping 2 % instead of 1 % (the fine pass is a few ms) raised it to 90 %.
-    The misses are true top-10 snapshots whose coarse search ends in another basin (coarse rank
-    beyond 10 000 of 200 000), not near ties. Worst coarse rank of the exhaustive top 10 over 30
-    queries (seed 5): cube + 30/15 deg median 104, max 3295 (all within 2 %); cube + 30 deg max
-    8784; cube + 30/15/7.5 deg max 2434.
+    The figures behind each choice (the fraction of queries whose exhaustive top 10 survive each
+    coarse pass, and its cost) are in bench/README.md, "The staged search plan";
+    ``bench/coarse_fidelity.py`` prints them for the passes in this code.
 
     ``fit_start``: when the query has at least ``fit_min_bones`` weighted bones and its bone
     vectors (:attr:`Query.vecs`), the coarse pass is instead: every snapshot scored at the better
     of its two fitted start cameras (:mod:`camera_fit`), and the ``fit_prune_fraction`` best
     refined over ``fit_steps_deg`` (``fit_partial_steps_deg`` when bones are missing; no start
     views; small databases refine every snapshot).
-    Measured (session 5; ``bench/coarse_fidelity.py`` prints the passes of the table that stayed
-    in the code: bench/latency.py's protocol, 200 000 snapshots, 200 queries at 2 % jitter per
-    seed, and seed 5 with 100 queries at 5 %): the fraction of queries whose exhaustive top 10
-    all rank within the kept 2 % after the coarse pass, i.e. staged top 10 == exhaustive top 10;
-    and the median query (two threads, 60 queries interleaved):
-
-    ===============================================  =====================  =====  =======
-    coarse pass                                      seed 3 / 7 / 11        5 %    query
-    ===============================================  =====================  =====  =======
-    the coded plan below (the default until now)     0.995 / 1.000 / 1.000  0.970  28.9 ms
-    the best fit's camera alone                      0.990 / -- / --        --     --
-    the two best fits                                1.000 / 1.000 / 0.980  0.940  --
-    the two best fits, all refined over 7.5 deg      1.000 / 1.000 / 0.990  0.970  --
-    one fit per arms assignment, all over 7.5 deg    1.000 / 1.000 / 0.995  0.980  15.1 ms
-    the same, the best 20 % over 7.5 deg (default)   1.000 / 1.000 / 0.995  0.980  12.6 ms
-    the same, the best 10 %                          1.000 / 1.000 / 0.990  0.980  11.8 ms
-    ===============================================  =====================  =====  =======
-
-    At 2 000 000 snapshots (30 queries): 130.5 ms against the coded plan's 304.5 (10 %: 121.9).
-    bench/latency.py with the default: 12.9 ms at 200 000 and 122.4 ms at 2 000 000, the top 10
-    equal to the exhaustive search's in 200 / 200 and 100 / 100 queries.
-    The misses left are flat poses whose fits all missed the camera's elevation by 35 deg or
-    more. A partial sketch's fit is looser: its survivors refine over ``fit_partial_steps_deg``
-    (15 and 7.5 deg) instead. Partial sketches, 60 queries each, this plan against the coded
-    one: 6 bones (spine, head, one arm; seed 17) 0.900 against 0.567 (13.8 against 28.4 ms);
-    10 bones (no legs, seed 13) 0.983 against 0.833 (0.917 with the 7.5 deg round alone); 14
-    bones (one leg missing, seed 15) 0.967 against 0.983. Under ``fit_min_bones`` (6) the coded
-    plan runs: three bones determine an affine fit, but barely.
+    A partial sketch's fit is looser: its survivors refine over ``fit_partial_steps_deg`` (15
+    and 7.5 deg) instead. Under ``fit_min_bones`` (6) the coded plan runs: three bones
+    determine an affine fit, but barely.
 
     ``coded_views``: read the start views from the index's precomputed angle codes when it has
     them for ``coarse_views`` (:attr:`SnapshotIndex.codes`), else project them.
