@@ -64,6 +64,10 @@ Public API::
     AuditedHistory(RecordingHistory)                      # logs every timeline edit
     AuditError, AuditTamperedError
     STATUSES = ("verified", "unsigned", "failed", "absent")
+
+This module is the entry point and holds the log's reading, verification entry points, saving
+and :class:`AuditLog`; the entries' format, hashes and errors are in ``audit_entries``, the
+entry-by-entry checks in ``audit_checks``.
 """
 
 from __future__ import annotations
@@ -76,15 +80,38 @@ import hashlib
 import json
 import os
 import stat
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Mapping
 
-from .atomic import fsync_dir
 from . import signing
-from .jsonvalues import json_default
-from .project import RecordingHistory
+from .atomic import fsync_dir
+from .audit_checks import _Checker, _load_trusted, _result, _trusted_dict, _verify_data
+# The names below are re-exported: ``sketchanim.storage.audit`` is the public entry point of
+# the audit log. Reading a log's bytes stays in this module with :data:`MAX_LOG_BYTES` (the tests
+# lower the limit here, by name).
+from .audit_entries import (  # noqa: F401
+    _CLOEXEC,
+    _NOFOLLOW,
+    AUDIT_SUFFIX,
+    GENESIS,
+    MAX_ENTRY_BYTES,
+    STATUSES,
+    AuditError,
+    AuditTamperedError,
+    AuditVerification,
+    _format_time,
+    _location_problem,
+    _read_fd,
+    _split,
+    audit_path,
+    canonical_json,
+    entry_body,
+    entry_hash,
+)
+from .project import RecordingHistory, save_project
 from .signing import SigningError, key_fingerprint  # noqa: F401  (key_fingerprint: public API here too)
+
 
 __all__ = [
     "AUDIT_SUFFIX",
@@ -107,176 +134,9 @@ __all__ = [
     "with_audit_anchor",
 ]
 
-AUDIT_SUFFIX = ".audit.jsonl"
-GENESIS = "0" * 64
-STATUSES = ("verified", "unsigned", "failed", "absent")
-_REQUIRED = ("n", "time", "action", "params", "prev", "hash")
-_SIGNATURE = ("key", "sig")
-_NOT_HASHED = ("hash", "sig")
 #: Largest log read (bytes): a log of a long investigation is a few MB; past this it is refused
 #: rather than read into memory.
 MAX_LOG_BYTES = 256 * 1024 * 1024
-#: Longest entry line (bytes): entries hold a few parameters; a longer line is not parsed.
-MAX_ENTRY_BYTES = 1024 * 1024
-_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
-_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
-
-
-class AuditError(Exception):
-    """The audit log cannot be read or written (names the file)."""
-
-
-class AuditTamperedError(AuditError):
-    """The log does not verify (or cannot be trusted to append to); ``verification`` says where and why."""
-
-    def __init__(self, path, verification: "AuditVerification"):
-        self.path, self.verification = Path(path), verification
-        where = f" at entry {verification.first_bad_index}" if verification.first_bad_index is not None else ""
-        super().__init__(f"{path}: audit log does not verify{where}: {verification.reason}")
-
-
-@dataclass(frozen=True)
-class AuditVerification:
-    """Result of :func:`verify`.
-
-    Attributes
-    ----------
-    ok : bool
-        True exactly when ``status == "verified"``.
-    n_entries : int
-        Complete lines read (entries that parsed or not; a torn tail is not counted).
-    first_bad_index : int or None
-        0-based index of the first entry that fails (``n_entries`` when the file is shorter
-        than the anchor says); None when nothing failed or the failure is not an entry's.
-    reason : str
-        Why the first problem fails (without the file name); ``""`` when none.
-    head : str
-        Hash of the last entry that chained (:data:`GENESIS` for an empty log).
-    status : str
-        ``"verified"`` (chain intact, every entry after the legacy prefix signed by a trusted
-        key, anchor and project content hold), ``"unsigned"`` (intact, but no entry is signed),
-        ``"failed"`` (``problems`` says why) or ``"absent"`` (no log, or no entry in it).
-    signers : tuple of str
-        Fingerprints (:func:`~.signing.fingerprint`) of the keys with a valid signature on some
-        entry, in order of first appearance (trusted or not: ``problems`` names the untrusted).
-    problems : tuple of str
-        One line per problem, each naming the file and the entry (empty unless ``"failed"``).
-    warnings : tuple of str
-        What holds but a reader should know (a torn final record, a legacy unsigned prefix).
-    torn_tail_bytes : int
-        Length of a torn final record (an interrupted append), ignored; 0 when none.
-    project_ok : bool or None
-        With ``project_path``: whether the project file's sha256 is the one its last
-        ``project.save`` entry records; None when not checked or not checkable.
-    path : str
-        The log checked.
-    unsigned_entries : int
-        Entries without a signature (a legacy prefix in a log that verifies).
-    last_save : dict or None
-        ``params`` of the last ``project.save`` entry among those checked (its ``sha256`` and,
-        when the project's database could be read at the save, its ``clips``); None when none.
-    """
-
-    ok: bool
-    n_entries: int
-    first_bad_index: int | None
-    reason: str
-    head: str = GENESIS
-    status: str = "failed"
-    signers: tuple = ()
-    problems: tuple = ()
-    warnings: tuple = ()
-    torn_tail_bytes: int = 0
-    project_ok: bool | None = None
-    path: str = ""
-    unsigned_entries: int = 0
-    last_save: dict | None = None
-
-    @property
-    def appendable(self) -> bool:
-        """Whether the log may be appended to: nothing failed (an unsigned or absent log may:
-        the signed entries written after it cover it)."""
-        return self.status != "failed"
-
-    def describe(self) -> str:
-        """One line: the status first; ``verified`` appears only when the status is."""
-        if self.status == "verified":
-            text = (f"verified: {self.n_entries} entries, chain intact, signed by {', '.join(self.signers)}, "
-                    f"head {self.head[:16]}…")
-            if self.unsigned_entries:
-                text += f" ({self.unsigned_entries} earlier unsigned entries covered by the signed chain)"
-        elif self.status == "unsigned":
-            text = (f"UNSIGNED: {self.n_entries} entries, chain intact, but no entry is signed (a log written "
-                    "before signing): who wrote it cannot be established")
-        elif self.status == "absent":
-            text = "ABSENT: no audit entries" + (f" at {self.path}" if self.path else "")
-        else:
-            where = f" at entry {self.first_bad_index}" if self.first_bad_index is not None else ""
-            text = f"FAILED{where}: {self.reason}"
-            if len(self.problems) > 1:
-                text += f" (and {len(self.problems) - 1} more problems)"
-        if self.torn_tail_bytes:
-            text += f"; a torn final record of {self.torn_tail_bytes} bytes ignored"
-        return text
-
-
-def canonical_json(obj: Any) -> str:
-    """Keys sorted, no whitespace, non-ASCII kept, NaN refused: the text that is hashed."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False,
-                      default=json_default)
-
-
-def entry_body(entry: Mapping) -> dict:
-    """``entry`` without ``hash`` and ``sig``: what is hashed and signed."""
-    return {k: v for k, v in entry.items() if k not in _NOT_HASHED}
-
-
-def entry_hash(entry: Mapping) -> str:
-    """sha256 (hex) of the canonical JSON of ``entry`` without its ``hash`` and ``sig`` fields."""
-    return hashlib.sha256(canonical_json(entry_body(entry)).encode("utf-8")).hexdigest()
-
-
-def audit_path(project_path) -> Path:
-    """``<name>.sketchanim.audit.jsonl`` beside the project file."""
-    p = Path(project_path)
-    return p.with_name(p.name + AUDIT_SUFFIX)
-
-
-# -- reading -------------------------------------------------------------------------------------
-
-def _location_problem(p: Path) -> str | None:
-    """Why the log at ``p`` must not be used (a link, not a regular file, resolving outside its
-    folder), or None. Without the file name."""
-    try:
-        st = os.lstat(p)
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        return f"cannot be examined ({exc.strerror or exc})"
-    if st is not None and stat.S_ISLNK(st.st_mode):
-        target = Path(os.path.realpath(p))
-        inside = target.parent == p.parent.resolve()
-        return (f"the audit log is a symbolic link to {target} ({'inside' if inside else 'outside'} the project "
-                "folder); refused: a log is never followed through a link")
-    if st is not None and not stat.S_ISREG(st.st_mode):
-        return "the audit log is not a regular file; refused"
-    try:
-        resolved, folder = p.resolve(), p.parent.resolve()
-    except (OSError, RuntimeError) as exc:  # a link loop in the folders above
-        return f"its folder cannot be resolved ({exc})"
-    if resolved.parent != folder:
-        return f"the audit log resolves to {resolved}, outside its folder {folder}; refused"
-    return None
-
-
-def _read_fd(fd: int) -> bytes:
-    os.lseek(fd, 0, os.SEEK_SET)
-    chunks = []
-    while True:
-        b = os.read(fd, 1 << 20)
-        if not b:
-            return b"".join(chunks)
-        chunks.append(b)
 
 
 def _read_log(p: Path) -> tuple[bytes, bool, str | None]:
@@ -304,34 +164,6 @@ def _read_log(p: Path) -> tuple[bytes, bool, str | None]:
         os.close(fd)
 
 
-def _split(data: bytes, first_line: int = 0) -> tuple[list, int]:
-    """The complete lines of ``data`` as entries (a dict, or a string saying why the line is not
-    one) and the length of the torn tail (bytes after the last newline; or else a final line
-    that does not parse, with its newline)."""
-    end = data.rfind(b"\n") + 1
-    lines = data[:end].split(b"\n")[:-1] if end else []
-    torn = len(data) - end
-    out: list = []
-    for k, raw in enumerate(lines):
-        if len(raw) > MAX_ENTRY_BYTES:
-            out.append(f"line {first_line + k + 1} is {len(raw):,} bytes long, more than the {MAX_ENTRY_BYTES:,} an "
-                       "entry may hold")
-            continue
-        try:
-            e = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            out.append(f"line {first_line + k + 1} is not a JSON entry ({exc})")
-            continue
-        except RecursionError:
-            out.append(f"line {first_line + k + 1} is nested too deeply")
-            continue
-        out.append(e if isinstance(e, dict) else f"line {first_line + k + 1} is not a JSON object")
-    if not torn and out and isinstance(out[-1], str):
-        torn = len(lines[-1]) + 1
-        out.pop()
-    return out, torn
-
-
 def read_entries(path) -> list[dict]:
     """Every entry of the log (unverified; a torn tail is left out; a line that does not parse,
     or a log that is a link, raises AuditError)."""
@@ -344,259 +176,6 @@ def read_entries(path) -> list[dict]:
         if isinstance(e, str):
             raise AuditError(f"{p}: {e}")
     return entries
-
-
-# -- verifying -----------------------------------------------------------------------------------
-
-def _parse_time(value) -> _dt.datetime | None:
-    if not isinstance(value, str) or not value.endswith("Z"):
-        return None
-    try:
-        t = _dt.datetime.fromisoformat(value[:-1] + "+00:00")
-    except ValueError:
-        return None
-    return t
-
-
-def _format_time(t: _dt.datetime) -> str:
-    return t.astimezone(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-
-
-def _trusted_dict(trusted) -> dict[str, bytes]:
-    """fingerprint -> raw key of ``trusted`` (raw 32-byte keys, their base64, or such a mapping)."""
-    out: dict[str, bytes] = {}
-    values = trusted.values() if isinstance(trusted, Mapping) else trusted
-    for k in values:
-        raw = base64.b64decode(k, validate=True) if isinstance(k, str) else bytes(k)
-        out[signing.fingerprint(raw)] = raw
-    return out
-
-
-def _trust_hint(key_b64: str) -> str:
-    return (f"to trust it, save its public key {key_b64} as a .pub file in {signing.trusted_dir()}")
-
-
-class _Checker:
-    """Checks entries one at a time (so an append continues from what was already checked)."""
-
-    def __init__(self, trusted: dict[str, bytes]):
-        self.trusted = trusted
-        self.n = 0
-        self.prev = GENESIS
-        self.last_time: _dt.datetime | None = None
-        self.first_signed: int | None = None
-        self.unsigned = 0
-        self.signers: list[str] = []
-        self.problems: list[tuple[int | None, str]] = []
-        self.broken = False
-        self.last_save: tuple[int, dict] | None = None
-        self.entries: list[dict] = []  # that parsed as objects
-        self.hashes: list[str | None] = []  # per position: the entry's stored hash
-        self.keys: list[str | None] = []  # per position: fingerprint of a valid signature
-
-    def clone(self) -> "_Checker":
-        c = _Checker(self.trusted)
-        c.__dict__.update({k: (list(v) if isinstance(v, list) else v) for k, v in self.__dict__.items()})
-        return c
-
-    def bad(self, i: int | None, reason: str, *, fatal: bool = False) -> None:
-        self.problems.append((i, reason))
-        if fatal:
-            self.broken = True
-
-    def feed(self, e) -> None:
-        i = self.n
-        self.n += 1
-        if isinstance(e, dict):
-            self.entries.append(e)
-        self.hashes.append(e.get("hash") if isinstance(e, dict) else None)
-        self.keys.append(None)
-        if self.broken:
-            return
-        if isinstance(e, str):
-            return self.bad(i, e, fatal=True)
-        missing = [k for k in _REQUIRED if k not in e]
-        if missing:
-            return self.bad(i, f"entry lacks {', '.join(missing)}", fatal=True)
-        extra = [k for k in e if k not in _REQUIRED and k not in _SIGNATURE]
-        if extra:
-            return self.bad(i, f"entry has unexpected fields {', '.join(sorted(extra))}", fatal=True)
-        if e["n"] != i or isinstance(e["n"], bool):
-            return self.bad(i, f"entry numbered {e['n']!r} at position {i} (entries deleted or reordered)", fatal=True)
-        if e["prev"] != self.prev:
-            return self.bad(i, "its 'prev' is not the hash of the entry before it (an entry was changed, deleted "
-                               "or moved)", fatal=True)
-        try:
-            body = canonical_json(entry_body(e)).encode("utf-8")
-        except (TypeError, ValueError) as exc:
-            return self.bad(i, f"cannot be hashed ({exc})", fatal=True)
-        h = hashlib.sha256(body).hexdigest()
-        if e["hash"] != h:
-            return self.bad(i, f"its content does not match its hash (stored {str(e['hash'])[:16]}…, computed "
-                               f"{h[:16]}…): the entry was edited", fatal=True)
-        self.prev = h
-        if not isinstance(e["action"], str) or not e["action"]:
-            self.bad(i, f"its action {e['action']!r} is not a non-empty string")
-        if not isinstance(e["params"], dict):
-            self.bad(i, f"its params are not a JSON object ({type(e['params']).__name__})")
-        t = _parse_time(e["time"])
-        if t is None:
-            self.bad(i, f"its time {e['time']!r} is not an ISO 8601 UTC time (…Z)")
-        elif self.last_time is not None and t < self.last_time:
-            self.bad(i, f"its time {e['time']} is earlier than the entry before it ({_format_time(self.last_time)}): "
-                        "timestamps went backwards")
-        if t is not None:
-            self.last_time = t if self.last_time is None else max(t, self.last_time)
-        self._check_signature(i, e, body)
-        if e["action"] == "project.save":
-            self.last_save = (i, e)
-
-    def _check_signature(self, i: int, e: dict, body: bytes) -> None:
-        has = [k for k in _SIGNATURE if k in e]
-        if not has:
-            self.unsigned += 1
-            if self.first_signed is not None:
-                self.bad(i, f"the entry is not signed, but follows signed entry {self.first_signed} (an entry "
-                            "added without the key)")
-            return
-        if len(has) == 1:
-            return self.bad(i, f"the entry has a {has[0]!r} but no {'sig' if has[0] == 'key' else 'key'!r}")
-        if self.first_signed is None:
-            self.first_signed = i
-        try:
-            raw = base64.b64decode(e["key"], validate=True) if isinstance(e["key"], str) else b""
-        except (binascii.Error, ValueError):
-            raw = b""
-        if len(raw) != 32:
-            return self.bad(i, "its 'key' is not the base64 of a 32-byte Ed25519 public key")
-        fp = signing.fingerprint(raw)
-        if not signing.verify_signature(raw, body, e["sig"]):
-            return self.bad(i, f"its signature is not a valid signature of its content by the key it names ({fp}): "
-                               "the entry was forged or edited")
-        self.keys[-1] = fp
-        if fp not in self.signers:
-            self.signers.append(fp)
-        if fp not in self.trusted:
-            self.bad(i, f"signed by {fp}, a key that is not trusted ({_trust_hint(e['key'])})")
-
-
-def _check_anchor(chk: _Checker, anchor) -> None:
-    if not isinstance(anchor, Mapping):
-        return chk.bad(None, f"the anchor is not a JSON object ({type(anchor).__name__})")
-    n, head, key = anchor.get("entries", 0), anchor.get("head"), anchor.get("key")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-        return chk.bad(None, f"the anchor's 'entries' is not a count ({n!r})")
-    if head is not None and not isinstance(head, str):
-        return chk.bad(None, f"the anchor's 'head' is not a hash ({head!r})")
-    if chk.n < n:
-        return chk.bad(chk.n, f"the log holds {chk.n} entries but {n} were recorded (entries removed from the end)")
-    if n > 0 and head is not None and chk.hashes[n - 1] != head:
-        return chk.bad(n - 1, "the entry the anchor names has another hash (the log was rewritten)")
-    if n > 0 and key is not None and chk.keys[n - 1] != key:
-        who = chk.keys[n - 1] or "no valid signature"
-        return chk.bad(n - 1, f"the anchor names {key!r} as the signer of this entry, but it carries {who} "
-                              "(the log was re-signed)")
-
-
-def _check_project(chk: _Checker, log_path: Path, project_path: Path, warnings: list) -> bool | None:
-    try:
-        if project_path.resolve().parent != log_path.resolve().parent:
-            chk.bad(None, f"the log is not in the folder of {project_path}")
-            return False
-        data = project_path.read_bytes()
-    except (OSError, RuntimeError) as exc:
-        chk.bad(None, f"the project {project_path} cannot be read ({getattr(exc, 'strerror', None) or exc})")
-        return False
-    now = hashlib.sha256(data).hexdigest()
-    save = chk.last_save
-    recorded = save[1]["params"].get("sha256") if save is not None and isinstance(save[1]["params"], dict) else None
-    if not isinstance(recorded, str):
-        if chk.first_signed is None:
-            warnings.append(f"no project.save entry records the content of {project_path.name} (a log written "
-                            "before saves were recorded): the project cannot be tied to the log")
-            return None
-        chk.bad(save[0] if save is not None else None,
-                f"no project.save entry records the content of {project_path.name} (sha256 {now[:16]}…): it was "
-                "saved without its audit log, or the log's last entries were removed")
-        return False
-    if recorded != now:
-        chk.bad(save[0], f"the last project.save records sha256 {recorded[:16]}…, but {project_path.name} has "
-                         f"sha256 {now[:16]}… now: the project was changed after its last recorded save")
-        return False
-    name = save[1]["params"].get("path")
-    if isinstance(name, str) and name != project_path.name:
-        warnings.append(f"{log_path}: entry {save[0]}: the project was saved as {name!r} and is now named "
-                        f"{project_path.name!r} (renamed or copied outside this program)")
-    return True
-
-
-def _result(p: Path, chk: _Checker, exists: bool, torn: int, warnings: list, project_ok) -> AuditVerification:
-    problems = tuple(f"{p}: entry {i}: {r}" if i is not None else f"{p}: {r}" for i, r in chk.problems)
-    if torn:
-        warnings.insert(0, f"{p}: a torn final record of {torn} bytes (an interrupted append) is ignored; the next "
-                           "append removes it and records an audit.recovered entry")
-    if chk.problems:
-        status = "failed"
-    elif not exists or chk.n == 0:
-        status = "absent"
-    elif chk.first_signed is None:
-        status = "unsigned"
-    else:
-        status = "verified"
-        if chk.first_signed > 0:
-            warnings.append(f"{p}: entries 0 to {chk.first_signed - 1} are not signed (written before signing); "
-                            f"signed entry {chk.first_signed} chains over them")
-    first = next(((i, r) for i, r in chk.problems if i is not None), None) if chk.problems else None
-    if chk.problems and first is None:
-        first = chk.problems[0]
-    return AuditVerification(
-        ok=status == "verified", n_entries=chk.n, first_bad_index=None if first is None else first[0],
-        reason="" if first is None else first[1], head=chk.prev, status=status, signers=tuple(chk.signers),
-        problems=problems, warnings=tuple(warnings), torn_tail_bytes=torn, project_ok=project_ok, path=str(p),
-        unsigned_entries=chk.unsigned,
-        last_save=dict(chk.last_save[1]["params"]) if chk.last_save and isinstance(chk.last_save[1]["params"], dict)
-        else None)
-
-
-def _load_trusted(trusted, chk_problems: list) -> dict[str, bytes]:
-    if trusted is not None:
-        try:
-            return _trusted_dict(trusted)
-        except (binascii.Error, ValueError, TypeError) as exc:
-            chk_problems.append((None, f"a trusted key is not a raw or base64 Ed25519 public key ({exc})"))
-            return {}
-    try:
-        return signing.trusted_keys()
-    except SigningError as exc:
-        chk_problems.append((None, f"the trusted keys cannot be used: {exc}"))
-        return {}
-
-
-def _verify_data(p: Path, data: bytes, exists: bool, problem: str | None, *, anchor=None, project_path=None,
-                 trusted=None, checker: _Checker | None = None, start: int = 0):
-    """(AuditVerification, checker, verified length) of the log bytes ``data``; ``checker`` /
-    ``start``: continue from a checker that has checked ``data[:start]``."""
-    if checker is None:
-        early: list = []
-        chk = _Checker(_load_trusted(trusted, early))
-        chk.problems.extend(early)
-        start = 0
-    else:
-        chk = checker.clone()
-    warnings: list[str] = []
-    if problem is not None:
-        chk.bad(None, problem, fatal=True)
-        return _result(p, chk, exists, 0, warnings, None), chk, 0
-    entries, torn = _split(data[start:], chk.n)
-    for e in entries:
-        chk.feed(e)
-    good = len(data) - torn
-    if anchor is not None:
-        _check_anchor(chk, anchor)
-    project_ok = None
-    if project_path is not None:
-        project_ok = _check_project(chk, p, Path(project_path), warnings)
-    return _result(p, chk, exists, torn, warnings, project_ok), chk, good
 
 
 def verify(path, *, anchor: Mapping | None = None, project_path=None, trusted=None) -> AuditVerification:
@@ -650,8 +229,6 @@ def anchor(log) -> dict:
 def with_audit_anchor(project, log):
     """A copy of ``project`` whose ``settings["audit_anchor"]`` is :func:`anchor` of ``log``: save
     it with the project so that verification detects entries removed from the log's end."""
-    from dataclasses import replace
-
     settings = dict(project.settings)
     settings["audit_anchor"] = anchor(log)
     return replace(project, settings=settings)
@@ -691,14 +268,14 @@ def save_project_logged(path, project, log: "AuditLog | None" = None) -> tuple[P
     ProjectError, OSError
         From ``save_project`` (nothing is written).
     """
-    from .project import save_project
-
     p = Path(path)
     log = log if log is not None else AuditLog.open(audit_path(p))
     if Path(log.path).absolute() != audit_path(p).absolute():
         raise AuditError(f"{log.path}: not the audit log of {p} (expected {audit_path(p)})")
     if not log.appendable or not log.refresh().appendable:
         raise AuditTamperedError(log.path, log.verification)
+    # Imported here, not at the top: verify.py imports this module (its audit checks), and the
+    # two at module level would be an import cycle.
     from .verify import project_clip_identities
 
     clips = project_clip_identities(project)
@@ -727,6 +304,8 @@ class _Lock:
         self.fd = fd
 
     def __enter__(self):
+            # Imported here: the locking module is platform-specific (fcntl on POSIX, msvcrt on
+            # Windows); the ImportError of one picks the other.
         try:
             import fcntl
 

@@ -27,18 +27,25 @@ Positions read from a file are in its own units and axes: :func:`detect_up_axis`
 animated pose) and :func:`detect_units` (from the figure's size) bring them to the project's
 world (metres, Y up), and :func:`check_human` refuses what does not move like a standing human
 (the Truebones elephant has Biped names that map fully).
+
+This module is the entry point and holds the mapping itself; the reading of joint names is in
+``mapping_names``, the up axis, units, stature and human check in ``mapping_figure``.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
-import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, N_CANONICAL, Skeleton
+
+from .jsonlimits import JsonInputError, load_json_file
+# The names below are re-exported: ``sketchanim.storage.mapping`` is the public entry point of
+# the skeleton mapping.
+from .mapping_figure import UNIT_SCALES, check_human, detect_units, detect_up_axis, stature, up_rotation  # noqa: F401
+from .mapping_names import NameInfo, _is_foot, _is_hand, _is_head, _is_neck, parse_name
 
 __all__ = [
     "MappingError",
@@ -77,94 +84,6 @@ class MappingError(ValueError):
             parts.append("no joint found for " + ", ".join(self.missing))
         parts.extend(self.problems)
         super().__init__(f"{self.source}: cannot map onto the canonical skeleton: " + "; ".join(parts))
-
-
-# --------------------------------------------------------------------------------------------
-# Names
-
-# Rig prefixes that carry no meaning (the namespace before ':' is dropped separately).
-_PREFIXES = re.compile(r"^(?:cc_base|bip0*1|def|org|mch|bn|character\d*|armature)(?=[_\s.\-]|$)[_\s.\-]*",
-                       re.IGNORECASE)
-_CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])|(?<=[A-Za-z])(?=\d)|(?<=\d)(?=[A-Za-z])")
-_LEFT = {"l", "left", "lft"}
-_RIGHT = {"r", "right", "rt", "rgt"}
-# Body words that may follow a glued one-letter side ("lhumerus", "rfemur", "lhipjoint").
-_GLUED = re.compile(
-    r"^[lr](clavicle|collar|shoulder|shldr|humerus|upperarm|uparm|arm|radius|forearm|lowerarm|elbow|"
-    r"wrist|hand|hipjoint|hip|femur|thigh|upleg|upperleg|tibia|shin|calf|leg|lowerleg|knee|foot|"
-    r"ankle|toes?|fingers?|thumb|buttock|eye|ear)$"
-)
-_SKIP_WORDS = {
-    "twist", "share", "roll", "dum", "dummy", "nub", "end", "site", "null", "helper", "ik", "pole",
-    "toe", "toes", "toebase", "finger", "fingers", "fingerbase", "thumb", "index", "middle", "mid",
-    "ring", "pinky", "pinkie", "little", "carpal", "metacarpal", "eye", "eyes", "eyebrow", "brow",
-    "lid", "jaw", "tongue", "teeth", "tooth", "lip", "facial", "face", "nose", "mouth", "ear",
-    "cheek", "breast", "ribs", "tail", "hair", "top", "headtop", "prop", "weapon",
-}
-_FILLER = {"joint", "jnt", "bone", "bn", "j"}
-# Trunk words whose "twist" is the bone itself (CC_Base_NeckTwist01 is the neck).
-_TWIST_OK = {"neck"}
-
-
-@dataclass(frozen=True)
-class NameInfo:
-    """What a joint name says: ``side`` in ``{"l", "r", ""}``, lower-case ``words`` and ``skip``."""
-
-    side: str
-    words: tuple[str, ...]
-    skip: bool
-
-    @property
-    def core(self) -> str:
-        return "".join(self.words)
-
-
-def parse_name(name: str) -> NameInfo:
-    """Split a joint name into side, body words and whether it is a bone to skip.
-
-    >>> parse_name("mixamorig:LeftForeArm")
-    NameInfo(side='l', words=('fore', 'arm'), skip=False)
-    >>> parse_name("CC_Base_R_ForearmTwist01").skip
-    True
-    """
-    base = name.rsplit(":", 1)[-1].strip()
-    base = _PREFIXES.sub("", base)
-    tokens = [t for part in re.split(r"[_\s.\-|]+", base) for t in _CAMEL.split(part) if t]
-    side = ""
-    if len(tokens) > 1 and tokens[0].lower() in _LEFT | _RIGHT:
-        side = "l" if tokens[0].lower() in _LEFT else "r"
-        tokens = tokens[1:]
-    elif len(tokens) > 1 and tokens[-1].lower() in _LEFT | _RIGHT:
-        side = "l" if tokens[-1].lower() in _LEFT else "r"
-        tokens = tokens[:-1]
-    if not side and tokens:
-        m = _GLUED.match(tokens[0].lower())
-        if m:
-            side = tokens[0][0].lower()
-            tokens = [m.group(1)] + tokens[1:]
-    # "Joint"/"Bone" add nothing ("LeftAnkleJoint" is the ankle); numbers neither.
-    words = tuple(w for w in (t.lower() for t in tokens) if not w.isdigit() and w not in _FILLER)
-    skip = any(w in _SKIP_WORDS for w in words) and not (
-        set(words) - {"twist"} <= _TWIST_OK and "twist" in words
-    )
-    skip = skip or any(w.startswith(("finger", "thumb", "toe", "index", "pinky")) for w in words)
-    return NameInfo(side, words, skip)
-
-
-def _is_hand(info: NameInfo) -> bool:
-    return bool(info.side) and not info.skip and info.core in {"hand", "wrist", "handwrist"}
-
-
-def _is_foot(info: NameInfo) -> bool:
-    return bool(info.side) and not info.skip and info.core in {"foot", "ankle", "footankle"}
-
-
-def _is_head(info: NameInfo) -> bool:
-    return not info.side and not info.skip and info.core == "head"
-
-
-def _is_neck(info: NameInfo) -> bool:
-    return not info.side and not info.skip and "neck" in info.core
 
 
 # --------------------------------------------------------------------------------------------
@@ -221,8 +140,6 @@ def read_mapping_file(path) -> dict:
         The file is unreadable, not JSON, not an object of strings, or names an unknown
         canonical joint.
     """
-    from .jsonlimits import JsonInputError, load_json_file
-
     try:  # a mapping is a few hundred bytes: 1 MiB is far beyond any
         data = load_json_file(path, max_bytes=1 << 20, what="a mapping file")
     except OSError as e:
@@ -563,138 +480,3 @@ class _Mapper:
             for j, v in self.spec[seq[hi_i]].items():
                 w[j] = w.get(j, 0.0) + frac * v
             self.spec[n] = w
-
-
-# --------------------------------------------------------------------------------------------
-# Up axis, units
-
-# Candidate source units -> metres per unit.
-UNIT_SCALES: dict[str, float] = {
-    "m": 1.0,
-    "cm": 0.01,
-    "mm": 0.001,
-    "inch": 0.0254,
-    "cmu": 0.0254 / 0.45,
-    "feet": 0.3048,
-}
-_TYPICAL_STATURE = 1.7  # metres
-# Foot joint (ankle) to head joint (skull base) along the bones, as a fraction of stature:
-# calibrated on the canonical default proportions and the CMU conversions.
-_CHAIN_TO_STATURE = 1.0 / 0.88
-
-
-def detect_up_axis(canonical: np.ndarray) -> str:
-    """Source up axis from canonical positions ``[F, 18, 3]`` in the source's axes.
-
-    The median over frames of head minus mid-feet is the body's up direction; its dominant
-    of Y and Z names the axis: ``"y"``, ``"z"``, ``"-y"`` or ``"-z"``.
-    """
-    c = np.asarray(canonical, dtype=np.float64)
-    head = c[:, CANONICAL_INDEX["head"]]
-    feet = 0.5 * (c[:, CANONICAL_INDEX["l_foot"]] + c[:, CANONICAL_INDEX["r_foot"]])
-    v = np.median(head - feet, axis=0)
-    # Only Y and Z: a long animal (the elephant) would otherwise read as X-up and hide what is
-    # wrong with it behind a tipped-over frame.
-    k = 1 if abs(v[1]) >= abs(v[2]) else 2
-    return ("-" if v[k] < 0 else "") + "xyz"[k]
-
-
-def up_rotation(up_axis: str) -> np.ndarray:
-    """Proper rotation matrix ``[3, 3]`` taking the source's ``up_axis`` onto +Y.
-
-    A rotation, not an axis swap, so the character's left stays its left: Z-up ``(x, y, z)``
-    becomes ``(x, z, -y)``.
-    """
-    table = {
-        "y": np.eye(3),
-        "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
-        "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
-        "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
-        "x": np.array([[0, 1.0, 0], [-1, 0, 0], [0, 0, 1]]),
-        "-x": np.array([[0, -1.0, 0], [1, 0, 0], [0, 0, 1]]),
-    }
-    try:
-        return table[up_axis]
-    except KeyError:
-        raise ValueError(f"unknown up axis {up_axis!r}") from None
-
-
-def _bone(c: np.ndarray, a: str, b: str) -> float:
-    return float(np.median(np.linalg.norm(c[:, CANONICAL_INDEX[a]] - c[:, CANONICAL_INDEX[b]], axis=-1)))
-
-
-def stature(canonical: np.ndarray) -> float:
-    """Estimated standing height, in the positions' units, from canonical positions ``[F, 18, 3]``.
-
-    The median bone lengths from a foot up through the leg, pelvis and trunk to the head
-    (independent of the pose), scaled by a fixed head-and-foot allowance.
-    """
-    c = np.asarray(canonical, dtype=np.float64)
-    leg = 0.5 * (_bone(c, "l_foot", "l_knee") + _bone(c, "l_knee", "l_hip")
-                 + _bone(c, "r_foot", "r_knee") + _bone(c, "r_knee", "r_hip"))
-    # Hip joints sit below the pelvis: count only the vertical-ish part (half the bone).
-    hip = 0.25 * (_bone(c, "l_hip", "pelvis") + _bone(c, "r_hip", "pelvis"))
-    trunk = sum(_bone(c, a, b) for a, b in (("pelvis", "spine_lower"), ("spine_lower", "spine_upper"),
-                                            ("spine_upper", "collar"), ("collar", "neck"), ("neck", "head")))
-    return (leg + hip + trunk) * _CHAIN_TO_STATURE
-
-
-def detect_units(height: float, length_unit: float | None = None) -> tuple[str, float]:
-    """Source unit and its scale to metres from a figure's height in source units.
-
-    Picks the candidate of :data:`UNIT_SCALES` whose stature is closest to 1.7 m in log space.
-    ``length_unit`` (an ASF's declared ``:units length``) is a strong hint: ``0.45`` means CMU
-    units (metres = value * 0.0254 / 0.45); any hint is taken when it gives a stature between
-    1.0 and 2.6 m, and ignored otherwise (NaturalMotion declares 0.01 and writes metres).
-
-    Returns
-    -------
-    (units, scale_to_m)
-    """
-    if not (np.isfinite(height) and height > 0):
-        raise ValueError(f"cannot infer units from a figure of height {height!r}")
-    if length_unit:
-        scale = 0.0254 / float(length_unit)
-        if 1.0 <= height * scale <= 2.6:
-            if abs(float(length_unit) - 0.45) < 1e-9:
-                return "cmu", UNIT_SCALES["cmu"]
-            return f"inch/{float(length_unit):g}", scale
-    name = min(UNIT_SCALES, key=lambda u: abs(math.log(height * UNIT_SCALES[u] / _TYPICAL_STATURE)))
-    return name, UNIT_SCALES[name]
-
-
-# --------------------------------------------------------------------------------------------
-# Does it move like a human?
-
-
-def check_human(canonical_m: np.ndarray) -> list[str]:
-    """Reasons why canonical positions ``[F, 18, 3]`` (metres, Y up) are not a human figure.
-
-    Each test must hold in most frames (acrobatics turn a body over for a while, not for most
-    of a take): the head well above the pelvis, the pelvis above the feet, the torso within
-    50 degrees of vertical, the hands off the floor (arms acting as legs), and a stature
-    between 0.8 and 2.6 m. An empty list means plausible.
-    """
-    c = np.asarray(canonical_m, dtype=np.float64)
-    idx = CANONICAL_INDEX
-    h = stature(c)
-    problems = []
-    if not (0.8 <= h <= 2.6):
-        problems.append(f"estimated stature {h:.2f} m is outside 0.8-2.6 m")
-    y = c[..., 1]
-    feet_y = 0.5 * (y[:, idx["l_foot"]] + y[:, idx["r_foot"]])
-    floor = np.minimum(y[:, idx["l_foot"]], y[:, idx["r_foot"]])
-    checks = [
-        ("head above the pelvis", y[:, idx["head"]] - y[:, idx["pelvis"]] > 0.15 * h),
-        ("pelvis above the feet", y[:, idx["pelvis"]] - feet_y > 0.15 * h),
-    ]
-    torso = c[:, idx["collar"]] - c[:, idx["pelvis"]]
-    cosang = torso[:, 1] / np.maximum(np.linalg.norm(torso, axis=-1), 1e-9)
-    checks.append(("torso within 50 degrees of vertical", cosang > math.cos(math.radians(50))))
-    hands_low = (y[:, idx["l_hand"]] - floor < 0.12 * h) & (y[:, idx["r_hand"]] - floor < 0.12 * h)
-    checks.append(("hands off the floor", ~hands_low))
-    for what, ok in checks:
-        frac = float(np.mean(ok))
-        if frac < 0.5:
-            problems.append(f"{what} in only {100 * frac:.0f}% of frames")
-    return problems
