@@ -18,7 +18,12 @@ uniform on the sphere), 2 % jitter and shuffled left/right labels (``bench/robus
 * ``every_pose``: the same with ``strategy="every_pose"`` (every pose searched in full: the
   method before, the reference for the ranking);
 * ``curve``: the first pose with a motion curve of its right hand over +-0.5 s
-  (``rerank.search_curves``, as the library calls it), and ``curve0`` the same call with ``w=0``.
+  (``rerank.search_curves``), and ``curve0`` the same call with ``w=0``.
+
+Every query is a :class:`~sketchanim.core.sketchquery.SketchQuery` answered by
+:meth:`Library.query <sketchanim.storage.library.Library.query>`, the window's path (which
+picks the engine function above; the strategy and ``w`` are passed through), so the times
+include building its results.
 
 Printed: median wall and CPU (process) time of each (the order of the calls turns from query to query),
 ratios, the agreement of the anchor
@@ -48,10 +53,8 @@ import robustness  # noqa: E402
 
 from sketchanim.core import camera as cam  # noqa: E402
 from sketchanim.core import curves as cv  # noqa: E402
-from sketchanim.core import match as M  # noqa: E402
-from sketchanim.core import multipose as mp  # noqa: E402
-from sketchanim.core import rerank as rr  # noqa: E402
 from sketchanim.core import sketch as sk  # noqa: E402
+from sketchanim.core.sketchquery import KeyPose, SketchQuery  # noqa: E402
 from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,7 +115,20 @@ def timed(fn):
     return r, time.perf_counter() - t, time.process_time() - c
 
 
-def entries(m: M.Matches):
+class Ranked:
+    """The results of a :class:`QueryOutcome` as arrays (clip id, time of the first pose, score)."""
+
+    def __init__(self, outcome):
+        r = outcome.results
+        self.clip_id = np.array([x.clip_id for x in r], np.int64)
+        self.time = np.array([x.time for x in r])
+        self.score = np.array([x.score for x in r])
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+
+def entries(m: Ranked):
     return [(int(c), float(t)) for c, t in zip(m.clip_id, m.time)]
 
 
@@ -143,28 +159,28 @@ def main(argv=None) -> int:
     idx = lib.index
     rng = np.random.default_rng(args.seed)
     infos, queries = make_queries(lib, n_q + 1, rng, args.jitter)
-    fps = lambda c: infos[int(c)].fps  # noqa: E731
-    kw = dict(world=lib.clip_positions, fps=fps)
+    threads = args.threads or numba.get_num_threads()  # Library.query would pick its own
     names = ["pose", "anchor"] + ([] if args.no_reference else ["every_pose"]) + ["curve", "curve0"]
     wall = {k: [] for k in names}
     cpu = {k: [] for k in names}
     ov, ov_take, top1, diffs, truth = [], [], [], [], {k: 0 for k in names}
     for qi, q in enumerate(queries):
-        items = [mp.PoseItem(p, float(t)) for p, t in zip(q["poses"], q["times"])]
+        pose_q = SketchQuery((KeyPose(q["poses"][0]),), 10)
+        multi = SketchQuery(tuple(KeyPose(p, float(t)) for p, t in zip(q["poses"], q["times"])), 10)
+        curve = SketchQuery((KeyPose(q["poses"][0], motion=(q["curve"],)),), 10)
         runs = {
-            "pose": lambda: M.search(idx, q["poses"][0], 10, frames=lib.body_positions, fps=fps),
-            "anchor": lambda: mp.search_multipose(idx, items, 10, **kw),
-            "every_pose": lambda: mp.search_multipose(idx, items, 10, strategy="every_pose", **kw),
-            "curve": lambda: rr.search_curves(idx, q["poses"][0], 10, motion=(q["curve"],), frames=lib.body_positions, **kw),
-            "curve0": lambda: rr.search_curves(idx, q["poses"][0], 10, motion=(q["curve"],), w=0.0,
-                                               frames=lib.body_positions, **kw),
+            "pose": lambda: lib.query(pose_q, threads=threads),
+            "anchor": lambda: lib.query(multi, threads=threads),
+            "every_pose": lambda: lib.query(multi, threads=threads, strategy="every_pose"),
+            "curve": lambda: lib.query(curve, threads=threads),
+            "curve0": lambda: lib.query(curve, threads=threads, w=0.0),
         }
         res = {}
         # the order turns with every query: the first call of a query loads its clips into the
         # library's cache (a few ms) and must not always be the same one
         for k in names[qi % len(names):] + names[: qi % len(names)]:
             r, w, c = timed(runs[k])
-            res[k] = r.matches if isinstance(r, mp.MultiMatches) else r
+            res[k] = Ranked(r)
             if qi:  # the first query warms the caches (clip positions, numba)
                 wall[k].append(w)
                 cpu[k].append(c)

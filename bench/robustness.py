@@ -74,6 +74,7 @@ from sketchanim.core import match as M  # noqa: E402
 # the pose hit criterion: mean joint distance after the best turn about +Y, mirror allowed
 from sketchanim.core.consensus import turned_distance as pose_distance  # noqa: E402
 from sketchanim.core.pose2d import from_points  # noqa: E402
+from sketchanim.core.sketchquery import SketchQuery  # noqa: E402
 from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -221,7 +222,7 @@ class LibraryPipeline:
     def query(self, pose, top_k):
         if getattr(self, "dense", None) is not None:
             return search_takes(self.dense, pose, top_k, self.search_kw, self.full, self.fps)
-        out = self.lib.query(pose, top_k=top_k, **self.search_kw)
+        out = self.lib.query(SketchQuery.of_pose(pose, top_k), **self.search_kw)
         r = out.results
         return (np.array([self.pos_of[x.clip_id] for x in r], np.int64), np.array([x.frame for x in r], np.int64),
                 np.array([x.score for x in r]), np.array([x.azimuth_deg for x in r]),

@@ -10,7 +10,8 @@ the process instead of raising, and the lines printed before it then still say h
     a ``QApplication`` on the ``offscreen`` platform, the platform plugins found (``offscreen``
     and the desktop's own: ``xcb``, ``windows`` or ``cocoa``), the bundled icon, a painted image;
 ``library``
-    the starter library built into a temporary database, a query with the 2D projection of a
+    the starter library built into a temporary database, a query (:func:`answer`, through
+    ``Library.query`` as the window and ``sketchanim query`` ask) with the 2D projection of a
     known starter pose (the ``kick`` clip at its highest feet, seen from 40 degrees off its
     front), which must rank that clip first at the right frame;
 ``numba``
@@ -136,16 +137,24 @@ def check_qt() -> str:
 def _projected_pose(world: np.ndarray, az_deg: float, el_deg: float = 5.0) -> dict:
     """Joints ``{name: (x, y)}`` (pixels, y down) of a world pose ``[18, 3]`` (metres) seen by an
     orthographic camera, the figure 500 px tall."""
-    from sketchanim.core.sketchgen import Camera, figure_height
     from sketchanim.core.skeleton import CANONICAL_NAMES
+    from sketchanim.core.sketchgen import Camera, figure_height
 
     cam = Camera(az_deg, el_deg, 500.0 / figure_height(world), (600.0, 450.0))
     xy = cam.project(world)
     return {n: (float(xy[i, 0]), float(xy[i, 1])) for i, n in enumerate(CANONICAL_NAMES)}
 
 
+def answer(library, query):
+    """The self-test's query: :meth:`Library.query <sketchanim.storage.library.Library.query>`
+    of a :class:`~sketchanim.core.sketchquery.SketchQuery`, the window's and the command line's
+    path to the engine. Returns the :class:`~sketchanim.storage.results.QueryOutcome`."""
+    return library.query(query)
+
+
 def check_library() -> str:
     from sketchanim.core.skeleton import CANONICAL_INDEX
+    from sketchanim.core.sketchquery import SketchQuery
     from sketchanim.storage.library import Library, build_starter_database
 
     with tempfile.TemporaryDirectory(prefix="sketchanim-selftest-") as tmp:
@@ -164,8 +173,9 @@ def check_library() -> str:
             side = world[frame, CANONICAL_INDEX["l_hip"]] - world[frame, CANONICAL_INDEX["r_hip"]]
             yaw = float(np.degrees(np.arctan2(-side[2], side[0])))  # the body's facing, about +Y
             pose = _projected_pose(world[frame], yaw + QUERY_AZIMUTH_OFFSET_DEG)
-            out = lib.query(pose, top_k=5)
-            again = lib.query(pose, top_k=5)  # warm: the time the window sees
+            query = SketchQuery.of_pose(pose, top_k=5)
+            out = answer(lib, query)
+            again = answer(lib, query)  # warm: the time the window sees
             if not out.results:
                 raise CheckFailed("the query returned no result")
             best = out.results[0]

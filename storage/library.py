@@ -7,9 +7,10 @@ A Qt-free service the application (and benchmarks, and the command line) use:
   into ``<data dir>/starter.sqlite`` on first use (and rebuilt when the bundled keyframes change,
   tracked by :func:`sketchanim.storage.starter.starter_sha256`);
 - :class:`Library` loads the snapshots (:meth:`Database.load_snapshots`), builds the matcher's
-  :class:`~sketchanim.core.match.SnapshotIndex`, answers queries
-  (:func:`sketchanim.core.match.search`, with full-rate frame refinement) and serves full-rate
-  world positions of clips for previews.
+  :class:`~sketchanim.core.match.SnapshotIndex`, answers every
+  :class:`~sketchanim.core.sketchquery.SketchQuery` (:meth:`Library.query`: one pose, curves,
+  several key poses, a clip filter; results in :mod:`sketchanim.storage.results`) and serves
+  full-rate world positions of clips for previews.
 
 Threads: the SQLite connection of :class:`~sketchanim.storage.db.Database` is used from one
 thread only, so the library opens one connection per thread that asks for clip data
@@ -30,18 +31,29 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from sketchanim.core import match as _match
 from sketchanim.core import snapshots as _snap
 from sketchanim.core.pose2d import Pose2D
+from sketchanim.core.sketchquery import SketchQuery
 
 from .db import ClipInfo, Database, DatabaseError, default_path
-from .paths import data_dir  # re-exported: the window and its tests use library.data_dir
+from .paths import (
+    data_dir,  # re-exported: the window and its tests use library.data_dir
+)
+from .query_engine import as_query, clip_subset, run_engine
+
+# re-exported: the window, the project and the report import the results from here
+from .results import (  # noqa: F401
+    MATCHES_FORMAT,
+    MatchResult,
+    PoseHit,
+    QueryOutcome,
+    results_from_records,
+)
 
 STARTER_DB_FILENAME = "starter.sqlite"
 STARTER_TITLE = "Starter library"
 DEFAULT_TOP_K = 12
-MATCHES_FORMAT = "sketchanim.matches/1"
 
 
 class LibraryError(Exception):
@@ -143,61 +155,6 @@ def choose_database(path: str | os.PathLike | None = None) -> DatabaseChoice:
     return DatabaseChoice(build_starter_database(), True, True, user)
 
 
-# --------------------------------------------------------------------------- results
-
-
-@dataclass(frozen=True)
-class MatchResult:
-    """One ranked match, with what a preview needs to know about its clip.
-
-    ``frame`` is 0-based at the clip's own rate ``fps``; ``time = frame / fps`` seconds; ``score``
-    in [0, 1]; the camera angles are the estimated view (degrees) in the body frame of the
-    matched frame; ``swap`` is one of ``none``, ``arms``, ``legs``, ``both``.
-    """
-
-    rank: int
-    clip_id: int
-    source: str
-    name: str
-    frame: int
-    time: float
-    score: float
-    azimuth_deg: float
-    elevation_deg: float
-    swap: str
-    fps: float
-    n_frames: int
-    stature: float
-
-    def record(self) -> dict:
-        """The ``sketchanim.matches/1`` result fields."""
-        return {"clip_id": self.clip_id, "source": self.source, "frame": self.frame,
-                "time": self.time, "score": self.score,
-                "camera": {"azimuth_deg": self.azimuth_deg, "elevation_deg": self.elevation_deg},
-                "swap": self.swap}
-
-    def window(self, before_s: float = 1.0, after_s: float = 1.0) -> tuple[int, int]:
-        """Inclusive frame range ``(from, to)`` of ``before_s``/``after_s`` seconds around the match,
-        clamped to the clip."""
-        lo = max(0, self.frame - int(round(before_s * self.fps)))
-        hi = min(self.n_frames - 1, self.frame + int(round(after_s * self.fps)))
-        return lo, hi
-
-
-@dataclass(frozen=True)
-class QueryOutcome:
-    """The answer to one query: ranked results (best first) and the time it took."""
-
-    results: tuple[MatchResult, ...]
-    elapsed_ms: float
-    n_snapshots: int
-
-    def document(self, query_index: int = 0) -> dict:
-        """The ``sketchanim.matches/1`` document."""
-        return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": self.elapsed_ms,
-                "results": [r.record() for r in self.results]}
-
-
 # --------------------------------------------------------------------------- the library
 
 PARALLEL_MIN_SNAPSHOTS = 50_000
@@ -271,6 +228,9 @@ class Library:
         600k frames: a 200k-snapshot library whole. :meth:`prefetch` fills it ahead of queries.
     cache_clips : int, optional
         Also keep at most this many clips.
+    read_only : bool
+        Always True: the library opens its database read-only (an import writes through
+        :class:`~sketchanim.storage.db.Database`); False is refused.
 
     Raises
     ------
@@ -279,9 +239,12 @@ class Library:
     """
 
     def __init__(self, path: str | os.PathLike, *, is_starter: bool = False, cache_mb: float = DEFAULT_CACHE_MB,
-                 cache_clips: int | None = None, state: LibraryState | None = None) -> None:
+                 cache_clips: int | None = None, state: LibraryState | None = None, read_only: bool = True) -> None:
+        if not read_only:
+            raise LibraryError(f"{path}: a Library only reads its database (imports open it with Database.open)")
         self.path = Path(path)
         self.is_starter = bool(is_starter)
+        self.read_only = True
         self._local = threading.local()
         self._lock = threading.Lock()
         self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -292,12 +255,13 @@ class Library:
         self._index: _match.SnapshotIndex | None = None
         self._connections: list[Database] = []
         self._prefetch_order: list[int] = []
+        self._subsets: OrderedDict[tuple, _match.SnapshotIndex | None] = OrderedDict()  # clip filters' indexes
         self.n_clip_loads = 0  # clip arrays read from the database (cache misses and prefetches)
         self.last_threads = 0  # numba threads of the last query
         self.apply_state(self.load_state() if state is None else state)
 
     @classmethod
-    def open_default(cls, path: str | os.PathLike | None = None) -> tuple["Library", DatabaseChoice]:
+    def open_default(cls, path: str | os.PathLike | None = None) -> tuple[Library, DatabaseChoice]:
         """Open what :func:`choose_database` picks; returns the library and the choice."""
         choice = choose_database(path)
         return cls(choice.path, is_starter=choice.is_starter), choice
@@ -381,6 +345,7 @@ class Library:
         with self._lock:
             self._clips = dict(state.clips)
             self._index = state.index
+            self._subsets.clear()
         self.clear_cache()
 
     def reload(self) -> None:
@@ -515,17 +480,24 @@ class Library:
         self.query(from_points(np.c_[rest[:, 0], -rest[:, 1]] * 100.0), top_k=1)
         return time.perf_counter() - t0
 
-    def query(self, pose: Pose2D | dict, top_k: int = DEFAULT_TOP_K, *, threads: int | None = None,
+    def query(self, query: SketchQuery | Pose2D | dict, top_k: int | None = None, *, threads: int | None = None,
               curves: tuple | None = None, **search_kw) -> QueryOutcome:
-        """Rank the clips for a 2D pose.
+        """Answer a query: the one path from the window, the command line, the self-test and the
+        benchmarks to the engine.
 
         Parameters
         ----------
-        pose : Pose2D or dict
-            A :class:`Pose2D`, or joints ``{name: (x, y)}`` in image pixels (y down), partial
-            poses allowed, l/r unknown.
-        top_k : int
-            Number of results.
+        query : SketchQuery, Pose2D or dict
+            A :class:`~sketchanim.core.sketchquery.SketchQuery`; or a :class:`Pose2D`, or joints
+            ``{name: (x, y)}`` in image pixels (y down; partial poses allowed, l/r unknown),
+            wrapped with :meth:`SketchQuery.of_pose`. Several key poses are answered by
+            :func:`sketchanim.core.multipose.search_multipose` (Eq. 6), one with curves by
+            :func:`sketchanim.core.rerank.search_curves` (Eq. 5), else by
+            :func:`sketchanim.core.match.search` with full-rate frame refinement. The query's
+            ``clip_ids`` restrict the search to those clips (the restricted index is built
+            once per clip set and kept until :meth:`apply_state`).
+        top_k : int, optional
+            Number of results; default the SketchQuery's own, :data:`DEFAULT_TOP_K` for a pose.
         threads : int, optional
             numba threads for this query in the calling thread. Default: one thread below
             :data:`PARALLEL_MIN_SNAPSHOTS` snapshots (launching a parallel kernel costs more than
@@ -537,42 +509,53 @@ class Library:
             ``match.search`` on 200k snapshots). The window stops its preview renders while a
             query runs, so its own cores are free then (:attr:`last_threads` says what was used).
         curves : (motion_curves, rotation_curves), optional
-            A sketch's ``SketchPose.motion_curves`` / ``.rotation_curves``: when either is
-            non-empty the pose matches are reranked with them
-            (:func:`sketchanim.core.rerank.search_curves`, Eq. 5; ``search_kw`` then go to it:
-            ``w``, ``n_candidates``, ``suppress_s``...).
+            With a pose only: a sketch's ``SketchPose.motion_curves`` / ``.rotation_curves``,
+            made the key pose's curves.
         **search_kw
-            Passed to :func:`sketchanim.core.match.search`.
+            Passed to the engine function (``w``, ``n_candidates``, ``suppress_s``, ``plan``,
+            ``strategy``...).
+
+        Returns
+        -------
+        QueryOutcome
+            The results (a result with a non-finite number, from damaged stored motion, is
+            left out and listed in ``dropped``), with ``query`` the SketchQuery answered.
 
         Raises
         ------
         sketchanim.core.match.MatchError
             The pose has no bone to match, or the library is empty.
+        sketchanim.core.multipose.MultiPoseError
+            A multi-pose query that cannot be run.
         """
         t0 = time.perf_counter()
-        if not isinstance(pose, Pose2D):
-            pose = Pose2D.from_joints(dict(pose))
+        q = as_query(query, top_k, DEFAULT_TOP_K, curves)
         with self._lock:  # one state: apply_state swaps both together
             index, clips = self._index, self._clips
         if index is None:
             raise _match.MatchError(f"{self.title}: the library has no motion yet (import some first)")
-        search_kw.setdefault("frames", self.body_positions)
+        if q.clip_ids is not None:
+            index = self._subset(index, q.clip_ids)
+            if index is None:  # none of the clips is in the library (any more)
+                return QueryOutcome((), (time.perf_counter() - t0) * 1e3, 0, q)
         self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
-        search_kw.setdefault("fps", lambda c: clips[int(c)].fps)
-        motion, rotation = (tuple(curves[0]), tuple(curves[1])) if curves else ((), ())
-        if motion or rotation:
-            from sketchanim.core import rerank as _rerank
+        m = run_engine(index, q, world=self.clip_positions, frames=self.body_positions,
+                       fps=lambda c: clips[int(c)].fps, **search_kw)
+        results, dropped = results_from_records(m.records(), clips)
+        return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped)
 
-            m = _rerank.search_curves(index, pose, top_k, world=self.clip_positions, motion=motion,
-                                      rotation=rotation, **search_kw)
-        else:
-            m = _match.search(index, pose, top_k, **search_kw)
-        out = []
-        for i, rec in enumerate(m.records()):
-            info = clips[rec["clip_id"]]
-            out.append(MatchResult(
-                rank=i, clip_id=rec["clip_id"], source=info.source, name=info.name, frame=rec["frame"],
-                time=rec["frame"] / info.fps, score=rec["score"],
-                azimuth_deg=rec["camera"]["azimuth_deg"], elevation_deg=rec["camera"]["elevation_deg"],
-                swap=rec["swap"], fps=info.fps, n_frames=info.n_frames, stature=info.stature))
-        return QueryOutcome(tuple(out), (time.perf_counter() - t0) * 1e3, index.n)
+    SUBSET_CACHE = 8  # clip filters whose restricted index is kept
+
+    def _subset(self, index: _match.SnapshotIndex, clip_ids: tuple[int, ...]) -> _match.SnapshotIndex | None:
+        key = (id(index), clip_ids)
+        with self._lock:
+            if key in self._subsets and self._index is index:
+                self._subsets.move_to_end(key)
+                return self._subsets[key]
+        sub = clip_subset(index, clip_ids)
+        with self._lock:
+            if self._index is index:  # not swapped by a reload meanwhile
+                self._subsets[key] = sub
+                while len(self._subsets) > self.SUBSET_CACHE:
+                    self._subsets.popitem(last=False)
+        return sub

@@ -1,7 +1,11 @@
 """``sketchanim query [--db DB] (--pose F | --poses F.jsonl | --sketch F) [--top K] [--json]``.
 
-Prints one ``sketchanim.matches/1`` document per query (one line each with ``--poses``): the
-clips that contain the pose, best first, with frame, score, camera and left/right swap.
+Prints the clips that contain the pose, best first, with frame, score, camera and left/right
+swap: a readable table per query (:mod:`sketchanim.commands.query_table`), or with ``--json``
+one ``sketchanim.matches/1`` document per query (one line each with ``--poses``). The command
+is a thin caller: the file becomes a :class:`~sketchanim.core.sketchquery.SketchQuery`, which
+:meth:`sketchanim.storage.library.Library.query` answers (the window's and the self-test's
+path), and the document is :meth:`~sketchanim.storage.results.QueryOutcome.document`.
 
 With ``--sketch``, the sketch's ``motion`` and ``rotation`` strokes rerank the pose matches
 (:func:`sketchanim.core.rerank.search_curves`, Eq. 5, w = 0.25; the document then carries
@@ -24,8 +28,8 @@ Every input is read with the limits of :mod:`sketchanim.storage.jsonlimits` (siz
 encoding, NaN, huge numbers), a ``--poses`` line at most :data:`MAX_LINE_BYTES`; messages name
 the file and the place (line and column, byte offset or JSON path). The output is strict JSON:
 a result whose score, time or camera is not a finite number (a clip whose stored motion is
-damaged) is left out with one stderr warning naming the clip and frame, rather than failing
-the query, so that the other results, which are sound, still arrive.
+damaged) is left out (:attr:`QueryOutcome.dropped`) with one stderr warning naming the clip and
+frame, rather than failing the query, so that the other results, which are sound, still arrive.
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import sys
 import threading
 import time
@@ -46,7 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--poses", help="a file of sketchanim.pose2d/1 documents, one JSON object per line")
     src.add_argument("--sketch", help="a sketchanim.sketch/1 JSON file (its body strokes are reconstructed)")
     parser.add_argument("--top", type=int, default=10, help="number of results (default 10)")
-    parser.add_argument("--json", action="store_true", help="compact JSON (one line per document)")
+    parser.add_argument("--json", action="store_true",
+                        help="print sketchanim.matches/1 JSON, one line per query, instead of the table")
 
 
 def _read_json(path: str, UserError):
@@ -73,57 +77,36 @@ def _one_line(message: str) -> str:
     return f"{message[:MAX_MESSAGE_CHARS - 60]} ... {message[-40:]} ({len(message):,} characters)"
 
 
-def _finite(v) -> bool:
-    """Whether every number in the JSON-like value ``v`` is finite."""
-    if isinstance(v, float):
-        return math.isfinite(v)
-    if isinstance(v, dict):
-        return all(_finite(x) for x in v.values())
-    if isinstance(v, (list, tuple)):
-        return all(_finite(x) for x in v)
-    return True
-
-
 def _dumps(doc, indent=None) -> str:
-    # allow_nan=False: json.dumps would write NaN / Infinity, which is not JSON; records()
-    # drops any result carrying one, so this never raises on what run() prints.
+    # allow_nan=False: json.dumps would write NaN / Infinity, which is not JSON; Library.query
+    # leaves out any result carrying one, so this never raises on what run() prints.
     return json.dumps(doc, indent=indent, allow_nan=False)
 
 
 def _queries(args, UserError):
+    """The file's queries: ``[SketchQuery]`` (a list of sketches is one multi-pose query)."""
     from sketchanim.core.pose2d import Pose2D, Pose2DError
+    from sketchanim.core.sketchquery import SketchQuery, SketchQueryError
 
     try:
         if args.pose:
-            return [Pose2D.from_dict(_read_json(args.pose, UserError), where=args.pose)]
+            return [SketchQuery.of_pose(Pose2D.from_dict(_read_json(args.pose, UserError), where=args.pose), args.top)]
     except Pose2DError as exc:
         raise UserError(_one_line(str(exc))) from None
-    from sketchanim.core import sketch as sk
-    from sketchanim.storage.sketchfile import SketchFileError, load_sketches
+    from sketchanim.storage.sketchfile import (
+        SketchFileError,
+        load_sketches,
+        sketch_to_dict,
+    )
 
     try:  # the file reader's validation (finite points, increasing times, roles, joints...)
-        docs = load_sketches(args.sketch)
+        docs = [sketch_to_dict(d) for d in load_sketches(args.sketch)]
     except SketchFileError as exc:
         raise UserError(str(exc)) from None
-    out = []
-    for i, d in enumerate(docs):
-        try:
-            sp = sk.reconstruct(d.strokes, allow_partial=True)
-        except ValueError as exc:
-            raise UserError(f"{args.sketch}: sketch {i}: {exc}") from None
-        if len(docs) > 1 and d.time is None:
-            raise UserError(f"{args.sketch}: sketch {i}: a multi-pose query (a list of sketches) needs a "
-                            f"numeric 'time' in every sketch")
-        out.append(_SketchQuery(sp.to_pose2d(), float(d.time or 0.0), tuple(sp.motion_curves),
-                                tuple(sp.rotation_curves)))
-    return [out] if len(out) > 1 else out
-
-
-class _SketchQuery:
-    """A reconstructed sketch: its pose, time and curves."""
-
-    def __init__(self, pose, time, motion, rotation):
-        self.pose, self.time, self.motion, self.rotation = pose, time, motion, rotation
+    try:
+        return [SketchQuery.from_sketches(docs, args.top)]
+    except SketchQueryError as exc:
+        raise UserError(f"{args.sketch}: {exc}") from None
 
 
 FIRST_USE_NOTICE_S = 3.0
@@ -157,21 +140,31 @@ class _FirstUseNotice:
     def done(self) -> None:
         self._timer.cancel()
 
-    def __enter__(self) -> "_FirstUseNotice":
+    def __enter__(self) -> _FirstUseNotice:
         return self
 
     def __exit__(self, *exc) -> None:
         self.done()  # whatever ends the command (an error included) ends the wait
 
 
+def _warn_dropped(outcome, where: str) -> None:
+    """One stderr line naming the results :meth:`Library.query` left out (not a number)."""
+    dropped = [f"clip {c} frame {f}" for c, f in getattr(outcome, "dropped", ())]
+    if dropped:
+        print(f"sketchanim query: warning: {where}: {len(dropped)} result(s) left out, their score or time "
+              f"is not a number ({', '.join(dropped[:5])}{', ...' if len(dropped) > 5 else ''}); "
+              f"the clip's stored motion may be damaged", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from sketchanim.cli import UserError
+    from sketchanim.commands.query_table import render as table
     from sketchanim.core import match as M
     from sketchanim.core import multipose as mp
-    from sketchanim.core import rerank as rr
-    from sketchanim.core import snapshots as snap
+    from sketchanim.core.sketchquery import SketchQuery
     from sketchanim.numba_cache import cache_status
-    from sketchanim.storage.db import Database, DatabaseError
+    from sketchanim.storage.db import default_path
+    from sketchanim.storage.library import Library, LibraryError
 
     if args.top < 1:
         raise UserError("--top must be at least 1")
@@ -186,88 +179,46 @@ def run(args: argparse.Namespace) -> int:
         queries = None
     else:
         stream = None
-        queries = _queries(args, UserError)
-    try:
-        db = Database.open(args.db, read_only=True)
-    except DatabaseError as exc:
-        if stream is not None:
-            stream.close()
-        raise UserError(str(exc)) from None
-    with db, (stream or contextlib.nullcontext()), _FirstUseNotice(FIRST_USE_NOTICE_S) as notice:
-        arrays = db.load_snapshots()
-        if len(arrays) == 0:
-            raise UserError(f"{db.path}: the database holds no snapshots (import some motion first)")
-        clips = {c.id: c for c in db.clips()}
-        fps = {c.id: c.fps for c in clips.values()}
-        index = M.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames,
-                                      fps=[fps[int(c)] for c in arrays.clip_ids])
-        cache: dict[int, object] = {}
+        queries = _queries(args, UserError)  # the file is refused before the database is opened
+    with (stream or contextlib.nullcontext()), _FirstUseNotice(FIRST_USE_NOTICE_S) as notice:
+        try:
+            lib = Library(args.db or default_path(), read_only=True)
+        except LibraryError as exc:
+            raise UserError(str(exc)) from None
+        try:
+            if lib.index is None:
+                raise UserError(f"{lib.path}: the database holds no snapshots (import some motion first)")
 
-        def frames(clip_id: int):
-            # full-rate frames of a clip in the same body frame as its snapshots
-            if clip_id not in cache:
-                world = db.clip_positions(clip_id)
-                body, _, _ = snap.normalise(world, range(len(world)), clips[clip_id].stature)
-                cache[clip_id] = body
-            return cache[clip_id]
+            def answer(q):
+                """(document fields, QueryOutcome) of one query; raises MatchError / MultiPoseError."""
+                try:
+                    if not isinstance(q, SketchQuery):
+                        q = SketchQuery.of_pose(q, args.top)
+                    outcome = lib.query(q)
+                    return outcome.extra(), outcome
+                finally:
+                    notice.done()  # the kernels this query needed are compiled now
 
-        def world(clip_id: int):
-            key = ("world", int(clip_id))
-            if key not in cache:
-                cache[key] = db.clip_positions(int(clip_id))
-            return cache[key]
+            def records(outcome, where: str):
+                """The document's results; the ones left out are named on stderr."""
+                _warn_dropped(outcome, where)
+                return [r.record() for r in outcome.results]
 
-        def answer(q):
-            """(extra fields, MatchResult) of one query; raises MatchError / MultiPoseError."""
-            try:
-                return _answer(q)
-            finally:
-                notice.done()  # the kernels this query needed are compiled now
+            def render(doc, outcome) -> str:
+                return _dumps(doc) if args.json else table(doc, outcome)
 
-        def _answer(q):
-            if isinstance(q, list):  # multi-pose (Eq. 6)
-                items = [mp.PoseItem(s.pose, s.time, s.motion, s.rotation) for s in q]
-                res = mp.search_multipose(index, items, args.top, world=world, fps=lambda c: fps[int(c)])
-                return {"poses": len(items)}, res
-            if isinstance(q, _SketchQuery) and (q.motion or q.rotation):  # Eq. 5
-                res = rr.search_curves(index, q.pose, args.top, world=world, fps=lambda c: fps[int(c)],
-                                       motion=q.motion, rotation=q.rotation, frames=frames)
-                return {"curves": {"motion": len(q.motion), "rotation": len(q.rotation)}}, res
-            pose = q.pose if isinstance(q, _SketchQuery) else q
-            return {}, M.search(index, pose, args.top, frames=frames, fps=lambda c: fps[int(c)])
-
-        def records(res, where: str):
-            """The results as matches/1 records; one whose score, time or camera is not a finite
-            number (a clip whose stored motion is broken) is left out with a stderr warning:
-            NaN is not JSON, and a NaN score has no place in a ranking."""
-            out, dropped = [], []
-            for rec in res.records():
-                if not _finite(rec):
-                    dropped.append(f"clip {rec.get('clip_id')} frame {rec.get('frame')}")
-                    continue
-                info = clips[rec["clip_id"]]
-                out.append({"clip_id": rec["clip_id"], "source": info.source,
-                            **{k: v for k, v in rec.items() if k != "clip_id"}})
-            if dropped:
-                print(f"sketchanim query: warning: {where}: {len(dropped)} result(s) left out, their score or time "
-                      f"is not a number ({', '.join(dropped[:5])}{', ...' if len(dropped) > 5 else ''}); "
-                      f"the clip's stored motion may be damaged", file=sys.stderr, flush=True)
-            return out
-
-        if stream is not None:
-            return _run_stream(args.poses, stream, answer, records, UserError)
-
-        for qi, q in enumerate(queries):
-            t0 = time.perf_counter()
-            try:
-                extra, res = answer(q)
-            except (M.MatchError, mp.MultiPoseError) as exc:
-                raise UserError(f"query {qi}: {exc}") from None
-            elapsed = (time.perf_counter() - t0) * 1e3
+            if stream is not None:
+                return _run_stream(args.poses, stream, answer, records, UserError, render=render)
             where = args.pose or args.sketch
-            doc = {"format": "sketchanim.matches/1", "query_index": qi, "elapsed_ms": round(elapsed, 2),
-                   **extra, "results": records(res, f"{where}: query {qi}")}
-            print(_dumps(doc) if args.json else _dumps(doc, indent=1))
+            for qi, q in enumerate(queries):
+                try:
+                    _, outcome = answer(q)
+                except (M.MatchError, mp.MultiPoseError) as exc:
+                    raise UserError(f"query {qi}: {exc}") from None
+                _warn_dropped(outcome, f"{where}: query {qi}")
+                print(render(outcome.document(qi), outcome))
+        finally:
+            lib.close()
     return 0
 
 
@@ -304,10 +255,12 @@ def parse_line(raw: bytes, where: str):
         raise Pose2DError(str(exc)) from None
 
 
-def _run_stream(path: str, stream, answer, records, UserError) -> int:
+def _run_stream(path: str, stream, answer, records, UserError, render=None) -> int:
     """Answer every non-blank line of the ``--poses`` file ``stream`` (opened binary), one
-    compact matches/1 line each, flushed as it is made; a bad line gets an ``error`` answer and
-    a stderr line, and the run goes on. Returns the exit status (1 when any line failed).
+    answer each (``render(doc, result)``, default: the compact matches/1 line), flushed as it
+    is made; a bad line gets an ``error`` answer and a stderr line, and the run goes on.
+    ``answer(pose) -> (document fields, result)`` and ``records(result, where) -> [record]``
+    answer one pose. Returns the exit status (1 when any line failed).
 
     Nothing is kept per line (the input is read lazily, answers are written out), so memory
     stays flat however long the stream is.
@@ -322,7 +275,7 @@ def _run_stream(path: str, stream, answer, records, UserError) -> int:
             continue
         where = f"{path}: line {n}"
         t0 = time.perf_counter()
-        extra, results, error = {}, [], None
+        extra, results, error, res = {}, [], None, None
         try:
             if raw is None:
                 raise Pose2DError(f"{where}: longer than {MAX_LINE_BYTES:,} bytes (not a pose; skipped)")
@@ -341,7 +294,7 @@ def _run_stream(path: str, stream, answer, records, UserError) -> int:
         if error is not None:
             out["error"] = error
             print(f"sketchanim query: {error}", file=sys.stderr, flush=True)
-        print(_dumps(out), flush=True)
+        print(_dumps(out) if render is None else render(out, res), flush=True)
         qi += 1
     if qi == 0:
         raise UserError(f"{path}: no poses")

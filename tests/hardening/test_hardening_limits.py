@@ -324,7 +324,7 @@ def test_hostile_poses_lines_are_answered_with_an_error(db, tmp_path, capsys, li
     path, _ = db
     f = tmp_path / "q.jsonl"
     f.write_bytes(b"\n" + line + b"\n")  # line 1 blank, line 2 the hostile one
-    rc, out, err = run(capsys, "query", "--poses", f, "--db", path)
+    rc, out, err = run(capsys, "query", "--poses", f, "--db", path, "--json")
     assert "Traceback" not in err
     lines = err.strip().splitlines()
     assert rc == 1 and len(lines) == 2, err  # the line's error, then the count of failed lines
@@ -365,13 +365,19 @@ def test_nan_scores_never_reach_the_output(db, tmp_path, capsys, monkeypatch):
     for extra in ((), ("--json",)):
         rc, out, err = run(capsys, "query", "--pose", f, "--db", path, *extra)
         assert rc == 0 and "Traceback" not in err
-        doc = _strict_json(out)
-        assert [(r["frame"], r["score"]) for r in doc["results"]] == [(5, 0.5)]
+        if extra:
+            doc = _strict_json(out)
+            assert [(r["frame"], r["score"]) for r in doc["results"]] == [(5, 0.5)]
+        else:  # the table: its header, the column names and the one sound result
+            head, cols, *rows = out.strip().splitlines()
+            assert head.startswith("query 0: 1 result in ") and cols.split()[:3] == ["rank", "score", "clip"]
+            assert len(rows) == 1 and rows[0].split()[:2] == ["1", "0.500"] and " 5 " in rows[0]
+            assert "nan" not in out.lower() and "inf" not in out.lower()
         (warning,) = err.strip().splitlines()
         assert str(f) in warning and f"clip {clip_id} frame 3" in warning and f"clip {clip_id} frame 9" in warning
     g = tmp_path / "q.jsonl"
     g.write_text(json.dumps(POSE2D_DOC) + "\n")
-    rc, out, err = run(capsys, "query", "--poses", g, "--db", path)
+    rc, out, err = run(capsys, "query", "--poses", g, "--db", path, "--json")
     assert rc == 0 and f"{g}: line 1" in err
     assert [r["frame"] for r in _strict_json(out)["results"]] == [5]
 

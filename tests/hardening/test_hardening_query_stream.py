@@ -81,8 +81,8 @@ def test_bad_lines_are_answered_and_the_stream_goes_on(starter_db, good, tmp_pat
     f.write_bytes(b"\n".join(lines) + b"\n")
     line_no = [n for n, ln in enumerate(lines, 1) if ln.strip()]
 
-    proc = _cli("query", "--db", starter_db, "--poses", f, "--top", "3")
-    clean = _cli("query", "--db", starter_db, "--poses", _write(tmp_path / "clean.jsonl", good), "--top", "3")
+    proc = _cli("query", "--db", starter_db, "--poses", f, "--top", "3", "--json")
+    clean = _cli("query", "--db", starter_db, "--poses", _write(tmp_path / "clean.jsonl", good), "--top", "3", "--json")
     assert clean.returncode == 0 and clean.stderr == b"", clean.stderr
     reference = _answers(clean)
     assert [a["line"] for a in reference] == list(range(1, len(good) + 1)) and all("error" not in a for a in reference)
@@ -155,7 +155,7 @@ def test_fuzzed_pose_lines_each_get_one_answer(starter_db, tmp_path):
     f = tmp_path / "fuzz.jsonl"
     f.write_bytes(blob)
     expected = [n for n, ln in enumerate(blob.split(b"\n")[:-1], 1) if ln.strip()]
-    proc = _cli("query", "--db", starter_db, "--poses", f, "--top", "1", timeout=300)
+    proc = _cli("query", "--db", starter_db, "--poses", f, "--top", "1", "--json", timeout=300)
     stderr = proc.stderr.decode(errors="replace")
     assert "Traceback" not in stderr, stderr[-3000:]
     out = _answers(proc)
@@ -181,7 +181,8 @@ def test_memory_flat_over_a_stream_with_bad_lines(starter_db, good, tmp_path):
         lines.append(good[i % len(good)].encode() if i % 3 == 0 else kinds[i % len(kinds)])
     f = tmp_path / "long.jsonl"
     f.write_bytes(b"\n".join(lines) + b"\n")
-    cmd = [sys.executable, "-m", "sketchanim", "query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]
+    cmd = [sys.executable, "-m", "sketchanim", "query", "--db", str(starter_db), "--poses", str(f), "--top", "2",
+           "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             env=dict(os.environ, SKETCHANIM_DB="/nonexistent/never-used.sqlite"))
     rss, k = [], 0
@@ -211,17 +212,17 @@ def test_a_slow_first_answer_says_the_kernels_are_compiling(starter_db, good, tm
 
     f = _write(tmp_path / "two.jsonl", good[:2])
     monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 0.0)
-    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2", "--json"]) == 0
     assert capsys.readouterr().err == ""  # not a terminal: nothing, however slow
 
     monkeypatch.setattr(query, "_stderr_is_terminal", lambda: True)
     monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 3.0)
-    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2", "--json"]) == 0
     quiet = capsys.readouterr()
     assert "compiling" not in quiet.err and len(quiet.out.splitlines()) == 2
 
     monkeypatch.setattr(query, "FIRST_USE_NOTICE_S", 0.0)  # as if the first answer were slow
-    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2"]) == 0
+    assert cli.main(["query", "--db", str(starter_db), "--poses", str(f), "--top", "2", "--json"]) == 0
     told = capsys.readouterr()
     assert told.err.count("compiling the matcher's kernels (once per installation") == 1
     untimed = lambda out: [{k: v for k, v in json.loads(x).items() if k != "elapsed_ms"}  # noqa: E731

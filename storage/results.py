@@ -1,0 +1,206 @@
+"""The answer to a query, as the window, the project, the report and the command line keep it.
+
+:class:`QueryOutcome` holds the ranked :class:`MatchResult` of one
+:class:`~sketchanim.core.sketchquery.SketchQuery` and gives its ``sketchanim.matches/1``
+document (:meth:`QueryOutcome.document`): what ``sketchanim query --json`` prints, what a
+project stores as ``queries[i].matches`` and what the report reads. A multi-pose result also
+holds every key pose's matched frame (:class:`PoseHit`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: results are built from engine records and clip rows
+    from sketchanim.core.sketchquery import SketchQuery
+
+    from .db import ClipInfo
+
+__all__ = ["MATCHES_FORMAT", "MatchResult", "PoseHit", "QueryOutcome", "finite", "results_from_records"]
+
+MATCHES_FORMAT = "sketchanim.matches/1"
+
+
+def finite(v) -> bool:
+    """Whether every number in the JSON-like value ``v`` is finite."""
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, Mapping):
+        return all(finite(x) for x in v.values())
+    if isinstance(v, (list, tuple)):
+        return all(finite(x) for x in v)
+    return True
+
+
+@dataclass(frozen=True)
+class PoseHit:
+    """Where one key pose of a multi-pose query matched in the result's clip.
+
+    Attributes
+    ----------
+    frame : int
+        0-based frame at the clip's rate (-1 when the pose was not found near its time).
+    time : float
+        ``frame / fps`` seconds.
+    score : float
+        The pose's own score S_i in [0, 1] at that frame (curves included), before the time weight.
+    weight : float
+        Eq. 6's time weight G in [0, 1] (1: exactly where the query's times put it).
+    """
+
+    frame: int
+    time: float
+    score: float
+    weight: float
+
+    def record(self) -> dict:
+        return {"frame": self.frame, "time": self.time, "score": self.score, "weight": self.weight}
+
+    @classmethod
+    def from_record(cls, rec: Mapping) -> PoseHit:
+        return cls(int(rec["frame"]), float(rec["time"]), float(rec["score"]), float(rec["weight"]))
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """One ranked match, with what a preview needs to know about its clip.
+
+    ``frame`` is 0-based at the clip's own rate ``fps``; ``time = frame / fps`` seconds; ``score``
+    in [0, 1]; the camera angles are the estimated view (degrees) in the body frame of the
+    matched frame; ``swap`` is one of ``none``, ``arms``, ``legs``, ``both``. For a multi-pose
+    query ``frame`` is where the first (anchor) pose matched, ``score`` is Eq. 6's combined
+    score and ``poses`` holds every key pose's match, the anchor first; ``()`` for one pose.
+    """
+
+    rank: int
+    clip_id: int
+    source: str
+    name: str
+    frame: int
+    time: float
+    score: float
+    azimuth_deg: float
+    elevation_deg: float
+    swap: str
+    fps: float
+    n_frames: int
+    stature: float
+    poses: tuple[PoseHit, ...] = field(default=())
+
+    def record(self) -> dict:
+        """The ``sketchanim.matches/1`` result: ``clip_id``, ``source``, ``frame``, ``time``,
+        ``score``, ``camera``, ``swap`` and, multi-pose, ``poses``."""
+        rec = {"clip_id": self.clip_id, "source": self.source, "frame": self.frame,
+               "time": self.time, "score": self.score,
+               "camera": {"azimuth_deg": self.azimuth_deg, "elevation_deg": self.elevation_deg},
+               "swap": self.swap}
+        if self.poses:
+            rec["poses"] = [p.record() for p in self.poses]
+        return rec
+
+    def window(self, before_s: float = 1.0, after_s: float = 1.0) -> tuple[int, int]:
+        """Inclusive frame range ``(from, to)`` from ``before_s`` seconds before the earliest
+        matched pose to ``after_s`` after the latest (one pose: around ``frame``), clamped to
+        the clip."""
+        frames = [self.frame] + [p.frame for p in self.poses if p.frame >= 0]
+        lo = max(0, min(frames) - int(round(before_s * self.fps)))
+        hi = min(self.n_frames - 1, max(frames) + int(round(after_s * self.fps)))
+        return lo, hi
+
+    @classmethod
+    def from_record(cls, rec: Mapping, rank: int, clip: ClipInfo | None = None) -> MatchResult:
+        """A result from its ``sketchanim.matches/1`` record (a stored project's, or the
+        engine's records, which lack ``source``), completed from the clip's row when given.
+
+        Without ``clip``: ``source`` is the record's, ``name`` its file name, ``fps`` inferred
+        from ``frame / time`` (120 when the time is 0), ``n_frames`` just past the last matched
+        frame and ``stature`` 1.
+
+        Raises
+        ------
+        ValueError
+            A field is missing or has the wrong type (the message names it).
+        """
+        try:
+            frame = int(rec["frame"])
+            time = float(rec["time"])
+            cam = rec["camera"]
+            poses = tuple(PoseHit.from_record(p) for p in rec.get("poses") or ())
+            if clip is not None:
+                source, name, fps = clip.source, clip.name, float(clip.fps)
+                n_frames, stature = int(clip.n_frames), float(clip.stature)
+            else:
+                source = str(rec.get("source", ""))
+                name = os.path.basename(source.replace("\\", "/").rsplit("#", 1)[0]) or source
+                fps = frame / time if time > 0 and frame > 0 else 120.0
+                n_frames = max([frame] + [p.frame for p in poses]) + 1
+                stature = 1.0
+            return cls(rank=int(rank), clip_id=int(rec["clip_id"]), source=source, name=name, frame=frame,
+                       time=time, score=float(rec["score"]), azimuth_deg=float(cam["azimuth_deg"]),
+                       elevation_deg=float(cam["elevation_deg"]), swap=str(rec["swap"]), fps=fps,
+                       n_frames=n_frames, stature=stature, poses=poses)
+        except KeyError as exc:
+            raise ValueError(f"result {rank}: no {exc.args[0]!r}") from None
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"result {rank}: {exc}") from None
+
+
+def results_from_records(records: Iterable[Mapping], clips: Mapping[int, ClipInfo]
+                         ) -> tuple[tuple[MatchResult, ...], tuple[tuple[int, int], ...]]:
+    """The engine's result records (``Matches.records()``, ``MultiMatches.records()``) as
+    ranked results, and ``(clip_id, frame)`` of those left out because a number in them (score,
+    time, camera) is not finite: a clip whose stored motion is damaged gives NaN, which is not
+    JSON and has no place in a ranking, and the other results are still sound."""
+    out, dropped = [], []
+    for rec in records:
+        if not finite(rec):
+            dropped.append((rec.get("clip_id"), rec.get("frame")))
+            continue
+        out.append(MatchResult.from_record(rec, len(out), clips[int(rec["clip_id"])]))
+    return tuple(out), tuple(dropped)
+
+
+@dataclass(frozen=True)
+class QueryOutcome:
+    """The answer to one query: ranked results (best first), the time it took, the query.
+
+    Attributes
+    ----------
+    results : tuple of MatchResult
+    elapsed_ms : float
+        Wall time of the query (engine and result records).
+    n_snapshots : int
+        Snapshots searched (after the query's clip filter).
+    query : SketchQuery or None
+        What was asked (its curves tell a preview which joint trajectories to draw).
+    dropped : tuple of (clip_id, frame)
+        Results left out because a number in them is not finite (see
+        :func:`results_from_records`).
+    """
+
+    results: tuple[MatchResult, ...]
+    elapsed_ms: float
+    n_snapshots: int
+    query: SketchQuery | None = None
+    dropped: tuple = ()
+
+    def extra(self) -> dict:
+        """The document fields that say how the query was answered: ``"poses": R`` for a
+        multi-pose query, ``"curves": {"motion": n, "rotation": m}`` for one pose with curves."""
+        q = self.query
+        if q is None:
+            return {}
+        if q.is_multipose:
+            return {"poses": len(q.poses)}
+        if q.n_curves:
+            return {"curves": {"motion": q.n_motion, "rotation": q.n_rotation}}
+        return {}
+
+    def document(self, query_index: int = 0) -> dict:
+        """The ``sketchanim.matches/1`` document (``elapsed_ms`` to 0.01 ms)."""
+        return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": round(self.elapsed_ms, 2),
+                **self.extra(), "results": [r.record() for r in self.results]}
