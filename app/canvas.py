@@ -14,8 +14,12 @@ Input
   A mouse press within ``PEN_ECHO_S`` seconds and ``PEN_ECHO_PX`` pixels of where the pen was
   lifted is taken for such a late pen echo too. The eraser end of a pen draws nothing.
 - Mouse: press/move/release with the left button draws with pressure 1.0 and no tilt.
-- A stroke no bigger than the model's tap tolerance is a *tap*: in curve mode it attaches the
-  current curve to the joint under it.
+- A stroke no bigger than the model's tap tolerance is a *tap*: on a curve's ink it selects
+  that curve, on a joint it attaches the selected (else the last drawn) curve to that joint
+  (undoable). Each curve shows its joint: a ring in the curve's colour, a dashed link from the
+  curve and the joint's name ("(auto)" while it is the nearest joint, not one tapped).
+- :meth:`SketchCanvas.set_underlay` shows another page (the previous key pose) in light grey
+  under the ink, for a multi-pose query.
 
 Keys: Ctrl+Z undo, Ctrl+Shift+Z / Ctrl+Y redo, Delete clears, M / R toggle motion / rotation
 curve mode, 1-6 select a body stroke to redraw (again to deselect), Esc cancels / deselects.
@@ -74,6 +78,8 @@ JOINT_OUTLINE = QColor(0, 0, 0)
 MAX_INK_WIDTH = 7.0  # pixels at pressure 1
 MIN_INK_FRACTION = 0.15  # width at pressure 0, as a fraction of MAX_INK_WIDTH
 JOINT_RADIUS = 5.0
+UNDERLAY_COLOUR = QColor(200, 200, 200)  # the earlier key pose's ink (set_underlay): light grey
+UNDERLAY_BONE = QColor(175, 175, 175)
 PEN_ECHO_S = 0.3  # a mouse press this soon after the pen lifted ...
 PEN_ECHO_PX = 8.0  # ... and this close to where it lifted is the pen's echo, not the mouse
 
@@ -124,6 +130,7 @@ class SketchCanvas(QWidget):
         self._pen_lifted: tuple[float, float, float] | None = None  # (monotonic s, x, y)
         self._background: QImage | None = None
         self._background_opacity = 0.5
+        self._underlay: SketchModel | None = None
         #: seconds clock used when input events carry no timestamp (synthetic events)
         self.clock: Callable[[], float] = time.monotonic
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
@@ -158,6 +165,22 @@ class SketchCanvas(QWidget):
         except RuntimeError:  # the C++ widget is gone but the model outlived it
             pass
 
+    # -- the earlier key pose, shown faintly under the page being drawn ---------------------------
+
+    def set_underlay(self, model: SketchModel | None) -> None:
+        """Draw ``model`` (the previous key pose's page) faintly under this page's ink: its strokes
+        and skeleton in light grey, no prompt or legend; ``None`` removes it. It is repainted when
+        it changes (undo on the earlier page shows here too)."""
+        if self._underlay is not None:
+            self._underlay.changed.disconnect(self._on_model_event)
+        self._underlay = model
+        if model is not None:
+            model.changed.connect(self._on_model_event)
+        self.update()
+
+    def underlay(self) -> SketchModel | None:
+        return self._underlay
+
     # -- background reference image ---------------------------------------------------------------
 
     def set_background_image(self, image: QImage | str | Path | None) -> None:
@@ -188,9 +211,10 @@ class SketchCanvas(QWidget):
 
     # -- coordinates ------------------------------------------------------------------------------
 
-    def _view(self) -> tuple[float, float, float]:
-        """``(scale, ox, oy)`` mapping document pixels to widget pixels (canvas fitted, centred)."""
-        cw, ch = self._model.canvas_size
+    def _view(self, canvas_size: tuple[int, int] | None = None) -> tuple[float, float, float]:
+        """``(scale, ox, oy)`` mapping document pixels to widget pixels (canvas fitted, centred);
+        of the page's canvas, or of ``canvas_size`` (the underlay's)."""
+        cw, ch = self._model.canvas_size if canvas_size is None else canvas_size
         w, h = self.width(), self.height()
         if (cw, ch) == (w, h) or cw <= 0 or ch <= 0:
             return 1.0, 0.0, 0.0
@@ -340,6 +364,18 @@ class SketchCanvas(QWidget):
         qp.scale(s, s)
         qp.fillRect(QRectF(0, 0, cw, ch), QColor(255, 255, 255))
         self._paint_background(qp, cw, ch)
+        if self._underlay is not None:
+            # the earlier page in its own canvas's fit: both pages show where they were drawn
+            qp.restore()
+            qp.save()
+            us, uox, uoy = self._view(self._underlay.canvas_size)
+            qp.translate(uox, uoy)
+            qp.scale(us, us)
+            self._paint_underlay(qp, self._underlay)
+            qp.restore()
+            qp.save()
+            qp.translate(ox, oy)
+            qp.scale(s, s)
         for i, stroke in enumerate(m.body):
             if stroke is not None:
                 self._paint_ink(qp, stroke.points, SLOT_COLOURS[i], faded=m.selected == i)
@@ -369,6 +405,20 @@ class SketchCanvas(QWidget):
         qp.setOpacity(self._background_opacity)
         qp.drawImage(QRectF((cw - w) / 2.0, (ch - h) / 2.0, w, h), img)
         qp.setOpacity(1.0)
+
+    def _paint_underlay(self, qp: QPainter, under: SketchModel) -> None:
+        for stroke in under.strokes:
+            self._paint_ink(qp, stroke.points, UNDERLAY_COLOUR)
+        pose = under.pose
+        if pose:
+            pen = QPen(UNDERLAY_BONE, 1.5)
+            pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+            qp.setPen(pen)
+            for a, b in bones_of(pose):
+                qp.drawLine(QPointF(*pose[a]), QPointF(*pose[b]))
+            qp.setBrush(Qt.BrushStyle.NoBrush)
+            for x, y in pose.values():
+                qp.drawEllipse(QPointF(x, y), JOINT_RADIUS - 1, JOINT_RADIUS - 1)
 
     @staticmethod
     def _paint_ink(qp: QPainter, pts: np.ndarray, colour: QColor, faded: bool = False) -> None:
@@ -413,17 +463,24 @@ class SketchCanvas(QWidget):
             cx, cy = curve.bbox_centre
             jx, jy = pose[joint]
             ring = JOINT_RADIUS + 4
-            pen = QPen(colour, 1.5, Qt.PenStyle.DashLine)
-            qp.setPen(pen)
+            qp.setPen(QPen(colour, 1.5, Qt.PenStyle.DashLine))
             qp.setBrush(Qt.BrushStyle.NoBrush)
             d = np.hypot(jx - cx, jy - cy)
             if d > ring:  # the link ends at the ring around the joint
                 k = (d - ring) / d
                 qp.drawLine(QPointF(cx, cy), QPointF(cx + (jx - cx) * k, cy + (jy - cy) * k))
+            qp.setPen(QPen(colour, 3.0))  # the marker: a solid ring in the curve's colour
             qp.drawEllipse(QPointF(jx, jy), ring, ring)
-            qp.setFont(QFont(self.font().family(), 9))
-            qp.drawText(QPointF(jx + JOINT_RADIUS + 7, jy - JOINT_RADIUS - 4),
-                        joint + (" (auto)" if curve.joint is None else ""))
+            label = joint + (" (auto)" if curve.joint is None else "")
+            font = QFont(self.font().family(), 9)
+            font.setBold(True)
+            path = QPainterPath()
+            path.addText(QPointF(jx + ring + 4, jy - ring + 2), font, label)
+            qp.setPen(QPen(QColor(255, 255, 255, 230), 3.5))  # a halo: readable over ink
+            qp.drawPath(path)
+            qp.setPen(Qt.PenStyle.NoPen)
+            qp.setBrush(colour.darker(115))
+            qp.drawPath(path)
 
     @staticmethod
     def _paint_skeleton(qp: QPainter, pose: dict) -> None:

@@ -1,12 +1,18 @@
-"""The results grid (animated 3D previews of the top matches) and the pose selection panel.
+"""The results grid: animated 3D previews of the top matches.
+
+The tiles themselves (time bar, curve trajectories, playback state) are in
+:mod:`sketchanim.app.result_tiles`, the large view of the selected result in
+:mod:`sketchanim.app.pose_panel`; both are importable from here too.
 
 Previews
 --------
-Every result plays its clip around the matched frame (``window_s`` seconds either side) at the
-source frame rate (or a quarter of it in slow motion), seen from the camera the matcher
-estimated, with the matched pose drawn as a translucent ghost and the figure turning orange
-while it passes the matched frame. A small timeline under each preview shows the whole clip,
-the window, the matched frame and the playhead.
+Every result plays its clip around the matched frame (``window_s`` seconds either side, and
+every key pose's matched frame for a multi-pose query) at the source frame rate (or a quarter
+of it in slow motion), seen from the camera the matcher estimated, with the matched pose drawn
+as a translucent ghost and the figure turning orange while it passes a matched frame. A small
+timeline under each preview shows the whole clip, the window, the matched frames (the anchor
+orange, later key poses purple) and the playhead. When the query had motion or rotation
+curves (``ResultsModel.query``), each curve's joint trajectory is drawn over the image.
 
 All previews are viewports of ONE off-screen render window (:class:`~sketchanim.app.views3d.TileScene`):
 a tick of the preview timer updates the figures' points in place, renders once, reads the
@@ -41,140 +47,42 @@ import time
 from collections import deque
 
 import numpy as np
-from PyQt6.QtCore import QRectF, QSize, Qt, QTimer, pyqtSignal
-from PyQt6.QtGui import QColor, QPainter, QPen
-from PyQt6.QtWidgets import (
-    QDoubleSpinBox,
-    QFormLayout,
-    QFrame,
-    QGridLayout,
-    QHBoxLayout,
-    QLabel,
-    QPushButton,
-    QScrollArea,
-    QSizePolicy,
-    QSlider,
-    QVBoxLayout,
-    QWidget,
-)
+from PyQt6.QtCore import QSize, Qt, QTimer, pyqtSignal
+from PyQt6.QtWidgets import QGridLayout, QLabel, QScrollArea, QVBoxLayout, QWidget
 
 from sketchanim.app.models.results_model import ResultsModel
-from sketchanim.core.skeleton import CANONICAL_INDEX
+from sketchanim.app.pose_panel import DEFAULT_WINDOW_S, MAX_VIEW_PX, PosePanel
+from sketchanim.app.result_tiles import (
+    HIGHLIGHT_S,
+    TILE_SIZE,
+    ClipTimeline,
+    CurveTrack,
+    Preview,
+    ResultTile,
+    TrackLabel,
+    curve_tracks,
+    pose_frames,
+    scene_origin,
+)
 from sketchanim.app.views3d import (
     FIGURE_COLOUR,
     MATCH_COLOUR,
-    SceneLabel,
     TileScene,
-    ViewCamera,
     camera_target,
     floor_height,
-    heading,
+    project_to_view,
 )
-from sketchanim.storage.library import MatchResult
+
+__all__ = [
+    "DEFAULT_WINDOW_S", "GRID_COLS", "HIGHLIGHT_S", "MAX_VIEW_PX", "N_PREVIEWS", "TILE_SIZE", "ClipTimeline",
+    "CurveTrack", "PosePanel", "Preview", "ResultTile", "ResultsPanel", "TrackLabel", "curve_tracks",
+    "pose_frames", "scene_origin",
+]
 
 N_PREVIEWS = 12
 GRID_COLS = 3
-TILE_SIZE = (190, 190)
 PREVIEW_INTERVAL_MS = 30
 SLOW_MOTION = 0.25
-DEFAULT_WINDOW_S = 1.0
-MAX_VIEW_PX = 720  # the large views render at their label's size, up to this
-HIGHLIGHT_S = 0.06  # the figure is orange within this many seconds of the matched frame
-
-
-class ClipTimeline(QWidget):
-    """A thin bar: the whole clip, the window taken, the matched frame and the playhead."""
-
-    def __init__(self, parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.n_frames = 1
-        self.window = (0, 0)
-        self.match = 0
-        self.playhead = 0
-        self.setFixedHeight(12)
-        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
-
-    def set_clip(self, n_frames: int, window: tuple[int, int], match: int) -> None:
-        self.n_frames, self.window, self.match = max(1, int(n_frames)), tuple(window), int(match)
-        self.update()
-
-    def set_playhead(self, frame: int) -> None:
-        if frame != self.playhead:
-            self.playhead = int(frame)
-            self.update()
-
-    def paintEvent(self, event) -> None:
-        qp = QPainter(self)
-        w, h = self.width(), self.height()
-        x = lambda f: 2 + (w - 4) * f / max(self.n_frames - 1, 1)  # noqa: E731
-        qp.fillRect(QRectF(2, 3, w - 4, h - 6), QColor(200, 200, 195))
-        a, b = self.window
-        qp.fillRect(QRectF(x(a), 2, max(x(b) - x(a), 2), h - 4), QColor(120, 150, 215))
-        qp.setPen(QPen(QColor(240, 115, 0), 3))
-        qp.drawLine(int(x(self.match)), 0, int(x(self.match)), h)
-        qp.setPen(QPen(QColor(20, 20, 20), 1))
-        qp.drawLine(int(x(self.playhead)), 0, int(x(self.playhead)), h)
-        qp.end()
-
-
-class ResultTile(QFrame):
-    """One preview: the image, a caption (rank, score, source) and the clip timeline."""
-
-    def __init__(self, index: int, parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.index = index
-        self.image = SceneLabel(self)
-        self.image.setSizePolicy(QSizePolicy.Policy.Fixed, QSizePolicy.Policy.Fixed)
-        self.image.setFixedSize(*TILE_SIZE)
-        self.caption = QLabel(self)
-        self.caption.setWordWrap(False)
-        self.caption.setMaximumHeight(2 * self.caption.fontMetrics().height() + 4)
-        self.caption.setTextFormat(Qt.TextFormat.PlainText)
-        self.caption.setFixedWidth(TILE_SIZE[0])
-        self.timeline = ClipTimeline(self)
-        lay = QVBoxLayout(self)
-        lay.setContentsMargins(3, 3, 3, 3)
-        lay.setSpacing(2)
-        lay.addWidget(self.image)
-        lay.addWidget(self.timeline)
-        lay.addWidget(self.caption)
-        self.setFrameShape(QFrame.Shape.Box)
-        self.selected: bool | None = None
-        self.set_selected(False)
-
-    def set_selected(self, on: bool) -> None:
-        if on != self.selected:  # a style sheet costs ~0.5 ms to apply: only on a change
-            self.selected = bool(on)
-            self.setStyleSheet("ResultTile { border: 3px solid #f07300; }" if on
-                               else "ResultTile { border: 3px solid transparent; }")
-
-
-def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
-    """Where a result's view puts the scene's origin: on the floor (height ``floor``, metres)
-    under the pelvis of ``pose`` ``[18, 3]``; ``[3]`` metres (see the module docstring)."""
-    pel = np.asarray(pose, np.float64)[CANONICAL_INDEX["pelvis"]]
-    return np.array([pel[0], float(floor), pel[2]])
-
-
-class _Preview:
-    """Per-result playback state."""
-
-    def __init__(self, result: MatchResult, world: np.ndarray, window_s: float, floor: float | None = None) -> None:
-        self.result = result
-        self.world = world
-        self.lo, self.hi = result.window(window_s, window_s)
-        ref = world[result.frame]
-        self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(ref), 1.0, result.stature)
-        self.highlight = max(1, int(round(HIGHLIGHT_S * result.fps)))
-        self.frame = result.frame
-        self.floor = floor_height(world) if floor is None else float(floor)
-        self.origin = scene_origin(ref, self.floor)
-
-    def frame_at(self, t: float) -> int:
-        n = self.hi - self.lo + 1
-        # start at the matched frame so the first image shown is the match
-        k = int(t * self.result.fps) + (self.result.frame - self.lo)
-        return self.lo + k % n
 
 
 class ResultsPanel(QWidget):
@@ -202,7 +110,7 @@ class ResultsPanel(QWidget):
         self.n_previews = int(n_previews)
         rows = -(-self.n_previews // 4)
         self.scene = TileScene(rows, 4, TILE_SIZE, ghost=True)
-        self._previews: list[_Preview | None] = [None] * self.n_previews
+        self._previews: list[Preview | None] = [None] * self.n_previews
         self._t0 = time.monotonic()
         self._paused_t = 0.0
         self._dirty = True
@@ -290,6 +198,7 @@ class ResultsPanel(QWidget):
 
     def _on_results(self) -> None:
         results = self.model.results[: self.n_previews]
+        query = self.model.query  # the curves' joints (None: results without their query)
         for i in range(self.n_previews):
             r = results[i] if i < len(results) else None
             tile = self.tiles[i]
@@ -299,13 +208,20 @@ class ResultsPanel(QWidget):
                 self._show_in_scene(i, False)
                 continue
             world = self.library.clip_positions(r.clip_id)
-            p = _Preview(r, world, self.window_s, self._floor(r.clip_id, world))
+            p = Preview(r, world, self.window_s, self._floor(r.clip_id, world), query)
             self._previews[i] = p
             src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
-            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}\n{src}  frame {r.frame} ({r.time:.2f} s)")
+            poses = f"  {len(p.frames)} poses" if len(p.frames) > 1 else ""
+            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")
+            more = "".join(f"\npose {k + 1} at frame {f} ({f / r.fps:.2f} s)" for k, f in enumerate(p.frames)
+                           if len(p.frames) > 1)
+            curves = "".join(f"\n{t.role} curve of pose {t.pose + 1}: {t.joint}, frames {t.lo}..{t.hi - 1}"
+                             for t in p.tracks)
             tile.setToolTip(f"{r.source}\nframe {r.frame} of {r.n_frames} at {r.fps:g} fps, "
-                            f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}")
-            tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), r.frame)
+                            f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}"
+                            + more + curves)
+            tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), p.frames[0], p.frames[1:])
+            tile.image.set_tracks([])
             tile.setVisible(True)
             self._show_in_scene(i, True)
             self.scene.set_ghost(i, world[r.frame])
@@ -431,10 +347,12 @@ class ResultsPanel(QWidget):
             f = p.frame_at(t)
             p.frame = f
             pos = p.world[f]
-            near = abs(f - p.result.frame) <= p.highlight
-            self.scene.set_pose(i, pos, colour=MATCH_COLOUR if near else FIGURE_COLOUR, floor=p.floor)
+            self.scene.set_pose(i, pos, colour=MATCH_COLOUR if p.near_match(f) else FIGURE_COLOUR, floor=p.floor)
             self.scene.set_camera(i, p.camera, camera_target(pos, p.result.stature, p.floor))
             self.tiles[i].timeline.set_playhead(f)
+            if p.tracks:  # the camera follows the figure: the trajectories move on the image
+                ren = self.scene.renderer(i)
+                self.tiles[i].image.set_tracks(p.track_pixels(lambda pts, ren=ren: project_to_view(ren, pts)))
         t0 = time.perf_counter()
         img = self.scene.render()
         self.render_ms.append((time.perf_counter() - t0) * 1e3)
@@ -458,158 +376,4 @@ class ResultsPanel(QWidget):
 
     def close_scene(self) -> None:
         self.timer.stop()
-        self.scene.close()
-
-
-class PosePanel(QWidget):
-    """The selected result's matched pose, large, with the window to take around it.
-
-    A frame slider scrubs the clip (the figure is orange at the matched frame); the two
-    spin boxes set the seconds taken before and after the matched frame (default 1 s each).
-
-    Signals
-    -------
-    add_requested(object, int, int)
-        ``(MatchResult, from_frame, to_frame)``: the user asked to add this window.
-    """
-
-    add_requested = pyqtSignal(object, int, int)
-
-    def __init__(self, library, parent: QWidget | None = None, size: tuple[int, int] = (360, 360)) -> None:
-        super().__init__(parent)
-        self.library = library
-        self.result: MatchResult | None = None
-        self.world: np.ndarray | None = None
-        self.camera = ViewCamera()
-        self.floor = 0.0
-        self.scene = TileScene(1, 1, size)
-        self.scene.set_tile_visible(0, False)
-        self.view = SceneLabel(self)
-        self.view.setMinimumSize(200, 200)
-        self.view.orbit.connect(self._orbit)
-        self.view.zoom.connect(self._zoom)
-        self.view.resized.connect(self._resized)
-        self.title = QLabel("No result selected", self)
-        self.title.setWordWrap(True)
-        self.slider = QSlider(Qt.Orientation.Horizontal, self)
-        self.slider.setEnabled(False)
-        self.slider.valueChanged.connect(lambda _: self.render())
-        self.before = QDoubleSpinBox(self)
-        self.after = QDoubleSpinBox(self)
-        for sb in (self.before, self.after):
-            sb.setRange(0.0, 30.0)
-            sb.setSingleStep(0.25)
-            sb.setDecimals(2)
-            sb.setSuffix(" s")
-            sb.setValue(DEFAULT_WINDOW_S)
-            sb.valueChanged.connect(self._window_changed)
-        self.timeline = ClipTimeline(self)
-        self.add_button = QPushButton("Add to sequence", self)
-        self.add_button.setEnabled(False)
-        self.add_button.clicked.connect(self.request_add)
-        self.window_label = QLabel(self)
-        form = QFormLayout()
-        form.addRow("Frame", self.slider)
-        row = QHBoxLayout()
-        row.addWidget(QLabel("before"))
-        row.addWidget(self.before)
-        row.addWidget(QLabel("after"))
-        row.addWidget(self.after)
-        form.addRow("Window", row)
-        lay = QVBoxLayout(self)
-        lay.setContentsMargins(2, 2, 2, 2)
-        lay.addWidget(self.title)
-        lay.addWidget(self.view, 1)
-        lay.addWidget(self.timeline)
-        lay.addLayout(form)
-        lay.addWidget(self.window_label)
-        lay.addWidget(self.add_button)
-        self.last_image: np.ndarray | None = None
-
-    def set_library(self, library) -> None:
-        self.library = library
-        self.show_result(None)
-
-    def set_context(self, scene=None) -> None:
-        """Draw ``scene`` (:class:`~sketchanim.storage.scene.Scene`, None or empty: nothing)
-        around the figure, its origin on the floor under the matched pose (module docstring)."""
-        self.scene.set_context_scene(scene)
-        self.scene.set_tile_visible(0, self.result is not None)
-        if self.result is not None:
-            self.scene.place_context(0, scene_origin(self.world[self.result.frame], self.floor))
-        self.render()
-
-    def window(self) -> tuple[int, int]:
-        """Inclusive frames ``(from, to)`` of the window around the matched frame."""
-        if self.result is None:
-            return (0, 0)
-        return self.result.window(self.before.value(), self.after.value())
-
-    def show_result(self, result: MatchResult | None) -> None:
-        self.result = result
-        if result is None:
-            self.world = None
-            self.title.setText("No result selected")
-            self.slider.setEnabled(False)
-            self.add_button.setEnabled(False)
-            self.scene.set_tile_visible(0, False)
-            self.view.clear()
-            return
-        self.world = self.library.clip_positions(result.clip_id)
-        self.floor = floor_height(self.world)
-        self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(self.world[result.frame]),
-                                 1.0, result.stature)
-        self.title.setText(f"#{result.rank + 1}  score {result.score:.3f}\n{result.source}\n"
-                           f"frame {result.frame} ({result.time:.2f} s of {result.n_frames / result.fps:.1f} s,"
-                           f" {result.fps:g} fps)")
-        self.slider.blockSignals(True)
-        self.slider.setRange(0, result.n_frames - 1)
-        self.slider.setValue(result.frame)
-        self.slider.blockSignals(False)
-        self.slider.setEnabled(True)
-        self.add_button.setEnabled(True)
-        self.scene.set_tile_visible(0, True)
-        self.scene.place_context(0, scene_origin(self.world[result.frame], self.floor))
-        self._window_changed()
-
-    def _window_changed(self, *_) -> None:
-        if self.result is None:
-            return
-        lo, hi = self.window()
-        self.timeline.set_clip(self.result.n_frames, (lo, hi), self.result.frame)
-        self.window_label.setText(f"frames {lo}..{hi} ({(hi - lo + 1) / self.result.fps:.2f} s)")
-        self.render()
-
-    def _resized(self, w: int, h: int) -> None:
-        side = min(w, h, MAX_VIEW_PX)  # square: the figure is about as tall as wide
-        self.scene.resize_tiles(side, side)
-        self.render()
-
-    def _orbit(self, d_az: float, d_el: float) -> None:
-        self.camera = self.camera.orbited(d_az, d_el)
-        self.render()
-
-    def _zoom(self, factor: float) -> None:
-        self.camera = self.camera.zoomed(factor)
-        self.render()
-
-    def render(self) -> None:
-        if self.result is None or self.world is None:
-            return
-        f = int(self.slider.value())
-        pos = self.world[f]
-        self.scene.set_pose(0, pos, colour=MATCH_COLOUR if f == self.result.frame else FIGURE_COLOUR,
-                            floor=self.floor)
-        self.scene.set_camera(0, self.camera, camera_target(pos, self.result.stature, self.floor))
-        self.timeline.set_playhead(f)
-        img = self.scene.render()
-        self.last_image = img
-        self.view.set_image(img)
-
-    def request_add(self) -> None:
-        if self.result is not None:
-            lo, hi = self.window()
-            self.add_requested.emit(self.result, lo, hi)
-
-    def close_scene(self) -> None:
         self.scene.close()

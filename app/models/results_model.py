@@ -2,8 +2,13 @@
 
 The window asks for a new query after every finished stroke; queries run in a worker and can
 finish out of order, so each carries a *generation* number: :meth:`ResultsModel.next_generation`
-is taken when a query is started and :meth:`ResultsModel.set_results` drops an answer whose
-generation is older than the newest one shown (a stale result never replaces a newer one).
+is taken when a query is started and :meth:`ResultsModel.set_outcome` (or
+:meth:`ResultsModel.set_results`) drops an answer whose generation is older than the newest one
+shown (a stale result never replaces a newer one).
+
+The answer is kept as the engine gave it: :attr:`ResultsModel.outcome` is the
+``storage`` ``QueryOutcome`` (its ``results``, ``elapsed_ms`` and, when known, the ``query``
+it answered), so the tiles, the project and the report all read the one object.
 
 Events (psygnal)
 ----------------
@@ -33,6 +38,8 @@ class ResultsModel:
         self._selected = -1
         self.elapsed_ms: float | None = None
         self.message: str = ""
+        #: The ``QueryOutcome`` shown (None when the results came through :meth:`set_results`).
+        self.outcome = None
 
     @property
     def results(self) -> tuple[MatchResult, ...]:
@@ -56,14 +63,37 @@ class ResultsModel:
         self._generation += 1
         return self._generation
 
+    def set_outcome(self, generation: int, outcome, message: str = "") -> bool:
+        """Show a ``QueryOutcome`` of ``generation`` as it is (:attr:`outcome`; its ``results``
+        and ``elapsed_ms`` become :attr:`results` and :attr:`elapsed_ms`); returns False (and
+        changes nothing) when stale, as :meth:`set_results`."""
+        if not self._fresh(generation):
+            return False
+        self._show(generation, outcome.results, outcome.elapsed_ms, message, outcome)
+        return True
+
+    @property
+    def query(self):
+        """The ``SketchQuery`` the shown outcome answered (None when not known)."""
+        return getattr(self.outcome, "query", None)
+
     def set_results(self, generation: int, results, elapsed_ms: float | None = None, message: str = "") -> bool:
         """Show ``results`` of ``generation``; returns False (and changes nothing) when stale.
 
         An answer is stale when a newer generation's answer is already shown, or when a newer
-        query has been started since (its answer will replace this one anyway).
+        query has been started since (its answer will replace this one anyway). No outcome is
+        kept (:attr:`outcome` is None).
         """
-        if generation < self._generation or generation <= self._shown:
+        if not self._fresh(generation):
             return False
+        self._show(generation, results, elapsed_ms, message, None)
+        return True
+
+    def _fresh(self, generation: int) -> bool:
+        return not (generation < self._generation or generation <= self._shown)
+
+    def _show(self, generation: int, results, elapsed_ms, message: str, outcome) -> None:
+        self.outcome = outcome
         self._shown = generation
         self._results = tuple(results)
         self.elapsed_ms = elapsed_ms
@@ -71,11 +101,11 @@ class ResultsModel:
         self._selected = 0 if self._results else -1
         self.results_changed.emit()
         self.selection_changed.emit(self._selected)
-        return True
 
     def clear(self, message: str = "") -> None:
         """Drop the results (e.g. the sketch was cleared); pending answers become stale."""
         self._shown = self.next_generation()
+        self.outcome = None
         self._results = ()
         self.elapsed_ms = None
         self.message = message

@@ -1,5 +1,9 @@
 """The sketch document behind the canvas: strokes, redraw, curves, undo/redo (no Qt).
 
+The stroke type and roles are in :mod:`~sketchanim.app.models.sketch_stroke`, reading a
+document in :mod:`~sketchanim.app.models.sketch_document`, the pose reconstruction in
+:mod:`~sketchanim.app.models.sketch_pose`; their public names are importable from here too.
+
 The model owns everything the canvas shows and records; the widget only turns input events into
 calls on it and paints its state (napari style: models know nothing of Qt, widgets listen to
 psygnal events).
@@ -38,119 +42,37 @@ Events (psygnal)
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from psygnal import Signal
 
-from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, CANONICAL_PARENTS
+from sketchanim.app.models.sketch_document import SketchState as _State
+from sketchanim.app.models.sketch_document import as_points as _as_points
+from sketchanim.app.models.sketch_document import read_sketch_dict, state_from_dict
+from sketchanim.app.models.sketch_pose import bones_of, reconstruct_pose
+from sketchanim.app.models.sketch_stroke import (
+    ALL_ROLES,
+    BODY_ROLES,
+    CURVE_ROLES,
+    DEFAULT_CANVAS,
+    FORMAT,
+    JOINT_NAMES,
+    N_BODY,
+    SLOT_LABELS,
+    SketchModelError,
+    Stroke,
+)
+from sketchanim.core.skeleton import CANONICAL_INDEX
+from sketchanim.storage.sketchfile import atomic_write_text
 
-FORMAT = "sketchanim.sketch/1"
-BODY_ROLES: tuple[str, ...] = ("spine", "head", "arm", "arm", "leg", "leg")
-CURVE_ROLES: tuple[str, ...] = ("motion", "rotation")
-ALL_ROLES: frozenset[str] = frozenset(BODY_ROLES + CURVE_ROLES)
-N_BODY = len(BODY_ROLES)
-
-#: Human names of the six body slots, for prompts and legends (which arm/leg is the character's
-#: left is not known from a sketch, hence "first"/"second").
-SLOT_LABELS: tuple[str, ...] = ("spine", "head", "first arm", "second arm", "first leg", "second leg")
-
-#: Joints a curve may be attached to: the canonical joints (a reconstructed pose holds a subset).
-JOINT_NAMES: tuple[str, ...] = CANONICAL_NAMES
-
-DEFAULT_CANVAS = (1200, 900)
-
-
-class SketchModelError(ValueError):
-    """An action the sketch model cannot perform, or a malformed sketch document.
-
-    The message names the offending stroke (by index and role) or field.
-    """
-
-
-@dataclass(frozen=True, eq=False)
-class Stroke:
-    """One recorded stroke (immutable; its arrays are read-only).
-
-    Attributes
-    ----------
-    role : str
-        One of :data:`BODY_ROLES` or :data:`CURVE_ROLES`.
-    points : numpy.ndarray
-        ``[N, 4]`` float64 rows ``x, y, t, pressure`` (pixels, pixels, seconds, 0..1).
-    tilt : numpy.ndarray or None
-        ``[N, 2]`` float64 ``x_tilt, y_tilt`` in degrees, or ``None`` when not recorded.
-    joint : str or None
-        For curves only: the joint the user attached the curve to (an override); ``None`` means
-        "the joint nearest the centre of the curve's bounding box".
-    """
-
-    role: str
-    points: np.ndarray
-    tilt: np.ndarray | None = None
-    joint: str | None = None
-
-    def __post_init__(self) -> None:
-        pts = np.array(self.points, dtype=np.float64, copy=True)
-        if pts.ndim != 2 or pts.shape[1] != 4 or len(pts) == 0:
-            raise SketchModelError(
-                f"{self.role} stroke: points must be a non-empty [N, 4] array of x, y, t, pressure,"
-                f" got shape {pts.shape}"
-            )
-        if not np.isfinite(pts).all():
-            raise SketchModelError(f"{self.role} stroke: points hold NaN or infinite values")
-        pts.setflags(write=False)
-        object.__setattr__(self, "points", pts)
-        if self.tilt is not None:
-            tilt = np.array(self.tilt, dtype=np.float64, copy=True)
-            if tilt.shape != (len(pts), 2):
-                raise SketchModelError(
-                    f"{self.role} stroke: tilt must be [N, 2] with one row per point"
-                    f" ({len(pts)}), got shape {tilt.shape}"
-                )
-            tilt.setflags(write=False)
-            object.__setattr__(self, "tilt", tilt)
-        if self.role not in ALL_ROLES:
-            raise SketchModelError(f"unknown stroke role {self.role!r}")
-        if self.joint is not None and self.role not in CURVE_ROLES:
-            raise SketchModelError(f"{self.role} stroke: only motion/rotation curves have a joint")
-
-    @property
-    def xy(self) -> np.ndarray:
-        """``[N, 2]`` pixel positions."""
-        return self.points[:, :2]
-
-    @property
-    def bbox_centre(self) -> tuple[float, float]:
-        """Centre of the axis-aligned bounding box of the points, pixels."""
-        lo = self.xy.min(axis=0)
-        hi = self.xy.max(axis=0)
-        c = (lo + hi) / 2.0
-        return float(c[0]), float(c[1])
-
-    def with_joint(self, joint: str | None) -> Stroke:
-        return Stroke(self.role, self.points, self.tilt, joint)
-
-    def to_dict(self, joint: str | None = None) -> dict[str, Any]:
-        """The stroke as a ``sketchanim.sketch/1`` stroke object (``joint`` overrides own)."""
-        d: dict[str, Any] = {"role": self.role, "points": self.points.tolist()}
-        j = joint if joint is not None else self.joint
-        if j is not None:
-            d["joint"] = j
-        if self.tilt is not None:
-            d["tilt"] = self.tilt.tolist()
-        return d
-
-
-@dataclass(frozen=True)
-class _State:
-    """An immutable snapshot of the document, one undo-stack entry."""
-
-    body: tuple[Stroke | None, ...] = (None,) * N_BODY
-    curves: tuple[Stroke, ...] = ()
-    time: float | None = None
+__all__ = [
+    "ALL_ROLES", "BODY_ROLES", "CURVE_ROLES", "DEFAULT_CANVAS", "FORMAT", "JOINT_NAMES", "N_BODY",
+    "SLOT_LABELS", "SketchModel", "SketchModelError", "Stroke", "bones_of", "read_sketch_dict",
+    "reconstruct_pose", "state_from_dict",
+]
 
 
 @dataclass
@@ -161,62 +83,6 @@ class _Wet:
     rows: list[tuple[float, float, float, float]] = field(default_factory=list)
     tilt: list[tuple[float, float]] = field(default_factory=list)
     has_tilt: bool = False
-
-
-# -- reconstruction: the one place that talks to the core's sketch reconstruction ---------------
-
-
-def reconstruct_pose(strokes: Sequence[Mapping[str, Any]]) -> tuple[dict | None, str | None]:
-    """Reconstruct the 2D pose from ``sketchanim.sketch/1`` stroke dicts (body strokes only).
-
-    Returns ``(pose, error)``: ``pose`` maps canonical joint names to ``(x, y)`` pixels (the
-    joints the strokes define, partial while drawing) or is ``None``; ``error`` is the
-    reconstruction's ``SketchError`` message (it names the stroke) when it refused the strokes.
-    This is the one place that calls ``sketchanim.core.sketch.reconstruct``.
-    """
-    return _reconstruct_with_core(strokes)
-
-
-def _reconstruct_with_core(strokes):
-    try:
-        from sketchanim.core.sketch import SketchError, reconstruct
-    except ModuleNotFoundError as exc:  # a checkout without the reconstruction: ink only
-        if exc.name != "sketchanim.core.sketch":
-            raise
-        return None, None
-
-    strokes = list(strokes)
-    first_error = None
-    while any(s.get("role") == "spine" for s in strokes):
-        try:
-            result = reconstruct(strokes, allow_partial=True)
-        except SketchError as exc:
-            first_error = first_error or str(exc)
-            if exc.index is None or not 0 <= exc.index < len(strokes) or exc.role == "spine":
-                return None, first_error
-            # show what the other strokes give while the faulty one waits to be redrawn
-            strokes = strokes[: exc.index] + strokes[exc.index + 1:]
-            continue
-        return (result.joints or None), first_error
-    return None, first_error  # no spine yet: nothing to reconstruct from, not an error
-
-
-def bones_of(pose: Mapping[str, Sequence[float]]) -> list[tuple[str, str]]:
-    """Bones ``(parent, child)`` to draw for a (partial) pose.
-
-    Each present joint is joined to its nearest present ancestor in the canonical hierarchy,
-    so a pose without spine_lower/spine_upper still draws pelvis-collar.
-    """
-    bones = []
-    for name in pose:
-        if name not in CANONICAL_INDEX:
-            continue
-        p = int(CANONICAL_PARENTS[CANONICAL_INDEX[name]])
-        while p >= 0 and CANONICAL_NAMES[p] not in pose:
-            p = int(CANONICAL_PARENTS[p])
-        if p >= 0:
-            bones.append((CANONICAL_NAMES[p], name))
-    return bones
 
 
 # -- the model ------------------------------------------------------------------------------------
@@ -232,7 +98,8 @@ class SketchModel:
     tap_tolerance : float
         A stroke whose bounding-box diagonal is at most this many pixels is a *tap*, not ink.
     pick_radius : float
-        A tap within this many pixels of a joint attaches the current curve to that joint.
+        A tap within this many pixels of a joint attaches the selected (else the last) curve to
+        that joint; one within this many pixels of a curve's ink selects that curve.
     """
 
     changed = Signal()
@@ -346,6 +213,8 @@ class SketchModel:
         """What the user is asked to do next, e.g. ``"Draw the spine"``."""
         slot = self.next_slot
         if slot is None:
+            if self._state.curves:
+                return "Tap a joint to re-attach the last curve; M / R curve, 1-6 redraw"
             return "Figure complete: M motion curve, R rotation curve, 1-6 redraw a stroke"
         if self._selected is not None:
             if slot < N_BODY:
@@ -466,7 +335,8 @@ class SketchModel:
         """Finish the stroke being drawn (optionally with a last point) and apply it.
 
         Returns what happened: ``"stroke"`` (added or replaced a stroke), ``"joint"`` (a tap
-        attached a curve to a joint), ``"ignored"`` (a tap that hit nothing, or nothing to draw)
+        attached a curve to a joint), ``"curve"`` (a tap on a curve's ink selected it),
+        ``"ignored"`` (a tap that hit nothing, or nothing to draw)
         or ``None`` when no stroke was in progress.
         """
         wet = self._wet
@@ -483,7 +353,7 @@ class SketchModel:
         ext = pts[:, :2].max(axis=0) - pts[:, :2].min(axis=0)
         self.ink_changed.emit()
         if float(np.hypot(*ext)) <= self.tap_tolerance:
-            return "joint" if self._tap(float(pts[0, 0]), float(pts[0, 1])) else "ignored"
+            return self._tap(float(pts[0, 0]), float(pts[0, 1])) or "ignored"
         if self.next_slot is None:
             return "ignored"
         self.add_stroke(pts, tilt_arr)
@@ -501,17 +371,39 @@ class SketchModel:
         else:
             wet.tilt.append((0.0, 0.0))
 
-    def _tap(self, x: float, y: float) -> bool:
-        """A tap attaches the selected (else the last) curve to the joint under it."""
+    def _tap(self, x: float, y: float) -> str | None:
+        """A tap on a curve's ink selects that curve; a tap on a joint attaches the selected
+        curve (else the last one drawn) to that joint (undoable) and clears the selection.
+
+        Returns ``"curve"``, ``"joint"`` or ``None`` (nothing hit, no curve, or a body slot is
+        selected for redraw: the tap is then not meant for a curve). The nearer of the two hits
+        wins, so a curve drawn close around its joint can still be re-attached.
+        """
         curves = self._state.curves
-        if not curves or (self._curve_mode is None and (self._selected or 0) < N_BODY):
-            return False
+        if not curves or (self._selected is not None and self._selected < N_BODY):
+            return None
         joint = self.nearest_joint(x, y, self.pick_radius)
+        d_joint = np.inf if joint is None else float(np.hypot(*np.subtract(self._pose[joint], (x, y))))
+        curve, d_curve = self.nearest_curve(x, y)
+        if curve is not None and d_curve < d_joint:
+            self.select_stroke(None if self._selected == N_BODY + curve else N_BODY + curve)
+            return "curve"
         if joint is None:
-            return False
+            return None
         target = self._selected - N_BODY if (self._selected or 0) >= N_BODY else len(curves) - 1
         self.set_curve_joint(target, joint)
-        return True
+        self.select_stroke(None)  # the curve was selected to be attached, not to be redrawn
+        return "joint"
+
+    def nearest_curve(self, x: float, y: float) -> tuple[int | None, float]:
+        """``(curve index, distance in pixels)`` of the curve whose ink passes nearest ``(x, y)``
+        within :attr:`pick_radius`; ``(None, inf)`` when none does."""
+        best, best_d = None, np.inf
+        for k, c in enumerate(self._state.curves):
+            d = float(np.hypot(c.xy[:, 0] - x, c.xy[:, 1] - y).min())
+            if d <= self.pick_radius and d < best_d:
+                best, best_d = k, d
+        return best, best_d
 
     # -- document actions (undoable) --------------------------------------------------------------
 
@@ -641,8 +533,6 @@ class SketchModel:
 
     def save(self, path) -> None:
         """Write the document to a ``sketchanim.sketch/1`` JSON file, atomically (tilt kept)."""
-        from sketchanim.storage.sketchfile import atomic_write_text
-
         atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
 
     def load(self, path, index: int = 0) -> None:
@@ -694,79 +584,3 @@ class SketchModel:
         self._pose, self._pose_error = pose, err
         if emit and pose != old:
             self.pose_changed.emit(self.pose)
-
-
-def read_sketch_dict(path, index: int = 0) -> dict[str, Any]:
-    """The raw ``index``-th ``sketchanim.sketch/1`` dict of a file, validated by the storage layer.
-
-    The raw dict (not the storage's ``Sketch``) is returned so that extra per-stroke fields
-    such as ``tilt`` survive.
-    """
-    from sketchanim.storage.sketchfile import SketchFileError, load_sketches
-
-    sketches = load_sketches(path)  # validates the whole file, errors name file/document/stroke
-    if not 0 <= index < len(sketches):
-        raise SketchFileError(f"{path}: holds {len(sketches)} sketches, no document {index}")
-    with open(path, encoding="utf-8") as fh:
-        data = json.load(fh)
-    return data[index] if isinstance(data, list) else data
-
-
-def _as_points(points) -> np.ndarray:
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim == 2 and pts.shape[1] == 2:
-        pts = np.column_stack([pts, np.zeros(len(pts)), np.ones(len(pts))])
-    return pts
-
-
-def state_from_dict(doc: Mapping[str, Any]) -> tuple[_State, tuple[int, int]]:
-    """Validate a ``sketchanim.sketch/1`` dict; returns the model state and canvas size."""
-    if not isinstance(doc, Mapping):
-        raise SketchModelError(f"a sketch document must be a JSON object, got {type(doc).__name__}")
-    if doc.get("format") != FORMAT:
-        raise SketchModelError(f"not a {FORMAT} document (format = {doc.get('format')!r})")
-    canvas = doc.get("canvas", DEFAULT_CANVAS)
-    try:
-        cw, ch = (int(canvas[0]), int(canvas[1]))
-    except (TypeError, ValueError, IndexError):
-        raise SketchModelError(f"canvas must be [width, height], got {canvas!r}") from None
-    raw = doc.get("strokes", [])
-    if not isinstance(raw, list):
-        raise SketchModelError("strokes must be a list")
-    body: list[Stroke | None] = [None] * N_BODY
-    curves: list[Stroke] = []
-    for i, s in enumerate(raw):
-        if not isinstance(s, Mapping):
-            raise SketchModelError(f"stroke {i}: must be an object")
-        role = s.get("role")
-        where = f"stroke {i} ({role})"
-        if role not in ALL_ROLES:
-            raise SketchModelError(f"stroke {i}: unknown role {role!r}")
-        try:
-            pts = np.asarray(s.get("points", []), dtype=np.float64)
-        except (TypeError, ValueError):
-            raise SketchModelError(f"{where}: points must be numbers [x, y, t, pressure]") from None
-        if pts.ndim != 2 or pts.shape[1] not in (2, 3, 4) or len(pts) == 0:
-            raise SketchModelError(f"{where}: points must be a non-empty list of [x, y, t, pressure]")
-        if pts.shape[1] == 2:
-            pts = np.column_stack([pts, np.zeros(len(pts))])
-        if pts.shape[1] == 3:
-            pts = np.column_stack([pts, np.ones(len(pts))])
-        joint = s.get("joint")
-        if joint is not None and joint not in CANONICAL_INDEX:
-            raise SketchModelError(f"{where}: unknown joint {joint!r}")
-        try:
-            stroke = Stroke(role, pts, s.get("tilt"), joint if role in CURVE_ROLES else None)
-        except SketchModelError as exc:
-            raise SketchModelError(f"stroke {i}: {exc}") from None
-        if role in CURVE_ROLES:
-            curves.append(stroke)
-            continue
-        free = [k for k, r in enumerate(BODY_ROLES) if r == role and body[k] is None]
-        if not free:
-            raise SketchModelError(f"{where}: more {role} strokes than a figure has")
-        if any(body[k] is not None for k in range(free[0] + 1, N_BODY)):
-            raise SketchModelError(f"{where}: body strokes must come in the order {', '.join(BODY_ROLES)}")
-        body[free[0]] = stroke
-    t = doc.get("time")
-    return _State(tuple(body), tuple(curves), None if t is None else float(t)), (cw, ch)

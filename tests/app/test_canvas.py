@@ -329,3 +329,92 @@ def test_eraser_end_draws_nothing(canvas, qtbot):
                              QInputDevice.Capability.Position | QInputDevice.Capability.Pressure, 1, 3)
     tablet_stroke(canvas, eraser, densify(FIGURE[0]))
     assert canvas.model.is_empty() and not canvas.model.drawing
+
+
+def tap(canvas, dev, xy):
+    tablet(canvas, QEvent.Type.TabletPress, dev, xy, 0.5)
+    tablet(canvas, QEvent.Type.TabletRelease, dev, xy, 0.0)
+
+
+def ring_pixels(img, centre, radius, colour, tol=60):
+    """How many of 24 points on a circle around ``centre`` are near ``colour``."""
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    hits = 0
+    for x, y in zip(centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a)):
+        patch = img[int(round(y)) - 1:int(round(y)) + 2, int(round(x)) - 1:int(round(x)) + 2].reshape(-1, 3)
+        hits += any(close(px, colour, tol) for px in patch)
+    return hits
+
+
+def test_tapping_a_joint_reattaches_the_last_or_tapped_curve_undoably(canvas, stylus, qtbot, screenshots):
+    from sketchanim.app.canvas import CURVE_COLOURS, JOINT_RADIUS
+
+    m = canvas.model
+    for poly in FIGURE:
+        tablet_stroke(canvas, stylus, densify(poly))
+    qtbot.keyClick(canvas, Qt.Key.Key_M)
+    tablet_stroke(canvas, stylus, densify([(640, 160), (690, 170), (700, 215), (680, 250)]))  # by l_hand
+    qtbot.keyClick(canvas, Qt.Key.Key_R)
+    tablet_stroke(canvas, stylus, densify([(520, 370), (560, 395), (600, 370)]))  # a rotation by the pelvis
+    qtbot.keyClick(canvas, Qt.Key.Key_R)  # curve mode off: taps still reach the curves
+    assert m.curve_mode is None and [m.curve_joint(k) for k in (0, 1)] == ["l_hand", "pelvis"]
+    outcomes = []
+    canvas.stroke_finished.connect(outcomes.append)
+    # a tap on the right knee: the last drawn curve (the rotation) moves there
+    kx, ky = m.pose["r_knee"]
+    tap(canvas, stylus, (kx + 2, ky + 1))
+    assert outcomes == ["joint"] and [c.joint for c in m.curves] == [None, "r_knee"]
+    img = image_of(canvas)
+    assert ring_pixels(img, (kx, ky), JOINT_RADIUS + 4, CURVE_COLOURS["rotation"]) >= 12
+    qtbot.keyClick(canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)  # undo re-attaches it back
+    assert m.curves[1].joint is None and m.curve_joint(1) == "pelvis"
+    # a tap on the motion curve's ink selects it; then a tap on the head attaches it there
+    tap(canvas, stylus, (690, 171))
+    assert outcomes[-1] == "curve" and m.selected == N_BODY_INDEX
+    hx, hy = m.pose["head"]
+    tap(canvas, stylus, (hx, hy))
+    assert outcomes[-1] == "joint" and [c.joint for c in m.curves] == ["head", None] and m.selected is None
+    assert m.to_dict()["strokes"][6]["joint"] == "head" and "joint" not in m.to_dict()["strokes"][7]
+    img = image_of(canvas)
+    assert ring_pixels(img, (hx, hy), JOINT_RADIUS + 4, CURVE_COLOURS["motion"]) >= 12
+    assert ring_pixels(img, m.pose["l_hand"], JOINT_RADIUS + 4, CURVE_COLOURS["motion"]) <= 3  # no ring left there
+    assert canvas.grab().save(str(screenshots / "canvas_curve_reattached.png"))
+    # a tap in empty paper does nothing
+    tap(canvas, stylus, (150, 650))
+    assert outcomes[-1] == "ignored" and [c.joint for c in m.curves] == ["head", None]
+
+
+N_BODY_INDEX = 6  # stroke index of the first curve
+
+
+def test_underlay_shows_the_earlier_page_faintly(canvas, stylus, qtbot, screenshots):
+    from sketchanim.app.canvas import UNDERLAY_COLOUR
+
+    first = canvas.model
+    for poly in FIGURE:
+        tablet_stroke(canvas, stylus, densify(poly))
+    second = SketchModel(first.canvas_size)
+    canvas.set_model(second)
+    canvas.set_underlay(first)
+    assert canvas.underlay() is first
+    # the second pose: spine shifted left, drawn over the faint first one
+    tablet_stroke(canvas, stylus, densify([(420, 230), (420, 300), (420, 380)]))
+    img = image_of(canvas)
+    assert canvas.grab().save(str(screenshots / "canvas_underlay.png"))
+    x, y = 500, 515  # the first page's second leg: light grey, not its teal
+    patch = img[y - 4:y + 5, x - 6:x + 7].reshape(-1, 3)
+    assert any(close(px, UNDERLAY_COLOUR, 25) for px in patch)
+    assert not any(close(px, SLOT_COLOURS[5], 60) for px in patch)
+    own = img[296:305, 414:427].reshape(-1, 3)
+    assert any(close(px, SLOT_COLOURS[0], 40) for px in own)  # the page's own ink in its colour
+    assert not any(close(px, JOINT_COLOUR, 60) for px in img[140:560, 460:660].reshape(-1, 3)[::7])
+    # undo on the earlier page repaints the underlay; None removes it
+    first.undo()
+    qtbot.wait(1)
+    assert not any(close(px, UNDERLAY_COLOUR, 25) for px in image_of(canvas)[y - 4:y + 5, x - 6:x + 7].reshape(-1, 3))
+    first.redo()
+    canvas.set_underlay(None)
+    patch = image_of(canvas)[y - 4:y + 5, x - 6:x + 7].reshape(-1, 3)
+    assert all(close(px, QColor(255, 255, 255), 5) for px in patch)
+    # the earlier page no longer repaints this canvas
+    assert canvas.underlay() is None

@@ -222,12 +222,28 @@ def test_curve_joint_nearest_bbox_centre_and_tap_override(fake_pose):
         m.set_curve_mode("spin")
 
 
-def test_taps_without_curve_mode_are_ignored(fake_pose):
+def test_taps_reattach_the_last_curve_after_curve_mode_is_off(fake_pose):
     m = full_model()
     m.set_curve_mode("motion")
-    m.add_stroke(line(250, 280, 320, 330))
+    m.add_stroke(line(250, 280, 320, 330))  # around r_hand (280, 300)
+    m.add_stroke(line(500, 280, 540, 320))  # around l_hand (520, 300)
     m.set_curve_mode(None)
-    assert draw(m, [[400, 140, 0, 1]]) == "ignored" and m.curves[0].joint is None
+    assert m.prompt.startswith("Tap a joint to re-attach the last curve")
+    assert draw(m, [[400, 140, 0, 1]]) == "joint"  # the head
+    assert [c.joint for c in m.curves] == [None, "head"] and m.curve_joint(1) == "head"
+    assert m.undo() and m.curve_joint(1) == "l_hand" and m.curves[1].joint is None
+    assert m.redo() and m.curves[1].joint == "head"
+    # a tap on the first curve's ink selects it; the next joint tap attaches that one
+    assert draw(m, [[285, 305, 0, 1]]) == "curve" and m.selected == 6
+    assert draw(m, [[400, 200, 0, 1]]) == "joint"  # the collar
+    assert [c.joint for c in m.curves] == ["collar", "head"] and m.selected is None
+    # a tap far from every joint and curve changes nothing; nor does one while a body slot is
+    # selected for redraw (that tap is not meant for a curve)
+    n_undo = len(m._undo)
+    assert draw(m, [[20, 580, 0, 1]]) == "ignored"
+    m.select_stroke(2)
+    assert draw(m, [[400, 140, 0, 1]]) == "ignored"
+    assert [c.joint for c in m.curves] == ["collar", "head"] and len(m._undo) == n_undo
 
 
 def test_signals_changed_and_pose_changed(fake_pose):
