@@ -61,8 +61,9 @@ hiddenimports += [
 # would place its files relative to that folder instead of under sketchanim/assets/.
 datas = [(str(p), "sketchanim/assets/starter") for p in sorted((ROOT / "assets" / "starter").glob("*.json"))]
 datas += [(str(ROOT / "assets" / name), "sketchanim/assets") for name in ("icon.png", "icon.ico")]
-# The forensic report's HTML template (storage/report_html.py reads it beside the module).
-datas += [(str(p), "sketchanim/storage/templates") for p in sorted((ROOT / "storage" / "templates").glob("*.j2"))]
+# The forensic report's HTML template (sketchanim/report/html.py reads it beside the module).
+datas += [(str(p), "sketchanim/report/templates")
+          for p in sorted((ROOT / "sketchanim" / "report" / "templates").glob("*.j2"))]
 # The distribution's metadata: sketchanim.__version__ reads it.
 datas += copy_metadata("sketchanim")
 

@@ -179,3 +179,42 @@ def refine_reference(err_fn, n: int, steps=REFINE_STEPS, az0=None, el0=None, vie
             el = np.where(better, cel, el)
             aux = np.where(better, x, aux)
     return err, az, el, aux
+
+
+# ----------------------------------------------------------------------------- world cameras
+#
+# One convention for every camera placed in the world (the report's render camera, the window's
+# 3D views, a chosen result's view kept in a project): a body-frame view (azimuth, elevation as
+# above) turned by the heading ``yaw`` of the body frame about +Y. In the world the camera then
+# has azimuth ``az + yaw`` about +Y measured from +Z.
+
+
+def world_azimuth_deg(azimuth_deg: float, yaw_deg: float) -> float:
+    """World azimuth (degrees in [-180, 180), about +Y from +Z) of a body-frame view.
+
+    Parameters
+    ----------
+    azimuth_deg : float
+        Azimuth in the body frame of a pose (0: the character's front), degrees.
+    yaw_deg : float
+        Heading of that body frame about +Y in the world, degrees.
+    """
+    return (float(azimuth_deg) + float(yaw_deg) + 180.0) % 360.0 - 180.0
+
+
+def world_view(azimuth_deg: float, elevation_deg: float, yaw_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """World unit vectors ``(direction to the camera, view up)`` of a camera, each ``[3]``.
+
+    ``direction = R_y(yaw) (sin az cos el, sin el, cos az cos el)`` and
+    ``up = R_y(yaw) (-sin az sin el, cos el, -cos az sin el)`` (:func:`camera_axes`' ``view``
+    and ``up``); with ``yaw_deg`` 0 the angles are world angles (azimuth about +Y from +Z).
+
+    Parameters
+    ----------
+    azimuth_deg, elevation_deg : float
+        The view, degrees (body frame when ``yaw_deg`` is the body's heading).
+    yaw_deg : float
+        Heading of the body frame about +Y, degrees.
+    """
+    _, up, view = camera_axes(np.radians(world_azimuth_deg(azimuth_deg, yaw_deg)), np.radians(float(elevation_deg)))
+    return view, up

@@ -1,6 +1,6 @@
 """``sketchanim report (PROJECT.sketchanim | SEQUENCE.json) [--db DB] --out FILE.html|FILE.json|FILE.pdf [--log]``.
 
-The forensic report of a composition (:mod:`sketchanim.storage.report`): first the verification
+The forensic report of a composition (:mod:`sketchanim.report`): first the verification
 ``sketchanim verify`` runs (:func:`sketchanim.storage.verify.verify_input`: sources re-hashed,
 stored motion, audit log, database), its failures in a banner at the top; then every frame
 traced to its source file (sha256), take and frame, or to the inputs and weights it was
@@ -26,6 +26,10 @@ import hashlib
 import sys
 from pathlib import Path
 
+from sketchanim.cli import UserError
+from sketchanim.report import ReportError, build_report, find_browser, write_report
+from sketchanim.storage.audit import AuditError, AuditLog
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="PROJECT.sketchanim|SEQUENCE.json", help="a project file or a sketchanim.sequence/1 file")
@@ -44,16 +48,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
-    from sketchanim.storage.report import ReportError, build_report, write_report
-
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix not in (".html", ".htm", ".json", ".pdf"):
         raise UserError(f"{out}: unknown report format {suffix or '(no suffix)'} (use .html, .json or .pdf)")
     if (args.pdf or suffix == ".pdf"):
-        from sketchanim.storage.report import find_browser
-
         if find_browser() is None:
             raise UserError(f"{out}: no headless browser found to print a PDF (install Chromium, e.g. "
                             "'apt-get install chromium', or set SKETCHANIM_BROWSER); write --out FILE.html instead")
@@ -95,8 +94,6 @@ def _log_report(doc: dict, written: Path) -> None:
         print(f"sketchanim report: warning: --log: the audit log {au['path']} is {au.get('status')}, not verified; "
               "nothing appended", file=sys.stderr)
         return
-    from sketchanim.storage.audit import AuditError, AuditLog
-
     try:
         log = AuditLog.open(au["path"], create=False, anchor=au.get("anchor"))
         log.append("report", {"out": str(Path(written).resolve()),

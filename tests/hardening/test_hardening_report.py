@@ -19,10 +19,10 @@ import pytest
 
 import _forensic as F
 from sketchanim.cli import main
-from sketchanim.storage.report import build_report, find_browser, html_to_pdf, html_to_png, render_html, write_report
+from sketchanim.report import build_report, find_browser, html_to_pdf, html_to_png, render_html, write_report
 
 
-TEMPLATE = Path(__file__).resolve().parents[2] / "storage" / "templates" / "report.html.j2"
+TEMPLATE = Path(__file__).resolve().parents[2] / "sketchanim" / "report" / "templates" / "report.html.j2"
 
 # What an attacker writes into the project: a script that would rewrite the page to say it
 # verified (the string is built at run time, so the escaped payload itself never reads so), an
@@ -83,7 +83,7 @@ def hostile(mocap, tmp_path_factory):
 def test_the_template_has_no_script_and_no_safe_filter():
     text = TEMPLATE.read_text(encoding="utf-8")
     assert "<script" not in text.lower() and "|safe" not in text.replace(" ", "") and "autoescape false" not in text
-    from sketchanim.storage.report_html import CONTENT_SECURITY_POLICY
+    from sketchanim.report.html import CONTENT_SECURITY_POLICY
 
     assert CONTENT_SECURITY_POLICY.startswith("default-src 'none'; img-src data:; style-src 'sha256-")
     assert "script-src" not in CONTENT_SECURITY_POLICY and "unsafe" not in CONTENT_SECURITY_POLICY
@@ -123,7 +123,7 @@ def test_each_field_with_each_payload_renders_inert(hostile, payload):
     the verification gives."""
     import copy
 
-    from sketchanim.storage.report import Report
+    from sketchanim.report import Report
 
     proj, db, rep = hostile
     d = copy.deepcopy(rep.document)

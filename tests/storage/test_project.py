@@ -507,7 +507,7 @@ def test_block_info_is_written_beside_the_fields_as_storage_sequence_does(tmp_pa
     with Database.open(small_db, create=False) as db:
         clip = db.clips()[0]
     a2 = type(a)(0, 20, 0.0, clip.fps, clip_id=clip.id, source=clip.source, n_source_frames=clip.n_frames,
-                 info={"match_frame": 7, "query": {"sketches": [0]}})
+                 info={"match_frame": 7, "chosen_by": {"sketches": [0]}})
     proj = Project().with_timeline(Timeline((a2,)))
     with Database.open(small_db, create=False) as db:
         via_db = timeline_from_document(proj.sequence(), db)
@@ -519,4 +519,4 @@ def test_block_info_is_written_beside_the_fields_as_storage_sequence_does(tmp_pa
     # storage.sequence takes n_source_frames from the database and (as of writing) also keeps the
     # project's copy as an info entry; every other info entry comes through unchanged.
     info = {k: v for k, v in theirs.info.items() if k != "n_source_frames"}
-    assert info == dict(mine.info) == {"match_frame": 7, "query": {"sketches": [0]}}
+    assert info == dict(mine.info) == {"match_frame": 7, "chosen_by": {"sketches": [0]}}

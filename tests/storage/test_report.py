@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import _forensic as F
-from sketchanim.storage.report import (build_report, collapse_ranges, find_browser, html_to_png, render_html,
-                                       write_report)
+from sketchanim.report import build_report, collapse_ranges, find_browser, html_to_png, render_html, write_report
 
 FPS = 120.0
 
@@ -272,7 +271,7 @@ def _placed_project(lib, folder, placements, *, timeline=None):
 
 def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path, screenshots):
     from sketchanim.cli import main
-    from sketchanim.storage.report import _render_overview
+    from sketchanim.report.render import render_overview as _render_overview
     from sketchanim.storage.scene import Placement
 
     db, _ = lib

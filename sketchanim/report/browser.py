@@ -29,7 +29,9 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from .atomic import fsync_dir, target_mode
+from sketchanim.storage.atomic import fsync_dir, target_mode
+
+from .errors import NoBrowserError, ReportError
 
 __all__ = ["BROWSER_FLAGS", "PROFILE_PREFERENCES", "find_browser", "html_to_pdf", "html_to_png", "ReportError", "NoBrowserError"]
 
@@ -39,14 +41,6 @@ BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollba
 PROFILE_PREFERENCES = '{"profile": {"default_content_setting_values": {"javascript": 2}}}'
 
 _SIGNATURES = {"PDF": b"%PDF", "screenshot": b"\x89PNG\r\n\x1a\n"}
-
-
-class ReportError(ValueError):
-    """A report that cannot be made (bad input, unknown output format); names the file."""
-
-
-class NoBrowserError(ReportError):
-    """No headless browser to print a PDF with."""
 
 
 def find_browser() -> str | None:

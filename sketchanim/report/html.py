@@ -26,6 +26,8 @@ from typing import Mapping
 import jinja2
 import markupsafe
 
+from .render import DEFAULT_CAMERA
+
 __all__ = ["render_html", "CONTENT_SECURITY_POLICY", "CSS"]
 
 CSS = """
@@ -44,6 +46,8 @@ th{background:#eee}code,.mono{font-family:DejaVu Sans Mono,monospace;font-size:1
 .frames{display:flex;flex-wrap:wrap;gap:8px}.frames figure{margin:0}.frames figcaption{font-size:11px}
 .sketch{border:1px solid #ccc;background:#fff}
 pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;font-size:12px}
+.thumbs{display:flex;flex-wrap:wrap;gap:4px}.thumbs figure{margin:0}.thumbs figcaption{font-size:10px}
+.chosen{background:#e3f2fd;font-weight:bold}h3{font-size:14px;margin:14px 0 2px 0}
 """
 _STROKE_COLOURS = {"spine": "#333", "head": "#333", "arm": "#1565c0", "leg": "#2e7d32", "motion": "#e65100",
                    "rotation": "#6a1b9a"}
@@ -104,15 +108,17 @@ def _number(v) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _sketch(sketch: Mapping, width: int = 160) -> dict:
-    """A sketch as numbers for the template's SVG: ``width``, ``height``, ``cw``, ``ch`` and per
-    stroke a colour (by role, from a fixed table) and its points formatted here from floats."""
+def _sketch(sketch: Mapping, width: int = 160, *, fit: bool = False) -> dict:
+    """A sketch as numbers for the template's SVG: ``width``, ``height``, ``view`` (the viewBox:
+    the whole canvas, or with ``fit`` the strokes' bounds and a margin), ``stroke`` (line width
+    in canvas units) and per stroke a colour (by role, from a fixed table) and its points,
+    formatted here from floats."""
     canvas = sketch.get("canvas") if isinstance(sketch.get("canvas"), (list, tuple)) else None
     cw = _number(canvas[0]) if canvas and len(canvas) >= 2 else None
     ch = _number(canvas[1]) if canvas and len(canvas) >= 2 else None
     cw = cw if cw and cw > 0 else 1200.0
     ch = ch if ch and ch > 0 else 900.0
-    strokes = []
+    strokes, xs, ys = [], [], []
     for s in sketch.get("strokes") or []:
         if not isinstance(s, Mapping):
             continue
@@ -122,10 +128,39 @@ def _sketch(sketch: Mapping, width: int = 160) -> dict:
                 x, y = _number(p[0]), _number(p[1])
                 if x is not None and y is not None:
                     pts.append(f"{x:.1f},{y:.1f}")
+                    xs.append(x)
+                    ys.append(y)
         role = s.get("role")
         colour = _STROKE_COLOURS.get(role, "#000") if isinstance(role, str) else "#000"
         strokes.append({"colour": colour, "points": " ".join(pts)})
-    return {"width": int(width), "height": int(width * ch / cw), "cw": f"{cw:g}", "ch": f"{ch:g}", "strokes": strokes}
+    x0, y0, vw, vh = 0.0, 0.0, cw, ch
+    if fit and xs:
+        span = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+        margin = 0.08 * span
+        x0, y0 = min(xs) - margin, min(ys) - margin
+        vw, vh = max(xs) - min(xs) + 2 * margin, max(ys) - min(ys) + 2 * margin
+    # A fitted thumbnail is a square (the view centred in it: SVG's default aspect handling);
+    # otherwise the height follows the view's aspect, within 1/4 and 4 times the width.
+    height = int(width) if fit else int(min(max(width * vh / vw, width / 4), width * 4))
+    return {"width": int(width), "height": height, "cw": f"{cw:g}", "ch": f"{ch:g}",
+            "view": f"{x0:.1f} {y0:.1f} {vw:.1f} {vh:.1f}", "stroke": f"{max(vw, vh) / 90 if fit else 6:.1f}",
+            "strokes": strokes}
+
+
+def _block_thumbs(d: dict, sketches) -> dict:
+    """``{block index: [thumbnail, ...]}``: the sketches of the query each linked block was
+    found by (:func:`_sketch` at thumbnail size, each with its index ``n``)."""
+    out = {}
+    for b in d.get("blocks") or []:
+        fb = b.get("found_by")
+        if not isinstance(fb, Mapping) or "problem" in fb:
+            continue
+        thumbs = []
+        for i in fb.get("sketches") or []:
+            if isinstance(i, int) and 0 <= i < len(sketches) and isinstance(sketches[i], Mapping):
+                thumbs.append({**_sketch(sketches[i], 120, fit=True), "n": i})
+        out[b["index"]] = thumbs
+    return out
 
 
 def _inputs_text(inputs) -> str:
@@ -161,7 +196,7 @@ def _signers(audit: Mapping) -> str:
 
 
 def render_html(report, *, expand: bool = False) -> str:
-    """One self-contained HTML page of ``report`` (a :class:`sketchanim.storage.report.Report`):
+    """One self-contained HTML page of ``report`` (a :class:`sketchanim.report.Report`):
     the verification banner first, then the report's sections; images as data URIs.
 
     ``expand`` opens the collapsible sections (the full per-frame table, the audit entries):
@@ -181,9 +216,10 @@ def render_html(report, *, expand: bool = False) -> str:
     ctx = {
         "d": d, "composed": composed, "expand": bool(expand), "css": _CSS_TEXT, "csp": CONTENT_SECURITY_POLICY,
         "name": Path(d["input"]["path"]).name, "images": images, "keyframes": keyframes,
-        "camera": settings.get("camera") or {"azimuth_deg": 35.0, "elevation_deg": 12.0, "distance_m": 5.0},
+        "camera": settings.get("camera") or DEFAULT_CAMERA,
         "settings_json": _json({k: v for k, v in settings.items() if k != "scene"}),
         "sketches": [_sketch(s) for s in report.sketches if isinstance(s, Mapping)] if composed else [],
+        "block_thumbs": _block_thumbs(d, report.sketches) if composed else {},
         "ranges": _ranges(d) if composed else [], "per_frame": _per_frame(d) if composed else [],
         "signers": _signers(d["audit"]),
     }

@@ -1,0 +1,336 @@
+"""The report document: verify, compose as ``sketchanim export`` does, and gather what the report states.
+
+:func:`build_report` composes a project (``.sketchanim``) or a ``sketchanim.sequence/1`` file
+exactly as ``sketchanim export`` does (:func:`sketchanim.storage.sequence.load_timeline`, then
+for a project :func:`sketchanim.storage.scene.compose_in_context`), writes the BVH to a
+temporary file in the same process and records its sha256, and gathers the
+``sketchanim.provenance/1`` document with the added fields the package docstring lists
+(:mod:`sketchanim.report`). The database is opened read-only.
+"""
+
+from __future__ import annotations
+
+import shlex
+import tempfile
+from dataclasses import dataclass, field, replace
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from sketchanim import __version__
+from sketchanim.core.calibrate import STATURE_DEFINITION
+from sketchanim.core.compose import KINDS, PROVENANCE_FORMAT, Composed, PlacementSynthesisError, compose
+from sketchanim.core.measure import MeasureError, measure_all
+from sketchanim.core.snapshots import stature
+from sketchanim.core.timeline import Timeline, TimelineError
+from sketchanim.storage.db import DatabaseError
+from sketchanim.storage.export import ExportError, export
+from sketchanim.storage.filehash import file_sha256
+from sketchanim.storage.project import database_sha256
+from sketchanim.storage.scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
+from sketchanim.storage.sequence import SequenceError, clip_motions, load_timeline, provenance
+from sketchanim.storage.verify import VerifyError, open_database_read_only, verify_input
+
+from .errors import ReportError
+from .plots import plot_scores, plot_speeds
+from .queries import block_entries
+from .render import keyframe_choice, render_keyframes, render_overview
+from .synthesis import EASE_DESCRIPTIONS, annotate_per_frame, collapse_ranges, synthesis_joins
+from .verification import audit_section, merge_check, printable, verification_summary
+
+__all__ = ["Report", "build_report", "export_command"]
+
+
+@dataclass
+class Report:
+    """Everything the report shows.
+
+    Attributes
+    ----------
+    document : dict
+        The ``sketchanim.provenance/1`` document with the added fields (see the module doc).
+    composed : Composed
+        The composition the export was made from (calibration and placement applied).
+    timeline : Timeline
+    images : dict str -> bytes
+        PNG images: ``"keyframe:<i>"`` per rendered frame, ``"overview"``, ``"scores"``, ``"speeds"``.
+    sketches : list of dict
+        The project's ``sketchanim.sketch/1`` documents (empty for a sequence file).
+    verification : sketchanim.storage.verify.Verification or None
+        What was verified when the report was made (the document's ``verification``).
+    """
+
+    document: dict
+    composed: Composed | None
+    timeline: Timeline
+    images: dict = field(default_factory=dict)
+    sketches: list = field(default_factory=list)
+    verification: object = None
+
+
+def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m", render: bool = True,
+                 max_keyframes: int = 8, size=(480, 360)) -> Report:
+    """Verify and compose ``input_path`` and gather the report (see the module docstring).
+
+    The verification (:func:`sketchanim.storage.verify.verify_input`) runs first; its result is the
+    document's ``verification`` and each source's ``sha256_now`` / ``verified``. When the
+    database is not this program's or a clip's stored motion is not what was imported, nothing
+    is composed from it: the report holds the verification, the sources and the audit log, and
+    ``composition_refused`` says why.
+
+    Parameters
+    ----------
+    input_path : path
+        A ``.sketchanim`` project or a ``sketchanim.sequence/1`` JSON file.
+    db : path, optional
+        The database; default the project's recorded database, else the user's default one.
+        Opened read-only.
+    foot_lock, units
+        As ``sketchanim export`` (``--no-foot-lock``, ``--units``).
+    render : bool
+        Render key frames and plots (off: the document alone).
+
+    Raises
+    ------
+    ReportError
+        The input or the database cannot be used (the message names the file).
+    """
+    src = Path(input_path)
+    try:
+        verification = verify_input(src, db)
+    except VerifyError as exc:
+        raise ReportError(str(exc)) from None
+    project = verification.project
+    if not verification.motion_ok:
+        if not verification.database.get("recognised"):
+            reason = f"the database {verification.database['path']} is not this program's: nothing in it was read"
+        else:
+            bad = [str(c["clip_id"]) for c in verification.sources.values() if not c.get("motion_verified")]
+            reason = (f"the stored motion of clip{'s' if len(bad) > 1 else ''} {', '.join(bad)} is not the motion "
+                      "imported: nothing is composed from it")
+        return _unverified_report(src, project, verification, reason)
+    db_path = verification.database["path"]
+    try:
+        database = open_database_read_only(db_path)
+    except DatabaseError as exc:
+        raise ReportError(str(exc)) from None
+    settings = dict(project.settings) if project is not None else {}
+    with database:
+        db_warning = verification.database.get("mismatch")
+        try:
+            timeline = load_timeline(src, database)
+        except (SequenceError, TimelineError) as exc:
+            raise ReportError(str(exc) if str(src) in str(exc) else f"{src}: {exc}") from None
+        violations = synthesis_joins(timeline)
+        refused = timeline.retrieved_only and bool(violations)
+        relaxed = timeline.with_retrieved_only(False) if refused else timeline
+
+        def compose_it(tl):
+            if project is not None:
+                # the export's code path (scene.apply_project_context) in one composition
+                return compose_in_context(tl, clip_motions(tl, database), settings, foot_lock=foot_lock)
+            return compose(tl, clip_motions(tl, database), foot_lock=foot_lock)
+
+        try:
+            try:
+                composed = compose_it(relaxed)
+            except PlacementSynthesisError:
+                # a placement that needs synthesised frames: shown relaxed, not exported
+                refused, relaxed = True, timeline.with_retrieved_only(False)
+                composed = compose_it(relaxed)
+        except (SequenceError, TimelineError, SceneError) as exc:
+            raise ReportError(f"{src}: {exc}") from None
+        except DatabaseError as exc:
+            # The stored motion changed (or stopped reading) after it was verified: nothing composed.
+            verification = replace(verification, ok=False, problems=verification.problems + (str(exc),))
+            return _unverified_report(src, project, verification, str(exc))
+        if timeline.retrieved_only:
+            for r in composed.placements:
+                if r.needs_synthesis:
+                    violations.append({"what": "placement", "kind": "placement", "a": r.block, "b": r.block,
+                                       "frames": [r.frame, r.frame], "n_frames": 0, "times": [None, None],
+                                       "description": r.describe() + ": honouring it needs synthesised frames"})
+        doc = provenance(composed, database)
+        rows = {r["id"]: r for r in database.sources()}
+        checked = {s["clip_id"]: s for s in verification.sources.values()}
+        for key, s in doc["sources"].items():
+            if s.get("clip_id") is None:
+                continue
+            info = database.clip(s["clip_id"])
+            row = rows.get(info.source_id, {})
+            s.update({"take": info.name, "format": info.format, "frames": info.n_frames, "fps": info.fps,
+                      "imported_at": row.get("imported_at"), "abs_path": row.get("abs_path")})
+            if row.get("asf_path"):
+                s["skeleton_file"] = {"path": row["asf_path"], "sha256": row.get("asf_sha256")}
+            merge_check(s, checked.get(s["clip_id"]))
+        for s in doc["sources"].values():
+            s.setdefault("sha256_now", None)
+            s.setdefault("verified", False)
+        doc["database"]["path"] = verification.database["path"]
+        clip_names = _clip_names(project, database)
+
+    per_frame = doc["per_frame"]
+    annotate_per_frame(per_frame, composed)
+    doc["verification"] = verification_summary(verification)
+    doc["input"] = dict(verification.input)
+    cal = calibration_of(settings) if project is not None else None
+    doc["settings"] = {
+        "foot_lock": bool(foot_lock), "units": units, "retrieved_only": timeline.retrieved_only,
+        "calibration": None if cal is None else cal.to_dict(),
+        "stature_m": stature(offsets=composed.motion.skeleton.offsets), "stature_definition": STATURE_DEFINITION,
+        "scene": settings.get("scene"), "camera": settings.get("camera"),
+    }
+    if db_warning:
+        doc["settings"]["database_warning"] = db_warning
+
+    # The export the report was made with, written by the export code path in this process.
+    db_abs = verification.database["path"]
+    if refused:
+        doc["export"] = {"command": None, "bvh_sha256": None,
+                         "refused": "retrieved_only is set and the joins listed under retrieved_only need "
+                                    "synthesised frames: sketchanim export refuses this sequence"}
+    else:
+        with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
+            out = Path(tmp) / "report-export.bvh"
+            try:
+                export(out, composed, units=units)
+            except ExportError as exc:
+                raise ReportError(str(exc)) from None
+            sha = file_sha256(out)
+            size_b = out.stat().st_size
+        cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units)
+        doc["export"] = {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
+                         "check": f"{cmd} && sha256sum rebuilt.bvh   # must print {sha}"}
+
+    # Blocks, the queries that led to them, and the joins.
+    lay = composed.layout
+    blocks = block_entries(project, timeline, lay, clip_names.get)
+    doc["blocks"] = blocks
+    doc["queries_note"] = ("a sequence file records no sketches or queries: the blocks were chosen by hand or by a "
+                           "script" if project is None else
+                           f"{len(project.queries)} queries over {len(project.sketches)} sketches in the project; "
+                           f"{sum(1 for b in blocks if b['found_by'] and 'problem' not in b['found_by'])} of "
+                           f"{len(blocks)} blocks were added from a query's result")
+    # The drawings the queries were asked with (FORMATS.md sketch/1), as the project holds them.
+    doc["sketches"] = printable(list(project.sketches)) if project is not None else []
+    doc["joins"] = []
+    for n, j in enumerate(lay.joins):
+        doc["joins"].append({"index": n, "a": j.a, "b": j.b, "kind": j.kind, "frames": list(j.frames),
+                             "n_frames": j.n_frames, "times": list(j.times),
+                             "method": EASE_DESCRIPTIONS.get(j.kind, "none: the next block's first frame follows")})
+    for br in composed.blends:
+        for jd in doc["joins"]:
+            if (jd["a"], jd["b"]) == (br.join.a, br.join.b):
+                jd["foot_sliding_m_per_s"] = {"plain": [None if not np.isfinite(v) else float(v) for v in br.sliding_plain],
+                                              "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked]}
+    for r in composed.placements:
+        for jd in doc["joins"]:
+            if jd["b"] == r.block and not r.anchor:
+                jd["placement"] = {"block": r.block, "offset_m": r.offset_m, "offset_deg": r.offset_deg,
+                                   "jumps": r.jumps, "description": r.describe()}
+    doc["resampling"] = EASE_DESCRIPTIONS["resampled"]
+    doc["ranges"] = collapse_ranges(per_frame)
+    counts = {k: int(np.sum(composed.provenance.kind == i)) for i, k in enumerate(KINDS)}
+    doc["counts"] = counts
+    doc["retrieved_only"] = {"set": timeline.retrieved_only, "refused": refused, "needs_synthesis": violations}
+
+    # Measurements and placements.
+    positions = composed.positions
+    try:
+        ms = measure_all(composed.motion, settings.get("measurements") or [])
+    except MeasureError as exc:
+        raise ReportError(f"{src}: settings.measurements: {exc}") from None
+    doc["measurements"] = [m.to_dict() for m in ms]
+    try:
+        scene = Scene.from_dict(settings.get("scene"), src.resolve().parent) if project is not None else Scene()
+        doc["placements"] = placement_residuals(composed, scene)
+    except SceneError as exc:
+        raise ReportError(f"{src}: {exc}") from None
+    doc["scene_files"] = [dict(f) for f in verification.scene_files]
+    doc["audit"] = audit_section(src, project, verification)
+    doc["software"]["python_packages"] = _versions()
+    doc["software"]["version"] = _version()
+
+    report = Report(doc, composed, timeline, {}, list(project.sketches) if project is not None else [],
+                    verification)
+    if render:
+        frames = keyframe_choice(composed, max_keyframes)
+        pngs = render_keyframes(positions, frames, scene=scene, camera=settings.get("camera"), size=size,
+                                trail=positions[:, 0], placements=scene.placements)
+        for f, png in zip(frames, pngs):
+            report.images[f"keyframe:{f}"] = png
+        report.images["overview"] = render_overview(positions, scene, scene.placements)
+        report.images["scores"] = plot_scores(blocks)
+        report.images["speeds"] = plot_speeds(positions, composed.fps, composed.provenance.kind)
+    return report
+
+
+def _clip_names(project, database) -> dict[int, str | None]:
+    """``{clip_id: take name}`` of every clip the project's query results name (None for a
+    clip the database lacks): the candidates' names, read while the database is open."""
+    names: dict[int, str | None] = {}
+    for q in project.queries if project is not None else ():
+        for r in (q.get("matches") or {}).get("results") or []:
+            cid = r.get("clip_id")
+            if isinstance(cid, int) and not isinstance(cid, bool) and cid not in names:
+                try:
+                    names[cid] = database.clip(cid).name
+                except (KeyError, DatabaseError, OverflowError):
+                    names[cid] = None
+    return names
+
+
+def _version() -> str:
+    return __version__
+
+
+def _unverified_report(src: Path, project, verification, reason: str) -> Report:
+    """A report of the verification alone: nothing composed from a database or stored motion
+    that did not verify (``composition_refused`` says why)."""
+    db_sha = None
+    if verification.database.get("recognised"):
+        try:
+            with open_database_read_only(verification.database["path"]) as database:
+                db_sha = database_sha256(database)
+        except Exception:  # noqa: BLE001 - the identity is shown when it can be read
+            db_sha = None
+    sources = {}
+    for key, s in verification.sources.items():
+        entry = {"path": s.get("path"), "sha256": s.get("sha256"), "clip_id": s.get("clip_id"), "take": s.get("take"),
+                 "format": s.get("format")}
+        if s.get("skeleton_file"):
+            entry["skeleton_file"] = {"path": s["skeleton_file"].get("path"), "sha256": s["skeleton_file"].get("sha256")}
+        merge_check(entry, s)
+        sources[key] = entry
+    doc = {"format": PROVENANCE_FORMAT, "fps": None, "frames": 0,
+           "software": {"name": "sketchanim", "version": _version(), "python_packages": _versions()},
+           "database": {"path": verification.database["path"], "sha256": db_sha},
+           "sources": sources, "per_frame": [], "verification": verification_summary(verification),
+           "input": dict(verification.input), "composition_refused": reason, "counts": {},
+           "scene_files": [dict(f) for f in verification.scene_files],
+           "audit": audit_section(src, project, verification)}
+    return Report(doc, None, Timeline(()), {}, [], verification)
+
+
+def _versions() -> dict:
+    out = {}
+    for name in ("numpy", "scipy", "numba", "pyvista", "vtk", "matplotlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: bool = True, units: str = "m") -> str:
+    """The ``sketchanim export`` command line that rebuilds the report's BVH (POSIX quoting)."""
+    args = ["sketchanim", "export", str(Path(input_path).resolve()), "--db", str(Path(db_path).resolve()),
+            "--out", out]
+    if units != "m":
+        args += ["--units", units]
+    if not foot_lock:
+        args.append("--no-foot-lock")
+    return shlex.join(args)
+
+

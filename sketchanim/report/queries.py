@@ -1,0 +1,113 @@
+"""Blocks and the queries that led to them: what the report states about how each block was found.
+
+A block added from a result names it (``query``: index into the project's ``queries``,
+``result``: 0-based rank in that query's ``matches.results``; kept in the block's ``info``).
+:func:`found_by` gathers, for such a block, the query's sketches, the chosen result's rank and
+score, and the other results of that query: the candidates it was chosen over. A block
+without a link (placed by hand, a sequence file, a project written before links were kept)
+falls back to :func:`block_matches`: the project's results that name its clip and a frame
+inside its window.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Callable, Mapping
+
+from sketchanim.core.timeline import Timeline
+
+__all__ = ["block_matches", "block_link", "found_by", "block_entries"]
+
+
+def block_matches(project, timeline: Timeline) -> list[list[dict]]:
+    """Per block (listed order): the query results of ``project`` that name its clip and a
+    frame inside its window, best first: ``{"query", "sketches", "rank", "frame", "score",
+    "camera", "swap"}``. A sequence file (``project`` None) gives empty lists."""
+    out: list[list[dict]] = [[] for _ in timeline.blocks]
+    if project is None:
+        return out
+    for qi, q in enumerate(project.queries):
+        m = q.get("matches")
+        if not m:
+            continue
+        for rank, r in enumerate(m.get("results", [])):
+            for k, b in enumerate(timeline.blocks):
+                if r.get("clip_id") == b.clip_id and b.from_frame <= r.get("frame", -1) <= b.to_frame:
+                    out[k].append({"query": qi, "sketches": list(q.get("sketches", [])), "rank": rank,
+                                   "frame": int(r["frame"]), "score": float(r["score"]),
+                                   "camera": r.get("camera"), "swap": r.get("swap", "none")})
+    for hits in out:
+        hits.sort(key=lambda h: (-h["score"], h["query"], h["rank"]))
+    return out
+
+
+def block_link(info: Mapping) -> tuple[int, int] | None:
+    """``(query, result)`` a block's ``info`` names, or None (a block placed by hand).
+
+    Only integers (not booleans) count: the project reader checked them against its queries.
+    """
+    q, r = info.get("query"), info.get("result")
+    if isinstance(q, bool) or isinstance(r, bool) or not isinstance(q, int) or not isinstance(r, int):
+        return None
+    return q, r
+
+
+def _candidate(rank: int, rec: Mapping, clip_name: Callable[[int], str | None]) -> dict:
+    clip_id = rec.get("clip_id")
+    return {"rank": rank, "clip_id": clip_id, "source": rec.get("source"),
+            "name": clip_name(clip_id) if isinstance(clip_id, int) and not isinstance(clip_id, bool) else None,
+            "frame": rec.get("frame"), "time": rec.get("time"), "score": rec.get("score")}
+
+
+def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = lambda _id: None) -> dict | None:
+    """How a block with ``info`` was found, or None when it names no query.
+
+    Returns
+    -------
+    dict or None
+        ``{"query": q, "result": r, "sketches": [int], "curves": int or None, "rank": r,
+        "n_results": N, "score", "frame", "time", "clip_id", "source", "name", "camera",
+        "swap", "poses" (multi-pose: every key pose's match), "candidates": [{"rank",
+        "clip_id", "source", "name", "frame", "time", "score"}, ...]}``: the candidates are
+        the query's other results, in rank order. A link that does not fit the project's
+        queries gives ``{"query": q, "result": r, "problem": str}``. ``clip_name(clip_id)``
+        names a clip's take (None when unknown).
+    """
+    link = block_link(info)
+    if link is None:
+        return None
+    q, r = link
+    queries = project.queries if project is not None else ()
+    if not 0 <= q < len(queries):
+        return {"query": q, "result": r, "problem": f"query {q} is not in the project ({len(queries)} queries)"}
+    query = queries[q]
+    matches = query.get("matches") or {}
+    results = matches.get("results") or []
+    if not 0 <= r < len(results):
+        return {"query": q, "result": r, "problem": f"result {r} is not among query {q}'s {len(results)} results"}
+    chosen = _candidate(r, results[r], clip_name)
+    curves = query.get("curves")
+    out = {"query": q, "result": r, "sketches": [int(s) for s in query.get("sketches") or []],
+           "curves": curves if isinstance(curves, int) and not isinstance(curves, bool) else None,
+           "n_results": len(results), **chosen,
+           "camera": results[r].get("camera"), "swap": results[r].get("swap", "none"),
+           "candidates": [_candidate(k, rec, clip_name) for k, rec in enumerate(results) if k != r]}
+    if results[r].get("poses"):
+        out["poses"] = results[r]["poses"]
+    return out
+
+
+def block_entries(project, timeline: Timeline, layout, clip_name: Callable[[int], str | None]) -> list[dict]:
+    """The document's ``blocks``: per block its window, placement, ``info``, ``found_by``
+    (:func:`found_by`), and the fallback ``matches`` / ``best_match`` (:func:`block_matches`)."""
+    hits = block_matches(project, timeline)
+    blocks = []
+    for k, b in enumerate(timeline.blocks):
+        blocks.append({"index": k, "clip_id": b.clip_id, "source": b.source, "from_frame": b.from_frame,
+                       "to_frame": b.to_frame, "start": b.start, "end": b.end, "duration": b.duration,
+                       "yaw_deg": b.yaw_deg, "fps": b.fps, "speed": b.speed,
+                       "composed_frames": [layout.first[k], layout.first[k] + layout.count[k] - 1],
+                       "info": json.loads(json.dumps(dict(b.info), default=str)),
+                       "found_by": found_by(project, b.info, clip_name),
+                       "matches": hits[k], "best_match": hits[k][0] if hits[k] else None})
+    return blocks
