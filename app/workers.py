@@ -1,10 +1,12 @@
 """Background work for the window: queries, imports and the CMU download.
 
 Queries (:class:`QueryRunner`)
-    One query at a time runs on a :class:`QThreadPool` thread; a query asked for while one is
-    running replaces any query still waiting (only the newest pose matters), and the window's
-    :class:`~sketchanim.app.models.results_model.ResultsModel` drops answers of older
-    generations. The UI keeps running during a query (the kernels release the GIL). While it
+    One :class:`~sketchanim.core.sketchquery.SketchQuery` at a time is answered by
+    :meth:`Library.query <sketchanim.storage.library.Library.query>` (the one query path of the
+    window, the command line and the benches) on a :class:`QThreadPool` thread; a query asked
+    for while one is running replaces any query still waiting (only the newest sketch matters),
+    and the window's :class:`~sketchanim.app.models.results_model.ResultsModel` drops answers
+    of older generations. The UI keeps running during a query (the kernels release the GIL). While it
     has nothing to do, the query thread fills the library's clip cache in short steps
     (:meth:`Library.prefetch <sketchanim.storage.library.Library.prefetch>`, about 5 ms each),
     so that the frame refinement of the person's queries finds the clips in memory; a query
@@ -34,6 +36,9 @@ from dataclasses import dataclass
 
 from PyQt6.QtCore import QObject, QProcess, QRunnable, QThread, QThreadPool, pyqtSignal
 
+from sketchanim.core.match import MatchError
+from sketchanim.core.pose2d import Pose2DError
+
 log = logging.getLogger("sketchanim.app")
 
 
@@ -44,9 +49,10 @@ PREFETCH_STEP_S = 0.005
 
 @dataclass(frozen=True)
 class QueryRequest:
+    """One job for the query thread: ``query`` is None for the warm-up and prefetch steps."""
+
     generation: int
-    pose: dict
-    top_k: int
+    query: object = None  # SketchQuery
 
 
 class _QuerySignals(QObject):
@@ -61,9 +67,6 @@ class _QueryTask(QRunnable):
         self.setAutoDelete(True)
 
     def run(self) -> None:
-        from sketchanim.core.match import MatchError
-        from sketchanim.core.pose2d import Pose2DError
-
         r = self.request
         try:
             if r.generation == WARM_UP:
@@ -71,7 +74,7 @@ class _QueryTask(QRunnable):
             elif r.generation == PREFETCH:
                 outcome = bool(self.library.prefetch(PREFETCH_STEP_S))
             else:
-                outcome = self.library.query(r.pose, r.top_k)
+                outcome = self.library.query(r.query)
         except (MatchError, Pose2DError) as exc:
             self._emit("failed", r.generation, str(exc), True)
         except Exception as exc:  # reported to the user by the window, with the traceback logged
@@ -97,8 +100,8 @@ class QueryRunner(QObject):
     finished(int, object)
         ``(generation, QueryOutcome)``.
     failed(int, str, bool)
-        ``(generation, message, expected)``; ``expected`` for poses that cannot be matched yet
-        (too few bones) rather than errors.
+        ``(generation, message, expected)``; ``expected`` for sketches that cannot be matched
+        yet (too few bones) rather than errors.
     busy_changed(bool)
         :attr:`busy` changed: True when a query (or the warm-up) is asked for with none
         running or waiting, False when the last one has answered.
@@ -143,9 +146,11 @@ class QueryRunner(QObject):
             self._busy = self.busy
             self.busy_changed.emit(self._busy)
 
-    def submit(self, generation: int, pose: dict, top_k: int) -> None:
-        """Ask for a query; supersedes a request still waiting."""
-        self._ask(QueryRequest(int(generation), dict(pose), int(top_k)))
+    def submit(self, generation: int, query) -> None:
+        """Ask for ``library.query(query)`` (a :class:`~sketchanim.core.sketchquery.SketchQuery`,
+        immutable, so the query thread reads it safely); supersedes a request still waiting.
+        Its answer comes as :attr:`finished` ``(generation, QueryOutcome)``."""
+        self._ask(QueryRequest(int(generation), query))
 
     def warm_up(self) -> None:
         """Compile the matching kernels now, on the query thread (:meth:`Library.warm_up`).
@@ -155,7 +160,7 @@ class QueryRunner(QObject):
         it is done the runner starts prefetching (:meth:`start_prefetch`).
         """
         if self._running is None and self._pending is None and not self._stepping:
-            self._ask(QueryRequest(WARM_UP, {}, 1))
+            self._ask(QueryRequest(WARM_UP))
 
     def set_library(self, library) -> None:
         """Run the next queries on ``library`` (one running keeps its own); prefetching restarts."""
@@ -188,7 +193,7 @@ class QueryRunner(QObject):
             self._stepping = True
             self._step_library = self.library
             self.n_prefetch_steps += 1
-            self.pool.start(_QueryTask(self.library, QueryRequest(PREFETCH, {}, 0), self._signals))
+            self.pool.start(_QueryTask(self.library, QueryRequest(PREFETCH), self._signals))
 
     def _finish(self) -> None:
         self._dispatch()

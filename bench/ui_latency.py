@@ -5,12 +5,17 @@ Figures printed:
 - **pen-up -> results shown**: from the TabletRelease of a sketch's last stroke on the canvas
   to the results' previews being on screen (query in the worker thread, results model, first
   render of the previews in view), median / 90th percentile over ``--n`` sketches (default 50).
-  Goal <= 100 ms. Its breakdown (medians): pen-up -> query asked (the stroke's reconstruction
-  on the UI thread), asked -> started on the query thread, the library query
+  Goal <= 100 ms. Its breakdown (medians): pen-up -> query asked (the key poses' SketchQuery
+  built on the UI thread: the strokes' reconstruction), asked -> started on the query thread,
+  the library query
   (``QueryOutcome.elapsed_ms``; numba threads used; clips read from the database during the
   measured queries), query done -> answer on the UI thread, answer -> previews shown (results
   model, first render: tiles drawn and render time). CPU seconds of the process and the load
   average are printed beside the wall times.
+- **motion curve pen-up -> results shown**: the same, for a motion curve drawn (M, then the pen)
+  on each completed figure: the trajectory of a hand or foot over the second around the drawn
+  frame, as the sketch's camera sees it, which the window's query answers with the curve
+  re-ranking (Eq. 5). Goal <= 120 ms.
 - ``--ab threads|hold|cache|switch``: the same, alternating sketch by sketch between two variants in
   one process (A: as the window runs; B: ``threads`` the other thread count (1 where the
   window's rule chose more, else all cores), ``hold`` previews keep animating during queries,
@@ -32,7 +37,9 @@ would give from this much motion, but every snapshot is a real (or lightly varie
 which is what the matcher's cost depends on. The database is cached in ``bench/out/``.
 
 Sketches: random frames of the library, projected by random cameras and drawn as hand-made
-strokes (``core.sketchgen``), sent to the canvas as QTabletEvents.
+strokes (``core.sketchgen``), sent to the canvas as QTabletEvents. Both cases go the window's
+one way: the canvas, the key poses' :class:`~sketchanim.core.sketchquery.SketchQuery`, the
+:class:`~sketchanim.app.controllers.live_query.LiveQuery`'s query thread, ``Library.query``.
 
 Usage: python bench/ui_latency.py [--n 50] [--short] [--ab threads|hold|cache|switch] [--threads N]
 [--snapshots 200000] [--rebuild] [--data ../shared/mocap]
@@ -162,6 +169,7 @@ def main(argv=None) -> int:
 
     from sketchanim.app.main_window import MainWindow
     from sketchanim.core.sketchgen import generate_sketch
+    from sketchanim.core.skeleton import CANONICAL_INDEX
     from sketchanim.storage.library import Library
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -221,27 +229,15 @@ def main(argv=None) -> int:
     w.results_shown.connect(lambda g, ms: shown.append((g, time.perf_counter())))
     rng = np.random.default_rng(1)
     clips = lib.clips()
-    rows = {False: [], True: []}
+    rows = {False: [], True: []}  # the body stroke's pen-up, by variant (B: True)
+    curve_rows = {False: [], True: []}  # the motion curve's pen-up
     warm = 3
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     cpu0, wall0 = time.process_time(), time.perf_counter()
     prefetch_done_at = None
-    for k in range(args.n + warm):
-        variant["b"] = args.ab is not None and k % 2 == 1
-        w.hold_previews_during_query = not (variant["b"] and args.ab == "hold")
-        if args.ab == "switch":
-            sys.setswitchinterval(0.001 if variant["b"] else 0.005)
-        c = clips[int(rng.integers(len(clips)))]
-        world = lib.clip_positions(c.id)
-        pose = world[int(rng.integers(len(world)))]
-        g = generate_sketch(pose, rng, canvas=(canvas.width(), canvas.height()))
-        w.sketch.clear()
-        for s in g.sketch.strokes[:-1]:  # the first five strokes, then wait as a user would
-            w.sketch.add_stroke(s.points)
-        wait(app, lambda: not w.runner.busy)
-        if prefetch_done_at is None and not w.runner._prefetch:
-            prefetch_done_at = k
-        pts = g.sketch.strokes[-1].points
+
+    def pen_up(pts, k: int) -> dict | None:
+        """Draw ``pts`` on the canvas, time its pen-up to the results shown; the row of figures."""
         send(QEvent.Type.TabletPress, pts[0, :2], pts[0, 3])
         for p in pts[1:-1]:
             send(QEvent.Type.TabletMove, p[:2], p[3])
@@ -261,22 +257,57 @@ def main(argv=None) -> int:
         ok = wait(app, lambda: any(gg == gen for gg, _ in shown), timeout=30)
         if not ok:
             print(f"sketch {k}: no results ({w.results_model.message or w.last_error})")
+            return None
+        t_shown = next(t for gg, t in shown if gg == gen)
+        q0, q1, q_cpu, q_threads = stamps[-1]
+        st = w.last_latency_stamps
+        return dict(
+            total=(t_shown - t_up) * 1e3, cpu=(time.process_time() - c_up) * 1e3,
+            up_to_submit=(st["submitted"] - t_up) * 1e3, submit_to_start=(q0 - st["submitted"]) * 1e3,
+            query=w.results_model.elapsed_ms, query_cpu=q_cpu, threads=q_threads,
+            to_answer=(st["answered"] - q1) * 1e3, answer_to_shown=(t_shown - st["answered"]) * 1e3,
+            render=w.results.render_ms[-1], tiles=len(w.results._drawn), n_results=len(w.results_model),
+            loads=lib.n_clip_loads - loads0)
+
+    for k in range(args.n + warm):
+        variant["b"] = args.ab is not None and k % 2 == 1
+        w.hold_previews_during_query = not (variant["b"] and args.ab == "hold")
+        if args.ab == "switch":
+            sys.setswitchinterval(0.001 if variant["b"] else 0.005)
+        c = clips[int(rng.integers(len(clips)))]
+        world = lib.clip_positions(c.id)
+        half = int(round(0.5 * c.fps))  # the curve covers the second around the drawn frame
+        f = int(rng.integers(half, max(half + 1, len(world) - half)))
+        g = generate_sketch(world[f], rng, canvas=(canvas.width(), canvas.height()))
+        w.keyposes.clear()
+        w.sketch.set_curve_mode(None)
+        for s in g.sketch.strokes[:-1]:  # the first five strokes, then wait as a user would
+            w.sketch.add_stroke(s.points)
+        wait(app, lambda: not w.runner.busy)
+        if prefetch_done_at is None and not w.runner._prefetch:
+            prefetch_done_at = k
+        row = pen_up(g.sketch.strokes[-1].points, k)
+        if row is None:
             continue
         if k >= warm:
-            t_shown = next(t for gg, t in shown if gg == gen)
-            q0, q1, q_cpu, q_threads = stamps[-1]
-            st = w.last_latency_stamps
-            rows[variant["b"]].append(dict(
-                total=(t_shown - t_up) * 1e3, cpu=(time.process_time() - c_up) * 1e3,
-                up_to_submit=(st["submitted"] - t_up) * 1e3, submit_to_start=(q0 - st["submitted"]) * 1e3,
-                query=w.results_model.elapsed_ms, query_cpu=q_cpu, threads=q_threads,
-                to_answer=(st["answered"] - q1) * 1e3, answer_to_shown=(t_shown - st["answered"]) * 1e3,
-                render=w.results.render_ms[-1], tiles=len(w.results._drawn), n_results=len(w.results_model),
-                loads=lib.n_clip_loads - loads0))
+            rows[variant["b"]].append(row)
+        # the motion curve: the hand or foot that travels furthest, drawn at a person's pace
+        frames = world[max(0, f - half):f + half + 1]
+        trails = [g.camera.project(frames[:, CANONICAL_INDEX[j]]) for j in ("l_hand", "r_hand", "l_foot", "r_foot")]
+        xy = max(trails, key=lambda t: float(np.linalg.norm(np.diff(t, axis=0), axis=1).sum()))
+        t = np.linspace(0.0, 0.6, len(xy))
+        w.sketch.set_curve_mode("motion")
+        wait(app, lambda: not w.runner.busy)
+        row = pen_up(np.c_[xy, t, np.full(len(t), 0.6)], k)
+        if row is not None and k >= warm:
+            if w.live.outcome is None or w.live.outcome.query is None or w.live.outcome.query.n_curves != 1:
+                print(f"sketch {k}: the curve was not part of the query")
+                continue
+            curve_rows[variant["b"]].append(row)
     cpu_s, wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
     load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
-    def report(label, rs):
+    def report(label, rs, goal=100):
         if not rs:
             return
         col = {key: np.array([r[key] for r in rs], float) for key in rs[0]}
@@ -284,24 +315,29 @@ def main(argv=None) -> int:
         med = {key: float(np.median(v)) for key, v in col.items()}
         print(f"\n{label}pen-up -> results shown, {len(lat)} sketches on {lib.n_snapshots:,} snapshots: "
               f"median {med['total']:.0f} ms, p90 {np.percentile(lat, 90):.0f} ms, max {lat.max():.0f} ms "
-              f"(goal <= 100 ms); process CPU median {med['cpu']:.0f} ms")
-        print(f"  breakdown (medians): pen-up -> query asked (stroke reconstruction) {med['up_to_submit']:.1f} ms"
+              f"(goal <= {goal} ms); process CPU median {med['cpu']:.0f} ms")
+        print(f"  breakdown (medians): pen-up -> query asked (SketchQuery built: the strokes' reconstruction)"
+              f" {med['up_to_submit']:.1f} ms"
               f" | asked -> started on the query thread {med['submit_to_start']:.1f} ms"
               f" | library query {med['query']:.1f} ms (p90 {np.percentile(q, 90):.0f}; its thread's CPU "
               f"{med['query_cpu']:.0f} ms, {med['threads']:.0f} numba thread(s), clips read per query: mean "
               f"{col['loads'].mean():.1f})"
               f" | query done -> answer on the UI thread {med['to_answer']:.1f} ms"
-              f" | answer -> shown {med['answer_to_shown']:.1f} ms (p90 {np.percentile(col['answer_to_shown'], 90):.0f};"
+              f" | answer -> shown {med['answer_to_shown']:.1f} ms"
+              f" (p90 {np.percentile(col['answer_to_shown'], 90):.0f};"
               f" first render {med['render']:.1f} ms for {med['tiles']:.0f} previews in view)")
         print(f"  results per query: {int(med['n_results'])}")
 
-    names = {"threads": "the other numba thread count", "hold": "previews animating during queries", "switch": "GIL switch interval 1 ms",
-             "cache": "clip cache emptied before each query"}
+    names = {"threads": "the other numba thread count", "hold": "previews animating during queries",
+             "switch": "GIL switch interval 1 ms", "cache": "clip cache emptied before each query"}
     if args.ab:
         report("A (the window's way): ", rows[False])
         report(f"B ({names[args.ab]}): ", rows[True])
+        report("A (the window's way), motion curve: ", curve_rows[False], goal=120)
+        report(f"B ({names[args.ab]}), motion curve: ", curve_rows[True], goal=120)
     else:
         report("", rows[False])
+        report("motion curve: ", curve_rows[False], goal=120)
     print(f"\nmeasured loop: {wall_s:.1f} s wall, {cpu_s:.1f} s process CPU; load average {load0:.1f} at the start, "
           f"{load1:.1f} at the end, {os.cpu_count()} cores; clip prefetch "
           + (f"done before sketch {prefetch_done_at}" if prefetch_done_at is not None else "not done")

@@ -18,7 +18,7 @@ reset); ``recorded()`` once the edit log holds the edit (``changed`` comes befor
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 from psygnal import Signal
 
@@ -118,16 +118,22 @@ class SequenceModel:
 
     def append(self, clip_id: int, source: str, from_frame: int, to_frame: int, fps: float,
                match_frame: int | None = None, n_source_frames: int | None = None,
-               camera: dict[str, float] | None = None) -> Block:
+               camera: dict[str, float] | None = None, link: Mapping[str, int] | None = None) -> Block:
         """Add a block starting where the timeline currently ends; returns it.
 
         ``camera`` (the matcher's estimated view of the chosen result: ``azimuth_deg``,
         ``elevation_deg`` in the body frame of the matched frame and that frame's heading
         ``yaw_deg``) is kept in ``info["camera"]``, for the animation's Sketch view.
+        ``link`` (``{"query": i, "result": rank}``, :meth:`QueryLog.link
+        <sketchanim.app.models.query_log.QueryLog.link>`: how the block was found) is kept as
+        ``info["query"]`` and ``info["result"]``, which the project writes as the block's
+        ``query`` and ``result``.
         """
         info: dict[str, Any] = {} if match_frame is None else {"match_frame": int(match_frame)}
         if camera is not None:
             info["camera"] = {k: float(v) for k, v in camera.items()}
+        if link is not None:
+            info["query"], info["result"] = int(link["query"]), int(link["result"])
         try:
             b = Block(int(from_frame), int(to_frame), 0.0, float(fps), clip_id=int(clip_id), source=str(source),
                       n_source_frames=n_source_frames, info=info)

@@ -21,9 +21,16 @@ class FakeLibrary:
         self.gate.wait(10)
         return 12.5
 
-    def query(self, pose, top_k):
-        self.calls.append(f"query {pose['n']}")
-        return f"outcome {pose['n']}"
+    def query(self, query):
+        self.calls.append(f"query {query.top_k}")
+        return f"outcome {query.top_k}"
+
+
+class Q:
+    """A stand-in SketchQuery: the runner hands it to ``library.query`` untouched."""
+
+    def __init__(self, n: int):
+        self.top_k = n
 
 
 def test_warm_up_runs_first_is_not_a_result_and_queries_wait_for_it(qtbot):
@@ -37,8 +44,8 @@ def test_warm_up_runs_first_is_not_a_result_and_queries_wait_for_it(qtbot):
 
     runner.warm_up()
     assert runner.busy
-    runner.submit(1, {"n": 1}, 5)  # waits behind the warm-up...
-    runner.submit(2, {"n": 2}, 5)  # ...and is superseded by the newer pose
+    runner.submit(1, Q(1))  # waits behind the warm-up...
+    runner.submit(2, Q(2))  # ...and is superseded by the newer pose
     runner.warm_up()  # already busy: not run twice
     lib.gate.set()
     qtbot.waitUntil(lambda: bool(finished) and not runner.busy, timeout=10000)
@@ -107,7 +114,7 @@ def test_prefetch_steps_run_while_idle_and_queries_go_first(qtbot):
     with qtbot.waitSignal(runner.prefetched, timeout=10000):
         runner.warm_up()  # prefetching starts once the kernels are ready
         qtbot.waitUntil(lambda: "prefetch" in lib.calls, timeout=10000)
-        runner.submit(1, {"n": 1}, 5)  # asked during a step: runs before the next one
+        runner.submit(1, Q(1))  # asked during a step: runs before the next one
         assert runner.busy
         lib.first_step.set()
     qtbot.waitUntil(lambda: bool(finished) and not runner.busy, timeout=10000)
@@ -117,7 +124,7 @@ def test_prefetch_steps_run_while_idle_and_queries_go_first(qtbot):
     runner.start_prefetch()  # nothing more to fetch: one step finds that out and stops
     qtbot.waitUntil(lambda: lib.calls.count("prefetch") == 4 and not runner._stepping, timeout=10000)
     runner.stop()
-    runner.submit(2, {"n": 2}, 5)  # a stopped runner (window closed) starts nothing
+    runner.submit(2, Q(2))  # a stopped runner (window closed) starts nothing
     assert lib.calls.count("query 2") == 0
 
 
