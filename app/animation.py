@@ -41,76 +41,30 @@ are missing.
 
 from __future__ import annotations
 
-import math
 import time
+from dataclasses import replace
 
 import numpy as np
 from PyQt6.QtCore import Qt, QTimer, pyqtSignal
 from PyQt6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget
 
+from sketchanim.app.animation_picking import PICK_RADIUS_PX, AnimationPicking
+from sketchanim.app.animation_sketch_view import AnimationSketchView, PhotoView
 from sketchanim.app.models.sequence_model import SequenceModel
-from sketchanim.app.views3d import (FIGURE_COLOUR, GROUND_SIZE, SceneLabel, SketchProjection, TileScene, ViewCamera,
-                                    camera_target, fit_sketch_projection, floor_height, project_to_view,
-                                    sketch_backdrop, view_ray)
-from sketchanim.core import quat
-from sketchanim.core.compose import KINDS, Composed, compose
-from sketchanim.core.skeleton import CANONICAL_NAMES, Motion
+from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCamera, camera_target, floor_height
+from sketchanim.core.compose import KINDS, Composed, PlacementSynthesisError, compose
+from sketchanim.core.skeleton import Motion
 from sketchanim.core.timeline import Block, TimelineError
+from sketchanim.storage.scene import compose_in_context, image_plane, mesh_polydata
+
+# After sketchanim.app.views3d, which chooses VTK's render-window backend before pyvista loads.
+import pyvista as pv  # noqa: I001
+
+__all__ = ["AnimationPanel", "ClipMotions", "PhotoView", "PICK_RADIUS_PX", "PICK_COLOUR", "SLOW_MOTION", "MAX_VIEW_PX"]
 
 SLOW_MOTION = 0.25
 MAX_VIEW_PX = 720  # rendered at the label's size, up to this many pixels on the long side
-PICK_RADIUS_PX = 14.0  # a click this close (rendered pixels) to a joint's centre picks it
 PICK_COLOUR = (0.86, 0.08, 0.24)
-
-
-def _qimage_rgb(image) -> np.ndarray:
-    """``uint8 [h, w, 3]`` of a QImage (any format)."""
-    from PyQt6.QtGui import QImage
-
-    img = image.convertToFormat(QImage.Format.Format_RGB888)
-    w, h, bpl = img.width(), img.height(), img.bytesPerLine()
-    buf = np.frombuffer(img.constBits().asstring(bpl * h), np.uint8).reshape(h, bpl)
-    return buf[:, : 3 * w].reshape(h, w, 3).copy()
-
-
-def _ancestor_attr(widget, name: str):
-    """``name`` of the nearest parent that has it (the window: a floating dock is its own
-    top-level window but still the window's child), or None."""
-    w = widget.parent()
-    while w is not None:
-        if hasattr(w, name):
-            return getattr(w, name)
-        w = w.parent()
-    return None
-
-
-class PhotoView:
-    """The Sketch view over the sketch's photo: a fixed orthographic camera that puts the
-    composed pose at the matched frame on the sketched joints (:class:`SketchProjection`), with
-    the canvas's photo (at its opacity, over the canvas's paper) as the view's background."""
-
-    def __init__(self, projection: SketchProjection, photo: np.ndarray, opacity: float, block: int, frame: int):
-        self.projection = projection
-        self.photo = photo
-        self.opacity = float(opacity)
-        self.block, self.frame = int(block), int(frame)
-        self._backdrop: tuple[tuple[int, int], np.ndarray] | None = None
-
-    def backdrop(self, width: int, height: int) -> np.ndarray:
-        if self._backdrop is None or self._backdrop[0] != (width, height):
-            from sketchanim.app.views3d import BACKGROUND
-
-            self._backdrop = ((width, height), sketch_backdrop(self.photo, self.opacity, self.projection.canvas,
-                                                               width, height, BACKGROUND))
-        return self._backdrop[1]
-
-    def camera(self, width: int, height: int, stature: float):
-        """``(focal, position, up, parallel_scale)`` for a ``width x height`` viewport."""
-        pr = self.projection
-        k, _, _ = pr.canvas_rect(width, height)
-        focal = pr.unproject((pr.canvas[0] / 2.0, pr.canvas[1] / 2.0))
-        dist = 6.0 * max(stature, 0.5)
-        return focal, focal + dist * np.asarray(pr.direction), pr.up, height / (2.0 * k * pr.scale)
 
 
 class ClipMotions:
@@ -141,7 +95,7 @@ class ClipMotions:
         return compose(timeline, self, foot_lock=foot_lock, cache=self.cache)
 
 
-class AnimationPanel(QWidget):
+class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
     """Plays the sequence in 3D with a ground plane and camera controls.
 
     Signals
@@ -198,8 +152,6 @@ class AnimationPanel(QWidget):
 
         self.scene = TileScene(1, 1, size, line_width=6.0, point_size=11.0)
         self.scene.set_tile_visible(0, False)
-        import pyvista as pv
-
         self._pick_points = pv.PolyData(np.zeros((1, 3), np.float32))
         self.scene.plotter.subplot(0, 0)
         self._pick_actor = self.scene.plotter.add_mesh(self._pick_points, color=PICK_COLOUR, point_size=20.0,
@@ -269,8 +221,6 @@ class AnimationPanel(QWidget):
             self.draw()
 
     def _build_scene_actors(self) -> None:
-        from sketchanim.storage.scene import image_plane, mesh_polydata
-
         pl = self.scene.plotter
         for a in self._scene_actors:
             pl.remove_actor(a, render=False)
@@ -314,11 +264,6 @@ class AnimationPanel(QWidget):
         self.composed = None
         self.refusal = None
         if len(timeline):
-            from dataclasses import replace
-
-            from sketchanim.core.compose import PlacementSynthesisError
-            from sketchanim.storage.scene import compose_in_context
-
             settings = self._context_settings()
             try:
                 try:
@@ -420,8 +365,6 @@ class AnimationPanel(QWidget):
 
     def set_view(self, az: float, el: float) -> None:
         """A view in the composition's world frame (yaw 0: azimuth 0 looks along -Z at +Z)."""
-        from dataclasses import replace
-
         self.photo_view = None
         self.camera = replace(self.camera, azimuth_deg=az, elevation_deg=el, yaw=0.0)
         self.draw()
@@ -441,102 +384,6 @@ class AnimationPanel(QWidget):
                 best, best_d = i, d
         return best
 
-    def sketch_view(self) -> bool:
-        """View the block under the playhead as it was sketched; False (reason in the info line)
-        when that block has no estimated camera.
-
-        The playhead goes to the block's matched frame and playback stops; the camera is the
-        matcher's ``info["camera"]`` (azimuth / elevation in the body frame of the matched
-        frame) turned by the heading of that frame *as composed* (the composition may turn a
-        block to align it, from the root rotations; for a first, unturned block it is the stored
-        ``yaw_deg`` exactly).
-        The projection stays orthographic, as the sketch was matched.
-
-        **Over the photo.** When the sketch (:attr:`sketch_source`, a
-        :class:`~sketchanim.app.canvas.SketchCanvas`; by default the window's ``canvas``) has a
-        background photo shown (opacity above 0) and a reconstructed 2D pose, the view becomes a
-        :class:`PhotoView`: the canvas's scale and offset are fitted to the sketched joints
-        (:func:`~sketchanim.app.views3d.fit_sketch_projection`: the matcher estimates the view
-        direction only), the camera is fixed there (it no longer follows the pelvis, so playing
-        shows the motion against the photo), the canvas is fitted into the view as the canvas
-        widget fits it and the photo, at its opacity over the paper, is the view's background.
-        The ground, its grid and floor plans are hidden there (they would cover the photo);
-        meshes stay. Orbiting, zooming or a view button leaves it. The info line gives the fit's
-        RMS distance between the sketched and the projected joints (canvas pixels).
-        """
-        from dataclasses import replace
-
-        self.photo_view = None
-        i = self.block_at(self.frame)
-        if i is None:
-            self.info.setText("Sketch view: the sequence is empty")
-            return False
-        block = self.composed.timeline.blocks[i]
-        cam = block.info.get("camera")
-        if not cam:
-            self.info.setText(f"Sketch view: {block.describe()} has no camera estimated by the matcher")
-            return False
-        lay = self.composed.layout
-        frame = self.frame
-        mf = block.info.get("match_frame")
-        if mf is not None:
-            span = max(block.to_frame - block.from_frame, 1)
-            u = float(np.clip((int(mf) - block.from_frame) / span, 0.0, 1.0))
-            frame = lay.first[i] + int(round(u * (lay.count[i] - 1)))
-        frame = int(np.clip(frame, 0, self.n_frames - 1))
-        yaw = math.radians(float(cam.get("yaw_deg", 0.0)))
-        if mf is not None:
-            # the turn the composition (alignment, block yaw, placement) gave the block at its
-            # matched frame, from the root rotations: the stored heading is the clip's own
-            try:
-                src = self.motions(block)
-                yaw += float(quat.yaw(self.composed.motion.rotations[frame, 0])) \
-                    - float(quat.yaw(src.rotations[int(np.clip(mf, 0, src.n_frames - 1)), 0]))
-            except (TimelineError, KeyError):
-                pass
-        self.set_playing(False)
-        self.camera = replace(self.camera, azimuth_deg=float(cam["azimuth_deg"]),
-                              elevation_deg=float(cam["elevation_deg"]), yaw=float(yaw), zoom=1.0)
-        note = self._enter_photo_view(i, frame)
-        self.seek(frame)  # draws
-        if note:
-            self.info.setText(note)
-        return True
-
-    def set_sketch_source(self, canvas) -> None:
-        """The sketch canvas whose background photo and sketched joints the Sketch view uses
-        (default: the window's ``canvas`` attribute, when there is one)."""
-        self.sketch_source = canvas
-
-    def _sketch_reference(self):
-        """``(photo QImage, opacity, joints, canvas size)`` of the sketch, or None."""
-        canvas = self.sketch_source if self.sketch_source is not None else _ancestor_attr(self, "canvas")
-        try:
-            img, opacity, model = canvas.background_image(), canvas.background_opacity(), canvas.model
-            return img, float(opacity), model.pose, tuple(model.canvas_size)
-        except AttributeError:
-            return None
-
-    def _enter_photo_view(self, block: int, frame: int) -> str | None:
-        """Set :attr:`photo_view` for ``block`` at composed ``frame`` when the sketch has a photo
-        shown and joints (see :meth:`sketch_view`); the info line's text, or None."""
-        ref = self._sketch_reference()
-        if ref is None:
-            return None
-        img, opacity, joints, canvas = ref
-        if img is None or img.isNull() or opacity <= 0.0:
-            return None
-        if not joints:
-            return "Sketch view: the sketch has no joints to fit the photo to (draw the figure first)"
-        try:
-            pr = fit_sketch_projection(self.positions[frame], joints, canvas, self.camera.azimuth_deg,
-                                       self.camera.elevation_deg, self.camera.yaw)
-        except ValueError as exc:
-            return f"Sketch view: {exc}"
-        self.photo_view = PhotoView(pr, _qimage_rgb(img), opacity, block, frame)
-        return (f"Sketch view over the sketch's photo: block {block} at frame {frame}; the figure fits the "
-                f"{pr.n_joints} sketched joints to {pr.rms_px:.1f} px RMS (canvas pixels). Orbit or zoom to leave it.")
-
     def _resized(self, w: int, h: int) -> None:
         if self.scene.closed:
             return
@@ -554,84 +401,6 @@ class AnimationPanel(QWidget):
         self.camera = self.camera.zoomed(factor)
         self.draw()
 
-    # -- picking (measurements in the 3D view) ---------------------------------------------------
-
-    def set_pick_mode(self, on: bool) -> None:
-        """Clicks on the view pick joints (see :meth:`pick_at`); playback stops while on."""
-        self.pick_mode = bool(on)
-        self.picked = None
-        if on:
-            self.set_playing(False)
-            self.info.setText("Measure: click a joint, then a second joint or the ground")
-        elif self.composed is not None:
-            self.info.setText(self.summary)
-        self.draw()
-
-    def joints_in_view(self) -> np.ndarray:
-        """Rendered-image pixels ``[18, 2]`` (x right, y down) of the shown frame's joints, by
-        the view's camera (the image :attr:`last_image` holds)."""
-        return project_to_view(self.scene.renderer(0), np.asarray(self.positions[self.frame], np.float64))
-
-    def nearest_joint(self, x: float, y: float, radius_px: float = PICK_RADIUS_PX) -> int | None:
-        """Index of the joint drawn nearest to image pixel ``(x, y)``, if within ``radius_px``."""
-        if not self.n_frames or self.showing_gap:
-            return None
-        d = np.hypot(*(self.joints_in_view() - np.array([x, y])).T)
-        j = int(np.argmin(d))
-        return j if d[j] <= radius_px else None
-
-    def ground_at(self, x: float, y: float) -> np.ndarray | None:
-        """World point ``[3]`` of the drawn ground (``y = floor``) under image pixel ``(x, y)``, or
-        None when the ray misses it (above the horizon, off the ground's square)."""
-        o, d = view_ray(self.scene.renderer(0), x, y)
-        if abs(d[1]) < 1e-9:
-            return None
-        t = (self.floor - o[1]) / d[1]
-        if t <= 0:
-            return None
-        p = o + t * d
-        pel = self.positions[self.frame][0]
-        if max(abs(p[0] - round(float(pel[0]))), abs(p[2] - round(float(pel[2])))) > GROUND_SIZE / 2:
-            return None
-        return p
-
-    def pick_at(self, x: float, y: float) -> str:
-        """One pick click at image pixel ``(x, y)``: the first click takes the joint under it; the
-        second a joint (emits :attr:`joints_picked` ``(a, b)``) or the ground
-        (``(a, None)``). Returns what happened (also the info line)."""
-        if not self.pick_mode or not self.n_frames:
-            return ""
-        j = self.nearest_joint(x, y)
-        if self.picked is None:
-            if j is None:
-                msg = "Measure: no joint there; click nearer a joint's dot"
-            else:
-                self.picked = j
-                msg = f"Measure: {CANONICAL_NAMES[j]} picked; click a second joint or the ground"
-        elif j is not None and j != self.picked:
-            a, self.picked = CANONICAL_NAMES[self.picked], None
-            msg = f"Measure: {a} to {CANONICAL_NAMES[j]} at frame {self.frame}"
-            self.info.setText(msg)
-            self.draw()
-            self.joints_picked.emit(a, CANONICAL_NAMES[j])
-            return msg
-        elif j is None and self.ground_at(x, y) is not None:
-            a, self.picked = CANONICAL_NAMES[self.picked], None
-            msg = f"Measure: {a} to the ground at frame {self.frame}"
-            self.info.setText(msg)
-            self.draw()
-            self.joints_picked.emit(a, None)
-            return msg
-        else:
-            msg = f"Measure: {CANONICAL_NAMES[self.picked]} picked; click a second joint or the ground"
-        self.info.setText(msg)
-        self.draw()
-        return msg
-
-    def _clicked_at(self, x: float, y: float) -> None:
-        if self.pick_mode:
-            self.pick_at(x, y)
-
     def tick(self) -> None:
         if not self.playing or not self.n_frames:
             return
@@ -644,8 +413,6 @@ class AnimationPanel(QWidget):
     def draw(self) -> None:
         if not self.n_frames or self.scene.closed:
             return
-        from dataclasses import replace
-
         pos = self.positions[self.frame]
         self.scene.set_pose(0, pos, colour=FIGURE_COLOUR, floor=self.floor)
         kind = self.composed.provenance.kind_name(self.frame) if self.composed is not None else "retrieved"

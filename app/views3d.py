@@ -19,6 +19,11 @@ World: metres, Y up (FORMATS.md). A camera is given like the matcher's (``core/c
 the body frame of a reference frame (pelvis at the origin, facing +Z), azimuth 0 looks at the
 character's front, 90 deg from its left (+X); elevation up from level. :func:`camera_vectors`
 turns it into world vectors by the reference frame's heading (yaw).
+
+The image label (:class:`SceneLabel`) is in :mod:`sketchanim.app.scene_label`; projecting
+through a renderer's camera and framing a pose (:func:`project_to_view`, :func:`view_ray`,
+:func:`heading`, :func:`camera_target`, :func:`floor_height`) in
+:mod:`sketchanim.app.view_geometry`.
 """
 
 from __future__ import annotations
@@ -34,12 +39,21 @@ if not os.environ.get("DISPLAY") and not os.environ.get("VTK_DEFAULT_OPENGL_WIND
     os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
 
 import pyvista as pv  # noqa: E402
+from PIL import Image  # noqa: E402
 from vtkmodules.util.numpy_support import vtk_to_numpy  # noqa: E402
-from PyQt6.QtCore import QPointF, Qt, pyqtSignal  # noqa: E402
-from PyQt6.QtGui import QImage, QMouseEvent, QPixmap, QWheelEvent  # noqa: E402
-from PyQt6.QtWidgets import QLabel, QSizePolicy, QWidget  # noqa: E402
 
+from sketchanim.app.scene_label import SceneLabel, to_qimage  # noqa: E402
+from sketchanim.app.view_geometry import camera_target, floor_height, heading, project_to_view, view_ray  # noqa: E402
+from sketchanim.core.camera import world_view  # noqa: E402
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL  # noqa: E402
+from sketchanim.storage.scene import image_plane, mesh_polydata  # noqa: E402
+
+__all__ = [
+    "BACKGROUND", "BONES", "FIGURE_COLOUR", "GHOST_COLOUR", "GRID_COLOUR", "GRID_SIZE", "GROUND_COLOUR",
+    "GROUND_SIZE", "MATCH_COLOUR", "PAPER", "Ground", "SceneLabel", "SketchProjection", "StickFigure",
+    "TileScene", "ViewCamera", "camera_target", "camera_vectors", "fit_sketch_projection", "floor_height",
+    "heading", "project_to_view", "sketch_backdrop", "to_qimage", "view_ray",
+]
 
 #: Bones as (parent, child) canonical joint indices.
 BONES = np.array([(int(p), j) for j, p in enumerate(CANONICAL_PARENTS) if p >= 0], np.int64)
@@ -92,12 +106,7 @@ def camera_vectors(az_deg: float, el_deg: float, yaw: float) -> tuple[np.ndarray
     ``direction = R_y(yaw) (sin az cos el, sin el, cos az cos el)`` (core/camera.py's ``view``),
     ``up = R_y(yaw) (-sin az sin el, cos el, -cos az sin el)``.
     """
-    az, el = math.radians(az_deg), math.radians(el_deg)
-    d = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
-    up = np.array([-math.sin(az) * math.sin(el), math.cos(el), -math.cos(az) * math.sin(el)])
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    return rot @ d, rot @ up
+    return world_view(az_deg, el_deg, math.degrees(yaw))
 
 
 # The sketch's l_/r_ labels only group the limbs (pose2d.py): these chains are swapped to try
@@ -239,8 +248,6 @@ def sketch_backdrop(photo: np.ndarray | None, opacity: float, canvas: tuple[int,
     (the canvas fitted and centred in it, ``fill`` around): paper white with ``photo``
     (``[h, w, 3]`` uint8) fitted and centred in the canvas at ``opacity`` (0..1), as
     :meth:`sketchanim.app.canvas.SketchCanvas._paint_background` draws it. ``uint8 [height, width, 3]``."""
-    from PIL import Image
-
     cw, ch = int(canvas[0]), int(canvas[1])
     k = min(width / cw, height / ch)
     out = np.empty((int(height), int(width), 3), np.float32)
@@ -262,49 +269,6 @@ def sketch_backdrop(photo: np.ndarray | None, opacity: float, canvas: tuple[int,
             a = float(min(max(opacity, 0.0), 1.0))
             out[iy0:iy1, ix0:ix1] = a * scaled + (1.0 - a) * out[iy0:iy1, ix0:ix1]
     return np.clip(np.round(out), 0, 255).astype(np.uint8)
-
-
-def project_to_view(renderer, points: np.ndarray) -> np.ndarray:
-    """Pixels ``[..., 2]`` (x right, y down from the top-left of the renderer's viewport) of
-    world points ``[..., 3]`` through the renderer's active camera (what the screenshot shows)."""
-    w, h = renderer.GetSize()
-    cam = renderer.GetActiveCamera()
-    m = cam.GetCompositeProjectionTransformMatrix(w / max(h, 1), -1.0, 1.0)
-    M = np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)])
-    p = np.asarray(points, np.float64)
-    hp = np.concatenate([p, np.ones(p.shape[:-1] + (1,))], axis=-1) @ M.T
-    ndc = hp[..., :3] / hp[..., 3:4]
-    return np.stack([(ndc[..., 0] + 1.0) * 0.5 * w, (1.0 - ndc[..., 1]) * 0.5 * h], axis=-1)
-
-
-def view_ray(renderer, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(origin [3], unit direction [3])`` of the ray through viewport pixel ``(x, y)`` (x right,
-    y down), from the near clipping plane into the scene."""
-    w, h = renderer.GetSize()
-    cam = renderer.GetActiveCamera()
-    m = cam.GetCompositeProjectionTransformMatrix(w / max(h, 1), -1.0, 1.0)
-    M = np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)])
-    inv = np.linalg.inv(M)
-    nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
-    a = inv @ np.array([nx, ny, -1.0, 1.0])
-    b = inv @ np.array([nx, ny, 1.0, 1.0])
-    a, b = a[:3] / a[3], b[:3] / b[3]
-    d = b - a
-    return a, d / max(np.linalg.norm(d), 1e-12)
-
-
-def heading(positions: np.ndarray) -> float:
-    """Heading (radians about +Y) of one pose ``[18, 3]`` from its hip line (as the snapshots')."""
-    from sketchanim.core.snapshots import body_yaw
-
-    return float(body_yaw(np.asarray(positions, np.float64)[None])[0])
-
-
-def to_qimage(rgb: np.ndarray) -> QImage:
-    """An owned QImage of an ``[H, W, 3]`` uint8 array."""
-    a = np.ascontiguousarray(rgb[..., :3], dtype=np.uint8)
-    h, w = a.shape[:2]
-    return QImage(a.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
 
 
 class StickFigure:
@@ -451,8 +415,6 @@ class TileScene:
         The geometry is read once and shared by the tiles: each tile has its own actors (so
         each can be moved under its own figure by :meth:`place_context`) over the same data.
         """
-        from sketchanim.storage.scene import image_plane, mesh_polydata
-
         for i, actors in enumerate(self._context_actors):
             for a in actors:
                 self.plotter.renderers[i].remove_actor(a, render=False)
@@ -554,117 +516,3 @@ class TileScene:
         if not self._closed:
             self._closed = True
             self.plotter.close()
-
-
-def camera_target(positions: np.ndarray, stature: float, floor: float = 0.0) -> np.ndarray:
-    """Where a camera looks for a pose: the pelvis, but no lower than a third of the stature
-    over the floor (so jumps, flips and lying down all stay in view, the floor too)."""
-    pel = np.asarray(positions, np.float64)[CANONICAL_INDEX["pelvis"]]
-    return np.array([pel[0], max(pel[1], floor + stature / 3.0), pel[2]])
-
-
-def floor_height(world: np.ndarray) -> float:
-    """The floor of a clip ``[F, 18, 3]``: the 2nd percentile of its lowest joint per frame
-    (sources do not all stand on ``y = 0``; jumps and lying down stay above it)."""
-    w = np.asarray(world)
-    low = w[..., 1].min(axis=-1)
-    return float(np.percentile(low, 2)) - 0.03 if len(low) else 0.0
-
-
-class SceneLabel(QLabel):
-    """A label showing a rendered image that turns mouse drags into orbit and wheel into zoom.
-
-    Signals
-    -------
-    orbit(float, float)
-        Degrees of azimuth and elevation to turn by (a drag; 0.5 deg per pixel).
-    zoom(float)
-        Factor to zoom by (a wheel step: 1.15 in, 1 / 1.15 out).
-    clicked()
-        A press without a drag.
-    clicked_at(float, float)
-        The same click in pixels of the image shown (x right, y down; what :meth:`set_image`
-        was given, whatever the label scaled it to).
-    double_clicked()
-    resized(int, int)
-        The label's new content size (views that render at the label's size follow it).
-    """
-
-    orbit = pyqtSignal(float, float)
-    zoom = pyqtSignal(float)
-    resized = pyqtSignal(int, int)
-    clicked = pyqtSignal()
-    clicked_at = pyqtSignal(float, float)
-    double_clicked = pyqtSignal()
-
-    DEG_PER_PX = 0.5
-
-    def __init__(self, parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self._last: QPointF | None = None
-        self._moved = False
-        self._image_size: tuple[int, int] | None = None  # (w, h) given to set_image
-        self._shown_size: tuple[int, int] | None = None  # (w, h) of the pixmap shown
-        self.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
-        self.setMouseTracking(False)
-
-    def set_image(self, rgb: np.ndarray) -> None:
-        """Show an ``[H, W, 3]`` image, scaled down (aspect kept) when the label is smaller."""
-        pm = QPixmap.fromImage(to_qimage(rgb))
-        self._image_size = (pm.width(), pm.height())
-        size = self.contentsRect().size()
-        if size.width() > 0 and size.height() > 0 and (pm.width() > size.width() or pm.height() > size.height()):
-            pm = pm.scaled(size, Qt.AspectRatioMode.KeepAspectRatio, Qt.TransformationMode.SmoothTransformation)
-        self._shown_size = (pm.width(), pm.height())
-        self.setPixmap(pm)
-
-    def to_image(self, pos: QPointF) -> tuple[float, float] | None:
-        """Pixels of the image shown at widget position ``pos`` (the pixmap is centred and may be
-        scaled down); None when nothing is shown."""
-        if self._image_size is None or self._shown_size is None or not self._shown_size[0]:
-            return None
-        r = self.contentsRect()
-        sw, sh = self._shown_size
-        x0, y0 = r.x() + (r.width() - sw) / 2.0, r.y() + (r.height() - sh) / 2.0
-        k = self._image_size[0] / sw
-        return (pos.x() - x0) * k, (pos.y() - y0) * k
-
-    def resizeEvent(self, event) -> None:
-        super().resizeEvent(event)
-        r = self.contentsRect()
-        self.resized.emit(r.width(), r.height())
-
-    def mousePressEvent(self, event: QMouseEvent) -> None:
-        if event.button() == Qt.MouseButton.LeftButton:
-            self._last = event.position()
-            self._moved = False
-        super().mousePressEvent(event)
-
-    def mouseMoveEvent(self, event: QMouseEvent) -> None:
-        if self._last is not None:
-            d = event.position() - self._last
-            if abs(d.x()) + abs(d.y()) > 0:
-                self._moved = True
-                self._last = event.position()
-                self.orbit.emit(-d.x() * self.DEG_PER_PX, d.y() * self.DEG_PER_PX)
-        super().mouseMoveEvent(event)
-
-    def mouseReleaseEvent(self, event: QMouseEvent) -> None:
-        if self._last is not None and not self._moved:
-            self.clicked.emit()
-            xy = self.to_image(event.position())
-            if xy is not None:
-                self.clicked_at.emit(float(xy[0]), float(xy[1]))
-        self._last = None
-        super().mouseReleaseEvent(event)
-
-    def mouseDoubleClickEvent(self, event: QMouseEvent) -> None:
-        self.double_clicked.emit()
-        super().mouseDoubleClickEvent(event)
-
-    def wheelEvent(self, event: QWheelEvent) -> None:
-        steps = event.angleDelta().y() / 120.0
-        if steps:
-            self.zoom.emit(1.15 ** steps)
-        event.accept()

@@ -31,32 +31,94 @@ axis readings is kept. A joint that turns the other way round on screen (the sig
 
 Units: positions in metres (any unit: the features are scale-free), angles in radians, times in
 seconds.
+
+This module is the public entry point and holds the per-candidate scores (window geometry,
+S_m, S_r, Eq. 5, the batch kernel); curve features and their comparison (Eq. 3, DTW) are in
+:mod:`sketchanim.core.curve_compare`, the numba features of database trajectories in
+:mod:`sketchanim.core.curve_trajectory`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
 from scipy.spatial.transform import Rotation
 
 from . import camera as cam
-from .sketch import MotionCurve, RotationCurve, curve_frame, motion_curve_features, to_frame
+from .curve_compare import (
+    KAPPA_SCALE,
+    MAX_MISMATCH,
+    CurveError,
+    CurveFeatures,
+    _soft_eq3,
+    arc_bounds,
+    compare_curves,
+    compare_features,
+    compare_features_strict,
+    compare_packed,
+    curve_features,
+    dtw_distance,
+    normalise_curve,
+    own_features,
+    pack_features,
+    sketch_features,
+)
+from .curve_trajectory import (
+    _SMOOTH_SIGMA,
+    MATCH_MIN_FRACTION,
+    MATCH_SIGMA,
+    _trajectory_features,
+    matching_features,
+    sketch_matching_features,
+    trajectory_features,
+)
+from .sketch_curves import MotionCurve, RotationCurve
 from .skeleton import CANONICAL_INDEX, MIRROR_INDEX
 from .snapshots import body_yaw
 
+__all__ = [
+    "arc_bounds",
+    "body_window",
+    "camera_to_body",
+    "combine",
+    "compare_curves",
+    "compare_features",
+    "compare_features_strict",
+    "compare_packed",
+    "curve_features",
+    "curve_joints",
+    "curve_scores",
+    "CurveError",
+    "CurveFeatures",
+    "dtw_distance",
+    "integrated_rotation",
+    "KAPPA_SCALE",
+    "MATCH_MIN_FRACTION",
+    "MATCH_SIGMA",
+    "matched_joint",
+    "matching_features",
+    "MAX_MISMATCH",
+    "MIN_TRAJECTORY",
+    "motion_score",
+    "motion_scores_batch",
+    "normalise_curve",
+    "own_features",
+    "pack_features",
+    "project_trajectory",
+    "ROTATION_BONES",
+    "rotation_score",
+    "rotation_score_vector",
+    "sketch_features",
+    "sketch_matching_features",
+    "trajectory_features",
+    "window",
+    "WINDOW_S",
+]
+
 WINDOW_S = 0.5
 """Half the window around a candidate frame (the paper's one-second interval)."""
-KAPPA_SCALE = math.pi
-"""Curvature difference (curvature x curve length) that counts as a full mismatch: half a turn.
-Measured with bench/curves.py (200 curves, 3 copies, per-vertex jitter 1 / 2 / 5 %, matching
-scale): 2 pi retrieved 0.945 / 0.837 / 0.565, pi 0.968 / 0.870 / 0.578, pi / 2 0.978 / 0.872 /
-0.540, 4 pi 0.925 / 0.797 / 0.540, curvature ignored 0.838 / 0.702 / 0.438."""
-MAX_MISMATCH = 0.5
-"""Share of block samples whose prevailing direction may differ before S_m is 0 (the curves then
-do not go the same way)."""
 MIN_TRAJECTORY = 0.03
 """A projected trajectory shorter than this (metres on screen) is a joint at rest: S_m = 0."""
 _PROJ_SCALE = 500.0  # metres -> pseudo-pixels before resampling (stroke cleaning thresholds are in px)
@@ -88,10 +150,6 @@ _ARM = {n for n in CANONICAL_INDEX if n[2:] in ("shoulder", "elbow", "hand")}
 _LEG = {n for n in CANONICAL_INDEX if n[2:] in ("hip", "knee", "foot")}
 _MIRROR_NAME = {n: [m for m, j in CANONICAL_INDEX.items() if j == MIRROR_INDEX[i]][0]
                 for n, i in CANONICAL_INDEX.items()}
-
-
-class CurveError(ValueError):
-    """Curve input that cannot be scored (wrong shapes, unknown joint)."""
 
 
 def matched_joint(joint: str, swap: int) -> str:
@@ -161,185 +219,6 @@ def body_window(world: np.ndarray, frame: int, fps: float, half_s: float = WINDO
 
 # ---------------------------------------------------------------------------------------------
 # Motion curves
-
-
-@dataclass(frozen=True)
-class CurveFeatures:
-    """Blocks and per-block samples of a curve in some feature frame (see ``core.sketch``).
-
-    ``bounds`` [b + 1] are the blocks' ends as fractions of the arc length (0 ... 1); None reads
-    as equal blocks.
-    """
-
-    codes: np.ndarray       # int [b]
-    derivative: np.ndarray  # float [b, m], radians
-    curvature: np.ndarray   # float [b, m], curvature x length
-    bounds: np.ndarray | None = None  # float [b + 1]
-
-    def block_bounds(self) -> np.ndarray:
-        if self.bounds is not None:
-            return np.ascontiguousarray(self.bounds, np.float64)
-        return np.linspace(0.0, 1.0, len(self.codes) + 1)
-
-
-def arc_bounds(points: np.ndarray, blocks: np.ndarray) -> np.ndarray:
-    """Arc-length fractions [b + 1] of the ends of ``blocks`` ([b, 2] inclusive point indices)."""
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.asarray(points, np.float64), axis=0).T))])
-    blocks = np.asarray(blocks, np.int64)
-    if len(blocks) == 0 or s[-1] <= 0:
-        return np.linspace(0.0, 1.0, len(blocks) + 1)
-    return np.concatenate([s[blocks[:, 0]], s[blocks[-1:, 1]]]) / s[-1]
-
-
-def sketch_features(c: MotionCurve) -> CurveFeatures:
-    return CurveFeatures(np.asarray(c.codes), np.asarray(c.derivative), np.asarray(c.curvature),
-                         arc_bounds(c.aligned, c.blocks))
-
-
-def curve_features(xy: np.ndarray, frame: tuple[np.ndarray, np.ndarray] | None = None,
-                   n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
-    """Features of a 2D curve ``[k, 2]`` (y down), in ``frame`` (origin, axes) or its own PCA frame."""
-    _, _, _, aligned, _, blocks, codes, der, cur = motion_curve_features(xy, n, samples_per_block, frame=frame)
-    return CurveFeatures(codes, der, cur, arc_bounds(aligned, blocks))
-
-
-def compare_features(a: CurveFeatures, b: CurveFeatures) -> float:
-    """S_m between two curves' features (Eq. 3 with blocks aligned by arc length), in [0, 1].
-
-    Every block sample of one curve is compared with the other curve at the same fraction of
-    the arc length: where the block there has the same prevailing direction, by Eq. 3's terms
-    (tangent angle difference / pi and curvature difference / :data:`KAPPA_SCALE`, capped at 1,
-    averaged); where it has another direction, at the full cost 1. The score is one minus the
-    mean cost over the samples of both curves (symmetric). When more than
-    :data:`MAX_MISMATCH` of the samples disagree in direction the curves do not go the same way
-    and ``S_m = 0`` (the paper's rule). With equal blocks this is Eq. 3 exactly; per-vertex jitter
-    that shifts a block end or leaves a small block costs in proportion to the length it
-    affects, instead of zeroing the score (the paper's hard rule, see ``bench/curves.py``).
-    """
-    if a.derivative.shape[1:] != b.derivative.shape[1:]:
-        raise CurveError("curves sampled with different samples per block")
-    if a.derivative.size == 0 or b.derivative.size == 0:
-        return 0.0
-    return _soft_eq3(a.block_bounds(), np.ascontiguousarray(a.codes, np.int64),
-                     np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(a.curvature, np.float64),
-                     b.block_bounds(), np.ascontiguousarray(b.codes, np.int64),
-                     np.ascontiguousarray(b.derivative, np.float64), np.ascontiguousarray(b.curvature, np.float64),
-                     KAPPA_SCALE, MAX_MISMATCH)
-
-
-def pack_features(feats) -> tuple:
-    """Many curves' features in flat arrays for :func:`compare_packed` (bounds, codes, samples
-    and per-curve offsets)."""
-    feats = list(feats)
-    nb = np.array([len(f.codes) for f in feats], np.int64)
-    off = np.concatenate([[0], np.cumsum(nb)])
-    m = feats[0].derivative.shape[1] if feats else 8
-    bounds = np.concatenate([f.block_bounds() for f in feats]) if feats else np.zeros(0)
-    codes = np.concatenate([np.asarray(f.codes, np.int64) for f in feats]) if feats else np.zeros(0, np.int64)
-    der = np.concatenate([np.asarray(f.derivative, np.float64).reshape(-1, m) for f in feats]) if feats else np.zeros((0, m))
-    cur = np.concatenate([np.asarray(f.curvature, np.float64).reshape(-1, m) for f in feats]) if feats else np.zeros((0, m))
-    return off, bounds, codes, der, cur
-
-
-def compare_packed(a: CurveFeatures, packed: tuple) -> np.ndarray:
-    """:func:`compare_features` of ``a`` against every curve of :func:`pack_features` ([G])."""
-    off, bounds, codes, der, cur = packed
-    if a.derivative.size == 0:
-        return np.zeros(len(off) - 1)
-    return _compare_packed(a.block_bounds(), np.ascontiguousarray(a.codes, np.int64),
-                           np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(a.curvature, np.float64),
-                           off, bounds, codes, der, cur, KAPPA_SCALE, MAX_MISMATCH)
-
-
-@njit(cache=True)
-def _compare_packed(ba, ca, da, ka, off, bounds, codes, der, cur, kscale, max_mismatch):
-    G = off.shape[0] - 1
-    out = np.zeros(G)
-    for g in range(G):
-        lo, hi = off[g], off[g + 1]
-        if hi > lo:
-            out[g] = _soft_eq3(ba, ca, da, ka, bounds[lo + g:hi + g + 1], codes[lo:hi], der[lo:hi], cur[lo:hi],
-                               kscale, max_mismatch)
-    return out
-
-
-def compare_features_strict(a: CurveFeatures, b: CurveFeatures) -> float:
-    """The paper's Eq. 3 with its hard rule: 0 unless both curves have the same block directions
-    (what :func:`compare_features` did before; kept for ``bench/curves.py``)."""
-    if a.codes.shape != b.codes.shape or not np.array_equal(a.codes, b.codes):
-        return 0.0
-    if a.derivative.shape != b.derivative.shape:
-        raise CurveError("curves sampled with different samples per block")
-    if a.derivative.size == 0:
-        return 0.0
-    return _eq3(np.ascontiguousarray(a.derivative, np.float64), np.ascontiguousarray(b.derivative, np.float64),
-                np.ascontiguousarray(a.curvature, np.float64), np.ascontiguousarray(b.curvature, np.float64),
-                KAPPA_SCALE)
-
-
-_SLACK = 0.02  # arc-length fraction by which block ends of two curves may differ for free
-
-
-@njit(cache=True)
-def _half_cost(ba, ca, da, ka, bb, cb, db, kb, kscale):
-    """Summed cost of ``a``'s block samples against ``b`` read at the same arc fractions, and the
-    number of those samples whose direction differs. ``ba`` [na + 1] bounds, ``ca`` [na] codes,
-    ``da``/``ka`` [na, m] samples (likewise for ``b``)."""
-    na, m = da.shape
-    nb = cb.shape[0]
-    q = 0
-    tot = 0.0
-    mis = 0
-    for p in range(na):
-        for s in range(m):
-            u = ba[p] + (ba[p + 1] - ba[p]) * (s / (m - 1) if m > 1 else 0.0)
-            while q + 1 < nb and bb[q + 1] < u:
-                q += 1
-            qq = q
-            # near a block end (within _SLACK of the length), read the neighbour that has this
-            # sample's direction: block ends of two curves never coincide exactly
-            if cb[qq] != ca[p]:
-                if qq + 1 < nb and cb[qq + 1] == ca[p] and bb[qq + 1] - u <= _SLACK:
-                    qq += 1
-                elif qq > 0 and cb[qq - 1] == ca[p] and u - bb[qq] <= _SLACK:
-                    qq -= 1
-            if cb[qq] != ca[p]:
-                tot += 1.0
-                mis += 1
-                continue
-            w = bb[qq + 1] - bb[qq]
-            x = (u - bb[qq]) / w * (m - 1) if w > 0 else 0.0
-            x = min(max(x, 0.0), m - 1.0)
-            i0 = min(int(x), max(m - 2, 0))
-            f = x - i0
-            i1 = min(i0 + 1, m - 1)
-            dv = db[qq, i0] * (1.0 - f) + db[qq, i1] * f
-            kv = kb[qq, i0] * (1.0 - f) + kb[qq, i1] * f
-            d = abs(da[p, s] - dv) % (2 * math.pi)
-            d = min(d, 2 * math.pi - d) / math.pi
-            tot += 0.5 * (d + min(abs(ka[p, s] - kv) / kscale, 1.0))
-    return tot, mis
-
-
-@njit(cache=True)
-def _soft_eq3(ba, ca, da, ka, bb, cb, db, kb, kscale, max_mismatch):
-    t1, m1 = _half_cost(ba, ca, da, ka, bb, cb, db, kb, kscale)
-    t2, m2 = _half_cost(bb, cb, db, kb, ba, ca, da, ka, kscale)
-    n = da.size + db.size
-    if m1 + m2 > max_mismatch * n:
-        return 0.0
-    return min(max(1.0 - (t1 + t2) / n, 0.0), 1.0)
-
-
-@njit(cache=True)
-def _eq3(da, db, ka, kb, kscale):
-    tot = 0.0
-    for i in range(da.shape[0]):
-        for j in range(da.shape[1]):
-            d = abs(da[i, j] - db[i, j]) % (2 * math.pi)
-            d = min(d, 2 * math.pi - d) / math.pi  # wrapped to [0, pi], normalised
-            tot += d + min(abs(ka[i, j] - kb[i, j]) / kscale, 1.0)
-    return min(max(1.0 - tot / (2 * da.size), 0.0), 1.0)
 
 
 def project_trajectory(body_win: np.ndarray, joint: int, az: float, el: float) -> np.ndarray:
@@ -464,326 +343,7 @@ def combine(pose_score, curve_mean, w: float = 0.25):
 
 
 # ---------------------------------------------------------------------------------------------
-# Comparing two free curves (the Fig. 15 protocol) and the DTW baseline
-
-
-def own_features(xy: np.ndarray, n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
-    """Features of a curve ``[k, 2]`` (y down) in its own PCA frame (for curve-to-curve comparison)."""
-    return curve_features(np.asarray(xy, np.float64), None, n, samples_per_block)
-
-
-def compare_curves(a: np.ndarray, b: np.ndarray, n: int = 100, samples_per_block: int = 8) -> float:
-    """S_m between two free 2D curves ``[k, 2]``: ``b`` is read in ``a``'s PCA frame."""
-    a = np.asarray(a, np.float64)
-    b = np.asarray(b, np.float64)
-    fa = own_features(a, n, samples_per_block)
-    _, axes = curve_frame(a)
-    fb = curve_features(b, (b[0], axes), n, samples_per_block)
-    return compare_features(fa, fb)
-
-
-def normalise_curve(xy: np.ndarray) -> np.ndarray:
-    """A curve ``[k, 2]`` in its PCA frame (first point at the origin) divided by its arc length."""
-    xy = np.asarray(xy, np.float64)
-    origin, axes = curve_frame(xy)
-    a = to_frame(xy, origin, axes)
-    L = float(np.hypot(*np.diff(a, axis=0).T).sum())
-    return a / max(L, 1e-12)
-
-
-@njit(cache=True)
-def dtw_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Dynamic time warping distance between curves ``a [n, 2]`` and ``b [m, 2]`` (Euclidean point
-    cost, steps (1,0), (0,1), (1,1)), divided by ``n + m``. The O(n m) dynamic programme; the
-    paper's recursive DTW (exponential) is the same distance computed without memoisation."""
-    n, m = a.shape[0], b.shape[0]
-    D = np.full((n + 1, m + 1), np.inf)
-    D[0, 0] = 0.0
-    for i in range(1, n + 1):
-        for j in range(1, m + 1):
-            dx = a[i - 1, 0] - b[j - 1, 0]
-            dy = a[i - 1, 1] - b[j - 1, 1]
-            c = math.sqrt(dx * dx + dy * dy)
-            D[i, j] = c + min(D[i - 1, j], D[i, j - 1], D[i - 1, j - 1])
-    return D[n, m] / (n + m)
-
-
-# ---------------------------------------------------------------------------------------------
-# Fast path for database trajectories (numba): the same features as ``core.sketch`` computes
-# for a sketched curve (arc-length resampling, Gaussian smoothing of 1.5 samples with the ends
-# kept, re-spacing, the feature frame, monotone blocks with short runs merged, tangent angle
-# and curvature per block), without the pen-specific cleaning (duplicate points, hooks) that a
-# sampled trajectory does not need. ``tests/core/test_curves.py`` checks it against
-# ``core.sketch.motion_curve_features``.
-
-_SMOOTH_SIGMA = 1.5
-_MIN_FRACTION = 0.04
-MATCH_SIGMA = 6.0
-"""Gaussian smoothing (samples of the 100-point curve) of the features S_m compares. Measured
-with bench/curves.py (per-vertex jitter of 50-vertex curves, 150 curves): 1.5 (the sketch's
-own smoothing) retrieved 0.72 / 0.35 / 0.17 at 1 / 3 / 5 % jitter, 3: 0.89 / 0.53 / 0.42,
-5: 0.95 / 0.74 / 0.51, 6: 0.95 / 0.75 / 0.55, 8: 0.91 / 0.78 / 0.58 (MATCH_MIN_FRACTION 0.08);
-6 with 0.12: 0.95 / 0.78 / 0.58 (DTW on 12 points: 0.96 / 0.65 / 0.45)."""
-MATCH_MIN_FRACTION = 0.12
-"""Blocks shorter than this fraction of the length are merged before S_m compares blocks."""
-
-
-@njit(cache=True)
-def _arc(xy):
-    n = xy.shape[0]
-    s = np.zeros(n)
-    for i in range(1, n):
-        s[i] = s[i - 1] + math.hypot(xy[i, 0] - xy[i - 1, 0], xy[i, 1] - xy[i - 1, 1])
-    return s
-
-
-@njit(cache=True)
-def _resample(xy, n):
-    s = _arc(xy)
-    out = np.empty((n, 2))
-    if s[-1] <= 0:
-        for i in range(n):
-            out[i] = xy[0]
-        return out
-    u = np.linspace(0.0, s[-1], n)
-    out[:, 0] = np.interp(u, s, xy[:, 0])
-    out[:, 1] = np.interp(u, s, xy[:, 1])
-    return out
-
-
-@njit(cache=True)
-def _smooth(xy, sigma, keep_ends=True):
-    n = xy.shape[0]
-    if sigma <= 0 or n < 3:
-        return xy.copy()
-    r = int(4.0 * sigma + 0.5)  # scipy's truncate=4
-    w = np.empty(2 * r + 1)
-    for k in range(-r, r + 1):
-        w[k + r] = math.exp(-0.5 * (k / sigma) ** 2)
-    w /= w.sum()
-    out = np.empty_like(xy)
-    for i in range(n):
-        ax = 0.0
-        ay = 0.0
-        for k in range(-r, r + 1):
-            j = min(max(i + k, 0), n - 1)  # mode "nearest"
-            ax += w[k + r] * xy[j, 0]
-            ay += w[k + r] * xy[j, 1]
-        out[i, 0] = ax
-        out[i, 1] = ay
-    if keep_ends:
-        out[0] = xy[0]
-        out[-1] = xy[-1]
-    return out
-
-
-@njit(cache=True)
-def _blocks(al, min_fraction):
-    """``core.sketch.monotone_blocks`` (same rules): returns blocks [b, 2], codes [b]."""
-    n = al.shape[0] - 1
-    dx = np.empty(n)
-    dy = np.empty(n)
-    seg = np.empty(n)
-    for k in range(n):
-        dx[k] = al[k + 1, 0] - al[k, 0]
-        dy[k] = al[k + 1, 1] - al[k, 1]
-        seg[k] = math.hypot(dx[k], dy[k])
-    total = seg.sum()
-    eps = 1e-9 + 1e-4 * total
-    sx = np.zeros(n)
-    sy = np.zeros(n)
-    for k in range(n):
-        if abs(dx[k]) > eps:
-            sx[k] = 1.0 if dx[k] > 0 else -1.0
-        if abs(dy[k]) > eps:
-            sy[k] = 1.0 if dy[k] > 0 else -1.0
-    for sgn in (sx, sy):
-        first = -1
-        for k in range(n):
-            if sgn[k] != 0:
-                first = k
-                break
-        if first < 0:
-            sgn[:] = 1.0
-            continue
-        for k in range(first):
-            sgn[k] = sgn[first]
-        for k in range(first + 1, n):
-            if sgn[k] == 0:
-                sgn[k] = sgn[k - 1]
-    rs = []
-    re = []
-    rc = []
-    for k in range(n):
-        if sy[k] > 0:
-            c = 0 if sx[k] < 0 else 1
-        else:
-            c = 2 if sx[k] < 0 else 3
-        if len(rc) > 0 and rc[-1] == c:
-            re[-1] = k + 1
-        else:
-            rs.append(k)
-            re.append(k + 1)
-            rc.append(c)
-    while len(rc) > 1:
-        nr = len(rc)
-        lens = np.empty(nr)
-        for q in range(nr):
-            lens[q] = seg[rs[q]:re[q]].sum()
-        j = int(np.argmin(lens))
-        if lens[j] >= min_fraction * total:
-            break
-        if j == 0:
-            nb = 1
-        elif j == nr - 1:
-            nb = j - 1
-        else:
-            nb = j - 1 if lens[j - 1] >= lens[j + 1] else j + 1
-        lo = min(j, nb)
-        hi = max(j, nb)
-        code = rc[nb]
-        re[lo] = re[hi]
-        rc[lo] = code
-        rs.pop(hi)
-        re.pop(hi)
-        rc.pop(hi)
-        k = 0
-        while k < len(rc) - 1:
-            if rc[k] == rc[k + 1]:
-                re[k] = re[k + 1]
-                rs.pop(k + 1)
-                re.pop(k + 1)
-                rc.pop(k + 1)
-            else:
-                k += 1
-    b = len(rc)
-    blocks = np.empty((b, 2), np.int64)
-    codes = np.empty(b, np.int64)
-    for q in range(b):
-        blocks[q, 0] = rs[q]
-        blocks[q, 1] = re[q]
-        codes[q] = rc[q]
-    return blocks, codes
-
-
-@njit(cache=True)
-def _grad_nonuniform(f, x):
-    n = f.shape[0]
-    g = np.empty(n)
-    if n < 2:
-        g[:] = 0.0
-        return g
-    g[0] = (f[1] - f[0]) / (x[1] - x[0])
-    g[-1] = (f[-1] - f[-2]) / (x[-1] - x[-2])
-    for i in range(1, n - 1):
-        hs = x[i] - x[i - 1]
-        hd = x[i + 1] - x[i]
-        g[i] = (hs * hs * f[i + 1] + (hd * hd - hs * hs) * f[i] - hd * hd * f[i - 1]) / (hs * hd * (hd + hs))
-    return g
-
-
-@njit(cache=True)
-def _features(al, blocks, m):
-    """``core.sketch.block_features``: derivative, curvature [b, m], and the blocks' ends as arc
-    fractions [b + 1]."""
-    n = al.shape[0]
-    s = _arc(al)
-    total = max(s[-1], 1e-12)
-    inc = True
-    for i in range(n - 1):
-        if not s[i + 1] - s[i] > 0:
-            inc = False
-    x = s if inc else np.arange(n).astype(np.float64)
-    gx = _grad_nonuniform(al[:, 0], x)
-    gy = _grad_nonuniform(al[:, 1], x)
-    theta = np.empty(n)
-    for i in range(n):
-        theta[i] = math.atan2(gy[i], gx[i])
-    for i in range(1, n):  # unwrap
-        d = theta[i] - theta[i - 1]
-        while d > math.pi:
-            theta[i] -= 2 * math.pi
-            d -= 2 * math.pi
-        while d < -math.pi:
-            theta[i] += 2 * math.pi
-            d += 2 * math.pi
-    one = np.arange(n).astype(np.float64)
-    dth = _grad_nonuniform(theta, one)
-    ds = _grad_nonuniform(s, one)
-    kappa = np.empty(n)
-    for i in range(n):
-        kappa[i] = dth[i] / max(ds[i], 1e-12) * total
-    b = blocks.shape[0]
-    der = np.empty((b, m))
-    cur = np.empty((b, m))
-    bounds = np.empty(b + 1)
-    for k in range(b):
-        u = np.linspace(s[blocks[k, 0]], s[blocks[k, 1]], m)
-        der[k] = np.interp(u, s, theta)
-        cur[k] = np.interp(u, s, kappa)
-        bounds[k] = s[blocks[k, 0]] / total
-    bounds[b] = s[blocks[b - 1, 1]] / total if b > 0 else 1.0
-    return der, cur, bounds
-
-
-@njit(cache=True)
-def _trajectory_features(xy, axes, n, m, sigma, min_fraction, match_sigma=0.0):
-    even = _resample(xy, n)
-    sm = _smooth(even, sigma)
-    rs = _resample(sm, n)
-    if match_sigma > 0:  # the matching scale (see matching_features)
-        rs = _resample(_smooth(rs, match_sigma, False), n)
-    al = np.empty((n, 2))
-    for i in range(n):
-        px = rs[i, 0] - xy[0, 0]
-        py = -(rs[i, 1] - xy[0, 1])  # screen up
-        al[i, 0] = px * axes[0, 0] + py * axes[0, 1]
-        al[i, 1] = px * axes[1, 0] + py * axes[1, 1]
-    blocks, codes = _blocks(al, min_fraction)
-    der, cur, bounds = _features(al, blocks, m)
-    return codes, der, cur, bounds
-
-
-def trajectory_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_per_block: int = 8) -> CurveFeatures:
-    """Features of a sampled trajectory ``[k, 2]`` (y down) in a curve frame's ``axes [2, 2]``
-    (numba; the same features as :func:`curve_features` gives for a clean curve)."""
-    xy = np.ascontiguousarray(xy, np.float64)
-    codes, der, cur, bounds = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
-                                                   int(samples_per_block), _SMOOTH_SIGMA, _MIN_FRACTION)
-    return CurveFeatures(codes, der, cur, bounds)
-
-
-def matching_features(xy: np.ndarray, axes: np.ndarray, n: int = 100, samples_per_block: int = 8,
-                      sketched: bool = False) -> CurveFeatures:
-    """The features S_m compares: :func:`trajectory_features` at the matching scale
-    (:data:`MATCH_SIGMA` samples of smoothing, blocks under :data:`MATCH_MIN_FRACTION` of the
-    length merged), so that jitter at the scale of a curve's vertices makes neither blocks nor
-    tangent noise (``bench/curves.py``). The ends are not pinned (at this scale a pinned end
-    makes a kink whose curvature is noise). A raw curve first gets the sketch's own resampling
-    and smoothing; ``sketched=True``: ``xy`` are a sketched curve's points, which had them."""
-    xy = np.ascontiguousarray(xy, np.float64)
-    codes, der, cur, bounds = _trajectory_features(xy, np.ascontiguousarray(axes, np.float64), int(n),
-                                                   int(samples_per_block), 0.0 if sketched else _SMOOTH_SIGMA,
-                                                   MATCH_MIN_FRACTION, MATCH_SIGMA)
-    return CurveFeatures(codes, der, cur, bounds)
-
-
-def sketch_matching_features(c: MotionCurve) -> CurveFeatures:
-    """:func:`matching_features` of a sketched curve (its cleaned, resampled points in its own
-    feature frame), cached on the curve object's id for the many candidates of one query."""
-    key = id(c)
-    hit = _SKETCH_CACHE.get(key)
-    if hit is not None and hit[0] is c:
-        return hit[1]
-    m = c.derivative.shape[1] if c.derivative.ndim == 2 and c.derivative.shape[1] else 8
-    f = matching_features(np.asarray(c.points, np.float64)[:, :2], np.asarray(c.axes), len(c.points), m, sketched=True)
-    if len(_SKETCH_CACHE) > 64:
-        _SKETCH_CACHE.clear()
-    _SKETCH_CACHE[key] = (c, f)
-    return f
-
-
-_SKETCH_CACHE: dict = {}
+# Many candidates at once (numba)
 
 
 @njit(cache=True, parallel=True, nogil=True)
