@@ -13,6 +13,8 @@ written out because scipy's object wrapper is slower than plain array arithmetic
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -250,8 +252,6 @@ def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
     shape = q.shape[:-1]
     if q.size == 0:
         return np.zeros(shape + (3,))
-    import warnings
-
     with warnings.catch_warnings():
         # Gimbal lock is resolved by scipy (third angle set to zero): not an error for us.
         warnings.simplefilter("ignore", UserWarning)

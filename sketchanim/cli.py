@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import sqlite3
 import sys
 
 from sketchanim import __version__
@@ -69,11 +71,13 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser(load_all=False)
     args = parser.parse_args(argv)
     if args.selftest:
+        # the self-test's checks: 55 ms that the commands do not need (read at call time, so replaceable)
         from sketchanim.selftest import main as selftest
 
         return selftest()
     if args.command is None:
         if not argv:  # plain `sketchanim`: the application window
+            # Qt, the window and the library: 1.0 s that no command needs (read at call time, so replaceable)
             from sketchanim.commands.app import run_app
 
             return run_app()
@@ -87,8 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         # The reader of stdout went away (`sketchanim verify X | head -1`): nothing more to say.
         # stdout now points at the null device so that Python's final flush does not fail again.
-        import os
-
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
@@ -98,9 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:
         # A database refused while being read (a hostile row or blob, stored motion that is not
         # what was imported): its message names the file, table and clip. Imported here so that
-        # --help does not load the storage layer.
-        import sqlite3
-
+        # --help does not load the storage layer (numpy, scipy, numba, SQLite: +0.8 s).
         from sketchanim.storage.db import DatabaseError, default_path
 
         if isinstance(exc, DatabaseError):

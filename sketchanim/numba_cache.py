@@ -49,7 +49,14 @@ import importlib.abc
 import os
 import stat
 import sys
+import tempfile
 import threading
+
+try:  # POSIX only: on Windows no folder is judged by its group
+    import grp
+    import pwd
+except ImportError:
+    grp = pwd = None
 
 #: cache path reported to numba for a kernel compiled in memory: nothing can exist below a
 #: device file, so even an unguarded numba could not load anything from it
@@ -111,13 +118,12 @@ def folder_problem(path: str) -> str | None:
 def _private_group(gid: int) -> bool:
     """Whether ``gid`` is the user's own group (user private groups: same name, no other
     member), so that a group-writable folder of it is writable by the user alone."""
+    if grp is None or pwd is None:
+        return False
     try:
-        import grp
-        import pwd
-
         name = pwd.getpwuid(os.getuid()).pw_name
         g = grp.getgrgid(gid)
-    except (ImportError, KeyError):
+    except KeyError:
         return False
     return gid == os.getgid() and g.gr_name == name and set(g.gr_mem) <= {name}
 
@@ -184,8 +190,6 @@ def _entries_problem(path: str) -> str | None:
 def _write_probe(path: str) -> str | None:
     if path in _writable:
         return None
-    import tempfile
-
     try:
         tempfile.TemporaryFile(dir=path).close()
     except OSError as e:
@@ -327,6 +331,7 @@ def executable_stamp() -> str:
 
 def user_cache_root() -> str:
     """``platformdirs.user_cache_dir("sketchanim")/numba``: the user's own kernel cache folder."""
+    # platformdirs: 2.4 ms of every start-up (import sketchanim: 53 ms); only kernels need it
     import platformdirs
 
     return os.path.join(platformdirs.user_cache_dir("sketchanim"), "numba")
@@ -468,6 +473,7 @@ def install_guard() -> bool:
     """Wrap numba's ``Cache._load_overload``, ``_save_overload`` and ``flush`` so that a cache
     whose locator is a :class:`SafeCacheLocator` is used only while :meth:`~SafeCacheLocator.usable`
     (other caches are untouched). Idempotent; False when numba lacks these methods."""
+    # numba: 0.3 s, and `import sketchanim` must not import it (this module is imported by it)
     from numba.core import caching
 
     cache = caching.Cache
@@ -504,6 +510,7 @@ def install_guard() -> bool:
 
 def _patch_numba() -> None:
     """The guard, and :class:`SourceCacheLocator` first among numba's default locators."""
+    # numba: not imported by `import sketchanim`; the import hook runs this once it is loaded
     from numba.core import caching
 
     if not install_guard():

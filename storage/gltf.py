@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sketchanim import __version__
 from sketchanim.core import quat
 from sketchanim.core.skeleton import CANONICAL_NAMES, Motion
 
@@ -320,8 +321,6 @@ def glb_bytes(motion: Motion, *, name: str = "sketchanim", extras: dict | None =
 
 
 def _default_generator() -> str:
-    from sketchanim import __version__
-
     return f"sketchanim {__version__}"
 
 

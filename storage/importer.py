@@ -15,6 +15,7 @@ import json
 import multiprocessing
 import os
 import re
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -22,8 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
 
+from tqdm import tqdm
+
+from .asfamc import find_asf_for
 from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
 from .filehash import file_sha256  # noqa: F401  (also importer.file_sha256 for its callers)
+from .loader import load_clip
 
 CLIP_SUFFIXES = (".bvh", ".amc")
 SKELETON_SUFFIXES = (".asf",)
@@ -189,9 +194,7 @@ def licence_for(path: str, mapping: dict | None = None, asf_path: str | None = N
 
 
 def default_load(path: str):
-    """``storage.loader.load_clip`` (imported on first use, in the worker)."""
-    from .loader import load_clip
-
+    """``storage.loader.load_clip``."""
     return load_clip(path)
 
 
@@ -199,8 +202,6 @@ def _asf_of(item: ImportItem) -> tuple[str | None, str | None]:
     if item.kind != "amc":
         return None, None
     try:
-        from .asfamc import find_asf_for
-
         asf = find_asf_for(item.path)
     except Exception:  # the loader will report why the AMC cannot be read
         return None, None
@@ -244,8 +245,6 @@ def prepare_file(
 
 
 def _progress_bar(total: int, enabled: bool | None):
-    from tqdm import tqdm
-
     # enabled=None: tqdm's own rule (shown when stderr is a terminal).
     return tqdm(total=total, unit="file", desc="importing", disable=None if enabled is None else not enabled, dynamic_ncols=True)
 
@@ -364,8 +363,6 @@ def import_paths(
 
 def _watch_parent(parent_pid: int) -> None:
     """Worker initializer: exit when the parent is gone (killed), instead of lingering."""
-    import threading
-
     def watch() -> None:
         while True:
             time.sleep(0.5)

@@ -31,11 +31,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
 from sketchanim.core import match as _match
 from sketchanim.core import snapshots as _snap
-from sketchanim.core.pose2d import Pose2D
+from sketchanim.core.pose2d import Pose2D, from_points
+from sketchanim.core.skeleton import CANONICAL
 from sketchanim.core.sketchquery import SketchQuery
 
+from . import starter
 from .db import ClipInfo, Database, DatabaseError, default_path
 from .paths import (
     data_dir,  # re-exported: the window and its tests use library.data_dir
@@ -84,8 +92,6 @@ def build_starter_database(path: str | os.PathLike | None = None, *, force: bool
     ``starter_sha256`` setting matches); otherwise the file is rebuilt from scratch. Returns the
     path. Raises :class:`LibraryError` naming the file when it cannot be written.
     """
-    from . import starter
-
     path = Path(data_dir() / STARTER_DB_FILENAME if path is None else path)
     want = starter.starter_sha256()
     if path.exists() and not force:
@@ -192,9 +198,7 @@ def _auto_threads(n_snapshots: int, n_cores: int) -> int:
 def _set_threads(n: int, explicit: bool) -> int:
     """Set the calling thread's numba thread count (``n`` threads when ``explicit``, else the rule
     of :func:`_auto_threads` for ``n`` snapshots); returns it (0 without numba)."""
-    try:
-        import numba
-    except ImportError:  # pragma: no cover
+    if numba is None:  # pragma: no cover
         return 0
     cores = numba.config.NUMBA_NUM_THREADS
     want = max(1, min(int(n), cores)) if explicit else _auto_threads(int(n), cores)
@@ -472,9 +476,6 @@ class Library:
         """
         if self._index is None:
             return 0.0
-        from sketchanim.core.pose2d import from_points
-        from sketchanim.core.skeleton import CANONICAL
-
         rest = CANONICAL.rest_positions()
         t0 = time.perf_counter()
         self.query(from_points(np.c_[rest[:, 0], -rest[:, 1]] * 100.0), top_k=1)

@@ -23,6 +23,8 @@ from sketchanim.core.retarget import retarget
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, Motion, Skeleton, world_positions
 
 from . import mapping as _mapping
+from .asfamc import DEFAULT_FPS, load_amc
+from .bvh import read_bvh
 from .mapping import MappingError
 
 __all__ = ["load_clip", "describe", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
@@ -79,8 +81,6 @@ def read_source(path, *, fps: float | None = None) -> SourceMotion:
     source = str(path)
     suffix = Path(path).suffix.lower()
     if suffix == ".bvh":
-        from .bvh import read_bvh
-
         doc = read_bvh(path)
         motion = doc.motion
         if fps is not None:
@@ -91,8 +91,6 @@ def read_source(path, *, fps: float | None = None) -> SourceMotion:
             root_offset = None
         return SourceMotion(doc.skeleton, motion, "bvh", tuple(doc.warnings), None, source, root_offset)
     if suffix == ".amc":
-        from .asfamc import DEFAULT_FPS, load_amc
-
         doc = load_amc(path, fps=DEFAULT_FPS if fps is None else fps)
         return SourceMotion(doc.skeleton, doc.motion, "amc", tuple(doc.warnings), float(doc.length_unit), source)
     raise LoadError(f"{source}: not a motion file this program reads (expected one of {', '.join(SUFFIXES)})")

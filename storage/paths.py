@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import platformdirs
+
 APP_NAME = "sketchanim"
 
 
@@ -18,6 +20,4 @@ def data_dir() -> Path:
     env = os.environ.get("SKETCHANIM_DATA_DIR")
     if env:
         return Path(env)
-    import platformdirs
-
     return Path(platformdirs.user_data_dir(APP_NAME))

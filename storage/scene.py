@@ -47,11 +47,14 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 from sketchanim.core import quat
 from sketchanim.core.calibrate import Calibration, CalibrationError, calibrate, root_scale
-from sketchanim.core.compose import Composed, compose
+from sketchanim.core.compose import KINDS, Composed, compose
+from sketchanim.core.measure import MeasureError, _joint
 from .filehash import file_sha256
+from .project import PROJECT_SUFFIX, ProjectError, load_project, resolve_path
 
 __all__ = [
     "SceneError",
@@ -196,8 +199,6 @@ class Scene:
 
     @classmethod
     def from_dict(cls, d: Mapping | None, base_dir=None) -> "Scene":
-        from .project import ProjectError, resolve_path
-
         if not d:
             return cls()
         if not isinstance(d, Mapping):
@@ -244,8 +245,6 @@ def import_mesh(path, *, scale: float = 1.0, up_axis: str = "y", position=(0.0, 
 def import_image(path, metres_per_pixel: float, *, origin_px=None, position=(0.0, 0.0), yaw_deg: float = 0.0,
                  label: str = "") -> ImageItem:
     """A floor plan or photo (PNG, JPEG, ...) to lay on the ground at ``metres_per_pixel``."""
-    from PIL import Image, UnidentifiedImageError
-
     p = Path(path)
     try:
         with Image.open(p) as im:
@@ -298,8 +297,6 @@ def add_measurement(project, frame: int, a: str, b: str | None = None, *, label:
     (joint ``a`` to joint ``b``, or to the ground ``y = ground_y`` when ``b`` is None, at composed
     ``frame``); the report measures every request on the exported composition
     (:func:`sketchanim.core.measure.measure_all`)."""
-    from sketchanim.core.measure import MeasureError, _joint
-
     try:
         _joint(a)
         if b is not None:
@@ -332,6 +329,7 @@ def _yaw_rotate(points: np.ndarray, yaw_deg: float) -> np.ndarray:
 
 def mesh_polydata(item: MeshItem):
     """The mesh in world coordinates (metres, Y up) as ``pyvista.PolyData``."""
+    # pyvista (VTK): 0.3 s that `sketchanim export` and `verify` do not need
     import pyvista as pv
 
     try:
@@ -356,6 +354,7 @@ def mesh_polydata(item: MeshItem):
 
 def image_plane(item: ImageItem):
     """``(pyvista.PolyData quad with texture coordinates, pyvista.Texture)`` of an image on the ground."""
+    # pyvista (VTK): 0.3 s that `sketchanim export` and `verify` do not need
     import pyvista as pv
 
     c = item.corners()
@@ -448,8 +447,6 @@ def placement_residuals(composed: Composed, scene: Scene) -> list[dict]:
     ``jumps``, ``needs_synthesis`` and ``description`` from
     :class:`sketchanim.core.compose.PlacementReport`.
     """
-    from sketchanim.core.compose import KINDS
-
     out = []
     m = composed.motion
     lay = composed.layout
@@ -550,8 +547,6 @@ def compose_in_context(timeline, motions, settings: Mapping[str, Any] | None, *,
 def apply_project_context(composed: Composed, project_path) -> Composed:
     """:func:`apply_context` with the settings of the project file ``project_path`` (what
     ``sketchanim export PROJECT.sketchanim`` applies); a sequence file is returned unchanged."""
-    from .project import PROJECT_SUFFIX, load_project
-
     p = Path(project_path)
     if p.suffix.lower() != PROJECT_SUFFIX:
         return composed

@@ -35,13 +35,15 @@ import json
 import os
 from pathlib import Path
 
+from sketchanim import __version__
 from sketchanim.core.compose import Composed, compose, provenance_document
 from sketchanim.core.skeleton import Motion
 from sketchanim.core.timeline import Block, CompositionTooLongError, Timeline, TimelineError
 
 from .atomic import atomic_write_text
 from .jsonlimits import JsonInputError, load_json_file
-from .project import PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, sequence_fields, validate_sequence
+from .project import (PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, database_sha256, load_project, sequence_fields,
+                      validate_sequence)
 
 __all__ = [
     "SEQUENCE_FORMAT",
@@ -253,8 +255,6 @@ def load_timeline(path, db) -> Timeline:
     """
     p = Path(path)
     if p.suffix.lower() == PROJECT_SUFFIX:
-        from .project import load_project
-
         try:
             doc = load_project(p).sequence()
         except ProjectError as exc:
@@ -330,10 +330,6 @@ def provenance(composed: Composed, db=None) -> dict:
     With ``db``, ``database`` holds its path and content identity
     (:func:`sketchanim.storage.project.database_sha256`) and every source its file's sha256.
     """
-    from sketchanim import __version__
-
-    from .project import database_sha256
-
     database = None
     info: dict[str, dict] = {}
     if db is not None:

@@ -48,7 +48,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
+from sketchanim.core.timeline import TimelineError
+
+from . import audit as _audit
+from .db import Database, DatabaseError, DatabaseNotFoundError, clip_motion_digest, default_path
 from .filehash import file_sha256
+from .loader import load_clip
+from .project import PROJECT_SUFFIX, ProjectError, load_project
+from .scene import Scene, SceneError
+from .sequence import SequenceError, load_timeline
+from .starter import starter_clip, starter_source_sha256
 
 __all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys", "clip_identities",
            "project_clip_identities", "IDENTITY_FIELDS"]
@@ -182,8 +191,6 @@ def open_database_read_only(path):
         Not this program's database (the message names the file and the objects);
         ``DatabaseNotFoundError`` when there is no file.
     """
-    from .db import Database
-
     return Database.open(path, create=False, read_only=True)
 
 
@@ -219,8 +226,6 @@ def _skeleton_abs(row: Mapping) -> str | None:
 def _rederived_problem(database, info, abs_path: str) -> str | None:
     """None when reading the source file now gives exactly the motion stored for clip ``info``
     (:func:`~sketchanim.storage.db.clip_motion_digest` equals ``motion_sha256``), else one line."""
-    from .db import clip_motion_digest
-
     try:
         clip = _load_source(info, abs_path)
         digest = clip_motion_digest(clip)
@@ -242,11 +247,7 @@ def _load_source(info, abs_path: str):
     """The clip as an import of its source reads it now: the bundled starter clip for the starter
     library, else the file at its recorded absolute path."""
     if info.library == "starter" and info.source.startswith("starter:"):
-        from .starter import starter_clip
-
         return starter_clip(info.source.split(":", 1)[1])
-    from .loader import load_clip
-
     return load_clip(abs_path)
 
 
@@ -262,8 +263,6 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
         row = rows.get(info.source_id, {})
         abs_path = row.get("abs_path") or row.get("path")
         if info.library == "starter" and info.source.startswith("starter:"):
-            from .starter import starter_source_sha256
-
             # The bundled starter library has no file: its clips are built from the installed
             # keyframe assets, whose identity is what the library recorded as each clip's sha256.
             abs_path = info.source
@@ -344,8 +343,6 @@ def project_clip_identities(project) -> dict[str, dict] | None:
     """:func:`clip_identities` of the clips ``project``'s blocks use, from the database it records;
     None when it records none or that database cannot give them (the save then records none,
     and a verification says so)."""
-    from .db import DatabaseError
-
     ref = project.database
     if ref is None or ref.path is None:
         return None
@@ -404,8 +401,6 @@ def _audit_dict(v, path: Path) -> dict:
 
 
 def _check_audit(src: Path, project, problems: list[str], warnings: list[str]) -> dict:
-    from . import audit as _audit
-
     src = src.absolute()
     path = _audit.audit_path(src)
     anchor = project.settings.get("audit_anchor")
@@ -441,8 +436,6 @@ def _check_audit(src: Path, project, problems: list[str], warnings: list[str]) -
 
 
 def _check_scene(src: Path, project, problems: list[str]) -> tuple[dict, ...]:
-    from .scene import Scene, SceneError
-
     try:
         scene = Scene.from_dict(project.settings.get("scene"), src.resolve().parent)
     except SceneError as exc:
@@ -486,12 +479,6 @@ def verify_input(input_path, db=None) -> Verification:
         The input cannot be verified at all: no such file, not a usable project or sequence,
         no database file, clips the database does not hold (one line naming the file).
     """
-    from sketchanim.core.timeline import TimelineError
-
-    from .db import DatabaseError, DatabaseNotFoundError, default_path
-    from .project import PROJECT_SUFFIX, ProjectError, load_project
-    from .sequence import SequenceError, load_timeline
-
     checked_at = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     src = Path(input_path)
     if not src.is_file():

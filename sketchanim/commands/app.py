@@ -11,6 +11,13 @@ import argparse
 import logging
 import sys
 import traceback
+from importlib import resources
+
+from PyQt6.QtGui import QIcon
+from PyQt6.QtWidgets import QApplication, QMessageBox
+
+from sketchanim.app.main_window import APPLICATION, ORGANISATION, MainWindow, setup_logging
+from sketchanim.storage.library import Library, LibraryError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,20 +30,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _icon():
     """The application icon from the installed assets (also inside the PyInstaller bundle)."""
-    from importlib import resources
-
-    from PyQt6.QtGui import QIcon
-
     return QIcon(str(resources.files("sketchanim.assets") / "icon.png"))
 
 
 def run_app(argv: list[str] | None = None, db=None) -> int:
     """Open the window and run the Qt event loop; returns the exit code."""
-    from PyQt6.QtWidgets import QApplication, QMessageBox
-
-    from sketchanim.app.main_window import APPLICATION, ORGANISATION, MainWindow, setup_logging
-    from sketchanim.storage.library import Library, LibraryError
-
     log_path = setup_logging()
     log = logging.getLogger("sketchanim.app")
     app = QApplication.instance() or QApplication([sys.argv[0]] + list(argv or []))

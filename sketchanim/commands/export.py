@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from sketchanim.cli import UserError
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="PROJECT.sketchanim|SEQUENCE.json", help="a project file or a sketchanim.sequence/1 file")
@@ -30,7 +32,7 @@ def _project_database(args):
     """
     if Path(args.input).suffix.lower() != ".sketchanim":
         return None
-    from sketchanim.cli import UserError
+    # storage.project: part of the +0.7 s that `sketchanim export --help` does not wait for
     from sketchanim.storage.project import ProjectError, load_project
 
     try:
@@ -51,7 +53,8 @@ def _database_path(args, ref) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
+    # storage and core (numpy, scipy, numba, SQLite): +0.7 s that `sketchanim export --help` does not wait for
+    from sketchanim.core.compose import KINDS
     from sketchanim.core.timeline import TimelineError
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.export import EXPORT_SUFFIXES, ExportError, export
@@ -88,8 +91,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
-    from sketchanim.core.compose import KINDS
-
     kinds = composed.provenance.kind
     counts = {k: int((kinds == i).sum()) for i, k in enumerate(KINDS)}
     print(

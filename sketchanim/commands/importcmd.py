@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sqlite3
 import sys
+
+from sketchanim.cli import UserError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +52,7 @@ def print_summary(report, out=None) -> None:
             # Loader errors name the file already.
             w(f"  {o.reason}\n" if o.path in o.reason else f"  {o.path}: {o.reason}\n")
     if any(o.licence for o in imported):
+        # storage.importer: +0.7 s for `sketchanim import --help`; run() has loaded it by now
         from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
 
         n = sum(1 for o in imported if o.licence)
@@ -64,9 +68,7 @@ def print_summary(report, out=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import sqlite3
-
-    from sketchanim.cli import UserError
+    # storage (numpy, scipy, numba, SQLite): +0.7 s that `sketchanim import --help` does not wait for
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.importer import ImportUsageError, discover, import_paths
 

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import sqlite3
+
+from sketchanim.cli import UserError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,12 +32,13 @@ def _size(n: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
+    # storage (numpy, scipy, numba, SQLite): +0.8 s that `sketchanim info --help` does not wait for
     from sketchanim.storage.db import Database, DatabaseError
 
     path, starter_note = args.db, None
     if path is None:
         # As the window does: the user's database once it has clips, else the starter library.
+        # library and starter (the matcher, the keyframe assets): needed only without --db
         from sketchanim.storage.library import LibraryError, choose_database
         from sketchanim.storage.starter import STARTER_LABEL
 
@@ -51,8 +55,6 @@ def run(args: argparse.Namespace) -> int:
         db = Database.open(path, read_only=True)
     except DatabaseError as exc:
         raise UserError(str(exc)) from None
-    import sqlite3
-
     with db:
         try:
             info = db.info()
@@ -78,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         + f"; thresholds: mean {info['snapshot_mean_deg']:g} deg, any joint {info['snapshot_max_deg']:g} deg"
     )
     if info["sources_cmu"]:
+        # the importer's worker pool and readers: only a database with CMU sources needs them
         from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
 
         print(f"{info['sources_cmu']:,} sources are CMU motion capture: {CMU_ACKNOWLEDGEMENT}")

@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import sys
 
+from sketchanim.cli import UserError
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("file", metavar="FILE", help="a .bvh or .amc file (an AMC is paired with the ASF beside it)")
@@ -23,7 +25,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from sketchanim.cli import UserError
+    # the loader (numpy, scipy, numba): +0.6 s that `sketchanim inspect --help` does not wait for
     from sketchanim.storage import loader
     from sketchanim.storage.mapping import MappingError
 

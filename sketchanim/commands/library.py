@@ -16,10 +16,13 @@ import os
 import sys
 from pathlib import Path
 
+from sketchanim.cli import UserError
+from sketchanim.commands.importcmd import print_summary
+from sketchanim.storage import download as dl
+from sketchanim.storage.download import CMU_ACKNOWLEDGEMENT, CMU_TERMS, CMU_URL
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sketchanim.storage.download import CMU_URL
-
     parser.set_defaults(_library_parser=parser)
     sub = parser.add_subparsers(dest="library_command", metavar="SUBCOMMAND")
     p = sub.add_parser(
@@ -44,8 +47,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def acknowledgement_text() -> str:
     """CMU's acknowledgement and usage terms, as printed before importing and in the summary."""
-    from sketchanim.storage.download import CMU_ACKNOWLEDGEMENT, CMU_TERMS
-
     return f"Acknowledgement: {CMU_ACKNOWLEDGEMENT}\n{CMU_TERMS}\n"
 
 
@@ -62,9 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _download_cmu(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
-    from sketchanim.commands.importcmd import print_summary
-    from sketchanim.storage import download as dl
+    # storage (numpy, scipy, numba, SQLite): +0.7 s that `sketchanim library --help` does not wait for
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.importer import ImportUsageError, import_paths
 

@@ -41,6 +41,10 @@ import sys
 import threading
 import time
 
+from sketchanim.cli import UserError
+from sketchanim.commands.query_table import render as table
+from sketchanim.numba_cache import cache_status
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--db", default=None, help="database file (default: library.sqlite in the user data folder)")
@@ -54,6 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _read_json(path: str, UserError):
+    # storage (numpy, ...): part of the +0.7 s that `sketchanim query --help` does not wait for
     from sketchanim.storage.jsonlimits import JsonInputError, load_json_file
     from sketchanim.storage.sketchfile import MAX_POSE2D_BYTES
 
@@ -85,6 +90,7 @@ def _dumps(doc, indent=None) -> str:
 
 def _queries(args, UserError):
     """The file's queries: ``[SketchQuery]`` (a list of sketches is one multi-pose query)."""
+    # core and storage: part of the +0.7 s that `sketchanim query --help` does not wait for
     from sketchanim.core.pose2d import Pose2D, Pose2DError
     from sketchanim.core.sketchquery import SketchQuery, SketchQueryError
 
@@ -157,12 +163,10 @@ def _warn_dropped(outcome, where: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
-    from sketchanim.commands.query_table import render as table
+    # the engine and storage (numpy, scipy, numba, SQLite): +0.7 s that `sketchanim query --help` does not wait for
     from sketchanim.core import match as M
     from sketchanim.core import multipose as mp
     from sketchanim.core.sketchquery import SketchQuery
-    from sketchanim.numba_cache import cache_status
     from sketchanim.storage.db import default_path
     from sketchanim.storage.library import Library, LibraryError
 
@@ -245,6 +249,7 @@ def parse_line(raw: bytes, where: str):
     limits of :func:`sketchanim.storage.jsonlimits.loads_json` (UTF-8, depth, NaN, huge
     numbers); a byte-order mark is skipped. Raises ``Pose2DError`` naming ``where`` (the file
     and line) and the column or byte offset."""
+    # core and storage: loaded by run() before any line is read; not at the top for `query --help`
     from sketchanim.core.pose2d import Pose2DError
     from sketchanim.storage.jsonlimits import JsonInputError, loads_json
 
@@ -265,6 +270,7 @@ def _run_stream(path: str, stream, answer, records, UserError, render=None) -> i
     Nothing is kept per line (the input is read lazily, answers are written out), so memory
     stays flat however long the stream is.
     """
+    # the engine: loaded by run() already; not at the top for `query --help` (+0.7 s)
     from sketchanim.core import match as M
     from sketchanim.core import multipose as mp
     from sketchanim.core.pose2d import Pose2D, Pose2DError

@@ -17,6 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from sketchanim.cli import UserError
+from sketchanim.storage.jsonvalues import json_default
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="PROJECT.sketchanim|SEQUENCE.json", help="a project file or a sketchanim.sequence/1 file")
@@ -73,8 +76,7 @@ def summary(v) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sketchanim.cli import UserError
-    from sketchanim.storage.jsonvalues import json_default
+    # storage.verify (numpy, scipy, numba, SQLite): +0.8 s that `sketchanim verify --help` does not wait for
     from sketchanim.storage.verify import VerifyError, verify_input
 
     try:
