@@ -446,3 +446,64 @@ def test_placed_blocks_in_the_animation_and_retrieved_only_refusal(qtbot, window
     w.place_block(1, rep.pivot_position, rep.pivot_facing_deg)
     assert w.animation.refusal is None and w.timeline_view.synthesis_marks() == []
     assert w.export_animation(tmp_path / "ok.bvh").is_file()
+
+
+class _Animation:
+    composed = None
+    frame = 0
+    error = None
+
+
+def test_forensic_controller_without_a_window(qapp, tmp_path):
+    """The context, its text for the window, the audit of timeline edits and every refusal as
+    one line (ForensicController is used here with the models only)."""
+    from sketchanim.app.controllers.forensic_controller import ForensicController
+    from sketchanim.app.models.sequence_model import SequenceModel
+    from sketchanim.core.calibrate import Calibration
+    from sketchanim.storage.project import Project
+    from sketchanim.storage.scene import SceneError
+
+    seq = SequenceModel()
+    ctl = ForensicController(seq, _Animation(), lambda: tmp_path / "lib.sqlite")
+    changed, errors = [], []
+    ctl.changed.connect(changed.append)
+    ctl.error.connect(lambda m, d: errors.append(m))
+    assert ctl.units_text() == "units: metres; subject uncalibrated" and ctl.scene_text() == "No scene imported."
+    seq.append(1, "/data/a.bvh", 0, 29, 30.0)
+    seq.do("move", 0, 0.5, label="later")
+    assert actions(ctl.audit.entries) == ["timeline.append", "timeline.move"]
+    assert ctl.audit.entries[-1]["params"]["label"] == "later"
+    seq.reset()  # a new history (open, new project): its replayed edits are not recorded again
+    assert len(ctl.audit.entries) == 2
+    with pytest.raises(SceneError, match=r"no block 0 \(the sequence has 0\)"):
+        ctl.place_block(0, (1.0, 2.0), 90.0)
+    seq.append(1, "/data/a.bvh", 0, 29, 30.0)
+    ctl.place_block(0, (1.0, 2.0), 90.0)
+    ctl.set_calibration(Calibration(height_m=1.8))
+    assert changed == [True, True]  # the person's edits
+    assert ctl.units_text() == "units: metres; subject calibrated to 1.800 m"
+    assert ctl.scene_text() == "block 0 at (1.00, 2.00) m facing 90 deg"
+    for call, what in ((lambda: ctl.measure("l_hand"), "Nothing to measure"),
+                       (lambda: ctl.export_animation(tmp_path / "x.bvh"), "Nothing to export")):
+        with pytest.raises(ValueError, match=what):
+            call()
+    with pytest.raises(ValueError, match="Save the project first"):
+        ctl.write_report(tmp_path / "r.json", tmp_path / "p.sketchanim", saved=False)
+    # into a project and back: the context of an opened project is not an edit
+    project = ctl.into(Project(settings={"top_k": 5}), tmp_path)
+    assert project.settings["calibration"]["height_m"] == pytest.approx(1.8)
+    other = ForensicController(SequenceModel(), _Animation(), lambda: tmp_path / "lib.sqlite")
+    seen = []
+    other.changed.connect(seen.append)
+    ctl.kept_settings = {"case_note": "scene 4"}
+    other.context_of(ctl.into(Project(settings={}), tmp_path), tmp_path, "p.sketchanim")()
+    assert seen == [False] and other.calibration.height_m == pytest.approx(1.8)
+    assert other.scene_context.placements == ctl.scene_context.placements
+    assert other.kept_settings == {"case_note": "scene 4"} and errors == []
+    # a calibration that cannot be used: one line naming the project, the rest is restored
+    bad = Project(settings={"calibration": {"height_m": "tall"}, "case_note": "kept"})
+    other.context_of(bad, tmp_path, "p.sketchanim")()
+    other.error.connect(lambda m, d: errors.append(m))
+    other.context_of(bad, tmp_path, "p.sketchanim")()
+    assert errors and errors[-1].startswith("p.sketchanim: ") and "(scene / calibration not used)" in errors[-1]
+    assert other.calibration is None and other.kept_settings == {"case_note": "kept"}

@@ -189,7 +189,11 @@ def test_shortcuts_undo_redo_clear(window, qtbot, stylus):
     keys = {a.text(): [s.toString() for s in a.shortcuts()] for a in w.findChildren(type(w.act_undo))}
     assert "Ctrl+Z" in keys["&Undo"] and "Ctrl+Shift+Z" in keys["&Redo"]
     assert "Space" in keys["&Play / stop"] and "Return" in keys["&Add selected result to sequence"]
-    assert "Ctrl+I" in keys["&Import folder..."] and "Ctrl+O" in keys["&Open sketch..."]
+    assert "Ctrl+I" in keys["&Import folder..."] and "Ctrl+O" in keys["&Open project..."]
+    assert "Ctrl+S" in keys["&Save project"] and "Ctrl+Shift+S" in keys["Save project &as..."]
+    assert "Ctrl+E" in keys["&Export animation (BVH, glTF)..."]
+    every = [k for ks in keys.values() for k in ks]
+    assert len(every) == len(set(every)), f"a shortcut is on two actions: {sorted(every)}"
     w.act_undo.trigger()
     assert w.sketch.stroke(1) is None and w.sketch.stroke(0) is not None
     w.act_redo.trigger()
@@ -282,7 +286,7 @@ def test_download_failure_is_reported(qtbot, window, monkeypatch):
     w.download_cmu()
     qtbot.waitUntil(lambda: w.last_error is not None, timeout=30000)
     assert "exit code 3" in w.last_error and "no network here" in w.last_error
-    assert w._download is None
+    assert not w.library_ctl.downloading
 
 
 def test_plain_sketchanim_opens_the_window(monkeypatch):

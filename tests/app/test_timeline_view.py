@@ -313,7 +313,9 @@ def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_pat
     (saved,) = untitled_recoveries()
     assert saved == w.autosaver.last_saved
     tl = w.sequence.timeline
-    w.close()
+    # the session ends abnormally (a crash: the window never closes), its autosave stays; a
+    # normal close would have asked and left none (tests/app/test_document_habits.py)
+    w.hide()
     w2 = open_window(qtbot, mocap_db, tmp_path)
     assert w2.calibration is None and w2.measurements == []
     assert w2.recover_untitled() == saved
@@ -328,7 +330,7 @@ def test_autosave_timer_and_untitled_recovery(qtbot, mocap_db, data_dir, tmp_pat
 
 
 def test_forensic_report_of_the_saved_project(qtbot, window, tmp_path):
-    report = pytest.importorskip("sketchanim.storage.report")
+    report = pytest.importorskip("sketchanim.report")
     import json
 
     w = window

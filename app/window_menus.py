@@ -1,0 +1,90 @@
+"""The window's menus and their shortcuts (every action is also a window shortcut).
+
+Shortcuts: Ctrl+N new, Ctrl+O open, Ctrl+S save (Save As when untitled), Ctrl+Shift+S save as,
+Ctrl+E export, Ctrl+I import a folder, Ctrl+Q quit; Ctrl+Z / Ctrl+Shift+Z (or Ctrl+Y) undo /
+redo, Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous result, Enter
+(or A) add it to the sequence; Space play / stop, Ctrl+M slow motion, V sketch view. The
+canvas's own keys (M, R, 1-6, Delete, Esc) and the timeline's (Delete, Left / Right, F, with
+the focus) carry no modifier, so none of them clashes with these.
+"""
+
+from __future__ import annotations
+
+from PyQt6.QtCore import Qt
+from PyQt6.QtGui import QAction, QKeySequence
+
+__all__ = ["add_action", "make_menus"]
+
+
+def add_action(w, menu, text: str, slot, shortcuts=(), tip: str = "") -> QAction:
+    """An action of window ``w`` in ``menu`` running ``slot`` through ``w._guarded`` (a failure
+    is reported, never raised into Qt); ``shortcuts`` work anywhere in the window."""
+    a = QAction(text, w)
+    if shortcuts:
+        a.setShortcuts([QKeySequence(s) for s in shortcuts])
+        a.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+    if tip:
+        a.setStatusTip(tip)
+    a.triggered.connect(lambda *_: w._guarded(slot))
+    menu.addAction(a)
+    w.addAction(a)
+    return a
+
+
+def make_menus(w) -> None:
+    """Build the menu bar of MainWindow ``w`` and set its ``act_*`` attributes."""
+
+    def add(menu, text, slot, shortcuts=(), tip=""):
+        return add_action(w, menu, text, slot, shortcuts, tip)
+
+    mb = w.menuBar()
+    m = mb.addMenu("&File")
+    w.act_new_project = add(m, "&New project", w.new_project_dialog, ["Ctrl+N"])
+    w.act_open_project = add(m, "&Open project...", w.open_project_dialog, ["Ctrl+O"])
+    w.act_save_project = add(m, "&Save project", w.save_project_dialog, ["Ctrl+S"])
+    w.act_save_project_as = add(m, "Save project &as...", w.save_project_as_dialog, ["Ctrl+Shift+S"])
+    w.act_recover_untitled = add(m, "Recover &unsaved project", w.recover_untitled)
+    w.act_export = add(m, "&Export animation (BVH, glTF)...", w.export_dialog, ["Ctrl+E"])
+    w.act_report = add(m, "Forensic &report (HTML, JSON, PDF)...", w.report_dialog)
+    w.act_import_plan = add(m, "Import &floor plan image...", w.import_floor_plan_dialog)
+    w.act_import_mesh = add(m, "Import scene &mesh...", w.import_scene_mesh_dialog)
+    m.addSeparator()
+    w.act_open = add(m, "Open s&ketch...", w.open_sketch_dialog)
+    w.act_save = add(m, "Save ske&tch...", w.save_sketch_dialog)
+    m.addSeparator()
+    w.act_import = add(m, "&Import folder...", w.import_folder_dialog, ["Ctrl+I"])
+    w.act_download = add(m, "&Download CMU collection", w.download_cmu)
+    m.addSeparator()
+    w.act_quit = add(m, "&Quit", w.close, ["Ctrl+Q"])
+    m = mb.addMenu("&Edit")
+    w.act_undo = add(m, "&Undo", w.undo, ["Ctrl+Z"])
+    w.act_redo = add(m, "&Redo", w.redo, ["Ctrl+Shift+Z", "Ctrl+Y"])
+    w.act_clear = add(m, "&Clear sketch", lambda: w.keyposes.current_model.clear(), ["Ctrl+Del", "Ctrl+Backspace"])
+    w.act_back_to_sketch = add(m, "&Back to my sketch", w.pages.back)
+    w.act_back_to_sketch.setEnabled(False)
+    m = mb.addMenu("&Results")
+    w.act_next = add(m, "&Next result", lambda: w.results_model.select_next(1), ["]", "Alt+Right"])
+    w.act_prev = add(m, "&Previous result", lambda: w.results_model.select_next(-1), ["[", "Alt+Left"])
+    w.act_add = add(m, "&Add selected result to sequence", w.add_selected, ["Return", "Enter", "A"])
+    m = mb.addMenu("&Sequence")
+    w.act_timeline_undo = add(m, "&Undo timeline edit", w.sequence.undo)
+    w.act_timeline_redo = add(m, "&Redo timeline edit", w.sequence.redo)
+    w.act_rotate = add(m, "R&otate selected block...", lambda: w.timeline_view.rotate_dialog())
+    w.act_remove_block = add(m, "Re&move selected block", w.timeline_view.remove_selected)
+    w.act_retrieved_only = add(m, "Retrieved frames &only", w._toggle_retrieved_only)
+    w.act_retrieved_only.setCheckable(True)
+    w.act_clear_sequence = add(m, "&Clear sequence", w.sequence.clear)
+    w.act_calibrate = add(m, "Ca&librate subject...", w.calibration_dialog_show)
+    w.sequence.changed.connect(lambda: w.act_retrieved_only.setChecked(w.sequence.retrieved_only))
+    w.sequence.changed.connect(lambda: w.animation.set_retrieved_only(w.sequence.retrieved_only))
+    m = mb.addMenu("&Playback")
+    w.act_play = add(m, "&Play / stop", w.toggle_play, ["Space"])
+    w.act_slow = add(m, "&Slow motion", w.toggle_slow_motion, ["Ctrl+M"])
+    w.act_slow.setCheckable(True)
+    w.act_sketch_view = add(m, "S&ketch view", w.sketch_view, ["V"],
+                            "View the block under the playhead from the camera its sketch was matched with")
+    m = mb.addMenu("&View")
+    for d in w.docks.values():
+        m.addAction(d.toggleViewAction())
+    m = mb.addMenu("&Help")
+    add(m, "&About sketchanim", w.about)
