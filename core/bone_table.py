@@ -1,17 +1,15 @@
 """The bone table of the matcher: every bone compared, its joints and its importance weight.
 
-Kept apart from :mod:`match` so that the generator of the unrolled kernels
-(:mod:`sketchanim.core._kernelgen`) reads the same table without importing the kernels.
+Kept apart from :mod:`.match` so that the generator of the unrolled kernels
+(:mod:`sketchanim.core.match._kernelgen`) reads the same table without importing the kernels.
 """
 
 from __future__ import annotations
 
 # The bone table: every bone compared, its joints and its importance weight (paper, Fig. 9).
 # Limb bones ("{s}" = l / r) are expanded into a left and a right slot.
-# Weights: the paper's priorities (limb lines and limbs first). Measured with
-# bench/robustness.py at 5 % jitter: doubling the limb lines, doubling the spine, dropping the
-# shoulder/hip bones, adding collar->hand / collar->foot lines, or squared angles all moved pose
-# hit@1 by less than its noise (+-0.03 on 200 queries), so the simple table stays.
+# Weights: the paper's priorities (limb lines and limbs first); the variants measured against
+# them with bench/robustness.py are in bench/README.md ("The matcher's constants").
 BONE_KINDS: tuple[tuple[str, str, str, str, float], ...] = (
     # kind,        group,    from,           to,            weight
     ("spine",      "centre", "pelvis",       "collar",      1.0),

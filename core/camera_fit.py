@@ -28,7 +28,7 @@ and stay out of the fine pass, as they should.
 A flat pose (every bone in one plane) leaves ``G`` singular: the fit cannot tell the depth
 direction, and a small ridge (``_FIT_EPS`` times the trace) takes the smallest solution.
 
-The kernel is :func:`_unrolled_eval.fit_camera` (float32, vectorised); this module holds the
+The kernel is :func:`.match._unrolled_eval.fit_camera` (float32, vectorised); this module holds the
 float64 numpy reference the tests compare it with, and the kernel's input array.
 """
 
@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernel_ops import _FIT_EPS
+from .match._kernel_ops import _FIT_EPS
 from .bone_table import N_CENTRE, N_LIMB
 
 N_BONES = N_CENTRE + 4 * N_LIMB

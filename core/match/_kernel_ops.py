@@ -1,7 +1,7 @@
 """The scalar building blocks of the matching kernels (float32, branch-free, inlined).
 
-Shared by the kernels of :mod:`match` and the generated unrolled evaluation
-(:mod:`_unrolled_eval`); each is ``inline="always"`` so that LLVM vectorises the lane loops
+Shared by the kernels of :mod:`.kernels` and the generated unrolled evaluation
+(:mod:`._unrolled_eval`); each is ``inline="always"`` so that LLVM vectorises the lane loops
 that call it.
 """
 
@@ -15,7 +15,7 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-LANES = 64  # snapshots per lock-step block of the kernels (measured: 32 was slower)
+LANES = 64  # snapshots per lock-step block of the kernels (chosen over 32: bench/README.md)
 
 _JIT = dict(cache=True, fastmath=True, error_model="numpy", nogil=True)  # nogil: the window's search thread never holds up the UI
 
@@ -117,31 +117,29 @@ prefetch_l2.__doc__ = """Hint the CPU to fetch the cache line of ``arr[idx]`` in
     numba has no prefetch; this emits LLVM's ``llvm.prefetch`` (read, locality 2, data), which
     is ``prefetcht1`` on x86. Why the kernels need it: a block's first camera evaluation
     otherwise waits on its 14 KB of bone vectors coming from memory in 54 interleaved row
-    streams, which the hardware prefetcher does not follow (measured, one thread: the first
-    refinement round cost 19.7 ns per snapshot and evaluation, the second 12.6; with the next
-    block prefetched, 14.6 and 11.8). Prefetching into L1 instead (the current block, during
-    its coded start views) measured no better: the block's data then crowd the scratch out.
+    streams, which the hardware prefetcher does not follow, so the kernels ask for the next
+    block while they work on the current one. Into L2, not L1: during the coded start views
+    the block's data would crowd the scratch out of L1 (bench/README.md has the times).
     """
 
 prefetch_l1 = intrinsic(_prefetch_intrinsic(3))
 prefetch_l1.__doc__ = """:func:`prefetch_l2` into L1 (``prefetcht0``).
 
-    The fitted start camera (``match._refine_kernel`` with ``F``) is the first to read a block,
-    in loops that touch 30 rows of it at once, one new cache line of each per 16 lanes: asking
-    for the whole block in L1 first measured 78.7 -> 61.6 ns per snapshot (one thread, 200 000
-    snapshots, the next block already asked for in L2).
+    The fitted start camera (``kernels._refine_kernel`` with a fit) is the first to read a
+    block, in loops that touch 30 rows of it at once, one new cache line of each per 16 lanes:
+    the kernel asks for the whole block in L1 first (bench/README.md has the times).
     """
 
 
 # ---------------------------------------------------------------------------------------------
-# The scratch rows of the camera search kernel (match._refine_kernel, _unrolled_eval)
+# The scratch rows of the camera search kernel (kernels._refine_kernel, _unrolled_eval)
 #
 # Every parallel task owns one flat float32 scratch array ``R`` [rows * LANES] and one int32
-# ``I`` (``match._scratch``): row ``r`` holds one lane vector of the search state at
+# ``I`` (``kernels._scratch``): row ``r`` holds one lane vector of the search state at
 # ``R[r * LANES:(r + 1) * LANES]``. Rows are addressed by offsets known at compile time, so LLVM
 # sees a constant distance between a row a loop reads and one it writes and vectorises the loop
 # without run-time alias checks (with a [rows, LANES] array the distance is the run-time row
-# stride, and loops that read and wrote several rows stayed scalar). Rows are never taken as
+# stride, and loops that read and write several rows stay scalar). Rows are never taken as
 # views: a view costs an atomic reference count increment and decrement (NRT), and with two
 # threads these land on the same cache line.
 
@@ -156,7 +154,7 @@ _R_BEST = 10    # the best start view's error with its penalty
 _R_BCS = 11     # 4 rows: cos/sin of the best camera over the start views
 _R_BEST2 = 15   # the second best start view's error with its penalty
 _R_VIEWS = 16   # then 2 x nview rows: every start view's error, and with its penalty
-_R_FIT = _R_VIEWS  # the fit start of match._refine_kernel (no start views): FIT_ROWS rows of the fit's sums
+_R_FIT = _R_VIEWS  # the fit start of kernels._refine_kernel (no start views): FIT_ROWS rows of the fit's sums
 FIT_ROWS = 48
 _I_SW = 0       # swap code of the current camera
 _I_BSW = 1

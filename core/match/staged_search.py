@@ -1,0 +1,382 @@
+"""The staged camera search: every snapshot scored by the kernels, the best kept, refined on the
+full-rate frames around them, reranked by the joint fit, one result per clip neighbourhood.
+
+:func:`kernel_args` packs the arguments of every kernel run (:class:`.kernels.SearchArgs`);
+the ``_run_*`` functions are the three kinds of run (start views projected, start views from
+the index's angle codes, fitted start cameras); :func:`score_all` stages them as the
+:class:`.types.SearchPlan` says, and :func:`search` turns the candidates into results.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import camera as cam
+from .. import camera_fit as _cfit
+from .. import joint_fit as _fit
+from ..pose2d import Pose2D
+from ._kernel_ops import LANES, _code, _f32
+from .codes import view_tables_cached
+from .kernels import SearchArgs, _refine_kernel, gather_blocks
+from .reference import score_all_reference, score_reference
+from .types import (_PRUNE_MIN_BLOCKS, _SAMPLE_BLOCKS, ELEVATION_PRIOR, N_BONES, Candidates, FrameSource, Matches,
+                    MatchError, Query, SearchPlan, SnapshotIndex, _as_query, _plan, blocked, bone_vectors)
+
+# hits refined and reranked by the joint fit (chosen with bench/robustness.py: bench/README.md,
+# "The matcher's constants")
+FIT_POOL = 40
+
+# the code, fit and view arguments of a run that has none (numba compiles one signature for all)
+_NO_VIEWS = np.zeros(0, np.float32)
+_NO_FIT = np.zeros((3, 0), np.float32)
+_NO_CODES = np.zeros((0, 1, N_BONES, LANES), np.int8)
+_NO_TABLE = np.zeros(0, np.int64)
+_NO_MAP = np.zeros(0, np.int32)
+_NO_SKETCH_CODES = np.zeros(N_BONES, np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# Kernel runs
+
+
+def _prior_raw(q: Query) -> np.ndarray:
+    """The elevation prior in the kernels' raw error units: (sin lo, w lo, sin hi, w hi)."""
+    lo, hi, lam = ELEVATION_PRIOR
+    slo, shi = math.sin(math.radians(lo)), math.sin(math.radians(hi))
+    raw = lam * math.pi * q.weight_sum
+    return np.array([slo, raw / (1 + slo), shi, raw / (1 - shi)], np.float32)
+
+
+def kernel_args(vectors: np.ndarray, q: Query, steps, *, views=None, n_starts: int = 1, cameras=None,
+                code_views: str | None = None, codes: np.ndarray | None = None, threshold: float = np.inf,
+                steps_b=(), late: bool = False, fit: bool = False) -> SearchArgs:
+    """The arguments of one run of :func:`.kernels._refine_kernel`, with fresh output arrays.
+
+    Parameters
+    ----------
+    vectors : float32 array [n_blocks, N_BONES, 3, LANES]
+    q : Query
+    steps : array [R]
+        Refinement rounds (radians).
+    views : (az, el, penalty) arrays [V], optional
+        The start views (radians; penalty in normalised error units); default the six principal
+        views of :mod:`sketchanim.core.camera`.
+    n_starts : int
+        Start views refined per snapshot (clamped to 1..V).
+    cameras : (az, el) arrays [m], optional
+        Refine from these cameras (radians; ``m <= n_blocks * LANES``, the padding lanes from
+        0, 0) instead of from start views.
+    code_views : str, optional
+        Read the start views of this view set from ``codes`` (:attr:`.types.SnapshotIndex.codes`,
+        computed for it) instead of projecting them.
+    threshold : float; steps_b : array [R2]
+        Stage B: the snapshots whose raw error after ``steps`` is below ``threshold`` continue
+        over ``steps_b``.
+    late : bool
+        Stage B with one start: the survivors' second best start view refined too
+        (:class:`.kernels.SearchArgs`).
+    fit : bool
+        Start from the cameras fitted to the sketch's bone vectors (:attr:`Query.vecs`), no start views.
+    """
+    shape = (vectors.shape[0], LANES)
+    if code_views is not None:
+        views = cam.view_set(code_views)
+        _, _, table, sign, offset = view_tables_cached(code_views)
+        sketch_codes = np.array([_code(a) for a in q.angles], np.float32)
+    else:
+        codes, table, sign, offset, sketch_codes = _NO_CODES, _NO_TABLE, _NO_MAP, _NO_MAP, _NO_SKETCH_CODES
+    if fit:
+        view_az = view_el = pen = _NO_VIEWS
+        n_starts = 1
+        fit_inputs = _cfit.fit_inputs(q.weights, q.vecs)
+    else:
+        vaz, vel, vpen = (cam.VIEW_AZ, cam.VIEW_EL, cam.VIEW_PENALTY) if views is None else views
+        view_az, view_el = np.asarray(vaz, np.float32), np.asarray(vel, np.float32)
+        pen = (np.asarray(vpen) * math.pi * q.weight_sum).astype(np.float32)
+        n_starts = max(1, min(int(n_starts), len(vaz)))
+        fit_inputs = _NO_FIT
+    if cameras is None:
+        az, el = np.empty(shape, np.float32), np.empty(shape, np.float32)
+    else:
+        az, el = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+        az.reshape(-1)[: len(cameras[0])] = cameras[0]
+        el.reshape(-1)[: len(cameras[1])] = cameras[1]
+    return SearchArgs(
+        vectors=vectors, angles=q.angles, weights=q.weights, prior=_prior_raw(q), lr_known=bool(q.lr_known),
+        from_views=cameras is None, n_starts=n_starts, steps=np.asarray(steps, np.float32),
+        view_az=view_az, view_el=view_el, view_pen=pen,
+        az=az, el=el, err=np.empty(shape, np.float32), swap=np.empty(shape, np.int32),
+        codes=codes, code_table=table, code_sign=sign, code_offset=offset, sketch_codes=sketch_codes,
+        threshold=_f32(threshold), steps_b=np.asarray(steps_b, np.float32), late=bool(late and n_starts == 1),
+        fit=fit_inputs)
+
+
+def _run(args: SearchArgs):
+    """Run the kernel; flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
+    _refine_kernel(args)
+    return args.err.reshape(-1), args.az.reshape(-1), args.el.reshape(-1), args.swap.reshape(-1)
+
+
+def _run_kernel(vectors, q: Query, steps, az=None, el=None, views=None, nstart: int = 1):
+    """The camera search on blocked vectors, start views projected (or from the cameras ``az, el``
+    when given); flat ``(err_raw, az, el, swap)`` [n_blocks*LANES].
+
+    ``views``: (az, el, penalty) arrays of the start views (default the six principal views).
+    """
+    cameras = None if az is None else (az, el)
+    return _run(kernel_args(vectors, q, steps, views=views, n_starts=nstart, cameras=cameras))
+
+
+def _run_coarse(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=(),
+                late: bool = False):
+    """The coarse pass with precomputed start-view codes; returns flat err_raw [n_blocks*LANES].
+
+    Stage A (every snapshot): the ``nstart`` best start views of ``views`` from the codes, each
+    refined over ``steps``, the best kept. Stage B (the snapshots whose stage-A raw error is
+    below ``thr``): the rounds ``steps_b`` continue from there; with ``late`` (``nstart`` 1)
+    their second best start view is refined over ``steps`` first, and the better of the two
+    continues.
+    """
+    return _run_coarse_full(vectors, codes, q, steps, views, nstart, thr, steps_b, late)[0]
+
+
+def _run_coarse_full(vectors, codes, q: Query, steps, views: str, nstart: int = 1, thr: float = np.inf, steps_b=(),
+                     late: bool = False):
+    """:func:`_run_coarse` returning flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
+    return _run(kernel_args(vectors, q, steps, n_starts=nstart, code_views=views, codes=codes, threshold=thr,
+                            steps_b=steps_b, late=late))
+
+
+def _run_fit(vectors, q: Query, steps, thr: float = np.inf, steps_b=()):
+    """The coarse pass from fitted start cameras (refined over ``steps``, then those below ``thr``
+    over ``steps_b``); flat ``(err_raw, az, el, swap)`` [n_blocks*LANES]."""
+    return _run(kernel_args(vectors, q, steps, fit=True, threshold=thr, steps_b=steps_b))
+
+
+# ---------------------------------------------------------------------------------------------
+# The staged search
+
+
+def _sample_threshold(n_blocks: int, fraction: float, stage_a) -> float:
+    """The stage-A raw error below which about the ``fraction`` best continue into stage B: its
+    quantile over a sample of about ``_SAMPLE_BLOCKS`` whole blocks (the last, padded one left
+    out); ``stage_a(pick)`` returns the flat stage-A errors of the blocks ``pick``."""
+    pick = np.arange(0, n_blocks - 1, max(1, (n_blocks - 1) // _SAMPLE_BLOCKS))
+    e = stage_a(pick)
+    k = int(fraction * len(e))
+    return float(np.partition(e, k)[k])
+
+
+def _coarse_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
+    """Both stages of the coded coarse pass (:class:`SearchPlan`); flat raw errors [n_blocks*LANES]."""
+    thr = np.inf
+    nb = index.n_blocks
+    if len(p.coarse_refine_deg) and p.prune_fraction < 1.0 and nb >= _PRUNE_MIN_BLOCKS:
+        thr = _sample_threshold(nb, p.prune_fraction, lambda pick: _run_coarse(
+            index.vectors[pick], index.codes[pick], q, p.coarse_steps, p.coarse_views, p.coarse_starts))
+    return _run_coarse(index.vectors, index.codes, q, p.coarse_steps, p.coarse_views, p.coarse_starts, thr=thr,
+                       steps_b=p.coarse_refine, late=p.late_start)
+
+
+def _fit_pass(index: SnapshotIndex, q: Query, p: SearchPlan) -> np.ndarray:
+    """The coarse pass from fitted cameras (:attr:`SearchPlan.fit_start`); flat raw errors
+    [n_blocks*LANES]. Every snapshot is scored at its fitted camera; the ``fit_prune_fraction``
+    best (their error below a sampled threshold, as in :func:`_coarse_pass`) continue over
+    ``fit_steps_deg``; small databases refine every snapshot."""
+    nb = index.n_blocks
+    if p.fit_prune_fraction >= 1.0 or nb < _PRUNE_MIN_BLOCKS:
+        return _run_fit(index.vectors, q, p.fit_steps(q))[0]
+    thr = _sample_threshold(nb, p.fit_prune_fraction, lambda pick: _run_fit(index.vectors[pick], q, ())[0])
+    return _run_fit(index.vectors, q, (), thr=thr, steps_b=p.fit_steps(q))[0]
+
+
+def _smallest(err: np.ndarray, m: int) -> np.ndarray:
+    """Indices of the ``m`` smallest of ``err`` [n] (any order; ``np.argpartition``'s set).
+
+    A full argpartition of a large database's errors costs as much as the fine pass: a quantile
+    of every 16th error bounds the candidates first (every excluded error is above every one
+    kept, so the set is exact), and the full partition is the fallback when the bound is short.
+    """
+    n = len(err)
+    if m >= n:
+        return np.arange(n)
+    if n >= 32768 and 8 * m <= n:
+        sample = err[::16]
+        k = min(len(sample) - 1, int(1.25 * m / 16) + 8)
+        thr = np.partition(sample, k)[k]
+        cand = np.flatnonzero(err <= thr)
+        if len(cand) >= m:
+            return cand[np.argpartition(err[cand], m - 1)[:m]]
+    return np.argpartition(err, m - 1)[:m]
+
+
+def score_all(index: SnapshotIndex, query, plan: SearchPlan | None = None, **plan_kw) -> Candidates:
+    """The staged camera search over the whole index (numba kernels).
+
+    Returns the fully searched candidates sorted by score (best first); ``plan_kw`` override
+    fields of ``plan`` (default :data:`DEFAULT_PLAN`).
+    """
+    q = _as_query(query)
+    p = _plan(plan, plan_kw)
+    if index.n == 0:
+        raise MatchError("the snapshot database is empty")
+    norm = math.pi * q.weight_sum
+    fine = cam.view_set(p.fine_views)
+    if p.exhaustive:
+        ids = np.arange(index.n)
+        vec = index.vectors
+    else:
+        if p.fits(q):
+            err = _fit_pass(index, q, p)
+        elif p.coded_views and index.codes is not None and index.code_views == p.coarse_views:
+            err = _coarse_pass(index, q, p)
+        else:
+            # no codes: no pruning either, every snapshot gets the late second start
+            steps = np.concatenate([p.coarse_steps, p.coarse_refine])
+            nstart = p.coarse_starts + (1 if p.late_start and p.coarse_starts == 1 else 0)
+            err, *_ = _run_kernel(index.vectors, q, steps, views=cam.view_set(p.coarse_views), nstart=nstart)
+        m = p.n_keep(index.n)
+        err = err[: index.n]
+        ids = np.sort(_smallest(err, m)).astype(np.int64)  # sorted: neighbours share cache lines
+        vec = gather_blocks(index.vectors, ids)
+    err, az, el, sw = _run_kernel(vec, q, p.fine_steps, views=fine, nstart=p.fine_starts)
+    m = len(ids)
+    err, az, el, sw = err[:m], az[:m], el[:m], sw[:m]
+    order = np.lexsort((ids, err))
+    return Candidates(ids[order], 1.0 - err[order].astype(np.float64) / norm,
+                      az[order].astype(np.float64), el[order].astype(np.float64), sw[order].astype(np.int64))
+
+
+def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource | None = None,
+           fps=None, window_s: float = 0.5, refine_top: int | None = None, suppress_s: float = 1.0,
+           fit_beta: float | None = None, fit_pool: int = FIT_POOL, reference: bool = False,
+           plan: SearchPlan | None = None, **plan_kw) -> Matches:
+    """Find the clips that contain a 2D pose.
+
+    Parameters
+    ----------
+    index : SnapshotIndex
+    query : Pose2D or Query
+    top_k : int
+        Number of results (clip neighbourhoods).
+    frames : callable clip_id -> array [F, 18, 3], optional
+        Full-rate body-frame positions of a clip (normalised like the snapshots). When given,
+        the best ``refine_top`` hits are rescored on every frame within ``window_s`` of the
+        matched snapshot and report their best frame.
+    fps : callable clip_id -> float, or float, optional
+        Frame rate for the frame refinement (default: inferred from the index's frames/times).
+    suppress_s : float
+        One result per clip neighbourhood: hits within this many seconds of a better hit of the
+        same clip are dropped.
+    fit_beta : float, optional
+        Joint-fit reranking (:mod:`sketchanim.core.joint_fit`; default
+        ``joint_fit.DEFAULT_BETA``, 0 turns it off): when ``frames`` are given and ``query`` is
+        a :class:`Pose2D` with three or more drawn joints, the refined hits are reordered by
+        ``S_p - fit_beta * joint residual`` and that (clipped to [0, 1]) is their score. Under
+        pen noise the angle scores of many different poses tie; the drawn joint positions tell
+        them apart (bench/README.md, "The matcher's constants").
+    fit_pool : int
+        With the fit, at least this many hits are refined (``refine_top`` when larger).
+    reference : bool
+        Use the numpy reference instead of the kernels (slow; for tests).
+    plan, **plan_kw
+        The :class:`SearchPlan` (default :data:`DEFAULT_PLAN`) and field overrides.
+    """
+    beta = _fit.DEFAULT_BETA if fit_beta is None else float(fit_beta)
+    fit = (beta > 0 and frames is not None and isinstance(query, Pose2D)
+           and int(query.present[_fit.FIT_INDEX].sum()) >= 3)
+    q = _as_query(query)
+    p = _plan(plan, plan_kw)
+    cands = (score_all_reference if reference else score_all)(index, q, p)
+    ids = cands.snapshot
+    n_pick = top_k if frames is None else (refine_top or 2 * top_k)
+    if fit:
+        n_pick = max(n_pick, int(fit_pool), top_k)
+    pick = suppress(index.clip_ids[ids], index.times[ids], np.arange(len(ids)), n_pick, suppress_s)
+    snap = ids[pick]
+    clip = index.clip_ids[snap].copy()
+    frame = index.frames[snap].copy()
+    time = index.times[snap].copy()
+    score, az, el, sw = cands.score[pick].copy(), cands.az[pick].copy(), cands.el[pick].copy(), cands.swap[pick].copy()
+    if frames is not None and len(snap):
+        # every candidate's window of full-rate frames, searched in one kernel call
+        spans, vecs, clip_pos = [], [], []
+        for j in range(len(snap)):
+            rate = _clip_fps(index, clip[j], fps)
+            pos = np.asarray(frames(int(clip[j])))
+            clip_pos.append(pos)
+            half = max(1, int(round(window_s * rate)))
+            lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
+            if hi > lo:
+                spans.append((j, lo, hi, rate))
+                vecs.append(pos[lo:hi])
+        if spans:
+            allv = bone_vectors(np.concatenate(vecs))  # one call, not one per candidate
+            fv = cam.view_set(p.fine_views)
+            if reference:
+                s_all, a_all, e_all, w_all = score_reference(allv, q, p.fine_steps, views=fv, nstart=p.fine_starts)
+            else:
+                e_raw, a_all, e_all, w_all = _run_kernel(blocked(allv), q, p.fine_steps, views=fv,
+                                                         nstart=p.fine_starts)
+                s_all = 1.0 - e_raw[: len(allv)].astype(np.float64) / (math.pi * q.weight_sum)
+            start = 0
+            for j, lo, hi, rate in spans:
+                s2 = s_all[start:start + hi - lo]
+                b = int(np.argmax(s2))
+                if s2[b] > score[j]:
+                    k = start + b
+                    frame[j], score[j], az[j], el[j], sw[j] = lo + b, s2[b], a_all[k], e_all[k], w_all[k]
+                    time[j] = (lo + b) / rate
+                start += hi - lo
+        if fit:
+            body = np.stack([clip_pos[j][frame[j]] for j in range(len(snap))])
+            resid = _fit.residuals(query.points, query.present, body, az, el, bool(query.lr_known))
+            score = np.clip(_fit.rerank_scores(score, resid, beta), 0.0, 1.0)
+        order = np.lexsort((frame, clip, -score))
+        keep = suppress(clip, time, order, top_k, suppress_s)
+        snap, clip, frame, time = snap[keep], clip[keep], frame[keep], time[keep]
+        score, az, el, sw = score[keep], az[keep], el[keep], sw[keep]
+    azd, eld = _camera_deg(az, el)
+    return Matches(snap, clip, frame, time, score, azd, eld, sw)
+
+
+def _clip_fps(index: SnapshotIndex, clip: int, fps) -> float:
+    if callable(fps):
+        return float(fps(int(clip)))
+    if fps is not None:
+        return float(fps)
+    m = (index.clip_ids == clip) & (index.times > 0)
+    if not m.any():
+        return 120.0
+    i = np.nonzero(m)[0][0]
+    return float(index.frames[i] / index.times[i])
+
+
+def _camera_deg(az, el):
+    a, e = cam.canonical_camera(np.asarray(az, np.float64), np.asarray(el, np.float64))
+    return np.degrees(a), np.degrees(e)
+
+
+def suppress(clip_ids, times, order, k: int, suppress_s: float) -> np.ndarray:
+    """Greedy non-maximum suppression: walk ``order`` (best first) and keep a hit unless a kept
+    hit of the same clip lies within ``suppress_s`` seconds; stop after ``k``. Returns positions
+    into the arrays."""
+    kept: list[int] = []
+    seen: dict[int, list[float]] = {}
+    for i in order:
+        c = int(clip_ids[i])
+        t = float(times[i])
+        prev = seen.setdefault(c, [])
+        if any(abs(t - u) < suppress_s for u in prev):
+            continue
+        prev.append(t)
+        kept.append(int(i))
+        if len(kept) >= k:
+            break
+    return np.array(kept, np.int64)
+
+
+# ---------------------------------------------------------------------------------------------
+# Search
