@@ -73,7 +73,7 @@ def test_the_checker_finds_what_it_looks_for(tmp_path):
     )
 
 
-@pytest.mark.parametrize("module", ["storage/db.py"])
+@pytest.mark.parametrize("module", ["storage/db_blobs.py", "storage/db_reads.py", "storage/db_schema.py"])
 def test_database_blobs_are_decoded_with_frombuffer(module):
     tree = ast.parse((REPO / module).read_text(encoding="utf-8"))
     calls = {
