@@ -7,9 +7,13 @@ on the grid of :meth:`~sketchanim.core.timeline.Timeline.layout` (the first bloc
    A block at its natural speed and the composition's rate copies its source frames
    (``retrieved``); any other is ``resampled``: composed frame ``k`` of ``m`` shows source
    position ``from + k (n - 1) / (m - 1)``, joint rotations slerped and the root lerped
-   between the two source frames around it. Every block is posed on the composition's
-   skeleton (the first block's clip offsets); a clip with other bone lengths has its root
-   translation scaled by the ratio of leg lengths, so its feet stay on the floor.
+   between the two source frames around it. Bones (``bone_lengths``): with ``"common"``
+   every block is posed on the composition's skeleton (the first block's clip offsets); a
+   clip with other bone lengths has its root translation scaled by the ratio of leg lengths,
+   so its feet stay on the floor. With ``"own"`` every block keeps its own clip's bones as
+   per-frame local joint translations (lerped where rotations are slerped) and its root
+   unscaled: a retrieved frame is then its clip's frame only moved and turned, and the
+   composition's ``motion.translations`` carry every frame's bones.
 2. **Align** ("match pivot"): the first block keeps its root (turned by its ``yaw_deg`` about
    its first frame's root). Every later block is turned about the vertical axis and moved in
    the horizontal plane (its height stays the source's) so that at the join its root heading
@@ -43,6 +47,9 @@ on the grid of :meth:`~sketchanim.core.timeline.Timeline.layout` (the first bloc
    is in contact in both inputs it is held still by two-bone IK; foot sliding is measured
    with and without it (:class:`BlendReport`).
 
+The turn and move given to each block are kept (:class:`BlockAlignment`, in
+:attr:`Composed.alignments`), so that a block's frames can be compared with its source.
+
 Provenance is kept per composed frame (:class:`FrameProvenance`); :func:`provenance_document`
 turns it into the ``sketchanim.provenance/1`` document of FORMATS.md. The result types
 (:class:`Composed`, the provenance and the reports) are in :mod:`sketchanim.core.composed`.
@@ -59,6 +66,7 @@ import numpy as np
 from . import footlock, quat
 from .composed import (
     BLEND,
+    BONE_LENGTHS,
     INTERPOLATED,
     KINDS,
     PLACEMENT_TOLERANCE_DEG,
@@ -67,6 +75,7 @@ from .composed import (
     RESAMPLED,
     RETRIEVED,
     BlendReport,
+    BlockAlignment,
     BlockPlacement,
     Composed,
     FrameProvenance,
@@ -85,7 +94,9 @@ __all__ = [
     "FrameProvenance",
     "SourceRef",
     "BlendReport",
+    "BlockAlignment",
     "BlockPlacement",
+    "BONE_LENGTHS",
     "PlacementReport",
     "PlacementSynthesisError",
     "PLACEMENT_TOLERANCE_M",
@@ -124,6 +135,7 @@ class _Piece:
     weights: np.ndarray  # [m, 2]
     contacts: np.ndarray  # [m, 2]
     floor: float
+    trans: np.ndarray | None = None  # [m, 18, 3] local joint translations ("own" bone lengths)
 
 
 def _leg_height(sk: Skeleton) -> float:
@@ -180,6 +192,7 @@ def compose(
     foot_lock: bool = True,
     cache: dict | None = None,
     placements: Iterable[Any] = (),
+    bone_lengths: str | None = None,
 ) -> Composed:
     """Evaluate ``timeline`` into one motion (see the module docstring for the method).
 
@@ -196,6 +209,16 @@ def compose(
         whole clip) between calls: pass the same dict when composing again after an edit.
     placements : iterable of BlockPlacement (or objects with ``block``, ``position``, ``facing_deg``)
         Where blocks start in the scene (see the module docstring, step 2); at most one per block.
+    bone_lengths : {"common", "own"} or None
+        None: ``"own"`` when the first block's clip Motion carries ``translations`` (as
+        :func:`sketchanim.storage.sequence.clip_motions` gives them for ``"own"``, so that a
+        composition composed again from its ``motions`` keeps its mode), else ``"common"``.
+        ``"common"``: every block is posed on the first block's bone offsets (its root
+        translation scaled by the ratio of leg lengths). ``"own"``: every block keeps its own
+        clip's bones as per-frame local joint translations (the clip Motion's
+        ``translations`` when it carries them, e.g. from
+        :func:`sketchanim.core.retarget.with_positions`, else its skeleton's offsets), and its
+        root is not scaled: a retrieved frame is its source frame only moved and turned.
 
     Raises
     ------
@@ -207,6 +230,8 @@ def compose(
         An empty timeline, a missing motion, a window past its clip's end, a placement of a
         block the timeline does not have (or two of one block).
     """
+    if bone_lengths is not None and bone_lengths not in BONE_LENGTHS:
+        raise TimelineError(f"bone_lengths must be one of {', '.join(BONE_LENGTHS)}, got {bone_lengths!r}")
     timeline.check()
     lay = timeline.layout()
     placed = _placements(placements, len(timeline.blocks))
@@ -215,6 +240,9 @@ def compose(
     blocks = timeline.blocks
     first = blocks[lay.order[0]]
     skel = resolve(first).skeleton
+    if bone_lengths is None:
+        bone_lengths = "own" if resolve(first).translations is not None else "common"
+    own = bone_lengths == "own"
     height = _stature(offsets=skel.offsets)
     leg = _leg_height(skel)
 
@@ -229,16 +257,25 @@ def compose(
             sources.append(SourceRef(f"s{len(sources) + 1}", b.clip_id, b.source))
 
     floors: dict[Any, tuple[float, float]] = {} if cache is None else cache.setdefault("floors", {})
-    skel_id = skel.offsets.tobytes()
+    skel_id = b"own" if own else skel.offsets.tobytes()
+    ratios: dict[int, float] = {}
 
-    def realise(b: Block, count: int) -> _Piece:
+    def clip_translations(m: Motion, idx) -> np.ndarray:
+        """Local joint translations ``[len(idx), 18, 3]`` of clip ``m`` at frames ``idx``."""
+        if m.translations is not None:
+            return np.array(m.translations[idx])
+        return np.broadcast_to(np.asarray(m.skeleton.offsets, dtype=np.float64), (len(idx), N_CANONICAL, 3)).copy()
+
+    def realise(k: int, count: int) -> _Piece:
+        b = blocks[k]
         m = resolve(b)
         ratio = 1.0
-        if not np.array_equal(m.skeleton.offsets[1:], skel.offsets[1:]):
+        if not own and not np.array_equal(m.skeleton.offsets[1:], skel.offsets[1:]):
             ratio = leg / max(_leg_height(m.skeleton), 1e-9)
+        ratios[k] = ratio
         fkey = (b.key, m.n_frames, skel_id)
         if fkey not in floors:
-            full = Motion(skel, m.rotations, m.root_positions * ratio, m.fps)
+            full = m if own else Motion(skel, m.rotations, m.root_positions * ratio, m.fps)
             floors[fkey] = (footlock.floor_height(forward_kinematics(full)[1]), ratio)
         n = b.n_frames
         retrieved = plays_retrieved(b, count, fps)
@@ -249,6 +286,7 @@ def compose(
             frames = np.stack([idx, idx], axis=1)
             weights = np.stack([np.ones(n), np.zeros(n)], axis=1)
             kind = RETRIEVED
+            trans = clip_translations(m, idx) if own else None
         else:
             u = b.from_frame + (np.arange(count) * ((n - 1) / (count - 1)) if count > 1 else np.zeros(1))
             lo = np.minimum(np.floor(u + 1e-9).astype(np.int64), b.to_frame)
@@ -262,15 +300,19 @@ def compose(
             frames = np.stack([lo, hi], axis=1)
             weights = np.stack([1 - f, f], axis=1)
             kind = RESAMPLED
+            trans = None
+            if own:
+                trans = clip_translations(m, lo) * (1 - f)[:, None, None] + clip_translations(m, hi) * f[:, None, None]
         # Motion freezes the arrays it is given: hand it copies, the piece is turned in place.
-        pos = forward_kinematics(Motion(skel, rot.copy(), root.copy(), fps))[1]
+        pos = forward_kinematics(Motion(skel, rot.copy(), root.copy(), fps, None if trans is None else trans.copy()))[1]
         floor = floors[fkey][0]
         contacts = footlock.detect_contacts(pos, fps, height, floor)
-        return _Piece(rot, root, kind, src_index[(b.clip_id, b.source)], frames, weights, contacts, floor)
+        return _Piece(rot, root, kind, src_index[(b.clip_id, b.source)], frames, weights, contacts, floor, trans)
 
     F = lay.n_frames
     rot = np.zeros((F, N_CANONICAL, 4))
     root = np.zeros((F, 3))
+    trans = np.zeros((F, N_CANONICAL, 3)) if own else None
     contacts = np.zeros((F, 2), dtype=bool)
     floor = np.zeros(F)
     kind = np.zeros(F, dtype=np.int8)
@@ -282,6 +324,8 @@ def compose(
         sl = slice(f0, f0 + m - j0)
         rot[sl] = piece.rot[j0:]
         root[sl] = piece.root[j0:]
+        if own:
+            trans[sl] = piece.trans[j0:]
         contacts[sl] = piece.contacts[j0:]
         floor[sl] = piece.floor
         kind[sl] = piece.kind
@@ -306,6 +350,9 @@ def compose(
 
     reports: list[PlacementReport] = []
     anchored = False
+    # Per block (listed order): the turn about +Y (radians) and the move (metres) that took its
+    # realised root to the composition's, as [theta, d].
+    align: dict[int, list] = {}
 
     def placement_turn(piece: _Piece, p) -> tuple[float, np.ndarray]:
         """(theta, d) that put ``piece``'s first frame at placement ``p``."""
@@ -330,22 +377,25 @@ def compose(
     # The first block keeps its root, turned by its yaw_deg about its first frame's root (or
     # goes where it is placed).
     k0 = lay.order[0]
-    piece = realise(first, lay.count[k0])
+    piece = realise(k0, lay.count[k0])
     if k0 in placed:
-        turn(piece, *placement_turn(piece, placed[k0]))
+        theta0, d0 = placement_turn(piece, placed[k0])
+        turn(piece, theta0, d0)
+        align[k0] = [theta0, d0]
         report(k0, placed[k0], piece, "first", True, None, None)
         anchored = True
     else:
         theta = math.radians(first.yaw_deg)
         c = np.array([piece.root[0, 0], 0.0, piece.root[0, 2]])
         turn(piece, theta, c - quat.rotate(_qy(theta), c))
+        align[k0] = [theta, c - quat.rotate(_qy(theta), c)]
     place(piece, lay.first[k0])
     stream_end = lay.first[k0] + lay.count[k0] - 1
 
     for join in lay.joins:
         b = blocks[join.b]
         f0, m = lay.first[join.b], lay.count[join.b]
-        piece = realise(b, m)
+        piece = realise(join.b, m)
         yaw_n = float(quat.yaw(piece.rot[0, 0]))
         if join.kind in ("overlap", "nested"):
             ref_rot, ref_root = rot[f0, 0], root[f0]
@@ -379,9 +429,12 @@ def compose(
                 sl = slice(0, stream_end + 1)
                 rot[sl, 0] = quat.mul(np.broadcast_to(qa, rot[sl, 0].shape), rot[sl, 0])
                 root[sl] = quat.rotate(np.broadcast_to(qa, root[sl].shape[:-1] + (4,)), root[sl]) + e
+                for a in align.values():  # the blocks composed so far moved with it
+                    a[0], a[1] = a[0] + alpha, quat.rotate(qa, a[1]) + e
                 anchored = True
             theta, d = theta_q, d_q
             turn(piece, _wrap(theta), d)
+            align[join.b] = [_wrap(theta), d]
             absorbed = tuple(int(x) for x in join.frames) if join.kind != "adjacent" and not anchor else None
             report(join.b, p, piece, join.kind, anchor, pivot, absorbed)
             pr = reports[-1]
@@ -393,6 +446,7 @@ def compose(
                     "or allow synthesised frames", pr)
         else:
             turn(piece, _wrap(theta), d)
+            align[join.b] = [_wrap(theta), d]
 
         if join.kind == "adjacent":
             place(piece, f0)
@@ -404,6 +458,8 @@ def compose(
             v_n, _ = rate(piece.rot[:2], piece.root[:2], False)
             s = np.arange(1, G + 1) / (G + 1)
             rot[g0 : g1 + 1] = quat.slerp(rot[stream_end][None], piece.rot[0][None], s[:, None])
+            if own:
+                trans[g0 : g1 + 1] = (1 - s)[:, None, None] * trans[stream_end] + s[:, None, None] * piece.trans[0]
             p0, p1 = root[stream_end], piece.root[0]
             h00 = 2 * s**3 - 3 * s**2 + 1
             h10 = s**3 - 2 * s**2 + s
@@ -426,8 +482,11 @@ def compose(
             sl = slice(a0, a1 + 1)
             b_rot = quat.slerp(rot[sl], piece.rot[:L], w[:, None])
             b_root = root[sl] * (1 - w)[:, None] + piece.root[:L] * w[:, None]
+            b_trans = None
+            if own:
+                b_trans = trans[sl] * (1 - w)[:, None, None] + piece.trans[:L] * w[:, None, None]
             both = contacts[sl] & piece.contacts[:L]
-            blended = Motion(skel, b_rot, b_root, fps)
+            blended = Motion(skel, b_rot, b_root, fps, b_trans)
             plain_pos = forward_kinematics(blended)[1]
             sliding_plain = footlock.foot_sliding(plain_pos, both, fps)
             sliding_locked = sliding_plain
@@ -448,6 +507,8 @@ def compose(
                 new_in.append([(a, f, v * (1 - w[j])) for a, f, v in inputs[a0 + j]] + [(a, f, v * w[j]) for a, f, v in pin])
             rot[sl] = blended.rotations
             root[sl] = b_root
+            if own:
+                trans[sl] = b_trans
             floor[sl] = (1 - w) * floor[sl] + w * piece.floor
             contacts[sl] = both
             kind[sl] = BLEND
@@ -456,7 +517,7 @@ def compose(
                 place(piece, a1 + 1, L)
         stream_end = max(stream_end, f0 + m - 1)
 
-    motion = Motion(skel, quat.normalize(rot), root, fps)
+    motion = Motion(skel, quat.normalize(rot), root, fps, trans)
     K = max(1, max(len(x) for x in inputs))
     src = np.full((F, K), -1, dtype=np.int32)
     frm = np.zeros((F, K), dtype=np.int32)
@@ -465,8 +526,10 @@ def compose(
         for c, (a, f, w) in enumerate(ins):
             src[i, c], frm[i, c], wts[i, c] = a, f, w
     prov = FrameProvenance(kind, src, frm, wts)
+    alignments = tuple(BlockAlignment(k, float(align[k][0]), tuple(float(v) for v in align[k][1]), float(ratios[k]))
+                       for k in sorted(align))
     return Composed(motion, prov, tuple(sources), timeline, lay, contacts, tuple(blends), tuple(reports),
-                    motions, bool(foot_lock), cache)
+                    motions, bool(foot_lock), cache, bone_lengths=bone_lengths, alignments=alignments)
 
 
 def _placements(placements: Iterable[Any], n_blocks: int) -> dict[int, BlockPlacement]:

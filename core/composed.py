@@ -22,6 +22,9 @@ from .timeline import Join, Layout, RetrievedOnlyError, Timeline
 PROVENANCE_FORMAT = "sketchanim.provenance/1"
 KINDS = ("retrieved", "blend", "interpolated", "resampled")
 RETRIEVED, BLEND, INTERPOLATED, RESAMPLED = range(4)
+# How later blocks get their bones (:func:`sketchanim.core.compose.compose` ``bone_lengths``):
+# posed on the first block's offsets, or each on its own clip's.
+BONE_LENGTHS = ("common", "own")
 # A placement this close to where the match pivot puts a block needs no synthesised frame to
 # join it (about one frame of walking at 120 fps); further off, retrieved-only mode refuses it.
 PLACEMENT_TOLERANCE_M = 0.01
@@ -204,6 +207,41 @@ class PlacementReport:
         return s
 
 
+@dataclass(frozen=True)
+class BlockAlignment:
+    """The root alignment :func:`~sketchanim.core.compose.compose` gave one block.
+
+    A point ``p`` of the block's clip (canonical world, metres, ``root`` its frame's root
+    position) lands at ``R_y(yaw_rad) (p + (root_scale - 1) root) + translation`` in the
+    composition, before foot locking and any calibration: the clip's root translation is
+    scaled by ``root_scale`` (1 with ``bone_lengths="own"``, the ratio of leg lengths to the
+    first block's with ``"common"``), then the block is turned about +Y and moved.
+
+    Attributes
+    ----------
+    block : int
+        Listed order in the timeline.
+    yaw_rad : float
+        Turn about +Y, radians.
+    translation : (float, float, float)
+        Move after the turn, metres (its Y is 0 unless a placement's anchor moved it).
+    root_scale : float
+    """
+
+    block: int
+    yaw_rad: float
+    translation: tuple[float, float, float]
+    root_scale: float = 1.0
+
+    def apply(self, points: np.ndarray, root: np.ndarray) -> np.ndarray:
+        """``points [F, J, 3]`` of the clip (with their frames' ``root [F, 3]``) as the
+        composition placed them (see the class docstring)."""
+        p = np.asarray(points, dtype=np.float64) + (self.root_scale - 1.0) * np.asarray(root, dtype=np.float64)[:, None]
+        c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
+        r = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        return p @ r.T + np.asarray(self.translation, dtype=np.float64)
+
+
 @dataclass(frozen=True, eq=False)
 class Composed:
     """A composed animation.
@@ -212,7 +250,8 @@ class Composed:
     ----------
     motion : Motion
         Canonical motion (18 joints, the first block's clip offsets, metres, Y up) at the
-        composition's frame rate.
+        composition's frame rate; with ``bone_lengths == "own"`` its ``translations`` carry
+        every frame's own bones.
     provenance : FrameProvenance
         One entry per frame of ``motion``.
     sources : tuple of SourceRef
@@ -231,6 +270,10 @@ class Composed:
     refusal : str or None
         Set by a caller that composed a ``retrieved_only`` timeline relaxed, to show it: why
         it must not be exported (:func:`sketchanim.storage.export.export` refuses it).
+    bone_lengths : str
+        ``"common"`` or ``"own"`` (:data:`BONE_LENGTHS`): what it was composed with.
+    alignments : tuple of BlockAlignment
+        One per block, in listed order.
     """
 
     motion: Motion
@@ -245,6 +288,8 @@ class Composed:
     foot_lock: bool = True
     cache: dict | None = field(default=None, repr=False)
     refusal: str | None = None
+    bone_lengths: str = "common"
+    alignments: tuple[BlockAlignment, ...] = ()
 
     @property
     def fps(self) -> float:
@@ -258,6 +303,41 @@ class Composed:
     def positions(self) -> np.ndarray:
         """World joint positions ``[F, 18, 3]`` (metres, Y up)."""
         return forward_kinematics(self.motion)[1]
+
+    def bone_lengths_line(self) -> str:
+        """One line on the bones the blocks were posed on (what ``sketchanim export`` prints):
+        with ``"common"``, every block whose clip has other bone offsets than the first block's
+        is named with its stature ratio and its root translation scale."""
+        from .snapshots import stature
+
+        first = self.layout.order[0]
+        if self.bone_lengths == "own":
+            return ("bone lengths: own (every block keeps its own clip's bones, as per-frame joint translations; "
+                    "no block re-proportioned)")
+
+        def skel(k):
+            b = self.timeline.blocks[k]
+            m = self.motions(b) if callable(self.motions) and not isinstance(self.motions, Mapping) else self.motions[b.key]
+            return m.skeleton.offsets
+
+        scale = {a.block: a.root_scale for a in self.alignments}
+        changed = []
+        try:
+            base = skel(first)
+            offs = [skel(k) for k in range(len(self.timeline.blocks))]
+        except (KeyError, TypeError):  # composed without its motions: the root scales alone
+            offs = None
+        for k in range(len(self.timeline.blocks)):
+            if offs is None:
+                if abs(scale.get(k, 1.0) - 1.0) > 1e-12:
+                    changed.append(f"block {k} (root translation x{scale[k]:.3f})")
+                continue
+            if k == first or np.array_equal(offs[k][1:], base[1:]):
+                continue
+            changed.append(f"block {k} x{stature(offsets=base) / stature(offsets=offs[k]):.3f} in stature"
+                           f" (root translation x{scale.get(k, 1.0):.3f})")
+        return (f"bone lengths: common (every block posed on block {first}'s bones; "
+                + ("re-proportioned: " + ", ".join(changed) if changed else "no block re-proportioned") + ")")
 
     def per_frame(self) -> list[dict]:
         """The ``per_frame`` list of ``sketchanim.provenance/1``."""

@@ -37,9 +37,10 @@ import numpy as np
 
 from . import quat
 from ._jit import Kernel
-from .skeleton import CANONICAL, CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL, Motion, canonical_skeleton, world_positions
+from .skeleton import (CANONICAL, CANONICAL_INDEX, CANONICAL_PARENTS, N_CANONICAL, Motion, canonical_skeleton,
+                       forward_kinematics, world_positions)
 
-__all__ = ["Retargeted", "retarget", "fk_error"]
+__all__ = ["Retargeted", "retarget", "fk_error", "with_positions"]
 
 _I = CANONICAL_INDEX
 # The single child that a joint's swing aims at.
@@ -233,6 +234,34 @@ def _kabsch_svd(rest: np.ndarray, vecs: np.ndarray, weights: np.ndarray) -> np.n
 def fk_error(motion: Motion, positions: np.ndarray) -> np.ndarray:
     """Per-frame, per-joint distance ``[F, J]`` between FK of ``motion`` and ``positions``."""
     return np.linalg.norm(world_positions(motion) - np.asarray(positions), axis=-1)
+
+
+def with_positions(motion: Motion, positions: np.ndarray) -> Motion:
+    """``motion`` with per-frame local joint translations that make its forward kinematics
+    reproduce ``positions`` exactly (to float rounding).
+
+    The rotations are kept; each non-root joint's translation is its observed bone
+    ``positions[:, j] - positions[:, parent]`` in its parent's world frame, and the root
+    follows ``positions[:, 0]``. The bones then have the clip's own, per-frame lengths (a
+    non-rigid source's too), which :func:`retarget`'s fixed offsets can only approximate.
+
+    Parameters
+    ----------
+    motion : Motion
+        Canonical (18 joints), e.g. :attr:`Retargeted.motion` or a stored clip's motion.
+    positions : float array [F, 18, 3]
+        The same frames' canonical world positions (metres).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if p.shape != (motion.n_frames, N_CANONICAL, 3):
+        raise ValueError(f"positions must have shape ({motion.n_frames}, {N_CANONICAL}, 3), got {p.shape}")
+    grot = forward_kinematics(Motion(motion.skeleton, motion.rotations, p[:, 0], motion.fps))[0]
+    par = CANONICAL_PARENTS
+    tr = np.empty_like(p)
+    tr[:, 0] = motion.skeleton.offsets[0]
+    kids = np.flatnonzero(par >= 0)
+    tr[:, kids] = quat.rotate(quat.inv(grot[:, par[kids]]), p[:, kids] - p[:, par[kids]])
+    return Motion(motion.skeleton, motion.rotations, p[:, 0], motion.fps, tr)
 
 
 def retarget(positions: np.ndarray, fps: float) -> Retargeted:

@@ -5,8 +5,10 @@ canonical skeleton with the composition's bone offsets (the first block's clip),
 names, Y up, the character facing +Z in its rest pose, lengths in metres or centimetres
 (offsets, End Sites and root translation scaled alike), the root with six channels (position,
 then rotation) and every other joint with three rotation channels in a per-joint order (ZYX
-unless told otherwise). The root's OFFSET is written as zero so that readers which add the root
-position channels to the OFFSET and readers which replace it agree. ``End Site`` s mark the top
+unless told otherwise); a composition with own bone lengths (``motion.translations``, see
+:func:`sketchanim.core.compose.compose`) gives every joint three position channels before its
+rotations, carrying each frame's own bone. The root's OFFSET is written as zero so that readers
+which add the root position channels to the OFFSET and readers which replace it agree. ``End Site`` s mark the top
 of the head, the hands' and the toes' ends. The text depends only on the input: the same
 composition gives byte-identical files (written atomically by
 :func:`sketchanim.storage.bvh.write_bvh`'s machinery).
@@ -119,7 +121,8 @@ def bvh_text(composed: Composed | Motion, *, units: str = "m", rotation_order: R
     m = _motion_of(composed)
     sk, ends = export_skeleton(m, units, rotation_order)
     s = _scale(units)
-    motion = Motion(sk, m.rotations, m.root_positions * s, m.fps)
+    # per-frame joint translations ("own" bone lengths) become every joint's position channels
+    motion = Motion(sk, m.rotations, m.root_positions * s, m.fps, None if m.translations is None else m.translations * s)
     return format_bvh(sk, motion, ends, None, precision)
 
 
@@ -134,7 +137,8 @@ def export_bvh(path, composed: Composed | Motion, *, units: str = "m", rotation_
     except ExportError as exc:
         raise ExportError(f"{p}: {exc}") from None
     s = _scale(units)
-    write_bvh(p, sk, Motion(sk, m.rotations, m.root_positions * s, m.fps), ends, None, precision)
+    write_bvh(p, sk, Motion(sk, m.rotations, m.root_positions * s, m.fps,
+                            None if m.translations is None else m.translations * s), ends, None, precision)
     return p
 
 

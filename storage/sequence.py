@@ -38,6 +38,7 @@ from pathlib import Path
 from sketchanim import __version__
 from sketchanim.core.compose import Composed, compose, provenance_document
 from sketchanim.core.skeleton import Motion
+from sketchanim.core.retarget import with_positions
 from sketchanim.core.timeline import Block, CompositionTooLongError, Timeline, TimelineError
 
 from .atomic import atomic_write_text
@@ -292,8 +293,12 @@ def write_sequence(path, timeline: Timeline) -> Path:
     return atomic_write_text(Path(path), text)
 
 
-def clip_motions(timeline: Timeline, db) -> dict[int | str, Motion]:
+def clip_motions(timeline: Timeline, db, *, bone_lengths: str = "common") -> dict[int | str, Motion]:
     """Canonical motions of every clip the timeline uses, by :attr:`Block.key`.
+
+    With ``bone_lengths="own"`` each motion carries per-frame joint translations that
+    reproduce the clip's stored positions exactly
+    (:func:`sketchanim.core.retarget.with_positions`), for ``compose(..., bone_lengths="own")``.
 
     Raises
     ------
@@ -311,17 +316,18 @@ def clip_motions(timeline: Timeline, db) -> dict[int | str, Motion]:
             raise SequenceError(
                 str(db.path), None, f"clip {clip_id} ({clip.source}) has no rotations stored; import it again"
             )
-        out[b.key] = clip.motion
+        out[b.key] = with_positions(clip.motion, clip.positions) if bone_lengths == "own" else clip.motion
     return out
 
 
-def compose_sequence(timeline: Timeline, db, *, foot_lock: bool = True) -> Composed:
+def compose_sequence(timeline: Timeline, db, *, foot_lock: bool = True, bone_lengths: str = "common") -> Composed:
     """Compose ``timeline`` with its clips from ``db`` (see :func:`sketchanim.core.compose.compose`).
 
     Raises :class:`~sketchanim.core.timeline.TimelineError` (``RetrievedOnlyError`` for a
     ``retrieved_only`` sequence with a gap or an overlap; the message names the join).
     """
-    return compose(timeline, clip_motions(timeline, db), foot_lock=foot_lock)
+    return compose(timeline, clip_motions(timeline, db, bone_lengths=bone_lengths), foot_lock=foot_lock,
+                   bone_lengths=bone_lengths)
 
 
 def provenance(composed: Composed, db=None) -> dict:

@@ -2,6 +2,14 @@
 
 Composes the sequence (blends, interpolation, root alignment, foot locking) and writes it with
 canonical joint names, Y up: BVH in metres or centimetres, or glTF binary (metres).
+
+``--bone-lengths common`` (the default) poses every block on the first block's bones: one
+skeleton, rotation channels only (a block of another actor is re-proportioned; its root
+translation scaled by the ratio of leg lengths). ``--bone-lengths own`` keeps each block's own
+clip's bones: a BVH holds one set of OFFSETs (the first block's), so every joint also gets
+``Xposition Yposition Zposition`` channels carrying that frame's own bone (a glTF, a
+translation track per joint); every retrieved frame is then its source frame only moved and
+turned. The command prints one line saying which, and which blocks were re-proportioned.
 """
 
 from __future__ import annotations
@@ -22,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rotation-order", default="ZYX", metavar="ORDER",
                         help="BVH Euler order of every joint's rotation channels, e.g. ZYX (default) or XYZ")
     parser.add_argument("--no-foot-lock", action="store_true", help="plain blending: do not hold planted feet through blends")
+    parser.add_argument("--bone-lengths", choices=("common", "own"), default="common",
+                        help="common (default): every block posed on the first block's bones; own: each block keeps "
+                             "its own clip's bones (per-frame joint position channels in the BVH)")
 
 
 def _project_database(args):
@@ -78,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"sketchanim export: warning: {warning}", file=sys.stderr)
         try:
             timeline = load_timeline(src, db)
-            composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock)
+            composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock, bone_lengths=args.bone_lengths)
             # A project's calibration and scene placement (storage/scene.py) belong to its export.
             composed = apply_project_context(composed, src)
         except (SequenceError, TimelineError, SceneError) as exc:
@@ -99,4 +110,5 @@ def run(args: argparse.Namespace) -> int:
         + ")",
         file=sys.stdout,
     )
+    print(f"{out}: {composed.bone_lengths_line()}", file=sys.stdout)
     return 0
