@@ -52,9 +52,14 @@ def plot_scores(blocks: list[dict]) -> bytes:
     return buf.getvalue()
 
 
-def plot_speeds(positions: np.ndarray, fps: float, kinds: np.ndarray) -> bytes:
+def plot_speeds(positions: np.ndarray, fps: float, kinds: np.ndarray, flags: list[dict] | None = None) -> bytes:
     """PNG: speeds (m/s) of six joints of ``positions [F, 18, 3]`` over composed time, the
-    synthesised frames (``kinds [F]``, indices into ``core.compose.KINDS``) shaded."""
+    synthesised frames (``kinds [F]``, indices into ``core.compose.KINDS``) shaded.
+
+    ``flags`` (the report's ``flags``, :func:`sketchanim.report.flags.flags`): each flag's
+    ``frames`` range is outlined (dashed) and labelled with its number (1-based, its place in
+    the list); a range shorter than 0.6 % of the plot is widened to that about its middle so
+    that a two-frame cut stays visible. Flags of one range share a label (``"4, 5"``)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -77,9 +82,41 @@ def plot_speeds(positions: np.ndarray, fps: float, kinds: np.ndarray) -> bytes:
             ax.fill_between(t, 0, top, where=mask, color=_KIND_COLOURS[kind], alpha=0.15, step="mid", label=kind)
     ax.set_xlabel("composed time (s)")
     ax.set_ylabel("joint speed (m/s)")
-    ax.legend(fontsize=7, ncol=5, loc="upper right")
-    ax.set_title("joint speeds (shaded: synthesised frames)", fontsize=9)
+    if flags:
+        # Room above the curves for the flag numbers; the legend beside the plot, off them.
+        ax.set_ylim(0, top * 1.18 if top > 0 else 1.0)
+        _mark_flags(ax, flags, fps, max(len(pos) / fps, 1e-9))
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+        ax.set_title("joint speeds (shaded: synthesised frames; dashed and numbered: the report's flags)", fontsize=9)
+    else:
+        ax.legend(fontsize=7, ncol=5, loc="upper right")
+        ax.set_title("joint speeds (shaded: synthesised frames)", fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
+
+
+def _mark_flags(ax, flags: list[dict], fps: float, duration: float) -> None:
+    """Outline every flag's range on ``ax`` and label it with the flag numbers (see plot_speeds)."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for n, f in enumerate(flags, start=1):
+        a, b = (int(x) for x in f["frames"])
+        groups.setdefault((a, b), []).append(n)
+    trans = ax.get_xaxis_transform()  # x in seconds, y in axes fractions
+    placed: list[tuple[float, float, int]] = []  # (x0, x1, level) of labels so far
+    for (a, b), numbers in sorted(groups.items()):
+        x0, x1 = (a - 0.5) / fps, (b + 0.5) / fps
+        wide = 0.006 * duration
+        if x1 - x0 < wide:
+            mid = (x0 + x1) / 2
+            x0, x1 = mid - wide / 2, mid + wide / 2
+        ax.axvspan(x0, x1, facecolor="none", edgecolor="#212121", linewidth=1.0, linestyle="--", zorder=3)
+        # Labels of ranges closer than 4 % of the plot are stacked downwards.
+        level = 0
+        while any(lv == level and x0 < q1 + 0.04 * duration and q0 < x1 + 0.04 * duration for q0, q1, lv in placed):
+            level += 1
+        placed.append((x0, x1, level))
+        ax.text((x0 + x1) / 2, 0.97 - 0.09 * level, ", ".join(str(n) for n in numbers), transform=trans, ha="center",
+                va="top", fontsize=7, fontweight="bold", zorder=4,
+                bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "#212121", "linewidth": 0.6})

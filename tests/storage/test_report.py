@@ -235,7 +235,7 @@ def test_html_is_self_contained_and_shows_its_images(lib, tmp_path, screenshots)
     page = path.read_text(encoding="utf-8")
     # One file: every image a data URI, nothing fetched from elsewhere.
     assert len(re.findall(r'src="data:image/png;base64,', page)) == len(rep.images)
-    assert not re.search(r'(src|href)="(?!data:)', page) and "http://" not in page and "https://" not in page
+    assert not re.search(r'(src|href)="(?!data:|#)', page) and "http://" not in page and "https://" not in page
     assert "<details>" in page and page.count("<tr class='kind-") >= 564
     browser = find_browser()
     if browser is None:
