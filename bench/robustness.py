@@ -69,46 +69,37 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from sketchanim.core import camera as cam  # noqa: E402
 from sketchanim.core import match as M  # noqa: E402
+from sketchanim.core.match import types as MT  # noqa: E402  (the module prepare_query reads)
+
 # the pose hit criterion: mean joint distance after the best turn about +Y, mirror allowed
 from sketchanim.core.consensus import turned_distance as pose_distance  # noqa: E402
-from sketchanim.core.pose2d import from_points  # noqa: E402
-from sketchanim.core.sketchquery import SketchQuery  # noqa: E402
 from sketchanim.core.skeleton import CANONICAL_INDEX  # noqa: E402
+from sketchanim.core.sketchquery import SketchQuery  # noqa: E402
+
+# the protocol itself (frames, cameras, drawing error, hits) is the one `sketchanim validate` runs
+from sketchanim.storage import validation  # noqa: E402
+from sketchanim.storage.validation import CANVAS_HEIGHT, QUERY_JOINTS  # noqa: E402, F401
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "bench" / "out"
 
-QUERY_JOINTS = [CANONICAL_INDEX[n] for n in (
-    "pelvis", "collar", "neck", "head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow",
-    "r_hand", "l_hip", "l_knee", "l_foot", "r_hip", "r_knee", "r_foot")]
-CANVAS_HEIGHT = 400.0  # pixels of stature
 TAKE_SETS = {"iclone": ("cmu-iclone",), "cmu": ("cmu-iclone", "cmu-asfamc")}
 GOALS = {0.0: (0.98, None), 0.02: (0.85, None), 0.05: (0.70, 0.97)}  # pose hit@1, pose hit@10
 ISSUE_BASELINE = {0.0: (0.95, None), 0.02: (0.75, None), 0.05: (0.53, 0.93)}
 
 
 def eligible_frames(full, fps, split: str = "all"):
-    """(clip, frame) pairs at least 0.5 s from both ends; ``split`` tune/test keeps the frames of
-    alternating one-second blocks (offset by the clip so that both halves cover every take)."""
-    elig = []
-    for c, (p, f) in enumerate(zip(full, fps)):
-        m = int(math.ceil(0.5 * f))
-        if len(p) > 2 * m:
-            fr = np.arange(m, len(p) - m)
-            if split != "all":
-                block = (np.floor(fr / f).astype(np.int64) + c) % 2
-                fr = fr[block == (0 if split == "tune" else 1)]
-            elig += [(c, int(i)) for i in fr]
-    return elig
+    """(clip, frame) pairs at least 0.5 s from both ends (:func:`validation.eligible_frames` of the
+    takes ``full``); ``split`` tune/test keeps the frames of alternating one-second blocks."""
+    takes, frames = validation.eligible_frames([len(p) for p in full], fps, split)
+    return list(zip(takes.tolist(), frames.tolist()))
 
 
 def make_queries(full, fps, n, rng, split: str = "all"):
-    """Random (clip, frame) at least 0.5 s from both ends, uniform over eligible frames."""
-    elig = eligible_frames(full, fps, split)
-    pick = rng.choice(len(elig), n, replace=False)
-    return [elig[i] for i in pick]
+    """Random (clip, frame) at least 0.5 s from both ends, uniform over eligible frames
+    (:func:`validation.make_queries`)."""
+    return validation.make_queries([len(p) for p in full], fps, n, rng, split)
 
 
 # the drawn figure's tree (for --length-error): joint -> the joint it is drawn from
@@ -129,23 +120,15 @@ def wrong_lengths(pts, err, rng):
 
 
 def sketch_of(pose3d, az, el, jitter, rng, length_error: float = 0.0):
-    """The jittered, label-shuffled 2D pose of a body-frame pose; returns (Pose2D, swap code)."""
-    pts = cam.project(pose3d, az, el) * CANVAS_HEIGHT + 500.0
-    if length_error > 0:
-        pts = wrong_lengths(pts, length_error, rng)
-    r = jitter * CANVAS_HEIGHT * np.sqrt(rng.random(len(pts)))
-    t = rng.random(len(pts)) * 2 * np.pi
-    pts = pts + np.stack([r * np.cos(t), r * np.sin(t)], -1)
-    keep = np.full((18, 2), np.nan)
-    keep[QUERY_JOINTS] = pts[QUERY_JOINTS]
-    sa, sl = rng.random() < 0.5, rng.random() < 0.5
-    pose = from_points(keep)
-    return pose.swapped(sa, sl), int(sa) + 2 * int(sl)
+    """The jittered, label-shuffled 2D pose of a body-frame pose (:func:`validation.sketch_of`,
+    drawn bone lengths first made wrong by up to ``length_error``); returns (Pose2D, swap code)."""
+    distort = (lambda pts: wrong_lengths(pts, length_error, rng)) if length_error > 0 else None
+    return validation.sketch_of(pose3d, az, el, jitter, rng, distort)
 
 
 def baseline_search(vectors, pose, grid, top_k=10):
     """Plain exhaustive baseline: fixed camera grid, equal bone weights, no refinement."""
-    q = M.prepare_query(pose, weights=np.ones(M.N_BONES), reliable_length=0.0)
+    q = MT.prepare_query(pose, weights=np.ones(M.N_BONES), reliable_length=0.0)
     best = np.full(len(vectors), np.inf)
     for a, e in grid:
         err, _ = M.errors_reference(vectors, q, np.full(len(vectors), a), np.full(len(vectors), e))
@@ -319,9 +302,9 @@ def main(argv=None) -> int:
     if args.short:
         args.n, args.jitter = 40, "0,5"
 
-    # levers: module constants read by match.prepare_query at call time
+    # levers: module constants read by match.prepare_query at call time (in match.types)
     if args.reliable is not None:
-        M.RELIABLE_LENGTH = args.reliable
+        MT.RELIABLE_LENGTH = args.reliable
     for item in filter(None, args.weights.split(",")):
         kind, val = item.split("=")
         hit = [i for i, name in enumerate(M.BONE_NAMES) if name == kind or name[2:] == kind]
@@ -331,8 +314,8 @@ def main(argv=None) -> int:
     if args.length_power is not None:
         from sketchanim.core import bone_weights
 
-        base_prepare = M.prepare_query
-        knee = M.RELIABLE_LENGTH if args.reliable is None else args.reliable
+        base_prepare = MT.prepare_query
+        knee = MT.RELIABLE_LENGTH if args.reliable is None else args.reliable
 
         def prepare(pose, weights=None, reliable_length=None):
             w = M.BONE_WEIGHT if weights is None else np.asarray(weights, np.float64)
@@ -340,7 +323,7 @@ def main(argv=None) -> int:
             f = bone_weights.length_factor(length, size, knee=knee, power=args.length_power)
             return base_prepare(pose, weights=w * f, reliable_length=0.0)
 
-        M.prepare_query = prepare  # match._as_query calls it by module name
+        MT.prepare_query = prepare  # match.types._as_query calls it by module name
 
     plan_kw = {k: v for k, v in (("fine_views", args.fine_views), ("fine_starts", args.fine_starts),
                                   ("keep_fraction", args.keep), ("min_keep", args.min_keep)) if v is not None}
@@ -394,7 +377,7 @@ def main(argv=None) -> int:
             return tuple(np.asarray(a)[order] for a in res)
 
         pipe.query = chosen
-    print(f"weights: {kinds}; reliable_length={M.RELIABLE_LENGTH}"
+    print(f"weights: {kinds}; reliable_length={MT.RELIABLE_LENGTH}"
           + (f"; length power {args.length_power}" if args.length_power is not None else "")
           + f"  (set up in {time.perf_counter() - t0:.1f} s)", flush=True)
     grid = [(math.radians(a), math.radians(e)) for a in range(-180, 180, 20) for e in range(-85, 90, 10)]
@@ -403,7 +386,6 @@ def main(argv=None) -> int:
     if args.sketches:
         args.jitter = "0"
         from sketch_matching import sketch_camera
-
         from sketchanim.core.sketch import SketchError, reconstruct
         from sketchanim.core.sketchgen import generate_sketch
 
@@ -424,8 +406,7 @@ def main(argv=None) -> int:
         rec = {k: [] for k in ("clip", "frame", "az", "el", "swap_true", "points", "r_clip", "r_frame", "r_score",
                                "r_az", "r_el", "r_swap", "r_dist")}
         for c, f in qs:
-            az = rng.uniform(-np.pi, np.pi)
-            el = math.asin(rng.uniform(math.sin(math.radians(-30)), math.sin(math.radians(60))))
+            az, el = validation.random_camera(rng)
             if args.sketches:
                 pose, sw_true = pen_sketch(full[c][f], az, el, rng), -1
                 if pose is None:
@@ -436,10 +417,9 @@ def main(argv=None) -> int:
             t1 = time.perf_counter()
             rc, rf, rs, ra, re_, rw = pipe.query(pose, args.top)
             times.append(time.perf_counter() - t1)
-            same = (rc == c) & (np.abs(rf - f) / fps[c] <= 0.5)
-            dist = pose_distance(np.stack([full[k][fr] for k, fr in zip(rc, rf)]), full[c][f]) if len(rc) else np.zeros(0)
-            close = dist <= 0.05
-            hits += [same[:1].any(), same[:10].any(), close[:1].any(), close[:10].any()]
+            poses = np.stack([full[k][fr] for k, fr in zip(rc, rf)]) if len(rc) else np.zeros((0, 18, 3))
+            hits += validation.score_results(rc, rf, poses, c, f, fps[c], full[c][f])
+            dist = pose_distance(poses, full[c][f]) if len(rc) else np.zeros(0)
             if args.dump is not None:
                 pad = lambda a, v: np.r_[a, np.full(R - len(a), v)][:R]  # noqa: E731
                 for k, v in (("clip", c), ("frame", f), ("az", az), ("el", el), ("swap_true", sw_true),

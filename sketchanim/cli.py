@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "query": ("sketchanim.commands.query", "find the clips that contain a sketched 2D pose (sketchanim.matches/1)"),
     "report": ("sketchanim.commands.report", "forensic report of a project or sequence: provenance of every frame, renders, audit log"),
     "verify": ("sketchanim.commands.verify", "check everything a report would state (sources, stored motion, audit log, database); exit 3 when something fails"),
+    "validate": ("sketchanim.commands.validate", "measure the method's error rates on this library (pose and take hit rates), store them for reports"),
 }
 
 
