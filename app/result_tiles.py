@@ -8,6 +8,10 @@ scored the curve on (:func:`curve_tracks`): the joint as the result's left/right
 it (``core.curves.matched_joint``), its world positions from the clip the tile animates,
 projected through the tile's camera each frame (:class:`TrackLabel` paints them over the
 rendered image, with a dot where the joint is at the frame shown).
+
+A result whose matched camera is below the floor (negative elevation) would be seen from under
+the ground: its tile is viewed from the mirrored elevation
+(:func:`tile_elevation`) and says so (:attr:`Preview.camera_note`, :meth:`ResultTile.set_note`).
 """
 
 from __future__ import annotations
@@ -200,6 +204,13 @@ class ResultTile(QFrame):
         self.caption.setMaximumHeight(2 * self.caption.fontMetrics().height() + 4)
         self.caption.setTextFormat(Qt.TextFormat.PlainText)
         self.caption.setFixedWidth(TILE_SIZE[0])
+        # what the tile's view differs in from the match (a camera below the floor, mirrored)
+        self.note = QLabel(self)
+        self.note.setTextFormat(Qt.TextFormat.PlainText)
+        self.note.setWordWrap(True)
+        self.note.setFixedWidth(TILE_SIZE[0])
+        self.note.setStyleSheet("QLabel { color: #b71c1c; font-size: 10px; }")
+        self.note.hide()
         self.timeline = ClipTimeline(self)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(3, 3, 3, 3)
@@ -207,15 +218,32 @@ class ResultTile(QFrame):
         lay.addWidget(self.image)
         lay.addWidget(self.timeline)
         lay.addWidget(self.caption)
+        lay.addWidget(self.note)
         self.setFrameShape(QFrame.Shape.Box)
         self.selected: bool | None = None
         self.set_selected(False)
+
+    def set_note(self, text: str | None) -> None:
+        """Show ``text`` under the caption (and as the image's tooltip); None hides it."""
+        self.note.setText(text or "")
+        self.note.setVisible(bool(text))
+        self.image.setToolTip(text or "")
 
     def set_selected(self, on: bool) -> None:
         if on != self.selected:  # a style sheet costs ~0.5 ms to apply: only on a change
             self.selected = bool(on)
             self.setStyleSheet("ResultTile { border: 3px solid #f07300; }" if on
                                else "ResultTile { border: 3px solid transparent; }")
+
+
+def tile_elevation(elevation_deg: float) -> tuple[float, str | None]:
+    """The elevation (degrees) a tile views a result from, and a note when it is not the
+    matched one: a camera below the floor (negative elevation) is mirrored above it (same
+    azimuth), so that the figure is seen standing on the floor, not through it."""
+    el = float(elevation_deg)
+    if el < 0.0:
+        return -el, f"matched camera {el:.1f}° is below the floor: shown from {-el:.1f}°"
+    return el, None
 
 
 def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
@@ -226,7 +254,10 @@ def scene_origin(pose: np.ndarray, floor: float) -> np.ndarray:
 
 
 class Preview:
-    """Per-result playback state: the window played, the camera, the curve trajectories."""
+    """Per-result playback state: the window played, the camera, the curve trajectories.
+
+    ``camera_note`` is None, or one line when the tile's camera is not the matched one
+    (:func:`tile_elevation`: a camera below the floor, mirrored)."""
 
     def __init__(self, result, world: np.ndarray, window_s: float, floor: float | None = None,
                  query=None) -> None:
@@ -237,7 +268,8 @@ class Preview:
         # every matched pose plays (MatchResult.window spans them; a result without poses too)
         self.lo, self.hi = min(lo, *self.frames), max(hi, *self.frames)
         ref = world[result.frame]
-        self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(ref), 1.0, result.stature)
+        elevation, self.camera_note = tile_elevation(result.elevation_deg)
+        self.camera = ViewCamera(result.azimuth_deg, elevation, heading(ref), 1.0, result.stature)
         self.highlight = max(1, int(round(HIGHLIGHT_S * result.fps)))
         self.frame = result.frame
         self.floor = floor_height(world) if floor is None else float(floor)

@@ -210,6 +210,7 @@ class ResultsPanel(QWidget):
             world = self.library.clip_positions(r.clip_id)
             p = Preview(r, world, self.window_s, self._floor(r.clip_id, world), query)
             self._previews[i] = p
+            tile.set_note(p.camera_note)  # a below-floor camera is shown mirrored: say so
             src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
             poses = f"  {len(p.frames)} poses" if len(p.frames) > 1 else ""
             tile.caption.setText(f"#{i + 1}  score {r.score:.3f}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")

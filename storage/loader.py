@@ -8,7 +8,8 @@ like a human, and retargets the positions onto canonical local rotations
 (:func:`sketchanim.core.retarget.retarget`).
 
 ``describe(path)`` is what ``sketchanim inspect --json`` prints: the ``sketchanim.inspect/1``
-document of FORMATS.md.
+document of FORMATS.md; ``conversion(clip)`` is the part of it that states how the file was
+converted (units, scale, up axis, frame rate, mapping with its interpolated joints).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from .asfamc import DEFAULT_FPS, load_amc
 from .bvh import read_bvh
 from .mapping import MappingError
 
-__all__ = ["load_clip", "describe", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
+__all__ = ["load_clip", "describe", "conversion", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
            "INSPECT_FORMAT"]
 
 SUFFIXES = (".bvh", ".amc")
@@ -265,4 +266,57 @@ def describe(path, frames=None, *, mapping_override=None, fps: float | None = No
         "mapping": dict(clip.mapping),
         "warnings": list(clip.warnings),
         "positions": positions,
+    }
+
+
+_UNIT_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "inch": "inches", "feet": "feet",
+               "cmu": "CMU units (inches / 0.45)"}
+_UP_WORDS = {"y": "Y up (kept)", "z": "Z up, turned onto Y up (x, y, z) -> (x, z, -y)",
+             "-y": "-Y up, turned half a turn about X onto Y up", "-z": "-Z up, turned onto Y up (x, y, z) -> (x, -z, y)"}
+
+
+def conversion(clip: CanonicalClip) -> dict:
+    """How a loaded clip was converted from its file: FORMATS.md's ``sources.*.conversion``.
+
+    Returns
+    -------
+    dict
+        ``units`` (as :func:`sketchanim.storage.mapping.detect_units` names them), ``scale_to_m``
+        (metres per file unit), ``up_axis``, ``mapping`` (canonical joint -> source joint, or
+        ``"A..B@t"`` for a point placed between two), the added ``kind``, ``fps`` (frames per
+        second the clip is read at), ``fps_from`` (where that rate comes from),
+        ``units_from`` (what the units were inferred from), ``units_text`` and ``up_text``
+        (the same in words) and ``interpolated`` (the canonical joints that are no source
+        joint, in canonical order).
+    """
+    units = str(clip.units)
+    if units.startswith("inch/"):
+        words = f"ASF length units (:units length {units[5:]}): × 0.0254 / {units[5:]}"
+    elif units == "cmu" and clip.kind == "amc":
+        words = "CMU ASF length units (:units length 0.45): × 0.0254 / 0.45"
+    else:
+        words = f"{_UNIT_WORDS.get(units, units)} × {clip.scale_to_m:g}"
+    if clip.kind == "amc":
+        declared = units == "cmu" or units.startswith("inch/")
+        units_from = ("the ASF's declared :units length" if declared else
+                      "the figure's height (the ASF's declared :units length gives no human height)")
+        fps_from = "an AMC stores no frame rate: CMU's 120 fps unless given at import"
+    elif clip.kind == "bvh":
+        units_from = "the figure's height (a BVH declares no units)"
+        fps_from = "the file's Frame Time (1 / Frame Time)"
+    else:  # the bundled starter clips: authored in metres, Y up, on the canonical skeleton
+        units_from = fps_from = "the bundled keyframe asset"
+    names = dict(clip.mapping)
+    return {
+        "units": units,
+        "scale_to_m": float(clip.scale_to_m),
+        "up_axis": clip.up_axis,
+        "mapping": names,
+        "kind": clip.kind,
+        "fps": float(clip.fps),
+        "fps_from": fps_from,
+        "units_from": units_from,
+        "units_text": words,
+        "up_text": _UP_WORDS.get(clip.up_axis, f"{clip.up_axis} up"),
+        "interpolated": [k for k in CANONICAL_NAMES if _mapping.is_interpolated_name(names.get(k))],
     }

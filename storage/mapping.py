@@ -35,6 +35,7 @@ This module is the entry point and holds the mapping itself; the reading of join
 from __future__ import annotations
 
 import itertools
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,7 @@ __all__ = [
     "JointMapping",
     "map_skeleton",
     "read_mapping_file",
+    "is_interpolated_name",
     "parse_name",
     "UNIT_SCALES",
     "detect_up_axis",
@@ -126,6 +128,17 @@ class JointMapping:
     def interpolated(self) -> tuple[str, ...]:
         """Canonical joints placed between source joints."""
         return tuple(n for n in CANONICAL_NAMES if self.source_index(n) is None)
+
+
+# Terms of a blend hold no "+": the match stays linear in the name's length whatever it holds.
+_INTERPOLATED_NAME = re.compile(r"^.+\.\..+@-?\d+\.\d\d$|^[^+]+\*-?\d+\.\d\d(?:\+[^+]+\*-?\d+\.\d\d)+$", re.DOTALL)
+
+
+def is_interpolated_name(name: str) -> bool:
+    """Whether a :attr:`JointMapping.names` value names a point placed between source joints
+    (``"A..B@0.79"`` or ``"A*0.25+B*0.50+C*0.25"``, as :func:`map_skeleton` writes them) rather
+    than one source joint taken as is."""
+    return isinstance(name, str) and _INTERPOLATED_NAME.match(name) is not None
 
 
 def read_mapping_file(path) -> dict:

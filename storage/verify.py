@@ -48,12 +48,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
+from sketchanim.core.skeleton import CANONICAL_NAMES
 from sketchanim.core.timeline import TimelineError
 
 from . import audit as _audit
 from .db import Database, DatabaseError, DatabaseNotFoundError, clip_motion_digest, default_path
 from .filehash import file_sha256
-from .loader import load_clip
+from .loader import conversion, load_clip
+from .mapping import is_interpolated_name
 from .project import PROJECT_SUFFIX, ProjectError, load_project
 from .scene import Scene, SceneError
 from .sequence import SequenceError, load_timeline
@@ -90,8 +92,10 @@ class Verification:
         ``take``, ``format``, ``sha256`` (recorded at import), ``sha256_now`` (None when missing
         or unreadable), ``file_verified``, ``motion_verified``, ``motion_problem`` (str or
         None), ``skeleton_file`` (an AMC's ASF: ``path``, ``abs_path``, ``sha256``,
-        ``sha256_now``, ``verified``; None otherwise) and ``verified`` (the file, its skeleton
-        file and its stored motion all hold).
+        ``sha256_now``, ``verified``; None otherwise), ``conversion``
+        (:func:`sketchanim.storage.loader.conversion` of the file as read again, with
+        ``read_from``; the database's record of the import when the file was not read again)
+        and ``verified`` (the file, its skeleton file and its stored motion all hold).
     audit : dict or None
         The audit log's verification (:class:`sketchanim.storage.audit.AuditVerification` as a
         dict, with ``path`` and ``description``); None for a sequence file.
@@ -223,24 +227,37 @@ def _skeleton_abs(row: Mapping) -> str | None:
     return os.path.abspath(asf)
 
 
-def _rederived_problem(database, info, abs_path: str) -> str | None:
-    """None when reading the source file now gives exactly the motion stored for clip ``info``
-    (:func:`~sketchanim.storage.db.clip_motion_digest` equals ``motion_sha256``), else one line."""
+def _rederived_problem(database, info, abs_path: str) -> tuple[str | None, dict | None]:
+    """``(problem, conversion)``: problem None when reading the source file now gives exactly
+    the motion stored for clip ``info`` (:func:`~sketchanim.storage.db.clip_motion_digest`
+    equals ``motion_sha256``), else one line; conversion :func:`~sketchanim.storage.loader.conversion`
+    of the file as read now (None when it no longer reads)."""
     try:
         clip = _load_source(info, abs_path)
         digest = clip_motion_digest(clip)
+        conv = {**conversion(clip), "read_from": "the source file, read again when this was checked"}
     except Exception as exc:  # noqa: BLE001 - a file that no longer reads is a failed check, not a crash
-        return f"{abs_path} can no longer be read as motion ({type(exc).__name__}: {str(exc)[:200]})"
+        return f"{abs_path} can no longer be read as motion ({type(exc).__name__}: {str(exc)[:200]})", None
     if clip.fps != info.fps or clip.n_frames != info.n_frames:
         # the arrays' hash does not cover the clips row, whose fps times every exported frame
         return (f"{database.path}: clip {info.id} ({info.source}) is recorded at {info.fps!r} fps with "
-                f"{info.n_frames} frames, but its source file gives {clip.fps!r} fps and {clip.n_frames} frames")
+                f"{info.n_frames} frames, but its source file gives {clip.fps!r} fps and {clip.n_frames} frames"), conv
     stored = database.motion_sha256(info.id)
     if digest == stored:
-        return None
+        return None, conv
     return (f"{database.path}: stored motion of clip {info.id} ({info.source}) is not what its source file gives "
             f"when read again (sha256 {_short(digest)} from the file, {_short(stored)} stored): the database's "
-            "arrays and their recorded hash were both changed, or the file was imported by another reader version")
+            "arrays and their recorded hash were both changed, or the file was imported by another reader version"), conv
+
+
+def _recorded_conversion(row: Mapping, info) -> dict:
+    """The conversion the database's ``sources`` row records from the import (for a file that
+    was not read again): ``units``, ``scale_to_m``, ``up_axis``, ``mapping``, ``fps``."""
+    mapping = row.get("mapping") if isinstance(row.get("mapping"), Mapping) else {}
+    return {"units": row.get("units"), "scale_to_m": row.get("scale_to_m"), "up_axis": row.get("up_axis"),
+            "mapping": dict(mapping), "kind": info.format, "fps": float(info.fps),
+            "interpolated": [k for k in CANONICAL_NAMES if is_interpolated_name(mapping.get(k))],
+            "read_from": "the database's record of the import (the source file did not verify: not read again)"}
 
 
 def _load_source(info, abs_path: str):
@@ -289,6 +306,7 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
             elif not sk_ok:
                 problems.append(f"{key}: skeleton file {sk_abs} changed since import (sha256 "
                                 f"{_short(row.get('asf_sha256'))} at import, now {_short(sk_now)})")
+        conv = None
         try:
             motion = database.motion_problem(info.id)
         except Exception as exc:  # noqa: BLE001 - whatever a hostile blob raises is a failed check
@@ -301,13 +319,14 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
             # The recorded hash lives in the same file as the arrays: whoever rewrites both passes
             # motion_problem. Reading the (verified) source again and comparing what an import
             # of it stores binds the stored motion to the file itself.
-            motion = _rederived_problem(database, info, abs_path)
+            motion, conv = _rederived_problem(database, info, abs_path)
             if motion is not None:
                 problems.append(f"{key}: {motion}")
         out[key] = {"path": row.get("path", info.source), "abs_path": abs_path, "clip_id": info.id,
                     "take": info.name, "format": info.format, "sha256": recorded, "sha256_now": now,
                     "file_verified": file_ok, "motion_verified": motion is None, "motion_problem": motion,
                     "skeleton_file": skeleton,
+                    "conversion": conv if conv is not None else _recorded_conversion(row, info),
                     "verified": file_ok and motion is None and (skeleton is None or skeleton["verified"])}
     return out
 

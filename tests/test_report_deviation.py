@@ -37,18 +37,30 @@ def test_report_states_both_deviations(report_doc):
     devs = [b["deviation_mm"] for b in report_doc["blocks"]]
     assert len(devs) == 3
     for d in devs:
-        # the report composes as export does by default: common bone lengths
-        assert d["bone_lengths"] == "common" and d["alignment"] == "recorded"
-        assert set(d) >= {"median", "max", "own", "frames", "worst_joint"}
-        # own bone lengths: every retrieved frame is its source frame, under 1 mm (in fact ~1e-4 mm)
-        assert d["own"]["max"] < 1e-3 and d["own"]["median"] < 1e-3
+        # the report's forensic default: every block keeps its own bone lengths, so every
+        # retrieved frame is its source frame, under 1 mm (in fact ~1e-4 mm)
+        assert d["bone_lengths"] == "own" and d["alignment"] == "recorded"
+        assert set(d) >= {"median", "max", "common", "frames", "worst_joint"}
+        assert d["max"] < 1e-3 and d["median"] < 1e-3
     assert [d["frames"] for d in devs] == [216, 216, 240]  # 24 frames of 0 and 1 are blended
-    # common bone lengths: subject 16's own block is off by the stored rotations' fit only ...
-    assert devs[0]["median"] == pytest.approx(3.06, abs=0.3) and devs[0]["max"] == pytest.approx(10.0, abs=1.0)
+    common = [d["common"] for d in devs]
+    # common bone lengths (export's default): subject 16's own block is off by the stored rotations' fit only ...
+    assert common[0]["median"] == pytest.approx(3.06, abs=0.3) and common[0]["max"] == pytest.approx(10.0, abs=1.0)
     # ... subject 131 on subject 16's bones by several centimetres
+    assert common[1]["median"] == pytest.approx(73.4, abs=2.0) and common[1]["max"] == pytest.approx(154.0, abs=4.0)
+    assert common[2]["median"] == pytest.approx(30.0, abs=2.0)
+
+
+def test_report_with_common_bone_lengths_measures_the_retargeting(three, tmp_path):
+    db, seq = three
+    out = tmp_path / "common.json"
+    assert main(["report", str(seq), "--db", str(db), "--bone-lengths", "common", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    devs = [b["deviation_mm"] for b in doc["blocks"]]
+    assert all(d["bone_lengths"] == "common" and d["own"]["max"] < 1e-3 for d in devs)
     assert devs[1]["median"] == pytest.approx(73.4, abs=2.0) and devs[1]["max"] == pytest.approx(154.0, abs=4.0)
-    assert devs[2]["median"] == pytest.approx(30.0, abs=2.0)
     assert devs[1]["root_scale"] == pytest.approx(1.0466, abs=1e-3)
+    assert "--bone-lengths" not in doc["export"]["command"]
 
 
 def test_html_blocks_table_shows_the_figures(three, tmp_path):
@@ -57,8 +69,8 @@ def test_html_blocks_table_shows_the_figures(three, tmp_path):
     assert main(["report", str(seq), "--db", str(db), "--out", str(out)]) == 0
     page = out.read_text()
     assert "deviation of retrieved frames from the source file, mm (median / max)" in page
-    assert "common bone lengths (this composition): 73.4 / 154.0" in page
-    assert page.count("own bone lengths: &lt; 0.001 / &lt; 0.001") == 3
+    assert "common bone lengths: 73.4 / 154.0" in page
+    assert page.count("own bone lengths (this composition): &lt; 0.001 / &lt; 0.001") == 3
 
 
 def test_block_without_retrieved_frames_is_null_with_a_reason(three, tmp_path):

@@ -59,7 +59,9 @@ SPEED_MSG = re.compile(r"^(\w+) (\d+\.\d) m/s in a blend \(frame (\d+)\); inputs
 
 def test_walk_to_run_blend_flags_a_hand_faster_than_its_inputs(lib, tmp_path):
     db, walk, run = lib
-    rep = build_report(_sequence(tmp_path, "blend.json", _walk_run_blend(walk, run)), db, render=False)
+    # on one skeleton (export's default), as a walk->run blend is usually exported
+    rep = build_report(_sequence(tmp_path, "blend.json", _walk_run_blend(walk, run)), db, render=False,
+                       bone_lengths="common")
     doc = rep.document
     assert [j["kind"] for j in doc["joins"]] == ["overlap"] and doc["joins"][0]["frames"] == [114, 120]
     fl = doc["flags"]

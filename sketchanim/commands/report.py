@@ -39,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pdf", action="store_true", help="also print the HTML report to PDF (beside --out) with a headless browser")
     parser.add_argument("--units", choices=("m", "cm"), default="m", help="units of the BVH export the report hashes (default: m)")
     parser.add_argument("--no-foot-lock", action="store_true", help="compose as 'sketchanim export --no-foot-lock'")
+    parser.add_argument("--bone-lengths", choices=("own", "common"), default="own",
+                        help="own (default): every block keeps its own clip's bone lengths, retrieved frames are "
+                             "their source frames; common: posed on the first block's skeleton, as 'sketchanim export' "
+                             "does by default")
     parser.add_argument("--no-render", action="store_true", help="no key-frame renders or plots (no OpenGL needed)")
     parser.add_argument("--log", action="store_true",
                         help="append the report (its file and sha256) to the project's audit log, when the log verifies")
@@ -58,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
                             "'apt-get install chromium', or set SKETCHANIM_BROWSER); write --out FILE.html instead")
     render = not args.no_render and suffix != ".json"
     try:
-        report = build_report(args.input, args.db, foot_lock=not args.no_foot_lock, units=args.units, render=render)
+        report = build_report(args.input, args.db, foot_lock=not args.no_foot_lock, units=args.units, render=render,
+                              bone_lengths=args.bone_lengths)
         written = write_report(report, out, pdf=args.pdf)
     except ReportError as exc:
         raise UserError(str(exc)) from None

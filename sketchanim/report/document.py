@@ -6,6 +6,14 @@ for a project :func:`sketchanim.storage.scene.compose_in_context`), writes the B
 temporary file in the same process and records its sha256, and gathers the
 ``sketchanim.provenance/1`` document with the added fields the package docstring lists
 (:mod:`sketchanim.report`). The database is opened read-only.
+
+Beside them: each source's ``conversion`` (FORMATS.md; how the file was read into metres, Y up,
+on the canonical joints, from :func:`sketchanim.storage.verify.verify_input`, which reads every
+verified source again) with its ``retargeting``; ``retargeting`` (the bone-lengths mode and
+which offsets each source was posed on); ``database.sha256_covers`` (what the content sha256
+is a hash of) and ``database.file_sha256`` (the database file's own bytes); each join's
+foot sliding or ``foot_sliding_reason``; ``render_camera`` (the key frames' camera, mirrored
+above the floor when the project's is below it: :func:`sketchanim.report.render.camera_above_floor`).
 """
 
 from __future__ import annotations
@@ -30,12 +38,15 @@ from sketchanim.storage.filehash import file_sha256
 from sketchanim.storage.project import database_sha256
 from sketchanim.storage.scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
 from sketchanim.storage.sequence import SequenceError, clip_motions, load_timeline, provenance
+from sketchanim.storage.validation import cited as cited_validation
 from sketchanim.storage.verify import VerifyError, open_database_read_only, verify_input
 
+from .deviation import add_deviations
 from .errors import ReportError
+from .flags import flags
 from .plots import plot_scores, plot_speeds
 from .queries import block_entries
-from .render import keyframe_choice, render_keyframes, render_overview
+from .render import camera_above_floor, keyframe_choice, render_keyframes, render_overview
 from .synthesis import EASE_DESCRIPTIONS, annotate_per_frame, collapse_ranges, synthesis_joins
 from .verification import audit_section, merge_check, printable, verification_summary
 
@@ -70,7 +81,7 @@ class Report:
 
 
 def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m", render: bool = True,
-                 max_keyframes: int = 8, size=(480, 360)) -> Report:
+                 max_keyframes: int = 8, size=(480, 360), bone_lengths: str = "own") -> Report:
     """Verify and compose ``input_path`` and gather the report (see the module docstring).
 
     The verification (:func:`sketchanim.storage.verify.verify_input`) runs first; its result is the
@@ -90,6 +101,11 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         As ``sketchanim export`` (``--no-foot-lock``, ``--units``).
     render : bool
         Render key frames and plots (off: the document alone).
+    bone_lengths : {"own", "common"}
+        ``"own"`` (the forensic default): every block keeps its own clip's bone lengths, so a
+        retrieved frame is its source frame only moved and turned (deviation well under 1 mm);
+        ``"common"``: later blocks posed on the first block's skeleton, as ``sketchanim export``
+        does by default. The rebuild command the report states carries the same choice.
 
     Raises
     ------
@@ -126,11 +142,15 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         refused = timeline.retrieved_only and bool(violations)
         relaxed = timeline.with_retrieved_only(False) if refused else timeline
 
+        used_motions: dict = {}
+
         def compose_it(tl):
+            motions = clip_motions(tl, database, bone_lengths=bone_lengths)
+            used_motions.update(motions)  # their skeletons state the retargeting (_retargeting)
             if project is not None:
                 # the export's code path (scene.apply_project_context) in one composition
-                return compose_in_context(tl, clip_motions(tl, database), settings, foot_lock=foot_lock)
-            return compose(tl, clip_motions(tl, database), foot_lock=foot_lock)
+                return compose_in_context(tl, motions, settings, foot_lock=foot_lock)
+            return compose(tl, motions, foot_lock=foot_lock, bone_lengths=bone_lengths)
 
         try:
             try:
@@ -168,6 +188,8 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
             s.setdefault("sha256_now", None)
             s.setdefault("verified", False)
         doc["database"]["path"] = verification.database["path"]
+        doc["database"].update(_database_identity(verification.database["path"]))
+        doc["validation"] = cited_validation(doc["database"]["path"], doc["database"].get("sha256"))
         clip_names = _clip_names(project, database)
 
     per_frame = doc["per_frame"]
@@ -183,6 +205,9 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     }
     if db_warning:
         doc["settings"]["database_warning"] = db_warning
+    doc["retargeting"] = _retargeting(composed, relaxed, used_motions, doc)
+    # the key frames' camera: a camera below the floor is rendered from the mirrored elevation
+    doc["render_camera"] = camera_above_floor(settings.get("camera"))
 
     # The export the report was made with, written by the export code path in this process.
     db_abs = verification.database["path"]
@@ -199,13 +224,14 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                 raise ReportError(str(exc)) from None
             sha = file_sha256(out)
             size_b = out.stat().st_size
-        cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units)
+        cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units, bone_lengths=bone_lengths)
         doc["export"] = {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
                          "check": f"{cmd} && sha256sum rebuilt.bvh   # must print {sha}"}
 
     # Blocks, the queries that led to them, and the joins.
     lay = composed.layout
     blocks = block_entries(project, timeline, lay, clip_names.get)
+    add_deviations(blocks, composed, db_abs)  # entry["deviation_mm"]: report/deviation.py
     doc["blocks"] = blocks
     doc["queries_note"] = ("a sequence file records no sketches or queries: the blocks were chosen by hand or by a "
                            "script" if project is None else
@@ -219,11 +245,22 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         doc["joins"].append({"index": n, "a": j.a, "b": j.b, "kind": j.kind, "frames": list(j.frames),
                              "n_frames": j.n_frames, "times": list(j.times),
                              "method": EASE_DESCRIPTIONS.get(j.kind, "none: the next block's first frame follows")})
+    for jd in doc["joins"]:
+        jd["foot_sliding_m_per_s"] = None
+        jd["foot_sliding_reason"] = (
+            f"a gap of {jd['n_frames']} interpolated frames, not a blend: foot sliding is measured over a blend's frames"
+            if jd["kind"] == "gap" else
+            "no blended frames at this join (the next block's first frame follows): foot sliding is measured over a "
+            "blend's frames" if not jd["n_frames"] else
+            f"no blend report for this {jd['kind']} join: foot sliding is measured over an overlap's blended frames")
     for br in composed.blends:
         for jd in doc["joins"]:
             if (jd["a"], jd["b"]) == (br.join.a, br.join.b):
                 jd["foot_sliding_m_per_s"] = {"plain": [None if not np.isfinite(v) else float(v) for v in br.sliding_plain],
-                                              "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked]}
+                                              "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked],
+                                              "contact_frames": [int(n) for n in br.contact_frames],
+                                              "foot_lock": bool(foot_lock)}
+                jd["foot_sliding_reason"] = None
     for r in composed.placements:
         for jd in doc["joins"]:
             if jd["b"] == r.block and not r.anchor:
@@ -247,6 +284,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         doc["placements"] = placement_residuals(composed, scene)
     except SceneError as exc:
         raise ReportError(f"{src}: {exc}") from None
+    doc["flags"] = flags(composed)  # what a reviewer should look at (report/flags.py)
     doc["scene_files"] = [dict(f) for f in verification.scene_files]
     doc["audit"] = audit_section(src, project, verification)
     doc["software"]["python_packages"] = _versions()
@@ -262,8 +300,92 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
             report.images[f"keyframe:{f}"] = png
         report.images["overview"] = render_overview(positions, scene, scene.placements)
         report.images["scores"] = plot_scores(blocks)
-        report.images["speeds"] = plot_speeds(positions, composed.fps, composed.provenance.kind)
+        report.images["speeds"] = plot_speeds(positions, composed.fps, composed.provenance.kind, doc["flags"])
     return report
+
+
+#: What ``database.sha256`` covers (:func:`sketchanim.storage.project.database_sha256`).
+DATABASE_CONTENT_COVERS = ("sha256 of the sorted sha256s of the imported source files (one per line): the same "
+                           "imported files give the same value whatever the import order or location; it is not "
+                           "the hash of the database file")
+
+
+def _database_identity(path) -> dict:
+    """``sha256_covers`` (what the content sha256 is of) and ``file_sha256``: the sha256 of the
+    database file's bytes, read read-only (None, with ``file_sha256_problem``, when it cannot
+    be read). A write-ahead log beside it (``-wal``) is not part of the file's bytes."""
+    out = {"sha256_covers": DATABASE_CONTENT_COVERS, "file_sha256": None, "file_sha256_problem": None}
+    try:
+        out["file_sha256"] = file_sha256(path)
+    except OSError as exc:
+        out["file_sha256_problem"] = f"{path}: cannot be read ({exc.strerror or exc})"
+    wal = Path(f"{path}-wal")
+    if wal.is_file() and wal.stat().st_size > 0:
+        out["file_sha256_problem"] = (f"{wal} exists ({wal.stat().st_size} bytes): changes not yet written into "
+                                      "the database file are not covered by file_sha256")
+    return out
+
+
+def _retargeting(composed, timeline, motions: dict, doc: dict) -> dict:
+    """The document's ``retargeting``, and each source's ``conversion["retargeting"]``: which
+    bone offsets every block was posed on.
+
+    The mode is the composition's ``bone_lengths`` (:data:`sketchanim.core.compose.BONE_LENGTHS`):
+    ``"common"`` poses every block on the first block's clip offsets (the composition's
+    skeleton), a clip with other offsets having its root translation scaled by the ratio of
+    leg lengths; ``"own"`` keeps each clip's bones (:func:`sketchanim.core.compose.compose`).
+    Each source states whether its clip's offsets are the composition's, their largest
+    difference (mm) and the root scale the composition applied (``Composed.alignments``).
+    """
+    mode = str(getattr(composed, "bone_lengths", None) or "common")
+    own = mode == "own"
+    lay = timeline.layout()
+    first = timeline.blocks[lay.order[0]]
+    first_key = next((k for k, s in doc["sources"].items() if s.get("clip_id") == first.clip_id), None)
+    skel = composed.motion.skeleton
+    by_clip, block_of = {}, {}
+    for k in lay.order:  # a source's first block in time
+        b = timeline.blocks[k]
+        by_clip.setdefault(b.clip_id, motions.get(b.key))
+        block_of.setdefault(b.clip_id, k)
+    # the root scale the composition applied (Composed.alignments), else as compose computes it
+    scales = {a.block: float(a.root_scale) for a in getattr(composed, "alignments", ()) or ()}
+    per_source = {}
+    for key, s in doc["sources"].items():
+        m = by_clip.get(s.get("clip_id"))
+        if m is None:
+            continue
+        same = bool(np.array_equal(m.skeleton.offsets[1:], skel.offsets[1:]))
+        diff_mm = float(np.max(np.linalg.norm(m.skeleton.offsets[1:] - skel.offsets[1:], axis=-1))) * 1000.0
+        ratio = scales.get(block_of.get(s.get("clip_id")), 1.0 if same else _leg_ratio(skel, m.skeleton))
+        if own:
+            text = "its own clip's bones (per-frame joint translations); root translation not scaled"
+        elif same:
+            text = (f"posed on {first_key}'s bone offsets, which are its own" if key != first_key else
+                    "its own bone offsets: the composition's skeleton")
+        else:
+            text = (f"posed on {first_key}'s bone offsets (the first block's clip): its own differ by up to "
+                    f"{diff_mm:.1f} mm per bone; its root translation is scaled by the leg-length ratio {ratio:.3f}")
+        entry = {"posed_on": key if own else first_key, "own_offsets": bool(own or same),
+                 "max_offset_difference_mm": diff_mm, "root_scale": 1.0 if own else ratio, "description": text}
+        per_source[key] = entry
+        s.setdefault("conversion", {"read_from": "not recorded"})["retargeting"] = entry
+    return {"bone_lengths": str(mode), "skeleton_from": first_key,
+            "description": ("every block keeps its own clip's bones (per-frame joint translations); no block is "
+                            "re-proportioned and no root translation scaled" if own else
+                            f"every block is posed on the bone offsets of {first_key} (the first block's clip); a clip "
+                            "with other offsets has its root translation scaled by the ratio of leg lengths so its "
+                            "feet stay on the floor"),
+            "sources": per_source}
+
+
+def _leg_ratio(skel, other) -> float:
+    """Leg length (rest pelvis height above the lower foot) of ``skel`` over ``other``'s: the
+    factor :func:`sketchanim.core.compose.compose` scales a clip's root translation by."""
+    def leg(sk):
+        rest = sk.rest_positions()
+        return float(rest[0, 1] - min(rest[14, 1], rest[17, 1]))
+    return leg(skel) / max(leg(other), 1e-9)
 
 
 def _clip_names(project, database) -> dict[int, str | None]:
@@ -305,9 +427,10 @@ def _unverified_report(src: Path, project, verification, reason: str) -> Report:
         sources[key] = entry
     doc = {"format": PROVENANCE_FORMAT, "fps": None, "frames": 0,
            "software": {"name": "sketchanim", "version": _version(), "python_packages": _versions()},
-           "database": {"path": verification.database["path"], "sha256": db_sha},
+           "database": {"path": verification.database["path"], "sha256": db_sha,
+                        **_database_identity(verification.database["path"])},
            "sources": sources, "per_frame": [], "verification": verification_summary(verification),
-           "input": dict(verification.input), "composition_refused": reason, "counts": {},
+           "input": dict(verification.input), "composition_refused": reason, "counts": {}, "flags": [],
            "scene_files": [dict(f) for f in verification.scene_files],
            "audit": audit_section(src, project, verification)}
     return Report(doc, None, Timeline(()), {}, [], verification)
@@ -323,7 +446,8 @@ def _versions() -> dict:
     return out
 
 
-def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: bool = True, units: str = "m") -> str:
+def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: bool = True, units: str = "m",
+                   bone_lengths: str = "common") -> str:
     """The ``sketchanim export`` command line that rebuilds the report's BVH (POSIX quoting)."""
     args = ["sketchanim", "export", str(Path(input_path).resolve()), "--db", str(Path(db_path).resolve()),
             "--out", out]
@@ -331,6 +455,8 @@ def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: 
         args += ["--units", units]
     if not foot_lock:
         args.append("--no-foot-lock")
+    if bone_lengths != "common":
+        args += ["--bone-lengths", bone_lengths]
     return shlex.join(args)
 
 

@@ -26,6 +26,7 @@ from typing import Mapping
 import jinja2
 import markupsafe
 
+from .flags import RULES as FLAG_RULES
 from .render import DEFAULT_CAMERA
 
 __all__ = ["render_html", "CONTENT_SECURITY_POLICY", "CSS"]
@@ -48,6 +49,8 @@ th{background:#eee}code,.mono{font-family:DejaVu Sans Mono,monospace;font-size:1
 pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;font-size:12px}
 .thumbs{display:flex;flex-wrap:wrap;gap:4px}.thumbs figure{margin:0}.thumbs figcaption{font-size:10px}
 .chosen{background:#e3f2fd;font-weight:bold}h3{font-size:14px;margin:14px 0 2px 0}
+.note{font-size:11px;color:#555;font-weight:normal}.interp{background:#fff3e0;font-weight:bold}.map{font-size:11px}
+.flags{background:#fffde7;border:2px solid #f9a825;padding:4px 12px 8px 12px}.flags li{margin:3px 0;font-size:13px}.flag-kind{font-weight:bold;font-size:11px;text-transform:uppercase}
 """
 _STROKE_COLOURS = {"spine": "#333", "head": "#333", "arm": "#1565c0", "leg": "#2e7d32", "motion": "#e65100",
                    "rotation": "#6a1b9a"}
@@ -96,8 +99,50 @@ _ENV = jinja2.Environment(
     # Every {{ value }} goes through _escape (a Markup result is not escaped again by autoescape).
     finalize=_escape,
 )
+def _rounded(value, digits: int = 3):
+    """``value`` with every float rounded to ``digits`` decimals, recursively: what the page
+    shows of a JSON value (the JSON report keeps full precision)."""
+    if isinstance(value, float):
+        return round(value, digits) if math.isfinite(value) else value
+    if isinstance(value, Mapping):
+        return {k: _rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v, digits) for v in value]
+    return value
+
+
+_FEET = ("left", "right")
+
+
+def _foot_sliding(join: Mapping) -> str:
+    """A join's foot sliding in words: per foot the mean horizontal speed (m/s, 2 decimals)
+    over the blend's frames where that foot is in contact in both inputs, plain blending ->
+    with foot locking; "not applicable" with the reason where there is no figure."""
+    fs = join.get("foot_sliding_m_per_s")
+    if not isinstance(fs, Mapping):
+        return "not applicable: " + str(join.get("foot_sliding_reason") or "no blend at this join")
+    plain, locked = fs.get("plain") or [None, None], fs.get("locked") or [None, None]
+    contact = fs.get("contact_frames") or [None, None]
+    parts = []
+    for k, foot in enumerate(_FEET):
+        a = _number(plain[k]) if k < len(plain) else None
+        b = _number(locked[k]) if k < len(locked) else None
+        if a is None:
+            parts.append(f"{foot} foot: not applicable (not in contact in both blended motions at any frame)")
+            continue
+        n = contact[k] if k < len(contact) and isinstance(contact[k], int) else None
+        over = f" over {n} contact frame{'' if n == 1 else 's'}" if n is not None else ""
+        if fs.get("foot_lock") is False:
+            parts.append(f"{foot} foot: {a:.2f} m/s{over} (foot locking off)")
+        else:
+            parts.append(f"{foot} foot: {a:.2f} → {'—' if b is None else f'{b:.2f}'} m/s{over}")
+    return "; ".join(parts)
+
+
 _ENV.filters["fmt"] = _fmt
 _ENV.filters["json"] = _json
+_ENV.filters["rounded"] = _rounded
+_ENV.filters["foot_sliding"] = _foot_sliding
 
 
 def _number(v) -> float | None:
@@ -164,7 +209,33 @@ def _block_thumbs(d: dict, sketches) -> dict:
 
 
 def _inputs_text(inputs) -> str:
-    return "; ".join(f"{s} frame {f} × {w:.4f}" for s, f, w in inputs)
+    return "; ".join(f"{s} frame {f} × {w:.2f}" for s, f, w in inputs)
+
+
+def _conversions(d: dict) -> list[dict]:
+    """Each source's ``conversion`` as the page's table shows it: numbers rounded for reading,
+    the mapping as ``{joint, source, interpolated}`` rows in canonical order."""
+    out = []
+    for key, s in (d.get("sources") or {}).items():
+        c = s.get("conversion") if isinstance(s.get("conversion"), Mapping) else {}
+        mapping = c.get("mapping") if isinstance(c.get("mapping"), Mapping) else {}
+        interp = set(c.get("interpolated") or [])
+        scale = _number(c.get("scale_to_m"))
+        fps = _number(c.get("fps"))
+        rt = c.get("retargeting") if isinstance(c.get("retargeting"), Mapping) else {}
+        out.append({
+            "key": key, "kind": c.get("kind", s.get("format")),
+            "units": c.get("units"), "scale_to_m": None if scale is None else f"{scale:.6g}",
+            "units_text": c.get("units_text") or (f"{c.get('units')} x {scale:.6g}" if scale is not None else None),
+            "units_from": c.get("units_from") or "not recorded",
+            "up_text": c.get("up_text") or c.get("up_axis"),
+            "fps": None if fps is None else f"{fps:.2f}", "fps_from": c.get("fps_from") or "not recorded",
+            "mapping": [{"joint": k, "source": v, "interpolated": k in interp} for k, v in mapping.items()],
+            "n_interpolated": len(interp),
+            "retargeting": rt.get("description") or "not recorded",
+            "read_from": c.get("read_from") or "not recorded",
+        })
+    return out
 
 
 def _ranges(d: dict) -> list[dict]:
@@ -179,7 +250,18 @@ def _ranges(d: dict) -> list[dict]:
             what = f"first: {_inputs_text(r['inputs_first'])}"
             if r["to"] > r["from"]:
                 what += f"; last: {_inputs_text(r['inputs_last'])}"
-        out.append({"kind": r["kind"], "frames": frames, "what": what})
+        out.append({"kind": r["kind"], "frames": frames, "what": what, "from": r["from"], "to": r["to"]})
+    return out
+
+
+def _flags(d: dict) -> list[dict]:
+    """The document's ``flags`` numbered from 1 (the numbers on the speed plot), each with the
+    collapsed provenance rows (``{"from", "to"}``) its frames fall in, for the links."""
+    out = []
+    for n, f in enumerate(d.get("flags") or [], start=1):
+        a, b = (int(x) for x in f["frames"])
+        rows = [{"from": r["from"], "to": r["to"]} for r in d.get("ranges") or [] if r["from"] <= b and r["to"] >= a]
+        out.append({"n": n, "kind": f["kind"], "message": f["message"], "first": a, "last": b, "rows": rows})
     return out
 
 
@@ -213,14 +295,19 @@ def render_html(report, *, expand: bool = False) -> str:
                 f = int(key.split(":")[1])
                 keyframes.append({"frame": f, "time": f / d["fps"], "kind": kinds.get(f), "b64": images[key]})
     settings = d.get("settings") or {}
+    rc = d.get("render_camera") if isinstance(d.get("render_camera"), Mapping) else {}
     ctx = {
         "d": d, "composed": composed, "expand": bool(expand), "css": _CSS_TEXT, "csp": CONTENT_SECURITY_POLICY,
         "name": Path(d["input"]["path"]).name, "images": images, "keyframes": keyframes,
-        "camera": settings.get("camera") or DEFAULT_CAMERA,
-        "settings_json": _json({k: v for k, v in settings.items() if k != "scene"}),
+        "camera": rc.get("requested") or settings.get("camera") or DEFAULT_CAMERA,
+        "camera_used": rc.get("used") or settings.get("camera") or DEFAULT_CAMERA,
+        "camera_note": rc.get("note"),
+        "conversions": _conversions(d),
+        "settings_json": _json(_rounded({k: v for k, v in settings.items() if k != "scene"})),
         "sketches": [_sketch(s) for s in report.sketches if isinstance(s, Mapping)] if composed else [],
         "block_thumbs": _block_thumbs(d, report.sketches) if composed else {},
         "ranges": _ranges(d) if composed else [], "per_frame": _per_frame(d) if composed else [],
+        "flags": _flags(d) if composed else [], "flag_rules": FLAG_RULES,
         "signers": _signers(d["audit"]),
     }
     return _ENV.get_template("report.html.j2").render(**ctx)

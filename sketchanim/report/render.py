@@ -2,7 +2,10 @@
 
 pyvista (and VTK) is imported by the functions that render, not at module import: a report
 made with ``--no-render`` (or the JSON alone) needs no OpenGL and does not pay VTK's import.
-The render camera follows :func:`sketchanim.core.camera.world_view` (azimuth about +Y from +Z).
+The render camera follows :func:`sketchanim.core.camera.world_view` (azimuth about +Y from +Z);
+a camera below the floor (negative elevation) looks at the ground plane's underside, which hides
+the figure: key frames are rendered from the mirrored elevation instead (:func:`camera_above_floor`),
+and the report says so.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from sketchanim.core.compose import Composed
 from sketchanim.core.skeleton import CANONICAL_NAMES, CANONICAL_PARENTS
 from sketchanim.storage.scene import image_plane, mesh_polydata
 
-__all__ = ["render_keyframes", "render_overview", "keyframe_choice", "DEFAULT_CAMERA"]
+__all__ = ["render_keyframes", "render_overview", "keyframe_choice", "camera_above_floor", "DEFAULT_CAMERA"]
 
 _BONE_COLOURS = {"l_": (0.85, 0.25, 0.2), "r_": (0.2, 0.4, 0.85)}
 # The view of a project that records no camera: azimuth / elevation (degrees), distance (m).
@@ -29,6 +32,34 @@ DEFAULT_CAMERA = {"azimuth_deg": 35.0, "elevation_deg": 12.0, "distance_m": 5.0}
 def _ensure_offscreen() -> None:
     if not os.environ.get("DISPLAY") and os.name != "nt":
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+
+def camera_above_floor(camera: Mapping | None) -> dict:
+    """The camera key frames are rendered from: ``camera`` (:data:`DEFAULT_CAMERA` for what it
+    leaves out), its elevation mirrored when it is below the floor.
+
+    Returns
+    -------
+    dict
+        ``requested`` (the camera as given, defaults filled in), ``used`` (the same with
+        ``elevation_deg`` made non-negative), ``mirrored`` (bool) and ``note`` (one line
+        saying what was done, None when nothing was).
+    """
+    given = {k: v for k, v in (camera or {}).items() if v is not None} if isinstance(camera, Mapping) else {}
+    requested = {**DEFAULT_CAMERA, **given}
+    used = dict(requested)
+    try:
+        elevation = float(requested["elevation_deg"])
+    except (TypeError, ValueError):
+        elevation = float(DEFAULT_CAMERA["elevation_deg"])
+    mirrored = elevation < 0.0
+    note = None
+    if mirrored:
+        used["elevation_deg"] = -elevation
+        note = (f"The camera is below the floor (elevation {elevation:.1f}°): from there the ground plane hides "
+                f"the figure, so the key frames are rendered from the mirrored elevation {-elevation:.1f}° "
+                "(same azimuth and distance, above the floor).")
+    return {"requested": requested, "used": used, "mirrored": mirrored, "note": note}
 
 
 def _camera_position(target: np.ndarray, camera: Mapping | None, distance: float):
@@ -88,8 +119,10 @@ def render_keyframes(positions: np.ndarray, frames: Sequence[int], *, scene=None
 
     A stick figure (left side red, right side blue) on a ground grid, the scene's images and
     meshes, the root's path (``trail [F, 3]``) and placement markers; the camera looks at the
-    pelvis from ``camera`` (``azimuth_deg`` about +Y from +Z, ``elevation_deg``, ``distance_m``).
+    pelvis from ``camera`` (``azimuth_deg`` about +Y from +Z, ``elevation_deg``, ``distance_m``),
+    its elevation mirrored when it is below the floor (:func:`camera_above_floor`).
     """
+    camera = camera_above_floor(camera)["used"]
     _ensure_offscreen()
     import pyvista as pv
     from PIL import Image

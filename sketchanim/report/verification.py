@@ -20,6 +20,9 @@ def merge_check(entry: dict, checked: Mapping | None) -> None:
         return
     for k in ("abs_path", "sha256_now", "file_verified", "motion_verified", "motion_problem", "verified"):
         entry[k] = checked.get(k)
+    if checked.get("conversion") is not None:
+        # how the file was converted, as read when it was verified (FORMATS.md sources.*.conversion)
+        entry["conversion"] = printable(dict(checked["conversion"]))
     if checked.get("skeleton_file"):
         entry["skeleton_file"] = dict(checked["skeleton_file"])
 

@@ -293,10 +293,10 @@ def test_two_placed_blocks_in_the_report_and_the_rebuilt_export(lib, tmp_path, s
     assert all(sum(w for _, _, w in p["inputs"]) == pytest.approx(1.0, abs=1e-12)
                for p in d["per_frame"] if p["kind"] != "retrieved")
     page = render_html(rep)
-    assert "absorbed by the gap frames 345-383" in page and "0.000 mm" in page
+    assert "absorbed by the gap frames 345-383" in page and "0.0 mm" in page
     # sketchanim export of the project (compose, then apply_project_context) rebuilds the same file
     out = tmp_path / "rebuilt.bvh"
-    assert main(["export", str(path), "--db", str(db), "--out", str(out)]) == 0
+    assert main(["export", str(path), "--db", str(db), "--bone-lengths", "own", "--out", str(out)]) == 0
     assert hashlib.sha256(out.read_bytes()).hexdigest() == d["export"]["bvh_sha256"]
     # the top view: the root's path starts at the first green arrow and passes through the second
     png = _render_overview(rep.composed.positions, None, [Placement(*p) for p in placed])
