@@ -5,12 +5,15 @@ Layout: the central widget is the sketch canvas (the key pose drawn on, the one 
 underneath) with the key poses' time strip under it; *Results*, *Pose*, *Sequence*,
 *Animation* and *Forensic* are dock panels (layout and geometry kept in :class:`QSettings`).
 
-Jobs, each in its own controller (``app/controllers/``): the live query (:class:`LiveQuery`),
-the project (:class:`ProjectController`: new, open, save, autosave, recovery, dirty state), the
+Jobs, each in its own controller (``app/controllers/``): the live query and the engine's
+warm-up (:class:`LiveQuery`), a chosen result added as a block (:class:`ResultBlocks`), the
+project (:class:`ProjectController`: new, open, save, autosave, recovery, dirty state), the
 forensic context, exports and the report (:class:`ForensicController`), imports, downloads and
 reloads (:class:`LibraryController`), the canvas's key-pose pages and how a block was found
 (:class:`SketchPages`); file dialogs start where the person expects (:class:`FileDialogs`).
-Menus and shortcuts: :mod:`sketchanim.app.window_menus`.
+Where the widgets go: :mod:`sketchanim.app.window_layout`; menus and shortcuts:
+:mod:`sketchanim.app.window_menus`; the slots that ask first (file dialogs, the calibration
+dialog, About): :mod:`sketchanim.app.window_dialogs`.
 
 Closing, New and Open with unsaved changes ask Save / Discard / Cancel
 (:attr:`MainWindow.ask_unsaved`); a window a person closes leaves no autosave behind, so the
@@ -23,58 +26,44 @@ message and a non-modal message box (no traceback) and is logged with its traceb
 from __future__ import annotations
 
 import logging
-import math
 import traceback
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable
 
 from PyQt6.QtCore import QByteArray, QSettings, Qt, QTimer, pyqtSignal
-from PyQt6.QtWidgets import (
-    QApplication,
-    QDockWidget,
-    QLabel,
-    QMainWindow,
-    QMessageBox,
-    QTabWidget,
-    QVBoxLayout,
-    QWidget,
-)
+from PyQt6.QtWidgets import QApplication, QMainWindow, QMessageBox
 
-from sketchanim import __version__
 from sketchanim.app.animation import AnimationPanel
 from sketchanim.app.canvas import SketchCanvas
 from sketchanim.app.controllers.forensic_controller import ForensicController
 from sketchanim.app.controllers.library_controller import LibraryController
-from sketchanim.app.controllers.live_query import LiveQuery
+from sketchanim.app.controllers.live_query import DRAW_PROMPT, LiveQuery
 from sketchanim.app.controllers.project_controller import ProjectController
+from sketchanim.app.controllers.result_blocks import ResultBlocks
 from sketchanim.app.controllers.sketch_pages import SketchPages
 from sketchanim.app.errors import LOG_FILENAME, setup_logging
 from sketchanim.app.errors import readable as _readable
 from sketchanim.app.file_dialogs import FileDialogs
 from sketchanim.app.file_dialogs import ask_recovery as ask_recovery_box
 from sketchanim.app.file_dialogs import ask_unsaved as ask_unsaved_box
-from sketchanim.app.first_run_banner import FirstRunBanner
-from sketchanim.app.forensic import AuditBanner, CalibrationDialog, MeasurePanel, ScenePanel
+from sketchanim.app.forensic import MeasurePanel, ScenePanel
 from sketchanim.app.models.keypose_model import KeyPoseSet
 from sketchanim.app.models.query_log import QueryLog
 from sketchanim.app.models.results_model import ResultsModel
 from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.models.sketch_model import SketchModel
 from sketchanim.app.results import PosePanel, ResultsPanel
-from sketchanim.app.time_strip import TimeStrip, follow_pages
+from sketchanim.app.time_strip import follow_pages
 from sketchanim.app.timeline_view import ThumbnailRenderer, TimelinePanel
+from sketchanim.app.window_dialogs import DialogSlots
+from sketchanim.app.window_layout import make_layout
 from sketchanim.app.window_menus import make_menus
-from sketchanim.core.camera import world_azimuth_deg
-from sketchanim.numba_cache import cache_status
 from sketchanim.storage.library import DEFAULT_TOP_K, DatabaseChoice, Library
-from sketchanim.storage.project import DEFAULT_AUTOSAVE_S, PROJECT_SUFFIX
+from sketchanim.storage.project import DEFAULT_AUTOSAVE_S
 
 ORGANISATION = "sketchanim"
 APPLICATION = "sketchanim"
-CMU_ACK = ("The data used in this project was obtained from mocap.cs.cmu.edu. "
-           "The database was created with funding from NSF EIA-0196217.")
-DRAW_FIRST = "Draw the spine first: results appear after every stroke."
 
 log = logging.getLogger("sketchanim.app")
 
@@ -89,7 +78,7 @@ def _forward(owner: str, name: str) -> property:
                     lambda self, value: setattr(getattr(self, owner), name, value))
 
 
-class MainWindow(QMainWindow):
+class MainWindow(DialogSlots, QMainWindow):
     """The sketchanim window.
 
     Parameters
@@ -129,26 +118,25 @@ class MainWindow(QMainWindow):
     project_path = _forward("project_ctl", "path")
     dirty = _forward("project_ctl", "dirty")
     autosaver = _forward("project_ctl", "autosaver")
-    ask_recovery = _forward("project_ctl", "ask_recovery")
     choice = _forward("library_ctl", "choice")
     import_target = _forward("library_ctl", "import_target")
     library_loading = _forward("library_ctl", "is_loading")
     last_import_message = _forward("library_ctl", "last_import_message")
+    engine_ready_s = _forward("live", "engine_ready_s")
+    last_latency_ms = _forward("live", "last_latency_ms")  # ms from the last answered pen-up to its previews
+    last_latency_stamps = _forward("live", "last_latency_stamps")  # pen_up, submitted, answered, shown
     # what the controllers do, under the window's names
-    project_snapshot = _forward("project_ctl", "snapshot")
+    request_query = _forward("live", "request")  # query the key poses now (as after a stroke)
+    add_selected = _forward("blocks", "add_selected")
     open_project = _forward("project_ctl", "open")
     recover_untitled = _forward("project_ctl", "recover_untitled")
     save_project = _forward("project_ctl", "save")
     set_calibration = _forward("forensic_ctl", "set_calibration")
     import_floor_plan = _forward("forensic_ctl", "import_floor_plan")
-    import_scene_mesh = _forward("forensic_ctl", "import_scene_mesh")
     place_block = _forward("forensic_ctl", "place_block")
-    measure = _forward("forensic_ctl", "measure")
     export_animation = _forward("forensic_ctl", "export_animation")
     start_import = _forward("library_ctl", "start_import")
     download_cmu = _forward("library_ctl", "download_cmu")
-    _switch_to_user_library = _forward("library_ctl", "switch_to_user_library")
-    _progress = _forward("library_ctl", "_progress")  # the import's progress dialog (bench/load.py)
 
     def __init__(self, library: Library, *, choice: DatabaseChoice | None = None,
                  settings: QSettings | None = None, top_k: int = DEFAULT_TOP_K,
@@ -194,15 +182,15 @@ class MainWindow(QMainWindow):
             ask_recovery=ask_recovery if ask_recovery is not None else lambda p: ask_recovery_box(self, p),
             parent=self)
         self.pages = SketchPages(self.keyposes, self.project_ctl, self)
+        self.blocks = ResultBlocks(results_model=self.results_model, pose_panel=self.pose_panel,
+                                   sequence=self.sequence, animation=self.animation, live=self.live,
+                                   forensic=self.forensic_ctl, library=lambda: self.library, audit=self._audit,
+                                   parent=self)
         self.dialogs = FileDialogs(self.settings, lambda: self.project_ctl.path, self)
-        self.calibration_dialog: CalibrationDialog | None = None
-        self.measure_panel = MeasurePanel(self.measure, self)
-        self.scene_panel = ScenePanel(self.place_block, self.import_floor_plan_dialog, self.import_scene_mesh_dialog,
-                                      self)
-        self.forensic = QTabWidget(self)
-        self.forensic.addTab(self.measure_panel, "Measure")
-        self.forensic.addTab(self.scene_panel, "Scene")
-        self._make_layout()
+        self.measure_panel = MeasurePanel(self.forensic_ctl.measure, self)
+        self.scene_panel = ScenePanel(self.forensic_ctl.place_block, self.import_floor_plan_dialog,
+                                      self.import_scene_mesh_dialog, self)
+        make_layout(self)
         make_menus(self)
         self._connect(autosave_s)
         self._update_units_label()
@@ -212,48 +200,6 @@ class MainWindow(QMainWindow):
 
     # -- construction -----------------------------------------------------------------------------
 
-    def _make_layout(self) -> None:
-        central = QWidget(self)
-        self.banner = FirstRunBanner(self.library.n_clips, central)
-        self.banner.import_button.clicked.connect(self.import_folder_dialog)
-        self.banner.download_button.clicked.connect(self.download_cmu)
-        self.banner.setVisible(bool(self.choice and self.choice.first_run))
-        self.audit_banner = AuditBanner(central)
-        self.warn_tampered: Callable[[str], None] = self.audit_banner.show_message
-        cl = QVBoxLayout(central)
-        cl.setContentsMargins(0, 0, 0, 0)
-        cl.setSpacing(0)
-        cl.addWidget(self.audit_banner)
-        cl.addWidget(self.banner)
-        cl.addWidget(self.canvas, 1)
-        self.time_strip = TimeStrip(self.keyposes, central)
-        cl.addWidget(self.time_strip)
-        self.setCentralWidget(central)
-        self.docks: dict[str, QDockWidget] = {}
-        for key, title, widget, area in (
-            ("results", "Results", self.results, Qt.DockWidgetArea.RightDockWidgetArea),
-            ("pose", "Pose", self.pose_panel, Qt.DockWidgetArea.RightDockWidgetArea),
-            ("sequence", "Sequence", self.sequence_panel, Qt.DockWidgetArea.BottomDockWidgetArea),
-            ("animation", "Animation", self.animation, Qt.DockWidgetArea.BottomDockWidgetArea),
-            ("forensic", "Forensic", self.forensic, Qt.DockWidgetArea.RightDockWidgetArea),
-        ):
-            d = QDockWidget(title, self)
-            d.setObjectName(f"dock_{key}")
-            d.setWidget(widget)
-            self.addDockWidget(area, d)
-            self.docks[key] = d
-        self.splitDockWidget(self.docks["sequence"], self.docks["animation"], Qt.Orientation.Horizontal)
-        self.tabifyDockWidget(self.docks["results"], self.docks["pose"])
-        self.tabifyDockWidget(self.docks["pose"], self.docks["forensic"])
-        self.docks["results"].raise_()
-        self.resize(1500, 980)
-        # the timeline's two lanes and the animation need more than the docks' minimum height
-        self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [330, 330], Qt.Orientation.Vertical)
-        self.resizeDocks([self.docks["sequence"], self.docks["animation"]], [900, 560], Qt.Orientation.Horizontal)
-        self.units_label, self.library_label, self.fps_label = QLabel(self), QLabel(self), QLabel(self)
-        for label in (self.units_label, self.library_label, self.fps_label):
-            self.statusBar().addPermanentWidget(label)
-
     def _connect(self, autosave_s: float) -> None:
         status = self.statusBar().showMessage
         # -- live query --
@@ -262,17 +208,14 @@ class MainWindow(QMainWindow):
         self.live.results_shown.connect(self.results_shown)
         self.live.message.connect(lambda msg: self.statusBar().showMessage(msg, 8000))
         self.live.error.connect(self.report_error)
-        self.runner.warmed.connect(self._engine_ready)
+        self.live.engine_status.connect(status)
         self.runner.busy_changed.connect(self._runner_busy)
-        self.engine_ready_s: float | None = None
-        # Compile the matching kernels while the person starts drawing: on a fresh installation
-        # that takes about 45 s on 2 cores, later runs load them from numba's cache at once.
-        QTimer.singleShot(0, self.runner.warm_up)
-        QTimer.singleShot(1500, self._engine_pending)
+        self.live.warm_up()  # the matching kernels are prepared while the person starts drawing
         self.results_model.selection_changed.connect(self._selection_changed)
-        self.results.chosen.connect(self.add_result)
-        self.results.rendered.connect(self._previews_rendered)
-        self.pose_panel.add_requested.connect(self._add_window)
+        self.results.chosen.connect(self.blocks.add_result)
+        self.results.rendered.connect(self.live.previews_rendered)
+        self.pose_panel.add_requested.connect(self.blocks.add_window)
+        self.blocks.message.connect(status)
         # -- key-pose pages and the sequence --
         follow_pages(self.canvas, self.keyposes)  # the current page, the one before it faint underneath
         self.keyposes.current_changed.connect(lambda _: self._update_prompt())
@@ -392,87 +335,23 @@ class MainWindow(QMainWindow):
         except Exception as exc:
             self.report_error(_readable(exc), traceback.format_exc())
 
-    # -- live matching ----------------------------------------------------------------------------
-    # The query itself is the LiveQuery controller's (it follows self.keyposes on its own).
+    # -- live matching (the query itself is LiveQuery's: it follows self.keyposes) ---------------
 
     def _sketch_changed(self) -> None:
         self._update_prompt()
         if not self.keyposes.current_model.drawing:
             self._mark_dirty()
 
-    def request_query(self) -> None:
-        """Query the key poses now (as after a stroke)."""
-        self.live.request()
-
-    @property
-    def last_latency_ms(self) -> float | None:
-        """Milliseconds from the last answered pen-up to its previews on screen."""
-        return self.live.last_latency_ms
-
-    @property
-    def last_latency_stamps(self) -> dict[str, float]:
-        """``perf_counter`` stamps of that answer: ``pen_up``, ``submitted``, ``answered``, ``shown``."""
-        return self.live.last_latency_stamps
-
     def _runner_busy(self, busy: bool) -> None:
         self.results.hold(busy and self.hold_previews_during_query)
         if not busy:
             self._close_retired()
 
-    def _previews_rendered(self) -> None:
-        self.live.previews_rendered()
-
-    # -- results and sequence -----------------------------------------------------------------------
+    # -- results and playback (a chosen result becomes a block: ResultBlocks) ---------------------
 
     def _selection_changed(self, row: int) -> None:
         # after the previews: the grid's first frame is what the user waits for
         QTimer.singleShot(0, lambda: self.pose_panel.show_result(self.results_model.selected_result))
-
-    def add_selected(self) -> None:
-        """Add the selected result's window (the pose panel's before / after) to the sequence."""
-        r = self.results_model.selected_result
-        if r is None:
-            self.statusBar().showMessage("No result selected", 5000)
-            return
-        self.add_result(r)
-
-    def add_result(self, result) -> None:
-        if self.pose_panel.result is not None and self.pose_panel.result.clip_id == result.clip_id \
-                and self.pose_panel.result.frame == result.frame:
-            lo, hi = self.pose_panel.window()
-        else:
-            lo, hi = result.window()
-        self._add_window(result, lo, hi)
-
-    def _add_window(self, result, lo: int, hi: int) -> None:
-        # the block names the query and rank it was found by (None: a result of no logged query)
-        link = self.live.link(result)
-        self._audit("result.chosen", {"result": result.record(), "from_frame": int(lo), "to_frame": int(hi),
-                                      "link": link})
-        camera = self._estimated_camera(result)
-        b = self.sequence.append(result.clip_id, result.source, lo, hi, result.fps, result.frame,
-                                 n_source_frames=result.n_frames, camera=camera, link=link)
-        if camera is not None:
-            # the project's render camera (core.camera.world_view: world azimuth about +Y from +Z)
-            # is the latest chosen result's view, so the report shows the sketch's viewpoint
-            self.kept_settings["camera"] = {
-                "azimuth_deg": world_azimuth_deg(camera["azimuth_deg"], camera["yaw_deg"]),
-                "elevation_deg": camera["elevation_deg"], "distance_m": 5.0}
-        self.statusBar().showMessage(f"Added {Path(b.source).name} frames {lo}..{hi} to the sequence", 5000)
-        if not self.animation.playing:
-            self.animation.set_playing(True)
-
-    def _estimated_camera(self, result) -> dict | None:
-        """The matcher's camera of ``result`` with the heading of its matched frame (the
-        convention of the results' previews: :class:`~sketchanim.app.views3d.ViewCamera`)."""
-        from sketchanim.app.views3d import heading
-
-        try:
-            ref = self.library.clip_positions(result.clip_id)[result.frame]
-        except (KeyError, IndexError):
-            return None
-        return {"azimuth_deg": float(result.azimuth_deg), "elevation_deg": float(result.elevation_deg),
-                "yaw_deg": math.degrees(heading(ref))}
 
     def sketch_view(self) -> None:
         if not self.animation.sketch_view():
@@ -488,26 +367,6 @@ class MainWindow(QMainWindow):
         self.results.set_slow_motion(on)
         self.animation.set_slow_motion(on)
         self.act_slow.setChecked(on)
-
-    # -- sketch files -----------------------------------------------------------------------------
-
-    def open_sketch(self, path) -> None:
-        self.pages.current.load(path)
-        self.statusBar().showMessage(f"Opened {path}", 5000)
-
-    def save_sketch(self, path) -> None:
-        self.pages.current.save(path)
-        self.statusBar().showMessage(f"Saved {path}", 5000)
-
-    def open_sketch_dialog(self) -> None:
-        path = self.dialogs.open_file("sketch", "Open sketch", "Sketches (*.json);;All files (*)")
-        if path:
-            self.open_sketch(path)
-
-    def save_sketch_dialog(self) -> None:
-        got = self.dialogs.save_file("sketch", "Save sketch", "sketch.json", "Sketches (*.json)")
-        if got:
-            self.save_sketch(got[0])
 
     # -- undo -------------------------------------------------------------------------------------
 
@@ -554,32 +413,9 @@ class MainWindow(QMainWindow):
 
     def new_project(self) -> None:
         """An empty, untitled project (unsaved changes are dropped: :meth:`new_project_dialog` asks)."""
-        self.results_model.clear(DRAW_FIRST)
+        self.results_model.clear(DRAW_PROMPT)
         self.project_ctl.new()
         self.audit_banner.hide()
-
-    def new_project_dialog(self) -> None:
-        if self.settle_unsaved():
-            self.new_project()
-
-    def open_project_dialog(self) -> None:
-        if not self.settle_unsaved():
-            return
-        path = self.dialogs.open_file("project", "Open project", f"Projects (*{PROJECT_SUFFIX});;All files (*)")
-        if path:
-            self.open_project(path)
-
-    def save_project_dialog(self) -> None:
-        if self.project_path is None:
-            self.save_project_as_dialog()
-        else:
-            self.save_project()
-
-    def save_project_as_dialog(self) -> None:
-        got = self.dialogs.save_file("project", "Save project", f"{self.project_ctl.name.lower()}{PROJECT_SUFFIX}",
-                                     f"Projects (*{PROJECT_SUFFIX})")
-        if got:
-            self.save_project(got[0])
 
     # -- forensic (ForensicController) ------------------------------------------------------------
 
@@ -604,60 +440,7 @@ class MainWindow(QMainWindow):
         """The forensic report of the saved project (it must have no unsaved changes)."""
         return self.forensic_ctl.write_report(out, self.project_path, not self.dirty, render=render)
 
-    def calibration_dialog_show(self) -> CalibrationDialog:
-        """Show the (non-modal) calibration dialog; returns it."""
-        if self.calibration_dialog is None:
-            self.calibration_dialog = CalibrationDialog(lambda c: self._guarded(lambda: self.set_calibration(c)),
-                                                        self.calibration, self)
-        self.calibration_dialog.show()
-        self.calibration_dialog.raise_()
-        return self.calibration_dialog
-
-    def import_floor_plan_dialog(self) -> None:
-        got = self.dialogs.floor_plan()
-        if got:
-            self.import_floor_plan(*got)
-
-    def import_scene_mesh_dialog(self) -> None:
-        got = self.dialogs.scene_mesh()
-        if got:
-            self.import_scene_mesh(got[0], scale=got[1], up_axis=got[2])
-
-    def export_dialog(self) -> None:
-        got = self.dialogs.save_file("export", "Export animation", f"{self.project_ctl.name.lower()}.bvh",
-                                     "BVH (*.bvh);;glTF binary (*.glb)")
-        if got:
-            path, chosen = got
-            if not path.suffix:
-                path = path.with_name(path.name + (".glb" if "glb" in chosen else ".bvh"))
-            self.export_animation(path)
-
-    def report_dialog(self) -> None:
-        if self.project_path is None or self.dirty:
-            self.save_project_dialog()
-        if self.project_path is None or self.dirty:
-            return
-        got = self.dialogs.save_file("report", "Forensic report", f"{self.project_path.stem}-report.html",
-                                     "HTML (*.html);;JSON (*.json);;PDF (*.pdf)")
-        if got:
-            self.write_report(got[0])
-
     # -- library (LibraryController) --------------------------------------------------------------
-
-    def _engine_pending(self) -> None:
-        if self.engine_ready_s is None and self.runner.busy:
-            self.statusBar().showMessage(
-                "Preparing the matching engine (the first run after installation takes under a minute)...")
-
-    def _engine_ready(self, seconds: float) -> None:
-        self.engine_ready_s = seconds
-        log.info("matching engine ready after %.1f s", seconds)
-        status = cache_status()
-        if status is not None:  # no safe cache folder: every run compiles again
-            log.warning("%s", status)
-            self.statusBar().showMessage(f"Matching engine ready after {seconds:.0f} s; {status}", 15000)
-        elif seconds > 1.5:
-            self.statusBar().showMessage(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)", 8000)
 
     def set_library(self, library: Library) -> None:
         """Switch to another library (results and the sequence are cleared: clip ids differ).
@@ -695,15 +478,3 @@ class MainWindow(QMainWindow):
         retired, self._retired = self._retired, []
         for lib in retired:
             lib.close()
-
-    def import_folder_dialog(self) -> None:
-        path = self.dialogs.folder("import", "Import motion capture folder")
-        if path:
-            self.start_import([str(path)])
-
-    def about(self) -> None:
-        box = QMessageBox(QMessageBox.Icon.Information, "About sketchanim",
-                          f"sketchanim {__version__}\nSketch a stick figure, find the motion.\n\n{CMU_ACK}",
-                          QMessageBox.StandardButton.Ok, self)
-        box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
-        box.show()

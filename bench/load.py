@@ -22,10 +22,9 @@ Memory: numba's TBB threading layer leaked ~7 KB per parallel kernel launch (RSS
 python bench/load.py --skip-import --queries 2000`` shows the leak again.
 
   The gaps are split into those while the worker imports, the one gap that holds the end of
-  the import on the UI thread (``MainWindow._import_finished``) and the longest one from then
-  until the window shows the imported library (reloaded on the UI thread, or in the
-  background and swapped in), with
-  the longest gaps and when they happened, the load average and the CPU the process got, and
+  the import on the UI thread (the window's ``LibraryController._import_finished``) and the
+  longest one from then until the window shows the imported library (read in the background
+  and swapped in), with the longest gaps and when they happened, the load average and the CPU the process got, and
   the per-frame costs extrapolated to ``--extrapolate`` frames (default 4,000,000: the issue's
   case, ~12 GB of BVH and ~2 GB of database, for when running it is not feasible).
 
@@ -293,7 +292,7 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
     done = {}
     t0 = time.perf_counter()
     worker = w.start_import(paths, jobs=jobs)
-    # connected after MainWindow's own slot: this runs once _import_finished has returned
+    # connected after the window's LibraryController: this runs once its _import_finished has returned
     worker.finished_report.connect(lambda rep, cancelled, err: (t_done.append(time.perf_counter()),
                                                                 done.update(report=rep, cancelled=cancelled, error=err)))
     cpu0, main0 = time.process_time(), time.thread_time()
@@ -301,7 +300,7 @@ def import_responsiveness(db_path: Path, paths: list, *, jobs: int = 1, stroke_e
     last_stroke = time.perf_counter()
     while not done and time.perf_counter() - t0 < timeout_s:
         app.processEvents()
-        dlg = w._progress
+        dlg = w.library_ctl._progress  # the import's progress dialog
         if dlg is not None and (not progress or progress[-1][1] != dlg.value()):
             progress.append((time.perf_counter() - t0, dlg.value()))
         if time.perf_counter() - last_stroke > stroke_every_s:
@@ -431,7 +430,8 @@ def _main(args, tmp: Path) -> int:
             sd = gap_stats(d)
             print(f"  while importing ({sd['n']:,} ticks): max {sd['max']:.1f} ms, p99 {sd['p99']:.1f} ms, median "
                   f"{sd['p50']:.1f} ms; > 100 ms: {int((d > 100).sum())}, > 500 ms: {int((d > 500).sum())}")
-        print(f"  the gap holding the end of the import (MainWindow._import_finished): {r['finish_gap_ms']:.1f} ms; "
+        print(f"  the gap holding the end of the import (LibraryController._import_finished): "
+              f"{r['finish_gap_ms']:.1f} ms; "
               f"the window showed the imported library {r['swap_s'] if r['swap_s'] is None else round(r['swap_s'], 2)} s "
               f"later, longest gap from the finish to 0.5 s after that: {r['after_max_ms']:.1f} ms")
         print("  longest gaps (ms at s): " + ", ".join(f"{g:.0f} at {t:.1f}" for g, t in r["top_gaps"]))

@@ -14,21 +14,37 @@ command line's ``--sketch`` or ``--pose`` file, the self-test, a benchmark), and
 stroke's own ``"joint"`` when it names one (the person attached it), else the joint nearest the
 curve (the format's default). The documents themselves are kept, as plain JSON values, in
 :attr:`SketchQuery.sketches`, so that a project can store what was asked.
+
+:func:`reconstruct_strokes` is that reconstruction with the body strokes' part remembered for
+the last :data:`N_BODIES_KEPT` bodies: the window's sketch model reconstructs a page when a
+stroke ends (to draw its pose) and the query of the same pages follows at once, so the query
+finds the page's body already reconstructed (about 8 ms a page on the UI thread) and only its
+curves are computed again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from . import sketch as _sk
 from .pose2d import Pose2D
+from .skeleton import CANONICAL_INDEX
 
-__all__ = ["DEFAULT_TOP_K", "KeyPose", "SketchQuery", "SketchQueryError"]
+__all__ = ["DEFAULT_TOP_K", "N_BODIES_KEPT", "KeyPose", "SketchQuery", "SketchQueryError", "reconstruct_strokes"]
 
 DEFAULT_TOP_K = 10
+#: Body reconstructions :func:`reconstruct_strokes` keeps (a window shows a few pages at most;
+#: the pages of a block's sketch and of the sketch put back come and go).
+N_BODIES_KEPT = 32
+_BODY_ROLES = tuple(r for r in _sk.ROLES if r not in _sk.CURVE_ROLES)
 
 
 class SketchQueryError(ValueError):
@@ -190,7 +206,7 @@ class SketchQuery:
         for i, d in enumerate(docs):
             strokes, t = _strokes_of(d, i)
             try:
-                sp = _sk.reconstruct(strokes, allow_partial=True)
+                sp = reconstruct_strokes(strokes)
             except ValueError as exc:
                 raise SketchQueryError(f"sketch {i}: {exc}") from None
             if len(docs) > 1 and t is None:
@@ -200,6 +216,113 @@ class SketchQuery:
                                  tuple(sp.rotation_curves), sketch=i))
             kept.append(_plain(d, i))
         return cls(tuple(poses), top_k, clip_ids, tuple(kept))
+
+
+class _Bodies:
+    """The last :data:`N_BODIES_KEPT` body reconstructions, by the body strokes' content."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._kept: OrderedDict[bytes, _sk.SketchPose] = OrderedDict()
+        self._lock = threading.Lock()  # the CLI, a bench or a test may build queries on threads
+        self.hits = self.misses = 0
+
+    def get(self, key: bytes) -> _sk.SketchPose | None:
+        with self._lock:
+            got = self._kept.get(key)
+            if got is None:
+                self.misses += 1
+            else:
+                self.hits += 1
+                self._kept.move_to_end(key)
+            return got
+
+    def put(self, key: bytes, pose: _sk.SketchPose) -> None:
+        with self._lock:
+            self._kept[key] = pose
+            self._kept.move_to_end(key)
+            while len(self._kept) > self.size:
+                self._kept.popitem(last=False)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._kept.clear()
+            self.hits = self.misses = 0
+
+
+_BODIES = _Bodies(N_BODIES_KEPT)
+
+
+def _parts(s) -> tuple[str | None, object, object]:
+    if isinstance(s, _sk.Stroke):
+        return s.role, s.points, s.joint
+    if isinstance(s, Mapping):
+        return s.get("role"), s.get("points"), s.get("joint")
+    return None, None, None
+
+
+def _body_key(body: list) -> bytes | None:
+    """A digest of what the reconstruction of ``body`` depends on (each stroke's index, role,
+    joint and points as float64); None when a stroke's points are not an array of numbers (the
+    reconstruction says why)."""
+    h = hashlib.blake2b(digest_size=20)
+    for i, (role, pts, joint) in enumerate(body):
+        try:
+            a = np.ascontiguousarray(pts, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        h.update(f"{i}|{role}|{joint}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def reconstruct_strokes(strokes) -> _sk.SketchPose:
+    """``core.sketch.reconstruct(strokes, allow_partial=True)``, the body part remembered.
+
+    Parameters
+    ----------
+    strokes : sequence of core.sketch.Stroke or sketch/1 stroke mappings
+        ``"role"``, ``"points"`` ``[n, 4]`` and, for curves, an optional ``"joint"``.
+
+    Returns
+    -------
+    core.sketch.SketchPose
+        Equal to what :func:`~sketchanim.core.sketch.reconstruct` returns. When the body strokes
+        come first (as every sketch/1 document the window writes has them), the body's part is
+        looked up by the strokes' content among the last :data:`N_BODIES_KEPT` reconstructed,
+        and the curves are computed on it as the reconstruction computes them; other stroke
+        lists are reconstructed whole.
+
+    Raises
+    ------
+    core.sketch.SketchError
+        As the reconstruction raises it (the first error in the same order).
+    """
+    if isinstance(strokes, _sk.Sketch):
+        return _sk.reconstruct(strokes, allow_partial=True)
+    strokes = list(strokes)
+    parts = [_parts(s) for s in strokes]
+    n_body = next((k for k, p in enumerate(parts) if p[0] not in _BODY_ROLES), len(parts))
+    curves = parts[n_body:]
+    # the reconstruction checks every stroke's role and joint before the body: a list it would
+    # refuse for a curve (or with a body stroke after a curve) goes to it whole, for its message
+    if any(role not in _sk.CURVE_ROLES or (joint is not None and joint not in CANONICAL_INDEX)
+           for role, _, joint in curves):
+        return _sk.reconstruct(strokes, allow_partial=True)
+    key = _body_key(parts[:n_body])
+    body = _BODIES.get(key) if key is not None else None
+    if body is None:
+        body = _sk.reconstruct(strokes[:n_body], allow_partial=True)
+        if key is not None:
+            _BODIES.put(key, body)
+    if not curves:
+        return body
+    motion, rotation = [], []
+    for k, (role, pts, joint) in enumerate(curves, start=n_body):
+        make = _sk.motion_curve if role == "motion" else _sk.rotation_curve
+        (motion if role == "motion" else rotation).append(
+            make(pts, body.positions, body.present, joint=joint, name=f"stroke {k} ({role})"))
+    return replace(body, motion_curves=tuple(motion), rotation_curves=tuple(rotation))
 
 
 def _strokes_of(doc, i: int) -> tuple[list, float | None]:

@@ -17,21 +17,30 @@ results' previews being on screen (the window calls :meth:`LiveQuery.previews_re
 they are), :attr:`LiveQuery.last_latency_stamps` its ``perf_counter`` stamps: ``pen_up`` (the
 change arrived), ``submitted`` (the query built and asked for), ``answered`` (the answer back
 on this thread) and ``shown``.
+
+The matching engine's kernels are compiled (or loaded from numba's cache) on the query thread
+by :meth:`LiveQuery.warm_up`, while the person starts drawing; :attr:`LiveQuery.engine_ready_s`
+says when that was done and ``engine_status`` tells the person about a slow first start.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 
-from PyQt6.QtCore import QObject, pyqtSignal
+from PyQt6.QtCore import QObject, QTimer, pyqtSignal
 
 from sketchanim.app.workers import QueryRunner
+from sketchanim.numba_cache import cache_status
 
 __all__ = ["DRAW_PROMPT", "N_OUTCOMES_KEPT", "LiveQuery"]
 
 DRAW_PROMPT = "Draw the spine first: results appear after every stroke."
 N_OUTCOMES_KEPT = 8  # recent answers a chosen result is looked up in (the pose panel may lag one)
+ENGINE_PENDING_MS = 1500  # a warm-up still running after this tells the person why results wait
+
+log = logging.getLogger("sketchanim.app")
 
 
 def _pose_params(pose) -> dict:
@@ -68,6 +77,8 @@ class LiveQuery(QObject):
         The answer shown, None before the first or after the results were cleared.
     last_latency_ms : float or None
     last_latency_stamps : dict of str to float
+    engine_ready_s : float or None
+        Seconds the engine's warm-up took, None until it is done.
 
     Signals
     -------
@@ -77,11 +88,14 @@ class LiveQuery(QObject):
         A line for the status bar: why there are no results yet (too few bones...).
     error(str)
         A query failed unexpectedly (the traceback is logged by the runner).
+    engine_status(str, int)
+        A status line about the engine's warm-up and how long to show it (ms, 0: until replaced).
     """
 
     results_shown = pyqtSignal(int, float)
     message = pyqtSignal(str)
     error = pyqtSignal(str)
+    engine_status = pyqtSignal(str, int)
 
     def __init__(self, library, keyposes, results_model, log, audit: Callable[[str, dict], None],
                  parent: QObject | None = None, *, top_k: int = 10) -> None:
@@ -95,6 +109,8 @@ class LiveQuery(QObject):
         self.runner = QueryRunner(library, self)
         self.runner.finished.connect(self._done)
         self.runner.failed.connect(self._failed)
+        self.runner.warmed.connect(self._engine_ready)
+        self.engine_ready_s: float | None = None
         self.outcome = None
         self.last_latency_ms: float | None = None
         self.last_latency_stamps: dict[str, float] = {}
@@ -114,6 +130,31 @@ class LiveQuery(QObject):
         self.runner.set_library(library)
         self.outcome = None
         self._recent.clear()
+
+    # -- the engine -----------------------------------------------------------------------------
+
+    def warm_up(self) -> None:
+        """Prepare the matching kernels on the query thread once the event loop runs: on a fresh
+        installation compiling them takes about 45 s on 2 cores, later runs load them from
+        numba's cache at once."""
+        QTimer.singleShot(0, self.runner.warm_up)
+        QTimer.singleShot(ENGINE_PENDING_MS, self._engine_pending)
+
+    def _engine_pending(self) -> None:
+        if self.engine_ready_s is None and self.runner.busy:
+            self.engine_status.emit(
+                "Preparing the matching engine (the first run after installation takes under a minute)...", 0)
+
+    def _engine_ready(self, seconds: float) -> None:
+        self.engine_ready_s = seconds
+        log.info("matching engine ready after %.1f s", seconds)
+        status = cache_status()
+        if status is not None:  # no safe cache folder: every run compiles again
+            log.warning("%s", status)
+            self.engine_status.emit(f"Matching engine ready after {seconds:.0f} s; {status}", 15000)
+        elif seconds > 1.5:
+            self.engine_status.emit(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)",
+                                    8000)
 
     # -- asking ---------------------------------------------------------------------------------
 

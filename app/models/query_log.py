@@ -5,6 +5,9 @@ Every query the window answers is recorded here (:meth:`QueryLog.record`): the
 equal to one already there is stored once, so a sketch re-queried after a library change or a
 project reopen keeps its index), and the query goes to :attr:`QueryLog.queries` as the
 ``sketchanim.project/1`` entry ``{"sketches": [i, ...], "curves": n, "matches": <matches/1>}``.
+An answer equal to an entry already there (the same sketches, curves and results; only the time
+it took differs) is that entry: reopening a project asks its restored canvas again, and that
+answer must neither be logged twice nor leave its results unlinkable.
 A block added to the sequence from a result carries :meth:`QueryLog.link`'s
 ``{"query": i, "result": rank}``, so the project can say how each block was found.
 
@@ -35,6 +38,19 @@ def _key(doc: Mapping[str, Any]) -> str:
     return json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+#: ``matches/1`` keys that say when and as what an answer was logged, not what it answered
+_NOT_THE_ANSWER = ("elapsed_ms", "query_index")
+
+
+def _entry_key(entry: Mapping[str, Any]) -> str:
+    """Canonical JSON of a ``queries[i]`` entry without its elapsed time and index: equal keys
+    are the same query with the same answer."""
+    matches = entry.get("matches")
+    if isinstance(matches, Mapping):
+        matches = {k: v for k, v in matches.items() if k not in _NOT_THE_ANSWER}
+    return _key({"sketches": list(entry.get("sketches", ())), "curves": entry.get("curves"), "matches": matches})
+
+
 class QueryLog:
     """The sketches queried and the queries answered, in the order they were asked.
 
@@ -52,6 +68,7 @@ class QueryLog:
         self._sketches: list[dict] = []
         self._queries: list[dict] = []
         self._index: dict[str, int] = {}  # canonical JSON of a sketch -> its index
+        self._entries: dict[str, int] = {}  # _entry_key of a query -> its (first) index
         # outcomes recorded in this run, by identity (an outcome holds dicts: not hashable);
         # the outcome is kept beside its index so that its id is never reused meanwhile
         self._recorded: dict[int, tuple[Any, int]] = {}
@@ -97,7 +114,9 @@ class QueryLog:
             ``n_curves`` is the entry's ``curves``.
         outcome : QueryOutcome
             ``outcome.document(i)`` is the entry's ``matches``. Recording the same outcome
-            object again returns its index and stores nothing.
+            object again returns its index and stores nothing; so does an outcome equal to an
+            entry already there (same sketches, curves and results, ``elapsed_ms`` aside), and
+            its results link to that entry.
         """
         known = self.query_index(outcome)
         if known is not None:
@@ -106,13 +125,20 @@ class QueryLog:
         i = len(self._queries)
         matches = outcome.document(i)
         json.dumps(matches, allow_nan=False)  # a value that cannot be saved fails before storing
-        idx = []
-        for k in keys:
+        # sketch indices as they would be: a sketch not stored yet is in no entry either
+        idx = [self._index.get(k, -1) for k in keys]
+        entry = {"sketches": idx, "curves": int(getattr(query, "n_curves", 0)), "matches": matches}
+        same = self._entries.get(_entry_key(entry)) if -1 not in idx else None
+        if same is not None:
+            self._recorded[id(outcome)] = (outcome, same)
+            return same
+        for n, k in enumerate(keys):
             if k not in self._index:
                 self._index[k] = len(self._sketches)
                 self._sketches.append(json.loads(k))
-            idx.append(self._index[k])
-        self._queries.append({"sketches": idx, "curves": int(getattr(query, "n_curves", 0)), "matches": matches})
+            idx[n] = self._index[k]
+        self._queries.append(entry)
+        self._entries.setdefault(_entry_key(entry), i)
         self._recorded[id(outcome)] = (outcome, i)
         return i
 
@@ -165,11 +191,17 @@ class QueryLog:
         # equal documents in a hand-made file: the first one is the one new queries name
         for n, d in enumerate(docs):
             self._index.setdefault(_key(d), n)
+        for n, q in enumerate(qs):
+            try:
+                self._entries.setdefault(_entry_key(q), n)
+            except (TypeError, ValueError):  # a value that is not JSON: no later answer equals it
+                pass
 
     def clear(self) -> None:
         """Forget every sketch and query (a new project)."""
         self._sketches, self._queries = [], []
         self._index.clear()
+        self._entries.clear()
         self._recorded.clear()
 
     def _query(self, i: int) -> dict:

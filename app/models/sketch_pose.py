@@ -6,6 +6,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES, CANONICAL_PARENTS
+from sketchanim.core.sketch import SketchError
+from sketchanim.core.sketchquery import reconstruct_strokes
 
 
 def reconstruct_pose(strokes: Sequence[Mapping[str, Any]]) -> tuple[dict | None, str | None]:
@@ -14,24 +16,15 @@ def reconstruct_pose(strokes: Sequence[Mapping[str, Any]]) -> tuple[dict | None,
     Returns ``(pose, error)``: ``pose`` maps canonical joint names to ``(x, y)`` pixels (the
     joints the strokes define, partial while drawing) or is ``None``; ``error`` is the
     reconstruction's ``SketchError`` message (it names the stroke) when it refused the strokes.
-    This is the one place that calls ``sketchanim.core.sketch.reconstruct``.
+    The reconstruction is :func:`sketchanim.core.sketchquery.reconstruct_strokes`, the one
+    :meth:`SketchQuery.from_sketches <sketchanim.core.sketchquery.SketchQuery.from_sketches>`
+    uses: it keeps the body it reconstructed, so the query that follows a stroke finds it.
     """
-    return _reconstruct_with_core(strokes)
-
-
-def _reconstruct_with_core(strokes):
-    try:
-        from sketchanim.core.sketch import SketchError, reconstruct
-    except ModuleNotFoundError as exc:  # a checkout without the reconstruction: ink only
-        if exc.name != "sketchanim.core.sketch":
-            raise
-        return None, None
-
     strokes = list(strokes)
     first_error = None
     while any(s.get("role") == "spine" for s in strokes):
         try:
-            result = reconstruct(strokes, allow_partial=True)
+            result = reconstruct_strokes(strokes)
         except SketchError as exc:
             first_error = first_error or str(exc)
             if exc.index is None or not 0 <= exc.index < len(strokes) or exc.role == "spine":

@@ -6,6 +6,7 @@ The library here is a stand-in that answers on the query thread with real QueryO
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 
 import numpy as np
@@ -192,6 +193,54 @@ def test_a_page_the_reconstruction_refuses_clears_with_its_reason(qtbot, live, m
     assert live.request() is None
     assert live.results_model.message == "No results yet: sketch 1: stroke 0 (spine): too short"
     assert not live.fake.asked
+
+
+def test_each_page_is_reconstructed_once_per_stroke_and_the_query_is_as_built_from_scratch(qtbot, live,
+                                                                                              monkeypatch):
+    """At pen-up the page's model reconstructs its body (to draw the pose); the query asked
+    right after finds that body (core.sketchquery keeps it) instead of reconstructing every
+    page again on the UI thread, and is what a query built from the documents alone is."""
+    import sketchanim.core.sketch as sk
+    from sketchanim.core import sketchquery
+
+    real, calls = sk.reconstruct, []
+
+    def counted(strokes, **kw):
+        calls.append(len(list(strokes)))
+        return real(strokes, **kw)
+
+    monkeypatch.setattr(sk, "reconstruct", counted)
+    first = live.keyposes.current_model
+    for pts in figure_strokes():
+        first.add_stroke(pts)
+    live.keyposes.add_pose(1.0)
+    second = live.keyposes.current_model
+    strokes = figure_strokes(4)
+    for pts in strokes[:-1]:
+        second.add_stroke(pts)
+    wait_shown(qtbot, live)
+    calls.clear()
+    second.add_stroke(strokes[-1])  # pen-up on page 2 of 2: one reconstruction, the model's
+    assert calls == [6], calls
+    first.set_curve_mode("motion")
+    t = np.linspace(0, 0.3, 20)
+    first.add_stroke(np.c_[350 + 150 * t, 200 - 80 * np.sin(6 * t), t, np.full_like(t, 0.5)])
+    assert calls == [6], calls  # a curve: no body is reconstructed, only the curve's features
+    wait_shown(qtbot, live)
+    asked = live.fake.asked[-1]
+    assert len(asked.poses) == 2 and asked.n_curves == 1
+    # the same as a query built from the documents with nothing kept
+    monkeypatch.setattr(sketchquery, "_BODIES", sketchquery._Bodies(0))
+    fresh = sketchquery.SketchQuery.from_sketches(live.keyposes.to_dicts(posed_only=True), 4)
+    assert fresh.sketches == asked.sketches and [k.time for k in fresh.poses] == [k.time for k in asked.poses]
+    for a, b in zip(asked.poses, fresh.poses):
+        assert a.pose.to_dict() == b.pose.to_dict()
+        assert len(a.motion) == len(b.motion) and len(a.rotation) == len(b.rotation)
+        for ca, cb in zip(a.motion + a.rotation, b.motion + b.rotation):
+            for f in dataclasses.fields(ca):
+                x, y = getattr(ca, f.name), getattr(cb, f.name)
+                assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, f.name
+    assert len(calls) == 3  # with nothing kept: both pages reconstructed again
 
 
 def test_no_query_while_a_stroke_is_drawn(live):

@@ -376,7 +376,7 @@ def test_reload_after_import_runs_beside_the_window(qtbot, window, monkeypatch):
     monkeypatch.setattr(Library, "load_state", slow_load_state)
     assert w.import_target == lib.path  # no choice given: the window's library is reloaded in place
     old_index = lib.index
-    w._switch_to_user_library()
+    w.library_ctl.switch_to_user_library()
     assert w.library_loading and reading.wait(10)
     _answer_once(qtbot, w)  # the UI and queries go on, on the state shown
     assert lib.index is old_index and w.library_loading

@@ -116,6 +116,38 @@ def test_project_round_trip_and_clear(tmp_path):
     assert again.sketches == () and again.queries == () and len(again) == 0
 
 
+def test_an_equal_answer_is_the_entry_already_there_even_after_a_reopen(tmp_path):
+    """Reopening a project asks its restored canvas again: the same sketches answered with the
+    same results (in another time) are the query already logged, and its results link to it."""
+    from sketchanim.storage.project import Project, load_project, save_project
+
+    a, b = sketch_doc(1, time=0.0), sketch_doc(2, time=1.5, curve=True)
+    log = QueryLog()
+    assert log.record(Query((a,)), outcome(3)) == 0
+    assert log.record(Query((a, b)), outcome(2)) == 1
+    path = tmp_path / "p.sketchanim"
+    for _reopen in range(2):
+        save_project(path, Project(sketches=log.sketches, queries=log.queries))
+        back = load_project(path)
+        log = QueryLog()
+        log.load(back.sketches, back.queries)
+        before = log.queries
+        again = QueryOutcome(outcome(3).results, 99.75, 1000)  # another run: only the time differs
+        assert log.record(Query((json.loads(json.dumps(a)),)), again) == 0
+        assert log.queries == before and len(log.sketches) == 2
+        assert log.link(again, 2) == {"query": 0, "result": 2}
+        # the multi-pose query too (the entry with both sketches and the curve)
+        two = QueryOutcome(outcome(2).results, 1.0, 1000)
+        assert log.record(Query((a, b)), two) == 1 and log.link(two, 1) == {"query": 1, "result": 1}
+        assert log.queries == before
+    # another answer to the same sketch (other results, or other scores) is a new query
+    other = QueryOutcome(outcome(3, top=0.8).results, 12.5, 1000)
+    assert log.record(Query((a,)), other) == 2 and log.queries[2]["sketches"] == [0]
+    # the same results for another sketch are another query as well
+    assert log.record(Query((b,)), outcome(3)) == 3 and log.queries[3]["sketches"] == [1]
+    assert log.record(Query((b,)), QueryOutcome(outcome(3).results, 0.5, 1000)) == 3 and len(log) == 4
+
+
 def test_load_refuses_indices_out_of_range_and_keeps_what_it_had():
     log = QueryLog()
     log.record(Query((sketch_doc(1),)), outcome())

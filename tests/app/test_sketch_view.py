@@ -4,7 +4,9 @@ A stick figure is drawn on the canvas (tablet events, as tests/app/test_main_win
 from a real frame of a CMU take of the session library (tests/app/conftest.py); the drawn clip's
 result is chosen, so its block keeps the matcher's camera (``info["camera"]``) and the project
 its render camera (``settings["camera"]``, world azimuth). Sketch view (V) must put the
-animation's (orthographic) camera at that estimated direction, at the matched frame.
+animation's (orthographic) camera at that estimated direction, at the matched frame. Reopening
+the saved project (twice) asks the restored canvas again without logging that answer as a new
+query, and a block added from it names the query the project holds.
 Screenshot: tests/screenshots/forensic_sketch_view.png (the sketch, left; the sketch view, right).
 """
 
@@ -28,6 +30,8 @@ from sketchanim.core.sketchgen import Camera, figure_height, generate_sketch  # 
 TARGET = "backflip.amc"
 TARGET_FRAME = 120
 SKETCH_AZ_OFFSET = -30.0  # the sketch is seen from 30 deg right of the figure's front
+FIGURE_HEIGHT_PX = 471.0  # the drawn figure's height on the canvas, px (see the first test)
+FIGURE_CENTRE_PX = (430.0, 300.0)  # and where its projected joints' mean lies, px
 LEFT = Qt.MouseButton.LeftButton
 
 
@@ -74,11 +78,18 @@ def test_sketch_view_uses_the_matched_camera(qtbot, window, tmp_path, screenshot
     pose = world[TARGET_FRAME]
     sketch_az = float(np.degrees(heading(pose)) + SKETCH_AZ_OFFSET)
     canvas = w.canvas
-    cam = Camera(sketch_az, 8.0, 0.7 * canvas.height() / figure_height(pose), (0.0, 0.0))
+    # The figure is drawn at a fixed size and place, whatever the canvas's size. An orthographic
+    # view cannot tell a figure from its mirror image seen from behind (left and right swapped,
+    # depth reversed): for this backflip frame the matcher's best view is either the drawn one or
+    # that mirror (about 135 deg away with the legs swapped), and which one wins turns on a few
+    # pixels of the figure's size (a canvas 44 px shorter flips it). Drawn at this size, the
+    # drawn view wins, so the block's camera and the sketch view can be checked against it.
+    cam = Camera(sketch_az, 8.0, FIGURE_HEIGHT_PX / figure_height(pose), (0.0, 0.0))
     centre = cam.project(pose).mean(axis=0)
-    cam = Camera(cam.azimuth_deg, cam.elevation_deg, cam.scale,
-                 tuple(np.array([canvas.width() * 0.55, canvas.height() / 2]) - centre))
+    cam = Camera(cam.azimuth_deg, cam.elevation_deg, cam.scale, tuple(np.array(FIGURE_CENTRE_PX) - centre))
     g = generate_sketch(pose, np.random.default_rng(3), camera=cam, canvas=(canvas.width(), canvas.height()))
+    drawn = np.concatenate([s.points[:, :2] for s in g.sketch.strokes])
+    assert (drawn >= 0).all() and (drawn < (canvas.width(), canvas.height())).all(), "the figure is off the canvas"
     for stroke in g.sketch.strokes:
         _draw(canvas, stroke.points)
     gen = w.results_model.generation
@@ -146,9 +157,25 @@ def test_sketch_view_uses_the_matched_camera(qtbot, window, tmp_path, screenshot
     assert doc["settings"]["camera"]["elevation_deg"] == pytest.approx(hit.elevation_deg, abs=1e-9)
     assert doc["sequence"]["blocks"][0]["camera"] == pytest.approx(dict(b.info["camera"]), abs=1e-9)
     w2_block = w.sequence.blocks[0]
-    w.open_project(path)
-    assert dict(w.sequence.blocks[0].info["camera"]) == pytest.approx(dict(w2_block.info["camera"]), abs=1e-9)
-    assert w.kept_settings["camera"] == doc["settings"]["camera"]
+    n_queries = len(doc["queries"])
+    assert n_queries == len(w.query_log) and w2_block.info["query"] == n_queries - 1
+    for _ in range(2):
+        gen = w.results_model.generation
+        w.open_project(path)
+        assert dict(w.sequence.blocks[0].info["camera"]) == pytest.approx(dict(w2_block.info["camera"]), abs=1e-9)
+        assert w.kept_settings["camera"] == doc["settings"]["camera"]
+        # the restored canvas is asked again: its answer is the query the project holds (the
+        # same sketch, the same results), not one more entry
+        qtbot.waitUntil(lambda g=gen: w.results_model.shown_generation > g and not w.runner.busy, timeout=30000)
+        assert len(w.query_log) == n_queries, [q["sketches"] for q in w.query_log.queries]
+        assert w.query_log.queries == tuple(doc["queries"])
+    # and a result shown after the reopen links its block to that query
+    again = next(r for r in w.results_model.results if r.clip_id == target.id)
+    w.results_model.select(w.results_model.results.index(again))
+    w.add_selected()
+    b2 = w.sequence.blocks[-1]
+    assert len(w.sequence.blocks) == 2
+    assert (b2.info["query"], b2.info["result"]) == (n_queries - 1, w.results_model.results.index(again))
 
 
 PHOTO_BASE = (40, 150, 140)  # teal "photo" ...

@@ -93,24 +93,27 @@ def test_window_responsive_during_import(mocap, tmp_path, monkeypatch):
     # library read in the background (whenever its signal is delivered)
     import time
 
-    from sketchanim.app.main_window import MainWindow
+    # both slots are the window's LibraryController's; the swap the window does on
+    # ``switched`` (results cleared, panels pointed at the new library) runs inside
+    # _library_loaded, so its time is counted there
+    from sketchanim.app.controllers.library_controller import LibraryController
 
     ui_ms: dict[str, list[float]] = {"_import_finished": [], "_library_loaded": []}
     for name in ui_ms:
-        def timed(self, *a, _real=getattr(MainWindow, name), _name=name):
+        def timed(self, *a, _real=getattr(LibraryController, name), _name=name):
             t = time.perf_counter()
             try:
                 return _real(self, *a)
             finally:
                 ui_ms[_name].append((time.perf_counter() - t) * 1e3)
-        monkeypatch.setattr(MainWindow, name, timed)
+        monkeypatch.setattr(LibraryController, name, timed)
     r = load.import_responsiveness(target, paths, stroke_every_s=0.4, timeout_s=240,
                                    settings_path=tmp_path / "settings.ini")
     w = r["window"]
     try:
         assert r.get("error") == "" and r.get("cancelled") is False, r.get("error")
         # The import is over; the window reloads the library on a worker thread and swaps it in
-        # when it is ready (MainWindow._switch_to_user_library). Keep measuring the event loop
+        # when it is ready (LibraryController.switch_to_user_library). Keep measuring the event loop
         # until then: that reload used to run on the UI thread (a 181-307 ms stall).
         reload_ticks = _ticks_until(lambda: not w.library_loading and w.library.path == target, timeout_s=60)
         assert w.library.path == target, "the imported library was not swapped in within 60 s"
@@ -127,7 +130,7 @@ def test_window_responsive_during_import(mocap, tmp_path, monkeypatch):
         assert len(reload_gaps) >= 1 and reload_gaps.max() < 1000, load.gap_stats(reload_gaps)
         # The end of the import costs the UI thread next to nothing now: the report's handler
         # starts the background read (0.5-0.6 ms measured) and the swap of the complete library
-        # (MainWindow._library_loaded: results cleared, panels pointed at it) took 7-16 ms, where
+        # (LibraryController._library_loaded: results cleared, panels pointed at it) took 7-16 ms, where
         # the reload on the UI thread was a 181-307 ms stall.
         assert len(ui_ms["_import_finished"]) == 1 and len(ui_ms["_library_loaded"]) == 1, ui_ms
         assert max(ui_ms["_import_finished"]) < 50 and max(ui_ms["_library_loaded"]) < 100, ui_ms
