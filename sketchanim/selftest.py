@@ -217,7 +217,7 @@ def check_numba() -> str:
 
     kernels = compiled_kernels()
     names = [n for n, _ in kernels]
-    if "sketchanim.core.match._refine_kernel" not in names:
+    if "sketchanim.core.match.kernels._refine_kernel" not in names:
         raise CheckFailed(f"the matcher's kernel was not compiled (compiled: {names})")
     hits = misses = 0
     folders, unsaved = set(), []
