@@ -37,6 +37,12 @@ such a composition); the scene's floor plans / photos (textured on ``y = 0``) an
 figure. With :attr:`AnimationPanel.retrieved_only` on, synthesised frames (blends,
 interpolation, resampling) are not shown: the figure is hidden and the view says which frames
 are missing.
+
+Bone lengths (:meth:`AnimationPanel.set_bone_lengths`, the project's ``settings["bone_lengths"]``):
+``"own"`` (a new project's, and what ``sketchanim report`` composes with when the project
+states none) keeps every block on its own clip's bones, so a measurement taken here is the
+report's; ``"common"`` poses every block on the first block's bones, as ``sketchanim export
+--bone-lengths common``.
 """
 
 from __future__ import annotations
@@ -53,8 +59,10 @@ from sketchanim.app.animation_sketch_view import AnimationSketchView, PhotoView
 from sketchanim.app.models.sequence_model import SequenceModel
 from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCamera, camera_target, floor_height
 from sketchanim.core.compose import KINDS, Composed, PlacementSynthesisError, compose
+from sketchanim.core.retarget import with_positions
 from sketchanim.core.skeleton import Motion
 from sketchanim.core.timeline import Block, TimelineError
+from sketchanim.storage.projectsettings import FORENSIC_BONE_LENGTHS, resolve_bone_lengths
 from sketchanim.storage.scene import compose_in_context, image_plane, mesh_polydata
 
 # After sketchanim.app.views3d, which chooses VTK's render-window backend before pyvista loads.
@@ -72,27 +80,38 @@ class ClipMotions:
 
     Called with a :class:`~sketchanim.core.timeline.Block` (what :func:`compose` accepts as
     ``motions``). ``cache`` is the dict :func:`compose` keeps per-clip results in between calls.
+
+    :attr:`bone_lengths` is the mode the motions are for, as
+    :func:`sketchanim.storage.sequence.clip_motions` gives them (and with its default):
+    ``"common"``, the stored motion (every block posed on the first block's bones); ``"own"``
+    (what :class:`AnimationPanel` composes a new project with), each clip's motion with
+    per-frame joint translations reproducing its stored positions
+    (:func:`sketchanim.core.retarget.with_positions`), which :func:`compose` then composes with
+    every block on its own bones. Both kinds are cached per clip.
     """
 
-    def __init__(self, library) -> None:
+    def __init__(self, library, bone_lengths: str = "common") -> None:
         self.library = library
-        self._motions: dict[int, Motion] = {}
+        self.bone_lengths = resolve_bone_lengths(bone_lengths, None, FORENSIC_BONE_LENGTHS)
+        self._motions: dict[tuple[int, str], Motion] = {}
         self.cache: dict = {}
 
     def __call__(self, block: Block) -> Motion:
         if block.clip_id is None:
             raise TimelineError(f"{block.describe()}: a block of the window names its clip by id")
-        m = self._motions.get(block.clip_id)
+        key = (block.clip_id, self.bone_lengths)
+        m = self._motions.get(key)
         if m is None:
             self.library.clip(block.clip_id)  # KeyError naming the database when absent
             clip = self.library.db().clip_motion(block.clip_id)
             if clip.motion is None:
                 raise TimelineError(f"clip {block.clip_id} ({clip.source}) has no rotations stored; import it again")
-            m = self._motions[block.clip_id] = clip.motion
+            m = clip.motion if self.bone_lengths == "common" else with_positions(clip.motion, clip.positions)
+            self._motions[key] = m
         return m
 
     def compose(self, timeline, *, foot_lock: bool = True) -> Composed:
-        return compose(timeline, self, foot_lock=foot_lock, cache=self.cache)
+        return compose(timeline, self, foot_lock=foot_lock, cache=self.cache, bone_lengths=self.bone_lengths)
 
 
 class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
@@ -123,7 +142,7 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
         self.sequence = sequence
         self.library = library
         self.positions = np.zeros((0, 18, 3), np.float32)
-        self.motions = ClipMotions(library)
+        self.motions = ClipMotions(library, FORENSIC_BONE_LENGTHS)
         self.composed: Composed | None = None
         self.refusal: str | None = None
         self.calibration = None
@@ -203,8 +222,22 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
 
     def set_library(self, library) -> None:
         self.library = library
-        self.motions = ClipMotions(library)
+        self.motions = ClipMotions(library, self.motions.bone_lengths)
         self.rebuild()
+
+    @property
+    def bone_lengths(self) -> str:
+        """The bone-lengths mode the sequence is composed with (``"own"`` or ``"common"``)."""
+        return self.motions.bone_lengths
+
+    def set_bone_lengths(self, mode: str) -> None:
+        """Compose with bone-lengths ``mode`` (``"own"``: every block keeps its own clip's bones,
+        what ``sketchanim report`` composes with by default; ``"common"``: every block posed on
+        the first block's bones); recomposes when it changes. ValueError for another mode."""
+        mode = resolve_bone_lengths(mode, None, FORENSIC_BONE_LENGTHS)
+        if mode != self.motions.bone_lengths:
+            self.motions.bone_lengths = mode
+            self.rebuild()
 
     def set_context(self, calibration=None, scene=None) -> None:
         """Use ``calibration`` (:class:`~sketchanim.core.calibrate.Calibration` or None) and

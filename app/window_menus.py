@@ -6,6 +6,10 @@ redo, Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous
 (or A) add it to the sequence; Space play / stop, Ctrl+M slow motion, V sketch view. The
 canvas's own keys (M, R, 1-6, Delete, Esc) and the timeline's (Delete, Left / Right, F, with
 the focus) carry no modifier, so none of them clashes with these.
+
+Edit > *Keep each block's own bone lengths* (checkable, :attr:`act_own_bone_lengths`) is the
+project's bone-lengths mode (``settings["bone_lengths"]``: checked ``"own"``, unchecked
+``"common"``): switching it is an edit of the project and the animation is composed again.
 """
 
 from __future__ import annotations
@@ -29,6 +33,23 @@ def add_action(w, menu, text: str, slot, shortcuts=(), tip: str = "") -> QAction
     menu.addAction(a)
     w.addAction(a)
     return a
+
+
+def _bone_lengths_action(w, action: QAction) -> None:
+    """``w.act_own_bone_lengths``: checkable, checked while the project's bone-lengths mode is
+    ``"own"``; the animation composes with the project's mode (ProjectController.bone_lengths)."""
+    w.act_own_bone_lengths = action
+    action.setCheckable(True)
+    ctl = w.project_ctl
+    action.setChecked(ctl.bone_lengths == "own")
+    w.animation.set_bone_lengths(ctl.bone_lengths)
+    ctl.bone_lengths_changed.connect(lambda mode: action.setChecked(mode == "own"))
+    ctl.bone_lengths_changed.connect(w.animation.set_bone_lengths)
+
+
+def _toggle_own_bone_lengths(w) -> None:
+    """The person switched the action: the project's mode follows it (an edit, recomposed)."""
+    w.project_ctl.set_bone_lengths("own" if w.act_own_bone_lengths.isChecked() else "common")
 
 
 def make_menus(w) -> None:
@@ -62,6 +83,11 @@ def make_menus(w) -> None:
     w.act_clear = add(m, "&Clear sketch", lambda: w.keyposes.current_model.clear(), ["Ctrl+Del", "Ctrl+Backspace"])
     w.act_back_to_sketch = add(m, "&Back to my sketch", w.pages.back)
     w.act_back_to_sketch.setEnabled(False)
+    m.addSeparator()
+    _bone_lengths_action(w, add(m, "Keep each block's own &bone lengths", lambda: _toggle_own_bone_lengths(w),
+                                tip="Checked: every block keeps its own clip's bones (a retrieved frame is its source "
+                                    "frame, as the report composes it); unchecked: every block is posed on the first "
+                                    "block's bones"))
     m = mb.addMenu("&Results")
     w.act_next = add(m, "&Next result", lambda: w.results_model.select_next(1), ["]", "Alt+Right"])
     w.act_prev = add(m, "&Previous result", lambda: w.results_model.select_next(-1), ["[", "Alt+Left"])

@@ -1,15 +1,54 @@
 """Checks of a project's ``settings``: what this program reads back (camera, measurements,
-audit anchor, calibration, scene); other keys are kept as they are."""
+audit anchor, calibration, scene, bone lengths); other keys are kept as they are.
+
+The bone-lengths mode (:data:`BONE_LENGTHS`, :func:`sketchanim.core.compose.compose`'s
+``bone_lengths``) is stated by a project's ``settings["bone_lengths"]`` or a sequence file's
+top-level ``"bone_lengths"``; :func:`check_bone_lengths` checks either, and
+:func:`resolve_bone_lengths` is the order every reader follows: the command line's choice,
+else the file's, else the reader's default (:data:`EXPORT_BONE_LENGTHS` for ``sketchanim
+export``, so that a file stating none exports as it always has; :data:`FORENSIC_BONE_LENGTHS`
+for ``sketchanim report`` and the window).
+"""
 
 from __future__ import annotations
 
 from sketchanim.core.timeline import MAX_COMPOSED_FRAMES
 
-from .projectchecks import MAX_YAW_DEG, MAX_SOURCE_FRAME, _Check, _short
+from .projectchecks import MAX_YAW_DEG, MAX_SOURCE_FRAME, ProjectError, _Check, _short
 
 _HEX = frozenset("0123456789abcdef")
 MAX_COORD_M = 1e6  # a scene position or ground height, metres (1000 km)
 MAX_SIZE_PX = 1_000_000  # an image side, pixels
+
+#: The bone-lengths modes: ``"own"`` (every block keeps its own clip's bones) and ``"common"``
+#: (every block posed on the first block's bones).
+BONE_LENGTHS = ("own", "common")
+#: ``sketchanim export``'s mode for a file that states none (what it did before files stated one).
+EXPORT_BONE_LENGTHS = "common"
+#: The mode of ``sketchanim report`` and of the window for a file that states none, and of a
+#: new project: a retrieved frame is its source frame only moved and turned.
+FORENSIC_BONE_LENGTHS = "own"
+
+
+def check_bone_lengths(value, at: str, file: str):
+    """``value`` when it is one of :data:`BONE_LENGTHS` or None (not stated); otherwise
+    :class:`ProjectError` naming ``file`` and the JSON path ``at``."""
+    if value is None or (isinstance(value, str) and value in BONE_LENGTHS):
+        return value
+    raise ProjectError(file, at, f"must be one of {', '.join(map(repr, BONE_LENGTHS))}, got {_short(value)}")
+
+
+def resolve_bone_lengths(flag: str | None, stated: str | None, default: str) -> str:
+    """The bone-lengths mode to compose with: ``flag`` (the command line's) when given, else
+    ``stated`` (the project's ``settings["bone_lengths"]`` or the sequence file's), else
+    ``default`` (:data:`EXPORT_BONE_LENGTHS` or :data:`FORENSIC_BONE_LENGTHS`). Each must be
+    one of :data:`BONE_LENGTHS` (ValueError otherwise)."""
+    for v in (flag, stated, default):
+        if v is not None:
+            if v not in BONE_LENGTHS:
+                raise ValueError(f"bone_lengths must be one of {', '.join(BONE_LENGTHS)}, got {v!r}")
+            return v
+    raise ValueError("no bone-lengths default given")
 
 
 def _sha256(c: _Check, v, at: str) -> str:
@@ -46,7 +85,8 @@ def validate_settings(settings, at: str = "$.settings", file: str = "<project>")
     - ``calibration``: ``{"height_m": m, "limbs_m": {limb: m}}`` (its ranges are
       :class:`sketchanim.core.calibrate.Calibration`'s);
     - ``scene`` (:mod:`sketchanim.storage.scene`): ``meshes``, ``images``, ``placements`` with
-      their fields (paths non-empty strings, ``sha256`` 64 hex digits, positions, scales).
+      their fields (paths non-empty strings, ``sha256`` 64 hex digits, positions, scales);
+    - ``bone_lengths``: one of :data:`BONE_LENGTHS` (:func:`check_bone_lengths`).
 
     Raises :class:`ProjectError` naming ``file`` and the JSON path (``$.settings.camera.azimuth_deg``).
     """
@@ -87,6 +127,7 @@ def validate_settings(settings, at: str = "$.settings", file: str = "<project>")
                 c.number(v, f"{ka}.limbs_m.{k}")
     if d.get("scene") is not None:
         _validate_scene(c, d["scene"], f"{at}.scene")
+    check_bone_lengths(d.get("bone_lengths"), f"{at}.bone_lengths", file)
     return d
 
 

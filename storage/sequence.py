@@ -16,6 +16,11 @@ naming the block, before anything is allocated, as is one listing more than
 :data:`MAX_SEQUENCE_BLOCKS` blocks (``$.blocks``). Blocks naming the same clip, by id or by
 source, look it up once.
 
+A sequence file may state the bone-lengths mode its blocks are composed with, ``"bone_lengths":
+"own" | "common"`` (a project states it in ``settings``); a reader that does not know the key
+ignores it, this one checks it (``seq.json: $.bone_lengths: ...``) and
+:func:`bone_lengths_of` resolves the mode a command composes with.
+
 Public API::
 
     read_sequence(path) -> dict                          # validated, normalised document
@@ -23,7 +28,8 @@ Public API::
     load_timeline(path, db) -> Timeline                  # a SEQUENCE.json or a PROJECT.sketchanim
     timeline_to_document(timeline, include_info=True) -> dict   # back to sketchanim.sequence/1
     write_sequence(path, timeline) -> Path               # atomic
-    clip_motions(timeline, db) -> dict                   # Block.key -> canonical Motion
+    clip_motions(timeline, db, bone_lengths="common") -> dict   # Block.key -> canonical Motion
+    bone_lengths_of(source, flag=None, *, default) -> str   # "own" | "common": flag, file, default
     compose_sequence(timeline, db, foot_lock=True) -> Composed
     provenance(composed, db=None) -> dict                # sketchanim.provenance/1
     SequenceError(ValueError): .file, .pointer, .reason
@@ -33,6 +39,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 from sketchanim import __version__
@@ -45,6 +52,7 @@ from .atomic import atomic_write_text
 from .jsonlimits import JsonInputError, load_json_file
 from .project import (PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, database_sha256, load_project, sequence_fields,
                       validate_sequence)
+from .projectsettings import check_bone_lengths, resolve_bone_lengths
 
 __all__ = [
     "SEQUENCE_FORMAT",
@@ -57,6 +65,7 @@ __all__ = [
     "timeline_to_document",
     "write_sequence",
     "clip_motions",
+    "bone_lengths_of",
     "compose_sequence",
     "provenance",
 ]
@@ -124,10 +133,17 @@ def read_sequence(path) -> dict:
     if isinstance(doc, dict) and "format" not in doc:
         raise SequenceError(str(p), "$.format", f"missing (expected {SEQUENCE_FORMAT!r})")
     _check_block_count(doc, str(p))
+    return _validated(doc, str(p))
+
+
+def _validated(doc, file: str) -> dict:
+    """``validate_sequence`` and the optional ``$.bone_lengths``, as :class:`SequenceError`."""
     try:
-        return validate_sequence(doc, "$", str(p))
+        d = validate_sequence(doc, "$", file)
+        check_bone_lengths(d.get("bone_lengths"), "$.bone_lengths", file)
     except ProjectError as exc:
         raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+    return d
 
 
 def _clip_info(clips: _Clips, b: dict, at: str, file: str):
@@ -205,10 +221,7 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
         than :data:`~sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames.
     """
     _check_block_count(doc, file)
-    try:
-        doc = validate_sequence(doc, "$", file)
-    except ProjectError as exc:
-        raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+    doc = _validated(doc, file)
     if not doc["blocks"]:
         raise SequenceError(file, "$.blocks", "the sequence has no blocks")
     clips = _Clips(db)
@@ -318,6 +331,47 @@ def clip_motions(timeline: Timeline, db, *, bone_lengths: str = "common") -> dic
             )
         out[b.key] = with_positions(clip.motion, clip.positions) if bone_lengths == "own" else clip.motion
     return out
+
+
+def bone_lengths_of(source, flag: str | None = None, *, default: str) -> str:
+    """The bone-lengths mode (``"own"`` or ``"common"``) to compose ``source`` with.
+
+    The order is :func:`sketchanim.storage.projectsettings.resolve_bone_lengths`'s: ``flag``
+    (``--bone-lengths``) when given, else the mode ``source`` states, else ``default``
+    (``sketchanim export``: :data:`~sketchanim.storage.projectsettings.EXPORT_BONE_LENGTHS`;
+    ``sketchanim report`` and the window:
+    :data:`~sketchanim.storage.projectsettings.FORENSIC_BONE_LENGTHS`).
+
+    Parameters
+    ----------
+    source : path or mapping
+        A ``PROJECT.sketchanim`` (its ``settings["bone_lengths"]``) or a ``SEQUENCE.json``
+        (its top-level ``"bone_lengths"``), read only when ``flag`` is None; or the validated
+        mapping already read (a project's settings, a sequence document).
+    flag : {"own", "common"} or None
+    default : {"own", "common"}
+
+    Raises
+    ------
+    SequenceError
+        The file cannot be used (as :func:`load_timeline`), or states a bad mode (its JSON path).
+    ValueError
+        ``flag`` or ``default`` is not a mode.
+    """
+    if flag is not None:
+        return resolve_bone_lengths(flag, None, default)
+    if isinstance(source, Mapping):
+        stated = source.get("bone_lengths")
+    else:
+        p = Path(source)
+        if p.suffix.lower() == PROJECT_SUFFIX:
+            try:  # load_project checks $.settings.bone_lengths
+                stated = load_project(p).settings.get("bone_lengths")
+            except ProjectError as exc:
+                raise SequenceError(exc.file, exc.pointer, exc.reason) from None
+        else:
+            stated = read_sequence(p).get("bone_lengths")
+    return resolve_bone_lengths(None, stated, default)
 
 
 def compose_sequence(timeline: Timeline, db, *, foot_lock: bool = True, bone_lengths: str = "common") -> Composed:

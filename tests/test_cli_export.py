@@ -136,3 +136,83 @@ def test_errors_are_clean(library, tmp_path, capsys):
     assert main(["export", str(seq), "--db", str(tmp_path / "none.sqlite"), "--out", str(tmp_path / "o.bvh")]) == 1
     assert "no database here" in capsys.readouterr().err
     assert not (tmp_path / "o.bvh").exists()
+
+
+def _export(args, capsys) -> tuple[bytes, str]:
+    """``sketchanim export ARGS`` (exit 0): the file written (the last argument) and stdout."""
+    capsys.readouterr()
+    assert main(["export", *args]) == 0
+    return Path(args[-1]).read_bytes(), capsys.readouterr().out
+
+
+def test_bone_lengths_come_from_the_flag_else_the_file_else_common(library, tmp_path, capsys):
+    """A file stating no mode exports byte for byte as ``--bone-lengths common`` (what export did
+    before files could state one: the same bytes as the code before that change, checked on
+    this data); a sequence's ``bone_lengths`` or a project's ``settings.bone_lengths`` is used
+    when no flag is given, and the flag wins over it."""
+    from sketchanim.storage.project import DatabaseRef, Project, save_project
+
+    db, clips = library
+    plain, own_seq = tmp_path / "plain.json", tmp_path / "own.json"
+    plain.write_text(json.dumps(_sequence(clips)))
+    own_seq.write_text(json.dumps(_sequence(clips, bone_lengths="own")))
+    out = str(tmp_path / "o.bvh")
+    default, said = _export([str(plain), "--db", str(db), "--out", out], capsys)
+    assert "bone lengths: common" in said
+    common, _ = _export([str(plain), "--db", str(db), "--bone-lengths", "common", "--out", out], capsys)
+    own, _ = _export([str(plain), "--db", str(db), "--bone-lengths", "own", "--out", out], capsys)
+    assert default == common != own
+    stated, said = _export([str(own_seq), "--db", str(db), "--out", out], capsys)
+    assert stated == own and "bone lengths: own" in said
+    assert _export([str(own_seq), "--db", str(db), "--bone-lengths", "common", "--out", out], capsys)[0] == common
+    # a project: settings.bone_lengths, else common; the flag wins
+    ref = DatabaseRef.of(db)
+    blocks = tuple(_sequence(clips)["blocks"])
+    pp = save_project(tmp_path / "p.sketchanim", Project(blocks=blocks, database=ref))
+    po = save_project(tmp_path / "po.sketchanim",
+                      Project(blocks=blocks, database=ref, settings={"bone_lengths": "own"}))
+    assert _export([str(pp), "--out", out], capsys)[0] == common
+    assert _export([str(po), "--out", out], capsys)[0] == own
+    assert _export([str(po), "--bone-lengths", "common", "--out", out], capsys)[0] == common
+    # glTF follows the same mode
+    glb = str(tmp_path / "o.glb")
+    assert (_export([str(own_seq), "--db", str(db), "--out", glb], capsys)[0]
+            == _export([str(plain), "--db", str(db), "--bone-lengths", "own", "--out", glb], capsys)[0])
+
+
+@pytest.mark.parametrize("value, shown", [("mine", "'mine'"), (True, "True"), (3, "3"), (["own"], "['own']"),
+                                          ("OWN", "'OWN'"), ("", "''")])
+def test_a_bad_bone_lengths_in_a_file_is_one_line(library, tmp_path, capsys, value, shown):
+    """A sequence's ``$.bone_lengths`` or a project's ``$.settings.bone_lengths`` that is not a
+    mode: exit 1, one line naming the file and the JSON path, nothing written."""
+    from sketchanim.storage.project import DatabaseRef, Project, save_project
+
+    db, clips = library
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(_sequence(clips, bone_lengths=value)))
+    proj = tmp_path / "p.sketchanim"
+    save_project(proj, Project(blocks=tuple(_sequence(clips)["blocks"]), database=DatabaseRef.of(db)))
+    doc = json.loads(proj.read_text())
+    doc["settings"]["bone_lengths"] = value
+    proj.write_text(json.dumps(doc))
+    out = tmp_path / "o.bvh"
+    for path, at in ((seq, "$.bone_lengths"), (proj, "$.settings.bone_lengths")):
+        capsys.readouterr()
+        assert main(["export", str(path), "--db", str(db), "--out", str(out)]) == 1
+        err = capsys.readouterr().err
+        assert err.strip() == (f"sketchanim export: {path}: {at}: must be one of 'own', 'common', got {shown}"), err
+        assert "Traceback" not in err and not out.exists()
+
+
+def test_a_bad_bone_lengths_through_the_real_command(library, tmp_path):
+    import subprocess
+    import sys
+
+    db, clips = library
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps(_sequence(clips, bone_lengths={"mode": "own"})))
+    r = subprocess.run([sys.executable, "-m", "sketchanim", "export", str(seq), "--db", str(db), "--out",
+                        str(tmp_path / "o.bvh")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [
+        f"sketchanim export: {seq}: $.bone_lengths: must be one of 'own', 'common', got {{'mode': 'own'}}"]

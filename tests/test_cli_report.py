@@ -50,8 +50,10 @@ def test_json_report_and_byte_identical_rebuild(lib, tmp_path, monkeypatch, caps
     ex = doc["export"]
     # Exporting twice from the project file gives identical bytes, equal to the report's sha256.
     a, b = tmp_path / "a.bvh", tmp_path / "b.bvh"
-    assert main(["export", str(proj), "--out", str(a)]) == 0
-    assert main(["export", str(proj), "--out", str(b)]) == 0
+    # the report composes with each block's own bone lengths (its forensic default) and says so
+    assert "--bone-lengths own" in ex["command"]
+    assert main(["export", str(proj), "--bone-lengths", "own", "--out", str(a)]) == 0
+    assert main(["export", str(proj), "--bone-lengths", "own", "--out", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()
     assert _sha(a) == ex["bvh_sha256"] and a.stat().st_size == ex["bvh_bytes"]
     # The exact command the report prints does it too.
@@ -77,7 +79,7 @@ def test_calibration_sets_the_exported_stature_exactly(lib, tmp_path):
     assert doc["settings"]["stature_m"] == pytest.approx(1.80, rel=1e-12)
     assert doc["settings"]["calibration"] == {"height_m": 1.8, "limbs_m": {}}
     cm, m = tmp_path / "cm.bvh", tmp_path / "m.bvh"
-    assert main(["export", str(proj), "--units", "cm", "--out", str(cm)]) == 0
+    assert main(["export", str(proj), "--units", "cm", "--bone-lengths", "own", "--out", str(cm)]) == 0
     assert _sha(cm) == doc["export"]["bvh_sha256"]
     assert main(["export", str(proj), "--out", str(m)]) == 0
     # The stature read back from the BVH's OFFSETs (the definition of core.calibrate).
@@ -238,3 +240,73 @@ def test_an_output_that_is_an_input_is_refused(lib, tmp_path, capsys):
     assert "is one of the report's inputs" in capsys.readouterr().err
     assert seq.read_bytes() == before and not (tmp_path / "seq.html").exists()
     assert _sha(db) == db_before
+
+
+def _rebuild(cmd: str, folder: Path, monkeypatch) -> str:
+    """Run the report's stated ``sketchanim export`` command in ``folder``; the sha256 it wrote."""
+    args = shlex.split(cmd)
+    assert args[:2] == ["sketchanim", "export"] and args[-2:] == ["--out", "rebuilt.bvh"]
+    monkeypatch.chdir(folder)
+    assert main(args[1:]) == 0
+    return _sha(folder / "rebuilt.bvh")
+
+
+@pytest.mark.parametrize("stated, flag, mode, in_command", [
+    ("common", None, "common", None),        # the project's mode, which export picks by itself
+    ("own", None, "own", "own"),             # own is always stated for a reader
+    ("own", "common", "common", "common"),   # the flag over the project's: stated, or export picks own
+    ("common", "own", "own", "own"),
+    (None, None, "own", "own"),              # the report's default over export's
+    (None, "common", "common", None),
+])
+def test_the_mode_is_the_flag_else_the_projects_else_own_and_the_rebuild_reproduces_it(
+        lib, tmp_path, monkeypatch, capsys, stated, flag, mode, in_command):
+    """``sketchanim report`` composes with ``--bone-lengths`` when given, else the project's
+    ``settings.bone_lengths``, else own; the rebuild command it states reproduces that
+    composition's BVH byte for byte, and ``sketchanim export PROJECT`` with no flag does when
+    the mode is the project's (or common for a project stating none)."""
+    db, clips = lib
+    proj = signed_project(tmp_path, db, clips, settings={} if stated is None else {"bone_lengths": stated})
+    out = tmp_path / "r.json"
+    assert main(["report", str(proj), "--out", str(out), *(["--bone-lengths", flag] if flag else [])]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["retargeting"]["bone_lengths"] == mode
+    assert {b["deviation_mm"]["bone_lengths"] for b in doc["blocks"]} == {mode}
+    cmd = doc["export"]["command"]
+    if in_command is None:
+        assert "--bone-lengths" not in cmd
+    else:
+        assert f"--bone-lengths {in_command}" in cmd
+    assert _rebuild(cmd, tmp_path, monkeypatch) == doc["export"]["bvh_sha256"]
+    plain = tmp_path / "plain.bvh"
+    assert main(["export", str(proj), "--out", str(plain)]) == 0
+    assert (_sha(plain) == doc["export"]["bvh_sha256"]) == (mode == (stated or "common"))
+
+
+def test_a_sequence_file_states_its_mode_for_the_report(lib, tmp_path, monkeypatch):
+    db, clips = lib
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({**F.sequence_doc(clips), "bone_lengths": "common"}))
+    out = tmp_path / "r.json"
+    assert main(["report", str(seq), "--db", str(db), "--no-render", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["retargeting"]["bone_lengths"] == "common" and "--bone-lengths" not in doc["export"]["command"]
+    assert _rebuild(doc["export"]["command"], tmp_path, monkeypatch) == doc["export"]["bvh_sha256"]
+
+
+def test_a_bad_bone_lengths_is_one_line_and_no_report(lib, tmp_path, capsys):
+    db, clips = lib
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({**F.sequence_doc(clips), "bone_lengths": "each"}))
+    proj = F.make_project(tmp_path, db, clips)
+    doc = json.loads(proj.read_text())
+    doc["settings"]["bone_lengths"] = 1
+    proj.write_text(json.dumps(doc))
+    for path, at, shown in ((seq, "$.bone_lengths", "'each'"), (proj, "$.settings.bone_lengths", "1")):
+        out = tmp_path / "r.json"
+        capsys.readouterr()
+        rc = main(["report", str(path), "--db", str(db), "--out", str(out)])
+        err = capsys.readouterr().err
+        assert rc == 1 and "Traceback" not in err and err.count("\n") == 1, err
+        assert f"{path}: {at}: must be one of 'own', 'common', got {shown}" in err
+        assert not out.exists()

@@ -5,9 +5,11 @@
 (the :class:`~sketchanim.app.models.query_log.QueryLog`'s ``sketches`` / ``queries``), the
 canvas's key-pose pages (``settings["canvas"]``: ``{"pages": [sketch/1...], "current": i}``),
 the timeline with its edit log (blocks chosen from a result carry ``query`` / ``result``), the
-database's identity and the forensic context. Opening puts all of it back: the log, the
-canvas (its saved pages, else the last query's sketches) and the timeline, without marking
-the project edited.
+database's identity, the bone-lengths mode (``settings["bone_lengths"]``, :attr:`ProjectController.bone_lengths`)
+and the forensic context. Opening puts all of it back: the log, the canvas (its saved pages,
+else the last query's sketches), the timeline and the bone-lengths mode (the project's, else
+``"own"`` as ``sketchanim report`` reads it), without marking the project edited. A new project
+composes with ``"own"`` (:data:`~sketchanim.storage.projectsettings.FORENSIC_BONE_LENGTHS`).
 
 Dirty state: :meth:`mark_dirty` on every change, :meth:`set_clean` after a save or open; an
 :class:`~sketchanim.storage.project.Autosaver` writes ``<name>.sketchanim.autosave`` (or an
@@ -20,12 +22,15 @@ from __future__ import annotations
 
 import logging
 import traceback
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
 from PyQt6.QtCore import QObject, pyqtSignal
 
 from sketchanim.app.errors import readable
+from sketchanim.storage.projectsettings import FORENSIC_BONE_LENGTHS, resolve_bone_lengths
+from sketchanim.storage.sequence import bone_lengths_of
 from sketchanim.storage.project import (
     DEFAULT_AUTOSAVE_S,
     PROJECT_SUFFIX,
@@ -60,6 +65,15 @@ def canvas_pages(project: Project) -> tuple[list[dict], int]:
     return [], 0
 
 
+def _without_bone_lengths(project: Project) -> Project:
+    """``project`` without ``settings["bone_lengths"]``: the controller restores and saves that
+    setting itself, so the forensic controller does not keep it among the other settings."""
+    st = project.settings if isinstance(project.settings, dict) else {}
+    if "bone_lengths" not in st:
+        return project
+    return replace(project, settings={k: v for k, v in st.items() if k != "bone_lengths"})
+
+
 class ProjectController(QObject):
     """Open, save, save as, autosave, recovery and the dirty state of the window's project.
 
@@ -92,6 +106,8 @@ class ProjectController(QObject):
         There are changes not saved to :attr:`path`.
     loading : bool
         A project is being put in place (its changes are not edits).
+    bone_lengths : {"own", "common"}
+        The bone-lengths mode the project composes with (saved as ``settings["bone_lengths"]``).
     autosaver : Autosaver
 
     Signals
@@ -102,6 +118,8 @@ class ProjectController(QObject):
         The content was replaced by another project's (new, open, recover).
     audit_checked(str)
         An opened project's audit log was verified: the warning to show, "" when it verifies.
+    bone_lengths_changed(str)
+        :attr:`bone_lengths` changed (the person's choice, or a project put in place).
     message(str, int)
         A status line and how long to show it (ms).
     error(str, str)
@@ -111,6 +129,7 @@ class ProjectController(QObject):
     state_changed = pyqtSignal()
     replaced = pyqtSignal()
     audit_checked = pyqtSignal(str)
+    bone_lengths_changed = pyqtSignal(str)
     message = pyqtSignal(str, int)
     error = pyqtSignal(str, str)
 
@@ -130,6 +149,7 @@ class ProjectController(QObject):
         self.path: Path | None = None
         self.dirty = False
         self.loading = False
+        self.bone_lengths = FORENSIC_BONE_LENGTHS
         self._recovered_from: Path | None = None
         self._autosave_deferred = False
         self.autosaver = Autosaver(self.snapshot, None, interval_s=autosave_s)
@@ -183,6 +203,7 @@ class ProjectController(QObject):
         except Exception:  # the identity is informative; a project is still worth saving without it
             database = DatabaseRef(Path(lib.path).resolve())
         settings = dict(self.view_settings())
+        settings["bone_lengths"] = self.bone_lengths
         pages = self.keyposes.to_dicts()
         if any(p.get("strokes") for p in pages):
             settings["canvas"] = {"pages": pages, "current": int(self.keyposes.current)}
@@ -190,11 +211,33 @@ class ProjectController(QObject):
                           settings=settings).with_timeline(self.sequence.timeline, self.sequence.history.edits)
         return self.forensic.into(project, base_dir)
 
+    def set_bone_lengths(self, mode: str) -> None:
+        """The person's choice of bone-lengths mode (``"own"`` or ``"common"``): an edit of the
+        project (dirty, recorded in the audit log as ``settings.bone_lengths``) when it changes."""
+        mode = resolve_bone_lengths(mode, None, FORENSIC_BONE_LENGTHS)
+        if mode == self.bone_lengths:
+            return
+        self._put_bone_lengths(mode)
+        self.forensic.record("settings.bone_lengths", {"bone_lengths": mode})
+        self.mark_dirty()
+
+    def _put_bone_lengths(self, mode: str) -> None:
+        self.bone_lengths = mode
+        self.bone_lengths_changed.emit(mode)
+
+    def _bone_lengths_of(self, project: Project) -> None:
+        """Put ``project``'s mode in place (its ``settings["bone_lengths"]``, checked on reading,
+        else the report's default: :func:`sketchanim.storage.sequence.bone_lengths_of`), before
+        its timeline so that it is composed once."""
+        st = project.settings if isinstance(project.settings, dict) else {}
+        self._put_bone_lengths(bone_lengths_of(st, default=FORENSIC_BONE_LENGTHS))
+
     def _show(self, project: Project, history, then: Callable[[], None] | None, name: str) -> None:
         """Put ``project`` in the window (the log, the canvas, the timeline ``history``, then
         ``then``: its forensic context) without marking it edited."""
         self.loading = True
         try:
+            self._bone_lengths_of(project)
             try:
                 self.query_log.load(project.sketches, project.queries)
             except ValueError as exc:
@@ -230,6 +273,7 @@ class ProjectController(QObject):
         try:
             self.query_log.clear()
             self.keyposes.clear()
+            self._put_bone_lengths(FORENSIC_BONE_LENGTHS)
             self.sequence.reset()
             self.forensic.reset()
         finally:
@@ -260,7 +304,8 @@ class ProjectController(QObject):
             project = load_project(path)
         st = dict(project.settings) if isinstance(project.settings, dict) else {}
         self._show(project, self._history(project, str(path)),
-                   self.forensic.context_of(project, path.resolve().parent, path.name), path.name)
+                   self.forensic.context_of(_without_bone_lengths(project), path.resolve().parent, path.name),
+                   path.name)
         status, warning = self.forensic.open_audit(path, st.get("audit_anchor"), recovered)
         self.apply_view_settings(st)
         self.path = path
@@ -290,7 +335,7 @@ class ProjectController(QObject):
         project = load_project(found[0])
         # an untitled project's autosave keeps scene paths absolute (it has no folder yet)
         self._show(project, self._history(project, str(found[0])),
-                   self.forensic.context_of(project, None, found[0].name), found[0].name)
+                   self.forensic.context_of(_without_bone_lengths(project), None, found[0].name), found[0].name)
         self.path = None
         self._new_autosaver(None)
         self._set_dirty()

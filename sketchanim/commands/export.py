@@ -3,7 +3,11 @@
 Composes the sequence (blends, interpolation, root alignment, foot locking) and writes it with
 canonical joint names, Y up: BVH in metres or centimetres, or glTF binary (metres).
 
-``--bone-lengths common`` (the default) poses every block on the first block's bones: one
+The mode is ``--bone-lengths`` when given, else the one the file states (a project's
+``settings["bone_lengths"]``, a sequence file's ``"bone_lengths"``), else ``common``, so that
+a file stating none exports as it always has
+(:func:`sketchanim.storage.sequence.bone_lengths_of`).
+``--bone-lengths common`` poses every block on the first block's bones: one
 skeleton, rotation channels only (a block of another actor is re-proportioned; its root
 translation scaled by the ratio of leg lengths). ``--bone-lengths own`` keeps each block's own
 clip's bones: a BVH holds one set of OFFSETs (the first block's), so every joint also gets
@@ -30,9 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rotation-order", default="ZYX", metavar="ORDER",
                         help="BVH Euler order of every joint's rotation channels, e.g. ZYX (default) or XYZ")
     parser.add_argument("--no-foot-lock", action="store_true", help="plain blending: do not hold planted feet through blends")
-    parser.add_argument("--bone-lengths", choices=("common", "own"), default="common",
-                        help="common (default): every block posed on the first block's bones; own: each block keeps "
-                             "its own clip's bones (per-frame joint position channels in the BVH)")
+    parser.add_argument("--bone-lengths", choices=("common", "own"), default=None,
+                        help="common: every block posed on the first block's bones; own: each block keeps its own "
+                             "clip's bones (per-frame joint position channels in the BVH); default: the mode the "
+                             "project or sequence file states, else common")
 
 
 def _project_database(args):
@@ -70,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
     from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.export import EXPORT_SUFFIXES, ExportError, export
     from sketchanim.storage.scene import SceneError, apply_project_context
-    from sketchanim.storage.sequence import SequenceError, compose_sequence, load_timeline
+    from sketchanim.storage.projectsettings import EXPORT_BONE_LENGTHS
+    from sketchanim.storage.sequence import SequenceError, bone_lengths_of, compose_sequence, load_timeline
 
     src = Path(args.input)
     if not src.is_file():
@@ -89,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"sketchanim export: warning: {warning}", file=sys.stderr)
         try:
             timeline = load_timeline(src, db)
-            composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock, bone_lengths=args.bone_lengths)
+            bone_lengths = bone_lengths_of(src, args.bone_lengths, default=EXPORT_BONE_LENGTHS)
+            composed = compose_sequence(timeline, db, foot_lock=not args.no_foot_lock, bone_lengths=bone_lengths)
             # A project's calibration and scene placement (storage/scene.py) belong to its export.
             composed = apply_project_context(composed, src)
         except (SequenceError, TimelineError, SceneError) as exc:

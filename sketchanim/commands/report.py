@@ -39,10 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pdf", action="store_true", help="also print the HTML report to PDF (beside --out) with a headless browser")
     parser.add_argument("--units", choices=("m", "cm"), default="m", help="units of the BVH export the report hashes (default: m)")
     parser.add_argument("--no-foot-lock", action="store_true", help="compose as 'sketchanim export --no-foot-lock'")
-    parser.add_argument("--bone-lengths", choices=("own", "common"), default="own",
-                        help="own (default): every block keeps its own clip's bone lengths, retrieved frames are "
-                             "their source frames; common: posed on the first block's skeleton, as 'sketchanim export' "
-                             "does by default")
+    parser.add_argument("--bone-lengths", choices=("own", "common"), default=None,
+                        help="own: every block keeps its own clip's bone lengths, retrieved frames are their source "
+                             "frames; common: posed on the first block's skeleton; default: the mode the project or "
+                             "sequence file states, else own")
     parser.add_argument("--no-render", action="store_true", help="no key-frame renders or plots (no OpenGL needed)")
     parser.add_argument("--log", action="store_true",
                         help="append the report (its file and sha256) to the project's audit log, when the log verifies")

@@ -37,7 +37,9 @@ from sketchanim.storage.export import ExportError, export
 from sketchanim.storage.filehash import file_sha256
 from sketchanim.storage.project import database_sha256
 from sketchanim.storage.scene import Scene, SceneError, calibration_of, compose_in_context, placement_residuals
-from sketchanim.storage.sequence import SequenceError, clip_motions, load_timeline, provenance
+from sketchanim.storage.projectsettings import EXPORT_BONE_LENGTHS, FORENSIC_BONE_LENGTHS
+from sketchanim.storage.sequence import (SequenceError, bone_lengths_of, clip_motions, load_timeline, provenance,
+                                         read_sequence)
 from sketchanim.storage.validation import cited as cited_validation
 from sketchanim.storage.verify import VerifyError, open_database_read_only, verify_input
 
@@ -81,7 +83,7 @@ class Report:
 
 
 def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m", render: bool = True,
-                 max_keyframes: int = 8, size=(480, 360), bone_lengths: str = "own") -> Report:
+                 max_keyframes: int = 8, size=(480, 360), bone_lengths: str | None = None) -> Report:
     """Verify and compose ``input_path`` and gather the report (see the module docstring).
 
     The verification (:func:`sketchanim.storage.verify.verify_input`) runs first; its result is the
@@ -101,11 +103,14 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         As ``sketchanim export`` (``--no-foot-lock``, ``--units``).
     render : bool
         Render key frames and plots (off: the document alone).
-    bone_lengths : {"own", "common"}
-        ``"own"`` (the forensic default): every block keeps its own clip's bone lengths, so a
-        retrieved frame is its source frame only moved and turned (deviation well under 1 mm);
-        ``"common"``: later blocks posed on the first block's skeleton, as ``sketchanim export``
-        does by default. The rebuild command the report states carries the same choice.
+    bone_lengths : {"own", "common"} or None
+        ``"own"``: every block keeps its own clip's bone lengths, so a retrieved frame is its
+        source frame only moved and turned (deviation well under 1 mm); ``"common"``: later
+        blocks posed on the first block's skeleton. None: the mode the input states (a
+        project's ``settings["bone_lengths"]``, a sequence file's ``"bone_lengths"``), else
+        ``"own"``, the forensic default (:func:`sketchanim.storage.sequence.bone_lengths_of`).
+        The rebuild command the report states names the mode whenever ``sketchanim export``
+        would not pick it by itself, and always for ``"own"``.
 
     Raises
     ------
@@ -136,6 +141,9 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         db_warning = verification.database.get("mismatch")
         try:
             timeline = load_timeline(src, database)
+            stated = settings if project is not None else read_sequence(src)  # the mode it states, if any
+            bone_lengths = bone_lengths_of(stated, bone_lengths, default=FORENSIC_BONE_LENGTHS)
+            export_implies = bone_lengths_of(stated, None, default=EXPORT_BONE_LENGTHS)
         except (SequenceError, TimelineError) as exc:
             raise ReportError(str(exc) if str(src) in str(exc) else f"{src}: {exc}") from None
         violations = synthesis_joins(timeline)
@@ -224,7 +232,8 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                 raise ReportError(str(exc)) from None
             sha = file_sha256(out)
             size_b = out.stat().st_size
-        cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units, bone_lengths=bone_lengths)
+        cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units, bone_lengths=bone_lengths,
+                             implied=export_implies)
         doc["export"] = {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
                          "check": f"{cmd} && sha256sum rebuilt.bvh   # must print {sha}"}
 
@@ -447,16 +456,19 @@ def _versions() -> dict:
 
 
 def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: bool = True, units: str = "m",
-                   bone_lengths: str = "common") -> str:
-    """The ``sketchanim export`` command line that rebuilds the report's BVH (POSIX quoting)."""
-    args = ["sketchanim", "export", str(Path(input_path).resolve()), "--db", str(Path(db_path).resolve()),
-            "--out", out]
+                   bone_lengths: str = "common", implied: str = "common") -> str:
+    """The ``sketchanim export`` command line that rebuilds the report's BVH (POSIX quoting).
+
+    ``--bone-lengths`` is written for ``"own"`` (stated for a reader) and whenever
+    ``bone_lengths`` is not ``implied``, the mode ``sketchanim export INPUT`` picks without it
+    (:func:`sketchanim.storage.sequence.bone_lengths_of`). ``--out FILE`` comes last."""
+    args = ["sketchanim", "export", str(Path(input_path).resolve()), "--db", str(Path(db_path).resolve())]
     if units != "m":
         args += ["--units", units]
     if not foot_lock:
         args.append("--no-foot-lock")
-    if bone_lengths != "common":
+    if bone_lengths != "common" or bone_lengths != implied:
         args += ["--bone-lengths", bone_lengths]
-    return shlex.join(args)
+    return shlex.join(args + ["--out", out])
 
 

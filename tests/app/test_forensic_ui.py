@@ -507,3 +507,71 @@ def test_forensic_controller_without_a_window(qapp, tmp_path):
     other.context_of(bad, tmp_path, "p.sketchanim")()
     assert errors and errors[-1].startswith("p.sketchanim: ") and "(scene / calibration not used)" in errors[-1]
     assert other.calibration is None and other.kept_settings == {"case_note": "kept"}
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_bone_lengths_mode_is_the_projects_in_window_report_and_export(qtbot, window, tmp_path, capsys):
+    """A new project composes with each block's own bone lengths and saves that mode; the report
+    of the saved project composes the same (its measurement is the window's) and
+    ``sketchanim export PROJECT`` with no flag rebuilds the report's BVH byte for byte. The Edit
+    menu's action switches the project to common bones: dirty, recomposed, saved, reopened."""
+    from sketchanim.cli import main
+    from sketchanim.core.measure import measure
+
+    w = window
+    assert w.project_ctl.bone_lengths == "own" and w.act_own_bone_lengths.isChecked()
+    add_blocks(w)
+    own = w.animation.composed
+    assert own.bone_lengths == "own" and w.animation.bone_lengths == "own"
+    w.animation.seek(17)
+    w.measure_panel.a.setCurrentText("l_hand")
+    w.measure_panel.b.setCurrentText("r_foot")
+    qtbot.mouseClick(w.measure_panel.button, Qt.MouseButton.LeftButton)
+    want = measure(own.positions, 17, "l_hand", "r_foot", fps=own.fps).distance_m
+    proj = w.save_project(tmp_path / "own.sketchanim")
+    assert json.loads(proj.read_text())["settings"]["bone_lengths"] == "own"
+    doc = json.loads(w.write_report(tmp_path / "own.json", render=False).read_text())
+    assert doc["retargeting"]["bone_lengths"] == "own"
+    assert doc["measurements"][0]["distance_m"] == pytest.approx(want, abs=1e-9)
+    assert "--bone-lengths own" in doc["export"]["command"]
+    bvh = tmp_path / "own.bvh"
+    assert main(["export", str(proj), "--out", str(bvh)]) == 0
+    assert "bone lengths: own" in capsys.readouterr().out
+    assert _sha256(bvh) == doc["export"]["bvh_sha256"]
+
+    # Unchecked: common bones, an edit recorded in the audit log, composed again.
+    w.act_own_bone_lengths.trigger()
+    assert not w.act_own_bone_lengths.isChecked() and w.project_ctl.bone_lengths == "common"
+    assert w.project_ctl.dirty and actions(w.audit.entries)[-1] == "settings.bone_lengths"
+    common = w.animation.composed
+    assert common.bone_lengths == "common"
+    # the second clip's bones are not the first's: re-proportioned onto them, its joints move
+    assert float(np.abs(common.positions - own.positions).max()) > 1e-3
+    w.save_project(proj)
+    assert json.loads(proj.read_text())["settings"]["bone_lengths"] == "common"
+    doc = json.loads(w.write_report(tmp_path / "common.json", render=False).read_text())
+    assert doc["retargeting"]["bone_lengths"] == "common"
+    assert "--bone-lengths" not in doc["export"]["command"]  # what export picks for this project
+    assert main(["export", str(proj), "--out", str(bvh)]) == 0
+    assert _sha256(bvh) == doc["export"]["bvh_sha256"]
+
+    # A new project is "own" again; opening the saved one restores "common", not as an edit.
+    from sketchanim.storage.project import DatabaseRef, Project, blocks_from_timeline, save_project
+
+    old = save_project(tmp_path / "old.sketchanim", Project(blocks=blocks_from_timeline(w.sequence.timeline),
+                                                            database=DatabaseRef.of(w.library.db())))
+    w.new_project()
+    assert w.project_ctl.bone_lengths == "own" and w.act_own_bone_lengths.isChecked()
+    w.open_project(proj)
+    assert w.project_ctl.bone_lengths == "common" and not w.act_own_bone_lengths.isChecked()
+    assert not w.project_ctl.dirty and w.animation.composed.bone_lengths == "common"
+    assert "bone_lengths" not in w.kept_settings  # the controller's own setting, saved from it
+    # a project that states no mode composes as its report does: own
+    w.open_project(old)
+    assert w.project_ctl.bone_lengths == "own" and w.animation.composed.bone_lengths == "own"
+    assert not w.project_ctl.dirty
