@@ -14,6 +14,8 @@ converted (units, scale, up axis, frame rate, mapping with its interpolated join
 
 from __future__ import annotations
 
+import math
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,8 +29,9 @@ from . import mapping as _mapping
 from .asfamc import DEFAULT_FPS, load_amc
 from .bvh import read_bvh
 from .mapping import MappingError
+from .mapping_figure import HINT_STATURE_RANGE, UnitChoice, choose_units
 
-__all__ = ["load_clip", "describe", "conversion", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
+__all__ = ["load_clip", "describe", "conversion", "units_choice", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
            "INSPECT_FORMAT"]
 
 SUFFIXES = (".bvh", ".amc")
@@ -51,11 +54,15 @@ class SourceMotion:
         ``"bvh"`` or ``"amc"``.
     warnings : tuple of str
     length_unit : float or None
-        An ASF's declared ``:units length`` (a hint for the unit detection), None for BVH.
+        An ASF's ``:units length`` (a hint for the unit detection; the reader's default 1.0
+        when the ASF declares none), None for BVH.
     source : str
     root_offset : float array [3] or None
         A BVH root's non-zero OFFSET when the root also has position channels (file units):
         exporters disagree whether those channels replace the OFFSET or add to it.
+    length_declared : bool
+        True when the ASF declares ``:units length`` (``length_unit`` is its value); False
+        for BVH and for an ASF without one.
     """
 
     skeleton: Skeleton
@@ -65,6 +72,7 @@ class SourceMotion:
     length_unit: float | None
     source: str
     root_offset: np.ndarray | None = None
+    length_declared: bool = False
 
 
 def read_source(path, *, fps: float | None = None) -> SourceMotion:
@@ -93,7 +101,9 @@ def read_source(path, *, fps: float | None = None) -> SourceMotion:
         return SourceMotion(doc.skeleton, motion, "bvh", tuple(doc.warnings), None, source, root_offset)
     if suffix == ".amc":
         doc = load_amc(path, fps=DEFAULT_FPS if fps is None else fps)
-        return SourceMotion(doc.skeleton, doc.motion, "amc", tuple(doc.warnings), float(doc.length_unit), source)
+        declared = "length" in doc.asf.units
+        return SourceMotion(doc.skeleton, doc.motion, "amc", tuple(doc.warnings), float(doc.length_unit), source,
+                            length_declared=declared)
     raise LoadError(f"{source}: not a motion file this program reads (expected one of {', '.join(SUFFIXES)})")
 
 
@@ -125,6 +135,8 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
         ``positions [F, 18, 3]`` metres, Y up, one row per source frame; ``motion`` the
         retargeted canonical motion; ``mapping``, ``units``, ``scale_to_m``, ``up_axis`` as
         detected; ``warnings`` from the reader plus the retargeting error when it is large.
+        How the units were chosen (the declared length unit, used or ignored, and the
+        figure's height) stays with the clip: :func:`units_choice`.
 
     Raises
     ------
@@ -142,9 +154,10 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
     up = _mapping.detect_up_axis(canon)
     height = _mapping.stature(canon)
     try:
-        units, scale = _mapping.detect_units(height, src.length_unit)
+        choice = choose_units(height, src.length_unit, length_declared=src.length_declared)
     except ValueError as exc:  # a height of inf or nan: offsets near 1e308 overflow in FK
         raise MappingError(source, problems=[str(exc)]) from None
+    units, scale = choice.units, choice.scale_to_m
     rot = _mapping.up_rotation(up)
     positions = (canon @ rot.T) * scale
     warnings = list(src.warnings)
@@ -156,7 +169,7 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
     rt = retarget(positions, src.motion.fps)
     if rt.mean_error > 0.02:
         warnings.append(f"{source}: canonical rotations reproduce the positions only to {100 * rt.mean_error:.1f} cm on average")
-    return CanonicalClip(
+    clip = CanonicalClip(
         positions=positions,
         fps=src.motion.fps,
         source=source,
@@ -168,6 +181,19 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
         up_axis=up,
         warnings=tuple(warnings),
     )
+    _UNIT_CHOICES[clip] = choice
+    return clip
+
+
+# What load_clip chose for each clip it made, and why; held by the clip object (weakly: it goes
+# with the clip), so conversion() states what the file declared, not what the unit name suggests.
+_UNIT_CHOICES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def units_choice(clip: CanonicalClip) -> UnitChoice | None:
+    """How :func:`load_clip` chose ``clip``'s units (declared value, used or ignored, stature),
+    or None for a clip it did not make (the starter library, a database read)."""
+    return _UNIT_CHOICES.get(clip)
 
 
 def _root_offset_convention(positions: np.ndarray, shift: np.ndarray, source: str, warnings: list) -> np.ndarray:
@@ -275,6 +301,51 @@ _UP_WORDS = {"y": "Y up (kept)", "z": "Z up, turned onto Y up (x, y, z) -> (x, z
              "-y": "-Y up, turned half a turn about X onto Y up", "-z": "-Z up, turned onto Y up (x, y, z) -> (x, -z, y)"}
 
 
+def _unit_words(units: str, scale: float) -> str:
+    """A unit and its factor in words: ``"centimetres × 0.01"``, ``"CMU units (× 0.0254 / 0.45)"``."""
+    if units == "cmu":
+        return "CMU units (× 0.0254 / 0.45)"
+    if units.startswith("inch/"):
+        return f"ASF length units of 1/{units[5:]} inch (× 0.0254 / {units[5:]})"
+    return f"{_UNIT_WORDS.get(units, units)} × {scale:g}"
+
+
+def _hint_effect(c: UnitChoice) -> str:
+    """What the considered length unit would give: ``"it gives a 0.85 m figure, outside 1.0-2.6 m"``."""
+    implied = c.hint_stature_m
+    if implied is None or not math.isfinite(implied) or implied <= 0:
+        return "it is not a positive length"
+    lo, hi = HINT_STATURE_RANGE
+    return f"it gives a {implied:.2f} m figure, outside {lo:.1f}-{hi:.1f} m"
+
+
+def _units_statement(c: UnitChoice, kind: str) -> tuple[str, str]:
+    """``(units_text, units_from)`` of a recorded unit choice, stating what the file declared,
+    whether that was used, and otherwise the figure height the unit was inferred from."""
+    inferred = (f"{c.height:.4g} file units read as {_unit_words(c.units, c.scale_to_m)} give a "
+                f"{c.stature_m:.2f} m figure, the candidate nearest a typical 1.7 m stature")
+    if kind == "bvh" and c.length_unit is None:
+        return (f"{_UNIT_WORDS.get(c.units, c.units)} × {c.scale_to_m:g}",
+                f"the figure's height (a BVH declares no units): {inferred}")
+    if c.length_unit is None:
+        return _unit_words(c.units, c.scale_to_m), f"the figure's height: {inferred}"
+    v = f"{c.length_unit:g}"
+    if c.hint_used and c.length_declared:
+        text = (f"CMU ASF length units (:units length {v}): × 0.0254 / {v}" if c.units == "cmu"
+                else f"ASF length units (:units length {v}): × 0.0254 / {v}")
+        return text, f"the ASF's declared :units length {v}, used: it gives a {c.hint_stature_m:.2f} m figure"
+    if c.hint_used:
+        return (f"ASF default length units (no :units length declared, read as {v}): × 0.0254 / {v}",
+                f"the ASF's default :units length {v} (the file declares none): it gives a {c.hint_stature_m:.2f} m figure")
+    if c.length_declared:
+        what, short = (f"the ASF's declared :units length {v} was ignored ({_hint_effect(c)})",
+                       f"declared :units length {v} ignored")
+    else:
+        what, short = (f"the ASF declares no :units length; its default {v} was ignored ({_hint_effect(c)})",
+                       f"no :units length declared; default {v} ignored")
+    return f"{_unit_words(c.units, c.scale_to_m)}, from the figure's height ({short})", f"the figure's height: {what}; {inferred}"
+
+
 def conversion(clip: CanonicalClip) -> dict:
     """How a loaded clip was converted from its file: FORMATS.md's ``sources.*.conversion``.
 
@@ -285,27 +356,34 @@ def conversion(clip: CanonicalClip) -> dict:
         (metres per file unit), ``up_axis``, ``mapping`` (canonical joint -> source joint, or
         ``"A..B@t"`` for a point placed between two), the added ``kind``, ``fps`` (frames per
         second the clip is read at), ``fps_from`` (where that rate comes from),
-        ``units_from`` (what the units were inferred from), ``units_text`` and ``up_text``
-        (the same in words) and ``interpolated`` (the canonical joints that are no source
-        joint, in canonical order).
+        ``units_from`` (where the units came from: the file's declared length unit, used, or
+        the figure's height, with the declared value that was ignored and why),
+        ``units_declared`` (an ASF's declared ``:units length``, None when the file declares
+        none), ``units_inferred`` (True when the unit was inferred from the figure's height,
+        None when :func:`load_clip` did not record it), ``units_text`` and ``up_text`` (the
+        same in words) and ``interpolated`` (the canonical joints that are no source joint, in
+        canonical order).
     """
     units = str(clip.units)
-    if units.startswith("inch/"):
-        words = f"ASF length units (:units length {units[5:]}): × 0.0254 / {units[5:]}"
-    elif units == "cmu" and clip.kind == "amc":
-        words = "CMU ASF length units (:units length 0.45): × 0.0254 / 0.45"
-    else:
-        words = f"{_UNIT_WORDS.get(units, units)} × {clip.scale_to_m:g}"
+    choice = units_choice(clip)
+    declared = inferred = None
     if clip.kind == "amc":
-        declared = units == "cmu" or units.startswith("inch/")
-        units_from = ("the ASF's declared :units length" if declared else
-                      "the figure's height (the ASF's declared :units length gives no human height)")
         fps_from = "an AMC stores no frame rate: CMU's 120 fps unless given at import"
     elif clip.kind == "bvh":
-        units_from = "the figure's height (a BVH declares no units)"
         fps_from = "the file's Frame Time (1 / Frame Time)"
     else:  # the bundled starter clips: authored in metres, Y up, on the canonical skeleton
-        units_from = fps_from = "the bundled keyframe asset"
+        fps_from = "the bundled keyframe asset"
+    if choice is not None:
+        words, units_from = _units_statement(choice, clip.kind)
+        declared = choice.length_unit if choice.length_declared else None
+        inferred = not choice.hint_used
+    elif clip.kind in ("amc", "bvh"):
+        # a clip load_clip did not make: only the unit name is known, not what the file declared
+        words = _unit_words(units, float(clip.scale_to_m))
+        units_from = f"not recorded with this clip (the unit is named {units!r})"
+    else:
+        words = f"{_UNIT_WORDS.get(units, units)} × {clip.scale_to_m:g}"
+        units_from = "the bundled keyframe asset"
     names = dict(clip.mapping)
     return {
         "units": units,
@@ -316,6 +394,8 @@ def conversion(clip: CanonicalClip) -> dict:
         "fps": float(clip.fps),
         "fps_from": fps_from,
         "units_from": units_from,
+        "units_declared": declared,
+        "units_inferred": inferred,
         "units_text": words,
         "up_text": _UP_WORDS.get(clip.up_axis, f"{clip.up_axis} up"),
         "interpolated": [k for k in CANONICAL_NAMES if _mapping.is_interpolated_name(names.get(k))],

@@ -4,6 +4,7 @@ human."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -83,28 +84,97 @@ def stature(canonical: np.ndarray) -> float:
     return (leg + hip + trunk) * _CHAIN_TO_STATURE
 
 
+# A declared length unit is taken when the stature it implies lies in this range (metres).
+HINT_STATURE_RANGE = (1.0, 2.6)
+
+
+@dataclass(frozen=True)
+class UnitChoice:
+    """The source unit chosen for a figure, with what the file declared and why it was (not) used.
+
+    Attributes
+    ----------
+    units : str
+        The unit chosen: a key of :data:`UNIT_SCALES`, or ``"inch/<v>"`` for an ASF length
+        unit ``v`` other than CMU's 0.45.
+    scale_to_m : float
+        Metres per file unit.
+    height : float
+        The figure's stature in file units (:func:`stature`).
+    length_unit : float or None
+        The length unit considered as a hint (an ASF's ``:units length``), None when none was.
+    length_declared : bool
+        Whether the file declared ``length_unit`` (False: it is the reader's default for a
+        file that declares none, or there is no hint at all).
+    hint_used : bool
+        True when ``length_unit`` gave the unit; False when the unit was inferred from the
+        figure's height (no hint, or a hint whose implied stature is outside
+        :data:`HINT_STATURE_RANGE`).
+    hint_stature_m : float or None
+        The stature in metres ``length_unit`` implies (``height * 0.0254 / length_unit``);
+        None when there is no hint or it is zero.
+    """
+
+    units: str
+    scale_to_m: float
+    height: float
+    length_unit: float | None = None
+    length_declared: bool = False
+    hint_used: bool = False
+    hint_stature_m: float | None = None
+
+    @property
+    def stature_m(self) -> float:
+        """The figure's stature in metres with the chosen unit."""
+        return self.height * self.scale_to_m
+
+
+def choose_units(height: float, length_unit: float | None = None, *, length_declared: bool = True) -> UnitChoice:
+    """Source unit and its scale to metres from a figure's height in source units, with the reason.
+
+    Picks the candidate of :data:`UNIT_SCALES` whose stature is closest to 1.7 m in log space.
+    ``length_unit`` (an ASF's ``:units length``) is a strong hint: ``0.45`` means CMU
+    units (metres = value * 0.0254 / 0.45); any hint is taken when it gives a stature in
+    :data:`HINT_STATURE_RANGE` (1.0-2.6 m), and ignored otherwise (NaturalMotion declares 0.01
+    and writes metres). ``length_declared`` says whether the file declared ``length_unit``
+    (False: a reader's default for a file that declares none); it changes only the record,
+    never the choice.
+
+    Raises
+    ------
+    ValueError
+        ``height`` is not a positive finite number.
+    """
+    if not (np.isfinite(height) and height > 0):
+        raise ValueError(f"cannot infer units from a figure of height {height!r}")
+    hint = None if length_unit is None else float(length_unit)
+    declared = bool(length_declared) and hint is not None
+    implied = None
+    if hint:
+        scale = 0.0254 / hint
+        implied = float(height * scale)
+        lo, hi = HINT_STATURE_RANGE
+        if lo <= implied <= hi:
+            name = "cmu" if abs(hint - 0.45) < 1e-9 else f"inch/{hint:g}"
+            scale = UNIT_SCALES["cmu"] if name == "cmu" else scale
+            return UnitChoice(name, scale, float(height), hint, declared, True, implied)
+    name = min(UNIT_SCALES, key=lambda u: abs(math.log(height * UNIT_SCALES[u] / _TYPICAL_STATURE)))
+    return UnitChoice(name, UNIT_SCALES[name], float(height), hint, declared, False, implied)
+
+
 def detect_units(height: float, length_unit: float | None = None) -> tuple[str, float]:
     """Source unit and its scale to metres from a figure's height in source units.
 
-    Picks the candidate of :data:`UNIT_SCALES` whose stature is closest to 1.7 m in log space.
-    ``length_unit`` (an ASF's declared ``:units length``) is a strong hint: ``0.45`` means CMU
-    units (metres = value * 0.0254 / 0.45); any hint is taken when it gives a stature between
-    1.0 and 2.6 m, and ignored otherwise (NaturalMotion declares 0.01 and writes metres).
+    The choice of :func:`choose_units` (which also says why): the candidate of
+    :data:`UNIT_SCALES` whose stature is closest to 1.7 m in log space, unless ``length_unit``
+    (an ASF's declared ``:units length``) gives a stature between 1.0 and 2.6 m.
 
     Returns
     -------
     (units, scale_to_m)
     """
-    if not (np.isfinite(height) and height > 0):
-        raise ValueError(f"cannot infer units from a figure of height {height!r}")
-    if length_unit:
-        scale = 0.0254 / float(length_unit)
-        if 1.0 <= height * scale <= 2.6:
-            if abs(float(length_unit) - 0.45) < 1e-9:
-                return "cmu", UNIT_SCALES["cmu"]
-            return f"inch/{float(length_unit):g}", scale
-    name = min(UNIT_SCALES, key=lambda u: abs(math.log(height * UNIT_SCALES[u] / _TYPICAL_STATURE)))
-    return name, UNIT_SCALES[name]
+    c = choose_units(height, length_unit)
+    return c.units, c.scale_to_m
 
 
 # --------------------------------------------------------------------------------------------

@@ -157,3 +157,21 @@ def test_retargeting_with_each_blocks_own_bones(made):
         e = rt["sources"][key]
         assert (e["posed_on"], e["own_offsets"], e["root_scale"]) == (key, True, 1.0)
         assert doc["sources"][key]["conversion"]["retargeting"] == e
+
+
+def test_each_source_states_whether_its_units_were_declared_or_inferred(made):
+    """The AMC's ASF declares 0.45 and it was used; the BVH files declare nothing: their units
+    were inferred from the figure's height, which the statement gives in file units and metres."""
+    from sketchanim.report import render_html
+
+    src = made.document["sources"]
+    amc, cm, inch = (src[k]["conversion"] for k in ("s1", "s2", "s3"))
+    assert (amc["units_declared"], amc["units_inferred"]) == (0.45, False)
+    assert re.fullmatch(r"the ASF's declared :units length 0\.45, used: it gives a 1\.\d\d m figure", amc["units_from"])
+    for c, words in ((cm, "centimetres × 0.01"), (inch, "inches × 0.0254")):
+        assert (c["units_declared"], c["units_inferred"]) == (None, True)
+        assert c["units_from"].startswith("the figure's height (a BVH declares no units): ")
+        assert f"file units read as {words} give a 1." in c["units_from"]
+    page = render_html(made)
+    assert "from the ASF&#39;s declared :units length 0.45, used" in page
+    assert "from the figure&#39;s height (a BVH declares no units)" in page
