@@ -19,6 +19,7 @@ from sketchanim.storage.sequence import clip_motions, timeline_from_document
 from sketchanim.cli import main
 from sketchanim.report import build_report, render_html
 from sketchanim.report.flags import (
+    JOINT_CEILING_M_S,
     NEIGHBOURHOOD_S,
     SPEED_MARGIN_M_S,
     SPEED_RATIO,
@@ -228,3 +229,150 @@ def test_a_composition_without_its_motions_skips_the_speed_rule(lib):
         c = compose(tl, clip_motions(tl, d))
     assert [f["kind"] for f in flags(c)] == ["speed"]
     assert flags(replace(c, motions=None)) == []
+
+
+# --------------------------------------------------------------------------------------------
+# A cut hidden as a continuation: the same clip's next frame, turned or moved (attacks on the
+# cut rule), on the bundled starter library's "idle" (30 fps, 145 frames, hands at 0.06 m/s).
+
+IDLE_SPLIT = 61  # block 0: frames 0-60 at 0 s; block 1: frames 61-144 at 61/30 s
+TURN_MSG = re.compile(r"; the body turns ([+-]\d+\.\d)° in that frame")
+FASTEST_MSG = re.compile(r"fastest joint (\w+) (\d+\.\d) m/s across the cut")
+
+
+@pytest.fixture(scope="module")
+def starter(tmp_path_factory):
+    from sketchanim.storage.library import build_starter_database
+
+    db = build_starter_database(tmp_path_factory.mktemp("flags-starter") / "starter.sqlite")
+    with Database.open(db, create=False) as d:
+        idle = next(c.id for c in d.clips() if c.source == "starter:idle")
+    return db, idle
+
+
+def _idle_blocks(idle, yaw=None, second_from=IDLE_SPLIT):
+    b1 = {"clip_id": idle, "from_frame": second_from, "to_frame": 144, "start": IDLE_SPLIT / 30}
+    if yaw is not None:
+        b1["yaw_deg"] = yaw
+    return [{"clip_id": idle, "from_frame": 0, "to_frame": IDLE_SPLIT - 1, "start": 0.0}, b1]
+
+
+def _composed(db, blocks, **kw):
+    with Database.open(db, create=False) as d:
+        tl = timeline_from_document({"format": "sketchanim.sequence/1", "blocks": blocks}, d)
+        return compose(tl, clip_motions(tl, d), **kw)
+
+
+def _heading_deg(c, i):
+    from sketchanim.core import quat
+
+    return float(np.degrees(quat.yaw(np.asarray(c.motion.rotations)[i, 0])))
+
+
+@pytest.mark.parametrize("yaw", [180, 90, 30])
+def test_the_next_frame_of_the_same_clip_turned_is_a_cut_with_its_turn_and_speed(starter, tmp_path, capsys, yaw):
+    db, idle = starter
+    seq = _sequence(tmp_path, f"idle-yaw{yaw}.json", _idle_blocks(idle, yaw))
+    out = tmp_path / f"idle-yaw{yaw}-report.json"
+    assert main(["report", seq, "--db", str(db), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.out + captured.err
+    fl = json.loads(out.read_text())["flags"]
+    assert [(f["kind"], f["frames"]) for f in fl] == [("cut", [60, 61])], fl
+    msg = fl[0]["message"]
+    assert msg.startswith("hard cut between block 0 and block 1 (frames 60–61): pelvis jumps 0.00 m in one frame")
+    # the measured turn of the body in that one frame: the root heading's change, +-yaw
+    c = _composed(db, _idle_blocks(idle, yaw))
+    measured = (_heading_deg(c, 61) - _heading_deg(c, 60) + 180) % 360 - 180
+    assert abs(abs(measured) - yaw) < 1.0
+    turn = float(TURN_MSG.search(msg).group(1))
+    assert turn == pytest.approx(measured, abs=0.051)
+    assert re.search(rf"its alignment is turned [+-]{yaw}\.0° and moves a joint \d+\.\d cm from block 0's", msg), msg
+    # the fastest joint's one-frame step, against its 0.1 m/s either side
+    pos = c.positions
+    step = np.linalg.norm(pos[61] - pos[60], axis=-1) * 30
+    m = FASTEST_MSG.search(msg)
+    assert m.group(1) == CANONICAL_NAMES[int(np.argmax(step))] and m.group(1).endswith("hand")
+    assert float(m.group(2)) == pytest.approx(step.max(), abs=0.051)
+    assert step.max() > 4.0 and np.linalg.norm(pos[60] - pos[59], axis=-1).max() * 30 < 0.1
+    assert f"implausible steps: {m.group(1)} {m.group(2)} m/s (" in msg
+    # the same blocks without the turn, or turned a whole circle (the same frames), continue
+    for same in (None, 0, 360):
+        s = _composed(db, _idle_blocks(idle, same))
+        assert flags(s) == [], (same, flags(s))
+    assert np.allclose(_composed(db, _idle_blocks(idle, 360)).positions, _composed(db, _idle_blocks(idle)).positions,
+                       atol=1e-6)
+
+
+def test_the_next_frame_of_the_same_clip_moved_1_m_is_a_cut(starter):
+    from sketchanim.core import quat
+
+    db, idle = starter
+    plain = _composed(db, _idle_blocks(idle))
+    assert flags(plain) == []
+    root = np.asarray(plain.motion.root_positions)
+    placed = _composed(db, _idle_blocks(idle), placements=[
+        BlockPlacement(0, (float(root[0, 0]), float(root[0, 2])), _heading_deg(plain, 0)),
+        BlockPlacement(1, (float(root[61, 0]) + 1.0, float(root[61, 2])), _heading_deg(plain, 61))])
+    assert np.ptp(quat.yaw(np.asarray(placed.motion.rotations)[:, 0])) < 0.05  # not turned
+    fl = {f["kind"]: f for f in flags(placed)}
+    assert set(fl) == {"cut", "placement"} and fl["cut"]["frames"] == [60, 61]
+    m = re.match(r"hard cut between block 0 and block 1 \(frames 60–61\): pelvis jumps (\d\.\d\d) m in one frame "
+                 r"\((\d+\.\d) m/s; (\d\.\d) m/s the frame before\)", fl["cut"]["message"])
+    assert m, fl["cut"]["message"]
+    assert float(m.group(1)) == pytest.approx(1.0, abs=0.006) and float(m.group(2)) == pytest.approx(30.0, abs=0.2)
+    assert float(m.group(3)) < 0.1
+    mv = re.search(r"its alignment is turned ([+-]\d+\.\d)° and moves a joint (\d+\.\d) cm", fl["cut"]["message"])
+    assert mv and abs(float(mv.group(1))) < 0.1 and float(mv.group(2)) == pytest.approx(100.0, abs=0.6)
+
+
+def test_a_frame_jump_within_one_clip_is_a_cut(starter):
+    db, idle = starter
+    c = _composed(db, _idle_blocks(idle, second_from=80))  # frames 61-79 left out
+    (f,) = flags(c)
+    assert f["kind"] == "cut" and f["frames"] == [60, 61]
+    assert f"block 1 does not continue the frame before (clip {idle} frame 80 after clip {idle} frame 60)" in f["message"]
+
+
+def test_a_joint_that_jumps_at_a_continuing_join_is_a_cut(starter):
+    """Alignments and provenance say "continues", but the composed right elbow turns 90 degrees
+    from the join on: the step of every joint is compared with its steps either side."""
+    from dataclasses import replace
+
+    from sketchanim.core import quat
+
+    db, idle = starter
+    c = _composed(db, _idle_blocks(idle))
+    rot = np.array(c.motion.rotations)
+    e = CANONICAL_NAMES.index("r_elbow")
+    q = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])  # 90 deg about X (w, x, y, z)
+    rot[61:, e] = quat.mul(np.broadcast_to(q, rot[61:, e].shape), rot[61:, e])
+    forged = replace(c, motion=replace(c.motion, rotations=rot))
+    (f,) = flags(forged)
+    assert f["kind"] == "cut" and f["frames"] == [60, 61]
+    m = re.search(r"implausible steps: r_hand (\d+\.\d) m/s \((\d\.\d\d) m/s before, (\d\.\d\d) m/s after\)", f["message"])
+    assert m, f["message"]
+    assert float(m.group(1)) > 3 * max(float(m.group(2)), float(m.group(3))) + 0.5
+    assert "does not continue" not in f["message"] and "alignment is turned" not in f["message"]
+
+
+def test_a_capture_glitch_at_a_continuing_join_is_not_a_cut(mocap, tmp_path):
+    """CMU 01_06 has an r_knee glitch of about 70 m/s at frame 4755: a clip split there and
+    continued by its own next frame shows the source's own step, so it is not the composition's cut."""
+    from sketchanim.storage.importer import import_paths
+
+    path = tmp_path / "glitch.sqlite"
+    with Database.open(path) as d:
+        assert import_paths(d, [mocap / "cmu-asfamc/01/01_06.amc"], jobs=1, progress=False).ok
+        cid = d.clips()[0].id
+    one = _composed(path, [{"clip_id": cid, "from_frame": 4700, "to_frame": 4800, "start": 0.0}])
+    step = np.linalg.norm(one.positions[55] - one.positions[54], axis=-1) * 120  # source 4754 -> 4755
+    assert step[CANONICAL_NAMES.index("r_knee")] > 4 * JOINT_CEILING_M_S
+    split = _composed(path, [{"clip_id": cid, "from_frame": 4700, "to_frame": 4754, "start": 0.0},
+                             {"clip_id": cid, "from_frame": 4755, "to_frame": 4800, "start": 55 / 120}])
+    assert split.layout.joins[0].kind == "adjacent" and int(split.layout.first[1]) == 55
+    assert [f for f in flags(split) if f["kind"] == "cut"] == []
+    # the same glitch one frame off its source is a cut
+    off = _composed(path, [{"clip_id": cid, "from_frame": 4700, "to_frame": 4754, "start": 0.0},
+                           {"clip_id": cid, "from_frame": 4756, "to_frame": 4800, "start": 55 / 120}])
+    assert [f["frames"] for f in flags(off) if f["kind"] == "cut"] == [[54, 55]]

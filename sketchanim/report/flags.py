@@ -21,12 +21,23 @@ order (``frames`` is the composed range, inclusive). The rules and their thresho
     figures, fastest excess first; ``frames`` spans the exceeding frames of all of them.
 ``cut``
     An ``adjacent`` join (the next block's first frame follows the last frame before it: no
-    blend, no interpolation), except a block that continues the block before it (same clip,
-    the next source frame, both retrieved) whose pelvis step across the join is within
-    :data:`CONTINUATION_M` of the step the frame before. ``frames`` are the last frame before
-    the join and the block's first frame; the message gives the pelvis
-    jump over that one frame (metres and m/s), the pelvis speed the frame before, and the
-    fastest joint across the cut.
+    blend, no interpolation) is a cut unless the block *continues* the frame before it: both
+    frames retrieved from one source, the block's first frame the source frame after the one
+    before (retrieved frames play their source at its own rate, one source frame per composed
+    frame), and the two blocks' recorded alignments
+    (:attr:`~sketchanim.core.composed.Composed.alignments`) equal: turns within
+    :data:`CONTINUATION_DEG` and, applied to the block's first frame, every joint within
+    :data:`CONTINUATION_M` of where the previous block's alignment puts it. A join that
+    continues is still a cut when a joint's step across it (metres in one frame, every joint)
+    is implausible: faster than :data:`JOINT_CEILING_M_S`, or above :data:`CUT_STEP_RATIO`
+    times *and* more than :data:`CUT_STEP_MARGIN_M_S` above the larger of its steps the frame
+    before and the frame after; unless the source itself makes that step between those two
+    frames (within :data:`CONTINUATION_M`: a glitch of the capture, not of the composition).
+    ``frames`` are the last frame before the join and the block's first frame; the message
+    gives the pelvis jump over that one frame (metres and m/s), the pelvis speed the frame
+    before, the fastest joint across the cut, the body's turn in that frame (the root heading,
+    degrees), why the block does not continue (or the joints whose steps are implausible,
+    with their steps either side).
 ``placement``
     A placement (:class:`~sketchanim.core.composed.PlacementReport`) that
     :attr:`~sketchanim.core.composed.PlacementReport.needs_synthesis`: ``frames`` are the
@@ -50,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from sketchanim.core import quat
 from sketchanim.core.compose import KINDS, Composed
 from sketchanim.core.composed import BLEND, INTERPOLATED, RESAMPLED, RETRIEVED
 from sketchanim.core.skeleton import (
@@ -61,9 +73,13 @@ from sketchanim.core.skeleton import (
 
 __all__ = [
     "BORDER_WINDOW_S",
+    "CONTINUATION_DEG",
     "CONTINUATION_M",
+    "CUT_STEP_MARGIN_M_S",
+    "CUT_STEP_RATIO",
     "GAP_SPEED_MARGIN_M_S",
     "GAP_SPEED_RATIO",
+    "JOINT_CEILING_M_S",
     "LONG_GAP_S",
     "NEIGHBOURHOOD_S",
     "RULES",
@@ -81,9 +97,18 @@ NEIGHBOURHOOD_S = 0.25
 # either test alone flags a slow joint's noise (ratio) or a fast run's ordinary variation (margin).
 SPEED_RATIO = 1.2
 SPEED_MARGIN_M_S = 0.5
-# A block that continues its clip's previous block: its pelvis step across the join within 1 cm
-# of the step the frame before.
+# A block continues the block before it when the two alignments agree within 1 degree and, at
+# the block's first frame, 1 cm at every joint: the tolerance of a placement
+# (core.composed.PLACEMENT_TOLERANCE_M / _DEG).
 CONTINUATION_M = 0.01
+CONTINUATION_DEG = 1.0
+# A joint's step across a continuing join is implausible above 15 m/s (beyond a thrown ball's
+# hand in the bundled and CMU captures, whose fastest clean joints move below 11 m/s), or above
+# 3 x and 0.5 m/s over its larger step either side (a smooth motion's step lies near its
+# neighbours'; the margin keeps a still joint's noise out).
+JOINT_CEILING_M_S = 15.0
+CUT_STEP_RATIO = 3.0
+CUT_STEP_MARGIN_M_S = 0.5
 # A gap's mean pelvis speed is plausible up to 1.5 x the faster bordering speed + 0.5 m/s (a walk
 # that speeds up), never above a fast run's 7 m/s.
 GAP_SPEED_RATIO = 1.5
@@ -169,9 +194,10 @@ def _motion_of(composed: Composed) -> Callable[[int], Motion | None]:
     return get
 
 
-def _source_speeds(composed: Composed) -> Callable[[int], tuple[np.ndarray, float] | None]:
-    """``source index -> (joint speeds [n, 18] m/s at the clip's rate, the clip's fps)``, the clip
-    posed on the composition's skeleton with its root scaled by the ratio of leg lengths."""
+def _source_positions(composed: Composed) -> Callable[[int], tuple[np.ndarray, float] | None]:
+    """``source index -> (joint positions [n, 18, 3] metres, the clip's fps)``: the clip posed on
+    the composition's skeleton with its root scaled by the ratio of leg lengths (None when the
+    composition does not keep the clip)."""
     motion_of = _motion_of(composed)
     skel = composed.motion.skeleton
     leg = _leg_height(skel)
@@ -185,7 +211,22 @@ def _source_speeds(composed: Composed) -> Callable[[int], tuple[np.ndarray, floa
             else:
                 ratio = leg / max(_leg_height(m.skeleton), 1e-9)
                 posed = Motion(skel, np.asarray(m.rotations), np.asarray(m.root_positions) * ratio, m.fps)
-                cache[n] = (joint_speeds(forward_kinematics(posed)[1], m.fps), float(m.fps))
+                cache[n] = (np.asarray(forward_kinematics(posed)[1], dtype=np.float64), float(m.fps))
+        return cache[n]
+
+    return get
+
+
+def _source_speeds(composed: Composed) -> Callable[[int], tuple[np.ndarray, float] | None]:
+    """``source index -> (joint speeds [n, 18] m/s at the clip's rate, the clip's fps)``, the clip
+    posed as :func:`_source_positions` poses it."""
+    positions_of = _source_positions(composed)
+    cache: dict[int, tuple[np.ndarray, float] | None] = {}
+
+    def get(n: int):
+        if n not in cache:
+            got = positions_of(n)
+            cache[n] = None if got is None else (joint_speeds(got[0], got[1]), got[1])
         return cache[n]
 
     return get
@@ -266,8 +307,8 @@ def _segments(composed: Composed) -> list[np.ndarray]:
 
 def _cut_flags(composed: Composed, pos: np.ndarray) -> list[dict]:
     lay = composed.layout
-    prov = composed.provenance
     fps = float(composed.fps)
+    rot = np.asarray(composed.motion.rotations, dtype=np.float64)
     out = []
     for j in lay.joins:
         if j.kind != "adjacent":
@@ -275,27 +316,149 @@ def _cut_flags(composed: Composed, pos: np.ndarray) -> list[dict]:
         f0 = int(lay.first[j.b])
         if f0 < 1 or f0 >= composed.n_frames:
             continue
-        step = pos[f0] - pos[f0 - 1]
-        dist = np.linalg.norm(step, axis=-1)  # [J] metres in one frame
+        dist = np.linalg.norm(pos[f0] - pos[f0 - 1], axis=-1)  # [J] metres in one frame
         jump = float(dist[0])
         before = float(np.linalg.norm(pos[f0 - 1, 0] - pos[f0 - 2, 0])) if f0 >= 2 else None
-        if _continues(prov, f0) and before is not None and abs(jump - before) <= CONTINUATION_M:
+        why = _not_continued(composed, j, f0)
+        steps = _implausible_steps(composed, pos, f0)
+        if why is None and not steps:
             continue
         k = int(np.argmax(dist))
+        turn = _wrap_deg(math.degrees(float(quat.yaw(rot[f0, 0]) - quat.yaw(rot[f0 - 1, 0]))))
         msg = (f"hard cut between block {j.a} and block {j.b} (frames {f0 - 1}–{f0}): pelvis jumps {jump:.2f} m in "
                f"one frame ({jump * fps:.1f} m/s")
         msg += f"; {before * fps:.1f} m/s the frame before)" if before is not None else ")"
         msg += f"; fastest joint {CANONICAL_NAMES[k]} {dist[k] * fps:.1f} m/s across the cut"
+        msg += f"; the body turns {turn:+.1f}° in that frame"
+        if why is not None:
+            msg += f"; {why}"
+        if steps:
+            shown = steps[:4]
+            msg += "; implausible steps: " + ", ".join(
+                f"{CANONICAL_NAMES[i]} {v:.1f} m/s ({_either_side(b, a)})" for i, v, b, a in shown)
+            if len(steps) > len(shown):
+                msg += f" and {len(steps) - len(shown)} more joint{'s' if len(steps) - len(shown) > 1 else ''}"
         out.append({"frames": [f0 - 1, f0], "kind": "cut", "message": msg})
     return out
 
 
-def _continues(prov, f0: int) -> bool:
-    """Frame ``f0`` is the source frame after frame ``f0 - 1``'s, both retrieved, same source."""
+def _either_side(before: float | None, after: float | None) -> str:
+    parts = []
+    if before is not None:
+        parts.append(f"{before:.2f} m/s before")
+    if after is not None:
+        parts.append(f"{after:.2f} m/s after")
+    return ", ".join(parts) or "no frame either side"
+
+
+def _wrap_deg(x: float) -> float:
+    """``x`` degrees in ``[-180, 180)``."""
+    return (x + 180.0) % 360.0 - 180.0
+
+
+def _source_name(composed: Composed, n: int) -> str:
+    s = composed.sources[n]
+    return f"clip {s.clip_id}" if s.clip_id is not None else str(s.path)
+
+
+def _not_continued(composed: Composed, join, f0: int) -> str | None:
+    """None when block ``join.b`` continues the frame before it (the cut rule of the module
+    docstring); otherwise why not, as a clause of the flag's message."""
+    prov = composed.provenance
+    b = join.b
     if prov.kind[f0] != RETRIEVED or prov.kind[f0 - 1] != RETRIEVED:
-        return False
-    a, b = prov.inputs(f0 - 1), prov.inputs(f0)
-    return len(a) == len(b) == 1 and a[0][0] == b[0][0] and b[0][1] == a[0][1] + 1
+        kinds = f"{KINDS[int(prov.kind[f0 - 1])]} then {KINDS[int(prov.kind[f0])]}"
+        return f"block {b} does not continue the frame before ({kinds} frames, not one source at its own rate)"
+    x, y = prov.inputs(f0 - 1), prov.inputs(f0)
+    if not (len(x) == len(y) == 1 and x[0][0] == y[0][0] and y[0][1] == x[0][1] + 1):
+        def say(ins):
+            return " + ".join(f"{_source_name(composed, s)} frame {f}" for s, f, _w in ins) or "no source"
+        return f"block {b} does not continue the frame before ({say(y)} after {say(x)})"
+    gap = _alignment_gap(composed, join, f0)
+    if gap is None:
+        return f"the composition records no alignment of block {join.a} and block {b} to show that one continues the other"
+    dturn, move = gap
+    if abs(dturn) <= CONTINUATION_DEG and move <= CONTINUATION_M:
+        return None
+    return (f"block {b} plays {_source_name(composed, y[0][0])} on from the next source frame but its alignment is "
+            f"turned {dturn:+.1f}° and moves a joint {move * 100:.1f} cm from block {join.a}'s (one motion within "
+            f"{CONTINUATION_DEG:g}° and {CONTINUATION_M * 100:g} cm)")
+
+
+def _alignment_gap(composed: Composed, join, f0: int) -> tuple[float, float] | None:
+    """``(turn degrees, largest joint distance metres)`` between block ``join.b``'s recorded
+    alignment and block ``join.a``'s at frame ``f0`` (block ``join.b``'s first): the turn
+    ``yaw_b - yaw_a`` wrapped to ``[-180, 180)``, and how far each joint of frame ``f0`` lies
+    from where ``join.a``'s alignment would put that frame of the clip. None when either is
+    not recorded."""
+    al = {a.block: a for a in (composed.alignments or ())}
+    A, B = al.get(join.a), al.get(join.b)
+    if A is None or B is None:
+        return None
+    p = np.asarray(composed.positions[f0], dtype=np.float64)  # [J, 3]
+    root = np.asarray(composed.motion.root_positions[f0], dtype=np.float64)
+    c, s = math.cos(B.yaw_rad), math.sin(B.yaw_rad)
+    rb = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    tb = np.asarray(B.translation, dtype=np.float64)
+    # Undo B (BlockAlignment.apply: R (q + (scale - 1) r) + t; at the root R scale r + t): the
+    # clip's frame, then place it by A.
+    r = (root - tb) @ rb / max(float(B.root_scale), 1e-9)
+    q = (p - tb) @ rb - (float(B.root_scale) - 1.0) * r
+    pa = A.apply(q[None], r[None])[0]
+    return _wrap_deg(math.degrees(B.yaw_rad - A.yaw_rad)), float(np.linalg.norm(pa - p, axis=-1).max())
+
+
+def _implausible_steps(composed: Composed, pos: np.ndarray, f0: int) -> list[tuple[int, float, float | None, float | None]]:
+    """Joints whose step from frame ``f0 - 1`` to ``f0`` is implausible (the cut rule of the
+    module docstring), as ``(joint, step m/s, step the frame before, step the frame after)``
+    (None where there is no such frame), largest step first."""
+    fps = float(composed.fps)
+    F = len(pos)
+    v = np.linalg.norm(pos[f0] - pos[f0 - 1], axis=-1) * fps  # [J] m/s
+    vb = np.linalg.norm(pos[f0 - 1] - pos[f0 - 2], axis=-1) * fps if f0 >= 2 else None
+    va = np.linalg.norm(pos[f0 + 1] - pos[f0], axis=-1) * fps if f0 + 1 < F else None
+    bad = v > JOINT_CEILING_M_S
+    near = [x for x in (vb, va) if x is not None]
+    if near:
+        nb = np.max(near, axis=0)
+        bad |= (v > CUT_STEP_RATIO * nb) & (v - nb > CUT_STEP_MARGIN_M_S)
+    if not bad.any():
+        return []
+    src = _source_step(composed, f0)
+    if src is not None:
+        # the source's own step between the same two frames: its glitch, not the composition's
+        bad &= ~(np.abs(v / fps - src) <= CONTINUATION_M)
+    return [(int(i), float(v[i]), None if vb is None else float(vb[i]), None if va is None else float(va[i]))
+            for i in sorted(np.flatnonzero(bad), key=lambda i: -v[i])]
+
+
+def _source_step(composed: Composed, f0: int) -> np.ndarray | None:
+    """Each joint's step ``[J]`` (metres) in the source between the source frames of composed
+    frames ``f0 - 1`` and ``f0``, posed as the composition poses a retrieved frame (its own
+    bones with ``bone_lengths="own"``, else the composition's skeleton with the root scaled by
+    the ratio of leg lengths); None unless both frames are retrieved from one source the
+    composition keeps."""
+    prov = composed.provenance
+    if prov.kind[f0] != RETRIEVED or prov.kind[f0 - 1] != RETRIEVED:
+        return None
+    x, y = prov.inputs(f0 - 1), prov.inputs(f0)
+    if not (len(x) == len(y) == 1 and x[0][0] == y[0][0]):
+        return None
+    m = _motion_of(composed)(x[0][0])
+    fa, fb = x[0][1], y[0][1]
+    if m is None or not (0 <= fa < m.n_frames and 0 <= fb < m.n_frames):
+        return None
+    idx = [fa, fb]
+    rots, roots = np.asarray(m.rotations)[idx], np.asarray(m.root_positions)[idx]
+    if composed.bone_lengths == "own":
+        tr = None if m.translations is None else np.asarray(m.translations)[idx]
+        posed = Motion(m.skeleton, rots, roots, m.fps, tr)
+    else:
+        skel = composed.motion.skeleton
+        ratio = _leg_height(skel) / max(_leg_height(m.skeleton), 1e-9)
+        posed = Motion(skel, rots, roots * ratio, m.fps)
+    two = forward_kinematics(posed)[1]
+    return np.linalg.norm(two[1] - two[0], axis=-1)
 
 
 def _placement_flags(composed: Composed) -> list[dict]:
@@ -362,7 +525,10 @@ RULES = (
     f"speed: a synthesised frame where a joint is faster than {SPEED_RATIO:g}× and more than {SPEED_MARGIN_M_S:g} m/s "
     f"above the fastest that joint moves within {NEIGHBOURHOOD_S:g} s of the source frames it was made from (each "
     f"clip at its own rate, on the composition's skeleton); cut: blocks that meet end to end with no blend or "
-    f"interpolation; placement: a placement the join before it cannot honour without synthesised frames (beyond "
+    f"interpolation, unless the block plays the next source frame of the same clip at its own rate with the same "
+    f"alignment (within {CONTINUATION_DEG:g}° and {CONTINUATION_M * 100:g} cm at every joint) and no joint steps "
+    f"faster than {JOINT_CEILING_M_S:g} m/s or above {CUT_STEP_RATIO:g}× and {CUT_STEP_MARGIN_M_S:g} m/s over its "
+    f"steps either side (unless the source makes the same step); placement: a placement the join before it cannot honour without synthesised frames (beyond "
     f"1 cm or 1°); gap: a gap whose pelvis distance needs a mean speed above min({GAP_SPEED_RATIO:g}× the faster "
     f"bordering speed + {GAP_SPEED_MARGIN_M_S:g} m/s, {RUN_CEILING_M_S:g} m/s), or longer than {LONG_GAP_S:g} s "
     f"(an interpolation between two poses makes no steps)"
