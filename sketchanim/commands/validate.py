@@ -4,8 +4,10 @@ Runs the robustness protocol of :mod:`sketchanim.storage.validation` (random fra
 0.5 s from a take's ends, random cameras, drawing error 2 % and 5 % of the figure's height,
 left/right labels shuffled) through :meth:`Library.query`, the window's query path, with a
 progress bar on stderr; stores the figures with the library's content sha256 and the date in
-``<data dir>/validation.json`` (reports of this library cite them) and prints them: a table, or
-with ``--json`` the report's ``validation`` object.
+``<data dir>/validation.json``, signed with the user's Ed25519 key (reports of this library cite
+them while the signature verifies by a trusted key), and prints them: a table, or with
+``--json`` the ``validation`` object a report of this library cites now (the figures as
+measured when they could not be stored).
 
 ``--n`` defaults to 300 trials per level (600 queries): a binomial standard error of at most
 0.029 on each rate (0.021 at a rate of 0.85). Measured on the 2-core machine: 2-5 s on the
@@ -47,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the report's validation object as JSON")
 
 
-def _table(fig: dict, path, stored) -> str:
+def _table(fig: dict, path, stored, signer) -> str:
     n = fig["trials_per_level"]
     se = fig["standard_error"]
     lines = [f"error rates of {path}",
@@ -62,8 +64,10 @@ def _table(fig: dict, path, stored) -> str:
                    "drawn one; take hit: the same take within 0.5 s")]
     if fig.get("failed_queries"):
         lines.append(f"{fig['failed_queries']} queries were refused by the engine (counted as misses)")
-    if stored is not None:
-        lines.append(f"stored in {stored}: reports of this library cite them")
+    if stored is not None and signer is not None:
+        lines.append(f"stored in {stored}, signed by {signer}: reports of this library cite them")
+    elif stored is not None:
+        lines.append(f"stored in {stored}")
     return "\n".join(lines)
 
 
@@ -101,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(str(exc)) from None
         lib.warm_up()  # the kernels' first compile (about 45 s on a fresh cache) is not a query's time
         infos = lib.clips()
+        counts = {"clips": len(infos), "snapshots": int(lib.n_snapshots)}
         eligible = len(validation.eligible_frames([c.n_frames for c in infos], [c.fps for c in infos])[0])
         bar = tqdm(total=min(args.n, eligible) * len(validation.LEVELS), desc="validating", unit="query", disable=None,
                    file=sys.stderr, dynamic_ncols=True)
@@ -116,14 +121,23 @@ def run(args: argparse.Namespace) -> int:
             stored, problem = None, str(exc)
     finally:
         lib.close()
+    # what a report cites now: the signed record, checked as a report checks it
+    shown = fig if stored is None else validation.cited(lib.path, sha, stored, **counts)
+    signer = None
+    if stored is not None and not (shown or {}).get("verified"):
+        problem = (f"{stored}: the figures were stored but reports will not cite them: "
+                   f"{(shown or {}).get('problem') or 'no record matches this library'}")
+        shown = fig
+    elif stored is not None:
+        signer = shown["signed_by"]
     # printed before a failed store is reported: a minute of measurement is not thrown away
     if starter_note and not args.json:
         print(starter_note)
-    print(json.dumps(fig, allow_nan=False) if args.json else _table(fig, lib.path, stored))
+    print(json.dumps(shown, allow_nan=False) if args.json else _table(fig, lib.path, stored, signer))
     if fig["trials_per_level"] < args.n:
         print(f"sketchanim validate: {lib.path} has only {fig['trials_per_level']:,} frames at least "
               f"{validation.MARGIN_S:g} s from a take's ends: {fig['trials_per_level']:,} trials per level, "
               f"not {args.n:,}", file=sys.stderr)
     if problem is not None:
-        raise UserError(f"{problem}: the figures above were not stored")
+        raise UserError(problem if stored is not None else f"{problem}: the figures above were not stored")
     return 0
