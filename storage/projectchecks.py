@@ -223,17 +223,22 @@ def validate_query(query, at: str, file: str, n_sketches: int) -> dict:
     """Check one entry of a project's ``queries``; returns a normalised copy.
 
     ``sketches``: indices into the project's ``n_sketches`` sketches (several: a multi-pose
-    query); ``curves`` (optional): how many motion and rotation curves it used, an integer
-    >= 0; ``matches``: its ``sketchanim.matches/1`` answer, or null (set to null when absent).
+    query), each once, at most :data:`MAX_QUERY_SKETCHES`; ``curves`` (optional): how many
+    motion and rotation curves it used, an integer >= 0; ``matches``: its
+    ``sketchanim.matches/1`` answer, or null (set to null when absent).
     Other fields are kept as they are.
     """
     c = _Check(file)
     q = dict(c.obj(query, at))
     idx = c.arr(q.get("sketches", []), f"{at}.sketches")
+    if len(idx) > MAX_QUERY_SKETCHES:
+        c.fail(f"{at}.sketches", f"{len(idx):,} sketches: a query holds at most {MAX_QUERY_SKETCHES} key poses")
     for k, v in enumerate(idx):
         c.integer(v, f"{at}.sketches[{k}]")
         if v >= n_sketches:
             c.fail(f"{at}.sketches[{k}]", f"sketch index {v} is out of range (the project has {n_sketches} sketches)")
+        if v in idx[:k]:
+            c.fail(f"{at}.sketches[{k}]", f"sketch index {v} is listed twice (sketches[{idx.index(v)}] names it)")
     q["sketches"] = [int(v) for v in idx]
     if "curves" in q:
         q["curves"] = c.integer(q["curves"], f"{at}.curves", lo=0, hi=MAX_CURVES)
@@ -243,6 +248,7 @@ def validate_query(query, at: str, file: str, n_sketches: int) -> dict:
     return q
 
 
+MAX_QUERY_SKETCHES = 16  # key poses of one query (the window's key-pose pages; each is drawn in a report)
 MAX_CURVES = 10_000  # a query's curves (a sketch holds a handful; each is a stroke of its own)
 LINK_KEYS = ("query", "result")
 MAX_LINK_INDEX = 10**9  # a query index or a result rank (a project holds thousands of queries at most)

@@ -153,11 +153,25 @@ def _number(v) -> float | None:
     return x if math.isfinite(x) else None
 
 
+#: Points of one stroke drawn at most: a thumbnail 120-160 px wide shows no more, and a stroke
+#: of 100,000 points (what a sketch may hold) would otherwise be written out whole.
+MAX_DRAWN_POINTS = 200
+
+
+def _thinned(points: list, limit: int = MAX_DRAWN_POINTS) -> list:
+    """At most ``limit`` of ``points``, evenly spaced, the first and the last kept."""
+    n = len(points)
+    if n <= limit:
+        return points
+    return [points[round(k * (n - 1) / (limit - 1))] for k in range(limit)]
+
+
 def _sketch(sketch: Mapping, width: int = 160, *, fit: bool = False) -> dict:
     """A sketch as numbers for the template's SVG: ``width``, ``height``, ``view`` (the viewBox:
     the whole canvas, or with ``fit`` the strokes' bounds and a margin), ``stroke`` (line width
     in canvas units) and per stroke a colour (by role, from a fixed table) and its points,
-    formatted here from floats."""
+    formatted here from floats, at most :data:`MAX_DRAWN_POINTS` per stroke (evenly spaced;
+    the bounds are those of every point)."""
     canvas = sketch.get("canvas") if isinstance(sketch.get("canvas"), (list, tuple)) else None
     cw = _number(canvas[0]) if canvas and len(canvas) >= 2 else None
     ch = _number(canvas[1]) if canvas and len(canvas) >= 2 else None
@@ -172,12 +186,12 @@ def _sketch(sketch: Mapping, width: int = 160, *, fit: bool = False) -> dict:
             if isinstance(p, (list, tuple)) and len(p) >= 2:
                 x, y = _number(p[0]), _number(p[1])
                 if x is not None and y is not None:
-                    pts.append(f"{x:.1f},{y:.1f}")
+                    pts.append((x, y))
                     xs.append(x)
                     ys.append(y)
         role = s.get("role")
         colour = _STROKE_COLOURS.get(role, "#000") if isinstance(role, str) else "#000"
-        strokes.append({"colour": colour, "points": " ".join(pts)})
+        strokes.append({"colour": colour, "points": " ".join(f"{x:.1f},{y:.1f}" for x, y in _thinned(pts))})
     x0, y0, vw, vh = 0.0, 0.0, cw, ch
     if fit and xs:
         span = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
@@ -192,10 +206,30 @@ def _sketch(sketch: Mapping, width: int = 160, *, fit: bool = False) -> dict:
             "strokes": strokes}
 
 
+def _drawings(d: dict, sketches) -> tuple[list[dict], dict]:
+    """The page's sketch drawings: ``(gallery, thumbs)``, the gallery (every sketch, :func:`_sketch`
+    of the whole canvas) and :func:`_block_thumbs`, each drawing with its sketch index ``n``
+    and ``first``: True for the first drawing of that sketch in page order (the thumbnails of
+    section 5 come before the gallery), whose strokes the page writes (``id="sketch-<n>"``);
+    every later drawing of it refers to them (SVG ``<use>``), so a sketch's points are on
+    the page once however many blocks its query found."""
+    seen: set[int] = set()
+
+    def once(drawing: dict, n: int) -> dict:
+        first = n not in seen
+        seen.add(n)
+        return {**drawing, "n": n, "first": first, "strokes": drawing["strokes"] if first else []}
+
+    thumbs = {k: [once(t, t["n"]) for t in ts] for k, ts in _block_thumbs(d, sketches).items()}
+    gallery = [once(_sketch(s), n) for n, s in enumerate(sketches) if isinstance(s, Mapping)]
+    return gallery, thumbs
+
+
 def _block_thumbs(d: dict, sketches) -> dict:
     """``{block index: [thumbnail, ...]}``: the sketches of the query each linked block was
-    found by (:func:`_sketch` at thumbnail size, each with its index ``n``)."""
-    out = {}
+    found by (:func:`_sketch` at thumbnail size, each with its index ``n``; each sketch's
+    thumbnail computed once)."""
+    out, made = {}, {}
     for b in d.get("blocks") or []:
         fb = b.get("found_by")
         if not isinstance(fb, Mapping) or "problem" in fb:
@@ -203,7 +237,9 @@ def _block_thumbs(d: dict, sketches) -> dict:
         thumbs = []
         for i in fb.get("sketches") or []:
             if isinstance(i, int) and 0 <= i < len(sketches) and isinstance(sketches[i], Mapping):
-                thumbs.append({**_sketch(sketches[i], 120, fit=True), "n": i})
+                if i not in made:
+                    made[i] = {**_sketch(sketches[i], 120, fit=True), "n": i}
+                thumbs.append(made[i])
         out[b["index"]] = thumbs
     return out
 
@@ -304,8 +340,7 @@ def render_html(report, *, expand: bool = False) -> str:
         "camera_note": rc.get("note"),
         "conversions": _conversions(d),
         "settings_json": _json(_rounded({k: v for k, v in settings.items() if k != "scene"})),
-        "sketches": [_sketch(s) for s in report.sketches if isinstance(s, Mapping)] if composed else [],
-        "block_thumbs": _block_thumbs(d, report.sketches) if composed else {},
+        **dict(zip(("sketches", "block_thumbs"), _drawings(d, report.sketches) if composed else ([], {}))),
         "ranges": _ranges(d) if composed else [], "per_frame": _per_frame(d) if composed else [],
         "flags": _flags(d) if composed else [], "flag_rules": FLAG_RULES,
         "signers": _signers(d["audit"]),

@@ -6,7 +6,9 @@ A block added from a result names it (``query``: index into the project's ``quer
 score, and the other results of that query: the candidates it was chosen over. A block
 without a link (placed by hand, a sequence file, a project written before links were kept)
 falls back to :func:`block_matches`: the project's results that name its clip and a frame
-inside its window.
+inside its window. A link whose result is another clip than the block's is a problem, not how
+the block was found; the verification (:func:`sketchanim.storage.verify.verify_input`) lists it
+and asks every linked query again.
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ import json
 from typing import Callable, Mapping
 
 from sketchanim.core.timeline import Timeline
+from sketchanim.storage.verify import block_link as _block_link
+from sketchanim.storage.verify import link_frames, link_notes, link_problem
 
-__all__ = ["block_matches", "block_link", "found_by", "block_entries"]
+__all__ = ["block_matches", "block_link", "found_by", "block_entries", "link_problem", "link_notes", "link_frames"]
 
 
 def block_matches(project, timeline: Timeline) -> list[list[dict]]:
@@ -46,10 +50,7 @@ def block_link(info: Mapping) -> tuple[int, int] | None:
 
     Only integers (not booleans) count: the project reader checked them against its queries.
     """
-    q, r = info.get("query"), info.get("result")
-    if isinstance(q, bool) or isinstance(r, bool) or not isinstance(q, int) or not isinstance(r, int):
-        return None
-    return q, r
+    return _block_link(info)
 
 
 def _candidate(rank: int, rec: Mapping, clip_name: Callable[[int], str | None]) -> dict:
@@ -59,8 +60,15 @@ def _candidate(rank: int, rec: Mapping, clip_name: Callable[[int], str | None]) 
             "frame": rec.get("frame"), "time": rec.get("time"), "score": rec.get("score")}
 
 
-def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = lambda _id: None) -> dict | None:
+def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = lambda _id: None,
+             block=None) -> dict | None:
     """How a block with ``info`` was found, or None when it names no query.
+
+    With ``block`` (a :class:`~sketchanim.core.timeline.Block`) the chosen result is checked
+    against it (:func:`sketchanim.storage.verify.link_problem` and ``link_notes``, as the
+    verification checks it): a result of another clip is a ``problem`` (what the link claims
+    is kept as ``claimed``, not stated as how the block was found); a matched frame outside
+    the block's window is a ``notes`` entry.
 
     Returns
     -------
@@ -70,7 +78,9 @@ def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = la
         "swap", "poses" (multi-pose: every key pose's match), "candidates": [{"rank",
         "clip_id", "source", "name", "frame", "time", "score"}, ...]}``: the candidates are
         the query's other results, in rank order. A link that does not fit the project's
-        queries gives ``{"query": q, "result": r, "problem": str}``. ``clip_name(clip_id)``
+        queries, or that names another clip than ``block``'s, gives ``{"query": q, "result":
+        r, "problem": str}`` (with ``claimed``: the result it names). ``notes``: list of str,
+        present when the matched frames lie outside ``block``'s window. ``clip_name(clip_id)``
         names a clip's take (None when unknown).
     """
     link = block_link(info)
@@ -94,6 +104,13 @@ def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = la
            "candidates": [_candidate(k, rec, clip_name) for k, rec in enumerate(results) if k != r]}
     if results[r].get("poses"):
         out["poses"] = results[r]["poses"]
+    if block is not None:
+        problem = link_problem(block, q, r, results[r])
+        if problem is not None:
+            return {"query": q, "result": r, "problem": problem, "claimed": chosen}
+        notes = link_notes(block, results[r])
+        if notes:
+            out["notes"] = notes
     return out
 
 
@@ -108,6 +125,6 @@ def block_entries(project, timeline: Timeline, layout, clip_name: Callable[[int]
                        "yaw_deg": b.yaw_deg, "fps": b.fps, "speed": b.speed,
                        "composed_frames": [layout.first[k], layout.first[k] + layout.count[k] - 1],
                        "info": json.loads(json.dumps(dict(b.info), default=str)),
-                       "found_by": found_by(project, b.info, clip_name),
+                       "found_by": found_by(project, b.info, clip_name, b),
                        "matches": hits[k], "best_match": hits[k][0] if hits[k] else None})
     return blocks
