@@ -16,7 +16,7 @@ from PyQt6.QtCore import QPointF, QRectF, QSize, Qt, pyqtSignal
 from PyQt6.QtGui import QColor, QKeyEvent, QMouseEvent, QPainter, QPen, QPolygonF
 from PyQt6.QtWidgets import QHBoxLayout, QPushButton, QSizePolicy, QWidget
 
-from sketchanim.app.models.keypose_model import KeyPoseSet
+from sketchanim.app.models.keypose_model import MAX_POSES, KeyPoseSet
 
 SNAP_S = 0.05  # a dragged marker lands on twentieths of a second (labels stay short)
 MIN_SPAN_S = 3.0  # the axis shows at least this many seconds
@@ -199,7 +199,7 @@ class TimeStrip(QWidget):
         self.track = TimeTrack(keyposes, self)
         self.add_button = QPushButton("+ pose", self)
         self.add_button.setToolTip("Sketch another key pose 1.5 s after the last one")
-        self.add_button.clicked.connect(lambda: self.keyposes.add_pose())
+        self.add_button.clicked.connect(self._add_pose)
         self.remove_button = QPushButton("- pose", self)
         self.remove_button.setToolTip("Remove the current key pose (the first one is cleared)")
         self.remove_button.clicked.connect(lambda: self.keyposes.remove_pose(self.keyposes.current))
@@ -214,9 +214,16 @@ class TimeStrip(QWidget):
         keyposes.current_changed.connect(self._refresh)
         self._refresh()
 
+    def _add_pose(self) -> None:
+        self.keyposes.add_pose()
+
     def _refresh(self, *_) -> None:
         try:
             self.remove_button.setEnabled(len(self.keyposes) > 1 or not self.keyposes.pages[0].is_empty())
+            full = len(self.keyposes) >= MAX_POSES
+            self.add_button.setEnabled(not full)
+            self.add_button.setToolTip(f"A query holds at most {MAX_POSES} key poses" if full
+                                       else "Sketch another key pose 1.5 s after the last one")
             self.track.update()
         except RuntimeError:  # the widget is gone but the set outlived it
             pass

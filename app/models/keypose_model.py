@@ -29,9 +29,12 @@ from psygnal import Signal
 
 from sketchanim.app.models.sketch_model import SketchModel, SketchModelError
 from sketchanim.core.sketchquery import SketchQuery
+from sketchanim.storage.projectchecks import MAX_QUERY_SKETCHES
 
 #: The smallest gap between two key poses, seconds (two poses at one instant are one pose).
 MIN_GAP_S = 0.1
+#: Most key poses in one query (a project's query names at most this many sketches).
+MAX_POSES = MAX_QUERY_SKETCHES
 #: Where :meth:`KeyPoseSet.add_pose` puts a new page after the last one, seconds.
 DEFAULT_STEP_S = 1.5
 
@@ -88,8 +91,12 @@ class KeyPoseSet:
     def add_pose(self, after_s: float = DEFAULT_STEP_S) -> int:
         """Add an empty page ``after_s`` seconds after the last one; it becomes current.
 
-        Returns its index. ``after_s`` below :data:`MIN_GAP_S` (or not finite) is raised to it.
+        Returns its index, or -1 (nothing added) when the set already holds
+        :data:`MAX_POSES` pages: a saved query names at most that many sketches.
+        ``after_s`` below :data:`MIN_GAP_S` (or not finite) is raised to it.
         """
+        if len(self._pages) >= MAX_POSES:
+            return -1
         step = float(after_s) if math.isfinite(float(after_s)) else DEFAULT_STEP_S
         first = self._pages[0]
         page = SketchModel(first.canvas_size, tap_tolerance=first.tap_tolerance, pick_radius=first.pick_radius)

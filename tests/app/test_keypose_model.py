@@ -217,3 +217,15 @@ def test_keypose_model_imports_no_qt():
             "print(sorted(m for m in sys.modules if m.startswith(('PyQt', 'pyvista'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_query_holds_at_most_max_poses_pages():
+    # a project refuses a query naming more sketches (storage.projectchecks): the window never makes one
+    from sketchanim.app.models.keypose_model import MAX_POSES
+    from sketchanim.storage.projectchecks import MAX_QUERY_SKETCHES
+
+    assert MAX_POSES == MAX_QUERY_SKETCHES
+    ks = KeyPoseSet()
+    while len(ks) < MAX_POSES:
+        assert ks.add_pose() == len(ks) - 1
+    assert ks.add_pose() == -1 and len(ks) == MAX_POSES
