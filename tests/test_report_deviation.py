@@ -166,3 +166,11 @@ def test_export_bad_bone_lengths_is_a_usage_error(three, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--bone-lengths: invalid choice: 'mine' (choose from 'common', 'own')" in err
     assert "Traceback" not in err and not (tmp_path / "x.bvh").exists()
+
+
+def test_blocks_carry_formats_fields(report_doc):
+    # FORMATS.md: blocks[] {"block": 0, "source": "s1", "deviation_mm": {"median", "max"}}
+    for k, b in enumerate(report_doc["blocks"]):
+        assert b["block"] == k and b["source"] in report_doc["sources"]
+        assert report_doc["sources"][b["source"]]["path"] == b["path"]
+        assert b["deviation_mm"]["median"] <= b["deviation_mm"]["max"]

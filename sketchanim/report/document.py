@@ -241,6 +241,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
     lay = composed.layout
     blocks = block_entries(project, timeline, lay, clip_names.get)
     add_deviations(blocks, composed, db_abs)  # entry["deviation_mm"]: report/deviation.py
+    _name_sources(blocks, doc["sources"])
     doc["blocks"] = blocks
     doc["queries_note"] = ("a sequence file records no sketches or queries: the blocks were chosen by hand or by a "
                            "script" if project is None else
@@ -410,6 +411,16 @@ def _clip_names(project, database) -> dict[int, str | None]:
                 except (KeyError, DatabaseError, OverflowError):
                     names[cid] = None
     return names
+
+
+def _name_sources(blocks: list[dict], sources: dict) -> None:
+    """FORMATS.md's block fields: ``block`` (its index) and ``source``, the key of its entry in
+    the document's ``sources`` (``"s1"``...); the file as imported moves to ``path``."""
+    keys = {(s.get("clip_id"), s.get("path")): k for k, s in sources.items()}
+    for b in blocks:
+        b["block"] = b["index"]
+        b["path"] = b["source"]
+        b["source"] = keys.get((b["clip_id"], b["path"]))
 
 
 def _version() -> str:

@@ -132,7 +132,7 @@ def test_each_field_with_each_payload_renders_inert(hostile, payload):
     for s in d["sources"].values():
         s["path"] = s["sha256"] = s["sha256_now"] = s["take"] = payload
     d["blocks"][0]["info"] = {payload: payload}
-    d["blocks"][0]["source"] = payload
+    d["blocks"][0]["source"] = d["blocks"][0]["path"] = payload
     for m in d["measurements"]:
         m["label"] = m["a"] = payload
     for e in d["audit"]["entries"]:
