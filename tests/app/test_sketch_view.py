@@ -287,7 +287,12 @@ def test_sketch_view_over_the_photo(qtbot, mocap_db, screenshots):
     # and a bend it does not draw is a guess: those are left out as outliers) and the ends
     used = [CANONICAL_INDEX[sw.get(n, n)] for n in pr.used]
     assert len(used) >= 10 and {"head", "l_hand", "r_hand", "l_foot", "r_foot", "pelvis"} <= set(pr.used)
-    assert np.median(err[used]) < 3.0 and err[ends].max() < 6.0, dict(zip(CANONICAL_NAMES, err.round(2)))
+    # an end's distance to its sketched joint holds the generator's drawing error there too
+    # (the sketched joint against the exact projection, g.truth), in rendered pixels
+    drawn = np.array([k * np.hypot(*(np.asarray(joints[sw.get(n, n)]) - g.truth[CANONICAL_INDEX[sw.get(n, n)]]))
+                      for n in CANONICAL_NAMES])
+    assert np.median(err[used]) < 3.0, dict(zip(CANONICAL_NAMES, err.round(2)))
+    assert (err[ends] < np.maximum(6.0, drawn[ends] + 3.0)).all(), (err[ends].round(2), drawn[ends].round(2))
     assert pr.rms_px * k < 4.0
 
     # 2. The photo is behind the figure, where the canvas shows it: away from the figure the
