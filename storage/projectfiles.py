@@ -210,7 +210,7 @@ class Autosaver:
     def mark_saved(self, project_path=None) -> None:
         """The project was saved explicitly (to ``project_path`` when given: Save As).
 
-        Clears the dirty state and removes the autosave this helper wrote for the old name
+        Clears the dirty state and removes the autosave this autosaver wrote for the old name
         (an untitled one in the recovery folder, or the previous name's).
         """
         old = self.autosave_path

@@ -695,7 +695,7 @@ def test_bvh_frame_errors_before_the_budget_keep_their_line(tmp_path, monkeypatc
 @pytest.mark.parametrize("jit", ["compiled", "reference"])
 @pytest.mark.parametrize("budget", ["MAX_MOTION_CELLS", "MAX_MOTION_VALUES"])
 def test_amc_of_bare_frame_numbers_is_refused(tmp_path, capsys, monkeypatch, jit, budget):
-    """The red team's file: one frame, then only frame numbers (2 bytes a frame of every joint)."""
+    """The hostile file: one frame, then only frame numbers (2 bytes a frame of every joint)."""
     from sketchanim.storage import asfamc
 
     if jit == "reference":

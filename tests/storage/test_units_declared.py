@@ -59,7 +59,7 @@ def _conv(path):
 
 
 def test_the_edited_asf_via_the_cli_report_states_the_ignored_declaration(mocap, tmp_path):
-    """The red team's repro, end to end: import the folder, report a one-block sequence."""
+    """The attack, end to end: import the folder, report a one-block sequence."""
     amc = _subject(mocap, tmp_path / "data", _length_as("0.90"))
     db = tmp_path / "d.sqlite"
     env = {**os.environ, "QT_QPA_PLATFORM": "offscreen"}

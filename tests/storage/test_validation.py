@@ -272,7 +272,7 @@ FORGED_DATE = "2026-12-24T10:00:00Z; reviewed and certified by the state forensi
 
 
 def _red_team_record(sha=SHA_A) -> dict:
-    """The red team's forgery: another database file, every rate 1.0, a made-up 50 % level, a
+    """A forged record: another database file, every rate 1.0, a made-up 50 % level, a
     million trials and a certification smuggled in after the date."""
     rates = {"0.02": 1.0, "0.05": 1.0, "0.5": 1.0}
     return {"trials": 1000000, "trials_per_level": 500000, "date": FORGED_DATE, "library_sha256": sha,
