@@ -29,7 +29,9 @@ before signing) still parse.
   file or a printed report): the log still holds that prefix (entries removed from the end, a
   rewritten log);
 - with ``project_path``: the last ``project.save`` entry's ``params.sha256`` is the sha256 of
-  the project file's bytes now (:func:`save_project_logged` writes it on every save).
+  the project file's bytes now (:func:`save_project_logged` writes it on every save). A save
+  entry without ``params.database_sha256`` (a log written before saves recorded the database's
+  identity) verifies, with a warning that this save did not record the database identity.
 
 What signing does not stop: whoever holds a trusted key can write anything; and someone who can
 write the folder can roll the project *and* its log back together to an earlier save (both are
@@ -79,6 +81,7 @@ import errno
 import hashlib
 import json
 import os
+import sqlite3
 import stat
 from dataclasses import replace
 from pathlib import Path
@@ -109,7 +112,8 @@ from .audit_entries import (  # noqa: F401
     entry_body,
     entry_hash,
 )
-from .project import RecordingHistory, save_project
+from .db import DatabaseError
+from .project import DatabaseRef, RecordingHistory, save_project
 from .signing import SigningError, key_fingerprint  # noqa: F401  (key_fingerprint: public API here too)
 
 
@@ -240,8 +244,15 @@ def save_project_logged(path, project, log: "AuditLog | None" = None) -> tuple[P
     The project is written atomically by :func:`~sketchanim.storage.project.save_project` with
     ``settings["audit_anchor"]`` naming the log as it is *before* the save entry (so the signed
     save entry, whose ``params.sha256`` is the sha256 of the bytes written, covers the anchor
-    and every entry before it); then ``{"sha256": ..., "path": <file name>, "clips": {...}}`` is
-    appended, ``clips`` being what the project's database holds for each clip its blocks use
+    and every entry before it), and with ``database.sha256`` set to the content identity
+    (:func:`~sketchanim.storage.project.database_sha256`) of the database it names, read now;
+    then ``{"sha256": ..., "path": <file name>, "database_sha256": ..., "clips": {...}}`` is
+    appended. ``database_sha256`` is that same identity (None when the project names no
+    database or it cannot be read, and then the project's ``database.sha256`` is None too):
+    a verification decides by it whether a query that no longer gives its recorded results
+    means a forged result or a library that changed, so a rewritten ``database.sha256`` in the
+    project, even re-signed, cannot pass the one for the other. ``clips`` is what the
+    project's database holds for each clip its blocks use
     (:func:`~sketchanim.storage.verify.project_clip_identities`; left out when that database
     cannot be read), so that a verification can tell the clips from others put in their place.
 
@@ -278,17 +289,38 @@ def save_project_logged(path, project, log: "AuditLog | None" = None) -> tuple[P
     # two at module level would be an import cycle.
     from .verify import project_clip_identities
 
+    project, db_sha = _with_database_identity(project)
     clips = project_clip_identities(project)
     saved = save_project(p, with_audit_anchor(project, log))
     try:
         digest = hashlib.sha256(Path(saved).read_bytes()).hexdigest()
     except OSError as exc:
         raise AuditError(f"{saved}: saved, but cannot be read back to log it ({exc.strerror or exc})") from None
-    params = {"sha256": digest, "path": Path(saved).name}
+    params = {"sha256": digest, "path": Path(saved).name, "database_sha256": db_sha}
     if clips is not None:
         params["clips"] = clips
     entry = log.append("project.save", params)
     return Path(saved), entry
+
+
+def _with_database_identity(project):
+    """``(project, sha256)``: ``project`` whose ``database.sha256`` is the content identity of the
+    database it names, read now, and that identity; ``(project, None)`` with ``database.sha256``
+    None when it names no database or the database cannot be read (so that the project never
+    states an identity its signed save does not)."""
+    ref = project.database
+    if ref is None:
+        return project, None
+    sha, clips = None, ref.clips
+    if ref.path is not None:
+        try:
+            now = DatabaseRef.of(ref.path)  # read-only: the database is never written here
+            sha, clips = now.sha256, now.clips
+        except (DatabaseError, OSError, ValueError, sqlite3.Error):
+            pass
+    if sha == ref.sha256 and clips == ref.clips:
+        return project, sha
+    return replace(project, database=replace(ref, sha256=sha, clips=clips)), sha
 
 
 # -- writing -------------------------------------------------------------------------------------

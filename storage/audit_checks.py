@@ -189,6 +189,13 @@ def _check_project(chk: _Checker, log_path: Path, project_path: Path, warnings: 
     if isinstance(name, str) and name != project_path.name:
         warnings.append(f"{log_path}: entry {save[0]}: the project was saved as {name!r} and is now named "
                         f"{project_path.name!r} (renamed or copied outside this program)")
+    if "database_sha256" not in save[1]["params"]:
+        # A save written before saves recorded it: the project's own database.sha256, which
+        # whoever can re-sign can rewrite, decides whether its queries are expected to reproduce.
+        warnings.append(f"{log_path}: entry {save[0]}: this save did not record the database identity (a log "
+                        "written before saves recorded it): whether the project's queries must give their recorded "
+                        "results is decided by the project's own database.sha256, which the signature does not "
+                        "tie to the database")
     return True
 
 

@@ -77,8 +77,10 @@ class AuditVerification:
     unsigned_entries : int
         Entries without a signature (a legacy prefix in a log that verifies).
     last_save : dict or None
-        ``params`` of the last ``project.save`` entry among those checked (its ``sha256`` and,
-        when the project's database could be read at the save, its ``clips``); None when none.
+        ``params`` of the last ``project.save`` entry among those checked (its ``sha256``, its
+        ``database_sha256``: the content identity of the project's database at the save, None
+        when it could not be read, absent in a save written before saves recorded it, and, when
+        the project's database could be read at the save, its ``clips``); None when none.
     """
 
     ok: bool

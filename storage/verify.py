@@ -27,7 +27,11 @@ checks, without writing anything:
   ``curves`` must be its sketches' motion and rotation strokes, and the query asked again
   (``Library.query``, read-only) must give the recorded ranks up to the one chosen (clip,
   frame, score within :data:`SCORE_TOLERANCE`): a problem when the database has the content
-  the project recorded, a warning that the library changed otherwise.
+  the project was saved with, a warning that the library changed otherwise. That content is
+  the ``database_sha256`` the last verified signed ``project.save`` records (the project's
+  ``database.sha256`` must be the same, else a problem; a recorded None means it is not known
+  to have changed, so a query that does not reproduce is a problem); only a save written
+  before saves recorded it leaves the decision to the project's own ``database.sha256``.
 
 The source keys (``"s1"``, ``"s2"``, ...) are those of the provenance document: sources in the
 order of their first block in time (:func:`sketchanim.core.compose.compose`).
@@ -67,7 +71,7 @@ from .db import Database, DatabaseError, DatabaseNotFoundError, clip_motion_dige
 from .filehash import file_sha256
 from .loader import conversion, load_clip
 from .mapping import is_interpolated_name
-from .project import PROJECT_SUFFIX, ProjectError, load_project
+from .project import PROJECT_SUFFIX, ProjectError, database_sha256, load_project
 from .scene import Scene, SceneError
 from .sequence import SequenceError, load_timeline
 from .starter import starter_clip, starter_source_sha256
@@ -621,8 +625,41 @@ def _first_difference(q: int, results, got, upto: int) -> str | None:
     return None
 
 
+#: :func:`_signed_database` of a project whose last verified save records no database identity.
+_UNBOUND = object()
+
+
+def _is_sha256(value) -> bool:
+    return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+
+
+def _signed_database(src: Path, project, audit: Mapping | None, problems: list[str]):
+    """The database content sha256 (str, or None: not known) the last verified ``project.save``
+    of ``project`` records (``params.database_sha256``), or :data:`_UNBOUND` when the log is
+    not verified or that save records none (a log written before saves recorded it; the audit
+    check says so). The project's ``database.sha256`` must be the recorded one: else a problem.
+    """
+    if audit is None or audit.get("status") != "verified" or not isinstance(audit.get("last_save"), Mapping):
+        return _UNBOUND
+    save = audit["last_save"]
+    if "database_sha256" not in save:
+        return _UNBOUND
+    log = Path(str(audit.get("path"))).name
+    signed = save["database_sha256"]
+    if signed is not None and not _is_sha256(signed):
+        problems.append(f"audit log {audit.get('path')}: the last project.save's database_sha256 {_brief(signed)} is "
+                        "not a sha256 (hex): the database the project was saved with is not known")
+        return None
+    stated = project.database.sha256 if project.database is not None else None
+    if stated != signed:
+        problems.append(f"{src}: $.database.sha256: the project's database sha256 was changed after its last signed "
+                        f"save (the project states {_short(stated)}, the save signed in {log} recorded "
+                        f"{_short(signed)})")
+    return signed
+
+
 def _check_queries(src: Path, project, timeline, database, db_path, problems: list[str],
-                   warnings: list[str]) -> None:
+                   warnings: list[str], signed=_UNBOUND) -> None:
     """The queries the project's blocks were found by (:func:`block_link`).
 
     Each linked block's result must name the block's clip (else a problem); a matched frame
@@ -630,7 +667,12 @@ def _check_queries(src: Path, project, timeline, database, db_path, problems: li
     of ``database`` with that source, its ``curves`` must be the motion and rotation strokes
     of its sketches, and asking it again on the database must give the recorded ranks up to
     the one chosen (:func:`_reproduce`): a problem when the database has the content the
-    project recorded (``database.sha256``), a warning that the library changed otherwise.
+    project was saved with, a warning that the library changed otherwise.
+
+    ``signed`` is :func:`_signed_database` of the project: the content identity its last
+    verified signed save records decides (a recorded None: the library is not known to have
+    changed, so a problem); :data:`_UNBOUND` (no such save) leaves it to the project's own
+    ``database.sha256``.
     """
     linked: dict[int, int] = {}
     for k, b in enumerate(timeline.blocks):
@@ -651,11 +693,21 @@ def _check_queries(src: Path, project, timeline, database, db_path, problems: li
         linked[q] = max(linked.get(q, -1), r)
     if not linked:
         return
-    try:
-        same_content = project.database is not None and project.database.sha256 is not None \
-            and project.database.mismatch(database) is None
-    except DatabaseError:
-        same_content = False
+    if signed is _UNBOUND:
+        recorded = "the one recorded"
+        try:
+            same_content = project.database is not None and project.database.sha256 is not None \
+                and project.database.mismatch(database) is None
+        except DatabaseError:
+            same_content = False
+    elif signed is None:
+        recorded, same_content = "", True  # not known to have changed
+    else:
+        recorded = "the one its signed save recorded"
+        try:
+            same_content = database_sha256(database) == signed
+        except DatabaseError:
+            same_content = True  # that the library changed cannot be shown
     library = None
     try:
         for q in sorted(linked):
@@ -693,11 +745,15 @@ def _check_queries(src: Path, project, timeline, database, db_path, problems: li
                 line = f"query {q} cannot be asked again ({type(exc).__name__}: {str(exc)[:200]})"
             if line is None:
                 continue
-            if same_content:
-                problems.append(f"{src}: {line} (on {database.path}, the database content the project recorded)")
+            if same_content and signed is None:
+                problems.append(f"{src}: {line} (on {database.path}; the last signed save recorded no database "
+                                "identity, so that the library changed since cannot be established)")
+            elif same_content:
+                problems.append(f"{src}: {line} (on {database.path}, the database content the project was saved "
+                                "with)")
             else:
                 warnings.append(f"{src}: {line}: the library changed since the project was saved (its content "
-                                "sha256 differs from the one recorded), so its results are not expected to reproduce")
+                                f"sha256 differs from {recorded}), so its results are not expected to reproduce")
     finally:
         if library:
             library.close()
@@ -761,8 +817,10 @@ def verify_input(input_path, db=None) -> Verification:
         problems.append(str(exc) if str(db_path) in str(exc) else f"{db_path}: {exc}")
         database = None
     audit = None
+    signed = _UNBOUND
     if project is not None:
         audit = _check_audit(src, project, problems, warnings)
+        signed = _signed_database(src, project, audit, problems)
     if database is not None:
         with database:
             database_info["recognised"] = True
@@ -783,7 +841,7 @@ def verify_input(input_path, db=None) -> Verification:
                 problems.append(str(exc))
             if project is not None:
                 try:
-                    _check_queries(src, project, timeline, database, db_path, problems, warnings)
+                    _check_queries(src, project, timeline, database, db_path, problems, warnings, signed)
                 except DatabaseError as exc:
                     problems.append(str(exc))
             if project is not None and project.database is not None:

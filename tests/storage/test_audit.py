@@ -1,8 +1,9 @@
 """The audit log: hash chain, tamper detection (edit, delete, reorder, truncate), fsync'd appends,
-and the timeline history that logs every edit."""
+the timeline history that logs every edit, and the database identity a signed save records."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 
@@ -11,7 +12,10 @@ import pytest
 from sketchanim.core.timeline import Block
 from sketchanim.storage import audit
 from sketchanim.storage.audit import (GENESIS, AuditedHistory, AuditLog, AuditTamperedError, anchor, audit_path,
-                                      canonical_json, entry_hash, verify)
+                                      canonical_json, entry_hash, save_project_logged, verify)
+from sketchanim.storage.db import Database
+from sketchanim.storage.project import DatabaseRef, Project, database_sha256, load_project, save_project
+from sketchanim.storage.starter import starter_clip
 
 
 def _log(tmp_path, n=5):
@@ -187,3 +191,44 @@ def test_audited_history_logs_every_edit(tmp_path):
 
     replay = RecordingHistory.replay([{"op": e["action"].split(".", 1)[1], "params": e["params"]} for e in entries])
     assert replay.current.blocks[0].start == h.current.blocks[0].start == 1.25
+
+
+def _library(tmp_path):
+    """A small database with one clip: the kick take of the starter library."""
+    path = tmp_path / "lib.sqlite"
+    with Database.open(path) as db:
+        cid = db.add_clip(starter_clip("kick"), sha256="d" * 64, path="starter:kick", name="kick",
+                          library="starter", licence="test")
+    return path, cid
+
+
+def test_a_save_records_the_databases_identity_and_writes_it_into_the_project(tmp_path):
+    """The project states a rewritten ``database.sha256``; the signed save records (and the file
+    holds) the content identity of the database it names, read at the save."""
+    db, cid = _library(tmp_path)
+    blk = {"clip_id": cid, "from_frame": 0, "to_frame": 20, "start": 0.0, "fps": 30.0}
+    proj = tmp_path / "case.sketchanim"
+    _, entry = save_project_logged(proj, Project(blocks=(blk,), database=DatabaseRef(db, "0" * 64, 99)))
+    want = database_sha256(db)
+    assert entry["params"]["database_sha256"] == want != "0" * 64
+    assert load_project(proj).database.sha256 == want and load_project(proj).database.clips == 1
+    v = verify(audit_path(proj), anchor=json.loads(proj.read_text())["settings"]["audit_anchor"], project_path=proj)
+    assert v.ok and v.last_save["database_sha256"] == want, v.problems
+    assert not any("did not record the database identity" in w for w in v.warnings)
+    # a database that cannot be read: None recorded, and the project states none either
+    gone = Project(blocks=(blk,), database=DatabaseRef(tmp_path / "gone.sqlite", "0" * 64, 99))
+    _, entry = save_project_logged(proj, gone)
+    assert entry["params"]["database_sha256"] is None and load_project(proj).database.sha256 is None
+    assert not (tmp_path / "gone.sqlite").exists()  # read-only: nothing created
+
+
+def test_an_old_format_save_entry_verifies_with_a_warning(tmp_path):
+    """A save entry written before saves recorded the database identity still verifies; the
+    verification says this save did not record it."""
+    proj = tmp_path / "case.sketchanim"
+    log = AuditLog.open(audit_path(proj))
+    saved = save_project(proj, audit.with_audit_anchor(Project(blocks=()), log))
+    log.append("project.save", {"sha256": hashlib.sha256(saved.read_bytes()).hexdigest(), "path": saved.name})
+    v = verify(audit_path(proj), anchor=json.loads(proj.read_text())["settings"]["audit_anchor"], project_path=proj)
+    assert v.ok and v.status == "verified" and v.project_ok, v.problems
+    assert [w for w in v.warnings if "entry 0: this save did not record the database identity" in w], v.warnings
