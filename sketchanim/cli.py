@@ -44,6 +44,24 @@ def one_line(message) -> str:
     return str(message).translate(_CONTROL)
 
 
+def check_input_kind(path) -> None:
+    """Refuse a motion file, image or database given where a project or sequence file is
+    expected (``export``, ``report``, ``verify``), before any database is opened.
+
+    Raises
+    ------
+    UserError
+        ``"<file>: expected a project (.sketchanim) or a sequence file (sketchanim.sequence/1
+        JSON), not a BVH motion file"`` (:func:`sketchanim.storage.inputkind.sniff_kind`).
+    """
+    from sketchanim.storage.inputkind import InputKindError, check_project_or_sequence
+
+    try:
+        check_project_or_sequence(path)
+    except InputKindError as exc:
+        raise UserError(str(exc)) from None
+
+
 def build_parser(load_all: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sketchanim",
@@ -70,7 +88,12 @@ def main(argv: list[str] | None = None) -> int:
         importlib.import_module(COMMANDS[chosen][0]).add_arguments(sub.choices[chosen])
     else:
         parser = build_parser(load_all=False)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        # A flag the chosen subcommand does not know: that subcommand's usage, not the top-level one.
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        where = sub.choices.get(args.command, parser) if args.command else parser
+        where.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.selftest:
         # the self-test's checks: 55 ms that the commands do not need (read at call time, so replaceable)
         from sketchanim.selftest import main as selftest

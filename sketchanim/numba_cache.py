@@ -34,10 +34,11 @@ calls :func:`install`, which puts it first in numba's default locator list as so
 ``numba.core.caching`` is imported (an import hook, so that ``import sketchanim`` does not
 import numba), before any kernel of ``sketchanim.core`` is decorated. It takes only functions of
 ``sketchanim`` modules (others get numba's own locators) and keeps numba's layout and source
-stamps, so existing caches stay valid: ``NUMBA_CACHE_DIR/<numba sub-folder>`` when set, else the
-``__pycache__`` beside the kernel's source (where numba caches by default; refused silently when
-it is not the user's, e.g. a system-wide install), else the user cache folder
-``platformdirs.user_cache_dir("sketchanim")/numba/<numba sub-folder>``.
+stamps: ``NUMBA_CACHE_DIR/<numba sub-folder>`` when set, else the user cache folder
+``platformdirs.user_cache_dir("sketchanim")/numba/<numba sub-folder>`` (the sub-folder: the
+source folder's name and the SHA-1 of its path, as numba names it), for a pip, a system-wide and
+an editable install alike: nothing is written into the source tree (numba's default, the
+``__pycache__`` beside the kernel's source, is never used).
 """
 
 from __future__ import annotations
@@ -458,8 +459,8 @@ class SourceCacheLocator(SafeCacheLocator):
         sub = (_numba_subpath(py_file),)
         if _numba_cache_dir():
             yield _numba_cache_dir(), sub, True
-        # numba's default place; not the user's in a system-wide install, which is no news
-        yield os.path.join(os.path.dirname(os.path.abspath(py_file)), "__pycache__"), (), False
+        # the user's cache folder for every install kind: never files in a checkout or a
+        # site-packages tree (the sub-folder keeps two checkouts' kernels apart)
         yield user_cache_root(), sub, True
 
     def get_source_stamp(self) -> bytes:

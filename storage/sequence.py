@@ -49,6 +49,7 @@ from sketchanim.core.retarget import with_positions
 from sketchanim.core.timeline import Block, CompositionTooLongError, Timeline, TimelineError
 
 from .atomic import atomic_write_text
+from .inputkind import InputKindError, check_project_or_sequence
 from .jsonlimits import JsonInputError, load_json_file
 from .project import (PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, database_sha256, load_project, sequence_fields,
                       validate_sequence)
@@ -118,7 +119,9 @@ def read_sequence(path) -> dict:
     Raises
     ------
     SequenceError
-        Not JSON (or over the limits of :mod:`sketchanim.storage.jsonlimits`: larger than
+        A file of another kind (a BVH or ASF/AMC motion file, an image, a database, empty:
+        :func:`sketchanim.storage.inputkind.check_project_or_sequence`), not JSON (or over the
+        limits of :mod:`sketchanim.storage.jsonlimits`: larger than
         :data:`MAX_SEQUENCE_BYTES`, nested too deeply, NaN, a huge number), not a sequence, or
         a malformed field (named by its JSON path).
     OSError
@@ -126,7 +129,10 @@ def read_sequence(path) -> dict:
     """
     p = Path(path)
     try:
+        check_project_or_sequence(p)  # a motion file, image or database: say what was expected
         doc = load_json_file(p, max_bytes=MAX_SEQUENCE_BYTES, what="a sequence file")
+    except InputKindError as exc:
+        raise SequenceError(exc.file, None, exc.reason) from None
     except JsonInputError as exc:  # a JSON path (a NaN's) is the pointer; a line and column part of the reason
         at_path = exc.place is not None and exc.place.startswith("$")
         raise SequenceError(exc.file, exc.place if at_path else None, exc.reason if at_path else exc.detail) from None
@@ -269,6 +275,10 @@ def load_timeline(path, db) -> Timeline:
     """
     p = Path(path)
     if p.suffix.lower() == PROJECT_SUFFIX:
+        try:
+            check_project_or_sequence(p)
+        except InputKindError as exc:
+            raise SequenceError(exc.file, None, exc.reason) from None
         try:
             doc = load_project(p).sequence()
         except ProjectError as exc:

@@ -187,15 +187,13 @@ def test_planted_numba_cache_dir_is_refused_and_the_user_cache_used(probe, tmp_p
     else:
         refused = f"{planted} {_reason(how)}"
     assert _tree(planted.resolve()) == before  # nothing written there either
-    if mode == "frozen":
-        # the next folder of the user's own: the platformdirs cache, made 0700
-        assert out["status"] == f"numba kernel cache in {probe.user_cache}: {refused}"
-        assert out["path"] == str(probe.user_cache / "probe_kernel")
-        assert stat.S_IMODE(os.lstat(probe.user_cache).st_mode) == 0o700
-    else:
-        # a source install caches beside the kernel's source first, as numba does by default
-        assert out["status"] == f"numba kernel cache in {probe.src / '__pycache__'}: {refused}"
-        assert out["path"] == str(probe.src / "__pycache__")
+    # the next folder of the user's own: the platformdirs cache, made 0700 (a source install
+    # too: never the __pycache__ beside the kernel's source)
+    assert out["status"] == f"numba kernel cache in {probe.user_cache}: {refused}"
+    assert out["path"] == str(probe.user_cache / ("probe_kernel" if mode == "frozen" else
+                                                  nc._numba_subpath(str(probe.src / "probe_kernel.py"))))
+    assert stat.S_IMODE(os.lstat(probe.user_cache).st_mode) == 0o700
+    assert not (probe.src / "__pycache__").exists() or not any((probe.src / "__pycache__").glob("*.nb[ic]"))
     assert (Path(out["path"]) / _index_name(probe.src)).is_file()
     again = probe(mode, planted)
     assert (again["result"], again["hits"], again["misses"]) == (5, 1, 0) and not marker.exists()

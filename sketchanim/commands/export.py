@@ -22,7 +22,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sketchanim.cli import UserError
+from sketchanim.cli import UserError, check_input_kind
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +48,7 @@ def _project_database(args):
     """
     if Path(args.input).suffix.lower() != ".sketchanim":
         return None
+    check_input_kind(args.input)
     # storage.project: part of the +0.7 s that `sketchanim export --help` does not wait for
     from sketchanim.storage.project import ProjectError, load_project
 
@@ -81,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     src = Path(args.input)
     if not src.is_file():
         raise UserError(f"{src}: no such file")
+    check_input_kind(src)
     out = Path(args.out)
     if out.suffix.lower() not in EXPORT_SUFFIXES:
         raise UserError(f"{out}: unknown output format {out.suffix or '(no suffix)'} (use {' or '.join(EXPORT_SUFFIXES)})")

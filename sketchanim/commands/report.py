@@ -26,7 +26,7 @@ import hashlib
 import sys
 from pathlib import Path
 
-from sketchanim.cli import UserError
+from sketchanim.cli import UserError, check_input_kind
 from sketchanim.report import ReportError, build_report, find_browser, write_report
 from sketchanim.storage.audit import AuditError, AuditLog
 
@@ -52,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_input_kind(args.input)  # a motion file or image: say what was expected
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix not in (".html", ".htm", ".json", ".pdf"):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from sketchanim.cli import UserError
+from sketchanim.cli import UserError, check_input_kind
 from sketchanim.storage.jsonvalues import json_default
 
 
@@ -79,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     # storage.verify (numpy, scipy, numba, SQLite): +0.8 s that `sketchanim verify --help` does not wait for
     from sketchanim.storage.verify import VerifyError, verify_input
 
+    check_input_kind(args.input)  # a motion file or image: say what was expected
     try:
         v = verify_input(args.input, args.db)
     except VerifyError as exc:
