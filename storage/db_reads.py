@@ -38,6 +38,19 @@ class DatabaseReads:
 
     # ------------------------------------------------------------------ reading
 
+    def skeleton_units(self) -> dict[str, dict]:
+        """The unit recorded for each skeleton imported: signature -> ``{"units", "scale_to_m",
+        "stature" (file units), "n_files", "rule"}`` (settings ``skeleton_units:<signature>``).
+
+        Raises
+        ------
+        DatabaseContentError
+            A record that is not what this program writes (one line naming the key and field).
+        """
+        from .db_writes import SKELETON_UNITS_PREFIX
+
+        return {k[len(SKELETON_UNITS_PREFIX):]: v for k, v in self.settings().items() if k.startswith(SKELETON_UNITS_PREFIX)}
+
     def count(self, table: str) -> int:
         if table not in ("sources", "clips", "snapshots", "clip_arrays", "clip_snapshots"):
             raise ValueError(f"unknown table {table!r}")

@@ -18,6 +18,41 @@ from .db_records import LIBRARIES, PreparedClip, compute_snapshots, prepare_clip
 from .db_schema import _now, _write_packed
 
 
+#: Settings key prefix of the unit decided for a skeleton: ``skeleton_units:<signature>``.
+SKELETON_UNITS_PREFIX = "skeleton_units:"
+SKELETON_UNIT_RULES = ("file", "import", "stored", "override")
+
+
+def _check_skeleton_units(where: str, key: str, value) -> None:
+    """Raise :class:`DatabaseContentError` (one line naming ``where`` and the field) unless
+    ``value`` is a skeleton unit record as :meth:`DatabaseWrites.record_skeleton_units` writes."""
+    from .mapping_figure import scale_of
+
+    if not _HEX64.fullmatch(key[len(SKELETON_UNITS_PREFIX):]):
+        raise DatabaseContentError(f"{where}: the key does not end in a skeleton signature (64 hex digits)")
+    if not isinstance(value, dict):
+        raise DatabaseContentError(f"{where}: the value is {_show(value)}, not a skeleton unit record (a JSON object)")
+    units = value.get("units")
+    try:
+        scale = scale_of(units) if isinstance(units, str) else None
+    except ValueError:
+        scale = None
+    if scale is None:
+        raise DatabaseContentError(f"{where}: field 'units' is {_show(units)}, not a unit name")
+    sc = value.get("scale_to_m")
+    if not (_is_real(sc) and abs(sc - scale) <= 1e-9 * scale):
+        raise DatabaseContentError(f"{where}: field 'scale_to_m' is {_show(sc)}, not {scale:g} (metres per {units})")
+    st = value.get("stature")
+    if not (_is_real(st) and 0 < st < 1e12):
+        raise DatabaseContentError(f"{where}: field 'stature' is {_show(st)}, not a positive number of file units")
+    n = value.get("n_files")
+    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n < 1 << 53):
+        raise DatabaseContentError(f"{where}: field 'n_files' is {_show(n)}, not a positive integer")
+    if value.get("rule") not in SKELETON_UNIT_RULES:
+        raise DatabaseContentError(f"{where}: field 'rule' is {_show(value.get('rule'))}, not one of "
+                                   f"{', '.join(SKELETON_UNIT_RULES)}")
+
+
 class DatabaseWrites:
     """Settings and writes of :class:`~sketchanim.storage.db.Database` (a mixin: ``self.db`` is
     its ``sqlite_utils.Database``, ``self.path`` its file, ``self.timeout`` the busy timeout)."""
@@ -48,12 +83,43 @@ class DatabaseWrites:
                 raise DatabaseContentError(f"{where}: the value is {_show(v)}, not a number of degrees in (0, 180]")
             if k == "starter_sha256" and not isinstance(value, str):
                 raise DatabaseContentError(f"{where}: the value is {_show(v)}, not text")
+            if k.startswith(SKELETON_UNITS_PREFIX):
+                _check_skeleton_units(where, k, value)
             out[k] = value
         return out
 
     def set_setting(self, key: str, value) -> None:
         with self._write_transaction(f"setting {key!r} was not changed"):
             self.db["settings"].upsert({"key": key, "value": json.dumps(value)}, pk="key")
+
+    def record_skeleton_units(self, signature: str, units: str, stature: float, rule: str, added: int = 1) -> dict:
+        """Record (one transaction) that ``added`` more files of the skeleton ``signature`` were
+        imported in ``units``; the first record of a signature keeps its ``stature`` (file
+        units) and ``rule`` (``"file"``, ``"import"`` or ``"override"``), later ones add to
+        ``n_files``, and an ``"override"`` replaces the unit. Returns the record written.
+
+        Raises
+        ------
+        ValueError
+            ``units`` is not a unit name, ``signature`` not 64 hex digits.
+        DatabaseContentError
+            The stored record for ``signature`` is malformed.
+        """
+        from .mapping_figure import scale_of
+
+        key = SKELETON_UNITS_PREFIX + str(signature)
+        if not _HEX64.fullmatch(str(signature)):
+            raise ValueError(f"not a skeleton signature: {signature!r}")
+        scale = scale_of(units)
+        old = self.settings().get(key)
+        if old is None or rule == "override":
+            rec = {"units": units, "scale_to_m": scale, "stature": float(stature), "rule": rule,
+                   "n_files": int(added) + (old["n_files"] if old else 0)}
+        else:
+            rec = {**old, "n_files": old["n_files"] + int(added)}
+        _check_skeleton_units(f"{self.path}: table settings, key {key!r}", key, rec)
+        self.set_setting(key, rec)
+        return rec
 
     def snapshot_thresholds(self) -> tuple[float, float]:
         """``(mean_deg, max_deg)`` used for new imports."""

@@ -11,6 +11,7 @@ loader), and a lone ``.asf`` is a skeleton, not a clip.
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
 import os
@@ -29,6 +30,7 @@ from .asfamc import find_asf_for
 from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
 from .filehash import file_sha256  # noqa: F401  (also importer.file_sha256 for its callers)
 from .loader import load_clip
+from .mapping import MappingError, SharedMapping
 
 CLIP_SUFFIXES = (".bvh", ".amc")
 SKELETON_SUFFIXES = (".asf",)
@@ -73,6 +75,9 @@ class FileOutcome:
     size: int = 0
     warnings: tuple = ()
     licence: str | None = None
+    # A file that could not be mapped: its joint tree and a mapping file to start from
+    # (MappingError.detail), empty otherwise.
+    detail: str = ""
 
     @property
     def ratio(self) -> float | None:
@@ -193,9 +198,88 @@ def licence_for(path: str, mapping: dict | None = None, asf_path: str | None = N
 # --------------------------------------------------------------------------- the worker
 
 
-def default_load(path: str):
-    """``storage.loader.load_clip``."""
-    return load_clip(path)
+def default_load(path: str, units=None, mapping=None):
+    """``storage.loader.load_clip`` (``units``: its unit override or skeleton decision;
+    ``mapping``: a :class:`~sketchanim.storage.mapping.SharedMapping` of ``import --mapping``)."""
+    return load_clip(path, units=units, mapping_override=mapping)
+
+
+# --------------------------------------------------------------------------- units per skeleton
+
+
+@dataclass(frozen=True)
+class DecidedLoad:
+    """``default_load`` with the unit decided for each file's skeleton (picklable for workers).
+
+    ``units`` maps a file's path to what :func:`~sketchanim.storage.loader.load_clip` takes
+    as ``units``: a unit name (the user's override) or a skeleton decision (UnitChoice);
+    ``default`` for a path it does not hold (the override for a file whose evidence failed).
+    """
+
+    units: dict
+    default: str | None = None
+    mapping: object = None  # a SharedMapping (import --mapping), applied where its joints exist
+
+    def __call__(self, path: str):
+        return default_load(path, units=self.units.get(path, self.default), mapping=self.mapping)
+
+
+def _evidence_of(path: str, mapping=None):
+    """:func:`~sketchanim.storage.loader.unit_evidence` of a file, None for one that does not
+    map (its import fails later with the loader's reason)."""
+    from .loader import unit_evidence
+
+    try:
+        return unit_evidence(path, mapping_override=mapping)
+    except Exception:  # noqa: BLE001 - reported by the import of the file itself
+        return None
+
+
+def decide_units(db: Database, paths: list[str], *, jobs: int = 1, units: str | None = None,
+                 mapping=None) -> dict[str, tuple]:
+    """The unit of each file's skeleton: path -> ``(signature, decision, height)``.
+
+    Files of one skeleton (:func:`~sketchanim.storage.mapping_figure.skeleton_signature`) get
+    one unit: ``units`` when given (the user's override); else the unit recorded in ``db`` for
+    that skeleton by earlier imports (rule ``"stored"``); else, for two or more files of it in
+    this import, the unit :func:`~sketchanim.storage.mapping_figure.choose_units` gives their
+    median stature (rule ``"import"``); else the file's own (decision None). ``height`` is the
+    stature in file units the decision rests on. Files that do not map are left out.
+    """
+    import statistics
+    from dataclasses import replace
+
+    from .mapping_figure import choose_units
+
+    if jobs > 1 and len(paths) > 1:
+        with _pool(multiprocessing.get_context("spawn"), min(jobs, len(paths))) as pool:
+            found = list(pool.map(functools.partial(_evidence_of, mapping=mapping), paths))
+    else:
+        found = [_evidence_of(p, mapping) for p in paths]
+    groups: dict[str, list] = {}
+    for ev in found:
+        if ev is not None:
+            groups.setdefault(ev.signature, []).append(ev)
+    stored = db.skeleton_units()
+    out: dict[str, tuple] = {}
+    for sig, evs in groups.items():
+        rec = stored.get(sig)
+        if units is not None:
+            decision, height = units, statistics.median(e.height for e in evs)
+        elif rec is not None:
+            base = evs[0].choice
+            decision = replace(base, units=rec["units"], scale_to_m=rec["scale_to_m"], rule="stored",
+                               group_files=rec["n_files"], group_height=rec["stature"])
+            height = rec["stature"]
+        elif len(evs) > 1:
+            height = statistics.median(e.height for e in evs)
+            c = choose_units(height, evs[0].choice.length_unit, length_declared=evs[0].choice.length_declared)
+            decision = replace(c, rule="import", group_files=len(evs), group_height=height, signature=sig)
+        else:
+            decision, height = None, evs[0].height
+        for ev in evs:
+            out[ev.source] = (sig, decision, height)
+    return out
 
 
 def _asf_of(item: ImportItem) -> tuple[str | None, str | None]:
@@ -211,7 +295,8 @@ def _asf_of(item: ImportItem) -> tuple[str | None, str | None]:
 def prepare_file(
     item: ImportItem, sha256: str, mean_deg: float, max_deg: float, load: Callable | None = None
 ) -> tuple[str, PreparedClip | str]:
-    """Load and prepare one file (runs in a worker): ``("ok", PreparedClip)`` or ``("failed", reason)``.
+    """Load and prepare one file (runs in a worker): ``("ok", PreparedClip)``, ``("failed", reason)`` or,
+    for a file that cannot be mapped, ``("failed", (reason, detail))`` (:attr:`FileOutcome.detail`).
 
     Never raises for a bad file: the reason (which names the file) comes back as text, since
     typed loader errors need not survive pickling between processes.
@@ -235,7 +320,10 @@ def prepare_file(
         )
     except (ValueError, OSError, KeyError, IndexError) as exc:
         msg = str(exc) or type(exc).__name__
-        return "failed", msg if item.path in msg or Path(item.path).name in msg else f"{item.path}: {msg}"
+        msg = msg if item.path in msg or Path(item.path).name in msg else f"{item.path}: {msg}"
+        if isinstance(exc, MappingError) and exc.detail:
+            return "failed", (msg, exc.detail)  # (reason, detail): the joints and a mapping to start from
+        return "failed", msg
     except Exception as exc:  # an importer bug must not stop the other files
         return "failed", f"{item.path}: unexpected {type(exc).__name__}: {exc}"
     return "ok", prepared
@@ -257,6 +345,8 @@ def import_paths(
     load: Callable | None = None,
     progress: bool | None = False,
     on_outcome: Callable[[FileOutcome], None] | None = None,
+    units: str | None = None,
+    mapping: dict | None = None,
 ) -> ImportReport:
     """Import every clip file under ``paths`` into ``db``.
 
@@ -276,6 +366,14 @@ def import_paths(
         Called with each :class:`FileOutcome` as it is decided. An exception it raises stops
         the import (to cancel): it propagates after the file just committed, queued work is
         dropped, and everything committed so far stays.
+    units : str, optional
+        The source unit of every file (``"cm"``, ``"inch"``, ``"cmu"``, ``"m"``), instead of
+        the unit decided per skeleton (:func:`decide_units`); recorded for their skeletons.
+        With the default loader only: a ``load`` given decides its own units.
+    mapping : dict, optional
+        A mapping file's content (:func:`~sketchanim.storage.mapping.read_mapping_file`),
+        applied to every file whose skeleton has every joint it names; with the default loader
+        only.
 
     Raises
     ------
@@ -315,6 +413,12 @@ def import_paths(
             todo.append((item, sha))
 
     mean_deg, max_deg = db.snapshot_thresholds()
+    decided: dict[str, tuple] = {}
+    if load is None and todo:
+        # One unit per skeleton: every file's evidence first, then the loads with the decision.
+        shared = None if mapping is None else SharedMapping(dict(mapping))
+        decided = decide_units(db, [item.path for item, _ in todo], jobs=jobs, units=units, mapping=shared)
+        load = DecidedLoad({p: d for p, (_, d, _) in decided.items() if d is not None}, units, shared)
     bar = _progress_bar(len(todo), progress)
     frames_done = 0
     t_work = time.perf_counter()
@@ -322,7 +426,8 @@ def import_paths(
     def commit(item: ImportItem, status: str, result) -> None:
         nonlocal frames_done
         if status != "ok":
-            decide(FileOutcome(item.path, "failed", str(result), size=item.size))
+            reason, detail = result if isinstance(result, tuple) else (str(result), "")
+            decide(FileOutcome(item.path, "failed", reason, size=item.size, detail=detail))
         else:
             try:
                 clip_id = db.add_prepared(result)
@@ -330,6 +435,10 @@ def import_paths(
                 decide(FileOutcome(item.path, "present", str(exc), size=item.size))
             else:
                 frames_done += result.n_frames
+                if item.path in decided:
+                    sig, decision, height = decided[item.path]
+                    rule = "override" if isinstance(decision, str) else decision.rule if decision is not None else "file"
+                    db.record_skeleton_units(sig, str(result.source.get("units")), height, rule)
                 warnings = tuple(json.loads(result.source.get("warnings") or "[]"))
                 decide(
                     FileOutcome(

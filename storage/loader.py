@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +29,9 @@ from . import mapping as _mapping
 from .asfamc import DEFAULT_FPS, load_amc
 from .bvh import read_bvh
 from .mapping import MappingError
-from .mapping_figure import HINT_STATURE_RANGE, UnitChoice, choose_units
+from .mapping_figure import HINT_STATURE_RANGE, UnitChoice, choose_units, decided_units, skeleton_signature, unit_candidates
 
-__all__ = ["load_clip", "describe", "conversion", "units_choice", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
+__all__ = ["load_clip", "describe", "conversion", "units_choice", "units_evidence", "unit_evidence", "UnitEvidence", "read_source", "SourceMotion", "MappingError", "LoadError", "SUFFIXES",
            "INSPECT_FORMAT"]
 
 SUFFIXES = (".bvh", ".amc")
@@ -107,27 +107,105 @@ def read_source(path, *, fps: float | None = None) -> SourceMotion:
     raise LoadError(f"{source}: not a motion file this program reads (expected one of {', '.join(SUFFIXES)})")
 
 
-def _resolve_override(mapping_override, source: str) -> dict | None:
+def _resolve_override(mapping_override, source: str, names=()) -> dict | None:
     if mapping_override is None:
         return None
+    if isinstance(mapping_override, _mapping.SharedMapping):  # import --mapping: only where its joints exist
+        return mapping_override.for_names(names)
     if isinstance(mapping_override, dict):
         return dict(mapping_override)
     return _mapping.read_mapping_file(mapping_override)
 
 
-def load_clip(path, *, mapping_override=None, fps: float | None = None) -> CanonicalClip:
+@dataclass(frozen=True)
+class UnitEvidence:
+    """What a file says about its unit, before anything is converted.
+
+    Attributes
+    ----------
+    source : str
+    signature : str
+        :func:`~sketchanim.storage.mapping_figure.skeleton_signature` of its skeleton.
+    choice : UnitChoice
+        The unit the file's own figure height (and declared length unit) gives.
+    """
+
+    source: str
+    signature: str
+    choice: UnitChoice
+
+    @property
+    def height(self) -> float:
+        """The figure's stature in file units."""
+        return self.choice.height
+
+
+def _read_mapped(path, mapping_override, fps):
+    """``(src, jm, world, canon, choice)``: the file read and mapped, and its own unit choice
+    (``choice.signature`` set)."""
+    source = str(path)
+    src = read_source(path, fps=fps)
+    override = _resolve_override(mapping_override, source, src.skeleton.names)
+    world = world_positions(src.motion)
+    jm = _mapping.map_skeleton(src.skeleton, world, override=override, source=source)
+    canon = jm.apply(world)
+    height = _mapping.stature(canon)
+    try:
+        choice = choose_units(height, src.length_unit, length_declared=src.length_declared)
+    except ValueError as exc:  # a height of inf or nan: offsets near 1e308 overflow in FK
+        raise MappingError(source, problems=[str(exc)]) from None
+    sig = skeleton_signature(src.skeleton, src.length_unit if src.length_declared else None)
+    return src, jm, world, canon, replace(choice, signature=sig)
+
+
+def unit_evidence(path, *, mapping_override=None, fps: float | None = None) -> UnitEvidence:
+    """The skeleton signature and the figure's own unit choice of a motion file (read and
+    mapped, not converted). Raises what :func:`load_clip` raises for a file it cannot map."""
+    _, _, _, _, choice = _read_mapped(path, mapping_override, fps)
+    return UnitEvidence(str(path), choice.signature, choice)
+
+
+def _apply_units(own: UnitChoice, units, source: str) -> UnitChoice:
+    if units is None:
+        return own
+    if isinstance(units, str):
+        try:
+            return decided_units(own, units, "override")
+        except ValueError as exc:
+            raise LoadError(f"{source}: {exc}") from None
+    if units.units == own.units and units.rule != "override":
+        return own  # the skeleton's decision is what this file alone gives: its own reason stands
+    return decided_units(own, units.units, units.rule, group_files=units.group_files,
+                         group_height=units.group_height)
+
+
+def load_clip(path, *, mapping_override=None, fps: float | None = None, units=None,
+              skeleton_units=None) -> CanonicalClip:
     """Load any supported motion file as a clip on the canonical skeleton.
 
     Parameters
     ----------
     path : str or Path
         A ``.bvh`` or ``.amc`` file.
-    mapping_override : dict or path, optional
+    mapping_override : dict, path or SharedMapping, optional
         Canonical name -> source joint name (or a JSON file holding that, see
         :func:`sketchanim.storage.mapping.read_mapping_file`); replaces the heuristics for the
-        joints it names.
+        joints it names. A :class:`~sketchanim.storage.mapping.SharedMapping` applies only
+        when the skeleton has every joint it names (``import --mapping``).
     fps : float, optional
         Frame rate to use instead of the file's (AMC files store none: 120 by default).
+    units : str or UnitChoice, optional
+        The source unit instead of the one the figure's height gives: a unit name (``"cm"``,
+        ``"inch"``, ``"cmu"``, ``"m"``, any key of
+        :data:`~sketchanim.storage.mapping_figure.UNIT_SCALES` or ``"inch/<v>"``; recorded as
+        the user's override), or a decision taken for the file's skeleton (a
+        :class:`UnitChoice` whose ``units``, ``rule``, ``group_files`` and ``group_height``
+        are used; the importer's per-skeleton rule).
+    skeleton_units : mapping, optional
+        Signature -> recorded unit (what
+        :meth:`~sketchanim.storage.db.Database.skeleton_units` returns): when ``units`` is
+        None and the file's skeleton is recorded, its unit is used (rule ``"stored"``), so a
+        file is read again as its import read it.
 
     Returns
     -------
@@ -146,17 +224,13 @@ def load_clip(path, *, mapping_override=None, fps: float | None = None) -> Canon
         The file cannot be read (see :func:`read_source`).
     """
     source = str(path)
-    src = read_source(path, fps=fps)
-    override = _resolve_override(mapping_override, source)
-    world = world_positions(src.motion)
-    jm = _mapping.map_skeleton(src.skeleton, world, override=override, source=source)
-    canon = jm.apply(world)
+    src, jm, world, canon, own = _read_mapped(path, mapping_override, fps)
     up = _mapping.detect_up_axis(canon)
-    height = _mapping.stature(canon)
-    try:
-        choice = choose_units(height, src.length_unit, length_declared=src.length_declared)
-    except ValueError as exc:  # a height of inf or nan: offsets near 1e308 overflow in FK
-        raise MappingError(source, problems=[str(exc)]) from None
+    rec = (skeleton_units or {}).get(own.signature) if units is None else None
+    if rec is not None:
+        units = replace(own, units=rec["units"], scale_to_m=rec["scale_to_m"], rule="stored",
+                        group_files=rec["n_files"], group_height=rec["stature"])
+    choice = _apply_units(own, units, source)
     units, scale = choice.units, choice.scale_to_m
     rot = _mapping.up_rotation(up)
     positions = (canon @ rot.T) * scale
@@ -280,7 +354,7 @@ def describe(path, frames=None, *, mapping_override=None, fps: float | None = No
         str(i): {name: [round(float(v), 6) for v in clip.positions[i, k]] for k, name in enumerate(CANONICAL_NAMES)}
         for i in sel
     }
-    return {
+    doc = {
         "format": INSPECT_FORMAT,
         "source": str(path),
         "kind": clip.kind,
@@ -292,6 +366,32 @@ def describe(path, frames=None, *, mapping_override=None, fps: float | None = No
         "mapping": dict(clip.mapping),
         "warnings": list(clip.warnings),
         "positions": positions,
+    }
+    doc.update(units_evidence(clip))
+    return doc
+
+
+def units_evidence(clip: CanonicalClip) -> dict:
+    """The evidence for ``clip``'s unit, as ``inspect`` shows it.
+
+    Returns
+    -------
+    dict
+        ``skeleton_signature`` (hex sha256, None for a clip :func:`load_clip` did not make),
+        ``stature_file_units`` (the figure's stature in file units), ``unit_candidates``
+        (unit -> the stature in metres it gives, every candidate unit), ``units_rule``
+        (``"file"``, ``"import"``, ``"stored"`` or ``"override"``) and ``units_from`` (why, in
+        words, as :func:`conversion` states it); empty when the choice was not recorded.
+    """
+    choice = units_choice(clip)
+    if choice is None:
+        return {}
+    return {
+        "skeleton_signature": choice.signature,
+        "stature_file_units": round(float(choice.height), 6),
+        "unit_candidates": unit_candidates(choice.height),
+        "units_rule": choice.rule,
+        "units_from": _units_statement(choice, clip.kind)[1],
     }
 
 
@@ -319,9 +419,29 @@ def _hint_effect(c: UnitChoice) -> str:
     return f"it gives a {implied:.2f} m figure, outside {lo:.1f}-{hi:.1f} m"
 
 
+def _rule_statement(c: UnitChoice) -> tuple[str, str] | None:
+    """``(units_text, units_from)`` of a unit given by the user or decided for the skeleton;
+    None for a unit the file's own evidence gave."""
+    words = _unit_words(c.units, c.scale_to_m)
+    this = f"this file's figure is {c.height:.4g} file units, {c.stature_m:.2f} m"
+    if c.rule == "override":
+        return words, f"given by the user (--units {c.units}): {this}"
+    gh = c.group_height
+    basis = "" if gh is None else f"; decided on a {gh:.4g} file-unit stature, {gh * c.scale_to_m:.2f} m"
+    if c.rule == "stored":
+        return words, f"same skeleton as {c.group_files} files imported before: {c.units} ({this}{basis})"
+    if c.rule == "import":
+        return words, (f"same skeleton as the {c.group_files} files of this import: {c.units}, the unit of their "
+                       f"median stature ({this}{basis})")
+    return None
+
+
 def _units_statement(c: UnitChoice, kind: str) -> tuple[str, str]:
     """``(units_text, units_from)`` of a recorded unit choice, stating what the file declared,
     whether that was used, and otherwise the figure height the unit was inferred from."""
+    ruled = _rule_statement(c)
+    if ruled is not None:
+        return ruled
     inferred = (f"{c.height:.4g} file units read as {_unit_words(c.units, c.scale_to_m)} give a "
                 f"{c.stature_m:.2f} m figure, the candidate nearest a typical 1.7 m stature")
     if kind == "bvh" and c.length_unit is None:
@@ -376,7 +496,7 @@ def conversion(clip: CanonicalClip) -> dict:
     if choice is not None:
         words, units_from = _units_statement(choice, clip.kind)
         declared = choice.length_unit if choice.length_declared else None
-        inferred = not choice.hint_used
+        inferred = not choice.hint_used and choice.rule != "override"
     elif clip.kind in ("amc", "bvh"):
         # a clip load_clip did not make: only the unit name is known, not what the file declared
         words = _unit_words(units, float(clip.scale_to_m))

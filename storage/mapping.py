@@ -17,6 +17,12 @@ Any humanoid hierarchy (CMU ASF and its BVH conversions, cgspeed, Character Crea
   sits at shoulder height in every convention. The spine joints are spread along the trunk
   between pelvis and collar, the neck between collar and head.
 
+* **Shape settles what names do not** (:mod:`~sketchanim.storage.mapping_topology`): a limb
+  whose hand or foot no name gives, and a head no name gives, come from the hierarchy and the
+  rest pose: the legs are the two chains below the pelvis, the arms the two alike chains
+  branching near the top of the trunk, the head the top of the trunk chain, sides from L/R
+  tokens or the rest pose.
+
 Where the source has too few trunk joints (Daz has no joint between the neck base and the head,
 Boxing none between chest and neck), the missing canonical joint is placed on the segment
 between two mapped joints: :class:`JointMapping` stores every canonical joint as
@@ -47,12 +53,16 @@ from .jsonlimits import JsonInputError, load_json_file
 # the skeleton mapping.
 from .mapping_figure import UNIT_SCALES, check_human, detect_units, detect_up_axis, stature, up_rotation  # noqa: F401
 from .mapping_names import NameInfo, _is_foot, _is_hand, _is_head, _is_neck, parse_name
+from .mapping_help import TREE_LIMIT, UNASSIGNED, help_text, joint_tree, template
+from .mapping_topology import Topology, find_topology
 
 __all__ = [
     "MappingError",
     "JointMapping",
     "map_skeleton",
     "read_mapping_file",
+    "mapping_applies",
+    "SharedMapping",
     "is_interpolated_name",
     "parse_name",
     "UNIT_SCALES",
@@ -75,12 +85,20 @@ class MappingError(ValueError):
         Canonical joints that could not be found (empty when the reason is another).
     problems : tuple of str
         Other reasons: a bad mapping file, a figure that does not look human.
+    detail : str
+        Lines to show after the message (``str(error)``, one line) where the skeleton is known:
+        the file's joint tree, a mapping file to start from and how to pass it
+        (:func:`sketchanim.storage.mapping_help.help_text`); empty otherwise.
+    template : dict or None
+        That mapping file: canonical joint -> source joint found, ``"?"`` where none was.
     """
 
-    def __init__(self, source: str, missing=(), problems=()):
+    def __init__(self, source: str, missing=(), problems=(), detail: str = "", template: dict | None = None):
         self.source = str(source)
         self.missing = tuple(missing)
         self.problems = tuple(problems)
+        self.detail = str(detail)
+        self.template = None if template is None else dict(template)
         parts = []
         if self.missing:
             parts.append("no joint found for " + ", ".join(self.missing))
@@ -169,7 +187,38 @@ def read_mapping_file(path) -> dict:
             path,
             problems=[f"unknown canonical joint(s) {', '.join(unknown)} (known: {', '.join(CANONICAL_NAMES)})"],
         )
+    blank = [k for k in CANONICAL_NAMES if data.get(k) == UNASSIGNED]
+    if blank:
+        raise MappingError(path, problems=[f'mapping file leaves {", ".join(blank)} as "{UNASSIGNED}": write a joint '
+                                           "name of the file there, or remove the line to have it found"])
     return dict(data)
+
+
+def mapping_applies(mapping: dict, names) -> bool:
+    """Whether a skeleton with joint ``names`` has every source joint ``mapping`` names (compared
+    as :func:`map_skeleton` does: exactly, or ignoring case): ``import --mapping`` applies a
+    mapping file to those files only."""
+    have = set(names) | {n.lower() for n in names}
+    return all(v in have or str(v).lower() in have for v in mapping.values())
+
+
+@dataclass(frozen=True, eq=False)
+class SharedMapping:
+    """A mapping file given for many files (``import --mapping``): it applies to a file only when
+    its skeleton has every source joint the mapping names (:func:`mapping_applies`)."""
+
+    mapping: dict
+
+    def for_names(self, names) -> dict | None:
+        """The mapping for a skeleton with joint ``names``, None when it does not apply."""
+        return dict(self.mapping) if mapping_applies(self.mapping, names) else None
+
+
+def _failure_help(skeleton: Skeleton, infos: list[NameInfo], found: dict) -> tuple[str, dict]:
+    """(detail, template) of a mapping failure: see :class:`MappingError`."""
+    tmpl = template(found)
+    tree = joint_tree(skeleton.names, skeleton.parents, [i.skip for i in infos])
+    return help_text(tree, tmpl, len(skeleton.names)), tmpl
 
 
 class _Tree:
@@ -260,10 +309,12 @@ def map_skeleton(
         else:
             fixed[canon] = j
     if bad:
+        detail, tmpl = _failure_help(skeleton, [parse_name(n) for n in names], {})
+        shown = ", ".join(names[:TREE_LIMIT]) + (f", ... {len(names) - TREE_LIMIT} more" if len(names) > TREE_LIMIT else "")
         raise MappingError(
             source,
-            problems=[f"mapping names source joint(s) the file lacks: {', '.join(bad)} "
-                      f"(joints: {', '.join(names)})"],
+            problems=[f"mapping names source joint(s) the file lacks: {', '.join(bad)} (joints: {shown})"],
+            detail=detail, template=tmpl,
         )
     pos = np.asarray(positions, dtype=np.float64)
     if pos.ndim != 3 or pos.shape[1:] != (len(names), 3):
@@ -272,7 +323,7 @@ def map_skeleton(
         pos = pos[np.linspace(0, len(pos) - 1, 240).round().astype(int)]
     infos = [parse_name(n) for n in names]
     tree = _Tree(skeleton, infos)
-    m = _Mapper(tree, pos, fixed)
+    m = _Mapper(tree, pos, fixed, skeleton.rest_positions())
     m.run()
     # Limbs and pelvis must be distinct joints (an arm of two bones hanging off the spine
     # would otherwise give both shoulders the same joint).
@@ -287,7 +338,10 @@ def map_skeleton(
         else:
             seen[j] = n
     if m.missing or clashes:
-        raise MappingError(source, missing=[n for n in CANONICAL_NAMES if n in m.missing], problems=clashes)
+        found = {n: names[m.joint(n)] for n in CANONICAL_NAMES if n not in m.missing and m.joint(n) is not None}
+        detail, tmpl = _failure_help(skeleton, infos, found)
+        raise MappingError(source, missing=[n for n in CANONICAL_NAMES if n in m.missing], problems=clashes,
+                           detail=detail, template=tmpl)
     weights = np.zeros((N_CANONICAL, len(names)))
     shown = {}
     for k, n in enumerate(CANONICAL_NAMES):
@@ -317,9 +371,11 @@ class _Mapper:
     ``spec[canonical]`` is a dict source joint -> weight; ``missing`` collects what failed.
     """
 
-    def __init__(self, tree: _Tree, pos: np.ndarray, fixed: dict[str, int]):
+    def __init__(self, tree: _Tree, pos: np.ndarray, fixed: dict[str, int], rest: np.ndarray):
         self.tree = tree
         self.pos = pos
+        self.rest = rest
+        self._topology: Topology | None | bool = False
         self.fixed = fixed
         self.spec: dict[str, dict[int, float]] = {n: {j: 1.0} for n, j in fixed.items()}
         self.missing: set[str] = set()
@@ -350,13 +406,50 @@ class _Mapper:
             if n not in self.fixed:
                 self.missing.add(n)
 
+    def topology(self) -> Topology | None:
+        """The structure from the hierarchy and the rest pose, found once when first asked."""
+        if self._topology is False:
+            self._topology = find_topology(self.tree.parents, self.tree.infos, self.pos, self.rest)
+        return self._topology
+
+    def _limb_ends(self) -> dict[str, int | None]:
+        """Hands and feet by name (or fixed), keyed ``"l_hand"``..."""
+        out = {}
+        for side in ("l", "r"):
+            for end, pred in (("hand", _is_hand), ("foot", _is_foot)):
+                n = f"{side}_{end}"
+                out[n] = self.fixed.get(n, self._pick(pred, side))
+        return out
+
+    def _topology_limbs(self, ends: dict) -> dict[str, tuple[int, int, int]]:
+        """Limb triples from the topology, sides agreeing with the ends names did find."""
+        topo = self.topology()
+        if topo is None:
+            return {}
+        limbs = dict(topo.limbs)
+        for kind, end in (("arm", "hand"), ("leg", "foot")):
+            for side, other in (("l", "r"), ("r", "l")):
+                j = ends[f"{side}_{end}"]
+                if j is not None and topo.limb_of(j) == f"{other}_{kind}":
+                    limbs[f"l_{kind}"], limbs[f"r_{kind}"] = limbs[f"r_{kind}"], limbs[f"l_{kind}"]
+                    break
+        return limbs
+
     def run(self) -> None:
         t = self.tree
+        ends = self._limb_ends()
+        # Where names settle no hand or foot, the limb comes from the hierarchy's shape.
+        topo_limbs = self._topology_limbs(ends) if None in ends.values() else {}
         # Limbs: hand/foot by name, the two joints above by hierarchy.
         for side in ("l", "r"):
-            for end, mid, top, pred in (("hand", "elbow", "shoulder", _is_hand), ("foot", "knee", "hip", _is_foot)):
+            for end, mid, top, limb in (("hand", "elbow", "shoulder", "arm"), ("foot", "knee", "hip", "leg")):
                 e, m_, tp = f"{side}_{end}", f"{side}_{mid}", f"{side}_{top}"
-                self.set(e, self.fixed.get(e, self._pick(pred, side)))
+                triple = topo_limbs.get(f"{side}_{limb}") if ends[e] is None else None
+                if triple is not None:
+                    for n, j in zip((tp, m_, e), triple):
+                        self.set(n, self.fixed.get(n, j))
+                    continue
+                self.set(e, ends[e])
                 je = self.joint(e)
                 self.set(m_, self.fixed.get(m_, None if je is None else t.kept_parent(je)))
                 jm = self.joint(m_)
@@ -373,6 +466,11 @@ class _Mapper:
             # The legs hang below the arms' branch point: not a trunk we understand.
             return self._fail(*trunk)
         head = self.fixed.get("head", self._head(branch, (ls, rs)))
+        if head is None:
+            # No joint named head: the top of the trunk chain above the arms.
+            topo = self.topology()
+            if topo is not None and t.is_ancestor(branch, topo.head):
+                head = topo.head
         self.set("head", head)
         if head is None or pelvis is None:
             return self._fail(*trunk)

@@ -113,6 +113,18 @@ class UnitChoice:
     hint_stature_m : float or None
         The stature in metres ``length_unit`` implies (``height * 0.0254 / length_unit``);
         None when there is no hint or it is zero.
+    rule : str
+        Which rule decided: ``"file"`` (this file's own evidence), ``"import"`` (the median
+        stature of ``group_files`` files of the same skeleton in one import), ``"stored"``
+        (the decision recorded for this skeleton by an earlier import of ``group_files``
+        files) or ``"override"`` (given by the user: ``--units``).
+    group_files : int
+        The files whose evidence the decision rests on (1 for ``"file"``).
+    group_height : float or None
+        The stature in file units the decision was taken on (the group's median for
+        ``"import"``, the recorded one for ``"stored"``); None for ``"file"``.
+    signature : str or None
+        The skeleton's :func:`skeleton_signature`, None when it was not computed.
     """
 
     units: str
@@ -122,6 +134,10 @@ class UnitChoice:
     length_declared: bool = False
     hint_used: bool = False
     hint_stature_m: float | None = None
+    rule: str = "file"
+    group_files: int = 1
+    group_height: float | None = None
+    signature: str | None = None
 
     @property
     def stature_m(self) -> float:
@@ -160,6 +176,83 @@ def choose_units(height: float, length_unit: float | None = None, *, length_decl
             return UnitChoice(name, scale, float(height), hint, declared, True, implied)
     name = min(UNIT_SCALES, key=lambda u: abs(math.log(height * UNIT_SCALES[u] / _TYPICAL_STATURE)))
     return UnitChoice(name, UNIT_SCALES[name], float(height), hint, declared, False, implied)
+
+
+#: The units ``--units`` accepts, a subset of :data:`UNIT_SCALES`.
+OVERRIDE_UNITS = ("cm", "inch", "cmu", "m")
+# Offsets are compared after rounding to this many decimals (file units): exporters write the
+# same skeleton with float noise in the last digits.
+_SIGNATURE_DECIMALS = 2
+
+
+def skeleton_signature(skeleton, length_unit: float | None = None) -> str:
+    """A hex sha256 naming a skeleton: its joint names, parents and rest offsets.
+
+    The canonical text is one line per joint, ``name<TAB>parent index<TAB>x y z``, the offsets
+    rounded to 2 decimals in file units (``-0.00`` written ``0.00``). The root's offset is left
+    out (it is where the figure stands, which exporters write per take). ``length_unit`` (an
+    ASF's ``:units length``) is part of the skeleton's description and so of the signature.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        ``names [J]``, ``parents [J]``, ``offsets [J, 3]`` (file units).
+    length_unit : float or None
+    """
+    import hashlib
+
+    lines = [f"length_unit\t{'' if length_unit is None else repr(float(length_unit))}"]
+    offsets = np.asarray(skeleton.offsets, dtype=np.float64)
+    for j, (name, parent) in enumerate(zip(skeleton.names, np.asarray(skeleton.parents).tolist())):
+        if j == 0:
+            xyz = "root"
+        else:
+            xyz = " ".join(f"{(round(float(v), _SIGNATURE_DECIMALS) + 0.0):.{_SIGNATURE_DECIMALS}f}" for v in offsets[j])
+        lines.append(f"{name}\t{int(parent)}\t{xyz}")
+    return hashlib.sha256("\n".join(lines).encode("utf-8")).hexdigest()
+
+
+def unit_candidates(height: float) -> dict[str, float]:
+    """The stature in metres a figure ``height`` file units tall has in each candidate unit of
+    :data:`UNIT_SCALES` (``{"cm": 1.71, "inch": 4.34, ...}``, rounded to 4 decimals)."""
+    return {u: round(float(height) * s, 4) for u, s in UNIT_SCALES.items()}
+
+
+def scale_of(units: str) -> float:
+    """Metres per file unit for a unit name: a key of :data:`UNIT_SCALES` or ``"inch/<v>"``.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, or an ``inch/<v>`` whose ``v`` is not a positive finite number.
+    """
+    if units in UNIT_SCALES:
+        return UNIT_SCALES[units]
+    if isinstance(units, str) and units.startswith("inch/"):
+        try:
+            v = float(units[5:])
+        except ValueError:
+            v = float("nan")
+        if math.isfinite(v) and v > 0:
+            return 0.0254 / v
+    raise ValueError(f"unknown unit {units!r} (expected one of {', '.join(UNIT_SCALES)} or inch/<length unit>)")
+
+
+def decided_units(own: UnitChoice, units: str, rule: str, *, group_files: int = 1,
+                  group_height: float | None = None, signature: str | None = None) -> UnitChoice:
+    """``own`` (a file's :func:`choose_units`) with the unit replaced by a decision taken for its
+    skeleton (``rule`` ``"import"`` or ``"stored"``) or by the user (``"override"``).
+
+    Raises
+    ------
+    ValueError
+        ``units`` is not a unit name :func:`scale_of` knows.
+    """
+    from dataclasses import replace
+
+    scale = scale_of(units)
+    return replace(own, units=units, scale_to_m=scale, hint_used=own.hint_used and units == own.units, rule=rule,
+                   group_files=int(group_files), group_height=group_height, signature=signature or own.signature)
 
 
 def detect_units(height: float, length_unit: float | None = None) -> tuple[str, float]:

@@ -1,4 +1,4 @@
-"""``sketchanim import PATH... [--db DB] [--jobs N]``: motion files into the snapshot database."""
+"""``sketchanim import PATH... [--db DB] [--jobs N] [--units cm|inch|cmu|m] [--mapping M.json]``: motion files into the snapshot database."""
 
 from __future__ import annotations
 
@@ -17,6 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--jobs", "-j", type=int, default=None, help="worker processes for loading (default: the number of CPU cores)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--mapping", metavar="M.json", default=None,
+                        help="JSON object canonical joint -> source joint name, applied to every file whose "
+                             "skeleton has those joints (joints it leaves out are found as without it)")
+    parser.add_argument("--units", choices=("cm", "inch", "cmu", "m"), default=None,
+                        help="source unit of every file, instead of the one decided per skeleton from the figures' "
+                             "height (recorded for their skeletons: later imports reuse it)")
 
 
 def _fmt_ratio(r: float | None) -> str:
@@ -51,6 +57,16 @@ def print_summary(report, out=None) -> None:
         for o in sorted(failed, key=lambda o: o.path):
             # Loader errors name the file already.
             w(f"  {o.reason}\n" if o.path in o.reason else f"  {o.path}: {o.reason}\n")
+        # Files that could not be mapped: the joints and a mapping file to start from, once per
+        # skeleton (the same detail), with the files it is for.
+        details: dict[str, list[str]] = {}
+        for o in sorted(failed, key=lambda o: o.path):
+            if getattr(o, "detail", ""):
+                details.setdefault(o.detail, []).append(o.path)
+        for detail, paths in details.items():
+            more = f" (and {len(paths) - 1} more with the same skeleton)" if len(paths) > 1 else ""
+            w(f"  to map {paths[0]}{more}:\n")
+            w("".join(f"    {line}\n" for line in detail.splitlines()))
     if any(o.licence for o in imported):
         # storage.importer: +0.7 s for `sketchanim import --help`; run() has loaded it by now
         from sketchanim.storage.importer import CMU_ACKNOWLEDGEMENT
@@ -76,6 +92,14 @@ def run(args: argparse.Namespace) -> int:
     if jobs < 1:
         print("sketchanim import: --jobs must be at least 1", file=sys.stderr)
         return 2
+    mapping = None
+    if getattr(args, "mapping", None) is not None:
+        from sketchanim.storage.mapping import MappingError, read_mapping_file
+
+        try:
+            mapping = read_mapping_file(args.mapping)
+        except MappingError as exc:
+            raise UserError(str(exc)) from None
     try:
         discover(args.paths)  # usage errors (a missing path) before the database is touched
     except ImportUsageError as exc:
@@ -94,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
         except DatabaseError as exc:
             raise UserError(f"{exc}; nothing was imported") from None
         try:
-            report = import_paths(db, args.paths, jobs=jobs, progress=False if args.no_progress else None)
+            report = import_paths(db, args.paths, jobs=jobs, progress=False if args.no_progress else None,
+                                  units=getattr(args, "units", None), mapping=mapping)
         except ImportUsageError as exc:  # a path vanished since the check above
             print(f"sketchanim import: {exc}", file=sys.stderr)
             return 2

@@ -1,9 +1,12 @@
-"""``sketchanim inspect FILE [--frames A:B] [--json] [--mapping MAP.json]``.
+"""``sketchanim inspect FILE [--frames A:B] [--json] [--mapping MAP.json] [--units cm|inch|cmu|m]``.
 
-Shows how a motion file is read and mapped: format, frame rate and count, detected units and
-up axis, the joint mapping, warnings, and canonical world joint positions (metres, Y up) for
-the requested frames (frame 0 by default). ``--json`` prints exactly the
-``sketchanim.inspect/1`` document of FORMATS.md.
+A file that cannot be mapped exits 1 with its joint tree, a mapping file to start from and how
+to pass it (``--mapping``). Shows how a motion file is read and mapped: format, frame rate and count, detected units with
+their evidence (the figure's stature in each candidate unit, which was chosen and why, the
+skeleton signature) and up axis, the joint mapping, warnings, and canonical world joint
+positions (metres, Y up) for the requested frames (frame 0 by default). ``--json`` prints the
+``sketchanim.inspect/1`` document of FORMATS.md plus the evidence keys
+(:func:`sketchanim.storage.loader.units_evidence`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mapping", metavar="MAP.json", default=None,
                         help="JSON object canonical joint -> source joint name, overriding the heuristics")
     parser.add_argument("--fps", type=float, default=None, help="frame rate to use instead of the file's (AMC: 120)")
+    parser.add_argument("--units", choices=("cm", "inch", "cmu", "m"), default=None,
+                        help="source unit to read the file in, instead of the one its figure's height gives")
 
 
 def run(args) -> int:
@@ -30,11 +35,20 @@ def run(args) -> int:
     from sketchanim.storage.mapping import MappingError
 
     try:
-        clip = loader.load_clip(args.file, mapping_override=args.mapping, fps=args.fps)
+        clip = loader.load_clip(args.file, mapping_override=args.mapping, fps=args.fps,
+                                units=getattr(args, "units", None))
         frames = loader.parse_frames(args.frames, clip.n_frames)
         doc = loader.describe(args.file, frames, clip=clip)
     except MappingError as e:
-        raise UserError(str(e)) from None
+        if not e.detail:
+            raise UserError(str(e)) from None
+        # The joints and a mapping file to start from, one line each (control characters escaped).
+        from sketchanim.cli import one_line
+
+        print(f"sketchanim inspect: {one_line(e)}", file=sys.stderr)
+        for line in e.detail.splitlines():
+            print(one_line(line), file=sys.stderr)
+        return 1
     except OSError as e:
         raise UserError(f"{args.file}: cannot read it ({e.strerror or e})") from None
     except ValueError as e:  # reader errors (BvhError, AsfAmcError), --frames, unknown suffix
@@ -50,6 +64,18 @@ def run(args) -> int:
     return 0
 
 
+def _units_evidence_lines(doc: dict) -> list[str]:
+    """The stature in each candidate unit, which was chosen and why (empty without evidence)."""
+    cands = doc.get("unit_candidates")
+    if not cands:
+        return []
+    out = [f"stature:   {doc['stature_file_units']:.4g} file units; in metres as each candidate unit:"]
+    out += [f"  {u:<5} {m:8.3f} m{'  <- chosen' if u == doc['units'] else ''}" for u, m in cands.items()]
+    out.append(f"units from: {doc['units_from']}")
+    out.append(f"skeleton:  {doc['skeleton_signature']}")
+    return out
+
+
 def format_text(doc: dict) -> str:
     """The human-readable rendering of a ``sketchanim.inspect/1`` document."""
     out = [
@@ -58,6 +84,7 @@ def format_text(doc: dict) -> str:
         f"fps:       {doc['fps']:g}",
         f"frames:    {doc['frames']}",
         f"units:     {doc['units']} (x {doc['scale_to_m']:g} -> metres)",
+        *_units_evidence_lines(doc),
         f"up axis:   {doc['up_axis']}",
         "mapping (canonical <- source):",
     ]

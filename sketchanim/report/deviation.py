@@ -54,6 +54,7 @@ def _source_reader(db) -> Callable[[int], np.ndarray]:
     from sketchanim.storage.starter import starter_clip
 
     rows = {r["id"]: r for r in db.sources()}
+    units = db.skeleton_units()
     cache: dict[int, Any] = {}
 
     def read(clip_id: int):
@@ -65,7 +66,8 @@ def _source_reader(db) -> Callable[[int], np.ndarray]:
                 else:
                     row = rows.get(info.source_id, {})
                     path = row.get("abs_path") or row.get("path") or info.source
-                    cache[clip_id] = load_clip(path).positions
+                    # in the unit the import decided for the file's skeleton (per-skeleton rule)
+                    cache[clip_id] = load_clip(path, skeleton_units=units).positions
             except Exception as exc:  # noqa: BLE001 - a file that no longer reads is stated, not a crash
                 cache[clip_id] = f"its source {info.source} cannot be read again ({type(exc).__name__}: {str(exc)[:200]})"
         return cache[clip_id]
