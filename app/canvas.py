@@ -24,6 +24,11 @@ Input
 Keys: Ctrl+Z undo, Ctrl+Shift+Z / Ctrl+Y redo, Delete clears, M / R toggle motion / rotation
 curve mode, 1-6 select a body stroke to redraw (again to deselect), Esc cancels / deselects.
 
+First-run guide (:class:`~sketchanim.app.first_run_banner.CanvasGuide`, :attr:`SketchCanvas.guide`):
+on an empty canvas, until the first stroke, on every start until "Don't show again", a short
+guide in the lower right (the six strokes, M and R, left and right); it is remembered in the
+``settings`` given (by default the parent window's ``settings``, a :class:`QSettings`).
+
 Coordinates: the document's canvas is fitted into the widget (keeping its aspect ratio); while
 the document is empty the canvas follows the widget size, so recorded points are widget pixels.
 """
@@ -35,7 +40,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from PyQt6.QtCore import QEvent, QPointF, QRectF, QSize, Qt, pyqtSignal
+from PyQt6.QtCore import QEvent, QPointF, QRectF, QSettings, QSize, Qt, pyqtSignal
 from PyQt6.QtGui import (
     QBrush,
     QColor,
@@ -54,6 +59,7 @@ from PyQt6.QtGui import (
 )
 from PyQt6.QtWidgets import QHBoxLayout, QLabel, QSlider, QWidget
 
+from sketchanim.app.first_run_banner import CanvasGuide
 from sketchanim.app.models.sketch_model import (
     N_BODY,
     SLOT_LABELS,
@@ -108,6 +114,14 @@ class SketchCanvas(QWidget):
     model : SketchModel, optional
         The document to draw into; a new empty one when omitted.
     parent : QWidget, optional
+    settings : QSettings, optional
+        Where the first-run guide's "Don't show again" is kept; None: the parent's
+        ``settings`` when it has a QSettings there (the main window), else no guide.
+
+    Attributes
+    ----------
+    guide : CanvasGuide
+        The first-run guide (see the module docstring).
 
     Signals
     -------
@@ -121,8 +135,12 @@ class SketchCanvas(QWidget):
     stroke_finished = pyqtSignal(str)
     background_changed = pyqtSignal()
 
-    def __init__(self, model: SketchModel | None = None, parent: QWidget | None = None) -> None:
+    def __init__(self, model: SketchModel | None = None, parent: QWidget | None = None,
+                 settings: QSettings | None = None) -> None:
         super().__init__(parent)
+        if settings is None and isinstance(getattr(parent, "settings", None), QSettings):
+            settings = parent.settings
+        self.guide = CanvasGuide(settings, self)
         self._model: SketchModel | None = None
         self._tablet_active = False
         self._mouse_active = False
@@ -153,6 +171,7 @@ class SketchCanvas(QWidget):
         for sig in self._signals(model):
             sig.connect(self._on_model_event)
         self._follow_widget_size()
+        self._sync_guide()
         self.update()
 
     @staticmethod
@@ -161,6 +180,7 @@ class SketchCanvas(QWidget):
 
     def _on_model_event(self, *args) -> None:
         try:
+            self._sync_guide()
             self.update()
         except RuntimeError:  # the C++ widget is gone but the model outlived it
             pass
@@ -231,7 +251,20 @@ class SketchCanvas(QWidget):
         if self._model.is_empty() and not self._model.drawing and self.width() > 0 and self.height() > 0:
             self._model.set_canvas_size(self.width(), self.height())
 
+    def _sync_guide(self) -> None:
+        """The guide shows on an empty canvas until the first stroke begins (then not again this run)."""
+        m = self._model
+        if self.guide.wanted and m.drawing:
+            self.guide.hide_for_now()
+        self.guide.sync(m.is_empty() and not m.drawing)
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self.guide.place(self.width(), self.height())
+        self._sync_guide()
+
     def resizeEvent(self, event) -> None:
+        self.guide.place(self.width(), self.height())
         self._follow_widget_size()
         super().resizeEvent(event)
 
@@ -394,6 +427,7 @@ class SketchCanvas(QWidget):
             self._paint_ink(qp, wet, colour)
         qp.restore()
         self._paint_legend(qp)
+        self.guide.paint(qp)
         qp.end()
 
     def _paint_background(self, qp: QPainter, cw: int, ch: int) -> None:

@@ -1,8 +1,9 @@
 """The window's menus and their shortcuts (every action is also a window shortcut).
 
 Shortcuts: Ctrl+N new, Ctrl+O open, Ctrl+S save (Save As when untitled), Ctrl+Shift+S save as,
-Ctrl+E export, Ctrl+I import a folder, Ctrl+Q quit; Ctrl+Z / Ctrl+Shift+Z (or Ctrl+Y) undo /
-redo, Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous result, Enter
+Ctrl+E export, Ctrl+I import a folder, Ctrl+Q quit; F1 getting started, Ctrl+/ keyboard
+shortcuts (Help > Keyboard shortcuts lists them all, read from these actions); Ctrl+Z /
+Ctrl+Shift+Z (or Ctrl+Y) undo / redo, Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous result, Enter
 (or A) add it to the sequence; Space play / stop, Ctrl+M slow motion, V sketch view. The
 canvas's own keys (M, R, 1-6, Delete, Esc) and the timeline's (Delete, Left / Right, F, with
 the focus) carry no modifier, so none of them clashes with these.
@@ -10,6 +11,11 @@ the focus) carry no modifier, so none of them clashes with these.
 Edit > *Keep each block's own bone lengths* (checkable, :attr:`act_own_bone_lengths`) is the
 project's bone-lengths mode (``settings["bone_lengths"]``: checked ``"own"``, unchecked
 ``"common"``): switching it is an edit of the project and the animation is composed again.
+
+Sequence > *Join added results with a hard cut* (checkable, :attr:`act_join_hard_cut`,
+unchecked on every start) is :attr:`ResultBlocks.join
+<sketchanim.app.controllers.result_blocks.ResultBlocks.join>`: unchecked, a result added after
+the last block blends over its end; checked, it follows with a hard cut.
 """
 
 from __future__ import annotations
@@ -99,6 +105,13 @@ def make_menus(w) -> None:
     w.act_remove_block = add(m, "Re&move selected block", w.timeline_view.remove_selected)
     w.act_retrieved_only = add(m, "Retrieved frames &only", w._toggle_retrieved_only)
     w.act_retrieved_only.setCheckable(True)
+    w.act_join_hard_cut = add(m, "Join added results with a &hard cut",
+                              lambda: w.blocks.set_join("cut" if w.act_join_hard_cut.isChecked() else "blend"),
+                              tip="Unchecked (the default): a result added after the last block blends over its "
+                                  "end (0.2-0.5 s, from the two motions' speeds); checked: it starts where the last "
+                                  "block ends, a hard cut")
+    w.act_join_hard_cut.setCheckable(True)
+    w.act_join_hard_cut.setChecked(w.blocks.join == "cut")
     w.act_clear_sequence = add(m, "&Clear sequence", w.sequence.clear)
     w.act_calibrate = add(m, "Ca&librate subject...", w.calibration_dialog_show)
     w.sequence.changed.connect(lambda: w.act_retrieved_only.setChecked(w.sequence.retrieved_only))
@@ -113,4 +126,10 @@ def make_menus(w) -> None:
     for d in w.docks.values():
         m.addAction(d.toggleViewAction())
     m = mb.addMenu("&Help")
-    add(m, "&About sketchanim", w.about)
+    w.act_getting_started = add(m, "&Getting started", w.getting_started, ["F1"])
+    w.act_keyboard_shortcuts = add(m, "&Keyboard shortcuts", w.keyboard_shortcuts, ["Ctrl+/"])
+    m.addSeparator()
+    w.act_open_data_folder = add(m, "Open &data folder", w.open_data_folder)
+    w.act_show_log = add(m, "Show &log file", w.show_log_file)
+    m.addSeparator()
+    w.act_about = add(m, "&About sketchanim", w.about)

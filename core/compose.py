@@ -21,7 +21,10 @@ on the grid of :meth:`~sketchanim.core.timeline.Timeline.layout` (the first bloc
    horizontal root position equal the previous motion's: at the first frame of an overlap,
    the stream's frame at that time; across a gap (or between adjacent blocks), the stream's
    last frame carried on by the mean of the two ends' velocities (root velocity and heading
-   rate, each averaged over :data:`VELOCITY_WINDOW_S`) for the gap's duration.
+   rate, each averaged over :data:`VELOCITY_WINDOW_S`) for the gap's duration. A *split*
+   (an adjacent block that plays the previous block's source on from the next source frame,
+   both at their own rate, with no turn of its own (``yaw_deg`` 0 or whole turns) and no
+   placement) keeps the previous block's turn and move, so it continues its source exactly.
 
    **Placements** (``placements``: where the subject stood in a scene) override the pivot. A
    placement refers to the block's *first frame* (source frame ``from_frame``, the block's
@@ -397,7 +400,12 @@ def compose(
         f0, m = lay.first[join.b], lay.count[join.b]
         piece = realise(join.b, m)
         yaw_n = float(quat.yaw(piece.rot[0, 0]))
-        if join.kind in ("overlap", "nested"):
+        if _continues(join, blocks, lay, fps) and join.b not in placed and join.a in align:
+            # A split: the same source on from the next frame at its own rate, not turned, not
+            # placed. The previous block's alignment plays it on exactly (estimating one from
+            # the two ends' velocities would turn and move it by the velocity noise).
+            theta, d = float(align[join.a][0]), np.array(align[join.a][1], dtype=np.float64)
+        elif join.kind in ("overlap", "nested"):
             ref_rot, ref_root = rot[f0, 0], root[f0]
             theta = float(quat.yaw(ref_rot)) - yaw_n + math.radians(b.yaw_deg)
             q = _qy(theta)
@@ -530,6 +538,24 @@ def compose(
                        for k in sorted(align))
     return Composed(motion, prov, tuple(sources), timeline, lay, contacts, tuple(blends), tuple(reports),
                     motions, bool(foot_lock), cache, bone_lengths=bone_lengths, alignments=alignments)
+
+
+def _continues(join, blocks, lay, fps: float) -> bool:
+    """True when ``join`` is adjacent and its block ``b`` plays block ``a``'s source on from
+    the frame after ``a``'s last at ``a``'s rate, with no turn of its own (``yaw_deg`` a whole
+    number of turns: 0, 360, ...):
+    both blocks retrieved (their source at its own rate, one source frame per composed frame)
+    and ``a`` the stream's last block."""
+    if join.kind != "adjacent":
+        return False
+    a, b = blocks[join.a], blocks[join.b]
+    if (a.clip_id, a.source) != (b.clip_id, b.source) or b.from_frame != a.to_frame + 1:
+        return False
+    if abs((b.yaw_deg + 180.0) % 360.0 - 180.0) > 1e-9:
+        return False
+    if lay.first[join.a] + lay.count[join.a] != lay.first[join.b]:
+        return False
+    return plays_retrieved(a, lay.count[join.a], fps) and plays_retrieved(b, lay.count[join.b], fps)
 
 
 def _placements(placements: Iterable[Any], n_blocks: int) -> dict[int, BlockPlacement]:

@@ -3,9 +3,12 @@
 :class:`SequenceModel` wraps a :class:`~sketchanim.storage.project.RecordingHistory`, so every edit
 is an undoable step of :class:`~sketchanim.core.timeline.History` and is written to the project's
 edit log. The blocks are :class:`~sketchanim.core.timeline.Block` values (the window keeps the
-matched frame in ``block.info["match_frame"]``); blocks appended with :meth:`SequenceModel.append`
-start where the timeline currently ends, so they play one after another until the user moves
-them in the timeline editor (:mod:`sketchanim.app.timeline_view`).
+matched frame in ``block.info["match_frame"]``); a block appended with :meth:`SequenceModel.append`
+starts where the timeline currently ends (a hard cut), or ``blend_s`` seconds before that, so
+that it overlaps the end of the last block and the composition blends the two
+(:func:`sketchanim.app.controllers.result_blocks.join_blend_s` gives the length the window
+uses); the user moves
+blocks in the timeline editor (:mod:`sketchanim.app.timeline_view`).
 
 With ``retrieved_only`` set, an edit that would need synthesised frames (an overlap, a gap, a
 resampled block) is refused with :class:`~sketchanim.core.timeline.RetrievedOnlyError` and
@@ -18,6 +21,8 @@ reset); ``recorded()`` once the edit log holds the edit (``changed`` comes befor
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from typing import Any, Mapping
 
 from psygnal import Signal
@@ -118,8 +123,15 @@ class SequenceModel:
 
     def append(self, clip_id: int, source: str, from_frame: int, to_frame: int, fps: float,
                match_frame: int | None = None, n_source_frames: int | None = None,
-               camera: dict[str, float] | None = None, link: Mapping[str, int] | None = None) -> Block:
-        """Add a block starting where the timeline currently ends; returns it.
+               camera: dict[str, float] | None = None, link: Mapping[str, int] | None = None,
+               blend_s: float = 0.0) -> Block:
+        """Add a block after the last one; returns it.
+
+        ``blend_s`` (seconds, >= 0): the block starts that long before the timeline currently
+        ends, overlapping the last block's end (a blend); 0 starts it where the timeline ends (a
+        hard cut: the next block's first frame follows). The overlap is kept below half of
+        either block's length, so it stays a blend of the two ends (never a block inside the
+        other), and is 0 on an empty timeline or with ``retrieved_only``.
 
         ``camera`` (the matcher's estimated view of the chosen result: ``azimuth_deg``,
         ``elevation_deg`` in the body frame of the matched frame and that frame's heading
@@ -139,8 +151,30 @@ class SequenceModel:
                       n_source_frames=n_source_frames, info=info)
         except TimelineError as exc:
             raise SequenceError(f"block of clip {clip_id}: {exc}") from None
-        self.do("append", b, label=f"add {_short(source)}")
+        overlap = self._overlap(b, blend_s)
+        if overlap > 0.0:
+            self.do("add", replace(b, start=self.timeline.end - overlap),
+                    label=f"add {_short(source)} (blend {overlap:.2f} s)")
+        else:
+            self.do("append", b, label=f"add {_short(source)}")
         return self.blocks[-1]
+
+    def _overlap(self, b: Block, blend_s: float) -> float:
+        """Seconds block ``b`` appended with ``blend_s`` overlaps the last block (see :meth:`append`)."""
+        try:
+            blend_s = float(blend_s)
+        except (TypeError, ValueError):
+            raise SequenceError(f"blend_s must be a number of seconds, got {blend_s!r}") from None
+        if not (math.isfinite(blend_s) and blend_s >= 0.0):
+            raise SequenceError(f"blend_s must be a number of seconds >= 0, got {blend_s!r}")
+        if blend_s == 0.0 or not len(self.timeline) or self.retrieved_only:
+            return 0.0
+        end = self.timeline.end
+        last = max(self.blocks, key=lambda x: x.end)
+        # Half of the shorter block less a frame: the overlap ends both blocks' joins inside them.
+        room = min(last.play_duration, b.play_duration) / 2.0 - 1.0 / b.fps
+        overlap = min(blend_s, room, end - self.timeline.start)
+        return overlap if overlap * b.fps >= 1.0 else 0.0
 
     def remove(self, index: int) -> None:
         """Remove block ``index`` (the others keep their times)."""

@@ -149,12 +149,13 @@ def test_sketch_query_choose_and_play(qtbot, window, stylus, screenshots, mocap_
     w.results_model.select(0 if row != 0 else 1)
     w.add_selected()
     b2 = w.sequence.blocks[1]
-    assert b2.start == pytest.approx(b.play_duration)
+    overlap = b.end - b2.start  # a result added after the last block blends over its end
+    assert 0.2 - 1e-9 <= overlap <= 1.0 + 1e-9
 
     # the animation plays the composition at the source rate
     anim = w.animation
     assert anim.playing
-    assert anim.n_frames == b.n_frames + b2.n_frames if b2.fps == b.fps else anim.n_frames > b.n_frames
+    assert anim.n_frames == w.sequence.timeline.layout().n_frames and anim.n_frames > b.n_frames
     n0 = anim.n_renders
     f0 = anim.frame
     qtbot.waitUntil(lambda: anim.n_renders > n0 + 5, timeout=10000)
