@@ -210,6 +210,7 @@ class MainWindow(DialogSlots, QMainWindow):
         self.live.error.connect(self.report_error)
         self.live.engine_status.connect(status)
         self.runner.busy_changed.connect(self._runner_busy)
+        self.runner.warmed.connect(lambda _s: None if self.runner.busy else self._close_retired())
         self.live.warm_up()  # the matching kernels are prepared while the person starts drawing
         self.results_model.selection_changed.connect(self._selection_changed)
         self.results.chosen.connect(self.blocks.add_result)
@@ -475,6 +476,8 @@ class MainWindow(DialogSlots, QMainWindow):
         self.request_query()
 
     def _close_retired(self) -> None:
+        if self.runner.warming:  # the warm-up may still be compiling against a retired library
+            return
         retired, self._retired = self._retired, []
         for lib in retired:
             lib.close()

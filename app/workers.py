@@ -6,7 +6,11 @@ Queries (:class:`QueryRunner`)
     window, the command line and the benches) on a :class:`QThreadPool` thread; a query asked
     for while one is running replaces any query still waiting (only the newest sketch matters),
     and the window's :class:`~sketchanim.app.models.results_model.ResultsModel` drops answers
-    of older generations. The UI keeps running during a query (the kernels release the GIL). While it
+    of older generations. The UI keeps running during a query (the kernels release the GIL).
+    The warm-up that compiles the matching kernels (:meth:`QueryRunner.warm_up`) runs on a thread
+    of its own, so that queries asked for meanwhile are answered at once (by the numpy reference
+    until the kernels are ready: :meth:`Library.query <sketchanim.storage.library.Library.query>`
+    with ``engine=None``) instead of waiting about 40 s on a fresh installation. While it
     has nothing to do, the query thread fills the library's clip cache in short steps
     (:meth:`Library.prefetch <sketchanim.storage.library.Library.prefetch>`, about 5 ms each),
     so that the frame refinement of the person's queries finds the clips in memory; a query
@@ -35,7 +39,6 @@ import traceback
 from dataclasses import dataclass
 
 from PyQt6.QtCore import QObject, QProcess, QRunnable, QThread, QThreadPool, pyqtSignal
-
 from sketchanim.core.match import MatchError
 from sketchanim.core.pose2d import Pose2DError
 
@@ -122,7 +125,10 @@ class QueryRunner(QObject):
         self.library = library
         self.pool = QThreadPool(self)
         self.pool.setMaxThreadCount(1)
-        self._running: QueryRequest | None = None  # a query or the warm-up, on the pool thread
+        self.warm_pool = QThreadPool(self)  # the warm-up's own thread: queries never wait for it
+        self.warm_pool.setMaxThreadCount(1)
+        self._warming = False
+        self._running: QueryRequest | None = None  # a query, on the pool thread
         self._pending: QueryRequest | None = None  # the newest request waiting
         self._stepping = False  # a prefetch step is on the pool thread
         self._step_library = None  # the library that step runs on
@@ -138,8 +144,13 @@ class QueryRunner(QObject):
 
     @property
     def busy(self) -> bool:
-        """A query (or the warm-up) is running or waiting; prefetch steps alone do not count."""
+        """A query is running or waiting; the warm-up and prefetch steps do not count."""
         return self._running is not None or self._pending is not None
+
+    @property
+    def warming(self) -> bool:
+        """The warm-up (:meth:`warm_up`) is running."""
+        return self._warming
 
     def _update_busy(self) -> None:
         if self.busy != self._busy:
@@ -153,14 +164,17 @@ class QueryRunner(QObject):
         self._ask(QueryRequest(int(generation), query))
 
     def warm_up(self) -> None:
-        """Compile the matching kernels now, on the query thread (:meth:`Library.warm_up`).
+        """Compile the matching kernels now (:meth:`Library.warm_up`), on the warm-up's own thread.
 
-        Queries asked for meanwhile wait for it (they would wait for the compilation anyway);
-        its answer is not a result and goes to :attr:`warmed`, never to :attr:`finished`. Once
-        it is done the runner starts prefetching (:meth:`start_prefetch`).
+        Queries asked for meanwhile run on the query thread beside it (the library answers them
+        by the numpy reference while the kernels compile); its answer is not a result and goes
+        to :attr:`warmed`, never to :attr:`finished`. Once it is done the runner starts
+        prefetching (:meth:`start_prefetch`). Asked again while it runs: nothing more.
         """
-        if self._running is None and self._pending is None and not self._stepping:
-            self._ask(QueryRequest(WARM_UP))
+        if self._warming or self._stopped:
+            return
+        self._warming = True
+        self.warm_pool.start(_QueryTask(self.library, QueryRequest(WARM_UP), self._signals))
 
     def set_library(self, library) -> None:
         """Run the next queries on ``library`` (one running keeps its own); prefetching restarts."""
@@ -208,13 +222,14 @@ class QueryRunner(QObject):
                 self.prefetched.emit()
             self._finish()
             return
-        self._running = None
-        self._finish()
         if generation == WARM_UP:
+            self._warming = False
             self.warmed.emit(float(outcome))
             self.start_prefetch()
-        else:
-            self.finished.emit(generation, outcome)
+            return
+        self._running = None
+        self._finish()
+        self.finished.emit(generation, outcome)
 
     def _on_failed(self, generation: int, message: str, expected: bool) -> None:
         if generation == PREFETCH:  # e.g. the database went away: stop; queries will say why
@@ -224,18 +239,21 @@ class QueryRunner(QObject):
             self._stepping = False
             self._finish()
             return
-        self._running = None
-        self._finish()
         if generation == WARM_UP:  # logged by the task; the person's own queries will report it
+            self._warming = False
             log.warning("matching warm-up failed: %s", message)
             self.start_prefetch()
-        else:
-            self.failed.emit(generation, message, expected)
+            return
+        self._running = None
+        self._finish()
+        self.failed.emit(generation, message, expected)
 
     def wait(self, msecs: int = 30000) -> bool:
-        """Block until the pool is idle (for shutdown and tests); prefetching stops."""
+        """Block until the query thread and the warm-up are idle (for shutdown and tests);
+        prefetching stops."""
         self._prefetch = False
-        return self.pool.waitForDone(msecs)
+        done = self.pool.waitForDone(msecs)
+        return self.warm_pool.waitForDone(msecs) and done
 
     def stop(self, msecs: int = 30000) -> bool:
         """Start nothing more (the window is closing) and wait for what runs (:meth:`wait`)."""

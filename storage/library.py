@@ -48,7 +48,7 @@ from .db import ClipInfo, Database, DatabaseError, default_path
 from .paths import (
     data_dir,  # re-exported: the window and its tests use library.data_dir
 )
-from .query_engine import as_query, clip_subset, run_engine
+from .query_engine import as_query, choose_engine, clip_subset, run_engine
 
 # re-exported: the window, the project and the report import the results from here
 from .results import (  # noqa: F401
@@ -467,7 +467,9 @@ class Library:
         (measured 44.5 s on a fresh cache; 28.4 s before the coarse pass had its fitted
         start cameras; ``cache=True`` makes that once per installation and CPU; later processes
         load them in well under a second). The window calls this on a worker thread as it
-        opens, so that the person's first strokes do not pay for it.
+        opens, so that the person's first strokes do not pay for it: until it is done they are
+        answered by the numpy reference (:meth:`query`, ``engine=None``). Thread-safe beside
+        queries on other threads (numba compiles under its own lock).
 
         Returns
         -------
@@ -478,11 +480,11 @@ class Library:
             return 0.0
         rest = CANONICAL.rest_positions()
         t0 = time.perf_counter()
-        self.query(from_points(np.c_[rest[:, 0], -rest[:, 1]] * 100.0), top_k=1)
+        self.query(from_points(np.c_[rest[:, 0], -rest[:, 1]] * 100.0), top_k=1, engine="fast")
         return time.perf_counter() - t0
 
     def query(self, query: SketchQuery | Pose2D | dict, top_k: int | None = None, *, threads: int | None = None,
-              curves: tuple | None = None, **search_kw) -> QueryOutcome:
+              curves: tuple | None = None, engine: str | None = None, **search_kw) -> QueryOutcome:
         """Answer a query: the one path from the window, the command line, the self-test and the
         benchmarks to the engine.
 
@@ -512,6 +514,12 @@ class Library:
         curves : (motion_curves, rotation_curves), optional
             With a pose only: a sketch's ``SketchPose.motion_curves`` / ``.rotation_curves``,
             made the key pose's curves.
+        engine : {None, "fast", "reference"}
+            Which implementation answers (:func:`~sketchanim.storage.query_engine.choose_engine`):
+            None picks the numba kernels when they are compiled or cached, else, on a library
+            of up to ``REFERENCE_MAX_SNAPSHOTS`` snapshots and a one-pose query without curves,
+            the numpy reference (no compile; the same results). ``QueryOutcome.engine`` says
+            which answered.
         **search_kw
             Passed to the engine function (``w``, ``n_candidates``, ``suppress_s``, ``plan``,
             ``strategy``...).
@@ -528,6 +536,8 @@ class Library:
             The pose has no bone to match, or the library is empty.
         sketchanim.core.multipose.MultiPoseError
             A multi-pose query that cannot be run.
+        ValueError
+            ``engine`` is not a known name, or ``"reference"`` for a query it cannot answer.
         """
         t0 = time.perf_counter()
         q = as_query(query, top_k, DEFAULT_TOP_K, curves)
@@ -539,11 +549,13 @@ class Library:
             index = self._subset(index, q.clip_ids)
             if index is None:  # none of the clips is in the library (any more)
                 return QueryOutcome((), (time.perf_counter() - t0) * 1e3, 0, q)
-        self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
+        used = choose_engine(q, index.n, engine)
+        if used == "fast":  # the reference is numpy: numba's threads are not its to set
+            self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
         m = run_engine(index, q, world=self.clip_positions, frames=self.body_positions,
-                       fps=lambda c: clips[int(c)].fps, **search_kw)
+                       fps=lambda c: clips[int(c)].fps, engine=used, **search_kw)
         results, dropped = results_from_records(m.records(), clips)
-        return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped)
+        return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped, used)
 
     SUBSET_CACHE = 8  # clip filters whose restricted index is kept
 

@@ -1,6 +1,17 @@
 """Which engine function answers a :class:`~sketchanim.core.sketchquery.SketchQuery`, and the
 index restricted to the clips a query names.
 
+Two implementations answer a one-pose query without curves (:func:`choose_engine` picks):
+``"fast"``, the numba kernels, and ``"reference"``, the numpy reference
+(:func:`sketchanim.core.match.search_reference`), which needs no compile. On the first run after
+an installation the kernels take about 40 s to compile (2 cores); until they are compiled or
+found in numba's cache, a library of up to :data:`REFERENCE_MAX_SNAPSHOTS` snapshots is answered
+by the reference (about 0.1 s on the starter library's 145 snapshots, 0.6-1.3 s on 20k: full and
+partial sketches, bench/first_result.py), a larger one waits for the kernels: the reference there
+takes seconds per stroke, and a subsample would miss the poses the person draws. Queries with
+curves or several key poses (:mod:`sketchanim.core.rerank`, :mod:`sketchanim.core.multipose`)
+use the kernels only.
+
 :meth:`sketchanim.storage.library.Library.query` is the one caller: it supplies the clip data
 sources and turns the engine's records into :class:`~sketchanim.storage.results.MatchResult`.
 """
@@ -13,7 +24,51 @@ from sketchanim.core import multipose as _mp
 from sketchanim.core import rerank as _rerank
 from sketchanim.core.sketchquery import KeyPose, SketchQuery
 
-__all__ = ["as_query", "clip_subset", "run_engine"]
+__all__ = ["COMPILE_NOTE", "ENGINES", "REFERENCE_MAX_SNAPSHOTS", "as_query", "choose_engine", "clip_subset",
+           "run_engine"]
+
+ENGINES = ("fast", "reference")
+#: the largest library the reference answers while the kernels compile (measured 0.6 s for a full
+#: sketch, 1.3 s for a five-joint one at 20k snapshots on the 2-core machine)
+REFERENCE_MAX_SNAPSHOTS = 20000
+#: how long the kernels' first compile takes, for messages
+COMPILE_NOTE = "about 40 s, once per installation"
+
+
+def _reference_can_answer(query: SketchQuery) -> bool:
+    return not query.is_multipose and not query.anchor.n_curves
+
+
+def choose_engine(query: SketchQuery, n_snapshots: int, engine: str | None = None) -> str:
+    """The implementation that answers ``query`` on ``n_snapshots`` snapshots: ``"fast"`` or
+    ``"reference"``.
+
+    Parameters
+    ----------
+    query : SketchQuery
+    n_snapshots : int
+        Snapshots searched (after the query's clip filter).
+    engine : {None, "fast", "reference"}
+        None: ``"fast"`` when the kernels are compiled in this process or cached on disk
+        (:func:`sketchanim.core.match.kernel_cache_warm`), when the library is larger than
+        :data:`REFERENCE_MAX_SNAPSHOTS` or when the query has curves or several key poses;
+        else ``"reference"``. A name: that one.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, or ``"reference"`` for a query with curves or several key poses.
+    """
+    if engine is not None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
+        if engine == "reference" and not _reference_can_answer(query):
+            raise ValueError("engine 'reference': answers one key pose without curves only")
+        return engine
+    if (not _reference_can_answer(query) or n_snapshots > REFERENCE_MAX_SNAPSHOTS
+            or _match.kernel_cache_warm()):
+        return "fast"
+    return "reference"
 
 
 def as_query(query, top_k: int | None, default_top_k: int, curves=None) -> SketchQuery:
@@ -33,14 +88,18 @@ def as_query(query, top_k: int | None, default_top_k: int, curves=None) -> Sketc
     return q
 
 
-def run_engine(index: _match.SnapshotIndex, query: SketchQuery, *, world, frames, fps, **search_kw):
+def run_engine(index: _match.SnapshotIndex, query: SketchQuery, *, world, frames, fps, engine: str = "fast",
+               **search_kw):
     """The engine's answer to ``query`` on ``index``: an object with ``records()``.
 
     Several key poses: :func:`core.multipose.search_multipose` (Eq. 6); one with curves:
-    :func:`core.rerank.search_curves` (Eq. 5); else :func:`core.match.search`. ``world`` and
+    :func:`core.rerank.search_curves` (Eq. 5); else :func:`core.match.search`, or with
+    ``engine="reference"`` :func:`core.match.search_reference` (:func:`choose_engine`). ``world`` and
     ``frames`` are callables ``clip_id -> [F, 18, 3]`` (world metres, body frame), ``fps``
     ``clip_id -> float``; ``search_kw`` go to the engine function (and override these).
     """
+    if engine == "reference":
+        choose_engine(query, index.n, engine)  # refuses what the reference cannot answer
     kp = query.anchor
     if query.is_multipose:
         items = [_mp.PoseItem(p.pose, p.time, p.motion, p.rotation) for p in query.poses]
@@ -53,6 +112,8 @@ def run_engine(index: _match.SnapshotIndex, query: SketchQuery, *, world, frames
         search_kw.setdefault("world", world)
         return _rerank.search_curves(index, kp.pose, query.top_k, motion=kp.motion, rotation=kp.rotation,
                                      **search_kw)
+    if engine == "reference":
+        return _match.search_reference(index, kp.pose, query.top_k, **search_kw)
     return _match.search(index, kp.pose, query.top_k, **search_kw)
 
 

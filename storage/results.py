@@ -180,6 +180,11 @@ class QueryOutcome:
     dropped : tuple of (clip_id, frame)
         Results left out because a number in them is not finite (see
         :func:`results_from_records`).
+    engine : str
+        Which implementation answered: ``"fast"`` (the numba kernels) or ``"reference"`` (the
+        numpy reference, while the kernels are not compiled yet;
+        :func:`sketchanim.storage.query_engine.choose_engine`). Not part of the document: both
+        give the same results.
     """
 
     results: tuple[MatchResult, ...]
@@ -187,6 +192,7 @@ class QueryOutcome:
     n_snapshots: int
     query: SketchQuery | None = None
     dropped: tuple = ()
+    engine: str = "fast"
 
     def extra(self) -> dict:
         """The document fields that say how the query was answered: ``"poses": R`` for a

@@ -18,9 +18,13 @@ they are), :attr:`LiveQuery.last_latency_stamps` its ``perf_counter`` stamps: ``
 change arrived), ``submitted`` (the query built and asked for), ``answered`` (the answer back
 on this thread) and ``shown``.
 
-The matching engine's kernels are compiled (or loaded from numba's cache) on the query thread
-by :meth:`LiveQuery.warm_up`, while the person starts drawing; :attr:`LiveQuery.engine_ready_s`
-says when that was done and ``engine_status`` tells the person about a slow first start.
+The matching engine's kernels are compiled (or loaded from numba's cache) on a thread of their
+own by :meth:`LiveQuery.warm_up`, while the person starts drawing; until they are ready the
+library answers by the numpy reference (same results, no compile: about 0.1 s on the starter
+library; a library over ``REFERENCE_MAX_SNAPSHOTS`` snapshots waits for the kernels).
+:attr:`LiveQuery.engine_ready_s` says when the kernels were ready, :attr:`LiveQuery.engine` which
+path gave the answer shown, and ``engine_status`` tells the person which path answered and when
+the fast one takes over.
 """
 
 from __future__ import annotations
@@ -30,8 +34,9 @@ import time
 from collections.abc import Callable
 
 from PyQt6.QtCore import QObject, QTimer, pyqtSignal
-
 from sketchanim.app.workers import QueryRunner
+from sketchanim.storage.query_engine import COMPILE_NOTE, REFERENCE_MAX_SNAPSHOTS
+
 from sketchanim.numba_cache import cache_status
 
 __all__ = ["DRAW_PROMPT", "N_OUTCOMES_KEPT", "LiveQuery"]
@@ -39,6 +44,8 @@ __all__ = ["DRAW_PROMPT", "N_OUTCOMES_KEPT", "LiveQuery"]
 DRAW_PROMPT = "Draw the spine first: results appear after every stroke."
 N_OUTCOMES_KEPT = 8  # recent answers a chosen result is looked up in (the pose panel may lag one)
 ENGINE_PENDING_MS = 1500  # a warm-up still running after this tells the person why results wait
+#: the status line while the numpy reference answers
+REFERENCE_NOTE = f"Answered by the numpy reference while the fast kernels compile ({COMPILE_NOTE})"
 
 log = logging.getLogger("sketchanim.app")
 
@@ -79,6 +86,9 @@ class LiveQuery(QObject):
     last_latency_stamps : dict of str to float
     engine_ready_s : float or None
         Seconds the engine's warm-up took, None until it is done.
+    engine : str or None
+        Which implementation answered the answer shown last (``QueryOutcome.engine``: ``"fast"``
+        or ``"reference"``), None before the first.
 
     Signals
     -------
@@ -89,7 +99,8 @@ class LiveQuery(QObject):
     error(str)
         A query failed unexpectedly (the traceback is logged by the runner).
     engine_status(str, int)
-        A status line about the engine's warm-up and how long to show it (ms, 0: until replaced).
+        A status line about the engine (its warm-up, which path answered, when the fast one
+        takes over) and how long to show it (ms, 0: until replaced).
     """
 
     results_shown = pyqtSignal(int, float)
@@ -111,6 +122,7 @@ class LiveQuery(QObject):
         self.runner.failed.connect(self._failed)
         self.runner.warmed.connect(self._engine_ready)
         self.engine_ready_s: float | None = None
+        self.engine: str | None = None
         self.outcome = None
         self.last_latency_ms: float | None = None
         self.last_latency_stamps: dict[str, float] = {}
@@ -141,20 +153,28 @@ class LiveQuery(QObject):
         QTimer.singleShot(ENGINE_PENDING_MS, self._engine_pending)
 
     def _engine_pending(self) -> None:
-        if self.engine_ready_s is None and self.runner.busy:
-            self.engine_status.emit(
-                "Preparing the matching engine (the first run after installation takes under a minute)...", 0)
+        if self.engine_ready_s is not None or not self.runner.warming or self.engine == "reference":
+            return  # ready, or the reference's own line says it already
+        n = getattr(self.library, "n_snapshots", 0)
+        if n > REFERENCE_MAX_SNAPSHOTS:
+            self.engine_status.emit(f"Compiling the fast matching kernels ({COMPILE_NOTE}); with {n} snapshots "
+                                    "the first results wait for them...", 0)
+        else:
+            self.engine_status.emit(f"Compiling the fast matching kernels ({COMPILE_NOTE}); the numpy reference "
+                                    "answers meanwhile", 0)
 
     def _engine_ready(self, seconds: float) -> None:
         self.engine_ready_s = seconds
         log.info("matching engine ready after %.1f s", seconds)
         status = cache_status()
+        takes_over = "; it answers from the next stroke on" if self.engine == "reference" else ""
         if status is not None:  # no safe cache folder: every run compiles again
             log.warning("%s", status)
-            self.engine_status.emit(f"Matching engine ready after {seconds:.0f} s; {status}", 15000)
-        elif seconds > 1.5:
-            self.engine_status.emit(f"Matching engine ready (prepared in {seconds:.0f} s, once per installation)",
-                                    8000)
+            self.engine_status.emit(f"Fast matching kernels ready after {seconds:.0f} s{takes_over}; {status}",
+                                    15000)
+        elif seconds > 1.5 or takes_over:
+            self.engine_status.emit(f"Fast matching kernels ready (compiled in {seconds:.0f} s, once per "
+                                    f"installation){takes_over}", 8000)
 
     # -- asking ---------------------------------------------------------------------------------
 
@@ -195,12 +215,21 @@ class LiveQuery(QObject):
             self._awaiting_render = None
         else:
             self.outcome = outcome
+            self._note_engine(getattr(outcome, "engine", "fast"))
             self._recent = (self._recent + [outcome])[-N_OUTCOMES_KEPT:]
             if query is None:  # asked by someone else than request(): the answer says what it was
                 query = getattr(outcome, "query", None)
             index = self.log.record(query, outcome) if query is not None else None
             self.audit("query.run", self._params(generation, query, outcome, index))
         self._forget(generation)
+
+    def _note_engine(self, engine: str) -> None:
+        """Say which path answered when it is the reference (the first such answer, and again
+        after a fast one: the status line is replaced meanwhile)."""
+        if engine == "reference" and self.engine != "reference":
+            log.info("answered by the numpy reference: the fast kernels are not ready yet")
+            self.engine_status.emit(REFERENCE_NOTE, 0)
+        self.engine = engine
 
     def _forget(self, generation: int) -> None:
         # answers of older generations can no longer be shown: drop what waits for them

@@ -16,7 +16,9 @@ Two implementations of the same scores:
   generated (:mod:`._kernelgen` writes :mod:`._unrolled_eval`) from the bone table and the
   scratch layout of :mod:`._kernel_ops`;
 * a pure-numpy reference (:mod:`.reference`: ``errors_reference``, ``score_reference``,
-  ``score_all_reference``, ``search(..., reference=True)``) the tests compare with.
+  ``score_all_reference``, ``search(..., reference=True)``) the tests compare with, and what
+  answers while the kernels compile (:mod:`.reference_search`: :func:`kernels_ready`,
+  :func:`kernel_cache_warm`, :func:`search_reference`).
 
 The staged search (:class:`SearchPlan`, :mod:`.staged_search`): every snapshot gets a coarse
 camera search. For a sketch of 6 bones or more it starts from cameras fitted in closed form to the
@@ -46,6 +48,7 @@ from ._kernel_ops import CODE_UNIT, LANES
 from .codes import angle_codes, view_tables
 from .kernels import KERNEL_SOURCES_SHA256, SearchArgs, _refine_kernel, gather_blocks
 from .reference import errors_reference, score_all_reference, score_reference
+from .reference_search import kernel_cache_warm, kernels_ready, search_reference
 from .staged_search import (FIT_POOL, _coarse_pass, _fit_pass, _run_coarse, _run_coarse_full, _run_fit,
                             _run_kernel, _smallest, kernel_args, score_all, search, suppress)
 from .types import (BONE_FROM, BONE_KINDS, BONE_NAMES, BONE_TO, BONE_WEIGHT, DEFAULT_PLAN, ELEVATION_PRIOR, N_BONES,
@@ -59,6 +62,7 @@ __all__ = [
     "RELIABLE_LENGTH", "SWAP_NAMES", "Candidates", "FrameSource", "Matches", "MatchError", "Query", "SearchArgs",
     "SearchPlan", "SnapshotIndex", "_as_query", "_coarse_pass", "_fit_pass", "_refine_kernel", "_run_coarse",
     "_run_coarse_full", "_run_fit", "_run_kernel", "_smallest", "angle_codes", "blocked", "bone_vectors",
-    "elevation_prior", "errors_reference", "gather_blocks", "kernel_args", "prepare_query", "score_all",
-    "score_all_reference", "score_reference", "search", "suppress", "view_tables",
+    "elevation_prior", "errors_reference", "gather_blocks", "kernel_args", "kernel_cache_warm", "kernels_ready",
+    "prepare_query", "score_all", "score_all_reference", "score_reference", "search", "search_reference", "suppress",
+    "view_tables",
 ]

@@ -30,6 +30,13 @@ the file and the place (line and column, byte offset or JSON path). The output i
 a result whose score, time or camera is not a finite number (a clip whose stored motion is
 damaged) is left out (:attr:`QueryOutcome.dropped`) with one stderr warning naming the clip and
 frame, rather than failing the query, so that the other results, which are sound, still arrive.
+
+On the first run after an installation the matcher's numba kernels are not compiled yet (about
+40 s on 2 cores): a one-pose query without curves on a library of up to
+:data:`~sketchanim.storage.query_engine.REFERENCE_MAX_SNAPSHOTS` snapshots is then answered by the
+numpy reference at once (the same results; one stderr line says so) rather than waiting for a
+compile the command would not use again; the window compiles them in the background as it opens.
+Other queries wait for the kernels (a terminal is told why after a few seconds).
 """
 
 from __future__ import annotations
@@ -153,6 +160,20 @@ class _FirstUseNotice:
         self.done()  # whatever ends the command (an error included) ends the wait
 
 
+def _say_reference() -> None:
+    """The one stderr line of a command answered by the numpy reference.
+
+    A one-shot command does not compile the kernels for later: on a library the reference
+    answers (:data:`sketchanim.storage.query_engine.REFERENCE_MAX_SNAPSHOTS`) it answers at once
+    instead of waiting about 40 s, and the window compiles them in the background as it opens.
+    """
+    from sketchanim.storage.query_engine import COMPILE_NOTE
+
+    print(f"sketchanim query: answered by the numpy reference while the fast kernels are not compiled "
+          f"({COMPILE_NOTE}: the window compiles them as it opens; the results are the same)",
+          file=sys.stderr, flush=True)
+
+
 def _warn_dropped(outcome, where: str) -> None:
     """One stderr line naming the results :meth:`Library.query` left out (not a number)."""
     dropped = [f"clip {c} frame {f}" for c, f in getattr(outcome, "dropped", ())]
@@ -167,8 +188,7 @@ def run(args: argparse.Namespace) -> int:
     from sketchanim.core import match as M
     from sketchanim.core import multipose as mp
     from sketchanim.core.sketchquery import SketchQuery
-    from sketchanim.storage.db import default_path
-    from sketchanim.storage.library import Library, LibraryError
+    from sketchanim.storage.library import Library, LibraryError, choose_database
 
     if args.top < 1:
         raise UserError("--top must be at least 1")
@@ -186,12 +206,18 @@ def run(args: argparse.Namespace) -> int:
         queries = _queries(args, UserError)  # the file is refused before the database is opened
     with (stream or contextlib.nullcontext()), _FirstUseNotice(FIRST_USE_NOTICE_S) as notice:
         try:
-            lib = Library(args.db or default_path(), read_only=True)
-        except LibraryError as exc:
+            choice = None if args.db else choose_database(None)  # as the window and `info` choose
+            lib = Library(args.db or choice.path, read_only=True)
+        except (LibraryError, OSError, ValueError) as exc:
             raise UserError(str(exc)) from None
+        if choice is not None and choice.is_starter:
+            print(f"sketchanim query: no library imported yet: answering from the bundled starter library "
+                  f"({lib.n_clips} clips)", file=sys.stderr, flush=True)
         try:
             if lib.index is None:
                 raise UserError(f"{lib.path}: the database holds no snapshots (import some motion first)")
+
+            said_reference = []
 
             def answer(q):
                 """(document fields, QueryOutcome) of one query; raises MatchError / MultiPoseError."""
@@ -199,9 +225,12 @@ def run(args: argparse.Namespace) -> int:
                     if not isinstance(q, SketchQuery):
                         q = SketchQuery.of_pose(q, args.top)
                     outcome = lib.query(q)
-                    return outcome.extra(), outcome
                 finally:
                     notice.done()  # the kernels this query needed are compiled now
+                if outcome.engine == "reference" and not said_reference:
+                    said_reference.append(True)
+                    _say_reference()
+                return outcome.extra(), outcome
 
             def records(outcome, where: str):
                 """The document's results; the ones left out are named on stderr."""

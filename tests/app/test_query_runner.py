@@ -33,7 +33,9 @@ class Q:
         self.top_k = n
 
 
-def test_warm_up_runs_first_is_not_a_result_and_queries_wait_for_it(qtbot):
+def test_warm_up_runs_beside_queries_and_is_not_a_result(qtbot):
+    # the warm-up compiles the fast kernels on its own thread: queries (answered meanwhile by
+    # the numpy reference, storage/query_engine.choose_engine) do not wait behind it
     from sketchanim.app.workers import QueryRunner
 
     lib = FakeLibrary()
@@ -43,16 +45,15 @@ def test_warm_up_runs_first_is_not_a_result_and_queries_wait_for_it(qtbot):
     runner.warmed.connect(warmed.append)
 
     runner.warm_up()
-    assert runner.busy
-    runner.submit(1, Q(1))  # waits behind the warm-up...
-    runner.submit(2, Q(2))  # ...and is superseded by the newer pose
-    runner.warm_up()  # already busy: not run twice
+    assert runner.warming and not runner.busy
+    runner.submit(1, Q(1))
+    qtbot.waitUntil(lambda: bool(finished), timeout=10000)
+    assert finished == [(1, "outcome 1")] and runner.warming  # answered while the warm-up still runs
+    runner.warm_up()  # already warming: not run twice
     lib.gate.set()
-    qtbot.waitUntil(lambda: bool(finished) and not runner.busy, timeout=10000)
+    qtbot.waitUntil(lambda: bool(warmed) and not runner.warming, timeout=10000)
     assert warmed == [12.5]
-    assert finished == [(2, "outcome 2")]
-    assert lib.calls == ["warm_up", "query 2"]
-    assert runner.n_superseded == 1
+    assert lib.calls.count("warm_up") == 1 and finished == [(1, "outcome 1")]
 
 
 def test_warm_up_failure_is_logged_not_reported(qtbot, caplog):
@@ -67,7 +68,7 @@ def test_warm_up_failure_is_logged_not_reported(qtbot, caplog):
     runner.failed.connect(lambda *a: failed.append(a))
     with caplog.at_level("WARNING", logger="sketchanim.app"):
         runner.warm_up()
-        qtbot.waitUntil(lambda: not runner.busy, timeout=10000)
+        qtbot.waitUntil(lambda: not runner.warming, timeout=10000)
     assert failed == []
     assert "warm-up failed" in caplog.text and "cache folder not writable" in caplog.text
 
@@ -120,7 +121,7 @@ def test_prefetch_steps_run_while_idle_and_queries_go_first(qtbot):
     qtbot.waitUntil(lambda: bool(finished) and not runner.busy, timeout=10000)
     assert finished == [(1, "outcome 1")]
     assert lib.calls == ["warm_up", "prefetch", "query 1", "prefetch", "prefetch"]
-    assert busy == [True, False, True, False]  # prefetch steps never count as busy
+    assert busy == [True, False]  # the query alone: the warm-up and prefetch steps never count as busy
     runner.start_prefetch()  # nothing more to fetch: one step finds that out and stops
     qtbot.waitUntil(lambda: lib.calls.count("prefetch") == 4 and not runner._stepping, timeout=10000)
     runner.stop()
