@@ -11,6 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+#: Files larger than this (the sequence reader's limit, the smallest of the JSON readers' limits)
+#: are left to the readers unless their first bytes name a format.
+GENERIC_LIMIT_BYTES = 16 << 20
+
 __all__ = ["EXPECTED", "SNIFF_BYTES", "InputKindError", "check_project_or_sequence", "sniff_kind"]
 
 #: bytes read from the start of the file to tell what it is
@@ -101,6 +105,10 @@ def sniff_kind(path) -> str | None:
     for magic, what in _MAGIC:
         if head.startswith(magic):
             return what
+    if p.stat().st_size > GENERIC_LIMIT_BYTES:
+        # past every JSON reader's size limit: the reader's own message ("N bytes, more than
+        # the limit") says more than a guess from the first bytes would
+        return None
     if b"\x00" in head:
         return "a binary file"
     return _text_kind(head)

@@ -143,3 +143,12 @@ def test_a_real_motion_file(mocap, env, capsys):
         assert capsys.readouterr().err == f"sketchanim report: {f}: {EXPECTED}, not {kind}\n"
     asf = next(iter(sorted(mocap.rglob("*.asf"))))
     assert sniff_kind(asf) == "an ASF skeleton file"
+
+
+def test_files_past_the_readers_limits_get_the_readers_size_message():
+    # sniffing stays out of the readers' way where their own limit message is more telling
+    from sketchanim.storage.inputkind import GENERIC_LIMIT_BYTES
+    from sketchanim.storage.projectfiles import MAX_PROJECT_BYTES
+    from sketchanim.storage.sequence import MAX_SEQUENCE_BYTES
+
+    assert GENERIC_LIMIT_BYTES == min(MAX_SEQUENCE_BYTES, MAX_PROJECT_BYTES)
