@@ -30,7 +30,7 @@ from .asfamc import find_asf_for
 from .db import AlreadyPresentError, Database, PreparedClip, prepare_clip
 from .filehash import file_sha256  # noqa: F401  (also importer.file_sha256 for its callers)
 from .loader import load_clip
-from .mapping import MappingError, SharedMapping
+from .mapping import MappingError, SharedMapping, mapping_applies
 
 CLIP_SUFFIXES = (".bvh", ".amc")
 SKELETON_SUFFIXES = (".asf",)
@@ -78,6 +78,9 @@ class FileOutcome:
     # A file that could not be mapped: its joint tree and a mapping file to start from
     # (MappingError.detail), empty otherwise.
     detail: str = ""
+    # The mapping store (mappings_store.store_path) whose mapping for this file's skeleton it
+    # was imported with, empty when it was not.
+    saved_mapping: str = ""
 
     @property
     def ratio(self) -> float | None:
@@ -221,7 +224,55 @@ class DecidedLoad:
     mapping: object = None  # a SharedMapping (import --mapping), applied where its joints exist
 
     def __call__(self, path: str):
+        if isinstance(self.mapping, SavedMappings):
+            self.mapping.took_saved = False  # set by the load when it takes a saved mapping
         return default_load(path, units=self.units.get(path, self.default), mapping=self.mapping)
+
+
+class SavedMappings(SharedMapping):
+    """``import --mapping`` (``mapping``, possibly empty) and the mappings saved per skeleton
+    (``saved``: :func:`~sketchanim.storage.mappings_store.skeleton_key` -> mapping, from the
+    store at ``store``): a file gets the explicit mapping where it applies, else the one saved
+    for its skeleton, else none (the heuristics).
+
+    ``took_saved`` tells whether the last :meth:`for_names` gave the saved one; a worker loads
+    one file at a time, so it is that file's answer.
+    """
+
+    def __init__(self, mapping: dict | None, saved: dict, store: str) -> None:
+        super().__init__(dict(mapping or {}))
+        object.__setattr__(self, "saved", {k: dict(v) for k, v in saved.items()})
+        object.__setattr__(self, "store", str(store))
+        self.took_saved = False  # not a field of the frozen SharedMapping: settable
+
+    def for_names(self, names) -> dict | None:
+        """The mapping for a skeleton with joint ``names``, None when none applies."""
+        from .mappings_store import skeleton_key
+
+        self.took_saved = False
+        if self.mapping and mapping_applies(self.mapping, names):
+            return dict(self.mapping)
+        found = self.saved.get(skeleton_key(names))
+        if found is None:
+            return None
+        self.took_saved = True
+        return dict(found)
+
+
+def _saved_mappings(mapping: dict | None, notes: list[str]):
+    """The mapping the default loader gets: :class:`SavedMappings` when the data folder's
+    mapping store holds any, else ``mapping`` as a SharedMapping (or None). An unreadable store
+    is one note (its file and JSON path) and is not used; it is left as it is."""
+    from .mappings_store import MappingStoreError, read_store, store_path
+
+    try:
+        entries = read_store()
+    except MappingStoreError as exc:
+        notes.append(f"{exc} (the saved mappings are not used)")
+        entries = {}
+    if entries:
+        return SavedMappings(mapping, {k: e["mapping"] for k, e in entries.items()}, str(store_path()))
+    return None if mapping is None else SharedMapping(dict(mapping))
 
 
 def _evidence_of(path: str, mapping=None):
@@ -295,7 +346,8 @@ def _asf_of(item: ImportItem) -> tuple[str | None, str | None]:
 def prepare_file(
     item: ImportItem, sha256: str, mean_deg: float, max_deg: float, load: Callable | None = None
 ) -> tuple[str, PreparedClip | str]:
-    """Load and prepare one file (runs in a worker): ``("ok", PreparedClip)``, ``("failed", reason)`` or,
+    """Load and prepare one file (runs in a worker): ``("ok", PreparedClip)`` (``("saved", PreparedClip)``
+    when it was mapped with the mapping saved for its skeleton, :class:`SavedMappings`), ``("failed", reason)`` or,
     for a file that cannot be mapped, ``("failed", (reason, detail))`` (:attr:`FileOutcome.detail`).
 
     Never raises for a bad file: the reason (which names the file) comes back as text, since
@@ -326,7 +378,8 @@ def prepare_file(
         return "failed", msg
     except Exception as exc:  # an importer bug must not stop the other files
         return "failed", f"{item.path}: unexpected {type(exc).__name__}: {exc}"
-    return "ok", prepared
+    took_saved = getattr(getattr(load, "mapping", None), "took_saved", False)
+    return ("saved" if took_saved else "ok"), prepared
 
 
 # --------------------------------------------------------------------------- the parent
@@ -373,7 +426,9 @@ def import_paths(
     mapping : dict, optional
         A mapping file's content (:func:`~sketchanim.storage.mapping.read_mapping_file`),
         applied to every file whose skeleton has every joint it names; with the default loader
-        only.
+        only. A file it does not apply to gets the mapping saved for its skeleton in the data
+        folder's store (:mod:`~sketchanim.storage.mappings_store`), if any
+        (:attr:`FileOutcome.saved_mapping`); an unreadable store is a note and is not used.
 
     Raises
     ------
@@ -416,7 +471,7 @@ def import_paths(
     decided: dict[str, tuple] = {}
     if load is None and todo:
         # One unit per skeleton: every file's evidence first, then the loads with the decision.
-        shared = None if mapping is None else SharedMapping(dict(mapping))
+        shared = _saved_mappings(mapping, report.notes)
         decided = decide_units(db, [item.path for item, _ in todo], jobs=jobs, units=units, mapping=shared)
         load = DecidedLoad({p: d for p, (_, d, _) in decided.items() if d is not None}, units, shared)
     bar = _progress_bar(len(todo), progress)
@@ -425,7 +480,7 @@ def import_paths(
 
     def commit(item: ImportItem, status: str, result) -> None:
         nonlocal frames_done
-        if status != "ok":
+        if status not in ("ok", "saved"):
             reason, detail = result if isinstance(result, tuple) else (str(result), "")
             decide(FileOutcome(item.path, "failed", reason, size=item.size, detail=detail))
         else:
@@ -451,6 +506,7 @@ def import_paths(
                         item.size,
                         warnings,
                         result.source.get("licence"),
+                        saved_mapping=load.mapping.store if status == "saved" else "",
                     )
                 )
         bar.update(1)

@@ -38,7 +38,9 @@ def print_summary(report, out=None) -> None:
     if imported:
         w("imported sources (frames, snapshots, frames per snapshot):\n")
         for o in sorted(imported, key=lambda o: o.path):
-            w(f"  {o.n_frames:8d} {o.n_snapshots:7d} {_fmt_ratio(o.ratio)}  {o.path}\n")
+            saved = getattr(o, "saved_mapping", "")
+            how = f": mapped with the mapping saved for this skeleton ({saved})" if saved else ""
+            w(f"  {o.n_frames:8d} {o.n_snapshots:7d} {_fmt_ratio(o.ratio)}  {o.path}{how}\n")
             for warning in o.warnings:
                 w(f"           warning: {warning}\n")
     folders: dict[str, list[int]] = {}
