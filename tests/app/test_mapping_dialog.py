@@ -135,13 +135,14 @@ def test_an_unmappable_file_opens_the_dialog_ok_saves_and_the_next_file_maps_wit
     assert find_mapping(read_source(second).skeleton.names) == HANDS
     qtbot.waitUntil(lambda: len(seen["switched"]) >= 1 and not ctl.is_loading, timeout=60000)
     assert _clips(own) == ["take1.bvh"]
-    # a later import of a file with this skeleton: mapped with the saved mapping, no dialog
+    # a later import of a file with this skeleton: the importer itself takes the saved mapping
+    # (storage.importer.SavedMappings): no failure, no dialog
     seen["messages"].clear()
+    n_errors = len(seen["errors"])
     ctl.start_import([str(second)])
-    qtbot.waitUntil(lambda: "Imported 1 files with a joint mapping" in seen["messages"], timeout=60000)
-    assert ctl.mapping_dialog is None
-    qtbot.waitUntil(lambda: not ctl.is_loading and not ctl._mapped, timeout=60000)
-    assert _clips(own) == ["take1.bvh", "take2.bvh"]
+    qtbot.waitUntil(lambda: not ctl.is_loading and not ctl._mapped and _clips(own) == ["take1.bvh", "take2.bvh"],
+                    timeout=60000)
+    assert ctl.mapping_dialog is None and len(seen["errors"]) == n_errors
     for w in seen["switched"]:
         w.close()
 
