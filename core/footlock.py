@@ -6,7 +6,9 @@ holds it still instead: the foot's horizontal target is fixed over each run of s
 correction is faded in and out over the neighbouring swing frames (never past the blend's
 ends, so the frames around the blend are untouched), and the leg reaches the target with an
 analytic two-bone IK on hip -> knee -> foot that keeps the knee in its plane and the foot's
-world orientation.
+world orientation. The lock never makes a foot jump: the correction changes by at most
+``CONTACT["max_correction_speed"]`` per second (a hold that would need more is given up in
+part), and IK leaves the leg ``CONTACT["reach_margin"]`` short of full stretch.
 
 Contacts come from foot height above the floor and horizontal foot speed, with thresholds
 relative to the figure's stature (all in :data:`CONTACT`).
@@ -28,6 +30,7 @@ __all__ = [
     "foot_sliding",
     "clean_runs",
     "lock_targets",
+    "limit_rate",
     "two_bone_ik",
     "apply_foot_targets",
 ]
@@ -40,7 +43,12 @@ CONTACT = {
     "height": 0.05,  # x stature, above the floor
     "speed": 0.25,  # x stature per second, horizontal
     "floor_percentile": 5.0,  # the floor: this percentile of the lower foot's height over a clip
-    "fade_s": 0.2,  # seconds over which a lock correction fades in and out
+    "fade_s": 0.2,  # seconds over which a lock correction fades in and out (at least)
+    # Metres per second (absolute: the blend has no stature): the fastest a lock correction may
+    # change, the contact speed of a ~1.4 m figure, so a held foot never outruns its blend by more.
+    "max_correction_speed": 0.35,
+    # Fraction of a leg's length (hip to knee plus knee to foot) that IK leaves unstretched.
+    "reach_margin": 0.02,
     "min_gap_s": 0.1,  # contact runs closer than this are one run (contact flicker)
     "min_run_s": 0.05,  # shorter runs are not locked
 }
@@ -147,13 +155,27 @@ def lock_targets(feet: np.ndarray, both: np.ndarray, fps: float) -> np.ndarray:
     run's middle frame, or, for a run that touches an end of the blend, where it is at that end
     (so the frames outside the blend meet it); a run touching both ends moves at constant
     speed from one end to the other. Outside the runs the correction fades to zero over at
-    most ``CONTACT["fade_s"]`` (smoothstep), within the swing frames, and is zero one frame
-    beyond each end of the blend.
+    least ``CONTACT["fade_s"]`` (smoothstep), longer where a correction is too large to fade
+    that fast, within the swing frames, and is zero one frame beyond each end of the blend.
+
+    The correction never changes by more than ``CONTACT["max_correction_speed"] / fps`` metres
+    from one frame to the next, counting the zeros one frame beyond each end of the blend (see
+    :func:`limit_rate`): where holding a foot would need a faster move (a run that starts or ends
+    too close to an end of the blend, or swing frames too few to fade in), the hold is given up
+    in part, so the foot slides rather than jumps. The locked foot thus moves at most that much
+    faster than the blended foot.
     """
     n = len(feet)
     both = clean_runs(both, fps)
     corr = np.zeros((n, 2, 2))
     fade = max(1, int(round(CONTACT["fade_s"] * fps)))
+    step = CONTACT["max_correction_speed"] / fps
+
+    def fade_len(c: np.ndarray, room: int) -> int:
+        # A smoothstep over w frames changes c by at most 1.5 |c| / (w + 1) per frame.
+        want = max(fade, int(np.ceil(1.5 * float(np.linalg.norm(c)) / step)))
+        return min(want, room)
+
     xz = feet[..., [0, 2]]
     for k in range(2):
         runs = _runs(both[:, k])
@@ -173,14 +195,49 @@ def lock_targets(feet: np.ndarray, both: np.ndarray, fps: float) -> np.ndarray:
             corr[idx, k] = target - xz[idx, k]
             # Fade out after the run (within the swing frames; zero one frame past the blend).
             if r1 < n - 1:
-                w_len = min(fade, right_free - r1 if r + 1 < len(runs) else n - 1 - r1)
+                w_len = fade_len(corr[r1, k], right_free - r1 if r + 1 < len(runs) else n - 1 - r1)
                 for j in range(1, w_len + 1):
                     corr[r1 + j, k] += corr[r1, k] * _smooth(1.0 - j / (w_len + 1))
             if r0 > 0:
-                w_len = min(fade, r0 - left_free if r > 0 else r0)
+                w_len = fade_len(corr[r0, k], r0 - left_free if r > 0 else r0)
                 for j in range(1, w_len + 1):
                     corr[r0 - j, k] += corr[r0, k] * _smooth(1.0 - j / (w_len + 1))
+    for k in range(2):
+        corr[:, k] = limit_rate(corr[:, k], step)
     return corr
+
+
+def limit_rate(corr: np.ndarray, step: float, max_passes: int = 50) -> np.ndarray:
+    """``corr [L, D]`` changed as little as a sweep allows so that no two consecutive rows, nor
+    the first or last row and a zero row beyond it, differ by more than ``step`` (norm).
+
+    Alternate forward and backward sweeps move each row at most ``step`` from its neighbour
+    (the zero beyond the end the sweep starts from fixed); should they not meet both ends within
+    ``max_passes`` the result is zero (no correction at all is the one that never jumps).
+    """
+    out = np.array(corr, dtype=np.float64)
+    n = len(out)
+    if n == 0:
+        return out
+    zero = np.zeros(out.shape[1:])
+
+    def ok(x: np.ndarray) -> bool:
+        padded = np.concatenate([zero[None], x, zero[None]])
+        return bool(np.all(np.linalg.norm(np.diff(padded, axis=0), axis=-1) <= step * (1 + 1e-9)))
+
+    def toward(prev: np.ndarray, want: np.ndarray) -> np.ndarray:
+        d = want - prev
+        nd = float(np.linalg.norm(d))
+        return want if nd <= step else prev + d * (step / nd)
+
+    for p in range(max_passes):
+        if ok(out):
+            return out
+        prev = zero
+        order = range(n) if p % 2 == 0 else range(n - 1, -1, -1)
+        for i in order:
+            out[i] = prev = toward(prev, out[i])
+    return out if ok(out) else np.zeros_like(out)
 
 
 def two_bone_ik(hip: np.ndarray, knee: np.ndarray, foot: np.ndarray, target: np.ndarray,
@@ -240,7 +297,10 @@ def apply_foot_targets(motion: Motion, targets: np.ndarray, active: np.ndarray) 
         Frames and feet to solve; the others are unchanged.
 
     The hip and knee local rotations change; the foot's local rotation is recomputed so that
-    its world orientation stays what it was.
+    its world orientation stays what it was. A target further from the hip than
+    ``1 - CONTACT["reach_margin"]`` of the leg's length (or than the foot already is, if that
+    is further) is brought in to that distance along its direction from the hip, so the knee
+    never snaps through full stretch as a target crosses the leg's reach.
     """
     grot, gpos = forward_kinematics(motion)
     lrot = np.array(motion.rotations)
@@ -250,7 +310,16 @@ def apply_foot_targets(motion: Motion, targets: np.ndarray, active: np.ndarray) 
         if len(sel) == 0:
             continue
         pole = quat.rotate(grot[sel, h], np.array([1.0, 0.0, 0.0]))
-        q_hip, q_knee = two_bone_ik(gpos[sel, h], gpos[sel, kn], gpos[sel, ft], targets[sel, k], pole)
+        hip, knee, foot = gpos[sel, h], gpos[sel, kn], gpos[sel, ft]
+        # Near full stretch the knee angle changes without bound per metre of reach, so a
+        # target crossing in or out of reach would flick the knee: a target is brought in to
+        # (1 - reach_margin) of the leg's length, or to where the foot already is if further.
+        reach = np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(foot - knee, axis=-1)
+        cap = np.maximum(np.linalg.norm(foot - hip, axis=-1), (1.0 - CONTACT["reach_margin"]) * reach)
+        off = targets[sel, k] - hip
+        dist = np.linalg.norm(off, axis=-1)
+        scale = np.where(dist > cap, cap / np.maximum(dist, 1e-12), 1.0)
+        q_hip, q_knee = two_bone_ik(hip, knee, foot, hip + off * scale[:, None], pole)
         g_hip = quat.mul(q_hip, grot[sel, h])
         # The knee's world rotation: the hip turn carries it, the bend is applied before that.
         g_knee = quat.mul(q_hip, quat.mul(q_knee, grot[sel, kn]))

@@ -166,8 +166,6 @@ def test_every_pair_of_results_blends_within_the_inputs_speeds(qtbot, window):
     assert np.median(ratios) <= 1.0, np.round(ratios, 2)
 
 
-@pytest.mark.xfail(strict=True, reason="core.footlock: locking a foot through a blend moves it at up to 22 m/s "
-                                       "for a frame or two (4 of 24 pairs here, 5 times the inputs' peak); not core.joins")
 def test_foot_locking_keeps_blends_within_the_inputs_speeds(qtbot, window):
     pairs = _pairs(qtbot, window)
     over = [(r.clip_id, r.frame, s.clip_id, s.frame, round(p, 1), round(c, 1))

@@ -34,7 +34,8 @@ def test_two_bone_ik_reaches_reachable_targets_and_keeps_the_foot_orientation():
     out = footlock.apply_foot_targets(m, targets, active)
     g2, p2 = forward_kinematics(out)
     reach = np.linalg.norm(CANONICAL.offsets[L_KNEE]) + np.linalg.norm(CANONICAL.offsets[L_FOOT])
-    ok = np.linalg.norm(targets[:, 0] - gpos[:, L_HIP], axis=-1) < reach - 1e-3
+    # Reachable: within the leg's length less the margin IK leaves unstretched.
+    ok = np.linalg.norm(targets[:, 0] - gpos[:, L_HIP], axis=-1) < (1 - footlock.CONTACT["reach_margin"]) * reach - 1e-3
     assert ok.sum() > 30
     np.testing.assert_allclose(p2[ok, L_FOOT], targets[ok, 0], atol=1e-9)
     # Bone lengths come from the skeleton; the hip stays; the foot keeps its world rotation.
@@ -110,3 +111,40 @@ def test_lock_targets_hold_the_foot_and_vanish_at_the_blend_ends():
     # Corrections fade to zero before the ends and change smoothly.
     np.testing.assert_allclose(corr[-1], 0.0, atol=1e-12)
     assert np.abs(np.diff(corr, axis=0)).max() < 0.02
+
+
+def test_lock_never_jumps_where_a_run_starts_next_to_the_blend_start():
+    """A foot planted in both inputs 60 cm apart, its contact run starting 4 frames into the
+    blend and held to the blend's end: holding it would need 60 cm in 4 frames (the 22 m/s of
+    a CMU pair). The correction changes by at most max_correction_speed / fps per frame, from
+    and to zero beyond the blend, and where it does have room it still holds the foot."""
+    n, fps = 54, 120.0
+    step = footlock.CONTACT["max_correction_speed"] / fps
+    feet = np.zeros((n, 2, 3))
+    feet[:, 0, 0] = np.linspace(0.0, -0.6, n)  # the blend drags the left foot 60 cm
+    feet[:, 1, 2] = np.linspace(0.0, 0.05, n)  # the right foot slides 5 cm
+    both = np.zeros((n, 2), bool)
+    both[4:, 0] = True
+    both[20:40, 1] = True
+    corr = footlock.lock_targets(feet, both, fps)
+    padded = np.concatenate([np.zeros((1, 2, 2)), corr, np.zeros((1, 2, 2))])
+    per_frame = np.linalg.norm(np.diff(padded, axis=0), axis=-1)
+    assert per_frame.max() <= step * (1 + 1e-9)
+    # The locked foot moves no faster than the blend's foot plus that limit.
+    locked = feet[..., [0, 2]] + corr
+    v_plain = np.linalg.norm(np.diff(feet[..., [0, 2]], axis=0), axis=-1)
+    v_locked = np.linalg.norm(np.diff(locked, axis=0), axis=-1)
+    assert np.all(v_locked <= v_plain + step * (1 + 1e-9))
+    # The right foot's run has room to fade: it is held still.
+    np.testing.assert_allclose(np.diff(locked[20:40, 1], axis=0), 0.0, atol=1e-12)
+
+
+def test_limit_rate_bounds_hostile_corrections():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        c = rng.normal(0.0, 1.0, (rng.integers(1, 40), 2))
+        out = footlock.limit_rate(c, 0.01)
+        padded = np.concatenate([np.zeros((1, 2)), out, np.zeros((1, 2))])
+        assert np.linalg.norm(np.diff(padded, axis=0), axis=-1).max() <= 0.01 * (1 + 1e-9)
+    small = np.full((10, 2), 1e-3)
+    np.testing.assert_array_equal(footlock.limit_rate(small, 0.01), small)  # within bounds: kept
