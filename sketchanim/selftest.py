@@ -148,8 +148,11 @@ def _projected_pose(world: np.ndarray, az_deg: float, el_deg: float = 5.0) -> di
 def answer(library, query):
     """The self-test's query: :meth:`Library.query <sketchanim.storage.library.Library.query>`
     of a :class:`~sketchanim.core.sketchquery.SketchQuery`, the window's and the command line's
-    path to the engine. Returns the :class:`~sketchanim.storage.results.QueryOutcome`."""
-    return library.query(query)
+    path to the engine, answered by the fast kernels (``engine="fast"``: the check is that they
+    compile or load from the cache on this machine, where a query of the window or the command
+    line may be answered by the numpy reference while they compile). Returns the
+    :class:`~sketchanim.storage.results.QueryOutcome`."""
+    return library.query(query, engine="fast")
 
 
 def check_library() -> str:

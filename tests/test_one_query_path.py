@@ -119,7 +119,9 @@ def test_the_command_line_and_the_selftest_go_through_library_query(lib, starter
     monkeypatch.setattr(Library, "query", refuse)
     assert cli.main(["query", "--db", str(starter_db), "--sketch", str(f), "--json"]) == 1
     out = capsys.readouterr()
-    assert out.out == "" and out.err.strip() == "sketchanim query: query 0: sentinel: Library.query was asked"
+    # (the kernel cache's status line, printed when an earlier test in this process set one, is not the answer)
+    err = [ln for ln in out.err.splitlines() if not ln.startswith("sketchanim: numba kernel cache")]
+    assert out.out == "" and err == ["sketchanim query: query 0: sentinel: Library.query was asked"]
     with pytest.raises(M.MatchError, match="sentinel"):
         selftest.check_library()
 
