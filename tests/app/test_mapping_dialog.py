@@ -139,9 +139,12 @@ def test_an_unmappable_file_opens_the_dialog_ok_saves_and_the_next_file_maps_wit
     # (storage.importer.SavedMappings): no failure, no dialog
     seen["messages"].clear()
     n_errors = len(seen["errors"])
-    ctl.start_import([str(second)])
-    qtbot.waitUntil(lambda: not ctl.is_loading and not ctl._mapped and _clips(own) == ["take1.bvh", "take2.bvh"],
-                    timeout=60000)
+    worker = ctl.start_import([str(second)])
+    # the worker thread done (it records the skeleton's unit after the clip's commit), then the read
+    # of the library that follows it: a QThread must not outlive the test
+    qtbot.waitUntil(lambda: worker.isFinished(), timeout=60000)
+    qtbot.waitUntil(lambda: not ctl.is_loading and not ctl._mapped, timeout=60000)
+    assert _clips(own) == ["take1.bvh", "take2.bvh"]
     assert ctl.mapping_dialog is None and len(seen["errors"]) == n_errors
     for w in seen["switched"]:
         w.close()
@@ -184,8 +187,8 @@ def test_the_import_message_lists_every_failure(qtbot, tmp_path, data):
     bad.append(mitt)
     ctl, seen, _ = make(tmp_path)
     ctl.ask_mappings = False
-    ctl.start_import([str(p) for p in bad])
-    qtbot.waitUntil(lambda: len(seen["errors"]) == 1, timeout=60000)
+    worker = ctl.start_import([str(p) for p in bad])
+    qtbot.waitUntil(lambda: len(seen["errors"]) == 1 and worker.isFinished(), timeout=60000)
     (err,) = seen["errors"]
     head, *lines = err.split("\n")
     assert head == "Imported 0 files; 4 failed:" and len(lines) == 4
