@@ -1,24 +1,7 @@
 """Known error rates of the pose search on a library: the robustness protocol and the stored figures.
 
-The protocol (the paper's Sect. 5.2, as ``bench/robustness.py`` runs it): frames drawn uniformly
-from every take at least :data:`MARGIN_S` from both ends; each frame's body-frame pose seen from a
-random camera (azimuth uniform, elevation uniform on the sphere between -30 and 60 deg),
-projected orthographically onto a figure :data:`CANVAS_HEIGHT` pixels tall; every 2D joint moved
-uniformly within a disc of radius ``level`` x the figure's height (the drawing error, 2 % and
-5 %); the left/right labels of arms and of legs each exchanged with probability 1/2; the drawing
-asked through :meth:`sketchanim.storage.library.Library.query` with
-:meth:`SketchQuery.of_pose <sketchanim.core.sketchquery.SketchQuery.of_pose>` (the window's path).
-
-A trial's hits:
-
-- pose hit@k: one of the first k results has a 3D pose within :data:`POSE_RADIUS` of stature of
-  the true pose (mean joint distance after centring the pelvis and the best turn about the
-  vertical, mirror allowed: :func:`sketchanim.core.consensus.turned_distance`);
-- take hit@1: the first result is the same take within :data:`TAKE_WINDOW_S` of the true frame.
-
-Every level re-seeds the generator with the same seed, so both levels ask about the same frames
-from the same cameras and differ only by the drawing error; with the same seed and ``n`` the
-queries are those of ``bench/robustness.py`` on the same library.
+The protocol (random frames, cameras and drawing errors, and the hits they score) is
+:mod:`sketchanim.storage.validation_protocol`; its names are read through this module too.
 
 The figures are kept in ``<data dir>/validation.json`` (:data:`STORE_FILENAME`), one record per
 database file and content identity (:func:`sketchanim.storage.projectdoc.database_sha256`), not
