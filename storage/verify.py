@@ -242,13 +242,14 @@ def _skeleton_abs(row: Mapping) -> str | None:
     return os.path.abspath(asf)
 
 
-def _rederived_problem(database, info, abs_path: str, mapping=None) -> tuple[str | None, dict | None]:
+def _rederived_problem(database, info, abs_path: str, mapping=None,
+                       skeleton_units=None) -> tuple[str | None, dict | None]:
     """``(problem, conversion)``: problem None when reading the source file now gives exactly
     the motion stored for clip ``info`` (:func:`~sketchanim.storage.db.clip_motion_digest`
     equals ``motion_sha256``), else one line; conversion :func:`~sketchanim.storage.loader.conversion`
     of the file as read now (None when it no longer reads)."""
     try:
-        clip = _load_source(info, abs_path, database, mapping)
+        clip = _load_source(info, abs_path, skeleton_units() if skeleton_units is not None else None, mapping)
         digest = clip_motion_digest(clip)
         conv = {**conversion(clip), "read_from": "the source file, read again when this was checked"}
     except Exception as exc:  # noqa: BLE001 - a file that no longer reads is a failed check, not a crash
@@ -275,10 +276,10 @@ def _recorded_conversion(row: Mapping, info) -> dict:
             "read_from": "the database's record of the import (the source file did not verify: not read again)"}
 
 
-def _load_source(info, abs_path: str, database=None, mapping=None):
+def _load_source(info, abs_path: str, skeleton_units=None, mapping=None):
     """The clip as an import of its source reads it now: the bundled starter clip for the starter
     library, else the file at its recorded absolute path, in the unit the database decided for
-    its skeleton (the import's per-skeleton rule: ``Database.skeleton_units``) and with the
+    its skeleton (``skeleton_units``: the import's per-skeleton rule, ``Database.skeleton_units``) and with the
     source joints the import mapped (its ``sources.mapping``: a file imported with
     ``--mapping`` or the mapping dialog reads as it did; interpolated joints are placed again)."""
     if info.library == "starter" and info.source.startswith("starter:"):
@@ -286,13 +287,22 @@ def _load_source(info, abs_path: str, database=None, mapping=None):
     override = ({k: v for k, v in mapping.items() if isinstance(v, str) and not is_interpolated_name(v)}
                 if isinstance(mapping, Mapping) and mapping else None)
     return load_clip(abs_path, mapping_override=override or None,
-                     skeleton_units=database.skeleton_units() if database is not None else None)
+                     skeleton_units=skeleton_units)
 
 
 def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
     rows = {r["id"]: r for r in database.sources()}
     keys = source_keys(timeline)
     out: dict[str, dict] = {}
+    read: dict[str, dict] = {}
+
+    def skeleton_units() -> dict:
+        # the database's per-skeleton unit records, read once for every source re-read below
+        # (a record that does not read raises at each re-read, inside its own check)
+        if "units" not in read:
+            read["units"] = database.skeleton_units()
+        return read["units"]
+
     for b in timeline.blocks:
         key = keys[b.key]
         if key in out:
@@ -340,7 +350,7 @@ def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
             # The recorded hash lives in the same file as the arrays: whoever rewrites both passes
             # motion_problem. Reading the (verified) source again and comparing what an import
             # of it stores binds the stored motion to the file itself.
-            motion, conv = _rederived_problem(database, info, abs_path, row.get("mapping"))
+            motion, conv = _rederived_problem(database, info, abs_path, row.get("mapping"), skeleton_units)
             if motion is not None:
                 problems.append(f"{key}: {motion}")
         out[key] = {"path": row.get("path", info.source), "abs_path": abs_path, "clip_id": info.id,
