@@ -19,7 +19,12 @@ Public API::
     export_bvh(path, composed, *, units="m", rotation_order="ZYX", precision=6) -> Path
     bvh_text(composed, *, units="m", rotation_order="ZYX", precision=6) -> str
     export_skeleton(motion, units="m", rotation_order="ZYX") -> (Skeleton, end_sites)
+    export_cast(path, cast, *, character=None, units="m", rotation_order="ZYX", precision=6) -> Path
     EXPORT_SUFFIXES, UNITS, ExportError(ValueError)
+
+:func:`export_cast` writes several characters (a :class:`~sketchanim.core.cast.ComposedCast`):
+a ``.glb`` holds all of them (:mod:`sketchanim.storage.gltf_cast`), a ``.bvh`` one of them,
+byte-identical to :func:`export` of that character's composition alone.
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ from sketchanim.core.snapshots import stature
 
 from .bvh import format_bvh, write_bvh
 
-__all__ = ["export", "export_bvh", "bvh_text", "export_skeleton", "ExportError", "EXPORT_SUFFIXES", "UNITS"]
+__all__ = ["export", "export_bvh", "bvh_text", "export_skeleton", "export_cast", "ExportError", "EXPORT_SUFFIXES",
+           "UNITS"]
 
 EXPORT_SUFFIXES = (".bvh", ".glb")
 UNITS = {"m": 1.0, "cm": 100.0}
@@ -174,3 +180,55 @@ def export(path, composed: Composed | Motion, *, units: str = "m", rotation_orde
         except gltf.GltfError as exc:
             raise ExportError(str(exc)) from None
     raise ExportError(f"{p}: cannot export to {suffix or 'a file without a suffix'} (use one of {', '.join(EXPORT_SUFFIXES)})")
+
+
+def export_cast(path, cast, *, character: str | None = None, units: str = "m", rotation_order: RotationOrder = "ZYX",
+                precision: int = 6) -> Path:
+    """Write the characters of a :class:`~sketchanim.core.cast.ComposedCast` to ``path``; returns the path.
+
+    ``character`` narrows the cast to that character. A cast of one character (or narrowed to
+    one) is written by :func:`export` from its composition alone: the same bytes as a
+    single-character export (the BVH frames are its composed frames; a ``.glb`` keys them from
+    0 s). Several characters go to ``.glb`` only
+    (:func:`sketchanim.storage.gltf_cast.write_cast_glb`: each its own skeleton named for it,
+    one animation on the scene clock).
+
+    Raises
+    ------
+    ExportError
+        An unknown character name, a ``.bvh`` of several characters with no ``character``
+        (both list the names), an unknown suffix, unit or rotation order, or a character whose
+        composition has a ``refusal``; the message names the file.
+    OSError
+        The file cannot be written.
+    """
+    from sketchanim.core.cast import CastError, ComposedCast
+
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if not isinstance(cast, ComposedCast):
+        raise ExportError(f"{p}: expected a ComposedCast, got {type(cast).__name__}")
+    if suffix not in EXPORT_SUFFIXES:
+        raise ExportError(f"{p}: cannot export to {suffix or 'a file without a suffix'} (use one of {', '.join(EXPORT_SUFFIXES)})")
+    members = cast.members
+    if character is not None:
+        try:
+            members = (cast.member(character),)
+        except CastError as exc:
+            raise ExportError(f"{p}: {exc}") from None
+    for m in members:
+        if isinstance(m.composed, Composed) and m.composed.refusal:
+            raise ExportError(f"{p}: character {m.name} not exported: {m.composed.refusal}")
+    if len(members) == 1:
+        return export(p, members[0].composed, units=units, rotation_order=rotation_order, precision=precision)
+    if suffix == ".bvh":
+        raise ExportError(f"{p}: a BVH holds one character and the scene has {len(members)} "
+                          f"({', '.join(m.name for m in members)}): name the one to export")
+    if units != "m":
+        raise ExportError(f"{p}: glTF files are in metres (got --units {units})")
+    from . import gltf, gltf_cast
+
+    try:
+        return Path(gltf_cast.write_cast_glb(p, ComposedCast(tuple(members))))
+    except gltf.GltfError as exc:
+        raise ExportError(str(exc)) from None

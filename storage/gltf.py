@@ -101,8 +101,15 @@ def _frame(direction: np.ndarray) -> np.ndarray:
     return np.stack([direction, u, np.cross(direction, u)])
 
 
-def stick_figure_mesh(motion: Motion) -> dict[str, np.ndarray]:
+def stick_figure_mesh(motion: Motion, colours: dict | None = None) -> dict[str, np.ndarray]:
     """The bind-pose stick figure of ``motion``'s skeleton.
+
+    Parameters
+    ----------
+    motion : Motion
+    colours : dict, optional
+        Linear RGB ``(r, g, b)`` of the left (``"l"``), right (``"r"``) and middle (``"c"``)
+        parts; default red, blue and grey.
 
     Returns
     -------
@@ -114,6 +121,7 @@ def stick_figure_mesh(motion: Motion) -> dict[str, np.ndarray]:
     """
     sk = motion.skeleton
     rest = sk.rest_positions()
+    palette = _COLOURS if colours is None else colours
     pos, nrm, col, jnt, tri = [], [], [], [], []
 
     def add(p, n, t, joint, colour):
@@ -133,14 +141,14 @@ def stick_figure_mesh(motion: Motion) -> dict[str, np.ndarray]:
                  else float(np.clip(_WIDTH_SHARE * length, _WIDTH_MIN, _WIDTH_MAX)))
         # Bones leaving the torso sideways (collar -> shoulder, pelvis -> hip) take the colour of
         # the side they lead to.
-        colour = _COLOURS[_side(sk.names[j])]
+        colour = palette[_side(sk.names[j])]
         add(*_cuboid((rest[p] + rest[j]) / 2, _frame(bone / length), (length / 2, width / 2, width / 2)),
             p, colour)
     head = sk.names.index("head")
     neck = int(sk.parents[head])
     up = rest[head] - rest[neck]
     up = up / np.linalg.norm(up) if np.linalg.norm(up) > _MIN_BONE else np.array([0.0, 1.0, 0.0])
-    add(*_cuboid(rest[head], _frame(up), np.full(3, _HEAD_SIZE / 2)), head, _COLOURS["c"])
+    add(*_cuboid(rest[head], _frame(up), np.full(3, _HEAD_SIZE / 2)), head, palette["c"])
 
     positions = np.concatenate(pos).astype(np.float32)
     normals = np.concatenate(nrm)

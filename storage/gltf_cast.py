@@ -1,0 +1,201 @@
+"""glTF 2.0 binary (``.glb``) of several characters on one clock (a :class:`ComposedCast`).
+
+What the file holds, per character (in the cast's order)
+--------------------------------------------------------
+- A root node named the character (``"A"``), at the scene root with no transform, whose child
+  is the 18 joint nodes named with the canonical joint names (``pelvis`` at the top), nested and
+  at rest as in :mod:`sketchanim.storage.gltf`. Blender's importer makes of each root node an
+  armature object named the character, holding bones with the canonical names.
+  ``extras``: ``{"character", "colour", "start_s"}``.
+- A skin named the character over its 18 joints (``skeleton``: its pelvis), with the
+  ``inverseBindMatrices`` of its rest pose.
+- A skinned mesh node ``"<name>:stick_figure"`` at the scene root (no transform): the stick
+  figure of :func:`~sketchanim.storage.gltf.stick_figure_mesh` painted in the character's
+  colour (:func:`side_colours`: its middle in the colour itself, its left side lighter, its right
+  side darker, so that left and right stay readable).
+
+One animation (named ``name``) holds every character's channels (rotation per joint, the pelvis
+translation, and per-joint translations for compositions with own bone lengths), LINEAR. Key
+times are on the **scene clock**: character ``c``'s composed frame ``i`` is keyed at
+``c.start_s - cast.start_s + i / c.fps`` seconds, so the file's time 0 is scene frame 0; before a
+character's first key and after its last, glTF holds its first and last pose.
+
+``scene.extras``: ``{"fps", "frames", "start_s"}`` of the scene clock
+(:attr:`ComposedCast.fps`, :attr:`~ComposedCast.n_frames`, :attr:`~ComposedCast.start_s`) and
+``"characters": [{"name", "colour", "start_s", "offset_s", "fps", "frames"}]``
+(``offset_s``: the character's first key time in the file). Metres, Y up. The bytes depend only
+on the cast and the arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from sketchanim.core import quat
+from sketchanim.core.cast import ComposedCast
+from sketchanim.core.composed import Composed
+
+from .atomic import atomic_write_bytes
+from .gltf import (ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, MESH_NODE_NAME, UNSIGNED_BYTE, UNSIGNED_SHORT,
+                   GltfError, _Buffer, _check_motion, _default_generator, _pack_glb, _vec, stick_figure_mesh)
+
+__all__ = ["cast_glb_bytes", "write_cast_glb", "side_colours", "colour_rgb"]
+
+_HEX = re.compile(r"#[0-9a-fA-F]{6}")
+# Left side: the colour mixed this far toward white; right side: the colour scaled by this.
+_LIGHTER, _DARKER = 0.45, 0.55
+
+
+def colour_rgb(colour: str) -> tuple[float, float, float]:
+    """Linear RGB ``(r, g, b)`` in [0, 1] of an sRGB ``"#rrggbb"`` (``COLOR_0`` is linear)."""
+    if not isinstance(colour, str) or not _HEX.fullmatch(colour):
+        raise GltfError(f"a character colour must be '#rrggbb', got {colour!r}")
+    srgb = np.array([int(colour[k:k + 2], 16) for k in (1, 3, 5)], dtype=np.float64) / 255.0
+    lin = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+    return tuple(float(v) for v in lin)
+
+
+def side_colours(colour: str) -> dict[str, tuple[float, float, float]]:
+    """The stick figure's ``{"l", "r", "c"}`` linear RGB for a character of ``colour``.
+
+    The middle is the colour, the left side the colour mixed 45 % toward white, the right side
+    the colour at 55 % brightness.
+    """
+    c = np.array(colour_rgb(colour))
+    return {"c": tuple(float(v) for v in c),
+            "l": tuple(float(v) for v in c + (1.0 - c) * _LIGHTER),
+            "r": tuple(float(v) for v in c * _DARKER)}
+
+
+def _members(cast: ComposedCast):
+    if not isinstance(cast, ComposedCast):
+        raise GltfError(f"expected a ComposedCast, got {type(cast).__name__}")
+    for m in cast.members:
+        motion = m.composed.motion if isinstance(m.composed, Composed) else m.composed
+        try:
+            _check_motion(motion)
+        except GltfError as exc:
+            raise GltfError(f"character {m.name}: {exc}") from None
+        yield m, motion
+
+
+def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict | None = None,
+                   generator: str | None = None) -> bytes:
+    """The ``.glb`` file of every character of ``cast`` as bytes (see the module docstring).
+
+    Parameters
+    ----------
+    cast : ComposedCast
+        Its members' compositions on the canonical skeleton (metres, Y up).
+    name : str
+        Name of the scene and of the animation.
+    extras : dict, optional
+        JSON-serialisable application data stored as ``asset.extras``.
+    generator : str, optional
+        ``asset.generator``; default ``"sketchanim <version>"``.
+
+    Raises
+    ------
+    GltfError
+        A character whose motion is not on the canonical skeleton, has no frames or non-finite
+        values (naming the character), a colour that is not ``#rrggbb``, or ``extras`` that
+        cannot be written as JSON.
+    """
+    members = list(_members(cast))
+    buf = _Buffer()
+    nodes, scene_nodes, meshes, skins, samplers, channels, chars = [], [], [], [], [], [], []
+    t0 = cast.start_s
+    for m, motion in members:
+        sk = motion.skeleton
+        n_joints = sk.n_joints
+        base = len(nodes)  # the character's root node; its joints follow in canonical order
+        mesh = stick_figure_mesh(motion, side_colours(m.colour))
+        attributes = {
+            "POSITION": buf.add(mesh["positions"], FLOAT, "VEC3", target=ARRAY_BUFFER, min_max=True),
+            "NORMAL": buf.add(mesh["normals"], FLOAT, "VEC3", target=ARRAY_BUFFER),
+            "COLOR_0": buf.add(mesh["colours"], FLOAT, "VEC3", target=ARRAY_BUFFER),
+            "JOINTS_0": buf.add(mesh["joints"], UNSIGNED_BYTE, "VEC4", target=ARRAY_BUFFER),
+            "WEIGHTS_0": buf.add(mesh["weights"], FLOAT, "VEC4", target=ARRAY_BUFFER),
+        }
+        indices = buf.add(mesh["indices"], UNSIGNED_SHORT, "SCALAR", target=ELEMENT_ARRAY_BUFFER)
+        ibm = np.tile(np.eye(4), (n_joints, 1, 1))
+        ibm[:, :3, 3] = -sk.rest_positions()  # identity rest rotations (the root node is identity too)
+        ibm_acc = buf.add(np.transpose(ibm, (0, 2, 1)).reshape(n_joints, 16), FLOAT, "MAT4")
+
+        offset_s = m.start_s - t0
+        times = offset_s + np.arange(motion.n_frames, dtype=np.float64) / motion.fps
+        t_acc = buf.add(times.astype(np.float32), FLOAT, "SCALAR", min_max=True)
+        rot = quat.normalize(quat.unroll(motion.rotations, axis=0))
+        rot_xyzw = np.concatenate([rot[..., 1:], rot[..., :1]], axis=-1).astype(np.float32)
+
+        def channel(node: int, path: str, values: np.ndarray, kind: str, keys: int = t_acc) -> None:
+            out = buf.add(values, FLOAT, kind)
+            samplers.append({"input": keys, "output": out, "interpolation": "LINEAR"})
+            channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
+
+        channel(base + 1, "translation", motion.root_positions.astype(np.float32), "VEC3")
+        for j in range(n_joints):
+            channel(base + 1 + j, "rotation", np.ascontiguousarray(rot_xyzw[:, j]), "VEC4")
+            if j > 0 and motion.translations is not None:
+                channel(base + 1 + j, "translation", motion.translations[:, j].astype(np.float32), "VEC3")
+
+        nodes.append({"name": m.name, "children": [base + 1],
+                      "extras": {"character": m.name, "colour": m.colour, "start_s": float(m.start_s)}})
+        for j in range(n_joints):
+            node = {"name": sk.names[j], "translation": _vec(sk.offsets[j])}
+            kids = sk.children(j)
+            if kids:
+                node["children"] = [base + 1 + k for k in kids]
+            nodes.append(node)
+        mesh_name = f"{m.name}:{MESH_NODE_NAME}"
+        nodes.append({"name": mesh_name, "mesh": len(meshes), "skin": len(skins)})
+        scene_nodes += [base, len(nodes) - 1]
+        meshes.append({"name": mesh_name, "primitives": [
+            {"attributes": attributes, "indices": indices, "material": 0, "mode": 4}]})
+        skins.append({"name": m.name, "inverseBindMatrices": ibm_acc, "skeleton": base + 1,
+                      "joints": list(range(base + 1, base + 1 + n_joints))})
+        chars.append({"name": m.name, "colour": m.colour, "start_s": float(m.start_s),
+                      "offset_s": float(offset_s), "fps": float(motion.fps), "frames": int(motion.n_frames)})
+
+    doc = {
+        "asset": {"version": "2.0", "generator": generator or _default_generator()},
+        "scene": 0,
+        "scenes": [{"name": name, "nodes": scene_nodes,
+                    "extras": {"fps": float(cast.fps), "frames": int(cast.n_frames), "start_s": float(t0),
+                               "characters": chars}}],
+        "nodes": nodes,
+        "meshes": meshes,
+        "materials": [{"name": "stick_figure", "pbrMetallicRoughness": {
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.8}}],
+        "skins": skins,
+        "animations": [{"name": name, "samplers": samplers, "channels": channels}],
+        "accessors": buf.accessors,
+        "bufferViews": buf.views,
+        "buffers": [{"byteLength": buf.length}],
+    }
+    if extras is not None:
+        doc["asset"]["extras"] = extras
+    try:
+        text = json.dumps(doc, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise GltfError(f"extras cannot be written as JSON: {exc}") from None
+    return _pack_glb(text.encode("utf-8"), buf.data())
+
+
+def write_cast_glb(path, cast: ComposedCast, *, name: str = "sketchanim", extras: dict | None = None,
+                   generator: str | None = None) -> Path:
+    """Write :func:`cast_glb_bytes` to ``path`` atomically; returns the path.
+
+    Raises :class:`GltfError` naming ``path`` for a cast that cannot be exported, and
+    ``OSError`` when the file cannot be written.
+    """
+    p = Path(path)
+    try:
+        data = cast_glb_bytes(cast, name=name, extras=extras, generator=generator)
+    except GltfError as exc:
+        raise GltfError(f"{p}: {exc}") from None
+    return atomic_write_bytes(p, data)
