@@ -38,6 +38,10 @@ figure. With :attr:`AnimationPanel.retrieved_only` on, synthesised frames (blend
 interpolation, resampling) are not shown: the figure is hidden and the view says which frames
 are missing.
 
+Several characters (:meth:`AnimationPanel.set_others`, :mod:`sketchanim.app.animation_cast`):
+the other characters are drawn in their colours at the shown frame's scene time, the one
+composed here highlighted, and the following camera keeps them all in view.
+
 Bone lengths (:meth:`AnimationPanel.set_bone_lengths`, the project's ``settings["bone_lengths"]``):
 ``"own"`` (a new project's, and what ``sketchanim report`` composes with when the project
 states none) keeps every block on its own clip's bones, so a measurement taken here is the
@@ -54,10 +58,11 @@ import numpy as np
 from PyQt6.QtCore import Qt, QTimer, pyqtSignal
 from PyQt6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget
 
+from sketchanim.app.animation_cast import AnimationCast
 from sketchanim.app.animation_picking import PICK_RADIUS_PX, AnimationPicking
 from sketchanim.app.animation_sketch_view import AnimationSketchView, PhotoView
 from sketchanim.app.models.sequence_model import SequenceModel
-from sketchanim.app.views3d import FIGURE_COLOUR, SceneLabel, TileScene, ViewCamera, camera_target, floor_height
+from sketchanim.app.views3d import SceneLabel, TileScene, ViewCamera, camera_target, cast_view, floor_height
 from sketchanim.core.compose import KINDS, Composed, PlacementSynthesisError, compose
 from sketchanim.core.retarget import with_positions
 from sketchanim.core.skeleton import Motion
@@ -114,7 +119,7 @@ class ClipMotions:
         return compose(timeline, self, foot_lock=foot_lock, cache=self.cache, bone_lengths=self.bone_lengths)
 
 
-class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
+class AnimationPanel(AnimationCast, AnimationSketchView, AnimationPicking, QWidget):
     """Plays the sequence in 3D with a ground plane and camera controls.
 
     Signals
@@ -168,6 +173,7 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
         self.pick_mode = False
         self.picked: int | None = None  # first joint of a pick in progress
         self._scene_image_actors: list = []
+        self._init_cast()
 
         self.scene = TileScene(1, 1, size, line_width=6.0, point_size=11.0)
         self.scene.set_tile_visible(0, False)
@@ -333,6 +339,8 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
             self.set_playing(False)
             self.view.clear()
             self.composed_changed.emit()
+            if self.others:
+                self._draw_others_only()
             return
         kinds = np.bincount(self.composed.provenance.kind, minlength=len(KINDS))
         synth = ", ".join(f"{int(c)} {k}" for k, c in zip(KINDS[1:], kinds[1:]) if c)
@@ -444,14 +452,19 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
         self.draw()
 
     def draw(self) -> None:
-        if not self.n_frames or self.scene.closed:
+        if self.scene.closed:
+            return
+        if not self.n_frames:
+            if self.others:
+                self._draw_others_only()
             return
         pos = self.positions[self.frame]
-        self.scene.set_pose(0, pos, colour=FIGURE_COLOUR, floor=self.floor)
+        self.scene.set_pose(0, pos, colour=self.figure_colour(), floor=self.floor)
         kind = self.composed.provenance.kind_name(self.frame) if self.composed is not None else "retrieved"
         self.showing_gap = self.retrieved_only and kind != "retrieved"
         # retrieved frames only: a synthesised frame is a gap in the evidence, not a pose to show
         self.scene.figures[0].set_visible(not self.showing_gap)
+        others = self._pose_others()
         pv_ = self.photo_view
         # over the photo: no ground, grid or floor plan in front of it
         self.scene.grounds[0].set_visible(pv_ is None)
@@ -464,7 +477,14 @@ class AnimationPanel(AnimationSketchView, AnimationPicking, QWidget):
         else:
             self.scene.set_backdrop(0, None)
             cam = replace(self.camera, stature=self.stature)
-            self.scene.set_camera(0, cam, camera_target(pos, self.stature, self.floor))
+            target = camera_target(pos, self.stature, self.floor)
+            if len(others):  # several characters: every one in view
+                focal, eye, up, scale = cast_view(cam, target, np.concatenate([pos, others]),
+                                                  self.scene.tile_w / max(self.scene.tile_h, 1))
+                self.scene.set_view_camera(0, focal, eye, up, scale)
+                self.scene.grounds[0].follow(focal[0], focal[2], self.floor)
+            else:
+                self.scene.set_camera(0, cam, target)
         if self.pick_mode and self.picked is not None:
             self._pick_points.points[0] = pos[self.picked]
             self._pick_points.GetPoints().Modified()

@@ -89,7 +89,9 @@ class AnimationSketchView:
         widget fits it and the photo, at its opacity over the paper, is the view's background.
         The ground, its grid and floor plans are hidden there (they would cover the photo);
         meshes stay. Orbiting, zooming or a view button leaves it. The info line gives the fit's
-        RMS distance between the sketched and the projected joints (canvas pixels).
+        RMS distance between the sketched and the projected joints (canvas pixels), and, for
+        every other character given its sketched joints (:meth:`set_others`), its RMS distance
+        to them through the same camera.
         """
         self.photo_view = None
         i = self.block_at(self.frame)
@@ -159,5 +161,7 @@ class AnimationSketchView:
         except ValueError as exc:
             return f"Sketch view: {exc}"
         self.photo_view = PhotoView(pr, _qimage_rgb(img), opacity, block, frame)
+        others = self.others_fit_note(frame) if hasattr(self, "others_fit_note") else ""
         return (f"Sketch view over the sketch's photo: block {block} at frame {frame}; the figure fits the "
-                f"{pr.n_joints} sketched joints to {pr.rms_px:.1f} px RMS (canvas pixels). Orbit or zoom to leave it.")
+                f"{pr.n_joints} sketched joints to {pr.rms_px:.1f} px RMS (canvas pixels){others}. "
+                "Orbit or zoom to leave it.")

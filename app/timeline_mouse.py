@@ -37,6 +37,10 @@ class TimelineMouseEditing:
             self._drag = {"mode": "scrub"}
             self._scrub(pos.x())
             return
+        k = self.track_at(pos)
+        if k is not None and k != self.cast_selected:
+            self.track_clicked.emit(k)
+            return
         h = self.hit(pos)
         if h is None:
             self.select(-1)
@@ -134,7 +138,7 @@ class TimelineMouseEditing:
             x = event.position().x()
             t = self.x_to_time(x)
             self.px_per_s = float(np.clip(self.px_per_s * 1.2 ** steps, 5.0, 2000.0))
-            self.t_left = t - (x - self.MARGIN) / self.px_per_s
+            self.t_left = t - (x - self.x0()) / self.px_per_s
         else:
             self.t_left -= steps * 80.0 / self.px_per_s
         self.update()

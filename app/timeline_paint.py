@@ -64,6 +64,7 @@ class TimelinePainting:
         p.fillRect(0, 0, w, h, QColor("#f6f6f2"))
         tl = self.shown
         self._paint_ruler(p, w)
+        self._paint_cast_tracks(p, w)
         for lane in (0, 1):
             p.fillRect(QRectF(0, self.lane_y(lane), w, self.LANE_H), QColor("#ecece6"))
         if len(tl):
@@ -83,13 +84,15 @@ class TimelinePainting:
                        "Choose a result (Enter) to add it here; drag blocks to move, their edges to trim, "
                        "Alt+drag the right edge to stretch.")
         self._paint_strip(p, w)
+        self._paint_contacts(p, h)
         if len(tl) and (tl.retrieved_only or self.mark_synthesis):
             self._paint_synthesis_marks(p, tl, h)
         if tl.retrieved_only:
             p.setPen(QColor("#a33"))
             p.drawText(QRectF(w - 160, 2, 150, self.RULER_H - 4), Qt.AlignmentFlag.AlignRight, "retrieved frames only")
+        self._paint_cast_headers(p)
         x = self.frame_to_x(self.playhead)
-        if x is not None and self._preview is None:
+        if x is not None and self._preview is None and (not self.several or x >= self.x0() - self.MARGIN):
             p.setPen(QPen(QColor("#d62728"), 2))
             p.drawLine(QPointF(x, 0), QPointF(x, h))
             p.setBrush(QColor("#d62728"))
@@ -104,19 +107,21 @@ class TimelinePainting:
         p.fillRect(QRectF(0, 0, w, self.RULER_H), QColor("#dcdcd4"))
         step = next(s for s in (0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60, 1e9) if s * self.px_per_s >= 60)
         minor = step / 5
-        t = math.floor(self.x_to_time(0) / minor) * minor
+        k = math.floor(self.x_to_time(0) / minor)
         t_end = self.x_to_time(w)
         font = QFont(p.font())
         font.setPointSizeF(7.5)
         p.setFont(font)
-        while t <= t_end:
+        # ticks at whole multiples of the minor step (a running sum labels 0 as -1.4e-16)
+        while k * minor <= t_end:
+            t = round(k * minor, 9)
             x = self.time_to_x(t)
             major = abs(t / step - round(t / step)) < 1e-6
             p.setPen(QColor("#555" if major else "#999"))
             p.drawLine(QPointF(x, self.RULER_H - (9 if major else 4)), QPointF(x, self.RULER_H))
             if major:
                 p.drawText(QPointF(x + 2, 10), f"{t:g} s")
-            t += minor
+            k += 1
 
     def _colour(self, b: Block) -> QColor:
         hue = _BLOCK_HUES[(b.clip_id if b.clip_id is not None else hash(b.source)) % len(_BLOCK_HUES)]

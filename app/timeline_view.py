@@ -36,8 +36,14 @@ A drag is shown live and recorded as ONE edit on release, through
 project's edit log). An edit that cannot be made (``retrieved_only`` and a gap) is dropped and
 reported through :attr:`TimelineView.edit_failed`.
 
-Pixel mapping: ``x = MARGIN + (t - t_left) * px_per_s`` (:meth:`TimelineView.time_to_x`); one
-source frame of a block at its natural speed is ``px_per_s / fps`` pixels wide.
+Pixel mapping: ``x = MARGIN + (t - t_left) * px_per_s`` (:meth:`TimelineView.time_to_x`; with
+several characters the header column's :attr:`~sketchanim.app.timeline_cast.TimelineCastTracks.HEADER_W`
+pixels come before ``t_left``); one source frame of a block at its natural speed is
+``px_per_s / fps`` pixels wide.
+
+Several characters (:meth:`TimelineView.set_cast_tracks`): one track per character, the
+selected one editable as above, the others read-only in their colours; contact intervals
+(:meth:`TimelineView.set_contacts`) are marked on the ruler (:mod:`sketchanim.app.timeline_cast`).
 
 The view's painting is in :mod:`sketchanim.app.timeline_paint`, its mouse and keyboard editing
 in :mod:`sketchanim.app.timeline_mouse` (both mixins of :class:`TimelineView`), the block
@@ -62,6 +68,7 @@ from PyQt6.QtWidgets import (
 )
 
 from sketchanim.app.models.sequence_model import SequenceModel
+from sketchanim.app.timeline_cast import TimelineCastTracks
 from sketchanim.app.timeline_mouse import TimelineMouseEditing
 from sketchanim.app.timeline_paint import KIND_COLOURS, TimelinePainting, block_label
 from sketchanim.app.timeline_thumbnails import ThumbnailRenderer
@@ -71,7 +78,7 @@ from sketchanim.core.timeline import Block, Timeline, TimelineError, plays_retri
 __all__ = ["TimelineView", "TimelinePanel", "ThumbnailRenderer", "KIND_COLOURS", "block_label"]
 
 
-class TimelineView(TimelineMouseEditing, TimelinePainting, QWidget):
+class TimelineView(TimelineCastTracks, TimelineMouseEditing, TimelinePainting, QWidget):
     """The timeline editor widget (see the module docstring).
 
     Parameters
@@ -88,11 +95,15 @@ class TimelineView(TimelineMouseEditing, TimelinePainting, QWidget):
         Block index selected (-1: none).
     edit_failed(str)
         A mouse or menu edit could not be made; the message says why.
+    track_clicked(int)
+        With several characters (:meth:`set_cast_tracks`): a click on the track of the
+        character at this index (not the selected one).
     """
 
     scrubbed = pyqtSignal(int)
     selection_changed = pyqtSignal(int)
     edit_failed = pyqtSignal(str)
+    track_clicked = pyqtSignal(int)
 
     MARGIN = 10
     RULER_H = 22
@@ -118,16 +129,19 @@ class TimelineView(TimelineMouseEditing, TimelinePainting, QWidget):
         self._preview: Timeline | None = None
         self._n_blocks = 0
         self.auto_fit = True  # refit on resizes and growth until the user zooms or scrolls
+        self.cast_tracks: list[tuple[str, str, Timeline]] = []  # several characters: see set_cast_tracks
+        self.cast_selected = 0
+        self.contacts: list[tuple[float, float]] = []
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
         self.setMouseTracking(True)
-        self.setMinimumHeight(self.strip_y() + self.STRIP_H + 8)
+        self.setMinimumHeight(self.total_height())
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
         model.changed.connect(self._model_changed)
 
     # -- geometry ---------------------------------------------------------------------------------
 
     def sizeHint(self):
-        return QSize(800, self.strip_y() + self.STRIP_H + 8)
+        return QSize(800, self.total_height())
 
     @property
     def shown(self) -> Timeline:
@@ -135,13 +149,14 @@ class TimelineView(TimelineMouseEditing, TimelinePainting, QWidget):
         return self._preview if self._preview is not None else self.model.timeline
 
     def time_to_x(self, t: float) -> float:
-        return self.MARGIN + (t - self.t_left) * self.px_per_s
+        return self.x0() + (t - self.t_left) * self.px_per_s
 
     def x_to_time(self, x: float) -> float:
-        return self.t_left + (x - self.MARGIN) / self.px_per_s
+        return self.t_left + (x - self.x0()) / self.px_per_s
 
     def lane_y(self, lane: int) -> int:
-        return self.RULER_H + 4 + lane * (self.LANE_H + self.LANE_GAP)
+        """Top of the selected character's block lane ``lane`` (0 or 1)."""
+        return self.selected_track_top() + lane * (self.LANE_H + self.LANE_GAP)
 
     def strip_y(self) -> int:
         return self.lane_y(1) + self.LANE_H + 6
@@ -175,10 +190,11 @@ class TimelineView(TimelineMouseEditing, TimelinePainting, QWidget):
     def fit(self) -> None:
         """Zoom and scroll so the whole timeline (at least :attr:`MIN_SPAN_S`) is in view."""
         tl = self.model.timeline
-        t0 = min(0.0, tl.start) if len(tl) else 0.0
-        span = max(self.MIN_SPAN_S, (tl.end - t0) * 1.1 if len(tl) else 0.0)
+        ends = [(t.start, t.end) for t in [tl, *self.other_timelines()] if len(t)]
+        t0 = min([0.0] + [a for a, _ in ends])
+        span = max(self.MIN_SPAN_S, (max(b for _, b in ends) - t0) * 1.1 if ends else 0.0)
         self.t_left = t0
-        self.px_per_s = max(10.0, (self.width() - 2 * self.MARGIN) / span)
+        self.px_per_s = max(10.0, (self.width() - self.x0() - self.MARGIN) / span)
         self.update()
 
     def frame_to_x(self, frame: float) -> float | None:

@@ -51,8 +51,9 @@ from sketchanim.storage.scene import image_plane, mesh_polydata  # noqa: E402
 __all__ = [
     "BACKGROUND", "BONES", "FIGURE_COLOUR", "GHOST_COLOUR", "GRID_COLOUR", "GRID_SIZE", "GROUND_COLOUR",
     "GROUND_SIZE", "MATCH_COLOUR", "PAPER", "Ground", "SceneLabel", "SketchProjection", "StickFigure",
-    "TileScene", "ViewCamera", "camera_target", "camera_vectors", "fit_sketch_projection", "floor_height",
-    "heading", "project_to_view", "sketch_backdrop", "to_qimage", "view_ray",
+    "TileScene", "ViewCamera", "camera_target", "camera_vectors", "cast_view", "fit_sketch_projection",
+    "floor_height", "heading", "hex_rgb", "project_to_view", "projection_rms", "sketch_backdrop", "to_qimage",
+    "view_ray",
 ]
 
 #: Bones as (parent, child) canonical joint indices.
@@ -242,6 +243,67 @@ def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int]
                             used)
 
 
+def hex_rgb(colour: str) -> tuple[float, float, float]:
+    """``"#rrggbb"`` as an RGB triple in 0..1 (what the actors take)."""
+    c = str(colour).lstrip("#")
+    if len(c) != 6:
+        raise ValueError(f"a colour is '#rrggbb', got {colour!r}")
+    return tuple(int(c[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
+
+
+def cast_view(cam: ViewCamera, target, points: np.ndarray, aspect: float):
+    """An orthographic camera that keeps every point in view: ``(focal, position, up,
+    parallel_scale)`` for :meth:`TileScene.set_view_camera`.
+
+    ``cam`` gives the direction (:func:`camera_vectors`), the zoom and the figure's ``stature``;
+    ``target`` (world ``[3]``) is where a single figure's view looks (:func:`camera_target`);
+    ``points`` (world ``[N, 3]``, NaN rows ignored) are the joints of every figure shown;
+    ``aspect`` is the viewport's width over its height. The view is centred on the points'
+    extent across the view (at the target's depth) and its half height is the single figure's
+    (``0.62 * stature``) or what the extent needs with a margin, whichever is larger, divided
+    by the zoom.
+    """
+    d, up = camera_vectors(cam.azimuth_deg, cam.elevation_deg, cam.yaw)
+    right = np.cross(up, d)
+    t = np.asarray(target, np.float64)
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    half = 0.62 * cam.stature
+    focal = t
+    if len(pts):
+        u, v = pts @ right, pts @ up
+        margin = 0.15 * cam.stature
+        cu, cv = (u.min() + u.max()) / 2.0, (v.min() + v.max()) / 2.0
+        need = max((v.max() - v.min()) / 2.0 + margin, ((u.max() - u.min()) / 2.0 + margin) / max(aspect, 1e-3))
+        half = max(half, need)
+        focal = t + (cu - t @ right) * right + (cv - t @ up) * up
+    dist = 6.0 * max(cam.stature, 0.5)
+    return focal, focal + dist * d, up, half / cam.zoom
+
+
+def projection_rms(projection: "SketchProjection", positions: np.ndarray, joints) -> tuple[float, int]:
+    """RMS distance (canvas pixels) between sketched ``joints`` (canonical name -> canvas
+    ``(x, y)``) and the pose ``positions [18, 3]`` projected by ``projection`` (no refit: the
+    camera is another figure's), with the sketch's left / right limb labels assigned as fits
+    best (:func:`fit_sketch_projection`); ``(nan, 0)`` without sketched joints."""
+    names = [n for n in joints if n in CANONICAL_INDEX]
+    if not names:
+        return float("nan"), 0
+    xy = np.array([joints[n] for n in names], np.float64)
+    best = float("inf")
+    for arms in (False, True):
+        for legs in (False, True):
+            swap = {}
+            for on, pairs in ((arms, _ARM_SWAP), (legs, _LEG_SWAP)):
+                if on:
+                    for a, b in pairs:
+                        swap[a], swap[b] = b, a
+            idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
+            proj = projection.project(np.asarray(positions, np.float64)[idx])
+            best = min(best, float(np.sqrt(np.mean(np.sum((proj - xy) ** 2, axis=1)))))
+    return best, len(names)
+
+
 def sketch_backdrop(photo: np.ndarray | None, opacity: float, canvas: tuple[int, int], width: int, height: int,
                     fill=BACKGROUND) -> np.ndarray:
     """What the sketch canvas shows under the ink, fitted into a ``width x height`` viewport
@@ -309,6 +371,11 @@ class StickFigure:
     def set_visible(self, on: bool) -> None:
         self.bone_actor.SetVisibility(bool(on))
         self.joint_actor.SetVisibility(bool(on))
+
+    def set_widths(self, line_width: float, point_size: float) -> None:
+        """Bone line width and joint dot size, pixels."""
+        self._props[0].SetLineWidth(float(line_width))
+        self._props[1].SetPointSize(float(point_size))
 
 
 class Ground:
