@@ -36,6 +36,11 @@ checks, without writing anything:
 The source keys (``"s1"``, ``"s2"``, ...) are those of the provenance document: sources in the
 order of their first block in time (:func:`sketchanim.core.compose.compose`).
 
+A project or sequence of several characters is checked for every character by
+:func:`sketchanim.storage.verify_cast.check_cast` (sources keyed over the scene, query links
+into each character's own queries, placements, retrieved-only), each problem naming the
+character; :attr:`Verification.characters` lists them.
+
 Public API (Qt-free)::
 
     verify_input(input_path, db=None) -> Verification
@@ -58,7 +63,6 @@ from __future__ import annotations
 import copy
 import datetime as _dt
 import os
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
@@ -66,15 +70,14 @@ from typing import Mapping
 from sketchanim.core.skeleton import CANONICAL_NAMES
 from sketchanim.core.timeline import TimelineError
 
-from . import audit as _audit
 from .db import Database, DatabaseError, DatabaseNotFoundError, clip_motion_digest, default_path
 from .filehash import file_sha256
 from .loader import conversion, load_clip
 from .mapping import is_interpolated_name
 from .project import PROJECT_SUFFIX, ProjectError, load_project
-from .scene import Scene, SceneError
 from .sequence import SequenceError, load_timeline
 from .starter import starter_clip, starter_source_sha256
+from .verify_files import _check_audit, _check_scene, _hash_now
 from .verify_queries import (  # noqa: F401  (re-exported: the report reads the links through verify)
     _UNBOUND, SCORE_TOLERANCE, _brief, _check_queries, _short, _signed_database, block_link, link_frames,
     link_notes, link_problem)
@@ -82,10 +85,6 @@ from .verify_queries import (  # noqa: F401  (re-exported: the report reads the 
 __all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys", "clip_identities",
            "project_clip_identities", "IDENTITY_FIELDS", "SCORE_TOLERANCE", "block_link", "link_problem",
            "link_notes", "link_frames"]
-
-# Problems listed per audit log at most (a broken log can name one problem per entry).
-_MAX_AUDIT_PROBLEMS = 5
-
 
 class VerifyError(ValueError):
     """Input that cannot be verified at all (no such file, not a project or sequence, clips the
@@ -132,6 +131,9 @@ class Verification:
     project : Project or None
         The project as read for these checks (None for a sequence file): what a report
         composes, so that it states what was verified, not a second reading of the file.
+    characters : tuple of dict
+        A scene of several characters (:mod:`sketchanim.storage.verify_cast`): per character
+        ``{"name", "colour", "sources": [keys], "problems": [lines]}``; empty for one.
     """
 
     ok: bool
@@ -144,14 +146,18 @@ class Verification:
     input: dict = field(default_factory=dict)
     checked_at: str = ""
     project: object = field(default=None, compare=False, repr=False)
+    characters: tuple[dict, ...] = ()
 
     def to_dict(self) -> dict:
         """FORMATS.md's ``verification`` object (``ok``, ``problems``) with the other fields
-        beside it (JSON values, deep-copied)."""
-        return {"ok": self.ok, "problems": list(self.problems), "warnings": list(self.warnings),
-                "checked_at": self.checked_at, "input": copy.deepcopy(self.input), "database": copy.deepcopy(self.database),
-                "sources": copy.deepcopy(dict(self.sources)), "audit": copy.deepcopy(self.audit),
-                "scene_files": copy.deepcopy(list(self.scene_files))}
+        beside it (JSON values, deep-copied); ``characters`` only for a scene of several."""
+        out = {"ok": self.ok, "problems": list(self.problems), "warnings": list(self.warnings),
+               "checked_at": self.checked_at, "input": copy.deepcopy(self.input), "database": copy.deepcopy(self.database),
+               "sources": copy.deepcopy(dict(self.sources)), "audit": copy.deepcopy(self.audit),
+               "scene_files": copy.deepcopy(list(self.scene_files))}
+        if self.characters:
+            out["characters"] = copy.deepcopy(list(self.characters))
+        return out
 
     @property
     def motion_ok(self) -> bool:
@@ -184,21 +190,6 @@ class Verification:
 
 
 # ----------------------------------------------------------------------------- pieces
-
-
-def _hash_now(path: str | None) -> tuple[str | None, str | None]:
-    """``(sha256, None)`` of the file now, or ``(None, why)`` when it cannot be read."""
-    if not path:
-        return None, "no path recorded"
-    p = Path(path)
-    if not p.exists():
-        return None, "missing"
-    if not p.is_file():
-        return None, "not a file"
-    try:
-        return file_sha256(p), None
-    except OSError as exc:
-        return None, f"cannot be read ({exc.strerror or exc})"
 
 
 def open_database_read_only(path):
@@ -290,9 +281,11 @@ def _load_source(info, abs_path: str, skeleton_units=None, mapping=None):
                      skeleton_units=skeleton_units)
 
 
-def _check_sources(database, timeline, problems: list[str]) -> dict[str, dict]:
+def _check_sources(database, timeline, problems: list[str], keys=None) -> dict[str, dict]:
+    """Every source ``timeline``'s blocks use, checked once (``keys``: ``Block.key -> "s1"...``,
+    default :func:`source_keys`; a scene gives its own, :mod:`sketchanim.storage.verify_cast`)."""
     rows = {r["id"]: r for r in database.sources()}
-    keys = source_keys(timeline)
+    keys = source_keys(timeline) if keys is None else keys
     out: dict[str, dict] = {}
     read: dict[str, dict] = {}
 
@@ -397,7 +390,12 @@ def project_clip_identities(project) -> dict[str, dict] | None:
     if ref is None or ref.path is None:
         return None
     try:
-        ids = [b.clip_id for b in project.timeline().blocks if b.clip_id is not None]
+        if getattr(project, "characters", ()):
+            # a scene: every character's blocks (the project's own list is empty)
+            ids = [b.clip_id for ch in project.characters for b in ch.project.timeline().blocks
+                   if b.clip_id is not None]
+        else:
+            ids = [b.clip_id for b in project.timeline().blocks if b.clip_id is not None]
         with open_database_read_only(ref.path) as database:
             return clip_identities(database, ids)
     except (DatabaseError, KeyError, OSError, ValueError):
@@ -405,14 +403,14 @@ def project_clip_identities(project) -> dict[str, dict] | None:
 
 
 def _check_identities(database, timeline, sources: dict, recorded, log_path: Path, problems: list[str],
-                      warnings: list[str]) -> None:
+                      warnings: list[str], keys=None) -> None:
     """Each block's clip in ``database`` must be the clip the signed save recorded (every field
     of :data:`IDENTITY_FIELDS`); ``sources[key]["bound_to_save"]`` says whether it is."""
     if recorded is None:
         warnings.append(f"audit log {log_path}: its last project.save records no clip identities (saved without "
                         "its database): the clips are checked against the database alone")
         return
-    keys = source_keys(timeline)
+    keys = source_keys(timeline) if keys is None else keys
     try:
         now = clip_identities(database, [b.clip_id for b in timeline.blocks])
     except (KeyError, ValueError) as exc:
@@ -434,70 +432,6 @@ def _check_identities(database, timeline, sources: dict, recorded, log_path: Pat
         if diff:
             problems.append(f"{key}: clip {b.clip_id} in {database.path} is not the clip the project was saved with "
                             f"(signed in {log_path.name}): " + "; ".join(diff))
-
-
-def _audit_dict(v, path: Path) -> dict:
-    """:class:`~sketchanim.storage.audit.AuditVerification` as JSON values, with ``path`` and
-    ``description`` (its :meth:`describe`)."""
-    out = {k: list(val) if isinstance(val, tuple) else val for k, val in dataclasses.asdict(v).items()}
-    out["path"] = str(path)
-    out["description"] = v.describe()
-    return out
-
-
-def _check_audit(src: Path, project, problems: list[str], warnings: list[str]) -> dict:
-    src = src.absolute()
-    path = _audit.audit_path(src)
-    anchor = project.settings.get("audit_anchor")
-    if anchor is not None and not isinstance(anchor, Mapping):
-        problems.append(f"{src}: settings.audit_anchor is not an object (the audit log cannot be checked against it)")
-        anchor = None
-    try:
-        v = _audit.verify(path, anchor=anchor, project_path=src)
-    except Exception as exc:  # noqa: BLE001 - a log that cannot be read is a failed verification
-        problems.append(f"audit log {path}: cannot be verified ({exc})")
-        return {"path": str(path), "ok": False, "status": "failed", "signers": [], "problems": [str(exc)],
-                "warnings": [], "n_entries": 0, "head": None, "description": f"FAILED: {exc}"}
-    d = _audit_dict(v, path)
-    status = d.get("status")
-    if status == "absent":
-        problems.append(f"audit log {path}: absent (the project's actions are not on record)")
-    elif status == "unsigned":
-        problems.append(f"audit log {path}: unsigned (a log without signatures can be rewritten by anyone; "
-                        "it is not verified)")
-    elif status != "verified" or not d.get("ok"):
-        # audit.verify's problems name the log (and the entry) themselves.
-        listed = [str(p) for p in d.get("problems") or []] or [f"{path}: {d.get('description') or 'does not verify'}"]
-        for p in listed[:_MAX_AUDIT_PROBLEMS]:
-            problems.append(f"audit log {p}" if p.startswith(str(path)) else f"audit log {path}: {p}")
-        if len(listed) > _MAX_AUDIT_PROBLEMS:
-            problems.append(f"audit log {path}: {len(listed) - _MAX_AUDIT_PROBLEMS} more problems")
-    elif d.get("project_ok") is False:
-        problems.append(f"audit log {path}: the project file {src} is not the one the last save entry names")
-    for w in (d.get("warnings") or []) if status != "absent" else []:
-        w = str(w)
-        warnings.append(f"audit log {w}" if w.startswith(str(path)) else f"audit log {path}: {w}")
-    return d
-
-
-def _check_scene(src: Path, project, problems: list[str]) -> tuple[dict, ...]:
-    try:
-        scene = Scene.from_dict(project.settings.get("scene"), src.resolve().parent)
-    except SceneError as exc:
-        raise VerifyError(f"{src}: {exc}") from None
-    out = []
-    for kind, items in (("mesh", scene.meshes), ("image", scene.images)):
-        for item in items:
-            now, why = _hash_now(str(item.path))
-            ok = now is not None and now == item.sha256
-            if why is not None:
-                problems.append(f"scene {kind} {item.path} {why} (recorded with sha256 {_short(item.sha256)})")
-            elif not ok:
-                problems.append(f"scene {kind} {item.path} changed since it was added (sha256 "
-                                f"{_short(item.sha256)} then, now {_short(now)})")
-            out.append({"path": str(item.path), "kind": kind, "sha256": item.sha256, "sha256_now": now,
-                        "verified": ok})
-    return tuple(out)
 
 
 def verify_input(input_path, db=None) -> Verification:
@@ -559,7 +493,20 @@ def verify_input(input_path, db=None) -> Verification:
     if project is not None:
         audit = _check_audit(src, project, problems, warnings)
         signed = _signed_database(src, project, audit, problems)
-    if database is not None:
+    from .verify_cast import check_cast, is_cast_input  # it imports this module
+
+    several = is_cast_input(src, project) if project is not None else (not is_project and is_cast_input(src))
+    characters: tuple[dict, ...] = ()
+    if database is not None and several:
+        with database:
+            database_info["recognised"] = True
+            try:
+                sources, characters = check_cast(src, project, database, db_path, problems, warnings, signed, audit)
+            except DatabaseError as exc:
+                database_info["problems"].append(str(exc))
+                problems.append(str(exc))
+            _check_mismatch(project, database, database_info, warnings)
+    elif database is not None:
         with database:
             database_info["recognised"] = True
             try:
@@ -582,14 +529,7 @@ def verify_input(input_path, db=None) -> Verification:
                     _check_queries(src, project, timeline, database, db_path, problems, warnings, signed)
                 except DatabaseError as exc:
                     problems.append(str(exc))
-            if project is not None and project.database is not None:
-                try:
-                    mismatch = project.database.mismatch(database)
-                except DatabaseError as exc:
-                    mismatch = str(exc)
-                if mismatch:
-                    database_info["mismatch"] = mismatch
-                    warnings.append(mismatch)
+            _check_mismatch(project, database, database_info, warnings)
     scene_files: tuple[dict, ...] = ()
     if project is not None:
         scene_files = _check_scene(src, project, problems)
@@ -600,5 +540,18 @@ def verify_input(input_path, db=None) -> Verification:
         ok=not problems, problems=tuple(problems), warnings=tuple(warnings), sources=sources, audit=audit,
         database=database_info, scene_files=scene_files,
         input={"path": str(src.resolve()), "kind": "project" if is_project else "sequence", "sha256": input_sha},
-        checked_at=checked_at, project=project,
+        checked_at=checked_at, project=project, characters=characters,
     )
+
+
+def _check_mismatch(project, database, database_info: dict, warnings: list[str]) -> None:
+    """A project's database whose content differs from when it was saved: a warning."""
+    if project is None or project.database is None:
+        return
+    try:
+        mismatch = project.database.mismatch(database)
+    except DatabaseError as exc:
+        mismatch = str(exc)
+    if mismatch:
+        database_info["mismatch"] = mismatch
+        warnings.append(mismatch)

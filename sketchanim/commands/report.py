@@ -80,6 +80,14 @@ def run(args: argparse.Namespace) -> int:
              str(au.get("status") or "failed").upper())
     if d.get("composition_refused"):
         print(f"{written}: nothing composed ({d['composition_refused']}); audit log {audit}")
+    elif "scene_clock" in d:
+        # a scene of several characters: one line for the scene, each character's frames and BVH
+        n_contacts = sum(len(i["contacts"]) for i in d["interactions"])
+        print(f"{written}: {len(d['characters'])} characters, {d['frames']} scene frames, {len(d['interactions'])} "
+              f"interactions with {n_contacts} contacts; audit log {audit}")
+        for c in d["characters"]:
+            print(f"  {c['name']}: {c['frames']} frames, " + ", ".join(f"{n} {k}" for k, n in c["counts"].items() if n)
+                  + f"; export sha256 {c['export']['bvh_sha256'] or '(none: retrieved_only refused)'}")
     else:
         print(f"{written}: {d['frames']} frames, " + ", ".join(f"{n} {k}" for k, n in d["counts"].items() if n)
               + f"; export sha256 {d['export']['bvh_sha256'] or '(none: retrieved_only refused)'}; audit log {audit}")

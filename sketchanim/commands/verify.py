@@ -10,6 +10,10 @@ object (FORMATS.md: ``{"ok": ..., "problems": [...]}`` with the details beside t
 
 Exit 0 when everything holds, 3 when something does not, 1 when the input cannot be verified at
 all (no such file, not a project or sequence, no database, clips the database lacks).
+
+A project or sequence of several characters is checked for every character (its sources, its
+stored motion, its blocks' links into its own queries, its placements, retrieved-only); each
+problem names the character (``B: s2: ... changed since import``).
 """
 
 from __future__ import annotations
@@ -48,6 +52,10 @@ def summary(v) -> list[str]:
     db = v.database
     lines.append(f"database: {db.get('path')} " + ("(this program's, opened read-only)" if db.get("recognised")
                                                    else "NOT RECOGNISED: nothing in it was read"))
+    for c in v.characters:  # a scene of several characters
+        n = len(c.get("problems") or [])
+        lines.append(f"character {c['name']}: sources {', '.join(c.get('sources') or []) or 'none'}; "
+                     + (f"{n} problem{'s' if n != 1 else ''}" if n else "verified"))
     srcs = v.sources
     lines.append(f"sources: {len(srcs)} checked, {sum(1 for s in srcs.values() if s.get('verified'))} verified")
     for key, s in srcs.items():

@@ -30,6 +30,15 @@ file in the same process and records its sha256, and gathers:
   (:func:`sketchanim.core.camera.world_view`), with the scene;
 - plots (matplotlib, Agg, :mod:`.plots`) of every block's match score and of joint speeds over time.
 
+A project or sequence of several characters (FORMATS.md "Several people") is reported per
+character and between them (:mod:`.cast_document`): ``characters`` (one ``per_frame`` list
+each, with its fps, frames, scene start, flags, placements and export), ``blocks`` / ``joins``
+/ ``flags`` naming their ``character``, the scene's shared ``sources``, ``interactions``
+(distance, closing speed and contact intervals between joints of two characters,
+:mod:`.interactions`) and ``scene_clock``; its page (:mod:`.html_cast`) has an Interactions
+section with a distance and closing-speed plot and a contact table per measurement, and a
+section per character. A one-character input gives the document it always has.
+
 :func:`render_html` (:mod:`.html`: a Jinja2 template, autoescaped, no script, a
 Content-Security-Policy that forbids one) turns it into one self-contained HTML file with the
 verification's failures first, in a banner at the top; :func:`html_to_pdf`
@@ -57,7 +66,9 @@ Public API (Qt-free; the window can call every one)::
     html_to_png(html_path, png_path, browser=None, window_size=(1200, 2000)) -> Path
     ReportError(ValueError), NoBrowserError(ReportError)
 
-Modules: :mod:`.document` (building), :mod:`.queries` (blocks and their queries),
+Modules: :mod:`.document` (building), :mod:`.cast_document` (a scene of several characters),
+:mod:`.interactions` (measurements between them), :mod:`.html_cast` and :mod:`.render_cast`
+(their page and images), :mod:`.queries` (blocks and their queries),
 :mod:`.synthesis` (ranges, joins), :mod:`.verification` (verification and audit sections),
 :mod:`.render`, :mod:`.plots`, :mod:`.html` (+ ``templates/``), :mod:`.browser`,
 :mod:`.output` (writing files), :mod:`.errors`.

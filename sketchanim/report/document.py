@@ -49,7 +49,7 @@ from .flags import flags
 from .plots import plot_scores, plot_speeds
 from .queries import block_entries
 from .render import camera_above_floor, keyframe_choice, render_keyframes, render_overview
-from .synthesis import EASE_DESCRIPTIONS, annotate_per_frame, collapse_ranges, synthesis_joins
+from .synthesis import EASE_DESCRIPTIONS, annotate_per_frame, collapse_ranges, join_entries, synthesis_joins
 from .verification import audit_section, merge_check, printable, verification_summary
 
 __all__ = ["Report", "build_report", "export_command"]
@@ -72,6 +72,11 @@ class Report:
         The project's ``sketchanim.sketch/1`` documents (empty for a sequence file).
     verification : sketchanim.storage.verify.Verification or None
         What was verified when the report was made (the document's ``verification``).
+    cast : sketchanim.core.cast.ComposedCast or None
+        A scene of several characters: every character composed (``composed`` is then None
+        and ``timeline`` empty); None for one composition.
+    interactions : tuple of sketchanim.core.cast.Interaction
+        The scene's measurements between characters (the document's ``interactions``).
     """
 
     document: dict
@@ -80,6 +85,8 @@ class Report:
     images: dict = field(default_factory=dict)
     sketches: list = field(default_factory=list)
     verification: object = None
+    cast: object = None
+    interactions: tuple = ()
 
 
 def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m", render: bool = True,
@@ -112,6 +119,10 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
         The rebuild command the report states names the mode whenever ``sketchanim export``
         would not pick it by itself, and always for ``"own"``.
 
+    A project or sequence in the characters form (several people) is reported by
+    :func:`sketchanim.report.cast_document.build_cast_report`: every character, and the
+    interactions between them.
+
     Raises
     ------
     ReportError
@@ -131,6 +142,12 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
             reason = (f"the stored motion of clip{'s' if len(bad) > 1 else ''} {', '.join(bad)} is not the motion "
                       "imported: nothing is composed from it")
         return _unverified_report(src, project, verification, reason)
+    if verification.characters:
+        # a scene of several characters (report/cast_document.py): every character, the interactions
+        from .cast_document import build_cast_report
+
+        return build_cast_report(src, verification, foot_lock=foot_lock, units=units, render=render, size=size,
+                                 bone_lengths=bone_lengths, max_frames=max_keyframes)
     db_path = verification.database["path"]
     try:
         database = open_database_read_only(db_path)
@@ -250,32 +267,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                            f"{len(blocks)} blocks were added from a query's result")
     # The drawings the queries were asked with (FORMATS.md sketch/1), as the project holds them.
     doc["sketches"] = printable(list(project.sketches)) if project is not None else []
-    doc["joins"] = []
-    for n, j in enumerate(lay.joins):
-        doc["joins"].append({"index": n, "a": j.a, "b": j.b, "kind": j.kind, "frames": list(j.frames),
-                             "n_frames": j.n_frames, "times": list(j.times),
-                             "method": EASE_DESCRIPTIONS.get(j.kind, "none: the next block's first frame follows")})
-    for jd in doc["joins"]:
-        jd["foot_sliding_m_per_s"] = None
-        jd["foot_sliding_reason"] = (
-            f"a gap of {jd['n_frames']} interpolated frames, not a blend: foot sliding is measured over a blend's frames"
-            if jd["kind"] == "gap" else
-            "no blended frames at this join (the next block's first frame follows): foot sliding is measured over a "
-            "blend's frames" if not jd["n_frames"] else
-            f"no blend report for this {jd['kind']} join: foot sliding is measured over an overlap's blended frames")
-    for br in composed.blends:
-        for jd in doc["joins"]:
-            if (jd["a"], jd["b"]) == (br.join.a, br.join.b):
-                jd["foot_sliding_m_per_s"] = {"plain": [None if not np.isfinite(v) else float(v) for v in br.sliding_plain],
-                                              "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked],
-                                              "contact_frames": [int(n) for n in br.contact_frames],
-                                              "foot_lock": bool(foot_lock)}
-                jd["foot_sliding_reason"] = None
-    for r in composed.placements:
-        for jd in doc["joins"]:
-            if jd["b"] == r.block and not r.anchor:
-                jd["placement"] = {"block": r.block, "offset_m": r.offset_m, "offset_deg": r.offset_deg,
-                                   "jumps": r.jumps, "description": r.describe()}
+    doc["joins"] = join_entries(composed, foot_lock)  # report/synthesis.py
     doc["resampling"] = EASE_DESCRIPTIONS["resampled"]
     doc["ranges"] = collapse_ranges(per_frame)
     counts = {k: int(np.sum(composed.provenance.kind == i)) for i, k in enumerate(KINDS)}
@@ -467,12 +459,13 @@ def _versions() -> dict:
 
 
 def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: bool = True, units: str = "m",
-                   bone_lengths: str = "common", implied: str = "common") -> str:
+                   bone_lengths: str = "common", implied: str = "common", character: str | None = None) -> str:
     """The ``sketchanim export`` command line that rebuilds the report's BVH (POSIX quoting).
 
     ``--bone-lengths`` is written for ``"own"`` (stated for a reader) and whenever
     ``bone_lengths`` is not ``implied``, the mode ``sketchanim export INPUT`` picks without it
-    (:func:`sketchanim.storage.sequence.bone_lengths_of`). ``--out FILE`` comes last."""
+    (:func:`sketchanim.storage.sequence.bone_lengths_of`); ``--character NAME`` when
+    ``character`` is given (one character of a scene). ``--out FILE`` comes last."""
     args = ["sketchanim", "export", str(Path(input_path).resolve()), "--db", str(Path(db_path).resolve())]
     if units != "m":
         args += ["--units", units]
@@ -480,6 +473,8 @@ def export_command(input_path, db_path, out: str = "rebuilt.bvh", *, foot_lock: 
         args.append("--no-foot-lock")
     if bone_lengths != "common" or bone_lengths != implied:
         args += ["--bone-lengths", bone_lengths]
+    if character is not None:
+        args += ["--character", character]
     return shlex.join(args + ["--out", out])
 
 

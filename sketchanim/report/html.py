@@ -315,12 +315,17 @@ def _signers(audit: Mapping) -> str:
 
 def render_html(report, *, expand: bool = False) -> str:
     """One self-contained HTML page of ``report`` (a :class:`sketchanim.report.Report`):
-    the verification banner first, then the report's sections; images as data URIs.
+    the verification banner first, then the report's sections; images as data URIs. A scene of
+    several characters (a document with ``characters``) gets :func:`.html_cast.render_cast_html`.
 
     ``expand`` opens the collapsible sections (the full per-frame table, the audit entries):
     what a printed copy (PDF) shows.
     """
     d = report.document
+    if "scene_clock" in d and "characters" in d:
+        from .html_cast import render_cast_html  # a scene of several characters: its own page
+
+        return render_cast_html(report, expand=expand)
     composed = not d.get("composition_refused")
     images = {k: base64.b64encode(v).decode("ascii") for k, v in report.images.items()}
     keyframes = []

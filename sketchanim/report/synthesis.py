@@ -9,7 +9,7 @@ import numpy as np
 from sketchanim.core.compose import Composed
 from sketchanim.core.timeline import Timeline, plays_retrieved
 
-__all__ = ["EASE_DESCRIPTIONS", "collapse_ranges", "synthesis_joins", "annotate_per_frame"]
+__all__ = ["EASE_DESCRIPTIONS", "collapse_ranges", "synthesis_joins", "annotate_per_frame", "join_entries"]
 
 # How each kind of synthesised frame is made (core/compose.py, steps 1 and 3).
 EASE_DESCRIPTIONS = {
@@ -94,3 +94,37 @@ def annotate_per_frame(per_frame: list[dict], composed: Composed) -> None:
             e["block"] = int(block_of[i])
         else:
             e["join"] = int(join_of[i])
+
+
+def join_entries(composed: Composed, foot_lock: bool) -> list[dict]:
+    """The document's ``joins``: per join of ``composed``'s layout its blocks, kind, composed
+    frames and method (:data:`EASE_DESCRIPTIONS`), its foot sliding (m/s per foot, plain and
+    locked, from the composition's blend reports) or ``foot_sliding_reason``, and the placement
+    it absorbs (``placement``) where there is one."""
+    joins = []
+    for n, j in enumerate(composed.layout.joins):
+        joins.append({"index": n, "a": j.a, "b": j.b, "kind": j.kind, "frames": list(j.frames),
+                      "n_frames": j.n_frames, "times": list(j.times),
+                      "method": EASE_DESCRIPTIONS.get(j.kind, "none: the next block's first frame follows")})
+    for jd in joins:
+        jd["foot_sliding_m_per_s"] = None
+        jd["foot_sliding_reason"] = (
+            f"a gap of {jd['n_frames']} interpolated frames, not a blend: foot sliding is measured over a blend's frames"
+            if jd["kind"] == "gap" else
+            "no blended frames at this join (the next block's first frame follows): foot sliding is measured over a "
+            "blend's frames" if not jd["n_frames"] else
+            f"no blend report for this {jd['kind']} join: foot sliding is measured over an overlap's blended frames")
+    for br in composed.blends:
+        for jd in joins:
+            if (jd["a"], jd["b"]) == (br.join.a, br.join.b):
+                jd["foot_sliding_m_per_s"] = {"plain": [None if not np.isfinite(v) else float(v) for v in br.sliding_plain],
+                                              "locked": [None if not np.isfinite(v) else float(v) for v in br.sliding_locked],
+                                              "contact_frames": [int(n) for n in br.contact_frames],
+                                              "foot_lock": bool(foot_lock)}
+                jd["foot_sliding_reason"] = None
+    for r in composed.placements:
+        for jd in joins:
+            if jd["b"] == r.block and not r.anchor:
+                jd["placement"] = {"block": r.block, "offset_m": r.offset_m, "offset_deg": r.offset_deg,
+                                   "jumps": r.jumps, "description": r.describe()}
+    return joins
