@@ -2,15 +2,17 @@
 and holds thin slots.
 
 Layout: the central widget is the sketch canvas (the key pose drawn on, the one before it faint
-underneath) with the key poses' time strip under it; *Results*, *Pose*, *Sequence*,
-*Animation* and *Forensic* are dock panels (layout and geometry kept in :class:`QSettings`).
+underneath) with the key poses' time strip under it; *Characters*, *Results*, *Pose*,
+*Sequence*, *Animation*, *Interactions* and *Forensic* are dock panels (layout and geometry
+kept in :class:`QSettings`).
 
 Jobs, each in its own controller (``app/controllers/``): the live query and the engine's
 warm-up (:class:`LiveQuery`), a chosen result added as a block (:class:`ResultBlocks`), the
 project (:class:`ProjectController`: new, open, save, autosave, recovery, dirty state), the
 forensic context, exports and the report (:class:`ForensicController`), imports, downloads and
 reloads (:class:`LibraryController`), the canvas's key-pose pages and how a block was found
-(:class:`SketchPages`); file dialogs start where the person expects (:class:`FileDialogs`).
+(:class:`SketchPages`), the scene's characters (:class:`CastController`: the selected one is in
+the window's models, the others are kept there and composed beside it); file dialogs start where the person expects (:class:`FileDialogs`).
 Where the widgets go: :mod:`sketchanim.app.window_layout`; menus and shortcuts:
 :mod:`sketchanim.app.window_menus`; the slots that ask first (file dialogs, the calibration
 dialog, About): :mod:`sketchanim.app.window_dialogs`.
@@ -36,6 +38,8 @@ from PyQt6.QtWidgets import QApplication, QMainWindow, QMessageBox
 
 from sketchanim.app.animation import AnimationPanel
 from sketchanim.app.canvas import SketchCanvas
+from sketchanim.app.cast_panel import CastPanel
+from sketchanim.app.controllers.cast_controller import CastController
 from sketchanim.app.controllers.forensic_controller import ForensicController
 from sketchanim.app.controllers.library_controller import LibraryController
 from sketchanim.app.controllers.live_query import DRAW_PROMPT, LiveQuery
@@ -48,6 +52,7 @@ from sketchanim.app.file_dialogs import FileDialogs
 from sketchanim.app.file_dialogs import ask_recovery as ask_recovery_box
 from sketchanim.app.file_dialogs import ask_unsaved as ask_unsaved_box
 from sketchanim.app.forensic import MeasurePanel, ScenePanel
+from sketchanim.app.interaction_panel import InteractionPanel
 from sketchanim.app.models.keypose_model import KeyPoseSet
 from sketchanim.app.models.query_log import QueryLog
 from sketchanim.app.models.results_model import ResultsModel
@@ -186,6 +191,11 @@ class MainWindow(DialogSlots, QMainWindow):
                                    sequence=self.sequence, animation=self.animation, live=self.live,
                                    forensic=self.forensic_ctl, library=lambda: self.library, audit=self._audit,
                                    parent=self)
+        # -- characters (CastController: the others' states, swapped in on select) --
+        self.cast_ctl = CastController(self)
+        self.cast_model = self.cast_ctl.model
+        self.cast_panel = CastPanel(self.cast_ctl, self)
+        self.interaction_panel = InteractionPanel(self)
         self.dialogs = FileDialogs(self.settings, lambda: self.project_ctl.path, self)
         self.measure_panel = MeasurePanel(self.forensic_ctl.measure, self)
         self.scene_panel = ScenePanel(self.forensic_ctl.place_block, self.import_floor_plan_dialog,
@@ -232,6 +242,7 @@ class MainWindow(DialogSlots, QMainWindow):
         for ctl in (self.project_ctl, self.forensic_ctl, self.library_ctl):
             ctl.message.connect(status)
             ctl.error.connect(self.report_error)
+        self.cast_ctl.connect_window()
         self.project_ctl.state_changed.connect(self._update_library_label)
         self.project_ctl.audit_checked.connect(lambda w: self.warn_tampered(w) if w else self.audit_banner.hide())
         self.forensic_ctl.changed.connect(self._context_changed)

@@ -2,16 +2,17 @@
 
 The central widget holds, top to bottom, the audit banner (a tampered project), the first-run
 banner (an empty library: import or download), the sketch canvas and the key poses' time
-strip. *Results*, *Pose* and *Forensic* are tabbed docks on the right, *Sequence* and
-*Animation* side by side at the bottom; the status bar's right end shows the units, the library
-and the previews' frame rate. The layout a person changes is kept by the window in
+strip. *Characters* (the scene's character list) is docked on the left; *Results*, *Pose* and
+*Forensic* are tabbed docks on the right, *Sequence* and *Animation* side by side at the bottom,
+with *Interactions* (distances between characters) a tab beside *Animation*; the status bar's
+right end shows the units, the library and the previews' frame rate. The layout a person changes is kept by the window in
 :class:`QSettings` (``window/state``).
 """
 
 from __future__ import annotations
 
 from PyQt6.QtCore import Qt
-from PyQt6.QtWidgets import QDockWidget, QLabel, QTabWidget, QVBoxLayout, QWidget
+from PyQt6.QtWidgets import QDockWidget, QLabel, QScrollArea, QTabWidget, QVBoxLayout, QWidget
 
 from sketchanim.app.first_run_banner import FirstRunBanner
 from sketchanim.app.forensic import AuditBanner
@@ -23,12 +24,25 @@ __all__ = ["DOCKS", "WINDOW_SIZE", "make_layout"]
 WINDOW_SIZE = (1500, 980)
 #: The docks: key (``w.docks[key]``, object name ``dock_<key>``), title, window attribute, area.
 DOCKS = (
+    ("cast", "Characters", "cast_panel", Qt.DockWidgetArea.LeftDockWidgetArea),
     ("results", "Results", "results", Qt.DockWidgetArea.RightDockWidgetArea),
     ("pose", "Pose", "pose_panel", Qt.DockWidgetArea.RightDockWidgetArea),
     ("sequence", "Sequence", "sequence_panel", Qt.DockWidgetArea.BottomDockWidgetArea),
     ("animation", "Animation", "animation", Qt.DockWidgetArea.BottomDockWidgetArea),
     ("forensic", "Forensic", "forensic", Qt.DockWidgetArea.RightDockWidgetArea),
+    ("interactions", "Interactions", "interaction_panel", Qt.DockWidgetArea.BottomDockWidgetArea),
 )
+
+#: Docks whose panel scrolls when the dock is narrower than the panel's minimum width.
+SCROLLED = ("interactions",)
+
+
+def _scrolled(widget: QWidget, parent) -> QScrollArea:
+    # the measurement picker's row is wide: scrolled, it does not widen the whole window
+    area = QScrollArea(parent)
+    area.setWidgetResizable(True)
+    area.setWidget(widget)
+    return area
 
 
 def make_layout(w) -> None:
@@ -58,14 +72,20 @@ def make_layout(w) -> None:
     for key, title, attr, area in DOCKS:
         d = QDockWidget(title, w)
         d.setObjectName(f"dock_{key}")
-        d.setWidget(getattr(w, attr))
+        widget = getattr(w, attr)
+        if key in SCROLLED:
+            widget = _scrolled(widget, w)
+        d.setWidget(widget)
         w.addDockWidget(area, d)
         w.docks[key] = d
     w.splitDockWidget(w.docks["sequence"], w.docks["animation"], Qt.Orientation.Horizontal)
     w.tabifyDockWidget(w.docks["results"], w.docks["pose"])
     w.tabifyDockWidget(w.docks["pose"], w.docks["forensic"])
+    w.tabifyDockWidget(w.docks["animation"], w.docks["interactions"])
+    w.docks["animation"].raise_()
     w.docks["results"].raise_()
     w.resize(*WINDOW_SIZE)
+    w.resizeDocks([w.docks["cast"]], [190], Qt.Orientation.Horizontal)
     # the timeline's two lanes and the animation need more than the docks' minimum height
     bottom = [w.docks["sequence"], w.docks["animation"]]
     w.resizeDocks(bottom, [330, 330], Qt.Orientation.Vertical)

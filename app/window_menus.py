@@ -12,6 +12,9 @@ Edit > *Keep each block's own bone lengths* (checkable, :attr:`act_own_bone_leng
 project's bone-lengths mode (``settings["bone_lengths"]``: checked ``"own"``, unchecked
 ``"common"``): switching it is an edit of the project and the animation is composed again.
 
+Characters > *Add character* adds an empty character to the scene (the Characters dock lists
+them); *Place relative to another character* places the selected block of the selected one.
+
 Sequence > *Join added results with a hard cut* (checkable, :attr:`act_join_hard_cut`,
 unchecked on every start) is :attr:`ResultBlocks.join
 <sketchanim.app.controllers.result_blocks.ResultBlocks.join>`: unchecked, a result added after
@@ -116,6 +119,10 @@ def make_menus(w) -> None:
     w.act_calibrate = add(m, "Ca&librate subject...", w.calibration_dialog_show)
     w.sequence.changed.connect(lambda: w.act_retrieved_only.setChecked(w.sequence.retrieved_only))
     w.sequence.changed.connect(lambda: w.animation.set_retrieved_only(w.sequence.retrieved_only))
+    m = mb.addMenu("C&haracters")
+    w.act_add_character = add(m, "&Add character", lambda: w.cast_ctl.add(),
+                              tip="A new, empty character in the scene; select it in the Characters list to sketch it")
+    w.act_place_relative = add(m, "&Place relative to another character...", w.cast_panel.place_dialog)
     m = mb.addMenu("&Playback")
     w.act_play = add(m, "&Play / stop", w.toggle_play, ["Space"])
     w.act_slow = add(m, "&Slow motion", w.toggle_slow_motion, ["Ctrl+M"])

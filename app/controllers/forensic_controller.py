@@ -83,6 +83,12 @@ class ForensicController(QObject):
         self.measurements: list[dict] = []
         self.kept_settings: dict[str, Any] = {}
         self.opened_anchor: dict | None = None
+        #: The selected character's name while the scene has several, else None: every audit
+        #: entry recorded then carries it as ``params["character"]``.
+        self.character: Callable[[], str | None] = lambda: None
+        #: Every character of a scene of several, composed (a ComposedCast, hidden ones too),
+        #: else None: what :meth:`export_animation` writes then.
+        self.cast: Callable[[], Any] = lambda: None
         self._history = sequence.history
         self._seen = len(sequence.history.edits)
         # connected after the window's own: a new history resets the counts before any record
@@ -93,7 +99,11 @@ class ForensicController(QObject):
 
     def record(self, action: str, params: dict | None = None) -> None:
         """Append ``action`` to the audit log (buffered before the first save); a failure to
-        write is reported through :attr:`error`, never raised into the action."""
+        write is reported through :attr:`error`, never raised into the action. While the
+        scene has several characters the entry names the selected one (``"character"``)."""
+        name = self.character()
+        if name is not None:
+            params = {**(params or {}), "character": name}
         try:
             self.audit.record(action, params)
         except Exception as exc:
@@ -279,13 +289,32 @@ class ForensicController(QObject):
         self.message.emit(f"{a} to {b or 'ground'} at frame {frame}: {m.distance_m:.4f} m", 8000)
         return m
 
-    def export_animation(self, path, units: str = "m") -> Path:
-        """Write the composed animation to ``path`` (``.bvh`` or ``.glb``); returns the path."""
+    def export_animation(self, path, units: str = "m", character: str | None = None) -> Path:
+        """Write the composed animation to ``path`` (``.bvh`` or ``.glb``); returns the path.
+
+        A scene of several characters (:attr:`cast`): a ``.glb`` holds every character
+        (:func:`~sketchanim.storage.export.export_cast`), a ``.bvh`` one: ``character``,
+        default the selected one."""
+        cast = self.cast()
+        if cast is not None:
+            return self._export_cast(Path(path), cast, units, character)
         composed = self._composed("Nothing to export: add results to the sequence first")
         out = Path(export(path, composed, units=units))
         self.record("export", {"path": str(out.resolve()), "units": units, "n_frames": int(composed.n_frames),
                                "calibration": None if self.calibration is None else self.calibration.to_dict()})
         self.message.emit(f"Exported {composed.n_frames} frames to {out}", 8000)
+        return out
+
+    def _export_cast(self, path: Path, cast, units: str, character: str | None) -> Path:
+        from sketchanim.storage.export import export_cast
+
+        if character is None and path.suffix.lower() == ".bvh":
+            character = self.character()
+        out = Path(export_cast(path, cast, character=character, units=units))
+        members = cast.members if character is None else (cast.member(character),)
+        self.record("export", {"path": str(out.resolve()), "units": units, "characters": [
+            {"name": m.name, "n_frames": int(m.composed.n_frames)} for m in members]})
+        self.message.emit(f"Exported {', '.join(m.name for m in members)} to {out}", 8000)
         return out
 
     def write_report(self, out, project_path: Path | None, saved: bool, *, render: bool = True) -> Path:

@@ -11,6 +11,12 @@ else the last query's sketches), the timeline and the bone-lengths mode (the pro
 ``"own"`` as ``sketchanim report`` reads it), without marking the project edited. A new project
 composes with ``"own"`` (:data:`~sketchanim.storage.projectsettings.FORENSIC_BONE_LENGTHS`).
 
+Several characters: the window's models hold the selected one; :attr:`ProjectController.cast`
+(the window's :class:`~sketchanim.app.controllers.cast_controller.CastController`) adds the
+others to every snapshot (the characters form, :func:`sketchanim.storage.cast_files.with_characters`;
+one default character ``"A"`` stays the single form, byte for byte) and, on opening, puts the
+first character in the models and keeps the others.
+
 Dirty state: :meth:`mark_dirty` on every change, :meth:`set_clean` after a save or open; an
 :class:`~sketchanim.storage.project.Autosaver` writes ``<name>.sketchanim.autosave`` (or an
 untitled one in the recovery folder) while there are unsaved changes. A session that ends
@@ -152,6 +158,10 @@ class ProjectController(QObject):
         self.bone_lengths = FORENSIC_BONE_LENGTHS
         self._recovered_from: Path | None = None
         self._autosave_deferred = False
+        #: The scene's characters (:class:`~sketchanim.app.controllers.cast_controller.CastController`),
+        #: None for a window of one character: ``into(project)`` adds the others to a snapshot,
+        #: ``view_project(project)`` / ``opened(file)`` / ``reset()`` follow open and new.
+        self.cast = None
         self.autosaver = Autosaver(self.snapshot, None, interval_s=autosave_s)
 
     @property
@@ -208,8 +218,9 @@ class ProjectController(QObject):
         if any(p.get("strokes") for p in pages):
             settings["canvas"] = {"pages": pages, "current": int(self.keyposes.current)}
         project = Project(sketches=self.query_log.sketches, queries=self.query_log.queries, database=database,
-                          settings=settings).with_timeline(self.sequence.timeline, self.sequence.history.edits)
-        return self.forensic.into(project, base_dir)
+                          settings=settings).with_timeline(self.sequence.timeline, self.sequence.tagged_edits())
+        project = self.forensic.into(project, base_dir)
+        return project if self.cast is None else self.cast.into(project)
 
     def set_bone_lengths(self, mode: str) -> None:
         """The person's choice of bone-lengths mode (``"own"`` or ``"common"``): an edit of the
@@ -257,6 +268,11 @@ class ProjectController(QObject):
             self.loading = False
         self.replaced.emit()
 
+    def _view(self, project: Project) -> Project:
+        """What the window's models show of an opened ``project``: with several characters, the
+        first one's content and the shared settings (the others go to :attr:`cast`)."""
+        return project if self.cast is None else self.cast.view_project(project)
+
     @staticmethod
     def _history(project: Project, where: str) -> RecordingHistory:
         if project.edits:
@@ -271,6 +287,8 @@ class ProjectController(QObject):
         """An empty, untitled project (log, canvas and sequence cleared; its autosave dropped)."""
         self.loading = True
         try:
+            if self.cast is not None:
+                self.cast.reset()
             self.query_log.clear()
             self.keyposes.clear()
             self._put_bone_lengths(FORENSIC_BONE_LENGTHS)
@@ -302,10 +320,13 @@ class ProjectController(QObject):
                 discard_autosave(path)
         if not recovered:
             project = load_project(path)
+        project = self._view(project)
         st = dict(project.settings) if isinstance(project.settings, dict) else {}
         self._show(project, self._history(project, str(path)),
                    self.forensic.context_of(_without_bone_lengths(project), path.resolve().parent, path.name),
                    path.name)
+        if self.cast is not None:
+            self.cast.opened(str(path))
         status, warning = self.forensic.open_audit(path, st.get("audit_anchor"), recovered)
         self.apply_view_settings(st)
         self.path = path
@@ -332,10 +353,12 @@ class ProjectController(QObject):
         if not found:
             self.message.emit("No unsaved project to recover", 5000)
             return None
-        project = load_project(found[0])
+        project = self._view(load_project(found[0]))
         # an untitled project's autosave keeps scene paths absolute (it has no folder yet)
         self._show(project, self._history(project, str(found[0])),
                    self.forensic.context_of(_without_bone_lengths(project), None, found[0].name), found[0].name)
+        if self.cast is not None:
+            self.cast.opened(str(found[0]))
         self.path = None
         self._new_autosaver(None)
         self._set_dirty()

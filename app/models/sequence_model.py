@@ -10,6 +10,10 @@ that it overlaps the end of the last block and the composition blends the two
 uses); the user moves
 blocks in the timeline editor (:mod:`sketchanim.app.timeline_view`).
 
+While the scene has several characters, :attr:`SequenceModel.character` names the one this
+timeline is of, and :meth:`SequenceModel.tagged_edits` (what a project saves) carries it in every
+edit record.
+
 With ``retrieved_only`` set, an edit that would need synthesised frames (an overlap, a gap, a
 resampled block) is refused with :class:`~sketchanim.core.timeline.RetrievedOnlyError` and
 records nothing.
@@ -54,6 +58,8 @@ class SequenceModel:
 
     def __init__(self, timeline: Timeline | None = None) -> None:
         self._history = RecordingHistory(timeline, on_change=self._emit)
+        #: The character this timeline is of, while the scene has several (None: one).
+        self.character: str | None = None
 
     def _emit(self, _timeline=None) -> None:
         self.changed.emit()
@@ -68,6 +74,14 @@ class SequenceModel:
     @property
     def timeline(self) -> Timeline:
         return self._history.current
+
+    def tagged_edits(self) -> tuple[dict, ...]:
+        """The edit log as a project saves it: each record with ``"character": name`` while
+        :attr:`character` is set (a scene of several characters), else as recorded."""
+        edits = self._history.edits
+        if self.character is None:
+            return edits
+        return tuple({**e, "character": self.character} for e in edits)
 
     @property
     def blocks(self) -> tuple[Block, ...]:

@@ -1,0 +1,571 @@
+"""Several characters in the window: the others' states, swapping on select, the composed cast.
+
+The window's single-character models (the canvas's key-pose pages, the query log, the results,
+the timeline with its undo history, the calibration and the placements) always hold the
+*selected* character. :class:`CastController` keeps every other character's state as a
+:class:`~sketchanim.app.controllers.cast_project._Slot`: its
+:class:`~sketchanim.storage.project.Project` (sketches, queries, blocks, edit log and its own
+settings: ``calibration``, ``measurements``, ``scene.placements``, ``canvas``), its live
+:class:`~sketchanim.storage.project.RecordingHistory` (so undo goes on where it stopped) and its
+composition. :meth:`CastController.select` snapshots the selected character and puts the
+chosen one's state into those models without marking the project edited.
+
+A placement may be stated relative to another character (:meth:`CastController.place_relative`,
+FORMATS.md ``relative_to``): it is kept in that form (and saved so) and resolved, each time the
+scene is composed, with :func:`sketchanim.core.cast.relative_pose` against the other
+character's root at the placed block's start, anchors composed first.
+
+:meth:`CastController.scene_cast` is every shown character with blocks, composed (the selected
+one as the animation panel composed it; the others with the same clip motions, their own
+calibration and placements), on one clock; :attr:`CastController.cast_changed` fires after it
+changes. Saving and opening every character: :class:`~sketchanim.app.controllers.cast_project.CastProject`
+(a scene with one character named ``"A"`` in the first colour is saved in the single form,
+exactly as a project without characters).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+from psygnal import Signal
+
+from sketchanim.app.controllers.cast_project import CastProject, _Slot, split_placements
+from sketchanim.app.controllers.project_controller import canvas_pages
+from sketchanim.app.models.cast_model import CastModel, CastModelError
+from sketchanim.app.models.sketch_pose import reconstruct_pose
+from sketchanim.core.cast import (
+    DEFAULT_CONTACT_M,
+    CastError,
+    CastMember,
+    ComposedCast,
+    MeasurementSpec,
+    measure,
+    relative_pose,
+    root_pose,
+)
+from sketchanim.core.timeline import TimelineError
+from sketchanim.storage.project import Project, RecordingHistory
+from sketchanim.storage.scene import Placement, SceneError, calibration_of, compose_in_context, placements_of
+
+log = logging.getLogger("sketchanim.app")
+
+__all__ = ["CastController"]
+
+
+class CastController(CastProject):
+    """The characters of the window's scene (see the module docstring).
+
+    Parameters
+    ----------
+    window : MainWindow
+        Its ``sequence``, ``keyposes``, ``query_log``, ``results_model``, ``forensic_ctl``,
+        ``project_ctl`` and ``animation``.
+
+    Signals (psygnal)
+    -----------------
+    cast_changed()
+        After any character's composition or the list changed (:meth:`scene_cast`).
+    message(str, int)
+        A status line (a refused change says why) and how long to show it (ms).
+    """
+
+    cast_changed = Signal()
+    message = Signal(str, int)
+
+    def __init__(self, window, model: CastModel | None = None) -> None:
+        self.w = window
+        self.model = model if model is not None else CastModel()
+        self.slots: list[_Slot] = [_Slot()]
+        self.specs: tuple[MeasurementSpec, ...] | None = None  # None: one default spec per pair
+        self._cast: ComposedCast | None = None
+        self._stale = True
+        self._composing = False
+        self.model.changed.connect(self._list_changed)
+
+    def connect_window(self) -> None:
+        """Wire the window: the project saves and opens every character, the edit and audit
+        logs name the selected one, the animation's compositions and a click on another
+        character's track reach this controller, its messages the status bar."""
+        w = self.w
+        w.project_ctl.cast = self
+        w.forensic_ctl.character = self.character
+        w.forensic_ctl.cast = lambda: self.full_cast() if self.model.several else None
+        w.animation.composed_changed.connect(self.recompose)
+        self.message.connect(lambda msg, ms=5000: w.statusBar().showMessage(msg, ms))
+        w.timeline_view.track_clicked.connect(self.select)
+        w.interaction_panel.specs_changed.connect(self._panel_specs)
+        w.interaction_panel.time_clicked.connect(self._seek_scene_time)
+        w.animation.frame_changed.connect(self._playhead)
+
+    def _panel_specs(self) -> None:
+        if self._quiet_specs:
+            return
+        self.specs = tuple(self.w.interaction_panel.specs()) or None
+        self.w.project_ctl.mark_dirty()
+        self._publish()
+
+    def _playhead(self, frame: int) -> None:
+        c = self.w.animation.composed
+        if c is not None:
+            self.w.interaction_panel.set_time(float(c.timeline.start) + frame / c.fps)
+
+    def _seek_scene_time(self, t: float) -> None:
+        c = self.w.animation.composed
+        if c is not None:
+            self.w.animation.seek(int(round((t - float(c.timeline.start)) * c.fps)))
+
+    # -- what the views read ----------------------------------------------------------------------
+
+    @property
+    def several(self) -> bool:
+        return self.model.several
+
+    def character(self) -> str | None:
+        """The selected character's name while the scene has several (what the edit log and
+        the audit log record), else None."""
+        return self.model.current.name if self.model.several else None
+
+    def scene_cast(self) -> ComposedCast | None:
+        """Every shown character with a composition, on one clock (None when none has)."""
+        if self._stale:
+            self._cast = self._build_cast()
+            self._stale = False
+        return self._cast
+
+    def composed_of(self, i: int):
+        """Character ``i``'s composition (None: no blocks, or it cannot be composed)."""
+        return self.w.animation.composed if i == self.model.selected else self.slots[i].composed
+
+    def timeline_of(self, i: int):
+        if i == self.model.selected:
+            return self.w.sequence.timeline
+        s = self.slots[i]
+        return s.history.current if s.history is not None else s.project.timeline()
+
+    def measurement_specs(self) -> tuple[MeasurementSpec, ...]:
+        """The stated measurements, else one default per pair of characters (listed order,
+        nearest joints, :data:`~sketchanim.core.cast.DEFAULT_CONTACT_M`)."""
+        if self.specs is not None:
+            return self.specs
+        names = self.model.names
+        return tuple(MeasurementSpec(a, "any", b, "any", DEFAULT_CONTACT_M)
+                     for k, a in enumerate(names) for b in names[k + 1:])
+
+    def interactions(self) -> tuple:
+        """:func:`~sketchanim.core.cast.measure` of every measurement whose two characters are
+        in :meth:`scene_cast`."""
+        cast = self.scene_cast()
+        if cast is None:
+            return ()
+        out = []
+        for spec in self.measurement_specs():
+            if spec.a in cast.names and spec.b in cast.names:
+                out.append(measure(cast, spec))
+        return tuple(out)
+
+    def set_specs(self, specs) -> None:
+        """The measurements to follow (None or empty: the defaults); the project is edited."""
+        self.specs = tuple(specs) or None if specs is not None else None
+        self._specs_to_panel()
+        self.w.project_ctl.mark_dirty()
+        self._publish()
+
+    def _specs_to_panel(self) -> None:
+        self._quiet_specs = True
+        try:
+            self.w.interaction_panel.set_specs(self.specs or ())
+        finally:
+            self._quiet_specs = False
+
+    # -- the list ---------------------------------------------------------------------------------
+
+    def add(self, name: str | None = None, colour: str | None = None) -> int | None:
+        """A new, empty character at the end of the list (not selected); its index, or None
+        when refused (the reason in :attr:`message`)."""
+        try:
+            i = self._add_slot(name, colour)
+        except CastModelError as exc:
+            self.message.emit(str(exc), 8000)
+            return None
+        self._edited("cast.add", {"name": self.model.names[i], "colour": self.model.characters[i].colour})
+        return i
+
+    def _add_slot(self, name, colour) -> int:
+        self.slots.append(_Slot(project=Project(), history=RecordingHistory()))
+        try:
+            return self.model.add(name, colour)
+        except CastModelError:
+            self.slots.pop()
+            raise
+
+    def rename(self, i: int, name: str) -> bool:
+        old = self.model.names[i] if 0 <= i < len(self.model) else None
+        try:
+            self.model.rename(i, name)
+        except CastModelError as exc:
+            self.message.emit(str(exc), 8000)
+            return False
+        new = self.model.names[i]
+        if new != old:
+            for s in self.slots:  # relative placements follow the rename
+                for rel in s.relative.values():
+                    if rel.get("character") == old:
+                        rel["character"] = new
+            if self.specs is not None:
+                self.specs = tuple(replace(sp, a=new if sp.a == old else sp.a, b=new if sp.b == old else sp.b)
+                                   for sp in self.specs)
+            self._tag()
+            self._edited("cast.rename", {"from": old, "to": new})
+        return True
+
+    def set_colour(self, i: int, colour: str) -> bool:
+        try:
+            self.model.set_colour(i, colour)
+        except CastModelError as exc:
+            self.message.emit(str(exc), 8000)
+            return False
+        self._edited("cast.colour", {"name": self.model.names[i], "colour": self.model.characters[i].colour})
+        return True
+
+    def set_hidden(self, i: int, hidden: bool) -> None:
+        """Hide character ``i`` from the views (it is still saved and exported); an edit."""
+        if bool(hidden) != self.model.characters[i].hidden:
+            self.model.set_hidden(i, hidden)
+            self._edited("cast.hide" if hidden else "cast.show", {"name": self.model.names[i]})
+
+    def set_solo(self, i: int | None) -> None:
+        self.model.set_solo(i)
+
+    def remove(self, i: int) -> bool:
+        """Remove character ``i`` and everything it holds (refused for the last one)."""
+        if len(self.model) <= 1:
+            self.message.emit("a scene keeps at least one character", 8000)
+            return False
+        name = self.model.names[i]
+        if i == self.model.selected:
+            self.select(i - 1 if i > 0 else 1)
+        self._switching = True
+        try:
+            del self.slots[i]
+            self.model.remove(i)
+        finally:
+            self._switching = False
+        for s in self.slots:
+            s.relative = {b: r for b, r in s.relative.items() if r.get("character") != name}
+        self._tag()
+        self._edited("cast.remove", {"name": name})
+        return True
+
+    def select(self, i: int) -> None:
+        """Make character ``i`` the one the canvas and the timeline edit."""
+        cur = self.model.selected
+        if i == cur or not 0 <= i < len(self.model):
+            return
+        slot = self.slots[cur]
+        slot.project, slot.history = self.capture()
+        slot.composed, slot.inputs = self.w.animation.composed, None
+        slot.joints = dict(self.w.keyposes.current_model.pose or {})
+        self.model.select(i)
+        self._put(self.slots[i])
+        self.slots[i].project = self.slots[i].history = None
+        self._tag()
+        self.message.emit(f"Editing {self.model.current.name}", 4000)
+        self.recompose()
+
+    # -- the selected character's state -----------------------------------------------------------
+
+    def capture(self) -> tuple[Project, RecordingHistory]:
+        """The selected character as a Project (its sketches, queries, timeline, edit log and
+        own settings: calibration, placements with the relative ones in that form, canvas)
+        and its live history."""
+        w = self.w
+        settings: dict = {}
+        cal = w.forensic_ctl.calibration
+        if cal is not None:
+            settings["calibration"] = cal.to_dict()
+        placements = self.placements_dicts(self.model.selected)
+        if placements:
+            settings["scene"] = {"placements": placements}
+        if w.forensic_ctl.measurements:
+            settings["measurements"] = [dict(m) for m in w.forensic_ctl.measurements]
+        pages = w.keyposes.to_dicts()
+        if any(p.get("strokes") for p in pages):
+            settings["canvas"] = {"pages": pages, "current": int(w.keyposes.current)}
+        history = w.sequence.history
+        project = Project(sketches=w.query_log.sketches, queries=w.query_log.queries,
+                          settings=settings).with_timeline(w.sequence.timeline, w.sequence.tagged_edits())
+        return project, history
+
+    def placements_dicts(self, i: int) -> list[dict]:
+        """Character ``i``'s placements as saved: absolute ones, and relative ones in their form."""
+        slot = self.slots[i]
+        if i == self.model.selected:
+            absolute = [{"block": p.block, "position": list(p.position), "facing_deg": p.facing_deg}
+                        for p in self.w.forensic_ctl.scene_context.placements if p.block not in slot.relative]
+        else:
+            absolute, _ = split_placements(slot.project.settings)
+        out = [dict(p) for p in absolute] + [{"block": b, "relative_to": dict(r)} for b, r in slot.relative.items()]
+        return sorted(out, key=lambda p: p["block"])
+
+    def _put(self, slot: _Slot) -> None:
+        """Put ``slot``'s state into the window's models (not an edit)."""
+        w, project = self.w, slot.project
+        pc = w.project_ctl
+        pc.loading, self._composing = True, True
+        try:
+            try:
+                w.query_log.load(project.sketches, project.queries)
+            except ValueError as exc:
+                w.query_log.clear()
+                self.message.emit(f"{self.model.current.name}: {exc} (the queries are not shown)", 10000)
+            pages, current = canvas_pages(project)
+            try:
+                w.keyposes.load_dicts(pages)
+                w.keyposes.select(current)
+            except ValueError as exc:
+                w.keyposes.clear()
+                self.message.emit(f"{self.model.current.name}: settings.canvas: {exc}", 10000)
+            w.results_model.clear(f"{self.model.current.name}: draw a sketch to search the library for it.")
+            absolute, relative = split_placements(project.settings)
+            slot.relative = relative
+            try:
+                cal = calibration_of(project)
+                placements = placements_of({"scene": {"placements": absolute}})
+            except SceneError as exc:
+                self.message.emit(f"{self.model.current.name}: {exc}", 10000)
+                cal, placements = None, ()
+            f = w.forensic_ctl
+            f.calibration = cal
+            f.measurements = list(project.settings.get("measurements") or [])
+            f.scene_context = replace(f.scene_context, placements=tuple(placements))
+            w.sequence.reset(slot.history if slot.history is not None else RecordingHistory(project.timeline()))
+            f.changed.emit(False)
+        finally:
+            pc.loading, self._composing = False, False
+        w.pages.forget()
+
+    def _tag(self) -> None:
+        """The edit log names the selected character while the scene has several."""
+        self.w.sequence.character = self.character()
+
+    # -- placements relative to another character -----------------------------------------------
+
+    def selected_block(self) -> int:
+        sel = getattr(self.w.timeline_view, "selected", None)
+        return sel if isinstance(sel, int) and sel >= 0 else 0
+
+    def n_blocks(self) -> int:
+        return len(self.w.sequence)
+
+    def place_relative(self, block: int, other: str, distance_m: float, bearing_deg: float = 0.0,
+                       facing: str = "toward") -> bool:
+        """Place the selected character's block ``block`` relative to character ``other``
+        (FORMATS.md ``relative_to``: ``distance_m`` from its root, ``bearing_deg`` from its
+        facing, ``facing`` one of :data:`~sketchanim.core.cast.FACINGS`), resolved at the
+        block's start. False (and a message) when refused."""
+        me = self.model.current.name
+        try:
+            if not 0 <= int(block) < len(self.w.sequence):
+                raise CastError(f"{me} has no block {int(block) + 1} (it has {len(self.w.sequence)})")
+            if other == me or other not in self.model.names:
+                raise CastError(f"place {me} relative to another character of the scene, not {other!r}")
+            rel = {"character": other, "distance_m": float(distance_m), "bearing_deg": float(bearing_deg),
+                   "facing": str(facing)}
+            relative_pose((0.0, 0.0, 0.0), rel["distance_m"], rel["bearing_deg"], rel["facing"])  # checks the values
+            slot = self.slots[self.model.selected]
+            if self._depends_on(other, me):
+                raise CastError(f"{other} is placed relative to {me}: placing {me} relative to {other} is a cycle")
+            old = slot.relative.get(int(block))
+            slot.relative[int(block)] = rel
+            if not self._resolve_selected():
+                if old is None:
+                    slot.relative.pop(int(block))
+                else:
+                    slot.relative[int(block)] = old
+                return False
+        except CastError as exc:
+            self.message.emit(str(exc), 10000)
+            return False
+        self.w.forensic_ctl.record("scene.place_relative", {"block": int(block), "relative_to": rel})
+        self.w.project_ctl.mark_dirty()
+        self.message.emit(f"{me} block {int(block) + 1}: {rel['distance_m']:g} m from {other}, facing {facing}", 8000)
+        return True
+
+    def _depends_on(self, name: str, target: str, seen=None) -> bool:
+        """Whether character ``name``'s placements lead (through relative ones) to ``target``."""
+        seen = set() if seen is None else seen
+        if name in seen:
+            return False
+        seen.add(name)
+        i = self.model.index(name)
+        for rel in self.slots[i].relative.values():
+            o = rel.get("character")
+            if o == target or self._depends_on(o, target, seen):
+                return True
+        return False
+
+    def _resolve(self, i: int, timeline, members: dict) -> list[dict]:
+        """Character ``i``'s relative placements as absolute placement dicts (anchors in
+        ``members``: name -> CastMember)."""
+        out = []
+        for block, rel in sorted(self.slots[i].relative.items()):
+            other = rel.get("character")
+            if other not in members:
+                raise CastError(f"{self.model.names[i]} block {block + 1} is placed relative to {other}, "
+                                f"which has nothing composed")
+            if not 0 <= block < len(timeline):
+                raise CastError(f"{self.model.names[i]}: a placement of block {block + 1}, which it does not have")
+            t = float(timeline.blocks[block].start)
+            anchor = root_pose(ComposedCast((members[other],)), other, t)
+            (x, z), facing = relative_pose(anchor, float(rel["distance_m"]), float(rel.get("bearing_deg", 0.0)),
+                                           str(rel.get("facing", "toward")))
+            out.append({"block": block, "position": [x, z], "facing_deg": facing})
+        return out
+
+    def _resolve_selected(self) -> bool:
+        """Resolve the selected character's relative placements against the others now and put
+        them into the forensic context (which recomposes the animation); False when refused."""
+        sel = self.model.selected
+        slot = self.slots[sel]
+        members = {}
+        for j, name in enumerate(self.model.names):
+            if j != sel and self.slots[j].composed is not None:
+                members[name] = self._member(j, self.slots[j].composed)
+        try:
+            resolved = self._resolve(sel, self.w.sequence.timeline, members)
+        except CastError as exc:
+            self.message.emit(str(exc), 10000)
+            return False
+        f = self.w.forensic_ctl
+        keep = tuple(p for p in f.scene_context.placements if p.block not in slot.relative)
+        new = tuple(sorted(keep + tuple(Placement(p["block"], p["position"], p["facing_deg"]) for p in resolved),
+                           key=lambda p: p.block))
+        if new != f.scene_context.placements:
+            f.scene_context = replace(f.scene_context, placements=new)
+            f.changed.emit(False)
+        return True
+
+    # -- composition ------------------------------------------------------------------------------
+
+    def _member(self, i: int, composed) -> CastMember:
+        c = self.model.characters[i]
+        return CastMember(c.name, c.colour, composed, float(composed.timeline.start))
+
+    def recompose(self) -> None:
+        """Compose every other character that needs it (anchors first; the selected one is the
+        animation's), then :attr:`cast_changed`."""
+        if self._composing:
+            return
+        self._composing = True
+        try:
+            self._compose_others()
+        finally:
+            self._composing = False
+        self._publish()
+
+    def _compose_others(self) -> None:
+        sel = self.model.selected
+        names = self.model.names
+        members: dict[str, CastMember] = {}
+        pending = list(range(len(names)))
+        motions = self.w.animation.motions
+        while pending:
+            ready = [i for i in pending
+                     if all(r.get("character") in members or r.get("character") not in names
+                            for r in self.slots[i].relative.values())]
+            if not ready:  # a cycle (refused when placing; a hand-edited file may hold one)
+                for i in pending:
+                    self.slots[i].error = "its placements relative to other characters form a cycle"
+                return
+            for i in ready:
+                pending.remove(i)
+                slot = self.slots[i]
+                if i == sel:
+                    if slot.relative:
+                        self._resolve_selected()  # may recompose the animation (then we run again)
+                    composed = self.w.animation.composed
+                else:
+                    composed = self._compose_slot(i, motions, members)
+                if composed is not None:
+                    members[names[i]] = self._member(i, composed)
+
+    def _compose_slot(self, i: int, motions, members):
+        slot = self.slots[i]
+        timeline = self.timeline_of(i)
+        if not len(timeline):
+            slot.composed, slot.inputs, slot.error = None, None, None
+            return None
+        try:
+            absolute, _ = split_placements(slot.project.settings)
+            settings = {"scene": {"placements": absolute + self._resolve(i, timeline, members)}}
+            if slot.project.settings.get("calibration"):
+                settings["calibration"] = slot.project.settings["calibration"]
+        except CastError as exc:
+            slot.composed, slot.error = None, str(exc)
+            return None
+        inputs = (timeline, settings, motions.bone_lengths)
+        if slot.inputs is not None and slot.inputs == inputs and slot.composed is not None:
+            return slot.composed
+        try:
+            slot.composed = compose_in_context(timeline, motions, settings, cache=motions.cache)
+            slot.error = None
+        except (TimelineError, KeyError, ValueError) as exc:
+            slot.composed, slot.error = None, f"{self.model.names[i]} cannot be composed: {exc}"
+            log.warning("%s", slot.error)
+        slot.inputs = inputs
+        return slot.composed
+
+    def full_cast(self) -> ComposedCast | None:
+        """Every character with a composition, hidden ones too (what is exported)."""
+        return self._build_cast(shown_only=False)
+
+    def _joints_of(self, i: int) -> dict | None:
+        """Character ``i``'s sketched joints on its shown canvas page (None: none sketched)."""
+        slot = self.slots[i]
+        if slot.joints is None and slot.project is not None:
+            pages, current = canvas_pages(slot.project)
+            slot.joints = dict(reconstruct_pose(pages[current].get("strokes", []))[0] or {}) if pages else {}
+        return slot.joints or None
+
+    def _build_cast(self, shown_only: bool = True) -> ComposedCast | None:
+        members = [self._member(i, c) for i in range(len(self.model))
+                   if (self.model.visible(i) or not shown_only) and (c := self.composed_of(i)) is not None]
+        return ComposedCast(tuple(members)) if members else None
+
+    def _publish(self) -> None:
+        self._stale = True
+        self._update_views()
+        self.cast_changed.emit()
+
+    def _update_views(self) -> None:
+        """Give the timeline, the animation and the interaction panel every character (W2's
+        setters)."""
+        w = self.w
+        several = self.model.several
+        tracks = [(c.name, c.colour, self.timeline_of(i)) for i, c in enumerate(self.model.characters)]
+        w.timeline_view.set_cast_tracks(tracks if several else [], self.model.selected)
+        inter = self.interactions() if several else ()
+        w.timeline_view.set_contacts([(c.start_s, c.end_s) for it in inter for c in it.contacts])
+        cast = self.scene_cast()
+        me = self.model.current
+        others = [] if cast is None or not several else [
+            (m.name, m.colour, m.composed.positions, m.start_s, m.fps, self._joints_of(self.model.index(m.name)))
+            for m in cast.members if m.name != me.name]
+        w.animation.set_others(others)
+        w.animation.set_selected_character(*((me.name, me.colour) if several else (None, None)))
+        w.interaction_panel.set_cast(cast if several else None)
+
+    # -- the list changed ------------------------------------------------------------------------
+
+    _switching = False
+    _quiet_specs = False
+
+    def _list_changed(self) -> None:
+        if not self._switching:
+            self._publish()
+
+    def _edited(self, action: str, params: dict) -> None:
+        self.w.forensic_ctl.record(action, params)
+        self.w.project_ctl.mark_dirty()
+        self.recompose()
