@@ -257,7 +257,7 @@ class MeasurementSpec:
 
     def __post_init__(self):
         for j in (self.joint_a, self.joint_b):
-            if j != ANY_JOINT and j not in CANONICAL_INDEX:
+            if not isinstance(j, str) or (j != ANY_JOINT and j not in CANONICAL_INDEX):
                 raise CastError(f"unknown joint {j!r} (use one of {', '.join(CANONICAL_NAMES)} or {ANY_JOINT!r})")
         t = self.threshold_m
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:
@@ -380,6 +380,9 @@ def _closing_speed(distance: np.ndarray, fps: float) -> np.ndarray:
     return out
 
 
+_MEASURE_CHUNK = 4096  # scene frames measured at once (32 MB of joint differences)
+
+
 def measure(cast: ComposedCast, spec: MeasurementSpec) -> Interaction:
     """The distance between ``spec``'s joints at every scene frame, its closing speed and the contacts."""
     cast.member(spec.a), cast.member(spec.b)
@@ -388,20 +391,23 @@ def measure(cast: ComposedCast, spec: MeasurementSpec) -> Interaction:
     pb = cast.positions_at(spec.b, t)
     ia = np.arange(pa.shape[1]) if spec.joint_a == ANY_JOINT else np.array([CANONICAL_INDEX[spec.joint_a]])
     ib = np.arange(pb.shape[1]) if spec.joint_b == ANY_JOINT else np.array([CANONICAL_INDEX[spec.joint_b]])
-    # [T, |ia|, |ib|] pairwise distances; 18 x 18 joints is 324 per frame, cheap for any scene length
-    pair = np.linalg.norm(pa[:, ia, None, :] - pb[:, None, ib, :], axis=-1)
-    if spec.a == spec.b:
-        pair = np.where(ia[:, None] == ib[None, :], np.inf, pair)
-    flat = pair.reshape(len(t), -1)
-    valid = np.isfinite(flat).any(axis=1)
-    best = np.zeros(len(t), dtype=np.int64)
-    best[valid] = np.nanargmin(np.where(np.isfinite(flat[valid]), flat[valid], np.inf), axis=1)
     distance = np.full(len(t), np.nan)
-    distance[valid] = flat[valid, best[valid]]
-    distance[~np.isfinite(distance)] = np.nan
     nearest = np.full((len(t), 2), -1, dtype=np.int64)
-    nearest[valid, 0] = ia[best[valid] // len(ib)]
-    nearest[valid, 1] = ib[best[valid] % len(ib)]
+    # [frames, |ia|, |ib|] pairwise distances, a chunk of frames at a time: 18 x 18 joints make
+    # a [frames, 324, 3] difference array, some 7.8 kB a frame (a 10-minute scene at 120 fps
+    # would need 560 MB at once)
+    for s in range(0, len(t), _MEASURE_CHUNK):
+        e = min(len(t), s + _MEASURE_CHUNK)
+        pair = np.linalg.norm(pa[s:e, ia, None, :] - pb[s:e, None, ib, :], axis=-1)
+        if spec.a == spec.b:
+            pair = np.where(ia[:, None] == ib[None, :], np.inf, pair)
+        flat = pair.reshape(e - s, -1)
+        valid = np.isfinite(flat).any(axis=1)
+        best = np.nanargmin(np.where(np.isfinite(flat[valid]), flat[valid], np.inf), axis=1)
+        distance[s:e][valid] = flat[valid, best]
+        nearest[s:e][valid, 0] = ia[best // len(ib)]
+        nearest[s:e][valid, 1] = ib[best % len(ib)]
+    distance[~np.isfinite(distance)] = np.nan
     contacts = []
     for a, b in contact_runs(distance, float(spec.threshold_m)):
         k = a + int(np.argmin(distance[a:b + 1]))

@@ -5,12 +5,19 @@ fault (``proj.sketchanim: $.queries[1].matches.results[0].score: must be in [0, 
 of a block's numbers (:data:`MAX_CLIP_ID`, :data:`MAX_SOURCE_FRAME`, :data:`MAX_TIME_S`,
 :data:`MAX_YAW_DEG`, :data:`MAX_FPS`) are checked before anything is allocated from them.
 :func:`validate_links` checks the blocks' ``query`` / ``result`` (how a block was found) against
-the project's queries.
+the project's queries. Several characters (FORMATS.md "Several people"): their names
+(:func:`validate_name`, :func:`check_unique_names`), colours, placements (absolute or relative
+to another character, :func:`validate_placement`) and the measurements between them
+(:func:`validate_interactions`).
 """
 
 from __future__ import annotations
 
 import math
+import unicodedata
+
+from sketchanim.core.cast import ANY_JOINT, DEFAULT_CONTACT_M, FACINGS, CastError, MeasurementSpec
+from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES
 
 PROJECT_FORMAT = "sketchanim.project/1"
 PROJECT_FAMILY = "sketchanim.project/"
@@ -164,7 +171,10 @@ def validate_block(block, at: str = "$", file: str = "<sequence>") -> dict:
 def validate_sequence(doc, at: str = "$", file: str = "<sequence>") -> dict:
     """Check a ``sketchanim.sequence/1`` document; returns a normalised copy.
 
-    Raises :class:`ProjectError` naming ``file`` and the JSON path of the bad field.
+    One character lists ``blocks``; several list ``characters`` instead
+    (:func:`validate_sequence_characters`; both: an error), with the optional
+    ``interactions`` between them (:func:`validate_interactions`). Raises
+    :class:`ProjectError` naming ``file`` and the JSON path of the bad field.
     """
     c = _Check(file)
     d = dict(c.obj(doc, at))
@@ -172,10 +182,228 @@ def validate_sequence(doc, at: str = "$", file: str = "<sequence>") -> dict:
     if fmt != SEQUENCE_FORMAT:
         c.fail(f"{at}.format", f"is {fmt!r}, expected {SEQUENCE_FORMAT!r}")
     d["format"] = SEQUENCE_FORMAT
-    blocks = c.arr(d.get("blocks", []), f"{at}.blocks")
-    d["blocks"] = [validate_block(b, f"{at}.blocks[{i}]", file) for i, b in enumerate(blocks)]
+    if "characters" in d:  # several people (FORMATS.md "Several people"): no top-level blocks
+        if "blocks" in d:
+            c.fail(f"{at}.blocks", "a sequence lists either blocks or characters, not both")
+        d["characters"] = validate_sequence_characters(d["characters"], f"{at}.characters", file)
+        names = [ch["name"] for ch in d["characters"]]
+        if d.get("interactions") is not None:
+            d["interactions"] = validate_interactions(d["interactions"], f"{at}.interactions", file, names)
+    else:
+        blocks = c.arr(d.get("blocks", []), f"{at}.blocks")
+        d["blocks"] = [validate_block(b, f"{at}.blocks[{i}]", file) for i, b in enumerate(blocks)]
     d["retrieved_only"] = c.boolean(d.get("retrieved_only", False), f"{at}.retrieved_only")
     return d
+
+
+# ----------------------------------------------------------------------------- several characters
+
+# Most blocks a sequence may list (all its characters together). Composing costs about half a
+# millisecond per block (20,000 one-frame blocks take some 11 s and 400 MB to export), so
+# 10,000 keeps the worst export to seconds; sequences built by hand or from query results hold
+# tens of blocks, and even a 10-hour composition in 4-second blocks (9,000) stays under it.
+MAX_SEQUENCE_BLOCKS = 10_000
+# Characters of one scene: each is composed and drawn on its own, so a crowd of a thousand is
+# minutes of work; a reconstruction names a handful.
+MAX_CHARACTERS = 1_000
+MAX_NAME_CHARS = 64  # a character's name: a label in the window, the report and a glTF node name
+# Measurements between characters: each is [frames, 18, 18] distances, computed in chunks (a
+# 10-minute scene at 120 fps measures in about a second), so ten thousand is past any scene's needs.
+MAX_INTERACTIONS = 10_000
+_HEX_DIGITS = frozenset("0123456789abcdefABCDEF")
+# Unicode categories a name may not hold: controls, format characters (bidirectional
+# overrides, zero-width joiners: text that reads differently from what it holds), surrogates,
+# private use, unassigned code points, line and paragraph separators.
+_BAD_NAME_CATEGORIES = frozenset(("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"))
+
+
+def validate_name(name, at: str, file: str) -> str:
+    """A character's name: a non-empty string of at most :data:`MAX_NAME_CHARS` characters,
+    no control or invisible characters, no white space at either end."""
+    c = _Check(file)
+    c.string(name, at)
+    if len(name) > MAX_NAME_CHARS:
+        c.fail(at, f"is {len(name):,} characters long; a name holds at most {MAX_NAME_CHARS}")
+    bad = next((ch for ch in name if unicodedata.category(ch) in _BAD_NAME_CATEGORIES), None)
+    if bad is not None:
+        c.fail(at, f"must not hold control or invisible characters (U+{ord(bad):04X} at "
+               f"position {name.index(bad)})")
+    if name != name.strip():
+        c.fail(at, f"must not begin or end with white space, got {name!r}")
+    return name
+
+
+def validate_colour(colour, at: str, file: str) -> str:
+    """``"#rrggbb"`` (hex digits of either case); returned in lower case."""
+    if (not isinstance(colour, str) or len(colour) != 7 or colour[0] != "#"
+            or not set(colour[1:]) <= _HEX_DIGITS):
+        _Check(file).fail(at, f"must be a colour \"#rrggbb\", got {_short(colour)}")
+    return colour.lower()
+
+
+def check_unique_names(names, at_of, file: str) -> None:
+    """Refuse two names equal up to case and Unicode normalisation; ``at_of(i)`` is the JSON
+    path of name ``i``."""
+    seen: dict[str, int] = {}
+    for i, n in enumerate(names):
+        key = unicodedata.normalize("NFC", n).casefold()
+        if key in seen:
+            j = seen[key]
+            how = "the same name" if names[j] == n else f"a name that differs only in case ({names[j]!r})"
+            _Check(file).fail(at_of(i), f"{n!r}: character {j} ({at_of(j)}) has {how}; names must be unique")
+        seen[key] = i
+
+
+def validate_placement(pl, at: str, file: str, *, names=None, own: str | None = None,
+                       n_blocks: int | None = None) -> dict:
+    """One placement of a character's block: absolute (``position`` ``[x, z]`` metres, optional
+    ``facing_deg``) or relative to another character (``relative_to``: ``character``,
+    ``distance_m`` >= 0, optional ``bearing_deg`` (default 0) and ``facing`` (one of
+    :data:`~sketchanim.core.cast.FACINGS`, default ``"toward"``)); returns a normalised copy.
+
+    ``names`` (the scene's characters) and ``own`` (the placed character) check the relative
+    form's ``character``; ``n_blocks`` the ``block`` index.
+    """
+    from .projectsettings import MAX_COORD_M  # projectsettings imports this module
+
+    c = _Check(file)
+    p = dict(c.obj(pl, at))
+    if "block" not in p:
+        c.fail(f"{at}.block", "missing")
+    p["block"] = c.integer(p["block"], f"{at}.block", hi=MAX_SOURCE_FRAME)
+    if n_blocks is not None and p["block"] >= n_blocks:
+        c.fail(f"{at}.block", f"block {p['block']} is out of range (the character has {n_blocks} blocks)")
+    rel = p.get("relative_to")
+    if rel is None:
+        if "position" not in p:
+            c.fail(f"{at}.position", "missing (a placement states a position or relative_to)")
+        pos = c.arr(p["position"], f"{at}.position")
+        if len(pos) != 2:
+            c.fail(f"{at}.position", f"must be a list of 2 numbers, got {_short(pos)}")
+        p["position"] = [c.number(x, f"{at}.position[{i}]", lo=-MAX_COORD_M, hi=MAX_COORD_M)
+                         for i, x in enumerate(pos)]
+        if p.get("facing_deg") is not None:
+            p["facing_deg"] = c.number(p["facing_deg"], f"{at}.facing_deg", lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+        return p
+    ra = f"{at}.relative_to"
+    for k in ("position", "facing_deg"):
+        if p.get(k) is not None:
+            c.fail(f"{at}.{k}", "a placement relative to another character states no "
+                   f"{k} (relative_to gives it)")
+    r = dict(c.obj(rel, ra))
+    if "character" not in r:
+        c.fail(f"{ra}.character", "missing")
+    who = c.string(r["character"], f"{ra}.character")
+    if names is not None and who not in names:
+        c.fail(f"{ra}.character", f"no character named {_short(who)} (the scene has "
+               f"{', '.join(map(repr, names))})")
+    if own is not None and who == own:
+        c.fail(f"{ra}.character", f"{own!r} cannot be placed relative to itself")
+    if "distance_m" not in r:
+        c.fail(f"{ra}.distance_m", "missing")
+    r["distance_m"] = c.number(r["distance_m"], f"{ra}.distance_m", lo=0.0, hi=MAX_COORD_M)
+    r["bearing_deg"] = c.number(r.get("bearing_deg", 0.0), f"{ra}.bearing_deg", lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG)
+    r["facing"] = r.get("facing", "toward")
+    if r["facing"] not in FACINGS:
+        c.fail(f"{ra}.facing", f"must be one of {', '.join(FACINGS)}, got {_short(r['facing'])}")
+    if r["facing"] in ("toward", "away") and r["distance_m"] == 0.0:
+        c.fail(f"{ra}.distance_m", f"is 0: a placement facing {r['facing']} its anchor needs a distance above 0")
+    p["relative_to"] = r
+    return p
+
+
+def validate_placements(placements, at: str, file: str, *, names=None, own: str | None = None,
+                        n_blocks: int | None = None) -> list:
+    """:func:`validate_placement` of each entry of a list; at most one placement per block."""
+    c = _Check(file)
+    out = []
+    first: dict[int, int] = {}
+    for k, pl in enumerate(c.arr(placements, at)):
+        p = validate_placement(pl, f"{at}[{k}]", file, names=names, own=own, n_blocks=n_blocks)
+        if p["block"] in first:
+            c.fail(f"{at}[{k}].block", f"block {p['block']} is placed twice ({at}[{first[p['block']]}] places it)")
+        first[p["block"]] = k
+        out.append(p)
+    return out
+
+
+def validate_interactions(specs, at: str, file: str, names) -> list:
+    """The measurements between characters (:class:`~sketchanim.core.cast.MeasurementSpec`
+    fields; ``joint_a``/``joint_b`` default to ``"any"``, ``threshold_m`` to
+    :data:`~sketchanim.core.cast.DEFAULT_CONTACT_M`); ``a`` and ``b`` must name characters of
+    ``names``. Returns the entries normalised (``MeasurementSpec.to_dict()``)."""
+    c = _Check(file)
+    specs = c.arr(specs, at)
+    if len(specs) > MAX_INTERACTIONS:
+        c.fail(at, f"{len(specs):,} measurements, more than the {MAX_INTERACTIONS:,} a scene may hold")
+    out = []
+    for k, s in enumerate(specs):
+        sa = f"{at}[{k}]"
+        s = c.obj(s, sa)
+        for key in ("a", "b"):
+            if key not in s:
+                c.fail(f"{sa}.{key}", "missing")
+            c.string(s[key], f"{sa}.{key}")
+            if s[key] not in names:
+                c.fail(f"{sa}.{key}", f"no character named {_short(s[key])} (the scene has "
+                       f"{', '.join(map(repr, names))})")
+        for key in ("joint_a", "joint_b"):
+            j = s.get(key, ANY_JOINT)
+            if not isinstance(j, str) or (j != ANY_JOINT and j not in CANONICAL_INDEX):
+                c.fail(f"{sa}.{key}", f"unknown joint {_short(j)} (use one of {', '.join(CANONICAL_NAMES)} "
+                       f"or {ANY_JOINT!r})")
+        if s.get("label") is not None:
+            c.string(s["label"], f"{sa}.label", empty=True)
+        threshold = s.get("threshold_m", DEFAULT_CONTACT_M)
+        c.number(threshold, f"{sa}.threshold_m", lo=0.0, hi=1e6, strict_lo=True)
+        try:
+            spec = MeasurementSpec(s["a"], s.get("joint_a", ANY_JOINT), s["b"], s.get("joint_b", ANY_JOINT),
+                                   float(threshold), s.get("label") or "")
+        except CastError as exc:
+            c.fail(sa, str(exc))
+        out.append(spec.to_dict())
+    return out
+
+
+def validate_sequence_characters(chars, at: str, file: str) -> list:
+    """The ``characters`` of a sequence document: each ``{"name", "colour" (optional),
+    "hidden" (optional), "blocks", "placements" (optional), "calibration" (optional, as a
+    project's ``settings.calibration``)}`` (other fields kept); names unique, at most
+    :data:`MAX_CHARACTERS` characters and :data:`MAX_SEQUENCE_BLOCKS` blocks in all."""
+    c = _Check(file)
+    chars = c.arr(chars, at)
+    if not chars:
+        c.fail(at, "the list is empty: a scene holds at least one character")
+    if len(chars) > MAX_CHARACTERS:
+        c.fail(at, f"{len(chars):,} characters, more than the {MAX_CHARACTERS:,} a scene may hold")
+    total = sum(len(ch["blocks"]) for ch in chars if isinstance(ch, dict) and isinstance(ch.get("blocks"), list))
+    if total > MAX_SEQUENCE_BLOCKS:
+        c.fail(at, f"{total:,} blocks in all, more than the {MAX_SEQUENCE_BLOCKS:,} a sequence may hold")
+    out = []
+    for i, ch in enumerate(chars):
+        ca = f"{at}[{i}]"
+        d = dict(c.obj(ch, ca))
+        if "name" not in d:
+            c.fail(f"{ca}.name", "missing")
+        d["name"] = validate_name(d["name"], f"{ca}.name", file)
+        if d.get("colour") is not None:
+            d["colour"] = validate_colour(d["colour"], f"{ca}.colour", file)
+        if d.get("hidden") is not None:
+            c.boolean(d["hidden"], f"{ca}.hidden")
+        blocks = c.arr(d.get("blocks", []), f"{ca}.blocks")
+        d["blocks"] = [validate_block(b, f"{ca}.blocks[{k}]", file) for k, b in enumerate(blocks)]
+        if d.get("calibration") is not None:
+            from .projectsettings import validate_settings  # it imports this module
+
+            validate_settings({"calibration": d["calibration"]}, ca, file)
+        out.append(d)
+    names = [d["name"] for d in out]
+    check_unique_names(names, lambda i: f"{at}[{i}].name", file)
+    for i, d in enumerate(out):
+        if d.get("placements") is not None:
+            d["placements"] = validate_placements(d["placements"], f"{at}[{i}].placements", file, names=names,
+                                                  own=d["name"], n_blocks=len(d["blocks"]))
+    return out
 
 
 def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:

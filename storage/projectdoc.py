@@ -153,6 +153,12 @@ class Project:
         JSON values.
     extra : dict
         Top-level fields this version does not know, written back unchanged.
+    characters : tuple of sketchanim.storage.cast_files.Character
+        Empty for a project of one character (the single form: everything above is that
+        character's). Several: each character's sketches, queries, blocks, edits and own
+        settings (:data:`~sketchanim.storage.cast_files.CHARACTER_SETTINGS`); then
+        :attr:`sketches`, :attr:`queries`, :attr:`blocks` and :attr:`edits` are empty and
+        :attr:`settings` holds the shared ones (:mod:`sketchanim.storage.cast_files`).
     """
 
     sketches: tuple = ()
@@ -163,9 +169,19 @@ class Project:
     database: DatabaseRef | None = None
     settings: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    characters: tuple = ()
 
     def sequence(self) -> dict:
-        """The timeline as a ``sketchanim.sequence/1`` document (what export composes)."""
+        """The timeline as a ``sketchanim.sequence/1`` document (what export composes).
+
+        Several characters: ``{"format", "characters": [{"name", "blocks"}, ...],
+        "retrieved_only"}`` (no ``blocks``).
+        """
+        if self.characters:
+            return {"format": SEQUENCE_FORMAT,
+                    "characters": [{"name": ch.name, "blocks": [dict(b) for b in ch.project.blocks]}
+                                   for ch in self.characters],
+                    "retrieved_only": bool(self.retrieved_only)}
         return {"format": SEQUENCE_FORMAT, "blocks": [dict(b) for b in self.blocks],
                 "retrieved_only": bool(self.retrieved_only)}
 
@@ -207,7 +223,29 @@ class Project:
     # ------------------------------------------------------------------ to and from JSON
 
     def to_dict(self, base_dir=None) -> dict:
-        """The ``sketchanim.project/1`` document; paths relative to ``base_dir`` where inside it."""
+        """The ``sketchanim.project/1`` document; paths relative to ``base_dir`` where inside it.
+
+        Several characters (:attr:`characters`): top-level ``sketches``, ``queries`` and
+        ``edits`` are empty, ``sequence.characters`` holds their blocks and the top-level
+        ``characters`` the rest (:mod:`sketchanim.storage.cast_files`); a project whose one
+        character is the default ``"A"`` is written in the single form.
+        """
+        if self.characters:
+            from .cast_files import several_to_dict  # it imports this module
+
+            return several_to_dict(self, base_dir)
+        d = self._header(base_dir)
+        d["sketches"] = [dict(s) for s in self.sketches]
+        d["queries"] = [dict(q) for q in self.queries]
+        d["sequence"] = self.sequence()
+        d["edits"] = [dict(e) for e in self.edits]
+        d["settings"] = dict(self.settings)
+        for k, v in self.extra.items():
+            d.setdefault(k, v)
+        return d
+
+    def _header(self, base_dir=None) -> dict:
+        """``format``, ``software`` and ``database`` of the document."""
         d: dict[str, Any] = {"format": PROJECT_FORMAT, "software": _software()}
         if self.database is not None:
             db: dict[str, Any] = {}
@@ -218,13 +256,6 @@ class Project:
             if self.database.clips is not None:
                 db["clips"] = int(self.database.clips)
             d["database"] = db
-        d["sketches"] = [dict(s) for s in self.sketches]
-        d["queries"] = [dict(q) for q in self.queries]
-        d["sequence"] = self.sequence()
-        d["edits"] = [dict(e) for e in self.edits]
-        d["settings"] = dict(self.settings)
-        for k, v in self.extra.items():
-            d.setdefault(k, v)
         return d
 
     @classmethod
@@ -270,32 +301,49 @@ class Project:
             clips = c.integer(dbd["clips"], "$.database.clips") if dbd.get("clips") is not None else None
             database = DatabaseRef(path, sha, clips)
 
-        sketches = c.arr(doc.get("sketches", []), "$.sketches")
-        for i, s in enumerate(sketches):
-            try:
-                sketch_from_dict(s, "sketch")
-            except (SketchFileError, SketchError) as exc:
-                c.fail(f"$.sketches[{i}]", str(exc).removeprefix("sketch: "))
+        seq_doc = doc.get("sequence", {})
+        if "characters" in doc or (isinstance(seq_doc, dict) and "characters" in seq_doc):
+            from .cast_files import several_from_dict  # several characters (it imports this module)
 
+            return several_from_dict(cls, doc, file, database)
+
+        sketches = validate_sketches(doc.get("sketches", []), "$.sketches", file)
         queries = [validate_query(q, f"$.queries[{i}]", file, len(sketches))
                    for i, q in enumerate(c.arr(doc.get("queries", []), "$.queries"))]
 
-        seq = validate_sequence(doc.get("sequence", {}), "$.sequence", file)
+        seq = validate_sequence(seq_doc, "$.sequence", file)
         seq["blocks"] = validate_links(seq["blocks"], queries, "$.sequence.blocks", file)
 
-        edits = []
-        for i, e in enumerate(c.arr(doc.get("edits", []), "$.edits")):
-            at = f"$.edits[{i}]"
-            e = dict(c.obj(e, at))
-            c.string(e.get("op"), f"{at}.op")
-            e["params"] = dict(c.obj(e.get("params", {}), f"{at}.params"))
-            edits.append(e)
-
-        for block, at in logged_blocks(edits, "$.edits"):
-            validate_link(block, at, file, queries)
-
+        edits = validate_edits(doc.get("edits", []), "$.edits", file, queries)
         settings = validate_settings(doc.get("settings", {}), "$.settings", file)
         extra = {k: v for k, v in doc.items() if k not in _KNOWN_KEYS}
         return cls(tuple(sketches), tuple(queries), tuple(seq["blocks"]), seq["retrieved_only"],
                    tuple(edits), database, settings, extra)
 
+
+def validate_sketches(sketches, at: str, file: str) -> list:
+    """A project's (or a character's) ``sketches``: every entry a ``sketchanim.sketch/1`` document."""
+    c = _Check(file)
+    sketches = c.arr(sketches, at)
+    for i, s in enumerate(sketches):
+        try:
+            sketch_from_dict(s, "sketch")
+        except (SketchFileError, SketchError) as exc:
+            c.fail(f"{at}[{i}]", str(exc).removeprefix("sketch: "))
+    return sketches
+
+
+def validate_edits(edits, at: str, file: str, queries) -> list:
+    """A project's (or a character's) edit log: ``{"op": str, "params": {...}}`` entries whose
+    logged blocks link only into ``queries``; returns copies."""
+    c = _Check(file)
+    out = []
+    for i, e in enumerate(c.arr(edits, at)):
+        ea = f"{at}[{i}]"
+        e = dict(c.obj(e, ea))
+        c.string(e.get("op"), f"{ea}.op")
+        e["params"] = dict(c.obj(e.get("params", {}), f"{ea}.params"))
+        out.append(e)
+    for block, ba in logged_blocks(out, at):
+        validate_link(block, ba, file, queries)
+    return out

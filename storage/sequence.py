@@ -16,6 +16,12 @@ naming the block, before anything is allocated, as is one listing more than
 :data:`MAX_SEQUENCE_BLOCKS` blocks (``$.blocks``). Blocks naming the same clip, by id or by
 source, look it up once.
 
+A sequence of several characters (``"characters"`` instead of ``"blocks"``, FORMATS.md "Several
+people") is read and validated by :func:`read_sequence` like any other, but holds no one
+timeline: :func:`timeline_from_document` and :func:`load_timeline` refuse it
+(``seq.json: $.characters: the sequence holds 2 characters, not one timeline: ...``), and
+:mod:`sketchanim.storage.cast` reads and composes it.
+
 A sequence file may state the bone-lengths mode its blocks are composed with, ``"bone_lengths":
 "own" | "common"`` (a project states it in ``settings``); a reader that does not know the key
 ignores it, this one checks it (``seq.json: $.bone_lengths: ...``) and
@@ -53,6 +59,7 @@ from .inputkind import InputKindError, check_project_or_sequence
 from .jsonlimits import JsonInputError, load_json_file
 from .project import (PROJECT_SUFFIX, SEQUENCE_FORMAT, ProjectError, database_sha256, load_project, sequence_fields,
                       validate_sequence)
+from .projectchecks import MAX_SEQUENCE_BLOCKS
 from .projectsettings import check_bone_lengths, resolve_bone_lengths
 
 __all__ = [
@@ -77,11 +84,8 @@ __all__ = [
 # its size in memory).
 MAX_SEQUENCE_BYTES = 16 << 20
 
-# Most blocks a sequence may list. Composing costs about half a millisecond per block (20,000
-# one-frame blocks take some 11 s and 400 MB to export), so 10,000 keeps the worst export to
-# seconds; sequences built by hand or from query results hold tens of blocks, and even a
-# 10-hour composition in 4-second blocks (9,000) stays under it.
-MAX_SEQUENCE_BLOCKS = 10_000
+# MAX_SEQUENCE_BLOCKS (storage.projectchecks): most blocks a sequence may list, all its
+# characters together.
 
 # Block fields of the format (and "fps", "n_source_frames", which project files add: the
 # database gives both here); others go to Block.info.
@@ -111,6 +115,16 @@ def _check_block_count(doc, file: str) -> None:
     if isinstance(blocks, list) and len(blocks) > MAX_SEQUENCE_BLOCKS:
         raise SequenceError(file, "$.blocks",
                             f"{len(blocks):,} blocks, more than the {MAX_SEQUENCE_BLOCKS:,} a sequence may hold")
+    # several characters: validate_sequence_characters counts their blocks together
+
+
+def _refuse_characters(doc, file: str, at: str = "$") -> None:
+    """A document in the characters form holds no one timeline: say where to read it instead."""
+    if isinstance(doc, dict) and "characters" in doc:
+        n = len(doc["characters"]) if isinstance(doc["characters"], list) else "several"
+        raise SequenceError(file, f"{at}.characters",
+                            f"the sequence holds {n} characters, not one timeline: read it with "
+                            "sketchanim.storage.cast (cast_entries, compose_cast_file)")
 
 
 def read_sequence(path) -> dict:
@@ -224,9 +238,11 @@ def timeline_from_document(doc: dict, db, file: str = "<sequence>") -> Timeline:
     SequenceError
         A clip that is not in the database, frames past its end, ``clip_id`` and ``source``
         naming different clips, an empty sequence, or blocks that would compose into more
-        than :data:`~sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames.
+        than :data:`~sketchanim.core.timeline.MAX_COMPOSED_FRAMES` frames; a document of
+        several characters (``$.characters``: :mod:`sketchanim.storage.cast` reads it).
     """
     _check_block_count(doc, file)
+    _refuse_characters(doc, file)
     doc = _validated(doc, file)
     if not doc["blocks"]:
         raise SequenceError(file, "$.blocks", "the sequence has no blocks")
