@@ -2,10 +2,11 @@
 
 The central widget holds, top to bottom, the audit banner (a tampered project), the first-run
 banner (an empty library: import or download), the sketch canvas and the key poses' time
-strip. *Characters* (the scene's character list) is docked on the left; *Results*, *Pose* and
-*Forensic* are tabbed docks on the right, *Sequence* and *Animation* side by side at the bottom,
-with *Interactions* (distances between characters) a tab beside *Animation*; the status bar's
-right end shows the units, the library and the previews' frame rate. The layout a person changes is kept by the window in
+strip. *Results*, *Pose*, *Forensic* and *Interactions* (distances between characters) are
+tabbed docks on the right; *Characters* (the scene's character list), *Sequence* and
+*Animation* lie side by side at the bottom, so the canvas keeps the whole width above them. The
+status bar's right end shows the units, the library and the previews' frame rate. The layout a
+person changes is kept by the window in
 :class:`QSettings` (``window/state``).
 """
 
@@ -24,13 +25,13 @@ __all__ = ["DOCKS", "WINDOW_SIZE", "make_layout"]
 WINDOW_SIZE = (1500, 980)
 #: The docks: key (``w.docks[key]``, object name ``dock_<key>``), title, window attribute, area.
 DOCKS = (
-    ("cast", "Characters", "cast_panel", Qt.DockWidgetArea.LeftDockWidgetArea),
+    ("cast", "Characters", "cast_panel", Qt.DockWidgetArea.BottomDockWidgetArea),
     ("results", "Results", "results", Qt.DockWidgetArea.RightDockWidgetArea),
     ("pose", "Pose", "pose_panel", Qt.DockWidgetArea.RightDockWidgetArea),
     ("sequence", "Sequence", "sequence_panel", Qt.DockWidgetArea.BottomDockWidgetArea),
     ("animation", "Animation", "animation", Qt.DockWidgetArea.BottomDockWidgetArea),
     ("forensic", "Forensic", "forensic", Qt.DockWidgetArea.RightDockWidgetArea),
-    ("interactions", "Interactions", "interaction_panel", Qt.DockWidgetArea.BottomDockWidgetArea),
+    ("interactions", "Interactions", "interaction_panel", Qt.DockWidgetArea.RightDockWidgetArea),
 )
 
 #: Docks whose panel scrolls when the dock is narrower than the panel's minimum width.
@@ -78,18 +79,17 @@ def make_layout(w) -> None:
         d.setWidget(widget)
         w.addDockWidget(area, d)
         w.docks[key] = d
+    w.splitDockWidget(w.docks["cast"], w.docks["sequence"], Qt.Orientation.Horizontal)
     w.splitDockWidget(w.docks["sequence"], w.docks["animation"], Qt.Orientation.Horizontal)
     w.tabifyDockWidget(w.docks["results"], w.docks["pose"])
     w.tabifyDockWidget(w.docks["pose"], w.docks["forensic"])
-    w.tabifyDockWidget(w.docks["animation"], w.docks["interactions"])
-    w.docks["animation"].raise_()
+    w.tabifyDockWidget(w.docks["forensic"], w.docks["interactions"])
     w.docks["results"].raise_()
     w.resize(*WINDOW_SIZE)
-    w.resizeDocks([w.docks["cast"]], [190], Qt.Orientation.Horizontal)
     # the timeline's two lanes and the animation need more than the docks' minimum height
-    bottom = [w.docks["sequence"], w.docks["animation"]]
-    w.resizeDocks(bottom, [330, 330], Qt.Orientation.Vertical)
-    w.resizeDocks(bottom, [900, 560], Qt.Orientation.Horizontal)
+    bottom = [w.docks["cast"], w.docks["sequence"], w.docks["animation"]]
+    w.resizeDocks(bottom, [330, 330, 330], Qt.Orientation.Vertical)
+    w.resizeDocks(bottom, [180, 760, 560], Qt.Orientation.Horizontal)
     w.units_label, w.library_label, w.fps_label = QLabel(w), QLabel(w), QLabel(w)
     for label in (w.units_label, w.library_label, w.fps_label):
         w.statusBar().addPermanentWidget(label)
