@@ -12,6 +12,11 @@ rendered image, with a dot where the joint is at the frame shown).
 A result whose matched camera is below the floor (negative elevation) would be seen from under
 the ground: its tile is viewed from the mirrored elevation
 (:func:`tile_elevation`) and says so (:attr:`Preview.camera_note`, :meth:`ResultTile.set_note`).
+
+A tile can stand for a group of near-identical results (``core.distinct``): a badge over its
+image says "×3, expand" (a click, or the tile's context action, asks for the group's members:
+:attr:`ResultTile.group_toggled`), "×3, collapse" while they are shown; a member's tile says
+whose group it is in (:meth:`ResultTile.set_group`).
 """
 
 from __future__ import annotations
@@ -19,9 +24,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from PyQt6.QtCore import QPointF, QRectF, Qt
-from PyQt6.QtGui import QColor, QPainter, QPen, QPolygonF
-from PyQt6.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
+from PyQt6.QtCore import QPointF, QRectF, Qt, pyqtSignal
+from PyQt6.QtGui import QAction, QColor, QPainter, QPen, QPolygonF
+from PyQt6.QtWidgets import QFrame, QLabel, QSizePolicy, QToolButton, QVBoxLayout, QWidget
 
 from sketchanim.app.canvas import CURVE_COLOURS
 from sketchanim.app.views3d import SceneLabel, ViewCamera, floor_height, heading
@@ -189,9 +194,24 @@ class TrackLabel(SceneLabel):
         qp.end()
 
 
+def group_badge(count: int, expanded: bool) -> str:
+    """The badge of a tile standing for ``count`` near-identical results (``""`` for one)."""
+    if count < 2:
+        return ""
+    return f"\u00d7{count}, {'collapse' if expanded else 'expand'}"
+
+
 class ResultTile(QFrame):
     """One preview: the image (with curve trajectories), a caption (rank, score, source) and
-    the clip timeline."""
+    the clip timeline; for a group of near-identical results a badge over the image.
+
+    Signals
+    -------
+    group_toggled()
+        The badge was clicked, or the context action "Expand" / "Collapse" chosen.
+    """
+
+    group_toggled = pyqtSignal()
 
     def __init__(self, index: int, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -199,6 +219,22 @@ class ResultTile(QFrame):
         self.image = TrackLabel(self)
         self.image.setSizePolicy(QSizePolicy.Policy.Fixed, QSizePolicy.Policy.Fixed)
         self.image.setFixedSize(*TILE_SIZE)
+        # over the image's top-left corner: seen at once, and no height taken from the grid
+        self.badge = QToolButton(self.image)
+        self.badge.setCursor(Qt.CursorShape.PointingHandCursor)
+        self.badge.setStyleSheet("QToolButton { background: #f07300; color: white; font-weight: bold; "
+                                 "border-radius: 4px; padding: 1px 5px; }"
+                                 "QToolButton:disabled { background: #8d6e63; color: white; }")
+        self.badge.move(4, 4)
+        self.badge.clicked.connect(self.group_toggled)
+        self.badge.hide()
+        self.group_action = QAction("Expand group", self)
+        self.group_action.triggered.connect(self.group_toggled)
+        self.group_action.setVisible(False)
+        self.addAction(self.group_action)
+        self.setContextMenuPolicy(Qt.ContextMenuPolicy.ActionsContextMenu)
+        self.group_count = 1
+        self.group_expanded = False
         self.caption = QLabel(self)
         self.caption.setWordWrap(False)
         self.caption.setMaximumHeight(2 * self.caption.fontMetrics().height() + 4)
@@ -222,6 +258,29 @@ class ResultTile(QFrame):
         self.setFrameShape(QFrame.Shape.Box)
         self.selected: bool | None = None
         self.set_selected(False)
+
+    def set_group(self, count: int, expanded: bool = False, member_of: int | None = None) -> None:
+        """Badge the tile: the representative of ``count`` near-identical results (its members
+        shown when ``expanded``), or, with ``member_of`` (the representative's number in the
+        ranking, from 1), a member of that group; ``count`` 1 and no ``member_of``: no badge."""
+        self.group_count, self.group_expanded = int(count), bool(expanded)
+        if member_of is not None:
+            self.badge.setText(f"like #{member_of}")
+            self.badge.setEnabled(False)
+            self.badge.setToolTip(f"one of the {count} near-identical results of #{member_of}'s group")
+            self.group_action.setVisible(False)
+        elif count >= 2:
+            self.badge.setText(group_badge(count, expanded))
+            self.badge.setEnabled(True)
+            self.badge.setToolTip(f"{count} near-identical poses: click to "
+                                  + ("hide the others" if expanded else "show them all"))
+            self.group_action.setText(f"Collapse group ({count})" if expanded else f"Expand group ({count})")
+            self.group_action.setVisible(True)
+        else:
+            self.badge.setText("")
+            self.group_action.setVisible(False)
+        self.badge.setVisible(bool(self.badge.text()))
+        self.badge.adjustSize()
 
     def set_note(self, text: str | None) -> None:
         """Show ``text`` under the caption (and as the image's tooltip); None hides it."""

@@ -29,6 +29,13 @@ UI thread would wait for the render in progress) from the query the person is wa
 Mouse on a preview: click selects, double-click chooses (adds to the sequence), drag orbits,
 wheel zooms (the orbit and zoom belong to that result until new results arrive).
 
+Distinct answers: the tiles follow :attr:`ResultsModel.rows`, the model's grid of distinct
+answers (the panel gives the model the library's body-frame positions to group with):
+near-identical results are one tile badged "×3, expand" (a click on the badge or the tile's
+context action shows the members after it, badged "like #1"; again hides them), and the top
+result's depth-flipped alternative, when the library holds it, is in the first row (its tile
+says so; the status line says when the library does not hold it).
+
 Forensic scene
 --------------
 :meth:`ResultsPanel.set_context` and :meth:`PosePanel.set_context` draw the project's scene
@@ -130,10 +137,12 @@ class ResultsPanel(QWidget):
         self.grid.setContentsMargins(2, 2, 2, 2)
         self.grid.setSpacing(4)
         self.tiles: list[ResultTile] = []
+        self._rows: tuple = ()  # the model's rows the tiles show (ResultsModel.rows)
         for i in range(self.n_previews):
             t = ResultTile(i, grid_host)
-            t.image.clicked.connect(lambda i=i: self.model.select(i))
+            t.image.clicked.connect(lambda i=i: self._select_tile(i))
             t.image.double_clicked.connect(lambda i=i: self._choose(i))
+            t.group_toggled.connect(lambda i=i: self._toggle_group(i))
             t.image.orbit.connect(lambda a, e, i=i: self._orbit(i, a, e))
             t.image.zoom.connect(lambda f, i=i: self._zoom(i, f))
             t.setVisible(False)
@@ -156,7 +165,9 @@ class ResultsPanel(QWidget):
         self.timer.timeout.connect(self.tick)
         self.timer.start()
         model.results_changed.connect(self._on_results)
+        model.rows_changed.connect(self._on_rows)
         model.selection_changed.connect(self._on_selection)
+        self._group_with(library)
         for i in range(self.scene.n_tiles):
             self.scene.set_tile_visible(i, False)
 
@@ -173,6 +184,12 @@ class ResultsPanel(QWidget):
     def set_library(self, library) -> None:
         self.library = library
         self._floors.clear()
+        self._group_with(library)
+
+    def _group_with(self, library) -> None:
+        # the model groups near-identical results by their body-frame poses (a library without
+        # them, as a test's stand-in: results ungrouped)
+        self.model.positions = getattr(library, "body_positions", None)
 
     def _floor(self, clip_id: int, world: np.ndarray) -> float:
         # a percentile over the whole clip (~0.2 ms, 12 a query): once per clip (a clip's frames
@@ -196,24 +213,46 @@ class ResultsPanel(QWidget):
         self._dirty = True
         self.tick(force=True)
 
-    def _on_results(self) -> None:
-        results = self.model.results[: self.n_previews]
+    def _select_tile(self, i: int) -> None:
+        if i < len(self._rows):
+            self.model.select(self._rows[i].result)
+
+    def _toggle_group(self, i: int) -> None:
+        if i < len(self._rows):
+            self.model.toggle_group(self._rows[i].group)
+
+    def _on_rows(self) -> None:
+        # a group expanded or collapsed: the same results in other tiles, playback goes on
+        self._on_results(restart=False)
+
+    def _on_results(self, restart: bool = True) -> None:
+        self._rows = rows = self.model.rows[: self.n_previews]
+        groups = self.model.groups
         query = self.model.query  # the curves' joints (None: results without their query)
         for i in range(self.n_previews):
-            r = results[i] if i < len(results) else None
+            row = rows[i] if i < len(rows) else None
+            r = self.model.results[row.result] if row is not None else None
             tile = self.tiles[i]
             if r is None:
                 self._previews[i] = None
                 tile.setVisible(False)
                 self._show_in_scene(i, False)
                 continue
+            old = self._previews[i]
             world = self.library.clip_positions(r.clip_id)
             p = Preview(r, world, self.window_s, self._floor(r.clip_id, world), query)
+            if not restart and old is not None and old.result is r:  # the same result: its orbit stays
+                p.camera = old.camera
             self._previews[i] = p
-            tile.set_note(p.camera_note)  # a below-floor camera is shown mirrored: say so
+            rep = groups[row.group][0] if row.member else None
+            tile.set_group(row.count, self.model.is_expanded(row.group), None if rep is None else rep + 1)
+            notes = [p.camera_note] if p.camera_note else []  # a below-floor camera is shown mirrored: say so
+            if row.flipped:
+                notes.append(f"the depth-flipped reading of #{groups[0][0] + 1}: the same drawing, depth reversed")
+            tile.set_note("\n".join(notes) or None)
             src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
             poses = f"  {len(p.frames)} poses" if len(p.frames) > 1 else ""
-            tile.caption.setText(f"#{i + 1}  score {r.score:.3f}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")
+            tile.caption.setText(f"#{row.result + 1}  score {r.score:.3f}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")
             more = "".join(f"\npose {k + 1} at frame {f} ({f / r.fps:.2f} s)" for k, f in enumerate(p.frames)
                            if len(p.frames) > 1)
             curves = "".join(f"\n{t.role} curve of pose {t.pose + 1}: {t.joint}, frames {t.lo}..{t.hi - 1}"
@@ -230,11 +269,16 @@ class ResultsPanel(QWidget):
         n = len(self.model)
         if n:
             ms = f" in {self.model.elapsed_ms:.0f} ms" if self.model.elapsed_ms is not None else ""
-            self.status.setText(f"{n} results{ms}: double-click (or Enter) adds the selected one to the sequence.")
+            distinct = f" ({len(groups)} distinct poses)" if 0 < len(groups) < n else ""
+            note = f" The {self.model.note}." if self.model.note else ""
+            self.status.setText(f"{n} results{ms}{distinct}: double-click (or Enter) adds the selected one "
+                                f"to the sequence.{note}")
         else:
             self.status.setText(self.model.message or "No results.")
-        self._t0 = time.monotonic()
-        self._paused_t = 0.0
+        if restart:
+            self._t0 = time.monotonic()
+            self._paused_t = 0.0
+        self._on_selection(self.model.selected)
         self._dirty = True
         self.tick(force=True)
 
@@ -270,20 +314,22 @@ class ResultsPanel(QWidget):
         return out
 
     def _on_selection(self, row: int) -> None:
+        # ``row`` indexes the model's results: the tile showing it (or its collapsed group)
+        at = self.model.row_of(row) if row >= 0 else -1
         for i, t in enumerate(self.tiles):
-            t.set_selected(i == row)
-        if 0 <= row < len(self.tiles) and self.tiles[row].isVisible():
-            self.scroll.ensureWidgetVisible(self.tiles[row])
+            t.set_selected(i == at)
+        if 0 <= at < len(self.tiles) and self.tiles[at].isVisible():
+            self.scroll.ensureWidgetVisible(self.tiles[at])
 
     def _choose(self, i: int) -> None:
         if self._previews[i] is not None:
-            self.model.select(i)
+            self._select_tile(i)
             self.chosen.emit(self._previews[i].result)
 
     def _orbit(self, i: int, d_az: float, d_el: float) -> None:
         p = self._previews[i]
         if p is not None:
-            self.model.select(i)
+            self._select_tile(i)
             p.camera = p.camera.orbited(d_az, d_el)
             self._dirty = True
             if not self.playing:

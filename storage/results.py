@@ -4,23 +4,31 @@
 :class:`~sketchanim.core.sketchquery.SketchQuery` and gives its ``sketchanim.matches/1``
 document (:meth:`QueryOutcome.document`): what ``sketchanim query --json`` prints, what a
 project stores as ``queries[i].matches`` and what the report reads. A multi-pose result also
-holds every key pose's matched frame (:class:`PoseHit`).
+holds every key pose's matched frame (:class:`PoseHit`). :func:`with_groups` gives an outcome
+its grid of distinct answers (:attr:`QueryOutcome.groups`, :mod:`sketchanim.core.distinct`):
+near-identical results as one group, the top result's depth-flipped alternative in the first
+row; the document does not hold it (it is derived from the results and the library's motion).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sketchanim.core import distinct as _distinct
 
 if TYPE_CHECKING:  # annotations only: results are built from engine records and clip rows
     from sketchanim.core.sketchquery import SketchQuery
 
     from .db import ClipInfo
 
-__all__ = ["MATCHES_FORMAT", "MatchResult", "PoseHit", "QueryOutcome", "finite", "results_from_records"]
+__all__ = ["MATCHES_FORMAT", "MatchResult", "PoseHit", "QueryOutcome", "finite", "results_from_records",
+           "with_groups"]
 
 MATCHES_FORMAT = "sketchanim.matches/1"
 
@@ -185,6 +193,16 @@ class QueryOutcome:
         numpy reference, while the kernels are not compiled yet;
         :func:`sketchanim.storage.query_engine.choose_engine`). Not part of the document: both
         give the same results.
+    groups : tuple of tuple of int
+        The grid of distinct answers (:func:`with_groups`): indices into ``results`` in grid
+        order, each group its representative (best-scored member) first. ``()``: not grouped,
+        every result a tile of its own (:meth:`tiles`). Not part of the document.
+    flipped : int
+        Index of the result shown in the first row as the top result's depth-flipped
+        alternative, -1 when none.
+    note : str
+        ``""``, or why no depth-flipped alternative is offered
+        (:data:`sketchanim.core.distinct.FLIP_MISSING`).
     """
 
     results: tuple[MatchResult, ...]
@@ -193,6 +211,13 @@ class QueryOutcome:
     query: SketchQuery | None = None
     dropped: tuple = ()
     engine: str = "fast"
+    groups: tuple[tuple[int, ...], ...] = ()
+    flipped: int = -1
+    note: str = ""
+
+    def tiles(self) -> tuple[tuple[int, ...], ...]:
+        """:attr:`groups`, or one group per result in rank order when not grouped."""
+        return self.groups if self.groups else tuple((i,) for i in range(len(self.results)))
 
     def extra(self) -> dict:
         """The document fields that say how the query was answered: ``"poses": R`` for a
@@ -210,3 +235,38 @@ class QueryOutcome:
         """The ``sketchanim.matches/1`` document (``elapsed_ms`` to 0.01 ms)."""
         return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": round(self.elapsed_ms, 2),
                 **self.extra(), "results": [r.record() for r in self.results]}
+
+
+def with_groups(outcome: QueryOutcome, positions: Callable[[int], np.ndarray], *,
+                threshold: float = _distinct.DEFAULT_THRESHOLD, flip: bool = True,
+                row: int = _distinct.DEFAULT_ROW) -> QueryOutcome:
+    """``outcome`` with its grid of distinct answers (:func:`sketchanim.core.distinct.distinct_grid`).
+
+    Parameters
+    ----------
+    outcome : QueryOutcome
+    positions : callable clip_id -> float array [F, 18, 3]
+        Body-frame positions of a clip, stature 1
+        (:meth:`sketchanim.storage.library.Library.body_positions`): each result's pose is its
+        clip's matched (anchor) frame, in the frame its camera angles are given in.
+    threshold : float
+        Same-pose radius, units of stature.
+    flip : bool
+        Put the top result's depth-flipped alternative in the first row.
+    row : int
+        Tiles in the grid's first row.
+
+    Returns
+    -------
+    QueryOutcome
+        A copy with ``groups``, ``flipped`` and ``note`` set; ``outcome`` itself when it has no
+        results.
+    """
+    rs = outcome.results
+    if not rs:
+        return outcome
+    poses = np.stack([np.asarray(positions(r.clip_id)[r.frame], np.float64) for r in rs])
+    scores = np.array([r.score for r in rs], np.float64)
+    cams = np.array([(r.azimuth_deg, r.elevation_deg) for r in rs], np.float64)
+    grid = _distinct.distinct_grid(poses, scores, cams, 1.0, threshold=threshold, flip=flip, row=row)
+    return replace(outcome, groups=grid.groups, flipped=grid.flipped, note=grid.note)

@@ -10,25 +10,68 @@ The answer is kept as the engine gave it: :attr:`ResultsModel.outcome` is the
 ``storage`` ``QueryOutcome`` (its ``results``, ``elapsed_ms`` and, when known, the ``query``
 it answered), so the tiles, the project and the report all read the one object.
 
+Distinct answers: with :attr:`ResultsModel.positions` set (the library's body-frame positions,
+as the results panel sets it), an outcome given to :meth:`ResultsModel.set_outcome` is grouped
+(:func:`sketchanim.storage.results.with_groups`): near-identical results are one tile with a
+count, the top result's depth-flipped alternative is in the first row. :attr:`ResultsModel.rows`
+are the tiles in grid order (a group's representative, then its members while the group is
+expanded: :meth:`ResultsModel.toggle_group`). A selected row is an index into
+:attr:`ResultsModel.results` (rank order), whatever tile shows it.
+
 Events (psygnal)
 ----------------
 ``results_changed()``
     new results (or cleared).
+``rows_changed()``
+    a group was expanded or collapsed (the same results, other tiles).
 ``selection_changed(int)``
     the selected row (-1: none).
 """
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
 from psygnal import Signal
 
 from sketchanim.storage.library import MatchResult
+from sketchanim.storage.results import with_groups
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TileRow:
+    """One tile of the grid.
+
+    Attributes
+    ----------
+    result : int
+        Index into :attr:`ResultsModel.results`.
+    group : int
+        Index of its group (grid order).
+    count : int
+        Members of that group (1: a result of its own).
+    member : bool
+        A member shown because its group is expanded (False for the representative).
+    flipped : bool
+        The top result's depth-flipped alternative.
+    """
+
+    result: int
+    group: int
+    count: int
+    member: bool = False
+    flipped: bool = False
 
 
 class ResultsModel:
     """Results (best first) of one generation, and the selected row."""
 
     results_changed = Signal()
+    rows_changed = Signal()
     selection_changed = Signal(int)
 
     def __init__(self) -> None:
@@ -40,6 +83,10 @@ class ResultsModel:
         self.message: str = ""
         #: The ``QueryOutcome`` shown (None when the results came through :meth:`set_results`).
         self.outcome = None
+        #: ``clip_id -> body-frame positions [F, 18, 3]``: outcomes are grouped with it (None: not).
+        self.positions: Callable | None = None
+        self._groups: tuple[tuple[int, ...], ...] = ()
+        self._expanded: set[int] = set()
 
     @property
     def results(self) -> tuple[MatchResult, ...]:
@@ -69,6 +116,11 @@ class ResultsModel:
         changes nothing) when stale, as :meth:`set_results`."""
         if not self._fresh(generation):
             return False
+        if self.positions is not None and not outcome.groups and outcome.results:
+            try:
+                outcome = with_groups(outcome, self.positions)
+            except Exception as exc:  # noqa: BLE001  (a clip's motion that cannot be read: shown ungrouped)
+                log.warning("results not grouped: %s", exc)
         self._show(generation, outcome.results, outcome.elapsed_ms, message, outcome)
         return True
 
@@ -96,6 +148,8 @@ class ResultsModel:
         self.outcome = outcome
         self._shown = generation
         self._results = tuple(results)
+        self._groups = outcome.tiles() if outcome is not None else tuple((i,) for i in range(len(self._results)))
+        self._expanded = set()
         self.elapsed_ms = elapsed_ms
         self.message = message
         self._selected = 0 if self._results else -1
@@ -107,6 +161,7 @@ class ResultsModel:
         self._shown = self.next_generation()
         self.outcome = None
         self._results = ()
+        self._groups, self._expanded = (), set()
         self.elapsed_ms = None
         self.message = message
         self._selected = -1
@@ -132,6 +187,67 @@ class ResultsModel:
             self.selection_changed.emit(row)
 
     def select_next(self, step: int = 1) -> None:
-        """Move the selection by ``step`` rows, wrapping around."""
-        if self._results:
-            self.select((max(self._selected, 0) + step) % len(self._results))
+        """Move the selection by ``step`` tiles in grid order (:attr:`rows`), wrapping around."""
+        rows = self.rows
+        if rows:
+            at = self.row_of(self._selected)
+            self.select(rows[(max(at, 0) + step) % len(rows)].result)
+
+    # -- groups of near-identical results -------------------------------------------------------
+
+    @property
+    def groups(self) -> tuple[tuple[int, ...], ...]:
+        """Indices into :attr:`results` per tile group, grid order, representative first."""
+        return self._groups
+
+    @property
+    def note(self) -> str:
+        """What the grouping says (the missing depth-flipped alternative), or ``""``."""
+        return getattr(self.outcome, "note", "") or ""
+
+    @property
+    def rows(self) -> tuple[TileRow, ...]:
+        """The tiles in grid order: each group's representative, followed by its other members
+        while the group is expanded."""
+        flipped = getattr(self.outcome, "flipped", -1)
+        out = []
+        for g, members in enumerate(self._groups):
+            n = len(members)
+            out.append(TileRow(members[0], g, n, False, members[0] == flipped))
+            if g in self._expanded:
+                out.extend(TileRow(m, g, n, True, m == flipped) for m in members[1:])
+        return tuple(out)
+
+    def row_of(self, result: int) -> int:
+        """The tile showing ``result`` (its group's representative while the group is
+        collapsed); -1 when none."""
+        rows = self.rows
+        for k, r in enumerate(rows):
+            if r.result == result:
+                return k
+        for k, r in enumerate(rows):
+            if result in self._groups[r.group]:
+                return k
+        return -1
+
+    def is_expanded(self, group: int) -> bool:
+        return group in self._expanded
+
+    def expand(self, group: int, on: bool = True) -> None:
+        """Show (True) or hide the members of ``group`` after its representative. Collapsing a
+        group whose hidden member is selected selects the representative."""
+        group = int(group)
+        if not 0 <= group < len(self._groups) or len(self._groups[group]) < 2 or (group in self._expanded) == on:
+            return
+        if on:
+            self._expanded.add(group)
+        else:
+            self._expanded.discard(group)
+        self.rows_changed.emit()
+        if not on and self._selected in self._groups[group][1:]:
+            self._selected = self._groups[group][0]
+        self.selection_changed.emit(self._selected)  # its tile may have moved
+
+    def toggle_group(self, group: int) -> None:
+        """Expand a collapsed group, collapse an expanded one."""
+        self.expand(group, not self.is_expanded(group))
