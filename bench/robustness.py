@@ -49,10 +49,16 @@ application: it breaks score order), cut to ``--top``.
 ``--length-error`` (drawn bone lengths off by up to X) and ``--sketches`` (pen sketches through
 core.sketchgen + core.sketch) check that the selection does not only fit the jitter model.
 
+Harsher cases (issue 20: a person's joint conventions, bone lengths off by up to 30 %, drawing
+error to 15 %, pen sketches, on every shared take at 30 fps with the same take in several
+formats, optionally distractor snapshots; 95 % intervals; two variants side by side):
+``--harsh`` runs ``bench/_harsh.py`` (``--harsh --help``; bench/README.md, "Harsher robustness").
+
 Run:  python bench/robustness.py [--n 300] [--jitter 0,2,5,10,15] [--seed 1] [--split test]
       python bench/robustness.py --fit 0 --split test     (without the joint fit)
       python bench/robustness.py --pipeline devdata [--baseline]
       python bench/robustness.py --short          (n=40, jitter 0,5: a quick check)
+      python bench/robustness.py --harsh [--n 200] [--split test] [--compare] [--distractors 200000]
 """
 
 from __future__ import annotations
@@ -157,7 +163,7 @@ def build_database(path: Path, folders, jobs: int = 2) -> None:
         print(f"imported {len(rep.imported)} takes ({len(rep.present)} duplicates, {len(rep.failed)} failed) "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)
         for o in rep.failed:
-            print(f"  failed: {o.path}: {o.message}")
+            print(f"  failed: {o.path}: {o.reason}")
         db.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     for suffix in ("-wal", "-shm"):
         Path(str(tmp) + suffix).unlink(missing_ok=True)
@@ -249,6 +255,11 @@ def _table(rows, n, seed, split, query="jittered exact projections"):
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--harsh" in argv:  # the harsher cases of issue 20: bench/_harsh.py
+        import _harsh
+
+        return _harsh.main([a for a in argv if a != "--harsh"])
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pipeline", choices=("library", "devdata"), default="library")
     ap.add_argument("--takes", choices=sorted(TAKE_SETS), default="iclone",
