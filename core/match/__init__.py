@@ -28,8 +28,11 @@ swapped, the better camera by pose error), the best 20 % refined by one 7.5 deg 
 precomputed with the index (:mod:`.codes`), then two projected rounds from the best, the best
 30 % getting a second start from the next best view and a third round. The best fraction gets
 the full search (a dense grid of start views, refinement from the two best, down to about
-1 deg). Top hits are then refined over the full-rate frames around the matched snapshot when
-the caller supplies them, reordered by how well their joints, seen from their cameras, land on
+1 deg). When the caller supplies the full-rate frames, the motion between snapshots is then
+searched (:mod:`.coverage`, ``SearchPlan.refine_margin``): every hit scoring within the margin of
+the best has the whole gap to its neighbouring snapshots gathered (best first, up to
+``refine_frames`` frames) and scored like the snapshots, so a source frame whose nearest
+snapshots score poorly is still found; the refined hits are reordered by how well their joints, seen from their cameras, land on
 the drawn joints (:mod:`sketchanim.core.joint_fit`: the reported score is then
 ``S_p - beta x joint residual``, which separates the many poses whose bone angles tie under
 pen noise), and one result is kept per clip neighbourhood (hits within ``suppress_s`` of a
@@ -38,7 +41,8 @@ better one in the same clip are dropped).
 Modules: :mod:`.types` (the bone table, :class:`SnapshotIndex`, :class:`Query`,
 :class:`Matches`, :class:`Candidates`, :class:`SearchPlan`), :mod:`.codes` (start-view angle
 codes), :mod:`.kernels` (every numba kernel), :mod:`.reference` (the numpy reference),
-:mod:`.staged_search` (the staged search and its kernel runs). The names below are the package's
+:mod:`.staged_search` (the staged search and its kernel runs), :mod:`.coverage` (which
+full-rate frames between snapshots the refinement searches). The names below are the package's
 interface; the private ones are for the tests and the benches.
 """
 

@@ -1,5 +1,6 @@
 """The staged camera search: every snapshot scored by the kernels, the best kept, refined on the
-full-rate frames around them, reranked by the joint fit, one result per clip neighbourhood.
+full-rate frames between the snapshots around them (:mod:`.coverage`), reranked by the joint fit,
+one result per clip neighbourhood.
 
 :func:`kernel_args` packs the arguments of every kernel run (:class:`.kernels.SearchArgs`);
 the ``_run_*`` functions are the three kinds of run (start views projected, start views from
@@ -10,6 +11,7 @@ the index's angle codes, fitted start cameras); :func:`score_all` stages them as
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -17,12 +19,14 @@ from .. import camera as cam
 from .. import camera_fit as _cfit
 from .. import joint_fit as _fit
 from ..pose2d import Pose2D
+from . import coverage as _cov
 from ._kernel_ops import LANES, _code, _f32
 from .codes import view_tables_cached
 from .kernels import SearchArgs, _refine_kernel, gather_blocks
 from .reference import score_all_reference, score_reference
-from .types import (_PRUNE_MIN_BLOCKS, _SAMPLE_BLOCKS, ELEVATION_PRIOR, N_BONES, Candidates, FrameSource, Matches,
-                    MatchError, Query, SearchPlan, SnapshotIndex, _as_query, _plan, blocked, bone_vectors)
+from .types import (_PRUNE_MIN_BLOCKS, _SAMPLE_BLOCKS, BONE_FROM, BONE_TO, ELEVATION_PRIOR, N_BONES, Candidates,
+                    FrameSource, Matches, MatchError, Query, SearchPlan, SnapshotIndex, _as_query, _plan, blocked,
+                    bone_vectors)
 
 # hits refined and reranked by the joint fit (chosen with bench/robustness.py: bench/README.md,
 # "The matcher's constants")
@@ -263,8 +267,11 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
         Number of results (clip neighbourhoods).
     frames : callable clip_id -> array [F, 18, 3], optional
         Full-rate body-frame positions of a clip (normalised like the snapshots). When given,
-        the best ``refine_top`` hits are rescored on every frame within ``window_s`` of the
-        matched snapshot and report their best frame.
+        the frames between snapshots are searched too (:attr:`SearchPlan.refine_margin`,
+        :mod:`.coverage`): the gaps from the previous snapshot to the next one around every
+        candidate scoring within the margin of the best, and the best frames and snapshots are
+        ranked together. With ``refine_margin=None``: the best ``refine_top`` hits are rescored
+        on every frame within ``window_s`` of the matched snapshot and report their best frame.
     fps : callable clip_id -> float, or float, optional
         Frame rate for the frame refinement (default: inferred from the index's frames/times).
     suppress_s : float
@@ -294,6 +301,9 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
     n_pick = top_k if frames is None else (refine_top or 2 * top_k)
     if fit:
         n_pick = max(n_pick, int(fit_pool), top_k)
+    if frames is not None and p.refine_margin is not None and len(ids):
+        return _search_covered(index, query, q, p, cands, top_k, frames, fps, n_pick, suppress_s,
+                               beta if fit else 0.0, reference)
     pick = suppress(index.clip_ids[ids], index.times[ids], np.arange(len(ids)), n_pick, suppress_s)
     snap = ids[pick]
     clip = index.clip_ids[snap].copy()
@@ -340,6 +350,161 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
         score, az, el, sw = score[keep], az[keep], el[keep], sw[keep]
     azd, eld = _camera_deg(az, el)
     return Matches(snap, clip, frame, time, score, azd, eld, sw)
+
+
+def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candidates, frames: FrameSource, fps,
+                    reference: bool):
+    """The staged search over the full-rate frames of the gaps that could hold a better frame
+    (:func:`.coverage.covered_spans`).
+
+    The gaps are searched at about ``refine_rate`` frames per second first (every
+    ``round(fps / refine_rate)``-th frame), then the frames the stride skipped around the
+    ``_NEAR_HITS`` best of them at the full rate.
+
+    Returns
+    -------
+    hits : tuple of arrays [K], or None when no frame was gathered
+        The columns of :func:`_search_frames` for the best frames (best first within each
+        stage); ``snapshot`` is the candidate whose gap held the frame.
+    clip_pos : dict clip_id -> array [F, 18, 3]
+        The clips read.
+    """
+    rates: dict[int, float] = {}
+
+    def rate(c: int) -> float:
+        if c not in rates:
+            rates[c] = _clip_fps(index, c, fps)
+        return rates[c]
+
+    def step(c: int) -> int:
+        return max(1, int(round(rate(c) / p.refine_rate))) if p.refine_rate else 1
+
+    budget = p.refine_frames
+    if p.refine_rate:  # the budget counts frames searched: a strided gap costs a fraction of its length
+        budget *= max(1, int(round(rate(int(index.clip_ids[cands.snapshot[0]])) / p.refine_rate)))
+    spans = _cov.covered_spans(index, cands.snapshot, cands.score, p.refine_margin, budget)
+    pos, cid, fno, snap, clip_pos = _cov.gather_spans(spans, frames, step)
+    if not len(pos):
+        return None, clip_pos
+    hits = _search_frames(pos, cid, fno, snap, rate, q, p, reference)
+    near = min(_NEAR_HITS, len(hits[0]))
+    reach = np.array([step(c) - 1 for c in hits[1][:near].tolist()], np.int64)
+    if near and reach.any():
+        around = _cov.around(hits[1][:near], hits[2][:near], hits[0][:near], reach)
+        pos2, cid2, fno2, snap2, _ = _cov.gather_spans(around, lambda c: clip_pos[c])
+        if len(pos2):
+            more = _search_frames(pos2, cid2, fno2, snap2, rate, q, p, reference)
+            hits = tuple(np.concatenate([x, y]) for x, y in zip(more, hits))
+    return hits, clip_pos
+
+
+# stage-1 hits of the covered gaps whose skipped neighbours are searched at the full rate
+_NEAR_HITS = 32
+_BONE_FROM, _BONE_TO = BONE_FROM, BONE_TO
+# the best frames of a search over gathered frames that are refined from their fitted cameras too
+_FIT_FRAMES = 64
+
+
+def _search_frames(pos, cid, fno, snap, rate, q: Query, p: SearchPlan, reference: bool):
+    """The staged search over gathered frames (positions [N, 18, 3] of clips ``cid`` at frames
+    ``fno``, ``rate(clip)`` frames per second), the ``refine_keep`` best searched in full and from
+    their own fitted cameras.
+
+    Returns
+    -------
+    tuple of arrays [K], best first
+        ``(snapshot, clip, frame, time, score, az, el, swap)`` at the better of the two cameras
+        by score, then ``(score, az, el, swap)`` at the other one (the same camera twice when
+        the query has no fitted cameras): the joint fit chooses between them.
+    """
+    clips, inv = np.unique(cid, return_inverse=True)
+    times = fno / np.array([rate(c) for c in clips.tolist()], np.float64)[inv.reshape(-1)]
+    sub = SnapshotIndex(_blocked_bones(pos), len(pos), cid, fno, times, None, "")
+    fp = replace(p, keep_fraction=0.0, min_keep=max(1, int(p.refine_keep)), exhaustive=False)
+    fc = (score_all_reference if reference else score_all)(sub, q, fp)
+    k = fc.snapshot
+    one = (fc.score, fc.az, fc.el, fc.swap)
+    two = one
+    if p.fits(q):
+        # the fine pass starts from its start views only; the frames' own fitted cameras, refined
+        # down to the same step, find the exact camera where those views miss its basin
+        t = min(len(k), _FIT_FRAMES)
+        fit = _fit_refined(sub.flat_vectors(k[:t]), q, p.fine_steps, reference)
+        fit = [np.concatenate([f, c[t:]]) for f, c in zip(fit, one)]  # the rest: their fine pass only
+        better = fit[0] > fc.score
+        one, two = ([np.where(better, f, c) for f, c in zip(fit, one)],
+                    [np.where(better, c, f) for f, c in zip(fit, one)])
+        o = np.lexsort((k, -one[0]))
+        k, one, two = k[o], [x[o] for x in one], [x[o] for x in two]
+    return (snap[k], cid[k], fno[k], sub.times[k], *one, *two)
+
+
+def _blocked_bones(positions: np.ndarray) -> np.ndarray:
+    """``blocked(bone_vectors(positions))`` for positions [N, 18, 3] in one pass: the joints
+    blocked first, then the bones taken per block (half the copies of the two steps)."""
+    n = len(positions)
+    nblk = max(1, -(-n // LANES))
+    pad = np.zeros((nblk * LANES,) + positions.shape[1:], np.float32)
+    pad[:n] = positions
+    joints = pad.reshape(nblk, LANES, -1, 3).transpose(0, 2, 3, 1)  # [nblk, 18, 3, LANES] view
+    return np.ascontiguousarray(joints[:, _BONE_TO] - joints[:, _BONE_FROM])
+
+
+def _fit_refined(vectors: np.ndarray, q: Query, steps, reference: bool):
+    """Scores of body-frame bone vectors [m, N_BONES, 3] refined over ``steps`` (radians) from
+    each of their two fitted cameras (:func:`sketchanim.core.camera_fit.fit_cameras_reference`:
+    the arms as drawn and swapped), the better kept; ``(score, az, el, swap)`` arrays [m]
+    (float64 scores, radians).
+
+    Both implementations start from the same float64 cameras and refine both: a near tie
+    between the two fits then cannot send the kernels and the reference into different basins.
+    """
+    m = len(vectors)
+    a1, e1, a2, e2 = _cfit.fit_cameras_reference(vectors, q.weights, q.vecs, q.lr_known)
+    runs = []
+    for az0, el0 in ((a1, e1), (a2, e2)):
+        if reference:
+            runs.append(score_reference(vectors, q, steps, az0, el0))
+        else:
+            e_raw, az, el, sw = _run_kernel(blocked(vectors), q, steps, az=az0, el=el0)
+            runs.append((1.0 - e_raw[:m].astype(np.float64) / (math.pi * q.weight_sum), az[:m].astype(np.float64),
+                         el[:m].astype(np.float64), sw[:m].astype(np.int64)))
+    second = runs[1][0] > runs[0][0]  # ties: the arms as drawn
+    return tuple(np.where(second, y, x) for x, y in zip(*runs))
+
+
+def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands: Candidates, top_k: int,
+                    frames: FrameSource, fps, n_pick: int, suppress_s: float, beta: float, reference: bool) -> Matches:
+    """:func:`search` with the frame refinement of :attr:`SearchPlan.refine_margin`: the best
+    frames of the covered gaps and the candidate snapshots ranked together, the ``n_pick`` best
+    neighbourhoods reranked by the joint fit (``beta`` > 0), ``top_k`` kept."""
+    ids = cands.snapshot
+    hits, clip_pos = _refine_covered(index, q, p, cands, frames, fps, reference)
+    cam_cols = [cands.score, cands.az, cands.el, cands.swap]
+    cols = [ids, index.clip_ids[ids], index.frames[ids], index.times[ids], *cam_cols, *cam_cols]
+    if hits is not None:
+        cols = [np.concatenate([np.asarray(h), np.asarray(c)]) for h, c in zip(hits, cols)]
+    order = np.lexsort((cols[2], cols[1], -np.asarray(cols[4], np.float64)))
+    pick = suppress(cols[1], cols[3], order, n_pick, suppress_s)
+    snap, clip, frame, time, score, az, el, sw, score2, az2, el2, sw2 = (np.asarray(c)[pick] for c in cols)
+    clip, frame, sw, sw2 = (x.astype(np.int64) for x in (clip, frame, sw, sw2))
+    score, az, el, time, score2, az2, el2 = (x.astype(np.float64) for x in (score, az, el, time, score2, az2, el2))
+    if beta > 0 and len(pick):
+        for c in set(clip.tolist()) - set(clip_pos):
+            clip_pos[c] = np.asarray(frames(c))
+        body = np.stack([clip_pos[int(c)][f] for c, f in zip(clip, frame)])
+        fit_score = []
+        for s, a, e in ((score, az, el), (score2, az2, el2)):
+            resid = _fit.residuals(query.points, query.present, body, a, e, bool(query.lr_known))
+            fit_score.append(np.clip(_fit.rerank_scores(s, resid, beta), 0.0, 1.0))
+        # of a frame's two cameras (fine pass, fitted), the one whose joints land better on the drawing
+        second = fit_score[1] > fit_score[0]
+        score = np.where(second, fit_score[1], fit_score[0])
+        az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
+    order = np.lexsort((frame, clip, -score))
+    keep = suppress(clip, time, order, top_k, suppress_s)
+    azd, eld = _camera_deg(az[keep], el[keep])
+    return Matches(snap[keep], clip[keep], frame[keep], time[keep], score[keep], azd, eld, sw[keep])
 
 
 def _clip_fps(index: SnapshotIndex, clip: int, fps) -> float:

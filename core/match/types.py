@@ -338,6 +338,15 @@ class SearchPlan:
     ``fit_partial_steps_deg`` instead. Under ``fit_min_bones`` the coded plan runs: three bones
     determine an affine fit, but barely.
 
+    ``refine_margin``: the full-rate frame refinement of :func:`.staged_search.search` (when
+    given frames) covers the gaps between snapshots (:mod:`.coverage`): every candidate scoring
+    within this margin of the best has the frames from its previous snapshot to its next one
+    searched, the best candidates first, up to ``refine_frames`` frames searched, by the same
+    staged search as the snapshots, the ``refine_keep`` best of them searched in full. The
+    gaps are first searched at about ``refine_rate`` frames per second (every k-th frame of a
+    faster clip; 0: every frame), then the skipped frames around the best of them. None: only
+    the frames within ``window_s`` of the ``refine_top`` best hits, each searched in full.
+
     The defaults were chosen with bench/robustness.py and bench/latency.py; the figures behind
     each (the fraction of queries whose exhaustive top 10 survive each coarse pass, and its
     cost) are in bench/README.md, "The staged search plan", and ``bench/coarse_fidelity.py``
@@ -362,6 +371,10 @@ class SearchPlan:
     fit_partial_steps_deg: tuple = (15.0, 7.5)
     fit_prune_fraction: float = 0.2
     fit_min_bones: int = 6
+    refine_margin: float | None = 0.06
+    refine_frames: int = 5000
+    refine_keep: int = 256
+    refine_rate: float = 30.0
 
     def fit_steps(self, q: Query) -> np.ndarray:
         """The refinement rounds after a fitted start: ``fit_steps_deg`` for a sketch with every
