@@ -5,9 +5,11 @@ A :class:`ComposedCast` holds one :class:`CastMember` per character: its name, i
 ``start_s`` (seconds; the character's timeline start). Every character shares one world (metres,
 Y up) and one clock.
 
-The **scene clock** runs at the first character's composition rate (:attr:`ComposedCast.fps`);
-scene frame 0 is the earliest character start (:attr:`ComposedCast.start_s`), so scene frame
-``k`` is at ``start_s + k / fps``. A character is *in the scene* from its first composed frame
+The **scene clock** runs at the highest composition rate of the cast's characters
+(:attr:`ComposedCast.fps`), so a measurement never samples coarser than either character it
+measures and the order the characters are listed in does not change it; scene frame 0 is the
+earliest character start (:attr:`ComposedCast.start_s`), so scene frame ``k`` is at
+``start_s + k / fps``. A character is *in the scene* from its first composed frame
 to its last; :meth:`ComposedCast.positions_at` samples its joints at any scene time, linearly
 between composed frames, and gives NaN where it is not in the scene.
 
@@ -121,8 +123,8 @@ class ComposedCast:
 
     @property
     def fps(self) -> float:
-        """The scene clock's rate: the first character's composition rate."""
-        return self.members[0].fps
+        """The scene clock's rate: the highest composition rate of the members (frames per second)."""
+        return max(m.fps for m in self.members)
 
     @property
     def start_s(self) -> float:

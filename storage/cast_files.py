@@ -42,7 +42,7 @@ Public API::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 from .projectchecks import (MAX_CHARACTERS, _Check, check_unique_names, validate_colour,
@@ -54,6 +54,7 @@ from .projectsettings import validate_settings
 __all__ = [
     "DEFAULT_COLOURS",
     "CHARACTER_SETTINGS",
+    "SHARED_SETTINGS",
     "Character",
     "default_colour",
     "characters_of",
@@ -68,7 +69,12 @@ DEFAULT_COLOURS: tuple[str, ...] = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", 
                                     "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
 #: Settings that belong to one character (besides ``scene.placements``); the others are shared.
 CHARACTER_SETTINGS = ("calibration", "canvas", "measurements")
+#: Settings the scene shares, refused in a character's own ``settings`` (where nothing reads
+#: them), with ``scene.meshes`` and ``scene.images``.
+SHARED_SETTINGS = ("bone_lengths", "camera", "audit_anchor", "interactions", "animation", "top_k")
+SHARED_SCENE_SETTINGS = ("meshes", "images")
 _CHARACTER_KEYS = ("name", "colour", "hidden", "sketches", "queries", "edits", "settings")
+_SEQUENCE_CHARACTER_KEYS = ("name", "blocks")  # of a project's sequence.characters[i]; the rest is kept
 
 
 def default_colour(i: int) -> str:
@@ -83,7 +89,8 @@ class Character:
     Attributes
     ----------
     name : str
-        Unique in its project (up to case), at most 64 characters.
+        Unique in its project (after Unicode normalisation and case folding), at most 63 bytes
+        of UTF-8, no ``":"`` (:func:`~sketchanim.storage.projectchecks.validate_name`).
     colour : str
         ``"#rrggbb"``.
     project : Project
@@ -91,12 +98,16 @@ class Character:
         of its entry this version does not know (``extra``); ``database`` None.
     hidden : bool
         Not drawn in the window's views (still composed and exported).
+    sequence_extra : dict
+        The fields of its ``sequence.characters[i]`` entry this version does not know (besides
+        ``name`` and ``blocks``), written back unchanged.
     """
 
     name: str
     colour: str
     project: Project
     hidden: bool = False
+    sequence_extra: dict = field(default_factory=dict)
 
 
 def is_several(project: Project) -> bool:
@@ -105,7 +116,8 @@ def is_several(project: Project) -> bool:
 
 
 def _is_default(ch: Character) -> bool:
-    return ch.name == "A" and ch.colour.lower() == DEFAULT_COLOURS[0] and not ch.hidden and not ch.project.extra
+    return (ch.name == "A" and ch.colour.lower() == DEFAULT_COLOURS[0] and not ch.hidden and not ch.project.extra
+            and not ch.sequence_extra)
 
 
 def split_settings(settings: Mapping[str, Any]) -> tuple[dict, dict]:
@@ -245,12 +257,24 @@ def several_to_dict(project: Project, base_dir=None) -> dict:
 def _character_settings(settings, at: str, file: str, names, own: str) -> dict:
     """A character's own settings, checked (placements may be relative); returned as given.
 
+    A shared setting (:data:`SHARED_SETTINGS`, ``scene.meshes`` / ``scene.images``) is refused,
+    naming its JSON path: nothing would read it there.
+
     A placement of a block the character does not have is left to composing (as in the single
     form: the window keeps a placement while its block is edited away).
     """
     c = _Check(file)
     s = dict(c.obj(settings, at))
+    for k in SHARED_SETTINGS:
+        if k in s:
+            c.fail(f"{at}.{k}", f"{k} is shared by every character: state it once in the top-level "
+                   f"settings ($.settings.{k})")
     scene = s.get("scene")
+    if isinstance(scene, dict):
+        for k in SHARED_SCENE_SETTINGS:
+            if k in scene:
+                c.fail(f"{at}.scene.{k}", f"scene {k} are shared by every character: state them once in the "
+                       f"top-level settings ($.settings.scene.{k})")
     rest = s
     if isinstance(scene, dict) and scene.get("placements") is not None:
         validate_placements(scene["placements"], f"{at}.scene.placements", file, names=names, own=own)
@@ -327,7 +351,8 @@ def several_from_dict(cls, doc: dict, file: str, database) -> Project:
         extra = {k: v for k, v in e.items() if k not in _CHARACTER_KEYS}
         person = Project(tuple(sketches), tuple(queries), tuple(blocks), seq["retrieved_only"], tuple(edits),
                          None, own, extra)
-        chars.append(Character(names[i], colour, person, hidden))
+        seq_extra = {k: v for k, v in seq_chars[i].items() if k not in _SEQUENCE_CHARACTER_KEYS}
+        chars.append(Character(names[i], colour, person, hidden, seq_extra))
     shared = _shared_settings(doc.get("settings", {}), file, names)
     from .projectdoc import _KNOWN_KEYS
 

@@ -17,13 +17,21 @@ What the file holds, per character (in the cast's order)
 One animation (named ``name``) holds every character's channels (rotation per joint, the pelvis
 translation, and per-joint translations for compositions with own bone lengths), LINEAR. Key
 times are on the **scene clock**: character ``c``'s composed frame ``i`` is keyed at
-``c.start_s - cast.start_s + i / c.fps`` seconds, so the file's time 0 is scene frame 0; before a
-character's first key and after its last, glTF holds its first and last pose.
+``c.start_s - cast.start_s + i / c.fps`` seconds, so the file's time 0 is scene frame 0.
+
+A character is **absent outside its span** (as the report's measurements see it: not in the
+scene before its first composed frame or after its last): its root node's ``scale`` is keyed,
+STEP, to 0 before its first key and after its last, and to 1 between them (each change half-way
+between that key and the neighbouring scene frame), so that on every scene frame outside its
+span its joints and its skinned stick figure collapse to a point at the scene origin instead of
+standing frozen in its first or last pose. A character whose span is the whole scene has no
+scale channel.
 
 ``scene.extras``: ``{"fps", "frames", "start_s"}`` of the scene clock
 (:attr:`ComposedCast.fps`, :attr:`~ComposedCast.n_frames`, :attr:`~ComposedCast.start_s`) and
-``"characters": [{"name", "colour", "start_s", "offset_s", "fps", "frames"}]``
-(``offset_s``: the character's first key time in the file). Metres, Y up. The bytes depend only
+``"characters": [{"name", "colour", "start_s", "offset_s", "fps", "frames", "span_s"}]``
+(``offset_s``: the character's first key time in the file; ``span_s``: ``[first, last]`` key
+times, outside which its root's scale is 0). Metres, Y up. The bytes depend only
 on the cast and the arguments.
 """
 
@@ -83,6 +91,33 @@ def _members(cast: ComposedCast):
         yield m, motion
 
 
+def _presence_keys(first: float, last: float, cast: ComposedCast) -> tuple[np.ndarray, np.ndarray] | None:
+    """STEP keys ``(times [K] float32, scales [K, 3] float32)`` of a character's root node that
+    make it absent (scale 0) before file time ``first`` and after ``last`` (its first and last
+    key times, seconds), or None when it is in the scene from frame 0 to the last scene frame.
+
+    Each change of scale is keyed half-way between the character's first (last) key and the
+    scene frame before (after) it, so that float32 key times and a viewer's rounding of them
+    cannot move it onto a scene frame: every scene frame shows the character exactly where
+    :meth:`ComposedCast.positions_at` has it in the scene (1e-6 frames of tolerance).
+    """
+    fps = cast.fps
+    keys, scales = [], []
+    k_before = int(np.ceil(float(first) * fps - 1e-6)) - 1  # the last scene frame before its first key
+    if k_before >= 0:
+        keys += [0.0, 0.5 * (k_before / fps + float(first))]
+        scales += [0.0, 1.0]
+    else:
+        keys.append(0.0), scales.append(1.0)
+    k_after = int(np.floor(float(last) * fps + 1e-6)) + 1  # the first scene frame after its last key
+    if k_after <= cast.n_frames - 1:
+        keys.append(0.5 * (float(last) + k_after / fps)), scales.append(0.0)
+    if len(keys) == 1:
+        return None
+    return (np.array(keys, dtype=np.float32),
+            np.repeat(np.array(scales, dtype=np.float32)[:, None], 3, axis=1))
+
+
 def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict | None = None,
                    generator: str | None = None) -> bytes:
     """The ``.glb`` file of every character of ``cast`` as bytes (see the module docstring).
@@ -137,6 +172,12 @@ def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict
             samplers.append({"input": keys, "output": out, "interpolation": "LINEAR"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
 
+        span = _presence_keys(offset_s, times[-1], cast)
+        if span is not None:
+            keys, scales = span
+            samplers.append({"input": buf.add(keys, FLOAT, "SCALAR", min_max=True),
+                             "output": buf.add(scales, FLOAT, "VEC3"), "interpolation": "STEP"})
+            channels.append({"sampler": len(samplers) - 1, "target": {"node": base, "path": "scale"}})
         channel(base + 1, "translation", motion.root_positions.astype(np.float32), "VEC3")
         for j in range(n_joints):
             channel(base + 1 + j, "rotation", np.ascontiguousarray(rot_xyzw[:, j]), "VEC4")
@@ -159,7 +200,8 @@ def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict
         skins.append({"name": m.name, "inverseBindMatrices": ibm_acc, "skeleton": base + 1,
                       "joints": list(range(base + 1, base + 1 + n_joints))})
         chars.append({"name": m.name, "colour": m.colour, "start_s": float(m.start_s),
-                      "offset_s": float(offset_s), "fps": float(motion.fps), "frames": int(motion.n_frames)})
+                      "offset_s": float(offset_s), "fps": float(motion.fps), "frames": int(motion.n_frames),
+                      "span_s": [float(times[0]), float(times[-1])]})
 
     doc = {
         "asset": {"version": "2.0", "generator": generator or _default_generator()},

@@ -206,7 +206,13 @@ MAX_SEQUENCE_BLOCKS = 10_000
 # Characters of one scene: each is composed and drawn on its own, so a crowd of a thousand is
 # minutes of work; a reconstruction names a handful.
 MAX_CHARACTERS = 1_000
-MAX_NAME_CHARS = 64  # a character's name: a label in the window, the report and a glTF node name
+# A character's name: a label in the window and the report, and a glTF node name that Blender
+# makes an object name of, which it cuts to 63 bytes of UTF-8 (two names alike in their first 63
+# bytes would become one, renamed "....001").
+MAX_NAME_BYTES = 63
+# ':' joins a character's name to its mesh node's ("A:stick_figure"): with it a name could be
+# another character's mesh node name.
+NAME_SEPARATOR = ":"
 # Measurements between characters: each is [frames, 18, 18] distances, computed in chunks (a
 # 10-minute scene at 120 fps measures in about a second), so ten thousand is past any scene's needs.
 MAX_INTERACTIONS = 10_000
@@ -218,16 +224,21 @@ _BAD_NAME_CATEGORIES = frozenset(("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"))
 
 
 def validate_name(name, at: str, file: str) -> str:
-    """A character's name: a non-empty string of at most :data:`MAX_NAME_CHARS` characters,
-    no control or invisible characters, no white space at either end."""
+    """A character's name: a non-empty string of at most :data:`MAX_NAME_BYTES` bytes of UTF-8,
+    no control or invisible characters, no :data:`NAME_SEPARATOR`, no white space at either end."""
     c = _Check(file)
     c.string(name, at)
-    if len(name) > MAX_NAME_CHARS:
-        c.fail(at, f"is {len(name):,} characters long; a name holds at most {MAX_NAME_CHARS}")
+    size = len(name.encode("utf-8", "surrogatepass"))
+    if size > MAX_NAME_BYTES:
+        c.fail(at, f"is {size:,} bytes long in UTF-8 ({len(name):,} characters); a name holds at most "
+               f"{MAX_NAME_BYTES} bytes (Blender cuts object names there)")
     bad = next((ch for ch in name if unicodedata.category(ch) in _BAD_NAME_CATEGORIES), None)
     if bad is not None:
         c.fail(at, f"must not hold control or invisible characters (U+{ord(bad):04X} at "
                f"position {name.index(bad)})")
+    if NAME_SEPARATOR in name:
+        c.fail(at, f"must not hold {NAME_SEPARATOR!r} (it joins a character's name to its mesh's in a .glb: "
+               f"\"A{NAME_SEPARATOR}stick_figure\"), got {_short(name)}")
     if name != name.strip():
         c.fail(at, f"must not begin or end with white space, got {name!r}")
     return name
@@ -242,15 +253,23 @@ def validate_colour(colour, at: str, file: str) -> str:
 
 
 def check_unique_names(names, at_of, file: str) -> None:
-    """Refuse two names equal up to case and Unicode normalisation; ``at_of(i)`` is the JSON
-    path of name ``i``."""
+    """Refuse two names equal after Unicode normalisation (NFC) and case folding; ``at_of(i)``
+    is the JSON path of name ``i``. The message says which made them one."""
     seen: dict[str, int] = {}
     for i, n in enumerate(names):
         key = unicodedata.normalize("NFC", n).casefold()
         if key in seen:
             j = seen[key]
-            how = "the same name" if names[j] == n else f"a name that differs only in case ({names[j]!r})"
-            _Check(file).fail(at_of(i), f"{n!r}: character {j} ({at_of(j)}) has {how}; names must be unique")
+            m = names[j]
+            if m == n or m.casefold() == n.casefold():
+                how = "the same name" if m == n else f"a name that differs only in case ({m!r})"
+                msg = f"{n!r}: character {j} ({at_of(j)}) has {how}; names must be unique"
+            else:
+                both = unicodedata.normalize("NFC", m) != unicodedata.normalize("NFC", n)
+                msg = (f"{n!r} and {m!r} (character {j}, {at_of(j)}) are the same name after Unicode "
+                       f"normalisation{' and case folding' if both else ''} (written {n!a} and "
+                       f"{m!a}); names must be unique")
+            _Check(file).fail(at_of(i), msg)
         seen[key] = i
 
 
@@ -369,7 +388,9 @@ def validate_sequence_characters(chars, at: str, file: str) -> list:
     """The ``characters`` of a sequence document: each ``{"name", "colour" (optional),
     "hidden" (optional), "blocks", "placements" (optional), "calibration" (optional, as a
     project's ``settings.calibration``)}`` (other fields kept); names unique, at most
-    :data:`MAX_CHARACTERS` characters and :data:`MAX_SEQUENCE_BLOCKS` blocks in all."""
+    :data:`MAX_CHARACTERS` characters and :data:`MAX_SEQUENCE_BLOCKS` blocks in all. A
+    character's ``retrieved_only`` is refused: the flag is the scene's (``$.retrieved_only``); so
+    are ``bone_lengths`` and ``interactions``, which the scene states once for every character."""
     c = _Check(file)
     chars = c.arr(chars, at)
     if not chars:
@@ -390,6 +411,14 @@ def validate_sequence_characters(chars, at: str, file: str) -> list:
             d["colour"] = validate_colour(d["colour"], f"{ca}.colour", file)
         if d.get("hidden") is not None:
             c.boolean(d["hidden"], f"{ca}.hidden")
+        if "retrieved_only" in d:
+            scene = at[:-len(".characters")] if at.endswith(".characters") else "$"
+            c.fail(f"{ca}.retrieved_only", f"retrieved_only is the scene's, not one character's: state it once as "
+                   f"{scene}.retrieved_only (it applies to every character)")
+        for k in ("bone_lengths", "interactions"):  # the scene's too: a sequence's, or a project's settings
+            if k in d:
+                where = "$" if at == "$.characters" else "$.settings"
+                c.fail(f"{ca}.{k}", f"{k} is shared by every character: state it once as {where}.{k}")
         blocks = c.arr(d.get("blocks", []), f"{ca}.blocks")
         d["blocks"] = [validate_block(b, f"{ca}.blocks[{k}]", file) for k, b in enumerate(blocks)]
         if d.get("calibration") is not None:

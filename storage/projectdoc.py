@@ -174,14 +174,18 @@ class Project:
     def sequence(self) -> dict:
         """The timeline as a ``sketchanim.sequence/1`` document (what export composes).
 
-        Several characters: ``{"format", "characters": [{"name", "blocks"}, ...],
-        "retrieved_only"}`` (no ``blocks``).
+        Several characters: ``{"format", "characters": [{"name", "blocks", ...}, ...],
+        "retrieved_only"}`` (no ``blocks``); each character's entry keeps the fields it was read
+        with that this version does not know (``Character.sequence_extra``).
         """
         if self.characters:
-            return {"format": SEQUENCE_FORMAT,
-                    "characters": [{"name": ch.name, "blocks": [dict(b) for b in ch.project.blocks]}
-                                   for ch in self.characters],
-                    "retrieved_only": bool(self.retrieved_only)}
+            chars = []
+            for ch in self.characters:
+                e = {"name": ch.name, "blocks": [dict(b) for b in ch.project.blocks]}
+                for k, v in (getattr(ch, "sequence_extra", None) or {}).items():
+                    e.setdefault(k, v)
+                chars.append(e)
+            return {"format": SEQUENCE_FORMAT, "characters": chars, "retrieved_only": bool(self.retrieved_only)}
         return {"format": SEQUENCE_FORMAT, "blocks": [dict(b) for b in self.blocks],
                 "retrieved_only": bool(self.retrieved_only)}
 

@@ -15,7 +15,10 @@ A project or sequence in the characters form (FORMATS.md "Several people") is ve
   synthesised frames in a ``retrieved_only`` scene is a problem naming that character.
 
 Each problem is one line starting with the character's name: ``"B: s2: /data/walk.amc changed
-since import (...)"``. The source keys are the scene's (:func:`scene_source_keys`): ``s1``,
+since import (...)"`` (a source several characters use: ``"A, B: s1: ..."``); each
+character's own list (``characters[i].problems``) holds the problems found for it, kept with
+the characters they concern as they are found (never read back from that text: a name may
+itself hold ``", "``). The source keys are the scene's (:func:`scene_source_keys`): ``s1``,
 ``s2``, ... over the characters in their listed order, each character's sources in the order
 of their first block in time, a source used by several characters keyed once: the keys of the
 report's ``sources``.
@@ -44,7 +47,7 @@ from .verify import VerifyError, _check_identities, _check_queries, _check_sourc
 __all__ = ["character_sources", "check_cast", "is_cast_input", "scene_source_keys"]
 
 _KEY = re.compile(r"^(s\d+): ")
-_CHARACTER_AT = re.compile(r"characters\[(\d+)\]")
+_CHARACTER_AT = re.compile(r"\$\.(?:sequence\.)?characters\[(\d+)\]")  # a JSON path, not the file's name
 
 
 def scene_source_keys(timelines: Sequence[Timeline]) -> dict:
@@ -89,13 +92,14 @@ def is_cast_input(path, project=None) -> bool:
     return isinstance(doc, Mapping) and isinstance(doc.get("characters"), list) and bool(doc["characters"])
 
 
-def _named(lines: Sequence[str], users: Mapping[str, list[str]]) -> list[str]:
-    """Each line of a source check (``"s2: ..."``) prefixed with the characters using that source."""
+def _named(lines: Sequence[str], users: Mapping[str, list[str]]) -> list[tuple[tuple[str, ...], str]]:
+    """Each line of a source check (``"s2: ..."``) as ``(characters using that source, the line
+    prefixed with their names)``; a line naming no source key concerns no one character."""
     out = []
     for line in lines:
         m = _KEY.match(line)
-        who = users.get(m.group(1)) if m else None
-        out.append(f"{', '.join(who)}: {line}" if who else line)
+        who = tuple(users.get(m.group(1)) or ()) if m else ()
+        out.append((who, f"{', '.join(who)}: {line}" if who else line))
     return out
 
 
@@ -110,12 +114,15 @@ def _synthesis_needed(timeline: Timeline) -> list[str]:
     return out
 
 
-def _at_character(message: str, names: Sequence[str]) -> str:
-    """``message`` prefixed with the character its JSON path names (``$.characters[1]...``)."""
+def _at_character(message: str, by_index: Mapping[int, str]) -> tuple[tuple[str, ...], str]:
+    """``(the character, message prefixed with its name)`` for the character its JSON path names
+    (``$.characters[1]...``: ``by_index`` maps the file's character index to its name); ``((),
+    message)`` when it names none."""
     m = _CHARACTER_AT.search(message)
-    if m and int(m.group(1)) < len(names) and f"{names[int(m.group(1))]}: " not in message:
-        return f"{names[int(m.group(1))]}: {message}"
-    return message
+    name = by_index.get(int(m.group(1))) if m else None
+    if name is None:
+        return (), message
+    return (name,), message if message.startswith(f"{name}: ") or f": {name}: " in message else f"{name}: {message}"
 
 
 def check_cast(src: Path, project, database, db_path, problems: list[str], warnings: list[str], signed,
@@ -150,7 +157,8 @@ def check_cast(src: Path, project, database, db_path, problems: list[str], warni
     keys = scene_source_keys(timelines)
     users = character_sources(names, timelines, keys)
     scene = SimpleNamespace(blocks=[b for tl in timelines for b in tl.blocks])
-    start = len(problems)
+    # every problem with the characters it concerns, by identity (a name may hold ", " or ": ")
+    found: list[tuple[tuple[str, ...], str]] = []
     own: list[str] = []
     sources = _check_sources(database, scene, own, keys=keys)
     for key, s in sources.items():
@@ -159,7 +167,7 @@ def check_cast(src: Path, project, database, db_path, problems: list[str], warni
         clips = (audit.get("last_save") or {}).get("clips")
         _check_identities(database, scene, sources, clips if isinstance(clips, Mapping) else None,
                           Path(audit["path"]), own, warnings, keys=keys)
-    problems += _named(own, users)
+    found += _named(own, users)
     if project is not None:
         by_name = {ch.name: ch for ch in characters_of(project)}
         for e in entries:
@@ -173,32 +181,32 @@ def check_cast(src: Path, project, database, db_path, problems: list[str], warni
                 _check_queries(src, part, e.timeline, database, db_path, p_q, w_q, signed)
             except DatabaseError as exc:
                 p_q.append(str(exc))
-            problems += [f"{e.name}: {line}" for line in p_q]
+            found += [((e.name,), f"{e.name}: {line}") for line in p_q]
             warnings += [f"{e.name}: {line}" for line in w_q]
     for e in entries:
         if e.timeline.retrieved_only:
-            problems += [f"{e.name}: retrieved_only is set, but {what}: it needs synthesised frames"
-                         for what in _synthesis_needed(e.timeline)]
+            found += [((e.name,), f"{e.name}: retrieved_only is set, but {what}: it needs synthesised frames")
+                      for what in _synthesis_needed(e.timeline)]
     # placements: every character composed with its own (relative ones against their anchors);
     # relaxed, so that a retrieved-only join is reported above and not here again
     relaxed = [dataclasses.replace(e, timeline=e.timeline.with_retrieved_only(False)) for e in entries]
+    by_index = {int(m.group(1)): e.name for e in entries if (m := _CHARACTER_AT.search(e.at))}
     try:
         cast = compose_cast(relaxed, database, base_dir=Path(src).resolve().parent, file=str(src))
     except DatabaseError as exc:
-        problems.append(str(exc))
+        found.append(((), str(exc)))
     except (ValueError, TimelineError) as exc:
-        problems.append(_at_character(str(exc), names))
+        found.append(_at_character(str(exc), by_index))
     else:
         for e in entries:
             if not e.timeline.retrieved_only:
                 continue
             for r in cast.member(e.name).composed.placements:
                 if r.needs_synthesis:
-                    problems.append(f"{e.name}: retrieved_only is set, but {r.describe()}: honouring it needs "
-                                    "synthesised frames")
-    mine = problems[start:]
+                    found.append(((e.name,), (f"{e.name}: retrieved_only is set, but {r.describe()}: "
+                                              "honouring it needs synthesised frames")))
+    problems += [line for _, line in found]
     characters = tuple({"name": e.name, "colour": e.colour, "sources": [k for k, u in users.items() if e.name in u],
-                        "problems": [p for p in mine if p.startswith(f"{e.name}: ") or
-                                     p.split(": ", 1)[0].split(", ").count(e.name)]}
+                        "problems": [line for who, line in found if e.name in who]}
                        for e in entries)
     return sources, characters

@@ -115,6 +115,49 @@ def test_a_placement_whose_anchor_is_gone_is_a_problem_of_b(copied, tmp_path, ca
     assert problem.startswith("problem: B: ") and "late.json" in problem and "A" in problem, problem
 
 
+def test_problems_are_attributed_by_identity_not_by_the_text(copied, tmp_path, capsys):
+    """Characters "A", "B" and "A, B"; only the take "A, B" uses changes: A and B stay verified
+    (red team: lab/comma_name.py; the line "A, B: s2: ..." once blamed all three)."""
+    db, clips = copied
+    a, b = clips["A"][0], clips["B"][0]
+    doc = {"format": "sketchanim.sequence/1", "characters": [
+        {"name": "A", "blocks": [{"clip_id": a, "from_frame": 0, "to_frame": 100, "start": 0.0}]},
+        {"name": "B", "blocks": [{"clip_id": a, "from_frame": 0, "to_frame": 100, "start": 0.0}],
+         "placements": [{"block": 0, "position": [3.0, 0.0]}]},
+        {"name": "A, B", "blocks": [{"clip_id": b, "from_frame": 0, "to_frame": 100, "start": 0.0}],
+         "placements": [{"block": 0, "position": [-3.0, 0.0]}]}]}
+    seq = tmp_path / "comma.json"
+    seq.write_text(json.dumps(doc))
+    assert _verify(seq, db, capsys)[0] == 0
+    with open(clips["B"][1], "a") as f:
+        f.write("\n")
+    code, out = _verify(seq, db, capsys)
+    assert code == 3
+    assert "character A: sources s1; verified" in out and "character B: sources s1; verified" in out
+    assert "character A, B: sources s2; 1 problem" in out
+    code, text = _verify(seq, db, capsys, "--json")
+    v = json.loads(text)
+    got = {c["name"]: c["problems"] for c in v["characters"]}
+    assert got["A"] == [] and got["B"] == [] and got["A, B"] == v["problems"]
+    assert len(v["problems"]) == 1 and v["problems"][0].startswith("A, B: s2: ")
+
+
+def test_a_placement_problem_after_a_character_without_blocks_names_its_character(copied, tmp_path, capsys):
+    """A character with no blocks listed first (not in the cast): a placement problem of B, named
+    by its file path $.characters[2], is still B's."""
+    db, clips = copied
+    doc = _scene(clips, b_start=3.5)  # A's take ends at 2.85 s
+    doc["characters"].insert(0, {"name": "E", "blocks": []})
+    doc["characters"][2]["placements"][0]["relative_to"]["character"] = "A"
+    seq = tmp_path / "late.json"
+    seq.write_text(json.dumps(doc))
+    code, text = _verify(seq, db, capsys, "--json")
+    v = json.loads(text)
+    assert code == 3 and len(v["problems"]) == 1 and "$.characters[2]" in v["problems"][0]
+    got = {c["name"]: c["problems"] for c in v["characters"]}
+    assert got == {"A": [], "B": v["problems"]} and v["problems"][0].startswith("B: "), v["problems"]
+
+
 def test_retrieved_only_applies_to_every_character(copied, tmp_path, capsys):
     db, clips = copied
     doc = _scene(clips, retrieved_only=True)
@@ -203,3 +246,22 @@ def test_subprocess_exit_codes_and_one_line_errors(copied, tmp_path):
     assert run.returncode in (1, 3) and "Traceback" not in run.stderr + run.stdout
     msg = (run.stderr + run.stdout).strip().splitlines()
     assert any("$.characters[1].placements[0].relative_to.character" in line for line in msg), msg
+
+
+def test_retrieved_only_on_one_character_is_refused_by_every_command(copied, tmp_path):
+    """Red team: lab/ro_char.py (characters[1].retrieved_only was accepted and ignored by verify,
+    export and report): one line naming the JSON path and the scene's flag, exit 1."""
+    db, clips = copied
+    doc = _scene(clips)
+    doc["characters"][1]["retrieved_only"] = True
+    seq = tmp_path / "ro_char.json"
+    seq.write_text(json.dumps(doc))
+    for cmd in (["verify"], ["export", "--out", str(tmp_path / "x.glb")],
+                ["report", "--no-render", "--out", str(tmp_path / "r.json")]):
+        run = subprocess.run([sys.executable, "-m", "sketchanim", *cmd, str(seq), "--db", str(db)],
+                             capture_output=True, text=True, timeout=300, check=False)
+        text = run.stdout + run.stderr
+        assert run.returncode == 1 and "Traceback" not in text, (cmd, text)
+        lines = [ln for ln in text.splitlines() if "$.characters[1].retrieved_only" in ln]
+        assert len(lines) == 1 and "state it once as $.retrieved_only" in lines[0], (cmd, text)
+    assert not (tmp_path / "x.glb").exists() and not (tmp_path / "r.json").exists()

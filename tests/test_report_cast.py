@@ -308,3 +308,47 @@ def test_a_project_of_two_characters(scene, tmp_path, capsys):
     # no interactions stated: one default measurement, the nearest joints of A and B
     assert [(i["a"], i["joint_a"], i["b"], i["joint_b"]) for i in rep["interactions"]] == [("A", "any", "B", "any")]
     assert rep["characters"][1]["placements"][0]["relative_to"]["character"] == "A"
+
+
+BYSTANDER = "cmu-bvh-variants/animated-drawings/jumping_jacks.bvh"  # 125 frames at 30.003 fps
+
+
+def test_contacts_do_not_depend_on_a_30_fps_bystander_or_the_order(tmp_path, mocap):
+    """The two-people scene reported alone, with a 30 fps bystander P (20 m away) listed first,
+    and in other orders: the scene clock is the finest rate (120 fps) and A-B's contacts are the
+    same (red team: lab/fps_bystander.py, lab/fps_order.py: P first made the clock 30 fps and
+    dropped a contact)."""
+    from _two_people import two_people_db
+    from sketchanim.storage.db import Database
+    from sketchanim.storage.importer import import_paths
+
+    if not (mocap / BYSTANDER).is_file():
+        pytest.skip(f"{BYSTANDER} not in the shared data")
+    db = two_people_db(tmp_path / "lib.sqlite")
+    with Database.open(db) as opened:
+        assert import_paths(opened, [mocap / BYSTANDER], jobs=1, progress=False).ok
+        p_clip = next(c for c in opened.clips() if c.source.endswith("jumping_jacks.bvh"))
+        assert abs(p_clip.fps - 30.0) < 0.01
+    base = two_people_document(db)
+    a, b = base["characters"]
+    p = {"name": "P", "blocks": [{"clip_id": p_clip.id, "from_frame": 0, "to_frame": p_clip.n_frames - 1,
+                                  "start": 0.0}], "placements": [{"block": 0, "position": [20.0, 20.0]}]}
+    got = {}
+    for tag, chars in (("AB", [a, b]), ("PAB", [p, a, b]), ("BA", [b, a]), ("BPA", [b, p, a])):
+        seq = tmp_path / f"{tag}.json"
+        seq.write_text(json.dumps({**base, "characters": chars}))
+        out = tmp_path / f"{tag}_report.json"
+        assert main(["report", str(seq), "--db", str(db), "--out", str(out), "--no-render"]) == 0
+        doc = json.loads(out.read_text())
+        assert doc["scene_clock"]["fps"] == 120.0, (tag, doc["scene_clock"])
+        got[tag] = doc["interactions"]
+    alone = got["AB"]
+    assert sum(len(i["contacts"]) for i in alone) >= 2  # not vacuous: both measurements touch
+    for tag, its in got.items():
+        assert [i["title"] for i in its] == [i["title"] for i in alone]
+        for mine, want in zip(its, alone):
+            assert len(mine["contacts"]) == len(want["contacts"]), (tag, mine["title"])
+            for c, w in zip(mine["contacts"], want["contacts"]):
+                assert abs(c["start_s"] - w["start_s"]) <= 1 / 120 + 1e-6, (tag, c, w)
+                assert abs(c["end_s"] - w["end_s"]) <= 1 / 120 + 1e-6, (tag, c, w)
+                assert c["min_distance_m"] == pytest.approx(w["min_distance_m"], abs=1e-6)

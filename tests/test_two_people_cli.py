@@ -204,7 +204,11 @@ def test_blender_opens_the_glb_as_two_armatures_a_and_b(scene, blender, tmp_path
         want, _ = _bvh_positions(scene.bvh[name])
         for k in frames:
             got = _to_ours(np.array([doc["frames"][str(k)][name][j] for j in CANONICAL_NAMES]))
-            err = np.linalg.norm(got - want[_character_frame(scene.chars[name], clock, k)], axis=-1)
+            c = scene.chars[name]
+            i = round((clock["start_s"] + k / clock["fps"] - c["start_s"]) * c["fps"])
+            # outside its span a character is absent in the .glb: root scale 0, every joint at the origin
+            target = want[i] if 0 <= i < c["frames"] else np.zeros_like(want[0])
+            err = np.linalg.norm(got - target, axis=-1)
             worst = max(worst, float(err.max()))
             assert err.max() < TOL_M, (name, k, CANONICAL_NAMES[int(np.argmax(err))], err.max())
     print(f"Blender {doc['blender']}: armatures {sorted(doc['armatures'])}, max joint error against the BVHs "

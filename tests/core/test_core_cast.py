@@ -78,6 +78,46 @@ def test_scene_clock_spans_every_character():
     assert np.allclose(cast.frame_of("B", [1.0, 1.5]), [0.0, 60.0])
 
 
+def _brief_pass():
+    """A (120 fps) stands at x = 0; B (120 fps) runs from x = 3.06 at -6 m/s: its pelvis passes
+    A's at t = 0.51 s, under 0.1 m from 0.4933 s to 0.5267 s (scene frames 60-63 at 120 fps;
+    a 30 fps clock would see only 0.5 s). P (30 fps) stands 50 m away."""
+    a = ("A", Body(column(still(n=121))), 0.0)
+    b = ("B", Body(column(walker(3.06, -6.0, 121))), 0.0)
+    p = ("P", Body(column(still(50.0, 50.0, n=31)), fps=30.0), 0.0)
+    return a, b, p
+
+
+def _contacts(cast):
+    it = measure(cast, MeasurementSpec("A", "pelvis", "B", "pelvis", 0.1))
+    return [(c.start_s, c.end_s, c.min_distance_m) for c in it.contacts]
+
+
+def test_scene_clock_is_the_finest_rate_whatever_the_order():
+    """A bystander at 30 fps listed first, or the characters in either order, changes neither the
+    clock nor the contacts between A and B (red team: lab/fps_bystander.py, lab/fps_order.py)."""
+    a, b, p = _brief_pass()
+    alone = _contacts(cast_of(a, b))
+    assert len(alone) == 1
+    (s, e, d), = alone
+    assert s == pytest.approx(60 / 120) and e == pytest.approx(63 / 120) and d == pytest.approx(0.01, abs=1e-9)
+    for order in ((p, a, b), (b, a), (p, b, a), (a, p, b)):
+        cast = cast_of(*order)
+        assert cast.fps == 120.0, [m.name for m in cast.members]
+        got = _contacts(cast)
+        assert len(got) == len(alone)
+        for (s1, e1, d1), (s2, e2, d2) in zip(got, alone):
+            assert abs(s1 - s2) <= 1 / 120 + 1e-9 and abs(e1 - e2) <= 1 / 120 + 1e-9
+            assert d1 == pytest.approx(d2, abs=1e-9)
+    # the 30 fps character alone keeps its own rate
+    assert cast_of(p).fps == 30.0
+    # a 30 fps A and a 120 fps B: 120 fps in either order, frames on the finer grid
+    slow_a = ("A", Body(column(still(n=31)), fps=30.0), 0.0)
+    ab, ba = cast_of(slow_a, b), cast_of(b, slow_a)
+    assert ab.fps == ba.fps == 120.0 and ab.n_frames == ba.n_frames == 121
+    assert _contacts(ab) == _contacts(ba) == alone
+
+
 def test_positions_at_interpolates_and_is_nan_outside():
     xz = walker(0.0, 1.2, 121)  # 1.2 m/s along +X
     cast = cast_of(("A", Body(column(xz)), 0.0), ("B", Body(column(still(n=10))), 0.0))

@@ -344,6 +344,15 @@ def test_bad_relative_placements_are_refused(tmp_path, db, change, pointer, word
     (lambda d: d.update(characters=[{"name": "A", "blocks": []}], interactions=[]), "$.characters",
      "no character has any blocks"),
     (lambda d: d.update(characters=[]), "$.characters", "empty"),
+    # red team 18: a flag or setting of the scene stated on one character (lab/ro_char.py)
+    (lambda d: d["characters"][1].update(retrieved_only=True), "$.characters[1].retrieved_only",
+     "the scene's, not one character's: state it once as $.retrieved_only"),
+    (lambda d: d["characters"][1].update(retrieved_only=False), "$.characters[1].retrieved_only", "$.retrieved_only"),
+    (lambda d: d["characters"][0].update(bone_lengths="own"), "$.characters[0].bone_lengths",
+     "state it once as $.bone_lengths"),
+    # names Blender would cut or that read as a mesh node's (blender/names.py)
+    (lambda d: d["characters"][1].update(name="\u00e9" * 32), "$.characters[1].name", "64 bytes long in UTF-8"),
+    (lambda d: d["characters"][1].update(name="A:stick_figure"), "$.characters[1].name", "must not hold ':'"),
     (lambda d: d["characters"][0]["blocks"].extend([d["characters"][0]["blocks"][0]] * 10_000), "$.characters",
      "10,002 blocks in all"),
 ])

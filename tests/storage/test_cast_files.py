@@ -248,7 +248,12 @@ HOSTILE = [
     ((("characters", 1, "name"), "A"), "$.characters[1].name", "same name"),
     ((("characters", 1, "name"), "a"), "$.characters[1].name", "differs only in case"),
     ((("characters", 1, "name"), ""), "$.characters[1].name", "non-empty string"),
-    ((("characters", 1, "name"), "B" * 65), "$.characters[1].name", "at most 64"),
+    ((("characters", 1, "name"), "B" * 64), "$.characters[1].name",
+     ("64 bytes long in UTF-8 (64 characters); a name holds at most 63 bytes")),
+    # 40 characters but 80 bytes: Blender would cut it to 31 of them (red team: blender/names.py)
+    ((("characters", 1, "name"), "\u00e9" * 40), "$.characters[1].name", "80 bytes long in UTF-8 (40 characters)"),
+    ((("characters", 1, "name"), "A:stick_figure"), "$.characters[1].name", "must not hold ':'"),
+    ((("characters", 1, "name"), "B:"), "$.characters[1].name", "must not hold ':'"),
     ((("characters", 1, "name"), "B\nC"), "$.characters[1].name", "U+000A"),
     ((("characters", 1, "name"), "B\u202eC"), "$.characters[1].name", "U+202E"),
     ((("characters", 1, "name"), "B\u200b"), "$.characters[1].name", "U+200B"),
@@ -362,3 +367,105 @@ def test_the_command_line_names_the_place_without_a_traceback(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stderr
     assert "$.characters[1].name" in r.stderr + r.stdout and "Traceback" not in r.stderr + r.stdout
+
+
+# ----------------------------------------------------------------------------- red team 18 (F1)
+
+
+def _named_doc(a: str, b: str) -> dict:
+    doc = two_character_doc()
+    for where in (doc["characters"], doc["sequence"]["characters"]):
+        where[0]["name"], where[1]["name"] = a, b
+    doc["characters"][1]["settings"]["scene"]["placements"][0]["relative_to"]["character"] = a
+    doc["settings"]["interactions"] = [{"a": a, "b": b}]
+    return doc
+
+
+@pytest.mark.parametrize("a,b,words", [
+    ("\u00e9", "e\u0301", ("'e\u0301' and '\u00e9' (character 0, $.sequence.characters[0].name) are the same "
+                           "name after Unicode normalisation (written 'e\\u0301' and '\\xe9')")),
+    ("\u00c9", "e\u0301", "are the same name after Unicode normalisation and case folding"),
+    ("Anna", "ANNA", "differs only in case ('Anna')"),
+])
+def test_names_one_after_normalisation_or_case_folding_are_refused_saying_which(tmp_path, a, b, words):
+    refused(tmp_path, _named_doc(a, b), "$.sequence.characters[1].name", words)
+
+
+def test_names_up_to_63_bytes_and_without_a_colon_are_kept(tmp_path):
+    a, b = "x" * 63, "\u00e9" * 31 + "e"  # 63 bytes each
+    p = load_project(write(tmp_path, _named_doc(a, b)))
+    assert [c.name for c in characters_of(p)] == [a, b]
+    with pytest.raises(ProjectError, match=r"\$\.characters\[1\]\.name: is 64 bytes long"):
+        with_characters(p, [characters_of(p)[0], replace(characters_of(p)[1], name=b + "e")])
+    with pytest.raises(ProjectError, match=r"\$\.characters\[1\]\.name: must not hold ':'"):
+        with_characters(p, [characters_of(p)[0], replace(characters_of(p)[1], name="X:Y")])
+
+
+@pytest.mark.parametrize("key,value,pointer,where", [
+    ("bone_lengths", "own", "$.characters[1].settings.bone_lengths", "$.settings.bone_lengths"),
+    ("camera", {"azimuth_deg": 10.0}, "$.characters[1].settings.camera", "$.settings.camera"),
+    ("interactions", [], "$.characters[1].settings.interactions", "$.settings.interactions"),
+    ("audit_anchor", {"entries": 1}, "$.characters[1].settings.audit_anchor", "$.settings.audit_anchor"),
+])
+def test_a_shared_setting_in_a_characters_settings_is_refused(tmp_path, key, value, pointer, where):
+    """Red team: lab/char_shared_setting.py (B's bone_lengths "own" was read and ignored)."""
+    doc = two_character_doc()
+    doc["characters"][1]["settings"][key] = value
+    msg = refused(tmp_path, doc, pointer, "is shared by every character")
+    assert where in msg
+    # with_characters refuses what the file could not hold
+    p = load_project(write(tmp_path, two_character_doc(), "ok.sketchanim"))
+    a, b = characters_of(p)
+    bad = replace(b, project=replace(b.project, settings={**b.project.settings, key: value}))
+    with pytest.raises(ProjectError, match=r"^<project>: " + pointer.replace("$", r"\$").replace("[", r"\[")
+                       .replace("]", r"\]").replace(".", r"\.")):
+        with_characters(p, [a, bad])
+
+
+def test_scene_meshes_in_a_characters_settings_are_refused(tmp_path):
+    doc = two_character_doc()
+    doc["characters"][0]["settings"]["scene"] = {"meshes": []}
+    refused(tmp_path, doc, "$.characters[0].settings.scene.meshes", "$.settings.scene.meshes")
+
+
+def test_a_characters_own_unknown_setting_is_still_kept(tmp_path):
+    doc = two_character_doc()
+    doc["characters"][1]["settings"]["note"] = "kept"
+    p = load_project(write(tmp_path, doc))
+    d = json.loads(save_project(tmp_path / "o.sketchanim", p).read_text())
+    assert d["characters"][1]["settings"]["note"] == "kept"
+
+
+def test_retrieved_only_of_one_character_is_refused_naming_the_scenes_flag(tmp_path):
+    """Red team: lab/ro_char.py (sequence.characters[1].retrieved_only was accepted and ignored)."""
+    doc = two_character_doc()
+    doc["sequence"]["characters"][1]["retrieved_only"] = True
+    refused(tmp_path, doc, "$.sequence.characters[1].retrieved_only", "state it once as $.sequence.retrieved_only")
+    doc = two_character_doc()
+    doc["sequence"]["characters"][0]["bone_lengths"] = "own"
+    refused(tmp_path, doc, "$.sequence.characters[0].bone_lengths", "state it once as $.settings.bone_lengths")
+
+
+def test_unknown_fields_of_a_sequence_character_survive_a_save(tmp_path):
+    """Red team: lab/roundtrip.py (sequence.characters[i]'s own fields were dropped on save)."""
+    doc = two_character_doc()
+    doc["sequence"]["characters"][1]["note"] = {"kept": True}
+    doc["sequence"]["characters"][1]["blocks"][0]["note_block"] = "kept"
+    p = load_project(write(tmp_path, doc))
+    assert characters_of(p)[1].sequence_extra == {"note": {"kept": True}}
+    assert characters_of(p)[0].sequence_extra == {}
+    out = save_project(tmp_path / "o.sketchanim", p)
+    d = json.loads(out.read_text())
+    assert d["sequence"]["characters"][1] == {**doc["sequence"]["characters"][1],
+                                              "blocks": d["sequence"]["characters"][1]["blocks"]}
+    assert d["sequence"]["characters"][1]["note"] == {"kept": True}
+    assert d["sequence"]["characters"][1]["blocks"][0]["note_block"] == "kept"
+    assert load_project(out) == p
+    # a lone default "A" with such a field stays in the characters form, so the field is kept
+    one = two_character_doc()
+    one["sequence"]["characters"] = [dict(one["sequence"]["characters"][0], note=1)]
+    one["characters"] = [dict(one["characters"][0], settings={})]
+    one["settings"].pop("interactions")
+    q = load_project(write(tmp_path, one, "one.sketchanim"))
+    assert is_several(q)
+    assert json.loads(save_project(tmp_path / "one_out.sketchanim", q).read_text())["sequence"]["characters"][0]["note"] == 1

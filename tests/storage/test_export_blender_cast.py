@@ -35,8 +35,8 @@ from sketchanim.storage.loader import load_clip
 
 FILES = ("cmu-asfamc/02/02_01.amc", "cmu-asfamc/16/16_15.amc")
 TOL_M = 1e-3
-# Scene frames to compare: before B starts (B holds its first pose), both moving, A's last
-# frame, after A's end (A holds its last pose), B's last frame.
+# Scene frames to compare: before B starts (B absent), both moving, A's last frame, after A's
+# end (A absent), B's last frame.
 FRAMES = (0, 30, 60, 61, 150, 342, 400, 530)
 
 SCRIPT = r'''
@@ -123,10 +123,11 @@ def test_blender_imports_two_armatures_whose_joints_are_ours(blender, tmp_path, 
         m = cast.member(name)
         for k in FRAMES:
             got = _to_ours(np.array([doc["frames"][str(k)][name][j] for j in CANONICAL_NAMES]))
-            # outside its time in the scene a character holds its first or last pose
-            i = min(max(int(round(float(cast.frame_of(name, [cast.start_s + k / cast.fps])[0]))), 0),
-                    m.composed.n_frames - 1)
-            err = np.linalg.norm(got - m.composed.positions[i], axis=1)
+            # outside its time in the scene a character is absent: its root scale is 0, every
+            # joint at the origin (storage/gltf_cast.py)
+            i = int(round(float(cast.frame_of(name, [cast.start_s + k / cast.fps])[0])))
+            want = m.composed.positions[i] if 0 <= i < m.composed.n_frames else np.zeros((len(CANONICAL_NAMES), 3))
+            err = np.linalg.norm(got - want, axis=1)
             worst = max(worst, float(err.max()))
             assert err.max() < TOL_M, (name, k, CANONICAL_NAMES[int(np.argmax(err))], err.max())
     print(f"Blender {doc['blender']}: max joint error {worst * 1e3:.4f} mm over {len(FRAMES)} frames x 2 characters")

@@ -76,8 +76,10 @@ def _local(node: dict) -> np.ndarray:
     return m
 
 
-def _sample(t: np.ndarray, v: np.ndarray, path: str, at: float) -> list[float]:
-    """A LINEAR sampler at time ``at`` (held before the first key and after the last)."""
+def _sample(t: np.ndarray, v: np.ndarray, path: str, at: float, step: bool = False) -> list[float]:
+    """A LINEAR (or STEP) sampler at time ``at`` (held before the first key and after the last)."""
+    if step:
+        return v[max(int(np.searchsorted(t, at, side="right")) - 1, 0)].tolist()
     if at <= t[0]:
         return v[0].tolist()
     if at >= t[-1]:
@@ -95,10 +97,12 @@ def _world_at(doc: dict, bin_chunk: bytes, at: float) -> np.ndarray:
     anim = doc["animations"][0]
     for ch in anim["channels"]:
         s = anim["samplers"][ch["sampler"]]
-        assert s["interpolation"] == "LINEAR"
+        # STEP: only the root nodes' scale (a character absent outside its span)
+        assert s["interpolation"] == ("STEP" if ch["target"]["path"] == "scale" else "LINEAR")
         t = accessor_array(doc, bin_chunk, s["input"])[:, 0].astype(np.float64)
         v = accessor_array(doc, bin_chunk, s["output"]).astype(np.float64)
-        nodes[ch["target"]["node"]][ch["target"]["path"]] = _sample(t, v, ch["target"]["path"], at)
+        nodes[ch["target"]["node"]][ch["target"]["path"]] = _sample(t, v, ch["target"]["path"], at,
+                                                                     s["interpolation"] == "STEP")
     parent = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
     world: dict[int, np.ndarray] = {}
 
@@ -172,8 +176,10 @@ def test_every_character_has_its_own_skeleton_skin_and_mesh(cast):
     ex = doc["scenes"][0]["extras"]
     assert ex["fps"] == 120.0 and ex["start_s"] == 0.0 and ex["frames"] == cast.n_frames == 60 + 471
     assert ex["characters"] == [
-        {"name": "A", "colour": "#d62728", "start_s": 0.0, "offset_s": 0.0, "fps": 120.0, "frames": 343},
-        {"name": "B", "colour": "#1f77b4", "start_s": 0.5, "offset_s": 0.5, "fps": 120.0, "frames": 471}]
+        {"name": "A", "colour": "#d62728", "start_s": 0.0, "offset_s": 0.0, "fps": 120.0, "frames": 343,
+         "span_s": [0.0, 342 / 120]},
+        {"name": "B", "colour": "#1f77b4", "start_s": 0.5, "offset_s": 0.5, "fps": 120.0, "frames": 471,
+         "span_s": [0.5, 0.5 + 470 / 120]}]
 
 
 def test_key_times_are_on_the_scene_clock(cast3):
@@ -182,6 +188,8 @@ def test_key_times_are_on_the_scene_clock(cast3):
     joints = _joints_of(doc)
     inputs = {}
     for ch in anim["channels"]:
+        if ch["target"]["path"] == "scale":  # a root node's presence keys (test_absent_outside_its_span)
+            continue
         owner = next(n for n, js in joints.items() if ch["target"]["node"] in js)
         inputs.setdefault(owner, set()).add(anim["samplers"][ch["sampler"]]["input"])
     assert sorted(inputs) == ["A", "B", "C"] and all(len(v) == 1 for v in inputs.values())
@@ -191,6 +199,7 @@ def test_key_times_are_on_the_scene_clock(cast3):
     paths = [c["target"]["path"] for c in anim["channels"]]
     # 18 rotations each; one root translation for A and B; C (own bones) a translation per joint
     assert paths.count("rotation") == 54 and paths.count("translation") == 1 + 1 + 18
+    assert paths.count("scale") == 3  # A ends before the others, B and C start after A
 
 
 @pytest.mark.parametrize("which", ["cast", "cast3"])
@@ -206,10 +215,10 @@ def test_joints_read_back_equal_each_characters_composed_positions(request, whic
             err = float(np.max(np.linalg.norm(got - m.composed.positions[i], axis=1)))
             worst = max(worst, err)
             assert err < TOL_M, (m.name, i, err)
-        # before its first key the character holds its first pose
+        # before its first key the character is absent: collapsed to the origin
         if m.start_s > c.start_s:
             got = _world_at(doc, bin_chunk, 0.0)[joints[m.name]][:, :3, 3]
-            assert np.max(np.linalg.norm(got - m.composed.positions[0], axis=1)) < TOL_M
+            assert np.max(np.linalg.norm(got, axis=1)) < TOL_M
     # not vacuous: at one scene time the characters stand apart, and B is where it was placed
     t = 0.5
     at = _world_at(doc, bin_chunk, t)
@@ -275,3 +284,120 @@ def test_refusals_name_the_file_and_the_characters(tmp_path, cast):
     with pytest.raises(GltfError, match=r"character B: the motion holds non-finite values in root_positions"):
         cast_glb_bytes(ComposedCast((cast.members[0], replace(cast.members[1], composed=broken))))
     assert not list(tmp_path.iterdir())
+
+
+# ----------------------------------------------------------------------------- absent outside its span
+
+
+@pytest.fixture(scope="module")
+def behind(mocap) -> ComposedCast:
+    """The red team's frozen.py scene: A (02_01 from 0 s); B (16_15 from 1.5 s) placed 0.5 m
+    behind A, facing the same way. A walks through the spot where B will stand well before B
+    enters the scene, so a B frozen in its first pose before 1.5 s shows a contact that never was."""
+    a_clip, b_clip = (load_clip(mocap / f) for f in FILES)
+    a = _member("A", "#d62728", a_clip, 0, 342, 0.0)
+    (x, z), facing = relative_pose(root_pose(ComposedCast((a,)), "A", 1.5), 0.5, 180.0, "same")
+    b = _member("B", "#1f77b4", b_clip, 0, 470, 1.5, BlockPlacement(0, (x, z), facing))
+    return ComposedCast((a, b))
+
+
+def _present(world: np.ndarray, root: int) -> bool:
+    s = np.linalg.norm(world[root, :3, :3], axis=0)
+    assert np.allclose(s, 1.0, atol=1e-6) or np.allclose(s, 0.0, atol=1e-12), s
+    return bool(s[0] > 0.5)
+
+
+def test_a_character_is_absent_outside_its_span(behind, cast3):
+    """Before its first frame and after its last a character's root scale is 0 (STEP): its joints
+    (and the skinned stick figure they carry) collapse to the origin; on every scene frame of its
+    span it stands where its composition says. Red team: blender/frozen.py."""
+    for c in (behind, cast3):
+        doc, bin_chunk = read_glb(cast_glb_bytes(c))
+        joints = _joints_of(doc)
+        roots = {n["name"]: i for i, n in enumerate(doc["nodes"]) if "extras" in n}
+        scale_ch = {ch["target"]["node"]: doc["animations"][0]["samplers"][ch["sampler"]]
+                    for ch in doc["animations"][0]["channels"] if ch["target"]["path"] == "scale"}
+        assert set(scale_ch) <= set(roots.values())
+        for s in scale_ch.values():
+            assert s["interpolation"] == "STEP"
+        for m in c.members:
+            n = m.composed.n_frames
+            first = round((m.start_s - c.start_s) * c.fps)
+            last = first + round((n - 1) * c.fps / m.fps)
+            frames = {0, first - 1, first, first + 1, (first + last) // 2, last - 1, last, last + 1, c.n_frames - 1}
+            for k in sorted(f for f in frames if 0 <= f < c.n_frames):
+                at = k / c.fps
+                world = _world_at(doc, bin_chunk, at)
+                got = world[joints[m.name]][:, :3, 3]
+                want = c.positions_at(m.name, [c.start_s + at])[0]
+                if np.isnan(want).any():
+                    assert not _present(world, roots[m.name]), (m.name, k)
+                    assert np.max(np.abs(world[joints[m.name]][:, :3, :])) < 1e-12, (m.name, k)
+                else:
+                    assert _present(world, roots[m.name]), (m.name, k)
+                    assert np.max(np.linalg.norm(got - want, axis=1)) < TOL_M, (m.name, k)
+    doc, _ = read_glb(cast_glb_bytes(behind))
+    assert doc["scenes"][0]["extras"]["characters"][1]["span_s"] == [1.5, 1.5 + 470 / 120]
+
+
+def _nearest(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)))
+
+
+def test_the_glb_shows_no_contact_the_report_does_not(behind):
+    """Nearest joints of A and B read from the file at every scene frame where both are shown,
+    against :func:`measure`: the same distances, and no frame where the file shows them under
+    the threshold while the measurement has B out of the scene."""
+    from sketchanim.core.cast import MeasurementSpec, measure
+
+    it = measure(behind, MeasurementSpec("A", "any", "B", "any", 0.1))
+    doc, bin_chunk = read_glb(cast_glb_bytes(behind))
+    joints = _joints_of(doc)
+    roots = {n["name"]: i for i, n in enumerate(doc["nodes"]) if "extras" in n}
+    shown_close = []
+    for k in range(0, behind.n_frames, 3):
+        world = _world_at(doc, bin_chunk, k / behind.fps)
+        if not (_present(world, roots["A"]) and _present(world, roots["B"])):
+            assert np.isnan(it.distance[k]), k
+            continue
+        d = _nearest(world[joints["A"]][:, :3, 3], world[joints["B"]][:, :3, 3])
+        assert d == pytest.approx(it.distance[k], abs=1e-4), k
+        if d < 0.1:
+            shown_close.append(k)
+    in_contact = {k for c in it.contacts for k in range(c.first_frame, c.last_frame + 1)}
+    assert set(shown_close) <= in_contact
+    # not vacuous: B's first pose stands where A walks before B enters
+    b0 = behind.member("B").composed.positions[0]
+    a = behind.member("A").composed.positions[:180]
+    assert min(_nearest(p, b0) for p in a) < 0.1
+
+
+def test_blender_shows_no_false_contact(tmp_path, behind):
+    """Blender's own importer (tests/blender_glb_armatures.py): before B enters its armature is
+    collapsed to one point, and where both are shown their nearest joints are the measurement's."""
+    exe = shutil.which("blender")
+    if exe is None:
+        msg = "blender is not installed (Debian: apt-get install --no-install-recommends blender)"
+        if os.environ.get("SKETCHANIM_REQUIRE_BLENDER") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    from sketchanim.core.cast import MeasurementSpec, measure
+
+    glb = write_cast_glb(tmp_path / "behind.glb", behind)
+    frames = list(range(0, 360, 6)) + [179, 180, 181, 342, 343, 350]
+    out = tmp_path / "blender.json"
+    proc = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "1", "--python",
+                           str(REPO / "tests" / "blender_glb_armatures.py"), "--", str(glb), str(out),
+                           f"{behind.fps:.0f}", *map(str, frames)], capture_output=True, text=True, timeout=180,
+                          check=False)
+    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
+    doc = json.loads(out.read_text())
+    assert sorted(doc["armatures"]) == ["A", "B"]
+    it = measure(behind, MeasurementSpec("A", "any", "B", "any", 0.1))
+    for f in frames:
+        pts = {n: np.array(list(doc["frames"][str(f)][n].values())) for n in ("A", "B")}
+        shown = {n: float(np.ptp(p, axis=0).max()) > 1e-4 for n, p in pts.items()}
+        assert shown["B"] == (f >= 180), f  # B's first frame is scene frame 180 (1.5 s)
+        assert shown["A"] == (f <= 342), f  # A's last is scene frame 342
+        if shown["A"] and shown["B"]:
+            assert _nearest(pts["A"], pts["B"]) == pytest.approx(it.distance[f], abs=1e-3), f
