@@ -2,7 +2,8 @@
 
 A thin widget over :class:`~sketchanim.app.models.cast_model.CastModel`; what it asks for goes
 through the :class:`~sketchanim.app.controllers.cast_controller.CastController` (``add``,
-``rename``, ``set_colour``, ``set_hidden``, ``set_solo``, ``select``, ``remove``), which
+``rename``, ``set_colour``, ``set_hidden``, ``set_solo``, ``select``, ``remove``,
+``undo_remove``), which
 refuses a bad change with a message. Selecting a row selects the character: the canvas and
 the timeline then edit it. A name is edited in place (double-click); *Colour...* opens a
 :class:`QColorDialog`; *Place...* asks where the selected character's selected block stands
@@ -60,6 +61,8 @@ class CastPanel(QWidget):
         self.add_button = QPushButton("Add", self)
         self.colour_button = QPushButton("Colour...", self)
         self.remove_button = QPushButton("Remove", self)
+        self.undo_remove_button = QPushButton("Undo remove", self)
+        self.undo_remove_button.setToolTip("Put the last removed character back, with everything it held")
         self.hidden_box = QCheckBox("Hide", self)
         self.solo_button = QPushButton("Solo", self)
         self.solo_button.setCheckable(True)
@@ -68,7 +71,7 @@ class CastPanel(QWidget):
         self.info = QLabel(self)
         self.info.setWordWrap(True)
         row1, row2 = QHBoxLayout(), QHBoxLayout()
-        for b in (self.add_button, self.remove_button, self.colour_button):
+        for b in (self.add_button, self.remove_button, self.undo_remove_button, self.colour_button):
             row1.addWidget(b)
         for b in (self.hidden_box, self.solo_button, self.place_button):
             row2.addWidget(b)
@@ -80,6 +83,7 @@ class CastPanel(QWidget):
         lay.addWidget(self.info)
         self.add_button.clicked.connect(lambda: self.ctl.add())
         self.remove_button.clicked.connect(lambda: self.ctl.remove(self.model.selected))
+        self.undo_remove_button.clicked.connect(lambda: self.ctl.undo_remove())
         self.colour_button.clicked.connect(self.choose_colour)
         self.hidden_box.toggled.connect(lambda on: None if self._filling else self.ctl.set_hidden(self.model.selected, on))
         self.solo_button.toggled.connect(lambda on: None if self._filling else self.ctl.set_solo(
@@ -110,6 +114,7 @@ class CastPanel(QWidget):
             self.hidden_box.setChecked(self.model.current.hidden)
             self.solo_button.setChecked(self.model.solo == sel)
             self.remove_button.setEnabled(len(self.model) > 1)
+            self.undo_remove_button.setEnabled(bool(getattr(self.ctl, "can_undo_remove", False)))
             self.place_button.setEnabled(len(self.model) > 1)
         finally:
             self._filling = False

@@ -34,7 +34,8 @@ answers (the panel gives the model the library's body-frame positions to group w
 near-identical results are one tile badged "×3, expand" (a click on the badge or the tile's
 context action shows the members after it, badged "like #1"; again hides them), and the top
 result's depth-flipped alternative, when the library holds it, is in the first row (its tile
-says so; the status line says when the library does not hold it).
+says so; when the library does not hold it, the first tile's tooltip says so, not the status
+line: that holds for most queries).
 
 Forensic scene
 --------------
@@ -257,9 +258,12 @@ class ResultsPanel(QWidget):
                            if len(p.frames) > 1)
             curves = "".join(f"\n{t.role} curve of pose {t.pose + 1}: {t.joint}, frames {t.lo}..{t.hi - 1}"
                              for t in p.tracks)
+            # what the grouping says (the top result's depth flip is not in the library) is
+            # there for whoever asks, on the first tile's tooltip: it holds for most queries
+            said = f"\nThe {self.model.note}." if i == 0 and self.model.note else ""
             tile.setToolTip(f"{r.source}\nframe {r.frame} of {r.n_frames} at {r.fps:g} fps, "
                             f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}"
-                            + more + curves)
+                            + more + curves + said)
             tile.timeline.set_clip(r.n_frames, (p.lo, p.hi), p.frames[0], p.frames[1:])
             tile.image.set_tracks([])
             tile.setVisible(True)
@@ -270,9 +274,8 @@ class ResultsPanel(QWidget):
         if n:
             ms = f" in {self.model.elapsed_ms:.0f} ms" if self.model.elapsed_ms is not None else ""
             distinct = f" ({len(groups)} distinct poses)" if 0 < len(groups) < n else ""
-            note = f" The {self.model.note}." if self.model.note else ""
             self.status.setText(f"{n} results{ms}{distinct}: double-click (or Enter) adds the selected one "
-                                f"to the sequence.{note}")
+                                f"to the sequence.")
         else:
             self.status.setText(self.model.message or "No results.")
         if restart:

@@ -26,13 +26,13 @@ exactly as a project without characters).
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 from psygnal import Signal
 
 from sketchanim.app.controllers.cast_project import CastProject, _Slot, split_placements
 from sketchanim.app.controllers.project_controller import canvas_pages
-from sketchanim.app.models.cast_model import CastModel, CastModelError
+from sketchanim.app.models.cast_model import CastModel, CastModelError, CharacterState
 from sketchanim.app.models.sketch_pose import reconstruct_pose
 from sketchanim.core.cast import (
     DEFAULT_CONTACT_M,
@@ -50,7 +50,33 @@ from sketchanim.storage.scene import Placement, SceneError, calibration_of, comp
 
 log = logging.getLogger("sketchanim.app")
 
+
+@dataclass
+class _Removed:
+    """A removed character, as :meth:`CastController.undo_remove` puts it back."""
+
+    index: int
+    state: CharacterState
+    slot: _Slot                      # its project and history (it is never the selected one)
+    dropped: tuple                   # the MeasurementSpecs that named it
+    converted: list = field(default_factory=list)  # (slot, block, relative_to, absolute dict or None)
+    solo: bool = False
+
 __all__ = ["CastController"]
+
+
+def _same(a, b) -> bool:
+    """Whether ``a`` and ``b`` hold the same things: sequences item by item, everything else
+    equal when it is a plain value (str, number, None, dict of them), identical otherwise."""
+    if a is b:
+        return True
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(v, b[k]) for k, v in a.items())
+    if isinstance(a, CastMember) and isinstance(b, CastMember):
+        return a.name == b.name and a.colour == b.colour and a.composed is b.composed and a.start_s == b.start_s
+    return isinstance(a, (str, int, float, type(None))) and type(a) is type(b) and a == b
 
 
 class CastController(CastProject):
@@ -77,10 +103,13 @@ class CastController(CastProject):
         self.w = window
         self.model = model if model is not None else CastModel()
         self.slots: list[_Slot] = [_Slot()]
+        self._removed: list[_Removed] = []  # what undo_remove puts back, the last removal last
         self.specs: tuple[MeasurementSpec, ...] | None = None  # None: one default spec per pair
         self._cast: ComposedCast | None = None
         self._stale = True
         self._composing = False
+        self._pushed: dict[str, tuple] = {}  # what each view was last given (_push)
+        self._measured = None  # (cast, specs, interactions) last measured
         self.model.changed.connect(self._list_changed)
 
     def connect_window(self) -> None:
@@ -97,6 +126,9 @@ class CastController(CastProject):
         w.interaction_panel.specs_changed.connect(self._panel_specs)
         w.interaction_panel.time_clicked.connect(self._seek_scene_time)
         w.animation.frame_changed.connect(self._playhead)
+        # what the views show before they are given anything: one character, no others
+        self._pushed = {"tracks": ([], 0), "contacts": ([],), "others": ([],), "selected": (None, None),
+                        "cast": (None,)}
 
     def _panel_specs(self) -> None:
         if self._quiet_specs:
@@ -154,15 +186,16 @@ class CastController(CastProject):
 
     def interactions(self) -> tuple:
         """:func:`~sketchanim.core.cast.measure` of every measurement whose two characters are
-        in :meth:`scene_cast`."""
+        in :meth:`scene_cast` (measured again only when the cast or the measurements change)."""
         cast = self.scene_cast()
         if cast is None:
             return ()
-        out = []
-        for spec in self.measurement_specs():
-            if spec.a in cast.names and spec.b in cast.names:
-                out.append(measure(cast, spec))
-        return tuple(out)
+        specs = self.measurement_specs()
+        if self._measured is not None and self._measured[0] is cast and self._measured[1] == specs:
+            return self._measured[2]
+        out = tuple(measure(cast, spec) for spec in specs if spec.a in cast.names and spec.b in cast.names)
+        self._measured = (cast, specs, out)
+        return out
 
     def set_specs(self, specs) -> None:
         """The measurements to follow (None or empty: the defaults); the project is edited."""
@@ -208,13 +241,20 @@ class CastController(CastProject):
             return False
         new = self.model.names[i]
         if new != old:
-            for s in self.slots:  # relative placements follow the rename
-                for rel in s.relative.values():
+            # every reference follows: the relative placements of every character (the live
+            # ``relative`` and the stored settings they are saved from) and the measurements
+            for j, slot in enumerate(self.slots + [r.slot for r in self._removed]):
+                for rel in slot.relative.values():
                     if rel.get("character") == old:
                         rel["character"] = new
+                self._store_placements(j if j < len(self.slots) else slot)
+            for record in self._removed:  # an undone removal puts back placements naming ``new``
+                record.converted = [(s_, b, {**r, "character": new} if r.get("character") == old else r, a)
+                                    for s_, b, r, a in record.converted]
             if self.specs is not None:
                 self.specs = tuple(replace(sp, a=new if sp.a == old else sp.a, b=new if sp.b == old else sp.b)
                                    for sp in self.specs)
+                self._specs_to_panel()
             self._tag()
             self._edited("cast.rename", {"from": old, "to": new})
         return True
@@ -238,23 +278,115 @@ class CastController(CastProject):
         self.model.set_solo(i)
 
     def remove(self, i: int) -> bool:
-        """Remove character ``i`` and everything it holds (refused for the last one)."""
+        """Remove character ``i`` and everything it holds (refused for the last one).
+
+        Nothing else moves and the project stays saveable: the measurements naming it are
+        dropped, and every placement relative to it becomes an absolute placement where it was
+        composed (:func:`~sketchanim.core.cast.relative_pose` against its root at the block's
+        start). :meth:`undo_remove` puts all of it back."""
         if len(self.model) <= 1:
             self.message.emit("a scene keeps at least one character", 8000)
+            return False
+        if not 0 <= i < len(self.model):
             return False
         name = self.model.names[i]
         if i == self.model.selected:
             self.select(i - 1 if i > 0 else 1)
+        sel = self.model.selected
+        composed = self.composed_of(i)
+        members = {name: self._member(i, composed)} if composed is not None else {}
+        converted, kept, lost = [], [], []
+        for j, slot in enumerate(self.slots):
+            blocks = sorted(b for b, r in slot.relative.items() if j != i and r.get("character") == name)
+            for b in blocks:
+                rel = slot.relative.pop(b)
+                absolute = None
+                if j == sel:  # its resolved placement is already the forensic context's
+                    absolute = next(({"block": p.block, "position": list(p.position), "facing_deg": p.facing_deg}
+                                     for p in self.w.forensic_ctl.scene_context.placements if p.block == b), None)
+                else:
+                    try:
+                        absolute = self._resolve(j, self.timeline_of(j), members, {b: rel})[0]
+                    except CastError:
+                        absolute = None
+                    if absolute is not None:
+                        settings = dict(slot.project.settings)
+                        scene = dict(settings.get("scene") or {})
+                        scene["placements"] = [p for p in scene.get("placements") or []
+                                               if int(p.get("block", -1)) != b] + [absolute]
+                        settings["scene"] = scene
+                        slot.project = replace(slot.project, settings=settings)
+                converted.append((slot, b, rel, absolute))
+                (kept if absolute is not None else lost).append(f"{self.model.names[j]} block {b + 1}")
+            self._store_placements(j)
+        dropped = ()
+        if self.specs is not None:
+            dropped = tuple(sp for sp in self.specs if name in (sp.a, sp.b))
+            if dropped:
+                self.specs = tuple(sp for sp in self.specs if name not in (sp.a, sp.b)) or None
+                self._specs_to_panel()
+        self._removed.append(_Removed(i, self.model.characters[i], self.slots[i], dropped, converted,
+                                      self.model.solo == i))
         self._switching = True
         try:
             del self.slots[i]
             self.model.remove(i)
         finally:
             self._switching = False
-        for s in self.slots:
-            s.relative = {b: r for b, r in s.relative.items() if r.get("character") != name}
         self._tag()
         self._edited("cast.remove", {"name": name})
+        said = [f"Removed {name}"]
+        if dropped:
+            said.append(f"{len(dropped)} measurement{'s' if len(dropped) > 1 else ''} naming it dropped "
+                        f"({'; '.join(sp.title for sp in dropped)})")
+        if kept:
+            said.append(f"{', '.join(kept)} kept where {'they' if len(kept) > 1 else 'it'} stood")
+        if lost:
+            said.append(f"{', '.join(lost)} no longer placed (nothing of {name} was composed)")
+        self.message.emit("; ".join(said) + " (Undo remove puts it back)", 10000)
+        return True
+
+    @property
+    def can_undo_remove(self) -> bool:
+        """Whether a removed character can be put back (:meth:`undo_remove`)."""
+        return bool(self._removed)
+
+    def undo_remove(self) -> bool:
+        """Put the last removed character back where it was in the list, with everything it
+        held (sketches, queries, timeline and undo history, settings), the measurements that
+        named it and the placements relative to it. False (and a message) when there is none,
+        or when another character has taken its name meanwhile."""
+        if not self._removed:
+            self.message.emit("no removed character to put back", 5000)
+            return False
+        rec = self._removed[-1]
+        if rec.state.name in self.model.names:
+            self.message.emit(f"another character is named {rec.state.name!r}: rename it to put "
+                              f"{rec.state.name} back", 8000)
+            return False
+        self._removed.pop()
+        self._switching = True
+        try:
+            i = self.model.insert(rec.index, rec.state)
+            self.slots.insert(i, rec.slot)
+            if rec.solo:
+                self.model.set_solo(i)
+        finally:
+            self._switching = False
+        sel = self.model.selected
+        for slot, b, rel, _absolute in rec.converted:
+            j = next((k for k, s in enumerate(self.slots) if s is slot), None)
+            if j is None:
+                continue
+            slot.relative[b] = dict(rel)
+            if j != sel and slot.project is not None:
+                self._store_placements(j)
+        if rec.dropped:
+            self.specs = tuple(self.specs or ()) + tuple(rec.dropped)
+            self._specs_to_panel()
+        self._tag()
+        self._edited("cast.undo_remove", {"name": rec.state.name})
+        self.message.emit(f"{rec.state.name} is back", 5000)
         return True
 
     def select(self, i: int) -> None:
@@ -298,15 +430,45 @@ class CastController(CastProject):
         return project, history
 
     def placements_dicts(self, i: int) -> list[dict]:
-        """Character ``i``'s placements as saved: absolute ones, and relative ones in their form."""
+        """Character ``i``'s placements as saved: absolute ones, and relative ones in their form
+        (``slot.relative``, which holds the truth: a block placed relative has no absolute one)."""
         slot = self.slots[i]
         if i == self.model.selected:
             absolute = [{"block": p.block, "position": list(p.position), "facing_deg": p.facing_deg}
                         for p in self.w.forensic_ctl.scene_context.placements if p.block not in slot.relative]
         else:
-            absolute, _ = split_placements(slot.project.settings)
+            absolute = self._absolute_of(slot)
         out = [dict(p) for p in absolute] + [{"block": b, "relative_to": dict(r)} for b, r in slot.relative.items()]
         return sorted(out, key=lambda p: p["block"])
+
+    @staticmethod
+    def _absolute_of(slot: _Slot) -> list[dict]:
+        """A stored character's absolute placements (of the blocks not placed relative)."""
+        absolute, _ = split_placements(slot.project.settings if slot.project is not None else {})
+        return [p for p in absolute if not (isinstance(p, dict) and p.get("block") in slot.relative)]
+
+    def _store_placements(self, i: int | _Slot) -> None:
+        """Write the placements of character ``i`` (or of a removed character's slot) into its
+        stored settings, what saving and selecting it read (nothing while it is the selected
+        one: the window's models hold its state)."""
+        slot = self.slots[i] if isinstance(i, int) else i
+        if slot.project is None or (isinstance(i, int) and i == self.model.selected):
+            return
+        settings = dict(slot.project.settings)
+        scene = dict(settings.get("scene") or {})
+        placements = sorted([dict(p) for p in self._absolute_of(slot)]
+                            + [{"block": b, "relative_to": dict(r)} for b, r in slot.relative.items()],
+                            key=lambda p: p["block"])
+        if placements:
+            scene["placements"] = placements
+        else:
+            scene.pop("placements", None)
+        if scene:
+            settings["scene"] = scene
+        else:
+            settings.pop("scene", None)
+        if settings != slot.project.settings:
+            slot.project = replace(slot.project, settings=settings)
 
     def _put(self, slot: _Slot) -> None:
         """Put ``slot``'s state into the window's models (not an edit)."""
@@ -405,11 +567,11 @@ class CastController(CastProject):
                 return True
         return False
 
-    def _resolve(self, i: int, timeline, members: dict) -> list[dict]:
-        """Character ``i``'s relative placements as absolute placement dicts (anchors in
-        ``members``: name -> CastMember)."""
+    def _resolve(self, i: int, timeline, members: dict, relative: dict | None = None) -> list[dict]:
+        """Character ``i``'s relative placements (or those of ``relative``: block ->
+        ``relative_to``) as absolute placement dicts (anchors in ``members``: name -> CastMember)."""
         out = []
-        for block, rel in sorted(self.slots[i].relative.items()):
+        for block, rel in sorted((self.slots[i].relative if relative is None else relative).items()):
             other = rel.get("character")
             if other not in members:
                 raise CastError(f"{self.model.names[i]} block {block + 1} is placed relative to {other}, "
@@ -497,7 +659,7 @@ class CastController(CastProject):
             slot.composed, slot.inputs, slot.error = None, None, None
             return None
         try:
-            absolute, _ = split_placements(slot.project.settings)
+            absolute = self._absolute_of(slot)
             settings = {"scene": {"placements": absolute + self._resolve(i, timeline, members)}}
             if slot.project.settings.get("calibration"):
                 settings["calibration"] = slot.project.settings["calibration"]
@@ -529,9 +691,11 @@ class CastController(CastProject):
         return slot.joints or None
 
     def _build_cast(self, shown_only: bool = True) -> ComposedCast | None:
-        members = [self._member(i, c) for i in range(len(self.model))
-                   if (self.model.visible(i) or not shown_only) and (c := self.composed_of(i)) is not None]
-        return ComposedCast(tuple(members)) if members else None
+        members = tuple(self._member(i, c) for i in range(len(self.model))
+                        if (self.model.visible(i) or not shown_only) and (c := self.composed_of(i)) is not None)
+        if shown_only and self._cast is not None and _same(self._cast.members, members):
+            return self._cast  # the same compositions: the same cast (the views skip it, measures are kept)
+        return ComposedCast(members) if members else None
 
     def _publish(self) -> None:
         self._stale = True
@@ -540,21 +704,33 @@ class CastController(CastProject):
 
     def _update_views(self) -> None:
         """Give the timeline, the animation and the interaction panel every character (W2's
-        setters)."""
+        setters), each only when what it shows changed: a composition of the selected
+        character (every edit of its timeline) recomposes nothing else, so with one character
+        nothing is redrawn here, and with several only the views whose input differs."""
         w = self.w
         several = self.model.several
         tracks = [(c.name, c.colour, self.timeline_of(i)) for i, c in enumerate(self.model.characters)]
-        w.timeline_view.set_cast_tracks(tracks if several else [], self.model.selected)
+        self._push("tracks", (tracks if several else [], self.model.selected), w.timeline_view.set_cast_tracks)
         inter = self.interactions() if several else ()
-        w.timeline_view.set_contacts([(c.start_s, c.end_s) for it in inter for c in it.contacts])
+        self._push("contacts", ([(c.start_s, c.end_s) for it in inter for c in it.contacts],),
+                   w.timeline_view.set_contacts)
         cast = self.scene_cast()
         me = self.model.current
         others = [] if cast is None or not several else [
             (m.name, m.colour, m.composed.positions, m.start_s, m.fps, self._joints_of(self.model.index(m.name)))
             for m in cast.members if m.name != me.name]
-        w.animation.set_others(others)
-        w.animation.set_selected_character(*((me.name, me.colour) if several else (None, None)))
-        w.interaction_panel.set_cast(cast if several else None)
+        self._push("others", (others,), w.animation.set_others)
+        self._push("selected", (me.name, me.colour) if several else (None, None), w.animation.set_selected_character)
+        self._push("cast", (cast if several else None,), w.interaction_panel.set_cast)
+
+    def _push(self, view: str, args: tuple, setter) -> None:
+        """``setter(*args)`` unless ``args`` are what ``view`` was last given (arrays,
+        timelines and compositions compared by identity: they are never changed in place)."""
+        last = self._pushed.get(view)
+        if last is not None and _same(last, args):
+            return
+        self._pushed[view] = args
+        setter(*args)
 
     # -- the list changed ------------------------------------------------------------------------
 

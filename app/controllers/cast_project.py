@@ -78,12 +78,13 @@ class CastProject:
             if i == sel:
                 p = replace(project, settings=own, database=None, extra={})
             else:
+                self._store_placements(i)  # its relative placements as they stand (renames followed)
                 slot = self.slots[i]
                 p = slot.project
                 if slot.history is not None:
                     p = p.with_timeline(slot.history.current, slot.history.edits)
             p = replace(p, edits=_tagged(p.edits, c.name), database=None)
-            people.append(scast.Character(c.name, c.colour, p, c.hidden))
+            people.append(scast.Character(c.name, c.colour, p, c.hidden, dict(c.extra)))
         return scast.with_characters(replace(project, settings=shared), people)
 
     def view_project(self, project: Project) -> Project:
@@ -95,10 +96,11 @@ class CastProject:
         people = scast.characters_of(project)
         self._switching = True
         try:
-            self.model.reset([CharacterState(c.name, c.colour, c.hidden) for c in people])
+            self.model.reset([CharacterState(c.name, c.colour, c.hidden, c.sequence_extra) for c in people])
         finally:
             self._switching = False
         self.slots = [_Slot(project=c.project) for c in people]
+        self._removed = []
         for s in self.slots:
             s.relative = split_placements(s.project.settings)[1]
         st = dict(project.settings) if isinstance(project.settings, dict) else {}
@@ -147,6 +149,7 @@ class CastProject:
         finally:
             self._switching = False
         self.slots = [_Slot()]
+        self._removed = []
         self.specs = None
         self._specs_to_panel()
         self._tag()

@@ -17,19 +17,22 @@ Events (psygnal)
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+import unicodedata
+from dataclasses import dataclass, field, replace
+from typing import Mapping
 
 from psygnal import Signal
 
+from sketchanim.storage.projectchecks import MAX_NAME_BYTES, ProjectError, validate_name
+
 __all__ = ["CastModel", "CastModelError", "CharacterState", "MAX_NAME", "PALETTE", "check_name"]
 
-#: The longest character name, characters.
-MAX_NAME = 64
+#: The longest character name, bytes of UTF-8 (what a project file accepts: Blender cuts names there).
+MAX_NAME = MAX_NAME_BYTES
 #: Colours given to new characters in turn (storage.cast.DEFAULT_COLOURS' order).
 PALETTE = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf")
 _COLOUR = re.compile(r"^#[0-9a-fA-F]{6}$")
-_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 class CastModelError(ValueError):
@@ -43,20 +46,28 @@ class CharacterState:
     name: str
     colour: str
     hidden: bool = False
+    #: fields of the character's ``sequence.characters[i]`` entry this version does not know,
+    #: written back on saving (not part of what the list shows, so not compared)
+    extra: Mapping = field(default_factory=dict, compare=False)
 
 
 def check_name(name) -> str:
-    """``name`` stripped, or :class:`CastModelError` saying why it cannot name a character."""
+    """``name`` stripped, or :class:`CastModelError` saying why it cannot name a character (the
+    rules of a project file: :func:`sketchanim.storage.projectchecks.validate_name`)."""
     if not isinstance(name, str):
         raise CastModelError(f"a character's name must be text, got {type(name).__name__}")
     name = name.strip()
     if not name:
         raise CastModelError("a character needs a name")
-    if len(name) > MAX_NAME:
-        raise CastModelError(f"a character's name has at most {MAX_NAME} characters (got {len(name)})")
-    if _CONTROL.search(name):
-        raise CastModelError(f"a character's name cannot hold control characters: {name!r}")
-    return name
+    try:
+        return validate_name(name, "name", "<character>")
+    except ProjectError as exc:
+        raise CastModelError(f"a character's name {exc.reason}") from None
+
+
+def name_key(name: str) -> str:
+    """What makes two names one: equal after Unicode normalisation (NFC) and case folding."""
+    return unicodedata.normalize("NFC", name).casefold()
 
 
 def _check_colour(colour) -> str:
@@ -130,12 +141,12 @@ class CastModel:
 
     def next_name(self) -> str:
         """The first free name of ``A``, ``B``, ... ``Z``, ``A2``, ``B2``, ..."""
-        taken = set(self.names)
+        taken = {name_key(n) for n in self.names}
         k = 1
         while True:
             for letter in "ABCDEFGHIJKLMNOPQRSTUVWXYZ":
                 name = letter if k == 1 else f"{letter}{k}"
-                if name not in taken:
+                if name_key(name) not in taken:
                     return name
             k += 1
 
@@ -153,10 +164,10 @@ class CastModel:
         out = []
         for c in chars:
             name = check_name(c.name)
-            if name in seen:
+            if name_key(name) in seen:
                 raise CastModelError(f"two characters are named {name!r}")
-            seen.add(name)
-            out.append(CharacterState(name, _check_colour(c.colour), bool(c.hidden)))
+            seen.add(name_key(name))
+            out.append(CharacterState(name, _check_colour(c.colour), bool(c.hidden), dict(c.extra)))
         self._chars, self._selected, self._solo = out, 0, None
         self.changed.emit()
         self.selection_changed.emit(0)
@@ -176,7 +187,7 @@ class CastModel:
         name = check_name(name)
         if name == self._chars[i].name:
             return
-        self._free(name)
+        self._free(name, but=i)
         self._chars[i] = replace(self._chars[i], name=name)
         self.changed.emit()
 
@@ -207,6 +218,24 @@ class CastModel:
             self._selected = i
             self.selection_changed.emit(i)
 
+    def insert(self, i: int, state: CharacterState) -> int:
+        """Put ``state`` back at index ``i`` (clipped to the list's length; a removal undone);
+        the selected character stays the same one. Refused: a name another character has, a
+        bad colour. Returns the index it got."""
+        name = self._free(state.name)
+        colour = _check_colour(state.colour)
+        i = max(0, min(int(i), len(self._chars)))
+        self._chars.insert(i, CharacterState(name, colour, bool(state.hidden), dict(state.extra)))
+        moved = i <= self._selected
+        if moved:
+            self._selected += 1
+        if self._solo is not None and i <= self._solo:
+            self._solo += 1
+        self.changed.emit()
+        if moved:
+            self.selection_changed.emit(self._selected)
+        return i
+
     def remove(self, i: int) -> None:
         """Remove character ``i`` (refused for the last one); the selection stays on the same
         character, or moves to the one before when ``i`` was selected."""
@@ -225,10 +254,13 @@ class CastModel:
 
     # -- helpers ----------------------------------------------------------------------------------
 
-    def _free(self, name: str) -> str:
+    def _free(self, name: str, but: int | None = None) -> str:
+        """``name`` checked and not another character's (after normalisation and case folding)."""
         name = check_name(name)
-        if name in self.names:
-            raise CastModelError(f"there is already a character named {name!r}")
+        key = name_key(name)
+        for j, c in enumerate(self._chars):
+            if j != but and name_key(c.name) == key:
+                raise CastModelError(f"there is already a character named {c.name!r}")
         return name
 
     def _check(self, i) -> int:

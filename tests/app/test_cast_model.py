@@ -37,8 +37,8 @@ def test_add_names_and_colours_in_turn_and_does_not_select():
     ("A", "already a character named 'A'"),
     ("   ", "needs a name"),
     ("", "needs a name"),
-    ("x" * 65, "at most 64"),
-    ("bad\nname", "control characters"),
+    ("x" * 64, "at most 63 bytes"),
+    ("bad\nname", "control or invisible characters"),
     (7, "must be text"),
 ])
 def test_bad_names_are_refused_and_change_nothing(name, why):
@@ -122,3 +122,54 @@ def test_reset_refuses_duplicate_names():
         m.reset([CharacterState("B", "#000000"), CharacterState("B", "#111111")])
     m.reset([CharacterState("P", "#000000"), CharacterState("Q", "#111111", True)])
     assert m.names == ("P", "Q") and m.selected == 0 and not m.visible(1)
+
+
+def test_insert_puts_a_removed_character_back_and_keeps_the_selected_one():
+    m = CastModel([CharacterState("A", PALETTE[0]), CharacterState("B", PALETTE[1]),
+                   CharacterState("C", PALETTE[2], True)])
+    m.select(2)
+    m.set_solo(2)
+    gone = m.characters[0]
+    m.remove(0)
+    assert m.names == ("B", "C") and m.current.name == "C" and m.solo == 1
+    seen = events(m)
+    assert m.insert(0, gone) == 0
+    assert m.characters[0] == gone and m.names == ("A", "B", "C")
+    assert m.current.name == "C" and m.selected == 2 and m.solo == 2 and m.characters[2].hidden
+    assert seen == {"changed": 1, "selected": [2]}
+    with pytest.raises(CastModelError, match="already a character named 'B'"):
+        m.insert(1, CharacterState("B", PALETTE[3]))
+    with pytest.raises(CastModelError, match="#rrggbb"):
+        m.insert(1, CharacterState("D", "red"))
+    assert m.names == ("A", "B", "C")
+    assert m.insert(99, CharacterState("D", PALETTE[3])) == 3 and m.selected == 2  # clipped to the end
+
+
+def test_the_list_refuses_what_a_project_file_refuses():
+    """A name the window accepts is one saving accepts: at most 63 UTF-8 bytes, no ':', not
+    another character's after Unicode normalisation and case folding."""
+    m = CastModel()
+    m.add("Bob")
+    for bad, said in (("x" * 64, "at most 63 bytes"), ("\u00e9" * 32, "at most 63 bytes"),
+                      ("X:stick_figure", "must not hold ':'"), ("bob", "already a character named 'Bob'"),
+                      ("Be\u0301", None)):
+        if said is None:
+            m.rename(1, "B\u00e9")  # precomposed, then the decomposed spelling of the same name
+            with pytest.raises(CastModelError, match="already a character named"):
+                m.add(bad)
+            continue
+        with pytest.raises(CastModelError, match=said):
+            m.add(bad)
+    m.rename(1, "b\u00e9")  # its own name in another case: a rename, not a clash
+    assert m.names == ("A", "b\u00e9")
+    assert m.add("y" * 63) == 2
+
+
+def test_fields_the_list_does_not_show_survive_reset_and_insert():
+    m = CastModel()
+    m.reset([CharacterState("A", "#d62728"), CharacterState("B", "#1f77b4", extra={"note": "kept"})])
+    assert m.characters[1].extra == {"note": "kept"} and m.characters[1] == CharacterState("B", "#1f77b4")
+    state = m.characters[1]
+    m.remove(1)
+    m.insert(1, state)
+    assert m.characters[1].extra == {"note": "kept"}

@@ -156,7 +156,7 @@ def test_the_depth_flipped_alternative_takes_the_first_rows_last_tile(qtbot, pan
     # without the flipped take among the results: said, nothing offered
     m.set_outcome(m.next_generation(), cyclic_outcome(fps, stature, top_el=45.0))
     assert m.outcome.flipped == -1 and m.outcome.note == FLIP_MISSING
-    assert f"The {FLIP_MISSING}." in panel.status.text()
+    assert f"The {FLIP_MISSING}." not in panel.status.text() and panel.tiles[0].toolTip().endswith(f"\nThe {FLIP_MISSING}.")
     assert shown(panel) == [("#1", "\u00d73, expand"), ("#4", "\u00d72, expand"), ("#5", None)]
     # a level top camera: the reflection is the pose itself (mirror and turn), nothing said
     m.set_outcome(m.next_generation(), cyclic_outcome(fps, stature, top_el=0.0))
