@@ -23,6 +23,8 @@ The data directory (logs, the starter database) is ``$SKETCHANIM_DATA_DIR`` when
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import os
 import threading
 import time
@@ -166,6 +168,90 @@ def choose_database(path: str | os.PathLike | None = None) -> DatabaseChoice:
 PARALLEL_MIN_SNAPSHOTS = 50_000
 DEFAULT_CACHE_MB = 256.0
 
+# How the index's bone vectors and start-view codes are held (bench/README.md, "Memory at 2M
+# snapshots"): "memory" in the process's own memory; "mmap" on a copy-on-write memory map of a
+# cache file beside the database (:func:`index_cache_dir`), written on first open: clean file
+# pages the system can drop and re-read under memory pressure and that every process opening
+# the library shares, the same float32 values (identical results).
+INDEX_STORES = ("memory", "mmap")
+DEFAULT_INDEX_STORE = "memory"
+_INDEX_FORMAT = b"sketchanim.index/1"
+
+
+def index_cache_dir(db_path: str | os.PathLike) -> Path:
+    """Where ``index_store="mmap"`` keeps a database's index: ``<database file name>.index`` beside it."""
+    p = Path(db_path)
+    return p.with_name(p.name + ".index")
+
+
+def _index_key(arrays, fps, code_views: str) -> str:
+    """sha256 (hex) of what the index is built from: the snapshots' clip ids, frames, positions
+    and frame rates, and the code view set (a changed library gets another cache file)."""
+    h = hashlib.sha256(_INDEX_FORMAT)
+    for a in (arrays.clip_ids, arrays.frames, arrays.positions, np.asarray(fps, np.float64)):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape};".encode())
+        h.update(memoryview(a).cast("B"))
+    h.update(code_views.encode())
+    return h.hexdigest()
+
+
+def _mapped_index(folder: Path, key: str, arrays, fps) -> _match.SnapshotIndex | None:
+    """The index of ``arrays`` with its vectors and codes on memory maps of ``folder``'s files
+    for ``key`` (written first when absent); None when they cannot be written or read back as
+    the arrays this index needs (the caller then builds it in memory)."""
+    from sketchanim.core.match.codes import angle_codes, view_tables_cached
+    from sketchanim.core.match.types import blocked_bone_vectors
+
+    names = {part: folder / f"{part}-{key}.npy" for part in ("vectors", "codes")}
+    n = len(arrays.positions)
+    n_blocks = max(1, -(-n // _match.LANES))
+    views = "cube"
+    want = {"vectors": ((n_blocks, _match.N_BONES, 3, _match.LANES), np.float32),
+            "codes": ((n_blocks, len(view_tables_cached(views)[0]), _match.N_BONES, _match.LANES), np.int8)}
+    try:
+        if not all(p.is_file() for p in names.values()):
+            folder.mkdir(exist_ok=True)
+            vec = blocked_bone_vectors(arrays.positions)
+            parts = {"vectors": vec, "codes": angle_codes(vec, views)}
+            for part, a in parts.items():  # each file whole under its name or not at all
+                tmp = names[part].with_name(f"{names[part].name}.{os.getpid()}.{threading.get_ident()}.tmp")
+                with open(tmp, "wb") as fh:
+                    np.save(fh, a)
+                os.replace(tmp, names[part])
+            del vec, parts
+            for old in folder.glob("*.npy"):  # an older state's files (a mapping still open keeps its pages)
+                if old not in names.values():
+                    try:
+                        old.unlink(missing_ok=True)
+                    except OSError:  # still mapped where that forbids removal (Windows): next time
+                        pass
+        got = {}
+        for part, path in names.items():
+            a = np.load(path, mmap_mode="c", allow_pickle=False)
+            shape, dtype = want[part]
+            if a.shape != shape or a.dtype != dtype:
+                return None
+            got[part] = np.asarray(a)  # a plain ndarray over the map (the kernels' array type)
+    except (OSError, ValueError):
+        return None
+    fps = np.broadcast_to(np.asarray(fps, np.float64), (n,))
+    frames = np.asarray(arrays.frames, np.int64)
+    return _match.SnapshotIndex(got["vectors"], n, np.asarray(arrays.clip_ids, np.int64), frames, frames / fps,
+                                got["codes"], views)
+
+
+def _release_freed_memory() -> None:
+    """Give the heap's free pages back to the system (glibc ``malloc_trim``; nothing elsewhere).
+
+    Loading the snapshots joins and frees about a gigabyte of row blobs at 2M snapshots; glibc
+    keeps most of it mapped (measured 410 MiB resident after the index was built)."""
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError, TypeError):  # not glibc
+        return
+    trim(0)
+
 
 def _runnable_elsewhere() -> int | None:
     """Threads other than the caller that are running or ready to run on this machine right now
@@ -232,6 +318,10 @@ class Library:
         600k frames: a 200k-snapshot library whole. :meth:`prefetch` fills it ahead of queries.
     cache_clips : int, optional
         Also keep at most this many clips.
+    index_store : {"memory", "mmap"}
+        How the index's bone vectors and start-view codes are held (:data:`INDEX_STORES`;
+        default :data:`DEFAULT_INDEX_STORE`). "mmap" falls back to memory when the cache
+        beside the database (:func:`index_cache_dir`) cannot be written or read.
     read_only : bool
         Always True: the library opens its database read-only (an import writes through
         :class:`~sketchanim.storage.db.Database`); False is refused.
@@ -243,9 +333,13 @@ class Library:
     """
 
     def __init__(self, path: str | os.PathLike, *, is_starter: bool = False, cache_mb: float = DEFAULT_CACHE_MB,
-                 cache_clips: int | None = None, state: LibraryState | None = None, read_only: bool = True) -> None:
+                 cache_clips: int | None = None, state: LibraryState | None = None, read_only: bool = True,
+                 index_store: str = DEFAULT_INDEX_STORE) -> None:
         if not read_only:
             raise LibraryError(f"{path}: a Library only reads its database (imports open it with Database.open)")
+        if index_store not in INDEX_STORES:
+            raise ValueError(f"index_store must be one of {INDEX_STORES}, got {index_store!r}")
+        self.index_store = index_store
         self.path = Path(path)
         self.is_starter = bool(is_starter)
         self.read_only = True
@@ -340,7 +434,12 @@ class Library:
                 fps = np.array([clips[int(c)].fps for c in uniq], np.float64)[inv.reshape(-1)]
             else:
                 fps = 120.0
-            index = _match.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames, fps)
+            if self.index_store == "mmap":
+                index = _mapped_index(index_cache_dir(self.path), _index_key(arrays, fps, "cube"), arrays, fps)
+            if index is None:
+                index = _match.SnapshotIndex.build(arrays.positions, arrays.clip_ids, arrays.frames, fps)
+        del arrays
+        _release_freed_memory()
         return LibraryState(clips, index, time.perf_counter() - t0)
 
     def apply_state(self, state: LibraryState) -> None:
@@ -418,9 +517,11 @@ class Library:
 
         Clips are read in id order, skipping those cached, until the cache would be full (the
         least recently used clip would have to go) or every clip is in. A query's frame
-        refinement reads the full-rate frames of about 24 candidate clips; on a cold cache that
-        is about 1 ms per clip (read, body-frame normalisation), 10-25 ms a query on 200k
-        snapshots. The window's query thread calls this while it has nothing else to do.
+        refinement reads the full-rate frames of every clip its covered gaps lie in (a median of
+        122, up to 332, on the held-out-like 200k library); a clip the cache misses costs about
+        0.6 ms (read, motion check, body-frame normalisation): 75 ms a query there on a cold
+        cache (bench/README.md, "Memory at 2M snapshots"). The window's query thread calls this
+        while it has nothing else to do.
 
         Returns
         -------

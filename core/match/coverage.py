@@ -88,7 +88,7 @@ class Spans:
 
 
 def covered_spans(index: SnapshotIndex, snapshots: np.ndarray, scores: np.ndarray, margin: float,
-                  budget: int) -> Spans:
+                  budget: int, max_clips: int | None = None) -> Spans:
     """The gaps around the candidates that could hold a better frame.
 
     Parameters
@@ -101,6 +101,10 @@ def covered_spans(index: SnapshotIndex, snapshots: np.ndarray, scores: np.ndarra
     budget : int
         Frames covered at most (before merging overlaps), the best candidates first; the best
         candidate is always covered.
+    max_clips : int, optional
+        The covered candidates lie in at most this many distinct clips: a candidate of a clip
+        not yet covered is left out once that many are (each clip is read whole by
+        :func:`gather_spans`); the best candidate's clip is always covered.
 
     Returns
     -------
@@ -114,6 +118,12 @@ def covered_spans(index: SnapshotIndex, snapshots: np.ndarray, scores: np.ndarra
         return Spans([], [], [], [])
     n_sel = int(np.searchsorted(-scores, -(scores[0] - margin), side="right"))
     sel = snapshots[: max(1, n_sel)]
+    if max_clips is not None:
+        # a candidate is kept when its clip is among the first max_clips clips to appear
+        _, first, inv = np.unique(np.asarray(index.clip_ids[sel], np.int64), return_index=True, return_inverse=True)
+        rank = np.empty(len(first), np.int64)
+        rank[np.argsort(first)] = np.arange(len(first))
+        sel = sel[rank[inv.reshape(-1)] < max(1, int(max_clips))]
     prev, nxt = neighbour_frames(index)
     lo, hi = prev[sel], nxt[sel]
     # a clip's last gap runs to its end: count it as long as its earlier side for the budget

@@ -382,7 +382,7 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
     budget = p.refine_frames
     if p.refine_rate:  # the budget counts frames searched: a strided gap costs a fraction of its length
         budget *= max(1, int(round(rate(int(index.clip_ids[cands.snapshot[0]])) / p.refine_rate)))
-    spans = _cov.covered_spans(index, cands.snapshot, cands.score, p.refine_margin, budget)
+    spans = _cov.covered_spans(index, cands.snapshot, cands.score, p.refine_margin, budget, p.refine_clips)
     pos, cid, fno, snap, clip_pos = _cov.gather_spans(spans, frames, step)
     if not len(pos):
         return None, clip_pos

@@ -82,6 +82,25 @@ def blocked(vectors: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out.reshape(nblk, LANES, b, 3).transpose(0, 2, 3, 1))
 
 
+# snapshots turned into bone vectors at a time by :func:`blocked_bone_vectors` (a multiple of LANES)
+_BUILD_CHUNK = 1024 * LANES
+
+
+def blocked_bone_vectors(positions: np.ndarray, chunk: int = _BUILD_CHUNK) -> np.ndarray:
+    """``blocked(bone_vectors(positions))`` for positions [N, 18, 3], built ``chunk`` snapshots
+    at a time into the output: the same float32 values, without the three full-size
+    temporaries of the two steps (at 2M snapshots they raised the peak by about 1.2 GiB)."""
+    pos = np.asarray(positions)
+    n = pos.shape[0]
+    nblk = max(1, -(-n // LANES))
+    out = np.zeros((nblk, N_BONES, 3, LANES), np.float32)
+    step = max(LANES, int(chunk) // LANES * LANES)
+    for s in range(0, n, step):
+        e = min(n, s + step)
+        out[s // LANES: s // LANES + -(-(e - s) // LANES)] = blocked(bone_vectors(pos[s:e]))
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class SnapshotIndex:
     """Snapshots prepared for the kernels.
@@ -136,7 +155,7 @@ class SnapshotIndex:
         if clip_ids.shape != (n,) or frames.shape != (n,):
             raise MatchError("clip_ids and frames must have one entry per snapshot")
         fps = np.broadcast_to(np.asarray(fps, np.float64), (n,))
-        vec = blocked(bone_vectors(pos))
+        vec = blocked_bone_vectors(pos)
         codes = None if code_views is None else angle_codes(vec, code_views)
         return cls(vec, n, clip_ids, frames, frames / fps, codes, code_views or "")
 
@@ -346,6 +365,10 @@ class SearchPlan:
     gaps are first searched at about ``refine_rate`` frames per second (every k-th frame of a
     faster clip; 0: every frame), then the skipped frames around the best of them. None: only
     the frames within ``window_s`` of the ``refine_top`` best hits, each searched in full.
+    ``refine_clips``: the gaps covered lie in at most this many distinct clips (the best
+    candidates' clips first; None: no limit): every clip is read whole through the frame
+    source, about 0.6 ms a clip when it is not in the library's clip cache; every cap measured
+    lost source frames (bench/README.md, "Memory at 2M snapshots").
 
     The defaults were chosen with bench/robustness.py and bench/latency.py; the figures behind
     each (the fraction of queries whose exhaustive top 10 survive each coarse pass, and its
@@ -375,6 +398,7 @@ class SearchPlan:
     refine_frames: int = 5000
     refine_keep: int = 256
     refine_rate: float = 30.0
+    refine_clips: int | None = None
 
     def fit_steps(self, q: Query) -> np.ndarray:
         """The refinement rounds after a fitted start: ``fit_steps_deg`` for a sketch with every
