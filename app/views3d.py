@@ -183,6 +183,20 @@ class SketchProjection:
         return np.asarray(xy, np.float64) * k + np.array([x0, y0])
 
 
+def _limb_swaps():
+    """The four ways a sketch's left / right limb labels may be meant, in a fixed order:
+    ``(arms, legs, swap)``, ``swap`` mapping a sketched joint name to the pose's joint it stands
+    for (left and right arms exchanged when ``arms``, legs when ``legs``)."""
+    for arms in (False, True):
+        for legs in (False, True):
+            swap = {}
+            for on, pairs in ((arms, _ARM_SWAP), (legs, _LEG_SWAP)):
+                if on:
+                    for a, b in pairs:
+                        swap[a], swap[b] = b, a
+            yield arms, legs, swap
+
+
 def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int], azimuth_deg: float,
                           elevation_deg: float, yaw: float) -> SketchProjection:
     """The :class:`SketchProjection` of a body-frame camera (:func:`camera_vectors`) that puts
@@ -207,33 +221,27 @@ def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int]
         raise ValueError(f"the sketch has {len(names)} joints; at least 3 are needed to fit it to the pose")
     xy = np.array([joints[n] for n in names], np.float64)
     best = None
-    for arms in (False, True):
-        for legs in (False, True):
-            swap = {}
-            for on, pairs in ((arms, _ARM_SWAP), (legs, _LEG_SWAP)):
-                if on:
-                    for a, b in pairs:
-                        swap[a], swap[b] = b, a
-            idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
-            u, v = pos[idx] @ right, -(pos[idx] @ up)
-            keep = np.ones(len(names), bool)
-            for _ in range(2):
-                A = np.zeros((2 * keep.sum(), 3))
-                A[0::2, 0], A[0::2, 1] = u[keep], 1.0
-                A[1::2, 0], A[1::2, 2] = v[keep], 1.0
-                rhs = xy[keep].reshape(-1)
-                (sc, tx, ty), *_ = np.linalg.lstsq(A, rhs, rcond=None)
-                res = np.hypot(sc * u + tx - xy[:, 0], sc * v + ty - xy[:, 1])
-                med = float(np.median(res))
-                new = res <= max(2.5 * med, 1.0)
-                if new.sum() < 3 or np.array_equal(new, keep):
-                    break
-                keep = new
-            rms = float(np.sqrt(np.mean(res[keep] ** 2)))
-            if sc > 0 and (best is None or rms < best[0]):
-                name = {(False, False): "none", (True, False): "arms", (False, True): "legs", (True, True): "both"}
-                best = (rms, sc, tx, ty, int(keep.sum()), name[(arms, legs)],
-                        tuple(n for n, k in zip(names, keep) if k))
+    for arms, legs, swap in _limb_swaps():
+        idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
+        u, v = pos[idx] @ right, -(pos[idx] @ up)
+        keep = np.ones(len(names), bool)
+        for _ in range(2):
+            A = np.zeros((2 * keep.sum(), 3))
+            A[0::2, 0], A[0::2, 1] = u[keep], 1.0
+            A[1::2, 0], A[1::2, 2] = v[keep], 1.0
+            rhs = xy[keep].reshape(-1)
+            (sc, tx, ty), *_ = np.linalg.lstsq(A, rhs, rcond=None)
+            res = np.hypot(sc * u + tx - xy[:, 0], sc * v + ty - xy[:, 1])
+            med = float(np.median(res))
+            new = res <= max(2.5 * med, 1.0)
+            if new.sum() < 3 or np.array_equal(new, keep):
+                break
+            keep = new
+        rms = float(np.sqrt(np.mean(res[keep] ** 2)))
+        if sc > 0 and (best is None or rms < best[0]):
+            name = {(False, False): "none", (True, False): "arms", (False, True): "legs", (True, True): "both"}
+            best = (rms, sc, tx, ty, int(keep.sum()), name[(arms, legs)],
+                    tuple(n for n, k in zip(names, keep) if k))
     if best is None:
         raise ValueError("the sketch does not fit the pose from this camera (the fit mirrors it)")
     rms, sc, tx, ty, n, swap_name, used = best
@@ -291,16 +299,10 @@ def projection_rms(projection: "SketchProjection", positions: np.ndarray, joints
         return float("nan"), 0
     xy = np.array([joints[n] for n in names], np.float64)
     best = float("inf")
-    for arms in (False, True):
-        for legs in (False, True):
-            swap = {}
-            for on, pairs in ((arms, _ARM_SWAP), (legs, _LEG_SWAP)):
-                if on:
-                    for a, b in pairs:
-                        swap[a], swap[b] = b, a
-            idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
-            proj = projection.project(np.asarray(positions, np.float64)[idx])
-            best = min(best, float(np.sqrt(np.mean(np.sum((proj - xy) ** 2, axis=1)))))
+    for *_, swap in _limb_swaps():
+        idx = np.array([CANONICAL_INDEX[swap.get(n, n)] for n in names])
+        proj = projection.project(np.asarray(positions, np.float64)[idx])
+        best = min(best, float(np.sqrt(np.mean(np.sum((proj - xy) ** 2, axis=1)))))
     return best, len(names)
 
 

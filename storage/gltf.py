@@ -253,12 +253,28 @@ def glb_bytes(motion: Motion, *, name: str = "sketchanim", extras: dict | None =
         ``extras`` cannot be written as JSON.
     """
     _check_motion(motion)
-    sk = motion.skeleton
-    n_frames, n_joints = motion.n_frames, sk.n_joints
     buf = _Buffer()
+    attributes, indices, ibm_acc = _add_mesh_and_skin(buf, motion, stick_figure_mesh(motion))
+    times = np.arange(motion.n_frames, dtype=np.float64) / motion.fps
+    t_acc = buf.add(times.astype(np.float32), FLOAT, "SCALAR", min_max=True)
+    samplers, channels = [], []
+    _add_joint_channels(buf, samplers, channels, motion, 0, t_acc)
+    # Nodes: joints 0..17 in canonical order, then the mesh node.
+    nodes = _joint_nodes(motion.skeleton, 0)
+    mesh_node = len(nodes)
+    nodes.append({"name": MESH_NODE_NAME, "mesh": 0, "skin": 0})
+    scene = {"name": name, "nodes": [0, mesh_node], "extras": {"fps": motion.fps, "frames": motion.n_frames}}
+    meshes = [_mesh(MESH_NODE_NAME, attributes, indices)]
+    skins = [{"name": "canonical", "inverseBindMatrices": ibm_acc, "skeleton": 0,
+              "joints": list(range(motion.skeleton.n_joints))}]
+    return _glb_document(buf, scene=scene, nodes=nodes, meshes=meshes, skins=skins, samplers=samplers,
+                         channels=channels, name=name, extras=extras, generator=generator)
 
-    # Mesh and skin, in the rest pose.
-    mesh = stick_figure_mesh(motion)
+
+def _add_mesh_and_skin(buf: _Buffer, motion: Motion, mesh: dict[str, np.ndarray]) -> tuple[dict, int, int]:
+    """Add a stick figure ``mesh`` (:func:`stick_figure_mesh` of ``motion``) and its skin's
+    inverse bind matrices to ``buf``; returns ``(attributes, indices accessor, matrices accessor)``.
+    """
     attributes = {
         "POSITION": buf.add(mesh["positions"], FLOAT, "VEC3", target=ARRAY_BUFFER, min_max=True),
         "NORMAL": buf.add(mesh["normals"], FLOAT, "VEC3", target=ARRAY_BUFFER),
@@ -267,53 +283,68 @@ def glb_bytes(motion: Motion, *, name: str = "sketchanim", extras: dict | None =
         "WEIGHTS_0": buf.add(mesh["weights"], FLOAT, "VEC4", target=ARRAY_BUFFER),
     }
     indices = buf.add(mesh["indices"], UNSIGNED_SHORT, "SCALAR", target=ELEMENT_ARRAY_BUFFER)
-    rest = sk.rest_positions()
+    n_joints = motion.skeleton.n_joints
     ibm = np.tile(np.eye(4), (n_joints, 1, 1))
-    ibm[:, :3, 3] = -rest  # rest rotations are identity: the inverse bind is a translation
+    ibm[:, :3, 3] = -motion.skeleton.rest_positions()  # rest rotations are identity: the inverse bind is a translation
     # glTF matrices are column-major: write each matrix transposed, row by row.
     ibm_acc = buf.add(np.transpose(ibm, (0, 2, 1)).reshape(n_joints, 16), FLOAT, "MAT4")
+    return attributes, indices, ibm_acc
 
-    # Animation.
-    times = np.arange(n_frames, dtype=np.float64) / motion.fps
-    t_acc = buf.add(times.astype(np.float32), FLOAT, "SCALAR", min_max=True)
+
+def _add_joint_channels(buf: _Buffer, samplers: list, channels: list, motion: Motion, first: int,
+                        t_acc: int) -> None:
+    """Append ``motion``'s LINEAR channels keyed at accessor ``t_acc`` to ``samplers`` and
+    ``channels``: the root translation, a rotation per joint (``x, y, z, w``, kept in one hemisphere
+    frame to frame) and, with :attr:`Motion.translations`, the other joints' translations. Joint
+    ``j`` is node ``first + j``."""
     rot = quat.normalize(quat.unroll(motion.rotations, axis=0))
     rot_xyzw = np.concatenate([rot[..., 1:], rot[..., :1]], axis=-1).astype(np.float32)
-    samplers, channels = [], []
 
     def channel(node: int, path: str, values: np.ndarray, kind: str) -> None:
         out = buf.add(values, FLOAT, kind)
         samplers.append({"input": t_acc, "output": out, "interpolation": "LINEAR"})
         channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
 
-    channel(0, "translation", motion.root_positions.astype(np.float32), "VEC3")
-    for j in range(n_joints):
-        channel(j, "rotation", np.ascontiguousarray(rot_xyzw[:, j]), "VEC4")
+    channel(first, "translation", motion.root_positions.astype(np.float32), "VEC3")
+    for j in range(motion.skeleton.n_joints):
+        channel(first + j, "rotation", np.ascontiguousarray(rot_xyzw[:, j]), "VEC4")
         if j > 0 and motion.translations is not None:
-            channel(j, "translation", motion.translations[:, j].astype(np.float32), "VEC3")
+            channel(first + j, "translation", motion.translations[:, j].astype(np.float32), "VEC3")
 
-    # Nodes: joints 0..17 in canonical order, then the mesh node.
+
+def _joint_nodes(sk, first: int) -> list[dict]:
+    """The joint nodes of skeleton ``sk`` at rest (bone offsets, identity rotations), joint ``j``
+    being node ``first + j``."""
     nodes = []
-    for j in range(n_joints):
+    for j in range(sk.n_joints):
         node = {"name": sk.names[j], "translation": _vec(sk.offsets[j])}
         kids = sk.children(j)
         if kids:
-            node["children"] = kids
+            node["children"] = [first + k for k in kids]
         nodes.append(node)
-    mesh_node = len(nodes)
-    nodes.append({"name": MESH_NODE_NAME, "mesh": 0, "skin": 0})
+    return nodes
 
+
+def _mesh(name: str, attributes: dict, indices: int) -> dict:
+    """A glTF mesh of one triangle primitive with material 0."""
+    return {"name": name, "primitives": [{"attributes": attributes, "indices": indices, "material": 0, "mode": 4}]}
+
+
+def _glb_document(buf: _Buffer, *, scene: dict, nodes: list, meshes: list, skins: list, samplers: list,
+                  channels: list, name: str, extras: dict | None, generator: str | None) -> bytes:
+    """The ``.glb`` bytes of one scene, one stick-figure material and one animation ``name``.
+
+    Raises :class:`GltfError` when ``extras`` cannot be written as JSON.
+    """
     doc = {
         "asset": {"version": "2.0", "generator": generator or _default_generator()},
         "scene": 0,
-        "scenes": [{"name": name, "nodes": [0, mesh_node],
-                    "extras": {"fps": motion.fps, "frames": n_frames}}],
+        "scenes": [scene],
         "nodes": nodes,
-        "meshes": [{"name": MESH_NODE_NAME, "primitives": [
-            {"attributes": attributes, "indices": indices, "material": 0, "mode": 4}]}],
+        "meshes": meshes,
         "materials": [{"name": "stick_figure", "pbrMetallicRoughness": {
             "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.8}}],
-        "skins": [{"name": "canonical", "inverseBindMatrices": ibm_acc, "skeleton": 0,
-                   "joints": list(range(n_joints))}],
+        "skins": skins,
         "animations": [{"name": name, "samplers": samplers, "channels": channels}],
         "accessors": buf.accessors,
         "bufferViews": buf.views,
@@ -350,9 +381,15 @@ def write_glb(path, motion: Motion, *, name: str = "sketchanim", extras: dict | 
     Same arguments as :func:`glb_bytes`. Raises :class:`GltfError` naming ``path`` for a motion
     that cannot be exported, and ``OSError`` when the file cannot be written.
     """
+    return _write_glb_file(path, lambda: glb_bytes(motion, name=name, extras=extras, generator=generator))
+
+
+def _write_glb_file(path, make) -> Path:
+    """Write the bytes ``make()`` returns to ``path`` atomically; returns the path. A
+    :class:`GltfError` from ``make`` is raised again naming ``path``."""
     p = Path(path)
     try:
-        data = glb_bytes(motion, name=name, extras=extras, generator=generator)
+        data = make()
     except GltfError as exc:
         raise GltfError(f"{p}: {exc}") from None
     return atomic_write_bytes(p, data)

@@ -37,19 +37,16 @@ on the cast and the arguments.
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import numpy as np
 
-from sketchanim.core import quat
 from sketchanim.core.cast import ComposedCast
 from sketchanim.core.composed import Composed
 
-from .atomic import atomic_write_bytes
-from .gltf import (ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, MESH_NODE_NAME, UNSIGNED_BYTE, UNSIGNED_SHORT,
-                   GltfError, _Buffer, _check_motion, _default_generator, _pack_glb, _vec, stick_figure_mesh)
+from .gltf import (FLOAT, MESH_NODE_NAME, GltfError, _add_joint_channels, _add_mesh_and_skin, _Buffer, _check_motion,
+                   _glb_document, _joint_nodes, _mesh, _write_glb_file, stick_figure_mesh)
 
 __all__ = ["cast_glb_bytes", "write_cast_glb", "side_colours", "colour_rgb"]
 
@@ -148,29 +145,11 @@ def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict
         sk = motion.skeleton
         n_joints = sk.n_joints
         base = len(nodes)  # the character's root node; its joints follow in canonical order
-        mesh = stick_figure_mesh(motion, side_colours(m.colour))
-        attributes = {
-            "POSITION": buf.add(mesh["positions"], FLOAT, "VEC3", target=ARRAY_BUFFER, min_max=True),
-            "NORMAL": buf.add(mesh["normals"], FLOAT, "VEC3", target=ARRAY_BUFFER),
-            "COLOR_0": buf.add(mesh["colours"], FLOAT, "VEC3", target=ARRAY_BUFFER),
-            "JOINTS_0": buf.add(mesh["joints"], UNSIGNED_BYTE, "VEC4", target=ARRAY_BUFFER),
-            "WEIGHTS_0": buf.add(mesh["weights"], FLOAT, "VEC4", target=ARRAY_BUFFER),
-        }
-        indices = buf.add(mesh["indices"], UNSIGNED_SHORT, "SCALAR", target=ELEMENT_ARRAY_BUFFER)
-        ibm = np.tile(np.eye(4), (n_joints, 1, 1))
-        ibm[:, :3, 3] = -sk.rest_positions()  # identity rest rotations (the root node is identity too)
-        ibm_acc = buf.add(np.transpose(ibm, (0, 2, 1)).reshape(n_joints, 16), FLOAT, "MAT4")
+        attributes, indices, ibm_acc = _add_mesh_and_skin(buf, motion, stick_figure_mesh(motion, side_colours(m.colour)))
 
         offset_s = m.start_s - t0
         times = offset_s + np.arange(motion.n_frames, dtype=np.float64) / motion.fps
         t_acc = buf.add(times.astype(np.float32), FLOAT, "SCALAR", min_max=True)
-        rot = quat.normalize(quat.unroll(motion.rotations, axis=0))
-        rot_xyzw = np.concatenate([rot[..., 1:], rot[..., :1]], axis=-1).astype(np.float32)
-
-        def channel(node: int, path: str, values: np.ndarray, kind: str, keys: int = t_acc) -> None:
-            out = buf.add(values, FLOAT, kind)
-            samplers.append({"input": keys, "output": out, "interpolation": "LINEAR"})
-            channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
 
         span = _presence_keys(offset_s, times[-1], cast)
         if span is not None:
@@ -178,54 +157,26 @@ def cast_glb_bytes(cast: ComposedCast, *, name: str = "sketchanim", extras: dict
             samplers.append({"input": buf.add(keys, FLOAT, "SCALAR", min_max=True),
                              "output": buf.add(scales, FLOAT, "VEC3"), "interpolation": "STEP"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": base, "path": "scale"}})
-        channel(base + 1, "translation", motion.root_positions.astype(np.float32), "VEC3")
-        for j in range(n_joints):
-            channel(base + 1 + j, "rotation", np.ascontiguousarray(rot_xyzw[:, j]), "VEC4")
-            if j > 0 and motion.translations is not None:
-                channel(base + 1 + j, "translation", motion.translations[:, j].astype(np.float32), "VEC3")
+        _add_joint_channels(buf, samplers, channels, motion, base + 1, t_acc)
 
         nodes.append({"name": m.name, "children": [base + 1],
                       "extras": {"character": m.name, "colour": m.colour, "start_s": float(m.start_s)}})
-        for j in range(n_joints):
-            node = {"name": sk.names[j], "translation": _vec(sk.offsets[j])}
-            kids = sk.children(j)
-            if kids:
-                node["children"] = [base + 1 + k for k in kids]
-            nodes.append(node)
+        nodes += _joint_nodes(sk, base + 1)
         mesh_name = f"{m.name}:{MESH_NODE_NAME}"
         nodes.append({"name": mesh_name, "mesh": len(meshes), "skin": len(skins)})
         scene_nodes += [base, len(nodes) - 1]
-        meshes.append({"name": mesh_name, "primitives": [
-            {"attributes": attributes, "indices": indices, "material": 0, "mode": 4}]})
+        meshes.append(_mesh(mesh_name, attributes, indices))
         skins.append({"name": m.name, "inverseBindMatrices": ibm_acc, "skeleton": base + 1,
                       "joints": list(range(base + 1, base + 1 + n_joints))})
         chars.append({"name": m.name, "colour": m.colour, "start_s": float(m.start_s),
                       "offset_s": float(offset_s), "fps": float(motion.fps), "frames": int(motion.n_frames),
                       "span_s": [float(times[0]), float(times[-1])]})
 
-    doc = {
-        "asset": {"version": "2.0", "generator": generator or _default_generator()},
-        "scene": 0,
-        "scenes": [{"name": name, "nodes": scene_nodes,
-                    "extras": {"fps": float(cast.fps), "frames": int(cast.n_frames), "start_s": float(t0),
-                               "characters": chars}}],
-        "nodes": nodes,
-        "meshes": meshes,
-        "materials": [{"name": "stick_figure", "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.8}}],
-        "skins": skins,
-        "animations": [{"name": name, "samplers": samplers, "channels": channels}],
-        "accessors": buf.accessors,
-        "bufferViews": buf.views,
-        "buffers": [{"byteLength": buf.length}],
-    }
-    if extras is not None:
-        doc["asset"]["extras"] = extras
-    try:
-        text = json.dumps(doc, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
-    except (TypeError, ValueError) as exc:
-        raise GltfError(f"extras cannot be written as JSON: {exc}") from None
-    return _pack_glb(text.encode("utf-8"), buf.data())
+    scene = {"name": name, "nodes": scene_nodes,
+             "extras": {"fps": float(cast.fps), "frames": int(cast.n_frames), "start_s": float(t0),
+                        "characters": chars}}
+    return _glb_document(buf, scene=scene, nodes=nodes, meshes=meshes, skins=skins, samplers=samplers,
+                         channels=channels, name=name, extras=extras, generator=generator)
 
 
 def write_cast_glb(path, cast: ComposedCast, *, name: str = "sketchanim", extras: dict | None = None,
@@ -235,9 +186,4 @@ def write_cast_glb(path, cast: ComposedCast, *, name: str = "sketchanim", extras
     Raises :class:`GltfError` naming ``path`` for a cast that cannot be exported, and
     ``OSError`` when the file cannot be written.
     """
-    p = Path(path)
-    try:
-        data = cast_glb_bytes(cast, name=name, extras=extras, generator=generator)
-    except GltfError as exc:
-        raise GltfError(f"{p}: {exc}") from None
-    return atomic_write_bytes(p, data)
+    return _write_glb_file(path, lambda: cast_glb_bytes(cast, name=name, extras=extras, generator=generator))

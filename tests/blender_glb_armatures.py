@@ -15,9 +15,10 @@ The JSON written::
 
     {"blender": "3.4.1", "armatures": {object name: [bone names]},
      "actions": {object name: action name or null},
+     "meshes": {stick figure mesh object name: [names of the armatures deforming it]},
      "frames": {"<frame>": {object name: {bone: [x, y, z]}}}}
 
-``frames`` holds the posed bones' heads in world space (``matrix_world @ pose_bone.head``): the
+``meshes`` covers the mesh objects whose name ends ``stick_figure``. ``frames`` holds the posed bones' heads in world space (``matrix_world @ pose_bone.head``): the
 joints' positions. Only Blender's bundled Python and ``bpy`` are used (no numpy there).
 """
 
@@ -38,6 +39,8 @@ doc = {"blender": bpy.app.version_string,
        "armatures": {o.name: [b.name for b in o.data.bones] for o in arms},
        "actions": {o.name: (o.animation_data.action.name if o.animation_data and o.animation_data.action else None)
                    for o in arms},
+       "meshes": {o.name: [m.object.name for m in o.modifiers if m.type == "ARMATURE" and m.object]
+                  for o in bpy.data.objects if o.type == "MESH" and o.name.endswith("stick_figure")},
        "frames": {}}
 for f in frames:
     scene.frame_set(f)

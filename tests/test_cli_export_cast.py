@@ -5,14 +5,13 @@ a one-character ``characters`` file exporting as today's, and clean refusals."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _gltf_checks import khronos_validate
 from _two_people import B_START_S, DISTANCE_M, build_two_people, two_people_document
 
 from sketchanim.cli import main
@@ -22,7 +21,6 @@ from sketchanim.storage.db import Database
 from sketchanim.storage.gltf import accessor_array, read_glb
 
 REPO = Path(__file__).resolve().parents[1]
-VALIDATE_JS = REPO / "tests" / "gltf_validate.js"
 cast_files = pytest.importorskip("sketchanim.storage.cast", reason="storage/cast.py (compose_cast_file) is missing")
 
 
@@ -104,16 +102,7 @@ def test_glb_holds_both_characters_on_the_scene_clock(scene, tmp_path, capsys):
     b0 = _glb_joint_positions(doc, bin_chunk, skins["B"], 0)[0]
     assert np.linalg.norm((b0 - a0)[[0, 2]]) == pytest.approx(DISTANCE_M, abs=1e-3)
 
-    node = shutil.which("node")
-    if node is None:
-        pytest.skip("node is not installed: the Khronos glTF validator needs Node.js")
-    proc = subprocess.run([node, str(VALIDATE_JS), str(out)], capture_output=True, text=True, timeout=120)
-    if proc.returncode == 3:
-        if os.environ.get("SKETCHANIM_REQUIRE_GLTF_VALIDATOR"):
-            pytest.fail(proc.stderr)
-        pytest.skip("gltf-validator npm package missing: " + proc.stderr.strip())
-    assert proc.returncode == 0, proc.stderr
-    (report,) = json.loads(proc.stdout)
+    (report,) = khronos_validate([out])
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
     assert report["info"]["animationCount"] == 1 and report["info"]["hasSkins"]
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import shlex
 import shutil
 import subprocess
@@ -42,8 +41,10 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import _blender
 import numpy as np
 import pytest
+from _gltf_checks import khronos_validate
 from _two_people import (
     B_START_S,
     DISTANCE_M,
@@ -56,8 +57,6 @@ from sketchanim.core.skeleton import CANONICAL_NAMES, world_positions
 from sketchanim.storage.bvh import read_bvh
 
 REPO = Path(__file__).resolve().parents[1]
-VALIDATE_JS = REPO / "tests" / "gltf_validate.js"
-BLENDER_SCRIPT = REPO / "tests" / "blender_glb_armatures.py"
 TOL_M = 1e-3
 PELVIS = CANONICAL_NAMES.index("pelvis")
 
@@ -141,19 +140,7 @@ def test_glb_export_lines_and_the_khronos_validator(scene):
     assert scene.glb_lines[1].startswith(f"{out}: A: bone lengths: common")
     assert scene.glb_lines[3].startswith(f"{out}: B: bone lengths: common")
     assert len(scene.glb_lines) == 5 and scene.glb.read_bytes()[:4] == b"glTF"
-    node = shutil.which("node")
-    if node is None:
-        msg = "node is not installed: the Khronos glTF validator needs Node.js"
-        if os.environ.get("SKETCHANIM_REQUIRE_GLTF_VALIDATOR"):
-            pytest.fail(msg)
-        pytest.skip(msg)
-    proc = subprocess.run([node, str(VALIDATE_JS), str(out)], capture_output=True, text=True, timeout=120, check=False)
-    if proc.returncode == 3:
-        if os.environ.get("SKETCHANIM_REQUIRE_GLTF_VALIDATOR"):
-            pytest.fail(proc.stderr)
-        pytest.skip("gltf-validator npm package missing: " + proc.stderr.strip())
-    assert proc.returncode == 0, proc.stderr
-    (report,) = json.loads(proc.stdout)
+    (report,) = khronos_validate([out])
     issues = report["issues"]
     print(f"glTF validator {report.get('validatorVersion')}: {issues['numErrors']} errors, "
           f"{issues['numWarnings']} warnings, {issues['numInfos']} infos")
@@ -161,15 +148,7 @@ def test_glb_export_lines_and_the_khronos_validator(scene):
     assert report["info"]["animationCount"] == 1 and report["info"]["hasSkins"]
 
 
-@pytest.fixture(scope="module")
-def blender() -> str:
-    exe = shutil.which("blender")
-    if exe is None:
-        msg = "blender is not installed (Debian: apt-get install --no-install-recommends blender)"
-        if os.environ.get("SKETCHANIM_REQUIRE_BLENDER") == "1":
-            pytest.fail(msg + ", and SKETCHANIM_REQUIRE_BLENDER=1 says it must be")
-        pytest.skip(msg)
-    return exe
+blender = _blender.blender  # the fixture
 
 
 def _to_ours(b: np.ndarray) -> np.ndarray:
@@ -187,13 +166,7 @@ def test_blender_opens_the_glb_as_two_armatures_a_and_b(scene, blender, tmp_path
     clock = scene.report["scene_clock"]
     # B enters; the pelvis contact's closest approach; A's last frame; B's last frame
     frames = (0, 60, scene.report["interactions"][0]["min_frame"], 342, clock["frames"] - 1)
-    out = tmp_path / "blender.json"
-    proc = subprocess.run(
-        [blender, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "1", "--python", str(BLENDER_SCRIPT),
-         "--", str(scene.glb), str(out), f"{clock['fps']:.0f}", *map(str, frames)],
-        capture_output=True, text=True, timeout=180, check=False)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-3000:] + proc.stderr[-3000:]
-    doc = json.loads(out.read_text())
+    doc = _blender.glb_armatures(blender, scene.glb, tmp_path / "blender.json", clock["fps"], frames)
     assert sorted(doc["armatures"]) == ["A", "B"], doc["armatures"].keys()
     for name, bones in doc["armatures"].items():
         assert len(bones) == 18 and sorted(bones) == sorted(CANONICAL_NAMES), (name, bones)

@@ -93,6 +93,26 @@ def _database_path(args, ref) -> str | None:
     return None
 
 
+def _open_database(args, ref):
+    """The database the clips are in (:func:`_database_path`), opened read only; a warning on
+    stderr when it is not the one the project (``ref``) recorded. One line (``UserError``) when
+    it cannot be opened."""
+    from sketchanim.storage.db import Database, DatabaseError
+
+    try:
+        db = Database.open(_database_path(args, ref), read_only=True)
+    except DatabaseError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        warning = ref.mismatch(db) if ref is not None else None
+    except BaseException:
+        db.close()
+        raise
+    if warning:
+        print(f"sketchanim export: warning: {warning}", file=sys.stderr)
+    return db
+
+
 # The name a single-character (``blocks`` form) file's character has (storage.cast.characters_of).
 SINGLE_NAME = "A"
 
@@ -122,7 +142,6 @@ def run(args: argparse.Namespace) -> int:
     # storage and core (numpy, scipy, numba, SQLite): +0.7 s that `sketchanim export --help` does not wait for
     from sketchanim.core.compose import KINDS
     from sketchanim.core.timeline import TimelineError
-    from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.export import EXPORT_SUFFIXES, ExportError, export
     from sketchanim.storage.scene import SceneError, apply_project_context
     from sketchanim.storage.projectsettings import EXPORT_BONE_LENGTHS
@@ -141,14 +160,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_cast(args, src, out, ref)
     if args.character is not None and args.character != SINGLE_NAME:
         raise UserError(f"{src}: no character named {args.character!r} (the file holds one character, {SINGLE_NAME!r})")
-    try:
-        db = Database.open(_database_path(args, ref), read_only=True)
-    except DatabaseError as exc:
-        raise UserError(str(exc)) from None
-    with db:
-        warning = ref.mismatch(db) if ref is not None else None
-        if warning:
-            print(f"sketchanim export: warning: {warning}", file=sys.stderr)
+    with _open_database(args, ref) as db:
         try:
             timeline = load_timeline(src, db)
             bone_lengths = bone_lengths_of(src, args.bone_lengths, default=EXPORT_BONE_LENGTHS)
@@ -192,7 +204,6 @@ def _run_cast(args: argparse.Namespace, src: Path, out: Path, ref) -> int:
     from sketchanim.core.cast import CastError
     from sketchanim.core.timeline import TimelineError
     from sketchanim.storage import cast as cast_files
-    from sketchanim.storage.db import Database, DatabaseError
     from sketchanim.storage.export import ExportError, export_cast
     from sketchanim.storage.project import ProjectError
     from sketchanim.storage.projectsettings import EXPORT_BONE_LENGTHS
@@ -201,14 +212,7 @@ def _run_cast(args: argparse.Namespace, src: Path, out: Path, ref) -> int:
 
     errors = (SequenceError, TimelineError, SceneError, ProjectError, CastError,
               getattr(cast_files, "CastFileError", SequenceError))
-    try:
-        db = Database.open(_database_path(args, ref), read_only=True)
-    except DatabaseError as exc:
-        raise UserError(str(exc)) from None
-    with db:
-        warning = ref.mismatch(db) if ref is not None else None
-        if warning:
-            print(f"sketchanim export: warning: {warning}", file=sys.stderr)
+    with _open_database(args, ref) as db:
         try:
             bone_lengths = bone_lengths_of(src, args.bone_lengths, default=EXPORT_BONE_LENGTHS)
             cast, _ = cast_files.compose_cast_file(src, db, foot_lock=not args.no_foot_lock, bone_lengths=bone_lengths)

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,8 +38,6 @@ from sketchanim.core.compose import KINDS
 from sketchanim.core.measure import MeasureError, measure_all
 from sketchanim.core.snapshots import stature
 from sketchanim.core.timeline import Timeline
-from sketchanim.storage.export import ExportError, export
-from sketchanim.storage.filehash import file_sha256
 from sketchanim.storage.scene import SceneError, calibration_of, placement_residuals
 from sketchanim.storage.sequence import provenance
 from sketchanim.storage.verify_cast import character_sources, scene_source_keys
@@ -49,7 +46,10 @@ from .deviation import add_deviations
 from .document import (
     _clip_names,
     _database_identity,
+    _describe_source,
+    _exported_bvh,
     _name_sources,
+    _placement_violations,
     _retargeting,
     _version,
     _versions,
@@ -118,11 +118,7 @@ def _needs_synthesis(timeline: Timeline, composed) -> tuple[list[dict], bool]:
     """``(needs_synthesis, refused)`` of one character under the scene's ``retrieved_only``."""
     violations = synthesis_joins(timeline)
     if timeline.retrieved_only:
-        for r in composed.placements:
-            if r.needs_synthesis:
-                violations.append({"what": "placement", "kind": "placement", "a": r.block, "b": r.block,
-                                   "frames": [r.frame, r.frame], "n_frames": 0, "times": [None, None],
-                                   "description": r.describe() + ": honouring it needs synthesised frames"})
+        violations.extend(_placement_violations(composed))
     return violations, bool(timeline.retrieved_only and violations)
 
 
@@ -153,13 +149,7 @@ def _export(composed, name: str, k: int, src: Path, db_abs: str, *, foot_lock: b
         return {"command": None, "bvh_sha256": None,
                 "refused": f"retrieved_only is set and the joins of {who} listed under retrieved_only need synthesised "
                            f"frames: sketchanim export refuses the scene, {name} included"}
-    with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
-        out = Path(tmp) / "report-export.bvh"
-        try:
-            export(out, composed, units=units)
-        except ExportError as exc:
-            raise ReportError(str(exc)) from None
-        sha, size_b = file_sha256(out), out.stat().st_size
+    sha, size_b = _exported_bvh(composed, units)
     cmd = export_command(src, db_abs, _rebuilt_name(name, k), foot_lock=foot_lock, units=units,
                          bone_lengths=bone_lengths, implied=implied, character=name)
     return {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
@@ -237,11 +227,7 @@ def cast_document(src, cast: ComposedCast, parts: Sequence[CharacterPart], inter
                 continue
             info = database.clip(entry["clip_id"]) if entry.get("clip_id") is not None else None
             if info is not None:
-                row = rows.get(info.source_id, {})
-                entry.update({"take": info.name, "format": info.format, "frames": info.n_frames, "fps": info.fps,
-                              "imported_at": row.get("imported_at"), "abs_path": row.get("abs_path")})
-                if row.get("asf_path"):
-                    entry["skeleton_file"] = {"path": row["asf_path"], "sha256": row.get("asf_sha256")}
+                _describe_source(entry, info, rows)
             merge_check(entry, checked.get(entry.get("clip_id")))
             entry.setdefault("sha256_now", None)
             entry.setdefault("verified", False)

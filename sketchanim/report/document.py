@@ -191,23 +191,14 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
             verification = replace(verification, ok=False, problems=verification.problems + (str(exc),))
             return _unverified_report(src, project, verification, str(exc))
         if timeline.retrieved_only:
-            for r in composed.placements:
-                if r.needs_synthesis:
-                    violations.append({"what": "placement", "kind": "placement", "a": r.block, "b": r.block,
-                                       "frames": [r.frame, r.frame], "n_frames": 0, "times": [None, None],
-                                       "description": r.describe() + ": honouring it needs synthesised frames"})
+            violations.extend(_placement_violations(composed))
         doc = provenance(composed, database)
         rows = {r["id"]: r for r in database.sources()}
         checked = {s["clip_id"]: s for s in verification.sources.values()}
         for key, s in doc["sources"].items():
             if s.get("clip_id") is None:
                 continue
-            info = database.clip(s["clip_id"])
-            row = rows.get(info.source_id, {})
-            s.update({"take": info.name, "format": info.format, "frames": info.n_frames, "fps": info.fps,
-                      "imported_at": row.get("imported_at"), "abs_path": row.get("abs_path")})
-            if row.get("asf_path"):
-                s["skeleton_file"] = {"path": row["asf_path"], "sha256": row.get("asf_sha256")}
+            _describe_source(s, database.clip(s["clip_id"]), rows)
             merge_check(s, checked.get(s["clip_id"]))
         for s in doc["sources"].values():
             s.setdefault("sha256_now", None)
@@ -241,14 +232,7 @@ def build_report(input_path, db=None, *, foot_lock: bool = True, units: str = "m
                          "refused": "retrieved_only is set and the joins listed under retrieved_only need "
                                     "synthesised frames: sketchanim export refuses this sequence"}
     else:
-        with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
-            out = Path(tmp) / "report-export.bvh"
-            try:
-                export(out, composed, units=units)
-            except ExportError as exc:
-                raise ReportError(str(exc)) from None
-            sha = file_sha256(out)
-            size_b = out.stat().st_size
+        sha, size_b = _exported_bvh(composed, units)
         cmd = export_command(src, db_abs, foot_lock=foot_lock, units=units, bone_lengths=bone_lengths,
                              implied=export_implies)
         doc["export"] = {"command": cmd, "bvh_sha256": sha, "bvh_bytes": size_b,
@@ -388,6 +372,38 @@ def _leg_ratio(skel, other) -> float:
         rest = sk.rest_positions()
         return float(rest[0, 1] - min(rest[14, 1], rest[17, 1]))
     return leg(skel) / max(leg(other), 1e-9)
+
+
+def _exported_bvh(composed, units: str) -> tuple[str, int]:
+    """``(sha256, bytes)`` of the BVH the export code path writes of ``composed`` in ``units``
+    (written in a temporary folder, then removed). An export refused is one line (``ReportError``)."""
+    with tempfile.TemporaryDirectory(prefix="sketchanim-report-") as tmp:
+        out = Path(tmp) / "report-export.bvh"
+        try:
+            export(out, composed, units=units)
+        except ExportError as exc:
+            raise ReportError(str(exc)) from None
+        return file_sha256(out), out.stat().st_size
+
+
+def _placement_violations(composed) -> list[dict]:
+    """The ``needs_synthesis`` entries (as :func:`.synthesis.synthesis_joins` writes them) of the
+    placements of ``composed`` that need synthesised frames to be honoured."""
+    return [{"what": "placement", "kind": "placement", "a": r.block, "b": r.block,
+             "frames": [r.frame, r.frame], "n_frames": 0, "times": [None, None],
+             "description": r.describe() + ": honouring it needs synthesised frames"}
+            for r in composed.placements if r.needs_synthesis]
+
+
+def _describe_source(entry: dict, info, rows: dict) -> None:
+    """Add to a provenance ``sources`` entry what the library says of its take: ``take``,
+    ``format``, ``frames``, ``fps``, ``imported_at``, ``abs_path`` and, for an ASF/AMC take,
+    ``skeleton_file``. ``info``: the take's :class:`ClipInfo`; ``rows``: the library's sources by id."""
+    row = rows.get(info.source_id, {})
+    entry.update({"take": info.name, "format": info.format, "frames": info.n_frames, "fps": info.fps,
+                  "imported_at": row.get("imported_at"), "abs_path": row.get("abs_path")})
+    if row.get("asf_path"):
+        entry["skeleton_file"] = {"path": row["asf_path"], "sha256": row.get("asf_sha256")}
 
 
 def _clip_names(project, database) -> dict[int, str | None]:

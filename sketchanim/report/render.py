@@ -94,6 +94,49 @@ def _add_scene(pl, scene, bounds_xz: np.ndarray) -> None:
         _add(pl, mesh_polydata(item), color=(0.62, 0.66, 0.72), opacity=0.55, smooth_shading=True)
 
 
+def _scene_plotter(scene, bounds_xz: np.ndarray, size):
+    """An off-screen ``pyvista.Plotter`` of ``size`` pixels on the report's background, holding
+    the ground grid and ``scene`` (:func:`_add_scene`) around ``bounds_xz``; closed again when
+    building it fails."""
+    import pyvista as pv
+
+    pl = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size))
+    try:
+        pl.set_background((0.97, 0.97, 0.99))
+        _add_scene(pl, scene, bounds_xz)
+    except BaseException:
+        pl.close()
+        raise
+    return pl
+
+
+def _joint_balls(pl, pos: np.ndarray, radius: float):
+    """Add a dark ball of ``radius`` metres at every joint of one pose ``[18, 3]``; returns the actor."""
+    import pyvista as pv
+
+    return _add(pl, pv.PolyData(pos).glyph(geom=pv.Sphere(radius=radius), scale=False, orient=False),
+                color=(0.15, 0.15, 0.15))
+
+
+def _png(img) -> bytes:
+    """PNG bytes of a screenshot ``[H, W, 3]``."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(img)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _snapshot(pl, actors) -> bytes:
+    """PNG bytes of ``pl`` as it stands, then ``actors`` removed (for the next frame's)."""
+    # Actors were swapped without rendering: render now, or the screenshot is the last frame's.
+    pl.render()
+    img = pl.screenshot(return_img=True)
+    for actor in actors:
+        pl.remove_actor(actor, render=False)
+    return _png(img)
+
+
 def _figure(pos: np.ndarray):
     """Tube bones ``pyvista.PolyData`` per side (left, right, centre) of one pose ``[18, 3]``."""
     import pyvista as pv
@@ -125,17 +168,14 @@ def render_keyframes(positions: np.ndarray, frames: Sequence[int], *, scene=None
     camera = camera_above_floor(camera)["used"]
     _ensure_offscreen()
     import pyvista as pv
-    from PIL import Image
 
     pos = np.asarray(positions, dtype=np.float64)
     xz = pos[:, 0][:, [0, 2]]
     bounds = np.array([xz.min(axis=0), xz.max(axis=0)])
     out = []
     # One plotter: the scene is built once, the figure's actors are swapped per frame.
-    pl = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size))
+    pl = _scene_plotter(scene, bounds, size)
     try:
-        pl.set_background((0.97, 0.97, 0.99))
-        _add_scene(pl, scene, bounds)
         if trail is not None:
             _add(pl, pv.lines_from_points(np.c_[trail[:, 0], np.full(len(trail), 0.004), trail[:, 2]]),
                         color=(0.3, 0.3, 0.3), line_width=2)
@@ -146,20 +186,12 @@ def render_keyframes(positions: np.ndarray, frames: Sequence[int], *, scene=None
         for f in frames:
             actors = [_add(pl, mesh, color=_BONE_COLOURS.get(g, (0.25, 0.25, 0.25)), smooth_shading=True)
                       for g, mesh in _figure(pos[f]).items()]
-            actors.append(_add(pl, pv.PolyData(pos[f]).glyph(geom=pv.Sphere(radius=0.035), scale=False,
-                                                               orient=False), color=(0.15, 0.15, 0.15)))
+            actors.append(_joint_balls(pl, pos[f], 0.035))
             target = pos[f, 0].copy()
             # Aim at mid-height of the figure (pelvis over the floor), not the pelvis itself.
             target[1] = 0.5 * (pos[f, :, 1].max() + min(0.0, pos[f, :, 1].min()))
             pl.camera_position = _camera_position(target, camera, 5.0)
-            # Actors were swapped without rendering: render now, or the screenshot is the last frame's.
-            pl.render()
-            img = pl.screenshot(return_img=True)
-            for actor in actors:
-                pl.remove_actor(actor, render=False)
-            buf = io.BytesIO()
-            Image.fromarray(np.asarray(img)).save(buf, format="PNG")
-            out.append(buf.getvalue())
+            out.append(_snapshot(pl, actors))
     finally:
         pl.close()
     return out
@@ -169,7 +201,6 @@ def render_overview(positions: np.ndarray, scene, placements, size=(640, 480)) -
     """Top-down view of the root's path over the scene, with the first pose."""
     _ensure_offscreen()
     import pyvista as pv
-    from PIL import Image
 
     pos = np.asarray(positions, dtype=np.float64)
     root = pos[:, 0]
@@ -200,9 +231,7 @@ def render_overview(positions: np.ndarray, scene, placements, size=(640, 480)) -
         img = pl.screenshot(return_img=True)
     finally:
         pl.close()
-    buf = io.BytesIO()
-    Image.fromarray(np.asarray(img)).save(buf, format="PNG")
-    return buf.getvalue()
+    return _png(img)
 
 
 def keyframe_choice(composed: Composed, limit: int) -> list[int]:

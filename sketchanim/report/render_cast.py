@@ -6,7 +6,6 @@ pyvista and matplotlib are imported by the functions that draw (:mod:`.render`, 
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -17,10 +16,12 @@ from .interactions import plot_interaction
 from .plots import plot_scores, plot_speeds
 from .render import (
     _add,
-    _add_scene,
     _camera_position,
     _ensure_offscreen,
     _figure,
+    _joint_balls,
+    _scene_plotter,
+    _snapshot,
     camera_above_floor,
 )
 
@@ -55,18 +56,13 @@ def render_scene_frames(cast: ComposedCast, frames: Sequence[int], *, scene=None
     key frames) looks at the middle of the characters from far enough to see them all."""
     camera = camera_above_floor(camera)["used"]
     _ensure_offscreen()
-    import pyvista as pv
-    from PIL import Image
-
     times = cast.times()
     poses = {m.name: cast.positions_at(m.name, times[list(frames)]) for m in cast.members}
     roots = np.concatenate([m.composed.positions[:, 0][:, [0, 2]] for m in cast.members])
     bounds = np.array([roots.min(axis=0), roots.max(axis=0)])
     out = []
-    pl = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size))
+    pl = _scene_plotter(scene, bounds, size)
     try:
-        pl.set_background((0.97, 0.97, 0.99))
-        _add_scene(pl, scene, bounds)
         for n, f in enumerate(frames):
             actors, present = [], []
             for m in cast.members:
@@ -79,8 +75,7 @@ def render_scene_frames(cast: ComposedCast, frames: Sequence[int], *, scene=None
                     # left side lighter, right side darker: the sides stay legible in one colour
                     shade = 1.25 if g == "l_" else 0.75 if g == "r_" else 1.0
                     actors.append(_add(pl, mesh, color=tuple(min(1.0, c * shade) for c in rgb), smooth_shading=True))
-                actors.append(_add(pl, pv.PolyData(pos).glyph(geom=pv.Sphere(radius=0.03), scale=False, orient=False),
-                                   color=(0.15, 0.15, 0.15)))
+                actors.append(_joint_balls(pl, pos, 0.03))
             if present:
                 allpos = np.concatenate(present)
                 target = allpos[:, :].mean(axis=0)
@@ -89,13 +84,7 @@ def render_scene_frames(cast: ComposedCast, frames: Sequence[int], *, scene=None
             else:
                 target, spread = np.zeros(3), 0.0
             pl.camera_position = _camera_position(target, {**camera, "distance_m": max(5.0, 2.2 * spread + 3.0)}, 5.0)
-            pl.render()
-            img = pl.screenshot(return_img=True)
-            for actor in actors:
-                pl.remove_actor(actor, render=False)
-            buf = io.BytesIO()
-            Image.fromarray(np.asarray(img)).save(buf, format="PNG")
-            out.append(buf.getvalue())
+            out.append(_snapshot(pl, actors))
     finally:
         pl.close()
     return out

@@ -21,20 +21,11 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from test_cast_window import (  # (tests/app is on sys.path)
-    add_block,
-    open_window,
-    wait_idle,
-)
+import test_cast_window  # (tests/app is on sys.path)
+from test_cast_window import add_block, open_window, wait_idle
 from test_results_groups import cyclic_outcome, jacks, panel  # noqa: F401  (the results panel's fixtures)
 
-
-@pytest.fixture
-def window(qtbot, mocap_db, data_dir, tmp_path):
-    w = open_window(qtbot, mocap_db, tmp_path)
-    yield w
-    wait_idle(qtbot, w)
-    w.close()
+window = test_cast_window.window  # the main window's fixture
 
 
 def two(w):

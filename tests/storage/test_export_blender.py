@@ -20,11 +20,10 @@ Debian's ``blender`` and sets ``SKETCHANIM_REQUIRE_BLENDER=1``, which turns the 
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
+import _blender
 import numpy as np
 import pytest
 
@@ -39,18 +38,7 @@ TOL_M = 1e-3
 # Per-joint Euler orders for the mixed case (the rest stay ZYX): every order Blender has.
 MIXED_ORDERS = {"pelvis": "YXZ", "spine_lower": "XYZ", "l_shoulder": "ZXY", "r_elbow": "YZX",
                 "l_hip": "XZY", "r_knee": "XYZ", "l_foot": "ZXY", "head": "YZX"}
-
-
-@pytest.fixture(scope="module")
-def blender() -> str:
-    """The ``blender`` executable (checked before the clips are loaded)."""
-    exe = shutil.which("blender")
-    if exe is None:
-        msg = "blender is not installed (Debian: apt-get install --no-install-recommends blender)"
-        if os.environ.get("SKETCHANIM_REQUIRE_BLENDER") == "1":
-            pytest.fail(msg + ", and SKETCHANIM_REQUIRE_BLENDER=1 says it must be")
-        pytest.skip(msg)
-    return exe
+blender = _blender.blender  # the fixture (checked before the clips are loaded)
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,12 @@ whose joints move where our compositions say.
 The cast is two CMU walks composed separately (``02/02_01.amc`` as A from 0 s; ``16/16_15.amc``
 as B from 0.5 s, placed 1.2 m in front of A facing it). It is exported with
 :func:`sketchanim.storage.export.export_cast` and imported by ``blender -b`` running
-:data:`SCRIPT` (Blender 3.4's ``io_import_scene_gltf2`` with its defaults). The importer keys
-file time ``t`` at Blender frame ``t * scene.render.fps``; the script sets the scene's rate to
-ours (120) first, so Blender frame ``k`` is scene frame ``k``. It writes every armature's bones
-and the posed bones' heads in world space (``matrix_world @ pose_bone.head``) at the frames
-asked for. Blender's world is Z up: the importer maps a glTF point ``(x, y, z)`` to
+``tests/blender_glb_armatures.py`` (Blender 3.4's ``io_import_scene_gltf2`` with its defaults,
+through :func:`_blender.glb_armatures`). The importer keys file time ``t`` at Blender frame
+``t * scene.render.fps``; the script sets the scene's rate to ours (120) first, so Blender frame
+``k`` is scene frame ``k``. It writes every armature's bones, the armatures deforming each stick
+figure mesh and the posed bones' heads in world space (``matrix_world @ pose_bone.head``) at the
+frames asked for. Blender's world is Z up: the importer maps a glTF point ``(x, y, z)`` to
 ``(x, -z, y)``, so ours is ``(bx, bz, -by)``.
 
 Blender is optional (skipped with the reason when ``blender`` is not on PATH); with
@@ -17,13 +18,10 @@ Blender is optional (skipped with the reason when ``blender`` is not on PATH); w
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import subprocess
-
+import _blender
 import numpy as np
 import pytest
+from _blender import glb_armatures
 
 from sketchanim.core.cast import CastMember, ComposedCast, relative_pose, root_pose
 from sketchanim.core.compose import compose
@@ -38,47 +36,7 @@ TOL_M = 1e-3
 # Scene frames to compare: before B starts (B absent), both moving, A's last frame, after A's
 # end (A absent), B's last frame.
 FRAMES = (0, 30, 60, 61, 150, 342, 400, 530)
-
-SCRIPT = r'''
-import json, sys
-import bpy
-
-argv = sys.argv[sys.argv.index("--") + 1:]
-src, out, fps, frames = argv[0], argv[1], int(argv[2]), [int(f) for f in argv[3:]]
-scene = bpy.context.scene
-scene.render.fps, scene.render.fps_base = fps, 1.0
-result = bpy.ops.import_scene.gltf(filepath=src)
-if "FINISHED" not in result:
-    raise RuntimeError(f"Blender's glTF importer returned {result} for {src}")
-arms = sorted((o for o in bpy.data.objects if o.type == "ARMATURE"), key=lambda o: o.name)
-doc = {"blender": bpy.app.version_string,
-       "armatures": {o.name: [b.name for b in o.data.bones] for o in arms},
-       "actions": {o.name: (o.animation_data.action.name if o.animation_data and o.animation_data.action else None)
-                   for o in arms},
-       "meshes": {o.name: [m.object.name for m in o.modifiers if m.type == "ARMATURE" and m.object]
-                  for o in bpy.data.objects if o.type == "MESH" and o.name.endswith("stick_figure")},
-       "frames": {}}
-for f in frames:
-    scene.frame_set(f)
-    dg = bpy.context.evaluated_depsgraph_get()
-    doc["frames"][str(f)] = {}
-    for o in arms:
-        ob = o.evaluated_get(dg)
-        doc["frames"][str(f)][o.name] = {b.name: list(ob.matrix_world @ b.head) for b in ob.pose.bones}
-with open(out, "w") as fh:
-    json.dump(doc, fh)
-'''
-
-
-@pytest.fixture(scope="module")
-def blender() -> str:
-    exe = shutil.which("blender")
-    if exe is None:
-        msg = "blender is not installed (Debian: apt-get install --no-install-recommends blender)"
-        if os.environ.get("SKETCHANIM_REQUIRE_BLENDER") == "1":
-            pytest.fail(msg + ", and SKETCHANIM_REQUIRE_BLENDER=1 says it must be")
-        pytest.skip(msg)
-    return exe
+blender = _blender.blender  # the fixture
 
 
 def _member(name, colour, clip, first, last, start, placement=None) -> CastMember:
@@ -101,15 +59,7 @@ def _to_ours(b: np.ndarray) -> np.ndarray:
 
 def test_blender_imports_two_armatures_whose_joints_are_ours(blender, tmp_path, cast):
     glb = export_cast(tmp_path / "two.glb", cast)
-    script = tmp_path / "blender_glb_positions.py"
-    script.write_text(SCRIPT)
-    out = tmp_path / "blender.json"
-    proc = subprocess.run(
-        [blender, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "1", "--python", str(script),
-         "--", str(glb), str(out), f"{cast.fps:.0f}", *map(str, FRAMES)],
-        capture_output=True, text=True, timeout=180)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-3000:] + proc.stderr[-3000:]
-    doc = json.loads(out.read_text())
+    doc = glb_armatures(blender, glb, tmp_path / "blender.json", cast.fps, FRAMES)
 
     assert doc["blender"].startswith("3.")
     assert sorted(doc["armatures"]) == ["A", "B"]

@@ -7,14 +7,12 @@ and compares joint world positions with the motion's forward kinematics.
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _gltf_checks import khronos_validate
 from scipy.spatial.transform import Rotation
 
 from sketchanim.core import quat
@@ -22,9 +20,6 @@ from sketchanim.core.skeleton import CANONICAL_NAMES, CANONICAL_PARENTS, Motion,
 from sketchanim.storage.gltf import GltfError, accessor_array, glb_bytes, read_glb, write_glb
 from sketchanim.storage.loader import load_clip
 from sketchanim.storage.starter import starter_clip
-
-REPO = Path(__file__).resolve().parents[2]
-VALIDATE_JS = REPO / "tests" / "gltf_validate.js"
 
 MOCAP_FILES = ("cmu-bvh-variants/animated-drawings/jumping_jacks.bvh", "cmu-asfamc/02/02_01.amc")
 
@@ -99,21 +94,6 @@ def _joint_nodes(doc: dict) -> list[int]:
 # ----------------------------------------------------------------------------- the validator
 
 
-def _validate(paths: list[Path]) -> list[dict]:
-    node = shutil.which("node")
-    if node is None:
-        pytest.skip("node is not installed: the Khronos glTF validator (npm gltf-validator) needs Node.js")
-    proc = subprocess.run([node, str(VALIDATE_JS), *map(str, paths)], capture_output=True, text=True,
-                          timeout=120)
-    if proc.returncode == 3:
-        msg = "gltf-validator npm package missing: " + proc.stderr.strip()
-        if os.environ.get("SKETCHANIM_REQUIRE_GLTF_VALIDATOR"):
-            pytest.fail(msg)
-        pytest.skip(msg)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
-
-
 def test_khronos_validator_reports_no_errors_or_warnings(tmp_path, walk, real_motions):
     paths = []
     motions = {"walk": walk, "walk_turned": _turned(walk, 135.0, [40.0, 0.0, -25.0]),
@@ -123,7 +103,7 @@ def test_khronos_validator_reports_no_errors_or_warnings(tmp_path, walk, real_mo
         p = tmp_path / f"{name}.glb"
         write_glb(p, m, extras={"source": name})
         paths.append(p)
-    reports = _validate(paths)
+    reports = khronos_validate(paths)
     assert len(reports) == len(paths)
     for p, rep in zip(paths, reports):
         issues = rep["issues"]

@@ -11,15 +11,13 @@ of the writer: every character's joints must be its own ``composed.positions`` a
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import subprocess
 from dataclasses import replace
-from pathlib import Path
 
+import _blender
 import numpy as np
 import pytest
+from _blender import glb_armatures
+from _gltf_checks import khronos_validate
 from scipy.spatial.transform import Rotation, Slerp
 
 from sketchanim.core.cast import CastMember, ComposedCast, relative_pose, root_pose
@@ -32,10 +30,9 @@ from sketchanim.storage.gltf import accessor_array, read_glb
 from sketchanim.storage.gltf_cast import GltfError, cast_glb_bytes, colour_rgb, side_colours, write_cast_glb
 from sketchanim.storage.loader import load_clip
 
-REPO = Path(__file__).resolve().parents[2]
-VALIDATE_JS = REPO / "tests" / "gltf_validate.js"
 FILES = ("cmu-asfamc/02/02_01.amc", "cmu-asfamc/16/16_15.amc")
 TOL_M = 1e-5
+blender = _blender.blender  # the fixture
 
 
 def _member(name, colour, clip, first, last, start, placement=None, bone_lengths=None) -> CastMember:
@@ -118,27 +115,13 @@ def _joints_of(doc: dict) -> dict[str, list[int]]:
     return {s["name"]: s["joints"] for s in doc["skins"]}
 
 
-def _validate(paths) -> list[dict]:
-    node = shutil.which("node")
-    if node is None:
-        pytest.skip("node is not installed: the Khronos glTF validator (npm gltf-validator) needs Node.js")
-    proc = subprocess.run([node, str(VALIDATE_JS), *map(str, paths)], capture_output=True, text=True, timeout=120)
-    if proc.returncode == 3:
-        msg = "gltf-validator npm package missing: " + proc.stderr.strip()
-        if os.environ.get("SKETCHANIM_REQUIRE_GLTF_VALIDATOR"):
-            pytest.fail(msg)
-        pytest.skip(msg)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
-
-
 # ----------------------------------------------------------------------------- tests
 
 
 def test_khronos_validator_reports_no_errors(tmp_path, cast, cast3):
     paths = [write_cast_glb(tmp_path / "two.glb", cast, extras={"scene": "two people"}),
              write_cast_glb(tmp_path / "three.glb", cast3)]
-    for p, rep in zip(paths, _validate(paths)):
+    for p, rep in zip(paths, khronos_validate(paths)):
         issues = rep["issues"]
         assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, (p.name, issues["messages"])
         assert rep["mimeType"] == "model/gltf-binary"
@@ -372,26 +355,14 @@ def test_the_glb_shows_no_contact_the_report_does_not(behind):
     assert min(_nearest(p, b0) for p in a) < 0.1
 
 
-def test_blender_shows_no_false_contact(tmp_path, behind):
+def test_blender_shows_no_false_contact(tmp_path, blender, behind):
     """Blender's own importer (tests/blender_glb_armatures.py): before B enters its armature is
     collapsed to one point, and where both are shown their nearest joints are the measurement's."""
-    exe = shutil.which("blender")
-    if exe is None:
-        msg = "blender is not installed (Debian: apt-get install --no-install-recommends blender)"
-        if os.environ.get("SKETCHANIM_REQUIRE_BLENDER") == "1":
-            pytest.fail(msg)
-        pytest.skip(msg)
     from sketchanim.core.cast import MeasurementSpec, measure
 
     glb = write_cast_glb(tmp_path / "behind.glb", behind)
     frames = list(range(0, 360, 6)) + [179, 180, 181, 342, 343, 350]
-    out = tmp_path / "blender.json"
-    proc = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "1", "--python",
-                           str(REPO / "tests" / "blender_glb_armatures.py"), "--", str(glb), str(out),
-                           f"{behind.fps:.0f}", *map(str, frames)], capture_output=True, text=True, timeout=180,
-                          check=False)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    doc = json.loads(out.read_text())
+    doc = glb_armatures(blender, glb, tmp_path / "blender.json", behind.fps, frames)
     assert sorted(doc["armatures"]) == ["A", "B"]
     it = measure(behind, MeasurementSpec("A", "any", "B", "any", 0.1))
     for f in frames:
