@@ -1,0 +1,271 @@
+"""Tuning the joint-fit rerank (:mod:`sketchanim.core.joint_fit`) on recorded candidate pools.
+
+The rerank only reorders the refined hits of a query, so its settings can be measured without
+asking the library again: ``record`` runs ``bench/_harsh.py``'s trials (the same frames,
+cameras, drawings) through :meth:`Library.query` with a large ``fit_pool`` and saves what the
+rerank saw for every trial (the drawing, every pooled hit's body-frame pose, its two cameras and
+their angle scores, clip and time, its distance to the true pose); ``evaluate`` reranks those
+pools under settings of :func:`sketchanim.core.joint_fit.residuals` and prints pose hit@1 / @10
+and take hit@1 per case and level. A pool of ``fit_pool = K`` is the first K pooled hits (they
+are picked by angle score before the fit, and the refinement does not depend on the pool).
+
+Run:  python bench/joint_scoring.py record --split tune --n 150 --out bench/out/jf-tune.npz
+      python bench/joint_scoring.py evaluate bench/out/jf-tune.npz --variant "" --variant "conventions=1"
+      python bench/joint_scoring.py live --split test --n 150 --variant "conventions=0,loss=mean" --variant ""
+
+``live`` asks the library for every trial under both variants in turn (module settings of
+joint_fit patched around each query: Library.query passes only ``fit_beta`` / ``fit_pool``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _harsh
+import _heldout
+from sketchanim.core import joint_fit as JF
+from sketchanim.core.consensus import turned_distance
+from sketchanim.core.match import staged_search as SS
+from sketchanim.core.sketchquery import SketchQuery
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class _Recorder:
+    """Patches joint_fit.residuals / rerank_scores and staged_search.suppress to keep what the
+    rerank of the covered search saw (two cameras per hit, then the final suppression)."""
+
+    def __init__(self):
+        self.calls = []
+        self.last_suppress = None
+        self._res, self._rr, self._sup = JF.residuals, JF.rerank_scores, SS.suppress
+
+    def __enter__(self):
+        rec = self
+
+        def residuals(points, present, poses, az, el, lr_known=False, **kw):
+            rec.calls.append({"points": np.array(points), "present": np.array(present), "body": np.array(poses),
+                              "az": np.array(az), "el": np.array(el), "lr": bool(lr_known)})
+            return rec._res(points, present, poses, az, el, lr_known, **kw)
+
+        def rerank_scores(scores, residual, beta=JF.DEFAULT_BETA):
+            if rec.calls:
+                rec.calls[-1]["score"] = np.array(scores, np.float64)
+            return rec._rr(scores, residual, beta)
+
+        def suppress(clip_ids, times, order, k, suppress_s):
+            rec.last_suppress = (np.array(clip_ids), np.array(times))
+            return rec._sup(clip_ids, times, order, k, suppress_s)
+
+        JF.residuals, JF.rerank_scores, SS.suppress = residuals, rerank_scores, suppress
+        return self
+
+    def __exit__(self, *exc):
+        JF.residuals, JF.rerank_scores, SS.suppress = self._res, self._rr, self._sup
+
+
+def record(args) -> None:
+    from sketchanim.storage.library import Library
+
+    db = args.db or _heldout.default_path(_harsh.OUT, args.fps, 0)
+    lib = Library(db)
+    trials = _heldout.Trials(lib, args.n, args.seed, args.split)
+    lib.warm_up()
+    cases = args.cases.split(",")
+    levels = [float(j) / 100 for j in args.jitter.split(",")]
+    out: dict[str, list] = {k: [] for k in ("case", "level", "trial", "points", "present", "lr", "n", "body", "az1",
+                                            "el1", "s1", "az2", "el2", "s2", "clip", "time", "dist", "same")}
+    t0 = time.perf_counter()
+    P = args.pool
+    for case in cases:
+        for level in levels:
+            for i, (cid, f, az, el) in enumerate(trials.trials):
+                pose = _harsh.drawing(case, trials.pose(cid, f), az, el, level, args.seed, i)
+                rec = None
+                if pose is not None:
+                    with _Recorder() as rec:
+                        lib.query(SketchQuery.of_pose(pose, 10), fit_pool=P)
+                ok = rec is not None and len(rec.calls) >= 2 and rec.last_suppress is not None
+                body = np.zeros((P, 18, 3))
+                cols = {k: np.full(P, np.nan) for k in ("az1", "el1", "s1", "az2", "el2", "s2", "time", "dist")}
+                clip, same, n = np.full(P, -1), np.zeros(P, bool), 0
+                if ok:
+                    a, b = rec.calls[-2], rec.calls[-1]
+                    n = len(a["body"])
+                    body[:n] = a["body"]
+                    for k, c, key in (("az1", a, "az"), ("el1", a, "el"), ("s1", a, "score"), ("az2", b, "az"),
+                                      ("el2", b, "el"), ("s2", b, "score")):
+                        cols[k][:n] = c[key]
+                    cl, tm = rec.last_suppress
+                    clip[:n], cols["time"][:n] = cl, tm
+                    cols["dist"][:n] = turned_distance(a["body"], trials.pose(cid, f))
+                    same[:n] = (cl == cid) & (np.abs(tm - f / trials.fps[cid]) <= 0.5)
+                    pts, pres, lr = a["points"], a["present"], a["lr"]
+                else:
+                    pts, pres, lr = np.full((18, 2), np.nan), np.zeros(18, bool), False
+                for k, v in (("case", case), ("level", level), ("trial", i), ("points", pts), ("present", pres),
+                             ("lr", lr), ("n", n), ("body", body), ("clip", clip), ("same", same), *cols.items()):
+                    out[k].append(v)
+            print(f"{case} {level:.2f} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    np.savez_compressed(args.out, **{k: np.asarray(v) for k, v in out.items()})
+    print(f"saved {args.out}")
+
+
+def parse(spec: str) -> dict:
+    kw = {}
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        k, v = item.split("=", 1)
+        kw[k.strip()] = _harsh._value(v.strip())
+    return kw
+
+
+def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
+    """pose@1, pose@10, take@1 of recorded trial ``i`` reranked with ``kw`` (``beta``, ``pool``
+    and :func:`JF.residuals` keywords)."""
+    kw = dict(kw)
+    beta = float(kw.pop("beta", JF.DEFAULT_BETA))
+    pool = int(kw.pop("pool", SS.FIT_POOL))
+    n = min(int(d["n"][i]), pool)
+    if n == 0:
+        return np.zeros(3)
+    body = d["body"][i][:n]
+    fs = []
+    for c in ("1", "2"):
+        r = JF.residuals(d["points"][i], d["present"][i], body, d["az" + c][i][:n], d["el" + c][i][:n],
+                         bool(d["lr"][i]), **kw)
+        fs.append(np.clip(JF.rerank_scores(d["s" + c][i][:n], r, beta), 0, 1))
+    score = np.maximum(fs[0], fs[1])
+    order = np.lexsort((d["time"][i][:n], d["clip"][i][:n], -score))
+    close = d["dist"][i][:n][order] <= 0.05
+    return np.array([close[:1].any(), close[:10].any(), d["same"][i][:n][order][:1].any()], float)
+
+
+def evaluate(args) -> None:
+    d = dict(np.load(args.file))
+    variants = args.variant or [""]
+    cases = list(dict.fromkeys(d["case"].tolist()))
+    levels = sorted(set(d["level"].tolist()))
+    res = {}
+    t0 = time.perf_counter()
+    for spec in variants:
+        kw = parse(spec)
+        for case in cases:
+            for level in levels:
+                idx = np.nonzero((d["case"] == case) & (d["level"] == level))[0]
+                res[(spec, case, level)] = np.array([rerank_hits(d, i, kw) for i in idx])
+    ms = (time.perf_counter() - t0) * 1e3 / max(1, len(variants) * len(d["case"]))
+    head = "| case | error | " + " | ".join(f"`{v or 'default'}`" for v in variants) + " |"
+    print(f"pose hit@1 (pose hit@10, take hit@1); rerank {ms:.2f} ms per trial (two cameras)\n")
+    print(head + "\n|---|---|" + "---|" * len(variants))
+    tot = {v: [] for v in variants}
+    for case in cases:
+        for level in levels:
+            cells = []
+            for v in variants:
+                h = res[(v, case, level)]
+                tot[v].append(h)
+                cells.append(f"{h[:, 0].mean():.3f} ({h[:, 1].mean():.3f}, {h[:, 2].mean():.3f})")
+            print(f"| {case} | {level * 100:.0f} % | " + " | ".join(cells) + " |")
+    print("| all | | " + " | ".join(f"{np.concatenate(tot[v])[:, 0].mean():.4f} "
+                                     f"({np.concatenate(tot[v])[:, 1].mean():.4f})" for v in variants) + " |")
+    if len(variants) == 2:
+        a, b = (np.concatenate(tot[v])[:, 0] > 0 for v in variants)
+        print(f"pose@1 only A / only B: {int((a & ~b).sum())} / {int((b & ~a).sum())}")
+
+
+_SETTING_NAMES = {"conventions": "CONVENTIONS", "head_shift": "HEAD_SHIFT", "choice": "CONVENTION_CHOICE",
+                  "loss": "LOSS", "loss_scale": "LOSS_SCALE", "fit_iters": "FIT_ITERS",
+                  "foreshortening": "FORESHORTENING", "foreshortening_tol": "FORESHORTENING_TOL", "bones": "BONES"}
+"""live variants' keys -> the joint_fit module settings they set (the rest go to Library.query)."""
+
+
+class _Settings:
+    """joint_fit module settings patched around one query (``live``)."""
+
+    def __init__(self, kw: dict):
+        self.kw = {_SETTING_NAMES[k]: v for k, v in kw.items() if k in _SETTING_NAMES}
+        self.query_kw = {k: v for k, v in kw.items() if k not in _SETTING_NAMES}
+        if "beta" in self.query_kw:
+            self.query_kw["fit_beta"] = self.query_kw.pop("beta")
+        if "pool" in self.query_kw:
+            self.query_kw["fit_pool"] = self.query_kw.pop("pool")
+
+    def __enter__(self):
+        self.old = {k: getattr(JF, k) for k in self.kw}
+        for k, v in self.kw.items():
+            setattr(JF, k, v)
+
+    def __exit__(self, *exc):
+        for k, v in self.old.items():
+            setattr(JF, k, v)
+
+
+def live(args) -> None:
+    from sketchanim.storage.library import Library
+
+    db = args.db or _heldout.default_path(_harsh.OUT, args.fps, 0)
+    lib = Library(db)
+    trials = _heldout.Trials(lib, args.n, args.seed, args.split)
+    lib.warm_up()
+    variants = args.variant or ["", ""]
+    sets = [_Settings(parse(v)) for v in variants]
+    cases = args.cases.split(",")
+    levels = [float(j) / 100 for j in args.jitter.split(",")]
+    print(f"{db.name}: {len(trials.trials)} trials per level, split {args.split}, seed {args.seed}; "
+          f"A = `{variants[0] or 'default'}`, B = `{variants[1] or 'default'}`\n")
+    print("| case | error | pose@1 A / B (only A / only B) | pose@10 A / B | take@1 A / B | ms A / B |")
+    print("|---|---|---|---|---|---|")
+    for case in cases:
+        for level in levels:
+            hits = [[], []]
+            ms = [[], []]
+            for i, (cid, f, az, el) in enumerate(trials.trials):
+                pose = _harsh.drawing(case, trials.pose(cid, f), az, el, level, args.seed, i)
+                for j, s in enumerate(sets):
+                    t1 = time.perf_counter()
+                    with s:
+                        res = [] if pose is None else list(lib.query(SketchQuery.of_pose(pose, 10),
+                                                                     **s.query_kw).results)
+                    ms[j].append((time.perf_counter() - t1) * 1e3)
+                    hits[j].append(trials.hits(res, cid, f))
+            a, b = (np.array(h) for h in hits)
+            x, y = a[:, 0] > 0, b[:, 0] > 0
+            print(f"| {case} | {level * 100:.0f} % | {x.mean():.3f} / {y.mean():.3f} ({int((x & ~y).sum())} / "
+                  f"{int((y & ~x).sum())}) | {a[:, 1].mean():.3f} / {b[:, 1].mean():.3f} | {a[:, 2].mean():.3f} / "
+                  f"{b[:, 2].mean():.3f} | {np.median(ms[0]):.0f} / {np.median(ms[1]):.0f} |", flush=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("record", "live"):
+        p = sub.add_parser(name)
+        p.add_argument("--n", type=int, default=150)
+        p.add_argument("--seed", type=int, default=1)
+        p.add_argument("--split", choices=("all", "tune", "test"), default="tune")
+        p.add_argument("--cases", default="exact,harsh,pen-harsh")
+        p.add_argument("--jitter", default="0,2,5,10")
+        p.add_argument("--fps", type=float, default=_heldout.DEFAULT_FPS)
+        p.add_argument("--db", type=Path, default=None)
+        if name == "record":
+            p.add_argument("--pool", type=int, default=100, help="fit_pool recorded")
+            p.add_argument("--out", type=Path, required=True)
+        else:
+            p.add_argument("--variant", action="append", default=None)
+    p = sub.add_parser("evaluate")
+    p.add_argument("file", type=Path)
+    p.add_argument("--variant", action="append", default=None)
+    args = ap.parse_args(argv)
+    {"record": record, "evaluate": evaluate, "live": live}[args.cmd](args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
