@@ -76,9 +76,9 @@ def same_answer(shown, engine):
 def test_a_motion_curve_re_ranks_as_the_engine_scores_it(qtbot, window, screenshots):
     """A figure of 16_15 frame 390, then its left foot's true trajectory over the second
     around it drawn as a motion curve (M, then the pen): the results change to exactly what the
-    engine's curve scoring (Eq. 5) gives for the same strokes. The pose alone ranks another
-    moment of the clip with a similar pose (frame 246) first; the curve, whose foot moves as
-    drawn only at the drawn moment, puts that one first."""
+    engine's curve scoring (Eq. 5) gives for the same strokes. Another moment of the clip has a
+    similar pose (frame 246); the curve, whose foot moves as drawn only at the drawn moment,
+    puts the drawn moment first, further ahead of every other moment than the pose alone did."""
     w = window
     lib = w.library
     stylus = stylus_device()
@@ -93,8 +93,13 @@ def test_a_motion_curve_re_ranks_as_the_engine_scores_it(qtbot, window, screensh
     plain = lib.query(SketchQuery.from_sketches(strokes, w.top_k))
     same_answer(before, plain)
     near = 0.1 * target.fps  # the drawn moment, give or take 0.1 s
-    assert not (before.results[0].clip_id == target.id and abs(before.results[0].frame - frame) <= near), \
-        (w.canvas.width(), w.canvas.height(), ranking(before.results)[:3])
+
+    def lead(outcome) -> float:
+        """The drawn moment's score (0 when absent) less the best other result's."""
+        drawn = [r.score for r in outcome.results if r.clip_id == target.id and abs(r.frame - frame) <= near]
+        others = [r.score for r in outcome.results if not (r.clip_id == target.id and abs(r.frame - frame) <= near)]
+        return (max(drawn) if drawn else 0.0) - (max(others) if others else 0.0)
+
     w.grab().save(str(screenshots / "window_curve_before.png"))
 
     half = round(0.5 * target.fps)
@@ -118,6 +123,7 @@ def test_a_motion_curve_re_ranks_as_the_engine_scores_it(qtbot, window, screensh
     assert after.query is not None and after.query.n_curves == 1
     assert after.results[0].clip_id == target.id and abs(after.results[0].frame - frame) <= near, \
         ranking(after.results)[:3]
+    assert lead(after) > lead(before), (lead(before), lead(after), ranking(before.results)[:3])
 
     # the log holds the curve query with its answer, and a block added from it names them
     i = len(w.query_log) - 1

@@ -165,8 +165,10 @@ def test_w0_reproduces_the_plain_pose_ranking(walk, other):
     body = {c: snap.normalise(W, np.arange(len(W)), h[c])[0] for c, W in worlds.items()}
     f = 150
     pose, mc, _ = _sketch_of(other, f, az=np.radians(-40), el=np.radians(5))
-    # the plain pose ranking (search_curves reranks by Eq. 5 and does not apply the joint fit)
-    plain = M.search(idx, pose, 6, frames=lambda c: body[int(c)], fps=FPS, fit_beta=0)
+    # the plain pose ranking with the windowed refinement search_curves uses (it reranks by
+    # Eq. 5 on the windows around its candidates, not the gaps between snapshots, and does not
+    # apply the joint fit)
+    plain = M.search(idx, pose, 6, frames=lambda c: body[int(c)], fps=FPS, fit_beta=0, refine_margin=None)
     m = rr.search_curves(idx, pose, 6, world=lambda c: worlds[int(c)], fps=FPS, motion=[mc], w=0.0,
                          frames=lambda c: body[int(c)])
     assert m.clip_id.tolist() == plain.clip_id.tolist()
