@@ -93,6 +93,9 @@ PRESETS: dict[str, dict] = {
     "refine200": {"refine_top": 200},
     "refine-wide": {"refine_top": 1000, "window_s": 1.0},  # the issue's probe
     "distinct": {"distinct": 1},
+    # the matcher before issue 20's changes: the windowed refinement, the joint fit on the
+    # library's own joints only
+    "old": {"refine_margin": None, "jf.CONVENTIONS": False},
 }
 #: Issue 20's goals with the harsher conventions on: level -> (pose hit@1, pose hit@10).
 GOALS = {0.0: (0.98, None), 0.02: (0.95, None), 0.05: (0.80, 0.98), 0.10: (0.50, 0.90)}
@@ -233,6 +236,7 @@ class Variant:
     distinct: bool = False
     pool: int | None = None  # results asked for (None: 30 for the grid, else the top 10)
     shown: dict = dataclasses.field(default_factory=dict)  # the settings as given (plan fields by name)
+    joint_fit: dict = dataclasses.field(default_factory=dict)  # core.joint_fit settings (``jf.NAME``)
 
 
 def _value(v: str):
@@ -257,20 +261,37 @@ def parse_variant(spec: str) -> Variant:
             raise ValueError(f"--variant {spec!r}: {item!r} is neither a preset ({', '.join(PRESETS)}) nor key=value")
     distinct = bool(kw.pop("distinct", False))
     pool = kw.pop("pool", None)
+    # jf.NAME=value: a module setting of core.joint_fit (CONVENTIONS, LOSS, BONES...), set
+    # around each query: the joint fit is called inside the search with the module's settings
+    from sketchanim.core import joint_fit as _jf
+
+    jf = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("jf.")}
+    for k in jf:
+        if not hasattr(_jf, k):
+            raise ValueError(f"--variant {spec!r}: core.joint_fit has no setting {k!r}")
     from sketchanim.core import match as _m
 
     fields = {f.name for f in dataclasses.fields(_m.SearchPlan)}
     plan = {k: kw.pop(k) for k in list(kw) if k in fields}
-    shown = {**kw, **plan}
+    shown = {**kw, **plan, **{f"jf.{k}": v for k, v in jf.items()}}
     if plan:  # SearchPlan fields: a plan of the default's with these changed
         kw["plan"] = dataclasses.replace(_m.DEFAULT_PLAN, **plan)
-    return Variant(spec, kw, distinct, None if pool is None else int(pool), shown)
+    return Variant(spec, kw, distinct, None if pool is None else int(pool), shown, jf)
 
 
 def ask(lib, pose, variant: Variant, top: int = validation.TOP_K):
     """The results (MatchResult list, best first) of one drawing under ``variant``."""
     pool = variant.pool if variant.pool is not None else (30 if variant.distinct else top)
-    out = lib.query(SketchQuery.of_pose(pose, max(top, pool)), **variant.query_kw)
+    from sketchanim.core import joint_fit as _jf
+
+    saved = {k: getattr(_jf, k) for k in variant.joint_fit}
+    try:
+        for k, v in variant.joint_fit.items():
+            setattr(_jf, k, v)
+        out = lib.query(SketchQuery.of_pose(pose, max(top, pool)), **variant.query_kw)
+    finally:
+        for k, v in saved.items():
+            setattr(_jf, k, v)
     if not variant.distinct:
         return list(out.results)[:top]
     from sketchanim.storage.results import with_groups

@@ -140,3 +140,25 @@ def test_variants_take_presets_query_keywords_and_plan_fields():
     assert v.query_kw["refine_top"] == 1000 and v.query_kw["window_s"] == 1.0
     assert v.query_kw["plan"].keep_fraction == 0.05 and v.pool == 30 and not v.distinct
     assert _harsh.parse_variant("distinct").distinct
+
+
+def test_a_variant_sets_joint_fit_settings_only_around_its_queries(monkeypatch):
+    from sketchanim.core import joint_fit
+
+    monkeypatch.setattr(_harsh.SketchQuery, "of_pose", staticmethod(lambda pose, top: (pose, top)))
+
+    v = _harsh.parse_variant("old")
+    assert v.query_kw["plan"].refine_margin is None and v.joint_fit == {"CONVENTIONS": False}
+    seen = []
+
+    class Lib:
+        def query(self, q, **kw):
+            seen.append((joint_fit.CONVENTIONS, kw["plan"].refine_margin))
+            raise RuntimeError("no library here")
+
+    before = joint_fit.CONVENTIONS
+    with pytest.raises(RuntimeError):
+        _harsh.ask(Lib(), None, v)
+    assert seen == [(False, None)] and joint_fit.CONVENTIONS == before
+    with pytest.raises(ValueError, match="no setting 'NOPE'"):
+        _harsh.parse_variant("jf.NOPE=1")
