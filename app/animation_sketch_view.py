@@ -14,7 +14,12 @@ from dataclasses import replace
 import numpy as np
 from PyQt6.QtGui import QImage
 
-from sketchanim.app.views3d import BACKGROUND, SketchProjection, fit_sketch_projection, sketch_backdrop
+from sketchanim.app.views3d import (
+    BACKGROUND,
+    SketchProjection,
+    fit_sketch_projection,
+    sketch_backdrop,
+)
 from sketchanim.core import quat
 from sketchanim.core.timeline import TimelineError
 
@@ -49,6 +54,8 @@ class PhotoView:
         self.opacity = float(opacity)
         self.block, self.frame = int(block), int(frame)
         self._backdrop: tuple[tuple[int, int], np.ndarray] | None = None
+        #: other characters' fits to their own sketched figures (name -> GroundFit), drawn there
+        self.fits: dict = {}
 
     def backdrop(self, width: int, height: int) -> np.ndarray:
         if self._backdrop is None or self._backdrop[0] != (width, height):
@@ -89,9 +96,12 @@ class AnimationSketchView:
         widget fits it and the photo, at its opacity over the paper, is the view's background.
         The ground, its grid and floor plans are hidden there (they would cover the photo);
         meshes stay. Orbiting, zooming or a view button leaves it. The info line gives the fit's
-        RMS distance between the sketched and the projected joints (canvas pixels), and, for
-        every other character given its sketched joints (:meth:`set_others`), its RMS distance
-        to them through the same camera.
+        RMS distance between the sketched and the projected joints (canvas pixels). Every other
+        character given its sketched joints (:meth:`set_others`) is fitted to them in the same
+        camera (:meth:`~sketchanim.app.animation_cast.AnimationCast.fit_others`: a ground move,
+        and a turn about +Y when it helps) and drawn there while the view lasts; the info line
+        gives its RMS before -> after and the move (one without a sketch is drawn where it is
+        composed, and the line says so).
         """
         self.photo_view = None
         i = self.block_at(self.frame)
@@ -161,7 +171,7 @@ class AnimationSketchView:
         except ValueError as exc:
             return f"Sketch view: {exc}"
         self.photo_view = PhotoView(pr, _qimage_rgb(img), opacity, block, frame)
-        others = self.others_fit_note(frame) if hasattr(self, "others_fit_note") else ""
+        others = self.fit_others(frame) if hasattr(self, "fit_others") else ""
         return (f"Sketch view over the sketch's photo: block {block} at frame {frame}; the figure fits the "
                 f"{pr.n_joints} sketched joints to {pr.rms_px:.1f} px RMS (canvas pixels){others}. "
                 "Orbit or zoom to leave it.")

@@ -7,13 +7,15 @@ through the :class:`~sketchanim.app.controllers.cast_controller.CastController` 
 refuses a bad change with a message. Selecting a row selects the character: the canvas and
 the timeline then edit it. A name is edited in place (double-click); *Colour...* opens a
 :class:`QColorDialog`; *Place...* asks where the selected character's selected block stands
-relative to another character.
+relative to another character; *From photo* lists the other characters ("Place B where it is
+drawn": where the Sketch view over the photo fits B to its own sketched figure,
+``CastController.place_from_photo``).
 """
 
 from __future__ import annotations
 
 from PyQt6.QtCore import Qt
-from PyQt6.QtGui import QColor, QIcon, QPixmap
+from PyQt6.QtGui import QAction, QColor, QIcon, QPixmap
 from PyQt6.QtWidgets import (
     QCheckBox,
     QColorDialog,
@@ -26,6 +28,7 @@ from PyQt6.QtWidgets import (
     QLabel,
     QListWidget,
     QListWidgetItem,
+    QMenu,
     QPushButton,
     QSpinBox,
     QVBoxLayout,
@@ -68,12 +71,18 @@ class CastPanel(QWidget):
         self.solo_button.setCheckable(True)
         self.place_button = QPushButton("Place...", self)
         self.place_button.setToolTip("Place the selected block relative to another character")
+        self.photo_button = QPushButton("From photo", self)
+        self.photo_button.setToolTip("Place another character where the Sketch view over the photo draws it "
+                                     "(fitted to its own sketched figure)")
+        self.photo_menu = QMenu(self.photo_button)
+        self.photo_button.setMenu(self.photo_menu)
+        self.photo_actions: list[QAction] = []
         self.info = QLabel(self)
         self.info.setWordWrap(True)
         row1, row2 = QHBoxLayout(), QHBoxLayout()
         for b in (self.add_button, self.remove_button, self.undo_remove_button, self.colour_button):
             row1.addWidget(b)
-        for b in (self.hidden_box, self.solo_button, self.place_button):
+        for b in (self.hidden_box, self.solo_button, self.place_button, self.photo_button):
             row2.addWidget(b)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
@@ -116,6 +125,14 @@ class CastPanel(QWidget):
             self.remove_button.setEnabled(len(self.model) > 1)
             self.undo_remove_button.setEnabled(bool(getattr(self.ctl, "can_undo_remove", False)))
             self.place_button.setEnabled(len(self.model) > 1)
+            self.photo_menu.clear()
+            self.photo_actions = []
+            for i, c in enumerate(self.model.characters):
+                if i != sel:
+                    act = self.photo_menu.addAction(f"Place {c.name} where it is drawn")
+                    act.triggered.connect(lambda _=False, k=i: self.ctl.place_from_photo(k))
+                    self.photo_actions.append(act)
+            self.photo_button.setEnabled(bool(self.photo_actions) and hasattr(self.ctl, "place_from_photo"))
         finally:
             self._filling = False
 

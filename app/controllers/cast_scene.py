@@ -8,16 +8,26 @@ another character is resolved, each time the scene is composed, with
 block's start (anchors composed first); :meth:`CastScene.recompose` composes the characters that
 are not selected with the selected one's clip motions, their own calibration and placements,
 and the timeline, the animation and the interaction panel are given only what changed.
+:meth:`CastScene.place_from_photo` places another character where the Sketch view over the
+photo fits it to its own sketched figure (an absolute placement of its block there).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import replace
 
 from sketchanim.app.controllers.project_controller import canvas_pages
 from sketchanim.app.models.sketch_pose import reconstruct_pose
-from sketchanim.core.cast import CastError, CastMember, ComposedCast, relative_pose, root_pose
+from sketchanim.core import quat
+from sketchanim.core.cast import (
+    CastError,
+    CastMember,
+    ComposedCast,
+    relative_pose,
+    root_pose,
+)
 from sketchanim.core.timeline import TimelineError
 from sketchanim.storage.scene import Placement, compose_in_context
 
@@ -84,6 +94,73 @@ class CastScene:
         self.w.forensic_ctl.record("scene.place_relative", {"block": int(block), "relative_to": rel})
         self.w.project_ctl.mark_dirty()
         self.message.emit(f"{me} block {int(block) + 1}: {rel['distance_m']:g} m from {other}, facing {facing}", 8000)
+        return True
+
+    def place_from_photo(self, i: int) -> bool:
+        """Place character ``i`` where the Sketch view over the photo draws it: its block under
+        the playhead (at the scene time of the view's frame) gets an absolute placement
+        (``settings.scene.placements`` of that character, replacing any placement of that block,
+        relative ones too) at its root at that block's first frame moved (and turned) by the fit
+        of ``i`` to its own sketched figure (``animation.photo_view.fits``, see
+        :meth:`~sketchanim.app.animation_cast.AnimationCast.fit_others`). The scene is
+        composed again, so the views, the export and the report have it there. False (and a
+        message) when refused: the selected character (its fit is the camera), no Sketch view
+        over the photo, no fit of ``i`` (no sketch, not in the scene), nothing composed.
+        Not undoable (placements have no undo history in the window): placing it again, or
+        :meth:`place_relative`, replaces it."""
+        a = self.w.animation
+        pv_ = getattr(a, "photo_view", None)
+        try:
+            if not 0 <= int(i) < len(self.model):
+                raise CastError(f"there is no character {int(i) + 1}")
+            i = int(i)
+            name = self.model.names[i]
+            if i == self.model.selected:
+                raise CastError(f"{name} is the character the photo's camera is fitted to; select another one "
+                                "to place it by its sketch")
+            if pv_ is None:
+                raise CastError(f"place {name} from the photo: open the Sketch view over the sketch's photo first")
+            fit = pv_.fits.get(name)
+            if fit is None:
+                raise CastError(f"{name} has no fit to its own sketched figure in this view "
+                                "(no sketch, or not in the scene at this time)")
+            slot, composed = self.slots[i], self.slots[i].composed
+            if composed is None or slot.project is None:
+                raise CastError(f"{name} has nothing composed to place")
+            t = a.scene_time(pv_.frame)
+            lay = composed.layout
+            f = (t - float(composed.timeline.start)) * composed.fps
+            block = min(lay.order, key=lambda k: (0 if lay.first[k] <= f <= lay.first[k] + lay.count[k] - 1 else
+                                                  min(abs(f - lay.first[k]), abs(f - lay.first[k] - lay.count[k] + 1)),
+                                                  -lay.first[k]))
+            first = int(lay.first[block])
+            root = composed.positions[first, 0]
+            moved = fit.apply(root)
+            facing = (math.degrees(float(quat.yaw(composed.motion.rotations[first, 0]))) + fit.turn_deg + 180.0) \
+                % 360.0 - 180.0
+            placement = {"block": int(block), "position": [float(moved[0]), float(moved[2])],
+                         "facing_deg": float(facing)}
+        except CastError as exc:
+            self.message.emit(str(exc), 10000)
+            return False
+        slot.relative.pop(block, None)
+        settings = dict(slot.project.settings)
+        scene = dict(settings.get("scene") or {})
+        scene["placements"] = [p for p in scene.get("placements") or []
+                               if not (isinstance(p, dict) and int(p.get("block", -1)) == block)] + [placement]
+        settings["scene"] = scene
+        slot.project = replace(slot.project, settings=settings)
+        self._store_placements(i)
+        self.w.forensic_ctl.record("scene.place_from_photo", {
+            "placed": name, "block": int(block), "position": placement["position"],
+            "facing_deg": placement["facing_deg"], "rms_before_px": fit.rms_before, "rms_after_px": fit.rms_after})
+        self.w.project_ctl.mark_dirty()
+        pv_.fits.pop(name, None)  # composed there now: drawn as composed
+        self.recompose()
+        self.message.emit(f"{name} block {block + 1} placed where the photo shows it: "
+                          f"({placement['position'][0]:.2f}, {placement['position'][1]:.2f}) m, facing "
+                          f"{placement['facing_deg']:.0f} deg ({fit.rms_before:.1f} -> {fit.rms_after:.1f} px RMS)",
+                          8000)
         return True
 
     def _depends_on(self, name: str, target: str, seen=None) -> bool:
