@@ -4,7 +4,8 @@ A thin widget over :class:`~sketchanim.app.models.cast_model.CastModel`; what it
 through the :class:`~sketchanim.app.controllers.cast_controller.CastController` (``add``,
 ``rename``, ``set_colour``, ``set_hidden``, ``set_solo``, ``select``, ``remove``,
 ``undo_remove``), which
-refuses a bad change with a message. Selecting a row selects the character: the canvas and
+refuses a bad change with a message. *Undo remove* puts the last removed character back (Edit >
+Undo does too while the removal is the latest edit, and can redo it). Selecting a row selects the character: the canvas and
 the timeline then edit it. A name is edited in place (double-click); *Colour...* opens a
 :class:`QColorDialog`; *Place...* asks where the selected character's selected block stands
 relative to another character; *From photo* lists the other characters ("Place B where it is
@@ -102,7 +103,7 @@ class CastPanel(QWidget):
         self.list.itemChanged.connect(self._item_changed)
         self.model.changed.connect(self.refresh)
         self.model.selection_changed.connect(lambda _i: self.refresh())
-        self.ctl.message.connect(lambda msg, *_: self.info.setText(msg))
+        self.ctl.message.connect(self._said)
         self.refresh()
 
     def refresh(self) -> None:
@@ -135,6 +136,11 @@ class CastPanel(QWidget):
             self.photo_button.setEnabled(bool(self.photo_actions) and hasattr(self.ctl, "place_from_photo"))
         finally:
             self._filling = False
+
+    def _said(self, msg: str, *_) -> None:
+        self.info.setText(msg)
+        # an undo or redo through the scene's history may take a removal back without a list change
+        self.undo_remove_button.setEnabled(bool(getattr(self.ctl, "can_undo_remove", False)))
 
     def _row_changed(self, row: int) -> None:
         if not self._filling and 0 <= row < len(self.model):

@@ -3,7 +3,8 @@
 Shortcuts: Ctrl+N new, Ctrl+O open, Ctrl+S save (Save As when untitled), Ctrl+Shift+S save as,
 Ctrl+E export, Ctrl+I import a folder, Ctrl+Q quit; F1 getting started, Ctrl+/ keyboard
 shortcuts (Help > Keyboard shortcuts lists them all, read from these actions); Ctrl+Z /
-Ctrl+Shift+Z (or Ctrl+Y) undo / redo, Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous result, Enter
+Ctrl+Shift+Z (or Ctrl+Y) undo / redo (the sketch's strokes while the canvas has the focus,
+else the scene's latest edit: a cast edit or any character's timeline edit), Ctrl+Del clear the sketch; ] / [ (or Alt+Right / Alt+Left) next / previous result, Enter
 (or A) add it to the sequence; Space play / stop, Ctrl+M slow motion, V sketch view. The
 canvas's own keys (M, R, 1-6, Delete, Esc) and the timeline's (Delete, Left / Right, F, with
 the focus) carry no modifier, so none of them clashes with these.
@@ -61,6 +62,22 @@ def _toggle_own_bone_lengths(w) -> None:
     w.project_ctl.set_bone_lengths("own" if w.act_own_bone_lengths.isChecked() else "common")
 
 
+def _undo(w, undo: bool) -> None:
+    """Edit > Undo / Redo: the sketch's own while the canvas has the focus; else the scene's
+    latest edit, a cast edit or a timeline edit of any character (``CastController.undo``,
+    which says what it undid), and when it has none, the window's (the focused timeline's,
+    else the sketch's)."""
+    from PyQt6.QtWidgets import QApplication
+
+    f = QApplication.focusWidget()
+    on_canvas = f is not None and (f is w.canvas or w.canvas.isAncestorOf(f))
+    ctl = getattr(w, "cast_ctl", None)
+    if (not on_canvas and ctl is not None and (ctl.can_undo if undo else ctl.can_redo)
+            and (ctl.undo if undo else ctl.redo)()):
+        return
+    (w.undo if undo else w.redo)()
+
+
 def make_menus(w) -> None:
     """Build the menu bar of MainWindow ``w`` and set its ``act_*`` attributes."""
 
@@ -87,8 +104,8 @@ def make_menus(w) -> None:
     m.addSeparator()
     w.act_quit = add(m, "&Quit", w.close, ["Ctrl+Q"])
     m = mb.addMenu("&Edit")
-    w.act_undo = add(m, "&Undo", w.undo, ["Ctrl+Z"])
-    w.act_redo = add(m, "&Redo", w.redo, ["Ctrl+Shift+Z", "Ctrl+Y"])
+    w.act_undo = add(m, "&Undo", lambda: _undo(w, True), ["Ctrl+Z"])
+    w.act_redo = add(m, "&Redo", lambda: _undo(w, False), ["Ctrl+Shift+Z", "Ctrl+Y"])
     w.act_clear = add(m, "&Clear sketch", lambda: w.keyposes.current_model.clear(), ["Ctrl+Del", "Ctrl+Backspace"])
     w.act_back_to_sketch = add(m, "&Back to my sketch", w.pages.back)
     w.act_back_to_sketch.setEnabled(False)

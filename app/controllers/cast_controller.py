@@ -22,6 +22,11 @@ calibration and placements), on one clock; :attr:`CastController.cast_changed` f
 changes. Saving and opening every character: :class:`~sketchanim.app.controllers.cast_project.CastProject`
 (a scene with one character named ``"A"`` in the first colour is saved in the single form,
 exactly as a project without characters).
+
+Every cast edit (add, rename, colour, hide / show, remove, the two placements) and every
+timeline edit of any character joins one undo order, :attr:`CastController.history`
+(:mod:`~sketchanim.app.controllers.cast_history`): :meth:`CastController.undo` /
+:meth:`CastController.redo` take the latest, whichever it is (Edit > Undo / Redo).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from dataclasses import dataclass, field, replace
 
 from psygnal import Signal
 
+from sketchanim.app.controllers.cast_history import CastHistory, CastUndo
 from sketchanim.app.controllers.cast_project import CastProject, _Slot, split_placements
 from sketchanim.app.controllers.cast_scene import CastScene
 from sketchanim.app.controllers.project_controller import canvas_pages
@@ -62,7 +68,7 @@ class _Removed:
 __all__ = ["CastController"]
 
 
-class CastController(CastScene, CastProject):
+class CastController(CastUndo, CastScene, CastProject):
     """The characters of the window's scene (see the module docstring).
 
     Parameters
@@ -87,6 +93,7 @@ class CastController(CastScene, CastProject):
         self.model = model if model is not None else CastModel()
         self.slots: list[_Slot] = [_Slot()]
         self._removed: list[_Removed] = []  # what undo_remove puts back, the last removal last
+        self.history = CastHistory()  # the cast edits and every timeline edit, in order (cast_history)
         self.specs: tuple[MeasurementSpec, ...] | None = None  # None: one default spec per pair
         self._cast: ComposedCast | None = None
         self._stale = True
@@ -106,6 +113,7 @@ class CastController(CastScene, CastProject):
         w.animation.composed_changed.connect(self.recompose)
         self.message.connect(lambda msg, ms=5000: w.statusBar().showMessage(msg, ms))
         w.timeline_view.track_clicked.connect(self.select)
+        w.sequence.recorded.connect(self._timeline_recorded)
         w.interaction_panel.specs_changed.connect(self._panel_specs)
         w.interaction_panel.time_clicked.connect(self._seek_scene_time)
         w.animation.frame_changed.connect(self._playhead)
@@ -205,6 +213,7 @@ class CastController(CastScene, CastProject):
             self.message.emit(str(exc), 8000)
             return None
         self._edited("cast.add", {"name": self.model.names[i], "colour": self.model.characters[i].colour})
+        self._record_edit("cast.add", self.slots[i], f"add {self.model.names[i]}")
         return i
 
     def _add_slot(self, name, colour) -> int:
@@ -240,15 +249,20 @@ class CastController(CastScene, CastProject):
                 self._specs_to_panel()
             self._tag()
             self._edited("cast.rename", {"from": old, "to": new})
+            self._record_edit("cast.rename", self.slots[i], f"rename {old} -> {new}", old, new)
         return True
 
     def set_colour(self, i: int, colour: str) -> bool:
+        old = self.model.characters[i].colour if 0 <= i < len(self.model) else None
         try:
             self.model.set_colour(i, colour)
         except CastModelError as exc:
             self.message.emit(str(exc), 8000)
             return False
-        self._edited("cast.colour", {"name": self.model.names[i], "colour": self.model.characters[i].colour})
+        new = self.model.characters[i].colour
+        self._edited("cast.colour", {"name": self.model.names[i], "colour": new})
+        if new != old:
+            self._record_edit("cast.colour", self.slots[i], f"colour of {self.model.names[i]} {old} -> {new}", old, new)
         return True
 
     def set_hidden(self, i: int, hidden: bool) -> None:
@@ -256,6 +270,8 @@ class CastController(CastScene, CastProject):
         if bool(hidden) != self.model.characters[i].hidden:
             self.model.set_hidden(i, hidden)
             self._edited("cast.hide" if hidden else "cast.show", {"name": self.model.names[i]})
+            self._record_edit("cast.hidden", self.slots[i], f"{'hide' if hidden else 'show'} {self.model.names[i]}",
+                              not hidden, bool(hidden))
 
     def set_solo(self, i: int | None) -> None:
         self.model.set_solo(i)
@@ -310,6 +326,7 @@ class CastController(CastScene, CastProject):
                 self._specs_to_panel()
         self._removed.append(_Removed(i, self.model.characters[i], self.slots[i], dropped, converted,
                                       self.model.solo == i))
+        self._record_edit("cast.remove", self.slots[i], f"remove {name}", after=self._removed[-1])
         self._switching = True
         try:
             del self.slots[i]
@@ -343,6 +360,9 @@ class CastController(CastScene, CastProject):
             self.message.emit("no removed character to put back", 5000)
             return False
         rec = self._removed[-1]
+        entry = None if self._replaying else self.history.entry_of(rec)
+        if entry is not None and self.history.done[-1] is entry:
+            return self.undo()  # the latest edit: undone through the history, which can redo it
         if rec.state.name in self.model.names:
             self.message.emit(f"another character is named {rec.state.name!r}: rename it to put "
                               f"{rec.state.name} back", 8000)
@@ -368,6 +388,8 @@ class CastController(CastScene, CastProject):
             self.specs = tuple(self.specs or ()) + tuple(rec.dropped)
             self._specs_to_panel()
         self._tag()
+        if entry is not None:  # put back out of order: that removal is no longer the history's
+            self.history.drop(entry)
         self._edited("cast.undo_remove", {"name": rec.state.name})
         self.message.emit(f"{rec.state.name} is back", 5000)
         return True
@@ -504,6 +526,42 @@ class CastController(CastScene, CastProject):
             self._publish()
 
     def _edited(self, action: str, params: dict) -> None:
-        self.w.forensic_ctl.record(action, params)
+        if not self._replaying:  # an undo / redo is audited as one (CastUndo)
+            self.w.forensic_ctl.record(action, params)
         self.w.project_ctl.mark_dirty()
         self.recompose()
+
+    # -- placements (CastScene's), undoable ------------------------------------------------------
+
+    def place_relative(self, block: int, other: str, distance_m: float, bearing_deg: float = 0.0,
+                       facing: str = "toward") -> bool:
+        """:meth:`CastScene.place_relative`, recorded in :attr:`history` (undo puts the
+        selected character's placements back as they were)."""
+        sel = self.model.selected
+        slot, before = self.slots[sel], self.placements_dicts(sel)
+        if not super().place_relative(block, other, distance_m, bearing_deg, facing):
+            return False
+        self._record_edit("scene.place_relative", slot, f"place {self.model.names[sel]}'s block {int(block) + 1} "
+                          f"relative to {other}", before, self.placements_dicts(sel))
+        return True
+
+    def place_from_photo(self, i: int) -> bool:
+        """:meth:`CastScene.place_from_photo`, recorded in :attr:`history` (undo puts character
+        ``i``'s placements back as they were)."""
+        ok_index = isinstance(i, int) and 0 <= i < len(self.model)
+        before = self.placements_dicts(i) if ok_index else None
+        if not super().place_from_photo(i):
+            return False
+        self._record_edit("scene.place_from_photo", self.slots[i], f"place {self.model.names[i]} where the photo "
+                          "shows it", before, self.placements_dicts(i))
+        return True
+
+    # -- a new or opened project: a new history ---------------------------------------------------
+
+    def view_project(self, project: Project) -> Project:
+        self.history.clear()
+        return super().view_project(project)
+
+    def reset(self) -> None:
+        self.history.clear()
+        super().reset()

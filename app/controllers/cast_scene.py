@@ -106,8 +106,9 @@ class CastScene:
         composed again, so the views, the export and the report have it there. False (and a
         message) when refused: the selected character (its fit is the camera), no Sketch view
         over the photo, no fit of ``i`` (no sketch, not in the scene), nothing composed.
-        Not undoable (placements have no undo history in the window): placing it again, or
-        :meth:`place_relative`, replaces it."""
+        Edit > Undo takes it back (:class:`~sketchanim.app.controllers.cast_history.CastHistory`,
+        through :class:`~sketchanim.app.controllers.cast_controller.CastController`); placing it
+        again, or :meth:`place_relative`, replaces it."""
         a = self.w.animation
         pv_ = getattr(a, "photo_view", None)
         try:
