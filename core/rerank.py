@@ -6,16 +6,30 @@ The pose search (:func:`sketchanim.core.match.score_all`) scores every snapshot;
 score is ``S = (1 - w) S_p + w mean(S_c)`` (``w = 0.25`` as in the paper). Candidates beyond the
 first ``n_candidates`` keep ``(1 - w) S_p`` (their curves are not looked at, so they cannot
 outrank a curve match they would not beat on the pose alone by ``w``). The ranking is then
-suppressed to one hit per clip neighbourhood, the best ``2 top_k`` are refined on the full-rate
-frames within +-0.5 s (the pose score of every frame; the three best frames by pose get their
-curve scores) and the top ``top_k`` are returned as :class:`~sketchanim.core.match.Matches`.
+refined on the full-rate frames the pose search refines
+(:attr:`~sketchanim.core.match.SearchPlan.refine_margin`, :mod:`sketchanim.core.match.coverage`):
+the gaps from the previous snapshot to the next one around every candidate whose pose score
+lies within the margin of the best, the best candidates first up to the plan's frame budget,
+searched by pose. The three best of those frames by pose in each second of a clip (the
+``n_candidates / 3`` seconds whose best frames score best), and every frame within 0.05 s of
+the ``top_k`` best moments, are rescored by the whole camera search and get their curve scores
+at that camera. Frames and candidate snapshots are ranked together, suppressed to one hit per
+clip neighbourhood, and the top ``top_k`` are returned as :class:`~sketchanim.core.match.Matches`.
+A curve score turns fast with the frame and the camera (a frame's camera from the gap search
+can score its curve 0.2 below the same frame's camera from the whole camera search), hence the
+rescoring and the neighbours.
+With ``refine_margin=None`` the ranking is suppressed first, the best ``2 top_k`` are refined
+on the frames within +-0.5 s (the pose score of every frame; the three best frames by pose get
+their curve scores) and the top ``top_k`` kept.
 
-With ``w = 0`` (or no curves) this is the plain pose ranking of :func:`match.search`.
+With ``w = 0`` (or no curves) this is the plain pose ranking of :func:`match.search` (without
+the joint fit, ``fit_beta=0``), with either refinement.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Callable
 
 import numba
@@ -25,6 +39,7 @@ from . import camera as cam
 from . import curves as cv
 from . import match as M
 from . import snapshots as snap
+from .match import staged_search as _staged
 
 WorldSource = Callable[[int], np.ndarray]
 """clip_id -> world positions [F, 18, 3] (metres, Y up) of every frame of the clip."""
@@ -142,9 +157,15 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
     w : float
         Curve weight of Eq. 5 (0.25 in the paper); 0 gives the plain pose ranking.
     n_candidates : int
-        Snapshots (best by pose score, before suppression) whose curves are scored.
+        Snapshots (best by pose score, before suppression) whose curves are scored; and about
+        as many frames of the covered gaps (``refine_margin`` not None) before the ``top_k``
+        best moments' neighbours.
     frames : callable clip_id -> body-frame positions [F, 18, 3], optional
         Used for the full-rate pose refinement (default: normalised from ``world``).
+    plan : SearchPlan, optional
+        Default :data:`match.DEFAULT_PLAN`; its ``refine_margin``, ``refine_frames``,
+        ``refine_rate``, ``refine_keep`` and ``refine_clips`` choose the refined frames as in
+        :func:`match.search` (``refine_margin=None``: windows of +-0.5 s around ``2 top_k`` hits).
     """
     q = query if isinstance(query, M.Query) else M.prepare_query(query)
     motion, rotation = tuple(motion), tuple(rotation)
@@ -162,6 +183,9 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
         total[:k] = cv.combine(ps[:k], batch_curve_scores(motion, rotation, world, clip[:k], frame[:k], fps,
                                                           az[:k], el[:k], sw[:k]), w)
     order = np.lexsort((np.arange(len(ids)), -total))
+    if refine and plan.refine_margin is not None and len(ids):
+        return _search_covered(index, q, plan, cands, total, top_k, world, fps, motion, rotation, w,
+                               use_curves, n_candidates, suppress_s, frames)
     pick = M.suppress(clip, time, order, 2 * top_k if refine else top_k, suppress_s)
     snap_id, clip, frame, time = ids[pick], clip[pick], frame[pick], time[pick]
     ps, az, el, sw, total = ps[pick], az[pick], el[pick], sw[pick], total[pick]
@@ -206,3 +230,105 @@ def search_curves(index: M.SnapshotIndex, query, top_k: int = 10, *, world: Worl
         total, az, el, sw = total[keep], az[keep], el[keep], sw[keep]
     azd, eld = camera_deg(az, el)
     return M.Matches(snap_id, clip, frame, time, np.asarray(total, np.float64), azd, eld, np.asarray(sw, np.int64))
+
+
+NEAR_S = 0.05
+"""Seconds either side of each of the ``top_k`` best moments of the covered gaps within which
+every refined frame gets its curve scores."""
+_ALL = 1 << 40  # refine_keep that keeps every gathered frame
+
+
+def _best_per_moment(clip: np.ndarray, time: np.ndarray, score: np.ndarray, width_s: float,
+                     max_moments: int) -> np.ndarray:
+    """Positions of the ``REFINE_FRAMES`` best ``score`` [N] in every ``width_s`` seconds of
+    every clip (``clip``, ``time`` [N]: the frames' clip ids and times in seconds), in the
+    ``max_moments`` such spans whose best frames score best; a frame listed twice counts once."""
+    _, first = np.unique(np.c_[clip, np.round(time * 1e4)], axis=0, return_index=True)
+    first = np.sort(first)
+    c, b, s = clip[first], np.floor(time[first] / width_s).astype(np.int64), score[first]
+    o = np.lexsort((-s, b, c))
+    c, b, s = c[o], b[o], s[o]
+    start = np.ones(len(o), bool)
+    start[1:] = (c[1:] != c[:-1]) | (b[1:] != b[:-1])
+    head = np.flatnonzero(start)
+    group = np.cumsum(start) - 1
+    rank = np.arange(len(o)) - head[group]
+    # the spans by their best frame's score (ties: clip, then time)
+    span_order = np.lexsort((b[head], c[head], -s[head]))
+    chosen = np.zeros(len(head), bool)
+    chosen[span_order[:max(1, int(max_moments))]] = True
+    return first[o[(rank < REFINE_FRAMES) & chosen[group]]]
+
+
+def _search_covered(index: M.SnapshotIndex, q: M.Query, plan: M.SearchPlan, cands: M.Candidates,
+                    total: np.ndarray, top_k: int, world: WorldSource, fps, motion, rotation, w: float,
+                    use_curves: bool, n_candidates: int, suppress_s: float,
+                    frames: M.FrameSource | None) -> M.Matches:
+    """:func:`search_curves` over the covered gaps (``plan.refine_margin`` not None).
+
+    ``cands`` (best first by pose) choose the gaps as in the pose search
+    (:func:`.match.coverage.covered_spans`, the same margin and budget); ``total`` [m] are their
+    final scores. The gaps' frames are searched by pose. With curves every frame searched comes
+    back, and the ``REFINE_FRAMES`` best by pose of every ``suppress_s`` seconds of a clip (of
+    the ``n_candidates / REFINE_FRAMES`` such spans whose best frames score best), then every
+    frame within ``NEAR_S`` of the ``top_k`` best moments, are rescored as the windowed
+    refinement scores its frames (:func:`score_windows`: the whole camera search) and get their
+    curve scores at that camera; the other frames keep ``(1 - w) S_p``. Frames and candidates
+    are ranked together. With ``w = 0`` the columns, the order and the suppression are those of
+    the pose search's covered refinement without the joint fit.
+    """
+    ids = cands.snapshot
+    if frames is None:
+        def frames(c):
+            wpos = world(int(c))
+            return body_frames(wpos, 0, len(wpos))
+    # with curves every gathered frame comes back scored (not the refine_keep best by pose): a
+    # moment whose pose ranks low but whose curve matches must still reach the curve scoring
+    p_hits = replace(plan, refine_keep=_ALL) if use_curves else plan
+    hits, clip_pos = _staged._refine_covered(index, q, p_hits, cands, frames, fps, False)
+    cols = [ids, index.clip_ids[ids], index.frames[ids], index.times[ids], total, cands.az, cands.el, cands.swap]
+    if hits is not None:
+        h = [np.asarray(x) for x in hits[:8]]
+        h[4] = np.asarray(h[4], np.float64)
+        tot_h = h[4].copy()
+        if use_curves:
+            tot_h *= 1.0 - w
+            done = np.zeros(len(tot_h), bool)
+            first = _best_per_moment(h[1], h[3], h[4], max(suppress_s, 1e-3),
+                                     -(-n_candidates // REFINE_FRAMES))
+            _curve_rescore(q, plan, h, tot_h, first, clip_pos, world, fps, motion, rotation, w)
+            done[first] = True
+            # the curve turns faster than the pose between frames: around the best few moments
+            # every frame searched is curve-scored
+            lead = M.suppress(h[1], h[3], np.lexsort((h[2], h[1], -tot_h)), top_k, suppress_s)
+            near = np.zeros(len(tot_h), bool)
+            for i in lead.tolist():
+                near |= (h[1] == h[1][i]) & (np.abs(h[3] - h[3][i]) <= NEAR_S)
+            _curve_rescore(q, plan, h, tot_h, np.flatnonzero(near & ~done), clip_pos, world, fps, motion,
+                           rotation, w)
+        cols = [np.concatenate([x, np.asarray(c)]) for x, c in zip(h[:4] + [tot_h] + h[5:8], cols)]
+    snap_id, clip, frame, time, score, az, el, sw = cols
+    clip, frame, sw = (np.asarray(x, np.int64) for x in (clip, frame, sw))
+    score, time = np.asarray(score, np.float64), np.asarray(time, np.float64)
+    order = np.lexsort((frame, clip, -score))
+    keep = M.suppress(clip, time, order, top_k, suppress_s)
+    azd, eld = camera_deg(np.asarray(az, np.float64)[keep], np.asarray(el, np.float64)[keep])
+    return M.Matches(np.asarray(snap_id, np.int64)[keep], clip[keep], frame[keep], time[keep], score[keep],
+                     azd, eld, sw[keep])
+
+
+def _curve_rescore(q: M.Query, plan: M.SearchPlan, h: list, tot: np.ndarray, sel: np.ndarray, clip_pos: dict,
+                   world: WorldSource, fps, motion, rotation, w: float) -> None:
+    """Eq. 5 for the refined frames ``sel`` of the columns ``h`` (``(snapshot, clip, frame,
+    time, score, az, el, swap)`` arrays [N]): their pose scores and cameras from the whole
+    camera search (:func:`score_windows`), their curve scores at that camera. ``h`` [4:8] and
+    ``tot`` [N] are updated in place; ``clip_pos`` maps clip id -> body-frame positions
+    [F, 18, 3] of the clips the frames came from."""
+    if not len(sel):
+        return
+    pos = np.stack([clip_pos[int(c)][int(f)] for c, f in zip(h[1][sel].tolist(), h[2][sel].tolist())])
+    (s, a, e, sw), = score_windows(q, [pos], plan)
+    tot[sel] = cv.combine(s, batch_curve_scores(motion, rotation, world, h[1][sel], h[2][sel], fps, a, e, sw), w)
+    for k, v in ((4, s), (5, a), (6, e), (7, sw)):
+        h[k] = h[k].copy()
+        h[k][sel] = v

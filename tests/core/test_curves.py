@@ -165,16 +165,19 @@ def test_w0_reproduces_the_plain_pose_ranking(walk, other):
     body = {c: snap.normalise(W, np.arange(len(W)), h[c])[0] for c, W in worlds.items()}
     f = 150
     pose, mc, _ = _sketch_of(other, f, az=np.radians(-40), el=np.radians(5))
-    # the plain pose ranking with the windowed refinement search_curves uses (it reranks by
-    # Eq. 5 on the windows around its candidates, not the gaps between snapshots, and does not
-    # apply the joint fit)
-    plain = M.search(idx, pose, 6, frames=lambda c: body[int(c)], fps=FPS, fit_beta=0, refine_margin=None)
-    m = rr.search_curves(idx, pose, 6, world=lambda c: worlds[int(c)], fps=FPS, motion=[mc], w=0.0,
-                         frames=lambda c: body[int(c)])
-    assert m.clip_id.tolist() == plain.clip_id.tolist()
-    assert m.frame.tolist() == plain.frame.tolist()
-    np.testing.assert_allclose(m.score, plain.score, atol=1e-6)
-    assert m.swap.tolist() == plain.swap.tolist()
+    # the plain pose ranking (search_curves does not apply the joint fit): over the covered gaps
+    # by default, over the windows around the best hits with refine_margin=None
+    for margin in ("default", None):
+        kw = {} if margin == "default" else {"plan": M.SearchPlan(refine_margin=None)}
+        plain = M.search(idx, pose, 6, frames=lambda c: body[int(c)], fps=FPS, fit_beta=0, **kw)
+        for fr in ({"frames": lambda c: body[int(c)]}, {}):  # given, or normalised from the world
+            m = rr.search_curves(idx, pose, 6, world=lambda c: worlds[int(c)], fps=FPS, motion=[mc], w=0.0,
+                                 **fr, **kw)
+            assert m.clip_id.tolist() == plain.clip_id.tolist(), margin
+            assert m.frame.tolist() == plain.frame.tolist(), margin
+            np.testing.assert_allclose(m.score, plain.score, atol=1e-6)
+            assert m.snapshot.tolist() == plain.snapshot.tolist(), margin
+            assert m.swap.tolist() == plain.swap.tolist(), margin
     # and with the curve the true clip stays on top (a walk repeats: the same pose and hand
     # path one gait cycle later scores about as well as the frame drawn, whose nearest
     # snapshots are 30+ frames away)
