@@ -20,18 +20,13 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from test_cast_window import add_block, clip, open_window, wait_idle  # (tests/app is on sys.path)
+import test_cast_window  # noqa: E402  (tests/app is on sys.path)
+from test_cast_window import add_block, clip, wait_idle  # noqa: E402
+
+window = test_cast_window.window  # the main window's fixture
 
 MOVE = (0.4, -0.3)
 CANVAS = (900, 675)
-
-
-@pytest.fixture
-def window(qtbot, mocap_db, data_dir, tmp_path):
-    w = open_window(qtbot, mocap_db, tmp_path)
-    yield w
-    wait_idle(qtbot, w)
-    w.close()
 
 
 class FakeSketch:
