@@ -28,6 +28,24 @@ def _private_data_dir(tmp_path_factory):
         yield
 
 
+@pytest.fixture(scope="module")
+def starter_db(tmp_path_factory) -> Path:
+    """A database of the bundled starter library, built for the module that asks for it."""
+    from sketchanim.storage.library import build_starter_database
+
+    return build_starter_database(tmp_path_factory.mktemp("starter") / "starter.sqlite")
+
+
+@pytest.fixture(scope="module")
+def starter_lib(starter_db):
+    """:func:`starter_db` opened read-only as a :class:`~sketchanim.storage.library.Library`."""
+    from sketchanim.storage.library import Library
+
+    lib = Library(starter_db, read_only=True)
+    yield lib
+    lib.close()
+
+
 @pytest.fixture(scope="session")
 def mocap() -> Path:
     """The shared motion-capture folder; tests needing it skip with the reason when absent."""

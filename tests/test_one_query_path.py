@@ -17,37 +17,25 @@ import pytest
 from _sketch_docs import strokes_doc
 from sketchanim.core import match as M
 from sketchanim.core.sketchquery import SketchQuery
-from sketchanim.storage.library import Library, build_starter_database
+from sketchanim.storage.library import Library
 
 from sketchanim import cli, selftest
 
 
-@pytest.fixture(scope="module")
-def starter_db(tmp_path_factory):
-    return build_starter_database(tmp_path_factory.mktemp("onepath") / "starter.sqlite")
+def _clip(starter_lib, name):
+    return next(c for c in starter_lib.clips() if c.name == name)
 
 
 @pytest.fixture(scope="module")
-def lib(starter_db):
-    lib = Library(starter_db, read_only=True)
-    yield lib
-    lib.close()
-
-
-def _clip(lib, name):
-    return next(c for c in lib.clips() if c.name == name)
+def curve_doc(starter_lib):
+    kick = _clip(starter_lib, "kick")
+    return strokes_doc(starter_lib.clip_positions(kick.id), 26, kick.fps, curve_joint="r_foot", attach="r_foot")
 
 
 @pytest.fixture(scope="module")
-def curve_doc(lib):
-    kick = _clip(lib, "kick")
-    return strokes_doc(lib.clip_positions(kick.id), 26, kick.fps, curve_joint="r_foot", attach="r_foot")
-
-
-@pytest.fixture(scope="module")
-def two_pose_docs(lib):
-    c = _clip(lib, "reach_up")
-    W = lib.clip_positions(c.id)
+def two_pose_docs(starter_lib):
+    c = _clip(starter_lib, "reach_up")
+    W = starter_lib.clip_positions(c.id)
     return [strokes_doc(W, 14, c.fps, time=2.0), strokes_doc(W, 49, c.fps, time=2.0 + 35 / c.fps)]
 
 
@@ -60,13 +48,13 @@ def _cli_json(path, db, top=5) -> list[dict]:
 
 
 @pytest.mark.parametrize("which", ["curve", "two poses"])
-def test_the_same_query_gives_the_same_results_on_every_path(which, lib, starter_db, curve_doc, two_pose_docs, tmp_path):
+def test_the_same_query_gives_the_same_results_on_every_path(which, starter_lib, starter_db, curve_doc, two_pose_docs, tmp_path):
     docs = [curve_doc] if which == "curve" else two_pose_docs
     f = tmp_path / "q.sketch.json"
     f.write_text(json.dumps(docs[0] if which == "curve" else docs))
     (printed,) = _cli_json(f, starter_db)
     query = SketchQuery.from_sketches(docs, top_k=5)
-    direct = lib.query(query).document()
+    direct = starter_lib.query(query).document()
     fresh = Library(starter_db)  # the self-test opens a library of its own
     try:
         via_selftest = selftest.answer(fresh, query).document()
@@ -88,7 +76,7 @@ def test_the_same_query_gives_the_same_results_on_every_path(which, lib, starter
         assert printed[key] == direct[key] == via_selftest[key]
 
 
-def test_the_command_line_and_the_selftest_go_through_library_query(lib, starter_db, curve_doc, tmp_path, monkeypatch,
+def test_the_command_line_and_the_selftest_go_through_library_query(starter_lib, starter_db, curve_doc, tmp_path, monkeypatch,
                                                                     capsys):
     calls = []
     real = Library.query
@@ -126,7 +114,7 @@ def test_the_command_line_and_the_selftest_go_through_library_query(lib, starter
         selftest.check_library()
 
 
-def test_the_engine_is_called_from_one_place(monkeypatch, lib, two_pose_docs, curve_doc):
+def test_the_engine_is_called_from_one_place(monkeypatch, starter_lib, two_pose_docs, curve_doc):
     """Library.query picks the engine function in storage/query_engine.py: curves -> search_curves,
     several poses -> search_multipose, else match.search."""
     from sketchanim.storage import query_engine as qe
@@ -135,9 +123,9 @@ def test_the_engine_is_called_from_one_place(monkeypatch, lib, two_pose_docs, cu
     for name, mod in (("search", qe._match), ("search_curves", qe._rerank), ("search_multipose", qe._mp)):
         real = getattr(mod, name)
         monkeypatch.setattr(mod, name, lambda *a, _n=name, _r=real, **k: (seen.append(_n), _r(*a, **k))[1])
-    lib.query(SketchQuery.from_sketches([curve_doc], 3))
-    lib.query(SketchQuery.from_sketches(two_pose_docs, 3))
-    lib.query(SketchQuery.from_sketches([{**curve_doc, "strokes": curve_doc["strokes"][:6]}], 3))
+    starter_lib.query(SketchQuery.from_sketches([curve_doc], 3))
+    starter_lib.query(SketchQuery.from_sketches(two_pose_docs, 3))
+    starter_lib.query(SketchQuery.from_sketches([{**curve_doc, "strokes": curve_doc["strokes"][:6]}], 3))
     assert seen == ["search_curves", "search_multipose", "search"]
 
 

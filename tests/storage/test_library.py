@@ -29,11 +29,6 @@ def dirs(tmp_path, monkeypatch):
     return tmp_path
 
 
-@pytest.fixture(scope="module")
-def starter_db(tmp_path_factory):
-    return build_starter_database(tmp_path_factory.mktemp("starter") / "starter.sqlite")
-
-
 def projected_pose(world: np.ndarray, az_deg: float, el_deg: float = 5.0) -> dict:
     """Joints {name: (x, y)} of a world pose [18, 3] seen by an orthographic camera (pixels)."""
     cam = Camera(az_deg, el_deg, 500.0 / figure_height(world), (600.0, 450.0))

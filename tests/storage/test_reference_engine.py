@@ -24,23 +24,10 @@ from sketchanim.core import match as M
 from sketchanim.core.match import reference_search as RS
 from sketchanim.core.sketchquery import SketchQuery
 from sketchanim.storage import query_engine as QE
-from sketchanim.storage.library import Library, build_starter_database
 
 
-@pytest.fixture(scope="module")
-def starter_db(tmp_path_factory):
-    return build_starter_database(tmp_path_factory.mktemp("refengine") / "starter.sqlite")
-
-
-@pytest.fixture(scope="module")
-def lib(starter_db):
-    lib = Library(starter_db, read_only=True)
-    yield lib
-    lib.close()
-
-
-def _clip(lib, name):
-    return next(c for c in lib.clips() if c.name == name)
+def _clip(starter_lib, name):
+    return next(c for c in starter_lib.clips() if c.name == name)
 
 
 # the body strokes of tests/test_one_query_path.py's sketches (its curve is left out: curves go
@@ -49,10 +36,10 @@ SKETCHES = [("kick", 26), ("reach_up", 14), ("reach_up", 49)]
 
 
 @pytest.mark.parametrize("name,frame", SKETCHES)
-def test_the_reference_gives_the_fast_paths_clips_and_frames(lib, name, frame):
-    c = _clip(lib, name)
-    q = SketchQuery.from_sketches([strokes_doc(lib.clip_positions(c.id), frame, c.fps)], top_k=5)
-    fast, ref = lib.query(q, engine="fast"), lib.query(q, engine="reference")
+def test_the_reference_gives_the_fast_paths_clips_and_frames(starter_lib, name, frame):
+    c = _clip(starter_lib, name)
+    q = SketchQuery.from_sketches([strokes_doc(starter_lib.clip_positions(c.id), frame, c.fps)], top_k=5)
+    fast, ref = starter_lib.query(q, engine="fast"), starter_lib.query(q, engine="reference")
     assert (fast.engine, ref.engine) == ("fast", "reference")
     assert len(fast.results) == len(ref.results) == 5
     # the same clips in the same order
@@ -65,40 +52,40 @@ def test_the_reference_gives_the_fast_paths_clips_and_frames(lib, name, frame):
     assert abs(ref.results[0].score - fast.results[0].score) <= 0.006
 
 
-def test_the_reference_finds_the_drawn_frame(lib):
-    c = _clip(lib, "reach_up")
-    q = SketchQuery.from_sketches([strokes_doc(lib.clip_positions(c.id), 49, c.fps)], top_k=5)
-    top = lib.query(q, engine="reference").results[0]
+def test_the_reference_finds_the_drawn_frame(starter_lib):
+    c = _clip(starter_lib, "reach_up")
+    q = SketchQuery.from_sketches([strokes_doc(starter_lib.clip_positions(c.id), 49, c.fps)], top_k=5)
+    top = starter_lib.query(q, engine="reference").results[0]
     assert (top.clip_id, top.frame) == (c.id, 49) and top.score > 0.99
 
 
-def test_choose_engine_answers_by_the_reference_only_while_the_kernels_are_cold(monkeypatch, lib):
-    c = _clip(lib, "reach_up")
-    doc = strokes_doc(lib.clip_positions(c.id), 49, c.fps)
+def test_choose_engine_answers_by_the_reference_only_while_the_kernels_are_cold(monkeypatch, starter_lib):
+    c = _clip(starter_lib, "reach_up")
+    doc = strokes_doc(starter_lib.clip_positions(c.id), 49, c.fps)
     pose = SketchQuery.from_sketches([doc], top_k=5)
-    curve = SketchQuery.from_sketches([strokes_doc(lib.clip_positions(c.id), 49, c.fps, curve_joint="r_hand",
+    curve = SketchQuery.from_sketches([strokes_doc(starter_lib.clip_positions(c.id), 49, c.fps, curve_joint="r_hand",
                                                    attach="r_hand")], top_k=5)
-    two = SketchQuery.from_sketches([strokes_doc(lib.clip_positions(c.id), 14, c.fps, time=0.0),
-                                     strokes_doc(lib.clip_positions(c.id), 49, c.fps, time=1.0)], top_k=5)
+    two = SketchQuery.from_sketches([strokes_doc(starter_lib.clip_positions(c.id), 14, c.fps, time=0.0),
+                                     strokes_doc(starter_lib.clip_positions(c.id), 49, c.fps, time=1.0)], top_k=5)
     monkeypatch.setattr(M, "kernel_cache_warm", lambda: False)
     assert QE.choose_engine(pose, 145) == "reference"
     assert QE.choose_engine(pose, QE.REFERENCE_MAX_SNAPSHOTS) == "reference"
     assert QE.choose_engine(pose, QE.REFERENCE_MAX_SNAPSHOTS + 1) == "fast"  # big: waits for the kernels
     assert QE.choose_engine(curve, 145) == "fast" and QE.choose_engine(two, 145) == "fast"
-    assert lib.query(pose).engine == "reference"
+    assert starter_lib.query(pose).engine == "reference"
     monkeypatch.setattr(M, "kernel_cache_warm", lambda: True)
     assert QE.choose_engine(pose, 145) == "fast"
-    assert lib.query(pose).engine == "fast"
+    assert starter_lib.query(pose).engine == "fast"
     assert QE.choose_engine(pose, 145, "reference") == "reference"
     with pytest.raises(ValueError, match="engine 'turbo': expected one of fast, reference"):
-        lib.query(pose, engine="turbo")
+        starter_lib.query(pose, engine="turbo")
     with pytest.raises(ValueError, match="one key pose without curves"):
-        lib.query(curve, engine="reference")
+        starter_lib.query(curve, engine="reference")
 
 
-def test_kernels_ready_once_a_fast_query_ran(lib):
-    c = _clip(lib, "kick")
-    lib.query(SketchQuery.from_sketches([strokes_doc(lib.clip_positions(c.id), 26, c.fps)], top_k=1), engine="fast")
+def test_kernels_ready_once_a_fast_query_ran(starter_lib):
+    c = _clip(starter_lib, "kick")
+    starter_lib.query(SketchQuery.from_sketches([strokes_doc(starter_lib.clip_positions(c.id), 26, c.fps)], top_k=1), engine="fast")
     assert M.kernels_ready() and M.kernel_cache_warm()
 
 
@@ -131,11 +118,11 @@ def test_the_cache_check_reads_the_stamp_and_never_unpickles(tmp_path, monkeypat
     assert not marker.exists()
 
 
-def test_query_on_a_fresh_installation_answers_by_the_reference_at_once(starter_db, lib, tmp_path):
+def test_query_on_a_fresh_installation_answers_by_the_reference_at_once(starter_db, starter_lib, tmp_path):
     """``python -m sketchanim query`` with an empty numba cache: answered without the ~40 s
     compile, the same top hits as the fast path, and one stderr line saying which path."""
-    c = _clip(lib, "reach_up")
-    doc = strokes_doc(lib.clip_positions(c.id), 49, c.fps)
+    c = _clip(starter_lib, "reach_up")
+    doc = strokes_doc(starter_lib.clip_positions(c.id), 49, c.fps)
     f = tmp_path / "q.sketch.json"
     f.write_text(json.dumps(doc))
     cache = tmp_path / "numba"
@@ -153,6 +140,6 @@ def test_query_on_a_fresh_installation_answers_by_the_reference_at_once(starter_
                       "the same)")]
     assert wall < 20.0  # the kernels' compile alone takes about 40 s on 2 cores
     printed = json.loads(p.stdout.splitlines()[-1])["results"]
-    fast = lib.query(SketchQuery.from_sketches([doc], top_k=5), engine="fast")
+    fast = starter_lib.query(SketchQuery.from_sketches([doc], top_k=5), engine="fast")
     assert [r["clip_id"] for r in printed] == [r.clip_id for r in fast.results]
     assert (printed[0]["clip_id"], printed[0]["frame"]) == (c.id, 49)
