@@ -239,7 +239,8 @@ class Variant:
     joint_fit: dict = dataclasses.field(default_factory=dict)  # core.joint_fit settings (``jf.NAME``)
 
 
-def _value(v: str):
+def setting_value(v: str):
+    """A ``key=value`` setting's value: an int, a float, ``true`` / ``false`` / ``none``, else the text."""
     for t in (int, float):
         try:
             return t(v)
@@ -254,7 +255,7 @@ def parse_variant(spec: str) -> Variant:
     for item in filter(None, (s.strip() for s in spec.split(","))):
         if "=" in item:
             k, v = item.split("=", 1)
-            kw[k.strip()] = _value(v.strip())
+            kw[k.strip()] = setting_value(v.strip())
         elif item in PRESETS:
             kw.update(PRESETS[item])
         else:

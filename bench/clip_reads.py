@@ -35,17 +35,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _harsh import setting_value  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 DB = REPO / "bench" / "out" / "harsh-30fps-d200000.sqlite"
-
-
-def _value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
 
 
 class Counting:
@@ -106,7 +99,7 @@ def main(argv=None) -> int:
 
     variants = {"default": {}}
     for spec in args.variant:
-        variants[spec] = {k: _value(v) for k, v in (item.split("=", 1) for item in spec.split(",") if item)}
+        variants[spec] = {k: setting_value(v) for k, v in (item.split("=", 1) for item in spec.split(",") if item)}
     lib = Library(args.db)
     real = [c for c in lib.clips() if "#" not in c.source]
     rng = np.random.default_rng(args.seed)

@@ -122,7 +122,7 @@ def parse(spec: str) -> dict:
     kw = {}
     for item in filter(None, (s.strip() for s in spec.split(","))):
         k, v = item.split("=", 1)
-        kw[k.strip()] = _harsh._value(v.strip())
+        kw[k.strip()] = _harsh.setting_value(v.strip())
     return kw
 
 

@@ -35,6 +35,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _harsh import setting_value  # noqa: E402
+
 from robustness import build_database, mocap_root  # noqa: E402
 
 from sketchanim.core.skeleton import MIRROR_INDEX, Motion, Skeleton  # noqa: E402
@@ -146,15 +148,6 @@ def run_rate(lib, n: int, rng, variants: dict, top: int = 10, jitter: float = 0.
     return hits, times, misses, lib.n_snapshots, sum(len(f) for f in full), len(ids)
 
 
-def _value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
-
-
 def _turn(p: np.ndarray, yaw: float, mirror: bool) -> np.ndarray:
     """Body-frame poses [..., 18, 3] mirrored (left for right) when ``mirror``, then turned by ``yaw``
     about +Y (bench/latency.py's augmentation: another pose to the matcher)."""
@@ -253,7 +246,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     for spec in args.variant:
         name, _, kw = spec.partition("=")
-        VARIANTS[name] = {k: _value(v) for k, v in (item.split("=", 1) for item in kw.split(",") if item)}
+        VARIANTS[name] = {k: setting_value(v) for k, v in (item.split("=", 1) for item in kw.split(",") if item)}
     rates = [int(r) for r in args.rates.split(",")]
     root = mocap_root()
     folders = write_resampled(root, tuple(sorted(set(rates) | {120}, reverse=True)))
