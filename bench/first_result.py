@@ -65,24 +65,18 @@ def window_child(db: str, force_fast: bool) -> dict:
         exec(_FORCE_FAST, {})  # noqa: S102 (the bench's own code: the "before" case)
     t_process = time.perf_counter()
     import numpy as np
-    from PyQt6.QtCore import QEvent, QPointF, QSettings, Qt
-    from PyQt6.QtGui import QInputDevice, QPointingDevice, QTabletEvent
+    from PyQt6.QtCore import QEvent
     from PyQt6.QtWidgets import QApplication
 
     sys.path.insert(0, str(REPO / "bench"))
-    from sketchanim.app.main_window import MainWindow
     from sketchanim.core import match as M
     from sketchanim.core.sketchgen import generate_sketch
     from sketchanim.storage.library import Library
-    from ui_latency import wait
+    from ui_latency import bench_window, pen_sender, wait
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     lib = Library(db)
-    settings = QSettings(str(Path(os.environ["SKETCHANIM_DATA_DIR"]) / "bench.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(lib, settings=settings)
-    w.show_error_dialogs = False
-    w.resize(1500, 1000)
-    w.show()
+    w = bench_window(lib)
     t_open = time.perf_counter()
     shown: list[float] = []
     shown_gen: dict[int, float] = {}
@@ -91,15 +85,7 @@ def window_child(db: str, force_fast: bool) -> dict:
     w.live.engine_status.connect(lambda msg, ms: statuses.append((time.perf_counter() - t_open, msg)))
     app.processEvents()
     canvas = w.canvas
-    caps = QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
-    pen = QPointingDevice("bench pen", 77, QInputDevice.DeviceType.Stylus, QPointingDevice.PointerType.Pen, caps, 1, 3)
-
-    def send(kind, xy, p):
-        buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else Qt.MouseButton.LeftButton
-        pt = QPointF(float(xy[0]), float(xy[1]))
-        QApplication.sendEvent(canvas, QTabletEvent(kind, pen, pt, QPointF(canvas.mapToGlobal(pt)), float(p), 0.0, 0.0,
-                                                    0.0, 0.0, 0.0, Qt.KeyboardModifier.NoModifier,
-                                                    Qt.MouseButton.LeftButton, buttons))
+    send = pen_sender(canvas)
 
     c = next(c for c in lib.clips() if c.name == "reach_up")
     g = generate_sketch(lib.clip_positions(c.id)[49], np.random.default_rng(1), canvas=(canvas.width(),

@@ -114,6 +114,40 @@ def build_library(path: Path, data: Path, target: int, thresholds: float, jobs: 
         print(f"bench library: {db.info()['clips']} clips, {db.info()['snapshots']:,} snapshots", flush=True)
 
 
+def bench_window(lib):
+    """The application window on ``lib``, shown at 1500 x 1000 with its settings in the data
+    folder's ``bench.ini`` and no error dialogs (a bench has nobody to click them)."""
+    from PyQt6.QtCore import QSettings
+
+    from sketchanim.app.main_window import MainWindow
+
+    settings = QSettings(str(Path(os.environ["SKETCHANIM_DATA_DIR"]) / "bench.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(lib, settings=settings)
+    w.show_error_dialogs = False
+    w.resize(1500, 1000)
+    w.show()
+    return w
+
+
+def pen_sender(canvas):
+    """``send(kind, xy, pressure)``: one real QTabletEvent of a stylus to ``canvas``."""
+    from PyQt6.QtCore import QEvent, QPointF, Qt
+    from PyQt6.QtGui import QInputDevice, QPointingDevice, QTabletEvent
+    from PyQt6.QtWidgets import QApplication
+
+    caps = QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
+    pen = QPointingDevice("bench pen", 77, QInputDevice.DeviceType.Stylus, QPointingDevice.PointerType.Pen, caps, 1, 3)
+
+    def send(kind, xy, p):
+        buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else Qt.MouseButton.LeftButton
+        pt = QPointF(float(xy[0]), float(xy[1]))
+        QApplication.sendEvent(canvas, QTabletEvent(kind, pen, pt, QPointF(canvas.mapToGlobal(pt)), float(p), 0.0, 0.0,
+                                                    0.0, 0.0, 0.0, Qt.KeyboardModifier.NoModifier,
+                                                    Qt.MouseButton.LeftButton, buttons))
+
+    return send
+
+
 def wait(app, cond, timeout=30.0) -> bool:
     """Run the window's event loop until ``cond()`` holds (checked every 5 ms) or ``timeout`` s.
 
@@ -163,11 +197,9 @@ def main(argv=None) -> int:
         build_library(args.db, args.data, args.snapshots, args.thresholds, args.jobs)
 
     os.environ.setdefault("SKETCHANIM_DATA_DIR", tempfile.mkdtemp(prefix="sketchanim-bench-"))
-    from PyQt6.QtCore import QEvent, QPointF, QSettings, Qt
-    from PyQt6.QtGui import QInputDevice, QPointingDevice, QTabletEvent
+    from PyQt6.QtCore import QEvent
     from PyQt6.QtWidgets import QApplication
 
-    from sketchanim.app.main_window import MainWindow
     from sketchanim.core.sketchgen import generate_sketch
     from sketchanim.core.skeleton import CANONICAL_INDEX
     from sketchanim.storage.library import Library
@@ -177,24 +209,12 @@ def main(argv=None) -> int:
     lib = Library(args.db)
     print(f"library {args.db.name}: {lib.n_clips} clips, {lib.n_snapshots:,} snapshots "
           f"(loaded and indexed in {time.perf_counter() - t0:.1f} s)")
-    settings = QSettings(str(Path(os.environ["SKETCHANIM_DATA_DIR"]) / "bench.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(lib, settings=settings)
-    w.show_error_dialogs = False
-    w.resize(1500, 1000)
-    w.show()
+    w = bench_window(lib)
     app.processEvents()
     canvas = w.canvas
     ticks = iter(range(10**9))
     canvas.clock = lambda: 1000.0 + 0.008 * next(ticks)
-    caps = QInputDevice.Capability.Position | QInputDevice.Capability.Pressure
-    pen = QPointingDevice("bench pen", 77, QInputDevice.DeviceType.Stylus, QPointingDevice.PointerType.Pen, caps, 1, 3)
-
-    def send(kind, xy, p):
-        buttons = Qt.MouseButton.NoButton if kind == QEvent.Type.TabletRelease else Qt.MouseButton.LeftButton
-        pt = QPointF(float(xy[0]), float(xy[1]))
-        QApplication.sendEvent(canvas, QTabletEvent(kind, pen, pt, QPointF(canvas.mapToGlobal(pt)), float(p), 0.0, 0.0,
-                                                    0.0, 0.0, 0.0, Qt.KeyboardModifier.NoModifier,
-                                                    Qt.MouseButton.LeftButton, buttons))
+    send = pen_sender(canvas)
 
     # time stamps of the library query inside the worker, to split the latency
     stamps: list[tuple[float, float, float, int]] = []

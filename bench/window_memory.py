@@ -246,11 +246,12 @@ def main(argv=None) -> int:
         build_copies(SOURCE_DB, db, args.copies)
     os.environ.setdefault("SKETCHANIM_DATA_DIR", tempfile.mkdtemp(prefix="sketchanim-bench-"))
     show("start (python)")
-    from PyQt6.QtCore import QSettings
     from PyQt6.QtWidgets import QApplication
-    from sketchanim.app.main_window import MainWindow
     from sketchanim.core.sketchgen import generate_sketch
     from sketchanim.storage import library as L
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from ui_latency import bench_window  # the benches' window (bench/ui_latency.py)
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     s_qt = show("Qt, numba, the package imported")
@@ -264,11 +265,7 @@ def main(argv=None) -> int:
     print(f"library {db.name}: {lib.n_clips} clips, {lib.n_snapshots:,} snapshots, opened in "
           f"{time.perf_counter() - t0:.1f} s")
     s_lib = show("library opened (index built)")
-    settings = QSettings(str(Path(os.environ["SKETCHANIM_DATA_DIR"]) / "bench.ini"), QSettings.Format.IniFormat)
-    w = MainWindow(lib, settings=settings)
-    w.show_error_dialogs = False
-    w.resize(1500, 1000)
-    w.show()
+    w = bench_window(lib)
     app.processEvents()
     show("window shown")
 
