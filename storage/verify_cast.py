@@ -42,7 +42,7 @@ from types import SimpleNamespace
 from sketchanim.core.timeline import Timeline, TimelineError, plays_retrieved
 
 from .db import DatabaseError
-from .verify import VerifyError, _check_identities, _check_queries, _check_sources
+from .verify import VerifyError, _check_identities, _check_queries, _check_sources, source_keys
 
 __all__ = ["character_sources", "check_cast", "is_cast_input", "scene_source_keys"]
 
@@ -58,11 +58,9 @@ def scene_source_keys(timelines: Sequence[Timeline]) -> dict:
     for tl in timelines:
         if not tl.blocks:
             continue
-        lay = tl.layout()
-        for k in lay.order:
-            b = tl.blocks[k]
-            if b.key not in out:
-                out[b.key] = f"s{len(out) + 1}"
+        for key in source_keys(tl):  # its sources in the order of their first block in time
+            if key not in out:
+                out[key] = f"s{len(out) + 1}"
     return out
 
 
