@@ -82,7 +82,8 @@ from .verify_queries import (  # noqa: F401  (re-exported: the report reads the 
     _UNBOUND, SCORE_TOLERANCE, _brief, _check_queries, _short, _signed_database, block_link, link_frames,
     link_notes, link_problem)
 
-__all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys", "clip_identities",
+__all__ = ["Verification", "VerifyError", "verify_input", "open_database_read_only", "source_keys", "load_source",
+           "clip_identities",
            "project_clip_identities", "IDENTITY_FIELDS", "SCORE_TOLERANCE", "block_link", "link_problem",
            "link_notes", "link_frames"]
 
@@ -240,7 +241,7 @@ def _rederived_problem(database, info, abs_path: str, mapping=None,
     equals ``motion_sha256``), else one line; conversion :func:`~sketchanim.storage.loader.conversion`
     of the file as read now (None when it no longer reads)."""
     try:
-        clip = _load_source(info, abs_path, skeleton_units() if skeleton_units is not None else None, mapping)
+        clip = load_source(info, abs_path, skeleton_units() if skeleton_units is not None else None, mapping)
         digest = clip_motion_digest(clip)
         conv = {**conversion(clip), "read_from": "the source file, read again when this was checked"}
     except Exception as exc:  # noqa: BLE001 - a file that no longer reads is a failed check, not a crash
@@ -267,7 +268,7 @@ def _recorded_conversion(row: Mapping, info) -> dict:
             "read_from": "the database's record of the import (the source file did not verify: not read again)"}
 
 
-def _load_source(info, abs_path: str, skeleton_units=None, mapping=None):
+def load_source(info, abs_path: str, skeleton_units=None, mapping=None):
     """The clip as an import of its source reads it now: the bundled starter clip for the starter
     library, else the file at its recorded absolute path, in the unit the database decided for
     its skeleton (``skeleton_units``: the import's per-skeleton rule, ``Database.skeleton_units``) and with the

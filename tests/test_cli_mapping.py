@@ -108,3 +108,26 @@ def test_import_bad_mapping_file_is_one_line(tmp_path):
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert r.stderr.count("\n") == 1 and "unknown canonical joint(s) elbow_of_doom" in r.stderr
     assert not (tmp_path / "db.sqlite").exists()
+
+
+def test_a_report_reads_a_mapped_source_again_with_its_mapping(sword, tmp_path, capsys):
+    """The deviation check re-reads a block's source as verify does, with the joints the import
+    mapped: a rig that only imports with ``--mapping`` is compared, not called unreadable."""
+    from sketchanim.storage.db import Database
+
+    db = tmp_path / "lib.sqlite"
+    mfile = tmp_path / "M.json"
+    mfile.write_text(json.dumps({"mapping": FILL}))
+    assert main(["import", str(sword), "--db", str(db), "--jobs", "1", "--no-progress", "--mapping", str(mfile)]) == 0
+    with Database.open(db, read_only=True) as d:
+        (clip,) = d.clips()
+    seq = tmp_path / "seq.json"
+    seq.write_text(json.dumps({"format": "sketchanim.sequence/1", "blocks": [
+        {"clip_id": clip.id, "from_frame": 0, "to_frame": clip.n_frames - 1, "start": 0.0}]}))
+    out = tmp_path / "report.json"
+    capsys.readouterr()
+    main(["report", str(seq), "--db", str(db), "--out", str(out)])
+    capsys.readouterr()
+    (block,) = json.loads(out.read_text())["blocks"]
+    dev = block["deviation_mm"]
+    assert "reason" not in dev and dev["frames"] == clip.n_frames and dev["max"] < 0.01, dev

@@ -3,10 +3,10 @@
 FORMATS.md calls a ``retrieved`` frame "a source frame, only moved and turned by the root
 alignment". :func:`block_deviations` measures it, per block of a composition:
 
-1. each block's source file is read afresh, through the importer's own reading path
-   (:func:`sketchanim.storage.loader.load_clip`: the same mapping onto the canonical skeleton,
-   units and up axis; the bundled starter clips from their assets), at the recorded absolute
-   path of the import;
+1. each block's source file is read afresh as ``verify`` re-reads it
+   (:func:`sketchanim.storage.verify.load_source`: the importer's own reading path, with the
+   source joints the import mapped, the unit it decided for the skeleton, the up axis; the
+   bundled starter clips from their assets), at the recorded absolute path of the import;
 2. the source's joints at the block's retrieved frames are put where the composition put that
    block, by the alignment :func:`sketchanim.core.compose.compose` *recorded*
    (:class:`sketchanim.core.composed.BlockAlignment`: the turn about +Y and the move, and with
@@ -50,8 +50,7 @@ def _other(mode: str) -> str:
 
 def _source_reader(db) -> Callable[[int], np.ndarray]:
     """``clip_id -> positions [F, 18, 3]`` of its source read afresh (cached per clip)."""
-    from sketchanim.storage.loader import load_clip
-    from sketchanim.storage.starter import starter_clip
+    from sketchanim.storage.verify import load_source
 
     rows = {r["id"]: r for r in db.sources()}
     units = db.skeleton_units()
@@ -61,13 +60,11 @@ def _source_reader(db) -> Callable[[int], np.ndarray]:
         if clip_id not in cache:
             info = db.clip(clip_id)
             try:
-                if info.library == "starter" and str(info.source).startswith("starter:"):
-                    cache[clip_id] = starter_clip(info.source.split(":", 1)[1]).positions
-                else:
-                    row = rows.get(info.source_id, {})
-                    path = row.get("abs_path") or row.get("path") or info.source
-                    # in the unit the import decided for the file's skeleton (per-skeleton rule)
-                    cache[clip_id] = load_clip(path, skeleton_units=units).positions
+                row = rows.get(info.source_id, {})
+                path = row.get("abs_path") or row.get("path") or info.source
+                # as verify re-reads it: the starter assets, else the file in the unit the import
+                # decided for its skeleton, with the source joints the import mapped
+                cache[clip_id] = load_source(info, path, units, row.get("mapping")).positions
             except Exception as exc:  # noqa: BLE001 - a file that no longer reads is stated, not a crash
                 cache[clip_id] = f"its source {info.source} cannot be read again ({type(exc).__name__}: {str(exc)[:200]})"
         return cache[clip_id]
