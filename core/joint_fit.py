@@ -67,9 +67,11 @@ FIT_ITERS = 0
 FORESHORTENING = 0.0
 """Weight of the drawn-length term (:mod:`.foreshortening`); 0: off."""
 FORESHORTENING_TOL = _fs.TOL
-BONES = 0.0
-"""Weight of the bone-vector term of :func:`residuals`; 0: off."""
 """Free difference of the drawn and predicted |cos| of a bone's out-of-picture angle."""
+BONES = 0.5
+"""Weight of the bone-vector term of :func:`residuals` (0: off): each drawn bone vector against
+the candidate's, so a bone drawn too long costs once and not at every joint below it (chosen on
+the tune split, bench/README.md "Scoring what a drawing carries")."""
 
 FIT_JOINTS: tuple[str, ...] = (
     "pelvis", "collar", "neck", "head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow",
