@@ -13,6 +13,10 @@ Run:  python bench/joint_scoring.py record --split tune --n 150 --out bench/out/
       python bench/joint_scoring.py evaluate bench/out/jf-tune.npz --variant "" --variant "conventions=1"
       python bench/joint_scoring.py live --split test --n 150 --variant "conventions=0,loss=mean" --variant ""
 
+``eh.NAME=value`` items of ``evaluate`` set :mod:`sketchanim.core.expected_hits` settings (``eh.ON=0``: the
+joint-fit order alone); its pose distances between pooled hits are computed once and cached beside
+the recording (``<file>.dist.npy``).
+
 ``live`` asks the library for every trial under both variants in turn (module settings of
 joint_fit patched around each query: Library.query passes only ``fit_beta`` / ``fit_pool``).
 """
@@ -30,8 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _harsh
 import _heldout
+from sketchanim.core import expected_hits as EH
 from sketchanim.core import joint_fit as JF
-from sketchanim.core.consensus import turned_distance
+from sketchanim.core.consensus import pose_distances, turned_distance
 from sketchanim.core.match import staged_search as SS
 from sketchanim.core.sketchquery import SketchQuery
 
@@ -126,23 +131,61 @@ def parse(spec: str) -> dict:
     return kw
 
 
+_FIT_CACHE: dict = {}
+
+
+def pool_distances(d: dict, path: Path | None = None) -> np.ndarray:
+    """Pairwise pose distances of every recorded pool ([trials, P, P] float16, units of stature;
+    :func:`sketchanim.core.consensus.pose_distances`), cached beside the recording as
+    ``<file>.dist.npy``."""
+    cache = None if path is None else path.with_suffix(".dist.npy")
+    if cache is not None and cache.exists():
+        out = np.load(cache)
+        if out.shape[:2] == d["body"].shape[:2]:
+            return out
+    P = d["body"].shape[1]
+    out = np.zeros((len(d["n"]), P, P), np.float16)
+    for i, n in enumerate(d["n"]):
+        if n:
+            out[i, :n, :n] = pose_distances(d["body"][i][:n])
+    if cache is not None:
+        np.save(cache, out)
+    return out
+
+
 def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
-    """pose@1, pose@10, take@1 of recorded trial ``i`` reranked with ``kw`` (``beta``, ``pool``
-    and :func:`JF.residuals` keywords)."""
+    """pose@1, pose@10, take@1 of recorded trial ``i`` reranked with ``kw`` (``beta``, ``pool``,
+    :func:`JF.residuals` keywords, and ``eh.NAME`` settings of :mod:`sketchanim.core.expected_hits`:
+    with ``eh.ON`` true the pool is put in :func:`EH.rank` order, which needs ``d["pair"]`` from
+    :func:`pool_distances`)."""
     kw = dict(kw)
+    eh = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("eh.")}
     beta = float(kw.pop("beta", JF.DEFAULT_BETA))
     pool = int(kw.pop("pool", SS.FIT_POOL))
     n = min(int(d["n"][i]), pool)
     if n == 0:
         return np.zeros(3)
-    body = d["body"][i][:n]
-    fs = []
-    for c in ("1", "2"):
-        r = JF.residuals(d["points"][i], d["present"][i], body, d["az" + c][i][:n], d["el" + c][i][:n],
-                         bool(d["lr"][i]), **kw)
-        fs.append(np.clip(JF.rerank_scores(d["s" + c][i][:n], r, beta), 0, 1))
-    score = np.maximum(fs[0], fs[1])
+    key = (i, n, beta, tuple(sorted(kw.items())))
+    score = _FIT_CACHE.get(key)
+    if score is None:
+        body = d["body"][i][:n]
+        fs = []
+        for c in ("1", "2"):
+            r = JF.residuals(d["points"][i], d["present"][i], body, d["az" + c][i][:n], d["el" + c][i][:n],
+                             bool(d["lr"][i]), **kw)
+            fs.append(np.clip(JF.rerank_scores(d["s" + c][i][:n], r, beta), 0, 1))
+        score = _FIT_CACHE[key] = np.maximum(fs[0], fs[1])
     order = np.lexsort((d["time"][i][:n], d["clip"][i][:n], -score))
+    if eh.pop("ON", EH.ON):
+        pair = d["pair"][i][:n, :n].astype(np.float64)[np.ix_(order, order)]
+        saved = {k: getattr(EH, k) for k in eh}
+        try:
+            for k, v in eh.items():
+                setattr(EH, k, v)
+            order = order[EH.rank(score[order], pair, 10)]
+        finally:
+            for k, v in saved.items():
+                setattr(EH, k, v)
     close = d["dist"][i][:n][order] <= 0.05
     return np.array([close[:1].any(), close[:10].any(), d["same"][i][:n][order][:1].any()], float)
 
@@ -150,6 +193,8 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
 def evaluate(args) -> None:
     d = dict(np.load(args.file))
     variants = args.variant or [""]
+    if any("eh." in v for v in variants) or EH.ON:
+        d["pair"] = pool_distances(d, args.file)
     cases = list(dict.fromkeys(d["case"].tolist()))
     levels = sorted(set(d["level"].tolist()))
     res = {}

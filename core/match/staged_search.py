@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import camera as cam
 from .. import camera_fit as _cfit
+from .. import expected_hits as _eh
 from .. import joint_fit as _fit
 from ..pose2d import Pose2D
 from . import coverage as _cov
@@ -28,9 +29,9 @@ from .types import (_PRUNE_MIN_BLOCKS, _SAMPLE_BLOCKS, BONE_FROM, BONE_TO, ELEVA
                     FrameSource, Matches, MatchError, Query, SearchPlan, SnapshotIndex, _as_query, _plan, blocked,
                     bone_vectors)
 
-# hits refined and reranked by the joint fit (chosen with bench/robustness.py: bench/README.md,
-# "The matcher's constants")
-FIT_POOL = 40
+# hits refined and reranked by the joint fit and the expected-hit order (chosen with
+# bench/joint_scoring.py on the tune split: bench/README.md, "Expected-hit ranking")
+FIT_POOL = 100
 
 # the code, fit and view arguments of a run that has none (numba compiles one signature for all)
 _NO_VIEWS = np.zeros(0, np.float32)
@@ -283,9 +284,13 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
         a :class:`Pose2D` with three or more drawn joints, the refined hits are reordered by
         ``S_p - fit_beta * joint residual`` and that (clipped to [0, 1]) is their score. Under
         pen noise the angle scores of many different poses tie; the drawn joint positions tell
-        them apart (bench/README.md, "The matcher's constants").
+        them apart (bench/README.md, "The matcher's constants"). With the covered refinement, a
+        loose drawing's results then come in expected-hit order (:mod:`sketchanim.core.expected_hits`:
+        the pose most of the well-fitting hits agree on first, each next one a distinct answer),
+        each showing its fit score capped by the one above it.
     fit_pool : int
-        With the fit, at least this many hits are refined (``refine_top`` when larger).
+        With the fit, at least this many hits are refined (``refine_top`` when larger; default
+        :data:`FIT_POOL`).
     reference : bool
         Use the numpy reference instead of the kernels (slow; for tests).
     plan, **plan_kw
@@ -317,7 +322,7 @@ def search(index: SnapshotIndex, query, top_k: int = 10, *, frames: FrameSource 
             rate = _clip_fps(index, clip[j], fps)
             pos = np.asarray(frames(int(clip[j])))
             clip_pos.append(pos)
-            half = max(1, int(round(window_s * rate)))
+            half = max(1, round(window_s * rate))
             lo, hi = max(0, frame[j] - half), min(len(pos), frame[j] + half + 1)
             if hi > lo:
                 spans.append((j, lo, hi, rate))
@@ -369,7 +374,10 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
     clip_pos : dict clip_id -> array [F, 18, 3]
         The clips read.
     """
+    import numba  # the kernels' thread count (staged_search itself compiles nothing)
+
     rates: dict[int, float] = {}
+    steps: dict[int, int] = {}
 
     def rate(c: int) -> float:
         if c not in rates:
@@ -377,25 +385,42 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
         return rates[c]
 
     def step(c: int) -> int:
-        return max(1, int(round(rate(c) / p.refine_rate))) if p.refine_rate else 1
+        if c not in steps:
+            steps[c] = max(1, round(rate(c) / p.refine_rate)) if p.refine_rate else 1
+        return steps[c]
 
     budget = p.refine_frames
     if p.refine_rate:  # the budget counts frames searched: a strided gap costs a fraction of its length
-        budget *= max(1, int(round(rate(int(index.clip_ids[cands.snapshot[0]])) / p.refine_rate)))
+        budget *= max(1, round(rate(int(index.clip_ids[cands.snapshot[0]])) / p.refine_rate))
     spans = _cov.covered_spans(index, cands.snapshot, cands.score, p.refine_margin, budget, p.refine_clips)
     pos, cid, fno, snap, clip_pos = _cov.gather_spans(spans, frames, step)
     if not len(pos):
         return None, clip_pos
-    hits = _search_frames(pos, cid, fno, snap, rate, q, p, reference)
-    near = min(_NEAR_HITS, len(hits[0]))
-    reach = np.array([step(c) - 1 for c in hits[1][:near].tolist()], np.int64)
-    if near and reach.any():
-        around = _cov.around(hits[1][:near], hits[2][:near], hits[0][:near], reach)
-        pos2, cid2, fno2, snap2, _ = _cov.gather_spans(around, lambda c: clip_pos[c])
-        if len(pos2):
-            more = _search_frames(pos2, cid2, fno2, snap2, rate, q, p, reference)
-            hits = tuple(np.concatenate([x, y]) for x, y in zip(more, hits))
+    # A few thousand frames are a few ms of one thread's work: a parallel launch saves little
+    # there, and on a busy machine waiting for the second thread to be scheduled cost 3-20 ms
+    # a kernel run (bench/README.md, "What a single-pose query waits for"). Each lane's
+    # arithmetic is the same on any number of threads: the answers are identical.
+    threads = numba.get_num_threads()
+    if len(pos) <= _SERIAL_FRAMES and threads > 1 and not reference:
+        numba.set_num_threads(1)
+    try:
+        hits = _search_frames(pos, cid, fno, snap, rate, q, p, reference)
+        near = min(_NEAR_HITS, len(hits[0]))
+        reach = np.array([step(c) - 1 for c in hits[1][:near].tolist()], np.int64)
+        if near and reach.any():
+            around = _cov.around(hits[1][:near], hits[2][:near], hits[0][:near], reach)
+            pos2, cid2, fno2, snap2, _ = _cov.gather_spans(around, lambda c: clip_pos[c])
+            if len(pos2):
+                more = _search_frames(pos2, cid2, fno2, snap2, rate, q, p, reference)
+                hits = tuple(np.concatenate([x, y]) for x, y in zip(more, hits))
+    finally:
+        if numba.get_num_threads() != threads:
+            numba.set_num_threads(threads)
     return hits, clip_pos
+
+
+# gathered frames up to which the refinement's kernels run on the calling thread alone
+_SERIAL_FRAMES = 16384
 
 
 # stage-1 hits of the covered gaps whose skipped neighbours are searched at the full rate
@@ -477,7 +502,8 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
                     frames: FrameSource, fps, n_pick: int, suppress_s: float, beta: float, reference: bool) -> Matches:
     """:func:`search` with the frame refinement of :attr:`SearchPlan.refine_margin`: the best
     frames of the covered gaps and the candidate snapshots ranked together, the ``n_pick`` best
-    neighbourhoods reranked by the joint fit (``beta`` > 0), ``top_k`` kept."""
+    neighbourhoods reranked by the joint fit (``beta`` > 0) and, under a loose drawing, put in
+    expected-hit order (:mod:`sketchanim.core.expected_hits`), ``top_k`` kept."""
     ids = cands.snapshot
     hits, clip_pos = _refine_covered(index, q, p, cands, frames, fps, reference)
     cam_cols = [cands.score, cands.az, cands.el, cands.swap]
@@ -502,6 +528,11 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
         score = np.where(second, fit_score[1], fit_score[0])
         az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
     order = np.lexsort((frame, clip, -score))
+    if beta > 0 and _eh.ON and len(pick):
+        # a loose drawing: the answer most likely within the pose radius first, the shown score
+        # capped by the one above it (results stay sorted by score)
+        sub, shown = _eh.rerank(score[order], body[order], top_k)
+        order, score = order[sub], shown[np.argsort(order)]
     keep = suppress(clip, time, order, top_k, suppress_s)
     azd, eld = _camera_deg(az[keep], el[keep])
     return Matches(snap[keep], clip[keep], frame[keep], time[keep], score[keep], azd, eld, sw[keep])
@@ -530,16 +561,24 @@ def suppress(clip_ids, times, order, k: int, suppress_s: float) -> np.ndarray:
     into the arrays."""
     kept: list[int] = []
     seen: dict[int, list[float]] = {}
-    for i in order:
-        c = int(clip_ids[i])
-        t = float(times[i])
-        prev = seen.setdefault(c, [])
-        if any(abs(t - u) < suppress_s for u in prev):
-            continue
-        prev.append(t)
-        kept.append(int(i))
-        if len(kept) >= k:
-            break
+    order = np.asarray(order, np.int64).reshape(-1)
+    clip_ids, times = np.asarray(clip_ids), np.asarray(times)
+    # the walk usually stops after a few hundred hits of thousands: read them as Python numbers
+    # a growing chunk at a time, not one numpy scalar at a time (int() and float() of each)
+    start, chunk = 0, 64
+    while start < len(order) and (not kept or len(kept) < k):
+        part = order[start:start + chunk]
+        for i, c, t in zip(part.tolist(), clip_ids[part].astype(np.int64).tolist(),
+                           times[part].astype(np.float64).tolist()):
+            prev = seen.setdefault(c, [])
+            if any(abs(t - u) < suppress_s for u in prev):
+                continue
+            prev.append(t)
+            kept.append(i)
+            if len(kept) >= k:
+                break
+        start += chunk
+        chunk *= 4
     return np.array(kept, np.int64)
 
 

@@ -1,0 +1,105 @@
+"""The expected-hit ranking (core/expected_hits.py): a loose drawing's answer is the pose most of
+the posterior agrees on; an exact drawing keeps its best fit first; the grid covers distinct poses."""
+
+import numpy as np
+import pytest
+from sketchanim.core import expected_hits as eh
+from sketchanim.core.consensus import pose_distances
+
+
+def _line_distances(x):
+    """Pose distances of candidates placed on a line (units of stature)."""
+    x = np.asarray(x, float)
+    return np.abs(x[:, None] - x[None, :])
+
+
+def test_a_cluster_of_five_consistent_candidates_beats_one_stray_better_fit():
+    # a loose drawing (best 0.85): one stray pose fits best, five others agree within 0.01
+    scores = np.array([0.850, 0.845, 0.844, 0.843, 0.842, 0.841])
+    where = [1.0, 0.0, 0.005, 0.01, 0.012, 0.008]  # the stray one 1.0 away from the cluster
+    order = eh.rank(scores, _line_distances(where), 10)
+    assert order[0] == 1  # the best-fitting member of the cluster
+    assert order[1] == 0  # the stray pose is the next distinct answer
+    assert sorted(order.tolist()) == list(range(6))
+
+
+def test_the_stray_pose_keeps_first_when_it_fits_far_better():
+    # weights exp((S - S_best) / tau): tau = 0.1 x 0.15 = 0.015, so 0.05 below is 1/28 each
+    scores = np.array([0.85, 0.80, 0.80, 0.80, 0.80, 0.80])
+    order = eh.rank(scores, _line_distances([1.0, 0, 0, 0, 0, 0]), 10)
+    assert order[0] == 0
+
+
+def test_an_exact_drawing_keeps_its_exact_best_first():
+    # best score within GATE of 1: the fit order, whatever the crowd says
+    scores = np.array([0.999, 0.95, 0.95, 0.95, 0.95, 0.95])
+    order = eh.rank(scores, _line_distances([1.0, 0, 0, 0, 0, 0]), 10)
+    assert order.tolist() == [0, 1, 2, 3, 4, 5]
+    o2, shown = eh.rerank(scores, np.zeros((6, 18, 3)), 10)
+    assert o2.tolist() == [0, 1, 2, 3, 4, 5]
+    np.testing.assert_array_equal(shown, scores)
+
+
+def test_the_greedy_grid_covers_distinct_poses_before_repeating_one():
+    # three poses 1.0 apart; pose A held four times (best fits), B twice, C once
+    where = [0, 0, 0, 0, 1, 1, 2]
+    scores = np.array([0.85, 0.849, 0.848, 0.847, 0.846, 0.845, 0.80])
+    order = eh.rank(scores, _line_distances(where), 10)
+    assert [where[i] for i in order[:3]] == [0, 1, 2]  # one of each before any repeat
+    assert order[:3].tolist() == [0, 4, 6]  # each the best-scored of its pose
+    assert sorted(order.tolist()) == list(range(7))
+
+
+def test_shown_scores_stay_sorted_and_never_exceed_a_results_fit():
+    scores = np.array([0.85, 0.845, 0.844, 0.843, 0.842, 0.841])
+    poses = np.zeros((6, 18, 3))
+    poses[:, 1:, 1] = np.linspace(0.1, 1.0, 17)  # one upright pose ...
+    poses[0, 1:, 0] = 0.3  # ... and a stray lean for the best-fitting candidate
+    order, shown = eh.rerank(scores, poses, 10)
+    assert order[0] != 0
+    s = shown[order]
+    assert np.all(np.diff(s) <= 0)
+    assert np.all(shown <= scores + 1e-15)
+    assert shown[order[0]] == scores[order[0]]
+
+
+def test_the_posterior_flattens_as_the_drawing_loosens():
+    s = np.array([0.95, 0.94])
+    loose = np.array([0.75, 0.74])
+    assert eh.posterior_weights(s)[1] < eh.posterior_weights(loose)[1]
+    np.testing.assert_allclose(eh.posterior_weights(loose), [1.0, np.exp(-0.01 / 0.025)])
+
+
+def test_expected_hits_counts_the_weight_within_the_radius():
+    w = np.array([1.0, 1.0, 2.0])
+    d = _line_distances([0.0, 0.03, 0.2])
+    np.testing.assert_allclose(eh.expected_hits(w, d, radius=0.04), [0.5, 0.5, 0.5])
+    np.testing.assert_allclose(eh.expected_hits(w, d, radius=0.25), [1.0, 1.0, 1.0])
+
+
+def test_bad_shapes_and_kernels_are_refused_with_one_line():
+    with pytest.raises(ValueError, match="distances must have shape"):
+        eh.rank(np.array([0.5, 0.4, 0.3]), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="unknown kernel"):
+        eh.expected_hits(np.ones(2), np.zeros((2, 2)), kernel="tophat")
+
+
+def test_rerank_on_real_distances_matches_rank():
+    rng = np.random.default_rng(3)
+    poses = rng.normal(0, 0.2, (12, 18, 3))
+    scores = np.sort(rng.uniform(0.7, 0.85, 12))[::-1]
+    order, _ = eh.rerank(scores, poses, 10)
+    np.testing.assert_array_equal(order, eh.rank(scores, pose_distances(poses), 10))
+
+
+def test_pair_distances_are_the_pose_hit_metric():
+    rng = np.random.default_rng(5)
+    poses = rng.normal(0, 0.3, (9, 18, 3))
+    poses[3] = poses[2][:, [0, 2, 1]]  # any pose; and a mirrored, turned copy of pose 4:
+    c, s = np.cos(0.7), np.sin(0.7)
+    from sketchanim.core.skeleton import MIRROR_INDEX
+    m = poses[4][MIRROR_INDEX] * [-1, 1, 1]
+    poses[5] = np.stack([m[:, 0] * c + m[:, 2] * s, m[:, 1], -m[:, 0] * s + m[:, 2] * c], -1)
+    d = eh.pair_distances(poses)
+    np.testing.assert_allclose(d, pose_distances(poses), atol=1e-12)
+    assert d[4, 5] < 1e-12 and d[5, 4] < 1e-12
