@@ -46,7 +46,10 @@ results and scores the first 10 (the search refines more hits when asked for mor
 ``distinct`` (a preset, or ``distinct=1``) scores the grid of distinct answers of
 :func:`sketchanim.storage.results.with_groups` instead of the ranked list (its first 10 tiles'
 representatives, from a pool of ``pool`` results, default 30: ``--variant pool=30 --variant
-distinct`` isolates the grouping). With two variants every trial is asked both ways in turn, and
+distinct`` isolates the grouping); ``jf.NAME=value`` / ``eh.NAME=value`` set a module setting of
+:mod:`sketchanim.core.joint_fit` / :mod:`sketchanim.core.expected_hits` around each query
+(``eh.ON=false``, or the preset ``fit-order``: results in joint-fit order, the pool of 40 before
+the expected-hit ranking). With two variants every trial is asked both ways in turn, and
 each figure is printed side by side with the number of trials only one of them hit.
 """
 
@@ -63,11 +66,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import _heldout  # noqa: E402
-
-from sketchanim.core.skeleton import CANONICAL_INDEX as CI  # noqa: E402
-from sketchanim.core.sketchquery import SketchQuery  # noqa: E402
-from sketchanim.storage import validation  # noqa: E402
+import _heldout
+from sketchanim.core.skeleton import CANONICAL_INDEX as CI
+from sketchanim.core.sketchquery import SketchQuery
+from sketchanim.storage import validation
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "bench" / "out"
@@ -95,7 +97,9 @@ PRESETS: dict[str, dict] = {
     "distinct": {"distinct": 1},
     # the matcher before issue 20's changes: the windowed refinement, the joint fit on the
     # library's own joints only
-    "old": {"refine_margin": None, "jf.CONVENTIONS": False},
+    "old": {"refine_margin": None, "jf.CONVENTIONS": False, "jf.BONES": 0.0, "fit_pool": 40, "eh.ON": False},
+    # the order of the joint-fit score alone (no expected-hit ranking), its pool before that ranking
+    "fit-order": {"fit_pool": 40, "eh.ON": False},
 }
 #: Issue 20's goals with the harsher conventions on: level -> (pose hit@1, pose hit@10).
 GOALS = {0.0: (0.98, None), 0.02: (0.95, None), 0.05: (0.80, 0.98), 0.10: (0.50, 0.90)}
@@ -237,6 +241,8 @@ class Variant:
     pool: int | None = None  # results asked for (None: 30 for the grid, else the top 10)
     shown: dict = dataclasses.field(default_factory=dict)  # the settings as given (plan fields by name)
     joint_fit: dict = dataclasses.field(default_factory=dict)  # core.joint_fit settings (``jf.NAME``)
+    expected_hits: dict = dataclasses.field(default_factory=dict)  # core.expected_hits settings (``eh.NAME``)
+    sketch: dict = dataclasses.field(default_factory=dict)  # core.sketch_reconstruct settings (``sk.NAME``, pen cases)
 
 
 def setting_value(v: str):
@@ -263,36 +269,45 @@ def parse_variant(spec: str) -> Variant:
     distinct = bool(kw.pop("distinct", False))
     pool = kw.pop("pool", None)
     # jf.NAME=value: a module setting of core.joint_fit (CONVENTIONS, LOSS, BONES...), set
-    # around each query: the joint fit is called inside the search with the module's settings
+    # around each query: the joint fit is called inside the search with the module's settings;
+    # sk.NAME: a core.sketch_reconstruct setting, set while the pen sketches are reconstructed
+    from sketchanim.core import expected_hits as _eh
     from sketchanim.core import joint_fit as _jf
+    from sketchanim.core import sketch_reconstruct as _sk
 
     jf = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("jf.")}
-    for k in jf:
-        if not hasattr(_jf, k):
-            raise ValueError(f"--variant {spec!r}: core.joint_fit has no setting {k!r}")
+    eh = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("eh.")}
+    sk = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("sk.")}
+    for mod, name, given in ((_jf, "joint_fit", jf), (_eh, "expected_hits", eh), (_sk, "sketch_reconstruct", sk)):
+        for k in given:
+            if not hasattr(mod, k):
+                raise ValueError(f"--variant {spec!r}: core.{name} has no setting {k!r}")
     from sketchanim.core import match as _m
 
     fields = {f.name for f in dataclasses.fields(_m.SearchPlan)}
     plan = {k: kw.pop(k) for k in list(kw) if k in fields}
-    shown = {**kw, **plan, **{f"jf.{k}": v for k, v in jf.items()}}
+    shown = {**kw, **plan, **{f"jf.{k}": v for k, v in jf.items()}, **{f"eh.{k}": v for k, v in eh.items()},
+             **{f"sk.{k}": v for k, v in sk.items()}}
     if plan:  # SearchPlan fields: a plan of the default's with these changed
         kw["plan"] = dataclasses.replace(_m.DEFAULT_PLAN, **plan)
-    return Variant(spec, kw, distinct, None if pool is None else int(pool), shown, jf)
+    return Variant(spec, kw, distinct, None if pool is None else int(pool), shown, jf, eh, sk)
 
 
 def ask(lib, pose, variant: Variant, top: int = validation.TOP_K):
     """The results (MatchResult list, best first) of one drawing under ``variant``."""
     pool = variant.pool if variant.pool is not None else (30 if variant.distinct else top)
+    from sketchanim.core import expected_hits as _eh
     from sketchanim.core import joint_fit as _jf
 
-    saved = {k: getattr(_jf, k) for k in variant.joint_fit}
+    sets = [(m, k, v) for m, given in ((_jf, variant.joint_fit), (_eh, variant.expected_hits)) for k, v in given.items()]
+    saved = [(m, k, getattr(m, k)) for m, k, _ in sets]
     try:
-        for k, v in variant.joint_fit.items():
-            setattr(_jf, k, v)
+        for m, k, v in sets:
+            setattr(m, k, v)
         out = lib.query(SketchQuery.of_pose(pose, max(top, pool)), **variant.query_kw)
     finally:
-        for k, v in saved.items():
-            setattr(_jf, k, v)
+        for m, k, v in saved:
+            setattr(m, k, v)
     if not variant.distinct:
         return list(out.results)[:top]
     from sketchanim.storage.results import with_groups
@@ -317,8 +332,21 @@ def run(lib, trials: _heldout.Trials, cases, levels, variants, args, log=print) 
                 if pose is None:
                     failed += 1
                 for v in variants:  # in turn, trial by trial: the same load on both
+                    pv = pose
+                    if v.sketch and CASES[case][2]:  # this variant's reconstruction of the same pen strokes
+                        from sketchanim.core import sketch_reconstruct as _sk
+
+                        saved = {k: getattr(_sk, k) for k in v.sketch}
+                        try:
+                            for k, x in v.sketch.items():
+                                setattr(_sk, k, x)
+                            pv = drawing(case, trials.pose(cid, f), az, el, level, args.seed, i, args.head_shift,
+                                         args.length_error)
+                        finally:
+                            for k, x in saved.items():
+                                setattr(_sk, k, x)
                     t0 = time.perf_counter()
-                    res = [] if pose is None else ask(lib, pose, v)
+                    res = [] if pv is None else ask(lib, pv, v)
                     rec[v.name][1].append((time.perf_counter() - t0) * 1e3)
                     rec[v.name][0].append(trials.hits(res, cid, f))
             for v in variants:
@@ -340,7 +368,7 @@ def table(res: dict, cases, levels, variant: str) -> str:
     """The markdown table of one variant (95 % Wilson intervals)."""
     lines = ["| case | error | pose hit@1 | pose hit@10 | take hit@1 | take* hit@1 | goal @1 / @10 | ms |",
              "|---|---|---|---|---|---|---|---|"]
-    fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+    fmt = lambda v: "-" if v is None else f"{v:.2f}"
     for case in cases:
         for level in levels:
             h, ms, _ = res[(case, level, variant)]

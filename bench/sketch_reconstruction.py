@@ -10,6 +10,15 @@ cameras, reconstructs them (core.sketch.reconstruct) and prints:
   than 5% of the limb line's length; straight limbs have no side).
 
 Usage: python bench/sketch_reconstruction.py [--n 500] [--seed 0] [--data ../shared/mocap]
+
+``--harsh`` diagnoses the pen cases of ``bench/robustness.py --harsh`` instead
+(:func:`harsh_diagnosis`): the same trials (library, split, seed, cameras, pen streams), the
+reconstructed joints against the joints the pen drew from, and the pen trials asked again with
+one joint group at a time replaced by the true drawn joints (what each group's reconstruction
+error costs in pose hit@1):
+
+    python bench/sketch_reconstruction.py --harsh [--n 150] [--split tune] [--cases pen-harsh,pen]
+        [--jitter 0,2,5] [--no-query] [--recon KEY=VALUE,...]
 """
 
 from __future__ import annotations
@@ -24,11 +33,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from iclone_poses import sample_poses  # noqa: E402
-
-from sketchanim.core.sketch import reconstruct  # noqa: E402
-from sketchanim.core.sketchgen import (  # noqa: E402
-    EVAL_JOINTS, apply_swaps, best_assignment_errors, generate_sketch, limb_side_checks)
+from iclone_poses import sample_poses
+from sketchanim.core.skeleton import CANONICAL_INDEX as CI
+from sketchanim.core.skeleton import CANONICAL_NAMES
+from sketchanim.core.sketch import reconstruct
+from sketchanim.core.sketchgen import (
+    EVAL_JOINTS,
+    apply_swaps,
+    best_assignment_errors,
+    generate_sketch,
+    limb_side_checks,
+)
 
 
 def evaluate(poses: np.ndarray, rng: np.random.Generator, **gen_kw) -> dict:
@@ -54,7 +69,191 @@ def evaluate(poses: np.ndarray, rng: np.random.Generator, **gen_kw) -> dict:
             "failures": failures, "seconds": dt, "reconstruct_seconds": t_rec}
 
 
+# --------------------------------------------------------------------------- --harsh diagnosis
+
+#: Joint groups replaced by the drawn truth, one at a time (``--harsh``).
+GROUPS: dict[str, tuple[str, ...]] = {
+    "spine": ("pelvis", "spine_lower", "spine_upper", "collar"),
+    "spine-mid": ("spine_lower", "spine_upper"),
+    "head": ("neck", "head"),
+    "shoulders": ("l_shoulder", "r_shoulder"),
+    "hips": ("l_hip", "r_hip"),
+    "elbows": ("l_elbow", "r_elbow"),
+    "knees": ("l_knee", "r_knee"),
+    "hands-feet": ("l_hand", "r_hand", "l_foot", "r_foot"),
+    "all": tuple(n for n in CANONICAL_NAMES),
+    # every joint where the pen was put (the truth plus the placement error): what the strokes carry
+    "drawn": tuple(n for n in CANONICAL_NAMES),
+}
+DIAG_JOINTS = EVAL_JOINTS + ("spine_lower", "spine_upper")
+
+
+def pen_generated(pose3d, az, el, level, rng):
+    """:func:`_harsh.pen_drawing`'s sketch itself (the same random draws, in the same order):
+    ``(GeneratedSketch, SketchPose or None, drawn)``, ``drawn [18, 2]`` the points the pen was
+    put at (the projected joints plus the generator's placement error, its first draw)."""
+    import copy
+    import math
+
+    from sketchanim.core.sketch import SketchError
+    from sketchanim.core.sketchgen import CANVAS, Camera, figure_height
+
+    fh = figure_height(pose3d)
+    scale = rng.uniform(350.0, 650.0) / max(fh, 1e-9)
+    c = Camera(math.degrees(az), math.degrees(el), float(scale), (0.0, 0.0))
+    target = np.array(CANVAS, float) / 2 + rng.normal(0, 30, 2)
+    cam = Camera(c.azimuth_deg, c.elevation_deg, c.scale, tuple(target - c.project(pose3d).mean(0)))
+    sigma = math.hypot(0.004, level / 2 / max(fh, 1e-9))
+    twin = copy.deepcopy(rng)
+    g = generate_sketch(pose3d, rng, camera=cam, place_sigma=sigma)
+    drawn = g.truth + twin.normal(0, sigma * g.height_px, g.truth.shape)
+    try:
+        return g, reconstruct(g.sketch), drawn
+    except SketchError:
+        return g, None, drawn
+
+
+def _figure(case, pose3d, seed, trial, args):
+    """The figure the pen draws in ``case`` (``_harsh.drawing`` up to the pen)."""
+    import _harsh
+
+    conv, err, _ = _harsh.CASES[case]
+    err = args.length_error if err is None else err
+    p = _harsh.drawn_joints(pose3d, args.head_shift, conv)
+    if err:
+        p = _harsh.scale_bones(p, err, np.random.default_rng([seed, trial, 1]))[0]
+    return p
+
+
+def diagnose_trial(g, r) -> dict:
+    """What the reconstruction ``r`` (SketchPose) made of the generated sketch ``g``."""
+    truth, H = g.truth, g.height_px
+    e, sw = best_assignment_errors(r.positions, truth)
+    rec = apply_swaps(r.positions, sw)
+    extra = np.linalg.norm(rec[[CI["spine_lower"], CI["spine_upper"]]] - truth[[CI["spine_lower"], CI["spine_upper"]]],
+                           axis=1)
+    err = np.concatenate([e, extra]) / H
+    sides = limb_side_checks(rec, truth)
+    kinds = {}
+    for rep in r.strokes:
+        if rep.role in ("arm", "leg"):
+            kinds.setdefault(rep.role, []).append(rep.kind)
+        elif rep.role == "head":
+            kinds["head"] = [rep.kind]
+    # a limb read the wrong way round: its shoulder (hip) nearer the true hand (foot)
+    flips = 0
+    for g_ in "lr":
+        for a, b in (("shoulder", "hand"), ("hip", "foot")):
+            ra, ta, tb = rec[CI[f"{g_}_{a}"]], truth[CI[f"{g_}_{a}"]], truth[CI[f"{g_}_{b}"]]
+            flips += int(np.linalg.norm(ra - tb) < np.linalg.norm(ra - ta))
+    spine_flip = bool(np.linalg.norm(rec[CI["pelvis"]] - truth[CI["collar"]])
+                      < np.linalg.norm(rec[CI["pelvis"]] - truth[CI["pelvis"]]))
+    return {"err": err, "rec": rec, "sides": sides, "kinds": kinds, "flips": flips, "spine_flip": spine_flip}
+
+
+def replaced(rec: np.ndarray, truth: np.ndarray, names) -> object:
+    """A Pose2D of ``rec`` [18, 2] (labels aligned with the truth) with ``names`` set to the truth."""
+    from sketchanim.core.pose2d import Pose2D
+
+    out = np.array(rec, np.float64)
+    for n in names:
+        out[CI[n]] = truth[CI[n]]
+    return Pose2D(out, np.isfinite(out).all(axis=1), False, None)
+
+
+def harsh_diagnosis(argv) -> int:
+    """``--harsh``: reconstruction errors and per-group replacement on the harsh bench's pen trials."""
+    import _harsh
+    import _heldout
+    from sketchanim.storage.library import Library
+
+    ap = argparse.ArgumentParser(prog="sketch_reconstruction.py --harsh")
+    ap.add_argument("--n", type=int, default=150)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--split", choices=("all", "tune", "test"), default="tune")
+    ap.add_argument("--cases", default="pen-harsh,pen")
+    ap.add_argument("--jitter", default="0,2,5")
+    ap.add_argument("--groups", default=",".join(GROUPS), help=f"of {', '.join(GROUPS)}")
+    ap.add_argument("--no-query", action="store_true", help="joint errors only")
+    ap.add_argument("--recon", action="append", default=[], metavar="KEY=VALUE,...",
+                    help="core.sketch_reconstruct settings; twice: compare old and new reconstruction")
+    ap.add_argument("--head-shift", type=float, default=_harsh.HEAD_SHIFT)
+    ap.add_argument("--length-error", type=float, default=_harsh.LENGTH_ERROR)
+    a = ap.parse_args(argv)
+    from sketchanim.core import sketch_reconstruct as skr
+
+    recons = []
+    for spec in a.recon or [""]:
+        kw = {}
+        for item in filter(None, (x.strip() for x in spec.split(","))):
+            k, v = item.split("=", 1)
+            if not hasattr(skr, k):
+                ap.error(f"--recon: core.sketch_reconstruct has no setting {k!r}")
+            kw[k] = _harsh.setting_value(v)
+        recons.append((spec or "default", kw))
+    groups = [x for x in a.groups.split(",") if x]
+    lib = Library(_heldout.default_path(_harsh.OUT, _heldout.DEFAULT_FPS, 0))
+    trials = _heldout.Trials(lib, a.n, a.seed, a.split)
+    if not a.no_query:
+        lib.warm_up()
+    v0 = _harsh.parse_variant("default")
+    print(f"{len(trials.trials)} trials per level, split {a.split}, seed {a.seed}; reconstructions: "
+          + "; ".join(n for n, _ in recons))
+    for case in [c for c in a.cases.split(",") if c]:
+        for level in [float(j) / 100 for j in a.jitter.split(",")]:
+            for rname, kw in recons:
+                saved = {k: getattr(skr, k) for k in kw}
+                errs, sides, kinds, flips, sflips, failed = [], [], {}, 0, 0, 0
+                hits = {gname: [] for gname in ["recon"] + groups}
+                try:
+                    for k, v in kw.items():
+                        setattr(skr, k, v)
+                    for i, (cid, f, az, el) in enumerate(trials.trials):
+                        fig = _figure(case, trials.pose(cid, f), a.seed, i, a)
+                        g, r, drawn = pen_generated(fig, az, el, level, np.random.default_rng([a.seed, i, 2]))
+                        if r is None:
+                            failed += 1
+                            for gname in hits:
+                                hits[gname].append(0.0)
+                            continue
+                        d = diagnose_trial(g, r)
+                        errs.append(d["err"])
+                        sides += [ok for _, ok in d["sides"]]
+                        for role, ks in d["kinds"].items():
+                            for x in ks:
+                                kinds[(role, x)] = kinds.get((role, x), 0) + 1
+                        flips += d["flips"]
+                        sflips += int(d["spine_flip"])
+                        if a.no_query:
+                            continue
+                        for gname in hits:
+                            pose = (r.to_pose2d() if gname == "recon"
+                                    else replaced(d["rec"], drawn if gname == "drawn" else g.truth, GROUPS[gname]))
+                            hits[gname].append(trials.hits(_harsh.ask(lib, pose, v0), cid, f)[0])
+                finally:
+                    for k, v in saved.items():
+                        setattr(skr, k, v)
+                E = 100 * np.array(errs)
+                print(f"\n## {case} {level * 100:.0f} %  reconstruction {rname}  ({failed} not reconstructed)")
+                print("joint        median   p90   >5%  (% of figure height)")
+                for j, name in enumerate(DIAG_JOINTS):
+                    print(f"  {name:11s} {np.median(E[:, j]):6.2f} {np.percentile(E[:, j], 90):6.2f} "
+                          f"{(E[:, j] > 5).mean():5.2f}")
+                print(f"  all joints median {np.median(E):.2f}, mean {E.mean():.2f}; elbows/knees on the wrong side "
+                      f"{1 - np.mean(sides):.3f} of {len(sides)}; limbs read the wrong way {flips}; spine flipped "
+                      f"{sflips}")
+                print("  kinds: " + ", ".join(f"{r_}/{k_} {n}" for (r_, k_), n in sorted(kinds.items())))
+                if not a.no_query:
+                    base = np.mean(hits["recon"])
+                    print("  pose hit@1: reconstructed %.3f; with the true drawn joints of " % base + ", ".join(
+                        f"{gname} {np.mean(hits[gname]):.3f} ({np.mean(hits[gname]) - base:+.3f})" for gname in groups))
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--harsh" in argv:
+        return harsh_diagnosis([x for x in argv if x != "--harsh"])
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)

@@ -14,12 +14,20 @@ How the joints are found (all distances relative to the spine's length ``L``):
 - head: a loop (ends close together, or the stroke winds a full turn) gives the head as the
   fitted ellipse's centre and the neck where the line to the collar crosses the loop; a short
   open stroke is the neck-to-head bone: its end nearer the collar is the neck.
+- limb thresholds are fractions of a yardstick ``Y = max(L, FIGURE_SCALE x D)``, D the
+  diagonal of the bounding box of all body strokes (a spine seen end-on is short while the
+  limbs are not).
 - arm (leg likewise, with pelvis and hip): the end nearer the collar (pelvis) is the
   shoulder (hip) end, so either drawing direction works; "nearer" also weighs how far the
-  end lies along the spine (shoulders sit beside the collar, a hand on the chest below it). If that end starts at the collar
-  (within ``ANCHOR_RADIUS * L``), the stroke includes the collar-to-shoulder segment and the
-  shoulder is its first sharp corner close to the collar; otherwise the shoulder is the end
-  point. The elbow (knee) is the sharp corner between shoulder and hand farthest from the
+  end lies along the spine (shoulders sit beside the collar, a hand on the chest below it),
+  ends about equally near keep the drawing direction (``DRAW_OUTWARDS_MARGIN``), and the two
+  arms (legs) are read together: the reading whose shoulders (hips) lie on either side of the
+  collar (pelvis) wins (``SHOULDER_SYMMETRY``). If that end starts at the collar (within
+  ``ANCHOR_RADIUS * Y``), the stroke includes the collar-to-shoulder segment and the shoulder
+  is its first sharp corner close to the collar (within ``SHOULDER_MAX_FRACTION`` of the
+  stroke; ``SHOULDER_MAX_FRACTION_TWO`` when a second corner follows, or when the stroke is
+  straight before that corner and bends after it); otherwise the shoulder is the end point.
+  The elbow (knee) is the sharp corner between shoulder and hand farthest from the
   shoulder-hand line; with no sharp corner, the point of a gentle but clear bend (farthest
   from that line, ``kind="bend"``), and for a straight stroke the middle of that part of
   the stroke (``kind="middle"``). The far end is the hand (foot).
@@ -46,20 +54,40 @@ from .strokes import (
     resample,
 )
 
-# Thresholds, as fractions of the spine length L unless stated.
-ANCHOR_RADIUS = 0.1          # a limb stroke starting this close to collar/pelvis includes that segment
-# A shoulder (hip) corner lies at most this far from the collar (pelvis), along the stroke and
-# in a straight line: an adult's collar-shoulder is ~0.4 L, pelvis-hip ~0.2 L, plus slack.
+# Thresholds, as fractions of the spine length L, or of the limbs' yardstick Y (below) where stated.
+ANCHOR_RADIUS = 0.1          # (Y) a limb stroke starting this close to collar/pelvis includes that segment
+# (Y) A shoulder (hip) corner lies at most this far from the collar (pelvis), along the stroke
+# and in a straight line: an adult's collar-shoulder is ~0.4 L, pelvis-hip ~0.2 L, plus slack.
 SHOULDER_MAX_DIST = {"arm": 0.65, "leg": 0.4}
 SHOULDER_MAX_FRACTION = 0.42  # ... and within this fraction of the limb stroke's length
-# Anchored stroke without a shoulder (hip) corner: the segment is seen end-on (or the stroke
-# starts at the shoulder itself, close to the collar), so the joint is this far along.
+# (Y) Anchored stroke without a shoulder (hip) corner: the segment is seen end-on (or the
+# stroke starts at the shoulder itself, close to the collar), so the joint is this far along.
 DEFAULT_SHOULDER_DIST = {"arm": 0.3, "leg": 0.0}
 CORNER_MIN_DEG = 25.0         # a "sharp angle" (turning angle) for elbows and knees
 MIN_SPINE_PX = 2.0            # a shorter spine is degenerate
 ALONG_SPINE_WEIGHT = 2.0      # limb direction: weight of an end's offset along the spine
 SOFT_BEND_MIN = 0.04          # no sharp corner: a bend this far off the limb line (x its length) ...
 SOFT_BEND_DEG = 8.0           # ... and turning at least this much is the elbow/knee
+# The limb thresholds above (ANCHOR_RADIUS, SHOULDER_MAX_DIST, DEFAULT_SHOULDER_DIST) are
+# fractions of the yardstick Y = max(L, FIGURE_SCALE x D), D the diagonal of the bounding box
+# of all body strokes: a spine seen end-on (camera above, figure bent towards the viewer) is
+# short on screen while the limbs are not, and L alone then rejects every shoulder corner.
+# 0 gives Y = L.
+FIGURE_SCALE = 0.4
+# An anchored stroke with two or more sharp corners: its first corner is the shoulder (hip)
+# when it lies within this fraction of the stroke (the elbow comes after it).
+SHOULDER_MAX_FRACTION_TWO = 0.6
+# A limb stroke whose ends are about equally near the collar (pelvis) -- their proximity
+# differs by less than this x Y -- starts at the body: people draw limbs outwards.
+DRAW_OUTWARDS_MARGIN = 0.15
+# Two arm (leg) strokes are read together: the reading whose shoulders (hips) have their
+# midpoint nearest the collar (pelvis), weighted by this against the ends' proximity.
+SHOULDER_SYMMETRY = 2.0
+# ANCHOR_RADIUS is a fraction of the yardstick Y (True) or of the spine's length L (False).
+ANCHOR_BY_FIGURE = True
+# The last END_TRIM x Y of every limb stroke (in drawing order) is left out: a pen lifted on
+# the move runs on past the joint it was drawn to.
+END_TRIM = 0.0
 
 
 # ----------------------------------------------------------------------------- input handling
@@ -223,11 +251,18 @@ def reconstruct(strokes, *, allow_partial: bool = False) -> SketchPose:
                                    hooks=hs.hooks, points=h_xy)
 
     names = {"arm": ("shoulder", "elbow", "hand"), "leg": ("hip", "knee", "foot")}
+    Y = _yardstick(L, [spine] + [cs for role in ("arm", "leg") for _, cs in limbs[role]]
+                   + ([head[1]] if head is not None else []))
+    R = ANCHOR_RADIUS * (Y if ANCHOR_BY_FIGURE else L)
+    if END_TRIM > 0:  # the pen runs on past the last joint: overshoot
+        limbs = {role: [(i, _trim_end(cs, END_TRIM * Y)) for i, cs in limbs[role]] for role in limbs}
     for role in ("arm", "leg"):
         anchor = collar if role == "arm" else pelvis
+        axis = (collar - pelvis) / L
+        revs = _limb_directions(role, [cs for _, cs in limbs[role]], anchor, Y, axis, R)
         for k, (i, cs) in enumerate(limbs[role]):
             group = "lr"[k]
-            j0, j1, j2, rep = _limb(i, role, group, cs, anchor, L, (collar - pelvis) / L)
+            j0, j1, j2, rep = _limb(i, role, group, cs, anchor, Y, axis, rev=revs[k], anchor_px=R)
             n0, n1, n2 = (f"{group}_{n}" for n in names[role])
             put(n0, j0)
             put(n1, j1)
@@ -279,35 +314,109 @@ def _loop_centre(xy: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, radius
 
 
+def _yardstick(L: float, strokes) -> float:
+    """The limb thresholds' unit (pixels): ``max(L, FIGURE_SCALE x D)``, D the diagonal of the
+    bounding box of the cleaned body strokes (``CleanStroke`` list)."""
+    if FIGURE_SCALE <= 0:
+        return L
+    xy = np.vstack([cs.points for cs in strokes])
+    return max(L, FIGURE_SCALE * float(np.hypot(*np.ptp(xy, axis=0))))
+
+
+def _trim_end(cs: CleanStroke, cut: float) -> CleanStroke:
+    """``cs`` without its last ``cut`` pixels of arc length (never more than a tenth of it),
+    evenly resampled again."""
+    cut = min(cut, 0.1 * cs.length)
+    if cut <= 0:
+        return cs
+    s = arc_length(cs.points)
+    u = np.linspace(0.0, s[-1] - cut, len(s))
+    cols = [np.interp(u, s, c) for c in (cs.points[:, 0], cs.points[:, 1], cs.t, cs.pressure)]
+    xy = np.stack(cols[:2], axis=1)
+    return CleanStroke(points=xy, t=cols[2], pressure=cols[3], length=float(arc_length(xy)[-1]),
+                       hooks=cs.hooks, n_raw=cs.n_raw)
+
+
 def _proximity(e: np.ndarray, anchor: np.ndarray, axis: np.ndarray) -> float:
     """Distance of a stroke end from the collar/pelvis, plus its offset along the spine axis."""
     d = e - anchor
     return float(np.hypot(*d) + ALONG_SPINE_WEIGHT * abs(d @ axis))
 
 
+def _own_direction(xy: np.ndarray, anchor: np.ndarray, L: float, axis: np.ndarray) -> bool:
+    """Is a limb stroke drawn towards the body (its last point the shoulder / hip)?
+
+    The end nearer the collar (pelvis) is the shoulder (hip), where "nearer" also counts how
+    far the end lies along the spine: shoulders sit beside the collar, at its height, while a
+    hand resting on the chest lies down the spine (hips and a folded-back foot likewise). Ends
+    about equally near (within ``DRAW_OUTWARDS_MARGIN x L``) keep the drawing direction:
+    people draw limbs outwards.
+    """
+    return _proximity(xy[-1], anchor, axis) < _proximity(xy[0], anchor, axis) - DRAW_OUTWARDS_MARGIN * L
+
+
+def _limb_directions(role: str, strokes, anchor: np.ndarray, L: float, axis: np.ndarray,
+                     anchor_px: float) -> list[bool]:
+    """Which of the (one or two) limb strokes of ``role`` are drawn towards the body.
+
+    One stroke, or ``SHOULDER_SYMMETRY == 0``: each by :func:`_own_direction`. Two strokes: the
+    pair of readings that minimises the ends' proximity (:func:`_proximity`) plus
+    ``SHOULDER_SYMMETRY`` x how far the two shoulders' (hips') midpoint lies from the collar
+    (pelvis): the shoulders sit on either side of the collar, a hand resting near it has the
+    other shoulder on the same side. A stroke that starts (ends) at the collar within
+    ``ANCHOR_RADIUS x L`` keeps that reading.
+    """
+    own = [_own_direction(cs.points, anchor, L, axis) for cs in strokes]
+    if len(strokes) != 2 or SHOULDER_SYMMETRY <= 0:
+        return own
+    options = []
+    for cs in strokes:
+        ends = cs.points[[0, -1]]
+        near = np.hypot(*(ends - anchor).T) < anchor_px
+        allowed = [False, True] if near[0] == near[1] else [bool(near[1])]
+        options.append(allowed)
+    best, best_cost = own, None
+    for r0 in options[0]:
+        for r1 in options[1]:
+            cost, sh = 0.0, []
+            for cs, r in zip(strokes, (r0, r1)):
+                xy = cs.points[::-1] if r else cs.points
+                cost += _proximity(xy[0], anchor, axis) - (0.0 if r else DRAW_OUTWARDS_MARGIN * L)
+                sh.append(_limb(0, role, "", cs, anchor, L, axis, rev=r, anchor_px=anchor_px)[0])
+            cost += SHOULDER_SYMMETRY * float(np.hypot(*(sh[0] + sh[1] - 2 * anchor)))
+            if best_cost is None or cost < best_cost:
+                best, best_cost = [r0, r1], cost
+    return best
+
+
 def _limb(i: int, role: str, group: str, cs: CleanStroke, anchor: np.ndarray, L: float,
-          axis: np.ndarray):
+          axis: np.ndarray, rev: bool | None = None, anchor_px: float | None = None):
     """Shoulder/elbow/hand (hip/knee/foot) of one limb stroke; see the module docstring.
 
-    ``axis`` is the unit spine direction (pelvis to collar) in pixels.
+    ``L`` is the thresholds' yardstick (pixels), ``axis`` the unit spine direction (pelvis to
+    collar); ``rev``: the stroke is drawn towards the body (None: :func:`_own_direction`).
     """
     xy = cs.points
-    # The end nearer the collar (pelvis) is the shoulder (hip), where "nearer" also counts how
-    # far the end lies along the spine: shoulders sit beside the collar, at its height, while a
-    # hand resting on the chest lies down the spine (hips and a folded-back foot likewise).
-    rev = _proximity(xy[-1], anchor, axis) < _proximity(xy[0], anchor, axis)
+    if rev is None:
+        rev = _own_direction(xy, anchor, L, axis)
     p = xy[::-1] if rev else xy  # proximal -> distal
     corners = find_corners(p, min_angle_deg=CORNER_MIN_DEG)
     s = arc_length(p)
     total = s[-1]
-    anchored = np.hypot(*(p[0] - anchor)) < ANCHOR_RADIUS * L
+    anchored = np.hypot(*(p[0] - anchor)) < (ANCHOR_RADIUS * L if anchor_px is None else anchor_px)
     start_i = 0
     rest = list(range(len(corners.index)))
     if anchored:
         # Only the first corner along the stroke can be the shoulder, and only close to the collar.
         ci = int(corners.index[0]) if rest else -1
+        max_fraction = SHOULDER_MAX_FRACTION_TWO if len(rest) >= 2 else SHOULDER_MAX_FRACTION
+        if (ci >= 0 and len(rest) == 1 and SHOULDER_MAX_FRACTION <= corners.fraction[0] < SHOULDER_MAX_FRACTION_TWO
+                and _soft_bend(p[ci:], p[ci], p[-1])[0] is not None and _soft_bend(p[:ci + 1], p[0], p[ci])[0] is None):
+            # One corner past the usual shoulder share: still the shoulder when the stroke before
+            # it is straight (the collar segment) and the part after it bends (the elbow).
+            max_fraction = SHOULDER_MAX_FRACTION_TWO
         if (ci >= 0 and np.hypot(*(p[ci] - anchor)) < SHOULDER_MAX_DIST[role] * L
-                and corners.fraction[0] < SHOULDER_MAX_FRACTION
+                and corners.fraction[0] < max_fraction
                 and s[ci] < SHOULDER_MAX_DIST[role] * L):
             start_i = ci
             rest = rest[1:]
