@@ -204,9 +204,10 @@ def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int]
     canvas ``(x, y)`` pixels).
 
     The view direction is the camera's; scale and offset are fitted by linear least squares
-    over the joints the sketch has, for each assignment of its left / right arm and leg labels
-    (the best kept), then once more without joints over 2.5 times the median residual (a
-    sketch's knee or elbow on a straight limb is a guess along the stroke).
+    over the joints the sketch has, for each assignment of its left / right arm and leg labels,
+    then once more without joints over 2.5 times the median residual (a sketch's knee or elbow
+    on a straight limb is a guess along the stroke); the assignment kept is the one whose fit
+    puts every sketched joint nearest on average.
 
     Raises
     ------
@@ -238,13 +239,16 @@ def fit_sketch_projection(positions: np.ndarray, joints, canvas: tuple[int, int]
                 break
             keep = new
         rms = float(np.sqrt(np.mean(res[keep] ** 2)))
-        if sc > 0 and (best is None or rms < best[0]):
+        # the labels are chosen by the mean distance of every joint, dropped ones included: the
+        # joints a fit leaves out are the ones that tell two labellings apart
+        spread = float(np.mean(res))
+        if sc > 0 and (best is None or spread < best[0]):
             name = {(False, False): "none", (True, False): "arms", (False, True): "legs", (True, True): "both"}
-            best = (rms, sc, tx, ty, int(keep.sum()), name[(arms, legs)],
+            best = (spread, rms, sc, tx, ty, int(keep.sum()), name[(arms, legs)],
                     tuple(n for n, k in zip(names, keep) if k))
     if best is None:
         raise ValueError("the sketch does not fit the pose from this camera (the fit mirrors it)")
-    rms, sc, tx, ty, n, swap_name, used = best
+    _, rms, sc, tx, ty, n, swap_name, used = best
     depth = float(pos[CANONICAL_INDEX["pelvis"]] @ d)
     return SketchProjection(tuple(map(float, right)), tuple(map(float, up)), tuple(map(float, d)), float(sc),
                             (float(tx), float(ty)), (int(canvas[0]), int(canvas[1])), depth, rms, n, swap_name,
