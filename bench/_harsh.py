@@ -96,8 +96,11 @@ PRESETS: dict[str, dict] = {
     "refine-wide": {"refine_top": 1000, "window_s": 1.0},  # the issue's probe
     "distinct": {"distinct": 1},
     # the matcher before issue 20's changes: the windowed refinement, the joint fit on the
-    # library's own joints only
-    "old": {"refine_margin": None, "jf.CONVENTIONS": False, "jf.BONES": 0.0, "fit_pool": 40, "eh.ON": False},
+    # library's own joints only, without the bone term, over 40 hits in fit order, and the pen
+    # sketches read by the spine-relative limb rules
+    "old": {"refine_margin": None, "jf.CONVENTIONS": False, "jf.BONES": 0.0, "fit_pool": 40, "eh.ON": False,
+            "sk.FIGURE_SCALE": 0.0, "sk.SHOULDER_MAX_FRACTION_TWO": 0.42, "sk.DRAW_OUTWARDS_MARGIN": 0.0,
+            "sk.SHOULDER_SYMMETRY": 0},
     # the order of the joint-fit score alone (no expected-hit ranking), its pool before that ranking
     "fit-order": {"fit_pool": 40, "eh.ON": False},
 }
