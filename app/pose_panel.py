@@ -26,6 +26,7 @@ from sketchanim.app.views3d import (
     floor_height,
     heading,
 )
+from sketchanim.app.models.results_model import score_caption
 from sketchanim.storage.library import MatchResult
 
 DEFAULT_WINDOW_S = 1.0
@@ -130,7 +131,7 @@ class PosePanel(QWidget):
         self.floor = floor_height(self.world)
         self.camera = ViewCamera(result.azimuth_deg, result.elevation_deg, heading(self.world[result.frame]),
                                  1.0, result.stature)
-        self.title.setText(f"#{result.rank + 1}  score {result.score:.3f}\n{result.source}\n"
+        self.title.setText(f"#{result.rank + 1}  {score_caption(result)}\n{result.source}\n"
                            f"frame {result.frame} ({result.time:.2f} s of {result.n_frames / result.fps:.1f} s,"
                            f" {result.fps:g} fps)")
         self.slider.blockSignals(True)

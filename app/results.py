@@ -58,7 +58,7 @@ import numpy as np
 from PyQt6.QtCore import QSize, Qt, QTimer, pyqtSignal
 from PyQt6.QtWidgets import QGridLayout, QLabel, QScrollArea, QVBoxLayout, QWidget
 
-from sketchanim.app.models.results_model import ResultsModel
+from sketchanim.app.models.results_model import ResultsModel, score_caption
 from sketchanim.app.pose_panel import DEFAULT_WINDOW_S, MAX_VIEW_PX, PosePanel
 from sketchanim.app.result_tiles import (
     HIGHLIGHT_S,
@@ -253,7 +253,7 @@ class ResultsPanel(QWidget):
             tile.set_note("\n".join(notes) or None)
             src = r.source.replace("\\", "/").rsplit("/", 1)[-1]
             poses = f"  {len(p.frames)} poses" if len(p.frames) > 1 else ""
-            tile.caption.setText(f"#{row.result + 1}  score {r.score:.3f}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")
+            tile.caption.setText(f"#{row.result + 1}  {score_caption(r)}{poses}\n{src}  frame {r.frame} ({r.time:.2f} s)")
             more = "".join(f"\npose {k + 1} at frame {f} ({f / r.fps:.2f} s)" for k, f in enumerate(p.frames)
                            if len(p.frames) > 1)
             curves = "".join(f"\n{t.role} curve of pose {t.pose + 1}: {t.joint}, frames {t.lo}..{t.hi - 1}"
@@ -261,6 +261,8 @@ class ResultsPanel(QWidget):
             # what the grouping says (the top result's depth flip is not in the library) is
             # there for whoever asks, on the first tile's tooltip: it holds for most queries
             said = f"\nThe {self.model.note}." if i == 0 and self.model.note else ""
+            why = self.model.reason(r)  # expected-hit order: why this result stands here
+            said = (f"\n{why}" if why else "") + said
             tile.setToolTip(f"{r.source}\nframe {r.frame} of {r.n_frames} at {r.fps:g} fps, "
                             f"camera az {r.azimuth_deg:.0f} deg, el {r.elevation_deg:.0f} deg, swap {r.swap}"
                             + more + curves + said)
@@ -274,8 +276,11 @@ class ResultsPanel(QWidget):
         if n:
             ms = f" in {self.model.elapsed_ms:.0f} ms" if self.model.elapsed_ms is not None else ""
             distinct = f" ({len(groups)} distinct poses)" if 0 < len(groups) < n else ""
+            order = (" Ordered by agreement of the close matches, not by best fit: the drawing fits loosely "
+                     "(each tile shows its own fit S; hover for why it stands there)."
+                     if self.model.ranking == "expected_hits" else "")
             self.status.setText(f"{n} results{ms}{distinct}: double-click (or Enter) adds the selected one "
-                                f"to the sequence.")
+                                f"to the sequence.{order}")
         else:
             self.status.setText(self.model.message or "No results.")
         if restart:

@@ -260,7 +260,7 @@ def pair_distances(poses) -> np.ndarray:
     return out
 
 
-def rerank(scores, poses, top_k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = False) -> tuple[np.ndarray, ...]:
     """:func:`rank` of candidates given by their body-frame poses, and the scores to show.
 
     Parameters
@@ -271,6 +271,8 @@ def rerank(scores, poses, top_k: int | None = None) -> tuple[np.ndarray, np.ndar
         Body-frame poses of the candidates (stature 1).
     top_k : int, optional
         Number of greedy picks (:func:`rank`).
+    with_support : bool
+        Also return each candidate's support (below).
 
     Returns
     -------
@@ -280,14 +282,24 @@ def rerank(scores, poses, top_k: int | None = None) -> tuple[np.ndarray, np.ndar
         The score to show for each candidate (indexed like ``scores``): :func:`shown_scores`
         along ``order``, so that the results sorted by ``order`` are sorted by ``shown``.
         ``shown == scores`` when ``order`` is the score order.
+    support : int array [K], only with ``with_support``
+        How many of the M = min(K, :data:`POOL`) best-scored candidates lie within
+        :data:`RADIUS` of the candidate (itself included; indexed like ``scores``): what its
+        expected hit counts with the box kernel. 0 outside those M, and for every candidate
+        when the fit order is kept (a well-fitting drawing).
     """
     s = np.asarray(scores, np.float64)
     n = len(s)
     by_score = np.lexsort((np.arange(n), -s))
     if n == 0 or 1.0 - float(s.max()) < GATE:
-        return by_score, s.copy()
+        return (by_score, s.copy(), np.zeros(n, np.int64)) if with_support else (by_score, s.copy())
     top = by_score[: min(n, int(POOL))]
-    order = rank(s, pair_distances(np.asarray(poses, np.float64)[top]), top_k)
+    d = pair_distances(np.asarray(poses, np.float64)[top])
+    order = rank(s, d, top_k)
     shown = np.empty(n)
     shown[order] = shown_scores(s[order])
-    return order, shown
+    if not with_support:
+        return order, shown
+    support = np.zeros(n, np.int64)
+    support[top] = (d <= RADIUS).sum(1)
+    return order, shown, support

@@ -656,7 +656,8 @@ class Library:
         m = run_engine(index, q, world=self.clip_positions, frames=self.body_positions,
                        fps=lambda c: clips[int(c)].fps, engine=used, **search_kw)
         results, dropped = results_from_records(m.records(), clips)
-        return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped, used)
+        return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped, used,
+                            ranking=getattr(m, "ranking", "fit"))
 
     SUBSET_CACHE = 8  # clip filters whose restricted index is kept
 

@@ -19,6 +19,8 @@ import unicodedata
 from sketchanim.core.cast import ANY_JOINT, DEFAULT_CONTACT_M, FACINGS, CastError, MeasurementSpec
 from sketchanim.core.skeleton import CANONICAL_INDEX, CANONICAL_NAMES
 
+from .results import fit_problem, ranking_problem
+
 PROJECT_FORMAT = "sketchanim.project/1"
 PROJECT_FAMILY = "sketchanim.project/"
 PROJECT_VERSION = 1
@@ -445,6 +447,9 @@ def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
         c.integer(d["query_index"], f"{at}.query_index")
     if "elapsed_ms" in d:
         c.number(d["elapsed_ms"], f"{at}.elapsed_ms", lo=0.0)
+    bad_ranking = ranking_problem(d)
+    if bad_ranking is not None:
+        c.fail(f"{at}.ranking", bad_ranking)
     results = c.arr(d.get("results", []), f"{at}.results")
     prev = math.inf
     for i, r in enumerate(results):
@@ -461,6 +466,9 @@ def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
         if score > prev + 1e-12:
             c.fail(f"{ra}.score", f"results must be sorted by score, best first ({score:g} after {prev:g})")
         prev = score
+        bad = fit_problem(r, d.get("ranking", "fit"))
+        if bad is not None:
+            c.fail(f"{ra}.{bad[0]}", bad[1])
         if "source" in r:
             c.string(r["source"], f"{ra}.source")
         if "time" in r:

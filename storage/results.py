@@ -27,10 +27,54 @@ if TYPE_CHECKING:  # annotations only: results are built from engine records and
 
     from .db import ClipInfo
 
-__all__ = ["MATCHES_FORMAT", "MatchResult", "PoseHit", "QueryOutcome", "finite", "results_from_records",
-           "with_groups"]
+__all__ = ["MATCHES_FORMAT", "RANKINGS", "MatchResult", "PoseHit", "QueryOutcome", "finite", "fit_problem",
+           "ranking_problem", "results_from_records", "with_groups"]
 
 MATCHES_FORMAT = "sketchanim.matches/1"
+
+RANKINGS = ("fit", "expected_hits")
+"""What orders a query's results (the document's ``ranking``, absent for ``"fit"``): the fit
+score, or a loose drawing's expected hit (:mod:`sketchanim.core.expected_hits`)."""
+
+
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(float(v))
+
+
+def fit_problem(rec: Mapping, ranking: str | None = "fit") -> tuple[str, str] | None:
+    """What is wrong with a ``sketchanim.matches/1`` result's ``fit_score``, as ``(key, message)``,
+    or None (no ``fit_score``, or a sound one).
+
+    ``fit_score`` (an extension of the format) is the result's own fit score where the shown
+    ``score`` is capped by the result above it: a finite number in [0, 1], not below ``score``,
+    and different from it only in a document whose ``ranking`` is ``"expected_hits"`` (not
+    checked when ``ranking`` is None: engine records, whose order the caller knows).
+    """
+    if "fit_score" not in rec:
+        return None
+    v = rec["fit_score"]
+    if not _is_number(v):
+        text = repr(v)
+        return "fit_score", f"must be a finite number, got {text if len(text) <= 40 else text[:39] + '…'}"
+    v = float(v)
+    if not 0.0 <= v <= 1.0:
+        return "fit_score", f"must be in [0, 1], got {v:g}"
+    score = rec.get("score")
+    if _is_number(score) and v < float(score) - 1e-12:
+        return "fit_score", (f"{v:g} is below the result's score {float(score):g}: the shown score is the fit "
+                             "capped by the result above, never more than the fit")
+    if _is_number(score) and v != float(score) and ranking not in (None, "expected_hits"):
+        return "fit_score", (f"{v:g} differs from the score {float(score):g}, but the results are not in "
+                             "expected-hit order (no \"ranking\": \"expected_hits\"): the score is the fit")
+    return None
+
+
+def ranking_problem(doc: Mapping) -> str | None:
+    """What is wrong with a ``sketchanim.matches/1`` document's ``ranking`` (one of
+    :data:`RANKINGS`, optional), or None."""
+    if "ranking" in doc and (not isinstance(doc["ranking"], str) or doc["ranking"] not in RANKINGS):
+        return f"must be one of {', '.join(RANKINGS)}, got {str(doc['ranking'])[:40]!r}"
+    return None
 
 
 def finite(v) -> bool:
@@ -82,6 +126,13 @@ class MatchResult:
     matched frame; ``swap`` is one of ``none``, ``arms``, ``legs``, ``both``. For a multi-pose
     query ``frame`` is where the first (anchor) pose matched, ``score`` is Eq. 6's combined
     score and ``poses`` holds every key pose's match, the anchor first; ``()`` for one pose.
+
+    ``score`` is the score the results are sorted by; ``fit_score`` the result's own fit score
+    where that differs (a loose drawing's results in expected-hit order show each fit capped by
+    the one above it), None where ``score`` is the fit (:attr:`fit`). ``support``: in
+    expected-hit order, ``(n, m)``: ``n`` of the ``m`` best-fitting candidates lie within the
+    pose radius of this result (:func:`sketchanim.core.expected_hits.rerank`); None otherwise
+    (not in the document).
     """
 
     rank: int
@@ -98,14 +149,24 @@ class MatchResult:
     n_frames: int
     stature: float
     poses: tuple[PoseHit, ...] = field(default=())
+    fit_score: float | None = None
+    support: tuple[int, int] | None = None
+
+    @property
+    def fit(self) -> float:
+        """The result's own fit score: ``fit_score``, else ``score``."""
+        return self.score if self.fit_score is None else self.fit_score
 
     def record(self) -> dict:
         """The ``sketchanim.matches/1`` result: ``clip_id``, ``source``, ``frame``, ``time``,
-        ``score``, ``camera``, ``swap`` and, multi-pose, ``poses``."""
+        ``score``, ``fit_score`` (only where it differs from ``score``), ``camera``, ``swap``
+        and, multi-pose, ``poses``."""
         rec = {"clip_id": self.clip_id, "source": self.source, "frame": self.frame,
-               "time": self.time, "score": self.score,
-               "camera": {"azimuth_deg": self.azimuth_deg, "elevation_deg": self.elevation_deg},
-               "swap": self.swap}
+               "time": self.time, "score": self.score}
+        if self.fit_score is not None and self.fit_score != self.score:
+            rec["fit_score"] = self.fit_score
+        rec.update({"camera": {"azimuth_deg": self.azimuth_deg, "elevation_deg": self.elevation_deg},
+                    "swap": self.swap})
         if self.poses:
             rec["poses"] = [p.record() for p in self.poses]
         return rec
@@ -120,9 +181,12 @@ class MatchResult:
         return lo, hi
 
     @classmethod
-    def from_record(cls, rec: Mapping, rank: int, clip: ClipInfo | None = None) -> MatchResult:
+    def from_record(cls, rec: Mapping, rank: int, clip: ClipInfo | None = None,
+                    ranking: str | None = None) -> MatchResult:
         """A result from its ``sketchanim.matches/1`` record (a stored project's, or the
         engine's records, which lack ``source``), completed from the clip's row when given.
+        ``fit_score`` is read when present (:func:`fit_problem`, ``ranking`` the document's);
+        the engine's ``support`` ``[n, m]`` when present.
 
         Without ``clip``: ``source`` is the record's, ``name`` its file name, ``fps`` inferred
         from ``frame / time`` (120 when the time is 0), ``n_frames`` just past the last matched
@@ -147,10 +211,16 @@ class MatchResult:
                 fps = frame / time if time > 0 and frame > 0 else 120.0
                 n_frames = max([frame] + [p.frame for p in poses]) + 1
                 stature = 1.0
+            bad = fit_problem(rec, ranking)
+            if bad is not None:
+                raise ValueError(f"{bad[0]} {bad[1]}")
+            fit = float(rec["fit_score"]) if "fit_score" in rec else None
+            sup = rec.get("support")
+            support = (int(sup[0]), int(sup[1])) if isinstance(sup, (list, tuple)) and len(sup) == 2 else None
             return cls(rank=int(rank), clip_id=int(rec["clip_id"]), source=source, name=name, frame=frame,
                        time=time, score=float(rec["score"]), azimuth_deg=float(cam["azimuth_deg"]),
                        elevation_deg=float(cam["elevation_deg"]), swap=str(rec["swap"]), fps=fps,
-                       n_frames=n_frames, stature=stature, poses=poses)
+                       n_frames=n_frames, stature=stature, poses=poses, fit_score=fit, support=support)
         except KeyError as exc:
             raise ValueError(f"result {rank}: no {exc.args[0]!r}") from None
         except (TypeError, ValueError, AttributeError) as exc:
@@ -203,6 +273,11 @@ class QueryOutcome:
     note : str
         ``""``, or why no depth-flipped alternative is offered
         (:data:`sketchanim.core.distinct.FLIP_MISSING`).
+    ranking : str
+        What orders ``results`` (:data:`RANKINGS`): ``"fit"``, or ``"expected_hits"`` (a loose
+        drawing whose expected-hit order is not the fit order: the pose most well-fitting hits
+        agree on first, each result's ``fit_score`` its own fit); the document's ``ranking``,
+        written only for ``"expected_hits"``.
     """
 
     results: tuple[MatchResult, ...]
@@ -214,6 +289,7 @@ class QueryOutcome:
     groups: tuple[tuple[int, ...], ...] = ()
     flipped: int = -1
     note: str = ""
+    ranking: str = "fit"
 
     def tiles(self) -> tuple[tuple[int, ...], ...]:
         """:attr:`groups`, or one group per result in rank order when not grouped."""
@@ -232,9 +308,11 @@ class QueryOutcome:
         return {}
 
     def document(self, query_index: int = 0) -> dict:
-        """The ``sketchanim.matches/1`` document (``elapsed_ms`` to 0.01 ms)."""
+        """The ``sketchanim.matches/1`` document (``elapsed_ms`` to 0.01 ms; ``"ranking":
+        "expected_hits"`` when the results are in that order)."""
+        order = {"ranking": self.ranking} if self.ranking != "fit" else {}
         return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": round(self.elapsed_ms, 2),
-                **self.extra(), "results": [r.record() for r in self.results]}
+                **self.extra(), **order, "results": [r.record() for r in self.results]}
 
 
 def with_groups(outcome: QueryOutcome, positions: Callable[[int], np.ndarray], *,

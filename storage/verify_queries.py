@@ -100,15 +100,18 @@ def _n_curve_strokes(project, indices) -> int:
     return n
 
 
+def _num(v) -> str:
+    return f"{v:.3f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v)
+
+
 def _result_line(rec) -> str:
     if rec is None:
         return "no result"
     if isinstance(rec, Mapping):
-        cid, frame, score = rec.get("clip_id"), rec.get("frame"), rec.get("score")
+        cid, frame, score, fit = rec.get("clip_id"), rec.get("frame"), rec.get("score"), rec.get("fit_score")
     else:  # a MatchResult
-        cid, frame, score = rec.clip_id, rec.frame, rec.score
-    s = f"{score:.3f}" if isinstance(score, (int, float)) and not isinstance(score, bool) else repr(score)
-    return f"clip {cid} frame {frame} S={s}"
+        cid, frame, score, fit = rec.clip_id, rec.frame, rec.score, rec.fit_score
+    return f"clip {cid} frame {frame} S={_num(score)}" + ("" if fit is None else f" fit S={_num(fit)}")
 
 
 #: ``top_k`` of the queries the window (``LiveQuery``) and ``sketchanim query`` ask by default:
@@ -118,8 +121,8 @@ _ASKED_TOP_K = (10, 12)
 
 def _reproduce(library, project, q: int, query: Mapping, upto: int) -> str | None:
     """Ask query ``q`` again (``Library.query`` of its sketches) and compare ranks ``0..upto``
-    with the recorded ones (clip, frame, score within :data:`SCORE_TOLERANCE`); one line for
-    the first that differs, else None.
+    with the recorded ones (clip, frame, score and, where recorded, ``fit_score``, each within
+    :data:`SCORE_TOLERANCE`); one line for the first that differs, else None.
 
     The engine's candidate pool grows with ``top_k``, so the query is asked with ``top_k`` its
     results' count; when that differs, with each of :data:`_ASKED_TOP_K` above the count whose
@@ -151,9 +154,13 @@ def _first_difference(q: int, results, got, upto: int) -> str | None:
     for k in range(upto + 1):
         was, now = results[k], got[k] if k < len(got) else None
         if now is not None and now.clip_id == was.get("clip_id") and now.frame == was.get("frame"):
-            if abs(float(now.score) - float(was.get("score"))) <= SCORE_TOLERANCE:
-                continue
-            return f"query {q} does not reproduce: rank {k} was {_result_line(was)}, now S={now.score:.3f}"
+            if abs(float(now.score) - float(was.get("score"))) > SCORE_TOLERANCE:
+                return f"query {q} does not reproduce: rank {k} was {_result_line(was)}, now S={now.score:.3f}"
+            # a recorded fit_score states the result's own fit: it must be what the frame scores again
+            if "fit_score" in was and abs(float(now.fit) - float(was["fit_score"])) > SCORE_TOLERANCE:
+                return (f"query {q} does not reproduce: rank {k} was {_result_line(was)}, now fit S={now.fit:.3f} "
+                        "(the recorded fit_score is not that frame's fit)")
+            continue
         return f"query {q} does not reproduce: rank {k} was {_result_line(was)}, now {_result_line(now)}"
     return None
 

@@ -36,10 +36,39 @@ from dataclasses import dataclass
 
 from psygnal import Signal
 
+from sketchanim.core import expected_hits as _eh
 from sketchanim.storage.library import MatchResult
 from sketchanim.storage.results import with_groups
 
 log = logging.getLogger(__name__)
+
+
+def score_caption(result: MatchResult) -> str:
+    """A result's score as the tiles and the pose panel state it: its own fit score S(p, r)
+    (:attr:`MatchResult.fit`), whatever order the results are in."""
+    return f"fit S {result.fit:.3f}"
+
+
+def ranking_reason(result: MatchResult, ranking: str) -> str:
+    """Why a result stands where it does when the results are in expected-hit order
+    (``ranking`` ``"expected_hits"``), else ``""``: the agreement of the close matches with its
+    pose (:attr:`MatchResult.support` where known), its own fit, and its shown score where
+    that is capped by the result above it."""
+    if ranking != "expected_hits":
+        return ""
+    radius = f"{_eh.RADIUS * 100:g} % of stature"
+    if result.support is not None:
+        n, m = result.support
+        why = (f"Ranked by agreement: {n} of the {m} best-fitting matches lie within {radius} of this pose"
+               if n > 1 else f"Ranked by agreement: no other of the {m} best-fitting matches lies within "
+                             f"{radius} of this pose (a distinct answer)")
+    else:
+        why = f"Ranked by agreement of the close matches (within {radius}), not by best fit"
+    capped = result.fit_score is not None and result.fit_score != result.score
+    # enough digits that a capped score reads as below its fit
+    nd = 3 if not capped or f"{result.fit:.3f}" != f"{result.score:.3f}" else 5
+    shown = f"; listed at S {result.score:.{nd}f}, capped by the result ranked above it" if capped else ""
+    return f"{why} (its own fit S {result.fit:.{nd}f}{shown})."
 
 
 @dataclass(frozen=True)
@@ -204,6 +233,16 @@ class ResultsModel:
     def note(self) -> str:
         """What the grouping says (the missing depth-flipped alternative), or ``""``."""
         return getattr(self.outcome, "note", "") or ""
+
+    @property
+    def ranking(self) -> str:
+        """What orders the results: ``"fit"`` or ``"expected_hits"`` (the outcome's ``ranking``;
+        ``"fit"`` for results given without an outcome)."""
+        return getattr(self.outcome, "ranking", "fit") or "fit"
+
+    def reason(self, result: MatchResult) -> str:
+        """:func:`ranking_reason` of ``result`` in the shown order (``""`` in fit order)."""
+        return ranking_reason(result, self.ranking)
 
     @property
     def rows(self) -> tuple[TileRow, ...]:

@@ -528,14 +528,22 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
         score = np.where(second, fit_score[1], fit_score[0])
         az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
     order = np.lexsort((frame, clip, -score))
+    fit, support, ranking, pool = score, None, "fit", 0
     if beta > 0 and _eh.ON and len(pick):
         # a loose drawing: the answer most likely within the pose radius first, the shown score
-        # capped by the one above it (results stay sorted by score)
-        sub, shown = _eh.rerank(score[order], body[order], top_k)
-        order, score = order[sub], shown[np.argsort(order)]
+        # capped by the one above it (results stay sorted by score); each keeps its own fit score
+        sub, shown, sup = _eh.rerank(score[order], body[order], top_k, with_support=True)
+        back = np.argsort(order)
+        order, score, support = order[sub], shown[back], sup[back]
     keep = suppress(clip, time, order, top_k, suppress_s)
+    if support is not None and np.any(fit[keep] != score[keep]):
+        # "expected_hits" where the order is not the fit order (then some result's shown score is capped)
+        ranking, pool = "expected_hits", min(len(pick), int(_eh.POOL))
+    else:
+        support = None
     azd, eld = _camera_deg(az[keep], el[keep])
-    return Matches(snap[keep], clip[keep], frame[keep], time[keep], score[keep], azd, eld, sw[keep])
+    return Matches(snap[keep], clip[keep], frame[keep], time[keep], score[keep], azd, eld, sw[keep],
+                   fit_score=fit[keep], ranking=ranking, support=None if support is None else support[keep], pool=pool)
 
 
 def _clip_fps(index: SnapshotIndex, clip: int, fps) -> float:

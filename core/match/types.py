@@ -277,9 +277,22 @@ class Matches:
     snapshot : int  index into the SnapshotIndex (-1 when the frame came from frame refinement only)
     clip_id, frame : int
     time : float  seconds into the clip
-    score : float  S_p in [0, 1]
+    score : float  S_p in [0, 1], the shown score: the results are sorted by it
     azimuth_deg, elevation_deg : float  the estimated camera
     swap : int  index into ``SWAP_NAMES``
+    fit_score : float or None  the result's own fit score (None: ``score`` itself). In
+        expected-hit order ``score`` is the fit score capped by the one above it
+        (:func:`sketchanim.core.expected_hits.shown_scores`), so ``fit_score >= score``.
+    support : int or None  in expected-hit order, how many of the ``pool`` best-fitting
+        candidates lie within :data:`sketchanim.core.expected_hits.RADIUS` of the result's pose
+        (itself included); None otherwise
+
+    Other attributes
+    ----------------
+    ranking : str  ``"fit"`` (best fit first) or ``"expected_hits"`` (a loose drawing's
+        expected-hit order, :mod:`sketchanim.core.expected_hits`, where it is not the fit order:
+        then some result's ``score`` is below its ``fit_score``)
+    pool : int  the number of candidates ``support`` counts among (0 in fit order)
     """
 
     snapshot: np.ndarray
@@ -290,6 +303,10 @@ class Matches:
     azimuth_deg: np.ndarray
     elevation_deg: np.ndarray
     swap: np.ndarray
+    fit_score: np.ndarray | None = None
+    ranking: str = "fit"
+    support: np.ndarray | None = None
+    pool: int = 0
 
     def __len__(self) -> int:
         return len(self.score)
@@ -297,13 +314,28 @@ class Matches:
     def swap_name(self, i: int) -> str:
         return SWAP_NAMES[int(self.swap[i])]
 
+    def fit_scores(self) -> np.ndarray:
+        """float array [K]: every result's own fit score (``score`` where ``fit_score`` is None)."""
+        return np.asarray(self.score if self.fit_score is None else self.fit_score, np.float64)
+
     def records(self) -> list[dict]:
-        """Plain dicts with the fields of a ``sketchanim.matches/1`` result (no ``source``)."""
-        return [{"clip_id": int(self.clip_id[i]), "frame": int(self.frame[i]),
-                 "time": float(self.time[i]), "score": float(self.score[i]),
-                 "camera": {"azimuth_deg": float(self.azimuth_deg[i]),
-                            "elevation_deg": float(self.elevation_deg[i])},
-                 "swap": self.swap_name(i)} for i in range(len(self))]
+        """Plain dicts with the fields of a ``sketchanim.matches/1`` result (no ``source``),
+        with ``fit_score`` where it differs from ``score`` and, in expected-hit order,
+        ``support``: ``[n, pool]`` (not a document field; :class:`Matches`)."""
+        fit = self.fit_scores()
+        out = []
+        for i in range(len(self)):
+            rec = {"clip_id": int(self.clip_id[i]), "frame": int(self.frame[i]),
+                   "time": float(self.time[i]), "score": float(self.score[i]),
+                   "camera": {"azimuth_deg": float(self.azimuth_deg[i]),
+                              "elevation_deg": float(self.elevation_deg[i])},
+                   "swap": self.swap_name(i)}
+            if float(fit[i]) != rec["score"]:
+                rec["fit_score"] = float(fit[i])
+            if self.support is not None and self.ranking == "expected_hits":
+                rec["support"] = [int(self.support[i]), int(self.pool)]
+            out.append(rec)
+        return out
 
 
 @dataclass(frozen=True)

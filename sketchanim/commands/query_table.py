@@ -2,7 +2,9 @@
 
 Columns: rank (1 = best), score, the clip (id and name), the matched frame and its time in the
 clip, the estimated camera (azimuth / elevation, degrees), the left/right swap and, for a
-multi-pose query, every key pose's matched frame.
+multi-pose query, every key pose's matched frame. Results in expected-hit order (a loose
+drawing, :mod:`sketchanim.core.expected_hits`) say so under the header and add a ``fit`` column:
+each result's own fit score (its ``score`` is capped by the one above it).
 """
 
 from __future__ import annotations
@@ -39,11 +41,15 @@ def render(doc: dict, outcome) -> str:
     if not results:
         return lines[0]
     multi = any(r.poses for r in results)
-    cols = f"{'rank':>4}  {'score':>6}  {'clip':>5}  {'name':<{NAME_CHARS}}  {'frame':>7}  {'time s':>8}  " \
+    agreed = getattr(outcome, "ranking", "fit") == "expected_hits"
+    if agreed:
+        lines.append("ordered by agreement (a loose drawing): the pose most of the well-fitting matches agree on "
+                     "first; fit = each result's own fit score")
+    cols = f"{'rank':>4}  {'score':>6}  " + (f"{'fit':>6}  " if agreed else "") + f"{'clip':>5}  {'name':<{NAME_CHARS}}  {'frame':>7}  {'time s':>8}  " \
            f"{'camera az / el':>15}  {'swap':<5}"
     lines.append((cols + ("  poses at frames" if multi else "")).rstrip())
     for r in results:
-        row = (f"{r.rank + 1:>4}  {r.score:6.3f}  {r.clip_id:>5}  {_clip(r.name):<{NAME_CHARS}}  {r.frame:>7}  "
+        row = (f"{r.rank + 1:>4}  {r.score:6.3f}  " + (f"{r.fit:6.3f}  " if agreed else "") + f"{r.clip_id:>5}  {_clip(r.name):<{NAME_CHARS}}  {r.frame:>7}  "
                f"{r.time:8.3f}  {r.azimuth_deg:7.1f} /{r.elevation_deg:6.1f}  {r.swap:<5}")
         if multi:
             row += "  " + ", ".join("-" if p.frame < 0 else str(p.frame) for p in r.poses)

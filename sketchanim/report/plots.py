@@ -13,14 +13,18 @@ import numpy as np
 from sketchanim.core.compose import KINDS
 from sketchanim.core.skeleton import CANONICAL_NAMES
 
+from .queries import fit_of
+
 __all__ = ["plot_scores", "plot_speeds"]
 
 _KIND_COLOURS = {"retrieved": "#2e7d32", "blend": "#ef6c00", "interpolated": "#c62828", "resampled": "#6a1b9a"}
 
 
 def plot_scores(blocks: list[dict]) -> bytes:
-    """PNG: one bar per block on the timeline, coloured by the score of the result it was added
-    from (else the best result in its window; hatched: none), the matched frames marked."""
+    """PNG: one bar per block on the timeline, coloured by the fit score of the result it was
+    added from (else the best result in its window; hatched: none), the matched frames marked.
+    The fit is the record's ``fit_score`` where it has one (a result in expected-hit order shows
+    a score capped by the one above it), else its ``score``."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -36,16 +40,18 @@ def plot_scores(blocks: list[dict]) -> bytes:
             ax.barh(k, t1 - t0, left=t0, color="#cccccc", hatch="//", edgecolor="#888888")
             ax.text(t0 + 0.02, k, "no query", va="center", fontsize=8)
         else:
-            ax.barh(k, t1 - t0, left=t0, color=matplotlib.colormaps["viridis"](best["score"]), edgecolor="#333333")
-            ax.text(t0 + 0.02, k, f"S = {best['score']:.3f} (query {best['query']})", va="center", fontsize=8,
-                    color="white" if best["score"] < 0.6 else "black")
+            fit = fit_of(best)
+            ax.barh(k, t1 - t0, left=t0, color=matplotlib.colormaps["viridis"](fit), edgecolor="#333333")
+            ax.text(t0 + 0.02, k, f"fit S = {fit:.3f} (query {best['query']})", va="center", fontsize=8,
+                    color="white" if fit < 0.6 else "black")
         for h in b["matches"]:
             ax.plot(t0 + (h["frame"] - b["from_frame"]) / b["fps"] / max(b["speed"], 1e-9), k + 0.3, "v",
                     color="black", markersize=4)
     ax.set_yticks(range(len(blocks)), [f"block {b['index']}" for b in blocks])
     ax.invert_yaxis()
     ax.set_xlabel("timeline (s)")
-    ax.set_title("blocks and the match score S(p, r) that chose them (triangles: matched frames)", fontsize=9)
+    ax.set_title("blocks and the fit score S(p, r) of the result that chose them (triangles: matched frames)",
+                 fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")

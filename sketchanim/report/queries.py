@@ -20,13 +20,16 @@ from sketchanim.core.timeline import Timeline
 from sketchanim.storage.verify import block_link as _block_link
 from sketchanim.storage.verify import link_frames, link_notes, link_problem
 
-__all__ = ["block_matches", "block_link", "found_by", "block_entries", "link_problem", "link_notes", "link_frames"]
+__all__ = ["block_matches", "block_link", "found_by", "block_entries", "fit_of", "link_problem", "link_notes",
+           "link_frames"]
 
 
 def block_matches(project, timeline: Timeline) -> list[list[dict]]:
     """Per block (listed order): the query results of ``project`` that name its clip and a
     frame inside its window, best first: ``{"query", "sketches", "rank", "frame", "score",
-    "camera", "swap"}``. A sequence file (``project`` None) gives empty lists."""
+    "camera", "swap"}``, with ``fit_score`` (the result's own fit, :func:`fit_of`) where the
+    record holds one. Best first means by that fit. A sequence file (``project`` None) gives
+    empty lists."""
     out: list[list[dict]] = [[] for _ in timeline.blocks]
     if project is None:
         return out
@@ -37,12 +40,22 @@ def block_matches(project, timeline: Timeline) -> list[list[dict]]:
         for rank, r in enumerate(m.get("results", [])):
             for k, b in enumerate(timeline.blocks):
                 if r.get("clip_id") == b.clip_id and b.from_frame <= r.get("frame", -1) <= b.to_frame:
-                    out[k].append({"query": qi, "sketches": list(q.get("sketches", [])), "rank": rank,
-                                   "frame": int(r["frame"]), "score": float(r["score"]),
-                                   "camera": r.get("camera"), "swap": r.get("swap", "none")})
+                    hit = {"query": qi, "sketches": list(q.get("sketches", [])), "rank": rank,
+                           "frame": int(r["frame"]), "score": float(r["score"]),
+                           "camera": r.get("camera"), "swap": r.get("swap", "none")}
+                    if "fit_score" in r:
+                        hit["fit_score"] = float(r["fit_score"])
+                    out[k].append(hit)
     for hits in out:
-        hits.sort(key=lambda h: (-h["score"], h["query"], h["rank"]))
+        hits.sort(key=lambda h: (-fit_of(h), h["query"], h["rank"]))
     return out
+
+
+def fit_of(rec: Mapping) -> float:
+    """The fit score S(p, r) of a result record: its ``fit_score`` where it has one (its shown
+    ``score`` is then capped by the result ranked above it), else its ``score``."""
+    v = rec.get("fit_score")
+    return float(rec["score"] if v is None else v)
 
 
 def block_link(info: Mapping) -> tuple[int, int] | None:
@@ -55,9 +68,12 @@ def block_link(info: Mapping) -> tuple[int, int] | None:
 
 def _candidate(rank: int, rec: Mapping, clip_name: Callable[[int], str | None]) -> dict:
     clip_id = rec.get("clip_id")
-    return {"rank": rank, "clip_id": clip_id, "source": rec.get("source"),
-            "name": clip_name(clip_id) if isinstance(clip_id, int) and not isinstance(clip_id, bool) else None,
-            "frame": rec.get("frame"), "time": rec.get("time"), "score": rec.get("score")}
+    out = {"rank": rank, "clip_id": clip_id, "source": rec.get("source"),
+           "name": clip_name(clip_id) if isinstance(clip_id, int) and not isinstance(clip_id, bool) else None,
+           "frame": rec.get("frame"), "time": rec.get("time"), "score": rec.get("score")}
+    if "fit_score" in rec:
+        out["fit_score"] = rec["fit_score"]
+    return out
 
 
 def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = lambda _id: None,
@@ -77,7 +93,10 @@ def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = la
         "n_results": N, "score", "frame", "time", "clip_id", "source", "name", "camera",
         "swap", "poses" (multi-pose: every key pose's match), "candidates": [{"rank",
         "clip_id", "source", "name", "frame", "time", "score"}, ...]}``: the candidates are
-        the query's other results, in rank order. A link that does not fit the project's
+        the query's other results, in rank order. The chosen result and every candidate carry
+        ``fit_score`` where the record holds one (the shown ``score`` is then capped by the
+        result above it); ``"ranking": "expected_hits"`` is present when the query's results
+        are in expected-hit order (:mod:`sketchanim.core.expected_hits`). A link that does not fit the project's
         queries, or that names another clip than ``block``'s, gives ``{"query": q, "result":
         r, "problem": str}`` (with ``claimed``: the result it names). ``notes``: list of str,
         present when the matched frames lie outside ``block``'s window. ``clip_name(clip_id)``
@@ -104,6 +123,8 @@ def found_by(project, info: Mapping, clip_name: Callable[[int], str | None] = la
            "candidates": [_candidate(k, rec, clip_name) for k, rec in enumerate(results) if k != r]}
     if results[r].get("poses"):
         out["poses"] = results[r]["poses"]
+    if matches.get("ranking") == "expected_hits":
+        out["ranking"] = "expected_hits"
     if block is not None:
         problem = link_problem(block, q, r, results[r])
         if problem is not None:

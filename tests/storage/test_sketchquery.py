@@ -212,7 +212,10 @@ def test_a_curve_query_reranks_by_the_curve(lib):
                             motion=q.anchor.motion, frames=lib.body_positions).records()
     assert [r.record() for r in with_curve.results] == [{**w, "source": lib.clip(w["clip_id"]).source} for w in want]
     assert [r.record()["clip_id"] for r in with_curve.results] != [r.record()["clip_id"] for r in plain.results]
-    assert with_curve.results[0].score <= plain.results[0].score + 1e-9
+    # Eq. 5 weighs the pose score S_p, not the joint-fit score the plain query ranks by: no
+    # score rises above the plain query's best S_p (the joint fit off)
+    plain_sp = lib.query(SketchQuery.from_sketches([{**doc, "strokes": doc["strokes"][:6]}], top_k=5), fit_beta=0)
+    assert with_curve.results[0].score <= plain_sp.results[0].score + 1e-9
     # the same curve as curves= of a pose (the older call) answers the same
     old = lib.query(q.anchor.pose, 5, curves=(q.anchor.motion, q.anchor.rotation))
     assert [r.record() for r in old.results] == [r.record() for r in with_curve.results]
