@@ -447,6 +447,8 @@ def validate_matches(doc, at: str = "$", file: str = "<matches>") -> dict:
         c.integer(d["query_index"], f"{at}.query_index")
     if "elapsed_ms" in d:
         c.number(d["elapsed_ms"], f"{at}.elapsed_ms", lo=0.0)
+    if "engine" in d and d["engine"] not in ("fast", "reference"):
+        c.fail(f"{at}.engine", f"must be fast or reference, got {str(d['engine'])[:40]!r}")
     bad_ranking = ranking_problem(d)
     if bad_ranking is not None:
         c.fail(f"{at}.ranking", bad_ranking)

@@ -261,8 +261,9 @@ class QueryOutcome:
     engine : str
         Which implementation answered: ``"fast"`` (the numba kernels) or ``"reference"`` (the
         numpy reference, while the kernels are not compiled yet;
-        :func:`sketchanim.storage.query_engine.choose_engine`). Not part of the document: both
-        give the same results.
+        :func:`sketchanim.storage.query_engine.choose_engine`). The document's ``engine``,
+        written only for ``"reference"``: the two agree to within 0.006 in score, but a loose
+        drawing's near ties may fall either way.
     groups : tuple of tuple of int
         The grid of distinct answers (:func:`with_groups`): indices into ``results`` in grid
         order, each group its representative (best-scored member) first. ``()``: not grouped,
@@ -309,10 +310,14 @@ class QueryOutcome:
 
     def document(self, query_index: int = 0) -> dict:
         """The ``sketchanim.matches/1`` document (``elapsed_ms`` to 0.01 ms; ``"ranking":
-        "expected_hits"`` when the results are in that order)."""
+        "expected_hits"`` when the results are in that order; ``"engine": "reference"`` when the
+        numpy reference answered: its float64 cameras settle up to about 0.002 from the kernels'
+        and a loose drawing's near ties may then fall the other way, so ``verify`` asks such a
+        query again on the reference)."""
         order = {"ranking": self.ranking} if self.ranking != "fit" else {}
+        engine = {"engine": self.engine} if self.engine != "fast" else {}
         return {"format": MATCHES_FORMAT, "query_index": query_index, "elapsed_ms": round(self.elapsed_ms, 2),
-                **self.extra(), **order, "results": [r.record() for r in self.results]}
+                **self.extra(), **engine, **order, "results": [r.record() for r in self.results]}
 
 
 def with_groups(outcome: QueryOutcome, positions: Callable[[int], np.ndarray], *,

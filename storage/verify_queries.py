@@ -138,7 +138,9 @@ def _reproduce(library, project, q: int, query: Mapping, upto: int) -> str | Non
     for top_k in dict.fromkeys((n, *(k for k in _ASKED_TOP_K if k > n))):
         try:
             docs = [project.sketches[i] for i in query.get("sketches") or []]
-            got = library.query(SketchQuery.from_sketches(docs, top_k=top_k)).results
+            # asked on the engine that answered it (the document names the reference only)
+            engine = "reference" if query["matches"].get("engine") == "reference" else None
+            got = library.query(SketchQuery.from_sketches(docs, top_k=top_k), engine=engine).results
         except (SketchQueryError, MatchError, MultiPoseError, ValueError) as exc:
             return f"query {q} cannot be asked again ({str(exc)[:200]})"
         if top_k != n and len(got) != len(results):

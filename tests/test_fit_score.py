@@ -248,3 +248,25 @@ def test_the_query_table_names_the_order_and_gives_each_fit(case):
     for line, r in zip(text[3:], o.results):
         rank, score, fit = line.split()[:3]
         assert (int(rank), float(score), float(fit)) == (r.rank + 1, round(r.score, 3), round(r.fit, 3))
+
+
+def test_a_query_the_reference_answered_verifies_on_the_reference(case, tmp_path, capsys):
+    # the reference's float64 cameras put this loose drawing's near ties the other way round
+    # from the kernels': asked again on the kernels it would "not reproduce"
+    _, db, lib, doc, query, fast = case
+    ref = lib.query(query, engine="reference")
+    assert [(r.clip_id, r.frame) for r in ref.results[:1]] != [(r.clip_id, r.frame) for r in fast.results[:1]]
+    d = ref.document(0)
+    assert d["engine"] == "reference" and "engine" not in fast.document(0)
+    proj = Project(sketches=(doc,), queries=({"sketches": [0], "matches": d},), database=DatabaseRef.of(db))
+    path = save_project(tmp_path / "base.sketchanim", proj.with_timeline(Timeline((_added(ref.results[0], 0),))))
+    raw = json.loads(path.read_text(encoding="utf-8"))
+    raw["database"]["path"] = str(db)
+    code = cli.main(["verify", str(_signed(tmp_path, raw)), "--db", str(db)])
+    text = "".join(capsys.readouterr())
+    assert code == 0, text
+    raw["queries"][0]["matches"]["engine"] = "gpu"
+    bad = tmp_path / "bad.sketchanim"
+    bad.write_text(json.dumps(raw), encoding="utf-8")
+    with pytest.raises(ProjectError, match=r"queries\[0\]\.matches\.engine.*must be fast or reference"):
+        load_project(bad)
