@@ -156,8 +156,8 @@ def pool_distances(d: dict, path: Path | None = None) -> np.ndarray:
 def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
     """pose@1, pose@10, take@1 of recorded trial ``i`` reranked with ``kw`` (``beta``, ``pool``,
     :func:`JF.residuals` keywords, and ``eh.NAME`` settings of :mod:`sketchanim.core.expected_hits`:
-    with ``eh.ON`` true the pool is put in :func:`EH.rank` order, which needs ``d["pair"]`` from
-    :func:`pool_distances`)."""
+    with ``eh.ON`` true the pool is put in :func:`EH.rank` order, given the joint residual of each
+    hit's chosen camera, which needs ``d["pair"]`` from :func:`pool_distances`)."""
     kw = dict(kw)
     eh = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("eh.")}
     beta = float(kw.pop("beta", JF.DEFAULT_BETA))
@@ -166,15 +166,19 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
     if n == 0:
         return np.zeros(3)
     key = (i, n, beta, tuple(sorted(kw.items())))
-    score = _FIT_CACHE.get(key)
-    if score is None:
+    cached = _FIT_CACHE.get(key)
+    if cached is None:
         body = d["body"][i][:n]
-        fs = []
+        fs, rs = [], []
         for c in ("1", "2"):
             r = JF.residuals(d["points"][i], d["present"][i], body, d["az" + c][i][:n], d["el" + c][i][:n],
                              bool(d["lr"][i]), **kw)
+            rs.append(r)
             fs.append(np.clip(JF.rerank_scores(d["s" + c][i][:n], r, beta), 0, 1))
-        score = _FIT_CACHE[key] = np.maximum(fs[0], fs[1])
+        # as the search: of the two cameras the one whose joints land better, and its residual
+        second = fs[1] > fs[0]
+        cached = _FIT_CACHE[key] = (np.where(second, fs[1], fs[0]), np.where(second, rs[1], rs[0]))
+    score, resid = cached
     order = np.lexsort((d["time"][i][:n], d["clip"][i][:n], -score))
     if eh.pop("ON", EH.ON):
         pair = d["pair"][i][:n, :n].astype(np.float64)[np.ix_(order, order)]
@@ -182,7 +186,7 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
         try:
             for k, v in eh.items():
                 setattr(EH, k, v)
-            order = order[EH.rank(score[order], pair, 10)]
+            order = order[EH.rank(score[order], pair, 10, resid=resid[order])]
         finally:
             for k, v in saved.items():
                 setattr(EH, k, v)

@@ -6,8 +6,15 @@ read as a guess at the drawn pose with a posterior weight from its joint-fit sco
 
     w_k = exp((S_k - S_best) / tau),   tau = TAU_SLOPE x (1 - S_best),
 
-so the looser the drawing looks (the lower its best score), the flatter the weights. The
-expected hit of a candidate ``c`` is the weight of the candidates within the pose radius of it,
+so the looser the drawing looks (the lower its best score), the flatter the weights. Where the
+drawing is loose the joint residual ``r_k`` (where the drawn joints land) takes over as the
+likelihood, its noise scaled by the smallest pooled residual ``r_min``:
+
+    log w_k = (1 - m) (S_k - S_best) / tau - m (r_k^2 - r_min^2) / (2 RESID_C r_min^2),
+
+``m`` rising from 0 at looseness (1 - S_best) :data:`MIX_START` to :data:`MIX_MAX` at :data:`MIX_FULL`
+(without residuals, m = 0). The expected hit of a candidate ``c`` is the weight of the
+candidates within the pose radius of it,
 
     E_c = sum_k w_k K(d_ck),   K(d) = [d <= RADIUS],
 
@@ -23,7 +30,8 @@ A drawing that fits well (``1 - S_best`` below ``GATE``) keeps the fit order: an
 own frame scores about 1 and must come first.
 
 Pure numpy. The module settings are the defaults of :func:`rank` (chosen on the tune split of
-``bench/joint_scoring.py evaluate``: bench/README.md, "Expected-hit ranking"). The shown score of
+``bench/joint_scoring.py evaluate``: bench/README.md, "Expected-hit ranking" and "A posterior
+from the joint residual"). The shown score of
 a result is its fit score capped by the one above it (:func:`shown_scores`): the results stay
 sorted by score.
 """
@@ -34,8 +42,9 @@ import numpy as np
 
 from .skeleton import MIRROR_INDEX
 
-__all__ = ["DEDUP", "GATE", "KERNEL", "ON", "POOL", "RADIUS", "SLACK", "TAU0", "TAU_MIN", "TAU_SLOPE", "expected_hits",
-           "pair_distances", "posterior_weights", "rank", "rerank", "shown_scores"]
+__all__ = ["DEDUP", "GATE", "KERNEL", "MIX_FULL", "MIX_MAX", "MIX_START", "ON", "POOL", "RADIUS", "RADIUS_SLOPE",
+           "RESID_C", "RESID_LOSS", "SLACK", "TAU0", "TAU_MIN", "TAU_SLOPE", "expected_hits", "pair_distances",
+           "posterior_weights", "rank", "rerank", "shown_scores"]
 
 ON = True
 """Whether :func:`sketchanim.core.match.staged_search.search` orders its results by :func:`rank`
@@ -67,13 +76,36 @@ SLACK = 0.1
 """Each pick is the best-scored candidate whose gain is within this fraction of the largest gain
 (0: the largest gain, ties to the better score)."""
 
+RADIUS_SLOPE = 0.0
+"""radius = RADIUS + RADIUS_SLOPE x (1 - S_best - GATE) for a loose drawing: a wider radius where the
+drawing singles out its pose less."""
+
+MIX_MAX = 1.0
+"""Largest share of the joint-residual likelihood in the posterior (0: the score alone). The
+log-weight of candidate k is ``(1 - m) (S_k - S_best) / tau + m l_k`` with ``l_k`` of
+:data:`RESID_LOSS` and ``m = MIX_MAX x clip((1 - S_best - MIX_START) / (MIX_FULL - MIX_START), 0, 1)``."""
+
+MIX_START = 0.1
+"""Looseness (1 - S_best) below which the residual has no share."""
+
+MIX_FULL = 0.15
+"""Looseness at which the residual's share reaches :data:`MIX_MAX`."""
+
+RESID_LOSS = "gauss"
+"""The residual likelihood, noise scaled by the smallest pooled residual r_min:
+``gauss``: l_k = -(r_k^2 - r_min^2) / (2 RESID_C r_min^2); ``linear``: l_k = -(r_k - r_min) / (RESID_C r_min)."""
+
+RESID_C = 0.1
+"""Width of the residual likelihood, relative to r_min (:data:`RESID_LOSS`)."""
+
 DEDUP = 0.0
 """Each candidate's weight is divided by the number of candidates within this distance of it
 (0: off), so a pose the library holds many times over (one take in several formats) counts once."""
 
 
-def posterior_weights(scores, tau_slope: float | None = None, tau0: float | None = None) -> np.ndarray:
-    """Posterior weights of candidates from their fit scores.
+def posterior_weights(scores, tau_slope: float | None = None, tau0: float | None = None, *, resid=None,
+                      mix_max: float | None = None, resid_c: float | None = None) -> np.ndarray:
+    """Posterior weights of candidates from their fit scores (and joint residuals).
 
     Parameters
     ----------
@@ -81,12 +113,18 @@ def posterior_weights(scores, tau_slope: float | None = None, tau0: float | None
         Joint-fit scores in [0, 1], higher is better.
     tau_slope, tau0 : float, optional
         Default :data:`TAU_SLOPE`, :data:`TAU0`.
+    resid : float array [K], optional
+        The candidates' joint residuals (:func:`sketchanim.core.joint_fit.residuals`, of the camera
+        their score is of; non-finite: no weight from the residual). None: the score alone.
+    mix_max, resid_c : float, optional
+        Default :data:`MIX_MAX`, :data:`RESID_C`.
 
     Returns
     -------
     float array [K]
-        ``exp((S_k - S_best) / tau)``, 1 for the best; tau = tau0 + tau_slope x (1 - S_best), at least
-        :data:`TAU_MIN`.
+        ``exp((1 - m) (S_k - S_best) / tau + m l_k)`` divided by its largest value (1 for the best
+        score when m = 0); tau = tau0 + tau_slope x (1 - S_best), at least :data:`TAU_MIN`; m and
+        l_k of :data:`MIX_MAX` (0 without ``resid``).
     """
     s = np.asarray(scores, np.float64)
     if s.size == 0:
@@ -94,7 +132,30 @@ def posterior_weights(scores, tau_slope: float | None = None, tau0: float | None
     best = float(s.max())
     slope = TAU_SLOPE if tau_slope is None else float(tau_slope)
     tau = max(TAU_MIN, (TAU0 if tau0 is None else float(tau0)) + slope * (1.0 - best))
-    return np.exp((s - best) / tau)
+    logw = (s - best) / tau
+    mix = _mix(1.0 - best, MIX_MAX if mix_max is None else float(mix_max)) if resid is not None else 0.0
+    if mix > 0:
+        r = np.asarray(resid, np.float64)
+        ok = np.isfinite(r)
+        if ok.any():
+            r_min = max(float(r[ok].min()), 1e-9)
+            c = max(1e-9, RESID_C if resid_c is None else float(resid_c))
+            if RESID_LOSS == "gauss":
+                lk = -(r * r - r_min * r_min) / (2.0 * c * r_min * r_min)
+            elif RESID_LOSS == "linear":
+                lk = -(r - r_min) / (c * r_min)
+            else:
+                raise ValueError(f"expected_hits: unknown RESID_LOSS {RESID_LOSS!r} (gauss, linear)")
+            logw = (1.0 - mix) * logw + mix * np.where(ok, lk, -np.inf)
+    return np.exp(logw - logw.max())
+
+
+def _mix(loose: float, mix_max: float) -> float:
+    """The residual's share of the posterior at looseness ``loose`` (:data:`MIX_MAX`)."""
+    if mix_max <= 0:
+        return 0.0
+    span = max(1e-9, MIX_FULL - MIX_START)
+    return mix_max * float(np.clip((loose - MIX_START) / span, 0.0, 1.0))
 
 
 def _kernel(distances: np.ndarray, radius: float, kernel: str) -> np.ndarray:
@@ -132,7 +193,7 @@ def expected_hits(weights, distances, radius: float | None = None, kernel: str |
 
 def rank(scores, distances, top_k: int | None = None, *, radius: float | None = None, kernel: str | None = None,
          tau_slope: float | None = None, tau0: float | None = None, gate: float | None = None,
-         slack: float | None = None, pool: int | None = None) -> np.ndarray:
+         slack: float | None = None, pool: int | None = None, resid=None) -> np.ndarray:
     """Candidates in expected-hit order (greedy coverage of the posterior).
 
     Parameters
@@ -145,8 +206,10 @@ def rank(scores, distances, top_k: int | None = None, *, radius: float | None = 
     top_k : int, optional
         Number of greedy picks (default all); the other candidates follow in score order.
     radius, kernel, tau_slope, tau0, gate, slack, pool : optional
-        Default :data:`RADIUS`, :data:`KERNEL`, :data:`TAU_SLOPE`, :data:`TAU0`, :data:`GATE`, :data:`SLACK`,
-        :data:`POOL`.
+        Default :data:`RADIUS` (widened by :data:`RADIUS_SLOPE`), :data:`KERNEL`, :data:`TAU_SLOPE`,
+        :data:`TAU0`, :data:`GATE`, :data:`SLACK`, :data:`POOL`.
+    resid : float array [K], optional
+        The candidates' joint residuals (:func:`posterior_weights`); None: the score alone.
 
     Returns
     -------
@@ -166,19 +229,22 @@ def rank(scores, distances, top_k: int | None = None, *, radius: float | None = 
         d = d[np.ix_(top, top)]
     elif d.shape != (m, m):
         raise ValueError(f"expected_hits.rank: distances must have shape ({n}, {n}) or ({m}, {m}), got {d.shape}")
-    sub = _rank_top(s[top], d, top_k, radius, kernel, tau_slope, tau0, slack)
+    if radius is None:
+        radius = RADIUS + RADIUS_SLOPE * max(0.0, 1.0 - float(s.max()) - (GATE if gate is None else gate))
+    r = None if resid is None else np.asarray(resid, np.float64)[top]
+    sub = _rank_top(s[top], d, top_k, radius, kernel, tau_slope, tau0, slack, r)
     out = top[sub]
     picked = np.zeros(n, bool)
     picked[out] = True
     return np.concatenate([out, by_score[~picked[by_score]]]).astype(np.int64)
 
 
-def _rank_top(s, d, top_k, radius, kernel, tau_slope, tau0, slack) -> np.ndarray:
+def _rank_top(s, d, top_k, radius, kernel, tau_slope, tau0, slack, resid=None) -> np.ndarray:
     """:func:`rank` of candidates already in score order (``s`` descending), all of them."""
     n = len(s)
     by_score = np.arange(n)
     kern = _kernel(d, RADIUS if radius is None else radius, KERNEL if kernel is None else kernel)
-    left = posterior_weights(s, tau_slope, tau0)
+    left = posterior_weights(s, tau_slope, tau0, resid=resid)
     if DEDUP > 0:
         left = left / (d <= DEDUP).sum(1)
     slack_ = SLACK if slack is None else float(slack)
@@ -260,7 +326,8 @@ def pair_distances(poses) -> np.ndarray:
     return out
 
 
-def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = False) -> tuple[np.ndarray, ...]:
+def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = False,
+           resid=None) -> tuple[np.ndarray, ...]:
     """:func:`rank` of candidates given by their body-frame poses, and the scores to show.
 
     Parameters
@@ -273,6 +340,9 @@ def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = Fals
         Number of greedy picks (:func:`rank`).
     with_support : bool
         Also return each candidate's support (below).
+    resid : float array [K], optional
+        The candidates' joint residuals, indexed like ``scores`` (:func:`posterior_weights`); None:
+        the posterior from the scores alone.
 
     Returns
     -------
@@ -295,7 +365,7 @@ def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = Fals
         return (by_score, s.copy(), np.zeros(n, np.int64)) if with_support else (by_score, s.copy())
     top = by_score[: min(n, int(POOL))]
     d = pair_distances(np.asarray(poses, np.float64)[top])
-    order = rank(s, d, top_k)
+    order = rank(s, d, top_k, resid=resid)
     shown = np.empty(n)
     shown[order] = shown_scores(s[order])
     if not with_support:

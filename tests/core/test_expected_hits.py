@@ -103,3 +103,52 @@ def test_pair_distances_are_the_pose_hit_metric():
     d = eh.pair_distances(poses)
     np.testing.assert_allclose(d, pose_distances(poses), atol=1e-12)
     assert d[4, 5] < 1e-12 and d[5, 4] < 1e-12
+
+
+def test_where_the_drawing_is_loose_the_joints_that_land_best_win_over_the_bone_score():
+    # looseness 0.25 (past MIX_FULL): the residual decides. Candidate 0 has the best fit score
+    # (its bone angles), but its joints land 30 % farther off than candidate 1's, alone of its pose
+    scores = np.array([0.750, 0.745, 0.700])
+    resid = np.array([0.13, 0.10, 0.20])
+    d = _line_distances([0.0, 1.0, 2.0])
+    assert eh.rank(scores, d, 10).tolist() == [0, 1, 2]  # the score alone
+    assert eh.rank(scores, d, 10, resid=resid).tolist() == [1, 0, 2]
+    w = eh.posterior_weights(scores, resid=resid)
+    # m = 1: w_k = exp(-(r_k^2 - r_min^2) / (2 x 0.1 x r_min^2))
+    np.testing.assert_allclose(w, np.exp(-(resid ** 2 - 0.01) / (2 * eh.RESID_C * 0.01)))
+    assert w[1] == 1.0 and w[0] == pytest.approx(np.exp(-0.69 / 0.2))
+
+
+def test_the_residual_share_grows_with_looseness_and_an_exact_drawing_ignores_it():
+    resid = np.array([0.05, 0.03])
+    just_loose = np.array([0.90, 0.895])  # looseness 0.10 = MIX_START: m = 0, the score alone
+    np.testing.assert_allclose(eh.posterior_weights(just_loose, resid=resid), eh.posterior_weights(just_loose))
+    halfway = np.array([0.875, 0.870])  # looseness 0.125: m = 0.5
+    tau = eh.TAU_SLOPE * 0.125
+    lk = -(resid ** 2 - 0.03 ** 2) / (2 * eh.RESID_C * 0.03 ** 2)
+    logw = 0.5 * (halfway - 0.875) / tau + 0.5 * lk
+    np.testing.assert_allclose(eh.posterior_weights(halfway, resid=resid), np.exp(logw - logw.max()))
+    # an exact drawing (within GATE of 1) keeps the fit order whatever the residuals say
+    order, shown = eh.rerank(np.array([0.99, 0.98]), np.zeros((2, 18, 3)), 10, resid=np.array([0.5, 0.01]))
+    assert order.tolist() == [0, 1]
+    np.testing.assert_array_equal(shown, [0.99, 0.98])
+
+
+def test_a_candidate_with_no_finite_residual_gets_no_weight_and_shown_scores_stay_fit_scores():
+    scores = np.array([0.75, 0.74, 0.73])
+    resid = np.array([np.inf, 0.1, 0.12])
+    w = eh.posterior_weights(scores, resid=resid)
+    assert w[0] == 0.0 and w[1] == 1.0
+    poses = np.zeros((3, 18, 3))
+    poses[:, 1:, 1] = np.linspace(0.1, 1.0, 17)
+    poses[0, 1:, 0] = 0.5  # a distinct pose for the candidate without a residual
+    order, shown = eh.rerank(scores, poses, 10, resid=resid)
+    assert order[0] == 1 and sorted(order.tolist()) == [0, 1, 2]
+    assert np.all(shown <= scores) and shown[1] == scores[1]  # the order changes, no fit score is raised
+    with pytest.raises(ValueError, match="unknown RESID_LOSS"):
+        old = eh.RESID_LOSS
+        try:
+            eh.RESID_LOSS = "cauchy"
+            eh.posterior_weights(scores, resid=resid)
+        finally:
+            eh.RESID_LOSS = old
