@@ -125,6 +125,9 @@ class QueryRunner(QObject):
         self.library = library
         self.pool = QThreadPool(self)
         self.pool.setMaxThreadCount(1)
+        # one thread for the window's life: its database connection remembers which clips passed
+        # the motion check (storage.db_reads), and prefetch checks ahead only once
+        self.pool.setExpiryTimeout(-1)
         self.warm_pool = QThreadPool(self)  # the warm-up's own thread: queries never wait for it
         self.warm_pool.setMaxThreadCount(1)
         self._warming = False

@@ -220,14 +220,9 @@ def _rotate_y(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return out
 
 
-def body_yaw(positions: np.ndarray) -> np.ndarray:
-    """Heading ``[F]`` (radians) of each frame from its hip line.
-
-    ``facing = (l_hip - r_hip) x (0, 1, 0)``, ``yaw = atan2(facing_x, facing_z)``; the canonical
-    rest pose (left = +X) faces +Z, yaw 0. Where the hip line is (nearly) vertical or
-    degenerate the shoulder line is used, and failing that the previous frame's heading.
-    """
-    pos = np.asarray(positions, dtype=np.float64)
+def _own_heading(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame's heading from its own hip (else shoulder) line, float64 [F] radians (0 where
+    it has none), and whether it has one, bool [F]: a frame's values depend on that frame only."""
     ok = np.zeros(pos.shape[0], dtype=bool)
     out = np.zeros(pos.shape[0])
     for left, right in (("l_hip", "r_hip"), ("l_shoulder", "r_shoulder")):
@@ -238,6 +233,17 @@ def body_yaw(positions: np.ndarray) -> np.ndarray:
         good = ~ok & (np.hypot(fx, fz) > 0.1 * np.linalg.norm(side, axis=-1)) & (np.hypot(fx, fz) > 1e-9)
         out[good] = np.arctan2(fx[good], fz[good])
         ok |= good
+    return out, ok
+
+
+def body_yaw(positions: np.ndarray) -> np.ndarray:
+    """Heading ``[F]`` (radians) of each frame from its hip line.
+
+    ``facing = (l_hip - r_hip) x (0, 1, 0)``, ``yaw = atan2(facing_x, facing_z)``; the canonical
+    rest pose (left = +X) faces +Z, yaw 0. Where the hip line is (nearly) vertical or
+    degenerate the shoulder line is used, and failing that the previous frame's heading.
+    """
+    out, ok = _own_heading(np.asarray(positions, dtype=np.float64))
     if not ok.all():
         # Carry the last good heading forward (and the first good one backward).
         idx = np.where(ok, np.arange(len(ok)), -1)
@@ -298,6 +304,61 @@ def normalise(positions: np.ndarray, frames: np.ndarray, height: float) -> tuple
     yaw = body_yaw(pos)
     body = _rotate_y(pos - pelvis[:, None], -yaw) / float(height)
     return body.astype(np.float32), yaw.astype(np.float32), pelvis.astype(np.float32)
+
+
+def normalise_frames(positions: np.ndarray, frames: np.ndarray, height: float) -> np.ndarray:
+    """Body-frame poses of some ``frames`` of a clip, the same float32 values as the rows
+    ``frames`` of ``normalise(positions, np.arange(len(positions)), height)[0]``.
+
+    Every step of :func:`normalise` is per frame except :func:`body_yaw`'s heading of a frame
+    with no hip or shoulder line of its own (carried from a neighbouring frame): when one of
+    ``frames`` is such a frame, the headings come from the whole clip.
+
+    Parameters
+    ----------
+    positions : float array [F, 18, 3]
+        World positions of the whole clip, metres, Y up.
+    frames : int array [S]
+        Frames to normalise (within ``[0, F)``).
+    height : float
+        The clip's stature (metres).
+
+    Returns
+    -------
+    body : float32 array [S, 18, 3]
+    """
+    return normalise_frames_many([(positions, frames, height)])[0]
+
+
+def normalise_frames_many(items) -> list[np.ndarray]:
+    """:func:`normalise_frames` of several clips in one pass (the same values; one set of numpy
+    calls for all the frames instead of one per clip).
+
+    Parameters
+    ----------
+    items : sequence of (positions [F, 18, 3], frames [S], height)
+        Each clip's world positions, the frames wanted and its stature.
+
+    Returns
+    -------
+    list of float32 arrays [S, 18, 3]
+    """
+    if not items:
+        return []
+    idx = [np.asarray(f, dtype=np.int64) for _, f, _ in items]
+    counts = [len(f) for f in idx]
+    # the frames taken first, then widened (exact): not the whole clip converted
+    pos = np.concatenate([np.asarray(p)[f] for (p, _, _), f in zip(items, idx)]).astype(np.float64)
+    heights = np.repeat(np.array([float(h) for _, _, h in items], np.float64), counts)
+    pelvis = pos[:, 0].copy()
+    yaw, ok = _own_heading(pos)
+    if not ok.all():
+        starts = np.cumsum([0] + counts)
+        for k, ((p, _, _), f) in enumerate(zip(items, idx)):
+            if not ok[starts[k]:starts[k + 1]].all():
+                yaw[starts[k]:starts[k + 1]] = body_yaw(p)[f]
+    body = (_rotate_y(pos - pelvis[:, None], -yaw) / heights[:, None, None]).astype(np.float32)
+    return np.split(body, np.cumsum(counts)[:-1]) if len(items) > 1 else [body]
 
 
 def denormalise(body: np.ndarray, yaw: np.ndarray, pelvis: np.ndarray, height: float) -> np.ndarray:

@@ -4,6 +4,7 @@ and sources, every row and blob checked before numpy or numba sees it."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -229,10 +230,41 @@ class DatabaseReads:
             raise StoredMotionError(f"{where}: clips.motion_sha256 is {_show(stored)}, not the sha256 written at import")
         return stored
 
+    def _read_state(self) -> tuple:
+        """What identifies the database state this connection reads: ``PRAGMA data_version``
+        (changes when another connection commits), the connection's own ``total_changes`` and
+        ``PRAGMA schema_version``, and the file's device, inode, size and modification time (a
+        file replaced or written outside SQLite). A few microseconds."""
+        conn = self.db.conn
+        try:
+            st = os.stat(self.path)
+            ident = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        except OSError:
+            ident = None
+        return (conn.execute("PRAGMA data_version").fetchone()[0], conn.total_changes,
+                conn.execute("PRAGMA schema_version").fetchone()[0], ident)
+
+    def _verified_now(self, state: tuple) -> set:
+        """The clips whose motion check passed under ``state`` (emptied when it differs from the
+        state they were checked under)."""
+        memo = getattr(self, "_verified_memo", None)
+        if memo is None or memo[0] != state:
+            memo = self._verified_memo = (state, set())
+        return memo[1]
+
     def _motion_arrays(self, clip_id: int, names: tuple[str, ...] | None, check: bool) -> tuple[ClipInfo, dict]:
         """A clip's row and its arrays (``names`` only, or all), every one read through
         :func:`check_blob`; with ``check`` every row is hashed and compared with
-        ``motion_sha256``."""
+        ``motion_sha256``, and the clip remembered as checked under the database state read
+        before (:meth:`_read_state`)."""
+        state = self._read_state() if check else None
+        info, arrays = self._motion_arrays_read(clip_id, names, check)
+        if check:
+            self._verified_now(state).add(info.id)
+        return info, arrays
+
+    def _motion_arrays_read(self, clip_id: int, names: tuple[str, ...] | None,
+                            check: bool) -> tuple[ClipInfo, dict]:
         info = self.clip(clip_id)
         label = self._clip_label(info)
         sql = "SELECT rowid, name, dtype, shape, data FROM clip_arrays WHERE clip_id = ?"
@@ -310,6 +342,15 @@ class DatabaseReads:
         StoredMotionError
             A malformed blob, or (``check``) motion that no longer matches what was imported.
         """
+        if check:
+            # The motion check hashes every stored array of the clip: done once per clip per
+            # database state. A clip checked under the state read before and after this read
+            # (no commit of any connection, no change of the file in between) has the same rows.
+            before = self._read_state()
+            if int(clip_id) in self._verified_now(before):
+                got = self._arrays(clip_id, ("positions",), check=False)["positions"]
+                if self._read_state() == before:
+                    return got
         return self._arrays(clip_id, ("positions",), check=check)["positions"]
 
     def clip_motion(self, clip_id: int, *, check: bool = True) -> CanonicalClip:

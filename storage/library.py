@@ -314,7 +314,9 @@ class Library:
         Whether this is the bundled starter library (shown as such in the window).
     cache_mb : float
         Memory (MB) for the clips' full-rate world and body-frame positions, kept for previews
-        and the frame refinement (least recently used clips go first). The default holds about
+        and the frame refinement (least recently used clips go first). A clip read for previews
+        or for the refinement's frames is held with its world positions only; the body frame is
+        added for :meth:`body_positions` and :meth:`prefetch`. The default holds about
         600k frames: a 200k-snapshot library whole. :meth:`prefetch` fills it ahead of queries.
     cache_clips : int, optional
         Also keep at most this many clips.
@@ -353,6 +355,7 @@ class Library:
         self._index: _match.SnapshotIndex | None = None
         self._connections: list[Database] = []
         self._prefetch_order: list[int] = []
+        self._check_order: list[int] = []  # clips whose motion check prefetch runs ahead of reads
         self._subsets: OrderedDict[tuple, _match.SnapshotIndex | None] = OrderedDict()  # clip filters' indexes
         self.n_clip_loads = 0  # clip arrays read from the database (cache misses and prefetches)
         self.last_threads = 0  # numba threads of the last query
@@ -468,37 +471,64 @@ class Library:
 
     # -- clip data --------------------------------------------------------------------------------
 
-    def _clip_arrays(self, clip_id: int) -> tuple[np.ndarray, np.ndarray]:
-        clip_id = int(clip_id)
+    def _cached(self, clip_id: int) -> tuple[np.ndarray, np.ndarray | None] | None:
         with self._lock:
             hit = self._cache.get(clip_id)
             if hit is not None:
                 self._cache.move_to_end(clip_id)
-                return hit
-        return self._load_clip(clip_id, recent=True)
+            return hit
 
-    def _load_clip(self, clip_id: int, recent: bool) -> tuple[np.ndarray, np.ndarray]:
-        world = np.asarray(self.db().clip_positions(clip_id), dtype=np.float32)
-        info = self.clip(clip_id)
-        body, _, _ = _snap.normalise(world, np.arange(len(world)), info.stature)
-        world.setflags(write=False)
+    def _clip_arrays(self, clip_id: int, body: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """A clip's world positions and (``body``, or when cached) its body-frame positions."""
+        clip_id = int(clip_id)
+        hit = self._cached(clip_id)
+        if hit is None:
+            return self._load_clip(clip_id, recent=True, body=body)
+        if body and hit[1] is None:  # cached for a preview or the refinement's frames: add the body frame
+            return self._add_body(clip_id, hit[0])
+        return hit
+
+    @staticmethod
+    def _entry_bytes(entry) -> int:
+        return entry[0].nbytes + (0 if entry[1] is None else entry[1].nbytes)
+
+    def _body_of(self, clip_id: int, world: np.ndarray) -> np.ndarray:
+        body, _, _ = _snap.normalise(world, np.arange(len(world)), self.clip(clip_id).stature)
         body.setflags(write=False)
+        return body
+
+    def _add_body(self, clip_id: int, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        body = self._body_of(clip_id, world)
+        with self._lock:
+            old = self._cache.get(clip_id)
+            if old is not None and old[0] is world and old[1] is None:
+                self._cache[clip_id] = (world, body)
+                self._cache_bytes += body.nbytes
+                self._trim()
+        return world, body
+
+    def _load_clip(self, clip_id: int, recent: bool, body: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Read a clip (its motion checked once per database state: :meth:`Database.clip_positions`)
+        into the cache: world positions, and the body frame when ``body``."""
+        world = np.asarray(self.db().clip_positions(clip_id), dtype=np.float32)
+        world.setflags(write=False)
+        entry = (world, self._body_of(clip_id, world) if body else None)
         with self._lock:
             self.n_clip_loads += 1
             if clip_id in self._clips and clip_id not in self._cache:  # not dropped by a reload meanwhile
-                self._cache[clip_id] = (world, body)
-                self._cache_bytes += world.nbytes + body.nbytes
+                self._cache[clip_id] = entry
+                self._cache_bytes += self._entry_bytes(entry)
                 if not recent:  # a prefetched clip goes first when room is needed
                     self._cache.move_to_end(clip_id, last=False)
                 self._trim()
-        return world, body
+        return entry
 
     def _trim(self) -> None:
         # with self._lock held; the clip just added stays even when alone over the budget
         while len(self._cache) > 1 and (self._cache_bytes > self._cache_budget
                                         or (self._cache_size is not None and len(self._cache) > self._cache_size)):
-            _, (w, b) = self._cache.popitem(last=False)
-            self._cache_bytes -= w.nbytes + b.nbytes
+            _, entry = self._cache.popitem(last=False)
+            self._cache_bytes -= self._entry_bytes(entry)
 
     def clear_cache(self) -> None:
         """Drop every clip's positions from memory (:meth:`prefetch` starts again)."""
@@ -506,6 +536,7 @@ class Library:
             self._cache.clear()
             self._cache_bytes = 0
             self._prefetch_order = sorted(self._clips, reverse=True)
+            self._check_order = list(self._prefetch_order)
 
     @property
     def cache_bytes(self) -> int:
@@ -518,10 +549,13 @@ class Library:
         Clips are read in id order, skipping those cached, until the cache would be full (the
         least recently used clip would have to go) or every clip is in. A query's frame
         refinement reads the full-rate frames of every clip its covered gaps lie in (a median of
-        122, up to 332, on the held-out-like 200k library); a clip the cache misses costs about
-        0.6 ms (read, motion check, body-frame normalisation): 75 ms a query there on a cold
-        cache (bench/README.md, "Memory at 2M snapshots"). The window's query thread calls this
-        while it has nothing else to do.
+        122, up to 332, on the held-out-like 200k library); a clip the cache misses costs its
+        positions blob read (with its motion check when not checked ahead in this database
+        state) and the body-frame normalisation of the frames gathered from it
+        (:meth:`body_frames_many`; bench/README.md, "Memory at 2M snapshots"). The window's query thread calls this
+        while it has nothing else to do. Once the cache is full, the clips not cached get their
+        motion check ahead of their reads (:meth:`_check_ahead`): a read then costs the
+        positions blob only, while the database state is the one checked.
 
         Returns
         -------
@@ -531,33 +565,94 @@ class Library:
         end = time.perf_counter() + max_s
         while True:
             with self._lock:
-                while self._prefetch_order and self._prefetch_order[-1] in self._cache:
+                # a clip cached without its body frame (read for a preview or the refinement's
+                # frames) gets it added: a prefetched clip's frames are then slices
+                while self._prefetch_order and (self._cache.get(self._prefetch_order[-1]) or (0, None))[1] is not None:
                     self._prefetch_order.pop()
-                if not self._prefetch_order:
-                    return False
-                clip_id = self._prefetch_order[-1]
-                info = self._clips[clip_id]
-                need = 2 * info.n_frames * 18 * 3 * 4
-                if self._cache_bytes + need > self._cache_budget or (
-                        self._cache_size is not None and len(self._cache) >= self._cache_size):
-                    self._prefetch_order.clear()
-                    return False
-                self._prefetch_order.pop()
+                clip_id = self._prefetch_order[-1] if self._prefetch_order else None
+                if clip_id is not None:
+                    info = self._clips[clip_id]
+                    held = self._cache.get(clip_id)
+                    need = (1 if held is not None else 2) * info.n_frames * 18 * 3 * 4
+                    if self._cache_bytes + need > self._cache_budget or (
+                            held is None and self._cache_size is not None and len(self._cache) >= self._cache_size):
+                        self._prefetch_order.clear()
+                        clip_id = None
+                    else:
+                        self._prefetch_order.pop()
+            if clip_id is None:  # the cache is full (or holds every clip)
+                return self._check_ahead(end)
             try:
-                self._load_clip(clip_id, recent=False)
+                if held is not None:
+                    self._add_body(clip_id, held[0])
+                else:
+                    self._load_clip(clip_id, recent=False)
             except KeyError:  # dropped by a reload meanwhile (apply_state starts a new order)
                 pass
             if time.perf_counter() >= end:
                 with self._lock:
                     return bool(self._prefetch_order)
 
+    def _check_ahead(self, end: float) -> bool:
+        """Once the cache is full: the motion check of the clips not cached, until ``end``
+        (:func:`time.perf_counter`), remembered by this thread's connection for the database
+        state it ran in (:meth:`Database.motion_problem`), so that a query's reads of those clips
+        need not hash them. A clip whose check fails is left for its read to report. Returns
+        whether clips are left to check."""
+        db = self.db()
+        while True:
+            with self._lock:
+                while self._check_order and self._check_order[-1] in self._cache:
+                    self._check_order.pop()
+                if not self._check_order:
+                    return False
+                clip_id = self._check_order.pop()
+            try:
+                db.motion_problem(clip_id)
+            except (KeyError, DatabaseError):  # gone meanwhile, or unreadable: its read says so
+                pass
+            if time.perf_counter() >= end:
+                with self._lock:
+                    return bool(self._check_order)
+
     def clip_positions(self, clip_id: int) -> np.ndarray:
         """World positions ``float32 [F, 18, 3]`` (metres, Y up) of every frame of a clip (read-only)."""
-        return self._clip_arrays(clip_id)[0]
+        return self._clip_arrays(clip_id, body=False)[0]
 
     def body_positions(self, clip_id: int) -> np.ndarray:
         """Body-frame positions ``float32 [F, 18, 3]`` (normalised like the snapshots) of a clip."""
         return self._clip_arrays(clip_id)[1]
+
+    def body_frames(self, clip_id: int, frames) -> np.ndarray:
+        """Body-frame positions ``float32 [K, 18, 3]`` of frames ``frames`` [K] of a clip: the
+        same values as ``body_positions(clip_id)[frames]``, bit for bit
+        (:func:`sketchanim.core.snapshots.normalise_frames`), normalising only those frames
+        when the clip's body frame is not cached (a clip read for this is cached with its world
+        positions only)."""
+        return self.body_frames_many([(clip_id, frames)])[0]
+
+    def body_frames_many(self, items) -> list[np.ndarray]:
+        """:meth:`body_frames` of several ``(clip_id, frames)``, the frames of clips whose body
+        frame is not cached normalised in one pass (:func:`~sketchanim.core.snapshots.normalise_frames_many`)."""
+        out: list = [None] * len(items)
+        todo, at = [], []
+        for k, (clip_id, frames) in enumerate(items):
+            clip_id = int(clip_id)
+            frames = np.asarray(frames, np.int64)
+            world, body = self._clip_arrays(clip_id, body=False)
+            if body is not None:
+                out[k] = body[frames]
+            else:
+                todo.append((world, frames, self.clip(clip_id).stature))
+                at.append(k)
+        for k, b in zip(at, _snap.normalise_frames_many(todo)):
+            out[k] = b
+        return out
+
+    def frame_source(self) -> BodyFrames:
+        """The body-frame source a query's frame refinement reads (:mod:`sketchanim.core.match.coverage`):
+        whole clips through :meth:`body_positions`, chosen frames through :meth:`body_frames`."""
+        return BodyFrames(self)
 
     # -- queries ----------------------------------------------------------------------------------
 
@@ -653,7 +748,7 @@ class Library:
         used = choose_engine(q, index.n, engine)
         if used == "fast":  # the reference is numpy: numba's threads are not its to set
             self.last_threads = _set_threads(index.n if threads is None else threads, threads is not None)
-        m = run_engine(index, q, world=self.clip_positions, frames=self.body_positions,
+        m = run_engine(index, q, world=self.clip_positions, frames=self.frame_source(),
                        fps=lambda c: clips[int(c)].fps, engine=used, **search_kw)
         results, dropped = results_from_records(m.records(), clips)
         return QueryOutcome(results, (time.perf_counter() - t0) * 1e3, index.n, q, dropped, used,
@@ -674,3 +769,23 @@ class Library:
                 while len(self._subsets) > self.SUBSET_CACHE:
                     self._subsets.popitem(last=False)
         return sub
+
+
+class BodyFrames:
+    """A library's body-frame positions as a frame source of the refinement
+    (:mod:`sketchanim.core.match.coverage`): ``source(clip_id)`` is :meth:`Library.body_positions`,
+    ``source.frames_of(clip_id)`` the clip's frame count and its cached body frame (or None),
+    ``source.take_many(items)`` :meth:`Library.body_frames_many`."""
+
+    def __init__(self, library: Library):
+        self.library = library
+
+    def __call__(self, clip_id: int) -> np.ndarray:
+        return self.library.body_positions(clip_id)
+
+    def frames_of(self, clip_id: int) -> tuple[int, np.ndarray | None]:
+        world, body = self.library._clip_arrays(clip_id, body=False)  # the clip as read (then cached)
+        return len(world), body
+
+    def take_many(self, items) -> list[np.ndarray]:
+        return self.library.body_frames_many(items)

@@ -16,6 +16,14 @@ So the refinement covers gaps, not windows of time: every candidate scoring with
 :func:`gather_spans` collects those frames (every k-th of a fast clip) for one staged search
 over them, and :func:`around` the frames a stride skipped beside the best of them
 (:func:`sketchanim.core.match.staged_search.search`, :attr:`.types.SearchPlan.refine_margin`).
+
+A frame source is a callable ``clip_id -> [F, 18, 3]`` (a clip's body-frame positions). One that
+also has the methods ``frames_of(clip_id) -> (n_frames, whole)`` (the clip's frame count, and
+its whole body-frame positions where it holds them ready, else None) and
+``take_many([(clip_id, frames), ...]) -> [float32 [len(frames), 18, 3], ...]`` (the same values
+as ``source(clip_id)[frames]``, bit for bit) is read frame by frame: only the frames gathered
+(and those the joint fit asks for) are read, in one call per gather, held per clip in a
+:class:`ClipFrames` (a library's clip reads then normalise a gap's frames, not the whole clip).
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ import numpy as np
 
 from .types import SnapshotIndex
 
-__all__ = ["Spans", "around", "covered_spans", "gather_spans", "neighbour_frames"]
+__all__ = ["ClipFrames", "Spans", "around", "covered_spans", "frames_at", "gather_spans", "neighbour_frames"]
 
 # neighbour_frames per index: computed once (a sort of every snapshot), not once per query
 _NEIGHBOURS: weakref.WeakKeyDictionary[SnapshotIndex, tuple[np.ndarray, np.ndarray]] = weakref.WeakKeyDictionary()
@@ -103,7 +111,7 @@ def covered_spans(index: SnapshotIndex, snapshots: np.ndarray, scores: np.ndarra
         candidate is always covered.
     max_clips : int, optional
         The covered candidates lie in at most this many distinct clips: a candidate of a clip
-        not yet covered is left out once that many are (each clip is read whole by
+        not yet covered is left out once that many are (each clip is read by
         :func:`gather_spans`); the best candidate's clip is always covered.
 
     Returns
@@ -153,25 +161,135 @@ def _merge(clip, lo, hi, snapshot) -> Spans:
     return Spans(c[first], a[first], span_hi, np.asarray(snapshot)[best])
 
 
-def gather_spans(spans: Spans, frames, step=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+class ClipFrames:
+    """The body-frame positions of the frames of one clip read so far, by frame number.
+
+    ``cf[f]`` is frame ``f``'s positions float32 [18, 3] (IndexError for a frame not read);
+    ``len(cf)`` the clip's frame count. ``whole``: the whole clip's positions when the source
+    held them (then every frame is there); otherwise only the frames read are held (``frames``
+    sorted, ``pos`` [K, 18, 3]), not a buffer of the whole clip.
+    """
+
+    def __init__(self, n_frames: int, whole: np.ndarray | None = None):
+        self.n = int(n_frames)
+        self.whole = whole
+        self.frames = np.zeros(0, np.int64)
+        self.pos = np.zeros((0, 18, 3), np.float32)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _where(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i = np.minimum(np.searchsorted(self.frames, frames), max(0, len(self.frames) - 1))
+        held = self.frames[i] == frames if len(self.frames) else np.zeros(len(frames), bool)
+        return i, held
+
+    def missing(self, frames: np.ndarray) -> np.ndarray:
+        """The distinct ``frames`` [K] not read yet, sorted."""
+        frames = np.unique(np.asarray(frames, np.int64))
+        if self.whole is not None:
+            return frames[:0]
+        return frames[~self._where(frames)[1]] if len(self.frames) else frames
+
+    def add(self, frames: np.ndarray, pos: np.ndarray) -> None:
+        """Hold ``pos`` [K, 18, 3] as the frames ``frames`` [K] (distinct and sorted, none held yet)."""
+        if self.whole is not None or not len(frames):
+            return
+        frames = np.asarray(frames, np.int64)
+        if not len(self.frames):
+            self.frames, self.pos = frames, np.asarray(pos, np.float32)
+            return
+        f = np.concatenate([self.frames, frames])
+        order = np.argsort(f, kind="stable")
+        self.frames, self.pos = f[order], np.concatenate([self.pos, np.asarray(pos, np.float32)])[order]
+
+    def rows(self, frames: np.ndarray) -> np.ndarray:
+        """The positions [K, 18, 3] of ``frames`` [K] (every one read)."""
+        frames = np.asarray(frames, np.int64)
+        if self.whole is not None:
+            return self.whole[frames]
+        i, held = self._where(frames)
+        if not held.all():
+            raise IndexError(f"frames {frames[~held][:4].tolist()} of the clip were not read")
+        return self.pos[i]
+
+    def __getitem__(self, f):
+        if self.whole is not None:
+            return self.whole[int(f)]
+        return self.rows(np.array([int(f)]))[0]
+
+
+def _reads_frames(frames) -> bool:
+    return callable(getattr(frames, "take_many", None)) and callable(getattr(frames, "frames_of", None))
+
+
+def _clip_frames(frames, clip_pos: dict, c: int) -> ClipFrames:
+    cf = clip_pos.get(c)
+    if cf is None:
+        n, whole = frames.frames_of(c)
+        cf = clip_pos[c] = ClipFrames(n, whole)
+    return cf
+
+
+def _read(frames, clip_pos: dict, want: dict) -> None:
+    """Read the frames ``want`` (clip id -> list of frame arrays) not held in ``clip_pos`` yet,
+    in one call of the source."""
+    items = []
+    for c, fs in want.items():
+        need = clip_pos[c].missing(np.concatenate(fs) if len(fs) > 1 else fs[0])
+        if len(need):
+            items.append((c, need))
+    if items:
+        for (c, need), pos in zip(items, frames.take_many(items)):
+            clip_pos[c].add(need, pos)
+
+
+def frames_at(frames, clip_pos: dict, clip: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Body-frame positions float32 [K, 18, 3] of frames ``frame`` [K] of clips ``clip`` [K],
+    from ``clip_pos`` (what :func:`gather_spans` read, extended with what is read here) or the
+    source ``frames`` (a source that reads frames: only the missing frames, in one call)."""
+    clip = np.asarray(clip, np.int64)
+    frame = np.asarray(frame, np.int64)
+    if not len(clip):
+        return np.zeros((0, 18, 3), np.float32)
+    if not _reads_frames(frames):
+        for c in set(clip.tolist()) - set(clip_pos):
+            clip_pos[c] = np.asarray(frames(c))
+        return np.stack([clip_pos[int(c)][f] for c, f in zip(clip, frame)])
+    want: dict[int, list] = {}
+    for c, f in zip(clip.tolist(), frame.tolist()):
+        if _clip_frames(frames, clip_pos, c).whole is None:
+            want.setdefault(c, []).append(np.array([f], np.int64))
+    _read(frames, clip_pos, want)
+    return np.stack([clip_pos[c][f] for c, f in zip(clip.tolist(), frame.tolist())])
+
+
+def gather_spans(spans: Spans, frames, step=None, clip_pos: dict | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
     """The frames of ``spans``, read through ``frames``.
 
     Parameters
     ----------
     spans : Spans
     frames : callable clip_id -> array [F, 18, 3]
-        Full-rate body-frame positions of a clip.
+        Full-rate body-frame positions of a clip; a source that reads frames (``frames_of`` and
+        ``take_many``, see the module) is asked for the gathered frames only.
     step : callable clip_id -> int, optional
         Every ``step(clip)``-th frame of a span is gathered from its first (default every frame).
+    clip_pos : dict, optional
+        With a source that reads frames: the :class:`ClipFrames` already read (extended in
+        place; frames held there are not read again).
 
     Returns
     -------
     positions : float32 array [N, 18, 3]
     clip, frame, snapshot : int64 arrays [N]
         Each gathered frame's clip id, frame number and the candidate snapshot of its span.
-    clip_pos : dict clip_id -> array [F, 18, 3]
-        The clips read (for the joint fit).
+    clip_pos : dict clip_id -> array [F, 18, 3] or :class:`ClipFrames`
+        The clips read (for the joint fit): whole clips, or the frames read of each.
     """
+    if _reads_frames(frames):
+        return _gather_frames(spans, frames, step, {} if clip_pos is None else clip_pos)
     clip_pos: dict[int, np.ndarray] = {}
     parts = []
     lo = spans.lo
@@ -189,6 +307,37 @@ def gather_spans(spans: Spans, frames, step=None) -> tuple[np.ndarray, np.ndarra
     if total == 0:
         z = np.zeros(0, np.int64)
         return np.zeros((0, 18, 3), np.float32), z, z, z, clip_pos
+    # each frame's number: its span's first frame plus its place in the span times the stride
+    offset = np.repeat(np.cumsum(count) - count, count)
+    fno = np.repeat(lo, count) + (np.arange(total, dtype=np.int64) - offset) * np.repeat(stride, count)
+    return (np.concatenate(parts).astype(np.float32, copy=False), np.repeat(spans.clip, count), fno,
+            np.repeat(spans.snapshot, count), clip_pos)
+
+
+def _gather_frames(spans: Spans, frames, step, clip_pos: dict):
+    """:func:`gather_spans` through a source that reads frames: the missing frames of every clip
+    read in one call, then taken span by span in the order of ``spans``."""
+    lo = spans.lo
+    count = np.zeros(len(spans), np.int64)
+    stride = np.ones(len(spans), np.int64)
+    want: dict[int, list] = {}
+    todo = []
+    for k, (c, a, b) in enumerate(zip(spans.clip.tolist(), lo.tolist(), spans.hi.tolist())):
+        cf = _clip_frames(frames, clip_pos, c)
+        st = 1 if step is None else max(1, int(step(c)))
+        b = min(b, cf.n - 1)
+        f = None
+        if cf.whole is None:
+            f = np.arange(a, b + 1, st, dtype=np.int64)
+            want.setdefault(c, []).append(f)
+        todo.append((cf, a, b, st, f))
+        count[k], stride[k] = len(range(a, b + 1, st)), st
+    _read(frames, clip_pos, want)
+    total = int(count.sum())
+    if total == 0:
+        z = np.zeros(0, np.int64)
+        return np.zeros((0, 18, 3), np.float32), z, z, z, clip_pos
+    parts = [cf.whole[a:b + 1:st] if f is None else cf.rows(f) for cf, a, b, st, f in todo]
     # each frame's number: its span's first frame plus its place in the span times the stride
     offset = np.repeat(np.cumsum(count) - count, count)
     fno = np.repeat(lo, count) + (np.arange(total, dtype=np.int64) - offset) * np.repeat(stride, count)

@@ -371,8 +371,8 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
     hits : tuple of arrays [K], or None when no frame was gathered
         The columns of :func:`_search_frames` for the best frames (best first within each
         stage); ``snapshot`` is the candidate whose gap held the frame.
-    clip_pos : dict clip_id -> array [F, 18, 3]
-        The clips read.
+    clip_pos : dict clip_id -> array [F, 18, 3] or :class:`.coverage.ClipFrames`
+        The clips read (whole, or the frames read of each from a source that reads frames).
     """
     import numba  # the kernels' thread count (staged_search itself compiles nothing)
 
@@ -409,7 +409,10 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
         reach = np.array([step(c) - 1 for c in hits[1][:near].tolist()], np.int64)
         if near and reach.any():
             around = _cov.around(hits[1][:near], hits[2][:near], hits[0][:near], reach)
-            pos2, cid2, fno2, snap2, _ = _cov.gather_spans(around, lambda c: clip_pos[c])
+            # the skipped neighbours: from the clips read (a source that reads frames reads them)
+            pos2, cid2, fno2, snap2, _ = (_cov.gather_spans(around, frames, clip_pos=clip_pos)
+                                          if _cov._reads_frames(frames) else
+                                          _cov.gather_spans(around, lambda c: clip_pos[c]))
             if len(pos2):
                 more = _search_frames(pos2, cid2, fno2, snap2, rate, q, p, reference)
                 hits = tuple(np.concatenate([x, y]) for x, y in zip(more, hits))
@@ -516,23 +519,23 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
     clip, frame, sw, sw2 = (x.astype(np.int64) for x in (clip, frame, sw, sw2))
     score, az, el, time, score2, az2, el2 = (x.astype(np.float64) for x in (score, az, el, time, score2, az2, el2))
     if beta > 0 and len(pick):
-        for c in set(clip.tolist()) - set(clip_pos):
-            clip_pos[c] = np.asarray(frames(c))
-        body = np.stack([clip_pos[int(c)][f] for c, f in zip(clip, frame)])
-        fit_score = []
+        body = _cov.frames_at(frames, clip_pos, clip, frame)
+        fit_score, fit_resid = [], []
         for s, a, e in ((score, az, el), (score2, az2, el2)):
-            resid = _fit.residuals(query.points, query.present, body, a, e, bool(query.lr_known))
-            fit_score.append(np.clip(_fit.rerank_scores(s, resid, beta), 0.0, 1.0))
+            fit_resid.append(_fit.residuals(query.points, query.present, body, a, e, bool(query.lr_known)))
+            fit_score.append(np.clip(_fit.rerank_scores(s, fit_resid[-1], beta), 0.0, 1.0))
         # of a frame's two cameras (fine pass, fitted), the one whose joints land better on the drawing
         second = fit_score[1] > fit_score[0]
         score = np.where(second, fit_score[1], fit_score[0])
+        resid = np.where(second, fit_resid[1], fit_resid[0])
         az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
     order = np.lexsort((frame, clip, -score))
     fit, support, ranking, pool = score, None, "fit", 0
     if beta > 0 and _eh.ON and len(pick):
         # a loose drawing: the answer most likely within the pose radius first, the shown score
-        # capped by the one above it (results stay sorted by score); each keeps its own fit score
-        sub, shown, sup = _eh.rerank(score[order], body[order], top_k, with_support=True)
+        # capped by the one above it (results stay sorted by score); each keeps its own fit score;
+        # the posterior also weighs where each hit's joints land (its chosen camera's residual)
+        sub, shown, sup = _eh.rerank(score[order], body[order], top_k, with_support=True, resid=resid[order])
         back = np.argsort(order)
         order, score, support = order[sub], shown[back], sup[back]
     keep = suppress(clip, time, order, top_k, suppress_s)
