@@ -148,7 +148,10 @@ def test_a_variant_sets_joint_fit_settings_only_around_its_queries(monkeypatch):
     monkeypatch.setattr(_harsh.SketchQuery, "of_pose", staticmethod(lambda pose, top: (pose, top)))
 
     v = _harsh.parse_variant("old")
-    assert v.query_kw["plan"].refine_margin is None and v.joint_fit == {"CONVENTIONS": False}
+    assert v.query_kw["plan"].refine_margin is None and v.joint_fit == {"CONVENTIONS": False, "BONES": 0.0}
+    assert v.query_kw["fit_pool"] == 40 and v.expected_hits == {"ON": False}
+    assert v.sketch == {"FIGURE_SCALE": 0.0, "SHOULDER_MAX_FRACTION_TWO": 0.42, "DRAW_OUTWARDS_MARGIN": 0.0,
+                        "SHOULDER_SYMMETRY": 0}
     seen = []
 
     class Lib:
