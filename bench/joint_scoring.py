@@ -14,8 +14,10 @@ Run:  python bench/joint_scoring.py record --split tune --n 150 --out bench/out/
       python bench/joint_scoring.py live --split test --n 150 --variant "conventions=0,loss=mean" --variant ""
 
 ``eh.NAME=value`` items of ``evaluate`` set :mod:`sketchanim.core.expected_hits` settings (``eh.ON=0``: the
-joint-fit order alone); its pose distances between pooled hits are computed once and cached beside
-the recording (``<file>.dist.npy``).
+joint-fit order alone); ``cr.NAME=value`` items set :mod:`sketchanim.core.camera_refit` settings of a
+loose drawing's camera refit (``cr.TOP``, ``cr.CAMERAS``, ``cr.OBJECTIVE``, ``cr.STEPS=6/3/1.5``; ``cr.ON=0``: no
+refit, default ``joint_fit.CAMERA_REFIT``), as the search applies it; its pose distances between
+pooled hits are computed once and cached beside the recording (``<file>.dist.npy``).
 
 ``live`` asks the library for every trial under both variants in turn (module settings of
 joint_fit patched around each query: Library.query passes only ``fit_beta`` / ``fit_pool``).
@@ -34,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _harsh
 import _heldout
+from sketchanim.core import camera_refit as CR
 from sketchanim.core import expected_hits as EH
 from sketchanim.core import joint_fit as JF
 from sketchanim.core.consensus import pose_distances, turned_distance
@@ -155,17 +158,20 @@ def pool_distances(d: dict, path: Path | None = None) -> np.ndarray:
 
 def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
     """pose@1, pose@10, take@1 of recorded trial ``i`` reranked with ``kw`` (``beta``, ``pool``,
-    :func:`JF.residuals` keywords, and ``eh.NAME`` settings of :mod:`sketchanim.core.expected_hits`:
-    with ``eh.ON`` true the pool is put in :func:`EH.rank` order, given the joint residual of each
-    hit's chosen camera, which needs ``d["pair"]`` from :func:`pool_distances`)."""
+    :func:`JF.residuals` keywords, ``cr.NAME`` settings of the camera refit (:func:`_refit`; applied
+    where 1 - the best fit score >= ``EH.GATE``) and ``eh.NAME`` settings of
+    :mod:`sketchanim.core.expected_hits`: with ``eh.ON`` true the pool is put in :func:`EH.rank`
+    order, given the joint residual of each hit's chosen camera, which needs ``d["pair"]`` from
+    :func:`pool_distances`)."""
     kw = dict(kw)
     eh = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("eh.")}
+    cr = {k[3:]: kw.pop(k) for k in list(kw) if k.startswith("cr.")}
     beta = float(kw.pop("beta", JF.DEFAULT_BETA))
     pool = int(kw.pop("pool", SS.FIT_POOL))
     n = min(int(d["n"][i]), pool)
     if n == 0:
         return np.zeros(3)
-    key = (i, n, beta, tuple(sorted(kw.items())))
+    key = (i, n, beta, tuple(sorted(kw.items())), tuple(sorted(cr.items())))
     cached = _FIT_CACHE.get(key)
     if cached is None:
         body = d["body"][i][:n]
@@ -177,7 +183,12 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
             fs.append(np.clip(JF.rerank_scores(d["s" + c][i][:n], r, beta), 0, 1))
         # as the search: of the two cameras the one whose joints land better, and its residual
         second = fs[1] > fs[0]
-        cached = _FIT_CACHE[key] = (np.where(second, fs[1], fs[0]), np.where(second, rs[1], rs[0]))
+        score, resid = np.where(second, fs[1], fs[0]), np.where(second, rs[1], rs[0])
+        if cr.get("ON", JF.CAMERA_REFIT) and 1.0 - float(score.max()) >= EH.GATE:
+            # a loose drawing: as the search, every pooled hit's cameras refitted to the drawn joints
+            score, r2, done = _refit(d, i, n, fs, beta, {k: v for k, v in cr.items() if k != "ON"})
+            resid = np.where(done, r2, resid)
+        cached = _FIT_CACHE[key] = (score, resid)
     score, resid = cached
     order = np.lexsort((d["time"][i][:n], d["clip"][i][:n], -score))
     if eh.pop("ON", EH.ON):
@@ -192,6 +203,24 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
                 setattr(EH, k, v)
     close = d["dist"][i][:n][order] <= 0.05
     return np.array([close[:1].any(), close[:10].any(), d["same"][i][:n][order][:1].any()], float)
+
+
+def _refit(d: dict, i: int, n: int, fs, beta: float, cr: dict):
+    """Fit scores and residuals [n] of trial ``i``'s pool after :func:`CR.refit_pool` (``cr``: its
+    keywords ``top``, ``cameras``, ``objective``, ``steps``: ``cr.STEPS=6/3/1.5``), given the two
+    cameras' fit scores ``fs``; also which hits were refitted (their residual is the refit's)."""
+    from sketchanim.core.match.types import prepare_query
+    from sketchanim.core.pose2d import Pose2D
+
+    pts, pres, lr = d["points"][i], d["present"][i].astype(bool), bool(d["lr"][i])
+    q = prepare_query(Pose2D(np.where(pres[:, None], pts, np.nan), pres, lr))
+    zero = np.zeros(n, np.int64)
+    cams = [(fs[j], d["az" + c][i][:n], d["el" + c][i][:n], zero) for j, c in enumerate("12")]
+    kw = {k.lower(): v for k, v in cr.items()}
+    if "steps" in kw and not isinstance(kw["steps"], (tuple, list)):
+        kw["steps"] = tuple(float(x) for x in str(kw["steps"]).split("/"))
+    score, _, _, resid, _, done = CR.refit_pool(pts, pres, d["body"][i][:n], cams, lr, q, beta, **kw)
+    return score, resid, done
 
 
 def evaluate(args) -> None:

@@ -72,6 +72,10 @@ BONES = 0.5
 """Weight of the bone-vector term of :func:`residuals` (0: off): each drawn bone vector against
 the candidate's, so a bone drawn too long costs once and not at every joint below it (chosen on
 the tune split, bench/README.md "Scoring what a drawing carries")."""
+CAMERA_REFIT = True
+"""Under a loose drawing (1 - best fit score >= :data:`sketchanim.core.expected_hits.GATE`) the
+search refits each pooled hit's camera to the drawn joints (:mod:`.camera_refit`); its stated
+camera and fit score are then the refitted ones."""
 
 FIT_JOINTS: tuple[str, ...] = (
     "pelvis", "collar", "neck", "head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow",

@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import camera as cam
 from .. import camera_fit as _cfit
+from .. import camera_refit as _cr
 from .. import expected_hits as _eh
 from .. import joint_fit as _fit
 from ..pose2d import Pose2D
@@ -505,7 +506,8 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
                     frames: FrameSource, fps, n_pick: int, suppress_s: float, beta: float, reference: bool) -> Matches:
     """:func:`search` with the frame refinement of :attr:`SearchPlan.refine_margin`: the best
     frames of the covered gaps and the candidate snapshots ranked together, the ``n_pick`` best
-    neighbourhoods reranked by the joint fit (``beta`` > 0) and, under a loose drawing, put in
+    neighbourhoods reranked by the joint fit (``beta`` > 0) and, under a loose drawing, their
+    cameras refitted to the drawn joints (:mod:`sketchanim.core.camera_refit`) and put in
     expected-hit order (:mod:`sketchanim.core.expected_hits`), ``top_k`` kept."""
     ids = cands.snapshot
     hits, clip_pos = _refine_covered(index, q, p, cands, frames, fps, reference)
@@ -528,7 +530,13 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
         second = fit_score[1] > fit_score[0]
         score = np.where(second, fit_score[1], fit_score[0])
         resid = np.where(second, fit_resid[1], fit_resid[0])
+        cams = [(fit_score[0], az, el, sw), (fit_score[1], az2, el2, sw2)]
         az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
+        if _fit.CAMERA_REFIT and 1.0 - float(score.max()) >= _eh.GATE:
+            # a loose drawing: the best hits' cameras refitted to the drawn joints, then their stated ones
+            score, az, el, refit_resid, sw, moved = _cr.refit_pool(query.points, query.present, body, cams,
+                                                                   bool(query.lr_known), q, beta)
+            resid = np.where(moved, refit_resid, resid)
     order = np.lexsort((frame, clip, -score))
     fit, support, ranking, pool = score, None, "fit", 0
     if beta > 0 and _eh.ON and len(pick):
