@@ -54,3 +54,15 @@ def strokes_doc(world: np.ndarray, frame: int, fps: float, az_deg: float = 30.0,
     if time is not None:
         doc["time"] = time
     return doc
+
+
+def loose_doc(lib, name: str = "bow", seed: int = 0, noise_m: float = 0.12) -> dict:
+    """A sketch (:func:`strokes_doc`) of a random frame of the clip ``name`` of ``lib`` (a
+    :class:`~sketchanim.storage.library.Library`) with every joint moved by N(0, ``noise_m``)
+    metres: a loose drawing, answered in expected-hit order."""
+    c = next(c for c in lib.clips() if c.name == name)
+    world = lib.clip_positions(c.id).copy()
+    rng = np.random.default_rng(seed)
+    f = int(rng.integers(0, c.n_frames))
+    world[f] += rng.normal(0.0, noise_m, (18, 3))
+    return strokes_doc(world, f, c.fps)

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 import pytest
-from _sketch_docs import strokes_doc
+from _sketch_docs import loose_doc, strokes_doc
 from sketchanim.app.models.results_model import ranking_reason, score_caption
 from sketchanim.core import expected_hits as eh
 from sketchanim.core import joint_fit as jf
@@ -43,22 +43,12 @@ from sketchanim import cli
 FORMAT_FIELDS = {"clip_id", "source", "frame", "time", "score", "camera", "swap"}
 
 
-def _loose_doc(lib, name="bow", seed=0, noise_m=0.12):
-    """A sketch of a random frame of clip ``name`` with every joint moved by N(0, noise_m) metres."""
-    c = next(c for c in lib.clips() if c.name == name)
-    world = lib.clip_positions(c.id).copy()
-    rng = np.random.default_rng(seed)
-    f = int(rng.integers(0, c.n_frames))
-    world[f] += rng.normal(0.0, noise_m, (18, 3))
-    return strokes_doc(world, f, c.fps)
-
-
 @pytest.fixture(scope="module")
 def case(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fit-score")
     db = build_starter_database(folder / "starter.sqlite")
     lib = Library(db, read_only=True)
-    doc = _loose_doc(lib)
+    doc = loose_doc(lib)
     query = SketchQuery.from_sketches([doc], top_k=10)
     outcome = lib.query(query, engine="fast")  # verify asks again on the kernels, compiled by now
     yield folder, db, lib, doc, query, outcome

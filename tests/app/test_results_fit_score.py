@@ -12,23 +12,11 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-import numpy as np
-from _sketch_docs import strokes_doc
+from _sketch_docs import loose_doc
 from sketchanim.app.models.results_model import ResultsModel, ranking_reason
 from sketchanim.app.results import PosePanel, ResultsPanel
 from sketchanim.core.sketchquery import SketchQuery
 from sketchanim.storage.library import Library
-
-
-def _loose_doc(lib, name="bow", seed=0, noise_m=0.12):
-    """A sketch of a random frame of clip ``name``, every joint moved by N(0, noise_m) metres
-    (as in tests/test_fit_score.py)."""
-    c = next(c for c in lib.clips() if c.name == name)
-    world = lib.clip_positions(c.id).copy()
-    rng = np.random.default_rng(seed)
-    f = int(rng.integers(0, c.n_frames))
-    world[f] += rng.normal(0.0, noise_m, (18, 3))
-    return strokes_doc(world, f, c.fps)
 
 
 def test_tiles_and_pose_panel_state_the_fit_and_the_reason(qtbot, starter_db):
@@ -40,7 +28,7 @@ def test_tiles_and_pose_panel_state_the_fit_and_the_reason(qtbot, starter_db):
     qtbot.addWidget(pose_panel)
     try:
         panel.set_playing(False)
-        outcome = lib.query(SketchQuery.from_sketches([_loose_doc(lib)], top_k=10))
+        outcome = lib.query(SketchQuery.from_sketches([loose_doc(lib)], top_k=10))
         assert outcome.ranking == "expected_hits"
         assert model.set_outcome(model.next_generation(), outcome)
         panel.tick(force=True)
