@@ -277,8 +277,8 @@ def gather_spans(spans: Spans, frames, step=None, clip_pos: dict | None = None,
     step : callable clip_id -> int, optional
         Every ``step(clip)``-th frame of a span is gathered from its first (default every frame).
     clip_pos : dict, optional
-        With a source that reads frames: the :class:`ClipFrames` already read (extended in
-        place; frames held there are not read again).
+        What an earlier gather read from the same source (whole clips, or :class:`ClipFrames`),
+        extended in place: what it holds is not read again.
 
     Returns
     -------
@@ -288,9 +288,9 @@ def gather_spans(spans: Spans, frames, step=None, clip_pos: dict | None = None,
     clip_pos : dict clip_id -> array [F, 18, 3] or :class:`ClipFrames`
         The clips read (for the joint fit): whole clips, or the frames read of each.
     """
+    clip_pos = {} if clip_pos is None else clip_pos
     if _reads_frames(frames):
-        return _gather_frames(spans, frames, step, {} if clip_pos is None else clip_pos)
-    clip_pos: dict[int, np.ndarray] = {}
+        return _gather_frames(spans, frames, step, clip_pos)
     parts = []
     lo = spans.lo
     count = np.zeros(len(spans), np.int64)
@@ -303,13 +303,19 @@ def gather_spans(spans: Spans, frames, step=None, clip_pos: dict | None = None,
         part = pos[a:min(b, len(pos) - 1) + 1:st]
         parts.append(part)
         count[k], stride[k] = len(part), st
+    return _gathered(spans, parts, count, stride, clip_pos)
+
+
+def _gathered(spans: Spans, parts, count: np.ndarray, stride: np.ndarray, clip_pos: dict):
+    """:func:`gather_spans`' columns from each span's gathered positions ``parts`` (``count``
+    [S] frames each, every ``stride`` [S]-th from the span's first)."""
     total = int(count.sum())
     if total == 0:
         z = np.zeros(0, np.int64)
         return np.zeros((0, 18, 3), np.float32), z, z, z, clip_pos
     # each frame's number: its span's first frame plus its place in the span times the stride
     offset = np.repeat(np.cumsum(count) - count, count)
-    fno = np.repeat(lo, count) + (np.arange(total, dtype=np.int64) - offset) * np.repeat(stride, count)
+    fno = np.repeat(spans.lo, count) + (np.arange(total, dtype=np.int64) - offset) * np.repeat(stride, count)
     return (np.concatenate(parts).astype(np.float32, copy=False), np.repeat(spans.clip, count), fno,
             np.repeat(spans.snapshot, count), clip_pos)
 
@@ -333,16 +339,10 @@ def _gather_frames(spans: Spans, frames, step, clip_pos: dict):
         todo.append((cf, a, b, st, f))
         count[k], stride[k] = len(range(a, b + 1, st)), st
     _read(frames, clip_pos, want)
-    total = int(count.sum())
-    if total == 0:
-        z = np.zeros(0, np.int64)
-        return np.zeros((0, 18, 3), np.float32), z, z, z, clip_pos
+    if not int(count.sum()):
+        return _gathered(spans, [], count, stride, clip_pos)
     parts = [cf.whole[a:b + 1:st] if f is None else cf.rows(f) for cf, a, b, st, f in todo]
-    # each frame's number: its span's first frame plus its place in the span times the stride
-    offset = np.repeat(np.cumsum(count) - count, count)
-    fno = np.repeat(lo, count) + (np.arange(total, dtype=np.int64) - offset) * np.repeat(stride, count)
-    return (np.concatenate(parts).astype(np.float32, copy=False), np.repeat(spans.clip, count), fno,
-            np.repeat(spans.snapshot, count), clip_pos)
+    return _gathered(spans, parts, count, stride, clip_pos)
 
 
 def around(clip: np.ndarray, frame: np.ndarray, snapshot: np.ndarray, reach: np.ndarray) -> Spans:

@@ -410,10 +410,8 @@ def _refine_covered(index: SnapshotIndex, q: Query, p: SearchPlan, cands: Candid
         reach = np.array([step(c) - 1 for c in hits[1][:near].tolist()], np.int64)
         if near and reach.any():
             around = _cov.around(hits[1][:near], hits[2][:near], hits[0][:near], reach)
-            # the skipped neighbours: from the clips read (a source that reads frames reads them)
-            pos2, cid2, fno2, snap2, _ = (_cov.gather_spans(around, frames, clip_pos=clip_pos)
-                                          if _cov._reads_frames(frames) else
-                                          _cov.gather_spans(around, lambda c: clip_pos[c]))
+            # the skipped neighbours: from what was read (a source that reads frames reads them)
+            pos2, cid2, fno2, snap2, _ = _cov.gather_spans(around, frames, clip_pos=clip_pos)
             if len(pos2):
                 more = _search_frames(pos2, cid2, fno2, snap2, rate, q, p, reference)
                 hits = tuple(np.concatenate([x, y]) for x, y in zip(more, hits))
@@ -532,7 +530,7 @@ def _search_covered(index: SnapshotIndex, query, q: Query, p: SearchPlan, cands:
         resid = np.where(second, fit_resid[1], fit_resid[0])
         cams = [(fit_score[0], az, el, sw), (fit_score[1], az2, el2, sw2)]
         az, el, sw = np.where(second, az2, az), np.where(second, el2, el), np.where(second, sw2, sw)
-        if _fit.CAMERA_REFIT and 1.0 - float(score.max()) >= _eh.GATE:
+        if _fit.CAMERA_REFIT and _eh.loose(score):
             # a loose drawing: the best hits' cameras refitted to the drawn joints, then their stated ones
             score, az, el, refit_resid, sw, moved = _cr.refit_pool(query.points, query.present, body, cams,
                                                                    bool(query.lr_known), q, beta)
