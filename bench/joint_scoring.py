@@ -184,7 +184,7 @@ def rerank_hits(d: dict, i: int, kw: dict) -> np.ndarray:
         # as the search: of the two cameras the one whose joints land better, and its residual
         second = fs[1] > fs[0]
         score, resid = np.where(second, fs[1], fs[0]), np.where(second, rs[1], rs[0])
-        if cr.get("ON", JF.CAMERA_REFIT) and 1.0 - float(score.max()) >= EH.GATE:
+        if cr.get("ON", JF.CAMERA_REFIT) and EH.loose(score):
             # a loose drawing: as the search, every pooled hit's cameras refitted to the drawn joints
             score, r2, done = _refit(d, i, n, fs, beta, {k: v for k, v in cr.items() if k != "ON"})
             resid = np.where(done, r2, resid)

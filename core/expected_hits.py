@@ -43,7 +43,7 @@ import numpy as np
 from .skeleton import MIRROR_INDEX
 
 __all__ = ["DEDUP", "GATE", "KERNEL", "MIX_FULL", "MIX_MAX", "MIX_START", "ON", "POOL", "RADIUS", "RADIUS_SLOPE",
-           "RESID_C", "RESID_LOSS", "SLACK", "TAU0", "TAU_MIN", "TAU_SLOPE", "expected_hits", "pair_distances",
+           "RESID_C", "RESID_LOSS", "SLACK", "TAU0", "TAU_MIN", "TAU_SLOPE", "expected_hits", "loose", "pair_distances",
            "posterior_weights", "rank", "rerank", "shown_scores"]
 
 ON = True
@@ -101,6 +101,14 @@ RESID_C = 0.1
 DEDUP = 0.0
 """Each candidate's weight is divided by the number of candidates within this distance of it
 (0: off), so a pose the library holds many times over (one take in several formats) counts once."""
+
+
+def loose(scores, gate: float | None = None) -> bool:
+    """Whether a drawing fits loosely: ``1 - S_best >= gate`` (default :data:`GATE`) for its hits'
+    fit scores ``scores`` [K] (False without hits). Only then are the hits put in expected-hit
+    order (:func:`rank`) and their cameras refitted (:mod:`.camera_refit`)."""
+    s = np.asarray(scores, np.float64)
+    return bool(s.size) and 1.0 - float(s.max()) >= (GATE if gate is None else gate)
 
 
 def posterior_weights(scores, tau_slope: float | None = None, tau0: float | None = None, *, resid=None,
@@ -220,7 +228,7 @@ def rank(scores, distances, top_k: int | None = None, *, radius: float | None = 
     s = np.asarray(scores, np.float64)
     n = len(s)
     by_score = np.lexsort((np.arange(n), -s))
-    if n == 0 or 1.0 - float(s.max()) < (GATE if gate is None else gate):
+    if not loose(s, gate):
         return by_score
     m = min(n, int(POOL if pool is None else pool))
     top = by_score[:m]
@@ -361,7 +369,7 @@ def rerank(scores, poses, top_k: int | None = None, *, with_support: bool = Fals
     s = np.asarray(scores, np.float64)
     n = len(s)
     by_score = np.lexsort((np.arange(n), -s))
-    if n == 0 or 1.0 - float(s.max()) < GATE:
+    if not loose(s):
         return (by_score, s.copy(), np.zeros(n, np.int64)) if with_support else (by_score, s.copy())
     top = by_score[: min(n, int(POOL))]
     d = pair_distances(np.asarray(poses, np.float64)[top])
