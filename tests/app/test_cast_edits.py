@@ -53,6 +53,18 @@ def reopened(qtbot, mocap_db, tmp_path, path):
     return w2
 
 
+def assert_reopens(qtbot, mocap_db, tmp_path, path, names, b_before, atol):
+    """The saved project ``path`` opens in a new window with the characters ``names`` and B's
+    composed positions ``b_before`` (within ``atol`` metres)."""
+    w2 = reopened(qtbot, mocap_db, tmp_path, path)
+    try:
+        assert w2.cast_model.names == names
+        np.testing.assert_allclose(positions(w2, "B"), b_before, atol=atol)
+    finally:
+        wait_idle(qtbot, w2)
+        w2.close()
+
+
 @pytest.mark.parametrize("selected", [0, 1])
 def test_rename_anchor_then_save_and_reopen(qtbot, window, tmp_path, mocap_db, selected):
     w = window
@@ -77,13 +89,7 @@ def test_rename_anchor_then_save_and_reopen(qtbot, window, tmp_path, mocap_db, s
     assert doc2["settings"]["interactions"] == doc["settings"]["interactions"]
     assert doc2["sequence"] == doc["sequence"]
     wait_idle(qtbot, w)
-    w2 = reopened(qtbot, mocap_db, tmp_path, path)
-    try:
-        assert w2.cast_model.names == ("Zed", "B")
-        np.testing.assert_allclose(positions(w2, "B"), b_before, atol=1e-9)
-    finally:
-        wait_idle(qtbot, w2)
-        w2.close()
+    assert_reopens(qtbot, mocap_db, tmp_path, path, ("Zed", "B"), b_before, atol=1e-9)
 
 
 @pytest.mark.parametrize("selected", [0, 1, 2])  # A (removed), B (placed relative to A), C (neither)
@@ -110,13 +116,7 @@ def test_remove_measured_anchor_then_save_reopen_and_undo(qtbot, window, tmp_pat
     assert "relative_to" not in p and p["block"] == 0
     assert np.hypot(p["position"][0] - b_before[0, 0, 0], p["position"][1] - b_before[0, 0, 2]) < 0.5
     wait_idle(qtbot, w)
-    w2 = reopened(qtbot, mocap_db, tmp_path, path)
-    try:
-        assert w2.cast_model.names == ("B", "C")
-        np.testing.assert_allclose(positions(w2, "B"), b_before, atol=1e-6)
-    finally:
-        wait_idle(qtbot, w2)
-        w2.close()
+    assert_reopens(qtbot, mocap_db, tmp_path, path, ("B", "C"), b_before, atol=1e-6)
 
     # -- undo the removal: A back first, with its timeline, the measurement and B relative to A --
     assert w.cast_ctl.can_undo_remove and w.cast_panel.undo_remove_button.isEnabled()
